@@ -1,0 +1,1 @@
+"""lmi: the coupling-gain condition of Section 4 posed as cvxpy LMIs (Clarabel)."""

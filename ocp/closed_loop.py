@@ -1,0 +1,103 @@
+"""Centralized closed loop under v = -R^{-1} Bbar^T P xbar (eq. 6, 19, 27; Lemma 3, Theorem 1)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pattern import pattern_amplitude
+
+__all__ = ["ClosedLoopAnalysis", "analyse_closed_loop", "left_null_vector"]
+
+
+def left_null_vector(At, psi1, unobservable_basis=None):
+    """psi_hat_1 with psi_hat_1^T At = 0 and psi_hat_1^T psi_1 = 1 (eq. 36).
+
+    When the unobservable subspace is span(psi_1) the closed loop is block
+    triangular in the basis [U_o, psi_1/|psi_1|], and the left null vector
+    follows from one solve with the (Hurwitz) observable block; otherwise the
+    smallest left singular vector of At is used.
+    """
+    N = At.shape[0]
+    U = unobservable_basis
+    if U is not None and U.shape[1] == 1:
+        un = U[:, 0]
+        full = np.linalg.qr(np.column_stack([un, np.eye(N)]), mode="complete")[0]
+        Uo = full[:, 1:]
+        Uo -= np.outer(un, un @ Uo)  # re-orthogonalise against un
+        Uo, _ = np.linalg.qr(Uo)
+        Aoc = Uo.T @ At @ Uo
+        c = un @ At @ Uo
+        y1 = -np.linalg.solve(Aoc.T, c)
+        y = Uo @ y1 + un
+    else:
+        u, s, vt = np.linalg.svd(At)
+        y = u[:, -1]
+    return y / (y @ psi1)
+
+
+@dataclass
+class ClosedLoopAnalysis:
+    """Spectral facts of At = Abar - Bbar R^{-1} Bbar^T P (Lemma 3, Theorem 1).
+
+    Attributes
+    ----------
+    A_closed : ndarray
+    eigenvalues : ndarray (sorted by decreasing real part)
+    zero_eigenvalue : complex
+        The eigenvalue of smallest modulus.
+    zero_eigenvalue_relative : float
+        |zero_eigenvalue| / ||At||_2.
+    n_nonnegative : int
+        Eigenvalues with Re >= -1e-9 ||At|| (Lemma 3 says exactly 1).
+    psi1, psi1_hat : ndarray
+        Right and left zero eigenvectors, psi_hat^T psi = 1.
+    right_residual, left_residual : float
+        ||At psi1|| / (||At|| ||psi1||), same for psi_hat.
+    slowest_rate : float
+        -max Re over the non-zero eigenvalues (decay rate to the limit).
+    p_predicted : float
+        Pattern amplitude of x_inf = (psi_hat^T xbar0) x*, x* = alpha.
+    xbar_limit : ndarray
+    in_U1 : bool or None
+        |psi_hat^T xbar0| > p0 sqrt(n)/||x*|| (None if p0 not given).
+    """
+
+    A_closed: np.ndarray
+    eigenvalues: np.ndarray
+    zero_eigenvalue: complex
+    zero_eigenvalue_relative: float
+    n_nonnegative: int
+    psi1: np.ndarray
+    psi1_hat: np.ndarray
+    right_residual: float
+    left_residual: float
+    slowest_rate: float
+    p_predicted: float
+    xbar_limit: np.ndarray
+    in_U1: object
+
+
+def analyse_closed_loop(problem, riccati, xbar0, p0=None):
+    """Lemma 3 and Theorem 1 for a solved problem and an initial state xbar0."""
+    P = riccati.P
+    At = problem.Abar - problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T @ P)
+    w = np.linalg.eigvals(At)
+    w = w[np.argsort(-w.real)]
+    nrm = np.linalg.norm(At, 2)
+    iz = int(np.argmin(np.abs(w)))
+    z = complex(w[iz])
+    nonneg = int(np.sum(w.real >= -1e-9 * nrm))
+    rest = np.delete(w, iz)
+    slowest = float(-rest.real.max()) if rest.size else np.inf
+    psi1 = problem.psi1
+    psih = left_null_vector(At, psi1, riccati.unobservable_basis)
+    rr = float(np.linalg.norm(At @ psi1) / (nrm * np.linalg.norm(psi1)))
+    lr = float(np.linalg.norm(psih @ At) / (nrm * np.linalg.norm(psih)))
+    coeff = float(psih @ xbar0)
+    limit = coeff * psi1
+    in_u1 = None
+    if p0 is not None:
+        in_u1 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
+    p_pred = pattern_amplitude(limit[:problem.n], problem.alpha)
+    return ClosedLoopAnalysis(At, w, z, float(abs(z) / nrm), nonneg, psi1, psih, rr, lr,
+                              slowest, p_pred, limit, in_u1)

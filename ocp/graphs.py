@@ -1,0 +1,147 @@
+"""Undirected interaction graphs, their Laplacians and the leader graph (Section 2).
+
+Nodes are 0-based inside the code; scenario files and printed output use the
+paper's 1-based numbering. Grids are numbered column-major, "from top to
+bottom and from left to right": node k (1-based) of an r x c grid sits at row
+(k-1) mod r, column (k-1) div r (NOTES.md, item 9).
+"""
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from .errors import GraphError
+
+__all__ = ["Graph", "grid_graph", "path_graph", "cycle_graph", "edge_graph",
+           "leader_graph", "algebraic_connectivity"]
+
+
+@dataclass(frozen=True)
+class Graph:
+    """An undirected simple graph on nodes 0..n-1.
+
+    Attributes
+    ----------
+    n : int
+        Number of nodes.
+    edges : tuple of (int, int)
+        Undirected edges, 0-based, each with i < j, sorted.
+    kind : str
+        How it was built ("grid", "path", "cycle", "edges", "induced").
+    shape : tuple or None
+        (rows, cols) for grids, used to draw patterns as heat maps.
+    """
+
+    n: int
+    edges: tuple
+    kind: str = "edges"
+    shape: tuple = None
+
+    @property
+    def adjacency(self):
+        """Adjacency matrix A (n x n, 0/1, symmetric)."""
+        A = np.zeros((self.n, self.n))
+        for i, j in self.edges:
+            A[i, j] = A[j, i] = 1.0
+        return A
+
+    @property
+    def degree(self):
+        """Degree matrix D."""
+        return np.diag(self.adjacency.sum(axis=1))
+
+    @property
+    def laplacian(self):
+        """Laplacian L = D - A."""
+        A = self.adjacency
+        return np.diag(A.sum(axis=1)) - A
+
+    def to_networkx(self):
+        G = nx.Graph()
+        G.add_nodes_from(range(self.n))
+        G.add_edges_from(self.edges)
+        return G
+
+    @property
+    def is_connected(self):
+        return self.n > 0 and nx.is_connected(self.to_networkx())
+
+    def components(self):
+        """Connected components as sorted lists of 0-based nodes."""
+        return sorted(sorted(c) for c in nx.connected_components(self.to_networkx()))
+
+    def positions(self):
+        """(row, col) of each node for grids, else a spring layout (seeded)."""
+        if self.kind == "grid":
+            r = self.shape[0]
+            return {k: (k % r, k // r) for k in range(self.n)}
+        pos = nx.spring_layout(self.to_networkx(), seed=0)
+        return {k: (float(-p[1]), float(p[0])) for k, p in pos.items()}
+
+
+def _normalise_edges(n, edges):
+    out = set()
+    for e in edges:
+        i, j = int(e[0]), int(e[1])
+        if not (0 <= i < n and 0 <= j < n):
+            raise GraphError(f"edge ({i + 1}, {j + 1}) names a node outside 1..{n}")
+        if i == j:
+            raise GraphError(f"edge ({i + 1}, {j + 1}) is a self-loop")
+        out.add((min(i, j), max(i, j)))
+    return tuple(sorted(out))
+
+
+def grid_graph(rows, cols):
+    """The rows x cols 4-neighbour grid, numbered column-major (NOTES.md item 9)."""
+    if rows < 1 or cols < 1:
+        raise GraphError(f"grid needs rows, cols >= 1, got {rows} x {cols}")
+    idx = lambda r, c: c * rows + r  # noqa: E731  column-major
+    edges = []
+    for c in range(cols):
+        for r in range(rows):
+            if r + 1 < rows:
+                edges.append((idx(r, c), idx(r + 1, c)))
+            if c + 1 < cols:
+                edges.append((idx(r, c), idx(r, c + 1)))
+    return Graph(rows * cols, _normalise_edges(rows * cols, edges), "grid", (rows, cols))
+
+
+def path_graph(n):
+    """Path 1-2-...-n."""
+    if n < 1:
+        raise GraphError(f"path needs n >= 1, got {n}")
+    return Graph(n, tuple((i, i + 1) for i in range(n - 1)), "path")
+
+
+def cycle_graph(n):
+    """Cycle 1-2-...-n-1."""
+    if n < 3:
+        raise GraphError(f"cycle needs n >= 3, got {n}")
+    return Graph(n, _normalise_edges(n, [(i, (i + 1) % n) for i in range(n)]), "cycle")
+
+
+def edge_graph(n, edges):
+    """Graph on n nodes from 0-based edges."""
+    if n < 1:
+        raise GraphError(f"graph needs n >= 1, got {n}")
+    return Graph(n, _normalise_edges(n, edges), "edges")
+
+
+def leader_graph(graph, leaders):
+    """The induced subgraph G_l on the leader set, relabelled 0..m-1 in leader order.
+
+    Leader j of the returned graph is node ``leaders[j]`` of ``graph``, so the
+    Laplacian L_1 of G_l is indexed like z and the observers.
+    """
+    pos = {v: j for j, v in enumerate(leaders)}
+    edges = [(pos[i], pos[j]) for i, j in graph.edges if i in pos and j in pos]
+    return Graph(len(leaders), _normalise_edges(len(leaders), edges), "induced")
+
+
+def algebraic_connectivity(graph):
+    """lambda_2 of the Laplacian (second smallest eigenvalue; 0 if disconnected or n = 1)."""
+    if graph.n < 2:
+        return 0.0
+    w = np.linalg.eigvalsh(graph.laplacian)
+    return float(max(w[1], 0.0))

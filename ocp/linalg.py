@@ -1,0 +1,131 @@
+"""Rank, kernel and invariant-subspace decisions with norm-scaled tolerances.
+
+Every decision here compares singular values against ``rtol * scale`` where
+``scale`` is the norm of the *original* data (not of an intermediate product
+that may itself be numerically zero), so a relative tolerance never decides
+on a matrix that is zero up to rounding.
+"""
+
+import numpy as np
+
+__all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank",
+           "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
+           "is_hurwitz", "spectral_abscissa"]
+
+#: Default relative tolerance for rank decisions (times the data's norm).
+DEFAULT_RTOL = 1e-9
+
+
+def _scale(*mats):
+    s = max((np.linalg.norm(M, 2) if M.size else 0.0) for M in mats)
+    return s if s > 0 else 1.0
+
+
+def numerical_rank(M, scale=None, rtol=DEFAULT_RTOL):
+    """Number of singular values of ``M`` above ``rtol * scale``."""
+    M = np.atleast_2d(M)
+    if M.size == 0:
+        return 0
+    scale = _scale(M) if scale is None else scale
+    s = np.linalg.svd(M, compute_uv=False)
+    return int(np.sum(s > rtol * scale))
+
+
+def orth_kernel(M, scale=None, rtol=DEFAULT_RTOL):
+    """Orthonormal basis (columns) of the numerical kernel of ``M``.
+
+    Singular values below ``rtol * scale`` count as zero; ``scale`` defaults
+    to ``||M||_2`` and should be passed when ``M`` is a product that may
+    itself be tiny.
+    """
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    ncol = M.shape[1]
+    if M.shape[0] == 0:
+        return np.eye(ncol)
+    scale = _scale(M) if scale is None else scale
+    _, s, vt = np.linalg.svd(M, full_matrices=True)
+    rank = int(np.sum(s > rtol * scale))
+    return vt[rank:].T.copy()
+
+
+def unobservable_subspace(A, C, rtol=DEFAULT_RTOL):
+    """Orthonormal basis of the unobservable subspace of the pair (C, A).
+
+    The unobservable subspace is the largest A-invariant subspace contained in
+    ker C. It is computed by the orthogonal subspace recursion
+    ``N_0 = ker C``, ``N_{k+1} = {x in N_k : A x in N_k}`` (the dual of the
+    controllability staircase), each step an SVD of an n x dim(N_k) matrix
+    with a tolerance scaled by ``||A||`` and ``||C||``. No Krylov matrix is
+    formed.
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+        Orthonormal columns spanning the subspace (k = 0 if observable).
+    """
+    A = np.asarray(A, dtype=float)
+    C = np.atleast_2d(np.asarray(C, dtype=float))
+    n = A.shape[0]
+    V = orth_kernel(C, scale=_scale(C), rtol=rtol)
+    a_scale = _scale(A)
+    for _ in range(n + 1):
+        if V.shape[1] == 0:
+            return V
+        AV = A @ V
+        resid = AV - V @ (V.T @ AV)
+        Y = orth_kernel(resid, scale=a_scale, rtol=rtol)
+        if Y.shape[1] == V.shape[1]:
+            return V
+        V, _ = np.linalg.qr(V @ Y) if Y.shape[1] else (np.zeros((n, 0)), None)
+    return V
+
+
+def cluster_eigenvalues(w, tol):
+    """Group sorted real eigenvalues into clusters whose gaps are <= tol.
+
+    Returns a list of index arrays into ``w`` (which must be sorted ascending).
+    """
+    groups, start = [], 0
+    for i in range(1, len(w) + 1):
+        if i == len(w) or w[i] - w[i - 1] > tol:
+            groups.append(np.arange(start, i))
+            start = i
+    return groups
+
+
+def pbh_symmetric(S, M, rtol=DEFAULT_RTOL):
+    """PBH test for a symmetric matrix S against a matrix M on its eigenspaces.
+
+    For symmetric S the eigenspaces are orthogonal and well conditioned, so
+    the Popov-Belevitch-Hautus test reduces to: for every eigenvalue mu of S
+    with orthonormal eigenspace basis V_mu, ``M @ V_mu`` must have full column
+    rank. With ``M = B.T`` this tests controllability of (S, B); with
+    ``M = C`` observability of (S, C).
+
+    Returns
+    -------
+    list of (mu, V_mu, deficiency)
+        One entry per eigenvalue at which the rank test fails; empty if the
+        pair is controllable/observable.
+    """
+    S = np.asarray(S, dtype=float)
+    w, U = np.linalg.eigh(S)
+    scale = max(_scale(S), 1.0)
+    failing = []
+    m_scale = _scale(M)
+    for idx in cluster_eigenvalues(w, 1e-8 * scale):
+        V = U[:, idx]
+        r = numerical_rank(M @ V, scale=m_scale, rtol=rtol)
+        if r < len(idx):
+            failing.append((float(np.mean(w[idx])), V, len(idx) - r))
+    return failing
+
+
+def spectral_abscissa(A):
+    """Largest real part of the eigenvalues of A."""
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+def is_hurwitz(A, margin=0.0):
+    """True if every eigenvalue of A has real part < -margin."""
+    return spectral_abscissa(A) < -margin

@@ -1,0 +1,407 @@
+"""The smallest positive semi-definite solution of the algebraic Riccati equation.
+
+Lemma 2 (Trentelman et al. 2001): for (A, B) stabilizable and Q PSD, the ARE
+
+    A^T P + P A - P B R^{-1} B^T P + Q = 0                      (eq. 7)
+
+has a smallest PSD solution P^-, and v = -R^{-1} B^T P^- x is optimal for the
+free-end-point infinite-horizon LQ problem even when (A, Q) is not
+detectable, as in the paper, where (Abar, Qbar) has the unobservable
+direction psi_1 by construction.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
+from .linalg import DEFAULT_RTOL, unobservable_subspace
+
+__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual",
+           "newton_kleinman", "compare_with_scipy_care", "validate_are"]
+
+#: Relative residual below which a solve is reported as accurate.
+ACCURATE_RTOL = 1e-10
+
+
+def validate_are(A, B, Q, R):
+    """Validate and normalise the data of the ARE (7).
+
+    Returns float arrays (A, B, Q, R) with Q and R symmetrised. Raises
+    :class:`InvalidMatrixError` naming the offending matrix.
+    """
+    def arr(M, name):
+        try:
+            M = np.atleast_2d(np.asarray(M, dtype=float))
+        except (TypeError, ValueError) as exc:
+            raise InvalidMatrixError(f"{name} is not a real matrix: {exc}") from None
+        if M.ndim != 2:
+            raise InvalidMatrixError(f"{name} must be 2-D, got {M.ndim}-D")
+        if not np.all(np.isfinite(M)):
+            raise InvalidMatrixError(f"{name} has non-finite entries")
+        return M
+
+    A, B, Q, R = arr(A, "A"), arr(B, "B"), arr(Q, "Q"), arr(R, "R")
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise InvalidMatrixError(f"A must be square, got shape {A.shape}")
+    if B.shape[0] != n:
+        raise InvalidMatrixError(f"B must have {n} rows (as A), got shape {B.shape}")
+    m = B.shape[1]
+    if Q.shape != (n, n):
+        raise InvalidMatrixError(f"Q must be {n}x{n} (as A), got shape {Q.shape}")
+    if R.shape != (m, m):
+        raise InvalidMatrixError(f"R must be {m}x{m} (B has {m} columns), got shape {R.shape}")
+    for M, name in ((Q, "Q"), (R, "R")):
+        if not np.allclose(M, M.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(M).max())):
+            raise InvalidMatrixError(f"{name} must be symmetric")
+    Q, R = (Q + Q.T) / 2, (R + R.T) / 2
+    qs = max(np.linalg.norm(Q, 2), 1.0)
+    if np.linalg.eigvalsh(Q).min() < -1e-12 * qs * n:
+        raise InvalidMatrixError("Q must be positive semi-definite")
+    if np.linalg.eigvalsh(R).min() <= 1e-14 * np.linalg.norm(R, 2):
+        raise InvalidMatrixError("R must be positive definite")
+    return A, B, Q, R
+
+
+def care_residual(A, B, Q, R, P):
+    """Residual matrix A^T P + P A - P B R^{-1} B^T P + Q of eq. (7)."""
+    PB = P @ B
+    res = A.T @ P + P @ A - PB @ np.linalg.solve(R, PB.T) + Q
+    return (res + res.T) / 2
+
+
+def _rel(res, P, Q):
+    den = max(np.linalg.norm(P, "fro"), np.linalg.norm(Q, "fro") * 1e-300, np.finfo(float).tiny)
+    return float(np.linalg.norm(res, "fro") / den)
+
+
+def newton_kleinman(A, B, Q, R, P0, maxiter=60, tol=1e-15):
+    """Newton-Kleinman iteration for the stabilizing CARE solution, in defect-correction form.
+
+    Each step solves the Lyapunov equation ``Ac^T D + D Ac = -Res(P_k)`` with
+    ``Ac = A - B R^{-1} B^T P_k`` and sets ``P_{k+1} = P_k + D``. From a
+    stabilizing P0 the iterates stay stabilizing and converge quadratically
+    (Kleinman 1968). Stops when the relative residual falls below ``tol`` or
+    stops decreasing.
+
+    Returns
+    -------
+    P : ndarray
+    history : list of float
+        Relative residual after each iterate (the first is P0's).
+    """
+    P = (P0 + P0.T) / 2
+    res = care_residual(A, B, Q, R, P)
+    hist = [_rel(res, P, Q)]
+    for _ in range(maxiter):
+        if hist[-1] <= tol:
+            break
+        K = np.linalg.solve(R, B.T @ P)
+        Ac = A - B @ K
+        D = sla.solve_continuous_lyapunov(Ac.T, -res)
+        Pn = P + (D + D.T) / 2
+        resn = care_residual(A, B, Q, R, Pn)
+        rn = _rel(resn, Pn, Q)
+        if not np.isfinite(rn) or (rn >= hist[-1] and hist[-1] < 1e-6):
+            break  # stagnation at rounding level: keep the better iterate
+        P, res = Pn, resn
+        hist.append(rn)
+    return P, hist
+
+
+def _stabilizing_care(A, B, Q, R):
+    """Stabilizing solution of an observable CARE with a fallback chain.
+
+    1. scipy's Schur-based solver, then Newton refinement;
+    2. if it fails or does not stabilize: a stabilizing start from the
+       well-conditioned CARE with Q + ||Q|| I, then Newton (Kleinman's
+       iteration converges from any stabilizing start);
+    3. Bass's formula for a stabilizing gain, then Newton.
+    """
+    notes = []
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, 0)), "trivial", []
+
+    def stabilizes(P):
+        if not np.all(np.isfinite(P)):
+            return False
+        return np.max(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ P)).real) < 0
+
+    starts = []
+    try:
+        P0 = sla.solve_continuous_are(A, B, Q, R)
+        if stabilizes(P0):
+            starts.append(("scipy-schur", P0))
+        else:
+            notes.append("scipy CARE returned a non-stabilizing solution")
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        notes.append(f"scipy CARE failed: {exc}")
+    if not starts:
+        try:
+            Qr = Q + max(np.linalg.norm(Q, 2), 1.0) * np.eye(n)
+            P0 = sla.solve_continuous_are(A, B, Qr, R)
+            if stabilizes(P0):
+                starts.append(("regularised-start", P0))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"regularised CARE failed: {exc}")
+    if not starts:
+        beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
+        Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)
+        # Bass: K = B^T Z^{-1} stabilizes; realise it as P0 = R Z^{-1}-like start via one Lyapunov solve
+        K0 = B.T @ np.linalg.inv(Z)
+        Ac = A - B @ K0
+        if np.max(np.linalg.eigvals(Ac).real) < 0:
+            P0 = sla.solve_continuous_lyapunov(Ac.T, -(Q + K0.T @ R @ K0))
+            starts.append(("bass-start", (P0 + P0.T) / 2))
+        else:
+            notes.append("Bass's stabilizing gain did not stabilize numerically")
+    if not starts:
+        return None, "failed", notes
+    method, P0 = starts[0]
+    P, hist = newton_kleinman(A, B, Q, R, P0)
+    notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
+                 f"{hist[0]:.1e} -> {hist[-1]:.1e}")
+    return P, method + "+newton", notes
+
+
+@dataclass
+class RiccatiResult:
+    """Result of :func:`minimal_psd_riccati`.
+
+    Attributes
+    ----------
+    P : ndarray
+        The smallest PSD solution P^- (None if the solve failed).
+    status : str
+        "optimal" (relative residual <= 1e-10, P PSD, observable part
+        stabilized), "inaccurate" or "failed".
+    message : str
+    residual, relative_residual : float
+        ||Res(P)||_F and ||Res(P)||_F / ||P||_F for the full equation (7).
+    unobservable_basis : ndarray, shape (n, k)
+        Orthonormal basis of the unobservable subspace of (Q, A).
+    unobservable_eigenvalues : ndarray
+        Eigenvalues of A restricted to that subspace.
+    closed_loop_eigenvalues : ndarray
+        Eigenvalues of A - B R^{-1} B^T P, sorted by decreasing real part.
+    gain : ndarray
+        K = R^{-1} B^T P, so v = -K x.
+    unique_psd : bool
+        Whether P^- is the only PSD solution (see Notes of minimal_psd_riccati).
+    uniqueness_detail : str
+    min_eigenvalue : float
+        Smallest eigenvalue of P (PSD check).
+    method : str
+    notes : list of str
+    seconds : float
+    """
+
+    P: np.ndarray
+    status: str
+    message: str
+    residual: float
+    relative_residual: float
+    unobservable_basis: np.ndarray
+    unobservable_eigenvalues: np.ndarray
+    closed_loop_eigenvalues: np.ndarray
+    gain: np.ndarray
+    unique_psd: bool
+    uniqueness_detail: str
+    min_eigenvalue: float
+    method: str
+    notes: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def unobservable_dim(self):
+        return int(self.unobservable_basis.shape[1])
+
+    @property
+    def success(self):
+        return self.status == "optimal"
+
+
+def _check_stabilizable(A, B, rtol):
+    """Uncontrollable eigenvalues of (A, B) in the closed right half-plane.
+
+    The orthogonal complement of the controllable subspace is the
+    unobservable subspace of (B^T, A^T); A restricted to it (in the dual
+    sense) carries the uncontrollable modes. No Krylov matrix is formed.
+    """
+    Nuc = unobservable_subspace(A.T, B.T, rtol=rtol)
+    if Nuc.shape[1] == 0:
+        return []
+    w = np.linalg.eigvals(Nuc.T @ A.T @ Nuc)
+    scale = max(np.linalg.norm(A, 2), 1.0)
+    return [complex(z) for z in w if z.real >= -rtol * scale]
+
+
+def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
+    """Smallest real symmetric PSD solution P^- of the ARE (eq. 7).
+
+    Solves ``A^T P + P A - P B R^{-1} B^T P + Q = 0`` for the smallest PSD P
+    (Lemma 2), which is the value matrix of the infinite-horizon problem
+    ``min 1/2 int (v^T R v + x^T Q x) dt`` with free end point.
+
+    Method: the unobservable subspace N of (Q, A) is computed by an
+    orthogonal subspace recursion (:func:`ocp.linalg.unobservable_subspace`).
+    In an orthonormal basis [U_o, U_n] with span(U_n) = N the system is block
+    triangular, the cost sees only the observable coordinates, and
+    ``P^- = U_o P_o U_o^T`` where P_o is the stabilizing solution of the
+    observable CARE (A_o, B_o, Q_o, R), solved by scipy's Schur method and
+    refined by Newton-Kleinman (with a stabilizing-start fallback when the
+    Schur method fails). The closed loop keeps the modes on N exactly,
+    e.g. the paper's zero eigenvalue along psi_1.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+    Q : (n, n) array_like, symmetric PSD
+    R : (m, m) array_like, symmetric positive definite
+    rtol : float
+        Relative tolerance of the rank decisions (scaled by ||A||, ||Q||).
+    check : bool
+        Raise :class:`NumericalFailure` instead of returning a result whose
+        status is not "optimal".
+
+    Returns
+    -------
+    RiccatiResult
+
+    Raises
+    ------
+    InvalidMatrixError
+        Wrong shapes, non-finite, non-symmetric Q/R, Q not PSD, R not PD.
+    NotStabilizableError
+        (A, B) is not stabilizable (Lemma 2 needs stabilizability).
+
+    Notes
+    -----
+    Existence: (A, B) stabilizable and Q PSD. Uniqueness among PSD solutions:
+    every PSD solution P satisfies P h = 0 for unobservable eigenvectors h
+    with Re(lambda) <= 0 (sandwich eq. 7 with h: 2 Re(lambda) h^*Ph =
+    |R^{-1/2} B^T P h|^2 >= 0, and Lemma 4 for Re(lambda) = 0), while
+    unobservable modes with Re(lambda) > 0 can be either kept or reflected.
+    Hence P^- is the unique PSD solution iff no unobservable eigenvalue lies
+    in the open right half-plane (Kucera 1972; Lancaster & Rodman 1995,
+    Ch. 9).
+
+    References
+    ----------
+    H. L. Trentelman, A. A. Stoorvogel, M. Hautus, Control Theory for Linear
+    Systems, Springer 2001. D. Kleinman, IEEE TAC 13 (1968) 114-115.
+
+    Examples
+    --------
+    An integrator that the cost does not see (Q = 0 on it) keeps its zero mode:
+
+    >>> import numpy as np
+    >>> from ocp import minimal_psd_riccati, care_residual
+    >>> A = np.array([[0., 1.], [0., 0.]]); B = np.array([[0.], [1.]])
+    >>> Q = np.diag([0., 1.]); R = np.eye(1)
+    >>> res = minimal_psd_riccati(A, B, Q, R)
+    >>> res.status, res.unobservable_dim
+    ('optimal', 1)
+    >>> bool(np.linalg.norm(care_residual(A, B, Q, R, res.P)) < 1e-12)
+    True
+    """
+    t0 = time.perf_counter()
+    A, B, Q, R = validate_are(A, B, Q, R)
+    n = A.shape[0]
+    bad = _check_stabilizable(A, B, rtol)
+    if bad:
+        raise NotStabilizableError(
+            "(A, B) is not stabilizable: uncontrollable eigenvalue(s) "
+            + ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" for z in bad)
+            + " in the closed right half-plane; add inputs acting on those modes")
+    Un = unobservable_subspace(A, Q, rtol=rtol)
+    k = Un.shape[1]
+    if k:
+        full = sla.qr(Un, mode="full")[0]
+        Uo = full[:, k:]
+    else:
+        Uo = np.eye(n)
+    Ao, Bo, Qo = Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo
+    Qo = (Qo + Qo.T) / 2
+    Po, method, notes = _stabilizing_care(Ao, Bo, Qo, R)
+    a_scale = max(np.linalg.norm(A, 2), 1.0)
+    w_un = np.linalg.eigvals(Un.T @ A @ Un) if k else np.zeros(0)
+    n_anti = int(np.sum(w_un.real > rtol * a_scale))
+    if n_anti:
+        unique, udetail = False, (
+            f"{n_anti} unobservable eigenvalue(s) in the open right half-plane: "
+            "other PSD solutions exist (reflect those modes)")
+    else:
+        unique, udetail = True, (
+            "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
+            "solution vanishes on the unobservable subspace")
+    if Po is None:
+        res = RiccatiResult(None, "failed", "; ".join(notes), np.inf, np.inf, Un, w_un,
+                            np.full(n, np.nan), None, unique, udetail, np.nan, method,
+                            notes, time.perf_counter() - t0)
+        if check:
+            raise NumericalFailure(res.message)
+        return res
+    P = Uo @ Po @ Uo.T
+    P = (P + P.T) / 2
+    resid = care_residual(A, B, Q, R, P)
+    abs_res = float(np.linalg.norm(resid, "fro"))
+    rel_res = _rel(resid, P, Q) if np.linalg.norm(P) > 0 else abs_res
+    K = np.linalg.solve(R, B.T @ P)
+    w_cl = np.linalg.eigvals(A - B @ K)
+    w_cl = w_cl[np.argsort(-w_cl.real)]
+    min_eig = float(np.linalg.eigvalsh(P).min()) if n else 0.0
+    p_scale = max(np.linalg.norm(P, 2), 1e-300)
+    obs_stable = bool(np.max(np.linalg.eigvals(Ao - Bo @ np.linalg.solve(R, Bo.T @ Po)).real) < 0) \
+        if Ao.size else True
+    problems = []
+    if rel_res > ACCURATE_RTOL:
+        problems.append(f"relative residual {rel_res:.2e} > {ACCURATE_RTOL:.0e}")
+    if min_eig < -1e-10 * p_scale:
+        problems.append(f"P has a negative eigenvalue {min_eig:.2e}")
+    if not obs_stable:
+        problems.append("observable part of the closed loop is not Hurwitz")
+    status = "optimal" if not problems else "inaccurate"
+    msg = "; ".join(problems) if problems else "smallest PSD solution found"
+    res = RiccatiResult(P, status, msg, abs_res, rel_res, Un, w_un, w_cl, K, unique, udetail,
+                        min_eig, method, notes, time.perf_counter() - t0)
+    if check and status != "optimal":
+        raise NumericalFailure(msg)
+    return res
+
+
+def compare_with_scipy_care(A, B, Q, R, P):
+    """Call ``scipy.linalg.solve_continuous_are`` directly on (A, B, Q, R) and compare.
+
+    The direct call ignores that (A, Q) is not detectable. Returns a dict with
+    ``status`` ("solved" or the error text), ``difference`` ||P_scipy - P||_F /
+    ||P||_F, ``relative_residual`` of scipy's P, and the eigenvalue of smallest
+    modulus each leaves in the closed loop.
+    """
+    A, B, Q, R = validate_are(A, B, Q, R)
+    out = {"status": "solved", "difference": None, "relative_residual": None,
+           "closest_to_zero_scipy": None, "closest_to_zero_minimal": None}
+
+    def smallest(Pm):
+        w = np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ Pm))
+        z = w[np.argmin(np.abs(w))]
+        return [float(z.real), float(z.imag)]
+
+    out["closest_to_zero_minimal"] = smallest(P)
+    try:
+        Ps = sla.solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        out["status"] = f"failed: {exc}"
+        return out
+    if not np.all(np.isfinite(Ps)):
+        out["status"] = "failed: non-finite solution"
+        return out
+    out["difference"] = float(np.linalg.norm(Ps - P) / max(np.linalg.norm(P), 1e-300))
+    out["relative_residual"] = _rel(care_residual(A, B, Q, R, Ps), Ps, Q)
+    out["closest_to_zero_scipy"] = smallest(Ps)
+    return out

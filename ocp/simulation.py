@@ -1,0 +1,110 @@
+"""Simulation of linear closed loops with their accumulated quadratic cost.
+
+Two independent methods: exact propagation by the matrix exponential with
+Van Loan's block exponential for the cost integral, and a stiff implicit
+integrator (scipy Radau) on the state augmented with the running cost.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from .errors import PatternbenchError
+
+__all__ = ["Trajectory", "simulate_linear", "van_loan_cost", "simulate_centralized",
+           "centralized_cost_weight"]
+
+
+@dataclass
+class Trajectory:
+    """A simulated trajectory.
+
+    Attributes
+    ----------
+    t : ndarray (k,)
+    x : ndarray (k, N)
+        State at each time.
+    cost : ndarray (k,)
+        Accumulated cost 1/2 int_0^t x^T M x ds.
+    method : str
+    status : str
+        "ok" or the integrator's failure message.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    cost: np.ndarray
+    method: str
+    status: str = "ok"
+
+
+def van_loan_cost(Acl, M, dt):
+    """Phi = expm(Acl dt) and G = int_0^dt expm(Acl^T s) M expm(Acl s) ds (Van Loan 1978)."""
+    N = Acl.shape[0]
+    H = np.zeros((2 * N, 2 * N))
+    H[:N, :N] = -Acl.T
+    H[:N, N:] = M
+    H[N:, N:] = Acl
+    E = sla.expm(H * dt)
+    Phi = E[N:, N:]
+    G = Phi.T @ E[:N, N:]
+    return Phi, (G + G.T) / 2
+
+
+def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=1e-11, atol=1e-13):
+    """Simulate xdot = Acl x from x0 on [0, t_final], accumulating 1/2 int x^T M x.
+
+    ``method="expm"`` is exact up to rounding (uniform grid); ``"radau"`` uses
+    scipy's implicit Radau IIA integrator with the analytic Jacobian, suited
+    to the stiff distributed loop.
+    """
+    Acl = np.asarray(Acl, dtype=float)
+    N = Acl.shape[0]
+    x0 = np.asarray(x0, dtype=float)
+    M = np.zeros((N, N)) if M is None else np.asarray(M, dtype=float)
+    if t_final <= 0:
+        raise PatternbenchError("t_final must be positive")
+    t = np.linspace(0.0, t_final, n_points)
+    if method == "expm":
+        Phi, G = van_loan_cost(Acl, M, t[1] - t[0])
+        X = np.empty((n_points, N))
+        c = np.zeros(n_points)
+        X[0] = x0
+        for k in range(1, n_points):
+            X[k] = Phi @ X[k - 1]
+            c[k] = c[k - 1] + 0.5 * X[k - 1] @ G @ X[k - 1]
+        X[-1] = sla.expm(Acl * t_final) @ x0  # one-shot end point, no accumulated rounding
+        return Trajectory(t, X, c, "expm")
+    if method == "radau":
+        def f(_, y):
+            x = y[:N]
+            return np.concatenate([Acl @ x, [0.5 * x @ M @ x]])
+
+        def jac(_, y):
+            J = np.zeros((N + 1, N + 1))
+            J[:N, :N] = Acl
+            J[N, :N] = M @ y[:N]
+            return J
+
+        sol = solve_ivp(f, (0.0, t_final), np.concatenate([x0, [0.0]]), method="Radau",
+                        t_eval=t, jac=jac, rtol=rtol, atol=atol)
+        status = "ok" if sol.success else f"failed: {sol.message}"
+        Y = sol.y.T
+        return Trajectory(sol.t, Y[:, :N], Y[:, N], "radau", status)
+    raise PatternbenchError(f"unknown simulation method {method!r}; use 'expm' or 'radau'")
+
+
+def centralized_cost_weight(problem, P):
+    """M = Qbar + P Bbar R^{-1} Bbar^T P, so r|v|^2 + x^T Q x = xbar^T M xbar under eq. (6)."""
+    PB = P @ problem.Bbar
+    M = problem.Qbar + PB @ np.linalg.solve(problem.R, PB.T)
+    return (M + M.T) / 2
+
+
+def simulate_centralized(problem, P, xbar0, t_final, n_points=401, method="expm"):
+    """The centralized closed loop (19) with the accumulated cost 1/2 int (r|v|^2 + x^T Q x)."""
+    At = problem.Abar - problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T @ P)
+    return simulate_linear(At, xbar0, t_final, centralized_cost_weight(problem, P),
+                           n_points=n_points, method=method)

@@ -1,0 +1,151 @@
+"""The ``patternbench`` command line: list, check, run (thin layer over the runner)."""
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from ocp import PatternbenchError
+
+from .loader import ScenarioError, bundled_scenarios, load_scenario
+from .results import write_json_atomic
+
+__all__ = ["main"]
+
+
+def _fmt(v, spec=".6g"):
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def format_assumptions(res):
+    from ocp.assumptions import ASSUMPTION_KEYS
+    lines = []
+    for k in ASSUMPTION_KEYS:
+        d = res["assumptions"][k]
+        lines.append(f"  [{'holds' if d['holds'] else 'FAILS'}] {k}: {d['detail']}")
+    return "\n".join(lines)
+
+
+def format_summary(res):
+    """Readable text summary of a results dict."""
+    L = [f"scenario {res['scenario']}: n = {res['graph']['n']} agents, m = {res['graph']['m']} "
+         f"leaders, a = {_fmt(res['graph']['a'])}, r = {_fmt(res['graph']['r'])}",
+         "assumptions:", format_assumptions(res)]
+    L.append(f"  lambda_2(L_1) of the leader graph = {res['graph']['lambda2_leader_graph']:.6f}")
+    r = res["riccati"]
+    if r.get("status") == "not_applicable":
+        L.append(f"riccati: not applicable: {r['reason']}")
+    else:
+        L.append(f"riccati (smallest PSD solution P-): {r['status']} via {r['method']}; "
+                 f"unobservable dim {r['unobservable_dim']}, residual {r['residual']:.2e} "
+                 f"(relative {r['relative_residual']:.2e}), unique PSD: {_fmt(r['unique_psd'])}")
+        s = r.get("scipy_care") or {}
+        if s.get("status") == "solved":
+            L.append(f"  scipy solve_continuous_are directly: differs by {s['difference']:.2e} "
+                     f"(relative), leaves eigenvalue {s['closest_to_zero_scipy'][0]:.3e} where P- "
+                     f"leaves {s['closest_to_zero_minimal'][0]:.3e}")
+        elif s:
+            L.append(f"  scipy solve_continuous_are directly: {s['status']}")
+    c = res["centralized"]
+    if c.get("status") == "not_applicable":
+        L.append(f"centralized: not applicable: {c['reason']}")
+    else:
+        L.append(f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c['cost_analytic']:.10g}, "
+                 f"simulated cost = {c['cost_simulated']:.10g}")
+        L.append(f"  pattern amplitude p: predicted (Theorem 1) {c['p_predicted']:.10g}, simulated "
+                 f"{c['p_simulated']:.10g} (paper: ~3.3)")
+        L.append(f"  zero eigenvalue |.|/||A~|| = {c['zero_eigenvalue_relative']:.1e}, "
+                 f"slowest rate {c['slowest_rate']:.6g}, xbar0 in U1(p0={c['p0']}): {_fmt(c['in_U1'])}")
+    for extra in res.get("_summary_extra", []):
+        L.append(extra)
+    L.append(f"total {res['seconds_total']:.1f} s")
+    return "\n".join(L)
+
+
+def _progress(quiet):
+    if quiet:
+        return lambda msg: None
+    return lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True)
+
+
+def cmd_list(_args):
+    for name, path in bundled_scenarios().items():
+        try:
+            desc = load_scenario(path).description
+        except ScenarioError as exc:
+            desc = f"(invalid: {exc})"
+        print(f"{name:28s} {desc}")
+    return 0
+
+
+def cmd_check(args):
+    from ocp.assumptions import check_assumptions
+    sc = load_scenario(args.scenario)
+    diag = check_assumptions(sc.problem)
+    print(f"scenario {sc.name} ({sc.path})")
+    for d in diag.values():
+        print(f"  [{'holds' if d.holds else 'FAILS'}] {d.label}: {d.detail}")
+    return 0 if all(d.holds for d in diag.values()) else 1
+
+
+def cmd_run(args):
+    from .runner import run_scenario
+    sc = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("out") / sc.name
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(out, "--out", "exists and is not a directory")
+    res, ctx = run_scenario(sc, progress=_progress(args.quiet))
+    # build everything in a staging folder, then move it into place
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        write_json_atomic(stage / "results.json", {k: v for k, v in res.items()
+                                                   if not k.startswith("_")})
+        out.mkdir(exist_ok=True)
+        for f in stage.iterdir():
+            f.replace(out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    print(format_summary(res))
+    print(f"results written to {out / 'results.json'}")
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="patternbench", description=(
+        "Pattern formation by intrinsic optimal control: analytic vs numerical optima, "
+        "distributed observers and LMI bounds on the coupling gain."))
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the bundled scenarios").set_defaults(func=cmd_list)
+    c = sub.add_parser("check", help="assumption table (exit 0 all hold, 1 some fail)")
+    c.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
+    c.set_defaults(func=cmd_check)
+    r = sub.add_parser("run", help="run every section and write DIR/results.json")
+    r.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
+    r.add_argument("--out", help="output folder (default out/NAME)")
+    r.add_argument("--quiet", action="store_true", help="no progress messages")
+    r.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"patternbench: {exc}", file=sys.stderr)
+        return 2
+    except PatternbenchError as exc:
+        print(f"patternbench: {getattr(args, 'scenario', '')}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

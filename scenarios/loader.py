@@ -1,0 +1,359 @@
+"""Scenario files (TOML): schema, validation and the typed Scenario object.
+
+Every error names the file and the key and says what was expected, in one
+line (:class:`ScenarioError`); nothing is computed from a file that fails.
+"""
+
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ocp import PatternbenchError, PatternProblem, checkerboard, stripes
+from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph
+
+__all__ = ["ScenarioError", "Scenario", "ObserverSpec", "HorizonSpec", "load_scenario",
+           "bundled_scenarios", "resolve_scenario", "parse_scenario"]
+
+SCHEMA = {
+    "": {"name", "description", "graph", "pattern", "system", "initial", "observer",
+         "horizons", "lmi"},
+    "graph": {"kind", "rows", "cols", "n", "edges"},
+    "pattern": {"alpha", "kind", "orientation", "p0"},
+    "system": {"a", "r", "leaders"},
+    "initial": {"x0", "z0", "seed", "low", "high"},
+    "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
+    "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
+                 "refine"},
+    "lmi": {"enabled", "codesign", "max_seconds"},
+}
+REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
+            "graph": {"kind"}, "system": {"a", "leaders"}}
+
+
+class ScenarioError(PatternbenchError):
+    """A scenario file is malformed; the message names the file and the key."""
+
+    def __init__(self, path, key, expected):
+        self.path, self.key, self.expected = str(path), key, expected
+        super().__init__(f"{path}: {key}: {expected}")
+
+
+@dataclass(frozen=True)
+class ObserverSpec:
+    """[observer] table: coupling gain and observer initial states (Section 4)."""
+
+    chi: object = "paper"          # "paper" (bound 16), "threshold", or a positive number
+    xhat0: np.ndarray = None       # (m, n+m) explicit, else drawn from seed
+    seed: int = 0
+    low: float = -5.0
+    high: float = 5.0
+    t_final: float = None
+
+
+@dataclass(frozen=True)
+class HorizonSpec:
+    """[horizons] table: finite-horizon transcriptions to compare (issue 6)."""
+
+    Tf: tuple = (2.0, 5.0, 10.0, 20.0, 40.0)
+    intervals_per_unit: float = 20.0
+    solvers: tuple = ("hpipm",)
+    degree: int = 3
+    collocation: str = "radau"
+    refine: tuple = (1, 2, 4)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded scenario: the problem, its initial state and the run options."""
+
+    name: str
+    path: str
+    description: str
+    problem: PatternProblem
+    xbar0: np.ndarray
+    p0: float
+    observer: ObserverSpec
+    horizons: HorizonSpec
+    lmi: dict = field(default_factory=dict)
+    raw: dict = field(default_factory=dict, repr=False)
+
+
+def bundled_scenarios():
+    """Names -> paths of the scenario files shipped in the package."""
+    root = resources.files("scenarios") / "files"
+    return {p.name[:-5]: Path(str(p)) for p in sorted(root.iterdir(), key=lambda q: q.name)
+            if p.name.endswith(".toml")}
+
+
+def resolve_scenario(spec):
+    """A path to a TOML file, or the name of a bundled scenario."""
+    p = Path(spec)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    bundled = bundled_scenarios()
+    if spec in bundled:
+        return bundled[spec]
+    raise ScenarioError(spec, "scenario", "no such file and no bundled scenario of that name "
+                        f"(bundled: {', '.join(bundled)})")
+
+
+class _Reader:
+    def __init__(self, path):
+        self.path = path
+
+    def fail(self, key, expected):
+        raise ScenarioError(self.path, key, expected)
+
+    def table(self, data, name):
+        t = data.get(name, {})
+        if not isinstance(t, dict):
+            self.fail(f"[{name}]", "expected a table")
+        unknown = set(t) - SCHEMA[name]
+        if unknown:
+            self.fail(f"[{name}] {sorted(unknown)[0]}",
+                      f"unknown key; allowed keys are {', '.join(sorted(SCHEMA[name]))}")
+        for k in REQUIRED.get(name, ()):
+            if k not in t:
+                self.fail(f"[{name}] {k}", "missing required key")
+        return t
+
+    def number(self, t, table, key, default=None, positive=False, nonneg=False):
+        if key not in t:
+            if default is None:
+                self.fail(f"[{table}] {key}", "missing required key")
+            return default
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            self.fail(f"[{table}] {key}", f"expected a finite number, got {v!r}")
+        if positive and v <= 0:
+            self.fail(f"[{table}] {key}", f"expected a positive number, got {v!r}")
+        if nonneg and v < 0:
+            self.fail(f"[{table}] {key}", f"expected a non-negative number, got {v!r}")
+        return float(v)
+
+    def integer(self, t, table, key, default=None, minimum=None):
+        if key not in t:
+            if default is None:
+                self.fail(f"[{table}] {key}", "missing required key")
+            return default
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(f"[{table}] {key}", f"expected an integer, got {v!r}")
+        if minimum is not None and v < minimum:
+            self.fail(f"[{table}] {key}", f"expected an integer >= {minimum}, got {v}")
+        return v
+
+    def vector(self, t, table, key, length=None):
+        v = t[key]
+        if not isinstance(v, list) or not all(
+                isinstance(e, (int, float)) and not isinstance(e, bool) for e in v):
+            self.fail(f"[{table}] {key}", "expected a list of numbers")
+        arr = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            self.fail(f"[{table}] {key}", "expected finite numbers")
+        if length is not None and arr.size != length:
+            self.fail(f"[{table}] {key}", f"expected {length} entries, got {arr.size}")
+        return arr
+
+
+def _graph(rd, g):
+    kind = g["kind"]
+    allowed = {"grid": {"rows", "cols"}, "path": {"n"}, "cycle": {"n"}, "edges": {"n", "edges"}}
+    if kind not in allowed:
+        rd.fail("[graph] kind", f"expected one of grid, path, cycle, edges, got {kind!r}")
+    extra = set(g) - allowed[kind] - {"kind"}
+    if extra:
+        rd.fail(f"[graph] {sorted(extra)[0]}", f"not a key of kind = {kind!r} "
+                f"(expected {', '.join(sorted(allowed[kind]))})")
+    try:
+        if kind == "grid":
+            return grid_graph(rd.integer(g, "graph", "rows", minimum=1),
+                              rd.integer(g, "graph", "cols", minimum=1))
+        if kind == "path":
+            return path_graph(rd.integer(g, "graph", "n", minimum=1))
+        if kind == "cycle":
+            return cycle_graph(rd.integer(g, "graph", "n", minimum=3))
+        n = rd.integer(g, "graph", "n", minimum=1)
+        edges = g.get("edges")
+        if (not isinstance(edges, list) or not all(
+                isinstance(e, list) and len(e) == 2 and all(
+                    isinstance(k, int) and not isinstance(k, bool) for k in e) for e in edges)):
+            rd.fail("[graph] edges", "expected a list of [i, j] pairs of 1-based node numbers")
+        return edge_graph(n, [(i - 1, j - 1) for i, j in edges])
+    except PatternbenchError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        rd.fail(f"[graph] {kind}", f"cannot build the graph: {exc}")
+
+
+def _alpha(rd, p, graph):
+    if "alpha" in p and "kind" in p:
+        rd.fail("[pattern]", "give either alpha or kind, not both")
+    if "alpha" in p:
+        a = rd.vector(p, "pattern", "alpha", graph.n)
+        if not np.all(np.abs(a) == 1.0):
+            bad = [i + 1 for i in np.flatnonzero(np.abs(a) != 1.0)]
+            rd.fail("[pattern] alpha", f"expected entries +1 or -1; entries {bad[:6]} are not")
+        return a
+    kind = p.get("kind")
+    if kind is None:
+        rd.fail("[pattern]", "expected alpha = [...] or kind = \"stripes\" | \"checkerboard\"")
+    if graph.kind != "grid":
+        rd.fail("[pattern] kind", f"named patterns need a grid graph, got kind = {graph.kind!r}")
+    rows, cols = graph.shape
+    if kind == "stripes":
+        o = p.get("orientation", "vertical")
+        if o not in ("vertical", "horizontal"):
+            rd.fail("[pattern] orientation", f"expected 'vertical' or 'horizontal', got {o!r}")
+        return stripes(rows, cols, o)
+    if kind == "checkerboard":
+        if "orientation" in p:
+            rd.fail("[pattern] orientation", "not a key of kind = 'checkerboard'")
+        return checkerboard(rows, cols)
+    rd.fail("[pattern] kind", f"expected 'stripes' or 'checkerboard', got {kind!r}")
+
+
+def _uniform(rd, t, table, size, shape=None):
+    seed = rd.integer(t, table, "seed", default=0, minimum=0)
+    low = rd.number(t, table, "low", default=-5.0)
+    high = rd.number(t, table, "high", default=5.0)
+    if not low < high:
+        rd.fail(f"[{table}] low", f"expected low < high, got {low} >= {high}")
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(low, high, size)
+    return v if shape is None else v.reshape(shape), seed, low, high
+
+
+def parse_scenario(data, path="<scenario>"):
+    """Build a :class:`Scenario` from an already parsed TOML mapping."""
+    rd = _Reader(path)
+    unknown = set(data) - SCHEMA[""]
+    if unknown:
+        rd.fail(sorted(unknown)[0], f"unknown top-level key; allowed: {', '.join(sorted(SCHEMA['']))}")
+    for k in REQUIRED[""]:
+        if k not in data:
+            rd.fail(k, "missing required key" if k == "name" else "missing required table")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        rd.fail("name", "expected a non-empty string")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        rd.fail("description", "expected a string")
+
+    graph = _graph(rd, rd.table(data, "graph"))
+    pt = rd.table(data, "pattern")
+    alpha = _alpha(rd, pt, graph)
+    p0 = rd.number(pt, "pattern", "p0", default=1.0, positive=True)
+
+    st = rd.table(data, "system")
+    a = rd.number(st, "system", "a")
+    r = rd.number(st, "system", "r", default=1.0, positive=True)
+    leaders = st["leaders"]
+    if not isinstance(leaders, list) or not leaders or not all(
+            isinstance(i, int) and not isinstance(i, bool) for i in leaders):
+        rd.fail("[system] leaders", "expected a non-empty list of 1-based node numbers")
+    out = [i for i in leaders if not 1 <= i <= graph.n]
+    if out:
+        rd.fail("[system] leaders", f"expected node numbers in 1..{graph.n}, got {out[0]}")
+    if len(set(leaders)) != len(leaders):
+        dup = next(i for i in leaders if leaders.count(i) > 1)
+        rd.fail("[system] leaders", f"expected distinct nodes, {dup} is repeated")
+    problem = PatternProblem(graph, alpha, [i - 1 for i in leaders], a, r)
+    n, m = problem.n, problem.m
+
+    it = rd.table(data, "initial")
+    explicit = {"x0", "z0"} & set(it)
+    random = {"seed", "low", "high"} & set(it)
+    if explicit and random:
+        rd.fail("[initial]", "give x0 and z0, or seed (+ low, high), not both")
+    if explicit:
+        for k in ("x0", "z0"):
+            if k not in it:
+                rd.fail(f"[initial] {k}", "missing (x0 and z0 go together)")
+        xbar0 = np.concatenate([rd.vector(it, "initial", "x0", n), rd.vector(it, "initial", "z0", m)])
+    else:
+        xbar0 = _uniform(rd, it, "initial", n + m)[0]
+
+    ot = rd.table(data, "observer")
+    chi = ot.get("chi", "paper")
+    if isinstance(chi, str):
+        if chi not in ("paper", "threshold"):
+            rd.fail("[observer] chi", f"expected \"paper\", \"threshold\" or a positive number, got {chi!r}")
+    else:
+        chi = rd.number(ot, "observer", "chi", positive=True)
+    if "xhat0" in ot:
+        if {"seed", "low", "high"} & set(ot):
+            rd.fail("[observer]", "give xhat0, or seed (+ low, high), not both")
+        xh = ot["xhat0"]
+        if not (isinstance(xh, list) and len(xh) == m and all(isinstance(row, list) for row in xh)):
+            rd.fail("[observer] xhat0", f"expected {m} lists (one per leader) of {n + m} numbers")
+        rows = [rd.vector({"xhat0": row}, "observer", "xhat0", n + m) for row in xh]
+        ospec = ObserverSpec(chi, np.vstack(rows))
+    else:
+        xh, seed, low, high = _uniform(rd, ot, "observer", m * (n + m), (m, n + m))
+        ospec = ObserverSpec(chi, xh, seed, low, high)
+    if "t_final" in ot:
+        ospec = ObserverSpec(ospec.chi, ospec.xhat0, ospec.seed, ospec.low, ospec.high,
+                             rd.number(ot, "observer", "t_final", positive=True))
+
+    ht = rd.table(data, "horizons")
+    hdef = HorizonSpec()
+    Tf = hdef.Tf
+    if "Tf" in ht:
+        Tf = tuple(rd.vector(ht, "horizons", "Tf"))
+        if not Tf or min(Tf) <= 0:
+            rd.fail("[horizons] Tf", "expected a non-empty list of positive horizons")
+    ipu = rd.number(ht, "horizons", "intervals_per_unit", default=hdef.intervals_per_unit,
+                    positive=True)
+    if "solver" in ht and "solvers" in ht:
+        rd.fail("[horizons]", "give solver or solvers, not both")
+    solvers = hdef.solvers
+    if "solver" in ht:
+        solvers = (ht["solver"],)
+    if "solvers" in ht:
+        solvers = tuple(ht["solvers"]) if isinstance(ht["solvers"], list) else None
+    if not solvers or not all(isinstance(s, str) for s in solvers):
+        rd.fail("[horizons] solvers", "expected solver names (strings)")
+    degree = rd.integer(ht, "horizons", "degree", default=hdef.degree, minimum=1)
+    coll = ht.get("collocation", hdef.collocation)
+    if coll not in ("radau", "legendre"):
+        rd.fail("[horizons] collocation", f"expected 'radau' or 'legendre', got {coll!r}")
+    refine = hdef.refine
+    if "refine" in ht:
+        rv = ht["refine"]
+        if not (isinstance(rv, list) and rv and all(isinstance(k, int) and not isinstance(k, bool)
+                                                    and k >= 1 for k in rv)):
+            rd.fail("[horizons] refine", "expected a list of positive integers")
+        refine = tuple(rv)
+    hspec = HorizonSpec(Tf, ipu, solvers, degree, coll, refine)
+
+    lt = rd.table(data, "lmi")
+    for k in ("enabled", "codesign"):
+        if k in lt and not isinstance(lt[k], bool):
+            rd.fail(f"[lmi] {k}", "expected true or false")
+    lmi = {"enabled": lt.get("enabled", True), "codesign": lt.get("codesign", True),
+           "max_seconds": rd.number(lt, "lmi", "max_seconds", default=120.0, positive=True)}
+    return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, data)
+
+
+def load_scenario(spec):
+    """Load a scenario by path or bundled name. Raises :class:`ScenarioError`."""
+    path = resolve_scenario(spec)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ScenarioError(path, "file", "does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path, "TOML", f"malformed: {exc}") from None
+    except OSError as exc:
+        raise ScenarioError(path, "file", f"cannot be read: {exc.strerror}") from None
+    try:
+        return parse_scenario(data, path)
+    except ScenarioError:
+        raise
+    except PatternbenchError as exc:
+        raise ScenarioError(path, "scenario", str(exc)) from None
