@@ -41,15 +41,26 @@ class Trajectory:
 
 
 def van_loan_cost(Acl, M, dt):
-    """Phi = expm(Acl dt) and G = int_0^dt expm(Acl^T s) M expm(Acl s) ds (Van Loan 1978)."""
+    """Phi = expm(Acl dt) and G = int_0^dt expm(Acl^T s) M expm(Acl s) ds (Van Loan 1978).
+
+    The block exponential [[-Acl^T, M], [0, Acl]] grows like exp(||Acl|| dt), so
+    it is taken on dt / 2^k with ||Acl|| dt / 2^k <= 1 and doubled back:
+    G(2h) = G(h) + Phi(h)^T G(h) Phi(h), Phi(2h) = Phi(h)^2.
+    """
     N = Acl.shape[0]
+    nrm = np.linalg.norm(Acl, 1) * dt
+    k = max(0, int(np.ceil(np.log2(nrm))) if nrm > 1 else 0)
+    h = dt / 2 ** k
     H = np.zeros((2 * N, 2 * N))
     H[:N, :N] = -Acl.T
     H[:N, N:] = M
     H[N:, N:] = Acl
-    E = sla.expm(H * dt)
+    E = sla.expm(H * h)
     Phi = E[N:, N:]
     G = Phi.T @ E[:N, N:]
+    for _ in range(k):
+        G = G + Phi.T @ G @ Phi
+        Phi = Phi @ Phi
     return Phi, (G + G.T) / 2
 
 

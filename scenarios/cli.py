@@ -96,12 +96,17 @@ def cmd_check(args):
 
 
 def cmd_run(args):
-    from .runner import run_scenario
+    from .runner import SECTIONS, run_scenario
     sc = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("out") / sc.name
     if out.exists() and not out.is_dir():
         raise ScenarioError(out, "--out", "exists and is not a directory")
-    res, ctx = run_scenario(sc, progress=_progress(args.quiet))
+    sections = tuple(args.sections.split(",")) if args.sections else SECTIONS
+    unknown = set(sections) - set(SECTIONS)
+    if unknown:
+        raise ScenarioError(args.scenario, "--sections",
+                            f"unknown section {sorted(unknown)[0]!r}; expected {', '.join(SECTIONS)}")
+    res, ctx = run_scenario(sc, sections=sections, progress=_progress(args.quiet))
     # build everything in a staging folder, then move it into place
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
@@ -131,6 +136,7 @@ def build_parser():
     r.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
     r.add_argument("--out", help="output folder (default out/NAME)")
     r.add_argument("--quiet", action="store_true", help="no progress messages")
+    r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
     r.set_defaults(func=cmd_run)
     return p
 

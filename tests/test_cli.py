@@ -1,0 +1,80 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios.cli import main
+from scenarios.loader import bundled_scenarios, load_scenario
+
+PAPER = (Path(__file__).parents[1] / "scenarios" / "files" / "paper_3x3.toml").read_text()
+
+
+def test_bundled_scenarios_load():
+    names = bundled_scenarios()
+    assert {"paper_3x3", "checkerboard_7x7", "stripes_7x7"} <= set(names)
+    for name in names:
+        load_scenario(name)
+
+
+def test_check_exit_codes(capsys):
+    assert main(["check", "paper_3x3"]) == 0
+    assert main(["check", "paper_3x3_wrong_a"]) == 1
+    out = capsys.readouterr().out
+    assert "FAILS" in out and "follower(s) 5" in out
+
+
+def _bad(tmp_path, text, name="bad.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+BAD_CASES = [
+    ("malformed", "name = \n", "TOML"),
+    ("unknown key", PAPER.replace("a = 4.0", "a = 4.0\nbeta = 2"), "[system] beta"),
+    ("missing key", PAPER.replace("a = 4.0\n", ""), "[system] a"),
+    ("alpha value", PAPER.replace("alpha = [1, 1, 1,", "alpha = [2, 1, 1,"), "[pattern] alpha"),
+    ("alpha length", PAPER.replace("alpha = [1, 1, 1,", "alpha = [1, 1,"), "[pattern] alpha"),
+    ("leader range", PAPER.replace("leaders = [3,", "leaders = [10,"), "[system] leaders"),
+    ("leader repeat", PAPER.replace("leaders = [3, 2,", "leaders = [3, 3,"), "[system] leaders"),
+    ("x0 length", PAPER.replace("x0 = [3.9,", "x0 = ["), "[initial] x0"),
+    ("z0 length", PAPER.replace("z0 = [-1.9,", "z0 = ["), "[initial] z0"),
+    ("graph", PAPER.replace("rows = 3", "rows = 0"), "[graph] rows"),
+    ("graph kind", PAPER.replace('kind = "grid"', 'kind = "torus"'), "[graph] kind"),
+    ("edges", PAPER.replace('kind = "grid"\nrows = 3\ncols = 3',
+                            'kind = "edges"\nn = 3\nedges = [[1, 4]]'), "[graph] edges"),
+]
+
+
+@pytest.mark.parametrize("label, text, key", BAD_CASES, ids=[c[0] for c in BAD_CASES])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, label, text, key):
+    p = _bad(tmp_path, text)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "scenarios.cli", "run", str(p), "--out", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert str(p) in lines[0] and key in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == [p]
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.toml" in err and len(err.strip().splitlines()) == 1
+
+
+def test_run_failing_assumption_still_reports(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", "paper_3x3_wrong_a", "--out", str(out), "--quiet",
+                 "--sections", "core"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["assumptions"]["pattern_equilibrium"]["holds"] is False
+    assert res["centralized"]["status"] == "not_applicable"
+    assert "Assumption 2" in res["centralized"]["reason"]
+    assert res["riccati"]["relative_residual"] <= 1e-10

@@ -1,0 +1,142 @@
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import assume, given
+
+from ocp import (InvalidMatrixError, NotStabilizableError, care_residual,
+                 minimal_psd_riccati)
+from ocp.assumptions import check_assumptions
+from ocp.linalg import unobservable_subspace
+
+from .strategies import pattern_problems
+
+
+def _rotate(rng, A, B, Q):
+    U, _ = np.linalg.qr(rng.normal(size=A.shape))
+    return U @ A @ U.T, U @ B, U @ Q @ U.T, U
+
+
+def test_closed_form_decoupled_with_hidden_integrators(rng):
+    # x1' = v1 with weight q (P = sqrt(q r)); x2' = v2 and x3' = x2 + ... unobserved: P = 0 there
+    q, r = 3.0, 2.0
+    A = np.zeros((3, 3)); A[2, 1] = 1.0
+    B = np.eye(3)[:, :2]
+    Q = np.diag([q, 0, 0])
+    Ar, Br, Qr, U = _rotate(rng, A, B, Q)
+    res = minimal_psd_riccati(Ar, Br, Qr, r * np.eye(2))
+    P_exact = U @ np.diag([np.sqrt(q * r), 0, 0]) @ U.T
+    assert res.status == "optimal"
+    assert res.unobservable_dim == 2
+    np.testing.assert_allclose(res.P, P_exact, atol=1e-12)
+    assert res.unique_psd
+
+
+def test_double_integrator_closed_form():
+    A = np.array([[0., 1.], [0., 0.]]); B = np.array([[0.], [1.]])
+    res = minimal_psd_riccati(A, B, np.diag([1., 0.]), np.eye(1))
+    np.testing.assert_allclose(res.P, [[np.sqrt(2), 1], [1, np.sqrt(2)]], atol=1e-13)
+    assert res.unobservable_dim == 0
+
+
+@pytest.mark.parametrize("a, unique", [(1.0, False), (0.0, True), (-1.0, True)])
+def test_scalar_uniqueness(a, unique):
+    # x' = a x + v, Q = 0: PSD solutions are P = 0 and, if a > 0, P = 2a
+    res = minimal_psd_riccati([[a]], [[1.0]], [[0.0]], [[1.0]])
+    assert res.P[0, 0] == 0.0
+    assert res.unique_psd is unique
+    if not unique:
+        assert care_residual(np.array([[a]]), np.eye(1), np.zeros((1, 1)), np.eye(1),
+                             np.array([[2 * a]]))[0, 0] == 0
+
+
+def test_paper_against_regularised_stabilizing_limit(paper):
+    pr = paper.problem
+    res = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    # P_eps: stabilizing solution with Qbar + eps I; decreases to P^- as eps -> 0 (the only
+    # unobservable mode is at 0, so maximal and minimal PSD solutions coincide)
+    gaps = []
+    for eps in (1e-2, 1e-4, 1e-6, 1e-8):
+        Pe = sla.solve_continuous_are(pr.Abar, pr.Bbar, pr.Qbar + eps * np.eye(pr.N), pr.R)
+        gaps.append(np.linalg.norm(Pe - res.P) / np.linalg.norm(res.P))
+        assert np.linalg.eigvalsh(Pe - res.P).min() > -1e-8 * np.linalg.norm(res.P)
+    assert all(g2 < g1 for g1, g2 in zip(gaps, gaps[1:]))
+    assert gaps[-1] < 1e-3
+
+
+def test_paper_requirements(paper):
+    pr = paper.problem
+    res = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    assert res.status == "optimal" and res.relative_residual <= 1e-10
+    assert res.unobservable_dim == 1 and res.unique_psd
+    # Lemma 4: P psi_1 = 0; psi_1 spans the unobservable subspace
+    assert np.linalg.norm(res.P @ pr.psi1) <= 1e-10 * np.linalg.norm(res.P) * np.linalg.norm(pr.psi1)
+    u = res.unobservable_basis[:, 0]
+    assert abs(abs(u @ pr.psi1) / np.linalg.norm(pr.psi1) - 1) < 1e-12
+    At = pr.Abar - pr.Bbar @ res.gain
+    z = res.closed_loop_eigenvalues[np.argmin(np.abs(res.closed_loop_eigenvalues))]
+    assert abs(z) <= 1e-12 * np.linalg.norm(At, 2)
+    assert np.sort(res.closed_loop_eigenvalues.real)[-2] < -0.1
+
+
+@given(pattern_problems())
+def test_random_pattern_problems(pr):
+    diag = check_assumptions(pr)
+    assume(diag["controllable"].holds and diag["observable"].holds)
+    res = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    assert res.status == "optimal", res.message
+    assert res.min_eigenvalue >= -1e-10 * np.linalg.norm(res.P, 2)
+    # Lemma 3 under Assumptions 1-3: exactly one zero eigenvalue, the rest in the open LHP
+    w = res.closed_loop_eigenvalues
+    nrm = np.linalg.norm(pr.Abar - pr.Bbar @ res.gain, 2)
+    assert np.sum(np.abs(w) <= 1e-9 * nrm) == 1
+    assert np.sort(w.real)[-2] < -1e-9 * nrm
+    assert res.unobservable_dim == 1
+    assert np.linalg.norm(res.P @ pr.psi1) <= 1e-9 * np.linalg.norm(res.P) * np.linalg.norm(pr.psi1)
+
+
+def test_unobservable_subspace_against_pbh(rng):
+    # block-diagonal system with a known hidden block, rotated
+    A = np.diag([-1.0, 2.0, 0.5, 3.0]); C = np.array([[1.0, 1.0, 0, 0]])
+    Ar, _, _, U = _rotate(rng, A, np.zeros((4, 1)), np.eye(4))
+    N = unobservable_subspace(Ar, C @ U.T)
+    assert N.shape[1] == 2
+    np.testing.assert_allclose(np.linalg.svd(N.T @ U[:, 2:])[1], 1, atol=1e-12)
+
+
+def test_not_stabilizable_is_reported():
+    with pytest.raises(NotStabilizableError, match="uncontrollable eigenvalue"):
+        minimal_psd_riccati(np.diag([1.0, -1.0]), [[0.0], [1.0]], np.eye(2), [[1.0]])
+
+
+@pytest.mark.parametrize("args, name", [
+    ((np.ones((2, 3)), np.ones((2, 1)), np.eye(2), np.eye(1)), "A must be square"),
+    ((np.eye(2), np.ones((3, 1)), np.eye(2), np.eye(1)), "B must have 2 rows"),
+    ((np.eye(2), np.ones((2, 1)), np.eye(3), np.eye(1)), "Q must be 2x2"),
+    ((np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(2)), "R must be 1x1"),
+    ((np.eye(2), np.ones((2, 1)), [[1, 2], [0, 1]], np.eye(1)), "Q must be symmetric"),
+    ((np.eye(2), np.ones((2, 1)), -np.eye(2), np.eye(1)), "Q must be positive semi-definite"),
+    ((np.eye(2), np.ones((2, 1)), np.eye(2), [[0.0]]), "R must be positive definite"),
+    ((np.eye(2) * np.nan, np.ones((2, 1)), np.eye(2), [[1.0]]), "A has non-finite"),
+])
+def test_validator_names_the_bad_matrix(args, name):
+    with pytest.raises(InvalidMatrixError, match=name):
+        minimal_psd_riccati(*args)
+
+
+# CAREX-style observable benchmark cases (per-case tolerance): the minimal PSD solution is
+# then the stabilizing one, and must agree with scipy's and leave a small residual.
+def _carex_cases():
+    yield "carex1", np.array([[0, 1], [0, 0.]]), np.array([[0], [1.]]), np.eye(2), np.eye(1), 1e-12
+    yield "carex2", np.array([[4, 3], [-4.5, -3.5]]), np.array([[1], [-1.]]), \
+        np.array([[9, 6], [6, 4.]]), np.eye(1), 1e-10
+    eps = 1e-6
+    yield "carex3-eps", np.array([[1, 0], [0, -2.]]), np.array([[eps], [0.]]), np.eye(2), \
+        np.eye(1), 1e-6
+
+
+@pytest.mark.parametrize("name, A, B, Q, R, tol", list(_carex_cases()))
+def test_carex_cases(name, A, B, Q, R, tol):
+    res = minimal_psd_riccati(A, B, Q, R)
+    Ps = sla.solve_continuous_are(A, B, Q, R)
+    assert res.relative_residual < tol
+    assert np.linalg.norm(res.P - Ps) / np.linalg.norm(Ps) < tol * 1e2
