@@ -64,7 +64,7 @@ def van_loan_cost(Acl, M, dt):
     return Phi, (G + G.T) / 2
 
 
-def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=1e-11, atol=1e-13):
+def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=1e-10, atol=1e-12):
     """Simulate xdot = Acl x from x0 on [0, t_final], accumulating 1/2 int x^T M x.
 
     ``method="expm"`` is exact up to rounding (uniform grid); ``"radau"`` uses
@@ -104,7 +104,41 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
         status = "ok" if sol.success else f"failed: {sol.message}"
         Y = sol.y.T
         return Trajectory(sol.t, Y[:, :N], Y[:, N], "radau", status)
-    raise PatternbenchError(f"unknown simulation method {method!r}; use 'expm' or 'radau'")
+    if method == "eig":
+        return _simulate_modal(Acl, x0, t, M)
+    raise PatternbenchError(f"unknown simulation method {method!r}; use 'expm', 'eig' or 'radau'")
+
+
+#: Eigenvector condition number above which modal propagation is refused.
+MODAL_COND_LIMIT = 1e8
+
+
+def _simulate_modal(Acl, x0, t, M):
+    """x(t) = V exp(Lambda t) V^{-1} x0 and the cost integral mode by mode.
+
+    Exact up to rounding amplified by cond(V), which is checked; immune to the
+    squaring-phase blow-up that expm suffers on very stiff non-normal
+    matrices. The cost uses int_0^t exp((conj(l_i) + l_k) s) ds in closed form.
+    """
+    w, V = np.linalg.eig(Acl)
+    condV = np.linalg.cond(V)
+    if not np.isfinite(condV) or condV > MODAL_COND_LIMIT:
+        tr = simulate_linear(Acl, x0, t[-1], M, n_points=len(t), method="expm")
+        tr.status = f"eigenvectors too ill-conditioned (cond {condV:.1e}); used expm"
+        return tr
+    c = np.linalg.solve(V, x0)
+    E = np.exp(np.outer(t, w))                      # (k, N)
+    X = ((E * c[None, :]) @ V.T).real
+    G = V.conj().T @ M @ V
+    s = np.add.outer(w.conj(), w)                   # conj(l_i) + l_k
+    cc = np.outer(c.conj(), c) * G
+    small = np.abs(s) * max(t[-1], 1e-300) < 1e-8
+    cost = np.empty(len(t))
+    for k, tk in enumerate(t):
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            f = np.where(small, tk + s * tk ** 2 / 2, np.expm1(s * tk) / np.where(small, 1, s))
+        cost[k] = 0.5 * float(np.sum(cc * f).real)
+    return Trajectory(t, X, cost, "eig", f"ok (cond V = {condV:.1e})")
 
 
 def centralized_cost_weight(problem, P):

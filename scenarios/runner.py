@@ -86,7 +86,7 @@ def core_section(sc, progress=_quiet):
     cl = analyse_closed_loop(pr, ric, sc.xbar0, p0=sc.p0)
     progress("simulating the centralized closed loop")
     T = settle_time(cl.slowest_rate)
-    tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="expm")
+    tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="eig")
     tr_ivp = simulate_centralized(pr, ric.P, sc.xbar0, T, method="radau")
     p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
     out["centralized"] = {
@@ -111,9 +111,104 @@ def core_section(sc, progress=_quiet):
         "x_limit_predicted": cl.xbar_limit[:pr.n],
         "z_limit_predicted": cl.xbar_limit[pr.n:],
         "eigenvalues": [[w.real, w.imag] for w in cl.eigenvalues],
-        "integrator_status": tr_ivp.status,
+        "integrator_status": tr_ivp.status, "modal_status": tr.status,
     }
     return out, ric, cl
+
+
+PAPER_CHI = 3211.0      # Section 5's printed chi, evaluated for comparison only
+PAPER_LAMBDA2 = 0.198
+PAPER_P_CENTRAL = 3.3
+PAPER_P_DISTRIBUTED = 15.0
+
+
+def observer_section(sc, ric, cl, progress=_quiet):
+    """Section 4: observer design, chi bound (16), Theorem 3 and the distributed simulation."""
+    from ocp.observer import (ObserverDesignError, design_observer, distributed_limit,
+                              error_matrix, local_rules_similarity_residual, paper_chi_bound,
+                              simulate_distributed, stability_threshold)
+
+    pr = sc.problem
+    okeys = ("lambda2", "chi_paper_bound", "chi_used", "observable")
+    dkeys = ("p_predicted", "p_simulated", "estimation_error_final", "spectral_abscissa_error")
+    obs = not_applicable("", okeys)
+    obs["lambda2"] = pr.lambda2
+    if not pr.leader_graph.is_connected:
+        why = "Assumption 5 fails (leader graph disconnected): no distributed observer is built"
+        obs["reason"] = why
+        return obs, not_applicable(why, dkeys), None
+    if cl is None:
+        why = "the centralized loop is not applicable, so there is nothing to distribute"
+        obs["reason"] = why
+        return obs, not_applicable(why, dkeys), None
+    progress("designing the distributed observer")
+    try:
+        des = design_observer(pr, ric.P)
+    except ObserverDesignError as exc:
+        obs["reason"] = str(exc)
+        obs["observable"] = "not observable" not in str(exc)
+        return obs, not_applicable(str(exc), dkeys), None
+    bound = paper_chi_bound(des)
+    progress("locating the exact stability threshold of W(chi)")
+    thr = stability_threshold(pr, des)
+    chi_spec = sc.observer.chi
+    if chi_spec == "paper":
+        chi, how = bound, "the bound (16) as evaluated here"
+    elif chi_spec == "threshold":
+        if thr["threshold"] is None:
+            obs.update(status="failed", reason=thr["reason"])
+            return obs, not_applicable(thr["reason"], dkeys), None
+        chi, how = 2.0 * thr["threshold"], "twice the exact stability threshold"
+    else:
+        chi, how = float(chi_spec), "given in the scenario"
+    W = error_matrix(pr, des, chi)
+    sa_err = float(np.max(np.linalg.eigvals(W).real))
+    obs = {"status": "ok", "lambda2": pr.lambda2, "chi_paper_bound": bound,
+           "chi_paper_printed": PAPER_CHI if sc.name.startswith("paper_3x3") else None,
+           "chi_used": chi, "chi_choice": how, "observable": des.observable,
+           "exact_threshold": thr.get("threshold"), "threshold_intervals": thr.get("intervals"),
+           "threshold_monotone": thr.get("monotone"),
+           "bound_over_threshold": bound / thr["threshold"] if thr.get("threshold") else None,
+           "checks": des.checks}
+    if sc.name.startswith("paper_3x3"):
+        W_p = error_matrix(pr, des, PAPER_CHI)
+        obs["paper_printed_chi_abscissa"] = float(np.max(np.linalg.eigvals(W_p).real))
+    if sa_err >= 0:
+        why = f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
+        dist = not_applicable(why, dkeys)
+        dist["spectral_abscissa_error"] = sa_err
+        return obs, dist, None
+    lim = distributed_limit(pr, des, cl.psi1_hat, W, sc.xbar0, sc.observer.xhat0, sc.p0)
+    p_pred = lim["coefficient"]   # x* = alpha, so the amplitude is the coefficient
+    rate = min(-sa_err, cl.slowest_rate)
+    T = settle_time(rate)
+    if sc.observer.t_final:
+        T = sc.observer.t_final
+    progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
+    t, xbar, err, sim_status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T)
+    e_norm = np.linalg.norm(err, axis=2)          # (time, leader)
+    e0 = e_norm[0].max()
+    p_sim = pattern_amplitude(xbar[-1, :pr.n], pr.alpha)
+    g = lim["gradient"]
+    lo_, hi_ = sc.observer.low, sc.observer.high
+    centre = lim["offset"] + g.sum() * (lo_ + hi_) / 2
+    half = np.abs(g).sum() * (hi_ - lo_) / 2
+    dist = {"status": "ok", "p_predicted": p_pred, "p_simulated": p_sim,
+            "estimation_error_initial": float(e0),
+            "estimation_error_final": float(e_norm[-1].max() / e0),
+            "spectral_abscissa_error": sa_err, "in_U2": lim["in_U2"], "t_final": T,
+            "p_range_over_observer_box": [centre - half, centre + half],
+            "observer_box": [lo_, hi_],
+            "observer_seed": sc.observer.seed, "simulation_status": sim_status,
+            "local_rules_similarity_residual": local_rules_similarity_residual(pr, des, chi),
+            "condition_W": float(np.linalg.cond(W)),
+            "relative_gap": abs(p_sim - p_pred) / abs(p_pred) if p_pred else None}
+    if sc.name.startswith("paper_3x3"):
+        dist["paper_printed_p"] = PAPER_P_DISTRIBUTED
+        dist["paper_printed_p_reachable_in_box"] = bool(centre - half <= PAPER_P_DISTRIBUTED
+                                                        <= centre + half)
+    return obs, dist, {"design": des, "t": t, "xbar": xbar, "errors": e_norm, "chi": chi,
+                       "threshold": thr}
 
 
 def run_scenario(sc, sections=SECTIONS, progress=_quiet):
@@ -127,5 +222,9 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet):
     core, ric, cl = core_section(sc, progress)
     res.update(core)
     ctx = {"riccati": ric, "closed_loop": cl}
+    if "observer" in sections:
+        obs, dist, octx = observer_section(sc, ric, cl, progress)
+        res["observer"], res["distributed"] = obs, dist
+        ctx["observer"] = octx
     res["seconds_total"] = time.perf_counter() - t0
     return res, ctx

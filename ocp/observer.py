@@ -1,0 +1,394 @@
+"""Distributed observer and distributed control (Section 4, eq. 8-16, 26, 40; Theorems 2-3).
+
+Conventions. The control weight r enters through the gain K = R^{-1} Bbar^T P
+(r = 1 is the paper), so every "Bbar_k Bbar_k^T P" of the paper reads
+Bbar_k K_k with K_k the k-th row of K. Typos fixed per NOTES.md: eq. (13) uses
+sum_k Bbar_k K_k (e_k - e_j); (14) uses L_1 (x) I_{n+m}; (15)-(17) use
+T~ K; W = I_{n+m}.
+
+With per-leader Lyapunov matrices T_j (``T_list``) leader j couples with
+chi T_j^{-1} in eq. (10); the paper's design is T_j = T for all j.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .linalg import spectral_abscissa, unobservable_subspace
+
+__all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_matrix",
+           "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
+           "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
+           "simulate_distributed", "local_rules_similarity_residual"]
+
+
+class ObserverDesignError(ValueError):
+    """The observer recipe of Section 4/5 cannot be carried out (named step)."""
+
+
+def measurement_matrices(problem):
+    """C_j (eq. 8), 2 x (n+m): leader i_j sees x_{i_j} and z_j. Returns (list C_j, stacked C)."""
+    n, m = problem.n, problem.m
+    Cs = []
+    for j, i in enumerate(problem.leaders):
+        C = np.zeros((2, n + m))
+        C[0, i] = 1.0
+        C[1, n + j] = 1.0
+        Cs.append(C)
+    return Cs, np.vstack(Cs)
+
+
+@dataclass
+class ObserverDesign:
+    """Every named quantity of the Section 4 / Section 5 observer design.
+
+    Attributes
+    ----------
+    C_list, C : measurement matrices (eq. 8).
+    P_hat : filter ARE solution m Abar P + m P Abar^T - P C^T C P + I = 0 (Section 5).
+    F, F_list : F = P_hat C^T, F_j = P_hat C_j^T (eq. 46).
+    T : Lyapunov solution of (m Abar - F C)^T T + T (m Abar - F C) = -I (eq. 11).
+    N_list : N_j = Abar - Bbar K - F_j C_j (eq. 41).
+    Lambda_list : Lambda_j = (Abar - F_j C_j)^T T + T (Abar - F_j C_j).
+    K_coupling : K = I_m (x) (-Bbar K) + 1_m (x) [Bbar_1 K_1, ..., Bbar_m K_m] (under eq. 16).
+    K_hat : [Bbar_1 K_1, ..., Bbar_m K_m] (eq. 40).
+    T_bar, T_tilde, Lambda_block, Lambda_tilde, Phi : as under (16) and in (15).
+    L1, lambda2 : leader-graph Laplacian and its lambda_2.
+    checks : dict of residuals of every solve and identity, each relative.
+    """
+
+    C_list: list
+    C: np.ndarray
+    P_hat: np.ndarray
+    F: np.ndarray
+    F_list: list
+    T: np.ndarray
+    N_list: list
+    Lambda_list: list
+    K_coupling: np.ndarray
+    K_hat: np.ndarray
+    T_bar: np.ndarray
+    T_tilde: np.ndarray
+    Lambda_block: np.ndarray
+    Lambda_tilde: np.ndarray
+    Phi: np.ndarray
+    L1: np.ndarray
+    lambda2: float
+    gain: np.ndarray
+    observable: bool
+    checks: dict = field(default_factory=dict)
+
+
+def coupling_matrix(problem, gain):
+    """(K_coupling, K_hat) of eq. (16) and (40) for the feedback gain K = R^{-1} Bbar^T P."""
+    m, N = problem.m, problem.N
+    Bb = problem.Bbar
+    blocks = [Bb[:, [k]] @ gain[[k], :] for k in range(m)]   # Bbar_k K_k
+    K_hat = np.hstack(blocks)
+    BK = Bb @ gain
+    Kc = np.kron(np.ones((m, 1)), K_hat) - np.kron(np.eye(m), BK)
+    return Kc, K_hat
+
+
+def design_observer(problem, P):
+    """The observer of Section 5: F from the filter ARE, T from (11), Lambda_j, K, Phi.
+
+    Raises
+    ------
+    ObserverDesignError
+        (Abar, C) not observable, the filter ARE fails, or T is not positive definite.
+    """
+    m, N = problem.m, problem.N
+    Ab = problem.Abar
+    gain = np.linalg.solve(problem.R, problem.Bbar.T @ P)
+    Cs, C = measurement_matrices(problem)
+    unobs = unobservable_subspace(Ab, C)
+    observable = unobs.shape[1] == 0
+    if not observable:
+        raise ObserverDesignError(
+            f"(Abar, C) is not observable (unobservable dimension {unobs.shape[1]}): "
+            "the leaders' own measurements cannot reconstruct the state")
+    checks = {}
+    # filter ARE in CARE form: (m Abar)^T^T ... = solve_continuous_are(a=(m Abar)^T, b=C^T)
+    try:
+        Ph = sla.solve_continuous_are((m * Ab).T, C.T, np.eye(N), np.eye(C.shape[0]))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ObserverDesignError(f"filter ARE failed: {exc}") from None
+    Ph = (Ph + Ph.T) / 2
+    from .riccati import newton_kleinman
+    Ph, _ = newton_kleinman((m * Ab).T, C.T, np.eye(N), np.eye(C.shape[0]), Ph)
+    res = m * Ab @ Ph + m * Ph @ Ab.T - Ph @ C.T @ C @ Ph + np.eye(N)
+    checks["filter_are_relative_residual"] = float(np.linalg.norm(res) / np.linalg.norm(Ph))
+    checks["filter_are_min_eig"] = float(np.linalg.eigvalsh(Ph).min())
+    F = Ph @ C.T
+    Fs = [Ph @ Cj.T for Cj in Cs]
+    Ao = m * Ab - F @ C
+    checks["m_Abar_minus_FC_abscissa"] = spectral_abscissa(Ao)
+    if checks["m_Abar_minus_FC_abscissa"] >= 0:
+        raise ObserverDesignError("m Abar - F C is not Hurwitz")
+    T = sla.solve_continuous_lyapunov(Ao.T, -np.eye(N))
+    T = (T + T.T) / 2
+    checks["lyapunov_T_relative_residual"] = float(
+        np.linalg.norm(Ao.T @ T + T @ Ao + np.eye(N)) / np.linalg.norm(T))
+    checks["T_min_eig"] = float(np.linalg.eigvalsh(T).min())
+    if checks["T_min_eig"] <= 0:
+        raise ObserverDesignError("T from eq. (11) is not positive definite")
+    BK = problem.Bbar @ gain
+    Ns = [Ab - BK - Fj @ Cj for Fj, Cj in zip(Fs, Cs)]
+    Lams = [(Ab - Fj @ Cj).T @ T + T @ (Ab - Fj @ Cj) for Fj, Cj in zip(Fs, Cs)]
+    checks["sum_Lambda_plus_I"] = float(np.linalg.norm(sum(Lams) + np.eye(N)) / np.linalg.norm(T))
+    Kc, K_hat = coupling_matrix(problem, gain)
+    omega = np.random.default_rng(0).normal(size=N)
+    checks["K_consensus_annihilation"] = float(
+        np.linalg.norm(Kc @ np.kron(np.ones(m), omega)) / (np.linalg.norm(Kc) * np.linalg.norm(omega)))
+    Tbar = np.kron(np.eye(m), T)
+    Ttil = np.kron(np.ones((1, m)), T)
+    Lam = sla.block_diag(*Lams)
+    Lamt = np.hstack(Lams)
+    Phi = Tbar @ Kc + Kc.T @ Tbar + Lam
+    return ObserverDesign(Cs, C, Ph, F, Fs, T, Ns, Lams, Kc, K_hat, Tbar, Ttil, Lam, Lamt,
+                          (Phi + Phi.T) / 2, problem.L1, problem.lambda2, gain, observable, checks)
+
+
+def paper_chi_bound(design):
+    """The paper's bound (16), corrected per NOTES.md item 4:
+
+    chi > lambda_max( Phi + (Lambda~ + T~ K)^T W^{-1} (Lambda~ + T~ K) ) / (2 lambda_2(L_1)),
+    W = I. Returns the right-hand side.
+    """
+    X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
+    S = design.Phi + X.T @ X
+    return float(np.linalg.eigvalsh((S + S.T) / 2).max() / (2 * design.lambda2))
+
+
+def error_matrix(problem, design, chi, T_list=None):
+    """W^(chi) of eq. (26): blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^{-1}) (L_1 (x) I)."""
+    m, N = problem.m, problem.N
+    if T_list is None:
+        Tinv = [np.linalg.inv(design.T)] * m
+    else:
+        Tinv = [np.linalg.inv(Tj) for Tj in T_list]
+    D = sla.block_diag(*[problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)])
+    Cpl = sla.block_diag(*Tinv) @ np.kron(design.L1, np.eye(N))
+    return D + design.K_coupling - chi * Cpl
+
+
+def full_closed_loop(problem, design, chi, T_list=None):
+    """M^ = [[A~, -K^], [0, W^]] of eq. (40) in (xbar, e) coordinates."""
+    At = problem.Abar - problem.Bbar @ design.gain
+    W = error_matrix(problem, design, chi, T_list)
+    N, mN = problem.N, W.shape[0]
+    M = np.zeros((N + mN, N + mN))
+    M[:N, :N] = At
+    M[:N, N:] = -design.K_hat
+    M[N:, N:] = W
+    return M
+
+
+def distributed_loop_matrix(problem, design, chi, T_list=None):
+    """The plant and the m observers (10) in (xbar, xhat_1, ..., xhat_m) coordinates.
+
+    Built from the local rules only: leader j applies v_j = -K_j xhat_j (eq. 9),
+    its observer uses N_j, F_j o_j = F_j C_j xbar and chi T_j^{-1} times the
+    differences to its leader-graph neighbours. Independent of eq. (26)/(40).
+    """
+    m, N = problem.m, problem.N
+    Tinv = [np.linalg.inv(design.T)] * m if T_list is None else [np.linalg.inv(T) for T in T_list]
+    S = np.zeros((N * (m + 1), N * (m + 1)))
+    S[:N, :N] = problem.Abar
+    for k in range(m):
+        S[:N, N * (k + 1):N * (k + 2)] -= problem.Bbar[:, [k]] @ design.gain[[k], :]
+    A1 = design.L1
+    for j in range(m):
+        rj = slice(N * (j + 1), N * (j + 2))
+        S[rj, :N] = design.F_list[j] @ design.C_list[j]
+        S[rj, rj] = design.N_list[j]
+        for k in np.flatnonzero(A1[j] < 0):   # neighbours in G_l
+            rk = slice(N * (k + 1), N * (k + 2))
+            S[rj, rk] += chi * Tinv[j]
+            S[rj, rj] -= chi * Tinv[j]
+    return S
+
+
+def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12,
+                        per_decade=1, decades_after=3, tol=1e-6):
+    """Smallest chi with W^(chi) Hurwitz: an upward log-scan, then bisection.
+
+    The scan climbs from ``chi_min`` in ``per_decade`` steps per decade until
+    W^(chi) is Hurwitz, then goes on for ``decades_after`` decades (or to
+    ``chi_max``) to detect non-monotone stability; each stable interval's lower
+    end is bisected to relative accuracy ``tol``. The threshold is the lower
+    end of the last interval (stable up to the end of the scan). The spectral
+    abscissa is only trusted where it exceeds its rounding level
+    ``1e-13 * ||W||``; the scan stops at the first chi where it does not.
+
+    Returns
+    -------
+    dict with ``threshold`` (None if never stable), ``intervals``,
+    ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
+    ``evaluations``.
+    """
+    evals = [0]
+
+    def sa(c):
+        evals[0] += 1
+        W = error_matrix(problem, design, c, T_list)
+        w = np.linalg.eigvals(W)
+        a_ = float(w.real.max())
+        noise = 1e-13 * np.linalg.norm(W, 1)
+        if abs(a_) <= noise:   # ambiguous at the norm-wise level: use the eigenvalue's condition
+            ww, vl, vr = sla.eig(W, left=True, right=True)
+            i = int(np.argmax(ww.real))
+            kappa = 1.0 / max(abs(vl[:, i].conj() @ vr[:, i]), 1e-300)
+            a_ = float(ww[i].real)
+            noise = 10 * np.finfo(float).eps * np.linalg.norm(W, 2) * kappa
+        return a_, noise
+
+    grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
+                                    int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
+    status, first_stable, scanned = [], None, []
+    for c in grid:
+        a_, noise = sa(c)
+        if abs(a_) <= noise:
+            break   # abscissa at rounding level: nothing can be decided beyond here
+        status.append(a_ < 0)
+        scanned.append(c)
+        if a_ < 0 and first_stable is None:
+            first_stable = len(status) - 1
+        if first_stable is not None and c >= max(scanned[first_stable], chi_min) * 10 ** decades_after:
+            break
+    if first_stable is None:
+        return {"threshold": None, "intervals": [], "monotone": None,
+                "scanned_to": scanned[-1] if scanned else None, "evaluations": evals[0],
+                "reason": f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"}
+    intervals, start = [], None
+    for i, st in enumerate(status):
+        if st and start is None:
+            start = i
+        if not st and start is not None:
+            intervals.append((start, i - 1))
+            start = None
+    if start is not None:
+        intervals.append((start, len(status) - 1))
+
+    def bisect(lo, hi):   # lo unstable, hi stable
+        while hi - lo > tol * hi:
+            mid = 0.5 * (lo + hi)
+            if sa(mid)[0] < 0:
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    refined = []
+    for i0, i1 in intervals:
+        lo = bisect(scanned[i0 - 1], scanned[i0]) if i0 > 0 else scanned[i0]
+        refined.append([float(lo), float(scanned[i1])])
+    last_ok = intervals[-1][1] == len(status) - 1
+    thr = refined[-1][0] if last_ok else None
+    out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
+           "scanned_to": float(scanned[-1]), "evaluations": evals[0]}
+    if thr is None:
+        out["reason"] = "W^(chi) loses stability again before the end of the scan"
+    else:
+        out["abscissa_at_threshold"] = sa(thr)[0]
+    return out
+
+
+def local_rules_similarity_residual(problem, design, chi, T_list=None):
+    """|| V^{-1} S V - M^ || / ||M^|| for V: (xbar, e) -> (xbar, xhat_j = xbar + e_j).
+
+    S is :func:`distributed_loop_matrix` (built from the local rules (9)-(10)),
+    M^ is :func:`full_closed_loop` (eq. 26, 40): a small value confirms that
+    the error dynamics (13) follow from the observer as implemented.
+    """
+    m, N = problem.m, problem.N
+    S = distributed_loop_matrix(problem, design, chi, T_list)
+    M = full_closed_loop(problem, design, chi, T_list)
+    V = np.eye(N * (m + 1))
+    V[N:, :N] = np.kron(np.ones((m, 1)), np.eye(N))
+    Vinv = V.copy()
+    Vinv[N:, :N] *= -1
+    return float(np.linalg.norm(Vinv @ S @ V - M) / np.linalg.norm(M))
+
+
+def _phi(a, w, t):
+    """int_0^t exp(a (t - s)) exp(w s) ds, stable when w ~ a (elementwise, complex)."""
+    a, w = np.broadcast_arrays(np.asarray(a, dtype=complex), np.asarray(w, dtype=complex))
+    d = w - a
+    dt = d * t
+    out = np.empty(a.shape, dtype=complex)
+    small = np.abs(dt) < 1e-8
+    out[small] = np.exp(a[small] * t) * t * (1.0 + dt[small] / 2)
+    # factor out the exponential with the larger real part, so nothing overflows
+    up = ~small & (d.real <= 0)
+    out[up] = np.exp(a[up] * t) * np.expm1(dt[up]) / d[up]
+    dn = ~small & (d.real > 0)
+    out[dn] = -np.exp(w[dn] * t) * np.expm1(-dt[dn]) / d[dn]
+    return out
+
+
+#: Eigenvector condition number above which modal propagation is refused.
+MODAL_COND_LIMIT = 1e8
+
+
+def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None):
+    """Simulation of plant + observers in (xbar, e) coordinates (eq. 40), mode by mode.
+
+    The cascade xbar' = A~ xbar - K^ e, e' = W^ e is solved with the
+    eigen-decompositions of A~ and W^ separately and the exact modal
+    convolution int exp(A~ (t-s)) K^ exp(W^ s) ds. This avoids both the
+    rounding drift that the local-rule matrix S (entries ~ chi) causes in a
+    matrix exponential and the eigenvector ill-conditioning of the full M^
+    (cond 1e10 on the 7 x 7 loops, where ||W^|| reaches 1e11). Each
+    eigenvector condition number is checked against ``MODAL_COND_LIMIT``;
+    :func:`local_rules_similarity_residual` ties M^ to the local rules.
+
+    Returns (t, xbar (k, N), e (k, m, N), status).
+    """
+    m, N = problem.m, problem.N
+    At = problem.Abar - problem.Bbar @ design.gain
+    W = error_matrix(problem, design, chi, T_list)
+    e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
+    la, Va = np.linalg.eig(At)
+    lw, Vw = np.linalg.eig(W)
+    ca, cw = np.linalg.cond(Va), np.linalg.cond(Vw)
+    if max(ca, cw) > MODAL_COND_LIMIT:
+        from .simulation import simulate_linear
+        M = full_closed_loop(problem, design, chi, T_list)
+        tr = simulate_linear(M, np.concatenate([xbar0, e0]), t_final, n_points=n_points,
+                             method="expm")
+        return (tr.t, tr.x[:, :N], tr.x[:, N:].reshape(len(tr.t), m, N),
+                f"eigenvectors ill-conditioned (cond {max(ca, cw):.1e}); used expm, unverified")
+    t = np.linspace(0.0, t_final, n_points)
+    a0 = np.linalg.solve(Va, xbar0)
+    c0 = np.linalg.solve(Vw, e0)
+    H = np.linalg.solve(Va, design.K_hat @ Vw)       # modal coupling
+    E = np.exp(np.outer(t, lw)) * c0[None, :]        # modal e(t)
+    e = (E @ Vw.T).real
+    X = np.empty((n_points, N), dtype=complex)
+    for k, tk in enumerate(t):
+        conv = (H * _phi(la[:, None], lw[None, :], tk)) @ c0
+        X[k] = np.exp(la * tk) * a0 - conv
+    xbar = (X @ Va.T).real
+    return t, xbar, e.reshape(n_points, m, N), f"ok (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})"
+
+
+def distributed_limit(problem, design, psi1_hat, W, xbar0, xhat0, p0=None):
+    """Theorem 3: the limit amplitude psi_hat^T (xbar0 + K^ W^{-1} e0) and the U_2 test.
+
+    Also returns the affine map p = c + g^T xhat0 (for fixed xbar0) so the range
+    of p over a box of observer initial states can be stated exactly.
+    """
+    m, N = problem.m, problem.N
+    e0 = (xhat0 - xbar0[None, :]).ravel()
+    b = design.K_hat.T @ psi1_hat
+    y2 = np.linalg.solve(W.T, b)   # (psi_hat^T K^ W^{-1})^T
+    y2 = y2 + np.linalg.solve(W.T, b - W.T @ y2)   # one step of iterative refinement
+    coeff = float(psi1_hat @ xbar0 + y2 @ e0)
+    c0 = float(psi1_hat @ xbar0 - y2 @ np.kron(np.ones(m), xbar0))
+    in_u2 = None
+    if p0 is not None:
+        in_u2 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
+    return {"coefficient": coeff, "in_U2": in_u2, "offset": c0, "gradient": y2}

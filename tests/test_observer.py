@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from ocp import minimal_psd_riccati, pattern_amplitude
+from ocp.closed_loop import analyse_closed_loop
+from ocp.observer import (design_observer, distributed_limit, distributed_loop_matrix,
+                          error_matrix, full_closed_loop, local_rules_similarity_residual,
+                          paper_chi_bound, simulate_distributed, stability_threshold)
+
+
+@pytest.fixture(scope="module")
+def solved():
+    from scenarios import load_scenario
+    sc = load_scenario("paper_3x3")
+    pr = sc.problem
+    ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    return sc, pr, ric, design_observer(pr, ric.P), analyse_closed_loop(pr, ric, sc.xbar0)
+
+
+def test_derived_identities(solved):
+    sc, pr, ric, d, cl = solved
+    N, m = pr.N, pr.m
+    # sum_j Lambda_j = -I  (because sum_j F_j C_j = F C and (11))
+    np.testing.assert_allclose(sum(d.Lambda_list), -np.eye(N), atol=1e-10 * np.linalg.norm(d.T))
+    # K (1_m (x) omega) = 0 for every omega
+    Om = np.kron(np.ones((m, 1)), np.eye(N))
+    assert np.linalg.norm(d.K_coupling @ Om) <= 1e-13 * np.linalg.norm(d.K_coupling)
+    # Lyapunov (11) and the filter ARE: residuals relative to the solution
+    assert d.checks["lyapunov_T_relative_residual"] < 1e-12
+    assert d.checks["filter_are_relative_residual"] < 1e-12
+    assert np.linalg.eigvalsh(d.T).min() > 0
+
+
+def test_block_triangular_spectrum(solved):
+    sc, pr, ric, d, cl = solved
+    M = full_closed_loop(pr, d, 3211.0)
+    W = error_matrix(pr, d, 3211.0)
+    wm = np.sort_complex(np.linalg.eigvals(M))
+    wu = np.sort_complex(np.concatenate([np.linalg.eigvals(cl.A_closed), np.linalg.eigvals(W)]))
+    np.testing.assert_allclose(wm, wu, atol=1e-8 * np.abs(wu).max())
+
+
+def test_local_rules_reproduce_error_dynamics(solved):
+    sc, pr, ric, d, cl = solved
+    for chi in (1.0, 3211.0):
+        assert local_rules_similarity_residual(pr, d, chi) < 1e-14
+
+
+def test_local_rule_simulation_by_radau_matches_theorem3(solved):
+    # independent: integrate the stacked plant + observers built from (9)-(10) with Radau
+    sc, pr, ric, d, cl = solved
+    thr = stability_threshold(pr, d)["threshold"]
+    chi = 2.0 * thr
+    S = distributed_loop_matrix(pr, d, chi)
+    X0 = np.concatenate([sc.xbar0, sc.observer.xhat0.ravel()])
+    W = error_matrix(pr, d, chi)
+    T = 25.0 / min(-np.linalg.eigvals(W).real.max(), cl.slowest_rate)
+    sol = solve_ivp(lambda t, x: S @ x, (0, T), X0, method="Radau", jac=S, rtol=1e-7, atol=1e-9)
+    assert sol.success
+    lim = distributed_limit(pr, d, cl.psi1_hat, W, sc.xbar0, sc.observer.xhat0)
+    p_radau = pattern_amplitude(sol.y[:pr.n, -1], pr.alpha)
+    assert p_radau == pytest.approx(lim["coefficient"], rel=1e-6)
+    t, xbar, e, status = simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0, T, 3)
+    assert status.startswith("ok")
+    assert pattern_amplitude(xbar[-1, :pr.n], pr.alpha) == pytest.approx(p_radau, rel=1e-6)
+
+
+def test_errors_decay_at_paper_chi_and_grow_below_threshold(solved):
+    sc, pr, ric, d, cl = solved
+    thr = stability_threshold(pr, d)
+    assert thr["monotone"] and 1.0 < thr["threshold"] < 3211.0
+    assert np.linalg.eigvals(error_matrix(pr, d, thr["threshold"] * 1.01)).real.max() < 0
+    assert np.linalg.eigvals(error_matrix(pr, d, thr["threshold"] * 0.99)).real.max() > 0
+    # below the threshold the estimation errors visibly grow (a wrong sign would not)
+    t, xbar, e, _ = simulate_distributed(pr, d, 0.5 * thr["threshold"], sc.xbar0,
+                                         sc.observer.xhat0, 200.0, 5)
+    assert np.linalg.norm(e[-1]) > 1e3 * np.linalg.norm(e[0])
+    t, xbar, e, _ = simulate_distributed(pr, d, 3211.0, sc.xbar0, sc.observer.xhat0, 200.0, 5)
+    assert np.linalg.norm(e[-1]) < 1e-8 * np.linalg.norm(e[0])
+
+
+def test_paper_bound_is_sufficient(solved):
+    # (16) must imply V' < 0: Phi - 2 chi (L1 (x) I) negative definite on the error space
+    sc, pr, ric, d, cl = solved
+    chi = paper_chi_bound(d) * 1.0001
+    V = d.Phi - 2 * chi * np.kron(d.L1, np.eye(pr.N))   # V' = e^T V e, eq. (14)
+    assert np.linalg.eigvalsh(V).max() < 0
+    W = error_matrix(pr, d, chi)
+    assert np.linalg.eigvals(W).real.max() < 0
