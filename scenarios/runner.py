@@ -226,5 +226,17 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet):
         obs, dist, octx = observer_section(sc, ric, cl, progress)
         res["observer"], res["distributed"] = obs, dist
         ctx["observer"] = octx
+    if "finite_horizon" in sections:
+        if ric is None or not ric.success:
+            res["finite_horizon"] = []
+            res["optimality"] = not_applicable("no accurate P- to compare against",
+                                               ("cost_infinite", "feedback_cost_simulated",
+                                                "max_gap_largest_Tf"))
+        else:
+            from .finite_horizon import finite_horizon_section
+            rows, opt = finite_horizon_section(sc, ric, cl, progress)
+            c = res.get("centralized", {})
+            opt["feedback_cost_simulated"] = c.get("cost_simulated")
+            res["finite_horizon"], res["optimality"] = rows, opt
     res["seconds_total"] = time.perf_counter() - t0
     return res, ctx

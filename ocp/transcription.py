@@ -1,0 +1,397 @@
+"""Finite-horizon CasADi transcriptions of problem (4) on [0, T_f] (free end state).
+
+The problem is kept apart from its transcription (rockit style)::
+
+    fh = FiniteHorizonOCP(problem, xbar0, Tf)
+    res = fh.solve(MultipleShooting(intervals=400), solver="hpipm")
+
+Both transcriptions are linear-quadratic, so each is assembled numerically
+as a sparse QP in the stage order HPIPM expects, [u_0, x_1, u_1, x_2, ...],
+with xbar(0) eliminated (it enters the first gap as a constant). Every
+returned point is checked against the transcribed dynamics here, whatever
+the solver says: a point violating them is a failed row, never a number.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import PatternbenchError
+from .simulation import van_loan_cost
+
+__all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizonResult",
+           "QP_SOLVERS", "NLP_SOLVERS", "available_solvers"]
+
+QP_SOLVERS = ("hpipm", "qpoases", "osqp", "proxqp", "daqp")
+NLP_SOLVERS = ("ipopt", "fatrop")
+
+#: Relative violation of the transcribed dynamics above which a point is rejected.
+DYNAMICS_TOL = 1e-8
+#: Relative KKT stationarity residual |Hw + g + A'lam| above which a point is rejected.
+STATIONARITY_TOL = 1e-6
+
+
+def available_solvers():
+    """Solvers whose CasADi plugin loads on this machine."""
+    out = [s for s in QP_SOLVERS if ca.has_conic(s)]
+    out += [s for s in NLP_SOLVERS if ca.has_nlpsol(s)]
+    return out
+
+
+@dataclass(frozen=True)
+class MultipleShooting:
+    """Direct multiple shooting with exact zero-order hold (Van Loan) on ``intervals`` steps.
+
+    The only approximation is the piecewise-constant v; the dynamics and the
+    stage cost are integrated exactly.
+    """
+
+    intervals: int
+
+    name = "multiple_shooting"
+
+
+@dataclass(frozen=True)
+class Collocation:
+    """Direct collocation, ``degree`` points per interval (``scheme`` "radau" or "legendre").
+
+    States are polynomials on each interval; v is free at each collocation
+    point; the cost uses the Gauss-type quadrature on the collocation points.
+    """
+
+    intervals: int
+    degree: int = 3
+    scheme: str = "radau"
+
+    name = "collocation"
+
+
+@dataclass
+class FiniteHorizonResult:
+    """A transcription's solve.
+
+    Attributes
+    ----------
+    status : str
+        "solved" or the reason it is a failed row (the solver's own status).
+    solver_status : str
+        The inner solver's return status, as it reported it.
+    cost : float or None
+        The transcription's optimum (None if failed).
+    t_u, v : ndarray
+        Times and values of the control (stage start for shooting, collocation points).
+    t_x, x : ndarray
+        Mesh times and states (xbar(0) included).
+    dynamics_violation : float
+        max |A w - b| / max(1, |b|) of the transcribed dynamics at the point.
+    seconds_setup, seconds_solve : float
+    iterations : int or None
+    """
+
+    method: str
+    solver: str
+    intervals: int
+    status: str
+    solver_status: str
+    cost: object
+    t_u: np.ndarray = None
+    v: np.ndarray = None
+    t_x: np.ndarray = None
+    x: np.ndarray = None
+    dynamics_violation: float = np.inf
+    seconds_setup: float = 0.0
+    seconds_solve: float = 0.0
+    iterations: object = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def success(self):
+        return self.status == "solved"
+
+
+class _QP:
+    """min 1/2 w'Hw + g'w + c  s.t.  A w = b, with per-stage sizes for HPIPM."""
+
+    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack):
+        self.H, self.g, self.c, self.A, self.b = H, g, c, A, b
+        self.nx, self.nu, self.ng, self.unpack = nx, nu, ng, unpack
+
+
+class FiniteHorizonOCP:
+    """Problem (4) on [0, Tf] from xbar0, with free end state (no terminal cost)."""
+
+    def __init__(self, problem, xbar0, Tf):
+        if not Tf > 0:
+            raise PatternbenchError(f"Tf must be positive, got {Tf}")
+        self.problem = problem
+        self.xbar0 = np.asarray(xbar0, dtype=float)
+        if self.xbar0.shape != (problem.N,):
+            raise PatternbenchError(f"xbar0 must have {problem.N} entries")
+        self.Tf = float(Tf)
+
+    # --- assembling ---------------------------------------------------------
+    def _shooting(self, K):
+        pr = self.problem
+        N, m = pr.N, pr.m
+        h = self.Tf / K
+        Axi = np.zeros((N + m, N + m))
+        Axi[:N, :N] = pr.Abar
+        Axi[:N, N:] = pr.Bbar
+        Mxi = np.zeros((N + m, N + m))
+        Mxi[:N, :N] = pr.Qbar
+        Mxi[N:, N:] = pr.R
+        Phi_xi, G = van_loan_cost(Axi, Mxi, h)
+        Phi, Gam = Phi_xi[:N, :N], Phi_xi[:N, N:]
+        Gxx, Gxu, Guu = G[:N, :N], G[:N, N:], G[N:, N:]
+        # w = [u0, x1, u1, x2, ..., u_{K-1}, x_K]; stage k block [x_k, u_k] (x_0 absent)
+        nvar = K * (m + N)
+        iu = np.arange(K) * (N + m)                  # u_k at k(N+m)
+        ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
+        Gk = np.block([[Gxx, Gxu], [Gxu.T, Guu]])
+        Hb = sp.block_diag([sp.csc_matrix(Guu)] + [sp.csc_matrix(Gk)] * (K - 1)
+                           + [sp.csc_matrix((N, N))], format="csc")
+        g = np.zeros(nvar)
+        g[:m] = Gxu.T @ self.xbar0
+        c = 0.5 * float(self.xbar0 @ Gxx @ self.xbar0)
+        rows, cols, vals = [], [], []
+
+        def put(r0, c0, B):
+            rr, cc = np.nonzero(B)
+            rows.append((r0[:, None] + rr[None, :]).ravel())
+            cols.append((c0[:, None] + cc[None, :]).ravel())
+            vals.append(np.tile(B[rr, cc], len(r0)))
+
+        gap = np.arange(K) * N
+        put(gap, iu, Gam)
+        put(gap, ix[1:], -np.eye(N))
+        put(gap[1:], ix[1:K], Phi)
+        A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(K * N, nvar))
+        b = np.zeros(K * N)
+        b[:N] = -Phi @ self.xbar0
+
+        def unpack(w):
+            V = np.array([w[iu[k]:iu[k] + m] for k in range(K)])
+            X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
+            return np.arange(K) * h, V, np.arange(K + 1) * h, X
+
+        return _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack)
+
+    def _collocation(self, K, d, scheme):
+        pr = self.problem
+        N, m = pr.N, pr.m
+        h = self.Tf / K
+        tau = np.array(ca.collocation_points(d, scheme))
+        nodes = np.concatenate([[0.0], tau])
+        # Lagrange basis on nodes: derivative matrix C[j, r] = L_j'(tau_r), end values D_j = L_j(1)
+        C = np.zeros((d + 1, d + 1))
+        D = np.zeros(d + 1)
+        for j in range(d + 1):
+            p = np.poly1d([1.0])
+            for r in range(d + 1):
+                if r != j:
+                    p *= np.poly1d([1.0, -nodes[r]]) / (nodes[j] - nodes[r])
+            D[j] = p(1.0)
+            dp = p.deriv()
+            for r in range(d + 1):
+                C[j, r] = dp(nodes[r])
+        # quadrature weights on the collocation points (Gauss-Radau / Gauss-Legendre)
+        wq = np.zeros(d)
+        for j in range(d):
+            p = np.poly1d([1.0])
+            for r in range(d):
+                if r != j:
+                    p *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
+            wq[j] = p.integ()(1.0)
+        # stage k variables u_k = [v_{k,1..d}, X_{k,1..d}], then x_{k+1}
+        nu_k = d * (m + N)
+        nvar = K * (nu_k + N)
+        iu = [k * (nu_k + N) for k in range(K)]
+        ix = [None] + [k * (nu_k + N) - N for k in range(1, K + 1)]
+        vpos = lambda k, r: iu[k] + r * m                   # noqa: E731
+        Xpos = lambda k, r: iu[k] + d * m + r * N           # noqa: E731
+        H = sp.lil_matrix((nvar, nvar))
+        for k in range(K):
+            for r in range(d):
+                H[vpos(k, r):vpos(k, r) + m, vpos(k, r):vpos(k, r) + m] = h * wq[r] * pr.R
+                H[Xpos(k, r):Xpos(k, r) + N, Xpos(k, r):Xpos(k, r) + N] = h * wq[r] * pr.Qbar
+        g = np.zeros(nvar)
+        # constraints per stage: d*N collocation equations, then N continuity (gap)
+        nrow = K * (d + 1) * N
+        A = sp.lil_matrix((nrow, nvar))
+        b = np.zeros(nrow)
+        row = 0
+        for k in range(K):
+            for r in range(1, d + 1):
+                rs = slice(row, row + N)
+                # sum_j C[j, r] X_j - h (Abar X_r + Bbar v_r) = 0, X_0 = x_k
+                if k == 0:
+                    b[rs] = -C[0, r] * self.xbar0
+                else:
+                    A[rs, ix[k]:ix[k] + N] = C[0, r] * np.eye(N)
+                for j in range(1, d + 1):
+                    blk = C[j, r] * np.eye(N)
+                    if j == r:
+                        blk = blk - h * pr.Abar
+                    A[rs, Xpos(k, j - 1):Xpos(k, j - 1) + N] = blk
+                A[rs, vpos(k, r - 1):vpos(k, r - 1) + m] = -h * pr.Bbar
+                row += N
+            rs = slice(row, row + N)
+            if k == 0:
+                b[rs] = -D[0] * self.xbar0
+            else:
+                A[rs, ix[k]:ix[k] + N] = D[0] * np.eye(N)
+            for j in range(1, d + 1):
+                A[rs, Xpos(k, j - 1):Xpos(k, j - 1) + N] = D[j] * np.eye(N)
+            A[rs, ix[k + 1]:ix[k + 1] + N] = -np.eye(N)
+            row += N
+
+        def unpack(w):
+            tu = np.array([(k + tau[r]) * h for k in range(K) for r in range(d)])
+            V = np.array([w[vpos(k, r):vpos(k, r) + m] for k in range(K) for r in range(d)])
+            X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
+            return tu, V, np.arange(K + 1) * h, X
+
+        # HPIPM stage form: gap rows last in each stage; collocation rows are "lincon" (ng)
+        return _QP(H.tocsc(), g, 0.0, A.tocsc(), b, [0] + [N] * K, [nu_k] * K + [0],
+                   [d * N] * K + [0], unpack)
+
+    def transcribe(self, method):
+        if isinstance(method, MultipleShooting):
+            if method.intervals < 1:
+                raise PatternbenchError("intervals must be >= 1")
+            return self._shooting(method.intervals)
+        if isinstance(method, Collocation):
+            if method.scheme not in ("radau", "legendre"):
+                raise PatternbenchError(f"collocation scheme must be 'radau' or 'legendre', got "
+                                        f"{method.scheme!r}")
+            return self._collocation(method.intervals, method.degree, method.scheme)
+        raise PatternbenchError(f"unknown transcription {method!r}; use MultipleShooting(...) "
+                                "or Collocation(...)")
+
+    # --- solving --------------------------------------------------------------
+    def solve(self, method, solver="hpipm", options=None):
+        """Transcribe with ``method`` and solve with ``solver``; see :class:`FiniteHorizonResult`."""
+        if solver not in QP_SOLVERS + NLP_SOLVERS:
+            raise PatternbenchError(f"unknown solver {solver!r}; choose one of "
+                                    f"{', '.join(QP_SOLVERS + NLP_SOLVERS)}")
+        t0 = time.perf_counter()
+        qp = self.transcribe(method)
+        name = method.name
+        K = method.intervals
+        try:
+            w, stats, t_setup, t_solve = _solve_qp(qp, solver, options or {})
+        except RuntimeError as exc:
+            return FiniteHorizonResult(name, solver, K, f"failed: {exc}".splitlines()[0][:300],
+                                       "exception", None,
+                                       seconds_setup=time.perf_counter() - t0)
+        t_setup += 0.0
+        sstat = str(stats.get("return_status", stats.get("success")))
+        viol = float(np.abs(qp.A @ w - qp.b).max() / max(1.0, np.abs(qp.b).max()))
+        cost = float(0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c)
+        grad = qp.H @ w + qp.g
+        stat_res = float(np.abs(grad + qp.A.T @ stats["lam"]).max()
+                         / max(np.abs(grad).max(), np.abs(qp.g).max(), 1e-300))
+        ok = bool(stats.get("success", False))
+        if not ok:
+            status = f"failed: solver reported {sstat}"
+        elif not np.isfinite(viol) or viol > DYNAMICS_TOL:
+            status = f"failed: point violates the dynamics by {viol:.1e} (solver said {sstat})"
+        elif not np.isfinite(stat_res) or stat_res > STATIONARITY_TOL:
+            status = f"failed: stationarity residual {stat_res:.1e} (solver said {sstat})"
+        else:
+            status = "solved"
+        tu, V, tx, X = qp.unpack(w)
+        return FiniteHorizonResult(name, solver, K, status, sstat, cost if status == "solved" else None,
+                                   tu, V, tx, X, viol, t_setup, t_solve, stats.get("iter_count"),
+                                   {"candidate_cost": cost, "stationarity": stat_res})
+
+
+def _casadi_sparse(M):
+    M = sp.csc_matrix(M)
+    M.sum_duplicates()
+    M.sort_indices()
+    return ca.DM(ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist()),
+                 M.data.tolist())
+
+
+#: Tolerances set explicitly for every solver (chosen from measurements, see README).
+DEFAULT_OPTIONS = {
+    # HPIPM's residual tolerances are absolute: below ~1e-6 it stalls at max-iter on these
+    # equality-only QPs although its Riccati recursion has the exact point after 1-2
+    # iterations (measured); the point is then verified here (dynamics, stationarity).
+    "hpipm": {"error_on_fail": False, "hpipm": {"mode": "robust", "iter_max": 100,
+                                                "res_g_max": 1e-6, "res_b_max": 1e-6,
+                                                "res_d_max": 1e-6, "res_m_max": 1e-6}},
+    "qpoases": {"printLevel": "none", "sparse": True, "error_on_fail": False},
+    "osqp": {"error_on_fail": False, "osqp": {"eps_abs": 1e-12, "eps_rel": 1e-12, "max_iter": 200000, "polish": True,
+                      "verbose": False}},
+    "proxqp": {"error_on_fail": False, "proxqp": {"eps_abs": 1e-11, "max_iter": 10000}},
+    "daqp": {"error_on_fail": False},
+    "ipopt": {"ipopt": {"tol": 1e-12, "print_level": 0, "hessian_constant": "yes",
+                        "jac_c_constant": "yes", "jac_d_constant": "yes",
+                        "mehrotra_algorithm": "yes", "sb": "yes"}, "print_time": False},
+    "fatrop": {"structure_detection": "auto", "print_time": False, "fatrop": {"print_level": 0, "tol": 1e-11}},
+}
+
+
+def _merge(a, b):
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _solve_qp(qp, solver, options):
+    opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
+    H, A = _casadi_sparse(qp.H), _casadi_sparse(qp.A)
+    n, nc = qp.H.shape[0], qp.A.shape[0]
+    t0 = time.perf_counter()
+    if solver in QP_SOLVERS:
+        if solver == "hpipm":
+            opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)
+            A, perm = _hpipm_rows(qp)
+            b = qp.b[perm]
+        else:
+            b, perm = qp.b, np.arange(nc)
+        S = ca.conic("fh", solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        t1 = time.perf_counter()
+        sol = S(h=H, g=qp.g, a=A, lba=b, uba=b, lbx=-np.inf * np.ones(n), ubx=np.inf * np.ones(n))
+        t2 = time.perf_counter()
+        stats = dict(S.stats())
+        stats["lam"] = np.empty(nc)
+        stats["lam"][perm] = np.array(sol["lam_a"]).ravel()
+        return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
+    w = ca.MX.sym("w", n)
+    f = 0.5 * ca.dot(w, ca.mtimes(H, w)) + ca.dot(ca.DM(qp.g), w)
+    g = ca.mtimes(A, w)
+    if solver == "fatrop":
+        opts = _merge({"equality": [True] * nc}, opts)
+    S = ca.nlpsol("fh", solver, {"x": w, "f": f, "g": g}, opts)
+    t1 = time.perf_counter()
+    sol = S(x0=np.zeros(n), lbg=qp.b, ubg=qp.b)
+    t2 = time.perf_counter()
+    stats = dict(S.stats())
+    stats["lam"] = np.array(sol["lam_g"]).ravel()
+    return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
+
+
+def _hpipm_rows(qp):
+    """Rows reordered to [gap_0, lincon_0, gap_1, lincon_1, ...] as HPIPM's interface expects.
+
+    The assembly puts, per stage, the ng lincon rows first and the N gap rows
+    after them; shooting has no lincon rows, so its order is unchanged.
+    """
+    perm, row = [], 0
+    N = qp.nx[-1]
+    for k in range(len(qp.nu) - 1):
+        ng = qp.ng[k]
+        lin = np.arange(row, row + ng)
+        gap = np.arange(row + ng, row + ng + N)
+        perm += [gap, lin]
+        row += ng + N
+    perm = np.concatenate(perm) if perm else np.arange(qp.A.shape[0])
+    return _casadi_sparse(qp.A[perm]), perm

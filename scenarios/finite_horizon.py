@@ -1,0 +1,190 @@
+"""The analytic-vs-numerical comparison of issue 6: transcriptions vs Riccati ODE vs J_inf."""
+
+import time
+
+import numpy as np
+import scipy.linalg as sla
+
+from ocp.riccati_ode import riccati_ode_closed_form
+from ocp.simulation import centralized_cost_weight, van_loan_cost
+from ocp.transcription import Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers
+
+__all__ = ["finite_horizon_section", "SHOOTING_TARGET"]
+
+#: Relative agreement with the Riccati ODE that the shooting refinement aims for.
+SHOOTING_TARGET = 1e-6
+#: Largest shooting mesh the refinement tries, and the solver it uses: ipopt's set-up
+#: scales linearly in the intervals, HPIPM's through CasADi about quadratically (measured:
+#: 0.55 s at 200, 32 s at 2000 intervals on paper_3x3), see README.
+REFINE_MAX_INTERVALS = 8000
+REFINE_SOLVER = "ipopt"
+
+
+def _row(Tf, res, J_T, seconds):
+    return {"Tf": Tf, "method": res.method, "intervals": res.intervals, "solver": res.solver,
+            "status": res.status, "solver_status": res.solver_status, "cost": res.cost,
+            "riccati_ode_cost": J_T,
+            "relative_gap": (res.cost - J_T) / J_T if res.cost is not None and J_T else None,
+            "dynamics_violation": res.dynamics_violation,
+            "stationarity": res.extra.get("stationarity"),
+            "seconds": seconds, "seconds_solve": res.seconds_solve}
+
+
+def _timed_solve(fh, method, solver):
+    t0 = time.perf_counter()
+    r = fh.solve(method, solver)
+    return r, time.perf_counter() - t0
+
+
+def _perturbation_check(fh, res, rng, n_trials=8):
+    """Random admissible perturbations of the optimal input never lower the cost.
+
+    Perturbs v on every interval, propagates the exact ZOH dynamics for the
+    state, and evaluates the exact transcribed cost; returns the smallest
+    relative cost increase seen (>= 0 up to rounding if the point is optimal).
+    """
+    qp = fh.transcribe(MultipleShooting(res.intervals))
+    pr = fh.problem
+    N, m, K = pr.N, pr.m, res.intervals
+    w0 = np.zeros(qp.H.shape[0])
+    iu = np.arange(K) * (N + m)
+    ix = np.arange(1, K + 1) * (N + m) - N
+    for k in range(K):
+        w0[iu[k]:iu[k] + m] = res.v[k]
+        w0[ix[k]:ix[k] + N] = res.x[k + 1]
+    cost0 = 0.5 * w0 @ (qp.H @ w0) + qp.g @ w0 + qp.c
+    # the transcription's own propagation: solve A w = b for the states given v
+    worst = np.inf
+    for _ in range(n_trials):
+        scale = rng.choice([1e-3, 1e-1, 1.0]) * (np.abs(res.v).max() + 1e-12)
+        V = res.v + scale * rng.normal(size=res.v.shape)
+        w = w0.copy()
+        xk = fh.xbar0.copy()
+        Phi = None
+        # reconstruct Phi, Gamma from the first gap rows of A: A[:, u0] = Gamma, A[N:2N, x1] = Phi
+        Gam = qp.A[:N, iu[0]:iu[0] + m].toarray()
+        Phi = -qp.A[N:2 * N, ix[0]:ix[0] + N].toarray() if K > 1 else sla.expm(pr.Abar * fh.Tf / K)
+        for k in range(K):
+            w[iu[k]:iu[k] + m] = V[k]
+            xk = Phi @ xk + Gam @ V[k]
+            w[ix[k]:ix[k] + N] = xk
+        c = 0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c
+        worst = min(worst, (c - cost0) / abs(cost0))
+    return float(worst)
+
+
+def finite_horizon_section(sc, ric, cl, progress=lambda m: None):
+    """Rows for every horizon and method, the Riccati ODE, J_inf and the optimality checks."""
+    pr, x0 = sc.problem, sc.xbar0
+    spec = sc.horizons
+    J_inf = 0.5 * float(x0 @ ric.P @ x0)
+    have = set(available_solvers())
+    rows, ode = [], []
+    solvers = [s for s in spec.solvers]
+    rng = np.random.default_rng(12345)
+    K_fb = ric.gain
+    At = pr.Abar - pr.Bbar @ K_fb
+    Mfb = centralized_cost_weight(pr, ric.P)
+    shooting_needed, v_gaps, trunc = [], [], []
+    perturb = None
+    order_rows = []
+    for Tf in spec.Tf:
+        progress(f"horizon T_f = {Tf:g}")
+        t0 = time.perf_counter()
+        P0 = riccati_ode_closed_form(pr, ric.P, Tf)
+        J_T = 0.5 * float(x0 @ P0 @ x0)
+        ode.append({"Tf": Tf, "cost": J_T, "seconds": time.perf_counter() - t0})
+        # cost of the infinite-horizon feedback truncated at Tf must be >= J_T
+        _, Gfb = van_loan_cost(At, Mfb, Tf)
+        trunc.append({"Tf": Tf, "feedback_cost_truncated": 0.5 * float(x0 @ Gfb @ x0),
+                      "riccati_ode_cost": J_T})
+        fh = FiniteHorizonOCP(pr, x0, Tf)
+        K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
+        for s in solvers:
+            if s not in have:
+                rows.append({"Tf": Tf, "method": "multiple_shooting", "intervals": K0, "solver": s,
+                             "status": "failed: plugin not available", "cost": None,
+                             "riccati_ode_cost": J_T, "seconds": 0.0})
+                continue
+            r, secs = _timed_solve(fh, MultipleShooting(K0), s)
+            rows.append(_row(Tf, r, J_T, secs))
+        # refine shooting until it agrees with the Riccati ODE (error ~ C h^2, measured)
+        main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
+        r, secs = _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)
+        K = K0
+        for _ in range(4):
+            if not r.success:
+                break
+            gap = abs(r.cost - J_T) / J_T
+            K_est = int(np.ceil(K * np.sqrt(gap / SHOOTING_TARGET)))   # error ~ C h^2 (measured)
+            if gap <= SHOOTING_TARGET or K >= REFINE_MAX_INTERVALS:
+                break
+            K = int(np.ceil(K * min(max(np.sqrt(gap / (0.5 * SHOOTING_TARGET)), 2.0), 64.0)))
+            K = min(K, REFINE_MAX_INTERVALS)
+            r, secs = _timed_solve(fh, MultipleShooting(K), REFINE_SOLVER)
+            row = _row(Tf, r, J_T, secs)
+            row["method"] = "multiple_shooting_refined"
+            rows.append(row)
+        gap_last = abs(r.cost - J_T) / J_T if r.success else None
+        shooting_needed.append({"Tf": Tf, "intervals": K, "solver": REFINE_SOLVER,
+                                "intervals_needed_estimate": int(np.ceil(K * np.sqrt(
+                                    gap_last / SHOOTING_TARGET))) if gap_last else None,
+                                "relative_gap": (r.cost - J_T) / J_T if r.success else None,
+                                "meets_target": bool(r.success and abs(r.cost - J_T) / J_T
+                                                     <= SHOOTING_TARGET)})
+        if r.success:
+            half = r.t_u <= Tf / 2
+            h = Tf / r.intervals
+            xs = np.array([sla.expm(At * (t + h / 2)) @ x0 for t in r.t_u[half][::max(1, half.sum() // 200)]])
+            vfb = -(K_fb @ xs.T).T
+            vms = r.v[half][::max(1, half.sum() // 200)]
+            v_gaps.append({"Tf": Tf, "intervals": r.intervals,
+                           "sup_gap_first_half": float(np.abs(vms - vfb).max()),
+                           "relative": float(np.abs(vms - vfb).max() / np.abs(vfb).max())})
+            if perturb is None and Tf >= min(spec.Tf):
+                rr = fh.solve(MultipleShooting(K0), main)
+                if rr.success:
+                    perturb = _perturbation_check(fh, rr, rng)
+        # collocation under mesh refinement: observed order
+        base = max(int(np.ceil(spec.intervals_per_unit * Tf / 4)), 2)
+        errs = []
+        for f in spec.refine:
+            meth = Collocation(base * f, spec.degree, spec.collocation)
+            rc, secs = _timed_solve(fh, meth, main)
+            row = _row(Tf, rc, J_T, secs)
+            row["method"] = f"collocation_{spec.collocation}{spec.degree}"
+            rows.append(row)
+            errs.append((base * f, abs(rc.cost - J_T) / J_T if rc.success else None))
+        orders = []
+        for (k1, e1), (k2, e2) in zip(errs, errs[1:]):
+            if e1 and e2 and e1 > 1e-13 and e2 > 1e-13:
+                orders.append(float(np.log(e1 / e2) / np.log(k2 / k1)))
+            else:
+                orders.append(None)
+        order_rows.append({"Tf": Tf, "intervals": [k for k, _ in errs], "relative_errors":
+                           [e for _, e in errs], "observed_orders": orders})
+    # decay of J_inf - J_T against the predicted rate 2 * slowest closed-loop rate
+    Ts = np.array([o["Tf"] for o in ode])
+    gaps = np.array([J_inf - o["cost"] for o in ode])
+    ok = gaps > 1e-11 * J_inf
+    observed = None
+    if ok.sum() >= 2:
+        i1, i2 = np.flatnonzero(ok)[-2:]
+        observed = float(-np.log(gaps[i2] / gaps[i1]) / (Ts[i2] - Ts[i1]))
+    costs = [o["cost"] for o in ode]
+    opt = {"cost_infinite": J_inf,
+           "feedback_cost_simulated": None if cl is None else None,
+           "max_gap_largest_Tf": float(abs(J_inf - ode[-1]["cost"]) / J_inf),
+           "J_T_increasing": bool(all(b >= a - 1e-12 * J_inf for a, b in zip(costs, costs[1:]))),
+           "J_T_below_J_inf": bool(all(c <= J_inf * (1 + 1e-12) for c in costs)),
+           "decay_rate_predicted": 2 * cl.slowest_rate if cl is not None else None,
+           "decay_rate_observed": observed,
+           "truncated_feedback_at_least_J_T": bool(all(
+               t["feedback_cost_truncated"] >= t["riccati_ode_cost"] * (1 - 1e-10) for t in trunc)),
+           "truncated_feedback": trunc,
+           "perturbation_min_relative_increase": perturb,
+           "shooting_intervals_needed": shooting_needed,
+           "collocation_orders": order_rows,
+           "input_convergence": v_gaps,
+           "riccati_ode": ode}
+    return rows, opt
