@@ -27,7 +27,7 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine"},
-    "lmi": {"enabled", "codesign", "max_seconds"},
+    "lmi": {"enabled", "codesign", "max_size"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
             "graph": {"kind"}, "system": {"a", "leaders"}}
@@ -335,7 +335,7 @@ def parse_scenario(data, path="<scenario>"):
         if k in lt and not isinstance(lt[k], bool):
             rd.fail(f"[lmi] {k}", "expected true or false")
     lmi = {"enabled": lt.get("enabled", True), "codesign": lt.get("codesign", True),
-           "max_seconds": rd.number(lt, "lmi", "max_seconds", default=120.0, positive=True)}
+           "max_size": rd.integer(lt, "lmi", "max_size", default=64, minimum=1)}
     return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, data)
 
 

@@ -211,6 +211,69 @@ def observer_section(sc, ric, cl, progress=_quiet):
                        "threshold": thr}
 
 
+CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
+            "codesign_per_leader", "exact_threshold")
+
+
+def chi_section(sc, octx, progress=_quiet):
+    """The chi ladder of issue 4: bound (16) -> LMI rungs -> co-design -> exact threshold."""
+    from lmi.chi import closed_form_fixed_T, codesign, lmi_fixed_T, lmi_schur
+    from ocp.observer import paper_chi_bound, stability_threshold
+
+    if octx is None:
+        return not_applicable("no distributed observer (see observer.reason)", CHI_KEYS)
+    pr, des = sc.problem, octx["design"]
+    lam_T = float(np.linalg.eigvalsh(des.T).min())
+    out = {"lambda2": pr.lambda2}
+    chi, eff, cert, secs, why = {}, {}, {}, {}, {}
+    t0 = time.perf_counter()
+    chi["paper_bound"] = paper_chi_bound(des)
+    secs["paper_bound"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chi["closed_form_fixed_T"] = closed_form_fixed_T(des, pr.N)[0]
+    secs["closed_form_fixed_T"] = time.perf_counter() - t0
+    thr = octx["threshold"]
+    chi["exact_threshold"] = thr.get("threshold")
+    secs["exact_threshold"] = None
+    for k in ("paper_bound", "closed_form_fixed_T", "exact_threshold"):
+        eff[k] = chi[k] / lam_T if chi[k] is not None else None
+        cert[k] = None   # closed forms: exact numbers, not solver certificates
+        why[k] = "closed form / spectral bisection"
+    size = pr.m * pr.N
+    limit = int(sc.lmi.get("max_size", 64))
+    lmis = {"lmi_schur": lambda: lmi_schur(pr, des), "lmi_fixed_T": lambda: lmi_fixed_T(pr, des),
+            "codesign_common": lambda: codesign(pr, des, per_leader=False),
+            "codesign_per_leader": lambda: codesign(pr, des, per_leader=True)}
+    thresholds = {}
+    for k, fn in lmis.items():
+        if not sc.lmi.get("enabled", True) or (k.startswith("codesign") and not sc.lmi.get("codesign", True)):
+            chi[k], eff[k], cert[k], secs[k], why[k] = None, None, False, None, "disabled in [lmi]"
+            continue
+        if size > limit:
+            chi[k], eff[k], cert[k], secs[k] = None, None, False, None
+            why[k] = (f"not attempted: LMI dimension m(n+m) = {size} exceeds [lmi] max_size = {limit} "
+                      "(Clarabel's dense PSD block costs ~70 s per rung at 112, measured)")
+            continue
+        progress(f"LMI {k}")
+        r = fn()
+        chi[k], eff[k], cert[k], secs[k], why[k] = r.chi, r.effective_gain, r.certified, r.seconds, r.reason
+        if r.certified and k.startswith("codesign"):
+            th = stability_threshold(pr, des, r.T_list)
+            if th.get("threshold"):
+                thresholds[k] = {"threshold": th["threshold"], "effective_gain": th["threshold"] * max(
+                    np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in r.T_list)}
+    out.update({k: chi.get(k) for k in CHI_KEYS})
+    out["effective_gain"] = {k: eff.get(k) for k in CHI_KEYS}
+    out["certified"] = {k: cert.get(k) for k in CHI_KEYS}
+    out["seconds"] = {k: secs.get(k) for k in CHI_KEYS}
+    out["reason"] = {k: why.get(k) for k in CHI_KEYS}
+    out["codesign_thresholds"] = thresholds
+    out["ratio_to_exact_threshold"] = {
+        k: (chi[k] / chi["exact_threshold"] if chi.get(k) and chi["exact_threshold"] else None)
+        for k in CHI_KEYS}
+    return out
+
+
 def run_scenario(sc, sections=SECTIONS, progress=_quiet):
     """Run the requested sections of a scenario. Returns (results dict, context dict).
 
@@ -226,6 +289,8 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet):
         obs, dist, octx = observer_section(sc, ric, cl, progress)
         res["observer"], res["distributed"] = obs, dist
         ctx["observer"] = octx
+    if "chi" in sections:
+        res["chi"] = chi_section(sc, ctx.get("observer"), progress)
     if "finite_horizon" in sections:
         if ric is None or not ric.success:
             res["finite_horizon"] = []

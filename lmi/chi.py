@@ -1,0 +1,289 @@
+"""The coupling-gain condition of Section 4 as cvxpy LMIs, certified a posteriori.
+
+Ladder of conditions on chi (each is sufficient for Theorem 2; each removes
+one relaxation of the previous one):
+
+1. ``lmi_schur``: the Schur-complement condition (15) with the lambda_2
+   relaxation, [[W, -X], [-X^T, 2 chi lambda_2 I - Phi]] > 0, W = I,
+   X = Lambda~ + T~ K. Its minimal chi equals the bound (16) (closed form).
+2. ``lmi_fixed_T``: the exact Lyapunov condition for the paper's T,
+   Phi - 2 chi (L_1 (x) I) < 0 (eq. 14), posed after eliminating the
+   consensus subspace 1_m (x) R^{n+m} on which L_1 (x) I vanishes; closed form:
+   a generalised eigenvalue problem (:func:`closed_form_fixed_T`).
+3. ``codesign_common`` / ``codesign_per_leader``: T (or T_j per leader, used
+   as chi T_j^{-1} in eq. 10) as decision variables with chi:
+   blkdiag(Lambda_j(T_j)) + T_bar K + K^T T_bar - 2 chi (L_1 (x) I) < 0,
+   T_j >= I, minimising chi, which then bounds the effective gain
+   chi * lambda_max(T_j^{-1}).
+
+Every result is verified independently of the solver (:func:`certify`).
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from ocp.linalg import spectral_abscissa
+from ocp.observer import error_matrix
+
+__all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
+           "codesign", "certify", "consensus_basis"]
+
+#: Relative margin used for strict inequalities (times the data's scale).
+MARGIN = 1e-7
+
+
+@dataclass
+class ChiResult:
+    """One rung of the chi ladder.
+
+    Attributes
+    ----------
+    key : str
+    chi : float or None
+        The (inflated) chi that was certified, or the solver's value if not certified.
+    T_list : list of ndarray
+        The Lyapunov matrices the observer uses with this chi.
+    effective_gain : float
+        chi * max_j lambda_max(T_j^{-1}).
+    certified : bool
+    reason : str
+        Why it is (not) certified.
+    solver_status : str
+    seconds : float
+    checks : dict
+    """
+
+    key: str
+    chi: object
+    T_list: list
+    effective_gain: object
+    certified: bool
+    reason: str
+    solver_status: str
+    seconds: float
+    checks: dict = field(default_factory=dict)
+
+
+def consensus_basis(L1, N):
+    """Orthonormal U = [U_c, U_r] with U_c = (1/sqrt m) 1_m (x) I_N and U_r spanning its complement.
+
+    U_r^T (L1 (x) I) U_r = diag(mu_2..mu_m) (x) I_N with mu the Laplacian's non-zero eigenvalues.
+    Returns (U_c, U_r, mu) — mu sorted, of length m - 1.
+    """
+    w, V = np.linalg.eigh(L1)
+    m = L1.shape[0]
+    # the eigenvector of 0 is +-1/sqrt(m); force it exactly
+    Vr = V[:, 1:]
+    Vr = Vr - np.outer(np.ones(m) / m, np.ones(m) @ Vr)
+    Vr, _ = np.linalg.qr(Vr)
+    mu = np.diag(Vr.T @ L1 @ Vr)
+    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
+    Ur = np.kron(Vr, np.eye(N))
+    return Uc, Ur, mu
+
+
+def _sym(M):
+    return (M + M.T) / 2
+
+
+def _status_ok(prob):
+    return prob.status == cp.OPTIMAL
+
+
+def closed_form_schur(design):
+    """Minimal chi of the Schur LMI = the bound (16): lambda_max(Phi + X^T X) / (2 lambda_2)."""
+    X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
+    return float(np.linalg.eigvalsh(_sym(design.Phi + X.T @ X)).max() / (2 * design.lambda2))
+
+
+def closed_form_fixed_T(design, N):
+    """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T (generalised eigenvalue).
+
+    In the basis [U_c, U_r], L_1 (x) I = blkdiag(0, D), D = diag(mu) (x) I. The
+    condition is Phi_cc < 0 and 2 chi D > S := Phi_rr - Phi_rc Phi_cc^{-1} Phi_cr,
+    so chi* = lambda_max(D^{-1/2} S D^{-1/2}) / 2. Returns (chi*, lambda_max(Phi_cc)).
+    """
+    Uc, Ur, mu = consensus_basis(design.L1, N)
+    P = design.Phi
+    Pcc, Pcr, Prr = Uc.T @ P @ Uc, Uc.T @ P @ Ur, Ur.T @ P @ Ur
+    top = float(np.linalg.eigvalsh(_sym(Pcc)).max())
+    S = _sym(Prr - Pcr.T @ np.linalg.solve(Pcc, Pcr))
+    d = np.kron(mu, np.ones(N)) ** -0.5
+    return float(np.linalg.eigvalsh(_sym(d[:, None] * S * d[None, :])).max() / 2), top
+
+
+def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng_seed=0):
+    """Independent verification of a chi certificate.
+
+    ``lmi_matrix`` is the LMI's matrix rebuilt in numpy from the returned
+    point; ``sign`` is +1 (must be positive definite) or -1 (negative
+    definite). Checks: (1) its extreme eigenvalue has the required sign with a
+    margin of 1e-9 relative to its norm; (2) W^(chi) built from the T_j is
+    Hurwitz; (3) a simulation of the error system from a seeded random e(0)
+    decays by 1e-3 over 20 / rate. The eigenvalue margin is 50 n eps ||M||, the
+    level below which rounding could flip the sign.
+    """
+    checks = {}
+    M = _sym(lmi_matrix)
+    ev = np.linalg.eigvalsh(M)
+    nrm = max(np.abs(ev).max(), 1e-300)
+    extreme = ev.min() if sign > 0 else -ev.max()
+    checks["lmi_extreme_eigenvalue_relative"] = float(extreme / nrm)
+    W = error_matrix(problem, design, chi, T_list)
+    a = spectral_abscissa(W)
+    checks["error_spectral_abscissa"] = a
+    if extreme <= 50 * M.shape[0] * np.finfo(float).eps * nrm:   # above rounding level
+        return False, f"LMI matrix not {'positive' if sign > 0 else 'negative'} definite at the " \
+                      f"returned point (extreme eigenvalue {extreme:.2e}, norm {nrm:.2e})", checks
+    if a >= 0:
+        return False, f"W(chi) not Hurwitz (spectral abscissa {a:.2e})", checks
+    T = t_sim or 20.0 / (-a)
+    e0 = np.random.default_rng(rng_seed).normal(size=W.shape[0])
+    w, V = np.linalg.eig(W)
+    eT = (V @ (np.exp(w * T) * np.linalg.solve(V, e0))).real
+    ratio = float(np.linalg.norm(eT) / np.linalg.norm(e0))
+    checks["simulated_decay"] = ratio
+    checks["simulated_time"] = T
+    if not ratio < 1e-3:
+        return False, f"simulated error did not decay (ratio {ratio:.2e} after {T:.3g})", checks
+    return True, "LMI eigenvalues, Hurwitz W(chi) and a simulation agree", checks
+
+
+INFLATION_LADDER = (1e-6, 1e-5, 1e-4, 1e-3)
+
+
+def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):
+    """Certify chi*(1 + delta) for the smallest delta of the ladder that passes."""
+    last = (False, "not tried", {})
+    for delta in INFLATION_LADDER:
+        c = chi_star * (1 + delta)
+        ok, why, checks = certify(problem, design, key, c, T_list, build(c), sign)
+        checks["inflation"] = delta
+        last = (ok, why, checks, c)
+        if ok:
+            return c, ok, why, checks
+    return last[3], last[0], last[1], last[2]
+
+
+def _solve(prob, solver):
+    kw = {"solver": solver}
+    if solver == cp.CLARABEL:
+        kw.update(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=300)
+    try:
+        prob.solve(**kw)
+    except cp.error.SolverError as exc:
+        return f"solver error: {exc}"
+    return prob.status
+
+
+def lmi_schur(problem, design, solver=cp.CLARABEL):
+    """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation)."""
+    t0 = time.perf_counter()
+    N, m = problem.N, problem.m
+    X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
+    s = max(np.linalg.norm(design.Phi, 2), np.linalg.norm(X, 2) ** 2, 1.0)   # data scale
+    chi = cp.Variable()
+    # [[I, -X], [-X^T, 2 chi l2 I - Phi]] / block-scaled: rows of X scaled by 1/sqrt(s)
+    Xs = X / np.sqrt(s)
+    Ps = _sym(design.Phi) / s
+    l2 = design.lambda2
+    blk = cp.bmat([[np.eye(N), -Xs], [-Xs.T, (2 * l2 / s) * chi * np.eye(m * N) - Ps]])
+    cons = [_sym_expr(blk) >> MARGIN * np.eye(N + m * N)]
+    prob = cp.Problem(cp.Minimize(chi), cons)
+    st = _solve(prob, solver)
+    secs = time.perf_counter() - t0
+    T_list = [design.T] * m
+    if st != cp.OPTIMAL or chi.value is None:
+        return ChiResult("lmi_schur", None, T_list, None, False, f"solver status {st}", str(st), secs)
+    build = lambda c: np.block([[np.eye(N), -X], [-X.T, 2 * c * l2 * np.eye(m * N) - design.Phi]])  # noqa: E731
+    c, ok, why, checks = _certify_ladder(problem, design, "lmi_schur", float(chi.value), None,
+                                         build, +1)
+    return ChiResult("lmi_schur", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
+                     str(st), time.perf_counter() - t0, checks)
+
+
+def _sym_expr(E):
+    return (E + E.T) / 2
+
+
+def lmi_fixed_T(problem, design, solver=cp.CLARABEL):
+    """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated."""
+    t0 = time.perf_counter()
+    N, m = problem.N, problem.m
+    # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the
+    # condition is the Schur complement 2 chi D - S > 0, scaled by D^{-1/2} on both sides
+    Uc, Ur, mu = consensus_basis(design.L1, N)
+    P = design.Phi
+    Pcc, Pcr, Prr = Uc.T @ P @ Uc, Uc.T @ P @ Ur, Ur.T @ P @ Ur
+    S = _sym(Prr - Pcr.T @ np.linalg.solve(Pcc, Pcr))
+    dh = np.kron(mu, np.ones(N)) ** -0.5
+    St = _sym(dh[:, None] * S * dh[None, :])
+    s = max(np.linalg.norm(St, 2), 1.0)
+    chi = cp.Variable()
+    k = St.shape[0]
+    prob = cp.Problem(cp.Minimize(chi), [(2 / s) * chi * np.eye(k) - St / s >> MARGIN * np.eye(k)])
+    st = _solve(prob, solver)
+    secs = time.perf_counter() - t0
+    T_list = [design.T] * m
+    if st != cp.OPTIMAL or chi.value is None:
+        return ChiResult("lmi_fixed_T", None, T_list, None, False, f"solver status {st}", str(st), secs)
+    build = lambda c: design.Phi - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
+    c, ok, why, checks = _certify_ladder(problem, design, "lmi_fixed_T", float(chi.value), None,
+                                         build, -1)
+    return ChiResult("lmi_fixed_T", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
+                     str(st), time.perf_counter() - t0, checks)
+
+
+def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
+    """Co-design T_j (per leader, or one common T) and chi: minimise chi s.t. T_j >= I and
+
+    blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar
+    - 2 chi (L_1 (x) I) < 0,
+
+    posed in the consensus basis [U_c, U_r]. With T_j >= I the effective gain
+    chi lambda_max(T_j^{-1}) is at most chi.
+    """
+    t0 = time.perf_counter()
+    N, m = problem.N, problem.m
+    key = "codesign_per_leader" if per_leader else "codesign_common"
+    Uc, Ur, mu = consensus_basis(design.L1, N)
+    U = np.hstack([Uc, Ur])
+    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Kc = design.K_coupling
+    s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+    if per_leader:
+        Ts = [cp.Variable((N, N), symmetric=True) for _ in range(m)]
+    else:
+        Tc = cp.Variable((N, N), symmetric=True)
+        Ts = [Tc] * m
+    chi = cp.Variable()
+    Tbar = cp.bmat([[Ts[j] if j == k else np.zeros((N, N)) for k in range(m)] for j in range(m)])
+    Lam = cp.bmat([[(Acl[j].T @ Ts[j] + Ts[j] @ Acl[j]) / s if j == k else np.zeros((N, N))
+                    for k in range(m)] for j in range(m)])
+    TK = Tbar @ (Kc / s)
+    D = np.zeros(m * N)
+    D[N:] = np.kron(mu, np.ones(N))
+    expr = U.T @ (Lam + TK + TK.T) @ U - (2 / s) * chi * np.diag(D)
+    cons = [_sym_expr(expr) << -MARGIN * np.eye(m * N)]
+    cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
+    prob = cp.Problem(cp.Minimize(chi), cons)
+    st = _solve(prob, solver)
+    secs = time.perf_counter() - t0
+    if st != cp.OPTIMAL or chi.value is None:
+        return ChiResult(key, None, None, None, False, f"solver status {st}", str(st), secs)
+    T_list = [_sym(T.value) for T in Ts]
+    Tb = sla.block_diag(*T_list)
+    Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
+    base = Lnum + Tb @ Kc + Kc.T @ Tb
+    build = lambda c: base - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
+    c, ok, why, checks = _certify_ladder(problem, design, key, float(chi.value), T_list, build, -1)
+    tmin = [np.linalg.eigvalsh(T).min() for T in T_list]
+    checks["T_min_eigenvalue"] = float(min(tmin))
+    if ok and min(tmin) < 1 - 1e-6:
+        ok, why = False, f"T_j >= I violated at the returned point (min eigenvalue {min(tmin):.3e})"
+    return ChiResult(key, c, T_list, c / min(tmin), ok, why, str(st), time.perf_counter() - t0,
+                     checks)

@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from ocp import minimal_psd_riccati
+from ocp.riccati_ode import finite_horizon_value, riccati_ode_radau
+from ocp.transcription import Collocation, FiniteHorizonOCP, MultipleShooting
+
+
+@pytest.fixture(scope="module")
+def paper_solved():
+    from scenarios import load_scenario
+    sc = load_scenario("paper_3x3")
+    pr = sc.problem
+    return sc, pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+
+
+@pytest.mark.parametrize("Tf", [0.5, 3.0, 12.0])
+def test_riccati_ode_closed_form_against_radau(paper_solved, Tf):
+    sc, pr, ric = paper_solved
+    P, ok = riccati_ode_radau(pr, Tf)
+    assert ok
+    J_radau = 0.5 * sc.xbar0 @ P @ sc.xbar0
+    assert finite_horizon_value(pr, ric.P, sc.xbar0, Tf) == pytest.approx(J_radau, rel=1e-9)
+
+
+def test_J_T_increases_to_J_inf(paper_solved):
+    sc, pr, ric = paper_solved
+    J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
+    Js = [finite_horizon_value(pr, ric.P, sc.xbar0, T) for T in (1, 2, 5, 10, 20, 60)]
+    assert all(b >= a for a, b in zip(Js, Js[1:]))
+    assert Js[-1] <= J_inf * (1 + 1e-13)
+    assert Js[-1] == pytest.approx(J_inf, rel=1e-10)
+
+
+@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp"])
+def test_shooting_solvers_agree_and_converge_h2(paper_solved, solver):
+    sc, pr, ric = paper_solved
+    Tf = 2.0
+    J_T = finite_horizon_value(pr, ric.P, sc.xbar0, Tf)
+    fh = FiniteHorizonOCP(pr, sc.xbar0, Tf)
+    gaps = []
+    for K in (40, 80):
+        r = fh.solve(MultipleShooting(K), solver)
+        assert r.success, r.status
+        assert r.dynamics_violation < 1e-10
+        gaps.append((r.cost - J_T) / J_T)
+    # ZOH restricts v, so the transcription's optimum is above J_T, with error ~ h^2
+    assert gaps[0] > gaps[1] > 0
+    assert np.log2(gaps[0] / gaps[1]) == pytest.approx(2.0, abs=0.15)
+
+
+def test_collocation_converges_at_radau_order(paper_solved):
+    sc, pr, ric = paper_solved
+    Tf = 2.0
+    J_T = finite_horizon_value(pr, ric.P, sc.xbar0, Tf)
+    fh = FiniteHorizonOCP(pr, sc.xbar0, Tf)
+    errs = []
+    for K in (8, 16):
+        r = fh.solve(Collocation(K, 2, "radau"), "hpipm")
+        assert r.success, r.status
+        errs.append(abs(r.cost - J_T) / J_T)
+    # Radau IIA with 2 points: order 2d - 1 = 3
+    assert np.log2(errs[0] / errs[1]) == pytest.approx(3.0, abs=0.5)
+
+
+def test_failed_solver_is_a_failed_row(paper_solved):
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
+    r = fh.solve(MultipleShooting(20), "ipopt", {"ipopt": {"max_iter": 0}})
+    assert not r.success and r.cost is None
