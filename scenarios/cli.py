@@ -63,8 +63,41 @@ def format_summary(res):
                  f"{c['p_simulated']:.10g} (paper: ~3.3)")
         L.append(f"  zero eigenvalue |.|/||A~|| = {c['zero_eigenvalue_relative']:.1e}, "
                  f"slowest rate {c['slowest_rate']:.6g}, xbar0 in U1(p0={c['p0']}): {_fmt(c['in_U1'])}")
-    for extra in res.get("_summary_extra", []):
-        L.append(extra)
+    o, d = res.get("observer"), res.get("distributed")
+    if o is not None:
+        if o.get("status") != "ok":
+            L.append(f"distributed observer: not applicable: {o.get('reason')}")
+        else:
+            L.append(f"distributed observer: chi used {o['chi_used']:.6g} ({o['chi_choice']}); bound (16) "
+                     f"evaluates to {o['chi_paper_bound']:.6g}; exact threshold of W(chi) "
+                     f"{_fmt(o['exact_threshold'])}")
+            if d.get("status") == "ok":
+                L.append(f"  Theorem 3: p predicted {d['p_predicted']:.10g}, simulated "
+                         f"{d['p_simulated']:.10g} (relative gap {d['relative_gap']:.1e}); "
+                         f"estimation error at the end {d['estimation_error_final']:.1e} of its start")
+            else:
+                L.append(f"  distributed loop: {d.get('reason')}")
+    c = res.get("chi")
+    if c is not None and c.get("status") != "not_applicable":
+        L.append("chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):")
+        from .runner import CHI_KEYS
+        for k in CHI_KEYS:
+            cert = c["certified"][k]
+            L.append(f"  {k:22s} {_fmt(c[k], '.6g'):>14s} {_fmt(c['effective_gain'][k], '.4g'):>12s} "
+                     f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
+                     f"{_fmt(c['ratio_to_exact_threshold'][k], '.4g'):>10s}"
+                     + ("" if cert is not False else f"  [{c['reason'][k]}]"))
+    fh = res.get("finite_horizon")
+    if fh:
+        opt = res["optimality"]
+        L.append(f"finite horizon: {len(fh)} transcription rows, "
+                 f"{sum(1 for r in fh if r['status'] == 'solved')} solved; J_inf = {opt['cost_infinite']:.10g}, "
+                 f"|J_inf - J_T|/J_inf at the largest T_f = {opt['max_gap_largest_Tf']:.1e}; "
+                 f"J_T increasing: {_fmt(opt['J_T_increasing'])}")
+        for r in opt["shooting_intervals_needed"]:
+            L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals is within "
+                     f"{_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
+                     f" (1e-6 needs ~{r['intervals_needed_estimate']})")
     L.append(f"total {res['seconds_total']:.1f} s")
     return "\n".join(L)
 

@@ -78,3 +78,32 @@ def test_run_failing_assumption_still_reports(tmp_path, capsys):
     assert res["centralized"]["status"] == "not_applicable"
     assert "Assumption 2" in res["centralized"]["reason"]
     assert res["riccati"]["relative_residual"] <= 1e-10
+
+
+def test_end_to_end_small_scenario(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "path_5", "--out", str(out), "--quiet",
+                 "--sections", "core,observer,chi"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    for k in ("connected", "pattern_equilibrium", "controllable", "observable",
+              "leader_graph_connected"):
+        assert res["assumptions"][k]["holds"] is True
+    assert res["riccati"]["relative_residual"] <= 1e-10
+    c = res["centralized"]
+    assert c["cost_simulated"] == pytest.approx(c["cost_analytic"], rel=1e-9)
+    assert c["p_simulated"] == pytest.approx(c["p_predicted"], rel=1e-8)
+    d = res["distributed"]
+    assert d["estimation_error_final"] <= 1e-8
+    assert d["p_simulated"] == pytest.approx(d["p_predicted"], rel=1e-6)
+    assert res["chi"]["certified"]["lmi_fixed_T"] is True
+
+
+def test_split_leaders_no_observer(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "stripes_7x7_split_leaders", "--out", str(out), "--quiet",
+                 "--sections", "core,observer,chi"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["assumptions"]["leader_graph_connected"]["holds"] is False
+    assert res["observer"]["status"] == "not_applicable"
+    assert "Assumption 5" in res["distributed"]["reason"]
+    assert res["chi"]["status"] == "not_applicable"

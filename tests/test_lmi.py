@@ -9,7 +9,7 @@ from ocp.observer import design_observer, error_matrix, paper_chi_bound, stabili
 @pytest.fixture(scope="module")
 def small():
     from scenarios import load_scenario
-    sc = load_scenario("cycle_6")
+    sc = load_scenario("path_5")
     pr = sc.problem
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
     return pr, design_observer(pr, ric.P)
@@ -56,8 +56,9 @@ def test_perturbed_certificate_is_rejected(small):
     assert not ok and "not negative definite" in why
 
 
-def test_certifier_rejects_non_hurwitz(small):
-    pr, d = small
+def test_certifier_rejects_non_hurwitz(paper):
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     thr = stability_threshold(pr, d)["threshold"]
     chi = 0.5 * thr
     assert np.linalg.eigvals(error_matrix(pr, d, chi)).real.max() > 0
