@@ -102,11 +102,17 @@ def newton_kleinman(A, B, Q, R, P0, maxiter=60, tol=1e-15):
         K = np.linalg.solve(R, B.T @ P)
         Ac = A - B @ K
         D = sla.solve_continuous_lyapunov(Ac.T, -res)
-        Pn = P + (D + D.T) / 2
-        resn = care_residual(A, B, Q, R, Pn)
-        rn = _rel(resn, Pn, Q)
-        if not np.isfinite(rn) or (rn >= hist[-1] and hist[-1] < 1e-6):
-            break  # stagnation at rounding level: keep the better iterate
+        D = (D + D.T) / 2
+        # backtracking on the step length: rounding in ill-conditioned Lyapunov solves can
+        # make a full Newton step increase the residual; never accept an increase
+        for t in (1.0, 0.5, 0.25, 0.125, 0.0625):
+            Pn = P + t * D
+            resn = care_residual(A, B, Q, R, Pn)
+            rn = _rel(resn, Pn, Q)
+            if np.isfinite(rn) and rn < hist[-1]:
+                break
+        else:
+            break   # no decrease along the Newton direction: rounding level reached
         P, res = Pn, resn
         hist.append(rn)
     return P, hist
