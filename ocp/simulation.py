@@ -1,8 +1,10 @@
 """Simulation of linear closed loops with their accumulated quadratic cost.
 
-Two independent methods: exact propagation by the matrix exponential with
-Van Loan's block exponential for the cost integral, and a stiff implicit
-integrator (scipy Radau) on the state augmented with the running cost.
+Three methods: exact propagation by the matrix exponential with Van Loan's
+block exponential for the cost integral ("expm"), modal propagation with the
+cost integral in closed form ("eig", eigenvector conditioning checked), and a
+stiff implicit integrator (scipy Radau) on the state augmented with the
+running cost ("radau").
 """
 
 from dataclasses import dataclass

@@ -288,7 +288,6 @@ class FiniteHorizonOCP:
             return FiniteHorizonResult(name, solver, K, f"failed: {exc}".splitlines()[0][:300],
                                        "exception", None,
                                        seconds_setup=time.perf_counter() - t0)
-        t_setup += 0.0
         sstat = str(stats.get("return_status", stats.get("success")))
         viol = float(np.abs(qp.A @ w - qp.b).max() / max(1.0, np.abs(qp.b).max()))
         cost = float(0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c)

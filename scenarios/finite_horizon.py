@@ -173,7 +173,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None):
         observed = float(-np.log(gaps[i2] / gaps[i1]) / (Ts[i2] - Ts[i1]))
     costs = [o["cost"] for o in ode]
     opt = {"cost_infinite": J_inf,
-           "feedback_cost_simulated": None if cl is None else None,
+           "feedback_cost_simulated": None,   # filled in by the runner from the centralized section
            "max_gap_largest_Tf": float(abs(J_inf - ode[-1]["cost"]) / J_inf),
            "J_T_increasing": bool(all(b >= a - 1e-12 * J_inf for a, b in zip(costs, costs[1:]))),
            "J_T_below_J_inf": bool(all(c <= J_inf * (1 + 1e-12) for c in costs)),
