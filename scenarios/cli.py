@@ -146,6 +146,13 @@ def cmd_run(args):
     try:
         write_json_atomic(stage / "results.json", {k: v for k, v in res.items()
                                                    if not k.startswith("_")})
+        if not args.no_report:
+            from .report import make_figures, render_html, render_markdown
+            figs = make_figures(sc, res, ctx)
+            for name, _, png in figs:
+                (stage / name).write_bytes(png)
+            (stage / "report.md").write_text(render_markdown(sc, res, figs))
+            (stage / "report.html").write_text(render_html(sc, res, figs))
         out.mkdir(exist_ok=True)
         for f in stage.iterdir():
             f.replace(out / f.name)
@@ -170,6 +177,7 @@ def build_parser():
     r.add_argument("--out", help="output folder (default out/NAME)")
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
+    r.add_argument("--no-report", action="store_true", help="write results.json only")
     r.set_defaults(func=cmd_run)
     return p
 

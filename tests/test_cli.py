@@ -107,3 +107,27 @@ def test_split_leaders_no_observer(tmp_path):
     assert res["observer"]["status"] == "not_applicable"
     assert "Assumption 5" in res["distributed"]["reason"]
     assert res["chi"]["status"] == "not_applicable"
+
+
+def test_report_carries_results_numbers(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "path_5", "--out", str(out), "--quiet",
+                 "--sections", "core,observer,chi"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    md = (out / "report.md").read_text()
+    html_text = (out / "report.html").read_text()
+    assert f"{res['centralized']['p_predicted']:.10g}" in md
+    assert f"{res['distributed']['p_predicted']:.10g}" in md
+    assert f"{res['chi']['closed_form_fixed_T']:.6g}" in md
+    assert html_text.count("data:image/png;base64,") >= 4
+    for name in ("graph_pattern.png", "centralized.png", "distributed.png", "estimation_errors.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_report_of_failing_assumption_says_which(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "paper_3x3_wrong_a", "--out", str(out), "--quiet",
+                 "--sections", "core,observer"]) == 0
+    md = (out / "report.md").read_text()
+    assert "| pattern_equilibrium | no |" in md
+    assert "Assumption 2" in md
