@@ -51,8 +51,15 @@ def make_figures(sc, res, ctx):
                    edgecolors="red" if k in leaders else "k", linewidths=3 if k in leaders else 1,
                    zorder=2)
         ax.annotate(str(k + 1), (pos[k][1], -pos[k][0]), ha="center", va="center", fontsize=9, zorder=3)
-    ax.set_xlabel("column")
-    ax.set_ylabel("row (top = 1)")
+    if pr.graph.kind == "grid":
+        rows_, cols_ = pr.graph.shape
+        ax.set_xticks(range(cols_), [str(k + 1) for k in range(cols_)])
+        ax.set_yticks([-k for k in range(rows_)], [str(k + 1) for k in range(rows_)])
+        ax.set_xlabel("column")
+        ax.set_ylabel("row (top = 1)")
+    else:
+        ax.set_xticks([])
+        ax.set_yticks([])
     ax.set_title("target pattern: blue = +1, yellow = -1; red ring = leader")
     ax.set_aspect("equal")
     figs.append(("graph_pattern.png", "The graph with its leaders (red rings) and the target "
