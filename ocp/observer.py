@@ -16,6 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .linalg import spectral_abscissa, unobservable_subspace
+from .simulation import MODAL_COND_LIMIT
 
 __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_matrix",
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
@@ -327,10 +328,6 @@ def _phi(a, w, t):
     dn = ~small & (d.real > 0)
     out[dn] = -np.exp(w[dn] * t) * np.expm1(-dt[dn]) / d[dn]
     return out
-
-
-#: Eigenvector condition number above which modal propagation is refused.
-MODAL_COND_LIMIT = 1e8
 
 
 def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None):

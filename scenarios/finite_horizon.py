@@ -53,23 +53,26 @@ def _perturbation_check(fh, res, rng, n_trials=8):
         w0[iu[k]:iu[k] + m] = res.v[k]
         w0[ix[k]:ix[k] + N] = res.x[k + 1]
     cost0 = 0.5 * w0 @ (qp.H @ w0) + qp.g @ w0 + qp.c
-    # the transcription's own propagation: solve A w = b for the states given v
-    worst = np.inf
-    for _ in range(n_trials):
+    # read the exact ZOH maps off the transcription's gap rows: x_{k+1} = Phi x_k + Gam u_k
+    Gam = qp.A[:N, iu[0]:iu[0] + m].toarray()
+    Phi = qp.A[N:2 * N, ix[0]:ix[0] + N].toarray() if K > 1 else None
+    worst, worst_violation = np.inf, 0.0
+    for _ in range(n_trials if Phi is not None else 0):
         scale = rng.choice([1e-3, 1e-1, 1.0]) * (np.abs(res.v).max() + 1e-12)
         V = res.v + scale * rng.normal(size=res.v.shape)
         w = w0.copy()
         xk = fh.xbar0.copy()
-        Phi = None
-        # reconstruct Phi, Gamma from the first gap rows of A: A[:, u0] = Gamma, A[N:2N, x1] = Phi
-        Gam = qp.A[:N, iu[0]:iu[0] + m].toarray()
-        Phi = -qp.A[N:2 * N, ix[0]:ix[0] + N].toarray() if K > 1 else sla.expm(pr.Abar * fh.Tf / K)
         for k in range(K):
             w[iu[k]:iu[k] + m] = V[k]
             xk = Phi @ xk + Gam @ V[k]
             w[ix[k]:ix[k] + N] = xk
+        # admissible by construction; confirm against the constraint rows themselves
+        worst_violation = max(worst_violation, float(np.abs(qp.A @ w - qp.b).max()
+                                                     / max(1.0, np.abs(qp.b).max())))
         c = 0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c
         worst = min(worst, (c - cost0) / abs(cost0))
+    if worst_violation > 1e-8:
+        return None   # the perturbations were not admissible: no statement
     return float(worst)
 
 

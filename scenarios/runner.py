@@ -117,8 +117,6 @@ def core_section(sc, progress=_quiet):
 
 
 PAPER_CHI = 3211.0      # Section 5's printed chi, evaluated for comparison only
-PAPER_LAMBDA2 = 0.198
-PAPER_P_CENTRAL = 3.3
 PAPER_P_DISTRIBUTED = 15.0
 
 

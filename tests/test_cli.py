@@ -43,6 +43,9 @@ BAD_CASES = [
     ("z0 length", PAPER.replace("z0 = [-1.9,", "z0 = ["), "[initial] z0"),
     ("graph", PAPER.replace("rows = 3", "rows = 0"), "[graph] rows"),
     ("graph kind", PAPER.replace('kind = "grid"', 'kind = "torus"'), "[graph] kind"),
+    ("solver", PAPER.replace('solvers = ["hpipm", "ipopt"]', 'solvers = ["gurobi"]'),
+     "[horizons] solvers"),
+    ("chi", PAPER.replace("chi = 3211.0", 'chi = "large"'), "[observer] chi"),
     ("edges", PAPER.replace('kind = "grid"\nrows = 3\ncols = 3',
                             'kind = "edges"\nn = 3\nedges = [[1, 4]]'), "[graph] edges"),
 ]

@@ -68,3 +68,12 @@ def test_failed_solver_is_a_failed_row(paper_solved):
     fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
     r = fh.solve(MultipleShooting(20), "ipopt", {"ipopt": {"max_iter": 0}})
     assert not r.success and r.cost is None
+
+
+def test_perturbations_of_the_optimum_never_lower_the_cost(paper_solved):
+    from scenarios.finite_horizon import _perturbation_check
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
+    r = fh.solve(MultipleShooting(40), "hpipm")
+    worst = _perturbation_check(fh, r, np.random.default_rng(3), n_trials=6)
+    assert worst is not None and worst >= -1e-12
