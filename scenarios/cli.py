@@ -9,19 +9,12 @@ from pathlib import Path
 from ocp import PatternbenchError
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
-from .results import write_json_atomic
+from .results import fmt_value, write_json_atomic
 
 __all__ = ["main"]
 
 
-def _fmt(v, spec=".6g"):
-    if v is None:
-        return "n/a"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, spec)
-    return str(v)
+_fmt = fmt_value
 
 
 def format_assumptions(res):

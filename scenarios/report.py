@@ -16,17 +16,12 @@ import numpy as np  # noqa: E402
 
 from ocp.simulation import simulate_centralized  # noqa: E402
 
+from .results import fmt_value  # noqa: E402
+
 __all__ = ["make_figures", "claims_table", "render_markdown", "render_html"]
 
 
-def _fmt(v, spec=".6g"):
-    if v is None:
-        return "n/a"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, spec)
-    return str(v)
+_fmt = fmt_value
 
 
 def _png(fig):

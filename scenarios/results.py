@@ -8,7 +8,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["to_jsonable", "write_json_atomic", "write_text_atomic", "write_bytes_atomic"]
+__all__ = ["to_jsonable", "write_json_atomic", "write_text_atomic", "write_bytes_atomic",
+           "fmt_value"]
+
+
+def fmt_value(v, spec=".6g"):
+    """Format a results value for text: None -> "n/a", bools -> yes/no, floats by ``spec``."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
 
 
 def to_jsonable(obj):
