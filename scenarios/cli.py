@@ -1,15 +1,18 @@
 """The ``patternbench`` command line: list, check, run (thin layer over the runner)."""
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from ocp import PatternbenchError
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
-from .results import fmt_value, write_json_atomic
+from .results import fmt_value, write_bytes_atomic, write_json_atomic, write_text_atomic
 
 __all__ = ["main"]
 
@@ -140,12 +143,11 @@ def cmd_run(args):
         write_json_atomic(stage / "results.json", {k: v for k, v in res.items()
                                                    if not k.startswith("_")})
         if not args.no_report:
-            from .report import make_figures, render_html, render_markdown
-            figs = make_figures(sc, res, ctx)
-            for name, _, png in figs:
-                (stage / name).write_bytes(png)
-            (stage / "report.md").write_text(render_markdown(sc, res, figs))
-            (stage / "report.html").write_text(render_html(sc, res, figs))
+            from .report import trajectories
+            traj = trajectories(sc, res, ctx)
+            with open(stage / "trajectories.npz", "wb") as fh:
+                np.savez_compressed(fh, **traj)
+            _write_report(stage, sc, res, traj)
         out.mkdir(exist_ok=True)
         for f in stage.iterdir():
             f.replace(out / f.name)
@@ -153,6 +155,48 @@ def cmd_run(args):
         shutil.rmtree(stage, ignore_errors=True)
     print(format_summary(res))
     print(f"results written to {out / 'results.json'}")
+    return 0
+
+
+def _write_report(folder, sc, res, traj):
+    from .report import make_figures, render_html, render_markdown
+    figs = make_figures(sc, res, traj)
+    for name, _, png in figs:
+        write_bytes_atomic(folder / name, png)
+    write_text_atomic(folder / "report.md", render_markdown(sc, res, figs))
+    write_text_atomic(folder / "report.html", render_html(sc, res, figs))
+
+
+def cmd_figures(args):
+    """Regenerate figures and reports from DIR/results.json (+ trajectories.npz), no recomputation."""
+    sc = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("out") / sc.name
+    rpath = out / "results.json"
+    try:
+        res = json.loads(rpath.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(rpath, "results.json", "not found: run `patternbench run` first") from None
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(rpath, "results.json", f"not valid JSON: {exc}") from None
+    if res.get("scenario") != sc.name:
+        raise ScenarioError(rpath, "scenario", f"is {res.get('scenario')!r}, expected {sc.name!r}")
+    traj = {}
+    if (out / "trajectories.npz").exists():
+        with np.load(out / "trajectories.npz") as z:
+            traj = {k: z[k] for k in z.files}
+    _write_report(out, sc, res, traj)
+    print(f"figures and reports regenerated in {out}")
+    return 0
+
+
+def cmd_compare(args):
+    """Just the analytic-vs-numerical comparison (core + finite horizon, no shooting refinement)."""
+    from .finite_horizon import format_comparison
+    from .runner import run_scenario
+    sc = load_scenario(args.scenario)
+    res, _ = run_scenario(sc, sections=("core", "finite_horizon"), progress=_progress(args.quiet),
+                          refine=False)
+    print(format_comparison(res))
     return 0
 
 
@@ -172,6 +216,14 @@ def build_parser():
     r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
     r.add_argument("--no-report", action="store_true", help="write results.json only")
     r.set_defaults(func=cmd_run)
+    f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")
+    f.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
+    f.add_argument("--out", help="the folder of the earlier run (default out/NAME)")
+    f.set_defaults(func=cmd_figures)
+    cp_ = sub.add_parser("compare", help="print the analytic-vs-numerical comparison only")
+    cp_.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
+    cp_.add_argument("--quiet", action="store_true", help="no progress messages")
+    cp_.set_defaults(func=cmd_compare)
     return p
 
 

@@ -9,7 +9,26 @@ from ocp.riccati_ode import riccati_ode_closed_form
 from ocp.simulation import centralized_cost_weight, van_loan_cost
 from ocp.transcription import Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers
 
-__all__ = ["finite_horizon_section", "SHOOTING_TARGET"]
+__all__ = ["finite_horizon_section", "format_comparison", "SHOOTING_TARGET"]
+
+
+def format_comparison(res):
+    """The analytic-vs-numerical table as text (``patternbench compare``)."""
+    opt = res.get("optimality", {})
+    if opt.get("status") == "not_applicable":
+        return f"comparison not applicable: {opt.get('reason')}"
+    L = [f"J_inf = 1/2 xbar0' P- xbar0 = {opt['cost_infinite']:.12g}",
+         f"{'T_f':>6s} {'method':>26s} {'K':>6s} {'solver':>7s} {'cost':>18s} {'Riccati ODE J_T':>18s} "
+         f"{'rel. gap':>9s} {'s':>7s}  status"]
+    for r in res["finite_horizon"]:
+        cost = "n/a" if r["cost"] is None else f"{r['cost']:.12g}"
+        gap = "n/a" if r.get("relative_gap") is None else f"{r['relative_gap']:.2e}"
+        L.append(f"{r['Tf']:6g} {r['method']:>26s} {r['intervals']:6d} {r['solver']:>7s} {cost:>18s} "
+                 f"{r['riccati_ode_cost']:18.12g} {gap:>9s} {r['seconds']:7.3f}  {r['status']}")
+    L.append(f"J_T increasing: {opt['J_T_increasing']}; below J_inf: {opt['J_T_below_J_inf']}; "
+             f"decay rate of J_inf - J_T observed {opt['decay_rate_observed']} vs predicted "
+             f"{opt['decay_rate_predicted']}")
+    return "\n".join(L)
 
 #: Relative agreement with the Riccati ODE that the shooting refinement aims for.
 SHOOTING_TARGET = 1e-6
@@ -76,7 +95,7 @@ def _perturbation_check(fh, res, rng, n_trials=8):
     return float(worst)
 
 
-def finite_horizon_section(sc, ric, cl, progress=lambda m: None):
+def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
     """Rows for every horizon and method, the Riccati ODE, J_inf and the optimality checks."""
     pr, x0 = sc.problem, sc.xbar0
     spec = sc.horizons
@@ -115,7 +134,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None):
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
         r, secs = _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)
         K = K0
-        for _ in range(4):
+        for _ in range(4 if refine else 0):
             if not r.success:
                 break
             gap = abs(r.cost - J_T) / J_T

@@ -31,8 +31,25 @@ def _png(fig):
     return buf.getvalue()
 
 
-def make_figures(sc, res, ctx):
-    """Returns a list of (filename, caption, png bytes)."""
+def trajectories(sc, res, ctx):
+    """Arrays the figures need (saved as trajectories.npz so ``figures`` need not recompute)."""
+    pr = sc.problem
+    out = {}
+    c = res.get("centralized", {})
+    ric, cl = ctx.get("riccati"), ctx.get("closed_loop")
+    if cl is not None and c.get("status") == "ok":
+        T = min(c["t_final"], 15 / cl.slowest_rate)
+        tr = simulate_centralized(pr, ric.P, sc.xbar0, T, n_points=600, method="eig")
+        out["central_t"], out["central_x"] = tr.t, tr.x
+    oc = ctx.get("observer")
+    if oc is not None and res.get("distributed", {}).get("status") == "ok":
+        out["dist_t"], out["dist_xbar"], out["dist_errors"] = oc["t"], oc["xbar"], oc["errors"]
+        out["dist_chi"] = np.array(oc["chi"])
+    return out
+
+
+def make_figures(sc, res, traj):
+    """Returns a list of (filename, caption, png bytes), from results and saved trajectories."""
     pr = sc.problem
     figs = []
     # 1. graph with leaders and target pattern
@@ -60,13 +77,10 @@ def make_figures(sc, res, ctx):
     figs.append(("graph_pattern.png", "The graph with its leaders (red rings) and the target "
                  "pattern alpha (paper Fig. 5).", _png(fig)))
     c = res.get("centralized", {})
-    ric, cl = ctx.get("riccati"), ctx.get("closed_loop")
-    if cl is not None and c.get("status") == "ok":
-        T = min(c["t_final"], 15 / cl.slowest_rate)
-        tr = simulate_centralized(pr, ric.P, sc.xbar0, T, n_points=600, method="eig")
+    if "central_t" in traj:
         fig, ax = plt.subplots(figsize=(6, 4))
         for k in range(pr.n):
-            ax.plot(tr.t, tr.x[:, k], lw=1)
+            ax.plot(traj["central_t"], traj["central_x"][:, k], lw=1)
         for v in (c["p_predicted"], -c["p_predicted"]):
             ax.axhline(v, color="k", ls="--", lw=1)
         ax.set_xlabel("time t")
@@ -74,9 +88,21 @@ def make_figures(sc, res, ctx):
         ax.set_title(f"centralized loop; dashed: predicted limits +-p = +-{c['p_predicted']:.4g}")
         figs.append(("centralized.png", "Agent states under the centralized optimal control "
                      "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", _png(fig)))
-    oc = ctx.get("observer")
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        k = np.arange(1, pr.n + 1)
+        ax.bar(k - 0.2, traj["central_x"][-1, :pr.n], width=0.4, label="reached x(t_end)")
+        ax.bar(k + 0.2, c["p_predicted"] * pr.alpha, width=0.4, label="target p * alpha")
+        ax.set_xlabel("agent i")
+        ax.set_ylabel("state")
+        ax.legend(fontsize=8)
+        ax.set_title("pattern reached vs target (centralized)")
+        figs.append(("pattern_reached.png", "The state reached at the end of the centralized "
+                     "simulation next to the target p * alpha: the bars pair up agent by agent.",
+                     _png(fig)))
     d = res.get("distributed", {})
-    if oc is not None and d.get("status") == "ok":
+    if "dist_t" in traj:
+        oc = {"t": traj["dist_t"], "xbar": traj["dist_xbar"], "errors": traj["dist_errors"],
+              "chi": float(traj["dist_chi"])}
         fig, ax = plt.subplots(figsize=(6, 4))
         for k in range(pr.n):
             ax.plot(oc["t"], oc["xbar"][:, k], lw=1)

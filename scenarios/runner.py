@@ -272,7 +272,7 @@ def chi_section(sc, octx, progress=_quiet):
     return out
 
 
-def run_scenario(sc, sections=SECTIONS, progress=_quiet):
+def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True):
     """Run the requested sections of a scenario. Returns (results dict, context dict).
 
     The context carries the computed objects (Riccati result, closed-loop
@@ -297,7 +297,7 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet):
                                                 "max_gap_largest_Tf"))
         else:
             from .finite_horizon import finite_horizon_section
-            rows, opt = finite_horizon_section(sc, ric, cl, progress)
+            rows, opt = finite_horizon_section(sc, ric, cl, progress, refine=refine)
             c = res.get("centralized", {})
             opt["feedback_cost_simulated"] = c.get("cost_simulated")
             res["finite_horizon"], res["optimality"] = rows, opt
