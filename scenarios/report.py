@@ -48,43 +48,58 @@ def trajectories(sc, res, ctx):
     return out
 
 
+def _agent_lines(ax, t, X, n, p):
+    for k in range(n):
+        ax.plot(t, X[:, k], lw=1, label=f"agent {k + 1}" if n <= 10 else
+                ("agents 1..n" if k == 0 else None))
+    ax.axhline(p, color="k", ls="--", lw=1, label="predicted limits +-p")
+    ax.axhline(-p, color="k", ls="--", lw=1)
+    ax.legend(fontsize=7, ncol=2, loc="best")
+
+
 def make_figures(sc, res, traj):
     """Returns a list of (filename, caption, png bytes), from results and saved trajectories."""
     pr = sc.problem
     figs = []
-    # 1. graph with leaders and target pattern
+    # 1. graph with leaders and target pattern (a heat map for grids, as the paper's Fig. 5)
     fig, ax = plt.subplots(figsize=(5, 4))
-    pos = pr.graph.positions()
-    for i, j in pr.graph.edges:
-        ax.plot([pos[i][1], pos[j][1]], [-pos[i][0], -pos[j][0]], color="0.7", lw=1, zorder=1)
     leaders = set(pr.leaders)
-    for k in range(pr.n):
-        ax.scatter(pos[k][1], -pos[k][0], s=500, c="tab:blue" if pr.alpha[k] > 0 else "gold",
-                   edgecolors="red" if k in leaders else "k", linewidths=3 if k in leaders else 1,
-                   zorder=2)
-        ax.annotate(str(k + 1), (pos[k][1], -pos[k][0]), ha="center", va="center", fontsize=9, zorder=3)
     if pr.graph.kind == "grid":
         rows_, cols_ = pr.graph.shape
+        img = pr.alpha.reshape(cols_, rows_).T          # column-major numbering
+        ax.imshow(img, cmap=matplotlib.colors.ListedColormap(["gold", "tab:blue"]), vmin=-1, vmax=1)
+        for k in range(pr.n):
+            r_, c_ = k % rows_, k // rows_
+            ax.text(c_, r_, str(k + 1), ha="center", va="center", fontsize=9)
+            if k in leaders:
+                ax.add_patch(plt.Rectangle((c_ - 0.45, r_ - 0.45), 0.9, 0.9, fill=False,
+                                           edgecolor="red", lw=2.5))
         ax.set_xticks(range(cols_), [str(k + 1) for k in range(cols_)])
-        ax.set_yticks([-k for k in range(rows_)], [str(k + 1) for k in range(rows_)])
-        ax.set_xlabel("column")
-        ax.set_ylabel("row (top = 1)")
+        ax.set_yticks(range(rows_), [str(k + 1) for k in range(rows_)])
+        ax.set_xlabel("grid column")
+        ax.set_ylabel("grid row")
     else:
+        pos = pr.graph.positions()
+        for i, j in pr.graph.edges:
+            ax.plot([pos[i][1], pos[j][1]], [-pos[i][0], -pos[j][0]], color="0.7", lw=1, zorder=1)
+        for k in range(pr.n):
+            ax.scatter(pos[k][1], -pos[k][0], s=500, c="tab:blue" if pr.alpha[k] > 0 else "gold",
+                       edgecolors="red" if k in leaders else "k",
+                       linewidths=3 if k in leaders else 1, zorder=2)
+            ax.annotate(str(k + 1), (pos[k][1], -pos[k][0]), ha="center", va="center",
+                        fontsize=9, zorder=3)
         ax.set_xticks([])
         ax.set_yticks([])
-    ax.set_title("target pattern: blue = +1, yellow = -1; red ring = leader")
-    ax.set_aspect("equal")
-    figs.append(("graph_pattern.png", "The graph with its leaders (red rings) and the target "
+        ax.set_aspect("equal")
+    ax.set_title("target pattern: blue = +1, yellow = -1; red = leader")
+    figs.append(("graph_pattern.png", "The graph with its leaders (red frames or rings) and the target "
                  "pattern alpha (paper Fig. 5).", _png(fig)))
     c = res.get("centralized", {})
     if "central_t" in traj:
         fig, ax = plt.subplots(figsize=(6, 4))
-        for k in range(pr.n):
-            ax.plot(traj["central_t"], traj["central_x"][:, k], lw=1)
-        for v in (c["p_predicted"], -c["p_predicted"]):
-            ax.axhline(v, color="k", ls="--", lw=1)
-        ax.set_xlabel("time t")
-        ax.set_ylabel("agent state x_i(t)")
+        _agent_lines(ax, traj["central_t"], traj["central_x"], pr.n, c["p_predicted"])
+        ax.set_xlabel("time t (dimensionless, as in the paper)")
+        ax.set_ylabel("agent state x_i(t) (state units)")
         ax.set_title(f"centralized loop; dashed: predicted limits +-p = +-{c['p_predicted']:.4g}")
         figs.append(("centralized.png", "Agent states under the centralized optimal control "
                      "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", _png(fig)))
@@ -104,12 +119,9 @@ def make_figures(sc, res, traj):
         oc = {"t": traj["dist_t"], "xbar": traj["dist_xbar"], "errors": traj["dist_errors"],
               "chi": float(traj["dist_chi"])}
         fig, ax = plt.subplots(figsize=(6, 4))
-        for k in range(pr.n):
-            ax.plot(oc["t"], oc["xbar"][:, k], lw=1)
-        for v in (d["p_predicted"], -d["p_predicted"]):
-            ax.axhline(v, color="k", ls="--", lw=1)
-        ax.set_xlabel("time t")
-        ax.set_ylabel("agent state x_i(t)")
+        _agent_lines(ax, oc["t"], oc["xbar"], pr.n, d["p_predicted"])
+        ax.set_xlabel("time t (dimensionless, as in the paper)")
+        ax.set_ylabel("agent state x_i(t) (state units)")
         ax.set_title(f"distributed loop, chi = {oc['chi']:.4g}; dashed: Theorem 3 limits")
         figs.append(("distributed.png", "Agent states under the distributed control (paper Fig. 3); "
                      "dashed lines are Theorem 3's predicted limits +-p.", _png(fig)))
@@ -117,7 +129,7 @@ def make_figures(sc, res, traj):
         E = np.maximum(oc["errors"], 1e-300)
         for j in range(pr.m):
             ax.semilogy(oc["t"], E[:, j], lw=1, label=f"leader {pr.leaders[j] + 1}")
-        ax.set_xlabel("time t")
+        ax.set_xlabel("time t (dimensionless, as in the paper)")
         ax.set_ylabel("estimation error |e_j(t)|")
         ax.set_ylim(max(E.min(), 1e-20), E.max() * 10)
         if pr.m <= 10:
@@ -136,7 +148,7 @@ def make_figures(sc, res, traj):
             i0 = np.flatnonzero(ok)[0]
             ax.semilogy(Ts, gaps[i0] * np.exp(-opt["decay_rate_predicted"] * (Ts - Ts[i0])), "--",
                         label=f"predicted rate 2 sigma = {opt['decay_rate_predicted']:.3g}")
-        ax.set_xlabel("horizon T_f")
+        ax.set_xlabel("horizon T_f (time units)")
         ax.set_ylabel("J_inf - J_T")
         ax.legend()
         ax.set_title("finite-horizon optimum approaching J_inf")
@@ -223,6 +235,15 @@ def _tables(sc, res):
             claims_table(sc, res))]
     fh = res.get("finite_horizon")
     if fh:
+        opt = res["optimality"]
+        out.append(("Infinite horizon", ("quantity", "value"), [
+            ("J_inf = 1/2 xbar0' P- xbar0", _fmt(opt["cost_infinite"], ".12g")),
+            ("cost of the feedback, simulated over [0, inf)", _fmt(opt["feedback_cost_simulated"], ".12g")),
+            ("|J_inf - J_T| / J_inf at the largest T_f", _fmt(opt["max_gap_largest_Tf"], ".2e")),
+            ("J_T increasing in T_f / below J_inf", f"{_fmt(opt['J_T_increasing'])} / "
+                                                      f"{_fmt(opt['J_T_below_J_inf'])}"),
+            ("decay rate of J_inf - J_T: observed / predicted",
+             f"{_fmt(opt['decay_rate_observed'], '.4g')} / {_fmt(opt['decay_rate_predicted'], '.4g')}")]))
         out.append(("Analytic vs numerical optima", ("T_f", "method", "intervals", "solver", "status",
                                                      "cost", "Riccati ODE J_T", "rel. gap", "seconds"),
                     [(r["Tf"], r["method"], r["intervals"], r["solver"], r["status"], _fmt(r["cost"], ".10g"),
