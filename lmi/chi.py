@@ -268,7 +268,7 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     D = np.zeros(m * N)
     D[N:] = np.kron(mu, np.ones(N))
     expr = U.T @ (Lam + TK + TK.T) @ U - (2 / s) * chi * np.diag(D)
-    cons = [_sym_expr(expr) << -MARGIN * np.eye(m * N)]
+    cons = [_sym_expr(expr) << -MARGIN * np.eye(m * N), chi >= 0]
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = _solve(prob, solver)
