@@ -247,10 +247,14 @@ def chi_section(sc, octx, progress=_quiet):
         if not sc.lmi.get("enabled", True) or (k.startswith("codesign") and not sc.lmi.get("codesign", True)):
             chi[k], eff[k], cert[k], secs[k], why[k] = None, None, False, None, "disabled in [lmi]"
             continue
-        if size > limit:
+        # the fixed-T LMI is posed on the (m-1)(n+m) Schur complement and is ~10x cheaper
+        # than the others at equal size (benchmarks/lmi_scaling.py), so it may be twice as large
+        lim_k = 2 * limit if k == "lmi_fixed_T" else limit
+        if size > lim_k:
             chi[k], eff[k], cert[k], secs[k] = None, None, False, None
-            why[k] = (f"not attempted: LMI dimension m(n+m) = {size} exceeds [lmi] max_size = {limit} "
-                      "(Clarabel's dense PSD block costs ~70 s per rung at 112, measured)")
+            why[k] = (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {lim_k} set by "
+                      f"[lmi] max_size = {limit} (Clarabel's dense PSD block costs ~70 s per rung "
+                      "at 112, measured)")
             continue
         progress(f"LMI {k}")
         r = fn()

@@ -1,0 +1,64 @@
+"""Benchmark: solve time of each chi LMI against its size m(n+m), with the scaling exponent.
+
+Problems: paths of n nodes with alternating-end patterns built like the bundled
+path_5 (alpha = [1, ..., 1, -1], a = 0, the last ``m`` nodes lead), so every
+assumption holds and m(n+m) grows. Each LMI is solved with Clarabel through cvxpy
+and certified; sizes stop once one solve exceeds ``--budget`` seconds. BLAS is
+pinned to one thread. Prints size, seconds, certified, and the fitted exponent
+of seconds ~ size^k.
+
+    python benchmarks/lmi_scaling.py [--budget 120]
+"""
+
+import argparse
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from lmi.chi import codesign, lmi_fixed_T, lmi_schur
+from ocp import PatternProblem, minimal_psd_riccati, path_graph
+from ocp.assumptions import check_assumptions
+from ocp.observer import design_observer
+
+
+def problem(n, m):
+    alpha = np.ones(n)
+    alpha[-1] = -1
+    return PatternProblem(path_graph(n), alpha, list(range(n - m, n)), 0.0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--budget", type=float, default=120.0)
+    args = ap.parse_args()
+    rungs = {"lmi_schur": lmi_schur, "lmi_fixed_T": lmi_fixed_T,
+             "codesign_per_leader": lambda p, d: codesign(p, d, per_leader=True)}
+    data = {k: [] for k in rungs}
+    alive = set(rungs)
+    with threadpool_limits(limits=1):
+        for n, m in [(5, 3), (6, 4), (8, 4), (9, 5), (11, 6), (13, 7), (16, 8)]:
+            pr = problem(n, m)
+            if not all(d.holds for d in check_assumptions(pr).values()):
+                print(f"n={n} m={m}: assumptions fail, skipped")
+                continue
+            ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+            des = design_observer(pr, ric.P)
+            size = pr.m * pr.N
+            for k in list(alive):
+                t0 = time.perf_counter()
+                r = rungs[k](pr, des)
+                secs = time.perf_counter() - t0
+                data[k].append((size, secs))
+                print(f"{k:20s} m(n+m) = {size:4d}  {secs:8.2f} s  certified {r.certified}  "
+                      f"({r.solver_status})", flush=True)
+                if secs > args.budget:
+                    alive.discard(k)
+    for k, rows in data.items():
+        if len(rows) >= 3:
+            s, t = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
+            print(f"{k:20s} seconds ~ size^{np.polyfit(s[-3:], t[-3:], 1)[0]:.2f} (last three sizes)")
+
+
+if __name__ == "__main__":
+    main()
