@@ -346,16 +346,13 @@ def _merge(a, b):
 
 def _solve_qp(qp, solver, options):
     opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
-    H, A = _casadi_sparse(qp.H), _casadi_sparse(qp.A)
     n, nc = qp.H.shape[0], qp.A.shape[0]
+    perm = _hpipm_rows(qp) if solver == "hpipm" else np.arange(nc)
+    H, A, b = _casadi_sparse(qp.H), _casadi_sparse(qp.A[perm]), qp.b[perm]
     t0 = time.perf_counter()
     if solver in QP_SOLVERS:
         if solver == "hpipm":
             opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)
-            A, perm = _hpipm_rows(qp)
-            b = qp.b[perm]
-        else:
-            b, perm = qp.b, np.arange(nc)
         S = ca.conic("fh", solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
         t1 = time.perf_counter()
         sol = S(h=H, g=qp.g, a=A, lba=b, uba=b, lbx=-np.inf * np.ones(n), ubx=np.inf * np.ones(n))
@@ -392,5 +389,4 @@ def _hpipm_rows(qp):
         gap = np.arange(row + ng, row + ng + N)
         perm += [gap, lin]
         row += ng + N
-    perm = np.concatenate(perm) if perm else np.arange(qp.A.shape[0])
-    return _casadi_sparse(qp.A[perm]), perm
+    return np.concatenate(perm) if perm else np.arange(qp.A.shape[0])

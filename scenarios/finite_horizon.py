@@ -122,6 +122,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                       "riccati_ode_cost": J_T})
         fh = FiniteHorizonOCP(pr, x0, Tf)
         K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
+        base_results = {}
         for s in solvers:
             if s not in have:
                 rows.append({"Tf": Tf, "method": "multiple_shooting", "intervals": K0, "solver": s,
@@ -129,16 +130,16 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                              "riccati_ode_cost": J_T, "seconds": 0.0})
                 continue
             r, secs = _timed_solve(fh, MultipleShooting(K0), s)
+            base_results[s] = r
             rows.append(_row(Tf, r, J_T, secs))
         # refine shooting until it agrees with the Riccati ODE (error ~ C h^2, measured)
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
-        r, secs = _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)
+        r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
         K = K0
         for _ in range(4 if refine else 0):
             if not r.success:
                 break
             gap = abs(r.cost - J_T) / J_T
-            K_est = int(np.ceil(K * np.sqrt(gap / SHOOTING_TARGET)))   # error ~ C h^2 (measured)
             if gap <= SHOOTING_TARGET or K >= REFINE_MAX_INTERVALS:
                 break
             K = int(np.ceil(K * min(max(np.sqrt(gap / (0.5 * SHOOTING_TARGET)), 2.0), 64.0)))
@@ -157,14 +158,15 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
         if r.success:
             half = r.t_u <= Tf / 2
             h = Tf / r.intervals
-            xs = np.array([sla.expm(At * (t + h / 2)) @ x0 for t in r.t_u[half][::max(1, half.sum() // 200)]])
+            step = max(1, half.sum() // 200)
+            xs = np.array([sla.expm(At * (t + h / 2)) @ x0 for t in r.t_u[half][::step]])
             vfb = -(K_fb @ xs.T).T
-            vms = r.v[half][::max(1, half.sum() // 200)]
+            vms = r.v[half][::step]
             v_gaps.append({"Tf": Tf, "intervals": r.intervals,
                            "sup_gap_first_half": float(np.abs(vms - vfb).max()),
                            "relative": float(np.abs(vms - vfb).max() / np.abs(vfb).max())})
             if perturb is None and Tf >= min(spec.Tf):
-                rr = fh.solve(MultipleShooting(K0), main)
+                rr = base_results.get(main) or fh.solve(MultipleShooting(K0), main)
                 if rr.success:
                     perturb = _perturbation_check(fh, rr, rng)
         # collocation under mesh refinement: observed order

@@ -48,13 +48,19 @@ def trajectories(sc, res, ctx):
     return out
 
 
-def _agent_lines(ax, t, X, n, p):
+def _trajectory_png(t, X, n, p, title):
+    """Agent states against time with the predicted limits +-p dashed."""
+    fig, ax = plt.subplots(figsize=(6, 4))
     for k in range(n):
         ax.plot(t, X[:, k], lw=1, label=f"agent {k + 1}" if n <= 10 else
                 ("agents 1..n" if k == 0 else None))
     ax.axhline(p, color="k", ls="--", lw=1, label="predicted limits +-p")
     ax.axhline(-p, color="k", ls="--", lw=1)
     ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.set_xlabel("time t (dimensionless, as in the paper)")
+    ax.set_ylabel("agent state x_i(t) (state units)")
+    ax.set_title(title)
+    return _png(fig)
 
 
 def make_figures(sc, res, traj):
@@ -96,13 +102,11 @@ def make_figures(sc, res, traj):
                  "pattern alpha (paper Fig. 5).", _png(fig)))
     c = res.get("centralized", {})
     if "central_t" in traj:
-        fig, ax = plt.subplots(figsize=(6, 4))
-        _agent_lines(ax, traj["central_t"], traj["central_x"], pr.n, c["p_predicted"])
-        ax.set_xlabel("time t (dimensionless, as in the paper)")
-        ax.set_ylabel("agent state x_i(t) (state units)")
-        ax.set_title(f"centralized loop; dashed: predicted limits +-p = +-{c['p_predicted']:.4g}")
+        png = _trajectory_png(traj["central_t"], traj["central_x"], pr.n, c["p_predicted"],
+                              f"centralized loop; dashed: predicted limits +-p = "
+                              f"+-{c['p_predicted']:.4g}")
         figs.append(("centralized.png", "Agent states under the centralized optimal control "
-                     "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", _png(fig)))
+                     "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", png))
         fig, ax = plt.subplots(figsize=(6, 3.5))
         k = np.arange(1, pr.n + 1)
         ax.bar(k - 0.2, traj["central_x"][-1, :pr.n], width=0.4, label="reached x(t_end)")
@@ -116,19 +120,15 @@ def make_figures(sc, res, traj):
                      _png(fig)))
     d = res.get("distributed", {})
     if "dist_t" in traj:
-        oc = {"t": traj["dist_t"], "xbar": traj["dist_xbar"], "errors": traj["dist_errors"],
-              "chi": float(traj["dist_chi"])}
-        fig, ax = plt.subplots(figsize=(6, 4))
-        _agent_lines(ax, oc["t"], oc["xbar"], pr.n, d["p_predicted"])
-        ax.set_xlabel("time t (dimensionless, as in the paper)")
-        ax.set_ylabel("agent state x_i(t) (state units)")
-        ax.set_title(f"distributed loop, chi = {oc['chi']:.4g}; dashed: Theorem 3 limits")
+        png = _trajectory_png(traj["dist_t"], traj["dist_xbar"], pr.n, d["p_predicted"],
+                              f"distributed loop, chi = {float(traj['dist_chi']):.4g}; "
+                              "dashed: Theorem 3 limits")
         figs.append(("distributed.png", "Agent states under the distributed control (paper Fig. 3); "
-                     "dashed lines are Theorem 3's predicted limits +-p.", _png(fig)))
+                     "dashed lines are Theorem 3's predicted limits +-p.", png))
         fig, ax = plt.subplots(figsize=(6, 4))
-        E = np.maximum(oc["errors"], 1e-300)
+        E = np.maximum(traj["dist_errors"], 1e-300)
         for j in range(pr.m):
-            ax.semilogy(oc["t"], E[:, j], lw=1, label=f"leader {pr.leaders[j] + 1}")
+            ax.semilogy(traj["dist_t"], E[:, j], lw=1, label=f"leader {pr.leaders[j] + 1}")
         ax.set_xlabel("time t (dimensionless, as in the paper)")
         ax.set_ylabel("estimation error |e_j(t)|")
         ax.set_ylim(max(E.min(), 1e-20), E.max() * 10)
