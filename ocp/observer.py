@@ -170,9 +170,29 @@ def error_matrix(problem, design, chi, T_list=None):
         Tinv = [np.linalg.inv(design.T)] * m
     else:
         Tinv = [np.linalg.inv(Tj) for Tj in T_list]
-    D = sla.block_diag(*[problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)])
     Cpl = sla.block_diag(*Tinv) @ np.kron(design.L1, np.eye(N))
-    return D + design.K_coupling - chi * Cpl
+    return _observer_drift(problem, design) + design.K_coupling - chi * Cpl
+
+
+def _observer_drift(problem, design):
+    """blkdiag(Abar - F_j C_j), the uncoupled part of eq. (26)."""
+    return sla.block_diag(*[problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)])
+
+
+def weighted_error_pencil(problem, design, chi, T_list=None):
+    """(G, T_bar) with T_bar W^(chi) = G = T_bar (blkdiag(Abar - F_j C_j) + K) - chi (L_1 (x) I).
+
+    The same error dynamics (26) written as T_bar e' = G e. Here the coupling
+    enters as the exact Laplacian chi (L_1 (x) I), so its kernel 1_m (x) R^{n+m}
+    survives rounding, and ||G|| ~ chi ||L_1|| instead of chi ||L_1|| ||T^{-1}||.
+    On the 7 x 7 loops (cond T ~ 1e7) this turns a componentwise condition of
+    Theorem 3's limit of ~1e13 (W^) into ~1e9 (G). T_bar = blkdiag(T_j).
+    """
+    m, N = problem.m, problem.N
+    Ts = [design.T] * m if T_list is None else list(T_list)
+    Tb = sla.block_diag(*Ts)
+    H = Tb @ (_observer_drift(problem, design) + design.K_coupling)
+    return H - chi * np.kron(design.L1, np.eye(N)), Tb
 
 
 def full_closed_loop(problem, design, chi, T_list=None):
@@ -333,25 +353,27 @@ def _phi(a, w, t):
 def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None):
     """Simulation of plant + observers in (xbar, e) coordinates (eq. 40), mode by mode.
 
-    The cascade xbar' = A~ xbar - K^ e, e' = W^ e is solved with the
-    eigen-decompositions of A~ and W^ separately and the exact modal
-    convolution int exp(A~ (t-s)) K^ exp(W^ s) ds. This avoids both the
+    The cascade xbar' = A~ xbar - K^ e, T_bar e' = G e (:func:`weighted_error_pencil`,
+    the same W^ = T_bar^{-1} G) is solved with the eigen-decomposition of A~,
+    the generalised eigen-decomposition (QZ) of the pencil (G, T_bar), and the exact
+    modal convolution int exp(A~ (t-s)) K^ exp(W^ s) ds. This avoids the
     rounding drift that the local-rule matrix S (entries ~ chi) causes in a
-    matrix exponential and the eigenvector ill-conditioning of the full M^
-    (cond 1e10 on the 7 x 7 loops, where ||W^|| reaches 1e11). Each
-    eigenvector condition number is checked against ``MODAL_COND_LIMIT``;
+    matrix exponential, the eigenvector ill-conditioning of the full M^, and
+    the eigenvalue errors eps ||W^|| of W^ itself (||W^|| reaches 1e11 on the
+    7 x 7 loops, which moves their slowest error mode, -0.02, by 1e-4 relative).
+    Each eigenvector condition number is checked against ``MODAL_COND_LIMIT``;
     :func:`local_rules_similarity_residual` ties M^ to the local rules.
 
     Returns (t, xbar (k, N), e (k, m, N), status).
     """
     m, N = problem.m, problem.N
     At = problem.Abar - problem.Bbar @ design.gain
-    W = error_matrix(problem, design, chi, T_list)
+    G, Tb = weighted_error_pencil(problem, design, chi, T_list)
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
     la, Va = np.linalg.eig(At)
-    lw, Vw = np.linalg.eig(W)
+    lw, Vw = sla.eig(G, Tb)
     ca, cw = np.linalg.cond(Va), np.linalg.cond(Vw)
-    if max(ca, cw) > MODAL_COND_LIMIT:
+    if max(ca, cw) > MODAL_COND_LIMIT or not np.all(np.isfinite(lw)):
         from .simulation import simulate_linear
         M = full_closed_loop(problem, design, chi, T_list)
         tr = simulate_linear(M, np.concatenate([xbar0, e0]), t_final, n_points=n_points,
@@ -372,20 +394,34 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
     return t, xbar, e.reshape(n_points, m, N), f"ok (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})"
 
 
-def distributed_limit(problem, design, psi1_hat, W, xbar0, xhat0, p0=None):
+def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_list=None):
     """Theorem 3: the limit amplitude psi_hat^T (xbar0 + K^ W^{-1} e0) and the U_2 test.
 
-    Also returns the affine map p = c + g^T xhat0 (for fixed xbar0) so the range
-    of p over a box of observer initial states can be stated exactly.
+    W^{-1} e0 is computed as G^{-1} T_bar e0 (:func:`weighted_error_pencil`). Also
+    returns the affine map p = c + g^T xhat0 (for fixed xbar0), so the range of p
+    over a box of observer initial states can be stated exactly, and
+    ``relative_accuracy``: eps times the componentwise condition number of the
+    coefficient with respect to the rounding of G's factors T_bar and
+    blkdiag(Abar - F_j C_j) + K (first-order, |y|^T |T_bar| |D + K| |x| / |p|), the
+    best agreement any double-precision simulation can be expected to reach.
     """
     m, N = problem.m, problem.N
-    e0 = (xhat0 - xbar0[None, :]).ravel()
+    e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
+    G, Tb = weighted_error_pencil(problem, design, chi, T_list)
     b = design.K_hat.T @ psi1_hat
-    y2 = np.linalg.solve(W.T, b)   # (psi_hat^T K^ W^{-1})^T
-    y2 = y2 + np.linalg.solve(W.T, b - W.T @ y2)   # one step of iterative refinement
+    lu = sla.lu_factor(G)
+    z = sla.lu_solve(lu, b, trans=1)
+    z = z + sla.lu_solve(lu, b - G.T @ z, trans=1)      # one step of iterative refinement
+    y2 = Tb @ z                                         # (psi_hat^T K^ W^{-1})^T
     coeff = float(psi1_hat @ xbar0 + y2 @ e0)
     c0 = float(psi1_hat @ xbar0 - y2 @ np.kron(np.ones(m), xbar0))
+    x = sla.lu_solve(lu, Tb @ e0)
+    DK = _observer_drift(problem, design) + design.K_coupling
+    kappa = float(np.abs(z) @ (np.abs(Tb) @ np.abs(DK) + np.abs(chi) * np.abs(
+        np.kron(design.L1, np.eye(N)))) @ np.abs(x) + np.abs(y2) @ np.abs(e0))
+    rel_acc = float(np.finfo(float).eps * kappa / max(abs(coeff), np.finfo(float).tiny))
     in_u2 = None
     if p0 is not None:
         in_u2 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
-    return {"coefficient": coeff, "in_U2": in_u2, "offset": c0, "gradient": y2}
+    return {"coefficient": coeff, "in_U2": in_u2, "offset": c0, "gradient": y2,
+            "relative_accuracy": rel_acc}

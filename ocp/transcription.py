@@ -23,6 +23,7 @@ from .errors import PatternbenchError
 from .simulation import van_loan_cost
 
 __all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizonResult",
+           "equidistributed_grid",
            "QP_SOLVERS", "NLP_SOLVERS", "available_solvers"]
 
 QP_SOLVERS = ("hpipm", "qpoases", "osqp", "proxqp", "daqp")
@@ -46,12 +47,50 @@ class MultipleShooting:
     """Direct multiple shooting with exact zero-order hold (Van Loan) on ``intervals`` steps.
 
     The only approximation is the piecewise-constant v; the dynamics and the
-    stage cost are integrated exactly.
+    stage cost are integrated exactly on every interval. ``grid`` (optional) is
+    a tuple of ``intervals + 1`` increasing breakpoints from 0 to 1, as
+    fractions of T_f; the default is the uniform mesh. A mesh graded to the
+    solution (:func:`equidistributed_grid`) needs far fewer intervals for the
+    same accuracy, because v changes fast only near t = 0 and t = T_f.
     """
 
     intervals: int
+    grid: tuple = None
 
     name = "multiple_shooting"
+
+    def breakpoints(self, Tf):
+        """Mesh times 0 = t_0 < ... < t_K = Tf."""
+        if self.intervals < 1:
+            raise PatternbenchError("intervals must be >= 1")
+        if self.grid is None:
+            return np.linspace(0.0, Tf, self.intervals + 1)
+        g = np.asarray(self.grid, dtype=float)
+        if g.shape != (self.intervals + 1,) or g[0] != 0.0 or g[-1] != 1.0 \
+                or not np.all(np.diff(g) > 0):
+            raise PatternbenchError(f"MultipleShooting grid must be {self.intervals + 1} increasing "
+                                    "fractions from 0 to 1")
+        return g * Tf
+
+
+def equidistributed_grid(t, density, intervals):
+    """Breakpoints (fractions of [t_0, t_end]) that give every interval the same int density dt.
+
+    ``density`` > 0 is sampled at the increasing times ``t`` and integrated with
+    the trapezoidal rule; for piecewise-constant controls the local cost error
+    on an interval of length h is ~ h^3 |v'|^2, which the density |v'|^{2/3}
+    equidistributes (de Boor's criterion). Returns a tuple for
+    :class:`MultipleShooting`.
+    """
+    t = np.asarray(t, dtype=float)
+    rho = np.asarray(density, dtype=float)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(t))])
+    if not cum[-1] > 0:
+        return tuple(np.linspace(0.0, 1.0, intervals + 1))
+    tk = np.interp(np.linspace(0.0, cum[-1], intervals + 1), cum, t)
+    g = (tk - t[0]) / (t[-1] - t[0])
+    g[0], g[-1] = 0.0, 1.0
+    return tuple(np.maximum.accumulate(g))
 
 
 @dataclass(frozen=True)
@@ -133,52 +172,64 @@ class FiniteHorizonOCP:
         self.Tf = float(Tf)
 
     # --- assembling ---------------------------------------------------------
-    def _shooting(self, K):
+    def _shooting(self, tk):
         pr = self.problem
         N, m = pr.N, pr.m
-        h = self.Tf / K
+        K = len(tk) - 1
+        hs = np.diff(tk)
         Axi = np.zeros((N + m, N + m))
         Axi[:N, :N] = pr.Abar
         Axi[:N, N:] = pr.Bbar
         Mxi = np.zeros((N + m, N + m))
         Mxi[:N, :N] = pr.Qbar
         Mxi[N:, N:] = pr.R
-        Phi_xi, G = van_loan_cost(Axi, Mxi, h)
-        Phi, Gam = Phi_xi[:N, :N], Phi_xi[:N, N:]
-        Gxx, Gxu, Guu = G[:N, :N], G[:N, N:], G[N:, N:]
+        # one Van Loan exponential per distinct step length (one for a uniform mesh)
+        uniq, inv = np.unique(hs, return_inverse=True)
+        PhiG = [van_loan_cost(Axi, Mxi, h) for h in uniq]
+        Phis = np.array([P[:N, :N] for P, _ in PhiG])[inv]
+        Gams = np.array([P[:N, N:] for P, _ in PhiG])[inv]
+        Gs = np.array([G for _, G in PhiG])[inv]
         # w = [u0, x1, u1, x2, ..., u_{K-1}, x_K]; stage k block [x_k, u_k] (x_0 absent)
         nvar = K * (m + N)
         iu = np.arange(K) * (N + m)                  # u_k at k(N+m)
         ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
-        Gk = np.block([[Gxx, Gxu], [Gxu.T, Guu]])
-        Hb = sp.block_diag([sp.csc_matrix(Guu)] + [sp.csc_matrix(Gk)] * (K - 1)
+        # stage k >= 1 Hessian block on [u_k, x_k] ordering: w is [..., x_k, u_k, ...] so
+        # the block [x_k, u_k] sits contiguously at ix[k] (x_k then u_k)
+        Gk = [np.block([[G[:N, :N], G[:N, N:]], [G[N:, :N], G[N:, N:]]]) for G in Gs]
+        Hb = sp.block_diag([sp.csc_matrix(Gs[0][N:, N:])] + [sp.csc_matrix(G) for G in Gk[1:]]
                            + [sp.csc_matrix((N, N))], format="csc")
         g = np.zeros(nvar)
-        g[:m] = Gxu.T @ self.xbar0
-        c = 0.5 * float(self.xbar0 @ Gxx @ self.xbar0)
+        g[:m] = Gs[0][:N, N:].T @ self.xbar0
+        c = 0.5 * float(self.xbar0 @ Gs[0][:N, :N] @ self.xbar0)
         rows, cols, vals = [], [], []
 
-        def put(r0, c0, B):
-            rr, cc = np.nonzero(B)
-            rows.append((r0[:, None] + rr[None, :]).ravel())
-            cols.append((c0[:, None] + cc[None, :]).ravel())
-            vals.append(np.tile(B[rr, cc], len(r0)))
+        def put(r0, c0, Bs):   # block Bs[i] at (r0[i], c0[i])
+            Bs = np.broadcast_to(Bs, (len(r0),) + np.shape(Bs)[-2:])
+            p, q = Bs.shape[1:]
+            rows.append((r0[:, None, None] + np.arange(p)[None, :, None]
+                         + np.zeros(q, dtype=int)[None, None, :]).ravel())
+            cols.append((c0[:, None, None] + np.zeros(p, dtype=int)[None, :, None]
+                         + np.arange(q)[None, None, :]).ravel())
+            vals.append(Bs.ravel())
 
         gap = np.arange(K) * N
-        put(gap, iu, Gam)
+        put(gap, iu, Gams)
         put(gap, ix[1:], -np.eye(N))
-        put(gap[1:], ix[1:K], Phi)
+        put(gap[1:], ix[1:K], Phis[1:])
         A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(K * N, nvar))
+        A.eliminate_zeros()
         b = np.zeros(K * N)
-        b[:N] = -Phi @ self.xbar0
+        b[:N] = -Phis[0] @ self.xbar0
 
         def unpack(w):
             V = np.array([w[iu[k]:iu[k] + m] for k in range(K)])
             X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
-            return np.arange(K) * h, V, np.arange(K + 1) * h, X
+            return tk[:-1].copy(), V, tk.copy(), X
 
-        return _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack)
+        qp = _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack)
+        qp.Phis, qp.Gams = Phis, Gams
+        return qp
 
     def _collocation(self, K, d, scheme):
         pr = self.problem
@@ -261,9 +312,7 @@ class FiniteHorizonOCP:
 
     def transcribe(self, method):
         if isinstance(method, MultipleShooting):
-            if method.intervals < 1:
-                raise PatternbenchError("intervals must be >= 1")
-            return self._shooting(method.intervals)
+            return self._shooting(method.breakpoints(self.Tf))
         if isinstance(method, Collocation):
             if method.scheme not in ("radau", "legendre"):
                 raise PatternbenchError(f"collocation scheme must be 'radau' or 'legendre', got "
@@ -306,7 +355,8 @@ class FiniteHorizonOCP:
         tu, V, tx, X = qp.unpack(w)
         return FiniteHorizonResult(name, solver, K, status, sstat, cost if status == "solved" else None,
                                    tu, V, tx, X, viol, t_setup, t_solve, stats.get("iter_count"),
-                                   {"candidate_cost": cost, "stationarity": stat_res})
+                                   {"candidate_cost": cost, "stationarity": stat_res,
+                                    "grid": getattr(method, "grid", None)})
 
 
 def _casadi_sparse(M):

@@ -91,9 +91,9 @@ def format_summary(res):
                  f"|J_inf - J_T|/J_inf at the largest T_f = {opt['max_gap_largest_Tf']:.1e}; "
                  f"J_T increasing: {_fmt(opt['J_T_increasing'])}")
         for r in opt["shooting_intervals_needed"]:
-            L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals is within "
-                     f"{_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
-                     f" (1e-6 needs ~{r['intervals_needed_estimate']})")
+            L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals ({r['mesh']} mesh) "
+                     f"is within {_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
+                     + ("" if r["meets_target"] else " [misses 1e-6]"))
     L.append(f"total {res['seconds_total']:.1f} s")
     return "\n".join(L)
 

@@ -7,7 +7,8 @@ import scipy.linalg as sla
 
 from ocp.riccati_ode import riccati_ode_closed_form
 from ocp.simulation import centralized_cost_weight, van_loan_cost
-from ocp.transcription import Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers
+from ocp.transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
+                               equidistributed_grid)
 
 __all__ = ["finite_horizon_section", "format_comparison", "SHOOTING_TARGET"]
 
@@ -55,6 +56,30 @@ def _timed_solve(fh, method, solver):
     return r, time.perf_counter() - t0
 
 
+def graded_shooting_mesh(res, gap, target, max_intervals):
+    """A shooting mesh graded to ``res``'s control, sized for relative cost error ``target``.
+
+    Error model: piecewise-constant v loses c * sum_k h_k^3 |v'(t_k)|^2 of cost
+    (local best-constant error). The constant c is calibrated on ``res``
+    (relative error ``gap``, measured against the Riccati ODE); the new mesh
+    equidistributes |v'|^{2/3}, for which sum_k h_k^3 |v'_k|^2 = (int |v'|^{2/3})^3 / K^2.
+    """
+    tk = res.t_x
+    h = np.diff(tk)
+    dv = np.linalg.norm(np.diff(res.v, axis=0), axis=1) / (0.5 * (h[1:] + h[:-1]))
+    ti = tk[1:-1]
+    sum_now = float(np.sum(h[1:-1] ** 3 * dv[1:] ** 2) + h[0] ** 3 * dv[0] ** 2 + h[-1] ** 3 * dv[-1] ** 2)
+    rho = np.cbrt(dv ** 2)
+    rho = np.maximum(rho, 1e-3 * rho.max())      # keep every part of [0, Tf] resolved
+    t = np.concatenate([[tk[0]], ti, [tk[-1]]])
+    rho = np.concatenate([[rho[0]], rho, [rho[-1]]])
+    I = float(np.sum(0.5 * (rho[1:] + rho[:-1]) * np.diff(t)))
+    c = gap / max(sum_now, 1e-300)
+    K = int(np.ceil(np.sqrt(c * I ** 3 / target)))
+    K = int(min(max(K, res.intervals // 2, 4), max_intervals))
+    return MultipleShooting(K, equidistributed_grid(t, rho, K))
+
+
 def _perturbation_check(fh, res, rng, n_trials=8):
     """Random admissible perturbations of the optimal input never lower the cost.
 
@@ -62,7 +87,7 @@ def _perturbation_check(fh, res, rng, n_trials=8):
     state, and evaluates the exact transcribed cost; returns the smallest
     relative cost increase seen (>= 0 up to rounding if the point is optimal).
     """
-    qp = fh.transcribe(MultipleShooting(res.intervals))
+    qp = fh.transcribe(MultipleShooting(res.intervals, res.extra.get("grid")))
     pr = fh.problem
     N, m, K = pr.N, pr.m, res.intervals
     w0 = np.zeros(qp.H.shape[0])
@@ -72,18 +97,17 @@ def _perturbation_check(fh, res, rng, n_trials=8):
         w0[iu[k]:iu[k] + m] = res.v[k]
         w0[ix[k]:ix[k] + N] = res.x[k + 1]
     cost0 = 0.5 * w0 @ (qp.H @ w0) + qp.g @ w0 + qp.c
-    # read the exact ZOH maps off the transcription's gap rows: x_{k+1} = Phi x_k + Gam u_k
-    Gam = qp.A[:N, iu[0]:iu[0] + m].toarray()
-    Phi = qp.A[N:2 * N, ix[0]:ix[0] + N].toarray() if K > 1 else None
+    # the exact ZOH maps of each interval: x_{k+1} = Phi_k x_k + Gam_k u_k
+    Phis, Gams = qp.Phis, qp.Gams
     worst, worst_violation = np.inf, 0.0
-    for _ in range(n_trials if Phi is not None else 0):
+    for _ in range(n_trials if K > 1 else 0):
         scale = rng.choice([1e-3, 1e-1, 1.0]) * (np.abs(res.v).max() + 1e-12)
         V = res.v + scale * rng.normal(size=res.v.shape)
         w = w0.copy()
         xk = fh.xbar0.copy()
         for k in range(K):
             w[iu[k]:iu[k] + m] = V[k]
-            xk = Phi @ xk + Gam @ V[k]
+            xk = Phis[k] @ xk + Gams[k] @ V[k]
             w[ix[k]:ix[k] + N] = xk
         # admissible by construction; confirm against the constraint rows themselves
         worst_violation = max(worst_violation, float(np.abs(qp.A @ w - qp.b).max()
@@ -132,34 +156,33 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             r, secs = _timed_solve(fh, MultipleShooting(K0), s)
             base_results[s] = r
             rows.append(_row(Tf, r, J_T, secs))
-        # refine shooting until it agrees with the Riccati ODE (error ~ C h^2, measured)
+        # refine shooting on a graded mesh until it agrees with the Riccati ODE
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
         r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
-        K = K0
         for _ in range(4 if refine else 0):
             if not r.success:
                 break
             gap = abs(r.cost - J_T) / J_T
-            if gap <= SHOOTING_TARGET or K >= REFINE_MAX_INTERVALS:
+            if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
                 break
-            K = int(np.ceil(K * min(max(np.sqrt(gap / (0.5 * SHOOTING_TARGET)), 2.0), 64.0)))
-            K = min(K, REFINE_MAX_INTERVALS)
-            r, secs = _timed_solve(fh, MultipleShooting(K), REFINE_SOLVER)
+            meth = graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
+            r, secs = _timed_solve(fh, meth, REFINE_SOLVER)
             row = _row(Tf, r, J_T, secs)
-            row["method"] = "multiple_shooting_refined"
+            row["method"] = "multiple_shooting_graded"
             rows.append(row)
+        K = r.intervals
         gap_last = abs(r.cost - J_T) / J_T if r.success else None
         shooting_needed.append({"Tf": Tf, "intervals": K, "solver": REFINE_SOLVER,
-                                "intervals_needed_estimate": int(np.ceil(K * np.sqrt(
-                                    gap_last / SHOOTING_TARGET))) if gap_last else None,
+                                "mesh": "uniform" if r.extra.get("grid") is None else "graded",
+                                "intervals_uniform": K0,
                                 "relative_gap": (r.cost - J_T) / J_T if r.success else None,
                                 "meets_target": bool(r.success and abs(r.cost - J_T) / J_T
                                                      <= SHOOTING_TARGET)})
         if r.success:
             half = r.t_u <= Tf / 2
-            h = Tf / r.intervals
+            mid = 0.5 * (r.t_x[:-1] + r.t_x[1:])
             step = max(1, half.sum() // 200)
-            xs = np.array([sla.expm(At * (t + h / 2)) @ x0 for t in r.t_u[half][::step]])
+            xs = np.array([sla.expm(At * t) @ x0 for t in mid[half][::step]])
             vfb = -(K_fb @ xs.T).T
             vms = r.v[half][::step]
             v_gaps.append({"Tf": Tf, "intervals": r.intervals,

@@ -176,7 +176,7 @@ def observer_section(sc, ric, cl, progress=_quiet):
         dist = not_applicable(why, dkeys)
         dist["spectral_abscissa_error"] = sa_err
         return obs, dist, None
-    lim = distributed_limit(pr, des, cl.psi1_hat, W, sc.xbar0, sc.observer.xhat0, sc.p0)
+    lim = distributed_limit(pr, des, cl.psi1_hat, chi, sc.xbar0, sc.observer.xhat0, sc.p0)
     p_pred = lim["coefficient"]   # x* = alpha, so the amplitude is the coefficient
     rate = min(-sa_err, cl.slowest_rate)
     T = settle_time(rate)
@@ -200,7 +200,8 @@ def observer_section(sc, ric, cl, progress=_quiet):
             "observer_seed": sc.observer.seed, "simulation_status": sim_status,
             "local_rules_similarity_residual": local_rules_similarity_residual(pr, des, chi),
             "condition_W": float(np.linalg.cond(W)),
-            "relative_gap": abs(p_sim - p_pred) / abs(p_pred) if p_pred else None}
+            "relative_gap": abs(p_sim - p_pred) / abs(p_pred) if p_pred else None,
+            "prediction_relative_accuracy": lim["relative_accuracy"]}
     if sc.name.startswith("paper_3x3"):
         dist["paper_printed_p"] = PAPER_P_DISTRIBUTED
         dist["paper_printed_p_reachable_in_box"] = bool(centre - half <= PAPER_P_DISTRIBUTED

@@ -58,7 +58,7 @@ def test_local_rule_simulation_by_radau_matches_theorem3(solved):
     T = 25.0 / min(-np.linalg.eigvals(W).real.max(), cl.slowest_rate)
     sol = solve_ivp(lambda t, x: S @ x, (0, T), X0, method="Radau", jac=S, rtol=1e-7, atol=1e-9)
     assert sol.success
-    lim = distributed_limit(pr, d, cl.psi1_hat, W, sc.xbar0, sc.observer.xhat0)
+    lim = distributed_limit(pr, d, cl.psi1_hat, chi, sc.xbar0, sc.observer.xhat0)
     p_radau = pattern_amplitude(sol.y[:pr.n, -1], pr.alpha)
     assert p_radau == pytest.approx(lim["coefficient"], rel=1e-6)
     t, xbar, e, status = simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0, T, 3)

@@ -77,3 +77,38 @@ def test_perturbations_of_the_optimum_never_lower_the_cost(paper_solved):
     r = fh.solve(MultipleShooting(40), "hpipm")
     worst = _perturbation_check(fh, r, np.random.default_rng(3), n_trials=6)
     assert worst is not None and worst >= -1e-12
+
+
+def test_graded_shooting_mesh_meets_the_target_with_few_intervals(paper_solved):
+    """A mesh graded to |v'|^(2/3) reaches 1e-6 against the Riccati ODE (independent) at T_f = 5,
+    where the uniform mesh needs ~5000 intervals (C h^2 with C fitted below)."""
+    from scenarios.finite_horizon import graded_shooting_mesh
+    sc, pr, ric = paper_solved
+    Tf = 5.0
+    J_T = finite_horizon_value(pr, ric.P, sc.xbar0, Tf)
+    fh = FiniteHorizonOCP(pr, sc.xbar0, Tf)
+    r = fh.solve(MultipleShooting(50), "ipopt")
+    gap = (r.cost - J_T) / J_T
+    assert gap > 1e-3
+    meth = graded_shooting_mesh(r, gap, 0.5e-6, 8000)
+    rg = fh.solve(meth, "ipopt")
+    assert rg.success
+    assert 0 <= (rg.cost - J_T) / J_T <= 1e-6          # a transcription cannot beat the optimum
+    uniform_needed = 50 * np.sqrt(gap / 1e-6)
+    assert meth.intervals < uniform_needed / 2
+    h = np.diff(rg.t_x)
+    assert h.min() < 0.2 * h.max()                       # graded: fine at t = 0 and t = T_f
+    assert np.argmin(h) in (0, len(h) - 1) or h[0] < np.median(h)
+
+
+def test_equidistributed_grid_properties():
+    from ocp.transcription import equidistributed_grid
+    t = np.linspace(0.0, 3.0, 301)
+    g = np.array(equidistributed_grid(t, np.exp(-t), 40))
+    assert g[0] == 0.0 and g[-1] == 1.0 and np.all(np.diff(g) > 0)
+    # every interval carries the same share of int exp(-t): closed form 1 - exp(-3)
+    tk = 3.0 * g
+    shares = np.exp(-tk[:-1]) - np.exp(-tk[1:])
+    assert np.allclose(shares, (1 - np.exp(-3.0)) / 40, rtol=1e-3)
+    with pytest.raises(ValueError):
+        MultipleShooting(3, (0.0, 0.5, 0.4, 1.0)).breakpoints(1.0)
