@@ -19,10 +19,18 @@ from threadpoolctl import threadpool_limits
 from ocp import PatternProblem, care_residual, grid_graph, minimal_psd_riccati, stripes
 
 
-def stripes_problem(rows, cols):
+def stripes_problem(rows, cols, layout="boundary"):
+    """Vertical stripes, a = 4. ``layout`` "boundary": the two outer columns and the top row lead
+    (the fewest leaders; the interior's unstable modes are steered from the boundary only, so
+    ||P-|| grows exponentially with the grid); "columns": the outer columns and every fourth
+    column lead (||P-|| stays moderate, so accuracy can be judged up to N ~ 1000)."""
     idx = lambda r, c: c * rows + r  # noqa: E731
-    leaders = [idx(r, 0) for r in range(rows)] + [idx(0, c) for c in range(1, cols - 1)] \
-        + [idx(r, cols - 1) for r in range(rows)]
+    if layout == "boundary":
+        leaders = [idx(r, 0) for r in range(rows)] + [idx(0, c) for c in range(1, cols - 1)] \
+            + [idx(r, cols - 1) for r in range(rows)]
+    else:
+        lead_cols = sorted(set([0, cols - 1] + list(range(4, cols - 1, 4))))
+        leaders = [idx(r, c) for c in lead_cols for r in range(rows)]
     return PatternProblem(grid_graph(rows, cols), stripes(rows, cols), leaders, 4.0)
 
 
@@ -39,14 +47,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-n", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--layout", choices=("boundary", "columns"), default="boundary")
     args = ap.parse_args()
-    sizes = [(3, 3), (4, 5), (6, 6), (7, 7), (8, 10), (10, 12), (12, 14), (14, 16), (16, 20),
-             (20, 24), (22, 28)]
+    if args.layout == "boundary":
+        sizes = [(3, 3), (4, 5), (6, 6), (7, 7), (8, 10), (10, 12), (12, 14), (14, 16), (16, 20),
+                 (20, 24), (22, 28)]
+    else:
+        sizes = [(6, 9), (10, 13), (14, 17), (16, 21), (20, 25), (24, 29), (28, 29)]
     print(f"{'grid':>7s} {'N':>5s} {'t_min_psd':>10s} {'t_scipy':>9s} {'ratio':>6s} "
-          f"{'relres_min_psd':>14s} {'relres_scipy':>12s}  status")
+          f"{'relres_min_psd':>14s} {'relres_scipy':>12s} {'norm_P':>9s}  status")
     with threadpool_limits(limits=1):
         for r, c in sizes:
-            pr = stripes_problem(r, c)
+            pr = stripes_problem(r, c, args.layout)
             if pr.N > args.max_n:
                 break
             A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
@@ -64,7 +76,10 @@ def main():
                 rs = np.linalg.norm(care_residual(A, B, Q, R, Ps)) / np.linalg.norm(Ps)
                 note = ""
             print(f"{r:>3d}x{c:<3d} {pr.N:5d} {t1:10.3f} {t2:9.3f} {t1 / t2:6.2f} "
-                  f"{res.relative_residual:14.2e} {rs:12.2e}  {res.status} {res.method} {note}",
+                  f"{res.relative_residual:14.2e} {rs:12.2e} "
+                  f"{np.linalg.norm(res.P, 2) if res.P is not None else float('nan'):9.2e}  "
+                  f"{res.status} {res.method} {note}"
+                  + ("" if res.status == "optimal" else f" [{'; '.join(res.notes)}]"),
                   flush=True)
 
 

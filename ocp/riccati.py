@@ -125,7 +125,10 @@ def _stabilizing_care(A, B, Q, R):
     2. if it fails or does not stabilize: a stabilizing start from the
        well-conditioned CARE with Q + ||Q|| I, then Newton (Kleinman's
        iteration converges from any stabilizing start);
-    3. Bass's formula for a stabilizing gain, then Newton.
+    3. the dual CARE for X = P^{-1} (well scaled when P is huge), start P0 = X^{-1};
+       when X is singular to working precision the CARE has no double-precision
+       solution and the note says so;
+    4. Bass's formula for a stabilizing gain, then Newton.
     """
     notes = []
     n = A.shape[0]
@@ -154,6 +157,32 @@ def _stabilizing_care(A, B, Q, R):
                 starts.append(("regularised-start", P0))
         except (np.linalg.LinAlgError, ValueError) as exc:
             notes.append(f"regularised CARE failed: {exc}")
+    if not starts:
+        # the dual CARE for X = P^{-1}: (-A^T)^T X + X (-A^T) - X Q X + B R^{-1} B^T = 0, whose
+        # stabilizing solution has closed loop -(A^T + Q X) ~ -(A - G P)^T (Hurwitz iff P's is).
+        # It stays well scaled when P is huge (weakly controllable unstable modes).
+        try:
+            lq, Vq = np.linalg.eigh(Q)
+            keep = lq > 1e-14 * max(lq.max(), 1e-300)
+            G = B @ np.linalg.solve(R, B.T)
+            X = sla.solve_continuous_are(-A.T, Vq[:, keep] * np.sqrt(lq[keep]), (G + G.T) / 2,
+                                         np.eye(int(keep.sum())))
+            X = (X + X.T) / 2
+            lx = np.linalg.eigvalsh(X)
+            if lx[0] > 1e3 * n * np.finfo(float).eps * lx[-1]:
+                P0 = np.linalg.inv(X)
+                if stabilizes(P0):
+                    starts.append(("dual-start", (P0 + P0.T) / 2))
+                else:
+                    notes.append("dual CARE start P = X^{-1} does not stabilize numerically")
+            else:
+                notes.append(
+                    f"numerically not stabilizable: the dual CARE gives X = P^-1 with "
+                    f"lambda_min(X) = {lx[0]:.1e} at the rounding level of ||X|| = {lx[-1]:.1e}, so "
+                    f"||P|| >= {1 / max(lx[0], 1e-300):.1e}: some unstable modes are too weakly "
+                    "controllable for double precision (add leaders near them)")
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"dual CARE failed: {exc}")
     if not starts:
         beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
         Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)

@@ -28,6 +28,10 @@ __all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizon
 
 QP_SOLVERS = ("hpipm", "qpoases", "osqp", "proxqp", "daqp")
 NLP_SOLVERS = ("ipopt", "fatrop")
+#: Direct solves of the equality-constrained QP's KKT system [[H, A^T], [A, 0]] with a CasADi
+#: sparse linear solver (``casadi.Linsol``): exact in one factorisation, no iterations.
+KKT_SOLVERS = ("kkt-qr",)
+ALL_SOLVERS = QP_SOLVERS + NLP_SOLVERS + KKT_SOLVERS
 
 #: Relative violation of the transcribed dynamics above which a point is rejected.
 DYNAMICS_TOL = 1e-8
@@ -39,6 +43,7 @@ def available_solvers():
     """Solvers whose CasADi plugin loads on this machine."""
     out = [s for s in QP_SOLVERS if ca.has_conic(s)]
     out += [s for s in NLP_SOLVERS if ca.has_nlpsol(s)]
+    out += [s for s in KKT_SOLVERS if ca.has_linsol(s.split("-", 1)[1])]
     return out
 
 
@@ -324,9 +329,9 @@ class FiniteHorizonOCP:
     # --- solving --------------------------------------------------------------
     def solve(self, method, solver="hpipm", options=None):
         """Transcribe with ``method`` and solve with ``solver``; see :class:`FiniteHorizonResult`."""
-        if solver not in QP_SOLVERS + NLP_SOLVERS:
+        if solver not in ALL_SOLVERS:
             raise PatternbenchError(f"unknown solver {solver!r}; choose one of "
-                                    f"{', '.join(QP_SOLVERS + NLP_SOLVERS)}")
+                                    f"{', '.join(ALL_SOLVERS)}")
         t0 = time.perf_counter()
         qp = self.transcribe(method)
         name = method.name
@@ -400,6 +405,17 @@ def _solve_qp(qp, solver, options):
     perm = _hpipm_rows(qp) if solver == "hpipm" else np.arange(nc)
     H, A, b = _casadi_sparse(qp.H), _casadi_sparse(qp.A[perm]), qp.b[perm]
     t0 = time.perf_counter()
+    if solver in KKT_SOLVERS:
+        # equality-constrained QP: [[H, A^T], [A, 0]] [w; lam] = [-g; b] (lam as in H w + g + A^T lam = 0)
+        KKT = _casadi_sparse(sp.bmat([[qp.H, qp.A.T], [qp.A, None]], format="csc"))
+        L = ca.Linsol("kkt", solver.split("-", 1)[1], KKT.sparsity())
+        t1 = time.perf_counter()
+        z = np.array(L.solve(KKT, ca.DM(np.concatenate([-qp.g, qp.b])))).ravel()
+        t2 = time.perf_counter()
+        ok = bool(np.all(np.isfinite(z)))
+        stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
+                 "iter_count": 0, "lam": z[n:]}
+        return z[:n], stats, t1 - t0, t2 - t1
     if solver in QP_SOLVERS:
         if solver == "hpipm":
             opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)

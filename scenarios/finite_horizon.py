@@ -33,11 +33,12 @@ def format_comparison(res):
 
 #: Relative agreement with the Riccati ODE that the shooting refinement aims for.
 SHOOTING_TARGET = 1e-6
-#: Largest shooting mesh the refinement tries, and the solver it uses: ipopt's set-up
-#: scales linearly in the intervals, HPIPM's through CasADi about quadratically (measured:
-#: 0.55 s at 200, 32 s at 2000 intervals on paper_3x3), see README.
+#: Largest shooting mesh the refinement tries, and the solver it uses: the exact KKT solve
+#: through CasADi's sparse QR (``kkt-qr``: one factorisation; 0.22 s at 2000 intervals on
+#: paper_3x3 against ipopt's 1.35 s, same optimum to 3e-13). HPIPM's set-up through CasADi
+#: grows about quadratically with the intervals (0.55 s at 200, 87 s at 2000), see README.
 REFINE_MAX_INTERVALS = 8000
-REFINE_SOLVER = "ipopt"
+REFINE_SOLVER = "kkt-qr"
 
 
 def _row(Tf, res, J_T, seconds):

@@ -315,8 +315,8 @@ def parse_scenario(data, path="<scenario>"):
         solvers = (ht["solver"],)
     if "solvers" in ht:
         solvers = tuple(ht["solvers"]) if isinstance(ht["solvers"], list) else None
-    from ocp.transcription import NLP_SOLVERS, QP_SOLVERS
-    known = QP_SOLVERS + NLP_SOLVERS
+    from ocp.transcription import ALL_SOLVERS
+    known = ALL_SOLVERS
     if not solvers or not all(isinstance(s, str) and s in known for s in solvers):
         rd.fail("[horizons] solvers", f"expected a list of solver names from {', '.join(known)}")
     degree = rd.integer(ht, "horizons", "degree", default=hdef.degree, minimum=1)

@@ -32,7 +32,7 @@ def test_J_T_increases_to_J_inf(paper_solved):
     assert Js[-1] == pytest.approx(J_inf, rel=1e-10)
 
 
-@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp"])
+@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp", "kkt-qr"])
 def test_shooting_solvers_agree_and_converge_h2(paper_solved, solver):
     sc, pr, ric = paper_solved
     Tf = 2.0
