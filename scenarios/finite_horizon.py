@@ -27,8 +27,9 @@ def format_comparison(res):
         L.append(f"{r['Tf']:6g} {r['method']:>26s} {r['intervals']:6d} {r['solver']:>7s} {cost:>18s} "
                  f"{r['riccati_ode_cost']:18.12g} {gap:>9s} {r['seconds']:7.3f}  {r['status']}")
     L.append(f"J_T increasing: {opt['J_T_increasing']}; below J_inf: {opt['J_T_below_J_inf']}; "
-             f"decay rate of J_inf - J_T observed {opt['decay_rate_observed']} vs predicted "
-             f"{opt['decay_rate_predicted']}")
+             f"decay rate of J_inf - J_T observed {opt['decay_rate_observed']} between the last two "
+             f"horizons, {(opt.get('decay_rate_asymptotic') or {}).get('rate')} asymptotically, vs "
+             f"predicted {opt['decay_rate_predicted']}")
     return "\n".join(L)
 
 #: Relative agreement with the Riccati ODE that the shooting refinement aims for.
@@ -79,6 +80,30 @@ def graded_shooting_mesh(res, gap, target, max_intervals):
     K = int(np.ceil(np.sqrt(c * I ** 3 / target)))
     K = int(min(max(K, res.intervals // 2, 4), max_intervals))
     return MultipleShooting(K, equidistributed_grid(t, rho, K))
+
+
+def _asymptotic_decay_rate(pr, P, x0, J_inf, cl, floor=1e-12):
+    """Local decay rate of J_inf - J_T on [T - dT, T] for the largest T whose gap is above
+    ``floor * J_inf`` (the Riccati ODE in closed form, no optimisation).
+
+    Between the scenario's horizons faster modes can still dominate the gap (the initial
+    state's component on the slowest mode may be small); far out the rate tends to
+    2 sigma. J_T is accurate to ~1e-15 J_inf, so gaps down to 1e-12 J_inf carry at least
+    two digits. Returns {"T", "rate"} or None.
+    """
+    if cl is None or not cl.slowest_rate > 0:
+        return None
+    dT = 0.5 / cl.slowest_rate
+    out, g_prev = None, None
+    for k in range(1, 400):
+        T = k * dT
+        g = J_inf - 0.5 * float(x0 @ riccati_ode_closed_form(pr, P, T) @ x0)
+        if g <= floor * J_inf:     # below this the gap is dominated by rounding in J_T
+            break
+        if g_prev is not None:
+            out = {"T": T, "rate": float(-np.log(g / g_prev) / dT)}
+        g_prev = g
+    return out
 
 
 def _perturbation_check(fh, res, rng, n_trials=8):
@@ -219,6 +244,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
     if ok.sum() >= 2:
         i1, i2 = np.flatnonzero(ok)[-2:]
         observed = float(-np.log(gaps[i2] / gaps[i1]) / (Ts[i2] - Ts[i1]))
+    asymptotic = _asymptotic_decay_rate(pr, ric.P, x0, J_inf, cl)
     costs = [o["cost"] for o in ode]
     opt = {"cost_infinite": J_inf,
            "feedback_cost_simulated": None,   # filled in by the runner from the centralized section
@@ -227,6 +253,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
            "J_T_below_J_inf": bool(all(c <= J_inf * (1 + 1e-12) for c in costs)),
            "decay_rate_predicted": 2 * cl.slowest_rate if cl is not None else None,
            "decay_rate_observed": observed,
+           "decay_rate_asymptotic": asymptotic,
            "truncated_feedback_at_least_J_T": bool(all(
                t["feedback_cost_truncated"] >= t["riccati_ode_cost"] * (1 - 1e-10) for t in trunc)),
            "truncated_feedback": trunc,

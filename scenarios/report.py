@@ -242,8 +242,10 @@ def _tables(sc, res):
             ("|J_inf - J_T| / J_inf at the largest T_f", _fmt(opt["max_gap_largest_Tf"], ".2e")),
             ("J_T increasing in T_f / below J_inf", f"{_fmt(opt['J_T_increasing'])} / "
                                                       f"{_fmt(opt['J_T_below_J_inf'])}"),
-            ("decay rate of J_inf - J_T: observed / predicted",
-             f"{_fmt(opt['decay_rate_observed'], '.4g')} / {_fmt(opt['decay_rate_predicted'], '.4g')}")]))
+            ("decay rate of J_inf - J_T: last two T_f / asymptotic (Riccati ODE) / predicted 2 sigma",
+             f"{_fmt(opt['decay_rate_observed'], '.4g')} / "
+             f"{_fmt((opt.get('decay_rate_asymptotic') or {}).get('rate'), '.4g')} / "
+             f"{_fmt(opt['decay_rate_predicted'], '.4g')}")]))
         out.append(("Analytic vs numerical optima", ("T_f", "method", "intervals", "solver", "status",
                                                      "cost", "Riccati ODE J_T", "rel. gap", "seconds"),
                     [(r["Tf"], r["method"], r["intervals"], r["solver"], r["status"], _fmt(r["cost"], ".10g"),

@@ -112,3 +112,14 @@ def test_equidistributed_grid_properties():
     assert np.allclose(shares, (1 - np.exp(-3.0)) / 40, rtol=1e-3)
     with pytest.raises(ValueError):
         MultipleShooting(3, (0.0, 0.5, 0.4, 1.0)).breakpoints(1.0)
+
+
+def test_gap_to_J_inf_decays_at_twice_the_slowest_rate(paper_solved):
+    """J_inf - J_T ~ exp(-2 sigma T) far out (sigma from the closed-loop spectrum)."""
+    from ocp.closed_loop import analyse_closed_loop
+    from scenarios.finite_horizon import _asymptotic_decay_rate
+    sc, pr, ric = paper_solved
+    cl = analyse_closed_loop(pr, ric, sc.xbar0)
+    J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
+    out = _asymptotic_decay_rate(pr, ric.P, sc.xbar0, J_inf, cl)
+    assert out["rate"] == pytest.approx(2 * cl.slowest_rate, rel=1e-2)
