@@ -15,7 +15,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ocp import minimal_psd_riccati
-from ocp.riccati_ode import finite_horizon_value
+from ocp.riccati_ode import finite_horizon_value, riccati_ode_radau
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting, available_solvers
 from scenarios import load_scenario
 
@@ -25,7 +25,7 @@ def main():
     ap.add_argument("--scenario", default="stripes_7x7")
     ap.add_argument("--Tf", type=float, default=20.0)
     ap.add_argument("--intervals", type=int, default=400)
-    ap.add_argument("--solvers", default="hpipm,ipopt,fatrop,osqp")
+    ap.add_argument("--solvers", default="hpipm,kkt-qr,ipopt,fatrop,osqp")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
@@ -39,6 +39,12 @@ def main():
             ts.append(time.perf_counter() - t0)
         t_ref = float(np.median(ts))
         print(f"Riccati ODE closed form: J_T = {J_T:.10g}, {t_ref:.4f} s")
+        t0 = time.perf_counter()
+        P_radau, ok = riccati_ode_radau(pr, args.Tf)
+        t_radau = time.perf_counter() - t0
+        J_radau = 0.5 * float(sc.xbar0 @ P_radau @ sc.xbar0)
+        print(f"Riccati ODE by Radau (stiff, tight tolerances): J_T = {J_radau:.10g} "
+              f"(rel. diff {abs(J_radau - J_T) / J_T:.1e}, {'ok' if ok else 'FAILED'}), {t_radau:.3f} s")
         fh = FiniteHorizonOCP(pr, sc.xbar0, args.Tf)
         have = set(available_solvers())
         for s in args.solvers.split(","):
@@ -54,6 +60,7 @@ def main():
             tot = np.median(setups) + np.median(solves)
             print(f"{s:8s} setup {np.median(setups):8.3f} s  solve {np.median(solves):8.3f} s  "
                   f"total/ref {tot / t_ref:9.1f}  solve/ref {np.median(solves) / t_ref:8.1f}  "
+                  f"solve/radau {np.median(solves) / t_radau:7.2f}  "
                   f"gap {gap:.2e}  status {r.status} ({r.solver_status})", flush=True)
 
 

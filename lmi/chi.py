@@ -27,7 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp.linalg import spectral_abscissa
-from ocp.observer import error_matrix
+from ocp.observer import consensus_basis, error_matrix
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis"]
@@ -66,24 +66,6 @@ class ChiResult:
     solver_status: str
     seconds: float
     checks: dict = field(default_factory=dict)
-
-
-def consensus_basis(L1, N):
-    """Orthonormal U = [U_c, U_r] with U_c = (1/sqrt m) 1_m (x) I_N and U_r spanning its complement.
-
-    U_r^T (L1 (x) I) U_r = diag(mu_2..mu_m) (x) I_N with mu the Laplacian's non-zero eigenvalues.
-    Returns (U_c, U_r, mu) — mu sorted, of length m - 1.
-    """
-    w, V = np.linalg.eigh(L1)
-    m = L1.shape[0]
-    # the eigenvector of 0 is +-1/sqrt(m); force it exactly
-    Vr = V[:, 1:]
-    Vr = Vr - np.outer(np.ones(m) / m, np.ones(m) @ Vr)
-    Vr, _ = np.linalg.qr(Vr)
-    mu = np.diag(Vr.T @ L1 @ Vr)
-    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
-    Ur = np.kron(Vr, np.eye(N))
-    return Uc, Ur, mu
 
 
 def _sym(M):

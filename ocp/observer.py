@@ -21,7 +21,8 @@ from .simulation import MODAL_COND_LIMIT
 __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_matrix",
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
            "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
-           "simulate_distributed", "local_rules_similarity_residual"]
+           "simulate_distributed", "local_rules_similarity_residual", "weighted_error_pencil",
+           "consensus_basis"]
 
 
 class ObserverDesignError(ValueError):
@@ -177,6 +178,24 @@ def error_matrix(problem, design, chi, T_list=None):
 def _observer_drift(problem, design):
     """blkdiag(Abar - F_j C_j), the uncoupled part of eq. (26)."""
     return sla.block_diag(*[problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)])
+
+
+def consensus_basis(L1, N):
+    """Orthonormal U = [U_c, U_r] with U_c = (1/sqrt m) 1_m (x) I_N and U_r spanning its complement.
+
+    U_r^T (L1 (x) I) U_r = diag(mu_2..mu_m) (x) I_N with mu the Laplacian's non-zero eigenvalues.
+    Returns (U_c, U_r, mu) — mu sorted, of length m - 1.
+    """
+    w, V = np.linalg.eigh(L1)
+    m = L1.shape[0]
+    # the eigenvector of 0 is +-1/sqrt(m); force it exactly
+    Vr = V[:, 1:]
+    Vr = Vr - np.outer(np.ones(m) / m, np.ones(m) @ Vr)
+    Vr, _ = np.linalg.qr(Vr)
+    mu = np.diag(Vr.T @ L1 @ Vr)
+    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
+    Ur = np.kron(Vr, np.eye(N))
+    return Uc, Ur, mu
 
 
 def weighted_error_pencil(problem, design, chi, T_list=None):
@@ -355,7 +374,8 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
 
     The cascade xbar' = A~ xbar - K^ e, T_bar e' = G e (:func:`weighted_error_pencil`,
     the same W^ = T_bar^{-1} G) is solved with the eigen-decomposition of A~,
-    the generalised eigen-decomposition (QZ) of the pencil (G, T_bar), and the exact
+    the generalised eigen-decomposition (QZ) of the pencil (G, T_bar) in consensus
+    coordinates (:func:`consensus_basis`), and the exact
     modal convolution int exp(A~ (t-s)) K^ exp(W^ s) ds. This avoids the
     rounding drift that the local-rule matrix S (entries ~ chi) causes in a
     matrix exponential, the eigenvector ill-conditioning of the full M^, and
@@ -371,7 +391,17 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
     G, Tb = weighted_error_pencil(problem, design, chi, T_list)
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
     la, Va = np.linalg.eig(At)
-    lw, Vw = sla.eig(G, Tb)
+    # QZ in consensus coordinates [U_c, U_r], the disagreement part scaled down when the
+    # coupling chi (L_1 (x) I) dominates: on checkerboard_7x7 this moves the modal limit from
+    # 1.3e-6 to 6e-8 of the LU-based prediction (QZ in the original coordinates loses more)
+    Uc, Ur, _ = consensus_basis(design.L1, N)
+    U = np.hstack([Uc, Ur])
+    h = np.linalg.norm(G + chi * np.kron(design.L1, np.eye(N)), 2)
+    sr = np.sqrt(h / max(h, chi * np.linalg.norm(design.L1, 2)))
+    sc_ = np.concatenate([np.ones(N), np.full(Ur.shape[1], sr)])
+    lw, Vs = sla.eig(sc_[:, None] * (U.T @ G @ U) * sc_[None, :],
+                     sc_[:, None] * (U.T @ Tb @ U) * sc_[None, :])
+    Vw = U @ (sc_[:, None] * Vs)
     ca, cw = np.linalg.cond(Va), np.linalg.cond(Vw)
     if max(ca, cw) > MODAL_COND_LIMIT or not np.all(np.isfinite(lw)):
         from .simulation import simulate_linear
