@@ -7,7 +7,10 @@ and certified; sizes stop once one solve exceeds ``--budget`` seconds. BLAS is
 pinned to one thread. Prints size, seconds, certified, and the fitted exponent
 of seconds ~ size^k.
 
-    python benchmarks/lmi_scaling.py [--budget 120]
+    python benchmarks/lmi_scaling.py [--budget 600] [--rungs lmi_fixed_T,lmi_schur] [--min-size 112]
+
+The paper's own problem (paper_3x3, m(n+m) = 112) is included at its size. Clarabel's
+factorisation runs on its own thread pool (faer, 2 threads) whatever the BLAS limit.
 """
 
 import argparse
@@ -30,17 +33,25 @@ def problem(n, m):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--budget", type=float, default=120.0)
+    ap.add_argument("--budget", type=float, default=600.0)
+    ap.add_argument("--rungs", default="lmi_schur,lmi_fixed_T,codesign_per_leader")
+    ap.add_argument("--min-size", type=int, default=0)
     args = ap.parse_args()
-    rungs = {"lmi_schur": lmi_schur, "lmi_fixed_T": lmi_fixed_T,
+    every = {"lmi_schur": lmi_schur, "lmi_fixed_T": lmi_fixed_T,
              "codesign_per_leader": lambda p, d: codesign(p, d, per_leader=True)}
+    rungs = {k: every[k] for k in args.rungs.split(",")}
     data = {k: [] for k in rungs}
     alive = set(rungs)
+    from scenarios import load_scenario
+    cases = [(n, m, None) for n, m in [(5, 3), (6, 4), (8, 4), (9, 5), (11, 6)]] \
+        + [(None, None, "paper_3x3")] + [(n, m, None) for n, m in [(13, 7), (16, 8), (19, 9)]]
     with threadpool_limits(limits=1):
-        for n, m in [(5, 3), (6, 4), (8, 4), (9, 5), (11, 6), (13, 7), (16, 8)]:
-            pr = problem(n, m)
+        for n, m, name in cases:
+            pr = load_scenario(name).problem if name else problem(n, m)
+            if pr.m * pr.N < args.min_size:
+                continue
             if not all(d.holds for d in check_assumptions(pr).values()):
-                print(f"n={n} m={m}: assumptions fail, skipped")
+                print(f"{name or (n, m)}: assumptions fail, skipped")
                 continue
             ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
             des = design_observer(pr, ric.P)
@@ -50,14 +61,15 @@ def main():
                 r = rungs[k](pr, des)
                 secs = time.perf_counter() - t0
                 data[k].append((size, secs))
-                print(f"{k:20s} m(n+m) = {size:4d}  {secs:8.2f} s  certified {r.certified}  "
-                      f"({r.solver_status})", flush=True)
+                print(f"{k:20s} {name or 'path':9s} m(n+m) = {size:4d}  {secs:8.2f} s  "
+                      f"chi {r.chi}  certified {r.certified}  ({r.solver_status})", flush=True)
                 if secs > args.budget:
                     alive.discard(k)
     for k, rows in data.items():
         if len(rows) >= 3:
             s, t = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
-            print(f"{k:20s} seconds ~ size^{np.polyfit(s[-3:], t[-3:], 1)[0]:.2f} (last three sizes)")
+            print(f"{k:20s} seconds ~ size^{np.polyfit(s[-3:], t[-3:], 1)[0]:.2f} (last three sizes), "
+                  f"size^{np.polyfit(s, t, 1)[0]:.2f} (all)")
 
 
 if __name__ == "__main__":

@@ -88,3 +88,23 @@ def test_paper_bound_is_sufficient(solved):
     assert np.linalg.eigvalsh(V).max() < 0
     W = error_matrix(pr, d, chi)
     assert np.linalg.eigvals(W).real.max() < 0
+
+
+def test_stiff_loop_modal_limit_matches_theorem3_and_the_raw_error_matrix_route(solved):
+    """At chi = 1e6 (||W^|| ~ 1e8) the pencil-based modal simulation and the LU-based
+    prediction agree; the prediction also agrees with a plain solve on W^ (eq. 26) itself."""
+    sc, pr, ric, d, cl = solved
+    chi = 1e6
+    W = error_matrix(pr, d, chi)
+    assert np.linalg.eigvals(W).real.max() < 0
+    lim = distributed_limit(pr, d, cl.psi1_hat, chi, sc.xbar0, sc.observer.xhat0)
+    e0 = (sc.observer.xhat0 - sc.xbar0[None, :]).ravel()
+    p_raw = cl.psi1_hat @ sc.xbar0 + (d.K_hat.T @ cl.psi1_hat) @ np.linalg.solve(W, e0)
+    assert lim["coefficient"] == pytest.approx(p_raw, rel=1e-6)
+    assert lim["relative_accuracy"] < 1e-7
+    rate = min(-np.linalg.eigvals(W).real.max(), cl.slowest_rate)
+    t, xbar, e, status = simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0,
+                                              40.0 / rate, 3)
+    assert status.startswith("ok")
+    assert pattern_amplitude(xbar[-1, :pr.n], pr.alpha) == pytest.approx(lim["coefficient"],
+                                                                          rel=1e-7)

@@ -1,0 +1,67 @@
+"""Study: graded-mesh multiple shooting against the Riccati ODE on a scenario's horizons.
+
+For each T_f of the scenario's [horizons]: the uniform solve at its intervals per unit
+time, then graded refinements (:func:`scenarios.finite_horizon.graded_shooting_mesh`)
+until the relative gap to the closed-form Riccati ODE is <= 1e-6, all solved exactly
+through CasADi's sparse QR on the KKT system (``kkt-qr``) and verified (dynamics,
+stationarity). Prints, per horizon, J_T, J_inf, the intervals used and needed, the gap
+and the seconds. This is the part of ``patternbench run`` that is too slow for the
+7 x 7 scenarios' full runs (collocation and every plugin are left out).
+
+    python benchmarks/shooting_refinement.py stripes_7x7 [--Tf 2,5,10,20,40]
+"""
+
+import argparse
+import time
+
+from threadpoolctl import threadpool_limits
+
+from ocp import minimal_psd_riccati
+from ocp.riccati_ode import riccati_ode_closed_form
+from ocp.transcription import FiniteHorizonOCP, MultipleShooting
+from scenarios import load_scenario
+from scenarios.finite_horizon import REFINE_MAX_INTERVALS, SHOOTING_TARGET, graded_shooting_mesh
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenario")
+    ap.add_argument("--Tf", default=None, help="comma-separated horizons (default: the scenario's)")
+    ap.add_argument("--solver", default="kkt-qr")
+    args = ap.parse_args()
+    sc = load_scenario(args.scenario)
+    pr, x0 = sc.problem, sc.xbar0
+    Tfs = [float(t) for t in args.Tf.split(",")] if args.Tf else list(sc.horizons.Tf)
+    with threadpool_limits(limits=1):
+        ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+        J_inf = 0.5 * float(x0 @ ric.P @ x0)
+        print(f"{args.scenario}: N = {pr.N}, J_inf = {J_inf:.12g}", flush=True)
+        prev = None
+        for Tf in Tfs:
+            J_T = 0.5 * float(x0 @ riccati_ode_closed_form(pr, ric.P, Tf) @ x0)
+            fh = FiniteHorizonOCP(pr, x0, Tf)
+            K0 = max(int(round(sc.horizons.intervals_per_unit * Tf)), 4)
+            t0 = time.perf_counter()
+            r = fh.solve(MultipleShooting(K0), args.solver)
+            line = [f"T_f = {Tf:g}: J_T = {J_T:.12g} (J_inf - J_T)/J_inf = {(J_inf - J_T) / J_inf:.2e}"
+                    f"{'' if prev is None or J_T >= prev else ' NOT INCREASING'}",
+                    f"  uniform {K0}: {r.status}, gap {(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}"]
+            for _ in range(4):
+                if not r.success:
+                    break
+                gap = abs(r.cost - J_T) / J_T
+                if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
+                    break
+                r = fh.solve(graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS),
+                             args.solver)
+                line.append(f"  graded {r.intervals}: {r.status}, gap "
+                            f"{(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}, "
+                            f"set-up {r.seconds_setup:.1f} s, solve {r.seconds_solve:.1f} s")
+            line.append(f"  total {time.perf_counter() - t0:.1f} s; meets 1e-6: "
+                        f"{bool(r.success and abs(r.cost - J_T) / J_T <= SHOOTING_TARGET)}")
+            print("\n".join(line), flush=True)
+            prev = J_T
+
+
+if __name__ == "__main__":
+    main()
