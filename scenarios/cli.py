@@ -83,6 +83,11 @@ def format_summary(res):
                      f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
                      f"{_fmt(c['ratio_to_exact_threshold'][k], '.4g'):>10s}"
                      + ("" if cert is not False else f"  [{c['reason'][k]}]"))
+        for k, rr in (c.get("rerun") or {}).items():
+            L.append(f"  distributed loop re-run with the certified {k} chi: "
+                     + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
+                        f"{_fmt(rr['relative_gap'], '.1e')})" if rr["converges"]
+                        else f"DOES NOT converge ({rr.get('reason') or rr.get('relative_gap')})"))
     fh = res.get("finite_horizon")
     if fh:
         opt = res["optimality"]

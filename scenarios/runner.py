@@ -207,11 +207,32 @@ def observer_section(sc, ric, cl, progress=_quiet):
         dist["paper_printed_p_reachable_in_box"] = bool(centre - half <= PAPER_P_DISTRIBUTED
                                                         <= centre + half)
     return obs, dist, {"design": des, "t": t, "xbar": xbar, "errors": e_norm, "chi": chi,
-                       "threshold": thr}
+                       "threshold": thr, "psi1_hat": cl.psi1_hat, "slowest_rate": cl.slowest_rate}
 
 
 CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
             "codesign_per_leader", "exact_threshold")
+
+
+def _rerun_distributed(sc, octx, chi, T_list):
+    """The distributed loop of the observer section re-simulated with a certified chi (and its T_j)."""
+    from ocp.observer import distributed_limit, error_matrix, simulate_distributed
+
+    pr, des = sc.problem, octx["design"]
+    a = float(np.max(np.linalg.eigvals(error_matrix(pr, des, chi, T_list)).real))
+    if not a < 0:
+        return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {a:.3e})"}
+    T = settle_time(min(-a, octx["slowest_rate"]))
+    lim = distributed_limit(pr, des, octx["psi1_hat"], chi, sc.xbar0, sc.observer.xhat0, T_list=T_list)
+    _, xbar, err, status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T, 3,
+                                                T_list=T_list)
+    e = np.linalg.norm(err, axis=2)
+    p_sim = pattern_amplitude(xbar[-1, :pr.n], pr.alpha)
+    gap = abs(p_sim - lim["coefficient"]) / abs(lim["coefficient"]) if lim["coefficient"] else None
+    return {"converges": bool(e[-1].max() <= 1e-8 * e[0].max() and gap is not None and gap <= 1e-6),
+            "estimation_error_final": float(e[-1].max() / e[0].max()),
+            "p_predicted": lim["coefficient"], "p_simulated": p_sim, "relative_gap": gap,
+            "t_final": T, "simulation_status": status}
 
 
 def chi_section(sc, octx, progress=_quiet):
@@ -243,7 +264,7 @@ def chi_section(sc, octx, progress=_quiet):
     lmis = {"lmi_schur": lambda: lmi_schur(pr, des), "lmi_fixed_T": lambda: lmi_fixed_T(pr, des),
             "codesign_common": lambda: codesign(pr, des, per_leader=False),
             "codesign_per_leader": lambda: codesign(pr, des, per_leader=True)}
-    thresholds = {}
+    thresholds, Ts = {}, {}
     for k, fn in lmis.items():
         if not sc.lmi.get("enabled", True) or (k.startswith("codesign") and not sc.lmi.get("codesign", True)):
             chi[k], eff[k], cert[k], secs[k], why[k] = None, None, False, None, "disabled in [lmi]"
@@ -260,6 +281,7 @@ def chi_section(sc, octx, progress=_quiet):
         progress(f"LMI {k}")
         r = fn()
         chi[k], eff[k], cert[k], secs[k], why[k] = r.chi, r.effective_gain, r.certified, r.seconds, r.reason
+        Ts[k] = r.T_list if k.startswith("codesign") else None
         if r.certified and k.startswith("codesign"):
             th = stability_threshold(pr, des, r.T_list)
             if th.get("threshold"):
@@ -271,6 +293,9 @@ def chi_section(sc, octx, progress=_quiet):
     out["seconds"] = {k: secs.get(k) for k in CHI_KEYS}
     out["reason"] = {k: why.get(k) for k in CHI_KEYS}
     out["codesign_thresholds"] = thresholds
+    # every certified chi, with the T_j it was certified for, must drive the loop to its limit
+    out["rerun"] = {k: _rerun_distributed(sc, octx, chi[k], Ts.get(k)) for k in CHI_KEYS
+                    if chi.get(k) and cert.get(k)}
     out["ratio_to_exact_threshold"] = {
         k: (chi[k] / chi["exact_threshold"] if chi.get(k) and chi["exact_threshold"] else None)
         for k in CHI_KEYS}

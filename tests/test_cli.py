@@ -134,3 +134,17 @@ def test_report_of_failing_assumption_says_which(tmp_path):
     md = (out / "report.md").read_text()
     assert "| pattern_equilibrium | no |" in md
     assert "Assumption 2" in md
+
+
+def test_certified_chi_reruns_converge(tmp_path):
+    """Every certified rung of the chi ladder drives the distributed loop to Theorem 3's limit."""
+    import json
+    import subprocess
+    import sys
+    out = tmp_path / "o"
+    subprocess.run([sys.executable, "-m", "scenarios.cli", "run", "path_5", "--out", str(out),
+                    "--sections", "core,observer,chi", "--no-report", "--quiet"], check=True)
+    chi = json.loads((out / "results.json").read_text())["chi"]
+    certified = [k for k, v in chi["certified"].items() if v]
+    assert certified and set(chi["rerun"]) == set(certified)
+    assert all(r["converges"] for r in chi["rerun"].values())
