@@ -20,7 +20,8 @@ from ocp import minimal_psd_riccati
 from ocp.riccati_ode import riccati_ode_closed_form
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting
 from scenarios import load_scenario
-from scenarios.finite_horizon import REFINE_MAX_INTERVALS, SHOOTING_TARGET, graded_shooting_mesh
+from scenarios.finite_horizon import (REFINE_MAX_INTERVALS, REFINE_MAX_KKT_BLOCKS, SHOOTING_TARGET,
+                                      graded_shooting_mesh)
 
 
 def main():
@@ -52,8 +53,11 @@ def main():
                 gap = abs(r.cost - J_T) / J_T
                 if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
                     break
-                r = fh.solve(graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS),
-                             args.solver)
+                meth = graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
+                if args.solver == "kkt-qr" and meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
+                    line.append(f"  graded {meth.intervals}: not attempted (KKT too large for QR)")
+                    break
+                r = fh.solve(meth, args.solver)
                 line.append(f"  graded {r.intervals}: {r.status}, gap "
                             f"{(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}, "
                             f"set-up {r.seconds_setup:.1f} s, solve {r.seconds_solve:.1f} s")

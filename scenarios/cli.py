@@ -98,7 +98,7 @@ def format_summary(res):
         for r in opt["shooting_intervals_needed"]:
             L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals ({r['mesh']} mesh) "
                      f"is within {_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
-                     + ("" if r["meets_target"] else " [misses 1e-6]"))
+                     + ("" if r["meets_target"] else f" [misses 1e-6{'; ' + r['note'] if r.get('note') else ''}]"))
     L.append(f"total {res['seconds_total']:.1f} s")
     return "\n".join(L)
 

@@ -40,6 +40,10 @@ SHOOTING_TARGET = 1e-6
 #: grows about quadratically with the intervals (0.55 s at 200, 87 s at 2000), see README.
 REFINE_MAX_INTERVALS = 8000
 REFINE_SOLVER = "kkt-qr"
+#: Largest K (n+m+m_u)^2 (dense stage blocks of the shooting KKT) the QR refinement is given:
+#: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
+#: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
+REFINE_MAX_KKT_BLOCKS = 4.0e7
 
 
 def _row(Tf, res, J_T, seconds):
@@ -183,6 +187,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             base_results[s] = r
             rows.append(_row(Tf, r, J_T, secs))
         # refine shooting on a graded mesh until it agrees with the Riccati ODE
+        refine_note = None
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
         r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
         for _ in range(4 if refine else 0):
@@ -192,6 +197,10 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
                 break
             meth = graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
+            if meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
+                refine_note = (f"refinement to {meth.intervals} intervals not attempted: the KKT "
+                               f"({meth.intervals} x {pr.N + pr.m}^2) exceeds REFINE_MAX_KKT_BLOCKS")
+                break
             r, secs = _timed_solve(fh, meth, REFINE_SOLVER)
             row = _row(Tf, r, J_T, secs)
             row["method"] = "multiple_shooting_graded"
@@ -203,7 +212,8 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                                 "intervals_uniform": K0,
                                 "relative_gap": (r.cost - J_T) / J_T if r.success else None,
                                 "meets_target": bool(r.success and abs(r.cost - J_T) / J_T
-                                                     <= SHOOTING_TARGET)})
+                                                     <= SHOOTING_TARGET),
+                                "note": refine_note})
         if r.success:
             half = r.t_u <= Tf / 2
             mid = 0.5 * (r.t_x[:-1] + r.t_x[1:])
