@@ -20,8 +20,7 @@ from ocp import minimal_psd_riccati
 from ocp.riccati_ode import riccati_ode_closed_form
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting
 from scenarios import load_scenario
-from scenarios.finite_horizon import (REFINE_MAX_INTERVALS, REFINE_MAX_KKT_BLOCKS, SHOOTING_TARGET,
-                                      graded_shooting_mesh)
+from scenarios.finite_horizon import SHOOTING_TARGET, refine_shooting
 
 
 def main():
@@ -47,20 +46,13 @@ def main():
             line = [f"T_f = {Tf:g}: J_T = {J_T:.12g} (J_inf - J_T)/J_inf = {(J_inf - J_T) / J_inf:.2e}"
                     f"{'' if prev is None or J_T >= prev else ' NOT INCREASING'}",
                     f"  uniform {K0}: {r.status}, gap {(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}"]
-            for _ in range(4):
-                if not r.success:
-                    break
-                gap = abs(r.cost - J_T) / J_T
-                if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
-                    break
-                meth = graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
-                if args.solver == "kkt-qr" and meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
-                    line.append(f"  graded {meth.intervals}: not attempted (KKT too large for QR)")
-                    break
-                r = fh.solve(meth, args.solver)
-                line.append(f"  graded {r.intervals}: {r.status}, gap "
-                            f"{(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}, "
-                            f"set-up {r.seconds_setup:.1f} s, solve {r.seconds_solve:.1f} s")
+            r, steps, note = refine_shooting(fh, r, J_T, args.solver)
+            for rs, secs in steps:
+                line.append(f"  graded {rs.intervals}: {rs.status}, gap "
+                            f"{(rs.cost - J_T) / J_T if rs.cost else float('nan'):.2e}, "
+                            f"set-up {rs.seconds_setup:.1f} s, solve {rs.seconds_solve:.1f} s")
+            if note:
+                line.append(f"  {note}")
             line.append(f"  total {time.perf_counter() - t0:.1f} s; meets 1e-6: "
                         f"{bool(r.success and abs(r.cost - J_T) / J_T <= SHOOTING_TARGET)}")
             print("\n".join(line), flush=True)

@@ -10,7 +10,8 @@ from ocp.simulation import centralized_cost_weight, van_loan_cost
 from ocp.transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
                                equidistributed_grid)
 
-__all__ = ["finite_horizon_section", "format_comparison", "SHOOTING_TARGET"]
+__all__ = ["finite_horizon_section", "format_comparison", "refine_shooting", "graded_shooting_mesh",
+           "SHOOTING_TARGET"]
 
 
 def format_comparison(res):
@@ -110,6 +111,31 @@ def _asymptotic_decay_rate(pr, P, x0, J_inf, cl, floor=1e-12):
     return out
 
 
+def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4):
+    """Graded-mesh refinements of the shooting solve ``res`` until it is within
+    ``SHOOTING_TARGET`` of the Riccati ODE's ``J_T``.
+
+    Returns (last result, [(result, seconds) per refinement], note or None). The QR-based
+    KKT solve is not given meshes above ``REFINE_MAX_KKT_BLOCKS`` (its fill exhausted 21 GB).
+    """
+    pr = fh.problem
+    steps, note = [], None
+    for _ in range(max_steps):
+        if not res.success:
+            break
+        gap = abs(res.cost - J_T) / J_T
+        if gap <= SHOOTING_TARGET or res.intervals >= REFINE_MAX_INTERVALS:
+            break
+        meth = graded_shooting_mesh(res, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
+        if solver == "kkt-qr" and meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
+            note = (f"refinement to {meth.intervals} intervals not attempted: the KKT "
+                    f"({meth.intervals} x {pr.N + pr.m}^2) exceeds REFINE_MAX_KKT_BLOCKS")
+            break
+        res, secs = _timed_solve(fh, meth, solver)
+        steps.append((res, secs))
+    return res, steps, note
+
+
 def _perturbation_check(fh, res, rng, n_trials=8):
     """Random admissible perturbations of the optimal input never lower the cost.
 
@@ -187,22 +213,11 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             base_results[s] = r
             rows.append(_row(Tf, r, J_T, secs))
         # refine shooting on a graded mesh until it agrees with the Riccati ODE
-        refine_note = None
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
         r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
-        for _ in range(4 if refine else 0):
-            if not r.success:
-                break
-            gap = abs(r.cost - J_T) / J_T
-            if gap <= SHOOTING_TARGET or r.intervals >= REFINE_MAX_INTERVALS:
-                break
-            meth = graded_shooting_mesh(r, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
-            if meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
-                refine_note = (f"refinement to {meth.intervals} intervals not attempted: the KKT "
-                               f"({meth.intervals} x {pr.N + pr.m}^2) exceeds REFINE_MAX_KKT_BLOCKS")
-                break
-            r, secs = _timed_solve(fh, meth, REFINE_SOLVER)
-            row = _row(Tf, r, J_T, secs)
+        r, steps, refine_note = refine_shooting(fh, r, J_T, REFINE_SOLVER, max_steps=4 if refine else 0)
+        for rs, secs in steps:
+            row = _row(Tf, rs, J_T, secs)
             row["method"] = "multiple_shooting_graded"
             rows.append(row)
         K = r.intervals
