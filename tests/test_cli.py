@@ -138,12 +138,9 @@ def test_report_of_failing_assumption_says_which(tmp_path):
 
 def test_certified_chi_reruns_converge(tmp_path):
     """Every certified rung of the chi ladder drives the distributed loop to Theorem 3's limit."""
-    import json
-    import subprocess
-    import sys
     out = tmp_path / "o"
-    subprocess.run([sys.executable, "-m", "scenarios.cli", "run", "path_5", "--out", str(out),
-                    "--sections", "core,observer,chi", "--no-report", "--quiet"], check=True)
+    assert main(["run", "path_5", "--out", str(out), "--quiet", "--no-report",
+                 "--sections", "core,observer,chi"]) == 0
     chi = json.loads((out / "results.json").read_text())["chi"]
     certified = [k for k, v in chi["certified"].items() if v]
     assert certified and set(chi["rerun"]) == set(certified)
