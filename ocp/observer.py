@@ -203,9 +203,10 @@ def weighted_error_pencil(problem, design, chi, T_list=None):
 
     The same error dynamics (26) written as T_bar e' = G e. Here the coupling
     enters as the exact Laplacian chi (L_1 (x) I), so its kernel 1_m (x) R^{n+m}
-    survives rounding, and ||G|| ~ chi ||L_1|| instead of chi ||L_1|| ||T^{-1}||.
-    On the 7 x 7 loops (cond T ~ 1e7) this turns a componentwise condition of
-    Theorem 3's limit of ~1e13 (W^) into ~1e9 (G). T_bar = blkdiag(T_j).
+    survives rounding and no T^{-1} multiplies chi. On checkerboard_7x7
+    (cond T = 1.3e7) this turns the componentwise condition number of Theorem 3's
+    limit from 1.6e13 (computed from W^) into 2.6e9 (from G), measured.
+    T_bar = blkdiag(T_j).
     """
     m, N = problem.m, problem.N
     Ts = [design.T] * m if T_list is None else list(T_list)
