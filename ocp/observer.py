@@ -208,11 +208,14 @@ def weighted_error_pencil(problem, design, chi, T_list=None):
     limit from 1.6e13 (computed from W^) into 2.6e9 (from G), measured.
     T_bar = blkdiag(T_j).
     """
-    m, N = problem.m, problem.N
-    Ts = [design.T] * m if T_list is None else list(T_list)
-    Tb = sla.block_diag(*Ts)
-    H = Tb @ (_observer_drift(problem, design) + design.K_coupling)
-    return H - chi * np.kron(design.L1, np.eye(N)), Tb
+    Tb, DK = _pencil_factors(problem, design, T_list)
+    return Tb @ DK - chi * np.kron(design.L1, np.eye(problem.N)), Tb
+
+
+def _pencil_factors(problem, design, T_list=None):
+    """(T_bar, blkdiag(Abar - F_j C_j) + K): G = T_bar (D + K) - chi (L_1 (x) I)."""
+    Ts = [design.T] * problem.m if T_list is None else list(T_list)
+    return sla.block_diag(*Ts), _observer_drift(problem, design) + design.K_coupling
 
 
 def full_closed_loop(problem, design, chi, T_list=None):
@@ -389,7 +392,9 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
     """
     m, N = problem.m, problem.N
     At = problem.Abar - problem.Bbar @ design.gain
-    G, Tb = weighted_error_pencil(problem, design, chi, T_list)
+    Tb, DK = _pencil_factors(problem, design, T_list)
+    H = Tb @ DK
+    G = H - chi * np.kron(design.L1, np.eye(N))         # = weighted_error_pencil(...)[0]
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
     la, Va = np.linalg.eig(At)
     # QZ in consensus coordinates [U_c, U_r], the disagreement part scaled down when the
@@ -397,7 +402,7 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
     # 1.3e-6 to 6e-8 of the LU-based prediction (QZ in the original coordinates loses more)
     Uc, Ur, _ = consensus_basis(design.L1, N)
     U = np.hstack([Uc, Ur])
-    h = np.linalg.norm(G + chi * np.kron(design.L1, np.eye(N)), 2)
+    h = np.linalg.norm(H, 2)
     sr = np.sqrt(h / max(h, chi * np.linalg.norm(design.L1, 2)))
     sc_ = np.concatenate([np.ones(N), np.full(Ur.shape[1], sr)])
     lw, Vs = sla.eig(sc_[:, None] * (U.T @ G @ U) * sc_[None, :],
@@ -438,7 +443,9 @@ def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_l
     """
     m, N = problem.m, problem.N
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
-    G, Tb = weighted_error_pencil(problem, design, chi, T_list)
+    Tb, DK = _pencil_factors(problem, design, T_list)
+    Lk = np.kron(design.L1, np.eye(N))
+    G = Tb @ DK - chi * Lk                              # = weighted_error_pencil(...)[0]
     b = design.K_hat.T @ psi1_hat
     lu = sla.lu_factor(G)
     z = sla.lu_solve(lu, b, trans=1)
@@ -447,9 +454,8 @@ def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_l
     coeff = float(psi1_hat @ xbar0 + y2 @ e0)
     c0 = float(psi1_hat @ xbar0 - y2 @ np.kron(np.ones(m), xbar0))
     x = sla.lu_solve(lu, Tb @ e0)
-    DK = _observer_drift(problem, design) + design.K_coupling
-    kappa = float(np.abs(z) @ (np.abs(Tb) @ np.abs(DK) + np.abs(chi) * np.abs(
-        np.kron(design.L1, np.eye(N)))) @ np.abs(x) + np.abs(y2) @ np.abs(e0))
+    kappa = float(np.abs(z) @ (np.abs(Tb) @ np.abs(DK) + np.abs(chi) * np.abs(Lk)) @ np.abs(x)
+                  + np.abs(y2) @ np.abs(e0))
     rel_acc = float(np.finfo(float).eps * kappa / max(abs(coeff), np.finfo(float).tiny))
     in_u2 = None
     if p0 is not None:

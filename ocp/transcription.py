@@ -198,10 +198,9 @@ class FiniteHorizonOCP:
         nvar = K * (m + N)
         iu = np.arange(K) * (N + m)                  # u_k at k(N+m)
         ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
-        # stage k >= 1 Hessian block on [u_k, x_k] ordering: w is [..., x_k, u_k, ...] so
-        # the block [x_k, u_k] sits contiguously at ix[k] (x_k then u_k)
-        Gk = [np.block([[G[:N, :N], G[:N, N:]], [G[N:, :N], G[N:, N:]]]) for G in Gs]
-        Hb = sp.block_diag([sp.csc_matrix(Gs[0][N:, N:])] + [sp.csc_matrix(G) for G in Gk[1:]]
+        # stage k >= 1: [x_k, u_k] is contiguous in w, so its Hessian block is the Van Loan
+        # cost matrix G_k itself; stage 0 keeps only its u_0 block (x_0 is eliminated)
+        Hb = sp.block_diag([sp.csc_matrix(Gs[0][N:, N:])] + [sp.csc_matrix(G) for G in Gs[1:]]
                            + [sp.csc_matrix((N, N))], format="csc")
         g = np.zeros(nvar)
         g[:m] = Gs[0][:N, N:].T @ self.xbar0
