@@ -151,10 +151,16 @@ def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):
     return last[3], last[0], last[1], last[2]
 
 
-def _solve(prob, solver):
+#: Clarabel tolerances of the co-design SDPs: the certified chi is the solver's chi inflated
+#: by at least 1e-6 (``INFLATION_LADDER``), so a tighter gap only buys iterations
+#: (each costs seconds at m(n+m) = 112).
+CODESIGN_TOL = 1e-7
+
+
+def _solve(prob, solver, tol=1e-10):
     kw = {"solver": solver}
     if solver == cp.CLARABEL:
-        kw.update(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=300)
+        kw.update(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=300)
     try:
         prob.solve(**kw)
     except cp.error.SolverError as exc:
@@ -226,14 +232,17 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar
     - 2 chi (L_1 (x) I) < 0,
 
-    posed in the consensus basis [U_c, U_r]. With T_j >= I the effective gain
-    chi lambda_max(T_j^{-1}) is at most chi.
+    posed in the original coordinates, where the matrix is sparse in the
+    decision variables (a congruence with the dense consensus basis [U_c, U_r]
+    is equivalent but made every entry depend on every T_j: 11x slower per
+    Clarabel iteration on paper_3x3, measured). With T_j >= I the effective gain
+    chi lambda_max(T_j^{-1}) is at most chi. Clarabel runs with gap and
+    feasibility tolerances ``CODESIGN_TOL``: the returned chi is inflated and
+    certified independently anyway (:func:`certify`).
     """
     t0 = time.perf_counter()
     N, m = problem.N, problem.m
     key = "codesign_per_leader" if per_leader else "codesign_common"
-    Uc, Ur, mu = consensus_basis(design.L1, N)
-    U = np.hstack([Uc, Ur])
     Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
     Kc = design.K_coupling
     s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
@@ -247,13 +256,11 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     Lam = cp.bmat([[(Acl[j].T @ Ts[j] + Ts[j] @ Acl[j]) / s if j == k else np.zeros((N, N))
                     for k in range(m)] for j in range(m)])
     TK = Tbar @ (Kc / s)
-    D = np.zeros(m * N)
-    D[N:] = np.kron(mu, np.ones(N))
-    expr = U.T @ (Lam + TK + TK.T) @ U - (2 / s) * chi * np.diag(D)
+    expr = Lam + TK + TK.T - (2 / s) * chi * np.kron(design.L1, np.eye(N))
     cons = [_sym_expr(expr) << -MARGIN * np.eye(m * N), chi >= 0]
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
-    st = _solve(prob, solver)
+    st = _solve(prob, solver, tol=CODESIGN_TOL)
     secs = time.perf_counter() - t0
     if st != cp.OPTIMAL or chi.value is None:
         return ChiResult(key, None, None, None, False, f"solver status {st}", str(st), secs)
