@@ -83,6 +83,9 @@ def format_summary(res):
                      f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
                      f"{_fmt(c['ratio_to_exact_threshold'][k], '.4g'):>10s}"
                      + ("" if cert is not False else f"  [{c['reason'][k]}]"))
+        for k, th in (c.get("codesign_thresholds") or {}).items():
+            L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
+                     f"certified chi is {c[k] / th['threshold']:.3g}x it")
         for k, rr in (c.get("rerun") or {}).items():
             L.append(f"  distributed loop re-run with the certified {k} chi: "
                      + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
