@@ -9,7 +9,9 @@ of seconds ~ size^k.
 
     python benchmarks/lmi_scaling.py [--budget 600] [--rungs lmi_fixed_T,lmi_schur] [--min-size 112]
 
-The paper's own problem (paper_3x3, m(n+m) = 112) is included at its size. Clarabel's
+The paper's own problem (paper_3x3, m(n+m) = 112) is included at its size. A rung stops
+at the first size whose predicted time (extrapolated from its last two sizes) exceeds the
+budget, or after a solve that did. Clarabel's
 factorisation runs on its own thread pool (faer, 2 threads) whatever the BLAS limit.
 """
 
@@ -38,7 +40,8 @@ def main():
     ap.add_argument("--min-size", type=int, default=0)
     args = ap.parse_args()
     every = {"lmi_schur": lmi_schur, "lmi_fixed_T": lmi_fixed_T,
-             "codesign_per_leader": lambda p, d: codesign(p, d, per_leader=True)}
+             "codesign_per_leader": lambda p, d: codesign(p, d, per_leader=True),
+             "codesign_common": lambda p, d: codesign(p, d, per_leader=False)}
     rungs = {k: every[k] for k in args.rungs.split(",")}
     data = {k: [] for k in rungs}
     alive = set(rungs)
@@ -57,6 +60,18 @@ def main():
             des = design_observer(pr, ric.P)
             size = pr.m * pr.N
             for k in list(alive):
+                rows = data[k]
+                if rows:
+                    # predicted time from the last two sizes (exponent 6 before that: the dense
+                    # KKT block has dimension ~ size^2 / 2 and is factorised densely)
+                    expo = 6.0 if len(rows) < 2 else max(np.log(rows[-1][1] / rows[-2][1])
+                                                         / np.log(rows[-1][0] / rows[-2][0]), 1.0)
+                    pred = rows[-1][1] * (size / rows[-1][0]) ** expo
+                    if pred > args.budget:
+                        print(f"{k:20s} {name or 'path':9s} m(n+m) = {size:4d}  skipped: predicted "
+                              f"{pred:.0f} s > budget {args.budget:.0f} s (exponent {expo:.1f})", flush=True)
+                        alive.discard(k)
+                        continue
                 t0 = time.perf_counter()
                 r = rungs[k](pr, des)
                 secs = time.perf_counter() - t0

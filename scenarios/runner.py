@@ -122,9 +122,9 @@ PAPER_P_DISTRIBUTED = 15.0
 
 def observer_section(sc, ric, cl, progress=_quiet):
     """Section 4: observer design, chi bound (16), Theorem 3 and the distributed simulation."""
-    from ocp.observer import (ObserverDesignError, design_observer, distributed_limit,
-                              error_matrix, local_rules_similarity_residual, paper_chi_bound,
-                              simulate_distributed, stability_threshold)
+    from ocp.observer import (ObserverDesignError, design_observer, error_matrix,
+                              local_rules_similarity_residual, paper_chi_bound,
+                              stability_threshold)
 
     pr = sc.problem
     okeys = ("lambda2", "chi_paper_bound", "chi_used", "observable")
@@ -176,17 +176,11 @@ def observer_section(sc, ric, cl, progress=_quiet):
         dist = not_applicable(why, dkeys)
         dist["spectral_abscissa_error"] = sa_err
         return obs, dist, None
-    lim = distributed_limit(pr, des, cl.psi1_hat, chi, sc.xbar0, sc.observer.xhat0, sc.p0)
-    p_pred = lim["coefficient"]   # x* = alpha, so the amplitude is the coefficient
-    rate = min(-sa_err, cl.slowest_rate)
-    T = settle_time(rate)
-    if sc.observer.t_final:
-        T = sc.observer.t_final
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
-    t, xbar, err, sim_status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T)
-    e_norm = np.linalg.norm(err, axis=2)          # (time, leader)
+    run = _distributed_run(sc, des, cl.psi1_hat, cl.slowest_rate, chi, t_final=sc.observer.t_final)
+    lim, t, xbar, e_norm, T = run["lim"], run["t"], run["xbar"], run["e_norm"], run["t_final"]
+    p_pred, p_sim, sim_status = lim["coefficient"], run["p_simulated"], run["status"]
     e0 = e_norm[0].max()
-    p_sim = pattern_amplitude(xbar[-1, :pr.n], pr.alpha)
     g = lim["gradient"]
     lo_, hi_ = sc.observer.low, sc.observer.high
     centre = lim["offset"] + g.sum() * (lo_ + hi_) / 2
@@ -200,7 +194,7 @@ def observer_section(sc, ric, cl, progress=_quiet):
             "observer_seed": sc.observer.seed, "simulation_status": sim_status,
             "local_rules_similarity_residual": local_rules_similarity_residual(pr, des, chi),
             "condition_W": float(np.linalg.cond(W)),
-            "relative_gap": abs(p_sim - p_pred) / abs(p_pred) if p_pred else None,
+            "relative_gap": run["relative_gap"],
             "prediction_relative_accuracy": lim["relative_accuracy"]}
     if sc.name.startswith("paper_3x3"):
         dist["paper_printed_p"] = PAPER_P_DISTRIBUTED
@@ -214,25 +208,44 @@ CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "c
             "codesign_per_leader", "exact_threshold")
 
 
-def _rerun_distributed(sc, octx, chi, T_list):
-    """The distributed loop of the observer section re-simulated with a certified chi (and its T_j)."""
+def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=None,
+                     n_points=401):
+    """Theorem 3's limit and the simulated distributed loop for one chi (and its T_j).
+
+    Returns None when W(chi) is not Hurwitz, else a dict with the limit (``lim``), the
+    simulation (``t``, ``xbar``, ``e_norm``: (time, leader) error norms), ``p_simulated``,
+    ``relative_gap``, ``abscissa``, ``t_final`` and ``status``.
+    """
     from ocp.observer import distributed_limit, error_matrix, simulate_distributed
 
-    pr, des = sc.problem, octx["design"]
+    pr = sc.problem
     a = float(np.max(np.linalg.eigvals(error_matrix(pr, des, chi, T_list)).real))
     if not a < 0:
-        return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {a:.3e})"}
-    T = settle_time(min(-a, octx["slowest_rate"]))
-    lim = distributed_limit(pr, des, octx["psi1_hat"], chi, sc.xbar0, sc.observer.xhat0, T_list=T_list)
-    _, xbar, err, status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T, 3,
-                                                T_list=T_list)
-    e = np.linalg.norm(err, axis=2)
+        return {"abscissa": a}
+    T = t_final or settle_time(min(-a, slowest_rate))
+    lim = distributed_limit(pr, des, psi1_hat, chi, sc.xbar0, sc.observer.xhat0, sc.p0,
+                            T_list=T_list)
+    t, xbar, err, status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T,
+                                                n_points, T_list=T_list)
     p_sim = pattern_amplitude(xbar[-1, :pr.n], pr.alpha)
-    gap = abs(p_sim - lim["coefficient"]) / abs(lim["coefficient"]) if lim["coefficient"] else None
+    p_pred = lim["coefficient"]   # x* = alpha, so the amplitude is the coefficient
+    return {"abscissa": a, "lim": lim, "t": t, "xbar": xbar, "e_norm": np.linalg.norm(err, axis=2),
+            "p_simulated": p_sim, "t_final": T, "status": status,
+            "relative_gap": abs(p_sim - p_pred) / abs(p_pred) if p_pred else None}
+
+
+def _rerun_distributed(sc, octx, chi, T_list):
+    """The distributed loop of the observer section re-simulated with a certified chi (and its T_j)."""
+    run = _distributed_run(sc, octx["design"], octx["psi1_hat"], octx["slowest_rate"], chi, T_list,
+                           n_points=3)
+    if "lim" not in run:
+        return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run['abscissa']:.3e})"}
+    e = run["e_norm"]
+    gap = run["relative_gap"]
     return {"converges": bool(e[-1].max() <= 1e-8 * e[0].max() and gap is not None and gap <= 1e-6),
             "estimation_error_final": float(e[-1].max() / e[0].max()),
-            "p_predicted": lim["coefficient"], "p_simulated": p_sim, "relative_gap": gap,
-            "t_final": T, "simulation_status": status}
+            "p_predicted": run["lim"]["coefficient"], "p_simulated": run["p_simulated"],
+            "relative_gap": gap, "t_final": run["t_final"], "simulation_status": run["status"]}
 
 
 def chi_section(sc, octx, progress=_quiet):
