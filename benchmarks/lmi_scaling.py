@@ -36,12 +36,17 @@ def problem(n, m):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--budget", type=float, default=600.0)
-    ap.add_argument("--rungs", default="lmi_schur,lmi_fixed_T,codesign_per_leader")
+    ap.add_argument("--rungs", default="lmi_schur,lmi_fixed_T,codesign_per_leader,"
+                                       "codesign_per_leader_barrier,codesign_common_barrier")
     ap.add_argument("--min-size", type=int, default=0)
     args = ap.parse_args()
     every = {"lmi_schur": lmi_schur, "lmi_fixed_T": lmi_fixed_T,
              "codesign_per_leader": lambda p, d: codesign(p, d, per_leader=True),
-             "codesign_common": lambda p, d: codesign(p, d, per_leader=False)}
+             "codesign_common": lambda p, d: codesign(p, d, per_leader=False),
+             "codesign_per_leader_barrier": lambda p, d: codesign(p, d, per_leader=True,
+                                                                  solver="barrier"),
+             "codesign_common_barrier": lambda p, d: codesign(p, d, per_leader=False,
+                                                              solver="barrier")}
     rungs = {k: every[k] for k in args.rungs.split(",")}
     data = {k: [] for k in rungs}
     alive = set(rungs)

@@ -10,7 +10,8 @@ one relaxation of the previous one):
    Phi - 2 chi (L_1 (x) I) < 0 (eq. 14), posed after eliminating the
    consensus subspace 1_m (x) R^{n+m} on which L_1 (x) I vanishes; closed form:
    a generalised eigenvalue problem (:func:`closed_form_fixed_T`).
-3. ``codesign_common`` / ``codesign_per_leader``: T (or T_j per leader, used
+3. ``codesign_common`` / ``codesign_per_leader`` (Clarabel, or the barrier method
+   of :mod:`lmi.barrier`): T (or T_j per leader, used
    as chi T_j^{-1} in eq. 10) as decision variables with chi:
    blkdiag(Lambda_j(T_j)) + T_bar K + K^T T_bar - 2 chi (L_1 (x) I) < 0,
    T_j >= I, minimising chi, which then bounds the effective gain
@@ -26,6 +27,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
+from lmi.barrier import BarrierError, codesign_barrier
 from ocp.linalg import spectral_abscissa
 from ocp.observer import consensus_basis, error_matrix
 
@@ -238,11 +240,24 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     Clarabel iteration on paper_3x3, measured). With T_j >= I the effective gain
     chi lambda_max(T_j^{-1}) is at most chi. Clarabel runs with gap and
     feasibility tolerances ``CODESIGN_TOL``: the returned chi is inflated and
-    certified independently anyway (:func:`certify`).
+    certified independently anyway (:func:`certify`). ``solver="barrier"`` solves
+    the same SDP (same scaling and margin) with the structure-exploiting Newton
+    barrier of :mod:`lmi.barrier` (paper_3x3 per leader: ~25 s against Clarabel's
+    ~120 s, measured); its point is certified the same way.
     """
     t0 = time.perf_counter()
     N, m = problem.N, problem.m
     key = "codesign_per_leader" if per_leader else "codesign_common"
+    if solver == "barrier":
+        try:
+            chi_b, T_list, st, info = codesign_barrier(problem, design, per_leader, margin=MARGIN)
+        except BarrierError as exc:
+            return ChiResult(key, None, None, None, False, str(exc), "no start",
+                             time.perf_counter() - t0)
+        if st != "converged":
+            return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
+                             time.perf_counter() - t0, info)
+        return _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info)
     Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
     Kc = design.K_coupling
     s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
@@ -261,18 +276,27 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = _solve(prob, solver, tol=CODESIGN_TOL)
-    secs = time.perf_counter() - t0
     if st != cp.OPTIMAL or chi.value is None:
-        return ChiResult(key, None, None, None, False, f"solver status {st}", str(st), secs)
-    T_list = [_sym(T.value) for T in Ts]
+        return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
+                         time.perf_counter() - t0)
+    return _certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
+                             str(st), t0)
+
+
+def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None):
+    """Certify a co-design point (chi, T_j) independently of the solver that returned it."""
+    N = problem.N
+    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Kc = design.K_coupling
     Tb = sla.block_diag(*T_list)
     Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
     base = Lnum + Tb @ Kc + Kc.T @ Tb
     build = lambda c: base - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
-    c, ok, why, checks = _certify_ladder(problem, design, key, float(chi.value), T_list, build, -1)
+    c, ok, why, checks = _certify_ladder(problem, design, key, chi_value, T_list, build, -1)
+    checks.update(checks0 or {})
     tmin = [np.linalg.eigvalsh(T).min() for T in T_list]
     checks["T_min_eigenvalue"] = float(min(tmin))
     if ok and min(tmin) < 1 - 1e-6:
         ok, why = False, f"T_j >= I violated at the returned point (min eigenvalue {min(tmin):.3e})"
-    return ChiResult(key, c, T_list, c / min(tmin), ok, why, str(st), time.perf_counter() - t0,
+    return ChiResult(key, c, T_list, c / min(tmin), ok, why, status, time.perf_counter() - t0,
                      checks)

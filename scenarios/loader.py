@@ -27,7 +27,7 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine"},
-    "lmi": {"enabled", "codesign", "max_size"},
+    "lmi": {"enabled", "codesign", "max_size", "codesign_solver"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
             "graph": {"kind"}, "system": {"a", "leaders"}}
@@ -336,8 +336,12 @@ def parse_scenario(data, path="<scenario>"):
     for k in ("enabled", "codesign"):
         if k in lt and not isinstance(lt[k], bool):
             rd.fail(f"[lmi] {k}", "expected true or false")
+    csolver = lt.get("codesign_solver", "barrier")
+    if csolver not in ("barrier", "clarabel"):
+        rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
     lmi = {"enabled": lt.get("enabled", True), "codesign": lt.get("codesign", True),
-           "max_size": rd.integer(lt, "lmi", "max_size", default=64, minimum=1)}
+           "max_size": rd.integer(lt, "lmi", "max_size", default=64, minimum=1),
+           "codesign_solver": csolver}
     return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, data)
 
 

@@ -274,9 +274,11 @@ def chi_section(sc, octx, progress=_quiet):
         why[k] = "closed form / spectral bisection"
     size = pr.m * pr.N
     limit = int(sc.lmi.get("max_size", 64))
+    csolver = sc.lmi.get("codesign_solver", "barrier")
+    cd_solver = "barrier" if csolver == "barrier" else "CLARABEL"
     lmis = {"lmi_schur": lambda: lmi_schur(pr, des), "lmi_fixed_T": lambda: lmi_fixed_T(pr, des),
-            "codesign_common": lambda: codesign(pr, des, per_leader=False),
-            "codesign_per_leader": lambda: codesign(pr, des, per_leader=True)}
+            "codesign_common": lambda: codesign(pr, des, per_leader=False, solver=cd_solver),
+            "codesign_per_leader": lambda: codesign(pr, des, per_leader=True, solver=cd_solver)}
     thresholds, Ts = {}, {}
     for k, fn in lmis.items():
         if not sc.lmi.get("enabled", True) or (k.startswith("codesign") and not sc.lmi.get("codesign", True)):
@@ -285,7 +287,8 @@ def chi_section(sc, octx, progress=_quiet):
         # the fixed-T LMI is posed on the (m-1)(n+m) Schur complement and is ~10x cheaper
         # than the others at equal size (benchmarks/lmi_scaling.py), so it may be twice as large
         lim_k = 2 * limit if k == "lmi_fixed_T" else limit
-        if size > lim_k:
+        # the barrier co-design has its own size guard (lmi.barrier.MAX_HESSIAN_BYTES)
+        if size > lim_k and not (k.startswith("codesign") and csolver == "barrier"):
             chi[k], eff[k], cert[k], secs[k] = None, None, False, None
             why[k] = (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {lim_k} set by "
                       f"[lmi] max_size = {limit} (Clarabel's dense PSD block costs ~70 s per rung "
@@ -306,6 +309,7 @@ def chi_section(sc, octx, progress=_quiet):
     out["seconds"] = {k: secs.get(k) for k in CHI_KEYS}
     out["reason"] = {k: why.get(k) for k in CHI_KEYS}
     out["codesign_thresholds"] = thresholds
+    out["codesign_solver"] = csolver
     # every certified chi, with the T_j it was certified for, must drive the loop to its limit
     out["rerun"] = {k: _rerun_distributed(sc, octx, chi[k], Ts.get(k)) for k in CHI_KEYS
                     if chi.get(k) and cert.get(k)}

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from lmi.chi import certify, closed_form_fixed_T, closed_form_schur, lmi_fixed_T, lmi_schur
+from lmi.chi import (certify, closed_form_fixed_T, closed_form_schur, codesign, lmi_fixed_T,
+                     lmi_schur)
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
 
@@ -65,3 +66,54 @@ def test_certifier_rejects_non_hurwitz(paper):
     # give the certifier a matrix that is (falsely) definite: the Hurwitz check must catch it
     ok, why, _ = certify(pr, d, "forged", chi, None, -np.eye(4), -1)
     assert not ok and "Hurwitz" in why
+
+
+def _path_design(n, m):
+    from ocp import PatternProblem, path_graph
+    alpha = np.ones(n)
+    alpha[-1] = -1
+    pr = PatternProblem(path_graph(n), alpha, list(range(n - m, n)), 0.0)
+    return pr, design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+
+
+def test_codesign_barrier_agrees_with_clarabel_common_T():
+    # two independent interior-point methods on the same SDP (Clarabel through cvxpy, and the
+    # structure-exploiting barrier); both points are certified, so both chi are feasible
+    pr, d = _path_design(6, 4)
+    rb = codesign(pr, d, per_leader=False, solver="barrier")
+    rc = codesign(pr, d, per_leader=False, solver="CLARABEL")
+    assert rb.certified and rc.certified, (rb.reason, rc.reason)
+    assert abs(rb.chi - rc.chi) <= 1e-5 * rc.chi
+    # a certified Lyapunov chi can never be below the same design's true threshold
+    thr = stability_threshold(pr, d, rb.T_list)["threshold"]
+    assert thr <= rb.chi
+
+
+def test_codesign_per_leader_zero_threshold(small):
+    # path_5: W(0) is already Hurwitz, so the optimum is chi = 0 (approached, never reached)
+    pr, d = small
+    r = codesign(pr, d, per_leader=True, solver="barrier")
+    assert r.certified, r.reason
+    assert 0 < r.chi < 1e-9 * closed_form_fixed_T(d, pr.N)[0]
+    assert min(np.linalg.eigvalsh(T).min() for T in r.T_list) >= 1 - 1e-9
+
+
+def test_codesign_barrier_refuses_too_large(small, monkeypatch):
+    import lmi.barrier
+    monkeypatch.setattr(lmi.barrier, "MAX_HESSIAN_BYTES", 1.0)
+    pr, d = small
+    r = codesign(pr, d, per_leader=True, solver="barrier")
+    assert not r.certified and r.chi is None and "too large" in r.reason
+
+
+@pytest.mark.slow
+def test_per_leader_codesign_on_paper_beats_paper_T(paper):
+    # issue 4 (b): the certified effective gain is far below the paper T's at its own threshold
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    r = codesign(pr, d, per_leader=True, solver="barrier")
+    assert r.certified, r.reason
+    thr_paper = stability_threshold(pr, d)["threshold"]
+    eff_paper = thr_paper / np.linalg.eigvalsh(d.T).min()
+    assert r.effective_gain <= eff_paper / 20
+    assert stability_threshold(pr, d, r.T_list)["threshold"] <= r.chi

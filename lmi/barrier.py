@@ -1,0 +1,269 @@
+"""Structure-exploiting interior point for the co-design LMI (issue 4, goal b).
+
+The co-design SDP of :func:`lmi.chi.codesign` has few variables (one symmetric
+T_j per leader and chi) and one large LMI. Clarabel works on the KKT system of
+the svec'd cone, a dense block of dimension m(n+m)(m(n+m)+1)/2 (6328 on
+paper_3x3), factorised every iteration. A barrier method needs only the Newton
+system in the variables, whose Hessian
+
+    H[u, v] = tr(Y A(u) Y A(v)),   Y = (-M(x) - eps I)^{-1},
+
+is assembled here block by block from Kronecker products of N x N blocks of
+G Y G^T, G Y and Y, where M(x) = sum_j (E_j^T T_j G_j + G_j^T T_j E_j) - chi c L~,
+G_j = (Abar - F_j C_j) E_j + E_j K, E_j the j-th block-row selector, L~ = L_1 (x) I.
+
+The method (Boyd & Vandenberghe, Convex Optimization, Sec. 11.3): minimise
+t chi - logdet(-M - eps I) - sum_g logdet(T_g - I) - log chi by damped Newton
+steps, t <- mu t, until the duality-gap bound nu / t is below ``tol`` times chi.
+It starts from the paper's own T (scaled to T >= I), which is strictly feasible
+whenever the fixed-T LMI is. The solver's word is not trusted: the result is
+certified by :func:`lmi.chi.certify` like every other rung.
+"""
+
+import time
+
+import numpy as np
+import scipy.linalg as sla
+from threadpoolctl import threadpool_limits
+
+from ocp.errors import PatternbenchError
+
+__all__ = ["codesign_barrier", "BarrierError"]
+
+
+class BarrierError(PatternbenchError, ValueError):
+    """The barrier method has no strictly feasible start, or the problem is too large for it."""
+
+
+#: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
+MAX_HESSIAN_BYTES = 2e9
+MAX_NEWTON_DIM = 6000
+
+
+_DEBUG = False
+
+
+def _sym_basis(N):
+    """S with vec(X) = S y for symmetric X and y its upper-triangular entries (row-major)."""
+    iu = np.triu_indices(N)
+    S = np.zeros((N * N, iu[0].size))
+    k = np.arange(iu[0].size)
+    S[iu[0] * N + iu[1], k] = 1.0
+    S[iu[1] * N + iu[0], k] = 1.0
+    return S, iu
+
+
+def _svec_indices(N, iu):
+    """Flat indices into vec(X) (x) vec(Z) and weights giving S^T K S for K = kron-type N^2 x N^2."""
+    i1, i2 = iu[0] * N + iu[1], iu[1] * N + iu[0]      # the two entries of each svec coordinate
+    n2 = N * N
+    idx = [(a[:, None] * n2 + b[None, :]).ravel() for a in (i1, i2) for b in (i1, i2)]
+    wd = np.where(iu[0] == iu[1], 0.5, 1.0)              # a diagonal entry is counted twice
+    return idx, (wd[:, None] * wd[None, :]).ravel()
+
+
+def _svec_gather(K, flat):
+    """Rows of K (each a flattened N^2 x N^2 matrix) restricted to svec: S^T K S, flattened."""
+    idx, w = flat
+    return (np.take(K, idx[0], axis=1) + np.take(K, idx[1], axis=1) + np.take(K, idx[2], axis=1)
+            + np.take(K, idx[3], axis=1)) * w
+
+
+def _chol_ok(X):
+    try:
+        np.linalg.cholesky(X)
+        return True
+    except np.linalg.LinAlgError:
+        return False
+
+
+def codesign_barrier(problem, design, per_leader=True, **options):
+    """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
+
+    Same problem, scaling and margin as :func:`lmi.chi.codesign`; see the module
+    docstring for the method and :func:`_barrier` for ``options`` (tol, mu,
+    max_newton, margin, trace_factor). BLAS runs on one thread: the matrices are
+    small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a 953 x 953
+    Cholesky factorisation took 10x longer on two contended threads (measured).
+    Returns ``(chi, T_list, status, info)`` with status "converged" or "max_newton";
+    raises :class:`BarrierError` without a strictly feasible start.
+    """
+    with threadpool_limits(limits=1):
+        return _barrier(problem, design, per_leader, **options)
+
+
+def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, margin=1e-7,
+             trace_factor=1e4):
+    """The barrier iteration. ``tol``: stop when the duality-gap bound nu / t is below
+    tol * chi; ``mu``: factor on t per centring; ``margin``: strictness of the LMI (scaled
+    units, as in :func:`lmi.chi.codesign`); ``trace_factor``: tr(T_g) <= trace_factor *
+    tr(T_0) keeps the (homogeneous, unbounded) feasible set bounded."""
+    t_start = time.perf_counter()
+    N, m = problem.N, problem.m
+    n = m * N
+    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Kc = design.K_coupling
+    s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+    G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])          # rows E_j K
+    for j in range(m):
+        G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
+    G /= s                                                               # G_j = block-row j
+    Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                       # dM/dchi = -Lt
+    groups = m if per_leader else 1
+    grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
+    Sb, iu = _sym_basis(N)
+    p = iu[0].size
+    flat = _svec_indices(N, iu)
+    nv = 1 + groups * p
+    work = 2 * 8.0 * m * m * N ** 4
+    if work > MAX_HESSIAN_BYTES or nv > MAX_NEWTON_DIM:
+        raise BarrierError(
+            f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
+            f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system of "
+            f"{nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
+    nu = n + groups * N + 1 + groups                                     # barrier parameter
+
+    def build_M(chi, Ts):
+        M = np.zeros((n, n))
+        for j in range(m):
+            TG = Ts[grp[j]] @ G[j * N:(j + 1) * N]
+            M[j * N:(j + 1) * N] += TG
+        M = M + M.T - chi * Lt
+        return M
+
+    # strictly feasible start: the paper's T scaled to lambda_min = 1 + 1e-3
+    lam = np.linalg.eigvalsh(design.T)
+    T0 = design.T * (1.001 / lam[0])
+    Ts = [T0.copy() for _ in range(groups)]
+    M0 = build_M(0.0, Ts)
+    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
+    if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
+        raise BarrierError("no strictly feasible start: the paper's T does not make the "
+                           "consensus block negative definite (the fixed-T LMI is infeasible)")
+    chi = 1.0
+    while not _chol_ok(-build_M(chi, Ts) - margin * np.eye(n)):
+        chi *= 2.0
+        if chi > 1e30:
+            raise BarrierError("no strictly feasible start found for chi up to 1e30")
+    chi *= 2.0
+    # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
+    # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
+    tau = trace_factor * float(np.trace(T0))
+
+    def phi(chi, Ts, t):
+        F = -build_M(chi, Ts) - margin * np.eye(n)
+        try:
+            c = np.linalg.cholesky(F)
+            zs = [np.linalg.cholesky(T - np.eye(N)) for T in Ts]
+        except np.linalg.LinAlgError:
+            return np.inf
+        slack = [tau - np.trace(T) for T in Ts]
+        if chi <= 0 or min(slack) <= 0:
+            return np.inf
+        return (t * chi - 2 * np.log(np.diag(c)).sum()
+                - sum(2 * np.log(np.diag(z)).sum() for z in zs) - np.log(chi)
+                - sum(np.log(sl) for sl in slack))
+
+    def newton_system(chi, Ts, t):
+        """Gradient and Hessian of the barrier objective at (chi, T)."""
+        F = -build_M(chi, Ts) - margin * np.eye(n)
+        Y = np.linalg.inv(F)
+        Y = (Y + Y.T) / 2
+        GY = G @ Y                                   # block (j, k): G_j Y E_k^T
+        GYG = GY @ G.T
+        g = np.zeros(nv)
+        H = np.zeros((nv, nv))
+        # chi: d(-logdet F)/dchi = -tr(Y Lt); Hessian tr(Y Lt Y Lt)
+        YL = Y @ Lt
+        g[0] = t - np.trace(YL) - 1.0 / chi
+        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
+        YLY = YL @ Y
+        Pb = GY.reshape(m, N, m, N).transpose(0, 2, 1, 3)          # P[j,k] = G_j Y E_k^T
+        Qb = GYG.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        Rb = Y.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        GYLY = (G @ YLY).reshape(m, N, m, N)
+        for j in range(m):
+            a = grp[j]
+            sl = slice(1 + a * p, 1 + (a + 1) * p)
+            # gradient wrt T_a: 2 E_j Y G_j^T = 2 P[j,j]^T
+            g[sl] += Sb.T @ (2 * Pb[j, j].T).reshape(-1)
+            # chi cross term: E_j Y Lt Y G_j^T + G_j Y Lt Y E_j^T, times -1 (dM/dchi = -Lt)
+            Wj = GYLY[:, :, j, :][j]
+            H[0, sl] -= Sb.T @ (Wj + Wj.T).reshape(-1)
+        # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
+        # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
+        # two Kronecker products suffice; all pairs at once, then the svec entries gathered
+        PkjT = Pb.transpose(1, 0, 3, 2)
+        K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
+                    + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
+        Hs = _svec_gather(K4, flat).reshape(m, m, p, p)
+        if per_leader:
+            H[1:, 1:] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
+        else:
+            H[1:, 1:] += Hs.sum(axis=(0, 1))
+        for a in range(groups):
+            Zi = np.linalg.inv(Ts[a] - np.eye(N))
+            Zi = (Zi + Zi.T) / 2
+            sl = slice(1 + a * p, 1 + (a + 1) * p)
+            g[sl] -= Sb.T @ Zi.reshape(-1)
+            H[sl, sl] += _svec_gather(np.kron(Zi, Zi).reshape(1, -1), flat).reshape(p, p)
+            # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
+            sv = tau - np.trace(Ts[a])
+            e = Sb.T @ np.eye(N).reshape(-1)
+            g[sl] += e / sv
+            H[sl, sl] += np.outer(e, e) / sv ** 2
+        H[1:, 0] = H[0, 1:]
+        H = (H + H.T) / 2
+
+        return g, H
+
+    # initial t: the point of the central path closest to the start in the Newton metric
+    g0, H0 = newton_system(chi, Ts, 0.0)
+    h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(nv - 1)])
+    t = max(-float(h0 @ g0) / float(h0[0]), nu / chi)
+    chi_start = chi
+    newton, status, outer, trace = 0, "max_newton", 0, []
+    while newton < max_newton:
+        # centring by damped Newton
+        while newton < max_newton:
+            g, H = newton_system(chi, Ts, t)
+            try:
+                cf = sla.cho_factor(H)
+                dx = -sla.cho_solve(cf, g)
+            except np.linalg.LinAlgError:
+                dx = -np.linalg.lstsq(H, g, rcond=None)[0]
+            dec = float(-g @ dx)
+            newton += 1
+            if dec / 2 <= 1e-9:
+                break
+            f0 = phi(chi, Ts, t)
+            step = 1.0
+            dT = [np.zeros((N, N)) for _ in range(groups)]
+            for a in range(groups):
+                X = np.zeros((N, N))
+                X[iu] = dx[1 + a * p:1 + (a + 1) * p]
+                dT[a] = X + np.triu(X, 1).T
+            while step > 1e-12:
+                c_new = chi + step * dx[0]
+                T_new = [Ts[a] + step * dT[a] for a in range(groups)]
+                f1 = phi(c_new, T_new, t)
+                if f1 <= f0 - 0.25 * step * dec:
+                    break
+                step *= 0.5
+            if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
+                break                     # no progress at working precision: centred
+            if _DEBUG:
+                print(f"newton {newton} dec {dec:.3e} step {step:.3e} chi {c_new:.6e} phi {f1:.6e}")
+            chi, Ts = c_new, T_new
+        outer += 1
+        trace.append((t, chi, newton))
+        # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
+        if nu / t <= tol * max(chi, 1e-6 * chi_start):
+            status = "converged"
+            break
+        t *= mu
+    info = {"trace_bound_slack": float(min(tau - np.trace(T) for T in Ts) / tau),
+            "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t, "trace": trace,
+            "seconds": time.perf_counter() - t_start}
+    T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * m)]
+    return float(chi), T_list, status, info
