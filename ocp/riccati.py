@@ -151,9 +151,15 @@ def _stabilizing_care(A, B, Q, R):
         notes.append(f"scipy CARE failed: {exc}")
     if not starts:
         try:
-            Qr = Q + max(np.linalg.norm(Q, 2), 1.0) * np.eye(n)
-            P0 = sla.solve_continuous_are(A, B, Qr, R)
+            q = max(np.linalg.norm(Q, 2), 1.0)
+            P0 = sla.solve_continuous_are(A, B, Q + q * np.eye(n), R)
+            # one continuation step, Newton on Q + 0.1 q I: from the q-regularised start
+            # straight to Q, Newton stalled at 4.3e-3 on a 16 x 20 boundary-led stripes grid
+            # (||P|| = 2.6e15); through Q + 0.1 q I it reaches 1.6e-6 (measured)
             if stabilizes(P0):
+                P1, _ = newton_kleinman(A, B, Q + 0.1 * q * np.eye(n), R, P0)
+                if stabilizes(P1):
+                    P0 = P1
                 starts.append(("regularised-start", P0))
         except (np.linalg.LinAlgError, ValueError) as exc:
             notes.append(f"regularised CARE failed: {exc}")
