@@ -175,7 +175,8 @@ def _stabilizing_care(A, B, Q, R):
                                          np.eye(int(keep.sum())))
             X = (X + X.T) / 2
             lx = np.linalg.eigvalsh(X)
-            if lx[0] > 1e3 * n * np.finfo(float).eps * lx[-1]:
+            floor_x = 1e3 * n * np.finfo(float).eps * lx[-1]
+            if lx[0] > floor_x:
                 P0 = np.linalg.inv(X)
                 if stabilizes(P0):
                     starts.append(("dual-start", (P0 + P0.T) / 2))
@@ -185,7 +186,7 @@ def _stabilizing_care(A, B, Q, R):
                 notes.append(
                     f"numerically not stabilizable: the dual CARE gives X = P^-1 with "
                     f"lambda_min(X) = {lx[0]:.1e} at the rounding level of ||X|| = {lx[-1]:.1e}, so "
-                    f"||P|| >= {1 / max(lx[0], 1e-300):.1e}: some unstable modes are too weakly "
+                    f"||P|| >= {1 / floor_x:.1e} if it exists: some unstable modes are too weakly "
                     "controllable for double precision (add leaders near them)")
         except (np.linalg.LinAlgError, ValueError) as exc:
             notes.append(f"dual CARE failed: {exc}")
