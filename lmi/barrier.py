@@ -43,22 +43,24 @@ MAX_NEWTON_DIM = 6000
 _DEBUG = False
 
 
-def _sym_basis(N):
-    """S with vec(X) = S y for symmetric X and y its upper-triangular entries (row-major)."""
-    iu = np.triu_indices(N)
-    S = np.zeros((N * N, iu[0].size))
-    k = np.arange(iu[0].size)
-    S[iu[0] * N + iu[1], k] = 1.0
-    S[iu[1] * N + iu[0], k] = 1.0
-    return S, iu
+def _svec_indices(N, iu, layout="pq,rs"):
+    """Flat indices and weights giving S^T K S (flattened) from a flattened N^2 x N^2 K.
 
-
-def _svec_indices(N, iu):
-    """Flat indices into vec(X) (x) vec(Z) and weights giving S^T K S for K = kron-type N^2 x N^2."""
-    i1, i2 = iu[0] * N + iu[1], iu[1] * N + iu[0]      # the two entries of each svec coordinate
+    ``layout`` "pq,rs": K[(p, q), (r, s)] (a Kronecker product's own layout);
+    "pr,qs": the same numbers stored as M[(p, r), (q, s)].
+    """
+    a, b = iu
     n2 = N * N
-    idx = [(a[:, None] * n2 + b[None, :]).ravel() for a in (i1, i2) for b in (i1, i2)]
-    wd = np.where(iu[0] == iu[1], 0.5, 1.0)              # a diagonal entry is counted twice
+    pairs = ((a, b), (b, a))                         # the two entries of each svec coordinate
+    idx = []
+    for (p_, q_) in pairs:
+        for (r_, s_) in pairs:
+            P, Q, R, S = p_[:, None], q_[:, None], r_[None, :], s_[None, :]
+            if layout == "pq,rs":
+                idx.append(((P * N + Q) * n2 + (R * N + S)).ravel())
+            else:
+                idx.append(((P * N + R) * n2 + (Q * N + S)).ravel())
+    wd = np.where(a == b, 0.5, 1.0)                  # a diagonal entry is counted twice
     return idx, (wd[:, None] * wd[None, :]).ravel()
 
 
@@ -111,11 +113,21 @@ def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, mar
     Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                       # dM/dchi = -Lt
     groups = m if per_leader else 1
     grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
-    Sb, iu = _sym_basis(N)
+    iu = np.triu_indices(N)
     p = iu[0].size
     flat = _svec_indices(N, iu)
+    flat_m = _svec_indices(N, iu, layout="pr,qs") if not per_leader else None
+    j1, j2 = iu[0] * N + iu[1], iu[1] * N + iu[0]
+    wdiag = np.where(iu[0] == iu[1], 0.5, 1.0)
+
+    def svec_sum(X):
+        """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
+        x = X.reshape(-1)
+        return (x[j1] + x[j2]) * wdiag
+
     nv = 1 + groups * p
-    work = 2 * 8.0 * m * m * N ** 4
+    # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
+    work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
     if work > MAX_HESSIAN_BYTES or nv > MAX_NEWTON_DIM:
         raise BarrierError(
             f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
@@ -186,30 +198,33 @@ def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, mar
             a = grp[j]
             sl = slice(1 + a * p, 1 + (a + 1) * p)
             # gradient wrt T_a: 2 E_j Y G_j^T = 2 P[j,j]^T
-            g[sl] += Sb.T @ (2 * Pb[j, j].T).reshape(-1)
+            g[sl] += svec_sum(2 * Pb[j, j].T)
             # chi cross term: E_j Y Lt Y G_j^T + G_j Y Lt Y E_j^T, times -1 (dM/dchi = -Lt)
             Wj = GYLY[:, :, j, :][j]
-            H[0, sl] -= Sb.T @ (Wj + Wj.T).reshape(-1)
+            H[0, sl] -= svec_sum(Wj + Wj.T)
         # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
         # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
         # two Kronecker products suffice; all pairs at once, then the svec entries gathered
         PkjT = Pb.transpose(1, 0, 3, 2)
-        K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
-                    + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
-        Hs = _svec_gather(K4, flat).reshape(m, m, p, p)
         if per_leader:
+            K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
+                        + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
+            Hs = _svec_gather(K4, flat).reshape(m, m, p, p)
             H[1:, 1:] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
         else:
-            H[1:, 1:] += Hs.sum(axis=(0, 1))
+            # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk
+            Msum = 2.0 * (PkjT.reshape(m * m, -1).T @ Pb.reshape(m * m, -1)
+                          + Rb.reshape(m * m, -1).T @ Qb.reshape(m * m, -1))
+            H[1:, 1:] += _svec_gather(Msum.reshape(1, -1), flat_m).reshape(p, p)
         for a in range(groups):
             Zi = np.linalg.inv(Ts[a] - np.eye(N))
             Zi = (Zi + Zi.T) / 2
             sl = slice(1 + a * p, 1 + (a + 1) * p)
-            g[sl] -= Sb.T @ Zi.reshape(-1)
+            g[sl] -= svec_sum(Zi)
             H[sl, sl] += _svec_gather(np.kron(Zi, Zi).reshape(1, -1), flat).reshape(p, p)
             # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
             sv = tau - np.trace(Ts[a])
-            e = Sb.T @ np.eye(N).reshape(-1)
+            e = svec_sum(np.eye(N))
             g[sl] += e / sv
             H[sl, sl] += np.outer(e, e) / sv ** 2
         H[1:, 0] = H[0, 1:]

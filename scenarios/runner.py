@@ -287,12 +287,11 @@ def chi_section(sc, octx, progress=_quiet):
         # the fixed-T LMI is posed on the (m-1)(n+m) Schur complement and is ~10x cheaper
         # than the others at equal size (benchmarks/lmi_scaling.py), so it may be twice as large
         lim_k = 2 * limit if k == "lmi_fixed_T" else limit
-        # the barrier co-design has its own size guard (lmi.barrier.MAX_HESSIAN_BYTES)
-        if size > lim_k and not (k.startswith("codesign") and csolver == "barrier"):
+        if size > lim_k:
             chi[k], eff[k], cert[k], secs[k] = None, None, False, None
             why[k] = (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {lim_k} set by "
-                      f"[lmi] max_size = {limit} (Clarabel's dense PSD block costs ~70 s per rung "
-                      "at 112, measured)")
+                      f"[lmi] max_size = {limit} (Clarabel's dense PSD block costs ~100 s per rung "
+                      "at 112, the barrier co-design ~25 s, measured)")
             continue
         progress(f"LMI {k}")
         r = fn()
