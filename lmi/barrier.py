@@ -87,7 +87,10 @@ def codesign_barrier(problem, design, per_leader=True, **options):
     max_newton, margin, trace_factor). BLAS runs on one thread: the matrices are
     small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a 953 x 953
     Cholesky factorisation took 10x longer on two contended threads (measured).
-    Returns ``(chi, T_list, status, info)`` with status "converged" or "max_newton";
+    Returns ``(chi, T_list, status, info)`` with status "converged" (last centring
+    reached, so chi is within nu / t of the optimum), "stalled" (the last centring
+    stopped without progress at working precision: chi is feasible, its optimality is
+    not proven) or "max_newton";
     raises :class:`BarrierError` without a strictly feasible start.
     """
     with threadpool_limits(limits=1):
@@ -237,9 +240,10 @@ def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, mar
     h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(nv - 1)])
     t = max(-float(h0 @ g0) / float(h0[0]), nu / chi)
     chi_start = chi
-    newton, status, outer, trace = 0, "max_newton", 0, []
+    newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
     while newton < max_newton:
         # centring by damped Newton
+        dec = np.inf
         while newton < max_newton:
             g, H = newton_system(chi, Ts, t)
             try:
@@ -266,18 +270,21 @@ def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, mar
                     break
                 step *= 0.5
             if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
-                break                     # no progress at working precision: centred
+                stalls += 1               # no progress at working precision: not centred
+                break
             if _DEBUG:
                 print(f"newton {newton} dec {dec:.3e} step {step:.3e} chi {c_new:.6e} phi {f1:.6e}")
             chi, Ts = c_new, T_new
         outer += 1
-        trace.append((t, chi, newton))
+        trace.append((t, chi, newton, dec))
         # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
         if nu / t <= tol * max(chi, 1e-6 * chi_start):
-            status = "converged"
+            # the gap bound nu / t holds near the central path only (Newton decrement < 1/2)
+            status = "converged" if dec <= 0.25 else "stalled"
             break
         t *= mu
     info = {"trace_bound_slack": float(min(tau - np.trace(T) for T in Ts) / tau),
+            "stalled_centrings": stalls, "final_newton_decrement": float(dec),
             "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t, "trace": trace,
             "seconds": time.perf_counter() - t_start}
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * m)]

@@ -254,10 +254,14 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
         except BarrierError as exc:
             return ChiResult(key, None, None, None, False, str(exc), "no start",
                              time.perf_counter() - t0)
-        if st != "converged":
+        if st == "max_newton":
             return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
                              time.perf_counter() - t0, info)
-        return _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info)
+        r = _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info)
+        if st == "stalled":   # a certified feasible point, not a proven optimum
+            r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
+                         " at the last centring): chi is an upper bound on the co-design optimum")
+        return r
     Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
     Kc = design.K_coupling
     s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
