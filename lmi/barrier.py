@@ -13,8 +13,10 @@ G Y G^T, G Y and Y, where M(x) = sum_j (E_j^T T_j G_j + G_j^T T_j E_j) - chi c L
 G_j = (Abar - F_j C_j) E_j + E_j K, E_j the j-th block-row selector, L~ = L_1 (x) I.
 
 The method (Boyd & Vandenberghe, Convex Optimization, Sec. 11.3): minimise
-t chi - logdet(-M - eps I) - sum_g logdet(T_g - I) - log chi by damped Newton
-steps, t <- mu t, until the duality-gap bound nu / t is below ``tol`` times chi.
+t chi - logdet(-M - eps I) - sum_g logdet(T_g - I) - log chi - sum_g log(tau - tr T_g)
+by damped Newton steps, t <- mu t, until the duality-gap bound nu / t is below ``tol``
+times chi (the trace bound tau keeps the homogeneous feasible set bounded; a last
+centring that stalls is reported, since the gap bound then does not hold).
 It starts from the paper's own T (scaled to T >= I), which is strictly feasible
 whenever the fixed-T LMI is. The solver's word is not trusted: the result is
 certified by :func:`lmi.chi.certify` like every other rung.
@@ -31,16 +33,13 @@ from ocp.errors import PatternbenchError
 __all__ = ["codesign_barrier", "BarrierError"]
 
 
-class BarrierError(PatternbenchError, ValueError):
+class BarrierError(PatternbenchError):
     """The barrier method has no strictly feasible start, or the problem is too large for it."""
 
 
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
 MAX_HESSIAN_BYTES = 2e9
 MAX_NEWTON_DIM = 6000
-
-
-_DEBUG = False
 
 
 def _svec_indices(N, iu, layout="pq,rs"):
@@ -79,12 +78,16 @@ def _chol_ok(X):
         return False
 
 
-def codesign_barrier(problem, design, per_leader=True, **options):
+def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max_newton=600,
+                     margin=1e-7, trace_factor=1e4):
     """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
 
     Same problem, scaling and margin as :func:`lmi.chi.codesign`; see the module
-    docstring for the method and :func:`_barrier` for ``options`` (tol, mu,
-    max_newton, margin, trace_factor). BLAS runs on one thread: the matrices are
+    docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
+    below tol * chi; ``mu``: factor on t per centring; ``max_newton``: Newton steps in
+    all; ``margin``: strictness of the LMI (scaled units, as in
+    :func:`lmi.chi.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
+    keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
     small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a 953 x 953
     Cholesky factorisation took 10x longer on two contended threads (measured).
     Returns ``(chi, T_list, status, info)`` with status "converged" (last centring
@@ -94,15 +97,11 @@ def codesign_barrier(problem, design, per_leader=True, **options):
     raises :class:`BarrierError` without a strictly feasible start.
     """
     with threadpool_limits(limits=1):
-        return _barrier(problem, design, per_leader, **options)
+        return _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor)
 
 
-def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, margin=1e-7,
-             trace_factor=1e4):
-    """The barrier iteration. ``tol``: stop when the duality-gap bound nu / t is below
-    tol * chi; ``mu``: factor on t per centring; ``margin``: strictness of the LMI (scaled
-    units, as in :func:`lmi.chi.codesign`); ``trace_factor``: tr(T_g) <= trace_factor *
-    tr(T_0) keeps the (homogeneous, unbounded) feasible set bounded."""
+def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor):
+    """The barrier iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
     N, m = problem.N, problem.m
     n = m * N
@@ -272,8 +271,6 @@ def _barrier(problem, design, per_leader, tol=1e-7, mu=50.0, max_newton=600, mar
             if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
                 stalls += 1               # no progress at working precision: not centred
                 break
-            if _DEBUG:
-                print(f"newton {newton} dec {dec:.3e} step {step:.3e} chi {c_new:.6e} phi {f1:.6e}")
             chi, Ts = c_new, T_new
         outer += 1
         trace.append((t, chi, newton, dec))
