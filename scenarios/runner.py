@@ -212,8 +212,8 @@ def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=
                      n_points=401):
     """Theorem 3's limit and the simulated distributed loop for one chi (and its T_j).
 
-    Returns None when W(chi) is not Hurwitz, else a dict with the limit (``lim``), the
-    simulation (``t``, ``xbar``, ``e_norm``: (time, leader) error norms), ``p_simulated``,
+    Returns ``{"abscissa": a}`` alone when W(chi) is not Hurwitz (a >= 0), else also the
+    limit (``lim``), the simulation (``t``, ``xbar``, ``e_norm``: (time, leader) error norms), ``p_simulated``,
     ``relative_gap``, ``abscissa``, ``t_final`` and ``status``.
     """
     from ocp.observer import distributed_limit, error_matrix, simulate_distributed
@@ -275,7 +275,7 @@ def chi_section(sc, octx, progress=_quiet):
     size = pr.m * pr.N
     limit = int(sc.lmi.get("max_size", 64))
     csolver = sc.lmi.get("codesign_solver", "barrier")
-    cd_solver = "barrier" if csolver == "barrier" else "CLARABEL"
+    cd_solver = "barrier" if csolver == "barrier" else "CLARABEL"   # cvxpy's name for it
     lmis = {"lmi_schur": lambda: lmi_schur(pr, des), "lmi_fixed_T": lambda: lmi_fixed_T(pr, des),
             "codesign_common": lambda: codesign(pr, des, per_leader=False, solver=cd_solver),
             "codesign_per_leader": lambda: codesign(pr, des, per_leader=True, solver=cd_solver)}
