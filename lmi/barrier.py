@@ -29,6 +29,7 @@ import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from ocp.errors import PatternbenchError
+from ocp.observer import leader_error_dynamics
 
 __all__ = ["codesign_barrier", "BarrierError"]
 
@@ -79,7 +80,7 @@ def _chol_ok(X):
 
 
 def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max_newton=600,
-                     margin=1e-7, trace_factor=1e4, start="paper"):
+                     margin=1e-7, trace_factor=1e4):
     """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
 
     Same problem, scaling and margin as :func:`lmi.chi.codesign`; see the module
@@ -87,8 +88,7 @@ def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max
     below tol * chi; ``mu``: factor on t per centring; ``max_newton``: Newton steps in
     all; ``margin``: strictness of the LMI (scaled units, as in
     :func:`lmi.chi.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
-    keeps the homogeneous feasible set bounded; ``start``: "paper" (the paper's T) or
-    "lyapunov" (the Lyapunov matrix of mean_j (Abar - F_j C_j)). BLAS runs on one thread: the matrices are
+    keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
     small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a 953 x 953
     Cholesky factorisation took 10x longer on two contended threads (measured).
     Returns ``(chi, T_list, status, info)`` with status "converged" (last centring
@@ -98,16 +98,15 @@ def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max
     raises :class:`BarrierError` without a strictly feasible start.
     """
     with threadpool_limits(limits=1):
-        return _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor,
-                        start)
+        return _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor)
 
 
-def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor, start):
+def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor):
     """The barrier iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
     N, m = problem.N, problem.m
     n = m * N
-    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Acl = leader_error_dynamics(problem, design)
     Kc = design.K_coupling
     s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
     G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])          # rows E_j K
@@ -147,25 +146,16 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
         M = M + M.T - chi * Lt
         return M
 
-    # strictly feasible start, scaled to lambda_min = 1 + 1e-3: the paper's T, or the
-    # Lyapunov matrix of the average leader error dynamics (the consensus block of the
-    # LMI is then -m I times its scale)
-    if start == "paper":
-        T0 = design.T
-    else:
-        A_avg = sum(Acl) / m
-        T0 = sla.solve_continuous_lyapunov(A_avg.T, -np.eye(N))
-        T0 = (T0 + T0.T) / 2
-        if np.linalg.eigvalsh(T0)[0] <= 0:
-            raise BarrierError("no strictly feasible start: the average leader error dynamics "
-                               "mean_j (Abar - F_j C_j) is not Hurwitz")
+    # strictly feasible start: the paper's T (eq. 11, the Lyapunov matrix of the summed leader
+    # error dynamics, so the LMI's consensus block is a negative multiple of I), lambda_min 1.001
+    T0 = design.T
     lam = np.linalg.eigvalsh(T0)
     T0 = T0 * (1.001 / lam[0])
     Ts = [T0.copy() for _ in range(groups)]
     M0 = build_M(0.0, Ts)
     Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
     if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
-        raise BarrierError(f"no strictly feasible start: the {start} T does not make the "
+        raise BarrierError("no strictly feasible start: the paper's T does not make the "
                            "consensus block negative definite")
     chi = 1.0
     while not _chol_ok(-build_M(chi, Ts) - margin * np.eye(n)):

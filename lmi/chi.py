@@ -29,7 +29,7 @@ import scipy.linalg as sla
 
 from lmi.barrier import BarrierError, codesign_barrier
 from ocp.linalg import spectral_abscissa
-from ocp.observer import consensus_basis, error_matrix
+from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis"]
@@ -262,7 +262,7 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
             r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
                          " at the last centring): chi is an upper bound on the co-design optimum")
         return r
-    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Acl = leader_error_dynamics(problem, design)
     Kc = design.K_coupling
     s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
     if per_leader:
@@ -290,7 +290,7 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
 def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None):
     """Certify a co-design point (chi, T_j) independently of the solver that returned it."""
     N = problem.N
-    Acl = [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+    Acl = leader_error_dynamics(problem, design)
     Kc = design.K_coupling
     Tb = sla.block_diag(*T_list)
     Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])

@@ -22,7 +22,7 @@ __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_m
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
            "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
            "simulate_distributed", "local_rules_similarity_residual", "weighted_error_pencil",
-           "consensus_basis"]
+           "consensus_basis", "leader_error_dynamics"]
 
 
 class ObserverDesignError(ValueError):
@@ -175,9 +175,14 @@ def error_matrix(problem, design, chi, T_list=None):
     return _observer_drift(problem, design) + design.K_coupling - chi * Cpl
 
 
+def leader_error_dynamics(problem, design):
+    """[Abar - F_1 C_1, ..., Abar - F_m C_m], each leader's uncoupled error dynamics (eq. 26)."""
+    return [problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)]
+
+
 def _observer_drift(problem, design):
     """blkdiag(Abar - F_j C_j), the uncoupled part of eq. (26)."""
-    return sla.block_diag(*[problem.Abar - Fj @ Cj for Fj, Cj in zip(design.F_list, design.C_list)])
+    return sla.block_diag(*leader_error_dynamics(problem, design))
 
 
 def consensus_basis(L1, N):

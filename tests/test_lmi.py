@@ -87,10 +87,6 @@ def test_codesign_barrier_agrees_with_clarabel_common_T():
     # a certified Lyapunov chi can never be below the same design's true threshold
     thr = stability_threshold(pr, d, rb.T_list)["threshold"]
     assert thr <= rb.chi
-    # the same optimum from the other strictly feasible start
-    from lmi.barrier import codesign_barrier
-    chi_l, _, st, _ = codesign_barrier(pr, d, per_leader=False, start="lyapunov")
-    assert st == "converged" and abs(chi_l - rb.chi) <= 1e-5 * rb.chi
 
 
 def test_codesign_per_leader_zero_threshold(small):
