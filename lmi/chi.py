@@ -252,7 +252,7 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
         try:
             chi_b, T_list, st, info = codesign_barrier(problem, design, per_leader, margin=MARGIN)
         except BarrierError as exc:
-            return ChiResult(key, None, None, None, False, str(exc), "no start",
+            return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)
         if st == "max_newton":
             return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
