@@ -85,6 +85,13 @@ def main():
                       f"chi {r.chi}  certified {r.certified}  ({r.solver_status})", flush=True)
                 if secs > args.budget:
                     alive.discard(k)
+    # the barrier against the reference it must beat (Clarabel on the same SDP), as ratios
+    for ref, new in (("codesign_per_leader", "codesign_per_leader_barrier"),
+                     ("codesign_common", "codesign_common_barrier")):
+        both = dict(data.get(ref, [])), dict(data.get(new, []))
+        for size in sorted(set(both[0]) & set(both[1])):
+            print(f"{new:28s} / {ref:20s} at m(n+m) = {size:4d}: time ratio "
+                  f"{both[1][size] / both[0][size]:.3f}")
     for k, rows in data.items():
         if len(rows) >= 3:
             s, t = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
