@@ -32,7 +32,7 @@ from ocp.linalg import spectral_abscissa
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
-           "codesign", "certify", "consensus_basis"]
+           "codesign", "certify", "consensus_basis", "lyapunov_certificate"]
 
 #: Relative margin used for strict inequalities (times the data's scale).
 MARGIN = 1e-7
@@ -135,6 +135,27 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     if not ratio < 1e-3:
         return False, f"simulated error did not decay (ratio {ratio:.2e} after {T:.3g})", checks
     return True, "LMI eigenvalues, Hurwitz W(chi) and a simulation agree", checks
+
+
+def lyapunov_certificate(problem, design, chi, T_list=None):
+    """Certify that W^(chi) is Hurwitz by a full Lyapunov matrix (not the LMIs' block-diagonal V).
+
+    Solves W^T P + P W = -I and accepts when P is positive definite above the
+    rounding level (50 n eps ||P||) and the equation's relative residual
+    ||W^T P + P W + I|| / (2 ||W|| ||P|| + 1) is below 1e-10. This certifies the
+    loop at chi for the given T_j; it is no statement about any LMI.
+    Returns (ok, checks).
+    """
+    W = error_matrix(problem, design, chi, T_list)
+    n = W.shape[0]
+    P = sla.solve_continuous_lyapunov(W.T, -np.eye(n))
+    P = _sym(P)
+    nP = np.linalg.norm(P, 2)
+    res = np.linalg.norm(W.T @ P + P @ W + np.eye(n), 2) / (2 * np.linalg.norm(W, 2) * nP + 1)
+    lmin = float(np.linalg.eigvalsh(P).min())
+    checks = {"P_min_eigenvalue_relative": lmin / nP, "lyapunov_relative_residual": float(res)}
+    ok = bool(lmin > 50 * n * np.finfo(float).eps * nP and res <= 1e-10)
+    return ok, checks
 
 
 INFLATION_LADDER = (1e-6, 1e-5, 1e-4, 1e-3)

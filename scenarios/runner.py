@@ -204,6 +204,10 @@ def observer_section(sc, ric, cl, progress=_quiet):
                        "threshold": thr, "psi1_hat": cl.psi1_hat, "slowest_rate": cl.slowest_rate}
 
 
+#: Relative distance above a co-designed T_j's exact threshold at which the loop is
+#: certified by a full Lyapunov matrix (a diagnostic beside the LMI rungs).
+LYAPUNOV_MARGIN = 1e-2
+
 CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
             "codesign_per_leader", "exact_threshold")
 
@@ -250,7 +254,7 @@ def _rerun_distributed(sc, octx, chi, T_list):
 
 def chi_section(sc, octx, progress=_quiet):
     """The chi ladder of issue 4: bound (16) -> LMI rungs -> co-design -> exact threshold."""
-    from lmi.chi import closed_form_fixed_T, codesign, lmi_fixed_T, lmi_schur
+    from lmi.chi import closed_form_fixed_T, codesign, lmi_fixed_T, lmi_schur, lyapunov_certificate
     from ocp.observer import paper_chi_bound, stability_threshold
 
     if octx is None:
@@ -302,6 +306,11 @@ def chi_section(sc, octx, progress=_quiet):
             if th.get("threshold"):
                 thresholds[k] = {"threshold": th["threshold"], "effective_gain": th["threshold"] * max(
                     np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in r.T_list)}
+                # the same design certified near its threshold by a full Lyapunov matrix
+                chi_l = th["threshold"] * (1 + LYAPUNOV_MARGIN)
+                ok_l, checks_l = lyapunov_certificate(pr, des, chi_l, r.T_list)
+                thresholds[k].update(lyapunov_chi=chi_l, lyapunov_certified=ok_l,
+                                     lyapunov_checks=checks_l)
     out.update({k: chi.get(k) for k in CHI_KEYS})
     out["effective_gain"] = {k: eff.get(k) for k in CHI_KEYS}
     out["certified"] = {k: cert.get(k) for k in CHI_KEYS}

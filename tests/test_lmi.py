@@ -117,3 +117,16 @@ def test_per_leader_codesign_on_paper_beats_paper_T(paper):
     eff_paper = thr_paper / np.linalg.eigvalsh(d.T).min()
     assert r.effective_gain <= eff_paper / 20
     assert stability_threshold(pr, d, r.T_list)["threshold"] <= r.chi
+
+
+def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
+    # Lyapunov's theorem against eigenvalues: just above the threshold W is Hurwitz and a
+    # positive definite P exists; below it (W has a right half-plane eigenvalue) it cannot
+    from lmi.chi import lyapunov_certificate
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    thr = stability_threshold(pr, d)["threshold"]
+    ok, checks = lyapunov_certificate(pr, d, 1.01 * thr)
+    assert ok, checks
+    ok, _ = lyapunov_certificate(pr, d, 0.5 * thr)
+    assert not ok
