@@ -48,6 +48,8 @@ BAD_CASES = [
     ("chi", PAPER.replace("chi = 3211.0", 'chi = "large"'), "[observer] chi"),
     ("edges", PAPER.replace('kind = "grid"\nrows = 3\ncols = 3',
                             'kind = "edges"\nn = 3\nedges = [[1, 4]]'), "[graph] edges"),
+    ("codesign solver", PAPER.replace("max_size = 112", 'max_size = 112\ncodesign_solver = "mosek"'),
+     "[lmi] codesign_solver"),
 ]
 
 
