@@ -29,7 +29,7 @@ import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from ocp.errors import PatternbenchError
-from ocp.observer import leader_error_dynamics
+from ocp.observer import consensus_basis, leader_error_dynamics
 
 __all__ = ["codesign_barrier", "BarrierError"]
 
@@ -41,6 +41,13 @@ class BarrierError(PatternbenchError):
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
 MAX_HESSIAN_BYTES = 2e9
 MAX_NEWTON_DIM = 6000
+
+
+def _svec_pairs(N, iu):
+    """Flat positions (a N + b, b N + a) of each svec coordinate (a, b) in vec(X), and the
+    weight 1/2 of a diagonal coordinate (whose two positions coincide)."""
+    a, b = iu
+    return a * N + b, b * N + a, np.where(a == b, 0.5, 1.0)
 
 
 def _svec_indices(N, iu, layout="pq,rs"):
@@ -60,7 +67,7 @@ def _svec_indices(N, iu, layout="pq,rs"):
                 idx.append(((P * N + Q) * n2 + (R * N + S)).ravel())
             else:
                 idx.append(((P * N + R) * n2 + (Q * N + S)).ravel())
-    wd = np.where(a == b, 0.5, 1.0)                  # a diagonal entry is counted twice
+    wd = _svec_pairs(N, iu)[2]
     return idx, (wd[:, None] * wd[None, :]).ravel()
 
 
@@ -120,14 +127,14 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
     p = iu[0].size
     flat = _svec_indices(N, iu)
     flat_m = _svec_indices(N, iu, layout="pr,qs") if not per_leader else None
-    j1, j2 = iu[0] * N + iu[1], iu[1] * N + iu[0]
-    wdiag = np.where(iu[0] == iu[1], 0.5, 1.0)
+    j1, j2, wdiag = _svec_pairs(N, iu)
 
     def svec_sum(X):
         """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
         x = X.reshape(-1)
         return (x[j1] + x[j2]) * wdiag
 
+    e_trace = svec_sum(np.eye(N))                    # derivative of tr(T) along svec
     nv = 1 + groups * p
     # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
     work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
@@ -153,7 +160,7 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
     T0 = T0 * (1.001 / lam[0])
     Ts = [T0.copy() for _ in range(groups)]
     M0 = build_M(0.0, Ts)
-    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
+    Uc = consensus_basis(design.L1, N)[0]
     if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
         raise BarrierError("no strictly feasible start: the paper's T does not make the "
                            "consensus block negative definite")
@@ -229,9 +236,8 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             H[sl, sl] += _svec_gather(np.kron(Zi, Zi).reshape(1, -1), flat).reshape(p, p)
             # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
             sv = tau - np.trace(Ts[a])
-            e = svec_sum(np.eye(N))
-            g[sl] += e / sv
-            H[sl, sl] += np.outer(e, e) / sv ** 2
+            g[sl] += e_trace / sv
+            H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
         H[1:, 0] = H[0, 1:]
         H = (H + H.T) / 2
 

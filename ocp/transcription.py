@@ -401,10 +401,8 @@ def _merge(a, b):
 def _solve_qp(qp, solver, options):
     opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
     n, nc = qp.H.shape[0], qp.A.shape[0]
-    perm = _hpipm_rows(qp) if solver == "hpipm" else np.arange(nc)
-    H, A, b = _casadi_sparse(qp.H), _casadi_sparse(qp.A[perm]), qp.b[perm]
-    t0 = time.perf_counter()
     if solver in KKT_SOLVERS:
+        t0 = time.perf_counter()
         # equality-constrained QP: [[H, A^T], [A, 0]] [w; lam] = [-g; b] (lam as in H w + g + A^T lam = 0)
         KKT = _casadi_sparse(sp.bmat([[qp.H, qp.A.T], [qp.A, None]], format="csc"))
         L = ca.Linsol("kkt", solver.split("-", 1)[1], KKT.sparsity())
@@ -415,6 +413,9 @@ def _solve_qp(qp, solver, options):
         stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
                  "iter_count": 0, "lam": z[n:]}
         return z[:n], stats, t1 - t0, t2 - t1
+    perm = _hpipm_rows(qp) if solver == "hpipm" else np.arange(nc)
+    H, A, b = _casadi_sparse(qp.H), _casadi_sparse(qp.A[perm]), qp.b[perm]
+    t0 = time.perf_counter()
     if solver in QP_SOLVERS:
         if solver == "hpipm":
             opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)
