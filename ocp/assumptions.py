@@ -106,7 +106,12 @@ def check_assumptions(problem, rtol=DEFAULT_RTOL):
             "so plain LQ could reach this pattern; the integrator construction is not needed")
 
     lg = p.leader_graph
-    if lg.is_connected:
+    if lg.is_connected and p.m == 1:
+        out["leader_graph_connected"] = Diagnostic(
+            "leader_graph_connected", "Assumption 5: leader graph connected", True,
+            "a single leader: G_l is one node (L_1 = 0, lambda_2 undefined), so the observer "
+            "has no coupling and chi plays no role")
+    elif lg.is_connected:
         out["leader_graph_connected"] = Diagnostic(
             "leader_graph_connected", "Assumption 5: leader graph connected", True,
             f"G_l is connected, lambda_2(L_1) = {p.lambda2:.6g}")

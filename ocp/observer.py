@@ -142,8 +142,10 @@ def design_observer(problem, P):
     checks["sum_Lambda_plus_I"] = float(np.linalg.norm(sum(Lams) + np.eye(N)) / np.linalg.norm(T))
     Kc, K_hat = coupling_matrix(problem, gain)
     omega = np.random.default_rng(0).normal(size=N)
+    # K = 0 when m = 1 (nothing to couple): the identity then holds trivially
     checks["K_consensus_annihilation"] = float(
-        np.linalg.norm(Kc @ np.kron(np.ones(m), omega)) / (np.linalg.norm(Kc) * np.linalg.norm(omega)))
+        np.linalg.norm(Kc @ np.kron(np.ones(m), omega))
+        / max(np.linalg.norm(Kc) * np.linalg.norm(omega), np.finfo(float).tiny))
     Tbar = np.kron(np.eye(m), T)
     Ttil = np.kron(np.ones((1, m)), T)
     Lam = sla.block_diag(*Lams)
@@ -158,7 +160,16 @@ def paper_chi_bound(design):
 
     chi > lambda_max( Phi + (Lambda~ + T~ K)^T W^{-1} (Lambda~ + T~ K) ) / (2 lambda_2(L_1)),
     W = I. Returns the right-hand side.
+
+    Raises
+    ------
+    ObserverDesignError
+        A single leader (lambda_2(L_1) = 0): the bound is undefined.
     """
+    if design.lambda2 <= 0:
+        raise ObserverDesignError(
+            "bound (16) needs lambda_2(L_1) > 0; with a single leader L_1 = 0 and chi multiplies "
+            "nothing (W does not depend on chi)")
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
     S = design.Phi + X.T @ X
     return float(np.linalg.eigvalsh((S + S.T) / 2).max() / (2 * design.lambda2))

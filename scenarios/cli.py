@@ -64,9 +64,10 @@ def format_summary(res):
         if o.get("status") != "ok":
             L.append(f"distributed observer: not applicable: {o.get('reason')}")
         else:
+            b16 = (f"evaluates to {o['chi_paper_bound']:.6g}" if o['chi_paper_bound'] is not None
+                   else f"not defined ({o.get('chi_paper_bound_reason')})")
             L.append(f"distributed observer: chi used {o['chi_used']:.6g} ({o['chi_choice']}); bound (16) "
-                     f"evaluates to {o['chi_paper_bound']:.6g}; exact threshold of W(chi) "
-                     f"{_fmt(o['exact_threshold'])}")
+                     f"{b16}; exact threshold of W(chi) {_fmt(o['exact_threshold'])}")
             if d.get("status") == "ok":
                 L.append(f"  Theorem 3: p predicted {d['p_predicted']:.10g}, simulated "
                          f"{d['p_simulated']:.10g} (relative gap {d['relative_gap']:.1e}); "
@@ -74,6 +75,8 @@ def format_summary(res):
             else:
                 L.append(f"  distributed loop: {d.get('reason')}")
     c = res.get("chi")
+    if c is not None and c.get("status") == "not_applicable" and o is not None and o.get("status") == "ok":
+        L.append(f"chi ladder: not applicable: {c.get('reason')}")
     if c is not None and c.get("status") != "not_applicable":
         L.append("chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):")
         from .runner import CHI_KEYS

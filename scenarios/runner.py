@@ -146,11 +146,14 @@ def observer_section(sc, ric, cl, progress=_quiet):
         obs["reason"] = str(exc)
         obs["observable"] = "not observable" not in str(exc)
         return obs, not_applicable(str(exc), dkeys), None
-    bound = paper_chi_bound(des)
+    single = pr.m == 1   # L_1 = 0: no coupling, W does not depend on chi, (16) is undefined
+    bound = None if single else paper_chi_bound(des)
     progress("locating the exact stability threshold of W(chi)")
     thr = stability_threshold(pr, des)
     chi_spec = sc.observer.chi
-    if chi_spec == "paper":
+    if single and chi_spec in ("paper", "threshold"):
+        chi, how = 0.0, "a single leader: L_1 = 0, so chi multiplies nothing"
+    elif chi_spec == "paper":
         chi, how = bound, "the bound (16) as evaluated here"
     elif chi_spec == "threshold":
         if thr["threshold"] is None:
@@ -166,7 +169,8 @@ def observer_section(sc, ric, cl, progress=_quiet):
            "chi_used": chi, "chi_choice": how, "observable": des.observable,
            "exact_threshold": thr.get("threshold"), "threshold_intervals": thr.get("intervals"),
            "threshold_monotone": thr.get("monotone"),
-           "bound_over_threshold": bound / thr["threshold"] if thr.get("threshold") else None,
+           "bound_over_threshold": bound / thr["threshold"] if thr.get("threshold") and bound else None,
+           "chi_paper_bound_reason": "a single leader: lambda_2(L_1) = 0, (16) is undefined" if single else None,
            "checks": des.checks}
     if sc.name.startswith("paper_3x3"):
         W_p = error_matrix(pr, des, PAPER_CHI)
@@ -260,6 +264,9 @@ def chi_section(sc, octx, progress=_quiet):
     if octx is None:
         return not_applicable("no distributed observer (see observer.reason)", CHI_KEYS)
     pr, des = sc.problem, octx["design"]
+    if pr.m == 1:
+        return not_applicable("a single leader: L_1 = 0, so chi multiplies nothing and there is "
+                              "no chi condition to bound or tighten", CHI_KEYS)
     lam_T = float(np.linalg.eigvalsh(des.T).min())
     out = {"lambda2": pr.lambda2}
     chi, eff, cert, secs, why = {}, {}, {}, {}, {}

@@ -147,3 +147,39 @@ def test_certified_chi_reruns_converge(tmp_path):
     certified = [k for k, v in chi["certified"].items() if v]
     assert certified and set(chi["rerun"]) == set(certified)
     assert all(r["converges"] for r in chi["rerun"].values())
+
+
+SINGLE_LEADER = """
+name = "single_leader"
+[graph]
+kind = "path"
+n = 3
+[pattern]
+alpha = [1, 1, -1]
+[system]
+a = 2.0
+leaders = [1]
+[initial]
+x0 = [1.0, -2.0, 0.5]
+z0 = [0.3]
+[observer]
+chi = "paper"
+seed = 1
+"""
+
+
+def test_single_leader_has_no_chi_condition(tmp_path):
+    # m = 1: L_1 = 0, so W does not depend on chi and (16) divides by lambda_2 = 0
+    f = tmp_path / "s.toml"
+    f.write_text(SINGLE_LEADER)
+    out = tmp_path / "o"
+    assert main(["run", str(f), "--out", str(out), "--quiet",
+                 "--sections", "core,observer,chi"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert all(d["holds"] for d in res["assumptions"].values())
+    o, d = res["observer"], res["distributed"]
+    assert o["status"] == "ok" and o["chi_used"] == 0.0 and o["chi_paper_bound"] is None
+    assert o["exact_threshold"] == 0.0
+    assert d["estimation_error_final"] <= 1e-8
+    assert d["p_simulated"] == pytest.approx(d["p_predicted"], rel=1e-8)
+    assert res["chi"]["status"] == "not_applicable"
