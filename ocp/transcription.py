@@ -427,18 +427,38 @@ def _solve_qp(qp, solver, options):
         stats["lam"] = np.empty(nc)
         stats["lam"][perm] = np.array(sol["lam_a"]).ravel()
         return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
+    sign = np.ones(nc)
+    if solver == "fatrop":
+        # fatrop's structure detection wants the rows stage by stage, each gap first and written
+        # x_{k+1} - F(x_k, u_k) (the assembly has F - x_{k+1}); otherwise it throws
+        # "Structure mismatch" (measured on every scenario before this reordering)
+        perm = _hpipm_rows(qp)
+        sign[_gap_rows(qp)] = -1.0
+        A = _casadi_sparse(sp.diags(sign) @ qp.A)
+        A, b = A[perm.tolist(), :], (sign * qp.b)[perm]
+        opts = _merge({"equality": [True] * nc}, opts)
     w = ca.MX.sym("w", n)
     f = 0.5 * ca.dot(w, ca.mtimes(H, w)) + ca.dot(ca.DM(qp.g), w)
     g = ca.mtimes(A, w)
-    if solver == "fatrop":
-        opts = _merge({"equality": [True] * nc}, opts)
     S = ca.nlpsol("fh", solver, {"x": w, "f": f, "g": g}, opts)
     t1 = time.perf_counter()
-    sol = S(x0=np.zeros(n), lbg=qp.b, ubg=qp.b)
+    sol = S(x0=np.zeros(n), lbg=b, ubg=b)
     t2 = time.perf_counter()
     stats = dict(S.stats())
-    stats["lam"] = np.array(sol["lam_g"]).ravel()
+    stats["lam"] = np.empty(nc)
+    stats["lam"][perm] = np.array(sol["lam_g"]).ravel()
+    stats["lam"] *= sign
     return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
+
+
+def _gap_rows(qp):
+    """Indices of the gap-closing rows x_{k+1} = F(x_k, u_k) in the assembly's row order."""
+    rows, row = [], 0
+    N = qp.nx[-1]
+    for k in range(len(qp.nu) - 1):
+        rows.append(np.arange(row + qp.ng[k], row + qp.ng[k] + N))
+        row += qp.ng[k] + N
+    return np.concatenate(rows) if rows else np.arange(0)
 
 
 def _hpipm_rows(qp):

@@ -245,6 +245,10 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                     perturb = _perturbation_check(fh, rr, rng)
         # collocation under mesh refinement: observed order
         base = max(int(np.ceil(spec.intervals_per_unit * Tf / 4)), 2)
+        fine = max(spec.refine)
+        capped = base * fine > spec.collocation_max_intervals
+        if capped:   # keep the ladder's ratios, shrink its meshes to the cap
+            base = max(spec.collocation_max_intervals // fine, 2)
         errs = []
         for f in spec.refine:
             meth = Collocation(base * f, spec.degree, spec.collocation)
@@ -260,7 +264,8 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             else:
                 orders.append(None)
         order_rows.append({"Tf": Tf, "intervals": [k for k, _ in errs], "relative_errors":
-                           [e for _, e in errs], "observed_orders": orders})
+                           [e for _, e in errs], "observed_orders": orders,
+                           "capped_at": spec.collocation_max_intervals if capped else None})
     # decay of J_inf - J_T against the predicted rate 2 * slowest closed-loop rate
     Ts = np.array([o["Tf"] for o in ode])
     gaps = np.array([J_inf - o["cost"] for o in ode])

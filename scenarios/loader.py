@@ -26,7 +26,7 @@ SCHEMA = {
     "initial": {"x0", "z0", "seed", "low", "high"},
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
-                 "refine"},
+                 "refine", "collocation_max_intervals"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -63,6 +63,9 @@ class HorizonSpec:
     degree: int = 3
     collocation: str = "radau"
     refine: tuple = (1, 2, 4)
+    #: finest collocation mesh of a ladder: HPIPM's set-up through CasADi grows ~quadratically
+    #: with the intervals (32 s at 200 Radau-3 intervals on a 4 x 5 grid, measured)
+    collocation_max_intervals: int = 200
 
 
 @dataclass(frozen=True)
@@ -330,7 +333,9 @@ def parse_scenario(data, path="<scenario>"):
                                                     and k >= 1 for k in rv)):
             rd.fail("[horizons] refine", "expected a list of positive integers")
         refine = tuple(rv)
-    hspec = HorizonSpec(Tf, ipu, solvers, degree, coll, refine)
+    cmax = rd.integer(ht, "horizons", "collocation_max_intervals",
+                      default=hdef.collocation_max_intervals, minimum=2)
+    hspec = HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax)
 
     lt = rd.table(data, "lmi")
     for k in ("enabled", "codesign"):

@@ -48,6 +48,8 @@ BAD_CASES = [
     ("chi", PAPER.replace("chi = 3211.0", 'chi = "large"'), "[observer] chi"),
     ("edges", PAPER.replace('kind = "grid"\nrows = 3\ncols = 3',
                             'kind = "edges"\nn = 3\nedges = [[1, 4]]'), "[graph] edges"),
+    ("collocation cap", PAPER.replace('collocation = "radau"', 'collocation = "radau"\ncollocation_max_intervals = 1'),
+     "[horizons] collocation_max_intervals"),
     ("codesign solver", PAPER.replace("max_size = 112", 'max_size = 112\ncodesign_solver = "mosek"'),
      "[lmi] codesign_solver"),
 ]
@@ -183,3 +185,17 @@ def test_single_leader_has_no_chi_condition(tmp_path):
     assert d["estimation_error_final"] <= 1e-8
     assert d["p_simulated"] == pytest.approx(d["p_predicted"], rel=1e-8)
     assert res["chi"]["status"] == "not_applicable"
+
+
+def test_collocation_ladder_capped(tmp_path):
+    text = (Path(__file__).parents[1] / "scenarios" / "files" / "path_5.toml").read_text()
+    text = text.replace("Tf = [1.0, 2.0, 4.0, 8.0, 16.0]", "Tf = [4.0]\ncollocation_max_intervals = 16")
+    text = text.replace('solvers = ["hpipm", "ipopt"]', 'solvers = ["hpipm"]')
+    f = _bad(tmp_path, text, "cap.toml")
+    out = tmp_path / "o"
+    assert main(["run", str(f), "--out", str(out), "--quiet", "--no-report",
+                 "--sections", "core,finite_horizon"]) == 0
+    row = json.loads((out / "results.json").read_text())["optimality"]["collocation_orders"][0]
+    assert row["intervals"] == [4, 8, 16] and row["capped_at"] == 16   # 80 uncapped
+    e = row["relative_errors"]
+    assert e[0] > e[1] > e[2]

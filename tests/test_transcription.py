@@ -32,7 +32,7 @@ def test_J_T_increases_to_J_inf(paper_solved):
     assert Js[-1] == pytest.approx(J_inf, rel=1e-10)
 
 
-@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp", "kkt-qr"])
+@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp", "kkt-qr", "fatrop"])
 def test_shooting_solvers_agree_and_converge_h2(paper_solved, solver):
     sc, pr, ric = paper_solved
     Tf = 2.0
@@ -61,6 +61,19 @@ def test_collocation_converges_at_radau_order(paper_solved):
         errs.append(abs(r.cost - J_T) / J_T)
     # Radau IIA with 2 points: order 2d - 1 = 3
     assert np.log2(errs[0] / errs[1]) == pytest.approx(3.0, abs=0.5)
+
+
+@pytest.mark.parametrize("scheme, degree", [("radau", 3), ("legendre", 2)])
+def test_fatrop_collocation_matches_the_kkt_solve(paper_solved, scheme, degree):
+    # fatrop needs stage-ordered rows with x_{k+1} - F(x_k, u_k) gaps; the exact KKT solve
+    # (sparse QR, no iterations) is the independent reference for the same QP
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
+    ref = fh.solve(Collocation(10, degree, scheme), "kkt-qr")
+    r = fh.solve(Collocation(10, degree, scheme), "fatrop")
+    assert r.success and ref.success, (r.status, ref.status)
+    assert r.cost == pytest.approx(ref.cost, rel=1e-10)
+    assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
 
 
 def test_failed_solver_is_a_failed_row(paper_solved):
