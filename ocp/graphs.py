@@ -88,6 +88,9 @@ def _normalise_edges(n, edges):
             raise GraphError(f"edge ({i + 1}, {j + 1}) names a node outside 1..{n}")
         if i == j:
             raise GraphError(f"edge ({i + 1}, {j + 1}) is a self-loop")
+        if (min(i, j), max(i, j)) in out:
+            # the graph is simple and unweighted: a repeat is a typo, not a weight
+            raise GraphError(f"edge ({i + 1}, {j + 1}) is given twice")
         out.add((min(i, j), max(i, j)))
     return tuple(sorted(out))
 
