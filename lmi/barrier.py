@@ -86,8 +86,8 @@ def _chol_ok(X):
         return False
 
 
-def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max_newton=600,
-                     margin=1e-7, trace_factor=1e4):
+def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=1e-7, mu=50.0,
+                     max_newton=600, margin=1e-7, trace_factor=1e4):
     """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
 
     Same problem, scaling and margin as :func:`lmi.chi.codesign`; see the module
@@ -103,12 +103,24 @@ def codesign_barrier(problem, design, per_leader=True, *, tol=1e-7, mu=50.0, max
     stopped without progress at working precision: chi is feasible, its optimality is
     not proven) or "max_newton";
     raises :class:`BarrierError` without a strictly feasible start.
+
+    ``consensus_term`` (common T only; default: on for a common T): the Lyapunov
+    matrix is P = I (x) T + 1 1^T (x) Y with Y a further symmetric variable, so
+    V = e^T P e is no longer block diagonal. The LMI stays linear because
+    P blkdiag(T^{-1}) (L_1 (x) I) = L_1 (x) I + (1 1^T L_1) (x) (Y T^{-1}) = L_1 (x) I
+    (1^T L_1 = 0); P > 0 iff T > 0 and T + m Y > 0, which gets its own barrier.
+    ``info["Y"]`` is Y.
     """
+    if consensus_term is None:
+        consensus_term = not per_leader
+    if consensus_term and per_leader:
+        raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
     with threadpool_limits(limits=1):
-        return _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor)
+        return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
+                        trace_factor)
 
 
-def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_factor):
+def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor):
     """The barrier iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
     N, m = problem.N, problem.m
@@ -135,7 +147,9 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
         return (x[j1] + x[j2]) * wdiag
 
     e_trace = svec_sum(np.eye(N))                    # derivative of tr(T) along svec
-    nv = 1 + groups * p
+    ny = p if use_y else 0                           # Y's svec coordinates come last
+    sy = slice(1 + groups * p, 1 + groups * p + ny)
+    nv = 1 + groups * p + ny
     # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
     work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
     if work > MAX_HESSIAN_BYTES or nv > MAX_NEWTON_DIM:
@@ -143,13 +157,16 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
             f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system of "
             f"{nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
-    nu = n + groups * N + 1 + groups                                     # barrier parameter
+    nu = n + groups * N + 1 + groups + (N if use_y else 0)              # barrier parameter
+    Gsum = G.reshape(m, N, n).sum(axis=0)                                # G_S = sum_j G_j
 
-    def build_M(chi, Ts):
+    def build_M(chi, Ts, Y=None):
         M = np.zeros((n, n))
         for j in range(m):
             TG = Ts[grp[j]] @ G[j * N:(j + 1) * N]
             M[j * N:(j + 1) * N] += TG
+        if Y is not None:   # (1 1^T (x) Y) G = E_S^T Y G_S, E_S = 1^T (x) I
+            M += np.tile(Y @ Gsum, (m, 1))
         M = M + M.T - chi * Lt
         return M
 
@@ -159,6 +176,7 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
     lam = np.linalg.eigvalsh(T0)
     T0 = T0 * (1.001 / lam[0])
     Ts = [T0.copy() for _ in range(groups)]
+    Y = np.zeros((N, N)) if use_y else None
     M0 = build_M(0.0, Ts)
     Uc = consensus_basis(design.L1, N)[0]
     if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
@@ -174,11 +192,12 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
     # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
     tau = trace_factor * float(np.trace(T0))
 
-    def phi(chi, Ts, t):
-        F = -build_M(chi, Ts) - margin * np.eye(n)
+    def phi(chi, Ts, t, Y=None):
+        F = -build_M(chi, Ts, Y) - margin * np.eye(n)
         try:
             c = np.linalg.cholesky(F)
             zs = [np.linalg.cholesky(T - np.eye(N)) for T in Ts]
+            zy = np.linalg.cholesky(Ts[0] + m * Y) if Y is not None else np.eye(1)
         except np.linalg.LinAlgError:
             return np.inf
         slack = [tau - np.trace(T) for T in Ts]
@@ -186,11 +205,11 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             return np.inf
         return (t * chi - 2 * np.log(np.diag(c)).sum()
                 - sum(2 * np.log(np.diag(z)).sum() for z in zs) - np.log(chi)
-                - sum(np.log(sl) for sl in slack))
+                - sum(np.log(sl) for sl in slack) - 2 * np.log(np.diag(zy)).sum())
 
-    def newton_system(chi, Ts, t):
-        """Gradient and Hessian of the barrier objective at (chi, T)."""
-        F = -build_M(chi, Ts) - margin * np.eye(n)
+    def newton_system(chi, Ts, t, Yv=None):
+        """Gradient and Hessian of the barrier objective at (chi, T[, Y])."""
+        F = -build_M(chi, Ts, Yv) - margin * np.eye(n)
         Y = np.linalg.inv(F)
         Y = (Y + Y.T) / 2
         GY = G @ Y                                   # block (j, k): G_j Y E_k^T
@@ -222,12 +241,12 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
                         + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
             Hs = _svec_gather(K4, flat).reshape(m, m, p, p)
-            H[1:, 1:] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
+            H[1:1 + m * p, 1:1 + m * p] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
         else:
             # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk
             Msum = 2.0 * (PkjT.reshape(m * m, -1).T @ Pb.reshape(m * m, -1)
                           + Rb.reshape(m * m, -1).T @ Qb.reshape(m * m, -1))
-            H[1:, 1:] += _svec_gather(Msum.reshape(1, -1), flat_m).reshape(p, p)
+            H[1:1 + p, 1:1 + p] += _svec_gather(Msum.reshape(1, -1), flat_m).reshape(p, p)
         for a in range(groups):
             Zi = np.linalg.inv(Ts[a] - np.eye(N))
             Zi = (Zi + Zi.T) / 2
@@ -238,13 +257,42 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             sv = tau - np.trace(Ts[a])
             g[sl] += e_trace / sv
             H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
+        if Yv is not None:
+            # Y enters as one variable with the summed selectors (E_S, G_S): its blocks are the
+            # sums of the per-pair blocks, P_S = sum_jk P_jk, and T-Y pairs use P_jS = sum_k P_jk
+            ab = slice(1, 1 + p)
+            PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Y E_S^T, G_S Y E_j^T
+            QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
+            PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
+            g[sy] += svec_sum(2 * PSS.T)
+            WS = GYLY.sum(axis=(0, 2))                              # G_S (Y Lt Y) E_S^T
+            H[0, sy] -= svec_sum(WS + WS.T)
+            KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
+            H[sy, sy] += _svec_gather(KYY.reshape(1, -1), flat).reshape(p, p)
+            # cross pairs (T via block j, Y via S): kron(P_Sj^T, P_jS) + kron(R_jS, Q_jS), summed
+            KTY = 2.0 * (np.einsum("jpr,jqs->pqrs", PSj.transpose(0, 2, 1), PjS)
+                         + np.einsum("jpr,jqs->pqrs", RjS, QjS))
+            HTY = _svec_gather(KTY.reshape(1, -1), flat).reshape(p, p)
+            H[ab, sy] += HTY
+            H[sy, ab] += HTY.T
+            # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
+            Zy = np.linalg.inv(Ts[0] + m * Yv)
+            Zy = (Zy + Zy.T) / 2
+            gz = svec_sum(Zy)
+            kz = _svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
+            g[ab] -= gz
+            g[sy] -= m * gz
+            H[ab, ab] += kz
+            H[ab, sy] += m * kz
+            H[sy, ab] += m * kz
+            H[sy, sy] += m * m * kz
         H[1:, 0] = H[0, 1:]
         H = (H + H.T) / 2
 
         return g, H
 
     # initial t: the point of the central path closest to the start in the Newton metric
-    g0, H0 = newton_system(chi, Ts, 0.0)
+    g0, H0 = newton_system(chi, Ts, 0.0, Y)
     h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(nv - 1)])
     t = max(-float(h0 @ g0) / float(h0[0]), nu / chi)
     chi_start = chi
@@ -253,7 +301,7 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
         # centring by damped Newton
         dec = np.inf
         while newton < max_newton:
-            g, H = newton_system(chi, Ts, t)
+            g, H = newton_system(chi, Ts, t, Y)
             try:
                 cf = sla.cho_factor(H)
                 dx = -sla.cho_solve(cf, g)
@@ -263,24 +311,27 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
             newton += 1
             if dec / 2 <= 1e-9:
                 break
-            f0 = phi(chi, Ts, t)
+            f0 = phi(chi, Ts, t, Y)
             step = 1.0
-            dT = [np.zeros((N, N)) for _ in range(groups)]
-            for a in range(groups):
+
+            def unsvec(v):
                 X = np.zeros((N, N))
-                X[iu] = dx[1 + a * p:1 + (a + 1) * p]
-                dT[a] = X + np.triu(X, 1).T
+                X[iu] = v
+                return X + np.triu(X, 1).T
+            dT = [unsvec(dx[1 + a * p:1 + (a + 1) * p]) for a in range(groups)]
+            dY = unsvec(dx[sy]) if use_y else None
             while step > 1e-12:
                 c_new = chi + step * dx[0]
                 T_new = [Ts[a] + step * dT[a] for a in range(groups)]
-                f1 = phi(c_new, T_new, t)
+                Y_new = Y + step * dY if use_y else None
+                f1 = phi(c_new, T_new, t, Y_new)
                 if f1 <= f0 - 0.25 * step * dec:
                     break
                 step *= 0.5
             if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
                 stalls += 1               # no progress at working precision: not centred
                 break
-            chi, Ts = c_new, T_new
+            chi, Ts, Y = c_new, T_new, Y_new
         outer += 1
         trace.append((t, chi, newton, dec))
         # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
@@ -292,6 +343,6 @@ def _barrier(problem, design, per_leader, tol, mu, max_newton, margin, trace_fac
     info = {"trace_bound_slack": float(min(tau - np.trace(T) for T in Ts) / tau),
             "stalled_centrings": stalls, "final_newton_decrement": float(dec),
             "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t, "trace": trace,
-            "seconds": time.perf_counter() - t_start}
+            "seconds": time.perf_counter() - t_start, "Y": None if Y is None else (Y + Y.T) / 2}
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * m)]
     return float(chi), T_list, status, info

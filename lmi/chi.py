@@ -138,7 +138,7 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
 
 
 def lyapunov_certificate(problem, design, chi, T_list=None):
-    """Certify that W^(chi) is Hurwitz by a full Lyapunov matrix (not the LMIs' block-diagonal V).
+    """Certify that W^(chi) is Hurwitz by a full Lyapunov matrix (not the LMIs' structured V).
 
     Solves W^T P + P W = -I and accepts when P is positive definite above the
     rounding level (50 n eps ||P||) and the equation's relative residual
@@ -265,6 +265,13 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     the same SDP (same scaling and margin) with the structure-exploiting Newton
     barrier of :mod:`lmi.barrier` (paper_3x3 per leader: ~25 s against Clarabel's
     ~120 s, measured); its point is certified the same way.
+
+    With a common T the Lyapunov matrix gets a consensus term,
+    P = I (x) T + 1 1^T (x) Y (Y symmetric, T + m Y > 0): the LMI above gains
+    (1 1^T (x) Y) W0 + W0^T (1 1^T (x) Y), W0 = blkdiag(Abar - F_j C_j) + K, and stays
+    linear because (1 1^T (x) Y) T_bar^{-1} (L_1 (x) I) = 0. Without it V is block
+    diagonal and the certified chi was 7.2x the design's own threshold on paper_3x3;
+    with it 1.24x (measured). Per leader the same term would make the LMI bilinear.
     """
     t0 = time.perf_counter()
     N, m = problem.N, problem.m
@@ -278,7 +285,8 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
         if st == "max_newton":
             return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
                              time.perf_counter() - t0, info)
-        r = _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info)
+        Y = info.pop("Y", None)
+        r = _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
         if st == "stalled":   # a certified feasible point, not a proven optimum
             r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
                          " at the last centring): chi is an upper bound on the co-design optimum")
@@ -297,7 +305,15 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
                     for k in range(m)] for j in range(m)])
     TK = Tbar @ (Kc / s)
     expr = Lam + TK + TK.T - (2 / s) * chi * np.kron(design.L1, np.eye(N))
-    cons = [_sym_expr(expr) << -MARGIN * np.eye(m * N), chi >= 0]
+    cons = [chi >= 0]
+    Yv = None
+    if not per_leader:   # the consensus term of the Lyapunov matrix, as in lmi.barrier
+        Yv = cp.Variable((N, N), symmetric=True)
+        Dk = (sla.block_diag(*Acl) + Kc) / s
+        YD = cp.kron(np.ones((m, m)), Yv) @ Dk
+        expr = expr + YD + YD.T
+        cons.append(Tc + m * Yv >> 0)
+    cons.append(_sym_expr(expr) << -MARGIN * np.eye(m * N))
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = _solve(prob, solver, tol=CODESIGN_TOL)
@@ -305,19 +321,34 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
         return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
                          time.perf_counter() - t0)
     return _certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
-                             str(st), t0)
+                             str(st), t0, Y=None if Yv is None else _sym(Yv.value))
 
 
-def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None):
-    """Certify a co-design point (chi, T_j) independently of the solver that returned it."""
-    N = problem.N
+def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):
+    """Certify a co-design point (chi, T_j[, Y]) independently of the solver that returned it.
+
+    With the consensus term Y (common T) the Lyapunov matrix is
+    P = I (x) T + 1 1^T (x) Y; the matrix checked is blkdiag(P W + W^T P, -P) at chi,
+    so P > 0 is certified with the same margin as the LMI.
+    """
+    N, m = problem.N, problem.m
     Acl = leader_error_dynamics(problem, design)
     Kc = design.K_coupling
     Tb = sla.block_diag(*T_list)
-    Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
-    base = Lnum + Tb @ Kc + Kc.T @ Tb
-    build = lambda c: base - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
+    if Y is not None:
+        P = Tb + np.kron(np.ones((m, m)), Y)
+        Dk = sla.block_diag(*Acl) + Kc
+        base = P @ Dk + Dk.T @ P
+        Lt = np.kron(design.L1, np.eye(N))
+        build = lambda c: sla.block_diag(base - 2 * c * Lt, -P)  # noqa: E731
+    else:
+        Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
+        base = Lnum + Tb @ Kc + Kc.T @ Tb
+        build = lambda c: base - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, key, chi_value, T_list, build, -1)
+    if Y is not None:
+        checks["consensus_term_norm_relative"] = float(np.linalg.norm(Y, 2)
+                                                       / np.linalg.norm(T_list[0], 2))
     checks.update(checks0 or {})
     tmin = [np.linalg.eigvalsh(T).min() for T in T_list]
     checks["T_min_eigenvalue"] = float(min(tmin))

@@ -90,7 +90,7 @@ def format_summary(res):
             L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
                      f"certified chi is {c[k] / th['threshold']:.3g}x it")
             if "lyapunov_chi" in th:
-                L.append(f"    with a full Lyapunov matrix (not the LMI's block-diagonal V) that design "
+                L.append(f"    with a full Lyapunov matrix (not the LMI's structured V) that design "
                          f"is {'certified' if th['lyapunov_certified'] else 'NOT certified'} at "
                          f"chi = {th['lyapunov_chi']:.6g}")
         for k, rr in (c.get("rerun") or {}).items():

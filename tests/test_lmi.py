@@ -83,10 +83,38 @@ def test_codesign_barrier_agrees_with_clarabel_common_T():
     rb = codesign(pr, d, per_leader=False, solver="barrier")
     rc = codesign(pr, d, per_leader=False, solver="CLARABEL")
     assert rb.certified and rc.certified, (rb.reason, rc.reason)
-    assert abs(rb.chi - rc.chi) <= 1e-5 * rc.chi
+    # both are inflated by >= 1e-6 before certification, and Clarabel's gap tolerance (1e-7)
+    # is absolute in the scaled problem, ~1e-5 of chi ~ 0.027 here
+    assert abs(rb.chi - rc.chi) <= 5e-5 * rc.chi
     # a certified Lyapunov chi can never be below the same design's true threshold
     thr = stability_threshold(pr, d, rb.T_list)["threshold"]
     assert thr <= rb.chi
+
+
+def test_consensus_term_tightens_common_T_and_is_certified():
+    # P = I (x) T + 1 1^T (x) Y contains the block-diagonal V (Y = 0), so the optimum can only
+    # drop; the certified chi stays above the design's own threshold (bisection on W)
+    from ocp import PatternProblem, cycle_graph
+    from lmi.barrier import codesign_barrier
+    # 6-cycle, a = 2, four leaders: the common-T design's threshold is positive (measured 103)
+    pr = PatternProblem(cycle_graph(6), np.array([1, 1, -1, -1, -1, 1.0]), [0, 1, 2, 3], 2.0)
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    chi0 = codesign_barrier(pr, d, per_leader=False, consensus_term=False)[0]
+    r = codesign(pr, d, per_leader=False, solver="barrier")
+    assert r.certified, r.reason
+    assert r.chi < chi0
+    thr = stability_threshold(pr, d, r.T_list)["threshold"]
+    assert thr <= r.chi <= 2 * thr
+
+
+def test_certifier_rejects_an_indefinite_consensus_term():
+    # a forged Y with T + m Y indefinite makes P indefinite: the certificate must fail
+    from lmi.chi import _certify_codesign
+    pr, d = _path_design(6, 4)
+    r = codesign(pr, d, per_leader=False, solver="barrier")
+    T = r.T_list[0]
+    bad = _certify_codesign(pr, d, "forged", r.chi, r.T_list, "forged", 0.0, Y=-2 * T / pr.m)
+    assert not bad.certified and "definite" in bad.reason
 
 
 def test_codesign_per_leader_zero_threshold(small):
