@@ -281,7 +281,10 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     end is bisected to relative accuracy ``tol``. The threshold is the lower
     end of the last interval (stable up to the end of the scan). The spectral
     abscissa is only trusted where it exceeds its rounding level
-    ``1e-13 * ||W||``; the scan stops at the first chi where it does not.
+    ``1e-13 * ||W||``; the scan stops at the first chi where it does not, except
+    at chi = 0, where a marginal W(0) counts as not stable (``marginal_at_zero``)
+    and the threshold is bisected in (0, first stable chi] to an absolute floor
+    ``tol * chi_min``.
 
     Returns
     -------
@@ -308,10 +311,17 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
                                     int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
     status, first_stable, scanned = [], None, []
+    marginal0 = False
     for c in grid:
         a_, noise = sa(c)
         if abs(a_) <= noise:
-            break   # abscissa at rounding level: nothing can be decided beyond here
+            if c == 0.0:
+                # W(0) marginal (a zero mode only the coupling moves): count it as not stable
+                # and go on, so the threshold is bisected in (0, first stable chi]
+                marginal0 = True
+                a_ = 0.0
+            else:
+                break   # abscissa at rounding level: nothing can be decided beyond here
         status.append(a_ < 0)
         scanned.append(c)
         if a_ < 0 and first_stable is None:
@@ -321,7 +331,9 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     if first_stable is None:
         return {"threshold": None, "intervals": [], "monotone": None,
                 "scanned_to": scanned[-1] if scanned else None, "evaluations": evals[0],
-                "reason": f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"}
+                "reason": (f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"
+                           if scanned else "the spectral abscissa of W^(chi) is at its rounding "
+                           "level at every chi tried: stability cannot be decided")}
     intervals, start = [], None
     for i, st in enumerate(status):
         if st and start is None:
@@ -333,7 +345,7 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
         intervals.append((start, len(status) - 1))
 
     def bisect(lo, hi):   # lo unstable, hi stable
-        while hi - lo > tol * hi:
+        while hi - lo > tol * max(hi, chi_min):   # absolute floor tol * chi_min when lo = 0
             mid = 0.5 * (lo + hi)
             if sa(mid)[0] < 0:
                 hi = mid
@@ -348,7 +360,8 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     last_ok = intervals[-1][1] == len(status) - 1
     thr = refined[-1][0] if last_ok else None
     out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
-           "scanned_to": float(scanned[-1]), "evaluations": evals[0]}
+           "scanned_to": float(scanned[-1]), "evaluations": evals[0],
+           "marginal_at_zero": marginal0}
     if thr is None:
         out["reason"] = "W^(chi) loses stability again before the end of the scan"
     else:

@@ -1,10 +1,13 @@
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
 
 from lmi.chi import (certify, closed_form_fixed_T, closed_form_schur, codesign, lmi_fixed_T,
                      lmi_schur)
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
+
+from .strategies import pattern_problems
 
 
 @pytest.fixture(scope="module")
@@ -158,3 +161,28 @@ def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
     assert ok, checks
     ok, _ = lyapunov_certificate(pr, d, 0.5 * thr)
     assert not ok
+
+
+@settings(max_examples=12)
+@given(pattern_problems(max_n=6))
+def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
+    # whatever the graph, a certified co-design chi (consensus term included) must make W(chi)
+    # Hurwitz and can never lie below the design's own threshold found by bisection
+    from ocp.assumptions import check_assumptions
+    from ocp.observer import ObserverDesignError
+    from lmi.barrier import BarrierError
+    assume(pr.m >= 2)
+    d = check_assumptions(pr)
+    assume(all(x.holds for x in d.values()))
+    try:
+        des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    except ObserverDesignError:
+        assume(False)
+    r = codesign(pr, des, per_leader=False, solver="barrier")
+    if not r.certified:
+        assert r.reason   # an uncertified result must say why
+        return
+    W = error_matrix(pr, des, r.chi, r.T_list)
+    assert np.linalg.eigvals(W).real.max() < 0
+    thr = stability_threshold(pr, des, r.T_list)["threshold"]
+    assert thr is not None and thr <= r.chi * (1 + 1e-6)

@@ -108,3 +108,17 @@ def test_stiff_loop_modal_limit_matches_theorem3_and_the_raw_error_matrix_route(
     assert status.startswith("ok")
     assert pattern_amplitude(xbar[-1, :pr.n], pr.alpha) == pytest.approx(lim["coefficient"],
                                                                           rel=1e-7)
+
+
+def test_threshold_when_W0_is_marginal():
+    # found by the random-graph property test: W(0) has an exact zero eigenvalue that only the
+    # coupling moves, so every chi > 0 stabilises; the scan used to crash on an empty list
+    from ocp import PatternProblem, edge_graph, minimal_psd_riccati
+    pr = PatternProblem(edge_graph(4, [(0, 1), (0, 2), (1, 3), (2, 3)]),
+                        np.array([-1., -1., -1., 1.]), [1, 2, 3], 0.0, 0.5)
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    th = stability_threshold(pr, d)
+    assert th["marginal_at_zero"] and th["monotone"]
+    assert 0 < th["threshold"] <= 1e-6 * 1e-3    # the absolute floor tol * chi_min
+    for c in (1e-6, 1e-2, 1.0):
+        assert np.linalg.eigvals(error_matrix(pr, d, c)).real.max() < 0
