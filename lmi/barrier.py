@@ -157,7 +157,7 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
             f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
             f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system of "
             f"{nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
-    nu = n + groups * N + 1 + groups + (N if use_y else 0)              # barrier parameter
+    nu = n + groups * N + 1 + groups + (N + 1 if use_y else 0)          # barrier parameter
     Gsum = G.reshape(m, N, n).sum(axis=0)                                # G_S = sum_j G_j
 
     def build_M(chi, Ts, Y=None):
@@ -191,6 +191,7 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
     # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
     tau = trace_factor * float(np.trace(T0))
+    tau_z = tau    # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
 
     def phi(chi, Ts, t, Y=None):
         F = -build_M(chi, Ts, Y) - margin * np.eye(n)
@@ -201,6 +202,8 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
         except np.linalg.LinAlgError:
             return np.inf
         slack = [tau - np.trace(T) for T in Ts]
+        if Y is not None:   # tr(T + m Y) <= tau_z bounds Y (T + m Y > 0 bounds it below)
+            slack.append(tau_z - np.trace(Ts[0]) - m * np.trace(Y))
         if chi <= 0 or min(slack) <= 0:
             return np.inf
         return (t * chi - 2 * np.log(np.diag(c)).sum()
@@ -286,6 +289,15 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
             H[ab, sy] += m * kz
             H[sy, ab] += m * kz
             H[sy, sy] += m * m * kz
+            # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
+            sz = tau_z - np.trace(Ts[0]) - m * np.trace(Yv)
+            ez = np.outer(e_trace, e_trace) / sz ** 2
+            g[ab] += e_trace / sz
+            g[sy] += m * e_trace / sz
+            H[ab, ab] += ez
+            H[ab, sy] += m * ez
+            H[sy, ab] += m * ez
+            H[sy, sy] += m * m * ez
         H[1:, 0] = H[0, 1:]
         H = (H + H.T) / 2
 
@@ -340,7 +352,10 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
             status = "converged" if dec <= 0.25 else "stalled"
             break
         t *= mu
-    info = {"trace_bound_slack": float(min(tau - np.trace(T) for T in Ts) / tau),
+    slacks = [(tau - np.trace(T)) / tau for T in Ts]
+    if use_y:
+        slacks.append((tau_z - np.trace(Ts[0]) - m * np.trace(Y)) / tau_z)
+    info = {"trace_bound_slack": float(min(slacks)),
             "stalled_centrings": stalls, "final_newton_decrement": float(dec),
             "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t, "trace": trace,
             "seconds": time.perf_counter() - t_start, "Y": None if Y is None else (Y + Y.T) / 2}

@@ -112,15 +112,23 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     level below which rounding could flip the sign.
     """
     checks = {}
-    M = _sym(lmi_matrix)
-    ev = np.linalg.eigvalsh(M)
-    nrm = max(np.abs(ev).max(), 1e-300)
-    extreme = ev.min() if sign > 0 else -ev.max()
-    checks["lmi_extreme_eigenvalue_relative"] = float(extreme / nrm)
+    # a tuple of matrices is a block-diagonal LMI: each block is judged against its own norm
+    blocks = lmi_matrix if isinstance(lmi_matrix, (tuple, list)) else (lmi_matrix,)
+    worst = None
+    for B in blocks:
+        M = _sym(B)
+        ev = np.linalg.eigvalsh(M)
+        nrm = max(np.abs(ev).max(), 1e-300)
+        extreme = ev.min() if sign > 0 else -ev.max()
+        rel = extreme / nrm
+        if worst is None or rel < worst[0]:
+            worst = (rel, extreme, nrm, M.shape[0])
+    rel, extreme, nrm, dim = worst
+    checks["lmi_extreme_eigenvalue_relative"] = float(rel)
     W = error_matrix(problem, design, chi, T_list)
     a = spectral_abscissa(W)
     checks["error_spectral_abscissa"] = a
-    if extreme <= 50 * M.shape[0] * np.finfo(float).eps * nrm:   # above rounding level
+    if extreme <= 50 * dim * np.finfo(float).eps * nrm:   # above rounding level
         return False, f"LMI matrix not {'positive' if sign > 0 else 'negative'} definite at the " \
                       f"returned point (extreme eigenvalue {extreme:.2e}, norm {nrm:.2e})", checks
     if a >= 0:
@@ -249,7 +257,7 @@ def lmi_fixed_T(problem, design, solver=cp.CLARABEL):
                      str(st), time.perf_counter() - t0, checks)
 
 
-def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
+def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_term=None):
     """Co-design T_j (per leader, or one common T) and chi: minimise chi s.t. T_j >= I and
 
     blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar
@@ -272,13 +280,33 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     linear because (1 1^T (x) Y) T_bar^{-1} (L_1 (x) I) = 0. Without it V is block
     diagonal and the certified chi was 7.2x the design's own threshold on paper_3x3;
     with it 1.24x (measured). Per leader the same term would make the LMI bilinear.
+    ``consensus_term`` (default: on for a common T): when the point with the term is
+    not certified, the co-design is repeated without it and the certified one of the
+    two is returned (on a path with m(n+m) = 102 the term's optimum lies where the
+    LMI's margin is at the rounding level of its norm, measured); the reason says so.
     """
+    if consensus_term is None:
+        consensus_term = not per_leader
+    if not consensus_term or per_leader:
+        return _codesign(problem, design, per_leader, solver, False)
+    r = _codesign(problem, design, False, solver, True)
+    if r.certified:
+        return r
+    r0 = _codesign(problem, design, False, solver, False)
+    r0.reason += f"; with the consensus term: not certified ({r.reason})"
+    r0.seconds += r.seconds
+    return r0 if r0.certified else r
+
+
+def _codesign(problem, design, per_leader, solver, use_y):
+    """One co-design solve; see :func:`codesign`."""
     t0 = time.perf_counter()
     N, m = problem.N, problem.m
     key = "codesign_per_leader" if per_leader else "codesign_common"
     if solver == "barrier":
         try:
-            chi_b, T_list, st, info = codesign_barrier(problem, design, per_leader, margin=MARGIN)
+            chi_b, T_list, st, info = codesign_barrier(problem, design, per_leader,
+                                                       consensus_term=use_y, margin=MARGIN)
         except BarrierError as exc:
             return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)
@@ -307,7 +335,7 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL):
     expr = Lam + TK + TK.T - (2 / s) * chi * np.kron(design.L1, np.eye(N))
     cons = [chi >= 0]
     Yv = None
-    if not per_leader:   # the consensus term of the Lyapunov matrix, as in lmi.barrier
+    if use_y:   # the consensus term of the Lyapunov matrix, as in lmi.barrier
         Yv = cp.Variable((N, N), symmetric=True)
         Dk = (sla.block_diag(*Acl) + Kc) / s
         YD = cp.kron(np.ones((m, m)), Yv) @ Dk
@@ -328,8 +356,8 @@ def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, check
     """Certify a co-design point (chi, T_j[, Y]) independently of the solver that returned it.
 
     With the consensus term Y (common T) the Lyapunov matrix is
-    P = I (x) T + 1 1^T (x) Y; the matrix checked is blkdiag(P W + W^T P, -P) at chi,
-    so P > 0 is certified with the same margin as the LMI.
+    P = I (x) T + 1 1^T (x) Y; the blocks checked are P W + W^T P < 0 at chi and P > 0,
+    each with the rounding margin of its own norm.
     """
     N, m = problem.N, problem.m
     Acl = leader_error_dynamics(problem, design)
@@ -340,7 +368,7 @@ def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, check
         Dk = sla.block_diag(*Acl) + Kc
         base = P @ Dk + Dk.T @ P
         Lt = np.kron(design.L1, np.eye(N))
-        build = lambda c: sla.block_diag(base - 2 * c * Lt, -P)  # noqa: E731
+        build = lambda c: (base - 2 * c * Lt, -P)  # noqa: E731  (two blocks, each its own norm)
     else:
         Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
         base = Lnum + Tb @ Kc + Kc.T @ Tb
