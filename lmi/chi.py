@@ -305,8 +305,13 @@ def _codesign(problem, design, per_leader, solver, use_y):
     key = "codesign_per_leader" if per_leader else "codesign_common"
     if solver == "barrier":
         try:
-            chi_b, T_list, st, info = codesign_barrier(problem, design, per_leader,
-                                                       consensus_term=use_y, margin=MARGIN)
+            # with the consensus term a tighter trace bound (slack reported): at 1e4 tr(T_0) the
+            # barrier stalled on paths with m(n+m) = 102, 140 where the LMI's margin reached the
+            # rounding level of its norm (~1e7); at 1e2 it converges and certifies, and
+            # paper_3x3 is unchanged (slack 0.99; measured)
+            chi_b, T_list, st, info = codesign_barrier(
+                problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
+                trace_factor=1e2 if use_y else 1e4)
         except BarrierError as exc:
             return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)
