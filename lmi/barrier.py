@@ -303,6 +303,12 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
 
         return g, H
 
+    def unsvec(v):
+        """The symmetric matrix whose svec coordinates (upper triangle) are v."""
+        X = np.zeros((N, N))
+        X[iu] = v
+        return X + np.triu(X, 1).T
+
     # initial t: the point of the central path closest to the start in the Newton metric
     g0, H0 = newton_system(chi, Ts, 0.0, Y)
     h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(nv - 1)])
@@ -325,11 +331,6 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
                 break
             f0 = phi(chi, Ts, t, Y)
             step = 1.0
-
-            def unsvec(v):
-                X = np.zeros((N, N))
-                X[iu] = v
-                return X + np.triu(X, 1).T
             dT = [unsvec(dx[1 + a * p:1 + (a + 1) * p]) for a in range(groups)]
             dY = unsvec(dx[sy]) if use_y else None
             while step > 1e-12:

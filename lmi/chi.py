@@ -282,8 +282,9 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_ter
     with it 1.24x (measured). Per leader the same term would make the LMI bilinear.
     ``consensus_term`` (default: on for a common T): when the point with the term is
     not certified, the co-design is repeated without it and the certified one of the
-    two is returned (on a path with m(n+m) = 102 the term's optimum lies where the
-    LMI's margin is at the rounding level of its norm, measured); the reason says so.
+    two is returned; the reason says so. (With the looser trace bound 1e4 tr(T_0) this
+    happened on paths with m(n+m) = 102 and 140: the term's optimum lay where the LMI's
+    margin is at the rounding level of its norm, measured.)
     """
     if consensus_term is None:
         consensus_term = not per_leader
