@@ -256,17 +256,26 @@ def _rerun_distributed(sc, octx, chi, T_list):
             "relative_gap": gap, "t_final": run["t_final"], "simulation_status": run["status"]}
 
 
+def _chi_not_applicable(reason, sc):
+    """The chi section's keys (issue 4 schema) all present, each None, with the reason."""
+    out = not_applicable(reason, CHI_KEYS)
+    out["lambda2"] = sc.problem.lambda2
+    for sub in ("effective_gain", "certified", "seconds"):
+        out[sub] = {k: None for k in CHI_KEYS}
+    return out
+
+
 def chi_section(sc, octx, progress=_quiet):
     """The chi ladder of issue 4: bound (16) -> LMI rungs -> co-design -> exact threshold."""
     from lmi.chi import closed_form_fixed_T, codesign, lmi_fixed_T, lmi_schur, lyapunov_certificate
     from ocp.observer import paper_chi_bound, stability_threshold
 
     if octx is None:
-        return not_applicable("no distributed observer (see observer.reason)", CHI_KEYS)
+        return _chi_not_applicable("no distributed observer (see observer.reason)", sc)
     pr, des = sc.problem, octx["design"]
     if pr.m == 1:
-        return not_applicable("a single leader: L_1 = 0, so chi multiplies nothing and there is "
-                              "no chi condition to bound or tighten", CHI_KEYS)
+        return _chi_not_applicable("a single leader: L_1 = 0, so chi multiplies nothing and "
+                                   "there is no chi condition to bound or tighten", sc)
     lam_T = float(np.linalg.eigvalsh(des.T).min())
     out = {"lambda2": pr.lambda2}
     chi, eff, cert, secs, why = {}, {}, {}, {}, {}

@@ -187,6 +187,9 @@ def test_single_leader_has_no_chi_condition(tmp_path):
     assert d["estimation_error_final"] <= 1e-8
     assert d["p_simulated"] == pytest.approx(d["p_predicted"], rel=1e-8)
     assert res["chi"]["status"] == "not_applicable"
+    # the schema's keys stay present, each None
+    assert res["chi"]["certified"]["codesign_per_leader"] is None
+    assert res["chi"]["exact_threshold"] is None and res["chi"]["lambda2"] == 0.0
 
 
 def test_collocation_ladder_capped(tmp_path):
