@@ -57,7 +57,9 @@ def _row(Tf, res, J_T, seconds):
             "seconds": seconds, "seconds_solve": res.seconds_solve}
 
 
-def _timed_solve(fh, method, solver):
+def _timed_solve(fh, method, solver, progress=None):
+    if progress is not None:   # these solves take minutes on the 7 x 7 grids: say what runs
+        progress(f"  {type(method).__name__} with {method.intervals} intervals ({solver})")
     t0 = time.perf_counter()
     r = fh.solve(method, solver)
     return r, time.perf_counter() - t0
@@ -111,7 +113,7 @@ def _asymptotic_decay_rate(pr, P, x0, J_inf, cl, floor=1e-12):
     return out
 
 
-def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4):
+def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4, progress=None):
     """Graded-mesh refinements of the shooting solve ``res`` until it is within
     ``SHOOTING_TARGET`` of the Riccati ODE's ``J_T``.
 
@@ -131,7 +133,7 @@ def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4):
             note = (f"refinement to {meth.intervals} intervals not attempted: the KKT "
                     f"({meth.intervals} x {pr.N + pr.m}^2) exceeds REFINE_MAX_KKT_BLOCKS")
             break
-        res, secs = _timed_solve(fh, meth, solver)
+        res, secs = _timed_solve(fh, meth, solver, progress)
         steps.append((res, secs))
     return res, steps, note
 
@@ -209,13 +211,14 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                              "status": "failed: plugin not available", "cost": None,
                              "riccati_ode_cost": J_T, "seconds": 0.0})
                 continue
-            r, secs = _timed_solve(fh, MultipleShooting(K0), s)
+            r, secs = _timed_solve(fh, MultipleShooting(K0), s, progress)
             base_results[s] = r
             rows.append(_row(Tf, r, J_T, secs))
         # refine shooting on a graded mesh until it agrees with the Riccati ODE
         main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
         r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
-        r, steps, refine_note = refine_shooting(fh, r, J_T, REFINE_SOLVER, max_steps=4 if refine else 0)
+        r, steps, refine_note = refine_shooting(fh, r, J_T, REFINE_SOLVER,
+                                                max_steps=4 if refine else 0, progress=progress)
         for rs, secs in steps:
             row = _row(Tf, rs, J_T, secs)
             row["method"] = "multiple_shooting_graded"
@@ -252,7 +255,7 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
         errs = []
         for f in spec.refine:
             meth = Collocation(base * f, spec.degree, spec.collocation)
-            rc, secs = _timed_solve(fh, meth, main)
+            rc, secs = _timed_solve(fh, meth, main, progress)
             row = _row(Tf, rc, J_T, secs)
             row["method"] = f"collocation_{spec.collocation}{spec.degree}"
             rows.append(row)
