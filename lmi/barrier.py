@@ -18,7 +18,10 @@ by damped Newton steps, t <- mu t, until the duality-gap bound nu / t is below `
 times chi (the trace bound tau keeps the homogeneous feasible set bounded; a last
 centring that stalls is reported, since the gap bound then does not hold).
 It starts from the paper's own T (scaled to T >= I), which is strictly feasible
-whenever the fixed-T LMI is. The solver's word is not trusted: the result is
+whenever the fixed-T LMI is. With a common T the Lyapunov matrix may carry the
+consensus term 1 1^T (x) Y (``consensus_term``): Y is one more variable whose blocks
+are the per-pair blocks summed over both leaders, with barriers for T + m Y > 0 and
+tr(T + m Y) <= tau. The solver's word is not trusted: the result is
 certified by :func:`lmi.chi.certify` like every other rung.
 """
 
