@@ -343,7 +343,7 @@ def _codesign(problem, design, per_leader, solver, use_y):
     Yv = None
     if use_y:   # the consensus term of the Lyapunov matrix, as in lmi.barrier
         Yv = cp.Variable((N, N), symmetric=True)
-        Dk = (sla.block_diag(*Acl) + Kc) / s
+        Dk = error_matrix(problem, design, 0.0) / s      # W0 = blkdiag(Abar - F_j C_j) + K
         YD = cp.kron(np.ones((m, m)), Yv) @ Dk
         expr = expr + YD + YD.T
         cons.append(Tc + m * Yv >> 0)
@@ -371,7 +371,7 @@ def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, check
     Tb = sla.block_diag(*T_list)
     if Y is not None:
         P = Tb + np.kron(np.ones((m, m)), Y)
-        Dk = sla.block_diag(*Acl) + Kc
+        Dk = error_matrix(problem, design, 0.0)           # W0 = blkdiag(Abar - F_j C_j) + K
         base = P @ Dk + Dk.T @ P
         Lt = np.kron(design.L1, np.eye(N))
         build = lambda c: (base - 2 * c * Lt, -P)  # noqa: E731  (two blocks, each its own norm)

@@ -413,8 +413,15 @@ def _solve_qp(qp, solver, options):
         stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
                  "iter_count": 0, "lam": z[n:]}
         return z[:n], stats, t1 - t0, t2 - t1
-    perm = _hpipm_rows(qp) if solver == "hpipm" else np.arange(nc)
-    H, A, b = _casadi_sparse(qp.H), _casadi_sparse(qp.A[perm]), qp.b[perm]
+    # HPIPM and fatrop want the rows stage by stage, each gap first; fatrop also wants the gaps
+    # written x_{k+1} - F(x_k, u_k) (the assembly has F - x_{k+1}), otherwise it throws
+    # "Structure mismatch" (measured on every scenario before this reordering)
+    perm = _hpipm_rows(qp) if solver in ("hpipm", "fatrop") else np.arange(nc)
+    sign = np.ones(nc)
+    if solver == "fatrop":
+        sign[_gap_rows(qp)] = -1.0
+    H = _casadi_sparse(qp.H)
+    A, b = _casadi_sparse((sp.diags(sign) @ qp.A)[perm]), (sign * qp.b)[perm]
     t0 = time.perf_counter()
     if solver in QP_SOLVERS:
         if solver == "hpipm":
@@ -427,15 +434,7 @@ def _solve_qp(qp, solver, options):
         stats["lam"] = np.empty(nc)
         stats["lam"][perm] = np.array(sol["lam_a"]).ravel()
         return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
-    sign = np.ones(nc)
     if solver == "fatrop":
-        # fatrop's structure detection wants the rows stage by stage, each gap first and written
-        # x_{k+1} - F(x_k, u_k) (the assembly has F - x_{k+1}); otherwise it throws
-        # "Structure mismatch" (measured on every scenario before this reordering)
-        perm = _hpipm_rows(qp)
-        sign[_gap_rows(qp)] = -1.0
-        A = _casadi_sparse(sp.diags(sign) @ qp.A)
-        A, b = A[perm.tolist(), :], (sign * qp.b)[perm]
         opts = _merge({"equality": [True] * nc}, opts)
     w = ca.MX.sym("w", n)
     f = 0.5 * ca.dot(w, ca.mtimes(H, w)) + ca.dot(ca.DM(qp.g), w)
@@ -451,28 +450,28 @@ def _solve_qp(qp, solver, options):
     return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
 
 
-def _gap_rows(qp):
-    """Indices of the gap-closing rows x_{k+1} = F(x_k, u_k) in the assembly's row order."""
-    rows, row = [], 0
-    N = qp.nx[-1]
-    for k in range(len(qp.nu) - 1):
-        rows.append(np.arange(row + qp.ng[k], row + qp.ng[k] + N))
-        row += qp.ng[k] + N
-    return np.concatenate(rows) if rows else np.arange(0)
-
-
-def _hpipm_rows(qp):
-    """Rows reordered to [gap_0, lincon_0, gap_1, lincon_1, ...] as HPIPM's interface expects.
-
-    The assembly puts, per stage, the ng lincon rows first and the N gap rows
-    after them; shooting has no lincon rows, so its order is unchanged.
-    """
-    perm, row = [], 0
+def _stage_rows(qp):
+    """Per stage, (lincon rows, gap rows) in the assembly's order: each stage puts its ng
+    lincon rows first and the N gap rows x_{k+1} = F(x_k, u_k) after them."""
+    out, row = [], 0
     N = qp.nx[-1]
     for k in range(len(qp.nu) - 1):
         ng = qp.ng[k]
-        lin = np.arange(row, row + ng)
-        gap = np.arange(row + ng, row + ng + N)
-        perm += [gap, lin]
+        out.append((np.arange(row, row + ng), np.arange(row + ng, row + ng + N)))
         row += ng + N
-    return np.concatenate(perm) if perm else np.arange(qp.A.shape[0])
+    return out
+
+
+def _gap_rows(qp):
+    """Indices of the gap-closing rows in the assembly's row order."""
+    stages = _stage_rows(qp)
+    return np.concatenate([gap for _, gap in stages]) if stages else np.arange(0)
+
+
+def _hpipm_rows(qp):
+    """Rows reordered to [gap_0, lincon_0, gap_1, lincon_1, ...] as HPIPM's interface expects
+    (shooting has no lincon rows, so its order is unchanged)."""
+    stages = _stage_rows(qp)
+    if not stages:
+        return np.arange(qp.A.shape[0])
+    return np.concatenate([r for lin, gap in stages for r in (gap, lin)])
