@@ -32,7 +32,8 @@ from ocp.linalg import spectral_abscissa
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
-           "codesign", "certify", "consensus_basis", "lyapunov_certificate"]
+           "codesign", "certify", "consensus_basis", "lyapunov_certificate",
+           "certified_closed_form_fixed_T"]
 
 #: Relative margin used for strict inequalities (times the data's scale).
 MARGIN = 1e-7
@@ -167,6 +168,23 @@ def lyapunov_certificate(problem, design, chi, T_list=None):
 
 
 INFLATION_LADDER = (1e-6, 1e-5, 1e-4, 1e-3)
+
+
+def certified_closed_form_fixed_T(problem, design):
+    """The closed form of (14) for the paper's T, inflated and certified like an LMI point.
+
+    The matrix Phi - 2 chi (L_1 (x) I) only decreases with chi, so the certified
+    chi holds for every larger chi too (a tail for :func:`lmi.chain.lyapunov_chain`).
+    Returns a :class:`ChiResult` with key ``closed_form_fixed_T``.
+    """
+    t0 = time.perf_counter()
+    chi_star = closed_form_fixed_T(design, problem.N)[0]
+    Lt = np.kron(design.L1, np.eye(problem.N))
+    c, ok, why, checks = _certify_ladder(problem, design, "closed_form_fixed_T", chi_star, None,
+                                         lambda c: design.Phi - 2 * c * Lt, -1)
+    return ChiResult("closed_form_fixed_T", c, [design.T] * problem.m,
+                     c / np.linalg.eigvalsh(design.T).min(), ok, why, "closed form",
+                     time.perf_counter() - t0, checks)
 
 
 def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):

@@ -22,7 +22,7 @@ __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_m
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
            "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
            "simulate_distributed", "local_rules_similarity_residual", "weighted_error_pencil",
-           "consensus_basis", "leader_error_dynamics"]
+           "consensus_basis", "leader_error_dynamics", "coupling_direction"]
 
 
 class ObserverDesignError(ValueError):
@@ -177,13 +177,15 @@ def paper_chi_bound(design):
 
 def error_matrix(problem, design, chi, T_list=None):
     """W^(chi) of eq. (26): blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^{-1}) (L_1 (x) I)."""
-    m, N = problem.m, problem.N
-    if T_list is None:
-        Tinv = [np.linalg.inv(design.T)] * m
-    else:
-        Tinv = [np.linalg.inv(Tj) for Tj in T_list]
-    Cpl = sla.block_diag(*Tinv) @ np.kron(design.L1, np.eye(N))
+    Cpl = coupling_direction(problem, design, T_list)
     return _observer_drift(problem, design) + design.K_coupling - chi * Cpl
+
+
+def coupling_direction(problem, design, T_list=None):
+    """M = blkdiag(T_j^{-1}) (L_1 (x) I), so that W^(chi) = W^(0) - chi M (eq. 26)."""
+    m, N = problem.m, problem.N
+    Ts = [design.T] * m if T_list is None else list(T_list)
+    return sla.block_diag(*[np.linalg.inv(Tj) for Tj in Ts]) @ np.kron(design.L1, np.eye(N))
 
 
 def leader_error_dynamics(problem, design):

@@ -89,10 +89,9 @@ def format_summary(res):
         for k, th in (c.get("codesign_thresholds") or {}).items():
             L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
                      f"certified chi is {c[k] / th['threshold']:.3g}x it")
-            if "lyapunov_chi" in th:
-                L.append(f"    with a full Lyapunov matrix (not the LMI's structured V) that design "
-                         f"is {'certified' if th['lyapunov_certified'] else 'NOT certified'} at "
-                         f"chi = {th['lyapunov_chi']:.6g}")
+            if th.get("chain_chi"):
+                L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
+                         f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")
         for k, rr in (c.get("rerun") or {}).items():
             L.append(f"  distributed loop re-run with the certified {k} chi: "
                      + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "

@@ -27,7 +27,8 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine", "collocation_max_intervals"},
-    "lmi": {"enabled", "codesign", "max_size", "codesign_solver"},
+    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "chain", "chain_max_size",
+            "chain_seconds"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
             "graph": {"kind"}, "system": {"a", "leaders"}}
@@ -338,7 +339,7 @@ def parse_scenario(data, path="<scenario>"):
     hspec = HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax)
 
     lt = rd.table(data, "lmi")
-    for k in ("enabled", "codesign"):
+    for k in ("enabled", "codesign", "chain"):
         if k in lt and not isinstance(lt[k], bool):
             rd.fail(f"[lmi] {k}", "expected true or false")
     csolver = lt.get("codesign_solver", "barrier")
@@ -346,7 +347,9 @@ def parse_scenario(data, path="<scenario>"):
         rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
     lmi = {"enabled": lt.get("enabled", True), "codesign": lt.get("codesign", True),
            "max_size": rd.integer(lt, "lmi", "max_size", default=64, minimum=1),
-           "codesign_solver": csolver}
+           "codesign_solver": csolver, "chain": lt.get("chain", True),
+           "chain_max_size": rd.integer(lt, "lmi", "chain_max_size", default=400, minimum=1),
+           "chain_seconds": rd.number(lt, "lmi", "chain_seconds", default=300.0, positive=True)}
     return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, data)
 
 

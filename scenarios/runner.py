@@ -208,16 +208,17 @@ def observer_section(sc, ric, cl, progress=_quiet):
                        "threshold": thr, "psi1_hat": cl.psi1_hat, "slowest_rate": cl.slowest_rate}
 
 
-#: Relative distance above a co-designed T_j's exact threshold at which the loop is
-#: certified by a full Lyapunov matrix (a diagnostic beside the LMI rungs).
-LYAPUNOV_MARGIN = 1e-2
+#: Relative distance above a design's exact (bisected) threshold from which the Lyapunov
+#: chain (:mod:`lmi.chain`) certifies it.
+CHAIN_MARGIN = 1e-2
 
-CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
-            "codesign_per_leader", "exact_threshold")
+CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "chain_fixed_T",
+            "codesign_common", "chain_codesign_common", "codesign_per_leader",
+            "chain_codesign_per_leader", "exact_threshold")
 
 
 def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=None,
-                     n_points=401):
+                     n_points=401, cap=2000.0):
     """Theorem 3's limit and the simulated distributed loop for one chi (and its T_j).
 
     Returns ``{"abscissa": a}`` alone when W(chi) is not Hurwitz (a >= 0), else also the
@@ -230,7 +231,7 @@ def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=
     a = float(np.max(np.linalg.eigvals(error_matrix(pr, des, chi, T_list)).real))
     if not a < 0:
         return {"abscissa": a}
-    T = t_final or settle_time(min(-a, slowest_rate))
+    T = t_final or settle_time(min(-a, slowest_rate), cap=cap)
     lim = distributed_limit(pr, des, psi1_hat, chi, sc.xbar0, sc.observer.xhat0, sc.p0,
                             T_list=T_list)
     t, xbar, err, status = simulate_distributed(pr, des, chi, sc.xbar0, sc.observer.xhat0, T,
@@ -244,8 +245,10 @@ def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=
 
 def _rerun_distributed(sc, octx, chi, T_list):
     """The distributed loop of the observer section re-simulated with a certified chi (and its T_j)."""
+    # the simulation is modal (exact at any t), so a chi just above its threshold, with a slow
+    # error mode, is followed until it settles instead of being cut at the plotting horizon
     run = _distributed_run(sc, octx["design"], octx["psi1_hat"], octx["slowest_rate"], chi, T_list,
-                           n_points=3)
+                           n_points=3, cap=np.inf)
     if "lim" not in run:
         return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run['abscissa']:.3e})"}
     e = run["e_norm"]
@@ -267,7 +270,9 @@ def _chi_not_applicable(reason, sc):
 
 def chi_section(sc, octx, progress=_quiet):
     """The chi ladder of issue 4: bound (16) -> LMI rungs -> co-design -> exact threshold."""
-    from lmi.chi import closed_form_fixed_T, codesign, lmi_fixed_T, lmi_schur, lyapunov_certificate
+    from lmi.chain import lyapunov_chain
+    from lmi.chi import (certified_closed_form_fixed_T, closed_form_fixed_T, codesign, lmi_fixed_T,
+                         lmi_schur)
     from ocp.observer import paper_chi_bound, stability_threshold
 
     if octx is None:
@@ -299,7 +304,7 @@ def chi_section(sc, octx, progress=_quiet):
     lmis = {"lmi_schur": lambda: lmi_schur(pr, des), "lmi_fixed_T": lambda: lmi_fixed_T(pr, des),
             "codesign_common": lambda: codesign(pr, des, per_leader=False, solver=cd_solver),
             "codesign_per_leader": lambda: codesign(pr, des, per_leader=True, solver=cd_solver)}
-    thresholds, Ts = {}, {}
+    thresholds, Ts, tails = {}, {}, {}
     for k, fn in lmis.items():
         if not sc.lmi.get("enabled", True) or (k.startswith("codesign") and not sc.lmi.get("codesign", True)):
             chi[k], eff[k], cert[k], secs[k], why[k] = None, None, False, None, "disabled in [lmi]"
@@ -322,23 +327,55 @@ def chi_section(sc, octx, progress=_quiet):
             if th.get("threshold"):
                 thresholds[k] = {"threshold": th["threshold"], "effective_gain": th["threshold"] * max(
                     np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in r.T_list)}
-                # the same design certified near its threshold by a full Lyapunov matrix
-                chi_l = th["threshold"] * (1 + LYAPUNOV_MARGIN)
-                ok_l, checks_l = lyapunov_certificate(pr, des, chi_l, r.T_list)
-                thresholds[k].update(lyapunov_chi=chi_l, lyapunov_certified=ok_l,
-                                     lyapunov_checks=checks_l)
+            tails[k] = (r.chi, th.get("threshold"), r.T_list)
+    # the Lyapunov chains: each design certified from 1.01 x its threshold up to a certified tail
+    tail_fixed = certified_closed_form_fixed_T(pr, des)
+    tails["fixed_T"] = (tail_fixed.chi if tail_fixed.certified else None, thr.get("threshold"), None)
+    chains = {}
+    chain_limit = int(sc.lmi["chain_max_size"])
+    for base in ("fixed_T", "codesign_common", "codesign_per_leader"):
+        k = "chain_" + base
+        chi[k], eff[k], cert[k], secs[k] = None, None, False, None
+        tail, thr_k, T_list = tails.get(base, (None, None, None))
+        if not sc.lmi["chain"]:
+            why[k] = "disabled in [lmi]"
+        elif tail is None:
+            why[k] = ("no certified tail: the closed form of (14) did not pass its check "
+                      f"({tail_fixed.reason})" if base == "fixed_T" else
+                      f"no certified {base} LMI to end the chain on")
+        elif thr_k is None:
+            why[k] = "the design's exact threshold was not found, so there is nowhere to start"
+        elif size > chain_limit:
+            why[k] = (f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = {chain_limit} "
+                      "(each link is an eigen-decomposition of W, ~0.01 s at 112)")
+        else:
+            progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
+            c = lyapunov_chain(pr, des, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
+                               time_budget=sc.lmi["chain_seconds"])
+            chi[k], cert[k], secs[k], why[k] = c.chi, c.certified, c.seconds, c.reason
+            Ts[k] = T_list
+            if c.chi is not None:
+                eff[k] = c.chi * max(np.linalg.eigvalsh(np.linalg.inv(T)).max()
+                                     for T in (T_list or [des.T]))
+            chains[k] = {"start": c.start, "tail": c.tail, "intervals": [list(lk) for lk in c.links],
+                         **c.checks, "ratio_to_own_threshold": (c.chi / thr_k if c.chi and thr_k
+                                                                else None)}
+            if base in thresholds:
+                thresholds[base]["chain_chi"] = c.chi
     out.update({k: chi.get(k) for k in CHI_KEYS})
     out["effective_gain"] = {k: eff.get(k) for k in CHI_KEYS}
     out["certified"] = {k: cert.get(k) for k in CHI_KEYS}
     out["seconds"] = {k: secs.get(k) for k in CHI_KEYS}
     out["reason"] = {k: why.get(k) for k in CHI_KEYS}
     out["codesign_thresholds"] = thresholds
+    out["chain"] = chains
     out["codesign_solver"] = csolver
     # every certified chi, with the T_j it was certified for, must drive the loop to its limit
     out["rerun"] = {k: _rerun_distributed(sc, octx, chi[k], Ts.get(k)) for k in CHI_KEYS
-                    if chi.get(k) and cert.get(k)}
+                    if chi.get(k) is not None and cert.get(k)}
     out["ratio_to_exact_threshold"] = {
-        k: (chi[k] / chi["exact_threshold"] if chi.get(k) and chi["exact_threshold"] else None)
+        k: (chi[k] / chi["exact_threshold"] if chi.get(k) is not None and chi["exact_threshold"]
+            else None)
         for k in CHI_KEYS}
     return out
 

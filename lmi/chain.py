@@ -1,0 +1,214 @@
+"""Certify W^(chi) Hurwitz on a whole half-line [chi_0, inf) by a chain of Lyapunov matrices.
+
+The structured LMIs of :mod:`lmi.chi` certify every chi above their optimum
+at once (their matrix is ``base - 2 chi (L_1 (x) I)``, monotone in chi), but the
+block structure of V costs a factor over the design's true threshold (2.26x
+per leader on paper_3x3). Here the gap between the threshold and such a
+certified ``tail`` is closed by finitely many *unstructured* Lyapunov matrices.
+
+For a fixed P > 0 the Lyapunov derivative of eq. (26),
+
+    D_P(chi) = P W^(chi) + W^(chi)^T P = (P W_0 + W_0^T P) - chi (P M + M^T P),
+
+with W^(chi) = W_0 - chi M and M = blkdiag(T_j^{-1}) (L_1 (x) I), is affine in
+chi, and the negative definite matrices form a convex set. So if
+D_P(a) < 0 and D_P(b) < 0 (checked by eigenvalues with a rounding margin),
+W^(chi) is Hurwitz for every chi in [a, b]: one *link*. Links whose intervals
+overlap, from ``start`` up to ``tail``, together with the tail's own
+certificate prove stability of the design for every chi >= start.
+
+Each link's P is the modal Lyapunov matrix P = Re(V^{-H} V^{-1}) of
+W^(c) = V diag(w) V^{-1} at one chi = c (then D_P(c) = V^{-H} diag(2 Re w) V^{-1});
+its interval is read off the pencil (D_P(c), P M + M^T P). On paper_3x3 it
+reaches a few per cent around c near the threshold, ~40x farther than the
+solution of W^T P + P W = -I (measured); that one is the fallback.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from ocp.observer import coupling_direction, error_matrix
+
+__all__ = ["ChainResult", "lyapunov_chain", "verify_link"]
+
+#: Each link's interval is shrunk to this fraction of the exact pencil interval
+#: before its two ends are verified, so they are not on the boundary.
+SHRINK = 0.9
+
+
+@dataclass
+class ChainResult:
+    """A chain of Lyapunov links certifying W^(chi) Hurwitz on [chi, tail].
+
+    Attributes
+    ----------
+    chi : float or None
+        Lowest chi of the certified union (with the tail's certificate: every
+        chi >= this is certified), None if no link was verified.
+    certified : bool
+        True when the links cover [start, tail] without a gap.
+    reason : str
+    links : list of (a, c, b, kind)
+        Each verified interval [a, b], the chi = c where its P was built and
+        the P's kind (``modal`` or ``lyapunov``).
+    start, tail : float
+    seconds : float
+    checks : dict
+    """
+
+    chi: object
+    certified: bool
+    reason: str
+    links: list
+    start: float
+    tail: float
+    seconds: float
+    checks: dict = field(default_factory=dict)
+
+
+def _sym(A):
+    return (A + A.T) / 2
+
+
+def _definite_margin(D):
+    """Return lambda_max(D) + 50 n eps ||D||: negative means D < 0 above rounding."""
+    ev = np.linalg.eigvalsh(_sym(D))
+    return float(ev.max() + 50 * D.shape[0] * np.finfo(float).eps * np.abs(ev).max())
+
+
+def verify_link(P, W0, M, a, b):
+    """True when P > 0 and D_P(a) < 0 and D_P(b) < 0, each above its rounding level.
+
+    D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
+    W0 - chi M Hurwitz for every chi in [a, b].
+    """
+    P = _sym(P)
+    evp = np.linalg.eigvalsh(P)
+    if evp.min() <= 50 * P.shape[0] * np.finfo(float).eps * evp.max():
+        return False
+    for chi in (a, b):
+        W = W0 - chi * M
+        if _definite_margin(P @ W + W.T @ P) >= 0:
+            return False
+    return True
+
+
+def _pencil_interval(P, W0, M, c):
+    """(a, b) with D_P(chi) < 0 on (a, b) in exact arithmetic, or None if D_P(c) is not < 0."""
+    W = W0 - c * M
+    Dc = _sym(P @ W + W.T @ P)
+    H = _sym(P @ M + M.T @ P)
+    try:
+        L = np.linalg.cholesky(-Dc)
+    except np.linalg.LinAlgError:
+        return None
+    X = sla.solve_triangular(L, H, lower=True)
+    G = sla.solve_triangular(L, X.T, lower=True)      # L^{-1} H L^{-T}
+    g = np.linalg.eigvalsh(_sym(G))
+    # D_P(c + d) = -L (I + d G) L^T
+    up = np.inf if g.min() >= 0 else 1.0 / -g.min()
+    down = np.inf if g.max() <= 0 else 1.0 / g.max()
+    return c - down, c + up
+
+
+def _candidates(W, w, V):
+    """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily)."""
+    try:
+        Vi = np.linalg.solve(V, np.eye(V.shape[0]))
+        yield "modal", _sym((Vi.conj().T @ Vi).real)
+    except np.linalg.LinAlgError:
+        pass
+    yield "lyapunov", _sym(sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0])))
+
+
+def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, time_budget=None):
+    """Certify W^(chi) Hurwitz for chi in [start, tail] by overlapping Lyapunov links.
+
+    Parameters
+    ----------
+    problem, design : the pattern problem and observer design (eq. 26).
+    start : float
+        Lowest chi to certify (e.g. 1.01 x the bisected threshold).
+    tail : float
+        A chi from which on stability is certified otherwise (a structured LMI,
+        monotone in chi); the chain stops once it reaches it.
+    T_list : list of ndarray, optional
+        The per-leader T_j (default: the paper's T for every leader).
+    max_links, time_budget : limits; when hit, the chain is returned uncertified
+        with the lowest chi from which the verified links reach the tail
+        (``chi``) — still a valid statement about [chi, tail].
+
+    Returns
+    -------
+    ChainResult
+
+    Notes
+    -----
+    Links are built upward from ``start``; each next centre is placed so that
+    its expected downward reach (the previous link's) covers the previous
+    link's upper end, and is moved back onto that end if it does not. A link
+    is accepted only when :func:`verify_link` passes at both ends.
+    """
+    t0 = time.perf_counter()
+    W0 = error_matrix(problem, design, 0.0, T_list)
+    M = coupling_direction(problem, design, T_list)
+    links = []
+    covered = None            # the links verified so far cover [start, covered]
+    c = float(start)
+    reason = None
+    while True:
+        if len(links) >= max_links:
+            reason = f"stopped after {max_links} links"
+            break
+        if time_budget is not None and time.perf_counter() - t0 > time_budget:
+            reason = f"stopped at the time budget of {time_budget:g} s"
+            break
+        link = _link(W0, M, c, covered if covered is not None else start)
+        if link is None and covered is not None and c > covered:
+            c = covered   # the guess overshot: build the next link on the covered end itself
+            link = _link(W0, M, c, covered)
+        if link is None:
+            where = f"chi = {c:.6g}"
+            reason = (f"W(chi) not Hurwitz or no Lyapunov link verified at {where}"
+                      if covered is None else f"no verified link reaches beyond {covered:.6g}")
+            break
+        a, b, kind = link
+        links.append((a, c, b, kind))
+        covered = b
+        if covered >= tail:
+            break
+        c = b + SHRINK * (c - a)   # next centre: its down-reach (~ this one's) should cover b
+    ok = covered is not None and covered >= tail and reason is None
+    # the certified statement: [lowest, inf) when the chain reached the tail, else [start, covered]
+    lowest = min(lk[0] for lk in links) if links else None
+    lowest = max(lowest, 0.0) if lowest is not None else None
+    chi = (min(lowest, start) if ok else None)
+    checks = {"links": len(links), "covered_to": covered,
+              "kinds": {k: sum(1 for lk in links if lk[3] == k) for k in ("modal", "lyapunov")}}
+    return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
+                       links, float(start), float(tail), time.perf_counter() - t0, checks)
+
+
+def _link(W0, M, c, must_cover):
+    """One verified link (a, b, kind) built at chi = c with a <= must_cover, or None."""
+    W = W0 - c * M
+    w, V = np.linalg.eig(W)
+    if w.real.max() >= 0:
+        return None
+    for kind, P in _candidates(W, w, V):
+        iv = _pencil_interval(P, W0, M, c)
+        if iv is None:
+            continue
+        lo, hi = iv
+        a = max(c - SHRINK * (c - lo), 0.0) if np.isfinite(lo) else 0.0
+        b = c + SHRINK * (hi - c) if np.isfinite(hi) else None
+        if b is None:   # D_P decreasing for ever: verify a finite upper end far out instead
+            b = c + 1e3 * max(c, 1.0)
+        if a > must_cover:
+            continue
+        if verify_link(P, W0, M, a, b):
+            return a, b, kind
+    return None

@@ -1,0 +1,90 @@
+"""The Lyapunov chain of lmi.chain against eigenvalues (a second, independent method)."""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+
+from lmi.chain import lyapunov_chain, verify_link
+from lmi.chi import certified_closed_form_fixed_T
+from ocp import minimal_psd_riccati
+from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
+
+from .strategies import pattern_problems
+
+
+@pytest.fixture(scope="module")
+def paper_design(paper):
+    pr = paper.problem
+    return pr, design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+
+
+def _abscissae(pr, d, chis, T_list=None):
+    return np.array([np.linalg.eigvals(error_matrix(pr, d, c, T_list)).real.max() for c in chis])
+
+
+def test_chain_certifies_the_paper_T_down_to_its_threshold(paper_design):
+    # the structured certificate (closed form of (14)) holds from 535209 on; the chain must
+    # close the gap to 1.01 x the bisected threshold (58.9), and eigenvalues on a dense grid
+    # of the certified range must agree that W(chi) is Hurwitz there
+    pr, d = paper_design
+    tail = certified_closed_form_fixed_T(pr, d)
+    assert tail.certified, tail.reason
+    thr = stability_threshold(pr, d)["threshold"]
+    r = lyapunov_chain(pr, d, 1.01 * thr, tail.chi)
+    assert r.certified, r.reason
+    assert thr * (1 - 1e-6) <= r.chi <= 1.01 * thr
+    grid = np.geomspace(r.chi, 2 * tail.chi, 400)
+    assert (_abscissae(pr, d, grid) < 0).all()
+    # the links overlap: no chi in [start, tail] is left uncovered
+    iv = sorted((a, b) for a, _, b, _ in r.links)
+    assert iv[0][0] <= r.start and iv[-1][1] >= r.tail
+    assert all(iv[i + 1][0] <= iv[i][1] for i in range(len(iv) - 1))
+
+
+def test_chain_started_below_the_threshold_is_not_certified(paper_design):
+    pr, d = paper_design
+    thr = stability_threshold(pr, d)["threshold"]
+    r = lyapunov_chain(pr, d, 0.95 * thr, 2 * thr)
+    assert not r.certified and r.chi is None and "not Hurwitz" in r.reason
+
+
+def test_forged_links_are_rejected(paper_design):
+    # a verified link stretched below the threshold, or an indefinite P, must fail the check
+    pr, d = paper_design
+    thr = stability_threshold(pr, d)["threshold"]
+    r = lyapunov_chain(pr, d, 1.5 * thr, 1.6 * thr)
+    assert r.certified, r.reason
+    a, c, b, _ = r.links[0]
+    W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
+    W = W0 - c * M
+    w, V = np.linalg.eig(W)
+    Vi = np.linalg.inv(V)
+    P = (Vi.conj().T @ Vi).real
+    assert verify_link(P, W0, M, a, b)
+    assert not verify_link(P, W0, M, 0.9 * thr, b)        # W(0.9 thr) is not Hurwitz: no P works
+    assert not verify_link(P - 2 * np.linalg.norm(P, 2) * np.eye(P.shape[0]), W0, M, a, b)
+
+
+@settings(max_examples=10)
+@given(pattern_problems(max_n=6))
+def test_random_graphs_chain_agrees_with_eigenvalues(pr):
+    # whatever the graph, a certified chain never reaches below the bisected threshold and
+    # eigenvalues confirm W(chi) Hurwitz across the certified range
+    from ocp.assumptions import check_assumptions
+    from ocp.observer import ObserverDesignError
+    assume(pr.m >= 2)
+    assume(all(x.holds for x in check_assumptions(pr).values()))
+    try:
+        d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    except ObserverDesignError:
+        assume(False)
+    thr = stability_threshold(pr, d)["threshold"]
+    tail = certified_closed_form_fixed_T(pr, d)
+    assume(thr is not None and tail.certified and tail.chi > thr)
+    r = lyapunov_chain(pr, d, 1.05 * thr, tail.chi, max_links=200)
+    if not r.certified:
+        assert r.reason
+        return
+    assert r.chi >= thr * (1 - 1e-6)
+    grid = np.concatenate([np.geomspace(max(r.chi, 1e-12), tail.chi, 200), [r.chi]])
+    assert (_abscissae(pr, d, grid) < 0).all()
