@@ -7,6 +7,7 @@ from ocp import (InvalidMatrixError, NotStabilizableError, care_residual,
                  minimal_psd_riccati)
 from ocp.assumptions import check_assumptions
 from ocp.linalg import unobservable_subspace
+from ocp.riccati import HAVE_EXTENDED, extended_defect_correction
 
 from .strategies import pattern_problems
 
@@ -140,3 +141,59 @@ def test_carex_cases(name, A, B, Q, R, tol):
     Ps = sla.solve_continuous_are(A, B, Q, R)
     assert res.relative_residual < tol
     assert np.linalg.norm(res.P - Ps) / np.linalg.norm(Ps) < tol * 1e2
+
+
+def _boundary_led_stripes(rows, cols):
+    # the two outer columns and the top row lead (column-major numbering, 0-based here)
+    from ocp import PatternProblem, grid_graph, stripes
+    idx = lambda r, c: c * rows + r  # noqa: E731
+    leaders = ([idx(r, 0) for r in range(rows)] + [idx(0, c) for c in range(1, cols - 1)]
+               + [idx(r, cols - 1) for r in range(rows)])
+    return PatternProblem(grid_graph(rows, cols), stripes(rows, cols), leaders, 4.0)
+
+
+def _residual_extended(A, B, Q, R, P):
+    # the residual of eq. (7) formed independently in numpy's extended type
+    L = np.longdouble
+    A_, B_, Q_, P_ = (np.asarray(M, dtype=L) for M in (A, B, Q, P))
+    PB = P_ @ B_
+    res = A_.T @ P_ + P_ @ A_ - PB @ np.asarray(np.linalg.inv(R), dtype=L) @ PB.T + Q_
+    return float(np.linalg.norm(res.astype(float)) / np.linalg.norm(P))
+
+
+@pytest.mark.skipif(not HAVE_EXTENDED, reason="no extended precision type on this platform")
+def test_extended_defect_correction_recovers_a_perturbed_solution(rng):
+    # from a P_o perturbed by 1e-7 relative, the refinement must return to the CARE's solution
+    # found independently by scipy's Schur method (it succeeds on this 5 x 5 grid)
+    pr = _boundary_led_stripes(5, 5)
+    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
+    ref = minimal_psd_riccati(A, B, Q, R)
+    Un = ref.unobservable_basis
+    Uo = sla.qr(Un, mode="full")[0][:, Un.shape[1]:]
+    Po = Uo.T @ ref.P @ Uo
+    E = rng.normal(size=Po.shape)
+    Pbad = Po + 1e-7 * np.linalg.norm(Po, 2) * (E + E.T) / 2
+    P, rel, hist = extended_defect_correction(A, B, Q, R, Uo, Pbad)
+    assert hist[0] > 1e-9 and rel <= 1e-13
+    assert _residual_extended(A, B, Q, R, P) <= 1e-13
+    assert np.linalg.norm(P - ref.P, 2) <= 1e-9 * np.linalg.norm(ref.P, 2)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAVE_EXTENDED, reason="no extended precision type on this platform")
+def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
+    # ||P-|| ~ 2e15: scipy's CARE finds no finite solution and double-precision Newton stalls at
+    # 1.7e-6; the extended-precision defect correction must bring the residual below 1e-10,
+    # checked here by a residual formed independently in extended precision
+    pr = _boundary_led_stripes(16, 20)
+    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
+    with pytest.raises((np.linalg.LinAlgError, ValueError)):
+        sla.solve_continuous_are(A, B, Q, R)
+    res = minimal_psd_riccati(A, B, Q, R)
+    assert res.status == "optimal", res.message
+    assert res.relative_residual <= 1e-10
+    assert _residual_extended(A, B, Q, R, res.P) <= 1e-10
+    assert res.min_eigenvalue >= -1e-10 * np.linalg.norm(res.P, 2)
+    # the closed loop keeps psi_1's zero mode and is otherwise Hurwitz
+    w = res.closed_loop_eigenvalues
+    assert abs(w[0]) <= 1e-9 * np.linalg.norm(A - B @ res.gain, 2) and w[1].real < 0
