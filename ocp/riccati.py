@@ -212,20 +212,33 @@ def _stabilizing_care(A, B, Q, R):
             notes.append("scipy CARE returned a non-stabilizing solution")
     except (np.linalg.LinAlgError, ValueError) as exc:
         notes.append(f"scipy CARE failed: {exc}")
-    if not starts:
+    q = max(np.linalg.norm(Q, 2), 1.0)
+    # Q + f q I: on a 16 x 20 boundary-led stripes grid (||P|| ~ 2e15) scipy found no finite
+    # solution at f = 1 with BLAS on two threads but did at f = 3 (and at f = 1 on one thread)
+    for f in (() if starts else (1.0, 3.0, 10.0)):
         try:
-            q = max(np.linalg.norm(Q, 2), 1.0)
-            P0 = sla.solve_continuous_are(A, B, Q + q * np.eye(n), R)
-            # one continuation step, Newton on Q + 0.1 q I: from the q-regularised start
-            # straight to Q, Newton stalled at 4.3e-3 on a 16 x 20 boundary-led stripes grid
-            # (||P|| = 2.6e15); through Q + 0.1 q I it reaches 1.6e-6 (measured)
-            if stabilizes(P0):
-                P1, _ = newton_kleinman(A, B, Q + 0.1 * q * np.eye(n), R, P0)
-                if stabilizes(P1):
-                    P0 = P1
-                starts.append(("regularised-start", P0))
+            P0 = sla.solve_continuous_are(A, B, Q + f * q * np.eye(n), R)
         except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"regularised CARE failed: {exc}")
+            notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) failed: {exc}")
+            continue
+        if stabilizes(P0):
+            # one continuation step, Newton on Q + 0.1 f q I: from the regularised start
+            # straight to Q, Newton stalled at 4.3e-3 on that grid; through it, 1.6e-6 (measured)
+            P1, _ = newton_kleinman(A, B, Q + 0.1 * f * q * np.eye(n), R, P0)
+            if stabilizes(P1):
+                P0 = P1
+            starts.append(("regularised-start", P0))
+            break
+        if HAVE_EXTENDED and np.all(np.isfinite(P0)):
+            # with ||P0|| near 1/eps the eigenvalues of A - G P0 are themselves at rounding level;
+            # the extended-precision defect correction converged from such starts (1e-11 in
+            # 9 steps on that grid, measured) and the final checks decide
+            notes.append(f"regularised start (Q + {f:g} ||Q|| I) not verified stabilizing in "
+                         f"double (||P0|| = {np.linalg.norm(P0, 2):.1e}); left to the "
+                         "extended-precision refinement")
+            starts.append(("regularised-start-unverified", P0))
+            break
+        notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) does not stabilize")
     if not starts:
         # the dual CARE for X = P^{-1}: (-A^T)^T X + X (-A^T) - X Q X + B R^{-1} B^T = 0, whose
         # stabilizing solution has closed loop -(A^T + Q X) ~ -(A - G P)^T (Hurwitz iff P's is).

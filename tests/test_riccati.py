@@ -182,13 +182,17 @@ def test_extended_defect_correction_recovers_a_perturbed_solution(rng):
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_EXTENDED, reason="no extended precision type on this platform")
 def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
-    # ||P-|| ~ 2e15: scipy's CARE finds no finite solution and double-precision Newton stalls at
-    # 1.7e-6; the extended-precision defect correction must bring the residual below 1e-10,
-    # checked here by a residual formed independently in extended precision
+    # ||P-|| ~ 2e15: scipy's CARE fails (it raises, or returns relative residual ~4.5, depending
+    # on the BLAS threads) and double-precision Newton stalls at 1.7e-6; the extended-precision
+    # defect correction must bring the residual below 1e-10, checked here by a residual formed
+    # independently in extended precision
     pr = _boundary_led_stripes(16, 20)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
-    with pytest.raises((np.linalg.LinAlgError, ValueError)):
-        sla.solve_continuous_are(A, B, Q, R)
+    try:
+        X = sla.solve_continuous_are(A, B, Q, R)
+        assert _residual_extended(A, B, Q, R, X) > 1e-3
+    except (np.linalg.LinAlgError, ValueError):
+        pass
     res = minimal_psd_riccati(A, B, Q, R)
     assert res.status == "optimal", res.message
     assert res.relative_residual <= 1e-10
