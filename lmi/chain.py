@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link"]
@@ -67,10 +68,6 @@ class ChainResult:
     tail: float
     seconds: float
     checks: dict = field(default_factory=dict)
-
-
-def _sym(A):
-    return (A + A.T) / 2
 
 
 def _definite_margin(D):

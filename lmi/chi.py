@@ -29,6 +29,7 @@ import scipy.linalg as sla
 
 from lmi.barrier import BarrierError, codesign_barrier
 from ocp.linalg import spectral_abscissa
+from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
@@ -69,10 +70,6 @@ class ChiResult:
     solver_status: str
     seconds: float
     checks: dict = field(default_factory=dict)
-
-
-def _sym(M):
-    return (M + M.T) / 2
 
 
 def _status_ok(prob):

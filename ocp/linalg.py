@@ -8,7 +8,7 @@ on a matrix that is zero up to rounding.
 
 import numpy as np
 
-__all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank",
+__all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "is_hurwitz", "spectral_abscissa"]
 
@@ -119,6 +119,11 @@ def pbh_symmetric(S, M, rtol=DEFAULT_RTOL):
         if r < len(idx):
             failing.append((float(np.mean(w[idx])), V, len(idx) - r))
     return failing
+
+
+def symmetric_part(M):
+    """(M + M^T) / 2: what a symmetric eigen-solver or a PSD test actually looks at."""
+    return (M + M.T) / 2
 
 
 def spectral_abscissa(A):

@@ -212,9 +212,11 @@ def observer_section(sc, ric, cl, progress=_quiet):
 #: chain (:mod:`lmi.chain`) certifies it.
 CHAIN_MARGIN = 1e-2
 
-CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "chain_fixed_T",
-            "codesign_common", "chain_codesign_common", "codesign_per_leader",
-            "chain_codesign_per_leader", "exact_threshold")
+#: The ladder of issue 4 in its order (each rung <= the previous in effective gain), then the
+#: Lyapunov chains, each certifying one of its designs from 1.01 x that design's threshold.
+CHI_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
+            "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
+            "chain_codesign_per_leader")
 
 
 def _distributed_run(sc, des, psi1_hat, slowest_rate, chi, T_list=None, t_final=None,
