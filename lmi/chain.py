@@ -20,7 +20,7 @@ certificate prove stability of the design for every chi >= start.
 Each link's P is the modal Lyapunov matrix P = Re(V^{-H} V^{-1}) of
 W^(c) = V diag(w) V^{-1} at one chi = c (then D_P(c) = V^{-H} diag(2 Re w) V^{-1});
 its interval is read off the pencil (D_P(c), P M + M^T P). On paper_3x3 it
-reaches a few per cent around c near the threshold, ~40x farther than the
+reaches 2-7 per cent around c near the threshold, about 100x farther than the
 solution of W^T P + P W = -I (measured); that one is the fallback.
 """
 
@@ -70,17 +70,22 @@ class ChainResult:
     checks: dict = field(default_factory=dict)
 
 
-def _definite_margin(D):
-    """Return lambda_max(D) + 50 n eps ||D||: negative means D < 0 above rounding."""
+def _definite_margin(D, scale):
+    """Return lambda_max(D) + 50 n eps scale: negative means D < 0 above rounding.
+
+    ``scale`` bounds the size of the terms D was formed from (2 ||P|| ||W|| for
+    D = P W + W^T P), so cancellation in forming D cannot fake a sign.
+    """
     ev = np.linalg.eigvalsh(_sym(D))
-    return float(ev.max() + 50 * D.shape[0] * np.finfo(float).eps * np.abs(ev).max())
+    return float(ev.max() + 50 * D.shape[0] * np.finfo(float).eps * max(scale, np.abs(ev).max()))
 
 
 def verify_link(P, W0, M, a, b):
     """True when P > 0 and D_P(a) < 0 and D_P(b) < 0, each above its rounding level.
 
     D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
-    W0 - chi M Hurwitz for every chi in [a, b].
+    W0 - chi M Hurwitz for every chi in [a, b]. The margin for D_P is
+    50 n eps 2 ||P|| ||W|| (the rounding of the products, not of D_P itself).
     """
     P = _sym(P)
     evp = np.linalg.eigvalsh(P)
@@ -88,7 +93,7 @@ def verify_link(P, W0, M, a, b):
         return False
     for chi in (a, b):
         W = W0 - chi * M
-        if _definite_margin(P @ W + W.T @ P) >= 0:
+        if _definite_margin(P @ W + W.T @ P, 2 * evp.max() * np.linalg.norm(W, 2)) >= 0:
             return False
     return True
 
