@@ -140,8 +140,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     T_list : list of ndarray, optional
         The per-leader T_j (default: the paper's T for every leader).
     max_links, time_budget : limits; when hit, the chain is returned uncertified
-        with the lowest chi from which the verified links reach the tail
-        (``chi``) — still a valid statement about [chi, tail].
+        (``chi`` None); its verified links still cover [start, checks["covered_to"]].
 
     Returns
     -------
@@ -184,10 +183,8 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
             break
         c = b + SHRINK * (c - a)   # next centre: its down-reach (~ this one's) should cover b
     ok = covered is not None and covered >= tail and reason is None
-    # the certified statement: [lowest, inf) when the chain reached the tail, else [start, covered]
-    lowest = min(lk[0] for lk in links) if links else None
-    lowest = max(lowest, 0.0) if lowest is not None else None
-    chi = (min(lowest, start) if ok else None)
+    # the first link reaches below start, every link's lower end is >= 0
+    chi = min(lk[0] for lk in links) if ok else None
     checks = {"links": len(links), "covered_to": covered,
               "kinds": {k: sum(1 for lk in links if lk[3] == k) for k in ("modal", "lyapunov")}}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",

@@ -331,25 +331,29 @@ def chi_section(sc, octx, progress=_quiet):
                     np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in r.T_list)}
             tails[k] = (r.chi, th.get("threshold"), r.T_list)
     # the Lyapunov chains: each design certified from 1.01 x its threshold up to a certified tail
-    tail_fixed = certified_closed_form_fixed_T(pr, des)
-    tails["fixed_T"] = (tail_fixed.chi if tail_fixed.certified else None, thr.get("threshold"), None)
     chains = {}
     chain_limit = int(sc.lmi["chain_max_size"])
     for base in ("fixed_T", "codesign_common", "codesign_per_leader"):
         k = "chain_" + base
         chi[k], eff[k], cert[k], secs[k] = None, None, False, None
-        tail, thr_k, T_list = tails.get(base, (None, None, None))
         if not sc.lmi["chain"]:
             why[k] = "disabled in [lmi]"
-        elif tail is None:
+            continue
+        if size > chain_limit:
+            why[k] = (f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = {chain_limit} "
+                      "(each link is an eigen-decomposition of W, ~0.01 s at 112)")
+            continue
+        if base == "fixed_T":   # the paper's T: its tail is the certified closed form of (14)
+            tail_fixed = certified_closed_form_fixed_T(pr, des)
+            tails[base] = (tail_fixed.chi if tail_fixed.certified else None,
+                           thr.get("threshold"), None)
+        tail, thr_k, T_list = tails.get(base, (None, None, None))
+        if tail is None:
             why[k] = ("no certified tail: the closed form of (14) did not pass its check "
                       f"({tail_fixed.reason})" if base == "fixed_T" else
                       f"no certified {base} LMI to end the chain on")
         elif thr_k is None:
             why[k] = "the design's exact threshold was not found, so there is nowhere to start"
-        elif size > chain_limit:
-            why[k] = (f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = {chain_limit} "
-                      "(each link is an eigen-decomposition of W, ~0.01 s at 112)")
         else:
             progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
             c = lyapunov_chain(pr, des, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
