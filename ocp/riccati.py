@@ -186,8 +186,11 @@ def _stabilizing_care(A, B, Q, R):
 
     1. scipy's Schur-based solver, then Newton refinement;
     2. if it fails or does not stabilize: a stabilizing start from the
-       well-conditioned CARE with Q + ||Q|| I, then Newton (Kleinman's
-       iteration converges from any stabilizing start);
+       CARE with Q + f ||Q|| I (f = 1, 3, 10), then Newton (Kleinman's
+       iteration converges from any stabilizing start); with an extended
+       type available, a start whose closed loop cannot be judged in double
+       (||P0|| near 1/eps) is accepted too and left to
+       :func:`extended_defect_correction`;
     3. the dual CARE for X = P^{-1} (well scaled when P is huge), start P0 = X^{-1};
        when X is singular to working precision the CARE has no double-precision
        solution and the note says so;
@@ -372,8 +375,10 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     ``P^- = U_o P_o U_o^T`` where P_o is the stabilizing solution of the
     observable CARE (A_o, B_o, Q_o, R), solved by scipy's Schur method and
     refined by Newton-Kleinman (with a stabilizing-start fallback when the
-    Schur method fails). The closed loop keeps the modes on N exactly,
-    e.g. the paper's zero eigenvalue along psi_1.
+    Schur method fails). When double-precision Newton stalls above a relative
+    residual of 1e-10 (||P|| near 1/eps), :func:`extended_defect_correction`
+    refines the stored P with residuals in extended precision. The closed loop
+    keeps the modes on N exactly, e.g. the paper's zero eigenvalue along psi_1.
 
     Parameters
     ----------
