@@ -98,9 +98,11 @@ def verify_link(P, W0, M, a, b):
     return True
 
 
-def _pencil_interval(P, W0, M, c):
-    """(a, b) with D_P(chi) < 0 on (a, b) in exact arithmetic, or None if D_P(c) is not < 0."""
-    W = W0 - c * M
+def _pencil_interval(P, W, M, c):
+    """(a, b) with D_P(chi) < 0 on (a, b) in exact arithmetic, or None if D_P(c) is not < 0.
+
+    ``W`` is W^(c) = W_0 - c M, the loop at the link's centre.
+    """
     Dc = _sym(P @ W + W.T @ P)
     H = _sym(P @ M + M.T @ P)
     try:
@@ -116,7 +118,7 @@ def _pencil_interval(P, W0, M, c):
     return c - down, c + up
 
 
-def _candidates(W, w, V):
+def _candidates(W, V):
     """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily)."""
     try:
         Vi = np.linalg.solve(V, np.eye(V.shape[0]))
@@ -172,8 +174,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
             c = covered   # the guess overshot: build the next link on the covered end itself
             link = _link(W0, M, c, covered)
         if link is None:
-            where = f"chi = {c:.6g}"
-            reason = (f"W(chi) not Hurwitz or no Lyapunov link verified at {where}"
+            reason = (f"W(chi) not Hurwitz or no Lyapunov link verified at chi = {c:.6g}"
                       if covered is None else f"no verified link reaches beyond {covered:.6g}")
             break
         a, b, kind = link
@@ -197,8 +198,8 @@ def _link(W0, M, c, must_cover):
     w, V = np.linalg.eig(W)
     if w.real.max() >= 0:
         return None
-    for kind, P in _candidates(W, w, V):
-        iv = _pencil_interval(P, W0, M, c)
+    for kind, P in _candidates(W, V):
+        iv = _pencil_interval(P, W, M, c)
         if iv is None:
             continue
         lo, hi = iv
