@@ -3,8 +3,8 @@
 For each T_f of the scenario's [horizons]: the uniform solve at its intervals per unit
 time, then graded refinements (:func:`scenarios.finite_horizon.graded_shooting_mesh`)
 until the relative gap to the closed-form Riccati ODE is <= 1e-6, all solved exactly
-through CasADi's sparse QR on the KKT system (``kkt-qr``) and verified (dynamics,
-stationarity). Prints, per horizon, J_T, J_inf, the intervals used and needed, the gap
+by the backward Riccati recursion on the KKT system (``riccati``; ``--solver kkt-qr`` for
+CasADi's sparse QR) and verified (dynamics, stationarity). Prints, per horizon, J_T, J_inf, the intervals used and needed, the gap
 and the seconds. This is the part of ``patternbench run`` that is too slow for the
 7 x 7 scenarios' full runs (collocation and every plugin are left out).
 
@@ -17,7 +17,7 @@ import time
 from threadpoolctl import threadpool_limits
 
 from ocp import minimal_psd_riccati
-from ocp.riccati_ode import riccati_ode_closed_form
+from ocp.riccati_ode import finite_horizon_reference
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting
 from scenarios import load_scenario
 from scenarios.finite_horizon import SHOOTING_TARGET, refine_shooting
@@ -27,7 +27,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
     ap.add_argument("--Tf", default=None, help="comma-separated horizons (default: the scenario's)")
-    ap.add_argument("--solver", default="kkt-qr")
+    ap.add_argument("--solver", default="riccati")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     pr, x0 = sc.problem, sc.xbar0
@@ -38,12 +38,14 @@ def main():
         print(f"{args.scenario}: N = {pr.N}, J_inf = {J_inf:.12g}", flush=True)
         prev = None
         for Tf in Tfs:
-            J_T = 0.5 * float(x0 @ riccati_ode_closed_form(pr, ric.P, Tf) @ x0)
+            ref = finite_horizon_reference(pr, ric.P, x0, Tf)
+            J_T = ref.cost
             fh = FiniteHorizonOCP(pr, x0, Tf)
             K0 = max(int(round(sc.horizons.intervals_per_unit * Tf)), 4)
             t0 = time.perf_counter()
             r = fh.solve(MultipleShooting(K0), args.solver)
-            line = [f"T_f = {Tf:g}: J_T = {J_T:.12g} (J_inf - J_T)/J_inf = {(J_inf - J_T) / J_inf:.2e}"
+            line = [f"T_f = {Tf:g}: J_T = {J_T:.12g} ({ref.method}; closed form and Hamiltonian "
+                    f"steps {ref.spread:.1e} apart) (J_inf - J_T)/J_inf = {(J_inf - J_T) / J_inf:.2e}"
                     f"{'' if prev is None or J_T >= prev else ' NOT INCREASING'}",
                     f"  uniform {K0}: {r.status}, gap {(r.cost - J_T) / J_T if r.cost else float('nan'):.2e}"]
             r, steps, note = refine_shooting(fh, r, J_T, args.solver)

@@ -11,16 +11,30 @@ gives the exact optimum J_T = 1/2 xbar0^T P_T(0) xbar0 of problem (4) on
   Delta(t) = e^{A~^T s} P^- (I - W(s) P^-)^{-1} e^{A~ s}, s = T_f - t,
   W(s) = int_0^s e^{A~ u} G e^{A~^T u} du (Van Loan), valid although P^- is
   singular;
+* ``hamiltonian``: the flow stepped exactly with the Hamiltonian's exponential,
+  P <- (E21 + E22 P)(E11 + E12 P)^{-1}, E = e^{M h}, M = [[-Abar, G], [Qbar, Abar^T]],
+  from P = 0; it does not use P^-;
 * ``radau``: the matrix ODE integrated backward by scipy's Radau with tight
   tolerances (for small N: it carries N(N+1)/2 unknowns).
+
+The closed form subtracts Delta from P^-, so it loses digits where P_T(0) is much
+smaller than P^- (short horizons on badly scaled loops: 1.7e-7 relative at T_f = 2 on
+checkerboard_7x7, where the Hamiltonian steps agree with Radau to 1e-10); the steps
+accumulate rounding along the neutral direction of the flow (P^-'s kernel), ~1e-8
+relative there at T_f = 40. :func:`finite_horizon_reference` evaluates both and says
+which it trusts.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
+import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from .simulation import van_loan_cost
 
-__all__ = ["riccati_ode_closed_form", "riccati_ode_radau", "finite_horizon_value"]
+__all__ = ["riccati_ode_closed_form", "riccati_ode_hamiltonian", "riccati_ode_radau",
+           "finite_horizon_value", "finite_horizon_reference", "FiniteHorizonReference"]
 
 
 def riccati_ode_closed_form(problem, P_minus, s):
@@ -35,6 +49,30 @@ def riccati_ode_closed_form(problem, P_minus, s):
     D = PhiT @ P_minus @ np.linalg.solve(np.eye(N) - W @ P_minus, Phi)
     P = P_minus - D
     return (P + P.T) / 2
+
+
+def riccati_ode_hamiltonian(problem, Tf, steps=None):
+    """P_T(0) by exact steps of the Hamiltonian flow (no P^-, no discretisation error).
+
+    With M = [[-Abar, G], [Qbar, Abar^T]], G = Bbar R^{-1} Bbar^T, and P = Y X^{-1},
+    d/ds [X; Y] = M [X; Y] is the Riccati ODE in the horizon-to-go s. One step of
+    length h = Tf / steps maps P to (E21 + E22 P)(E11 + E12 P)^{-1}, E = e^{M h}.
+    ``steps`` defaults to ceil(Tf |M|_1), so that |M h|_1 <= 1 and E stays well
+    conditioned. Returns (P, steps).
+    """
+    N = problem.N
+    if not Tf > 0:
+        return np.zeros((N, N)), 0
+    G = problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T)
+    M = np.block([[-problem.Abar, G], [problem.Qbar, problem.Abar.T]])
+    n = steps or max(1, int(np.ceil(Tf * np.linalg.norm(M, 1))))
+    E = sla.expm(M * (Tf / n))
+    E11, E12, E21, E22 = E[:N, :N], E[:N, N:], E[N:, :N], E[N:, N:]
+    P = np.zeros((N, N))
+    for _ in range(n):
+        P = np.linalg.solve((E11 + E12 @ P).T, (E21 + E22 @ P).T).T
+        P = (P + P.T) / 2
+    return P, n
 
 
 def riccati_ode_radau(problem, Tf, rtol=1e-11, atol=1e-12):
@@ -58,7 +96,57 @@ def riccati_ode_radau(problem, Tf, rtol=1e-11, atol=1e-12):
     return P, sol.success
 
 
+@dataclass
+class FiniteHorizonReference:
+    """J_T = 1/2 xbar0^T P_T(0) xbar0 by two methods, and the one trusted.
+
+    Attributes
+    ----------
+    cost : float
+        The trusted value.
+    method : str
+        "closed_form" or "hamiltonian".
+    closed_form, hamiltonian, hamiltonian_double : float
+        J_T from the closed form, and from the Hamiltonian steps with n and 2n steps.
+    steps : int
+        n.
+    spread : float
+        |closed_form - hamiltonian| / cost: how far the two methods are apart.
+    uncertainty : float
+        Relative error bound used for the trusted value: the spread if the closed form
+        is trusted (the steps confirm it that far), else the steps' own n-vs-2n spread.
+    """
+
+    cost: float
+    method: str
+    closed_form: float
+    hamiltonian: float
+    hamiltonian_double: float
+    steps: int
+    spread: float
+    uncertainty: float
+
+
+def finite_horizon_reference(problem, P_minus, xbar0, Tf):
+    """J_T by the closed form and by the Hamiltonian steps, with the trusted one chosen.
+
+    The Hamiltonian steps are run with n and 2n steps; their difference measures
+    their own rounding. The closed form is used unless it lies farther from the
+    steps than 10 times that (and 1e-10 relative), in which case it is the outlier
+    (the cancellation in P^- - Delta) and the n-step value is used.
+    """
+    c = 0.5 * float(xbar0 @ riccati_ode_closed_form(problem, P_minus, Tf) @ xbar0)
+    P1, n = riccati_ode_hamiltonian(problem, Tf)
+    h1 = 0.5 * float(xbar0 @ P1 @ xbar0)
+    h2 = 0.5 * float(xbar0 @ riccati_ode_hamiltonian(problem, Tf, 2 * n)[0] @ xbar0) if n else h1
+    scale = max(abs(c), abs(h1), 1e-300)
+    own = abs(h1 - h2)
+    use_h = abs(c - h1) > max(10 * own, 1e-10 * scale)
+    spread = abs(c - h1) / scale
+    return FiniteHorizonReference(h1 if use_h else c, "hamiltonian" if use_h else "closed_form",
+                                  c, h1, h2, n, spread, own / scale if use_h else spread)
+
+
 def finite_horizon_value(problem, P_minus, xbar0, Tf):
-    """J_T = 1/2 xbar0^T P_T(0) xbar0 by the closed form."""
-    P0 = riccati_ode_closed_form(problem, P_minus, Tf)
-    return 0.5 * float(xbar0 @ P0 @ xbar0)
+    """J_T = 1/2 xbar0^T P_T(0) xbar0, the trusted value of :func:`finite_horizon_reference`."""
+    return finite_horizon_reference(problem, P_minus, xbar0, Tf).cost

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .errors import PatternbenchError
@@ -31,7 +32,11 @@ NLP_SOLVERS = ("ipopt", "fatrop")
 #: Direct solves of the equality-constrained QP's KKT system [[H, A^T], [A, 0]] with a CasADi
 #: sparse linear solver (``casadi.Linsol``): exact in one factorisation, no iterations.
 KKT_SOLVERS = ("kkt-qr",)
-ALL_SOLVERS = QP_SOLVERS + NLP_SOLVERS + KKT_SOLVERS
+#: The same KKT system factorised stage by stage by the backward discrete Riccati recursion
+#: (the factorisation HPIPM runs inside its iterations), here in numpy: exact, O(K (N+m)^3)
+#: time, O(K N^2) memory, no CasADi set-up. Not a CasADi plugin; verified like every solver.
+RECURSION_SOLVERS = ("riccati",)
+ALL_SOLVERS = QP_SOLVERS + NLP_SOLVERS + KKT_SOLVERS + RECURSION_SOLVERS
 
 #: Relative violation of the transcribed dynamics above which a point is rejected.
 DYNAMICS_TOL = 1e-8
@@ -44,7 +49,7 @@ def available_solvers():
     out = [s for s in QP_SOLVERS if ca.has_conic(s)]
     out += [s for s in NLP_SOLVERS if ca.has_nlpsol(s)]
     out += [s for s in KKT_SOLVERS if ca.has_linsol(s.split("-", 1)[1])]
-    return out
+    return out + list(RECURSION_SOLVERS)
 
 
 @dataclass(frozen=True)
@@ -156,12 +161,33 @@ class FiniteHorizonResult:
         return self.status == "solved"
 
 
+@dataclass
+class _Stages:
+    """The transcription in stage form, for the Riccati recursion.
+
+    Stage k (k = 0..K-1) has state x_k (x_0 = xbar(0)), input u_k, cost
+    1/2 [x; u]' [[Q, S], [S', R]] [x; u], stage constraints Cx x + Cu u = 0 and
+    dynamics x_{k+1} = Fx x + Fu u. ``types[kind[k]]`` holds stage k's matrices
+    (a uniform mesh has one type). ``iu``/``ix`` locate u_k / x_k in w, and
+    ``rc``/``rg`` the first stage-constraint and gap row of stage k in A.
+    """
+
+    x0: np.ndarray
+    types: list
+    kind: np.ndarray
+    iu: np.ndarray
+    ix: np.ndarray
+    rc: np.ndarray
+    rg: np.ndarray
+
+
 class _QP:
     """min 1/2 w'Hw + g'w + c  s.t.  A w = b, with per-stage sizes for HPIPM."""
 
-    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack):
+    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack, stages=None):
         self.H, self.g, self.c, self.A, self.b = H, g, c, A, b
         self.nx, self.nu, self.ng, self.unpack = nx, nu, ng, unpack
+        self.stages = stages
 
 
 class FiniteHorizonOCP:
@@ -231,7 +257,10 @@ class FiniteHorizonOCP:
             X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
             return tk[:-1].copy(), V, tk.copy(), X
 
-        qp = _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack)
+        types = [{"Q": G[:N, :N], "S": G[:N, N:], "R": G[N:, N:], "Fx": P[:N, :N], "Fu": P[:N, N:],
+                  "Cx": np.zeros((0, N)), "Cu": np.zeros((0, m))} for P, G in PhiG]
+        stages = _Stages(self.xbar0, types, np.asarray(inv).ravel(), iu, ix, gap, gap)
+        qp = _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack, stages)
         qp.Phis, qp.Gams = Phis, Gams
         return qp
 
@@ -310,9 +339,29 @@ class FiniteHorizonOCP:
             X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
             return tu, V, np.arange(K + 1) * h, X
 
+        # stage form (every interval alike): u = [v_1..v_d, X_1..X_d], x_k enters the
+        # collocation rows through C[0, r] and the gap through D[0]
+        Cx = np.vstack([C[0, r] * np.eye(N) for r in range(1, d + 1)])
+        Cu = np.zeros((d * N, nu_k))
+        for r in range(1, d + 1):
+            rs = slice((r - 1) * N, r * N)
+            Cu[rs, (r - 1) * m:r * m] = -h * pr.Bbar
+            for j in range(1, d + 1):
+                blk = C[j, r] * np.eye(N) - (h * pr.Abar if j == r else 0.0)
+                Cu[rs, d * m + (j - 1) * N:d * m + j * N] = blk
+        Fu = np.zeros((N, nu_k))
+        for j in range(1, d + 1):
+            Fu[:, d * m + (j - 1) * N:d * m + j * N] = D[j] * np.eye(N)
+        Ru = sla.block_diag(*([h * wq[r] * pr.R for r in range(d)]
+                              + [h * wq[r] * pr.Qbar for r in range(d)]))
+        typ = {"Q": np.zeros((N, N)), "S": np.zeros((N, nu_k)), "R": Ru, "Fx": D[0] * np.eye(N),
+               "Fu": Fu, "Cx": Cx, "Cu": Cu}
+        first = np.arange(K) * (d + 1) * N
+        stages = _Stages(self.xbar0, [typ], np.zeros(K, dtype=int), np.array(iu),
+                         np.array([-1] + ix[1:]), first, first + d * N)
         # HPIPM stage form: gap rows last in each stage; collocation rows are "lincon" (ng)
         return _QP(H.tocsc(), g, 0.0, A.tocsc(), b, [0] + [N] * K, [nu_k] * K + [0],
-                   [d * N] * K + [0], unpack)
+                   [d * N] * K + [0], unpack, stages)
 
     def transcribe(self, method):
         if isinstance(method, MultipleShooting):
@@ -401,6 +450,10 @@ def _merge(a, b):
 def _solve_qp(qp, solver, options):
     opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
     n, nc = qp.H.shape[0], qp.A.shape[0]
+    if solver in RECURSION_SOLVERS:
+        if options:
+            raise PatternbenchError(f"solver 'riccati' takes no options, got {sorted(options)}")
+        return _solve_riccati(qp)
     if solver in KKT_SOLVERS:
         t0 = time.perf_counter()
         # equality-constrained QP: [[H, A^T], [A, 0]] [w; lam] = [-g; b] (lam as in H w + g + A^T lam = 0)
@@ -448,6 +501,168 @@ def _solve_qp(qp, solver, options):
     stats["lam"][perm] = np.array(sol["lam_g"]).ravel()
     stats["lam"] *= sign
     return np.array(sol["x"]).ravel(), stats, t1 - t0, t2 - t1
+
+
+def _condensed_type(t):
+    """Stage type with its stage constraints Cx x + Cu u = 0 eliminated: u = E x + Z nu.
+
+    Z is an orthonormal basis of ker Cu and E = -Cu^+ Cx, both from one QR of Cu';
+    returns (A, B, Q, S, R) of the reduced stage in (x, nu), and (E, Z, Q1, R1) to
+    map back and to recover the stage multipliers. Raises RuntimeError if Cu has
+    numerically dependent rows (rank decided relative to |Cu|).
+    """
+    Cx, Cu = t["Cx"], t["Cu"]
+    ng, nu = Cu.shape
+    if ng == 0:
+        E, Z, Q1, R1 = np.zeros((nu, Cx.shape[1])), np.eye(nu), np.zeros((nu, 0)), np.zeros((0, 0))
+    else:
+        Qf, Rf = sla.qr(Cu.T)
+        Q1, R1, Z = Qf[:, :ng], Rf[:ng, :ng], Qf[:, ng:]
+        dr = np.abs(np.diag(R1))
+        if dr.min() <= 1e3 * ng * np.finfo(float).eps * np.abs(Cu).max():
+            raise RuntimeError("stage constraints are rank deficient: cannot eliminate them")
+        E = -Q1 @ sla.solve_triangular(R1, Cx, trans="T")
+    Q, S, R = t["Q"], t["S"], t["R"]
+    # cost in (x, nu): [x; u] = [[I, 0], [E, Z]] [x; nu]
+    Qr = Q + S @ E + E.T @ S.T + E.T @ R @ E
+    Sr = (S + E.T @ R) @ Z
+    Rr = Z.T @ R @ Z
+    return (t["Fx"] + t["Fu"] @ E, t["Fu"] @ Z, (Qr + Qr.T) / 2, Sr, (Rr + Rr.T) / 2), (E, Z, Q1, R1)
+
+
+#: Iterative refinement of the recursion's KKT solution: at most this many correction
+#: solves, each reusing the factorisation (on the 7 x 7 checkerboard, |P| ~ 1e8, one pass
+#: leaves a stationarity residual of 1e-6 relative; measured).
+RICCATI_REFINEMENT_STEPS = 3
+
+
+class _RiccatiFactor:
+    """The backward Riccati factorisation of a stage-form KKT system (see ``_solve_riccati``)."""
+
+    def __init__(self, st):
+        self.st = st
+        self.red, self.back = zip(*(_condensed_type(t) for t in st.types))
+        K = len(st.kind)
+        N = st.types[0]["Fx"].shape[0]
+        self.N, self.K = N, K
+        self.P = np.empty((K + 1, N, N))
+        self.P[K] = 0.0
+        self.chol, self.gain, self.Sux = [None] * K, [None] * K, [None] * K
+        for k in range(K - 1, -1, -1):
+            A, B, Q, S, R = self.red[st.kind[k]]
+            P = self.P[k + 1]
+            PAB = P @ np.hstack([A, B])
+            PA, PB = PAB[:, :N], PAB[:, N:]
+            Sux = S.T + B.T @ PA
+            try:
+                cf = sla.cho_factor(R + B.T @ PB)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                raise RuntimeError(f"Riccati recursion: the reduced Hessian of stage {k} is not "
+                                   f"positive definite ({exc})") from None
+            Kk = sla.cho_solve(cf, Sux)
+            Pn = Q + A.T @ PA - Sux.T @ Kk
+            self.P[k] = (Pn + Pn.T) / 2
+            self.chol[k], self.gain[k], self.Sux[k] = cf, Kk, Sux
+
+    def solve(self, x0, qu, qx, f, e, nw, nrow):
+        """The stage LQ problem with x_0 = x0, linear cost terms qu[k]'u_k and qx[k]'x_k
+        (k = 1..K), dynamics x_{k+1} = Fx x_k + Fu u_k + f[k] and stage constraints
+        Cx x_k + Cu u_k = e[k]; returns (w, lambda) in the assembled order."""
+        st, N, K = self.st, self.N, self.K
+        # affine part p_k of the value function V_k(x) = 1/2 x'P_k x + p_k'x, and feedforwards
+        ps = [None] * (K + 1)
+        ps[K] = qx[K]
+        ff, uoff, foff = [None] * K, [None] * K, [None] * K
+        for k in range(K - 1, -1, -1):
+            t = st.types[st.kind[k]]
+            A, B = self.red[st.kind[k]][:2]
+            E, Z, Q1, R1 = self.back[st.kind[k]]
+            ue = Q1 @ sla.solve_triangular(R1, e[k], trans="T") if len(e[k]) else np.zeros(Z.shape[0])
+            fk = f[k] + t["Fu"] @ ue
+            Rue = t["R"] @ ue + qu[k]
+            y = self.P[k + 1] @ fk + ps[k + 1]
+            kff = sla.cho_solve(self.chol[k], Z.T @ Rue + B.T @ y)
+            ps[k] = qx[k] + t["S"] @ ue + E.T @ Rue + A.T @ y - self.Sux[k].T @ kff
+            ff[k], uoff[k], foff[k] = kff, ue, fk
+        w, lam = np.zeros(nw), np.zeros(nrow)
+        xk = x0
+        for k in range(K):
+            t = st.types[st.kind[k]]
+            A, B = self.red[st.kind[k]][:2]
+            E, Z, Q1, R1 = self.back[st.kind[k]]
+            nu = -self.gain[k] @ xk - ff[k]
+            u = E @ xk + Z @ nu + uoff[k]
+            x = A @ xk + B @ nu + foff[k]
+            w[st.iu[k]:st.iu[k] + len(u)] = u
+            w[st.ix[k + 1]:st.ix[k + 1] + N] = x
+            # costate = gradient of V_{k+1} at x_{k+1}; an adjoint sweep would amplify
+            # rounding like exp(|Abar| T_f)
+            lk = self.P[k + 1] @ x + ps[k + 1]
+            lam[st.rg[k]:st.rg[k] + N] = lk
+            ng = t["Cu"].shape[0]
+            if ng:
+                ru = t["S"].T @ xk + t["R"] @ u + qu[k] + t["Fu"].T @ lk   # = -Cu' mu
+                lam[st.rc[k]:st.rc[k] + ng] = -sla.solve_triangular(R1, Q1.T @ ru)
+            xk = x
+        return w, lam
+
+
+def _kkt_residuals(qp, w, lam):
+    """(-(Hw + g + A'lam), b - Aw) and their size relative to the terms that form them."""
+    r1 = -(qp.H @ w + qp.g + qp.A.T @ lam)
+    r2 = qp.b - qp.A @ w
+    s1 = abs(qp.H) @ np.abs(w) + np.abs(qp.g) + abs(qp.A.T) @ np.abs(lam)
+    s2 = np.abs(qp.b) + abs(qp.A) @ np.abs(w)
+    rel = max(float(np.max(np.abs(r1) / np.maximum(s1, 1e-300), initial=0.0)),
+              float(np.max(np.abs(r2) / np.maximum(s2, 1e-300), initial=0.0)))
+    return r1, r2, rel
+
+
+def _solve_riccati(qp):
+    """The transcription's KKT system solved exactly by the backward Riccati recursion.
+
+    Stage constraints are eliminated first (``_condensed_type``). With P_K = 0 and,
+    per stage, the reduced matrices (A, B, Q, S, R): M = R + B'PB,
+    K = M^{-1}(S' + B'PA), P <- Q + A'PA - (S' + B'PA)'K. The forward pass gives
+    nu_k = -K_k x_k; the gap multipliers are the costates lambda_k = grad V_{k+1}(x_{k+1}),
+    the stage-constraint multipliers follow from stationarity in u by least squares.
+    Then up to ``RICCATI_REFINEMENT_STEPS`` rounds of iterative refinement: the KKT
+    residual is solved for a correction with the same factorisation, kept while the
+    componentwise residual shrinks. Returns what ``_solve_qp`` does.
+    """
+    st = qp.stages
+    if st is None:
+        raise RuntimeError("this transcription has no stage form for the Riccati recursion")
+    t0 = time.perf_counter()
+    fac = _RiccatiFactor(st)
+    t1 = time.perf_counter()
+    K, N = fac.K, fac.N
+    nw, nrow = qp.H.shape[0], qp.A.shape[0]
+    nus = [st.types[st.kind[k]]["Cu"].shape for k in range(K)]
+    zq = [np.zeros(nu) for _, nu in nus]
+    zx = [np.zeros(N) for _ in range(K + 1)]
+    ze = [np.zeros(ng) for ng, _ in nus]
+    w, lam = fac.solve(st.x0, zq, zx, [np.zeros(N) for _ in range(K)], ze, nw, nrow)
+    r1, r2, rel = _kkt_residuals(qp, w, lam)
+    history = [rel]
+    for _ in range(RICCATI_REFINEMENT_STEPS):
+        if not np.isfinite(rel) or rel <= 10 * np.finfo(float).eps:
+            break
+        qu = [-r1[st.iu[k]:st.iu[k] + nu] for k, (_, nu) in enumerate(nus)]
+        qx = [np.zeros(N)] + [-r1[st.ix[k]:st.ix[k] + N] for k in range(1, K + 1)]
+        f = [-r2[st.rg[k]:st.rg[k] + N] for k in range(K)]
+        e = [r2[st.rc[k]:st.rc[k] + ng] for k, (ng, _) in enumerate(nus)]
+        dw, dl = fac.solve(np.zeros(N), qu, qx, f, e, nw, nrow)
+        r1n, r2n, reln = _kkt_residuals(qp, w + dw, lam + dl)
+        if not reln < rel:
+            break
+        w, lam, r1, r2, rel = w + dw, lam + dl, r1n, r2n, reln
+        history.append(rel)
+    t2 = time.perf_counter()
+    ok = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(lam)))
+    stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
+             "iter_count": len(history) - 1, "lam": lam, "kkt_residuals": history}
+    return w, stats, t1 - t0, t2 - t1
 
 
 def _stage_rows(qp):

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.riccati_ode import riccati_ode_closed_form
+from ocp.riccati_ode import finite_horizon_reference, riccati_ode_closed_form
 from ocp.simulation import centralized_cost_weight, van_loan_cost
 from ocp.transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
                                equidistributed_grid)
@@ -31,16 +31,23 @@ def format_comparison(res):
              f"decay rate of J_inf - J_T observed {opt['decay_rate_observed']} between the last two "
              f"horizons, {(opt.get('decay_rate_asymptotic') or {}).get('rate')} asymptotically, vs "
              f"predicted {opt['decay_rate_predicted']}")
+    L.append(f"shooting optima not below J_T: {opt.get('shooting_not_below_J_T')}")
+    for o in opt.get("riccati_ode", []):
+        if "closed_form" in o:
+            L.append(f"  J_T at T_f = {o['Tf']:g}: {o['method']} trusted; closed form "
+                     f"{o['closed_form']:.12g}, Hamiltonian steps {o['hamiltonian']:.12g} "
+                     f"({o['hamiltonian_steps']} steps), spread {o['relative_spread']:.1e}")
     return "\n".join(L)
 
 #: Relative agreement with the Riccati ODE that the shooting refinement aims for.
 SHOOTING_TARGET = 1e-6
-#: Largest shooting mesh the refinement tries, and the solver it uses: the exact KKT solve
-#: through CasADi's sparse QR (``kkt-qr``: one factorisation; 0.22 s at 2000 intervals on
-#: paper_3x3 against ipopt's 1.35 s, same optimum to 3e-13). HPIPM's set-up through CasADi
-#: grows about quadratically with the intervals (0.55 s at 200, 87 s at 2000), see README.
+#: Largest shooting mesh the refinement tries, and the solver it uses: the exact KKT solve by
+#: the backward Riccati recursion (``riccati``: linear in the intervals, no CasADi set-up).
+#: CasADi's sparse QR on the KKT (``kkt-qr``) fills beyond memory on the 7 x 7 checkerboard,
+#: and HPIPM's set-up through CasADi grows about quadratically with the intervals (0.55 s at
+#: 200, 87 s at 2000), see README.
 REFINE_MAX_INTERVALS = 8000
-REFINE_SOLVER = "kkt-qr"
+REFINE_SOLVER = "riccati"
 #: Largest K (n+m+m_u)^2 (dense stage blocks of the shooting KKT) the QR refinement is given:
 #: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
 #: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
@@ -184,7 +191,8 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
     J_inf = 0.5 * float(x0 @ ric.P @ x0)
     have = set(available_solvers())
     rows, ode = [], []
-    solvers = [s for s in spec.solvers]
+    # the exact recursion is always one of the rows: it is the refinement's and the ladders' solver
+    solvers = list(spec.solvers) + ([REFINE_SOLVER] if REFINE_SOLVER not in spec.solvers else [])
     rng = np.random.default_rng(12345)
     K_fb = ric.gain
     At = pr.Abar - pr.Bbar @ K_fb
@@ -195,9 +203,13 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
     for Tf in spec.Tf:
         progress(f"horizon T_f = {Tf:g}")
         t0 = time.perf_counter()
-        P0 = riccati_ode_closed_form(pr, ric.P, Tf)
-        J_T = 0.5 * float(x0 @ P0 @ x0)
-        ode.append({"Tf": Tf, "cost": J_T, "seconds": time.perf_counter() - t0})
+        ref = finite_horizon_reference(pr, ric.P, x0, Tf)
+        J_T = ref.cost
+        ode.append({"Tf": Tf, "cost": J_T, "method": ref.method, "closed_form": ref.closed_form,
+                    "hamiltonian": ref.hamiltonian, "hamiltonian_steps": ref.steps,
+                    "hamiltonian_double_steps": ref.hamiltonian_double,
+                    "relative_spread": ref.spread, "relative_uncertainty": ref.uncertainty,
+                    "seconds": time.perf_counter() - t0})
         # cost of the infinite-horizon feedback truncated at Tf must be >= J_T
         _, Gfb = van_loan_cost(At, Mfb, Tf)
         trunc.append({"Tf": Tf, "feedback_cost_truncated": 0.5 * float(x0 @ Gfb @ x0),
@@ -255,11 +267,24 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
         errs = []
         for f in spec.refine:
             meth = Collocation(base * f, spec.degree, spec.collocation)
-            rc, secs = _timed_solve(fh, meth, main, progress)
+            rc, secs = _timed_solve(fh, meth, REFINE_SOLVER, progress)
             row = _row(Tf, rc, J_T, secs)
             row["method"] = f"collocation_{spec.collocation}{spec.degree}"
             rows.append(row)
             errs.append((base * f, abs(rc.cost - J_T) / J_T if rc.success else None))
+            if f == spec.refine[0]:
+                first = rc
+        # the ladder's first mesh again through the scenario's first CasADi plugin
+        cross = None
+        if main != REFINE_SOLVER:
+            rx, secs = _timed_solve(fh, Collocation(base * spec.refine[0], spec.degree,
+                                                    spec.collocation), main, progress)
+            row = _row(Tf, rx, J_T, secs)
+            row["method"] = f"collocation_{spec.collocation}{spec.degree}"
+            rows.append(row)
+            cross = {"solver": main, "intervals": base * spec.refine[0], "status": rx.status,
+                     "relative_difference": (abs(rx.cost - first.cost) / abs(first.cost)
+                                             if rx.success and first.success else None)}
         orders = []
         for (k1, e1), (k2, e2) in zip(errs, errs[1:]):
             if e1 and e2 and e1 > 1e-13 and e2 > 1e-13:
@@ -268,7 +293,8 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
                 orders.append(None)
         order_rows.append({"Tf": Tf, "intervals": [k for k, _ in errs], "relative_errors":
                            [e for _, e in errs], "observed_orders": orders,
-                           "capped_at": spec.collocation_max_intervals if capped else None})
+                           "capped_at": spec.collocation_max_intervals if capped else None,
+                           "solver": REFINE_SOLVER, "cross_check": cross})
     # decay of J_inf - J_T against the predicted rate 2 * slowest closed-loop rate
     Ts = np.array([o["Tf"] for o in ode])
     gaps = np.array([J_inf - o["cost"] for o in ode])
@@ -284,6 +310,12 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
            "max_gap_largest_Tf": float(abs(J_inf - ode[-1]["cost"]) / J_inf),
            "J_T_increasing": bool(all(b >= a - 1e-12 * J_inf for a, b in zip(costs, costs[1:]))),
            "J_T_below_J_inf": bool(all(c <= J_inf * (1 + 1e-12) for c in costs)),
+           # an admissible input cannot beat J_T: a shooting optimum below it by more than the
+           # reference's uncertainty would be a wrong reference or a wrong solve
+           "shooting_not_below_J_T": bool(all(
+               r["cost"] >= r["riccati_ode_cost"] * (1 - max(o["relative_uncertainty"], 1e-12))
+               for r in rows if r["cost"] is not None and r["method"].startswith("multiple_shooting")
+               for o in ode if o["Tf"] == r["Tf"])),
            "decay_rate_predicted": 2 * cl.slowest_rate if cl is not None else None,
            "decay_rate_observed": observed,
            "decay_rate_asymptotic": asymptotic,

@@ -64,9 +64,10 @@ class HorizonSpec:
     degree: int = 3
     collocation: str = "radau"
     refine: tuple = (1, 2, 4)
-    #: finest collocation mesh of a ladder: HPIPM's set-up through CasADi grows ~quadratically
-    #: with the intervals (32 s at 200 Radau-3 intervals on a 4 x 5 grid, measured)
-    collocation_max_intervals: int = 200
+    #: finest collocation mesh of a ladder (solved by the Riccati recursion, linear in the
+    #: intervals: Radau-3 with 800 intervals on checkerboard_7x7 in 1.7 s, measured); the
+    #: cross-check through the first CasADi plugin uses the ladder's coarsest mesh
+    collocation_max_intervals: int = 800
 
 
 @dataclass(frozen=True)

@@ -245,7 +245,15 @@ def _tables(sc, res):
             ("decay rate of J_inf - J_T: last two T_f / asymptotic (Riccati ODE) / predicted 2 sigma",
              f"{_fmt(opt['decay_rate_observed'], '.4g')} / "
              f"{_fmt((opt.get('decay_rate_asymptotic') or {}).get('rate'), '.4g')} / "
-             f"{_fmt(opt['decay_rate_predicted'], '.4g')}")]))
+             f"{_fmt(opt['decay_rate_predicted'], '.4g')}"),
+            ("shooting optima not below J_T (beyond the references' spread)",
+             _fmt(opt.get("shooting_not_below_J_T")))]))
+        if opt.get("riccati_ode") and "closed_form" in opt["riccati_ode"][0]:
+            out.append(("Riccati ODE references", ("T_f", "trusted", "closed form", "Hamiltonian steps",
+                                                   "steps", "relative spread"),
+                        [(o["Tf"], o["method"], _fmt(o["closed_form"], ".12g"),
+                          _fmt(o["hamiltonian"], ".12g"), o["hamiltonian_steps"],
+                          _fmt(o["relative_spread"], ".1e")) for o in opt["riccati_ode"]]))
         out.append(("Analytic vs numerical optima", ("T_f", "method", "intervals", "solver", "status",
                                                      "cost", "Riccati ODE J_T", "rel. gap", "seconds"),
                     [(r["Tf"], r["method"], r["intervals"], r["solver"], r["status"], _fmt(r["cost"], ".10g"),

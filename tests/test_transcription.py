@@ -1,9 +1,14 @@
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from ocp import minimal_psd_riccati
 from ocp.riccati_ode import finite_horizon_value, riccati_ode_radau
+from ocp.assumptions import check_assumptions
 from ocp.transcription import Collocation, FiniteHorizonOCP, MultipleShooting
+
+from .strategies import pattern_problems
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +37,7 @@ def test_J_T_increases_to_J_inf(paper_solved):
     assert Js[-1] == pytest.approx(J_inf, rel=1e-10)
 
 
-@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp", "kkt-qr", "fatrop"])
+@pytest.mark.parametrize("solver", ["hpipm", "ipopt", "osqp", "kkt-qr", "fatrop", "riccati"])
 def test_shooting_solvers_agree_and_converge_h2(paper_solved, solver):
     sc, pr, ric = paper_solved
     Tf = 2.0
@@ -74,6 +79,51 @@ def test_fatrop_collocation_matches_the_kkt_solve(paper_solved, scheme, degree):
     assert r.success and ref.success, (r.status, ref.status)
     assert r.cost == pytest.approx(ref.cost, rel=1e-10)
     assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
+
+
+@pytest.mark.parametrize("method", [Collocation(12, 3, "radau"), Collocation(12, 2, "legendre"),
+                                    MultipleShooting(30, tuple(np.linspace(0, 1, 31) ** 1.7))])
+def test_riccati_recursion_matches_the_sparse_qr_kkt_solve(paper_solved, method):
+    """The stage-wise recursion (stage constraints condensed, multipliers recovered) against
+    CasADi's sparse QR on the assembled KKT system: same point, and both are stationary."""
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 3.0)
+    ref = fh.solve(method, "kkt-qr")
+    r = fh.solve(method, "riccati")
+    assert r.success and ref.success, (r.status, ref.status)
+    assert r.cost == pytest.approx(ref.cost, rel=1e-11)
+    assert np.abs(r.v - ref.v).max() <= 1e-8 * np.abs(ref.v).max()
+    assert np.abs(r.x - ref.x).max() <= 1e-8 * np.abs(ref.x).max()
+    assert r.extra["stationarity"] < 1e-9 and r.dynamics_violation < 1e-12
+
+
+@settings(max_examples=15, deadline=None)
+@given(pattern_problems(max_n=6), st.integers(2, 12))
+def test_riccati_recursion_on_random_graphs_matches_the_closed_form_limit(pr, K):
+    """On random pattern problems the recursion's optimum on a fine graded shooting mesh lies
+    above the Riccati ODE's J_T (closed form) and approaches it at O(h^2)."""
+    d = check_assumptions(pr)
+    assume(d["controllable"].holds and d["observable"].holds)
+    ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    x0 = np.random.default_rng(pr.n + K).uniform(-5, 5, pr.N)
+    J_T = finite_horizon_value(pr, ric.P, x0, 1.0)
+    assume(J_T > 1e-6)
+    fh = FiniteHorizonOCP(pr, x0, 1.0)
+    gaps = []
+    for k in (8 * K, 16 * K):
+        r = fh.solve(MultipleShooting(k), "riccati")
+        assert r.success, r.status
+        gaps.append((r.cost - J_T) / J_T)
+    assert gaps[0] >= gaps[1] >= -1e-12
+    if gaps[1] > 1e-9:
+        assert np.log2(gaps[0] / gaps[1]) == pytest.approx(2.0, abs=0.3)
+
+
+def test_riccati_solver_rejects_options(paper_solved):
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 1.0)
+    with pytest.raises(ValueError, match="takes no options"):
+        fh.solve(MultipleShooting(4), "riccati", {"tol": 1e-3})
 
 
 def test_failed_solver_is_a_failed_row(paper_solved):
