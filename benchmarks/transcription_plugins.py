@@ -1,9 +1,13 @@
 """Benchmark: each CasADi plugin on the 7x7 stripes transcription (T_f = 20, 400 intervals).
 
-Exact-ZOH multiple shooting, x(0) eliminated; the Riccati-ODE closed form as the
-reference, all in one run with BLAS pinned to one thread. Prints set-up and solve
-times (median of --repeat), the status as each solver reported it, the relative
-gap to the Riccati ODE, and the ratio of each total time to the reference's.
+Exact-ZOH multiple shooting, x(0) eliminated; the Riccati ODE in closed form, by exact
+Hamiltonian steps and (``--radau``) by a stiff integrator as the references, all in one
+run with BLAS pinned to one thread. Prints set-up and solve times (median of --repeat),
+the status as each solver reported it, the relative gap to the Riccati ODE, and the
+ratios of each solver's times to the closed form's. ``riccati`` is the exact KKT solve by
+the backward Riccati recursion (numpy, not a CasADi plugin); its "set-up" is the
+factorisation, its "solve" the forward pass and iterative refinement. The assembly of
+the QP (Van Loan exponentials, sparse matrices) is common to all and not counted.
 
     python benchmarks/transcription_plugins.py [--solvers hpipm,ipopt,...] [--repeat 3]
 """
@@ -15,7 +19,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ocp import minimal_psd_riccati
-from ocp.riccati_ode import finite_horizon_value, riccati_ode_radau
+from ocp.riccati_ode import riccati_ode_closed_form, riccati_ode_hamiltonian, riccati_ode_radau
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting, available_solvers
 from scenarios import load_scenario
 
@@ -25,26 +29,39 @@ def main():
     ap.add_argument("--scenario", default="stripes_7x7")
     ap.add_argument("--Tf", type=float, default=20.0)
     ap.add_argument("--intervals", type=int, default=400)
-    ap.add_argument("--solvers", default="hpipm,kkt-qr,ipopt,fatrop,osqp")
+    ap.add_argument("--solvers", default="riccati,hpipm,kkt-qr,ipopt,fatrop,osqp")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--radau", action="store_true", help="also time the Radau integration (minutes)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     pr = sc.problem
     with threadpool_limits(limits=1):
         ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
-        ts = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            J_T = finite_horizon_value(pr, ric.P, sc.xbar0, args.Tf)
-            ts.append(time.perf_counter() - t0)
-        t_ref = float(np.median(ts))
+        x0 = sc.xbar0
+
+        def timed(fun):
+            ts, out = [], None
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                out = fun()
+                ts.append(time.perf_counter() - t0)
+            return out, float(np.median(ts))
+
+        P_c, t_ref = timed(lambda: riccati_ode_closed_form(pr, ric.P, args.Tf))
+        J_T = 0.5 * float(x0 @ P_c @ x0)
         print(f"Riccati ODE closed form: J_T = {J_T:.10g}, {t_ref:.4f} s")
-        t0 = time.perf_counter()
-        P_radau, ok = riccati_ode_radau(pr, args.Tf)
-        t_radau = time.perf_counter() - t0
-        J_radau = 0.5 * float(sc.xbar0 @ P_radau @ sc.xbar0)
-        print(f"Riccati ODE by Radau (stiff, tight tolerances): J_T = {J_radau:.10g} "
-              f"(rel. diff {abs(J_radau - J_T) / J_T:.1e}, {'ok' if ok else 'FAILED'}), {t_radau:.3f} s")
+        (P_h, n_h), t_ham = timed(lambda: riccati_ode_hamiltonian(pr, args.Tf))
+        J_h = 0.5 * float(x0 @ P_h @ x0)
+        print(f"Riccati ODE by {n_h} exact Hamiltonian steps: J_T = {J_h:.10g} "
+              f"(rel. diff {abs(J_h - J_T) / J_T:.1e}), {t_ham:.4f} s = {t_ham / t_ref:.1f} x closed form")
+        t_radau = float("nan")
+        if args.radau:
+            t0 = time.perf_counter()
+            P_radau, ok = riccati_ode_radau(pr, args.Tf)
+            t_radau = time.perf_counter() - t0
+            J_radau = 0.5 * float(x0 @ P_radau @ x0)
+            print(f"Riccati ODE by Radau (stiff, tight tolerances): J_T = {J_radau:.10g} (rel. diff "
+                  f"{abs(J_radau - J_T) / J_T:.1e}, {'ok' if ok else 'FAILED'}), {t_radau:.3f} s")
         fh = FiniteHorizonOCP(pr, sc.xbar0, args.Tf)
         have = set(available_solvers())
         for s in args.solvers.split(","):

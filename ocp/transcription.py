@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.linalg.lapack import dpotrf as _potrf, dpotrs as _potrs
 
 from .errors import PatternbenchError
 from .simulation import van_loan_cost
@@ -190,6 +191,31 @@ class _QP:
         self.stages = stages
 
 
+def _blocks_to_csc(shape, placements):
+    """Sparse matrix from dense blocks: each placement (r0, c0, Bs) puts Bs[i] (or one block
+    Bs for all i) with its top-left corner at (r0[i], c0[i])."""
+    rows, cols, vals = [], [], []
+    for r0, c0, Bs in placements:
+        r0, c0 = np.asarray(r0), np.asarray(c0)
+        if np.ndim(Bs) == 2:      # one block for all: replicate its nonzeros only
+            p, q = np.nonzero(Bs)
+            v = np.asarray(Bs)[p, q]
+            rows.append((r0[:, None] + p[None, :]).ravel())
+            cols.append((c0[:, None] + q[None, :]).ravel())
+            vals.append(np.broadcast_to(v, (len(r0), len(v))).ravel())
+            continue
+        p, q = np.shape(Bs)[1:]
+        rows.append(np.broadcast_to(r0[:, None, None] + np.arange(p)[None, :, None],
+                                    (len(r0), p, q)).ravel())
+        cols.append(np.broadcast_to(c0[:, None, None] + np.arange(q)[None, None, :],
+                                    (len(r0), p, q)).ravel())
+        vals.append(np.asarray(Bs).ravel())
+    M = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=shape)
+    M.eliminate_zeros()
+    return M
+
+
 class FiniteHorizonOCP:
     """Problem (4) on [0, Tf] from xbar0, with free end state (no terminal cost)."""
 
@@ -226,29 +252,14 @@ class FiniteHorizonOCP:
         ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
         # stage k >= 1: [x_k, u_k] is contiguous in w, so its Hessian block is the Van Loan
         # cost matrix G_k itself; stage 0 keeps only its u_0 block (x_0 is eliminated)
-        Hb = sp.block_diag([sp.csc_matrix(Gs[0][N:, N:])] + [sp.csc_matrix(G) for G in Gs[1:]]
-                           + [sp.csc_matrix((N, N))], format="csc")
+        Hb = _blocks_to_csc((nvar, nvar), [(np.array([0]), np.array([0]), Gs[:1, N:, N:]),
+                                           (ix[1:K], ix[1:K], Gs[1:])])
         g = np.zeros(nvar)
         g[:m] = Gs[0][:N, N:].T @ self.xbar0
         c = 0.5 * float(self.xbar0 @ Gs[0][:N, :N] @ self.xbar0)
-        rows, cols, vals = [], [], []
-
-        def put(r0, c0, Bs):   # block Bs[i] at (r0[i], c0[i])
-            Bs = np.broadcast_to(Bs, (len(r0),) + np.shape(Bs)[-2:])
-            p, q = Bs.shape[1:]
-            rows.append((r0[:, None, None] + np.arange(p)[None, :, None]
-                         + np.zeros(q, dtype=int)[None, None, :]).ravel())
-            cols.append((c0[:, None, None] + np.zeros(p, dtype=int)[None, :, None]
-                         + np.arange(q)[None, None, :]).ravel())
-            vals.append(Bs.ravel())
-
         gap = np.arange(K) * N
-        put(gap, iu, Gams)
-        put(gap, ix[1:], -np.eye(N))
-        put(gap[1:], ix[1:K], Phis[1:])
-        A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(K * N, nvar))
-        A.eliminate_zeros()
+        A = _blocks_to_csc((K * N, nvar), [(gap, iu, Gams), (gap, ix[1:], -np.eye(N)),
+                                           (gap[1:], ix[1:K], Phis[1:])])
         b = np.zeros(K * N)
         b[:N] = -Phis[0] @ self.xbar0
 
@@ -297,48 +308,6 @@ class FiniteHorizonOCP:
         ix = [None] + [k * (nu_k + N) - N for k in range(1, K + 1)]
         vpos = lambda k, r: iu[k] + r * m                   # noqa: E731
         Xpos = lambda k, r: iu[k] + d * m + r * N           # noqa: E731
-        H = sp.lil_matrix((nvar, nvar))
-        for k in range(K):
-            for r in range(d):
-                H[vpos(k, r):vpos(k, r) + m, vpos(k, r):vpos(k, r) + m] = h * wq[r] * pr.R
-                H[Xpos(k, r):Xpos(k, r) + N, Xpos(k, r):Xpos(k, r) + N] = h * wq[r] * pr.Qbar
-        g = np.zeros(nvar)
-        # constraints per stage: d*N collocation equations, then N continuity (gap)
-        nrow = K * (d + 1) * N
-        A = sp.lil_matrix((nrow, nvar))
-        b = np.zeros(nrow)
-        row = 0
-        for k in range(K):
-            for r in range(1, d + 1):
-                rs = slice(row, row + N)
-                # sum_j C[j, r] X_j - h (Abar X_r + Bbar v_r) = 0, X_0 = x_k
-                if k == 0:
-                    b[rs] = -C[0, r] * self.xbar0
-                else:
-                    A[rs, ix[k]:ix[k] + N] = C[0, r] * np.eye(N)
-                for j in range(1, d + 1):
-                    blk = C[j, r] * np.eye(N)
-                    if j == r:
-                        blk = blk - h * pr.Abar
-                    A[rs, Xpos(k, j - 1):Xpos(k, j - 1) + N] = blk
-                A[rs, vpos(k, r - 1):vpos(k, r - 1) + m] = -h * pr.Bbar
-                row += N
-            rs = slice(row, row + N)
-            if k == 0:
-                b[rs] = -D[0] * self.xbar0
-            else:
-                A[rs, ix[k]:ix[k] + N] = D[0] * np.eye(N)
-            for j in range(1, d + 1):
-                A[rs, Xpos(k, j - 1):Xpos(k, j - 1) + N] = D[j] * np.eye(N)
-            A[rs, ix[k + 1]:ix[k + 1] + N] = -np.eye(N)
-            row += N
-
-        def unpack(w):
-            tu = np.array([(k + tau[r]) * h for k in range(K) for r in range(d)])
-            V = np.array([w[vpos(k, r):vpos(k, r) + m] for k in range(K) for r in range(d)])
-            X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
-            return tu, V, np.arange(K + 1) * h, X
-
         # stage form (every interval alike): u = [v_1..v_d, X_1..X_d], x_k enters the
         # collocation rows through C[0, r] and the gap through D[0]
         Cx = np.vstack([C[0, r] * np.eye(N) for r in range(1, d + 1)])
@@ -356,11 +325,29 @@ class FiniteHorizonOCP:
                               + [h * wq[r] * pr.Qbar for r in range(d)]))
         typ = {"Q": np.zeros((N, N)), "S": np.zeros((N, nu_k)), "R": Ru, "Fx": D[0] * np.eye(N),
                "Fu": Fu, "Cx": Cx, "Cu": Cu}
+        # constraints per stage: d*N collocation rows (Cx x_k + Cu u_k = 0), then the N gap rows
+        # (Fx x_k + Fu u_k - x_{k+1} = 0); x_0 = xbar0 moves to the right-hand side
+        nrow = K * (d + 1) * N
         first = np.arange(K) * (d + 1) * N
-        stages = _Stages(self.xbar0, [typ], np.zeros(K, dtype=int), np.array(iu),
-                         np.array([-1] + ix[1:]), first, first + d * N)
+        iu, ixa = np.array(iu), np.array([-1] + ix[1:])
+        CF = np.vstack([Cu, Fu])
+        CFx = np.vstack([Cx, D[0] * np.eye(N)])
+        A = _blocks_to_csc((nrow, nvar), [(first, iu, CF), (first[1:], ixa[1:K], CFx),
+                                          (first + d * N, ixa[1:], -np.eye(N))])
+        b = np.zeros(nrow)
+        b[:(d + 1) * N] = -CFx @ self.xbar0
+        H = _blocks_to_csc((nvar, nvar), [(iu, iu, Ru)])
+        g = np.zeros(nvar)
+        stages = _Stages(self.xbar0, [typ], np.zeros(K, dtype=int), iu, ixa, first, first + d * N)
+
+        def unpack(w):
+            tu = np.array([(k + tau[r]) * h for k in range(K) for r in range(d)])
+            V = np.array([w[vpos(k, r):vpos(k, r) + m] for k in range(K) for r in range(d)])
+            X = np.vstack([self.xbar0] + [w[ix[k]:ix[k] + N] for k in range(1, K + 1)])
+            return tu, V, np.arange(K + 1) * h, X
+
         # HPIPM stage form: gap rows last in each stage; collocation rows are "lincon" (ng)
-        return _QP(H.tocsc(), g, 0.0, A.tocsc(), b, [0] + [N] * K, [nu_k] * K + [0],
+        return _QP(H, g, 0.0, A, b, [0] + [N] * K, [nu_k] * K + [0],
                    [d * N] * K + [0], unpack, stages)
 
     def transcribe(self, method):
@@ -554,12 +541,13 @@ class _RiccatiFactor:
             PAB = P @ np.hstack([A, B])
             PA, PB = PAB[:, :N], PAB[:, N:]
             Sux = S.T + B.T @ PA
-            try:
-                cf = sla.cho_factor(R + B.T @ PB)
-            except (np.linalg.LinAlgError, ValueError) as exc:
+            # LAPACK directly: scipy's cho_factor/cho_solve wrappers cost more than the
+            # factorisation at these sizes (measured: 60 % of the recursion)
+            cf, info = _potrf(R + B.T @ PB, lower=False, clean=True)
+            if info != 0 or not np.all(np.isfinite(cf)):
                 raise RuntimeError(f"Riccati recursion: the reduced Hessian of stage {k} is not "
-                                   f"positive definite ({exc})") from None
-            Kk = sla.cho_solve(cf, Sux)
+                                   f"positive definite (LAPACK potrf info {info})")
+            Kk, info = _potrs(cf, Sux, lower=False)
             Pn = Q + A.T @ PA - Sux.T @ Kk
             self.P[k] = (Pn + Pn.T) / 2
             self.chol[k], self.gain[k], self.Sux[k] = cf, Kk, Sux
@@ -576,12 +564,18 @@ class _RiccatiFactor:
         for k in range(K - 1, -1, -1):
             t = st.types[st.kind[k]]
             A, B = self.red[st.kind[k]][:2]
+            y = self.P[k + 1] @ f[k] + ps[k + 1]
+            if t["Cu"].shape[0] == 0:          # no stage constraints (shooting): E = 0, Z = I
+                kff = _potrs(self.chol[k], qu[k] + B.T @ y, lower=False)[0]
+                ps[k] = qx[k] + A.T @ y - self.Sux[k].T @ kff
+                ff[k] = kff
+                continue
             E, Z, Q1, R1 = self.back[st.kind[k]]
-            ue = Q1 @ sla.solve_triangular(R1, e[k], trans="T") if len(e[k]) else np.zeros(Z.shape[0])
+            ue = Q1 @ sla.solve_triangular(R1, e[k], trans="T")
             fk = f[k] + t["Fu"] @ ue
+            y = y + self.P[k + 1] @ (t["Fu"] @ ue)
             Rue = t["R"] @ ue + qu[k]
-            y = self.P[k + 1] @ fk + ps[k + 1]
-            kff = sla.cho_solve(self.chol[k], Z.T @ Rue + B.T @ y)
+            kff = _potrs(self.chol[k], Z.T @ Rue + B.T @ y, lower=False)[0]
             ps[k] = qx[k] + t["S"] @ ue + E.T @ Rue + A.T @ y - self.Sux[k].T @ kff
             ff[k], uoff[k], foff[k] = kff, ue, fk
         w, lam = np.zeros(nw), np.zeros(nrow)
@@ -589,17 +583,20 @@ class _RiccatiFactor:
         for k in range(K):
             t = st.types[st.kind[k]]
             A, B = self.red[st.kind[k]][:2]
-            E, Z, Q1, R1 = self.back[st.kind[k]]
             nu = -self.gain[k] @ xk - ff[k]
-            u = E @ xk + Z @ nu + uoff[k]
-            x = A @ xk + B @ nu + foff[k]
+            ng = t["Cu"].shape[0]
+            if ng == 0:
+                u, x = nu, A @ xk + B @ nu + f[k]
+            else:
+                E, Z, Q1, R1 = self.back[st.kind[k]]
+                u = E @ xk + Z @ nu + uoff[k]
+                x = A @ xk + B @ nu + foff[k]
             w[st.iu[k]:st.iu[k] + len(u)] = u
             w[st.ix[k + 1]:st.ix[k + 1] + N] = x
             # costate = gradient of V_{k+1} at x_{k+1}; an adjoint sweep would amplify
             # rounding like exp(|Abar| T_f)
             lk = self.P[k + 1] @ x + ps[k + 1]
             lam[st.rg[k]:st.rg[k] + N] = lk
-            ng = t["Cu"].shape[0]
             if ng:
                 ru = t["S"].T @ xk + t["R"] @ u + qu[k] + t["Fu"].T @ lk   # = -Cu' mu
                 lam[st.rc[k]:st.rc[k] + ng] = -sla.solve_triangular(R1, Q1.T @ ru)
@@ -607,12 +604,12 @@ class _RiccatiFactor:
         return w, lam
 
 
-def _kkt_residuals(qp, w, lam):
+def _kkt_residuals(qp, w, lam, absH, absA):
     """(-(Hw + g + A'lam), b - Aw) and their size relative to the terms that form them."""
     r1 = -(qp.H @ w + qp.g + qp.A.T @ lam)
     r2 = qp.b - qp.A @ w
-    s1 = abs(qp.H) @ np.abs(w) + np.abs(qp.g) + abs(qp.A.T) @ np.abs(lam)
-    s2 = np.abs(qp.b) + abs(qp.A) @ np.abs(w)
+    s1 = absH @ np.abs(w) + np.abs(qp.g) + absA.T @ np.abs(lam)
+    s2 = np.abs(qp.b) + absA @ np.abs(w)
     rel = max(float(np.max(np.abs(r1) / np.maximum(s1, 1e-300), initial=0.0)),
               float(np.max(np.abs(r2) / np.maximum(s2, 1e-300), initial=0.0)))
     return r1, r2, rel
@@ -643,7 +640,8 @@ def _solve_riccati(qp):
     zx = [np.zeros(N) for _ in range(K + 1)]
     ze = [np.zeros(ng) for ng, _ in nus]
     w, lam = fac.solve(st.x0, zq, zx, [np.zeros(N) for _ in range(K)], ze, nw, nrow)
-    r1, r2, rel = _kkt_residuals(qp, w, lam)
+    absH, absA = abs(qp.H), abs(qp.A)
+    r1, r2, rel = _kkt_residuals(qp, w, lam, absH, absA)
     history = [rel]
     for _ in range(RICCATI_REFINEMENT_STEPS):
         if not np.isfinite(rel) or rel <= 10 * np.finfo(float).eps:
@@ -653,7 +651,7 @@ def _solve_riccati(qp):
         f = [-r2[st.rg[k]:st.rg[k] + N] for k in range(K)]
         e = [r2[st.rc[k]:st.rc[k] + ng] for k, (ng, _) in enumerate(nus)]
         dw, dl = fac.solve(np.zeros(N), qu, qx, f, e, nw, nrow)
-        r1n, r2n, reln = _kkt_residuals(qp, w + dw, lam + dl)
+        r1n, r2n, reln = _kkt_residuals(qp, w + dw, lam + dl, absH, absA)
         if not reln < rel:
             break
         w, lam, r1, r2, rel = w + dw, lam + dl, r1n, r2n, reln
