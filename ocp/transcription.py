@@ -524,95 +524,127 @@ RICCATI_REFINEMENT_STEPS = 3
 
 
 class _RiccatiFactor:
-    """The backward Riccati factorisation of a stage-form KKT system (see ``_solve_riccati``)."""
+    """The backward Riccati factorisation of a stage-form KKT system (see ``_solve_riccati``).
+
+    Every stage must have the same input and stage-constraint sizes (true of both
+    transcriptions). Per stage it keeps P_{k+1}, the gain K_k, the reduced Hessian M_k and
+    the closed loop A_k - B_k K_k, so that a solve is one matrix-vector product per stage
+    in sequence and batched products otherwise.
+    """
 
     def __init__(self, st):
         self.st = st
         self.red, self.back = zip(*(_condensed_type(t) for t in st.types))
+        sizes = {t["Cu"].shape for t in st.types}
+        if len(sizes) != 1:
+            raise RuntimeError("Riccati recursion: stages of different sizes are not supported")
+        (self.ng, self.nu), = sizes
         K = len(st.kind)
         N = st.types[0]["Fx"].shape[0]
-        self.N, self.K = N, K
+        nv = self.red[0][1].shape[1]
+        self.N, self.K, self.nv = N, K, nv
         self.P = np.empty((K + 1, N, N))
         self.P[K] = 0.0
-        self.chol, self.gain, self.Sux = [None] * K, [None] * K, [None] * K
+        self.gain = np.empty((K, nv, N))
+        self.M = np.empty((K, nv, nv))
+        self.Acl = np.empty((K, N, N))
         for k in range(K - 1, -1, -1):
             A, B, Q, S, R = self.red[st.kind[k]]
             P = self.P[k + 1]
             PAB = P @ np.hstack([A, B])
             PA, PB = PAB[:, :N], PAB[:, N:]
             Sux = S.T + B.T @ PA
+            M = R + B.T @ PB
             # LAPACK directly: scipy's cho_factor/cho_solve wrappers cost more than the
             # factorisation at these sizes (measured: 60 % of the recursion)
-            cf, info = _potrf(R + B.T @ PB, lower=False, clean=True)
+            cf, info = _potrf(M, lower=False, clean=True)
             if info != 0 or not np.all(np.isfinite(cf)):
                 raise RuntimeError(f"Riccati recursion: the reduced Hessian of stage {k} is not "
                                    f"positive definite (LAPACK potrf info {info})")
-            Kk, info = _potrs(cf, Sux, lower=False)
+            Kk = _potrs(cf, Sux, lower=False)[0]
             Pn = Q + A.T @ PA - Sux.T @ Kk
             self.P[k] = (Pn + Pn.T) / 2
-            self.chol[k], self.gain[k], self.Sux[k] = cf, Kk, Sux
+            self.gain[k], self.M[k], self.Acl[k] = Kk, M, A - B @ Kk
+        self.B = np.stack([r[1] for r in self.red])[st.kind]
 
     def solve(self, x0, qu, qx, f, e, nw, nrow):
-        """The stage LQ problem with x_0 = x0, linear cost terms qu[k]'u_k and qx[k]'x_k
-        (k = 1..K), dynamics x_{k+1} = Fx x_k + Fu u_k + f[k] and stage constraints
-        Cx x_k + Cu u_k = e[k]; returns (w, lambda) in the assembled order."""
+        """The stage LQ problem with x_0 = x0, linear cost terms qu[k]'u_k (K x nu) and
+        qx[k]'x_k (K+1 x N, row 0 unused), dynamics x_{k+1} = Fx x_k + Fu u_k + f[k] and
+        stage constraints Cx x_k + Cu u_k = e[k] (K x ng); returns (w, lambda) in the
+        assembled order."""
         st, N, K = self.st, self.N, self.K
-        # affine part p_k of the value function V_k(x) = 1/2 x'P_k x + p_k'x, and feedforwards
-        ps = [None] * (K + 1)
-        ps[K] = qx[K]
-        ff, uoff, foff = [None] * K, [None] * K, [None] * K
+        # the reduced stage problem's linear terms, offsets and input shifts u_e (Cu u_e = e)
+        qxh, fh = qx[:K].copy(), f.copy()
+        rh = qu.copy() if self.ng == 0 else np.empty((K, self.nv))
+        ue = np.zeros((K, self.nu))
+        for ti, t in enumerate(st.types):
+            if self.ng == 0:
+                break
+            idx = np.flatnonzero(st.kind == ti)
+            E, Z, Q1, R1 = self.back[ti]
+            ue[idx] = e[idx] @ (Q1 @ np.linalg.inv(R1).T).T
+            Rue = ue[idx] @ t["R"].T + qu[idx]
+            qxh[idx] = qx[idx] + ue[idx] @ t["S"].T + Rue @ E
+            rh[idx] = Rue @ Z
+            fh[idx] = f[idx] + ue[idx] @ t["Fu"].T
+        # affine part of V_k(x) = 1/2 x'P_k x + p_k'x: p_k = Acl_k'(P_{k+1} fh_k + p_{k+1})
+        # + qxh_k - K_k' rh_k, one product per stage in sequence
+        a = np.einsum("kij,kj->ki", self.P[1:], fh)
+        c = qxh - np.einsum("kji,kj->ki", self.gain, rh)
+        p = np.empty((K + 1, N))
+        p[K] = qx[K]
         for k in range(K - 1, -1, -1):
-            t = st.types[st.kind[k]]
-            A, B = self.red[st.kind[k]][:2]
-            y = self.P[k + 1] @ f[k] + ps[k + 1]
-            if t["Cu"].shape[0] == 0:          # no stage constraints (shooting): E = 0, Z = I
-                kff = _potrs(self.chol[k], qu[k] + B.T @ y, lower=False)[0]
-                ps[k] = qx[k] + A.T @ y - self.Sux[k].T @ kff
-                ff[k] = kff
-                continue
-            E, Z, Q1, R1 = self.back[st.kind[k]]
-            ue = Q1 @ sla.solve_triangular(R1, e[k], trans="T")
-            fk = f[k] + t["Fu"] @ ue
-            y = y + self.P[k + 1] @ (t["Fu"] @ ue)
-            Rue = t["R"] @ ue + qu[k]
-            kff = _potrs(self.chol[k], Z.T @ Rue + B.T @ y, lower=False)[0]
-            ps[k] = qx[k] + t["S"] @ ue + E.T @ Rue + A.T @ y - self.Sux[k].T @ kff
-            ff[k], uoff[k], foff[k] = kff, ue, fk
-        w, lam = np.zeros(nw), np.zeros(nrow)
-        xk = x0
+            p[k] = self.Acl[k].T @ (p[k + 1] + a[k]) + c[k]
+        y = a + p[1:]
+        kff = np.linalg.solve(self.M, (rh + np.einsum("kji,kj->ki", self.B, y))[..., None])[..., 0]
+        # forward: x_{k+1} = Acl_k x_k + fh_k - B_k kff_k
+        off = fh - np.einsum("kij,kj->ki", self.B, kff)
+        X = np.empty((K + 1, N))
+        X[0] = x0
         for k in range(K):
-            t = st.types[st.kind[k]]
-            A, B = self.red[st.kind[k]][:2]
-            nu = -self.gain[k] @ xk - ff[k]
-            ng = t["Cu"].shape[0]
-            if ng == 0:
-                u, x = nu, A @ xk + B @ nu + f[k]
-            else:
-                E, Z, Q1, R1 = self.back[st.kind[k]]
-                u = E @ xk + Z @ nu + uoff[k]
-                x = A @ xk + B @ nu + foff[k]
-            w[st.iu[k]:st.iu[k] + len(u)] = u
-            w[st.ix[k + 1]:st.ix[k + 1] + N] = x
-            # costate = gradient of V_{k+1} at x_{k+1}; an adjoint sweep would amplify
-            # rounding like exp(|Abar| T_f)
-            lk = self.P[k + 1] @ x + ps[k + 1]
-            lam[st.rg[k]:st.rg[k] + N] = lk
-            if ng:
-                ru = t["S"].T @ xk + t["R"] @ u + qu[k] + t["Fu"].T @ lk   # = -Cu' mu
-                lam[st.rc[k]:st.rc[k] + ng] = -sla.solve_triangular(R1, Q1.T @ ru)
-            xk = x
+            X[k + 1] = self.Acl[k] @ X[k] + off[k]
+        nu = -np.einsum("kij,kj->ki", self.gain, X[:K]) - kff
+        # costates = gradients of V_{k+1} at x_{k+1}; an adjoint sweep would amplify
+        # rounding like exp(|Abar| T_f)
+        lk = np.einsum("kij,kj->ki", self.P[1:], X[1:]) + p[1:]
+        if self.ng == 0:
+            U = nu
+        else:
+            U = np.empty((K, self.nu))
+        mu = np.empty((K, self.ng))
+        for ti, t in enumerate(st.types):
+            if self.ng == 0:
+                break
+            idx = np.flatnonzero(st.kind == ti)
+            E, Z, Q1, R1 = self.back[ti]
+            U[idx] = X[idx] @ E.T + nu[idx] @ Z.T + ue[idx]
+            ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + qu[idx] + lk[idx] @ t["Fu"]  # = -Cu' mu
+            mu[idx] = -ru @ (np.linalg.solve(R1, Q1.T)).T
+        w, lam = np.zeros(nw), np.zeros(nrow)
+        w[st.iu[:, None] + np.arange(self.nu)] = U
+        w[st.ix[1:, None] + np.arange(N)] = X[1:]
+        lam[st.rg[:, None] + np.arange(N)] = lk
+        if self.ng:
+            lam[st.rc[:, None] + np.arange(self.ng)] = mu
         return w, lam
 
 
-def _kkt_residuals(qp, w, lam, absH, absA):
-    """(-(Hw + g + A'lam), b - Aw) and their size relative to the terms that form them."""
+def _kkt_residuals(qp, w, lam, scale=None):
+    """(-(Hw + g + A'lam), b - Aw), their largest size relative to ``scale``, and ``scale``.
+
+    ``scale`` (default: from this point) is the size of the terms that form each residual,
+    |H||w| + |g| + |A'||lam| and |b| + |A||w|: a componentwise backward error. Refinement
+    steps reuse the first point's scale (it changes by the corrections only).
+    """
     r1 = -(qp.H @ w + qp.g + qp.A.T @ lam)
     r2 = qp.b - qp.A @ w
-    s1 = absH @ np.abs(w) + np.abs(qp.g) + absA.T @ np.abs(lam)
-    s2 = np.abs(qp.b) + absA @ np.abs(w)
-    rel = max(float(np.max(np.abs(r1) / np.maximum(s1, 1e-300), initial=0.0)),
-              float(np.max(np.abs(r2) / np.maximum(s2, 1e-300), initial=0.0)))
-    return r1, r2, rel
+    if scale is None:
+        absA = abs(qp.A)
+        scale = (np.maximum(abs(qp.H) @ np.abs(w) + np.abs(qp.g) + absA.T @ np.abs(lam), 1e-300),
+                 np.maximum(np.abs(qp.b) + absA @ np.abs(w), 1e-300))
+    rel = max(float(np.max(np.abs(r1) / scale[0], initial=0.0)),
+              float(np.max(np.abs(r2) / scale[1], initial=0.0)))
+    return r1, r2, rel, scale
 
 
 def _solve_riccati(qp):
@@ -633,25 +665,23 @@ def _solve_riccati(qp):
     t0 = time.perf_counter()
     fac = _RiccatiFactor(st)
     t1 = time.perf_counter()
-    K, N = fac.K, fac.N
+    K, N, nu, ng = fac.K, fac.N, fac.nu, fac.ng
     nw, nrow = qp.H.shape[0], qp.A.shape[0]
-    nus = [st.types[st.kind[k]]["Cu"].shape for k in range(K)]
-    zq = [np.zeros(nu) for _, nu in nus]
-    zx = [np.zeros(N) for _ in range(K + 1)]
-    ze = [np.zeros(ng) for ng, _ in nus]
-    w, lam = fac.solve(st.x0, zq, zx, [np.zeros(N) for _ in range(K)], ze, nw, nrow)
-    absH, absA = abs(qp.H), abs(qp.A)
-    r1, r2, rel = _kkt_residuals(qp, w, lam, absH, absA)
+    iu = st.iu[:, None] + np.arange(nu)
+    ix = st.ix[1:, None] + np.arange(N)
+    rg = st.rg[:, None] + np.arange(N)
+    rc = st.rc[:, None] + np.arange(ng)
+    w, lam = fac.solve(st.x0, np.zeros((K, nu)), np.zeros((K + 1, N)), np.zeros((K, N)),
+                       np.zeros((K, ng)), nw, nrow)
+    r1, r2, rel, scale = _kkt_residuals(qp, w, lam)
     history = [rel]
     for _ in range(RICCATI_REFINEMENT_STEPS):
         if not np.isfinite(rel) or rel <= 10 * np.finfo(float).eps:
             break
-        qu = [-r1[st.iu[k]:st.iu[k] + nu] for k, (_, nu) in enumerate(nus)]
-        qx = [np.zeros(N)] + [-r1[st.ix[k]:st.ix[k] + N] for k in range(1, K + 1)]
-        f = [-r2[st.rg[k]:st.rg[k] + N] for k in range(K)]
-        e = [r2[st.rc[k]:st.rc[k] + ng] for k, (ng, _) in enumerate(nus)]
-        dw, dl = fac.solve(np.zeros(N), qu, qx, f, e, nw, nrow)
-        r1n, r2n, reln = _kkt_residuals(qp, w + dw, lam + dl, absH, absA)
+        qx = np.zeros((K + 1, N))
+        qx[1:] = -r1[ix]
+        dw, dl = fac.solve(np.zeros(N), -r1[iu], qx, -r2[rg], r2[rc], nw, nrow)
+        r1n, r2n, reln, _ = _kkt_residuals(qp, w + dw, lam + dl, scale)
         if not reln < rel:
             break
         w, lam, r1, r2, rel = w + dw, lam + dl, r1n, r2n, reln

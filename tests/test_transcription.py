@@ -28,6 +28,22 @@ def test_riccati_ode_closed_form_against_radau(paper_solved, Tf):
     assert finite_horizon_value(pr, ric.P, sc.xbar0, Tf) == pytest.approx(J_radau, rel=1e-9)
 
 
+@pytest.mark.parametrize("Tf", [0.5, 3.0, 12.0])
+def test_riccati_ode_hamiltonian_steps_against_radau(paper_solved, Tf):
+    """The exact Hamiltonian steps (no P^-) against the stiff integration, and the reference
+    that chooses between them and the closed form."""
+    from ocp.riccati_ode import finite_horizon_reference, riccati_ode_hamiltonian
+    sc, pr, ric = paper_solved
+    P_rad, ok = riccati_ode_radau(pr, Tf)
+    assert ok
+    P_h, n = riccati_ode_hamiltonian(pr, Tf)
+    assert n >= Tf * np.linalg.norm(pr.Abar, 1)
+    np.testing.assert_allclose(P_h, P_rad, rtol=0, atol=1e-8 * np.abs(P_rad).max())
+    ref = finite_horizon_reference(pr, ric.P, sc.xbar0, Tf)
+    assert ref.method == "closed_form" and ref.spread < 1e-10
+    assert ref.cost == pytest.approx(0.5 * sc.xbar0 @ P_rad @ sc.xbar0, rel=1e-9)
+
+
 def test_J_T_increases_to_J_inf(paper_solved):
     sc, pr, ric = paper_solved
     J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
