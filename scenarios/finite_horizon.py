@@ -52,6 +52,9 @@ REFINE_SOLVER = "riccati"
 #: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
 #: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
 REFINE_MAX_KKT_BLOCKS = 4.0e7
+#: Largest collocation mesh re-solved by the first CasADi plugin as a cross-check of the
+#: recursion (HPIPM's set-up: ~60 s at 100 Radau-3 intervals on the 7 x 7 grids, measured).
+CROSS_CHECK_MAX_INTERVALS = 50
 
 
 def _row(Tf, res, J_T, seconds):
@@ -274,15 +277,22 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
             errs.append((base * f, abs(rc.cost - J_T) / J_T if rc.success else None))
             if f == spec.refine[0]:
                 first = rc
-        # the ladder's first mesh again through the scenario's first CasADi plugin
+        # one collocation mesh again through the scenario's first CasADi plugin (at most
+        # CROSS_CHECK_MAX_INTERVALS: HPIPM's set-up grows ~quadratically with the intervals)
         cross = None
         if main != REFINE_SOLVER:
-            rx, secs = _timed_solve(fh, Collocation(base * spec.refine[0], spec.degree,
-                                                    spec.collocation), main, progress)
+            kx = min(base * spec.refine[0], CROSS_CHECK_MAX_INTERVALS)
+            meth = Collocation(kx, spec.degree, spec.collocation)
+            if kx != base * spec.refine[0]:
+                first, secs = _timed_solve(fh, meth, REFINE_SOLVER, progress)
+                row = _row(Tf, first, J_T, secs)
+                row["method"] = f"collocation_{spec.collocation}{spec.degree}"
+                rows.append(row)
+            rx, secs = _timed_solve(fh, meth, main, progress)
             row = _row(Tf, rx, J_T, secs)
             row["method"] = f"collocation_{spec.collocation}{spec.degree}"
             rows.append(row)
-            cross = {"solver": main, "intervals": base * spec.refine[0], "status": rx.status,
+            cross = {"solver": main, "intervals": kx, "status": rx.status,
                      "relative_difference": (abs(rx.cost - first.cost) / abs(first.cost)
                                              if rx.success and first.success else None)}
         orders = []

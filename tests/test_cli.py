@@ -200,7 +200,19 @@ def test_collocation_ladder_capped(tmp_path):
     out = tmp_path / "o"
     assert main(["run", str(f), "--out", str(out), "--quiet", "--no-report",
                  "--sections", "core,finite_horizon"]) == 0
-    row = json.loads((out / "results.json").read_text())["optimality"]["collocation_orders"][0]
+    res = json.loads((out / "results.json").read_text())
+    opt = res["optimality"]
+    row = opt["collocation_orders"][0]
     assert row["intervals"] == [4, 8, 16] and row["capped_at"] == 16   # 80 uncapped
     e = row["relative_errors"]
     assert e[0] > e[1] > e[2]
+    # the ladder runs on the recursion; HPIPM (the first plugin) re-solves its coarsest mesh
+    assert row["solver"] == "riccati"
+    cross = row["cross_check"]
+    assert cross["solver"] == "hpipm" and cross["status"] == "solved"
+    assert cross["relative_difference"] < 1e-8
+    # both Riccati-ODE evaluations are kept, and no shooting optimum lies below J_T
+    ref = opt["riccati_ode"][0]
+    assert ref["method"] in ("closed_form", "hamiltonian") and ref["relative_spread"] < 1e-9
+    assert opt["shooting_not_below_J_T"] is True
+    assert {r["solver"] for r in res["finite_horizon"]} >= {"hpipm", "riccati"}
