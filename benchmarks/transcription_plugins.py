@@ -36,7 +36,6 @@ def main():
     sc = load_scenario(args.scenario)
     pr = sc.problem
     with threadpool_limits(limits=1):
-        ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
         x0 = sc.xbar0
 
         def timed(fun):
@@ -47,9 +46,11 @@ def main():
                 ts.append(time.perf_counter() - t0)
             return out, float(np.median(ts))
 
+        ric, t_are = timed(lambda: minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R))
         P_c, t_ref = timed(lambda: riccati_ode_closed_form(pr, ric.P, args.Tf))
         J_T = 0.5 * float(x0 @ P_c @ x0)
-        print(f"Riccati ODE closed form: J_T = {J_T:.10g}, {t_ref:.4f} s")
+        print(f"Riccati ODE closed form: J_T = {J_T:.10g}, {t_ref:.4f} s (it needs P-: "
+              f"{t_are:.3f} s more, {(t_are + t_ref) / t_ref:.0f} x)")
         (P_h, n_h), t_ham = timed(lambda: riccati_ode_hamiltonian(pr, args.Tf))
         J_h = 0.5 * float(x0 @ P_h @ x0)
         print(f"Riccati ODE by {n_h} exact Hamiltonian steps: J_T = {J_h:.10g} "
@@ -77,6 +78,7 @@ def main():
             tot = np.median(setups) + np.median(solves)
             print(f"{s:8s} setup {np.median(setups):8.3f} s  solve {np.median(solves):8.3f} s  "
                   f"total/ref {tot / t_ref:9.1f}  solve/ref {np.median(solves) / t_ref:8.1f}  "
+                  f"total/hamiltonian {tot / t_ham:8.2f}  total/(ref+P-) {tot / (t_ref + t_are):8.2f}  "
                   f"solve/radau {np.median(solves) / t_radau:7.2f}  "
                   f"gap {gap:.2e}  status {r.status} ({r.solver_status})", flush=True)
 

@@ -567,6 +567,13 @@ class _RiccatiFactor:
             self.gain[k], self.M[k], self.Acl[k] = Kk, M, A - B @ Kk
         self.B = np.stack([r[1] for r in self.red])[st.kind]
 
+    def _constrained_types(self):
+        """(stage indices, stage type, (E, Z, Q1, R1)) of every type with stage constraints."""
+        if self.ng == 0:
+            return
+        for ti, t in enumerate(self.st.types):
+            yield np.flatnonzero(self.st.kind == ti), t, self.back[ti]
+
     def solve(self, x0, qu, qx, f, e, nw, nrow):
         """The stage LQ problem with x_0 = x0, linear cost terms qu[k]'u_k (K x nu) and
         qx[k]'x_k (K+1 x N, row 0 unused), dynamics x_{k+1} = Fx x_k + Fu u_k + f[k] and
@@ -577,11 +584,7 @@ class _RiccatiFactor:
         qxh, fh = qx[:K].copy(), f.copy()
         rh = qu.copy() if self.ng == 0 else np.empty((K, self.nv))
         ue = np.zeros((K, self.nu))
-        for ti, t in enumerate(st.types):
-            if self.ng == 0:
-                break
-            idx = np.flatnonzero(st.kind == ti)
-            E, Z, Q1, R1 = self.back[ti]
+        for idx, t, (E, Z, Q1, R1) in self._constrained_types():
             ue[idx] = e[idx] @ (Q1 @ np.linalg.inv(R1).T).T
             Rue = ue[idx] @ t["R"].T + qu[idx]
             qxh[idx] = qx[idx] + ue[idx] @ t["S"].T + Rue @ E
@@ -612,11 +615,7 @@ class _RiccatiFactor:
         else:
             U = np.empty((K, self.nu))
         mu = np.empty((K, self.ng))
-        for ti, t in enumerate(st.types):
-            if self.ng == 0:
-                break
-            idx = np.flatnonzero(st.kind == ti)
-            E, Z, Q1, R1 = self.back[ti]
+        for idx, t, (E, Z, Q1, R1) in self._constrained_types():
             U[idx] = X[idx] @ E.T + nu[idx] @ Z.T + ue[idx]
             ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + qu[idx] + lk[idx] @ t["Fu"]  # = -Cu' mu
             mu[idx] = -ru @ (np.linalg.solve(R1, Q1.T)).T
