@@ -167,6 +167,7 @@ def _perturbation_check(fh, res, rng, n_trials=8):
     cost0 = 0.5 * w0 @ (qp.H @ w0) + qp.g @ w0 + qp.c
     # the exact ZOH maps of each interval: x_{k+1} = Phi_k x_k + Gam_k u_k
     Phis, Gams = qp.Phis, qp.Gams
+    absA = abs(qp.A)
     worst, worst_violation = np.inf, 0.0
     for _ in range(n_trials if K > 1 else 0):
         scale = rng.choice([1e-3, 1e-1, 1.0]) * (np.abs(res.v).max() + 1e-12)
@@ -177,9 +178,11 @@ def _perturbation_check(fh, res, rng, n_trials=8):
             w[iu[k]:iu[k] + m] = V[k]
             xk = Phis[k] @ xk + Gams[k] @ V[k]
             w[ix[k]:ix[k] + N] = xk
-        # admissible by construction; confirm against the constraint rows themselves
-        worst_violation = max(worst_violation, float(np.abs(qp.A @ w - qp.b).max()
-                                                     / max(1.0, np.abs(qp.b).max())))
+        # admissible by construction; confirm against the constraint rows themselves,
+        # componentwise against the size of their terms (on unstable open loops the perturbed
+        # states grow by e^{|Abar| T_f}, and so does the rounding of the propagation)
+        worst_violation = max(worst_violation, float(np.max(
+            np.abs(qp.A @ w - qp.b) / np.maximum(absA @ np.abs(w) + np.abs(qp.b), 1e-300))))
         c = 0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c
         worst = min(worst, (c - cost0) / abs(cost0))
     if worst_violation > 1e-8:
