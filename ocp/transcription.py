@@ -396,7 +396,8 @@ class FiniteHorizonOCP:
         return FiniteHorizonResult(name, solver, K, status, sstat, cost if status == "solved" else None,
                                    tu, V, tx, X, viol, t_setup, t_solve, stats.get("iter_count"),
                                    {"candidate_cost": cost, "stationarity": stat_res,
-                                    "grid": getattr(method, "grid", None)})
+                                    "grid": getattr(method, "grid", None),
+                                    "kkt_residuals": stats.get("kkt_residuals")})
 
 
 def _casadi_sparse(M):
@@ -518,8 +519,8 @@ def _condensed_type(t):
 
 
 #: Iterative refinement of the recursion's KKT solution: at most this many correction
-#: solves, each reusing the factorisation (on the 7 x 7 checkerboard, |P| ~ 1e8, one pass
-#: leaves a stationarity residual of 1e-6 relative; measured).
+#: solves, each reusing the factorisation (on the 7 x 7 checkerboard, |P-| = 3e7, one pass
+#: leaves a componentwise KKT residual up to 1.2e-7 and 1-2 corrections 4e-16; measured).
 RICCATI_REFINEMENT_STEPS = 3
 
 

@@ -53,7 +53,7 @@ REFINE_SOLVER = "riccati"
 #: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
 REFINE_MAX_KKT_BLOCKS = 4.0e7
 #: Largest collocation mesh re-solved by the first CasADi plugin as a cross-check of the
-#: recursion (HPIPM's set-up: ~60 s at 100 Radau-3 intervals on the 7 x 7 grids, measured).
+#: recursion (HPIPM: 17-48 s at 50 Radau-3 intervals on the 7 x 7 grids, measured).
 CROSS_CHECK_MAX_INTERVALS = 50
 
 

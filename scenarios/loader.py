@@ -65,7 +65,7 @@ class HorizonSpec:
     collocation: str = "radau"
     refine: tuple = (1, 2, 4)
     #: finest collocation mesh of a ladder (solved by the Riccati recursion, linear in the
-    #: intervals: Radau-3 with 800 intervals on checkerboard_7x7 in 1.7 s, measured); the
+    #: intervals: Radau-3 with 800 intervals on checkerboard_7x7 in 0.9 s, measured); the
     #: cross-check through the first CasADi plugin uses the ladder's coarsest mesh
     collocation_max_intervals: int = 800
 
