@@ -111,7 +111,8 @@ class FiniteHorizonReference:
     steps : int
         n.
     spread : float
-        |closed_form - hamiltonian| / cost: how far the two methods are apart.
+        |closed_form - hamiltonian| / cost: how far the two methods are apart (NaN if the
+        steps failed: the closed form is then used unchecked).
     uncertainty : float
         Relative error bound used for the trusted value: the spread if the closed form
         is trusted (the steps confirm it that far), else the steps' own n-vs-2n spread.
@@ -136,9 +137,15 @@ def finite_horizon_reference(problem, P_minus, xbar0, Tf):
     (the cancellation in P^- - Delta) and the n-step value is used.
     """
     c = 0.5 * float(xbar0 @ riccati_ode_closed_form(problem, P_minus, Tf) @ xbar0)
-    P1, n = riccati_ode_hamiltonian(problem, Tf)
-    h1 = 0.5 * float(xbar0 @ P1 @ xbar0)
-    h2 = 0.5 * float(xbar0 @ riccati_ode_hamiltonian(problem, Tf, 2 * n)[0] @ xbar0) if n else h1
+    try:
+        P1, n = riccati_ode_hamiltonian(problem, Tf)
+        h1 = 0.5 * float(xbar0 @ P1 @ xbar0)
+        h2 = 0.5 * float(xbar0 @ riccati_ode_hamiltonian(problem, Tf, 2 * n)[0] @ xbar0) if n else h1
+    except np.linalg.LinAlgError:    # a step's E11 + E12 P singular: no second value
+        h1 = h2 = np.nan
+        n = 0
+    if not (np.isfinite(h1) and np.isfinite(h2)):
+        return FiniteHorizonReference(c, "closed_form", c, h1, h2, n, np.nan, np.nan)
     scale = max(abs(c), abs(h1), 1e-300)
     own = abs(h1 - h2)
     use_h = abs(c - h1) > max(10 * own, 1e-10 * scale)

@@ -326,7 +326,8 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
            # an admissible input cannot beat J_T: a shooting optimum below it by more than the
            # reference's uncertainty would be a wrong reference or a wrong solve
            "shooting_not_below_J_T": bool(all(
-               r["cost"] >= r["riccati_ode_cost"] * (1 - max(o["relative_uncertainty"], 1e-12))
+               r["cost"] >= r["riccati_ode_cost"] * (1 - max(np.nan_to_num(o["relative_uncertainty"]),
+                                                             1e-12))
                for r in rows if r["cost"] is not None and r["method"].startswith("multiple_shooting")
                for o in ode if o["Tf"] == r["Tf"])),
            "decay_rate_predicted": 2 * cl.slowest_rate if cl is not None else None,

@@ -44,6 +44,19 @@ def test_riccati_ode_hamiltonian_steps_against_radau(paper_solved, Tf):
     assert ref.cost == pytest.approx(0.5 * sc.xbar0 @ P_rad @ sc.xbar0, rel=1e-9)
 
 
+def test_reference_falls_back_to_the_closed_form_when_the_steps_fail(paper_solved, monkeypatch):
+    import ocp.riccati_ode as ro
+    sc, pr, ric = paper_solved
+
+    def singular(*args, **kwargs):
+        raise np.linalg.LinAlgError("Singular matrix")
+    monkeypatch.setattr(ro, "riccati_ode_hamiltonian", singular)
+    ref = ro.finite_horizon_reference(pr, ric.P, sc.xbar0, 2.0)
+    assert ref.method == "closed_form" and np.isnan(ref.spread) and np.isnan(ref.hamiltonian)
+    assert ref.cost == ref.closed_form == pytest.approx(
+        0.5 * sc.xbar0 @ ro.riccati_ode_closed_form(pr, ric.P, 2.0) @ sc.xbar0, rel=1e-15)
+
+
 def test_J_T_increases_to_J_inf(paper_solved):
     sc, pr, ric = paper_solved
     J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
