@@ -5,6 +5,10 @@ The problem is kept apart from its transcription (rockit style)::
     fh = FiniteHorizonOCP(problem, xbar0, Tf)
     res = fh.solve(MultipleShooting(intervals=400), solver="hpipm")
 
+``solver`` is a CasADi QP plugin (``hpipm``, ``qpoases``, ``osqp``, ``proxqp``, ``daqp``),
+an NLP plugin (``ipopt``, ``fatrop``), ``kkt-qr`` (CasADi's sparse QR on the KKT system)
+or ``riccati`` (the KKT system factorised by the backward Riccati recursion in numpy).
+
 Both transcriptions are linear-quadratic, so each is assembled numerically
 as a sparse QP in the stage order HPIPM expects, [u_0, x_1, u_1, x_2, ...],
 with xbar(0) eliminated (it enters the first gap as a constant). Every
@@ -46,7 +50,7 @@ STATIONARITY_TOL = 1e-6
 
 
 def available_solvers():
-    """Solvers whose CasADi plugin loads on this machine."""
+    """Solvers whose CasADi plugin loads on this machine, and the numpy recursion (always)."""
     out = [s for s in QP_SOLVERS if ca.has_conic(s)]
     out += [s for s in NLP_SOLVERS if ca.has_nlpsol(s)]
     out += [s for s in KKT_SOLVERS if ca.has_linsol(s.split("-", 1)[1])]
