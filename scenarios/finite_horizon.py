@@ -270,31 +270,27 @@ def finite_horizon_section(sc, ric, cl, progress=lambda m: None, refine=True):
         capped = base * fine > spec.collocation_max_intervals
         if capped:   # keep the ladder's ratios, shrink its meshes to the cap
             base = max(spec.collocation_max_intervals // fine, 2)
-        errs = []
-        for f in spec.refine:
-            meth = Collocation(base * f, spec.degree, spec.collocation)
-            rc, secs = _timed_solve(fh, meth, REFINE_SOLVER, progress)
+        def collocation_row(K, solver):
+            rc, secs = _timed_solve(fh, Collocation(K, spec.degree, spec.collocation), solver,
+                                    progress)
             row = _row(Tf, rc, J_T, secs)
             row["method"] = f"collocation_{spec.collocation}{spec.degree}"
             rows.append(row)
+            return rc
+
+        errs, first = [], None
+        for f in spec.refine:
+            rc = collocation_row(base * f, REFINE_SOLVER)
             errs.append((base * f, abs(rc.cost - J_T) / J_T if rc.success else None))
-            if f == spec.refine[0]:
-                first = rc
+            first = first or rc
         # one collocation mesh again through the scenario's first CasADi plugin (at most
         # CROSS_CHECK_MAX_INTERVALS: HPIPM's set-up grows ~quadratically with the intervals)
         cross = None
         if main != REFINE_SOLVER:
             kx = min(base * spec.refine[0], CROSS_CHECK_MAX_INTERVALS)
-            meth = Collocation(kx, spec.degree, spec.collocation)
             if kx != base * spec.refine[0]:
-                first, secs = _timed_solve(fh, meth, REFINE_SOLVER, progress)
-                row = _row(Tf, first, J_T, secs)
-                row["method"] = f"collocation_{spec.collocation}{spec.degree}"
-                rows.append(row)
-            rx, secs = _timed_solve(fh, meth, main, progress)
-            row = _row(Tf, rx, J_T, secs)
-            row["method"] = f"collocation_{spec.collocation}{spec.degree}"
-            rows.append(row)
+                first = collocation_row(kx, REFINE_SOLVER)
+            rx = collocation_row(kx, main)
             cross = {"solver": main, "intervals": kx, "status": rx.status,
                      "relative_difference": (abs(rx.cost - first.cost) / abs(first.cost)
                                              if rx.success and first.success else None)}
