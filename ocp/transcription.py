@@ -88,13 +88,16 @@ class MultipleShooting:
         return g * Tf
 
 
-def equidistributed_grid(t, density, intervals):
+def equidistributed_grid(t, density, intervals, step_tolerance=0.0):
     """Breakpoints (fractions of [t_0, t_end]) that give every interval the same int density dt.
 
     ``density`` > 0 is sampled at the increasing times ``t`` and integrated with
     the trapezoidal rule; for piecewise-constant controls the local cost error
     on an interval of length h is ~ h^3 |v'|^2, which the density |v'|^{2/3}
-    equidistributes (de Boor's criterion). Returns a tuple for
+    equidistributes (de Boor's criterion). With ``step_tolerance`` > 0, each run of
+    consecutive steps whose largest and smallest differ by at most that factor is made
+    uniform (same breakpoints at its ends, same number of steps): exact shooting then
+    needs one matrix exponential per run instead of one per step. Returns a tuple for
     :class:`MultipleShooting`.
     """
     t = np.asarray(t, dtype=float)
@@ -105,7 +108,26 @@ def equidistributed_grid(t, density, intervals):
     tk = np.interp(np.linspace(0.0, cum[-1], intervals + 1), cum, t)
     g = (tk - t[0]) / (t[-1] - t[0])
     g[0], g[-1] = 0.0, 1.0
-    return tuple(np.maximum.accumulate(g))
+    g = np.maximum.accumulate(g)
+    if step_tolerance > 0:
+        g = _uniform_runs(g, step_tolerance)
+    return tuple(g)
+
+
+def _uniform_runs(g, tol):
+    """Breakpoints ``g`` with each run of steps within a factor 1 + tol made uniform."""
+    h = np.diff(g)
+    out = [g[:1]]
+    i = 0
+    while i < len(h):
+        j, lo, hi = i + 1, h[i], h[i]
+        while j < len(h) and max(hi, h[j]) <= (1 + tol) * min(lo, h[j]):
+            lo, hi = min(lo, h[j]), max(hi, h[j])
+            j += 1
+        out.append(g[i] + (g[j] - g[i]) * np.arange(1, j - i + 1) / (j - i))
+        out[-1][-1] = g[j]
+        i = j
+    return np.concatenate(out)
 
 
 @dataclass(frozen=True)
@@ -220,6 +242,46 @@ def _blocks_to_csc(shape, placements):
     return M
 
 
+def _shooting_hessian(Gs, N, m):
+    """Block-diagonal Hessian of the shooting QP in w = [u_0, x_1, u_1, ..., x_K], built as CSR
+    directly (row by row the blocks are contiguous): G_0's u-block, then G_k on [x_k, u_k]."""
+    K = len(Gs)
+    nz = N + m
+    nvar = K * nz
+    data = np.concatenate([Gs[0][N:, N:].ravel(), Gs[1:].ravel()])
+    cols0 = np.tile(np.arange(m), m)
+    rows_blk = np.arange(1, K)[:, None, None] * nz - N       # x_k starts at k(N+m) - N
+    cols_rest = np.broadcast_to(rows_blk + np.arange(nz)[None, None, :], (K - 1, nz, nz))
+    indices = np.concatenate([cols0, cols_rest.ravel()])
+    lengths = np.concatenate([np.full(m, m), np.full((K - 1) * nz, nz), np.zeros(N, dtype=int)])
+    indptr = np.concatenate([[0], np.cumsum(lengths)])
+    H = sp.csr_matrix((data, indices, indptr), shape=(nvar, nvar))
+    H.eliminate_zeros()
+    return H
+
+
+def _shooting_gaps(Phis, Gams):
+    """Gap rows Phi_k x_k + Gam_k u_k - x_{k+1} (x_0 eliminated) as CSR, built directly: row
+    (k, i) holds [Phi_k[i], Gam_k[i]] on the contiguous columns of [x_k, u_k], then -1 at x_{k+1}."""
+    K, N, m = Gams.shape
+    nz = N + m
+    nvar = K * nz
+    first = np.concatenate([Gams[0], -np.ones((N, 1))], axis=1)           # row k = 0: no x_0
+    rest = np.concatenate([Phis[1:], Gams[1:], -np.ones((K - 1, N, 1))], axis=2)
+    data = np.concatenate([first.ravel(), rest.ravel()])
+    c_first = np.concatenate([np.broadcast_to(np.arange(m), (N, m)),
+                              (m + np.arange(N))[:, None]], axis=1)       # x_1 starts at m
+    start = np.arange(1, K)[:, None, None] * nz - N                          # x_k
+    c_rest = np.concatenate([np.broadcast_to(start + np.arange(nz)[None, None, :], (K - 1, N, nz)),
+                             start + nz + np.arange(N)[None, :, None]], axis=2)
+    indices = np.concatenate([c_first.ravel(), c_rest.ravel()])
+    lengths = np.concatenate([np.full(N, m + 1), np.full((K - 1) * N, nz + 1)])
+    indptr = np.concatenate([[0], np.cumsum(lengths)])
+    A = sp.csr_matrix((data, indices, indptr), shape=(K * N, nvar))
+    A.eliminate_zeros()
+    return A
+
+
 class FiniteHorizonOCP:
     """Problem (4) on [0, Tf] from xbar0, with free end state (no terminal cost)."""
 
@@ -244,8 +306,11 @@ class FiniteHorizonOCP:
         Mxi = np.zeros((N + m, N + m))
         Mxi[:N, :N] = pr.Qbar
         Mxi[N:, N:] = pr.R
-        # one Van Loan exponential per distinct step length (one for a uniform mesh)
-        uniq, inv = np.unique(hs, return_inverse=True)
+        # one Van Loan exponential per distinct step length (one for a uniform mesh); steps that
+        # differ only by the rounding of their breakpoints (8 eps T_f) count as one
+        key = np.round(hs / (8 * np.finfo(float).eps * tk[-1])).astype(np.int64)
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        uniq = hs[first]
         PhiG = [van_loan_cost(Axi, Mxi, h) for h in uniq]
         Phis = np.array([P[:N, :N] for P, _ in PhiG])[inv]
         Gams = np.array([P[:N, N:] for P, _ in PhiG])[inv]
@@ -256,14 +321,12 @@ class FiniteHorizonOCP:
         ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
         # stage k >= 1: [x_k, u_k] is contiguous in w, so its Hessian block is the Van Loan
         # cost matrix G_k itself; stage 0 keeps only its u_0 block (x_0 is eliminated)
-        Hb = _blocks_to_csc((nvar, nvar), [(np.array([0]), np.array([0]), Gs[:1, N:, N:]),
-                                           (ix[1:K], ix[1:K], Gs[1:])])
+        Hb = _shooting_hessian(Gs, N, m)
         g = np.zeros(nvar)
         g[:m] = Gs[0][:N, N:].T @ self.xbar0
         c = 0.5 * float(self.xbar0 @ Gs[0][:N, :N] @ self.xbar0)
         gap = np.arange(K) * N
-        A = _blocks_to_csc((K * N, nvar), [(gap, iu, Gams), (gap, ix[1:], -np.eye(N)),
-                                           (gap[1:], ix[1:K], Phis[1:])])
+        A = _shooting_gaps(Phis, Gams)
         b = np.zeros(K * N)
         b[:N] = -Phis[0] @ self.xbar0
 

@@ -52,6 +52,10 @@ REFINE_SOLVER = "riccati"
 #: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
 #: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
 REFINE_MAX_KKT_BLOCKS = 4.0e7
+#: Runs of graded steps within this factor are made uniform, so that exact shooting needs one
+#: Van Loan exponential per run rather than per step (5 %: the local error h^3 |v'|^2 moves by
+#: at most 16 % against the target's factor-2 margin).
+GRADED_STEP_TOLERANCE = 0.05
 #: Largest collocation mesh re-solved by the first CasADi plugin as a cross-check of the
 #: recursion (HPIPM: 17-48 s at 50 Radau-3 intervals on the 7 x 7 grids, measured).
 CROSS_CHECK_MAX_INTERVALS = 50
@@ -96,7 +100,7 @@ def graded_shooting_mesh(res, gap, target, max_intervals):
     c = gap / max(sum_now, 1e-300)
     K = int(np.ceil(np.sqrt(c * I ** 3 / target)))
     K = int(min(max(K, res.intervals // 2, 4), max_intervals))
-    return MultipleShooting(K, equidistributed_grid(t, rho, K))
+    return MultipleShooting(K, equidistributed_grid(t, rho, K, GRADED_STEP_TOLERANCE))
 
 
 def _asymptotic_decay_rate(pr, P, x0, J_inf, cl, floor=1e-12):

@@ -204,6 +204,15 @@ def test_equidistributed_grid_properties():
     assert np.allclose(shares, (1 - np.exp(-3.0)) / 40, rtol=1e-3)
     with pytest.raises(ValueError):
         MultipleShooting(3, (0.0, 0.5, 0.4, 1.0)).breakpoints(1.0)
+    # uniform runs: same count and ends, steps constant within a run, neighbouring runs within
+    # the tolerance of the equidistributed steps they replace
+    gu = np.array(equidistributed_grid(t, np.exp(-t), 400, step_tolerance=0.05))
+    g0 = np.array(equidistributed_grid(t, np.exp(-t), 400))
+    assert len(gu) == 401 and gu[0] == 0.0 and gu[-1] == 1.0 and np.all(np.diff(gu) > 0)
+    hu, h0 = np.diff(gu), np.diff(g0)
+    assert np.all(hu / h0 <= 1.05 + 1e-12) and np.all(h0 / hu <= 1.05 + 1e-12)
+    runs = np.unique(np.round(hu / (8 * np.finfo(float).eps)))
+    assert len(runs) < 80     # ln(e^3) / ln(1.05) = 61 runs expected, against 400 steps
 
 
 def test_gap_to_J_inf_decays_at_twice_the_slowest_rate(paper_solved):
