@@ -218,24 +218,16 @@ class _QP:
 
 
 def _blocks_to_csc(shape, placements):
-    """Sparse matrix from dense blocks: each placement (r0, c0, Bs) puts Bs[i] (or one block
-    Bs for all i) with its top-left corner at (r0[i], c0[i])."""
+    """Sparse matrix from repeated dense blocks: each placement (r0, c0, B) puts the block B
+    with its top-left corner at every (r0[i], c0[i]); only B's nonzeros are replicated."""
     rows, cols, vals = [], [], []
-    for r0, c0, Bs in placements:
+    for r0, c0, B in placements:
         r0, c0 = np.asarray(r0), np.asarray(c0)
-        if np.ndim(Bs) == 2:      # one block for all: replicate its nonzeros only
-            p, q = np.nonzero(Bs)
-            v = np.asarray(Bs)[p, q]
-            rows.append((r0[:, None] + p[None, :]).ravel())
-            cols.append((c0[:, None] + q[None, :]).ravel())
-            vals.append(np.broadcast_to(v, (len(r0), len(v))).ravel())
-            continue
-        p, q = np.shape(Bs)[1:]
-        rows.append(np.broadcast_to(r0[:, None, None] + np.arange(p)[None, :, None],
-                                    (len(r0), p, q)).ravel())
-        cols.append(np.broadcast_to(c0[:, None, None] + np.arange(q)[None, None, :],
-                                    (len(r0), p, q)).ravel())
-        vals.append(np.asarray(Bs).ravel())
+        p, q = np.nonzero(B)
+        v = np.asarray(B)[p, q]
+        rows.append((r0[:, None] + p[None, :]).ravel())
+        cols.append((c0[:, None] + q[None, :]).ravel())
+        vals.append(np.broadcast_to(v, (len(r0), len(v))).ravel())
     M = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=shape)
     M.eliminate_zeros()
