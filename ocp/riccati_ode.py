@@ -59,6 +59,19 @@ def riccati_ode_hamiltonian(problem, Tf, steps=None):
     length h = Tf / steps maps P to (E21 + E22 P)(E11 + E12 P)^{-1}, E = e^{M h}.
     ``steps`` defaults to ceil(Tf |M|_1), so that |M h|_1 <= 1 and E stays well
     conditioned. Returns (P, steps).
+
+    Examples
+    --------
+    A double integrator, checked against the stiff integration of the same ODE:
+
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> pr = SimpleNamespace(Abar=np.array([[0., 1.], [0., 0.]]), Bbar=np.array([[0.], [1.]]),
+    ...                      Qbar=np.eye(2), R=np.eye(1), N=2)
+    >>> P, n = riccati_ode_hamiltonian(pr, 3.0)
+    >>> P_rad, ok = riccati_ode_radau(pr, 3.0)
+    >>> bool(ok and np.abs(P - P_rad).max() <= 1e-8 * np.abs(P).max())
+    True
     """
     N = problem.N
     if not Tf > 0:

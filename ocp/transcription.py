@@ -717,6 +717,20 @@ def _solve_riccati(qp):
     Then up to ``RICCATI_REFINEMENT_STEPS`` rounds of iterative refinement: the KKT
     residual is solved for a correction with the same factorisation, kept while the
     componentwise residual shrinks. Returns what ``_solve_qp`` does.
+
+    Examples
+    --------
+    Through :meth:`FiniteHorizonOCP.solve`, against CasADi's sparse QR on the same KKT system:
+
+    >>> import numpy as np
+    >>> from ocp import PatternProblem, edge_graph
+    >>> pr = PatternProblem(edge_graph(3, [(0, 1), (1, 2)]), np.ones(3), [0], 0.0)
+    >>> fh = FiniteHorizonOCP(pr, np.array([1.0, -2.0, 0.5, 0.0]), 2.0)
+    >>> a, b = (fh.solve(MultipleShooting(20), s) for s in ("riccati", "kkt-qr"))
+    >>> a.status, b.status
+    ('solved', 'solved')
+    >>> bool(abs(a.cost - b.cost) <= 1e-12 * b.cost and a.extra["kkt_residuals"][-1] < 1e-13)
+    True
     """
     st = qp.stages
     if st is None:
