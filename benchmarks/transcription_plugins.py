@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_limits
 from ocp import minimal_psd_riccati
 from ocp.riccati_ode import riccati_ode_closed_form, riccati_ode_hamiltonian, riccati_ode_radau
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting, available_solvers
+from riccati_scaling import median_time
 from scenarios import load_scenario
 
 
@@ -38,20 +39,12 @@ def main():
     with threadpool_limits(limits=1):
         x0 = sc.xbar0
 
-        def timed(fun):
-            ts, out = [], None
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                out = fun()
-                ts.append(time.perf_counter() - t0)
-            return out, float(np.median(ts))
-
-        ric, t_are = timed(lambda: minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R))
-        P_c, t_ref = timed(lambda: riccati_ode_closed_form(pr, ric.P, args.Tf))
+        t_are, ric = median_time(lambda: minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R), args.repeat)
+        t_ref, P_c = median_time(lambda: riccati_ode_closed_form(pr, ric.P, args.Tf), args.repeat)
         J_T = 0.5 * float(x0 @ P_c @ x0)
         print(f"Riccati ODE closed form: J_T = {J_T:.10g}, {t_ref:.4f} s (it needs P-: "
               f"{t_are:.3f} s more, {(t_are + t_ref) / t_ref:.0f} x)")
-        (P_h, n_h), t_ham = timed(lambda: riccati_ode_hamiltonian(pr, args.Tf))
+        t_ham, (P_h, n_h) = median_time(lambda: riccati_ode_hamiltonian(pr, args.Tf), args.repeat)
         J_h = 0.5 * float(x0 @ P_h @ x0)
         print(f"Riccati ODE by {n_h} exact Hamiltonian steps: J_T = {J_h:.10g} "
               f"(rel. diff {abs(J_h - J_T) / J_T:.1e}), {t_ham:.4f} s = {t_ham / t_ref:.1f} x closed form")

@@ -554,27 +554,30 @@ def _condensed_type(t):
     """Stage type with its stage constraints Cx x + Cu u = 0 eliminated: u = E x + Z nu.
 
     Z is an orthonormal basis of ker Cu and E = -Cu^+ Cx, both from one QR of Cu';
-    returns (A, B, Q, S, R) of the reduced stage in (x, nu), and (E, Z, Q1, R1) to
-    map back and to recover the stage multipliers. Raises RuntimeError if Cu has
+    returns (A, B, Q, S, R) of the reduced stage in (x, nu), and (E, Z, Cu^+)
+    to map back (u_e = Cu^+ e solves Cu u_e = e) and to recover the stage multipliers
+    (mu = -Cu^+' r for a stationarity residual r in u). Raises RuntimeError if Cu has
     numerically dependent rows (rank decided relative to |Cu|).
     """
     Cx, Cu = t["Cx"], t["Cu"]
     ng, nu = Cu.shape
     if ng == 0:
-        E, Z, Q1, R1 = np.zeros((nu, Cx.shape[1])), np.eye(nu), np.zeros((nu, 0)), np.zeros((0, 0))
+        E, Z, pinv = np.zeros((nu, Cx.shape[1])), np.eye(nu), np.zeros((nu, 0))
     else:
         Qf, Rf = sla.qr(Cu.T)
         Q1, R1, Z = Qf[:, :ng], Rf[:ng, :ng], Qf[:, ng:]
         dr = np.abs(np.diag(R1))
         if dr.min() <= 1e3 * ng * np.finfo(float).eps * np.abs(Cu).max():
             raise RuntimeError("stage constraints are rank deficient: cannot eliminate them")
-        E = -Q1 @ sla.solve_triangular(R1, Cx, trans="T")
+        pinv = Q1 @ sla.solve_triangular(R1, np.eye(ng), trans="T")    # Cu^+ = Q1 R1^{-T}
+        E = -pinv @ Cx
     Q, S, R = t["Q"], t["S"], t["R"]
     # cost in (x, nu): [x; u] = [[I, 0], [E, Z]] [x; nu]
     Qr = Q + S @ E + E.T @ S.T + E.T @ R @ E
     Sr = (S + E.T @ R) @ Z
     Rr = Z.T @ R @ Z
-    return (t["Fx"] + t["Fu"] @ E, t["Fu"] @ Z, (Qr + Qr.T) / 2, Sr, (Rr + Rr.T) / 2), (E, Z, Q1, R1)
+    return (t["Fx"] + t["Fu"] @ E, t["Fu"] @ Z, (Qr + Qr.T) / 2, Sr, (Rr + Rr.T) / 2), \
+        (E, Z, pinv)
 
 
 #: Iterative refinement of the recursion's KKT solution: at most this many correction
@@ -628,7 +631,7 @@ class _RiccatiFactor:
         self.B = np.stack([r[1] for r in self.red])[st.kind]
 
     def _constrained_types(self):
-        """(stage indices, stage type, (E, Z, Q1, R1)) of every type with stage constraints."""
+        """(stage indices, stage type, (E, Z, Cu^+)) of every type with stage constraints."""
         if self.ng == 0:
             return
         for ti, t in enumerate(self.st.types):
@@ -644,8 +647,8 @@ class _RiccatiFactor:
         qxh, fh = qx[:K].copy(), f.copy()
         rh = qu.copy() if self.ng == 0 else np.empty((K, self.nv))
         ue = np.zeros((K, self.nu))
-        for idx, t, (E, Z, Q1, R1) in self._constrained_types():
-            ue[idx] = e[idx] @ (Q1 @ np.linalg.inv(R1).T).T
+        for idx, t, (E, Z, pinv) in self._constrained_types():
+            ue[idx] = e[idx] @ pinv.T
             Rue = ue[idx] @ t["R"].T + qu[idx]
             qxh[idx] = qx[idx] + ue[idx] @ t["S"].T + Rue @ E
             rh[idx] = Rue @ Z
@@ -675,10 +678,10 @@ class _RiccatiFactor:
         else:
             U = np.empty((K, self.nu))
         mu = np.empty((K, self.ng))
-        for idx, t, (E, Z, Q1, R1) in self._constrained_types():
+        for idx, t, (E, Z, pinv) in self._constrained_types():
             U[idx] = X[idx] @ E.T + nu[idx] @ Z.T + ue[idx]
             ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + qu[idx] + lk[idx] @ t["Fu"]  # = -Cu' mu
-            mu[idx] = -ru @ (np.linalg.solve(R1, Q1.T)).T
+            mu[idx] = -ru @ pinv
         w, lam = np.zeros(nw), np.zeros(nrow)
         w[st.iu[:, None] + np.arange(self.nu)] = U
         w[st.ix[1:, None] + np.arange(N)] = X[1:]
