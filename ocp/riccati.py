@@ -16,11 +16,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from .double_double import dd_add, dd_matmul, dd_solve_refined, dd_to_float
 from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
 from .linalg import DEFAULT_RTOL, unobservable_subspace
 
-__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual",
-           "newton_kleinman", "compare_with_scipy_care", "validate_are"]
+__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_dd",
+           "dual_double_double_riccati", "newton_kleinman", "compare_with_scipy_care", "validate_are"]
 
 #: Relative residual below which a solve is reported as accurate.
 ACCURATE_RTOL = 1e-10
@@ -181,11 +182,143 @@ def extended_defect_correction(A, B, Q, R, Uo, Po, maxiter=12):
     return best[0], best[1], hist
 
 
-def _stabilizing_care(A, B, Q, R):
+def _dual_care(A, G, Q):
+    """Stabilizing solution X of the dual CARE ``A X + X A^T + X Q X - G = 0`` (scipy's Schur).
+
+    For an observable (Q, A) and P the stabilizing solution of eq. (7), X = P^{-1}: multiply
+    eq. (7) by X on both sides. Its closed loop -(A^T + Q X) is similar to -(A - G P)^T,
+    and X stays well scaled when P is huge (weakly controllable unstable modes).
+    """
+    lq, Vq = np.linalg.eigh(Q)
+    keep = lq > 1e-14 * max(lq.max(), 1e-300)
+    X = sla.solve_continuous_are(-A.T, Vq[:, keep] * np.sqrt(lq[keep]), (G + G.T) / 2,
+                                 np.eye(int(keep.sum())))
+    return (X + X.T) / 2
+
+
+def _dd_sym(M):
+    return (M[0] + M[0].T) / 2, (M[1] + M[1].T) / 2
+
+
+def _dd_T(M):
+    return M[0].T, M[1].T
+
+
+def _dd_neg(M):
+    return -M[0], -M[1]
+
+
+def care_residual_dd(A, B, Q, R, P):
+    """Residual of eq. (7) for a float P, formed in double-double and rounded to double.
+
+    ``A^T P + P A - (P B) R^{-1} (P B)^T + Q`` with every product error-free up to
+    ~1e-32 of its terms (:mod:`ocp.double_double`); R^{-1} is formed in double, a
+    relative perturbation of R at the rounding level. Use it where ||P|| is so large
+    that the double-precision residual (:func:`care_residual`) is rounding noise.
+    """
+    PB = dd_matmul(P, B)
+    AtP = dd_matmul(A.T, P)
+    quad = dd_matmul(dd_matmul(PB, np.linalg.inv(R)), _dd_T(PB))
+    res = dd_add(dd_add(AtP, _dd_T(AtP)), dd_add(_dd_neg(quad), Q))
+    res = dd_to_float(res)
+    return (res + res.T) / 2
+
+
+#: unit roundoff of double-double (2**-106)
+DD_EPS = 2.0 ** -106
+
+
+def dual_double_double_riccati(A, B, Q, R, Uo, *, maxiter=10):
+    """P^- = U_o X^{-1} U_o^T with X the dual CARE's solution, refined in double-double.
+
+    For ||P^-|| beyond ~1/eps no double-precision or 80-bit iteration on P itself
+    converges: the closed loop A - G P (G = B R^{-1} B^T) has entries ~||P||^{1/2} that
+    cancel against P's, and the stored P needs its small (input) columns to an absolute
+    accuracy of ~eps ||P||^{1/2}. The dual CARE on the observable part,
+
+        A_o X + X A_o^T + X Q_o X - G_o = 0,   X = P_o^{-1},
+
+    is well scaled instead (||X|| = O(1), closed loop -(A_o^T + Q_o X) with a margin of
+    the primal's). Steps:
+
+    1. A_o, B_o, Q_o, G_o = U_o^T (A, B, Q, G) U_o in double-double;
+    2. X from scipy's Schur solver, then Newton on the dual with its residual in
+       double-double and each Lyapunov correction in double (the dual Lyapunov operator
+       is well conditioned, so each step gains ~eps relative); stops at ~u_dd;
+    3. Y = X^{-1} U_o^T by Rump-preconditioned refinement in double-double
+       (:func:`ocp.double_double.dd_solve_refined`), which gives every column of Y to
+       its own relative accuracy, so P = U_o Y (formed in double-double) carries its
+       small input columns accurately;
+    4. P is rounded to double with each entry taken from the smaller of its column
+       and row (the smaller column is the accurate one).
+
+    Measured on boundary-led stripes grids (``benchmarks/riccati_scaling.py``):
+    16 x 20 (N = 370, ||P|| = 1.9e15) relative residual 5e-16 in 6 s; 20 x 24
+    (N = 542, ||P|| = 2.2e18), where no double-precision start exists, 3e-14 in 23 s.
+
+    Returns
+    -------
+    P : ndarray or None
+        None when the dual CARE cannot be solved. Whether P is PSD and accurate is
+        for the caller to check (in double-double, :func:`care_residual_dd`).
+    w_obs : ndarray
+        Closed-loop eigenvalues on the observable part, -eig(A_o + X Q_o) (similar to
+        A_o - G_o P_o when P_o = X^{-1}), computed from the well-scaled dual.
+    notes : list of str
+    """
+    notes = []
+    UoT = Uo.T
+    Ao = dd_matmul(dd_matmul(UoT, A), Uo)
+    Bo = dd_matmul(UoT, B)
+    Qo = _dd_sym(dd_matmul(dd_matmul(UoT, Q), Uo))
+    Go = _dd_sym(dd_matmul(dd_matmul(Bo, np.linalg.inv(R)), _dd_T(Bo)))
+    try:
+        Xf = _dual_care(dd_to_float(Ao), dd_to_float(Go), dd_to_float(Qo))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return None, None, [f"double-double dual route: dual CARE failed: {exc}"]
+    if not np.all(np.isfinite(Xf)):
+        return None, None, ["double-double dual route: dual CARE returned a non-finite X"]
+    X = (Xf, np.zeros_like(Xf))
+    best, hist = None, []
+    for _ in range(maxiter + 1):
+        AX = dd_matmul(Ao, X)
+        F = _dd_sym(dd_add(dd_add(AX, _dd_T(AX)),
+                           dd_add(dd_matmul(dd_matmul(X, Qo), X), _dd_neg(Go))))
+        rel = float(np.linalg.norm(dd_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
+        hist.append(rel)
+        if best is None or rel < best[1]:
+            best = (X, rel)
+        # stop at the double-double rounding level, or once a step gains less than 2x
+        stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
+        if not np.isfinite(rel) or rel <= 8 * DD_EPS or stalled:
+            break
+        a = dd_to_float(dd_add(Ao, dd_matmul(X, Qo)))
+        try:
+            D = sla.solve_continuous_lyapunov(a, -dd_to_float(F))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"double-double dual route: Lyapunov correction failed: {exc}")
+            break
+        X = _dd_sym(dd_add(X, (D + D.T) / 2))
+    X, rel = best
+    notes.append(f"double-double dual CARE: {len(hist) - 1} Newton steps, relative residual "
+                 f"{hist[0]:.1e} -> {rel:.1e}")
+    w_obs = -np.linalg.eigvals(dd_to_float(dd_add(Ao, dd_matmul(X, Qo))))
+    Y, shist = dd_solve_refined(X, UoT, tol=8 * DD_EPS)
+    notes.append(f"X^-1 U_o^T by refined double-double solve: {len(shist)} steps, residual "
+                 f"{shist[0]:.1e} -> {shist[-1]:.1e} (relative to |X| |Y|)")
+    P = dd_to_float(dd_matmul(Uo, Y))
+    if not np.all(np.isfinite(P)):
+        return None, None, notes + ["double-double dual route: X^-1 is not finite"]
+    cn = np.linalg.norm(P, axis=0)
+    P = np.where(cn[None, :] <= cn[:, None], P, P.T)
+    return P, w_obs, notes
+
+
+def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True):
     """Stabilizing solution of an observable CARE with a fallback chain.
 
-    1. scipy's Schur-based solver, then Newton refinement;
-    2. if it fails or does not stabilize: a stabilizing start from the
+    1. (``schur``) scipy's Schur-based solver, then Newton refinement;
+    2. (``fallbacks``) if it fails or does not stabilize: a stabilizing start from the
        CARE with Q + f ||Q|| I (f = 1, 3, 10), then Newton (Kleinman's
        iteration converges from any stabilizing start); with an extended
        type available, a start whose closed loop cannot be judged in double
@@ -208,8 +341,10 @@ def _stabilizing_care(A, B, Q, R):
 
     starts = []
     try:
-        P0 = sla.solve_continuous_are(A, B, Q, R)
-        if stabilizes(P0):
+        P0 = sla.solve_continuous_are(A, B, Q, R) if schur else None
+        if P0 is None:
+            pass
+        elif stabilizes(P0):
             starts.append(("scipy-schur", P0))
         else:
             notes.append("scipy CARE returned a non-stabilizing solution")
@@ -218,7 +353,7 @@ def _stabilizing_care(A, B, Q, R):
     q = max(np.linalg.norm(Q, 2), 1.0)
     # Q + f q I: on a 16 x 20 boundary-led stripes grid (||P|| ~ 2e15) scipy found no finite
     # solution at f = 1 with BLAS on two threads but did at f = 3 (and at f = 1 on one thread)
-    for f in (() if starts else (1.0, 3.0, 10.0)):
+    for f in (() if starts or not fallbacks else (1.0, 3.0, 10.0)):
         try:
             P0 = sla.solve_continuous_are(A, B, Q + f * q * np.eye(n), R)
         except (np.linalg.LinAlgError, ValueError) as exc:
@@ -242,17 +377,12 @@ def _stabilizing_care(A, B, Q, R):
             starts.append(("regularised-start-unverified", P0))
             break
         notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) does not stabilize")
-    if not starts:
+    if not starts and fallbacks:
         # the dual CARE for X = P^{-1}: (-A^T)^T X + X (-A^T) - X Q X + B R^{-1} B^T = 0, whose
         # stabilizing solution has closed loop -(A^T + Q X) ~ -(A - G P)^T (Hurwitz iff P's is).
         # It stays well scaled when P is huge (weakly controllable unstable modes).
         try:
-            lq, Vq = np.linalg.eigh(Q)
-            keep = lq > 1e-14 * max(lq.max(), 1e-300)
-            G = B @ np.linalg.solve(R, B.T)
-            X = sla.solve_continuous_are(-A.T, Vq[:, keep] * np.sqrt(lq[keep]), (G + G.T) / 2,
-                                         np.eye(int(keep.sum())))
-            X = (X + X.T) / 2
+            X = _dual_care(A, B @ np.linalg.solve(R, B.T), Q)
             lx = np.linalg.eigvalsh(X)
             floor_x = 1e3 * n * np.finfo(float).eps * lx[-1]
             if lx[0] > floor_x:
@@ -263,13 +393,13 @@ def _stabilizing_care(A, B, Q, R):
                     notes.append("dual CARE start P = X^{-1} does not stabilize numerically")
             else:
                 notes.append(
-                    f"numerically not stabilizable: the dual CARE gives X = P^-1 with "
+                    f"no start in double from the dual CARE: X = P^-1 has "
                     f"lambda_min(X) = {lx[0]:.1e} at the rounding level of ||X|| = {lx[-1]:.1e}, so "
-                    f"||P|| >= {1 / floor_x:.1e} if it exists: some unstable modes are too weakly "
-                    "controllable for double precision (add leaders near them)")
+                    f"||P|| >= {1 / floor_x:.1e} if it exists (some unstable modes are nearly "
+                    "uncontrollable; leaders near them would shrink P)")
         except (np.linalg.LinAlgError, ValueError) as exc:
             notes.append(f"dual CARE failed: {exc}")
-    if not starts:
+    if not starts and fallbacks:
         beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
         Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)
         # Bass: K = B^T Z^{-1} stabilizes; realise it as P0 = R Z^{-1}-like start via one Lyapunov solve
@@ -375,9 +505,12 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     ``P^- = U_o P_o U_o^T`` where P_o is the stabilizing solution of the
     observable CARE (A_o, B_o, Q_o, R), solved by scipy's Schur method and
     refined by Newton-Kleinman (with a stabilizing-start fallback when the
-    Schur method fails). When double-precision Newton stalls above a relative
-    residual of 1e-10 (||P|| near 1/eps), :func:`extended_defect_correction`
-    refines the stored P with residuals in extended precision. The closed loop
+    Schur method fails). When that leaves a relative residual above 1e-10 or
+    fails (||P|| near or beyond 1/eps), P_o = X^{-1} is computed from the
+    dual CARE in double-double arithmetic (:func:`dual_double_double_riccati`,
+    residual judged in double-double). Only if that route fails too: stabilizing
+    starts from regularised CAREs, the dual CARE or Bass's gain, Newton, and
+    :func:`extended_defect_correction` with residuals in extended precision. The closed loop
     keeps the modes on N exactly, e.g. the paper's zero eigenvalue along psi_1.
 
     Parameters
@@ -451,7 +584,7 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         Uo = np.eye(n)
     Ao, Bo, Qo = Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo
     Qo = (Qo + Qo.T) / 2
-    Po, method, notes = _stabilizing_care(Ao, Bo, Qo, R)
+    Po, method, notes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False)
     a_scale = max(np.linalg.norm(A, 2), 1.0)
     w_un = np.linalg.eigvals(Un.T @ A @ Un) if k else np.zeros(0)
     n_anti = int(np.sum(w_un.real > rtol * a_scale))
@@ -463,6 +596,35 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         unique, udetail = True, (
             "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
             "solution vanishes on the unobservable subspace")
+    P, rel_res, w_obs = None, np.inf, None
+    if Po is not None:
+        P = Uo @ Po @ Uo.T
+        P = (P + P.T) / 2
+        resid = care_residual(A, B, Q, R, P)
+        rel_res = _rel(resid, P, Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))
+    if Ao.size and not rel_res <= ACCURATE_RTOL:
+        # ||P|| near or beyond 1/eps: the dual in double-double (fast, and the only route
+        # once no double-precision start exists), then the 80-bit defect correction
+        Pd, w_dd, dnotes = dual_double_double_riccati(A, B, Q, R, Uo)
+        notes += dnotes
+        if Pd is not None:
+            resid_dd = care_residual_dd(A, B, Q, R, Pd)
+            rel_dd = _rel(resid_dd, Pd, Q)
+            notes.append(f"{'no start in double' if Po is None else f'double precision gave {rel_res:.1e}'}"
+                         f"; double-double dual route: relative residual {rel_dd:.1e} "
+                         "(formed in double-double)")
+            if rel_dd < rel_res:
+                P, Po, resid, rel_res, w_obs = Pd, Uo.T @ Pd @ Uo, resid_dd, rel_dd, w_dd
+                method = "dual-double-double"
+    if Po is None:
+        # the double-precision start chain, then the 80-bit correction below
+        Po, method, fnotes = _stabilizing_care(Ao, Bo, Qo, R, schur=False)
+        notes += fnotes
+        if Po is not None:
+            P = Uo @ Po @ Uo.T
+            P = (P + P.T) / 2
+            resid = care_residual(A, B, Q, R, P)
+            rel_res = _rel(resid, P, Q)
     if Po is None:
         res = RiccatiResult(None, "failed", "; ".join(notes), np.inf, np.inf, Un, w_un,
                             np.full(n, np.nan), None, unique, udetail, np.nan, method,
@@ -470,12 +632,7 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         if check:
             raise NumericalFailure(res.message)
         return res
-    P = Uo @ Po @ Uo.T
-    P = (P + P.T) / 2
-    resid = care_residual(A, B, Q, R, P)
-    abs_res = float(np.linalg.norm(resid, "fro"))
-    rel_res = _rel(resid, P, Q) if np.linalg.norm(P) > 0 else abs_res
-    if rel_res > ACCURATE_RTOL and np.isfinite(rel_res):
+    if rel_res > ACCURATE_RTOL and np.isfinite(rel_res) and w_obs is None:
         if HAVE_EXTENDED:
             Pe, rel_e, hist = extended_defect_correction(A, B, Q, R, Uo, Po)
             notes.append(f"double-precision Newton stalled at {rel_res:.1e}; extended-precision "
@@ -483,7 +640,6 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
             if rel_e < rel_res:
                 P = Pe
                 resid = care_residual(A, B, Q, R, P)
-                abs_res = float(np.linalg.norm(resid, "fro"))
                 rel_res = _rel(resid, P, Q)
                 method += "+extended-newton"
                 Po = Uo.T @ P @ Uo   # for the observable closed-loop check below
@@ -491,13 +647,23 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         else:
             notes.append(f"double-precision Newton stalled at {rel_res:.1e}; no extended "
                          "precision type on this platform to refine further")
+    abs_res = float(np.linalg.norm(resid, "fro"))
     K = np.linalg.solve(R, B.T @ P)
-    w_cl = np.linalg.eigvals(A - B @ K)
+    if w_obs is None:
+        w_cl = np.linalg.eigvals(A - B @ K)
+    else:
+        # A - G P is block triangular in [U_o, U_n]; with ||P|| ~ 1/eps its eigenvalues in
+        # double are noise, so the observable block's come from the similar dual closed loop
+        w_cl = np.concatenate([w_obs, w_un])
     w_cl = w_cl[np.argsort(-w_cl.real)]
     min_eig = float(np.linalg.eigvalsh(P).min()) if n else 0.0
     p_scale = max(np.linalg.norm(P, 2), 1e-300)
-    obs_stable = bool(np.max(np.linalg.eigvals(Ao - Bo @ np.linalg.solve(R, Bo.T @ Po)).real) < 0) \
-        if Ao.size else True
+    if not Ao.size:
+        obs_stable = True
+    elif w_obs is not None:
+        obs_stable = bool(np.max(w_obs.real) < 0)
+    else:
+        obs_stable = bool(np.max(np.linalg.eigvals(Ao - Bo @ np.linalg.solve(R, Bo.T @ Po)).real) < 0)
     problems = []
     if rel_res > ACCURATE_RTOL:
         problems.append(f"relative residual {rel_res:.2e} > {ACCURATE_RTOL:.0e}")
