@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from .double_double import dd_add, dd_matmul, dd_solve_refined, dd_to_float
+from .multifloat import (mf_add, mf_matmul, mf_neg, mf_solve_refined, mf_to_float, mf_transpose,
+                         multifloat, unit_roundoff)
 from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
 from .linalg import DEFAULT_RTOL, unobservable_subspace
 
-__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_dd",
-           "dual_double_double_riccati", "newton_kleinman", "compare_with_scipy_care", "validate_are"]
+__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
+           "dual_multifloat_riccati", "newton_kleinman", "compare_with_scipy_care", "validate_are"]
 
 #: Relative residual below which a solve is reported as accurate.
 ACCURATE_RTOL = 1e-10
@@ -196,40 +197,31 @@ def _dual_care(A, G, Q):
     return (X + X.T) / 2
 
 
-def _dd_sym(M):
-    return (M[0] + M[0].T) / 2, (M[1] + M[1].T) / 2
+def _mf_sym(M):
+    return tuple((c + c.T) / 2 for c in M)
 
 
-def _dd_T(M):
-    return M[0].T, M[1].T
-
-
-def _dd_neg(M):
-    return -M[0], -M[1]
-
-
-def care_residual_dd(A, B, Q, R, P):
-    """Residual of eq. (7) for a float P, formed in double-double and rounded to double.
+def care_residual_mf(A, B, Q, R, P, *, terms=2):
+    """Residual of eq. (7) for a float P, formed in ``terms``-term multi-float, rounded to double.
 
     ``A^T P + P A - (P B) R^{-1} (P B)^T + Q`` with every product error-free up to
-    ~1e-32 of its terms (:mod:`ocp.double_double`); R^{-1} is formed in double, a
+    ~eps**terms of its terms (:mod:`ocp.multifloat`); R^{-1} is formed in double, a
     relative perturbation of R at the rounding level. Use it where ||P|| is so large
     that the double-precision residual (:func:`care_residual`) is rounding noise.
     """
-    PB = dd_matmul(P, B)
-    AtP = dd_matmul(A.T, P)
-    quad = dd_matmul(dd_matmul(PB, np.linalg.inv(R)), _dd_T(PB))
-    res = dd_add(dd_add(AtP, _dd_T(AtP)), dd_add(_dd_neg(quad), Q))
-    res = dd_to_float(res)
+    PB = mf_matmul(P, B, terms)
+    AtP = mf_matmul(A.T, P, terms)
+    quad = mf_matmul(mf_matmul(PB, np.linalg.inv(R), terms), mf_transpose(PB), terms)
+    res = mf_add(mf_add(AtP, mf_transpose(AtP), terms), mf_add(mf_neg(quad), Q, terms), terms)
+    res = mf_to_float(res)
     return (res + res.T) / 2
 
 
-#: unit roundoff of double-double (2**-106)
-DD_EPS = 2.0 ** -106
+_PRECISION_NAME = {2: "double-double", 3: "triple-double"}
 
 
-def dual_double_double_riccati(A, B, Q, R, Uo, *, maxiter=10):
-    """P^- = U_o X^{-1} U_o^T with X the dual CARE's solution, refined in double-double.
+def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
+    """P^- = U_o X^{-1} U_o^T with X the dual CARE's solution, refined in multi-float arithmetic.
 
     For ||P^-|| beyond ~1/eps no double-precision or 80-bit iteration on P itself
     converges: the closed loop A - G P (G = B R^{-1} B^T) has entries ~||P||^{1/2} that
@@ -238,80 +230,116 @@ def dual_double_double_riccati(A, B, Q, R, Uo, *, maxiter=10):
 
         A_o X + X A_o^T + X Q_o X - G_o = 0,   X = P_o^{-1},
 
-    is well scaled instead (||X|| = O(1), closed loop -(A_o^T + Q_o X) with a margin of
-    the primal's). Steps:
+    is well scaled instead (||X|| = O(1), closed loop -(A_o^T + Q_o X) with the
+    primal's margin). Steps, with u the unit roundoff of ``terms`` (1.2e-32 for
+    double-double, 1.5e-48 for triple-double):
 
-    1. A_o, B_o, Q_o, G_o = U_o^T (A, B, Q, G) U_o in double-double;
-    2. X from scipy's Schur solver, then Newton on the dual with its residual in
-       double-double and each Lyapunov correction in double (the dual Lyapunov operator
-       is well conditioned, so each step gains ~eps relative); stops at ~u_dd;
-    3. Y = X^{-1} U_o^T by Rump-preconditioned refinement in double-double
-       (:func:`ocp.double_double.dd_solve_refined`), which gives every column of Y to
-       its own relative accuracy, so P = U_o Y (formed in double-double) carries its
-       small input columns accurately;
+    1. A_o, B_o, Q_o, G_o = U_o^T (A, B, Q, G) U_o in multi-float;
+    2. X from scipy's Schur solver (or ``X0``), then Newton on the dual with its
+       residual in multi-float and each Lyapunov correction in double (the dual
+       Lyapunov operator is well conditioned, so each step gains ~eps); stops at ~u;
+    3. Y = X^{-1} U_o^T by Rump-preconditioned refinement
+       (:func:`ocp.multifloat.mf_solve_refined`), which gives every column of Y to
+       its own relative accuracy, so P = U_o Y carries its small input columns;
     4. P is rounded to double with each entry taken from the smaller of its column
        and row (the smaller column is the accurate one).
 
-    Measured on boundary-led stripes grids (``benchmarks/riccati_scaling.py``):
-    16 x 20 (N = 370, ||P|| = 1.9e15) relative residual 5e-16 in 6 s; 20 x 24
-    (N = 542, ||P|| = 2.2e18), where no double-precision start exists, 3e-14 in 23 s.
+    The residual of eq. (7) left this way is ~u ||P|| ||A|| relative (the dual
+    residual's rounding mapped through P Res_dual P): double-double reaches 1e-10
+    up to ||P|| ~ 1e21, triple-double far beyond. Measured on boundary-led stripes
+    grids (``benchmarks/riccati_scaling.py``): N = 370 (||P|| = 1.9e15) 5e-16;
+    N = 542 (||P|| = 2.2e18), where no double-precision start exists, 4.5e-14;
+    N = 686 (||P|| = 2.2e21) 6.9e-11, all with double-double.
+
+    Parameters
+    ----------
+    A, B, Q, R : ndarray
+        Eq. (7)'s matrices (validated by the caller).
+    Uo : (n, n_o) ndarray
+        Orthonormal basis of the observable subspace's complement of the unobservable one.
+    terms : int
+        2 (double-double) or 3 (triple-double).
+    X0 : multi-float, optional
+        Start for the dual Newton iteration (e.g. a double-double X for a triple-double pass).
 
     Returns
     -------
     P : ndarray or None
         None when the dual CARE cannot be solved. Whether P is PSD and accurate is
-        for the caller to check (in double-double, :func:`care_residual_dd`).
-    w_obs : ndarray
+        for the caller to check (:func:`care_residual_mf`).
+    X : multi-float or None
+        The dual solution.
+    w_obs : ndarray or None
         Closed-loop eigenvalues on the observable part, -eig(A_o + X Q_o) (similar to
         A_o - G_o P_o when P_o = X^{-1}), computed from the well-scaled dual.
     notes : list of str
+
+    Examples
+    --------
+    An unstable mode steered through an input of gain b = 1e-9: P = (1 + sqrt(1 + b^2)) / b^2,
+    closed loop -sqrt(1 + b^2).
+
+    >>> import numpy as np
+    >>> A, B, Q, R = np.array([[1.0]]), np.array([[1e-9]]), np.eye(1), np.eye(1)
+    >>> P, X, w_obs, notes = dual_multifloat_riccati(A, B, Q, R, np.eye(1))
+    >>> b = B[0, 0]
+    >>> bool(abs(P[0, 0] * b ** 2 / (1 + np.sqrt(1 + b ** 2)) - 1) < 1e-15), w_obs.real.round(12)
+    (True, array([-1.]))
+    >>> bool(abs(care_residual_mf(A, B, Q, R, P)[0, 0]) <= 1e-15 * P[0, 0])
+    True
     """
+    name = _PRECISION_NAME[terms]
     notes = []
+    mm = lambda x, y: mf_matmul(x, y, terms)  # noqa: E731
+    add = lambda x, y: mf_add(x, y, terms)  # noqa: E731
     UoT = Uo.T
-    Ao = dd_matmul(dd_matmul(UoT, A), Uo)
-    Bo = dd_matmul(UoT, B)
-    Qo = _dd_sym(dd_matmul(dd_matmul(UoT, Q), Uo))
-    Go = _dd_sym(dd_matmul(dd_matmul(Bo, np.linalg.inv(R)), _dd_T(Bo)))
-    try:
-        Xf = _dual_care(dd_to_float(Ao), dd_to_float(Go), dd_to_float(Qo))
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        return None, None, [f"double-double dual route: dual CARE failed: {exc}"]
-    if not np.all(np.isfinite(Xf)):
-        return None, None, ["double-double dual route: dual CARE returned a non-finite X"]
-    X = (Xf, np.zeros_like(Xf))
+    Ao = mm(mm(UoT, A), Uo)
+    Bo = mm(UoT, B)
+    Qo = _mf_sym(mm(mm(UoT, Q), Uo))
+    Go = _mf_sym(mm(mm(Bo, np.linalg.inv(R)), mf_transpose(Bo)))
+    if X0 is None:
+        try:
+            Xf = _dual_care(mf_to_float(Ao), mf_to_float(Go), mf_to_float(Qo))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            return None, None, None, [f"{name} dual route: dual CARE failed: {exc}"]
+        if not np.all(np.isfinite(Xf)):
+            return None, None, None, [f"{name} dual route: dual CARE returned a non-finite X"]
+        X = multifloat(Xf, terms)
+    else:
+        X = multifloat(X0, terms)
     best, hist = None, []
+    u = unit_roundoff(terms)
     for _ in range(maxiter + 1):
-        AX = dd_matmul(Ao, X)
-        F = _dd_sym(dd_add(dd_add(AX, _dd_T(AX)),
-                           dd_add(dd_matmul(dd_matmul(X, Qo), X), _dd_neg(Go))))
-        rel = float(np.linalg.norm(dd_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
+        AX = mm(Ao, X)
+        F = _mf_sym(add(add(AX, mf_transpose(AX)), add(mm(mm(X, Qo), X), mf_neg(Go))))
+        rel = float(np.linalg.norm(mf_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
         hist.append(rel)
         if best is None or rel < best[1]:
             best = (X, rel)
-        # stop at the double-double rounding level, or once a step gains less than 2x
+        # stop at the rounding level, or once a step gains less than 2x
         stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
-        if not np.isfinite(rel) or rel <= 8 * DD_EPS or stalled:
+        if not np.isfinite(rel) or rel <= 8 * u or stalled:
             break
-        a = dd_to_float(dd_add(Ao, dd_matmul(X, Qo)))
+        a = mf_to_float(add(Ao, mm(X, Qo)))
         try:
-            D = sla.solve_continuous_lyapunov(a, -dd_to_float(F))
+            D = sla.solve_continuous_lyapunov(a, -mf_to_float(F))
         except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"double-double dual route: Lyapunov correction failed: {exc}")
+            notes.append(f"{name} dual route: Lyapunov correction failed: {exc}")
             break
-        X = _dd_sym(dd_add(X, (D + D.T) / 2))
+        X = _mf_sym(add(X, (D + D.T) / 2))
     X, rel = best
-    notes.append(f"double-double dual CARE: {len(hist) - 1} Newton steps, relative residual "
+    notes.append(f"{name} dual CARE: {len(hist) - 1} Newton steps, relative residual "
                  f"{hist[0]:.1e} -> {rel:.1e}")
-    w_obs = -np.linalg.eigvals(dd_to_float(dd_add(Ao, dd_matmul(X, Qo))))
-    Y, shist = dd_solve_refined(X, UoT, tol=8 * DD_EPS)
-    notes.append(f"X^-1 U_o^T by refined double-double solve: {len(shist)} steps, residual "
+    w_obs = -np.linalg.eigvals(mf_to_float(add(Ao, mm(X, Qo))))
+    Y, shist = mf_solve_refined(X, UoT, terms=terms, tol=8 * u)
+    notes.append(f"X^-1 U_o^T by refined {name} solve: {len(shist)} steps, residual "
                  f"{shist[0]:.1e} -> {shist[-1]:.1e} (relative to |X| |Y|)")
-    P = dd_to_float(dd_matmul(Uo, Y))
+    P = mf_to_float(mm(Uo, Y))
     if not np.all(np.isfinite(P)):
-        return None, None, notes + ["double-double dual route: X^-1 is not finite"]
+        return None, None, None, notes + [f"{name} dual route: X^-1 is not finite"]
     cn = np.linalg.norm(P, axis=0)
     P = np.where(cn[None, :] <= cn[:, None], P, P.T)
-    return P, w_obs, notes
+    return P, X, w_obs, notes
 
 
 def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True):
@@ -507,8 +535,8 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     refined by Newton-Kleinman (with a stabilizing-start fallback when the
     Schur method fails). When that leaves a relative residual above 1e-10 or
     fails (||P|| near or beyond 1/eps), P_o = X^{-1} is computed from the
-    dual CARE in double-double arithmetic (:func:`dual_double_double_riccati`,
-    residual judged in double-double). Only if that route fails too: stabilizing
+    dual CARE in double-double, if needed triple-double, arithmetic
+    (:func:`dual_multifloat_riccati`, residual judged in that precision). Only if that route fails too: stabilizing
     starts from regularised CAREs, the dual CARE or Bass's gain, Newton, and
     :func:`extended_defect_correction` with residuals in extended precision. The closed loop
     keeps the modes on N exactly, e.g. the paper's zero eigenvalue along psi_1.
@@ -604,18 +632,25 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         rel_res = _rel(resid, P, Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))
     if Ao.size and not rel_res <= ACCURATE_RTOL:
         # ||P|| near or beyond 1/eps: the dual in double-double (fast, and the only route
-        # once no double-precision start exists), then the 80-bit defect correction
-        Pd, w_dd, dnotes = dual_double_double_riccati(A, B, Q, R, Uo)
-        notes += dnotes
-        if Pd is not None:
-            resid_dd = care_residual_dd(A, B, Q, R, Pd)
-            rel_dd = _rel(resid_dd, Pd, Q)
-            notes.append(f"{'no start in double' if Po is None else f'double precision gave {rel_res:.1e}'}"
-                         f"; double-double dual route: relative residual {rel_dd:.1e} "
-                         "(formed in double-double)")
-            if rel_dd < rel_res:
-                P, Po, resid, rel_res, w_obs = Pd, Uo.T @ Pd @ Uo, resid_dd, rel_dd, w_dd
-                method = "dual-double-double"
+        # once no double-precision start exists), in triple-double if that is not enough
+        X_prev = None
+        for terms in (2, 3):
+            Pm, X_prev, w_m, mnotes = dual_multifloat_riccati(A, B, Q, R, Uo, terms=terms,
+                                                              X0=X_prev)
+            notes += mnotes
+            if Pm is None:
+                break
+            resid_m = care_residual_mf(A, B, Q, R, Pm, terms=terms)
+            rel_m = _rel(resid_m, Pm, Q)
+            before = "no start in double" if Po is None and P is None else \
+                f"best so far {rel_res:.1e}"
+            notes.append(f"{before}; {_PRECISION_NAME[terms]} dual route: relative residual "
+                         f"{rel_m:.1e} (formed in {_PRECISION_NAME[terms]})")
+            if rel_m < rel_res:
+                P, Po, resid, rel_res, w_obs = Pm, Uo.T @ Pm @ Uo, resid_m, rel_m, w_m
+                method = f"dual-{_PRECISION_NAME[terms]}"
+            if rel_res <= ACCURATE_RTOL:
+                break
     if Po is None:
         # the double-precision start chain, then the 80-bit correction below
         Po, method, fnotes = _stabilizing_care(Ao, Bo, Qo, R, schur=False)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 from hypothesis import assume, given
+from hypothesis import strategies as st
 
 from ocp import (InvalidMatrixError, NotStabilizableError, care_residual,
                  minimal_psd_riccati)
@@ -201,3 +202,92 @@ def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
     # the closed loop keeps psi_1's zero mode and is otherwise Hurwitz
     w = res.closed_loop_eigenvalues
     assert abs(w[0]) <= 1e-9 * np.linalg.norm(A - B @ res.gain, 2) and w[1].real < 0
+
+
+def _residual_exact(A, B, Q, P):
+    # eq. (7) with R = I in rational arithmetic: the true residual of the stored float P
+    from fractions import Fraction
+    n = A.shape[0]
+    F = lambda M: [[Fraction(float(v)) for v in row] for row in M]  # noqa: E731
+    Af, Bf, Qf, Pf = F(A), F(B), F(Q), F(P)
+    mul = lambda X, Y: [[sum(X[i][k] * Y[k][j] for k in range(len(Y)))  # noqa: E731
+                         for j in range(len(Y[0]))] for i in range(len(X))]
+    PB = mul(Pf, Bf)
+    AtP = mul([list(r) for r in zip(*Af)], Pf)
+    quad = mul(PB, [list(r) for r in zip(*PB)])
+    res = np.array([[float(AtP[i][j] + AtP[j][i] - quad[i][j] + Qf[i][j]) for j in range(n)]
+                    for i in range(n)])
+    return np.linalg.norm(res) / np.linalg.norm(P)
+
+
+@given(seed=st.integers(0, 2**32 - 1), log_eps=st.integers(-14, 0))
+def test_dual_multifloat_route_has_a_tiny_exact_residual(seed, log_eps):
+    # weak inputs (B ~ eps) make ||P|| ~ 1/eps^2, up to 1e28; e_n is an unobservable,
+    # A-invariant direction (as psi_1 in the paper), so the route must work on U_o.
+    # Double-double up to ||P|| ~ 1e18, triple-double beyond.
+    from ocp.multifloat import unit_roundoff
+    from ocp.riccati import dual_multifloat_riccati
+    rng = np.random.default_rng(seed)
+    n = 6
+    A = rng.normal(size=(n, n))
+    A[:-1, -1] = 0.0
+    A[-1, -1] = 0.0
+    B = 10.0 ** log_eps * rng.normal(size=(n, 2))
+    Q = np.diag([1.0] * (n - 1) + [0.0])
+    Uo = np.eye(n)[:, :-1]
+    terms = 2 if log_eps >= -9 else 3
+    P, X, w_obs, notes = dual_multifloat_riccati(A, B, Q, np.eye(2), Uo, terms=terms)
+    assert P is not None, notes
+    # the route's floor is ~u ||P|| ||A|| (the dual residual's rounding, mapped through
+    # P Res_dual P), above the rounding of P itself (~eps ||A||)
+    bound = max(100 * unit_roundoff(terms) * np.linalg.norm(P, 2) * n, 1e-14)
+    assert _residual_exact(A, B, Q, P) <= bound
+    nP = np.linalg.norm(P, 2)
+    assert np.linalg.eigvalsh(P).min() >= -1e-13 * nP
+    assert np.linalg.norm(P[:, -1]) <= 1e-14 * nP
+    # the reported closed-loop spectrum (from the dual) against A - B B^T P formed directly
+    # (no cancellation here: B is uniformly small, so double precision resolves it)
+    Acl = (A - B @ B.T @ P)[:-1, :-1]
+    w_direct = np.sort_complex(np.linalg.eigvals(Acl))
+    assert w_direct.real.max() < 0
+    assert np.allclose(np.sort_complex(w_obs), w_direct, rtol=1e-6, atol=1e-9 * np.abs(w_direct).max())
+
+
+def test_dual_multifloat_route_agrees_with_scipy_where_scipy_is_accurate():
+    # 5 x 5 boundary-led stripes: scipy's Schur solve on the observable part succeeds
+    from ocp.riccati import dual_multifloat_riccati
+    pr = _boundary_led_stripes(5, 5)
+    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
+    Un = unobservable_subspace(A, Q)
+    Uo = sla.qr(Un, mode="full")[0][:, Un.shape[1]:]
+    Po_scipy = sla.solve_continuous_are(Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo, R)
+    P_scipy = Uo @ Po_scipy @ Uo.T
+    P, X, w_obs, notes = dual_multifloat_riccati(A, B, Q, R, Uo)
+    assert np.linalg.norm(P - P_scipy) <= 1e-10 * np.linalg.norm(P_scipy)
+    assert _residual_extended(A, B, Q, R, P) <= 1e-14
+
+
+@pytest.mark.slow
+def test_boundary_led_20x24_solved_where_no_double_start_exists():
+    # N = 542, ||P-|| ~ 2e18: scipy's CARE fails, no double-precision start exists; the
+    # double-double dual route must give a P whose residual, formed independently in 80-bit
+    # precision, is below 1e-10, PSD, with psi_1's zero mode kept
+    pr = _boundary_led_stripes(20, 24)
+    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
+    with pytest.raises((np.linalg.LinAlgError, ValueError)):
+        sla.solve_continuous_are(A, B, Q, R)
+    res = minimal_psd_riccati(A, B, Q, R)
+    assert res.status == "optimal", res.message
+    assert res.method == "dual-double-double"
+    assert np.linalg.norm(res.P, 2) > 1e17
+    if HAVE_EXTENDED:
+        assert _residual_extended(A, B, Q, R, res.P) <= 1e-10
+    assert res.min_eigenvalue >= -1e-10 * np.linalg.norm(res.P, 2)
+    # the reported spectrum (observable part from the dual) against A - B K in double: the
+    # zero mode to rounding of ||A - B K|| and the slowest stable mode to 1e-5
+    Acl = A - B @ res.gain
+    w = np.linalg.eigvals(Acl)
+    w = w[np.argsort(-w.real)]
+    assert abs(w[0]) <= 1e-12 * np.linalg.norm(Acl, 2) and abs(res.closed_loop_eigenvalues[0]) <= 1e-12
+    assert res.closed_loop_eigenvalues[1].real < 0
+    assert abs(w[1] - res.closed_loop_eigenvalues[1]) <= 1e-5 * abs(w[1])

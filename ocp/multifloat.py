@@ -1,0 +1,236 @@
+"""Multi-float (double-double, triple-double) matrix arithmetic on top of BLAS.
+
+A multi-float of ``k`` terms is a tuple of float64 arrays ``(x0, x1, ..., x_{k-1})``,
+largest first, representing their exact sum: about 53 k significant bits (unit
+roundoff ~1.2e-32 for k = 2, ~1.5e-48 for k = 3). Products use the error-free
+splitting of Ozaki, Ogita, Oishi and Rump: each operand is cut into slices whose
+pairwise products, summed over the inner dimension, are exact in double, so a
+product is a set of ordinary ``@`` calls (BLAS) plus error-free additions
+(:func:`two_sum`). Used by :func:`ocp.riccati.dual_multifloat_riccati`, where
+||P|| is so far beyond 1/eps that even 80-bit residuals are noise.
+
+References
+----------
+T. Ogita, S. M. Rump, S. Oishi, Accurate sum and dot product, SIAM J. Sci.
+Comput. 26 (2005) 1955-1988. K. Ozaki, T. Ogita, S. Oishi, S. M. Rump,
+Error-free transformations of matrix multiplication by using fast routines of
+matrix multiplication and its applications, Numer. Algorithms 59 (2012) 95-118.
+S. M. Rump, Inversion of extremely ill-conditioned matrices in floating-point,
+Japan J. Indust. Appl. Math. 26 (2009) 249-277.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ["two_sum", "multifloat", "mf_add", "mf_neg", "mf_transpose", "mf_matmul",
+           "mf_to_float", "mf_solve_refined", "unit_roundoff"]
+
+_BITS = 53   # significand bits of float64
+
+
+def unit_roundoff(terms):
+    """Unit roundoff of a ``terms``-term multi-float, 2**(-53 terms)."""
+    return 2.0 ** (-_BITS * terms)
+
+
+def two_sum(a, b):
+    """Error-free sum: ``s + e == a + b`` exactly with ``s = fl(a + b)`` (Knuth)."""
+    s = a + b
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    return s, e
+
+
+def multifloat(x, terms=2):
+    """A float array as a ``terms``-term multi-float; a tuple is padded or renormalised."""
+    if isinstance(x, tuple):
+        return x if len(x) == terms else _renormalise(list(x), terms)
+    x = np.asarray(x, dtype=float)
+    return (x,) + tuple(np.zeros_like(x) for _ in range(terms - 1))
+
+
+def _vecsum_extract(parts, count):
+    """``count`` leading components of the exact sum of ``parts`` by VecSum passes.
+
+    Each pass sums the remaining errors error-free and keeps the rounded sum; what is
+    left after ``count`` passes (~eps**count of sum |parts|) is dropped. Under
+    cancellation the components may overlap; :func:`_renormalise` fixes that.
+    """
+    out, rest = [], list(parts)
+    for _ in range(count):
+        if not rest:
+            break
+        s, errs = rest[0], []
+        for p in rest[1:]:
+            s, e = two_sum(s, p)
+            errs.append(e)
+        out.append(s)
+        rest = errs
+    return out
+
+
+def _renormalise(parts, terms):
+    """``terms`` non-overlapping components (largest first) of the exact sum of ``parts``.
+
+    Extraction to ``terms + 1`` components, then two VecSum sweeps over those few
+    (smallest first) so that each component lies below half an ulp of the previous one
+    even after cancellation.
+    """
+    c = _vecsum_extract(parts, terms + 1)
+    p = c[::-1]
+    out = []
+    for _ in range(terms):
+        if not p:
+            break
+        for _ in range(2):
+            for i in range(1, len(p)):
+                p[i], p[i - 1] = two_sum(p[i], p[i - 1])
+        out.append(p[-1])
+        p = p[:-1]
+    zero = np.zeros_like(parts[0])
+    return tuple(out) + tuple(zero for _ in range(terms - len(out)))
+
+
+def mf_add(x, y, terms=2):
+    """``x + y`` for multi-floats (or float arrays), renormalised to ``terms`` components."""
+    return _renormalise(list(multifloat(x, terms)) + list(multifloat(y, terms)), terms)
+
+
+def mf_neg(x):
+    return tuple(-c for c in x)
+
+
+def mf_transpose(x):
+    return tuple(c.T for c in x)
+
+
+def mf_to_float(x):
+    """Nearest float64 array of a multi-float (components summed smallest first)."""
+    if not isinstance(x, tuple):
+        return np.asarray(x, dtype=float)
+    s = x[-1]
+    for c in reversed(x[:-1]):
+        s = c + s
+    return s
+
+
+def _slices(M, inner, axis, bits):
+    """Cut float array ``M`` into slices with ``M == sum(slices) + rest`` exactly.
+
+    Slice entries are multiples of ``2**(t + beta - 52)`` where ``2**t`` bounds the
+    row (``axis=1``) or column (``axis=0``) maximum, so every slice has at most
+    ``53 - beta`` leading bits relative to that maximum, and a product of two
+    slices summed over ``inner`` terms is exact (Ozaki et al. 2012, Alg. 3).
+    Enough slices are cut to resolve ``bits`` bits below the maxima.
+    """
+    beta = math.ceil((_BITS + math.log2(max(inner, 1))) / 2)
+    rho = _BITS - beta
+    out, rest = [], np.array(M, dtype=float)
+    for _ in range(math.ceil(bits / rho) + 1):
+        mu = np.max(np.abs(rest), axis=axis, keepdims=True)
+        if not np.any(mu):
+            break
+        tau = np.ceil(np.log2(np.where(mu > 0, mu, 1.0)))
+        sigma = np.where(mu > 0, np.ldexp(1.0, (tau + beta).astype(int)), 0.0)
+        piece = (rest + sigma) - sigma
+        out.append(piece)
+        rest = rest - piece
+    return out, rho
+
+
+def _exact_product(A, B, terms):
+    """``A @ B`` for float arrays as a ``terms``-term multi-float.
+
+    Accurate to ~2**(-53 terms) of ``inner * max|A[i, :]| * max|B[:, j]|`` per entry:
+    the slices are cut relative to row and column maxima, so an entry far below its
+    row's maximum is resolved only to that absolute level. With ``terms = 1`` it is
+    the plain product.
+    """
+    if terms == 1:
+        return (A @ B,)
+    bits = _BITS * terms + 2
+    inner = A.shape[1]
+    sa, rho = _slices(A, inner, 1, bits)
+    sb, _ = _slices(B, inner, 0, bits)
+    count = math.ceil(bits / rho) + 1
+    acc = [np.zeros((A.shape[0], B.shape[1])) for _ in range(terms)]
+    for i, Ai in enumerate(sa):
+        for j, Bj in enumerate(sb):
+            if i + j >= count:
+                break
+            t = Ai @ Bj   # exact
+            for level in range(terms - 1):
+                acc[level], t = two_sum(acc[level], t)
+            acc[-1] = acc[-1] + t
+    return _renormalise(acc, terms)
+
+
+def mf_matmul(x, y, terms=2):
+    """``x @ y`` for multi-floats or float arrays, as a ``terms``-term multi-float.
+
+    Component pairs (i, j) contribute at relative size eps**(i + j); each is formed
+    error-free to the ``terms - i - j`` components it needs.
+
+    ``x^2 - 1 - 2^-39 = 2^-80`` for ``x = 1 + 2^-40``, which double rounds to 0:
+
+    >>> import numpy as np
+    >>> x = 1 + 2.0 ** -40
+    >>> A = np.array([[x, 1 + 2.0 ** -39]]); B = np.array([[x], [-1.0]])
+    >>> float((A @ B)[0, 0]), float(mf_to_float(mf_matmul(A, B))[0, 0]) == 2.0 ** -80
+    (0.0, True)
+    """
+    xs, ys = multifloat(x, terms), multifloat(y, terms)
+    parts = []
+    for i in range(terms):
+        for j in range(terms - i):
+            if np.any(xs[i]) and np.any(ys[j]):
+                parts.extend(_exact_product(xs[i], ys[j], terms - i - j))
+    if not parts:
+        return multifloat(np.zeros((xs[0].shape[0], ys[0].shape[1])), terms)
+    return _renormalise(parts, terms)
+
+
+def mf_solve_refined(X, C, *, terms=2, steps=8, tol=None):
+    """Solve ``X Y = C`` (X a multi-float, C floats or multi-float) columnwise to ``terms`` accuracy.
+
+    Rump's preconditioner makes this work beyond cond(X) ~ 1/eps: ``Y0 = inv(X_0)``
+    is inaccurate, but ``S = X Y0`` (formed in multi-float) has condition
+    ~ eps cond(X), so ``Z = Y0 inv(fl(S))`` (kept as a multi-float) satisfies
+    ||I - X Z|| << 1 while eps cond(S) < 1, i.e. cond(X) up to ~1e30. Iterative
+    refinement ``Y <- Y + Z (C - X Y)`` with the residual in multi-float then
+    converges at that rate; each column's error ends near
+    ||X^{-1}|| * u * max|X| * max|y| for that column, i.e. relative to its own size.
+
+    Returns
+    -------
+    Y : multi-float
+    history : list of float
+        Max over entries of the residual ``|C - X Y|`` relative to ``|X| |Y|``
+        after each step.
+    """
+    Xs = multifloat(X, terms)
+    C = multifloat(C, terms)
+    X0 = Xs[0]
+    try:
+        Y0 = np.linalg.inv(X0)
+    except np.linalg.LinAlgError:
+        # X_0 singular in double: any nearby inverse serves as Rump's first factor
+        Y0 = np.linalg.inv(X0 + np.finfo(float).eps * np.linalg.norm(X0, 1) * np.eye(X0.shape[0]))
+    S = mf_to_float(mf_matmul(Xs, Y0, terms))
+    # Z stays a multi-float: rounded to double it is off by eps |Z| ~ eps ||X^-1||, which
+    # for cond(X) > 1/eps is no preconditioner at all
+    Z = mf_matmul(Y0, np.linalg.inv(S), terms)
+    Y = mf_matmul(Z, C, terms)
+    hist = []
+    absX = np.abs(X0)
+    for _ in range(steps):
+        Rm = mf_add(C, mf_neg(mf_matmul(Xs, Y, terms)), terms)
+        scale = absX @ np.abs(Y[0]) + np.abs(C[0])
+        hist.append(float(np.max(np.abs(Rm[0]) / np.where(scale > 0, scale, 1.0))))
+        if tol is not None and hist[-1] <= tol:
+            break
+        if len(hist) > 1 and hist[-1] >= hist[-2]:
+            break   # rounding level of this precision reached
+        Y = mf_add(Y, mf_matmul(Z, Rm, terms), terms)
+    return Y, hist

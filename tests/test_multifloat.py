@@ -1,0 +1,108 @@
+"""Multi-float arithmetic against exact rational arithmetic (fractions.Fraction)."""
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ocp.multifloat import mf_add, mf_matmul, mf_solve_refined, mf_to_float, two_sum, unit_roundoff
+
+finite = st.floats(min_value=-1e200, max_value=1e200, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(finite, finite)
+def test_two_sum_is_error_free(a, b):
+    s, e = two_sum(np.float64(a), np.float64(b))
+    assert Fraction(float(s)) + Fraction(float(e)) == Fraction(a) + Fraction(b)
+
+
+def _exact(M):
+    return sum(Fraction(float(c)) for c in M)
+
+
+def _exact_product(A, B):
+    return [[sum(Fraction(A[i, k]) * Fraction(B[k, j]) for k in range(A.shape[1]))
+             for j in range(B.shape[1])] for i in range(A.shape[0])]
+
+
+def _wide_matrix(rng, shape):
+    # entries spread over 40 orders of magnitude, mixed signs: cancellation everywhere
+    return rng.standard_normal(shape) * 10.0 ** rng.integers(-20, 20, shape)
+
+
+@pytest.mark.parametrize("terms", [2, 3])
+@pytest.mark.parametrize("inner", [1, 7, 300])
+def test_mf_matmul_matches_the_exact_product(rng, inner, terms):
+    A, B = _wide_matrix(rng, (4, inner)), _wide_matrix(rng, (inner, 3))
+    C = mf_matmul(A, B, terms)
+    exact = _exact_product(A, B)
+    # Ozaki's splitting is accurate relative to the row and column maxima (not |A| |B|)
+    scale = inner * np.abs(A).max(axis=1)[:, None] * np.abs(B).max(axis=0)[None, :]
+    for i in range(4):
+        for j in range(3):
+            err = abs(_exact([c[i, j] for c in C]) - exact[i][j])
+            assert float(err) <= 8 * unit_roundoff(terms) * scale[i, j]
+    # renormalised: each component below half an ulp of the one before
+    for hi, lo in zip(C[:-1], C[1:]):
+        assert np.all(np.abs(lo) <= np.spacing(np.abs(hi)) / 2)
+
+
+@pytest.mark.parametrize("terms", [2, 3])
+def test_mf_matmul_of_multifloat_operands(rng, terms):
+    # operands with lower components: the product of the exact sums
+    def operand(shape):
+        parts = [rng.standard_normal(shape)]
+        for _ in range(terms - 1):
+            parts.append(parts[-1] * 2.0 ** -60 * rng.uniform(0.5, 1, shape))
+        return tuple(parts)
+    X, Y = operand((5, 6)), operand((6, 2))
+    C = mf_matmul(X, Y, terms)
+    for i in range(5):
+        for j in range(2):
+            ex = sum(_exact([c[i, k] for c in X]) * _exact([c[k, j] for c in Y]) for k in range(6))
+            assert float(abs(_exact([c[i, j] for c in C]) - ex)) <= 8 * unit_roundoff(terms) * 6 * 16
+
+
+def test_mf_add_is_exact_for_two_doubles():
+    s = mf_add(np.array([1.0]), np.array([2.0 ** -80]))
+    assert s[0][0] == 1.0 and s[1][0] == 2.0 ** -80
+    t = mf_add(mf_add(np.array([1.0]), np.array([2.0 ** -70]), 3), np.array([2.0 ** -140]), 3)
+    assert [float(c[0]) for c in t] == [1.0, 2.0 ** -70, 2.0 ** -140]
+
+
+def _exact_solve(X, C):
+    # Gauss-Jordan in rationals: the reference solution of X Y = C
+    n = X.shape[0]
+    M = [[Fraction(X[i, j]) for j in range(n)] + [Fraction(C[i, j]) for j in range(C.shape[1])]
+         for i in range(n)]
+    for k in range(n):
+        p = next(i for i in range(k, n) if M[i][k] != 0)
+        M[k], M[p] = M[p], M[k]
+        piv = M[k][k]
+        M[k] = [v / piv for v in M[k]]
+        for i in range(n):
+            if i != k and M[i][k] != 0:
+                f = M[i][k]
+                M[i] = [a - f * b for a, b in zip(M[i], M[k])]
+    return np.array([[float(M[i][n + j]) for j in range(C.shape[1])] for i in range(n)])
+
+
+def _hilbert(n):
+    # rounded to double it is an exact rational matrix; cond ~5e18 at n = 13, ~1e26 at n = 18
+    return 1.0 / (np.arange(n)[:, None] + np.arange(n)[None, :] + 1.0)
+
+
+@pytest.mark.parametrize("n,terms,tol", [(13, 2, 1e-12), (18, 2, 1e-5), (18, 3, 1e-15)])
+def test_refined_solve_beyond_one_over_eps(n, terms, tol):
+    # double-precision solves return noise; the refined multi-float solve gives every column
+    # to its own relative accuracy, ~cond * u
+    X = _hilbert(n)
+    C = np.eye(n)[:, :3] + np.eye(n)[:, -3:][:, ::-1] * 1e-3
+    ref = _exact_solve(X, C)
+    col_err = lambda Y: np.linalg.norm(Y - ref, axis=0) / np.linalg.norm(ref, axis=0)  # noqa: E731
+    assert col_err(np.linalg.solve(X, C)).max() > 1e-2
+    Y, hist = mf_solve_refined(X, C, terms=terms)
+    assert col_err(mf_to_float(Y)).max() <= tol
