@@ -38,8 +38,13 @@ def two_sum(a, b):
     """Error-free sum: ``s + e == a + b`` exactly with ``s = fl(a + b)`` (Knuth)."""
     s = a + b
     bb = s - a
-    e = (a - (s - bb)) + (b - bb)
-    return s, e
+    if np.ndim(s) == 0:
+        return s, (a - (s - bb)) + (b - bb)
+    t = s - bb          # in place below: the arrays are large and this is the hot loop
+    np.subtract(a, t, out=t)
+    np.subtract(b, bb, out=bb)
+    np.add(t, bb, out=t)
+    return s, t
 
 
 def multifloat(x, terms=2):
@@ -153,7 +158,9 @@ def _exact_product(A, B, terms):
     inner = A.shape[1]
     sa, rho = _slices(A, inner, 1, bits)
     sb, _ = _slices(B, inner, 0, bits)
-    count = math.ceil(bits / rho) + 1
+    # slice i is below 2**(-rho i) of its row (column) maximum: pairs with
+    # i + j >= count contribute below 2**-bits
+    count = math.ceil(bits / rho)
     acc = [np.zeros((A.shape[0], B.shape[1])) for _ in range(terms)]
     for i, Ai in enumerate(sa):
         for j, Bj in enumerate(sb):

@@ -26,6 +26,10 @@ __all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residu
 
 #: Relative residual below which a solve is reported as accurate.
 ACCURATE_RTOL = 1e-10
+#: Above this relative residual of scipy's Schur solution the dual multi-float route is
+#: tried before Newton: on boundary-led stripes grids (||P|| ~ 2e12, N = 266) Newton took
+#: 19 linearly converging steps to 6.9e-11, the dual route as long to 7e-16 (measured).
+DUAL_FIRST_RTOL = 1e-8
 
 
 def validate_are(A, B, Q, R):
@@ -218,6 +222,10 @@ def care_residual_mf(A, B, Q, R, P, *, terms=2):
 
 
 _PRECISION_NAME = {2: "double-double", 3: "triple-double"}
+#: dual Newton stops below this many units of roundoff (the residual's own rounding
+#: is a few units), and counts as converged below CONVERGED_ULPS
+CONVERGED_TOL_ULPS = 32
+CONVERGED_ULPS = 1e4
 
 
 def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
@@ -235,7 +243,7 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     double-double, 1.5e-48 for triple-double):
 
     1. A_o, B_o, Q_o, G_o = U_o^T (A, B, Q, G) U_o in multi-float;
-    2. X from scipy's Schur solver (or ``X0``), then Newton on the dual with its
+    2. X from ``X0`` or scipy's Schur solver, then Newton on the dual with its
        residual in multi-float and each Lyapunov correction in double (the dual
        Lyapunov operator is well conditioned, so each step gains ~eps); stops at ~u;
     3. Y = X^{-1} U_o^T by Rump-preconditioned refinement
@@ -259,8 +267,10 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
         Orthonormal basis of the observable subspace's complement of the unobservable one.
     terms : int
         2 (double-double) or 3 (triple-double).
-    X0 : multi-float, optional
-        Start for the dual Newton iteration (e.g. a double-double X for a triple-double pass).
+    X0 : multi-float or ndarray, optional
+        Start for the dual Newton iteration (a double-double X for a triple-double pass,
+        or the inverse of an inaccurate primal solution). If Newton does not converge
+        from it, the dual CARE is solved from scratch.
 
     Returns
     -------
@@ -297,40 +307,62 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     Bo = mm(UoT, B)
     Qo = _mf_sym(mm(mm(UoT, Q), Uo))
     Go = _mf_sym(mm(mm(Bo, np.linalg.inv(R)), mf_transpose(Bo)))
+    u = unit_roundoff(terms)
+
+    def newton(X, k=terms, tol=None):
+        # Newton on the dual with residuals in k-term multi-float (k = 1: plain double)
+        tol = CONVERGED_TOL_ULPS * unit_roundoff(k) if tol is None else tol
+        Ak, Qk, Gk = (multifloat(M, k) for M in (Ao, Qo, Go))
+        X = multifloat(X, k)
+        best, hist = None, []
+        for _ in range(maxiter + 1):
+            AX, XQ = mf_matmul(Ak, X, k), mf_matmul(X, Qk, k)
+            F = _mf_sym(mf_add(mf_add(AX, mf_transpose(AX), k),
+                               mf_add(mf_matmul(XQ, X, k), mf_neg(Gk), k), k))
+            rel = float(np.linalg.norm(mf_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
+            hist.append(rel)
+            if best is None or rel < best[1]:
+                best = (X, rel, XQ)
+            # stop at the rounding level, or once a step gains less than 2x
+            stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
+            if not np.isfinite(rel) or rel <= tol or stalled:
+                break
+            try:
+                D = sla.solve_continuous_lyapunov(mf_to_float(mf_add(Ak, XQ, k)), -mf_to_float(F))
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                notes.append(f"{name} dual route: Lyapunov correction failed: {exc}")
+                break
+            X = _mf_sym(mf_add(X, (D + D.T) / 2, k))
+        return best, hist
+
+    def refine(X):
+        # the first steps of a poor start in double (cheap), the last ones in multi-float
+        hist0 = []
+        if not isinstance(X, tuple):
+            # quadratic convergence carries on from 1e-11 in multi-float
+            (X1, rel1, _), hist0 = newton(X, 1, tol=1e-11)
+            X = X1[0] if rel1 < hist0[0] else X
+        best, hist = newton(multifloat(X, terms))
+        return best, hist0 + hist
+
+    if X0 is not None:
+        (X, rel, XQ), hist = refine(X0)
+        if not rel <= CONVERGED_ULPS * u:
+            notes.append(f"{name} dual Newton from the given start stalled at {rel:.1e}; "
+                         "dual CARE from scratch")
+            X0 = None
     if X0 is None:
         try:
             Xf = _dual_care(mf_to_float(Ao), mf_to_float(Go), mf_to_float(Qo))
         except (np.linalg.LinAlgError, ValueError) as exc:
-            return None, None, None, [f"{name} dual route: dual CARE failed: {exc}"]
+            return None, None, None, notes + [f"{name} dual route: dual CARE failed: {exc}"]
         if not np.all(np.isfinite(Xf)):
-            return None, None, None, [f"{name} dual route: dual CARE returned a non-finite X"]
-        X = multifloat(Xf, terms)
-    else:
-        X = multifloat(X0, terms)
-    best, hist = None, []
-    u = unit_roundoff(terms)
-    for _ in range(maxiter + 1):
-        AX = mm(Ao, X)
-        F = _mf_sym(add(add(AX, mf_transpose(AX)), add(mm(mm(X, Qo), X), mf_neg(Go))))
-        rel = float(np.linalg.norm(mf_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
-        hist.append(rel)
-        if best is None or rel < best[1]:
-            best = (X, rel)
-        # stop at the rounding level, or once a step gains less than 2x
-        stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
-        if not np.isfinite(rel) or rel <= 8 * u or stalled:
-            break
-        a = mf_to_float(add(Ao, mm(X, Qo)))
-        try:
-            D = sla.solve_continuous_lyapunov(a, -mf_to_float(F))
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"{name} dual route: Lyapunov correction failed: {exc}")
-            break
-        X = _mf_sym(add(X, (D + D.T) / 2))
-    X, rel = best
+            return None, None, None, notes + [f"{name} dual route: dual CARE returned a "
+                                              "non-finite X"]
+        (X, rel, XQ), hist = refine(Xf)
     notes.append(f"{name} dual CARE: {len(hist) - 1} Newton steps, relative residual "
                  f"{hist[0]:.1e} -> {rel:.1e}")
-    w_obs = -np.linalg.eigvals(mf_to_float(add(Ao, mm(X, Qo))))
+    w_obs = -np.linalg.eigvals(mf_to_float(add(Ao, XQ)))
     Y, shist = mf_solve_refined(X, UoT, terms=terms, tol=8 * u)
     notes.append(f"X^-1 U_o^T by refined {name} solve: {len(shist)} steps, residual "
                  f"{shist[0]:.1e} -> {shist[-1]:.1e} (relative to |X| |Y|)")
@@ -342,7 +374,7 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     return P, X, w_obs, notes
 
 
-def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True):
+def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True):
     """Stabilizing solution of an observable CARE with a fallback chain.
 
     1. (``schur``) scipy's Schur-based solver, then Newton refinement;
@@ -356,6 +388,8 @@ def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True):
        when X is singular to working precision the CARE has no double-precision
        solution and the note says so;
     4. Bass's formula for a stabilizing gain, then Newton.
+
+    With ``newton=False`` the start itself is returned, unrefined.
     """
     notes = []
     n = A.shape[0]
@@ -441,6 +475,8 @@ def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True):
     if not starts:
         return None, "failed", notes
     method, P0 = starts[0]
+    if not newton:
+        return P0, method, notes
     P, hist = newton_kleinman(A, B, Q, R, P0)
     notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
                  f"{hist[0]:.1e} -> {hist[-1]:.1e}")
@@ -612,7 +648,6 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         Uo = np.eye(n)
     Ao, Bo, Qo = Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo
     Qo = (Qo + Qo.T) / 2
-    Po, method, notes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False)
     a_scale = max(np.linalg.norm(A, 2), 1.0)
     w_un = np.linalg.eigvals(Un.T @ A @ Un) if k else np.zeros(0)
     n_anti = int(np.sum(w_un.real > rtol * a_scale))
@@ -624,64 +659,90 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         unique, udetail = True, (
             "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
             "solution vanishes on the unobservable subspace")
-    P, rel_res, w_obs = None, np.inf, None
-    if Po is not None:
-        P = Uo @ Po @ Uo.T
+    # candidates in order of cost; the most accurate one is kept:
+    # (relative residual, P, P_o, residual matrix, method, observable closed loop or None)
+    best = [np.inf, None, None, None, "failed", None]
+    notes = []
+
+    def consider(P, rel, resid, how, w_obs=None):
+        if rel < best[0]:
+            Po_ = Uo.T @ P @ Uo
+            best[:] = [rel, P, (Po_ + Po_.T) / 2, resid, how, w_obs]
+
+    def lift(Po_):
+        P = Uo @ Po_ @ Uo.T
         P = (P + P.T) / 2
         resid = care_residual(A, B, Q, R, P)
-        rel_res = _rel(resid, P, Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))
-    if Ao.size and not rel_res <= ACCURATE_RTOL:
-        # ||P|| near or beyond 1/eps: the dual in double-double (fast, and the only route
-        # once no double-precision start exists), in triple-double if that is not enough
+        return P, (_rel(resid, P, Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))), resid
+
+    tried_dual = False
+
+    def dual_route(P_start=None):
+        # ||P|| near or beyond 1/eps: the dual in double-double (the only route once no
+        # double-precision start exists), in triple-double if that is not enough. An
+        # inaccurate primal solution's inverse saves the dual CARE's Schur solve.
         X_prev = None
+        if P_start is not None:
+            try:
+                X_prev = np.linalg.inv(P_start)
+                X_prev = (X_prev + X_prev.T) / 2
+            except np.linalg.LinAlgError:
+                X_prev = None
         for terms in (2, 3):
             Pm, X_prev, w_m, mnotes = dual_multifloat_riccati(A, B, Q, R, Uo, terms=terms,
                                                               X0=X_prev)
-            notes += mnotes
+            notes.extend(mnotes)
             if Pm is None:
-                break
+                return
             resid_m = care_residual_mf(A, B, Q, R, Pm, terms=terms)
             rel_m = _rel(resid_m, Pm, Q)
-            before = "no start in double" if Po is None and P is None else \
-                f"best so far {rel_res:.1e}"
-            notes.append(f"{before}; {_PRECISION_NAME[terms]} dual route: relative residual "
-                         f"{rel_m:.1e} (formed in {_PRECISION_NAME[terms]})")
-            if rel_m < rel_res:
-                P, Po, resid, rel_res, w_obs = Pm, Uo.T @ Pm @ Uo, resid_m, rel_m, w_m
-                method = f"dual-{_PRECISION_NAME[terms]}"
-            if rel_res <= ACCURATE_RTOL:
-                break
-    if Po is None:
+            notes.append(f"{_PRECISION_NAME[terms]} dual route: relative residual {rel_m:.1e} "
+                         f"(formed in {_PRECISION_NAME[terms]})")
+            consider(Pm, rel_m, resid_m, f"dual-{_PRECISION_NAME[terms]}", w_m)
+            if best[0] <= ACCURATE_RTOL:
+                return
+
+    P0o, how, snotes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False, newton=False)
+    notes += snotes
+    if P0o is not None and Ao.size:
+        rel0 = _rel(care_residual(Ao, Bo, Qo, R, P0o), P0o, Qo)
+        if rel0 > DUAL_FIRST_RTOL:
+            # an ill-conditioned CARE (||P|| large): Newton would crawl at the rounding level
+            notes.append(f"scipy's Schur solution has relative residual {rel0:.1e} > "
+                         f"{DUAL_FIRST_RTOL:.0e}: dual route first")
+            dual_route(P0o)
+            tried_dual = True
+    if P0o is not None and best[0] > ACCURATE_RTOL:
+        Po, hist = newton_kleinman(Ao, Bo, Qo, R, P0o) if Ao.size else (P0o, [0.0])
+        notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
+                     f"{hist[0]:.1e} -> {hist[-1]:.1e}")
+        consider(*lift(Po), how + "+newton")
+    if best[0] > ACCURATE_RTOL and not tried_dual and Ao.size:
+        dual_route()
+    if best[1] is None:
         # the double-precision start chain, then the 80-bit correction below
-        Po, method, fnotes = _stabilizing_care(Ao, Bo, Qo, R, schur=False)
+        Po, how, fnotes = _stabilizing_care(Ao, Bo, Qo, R, schur=False)
         notes += fnotes
         if Po is not None:
-            P = Uo @ Po @ Uo.T
-            P = (P + P.T) / 2
-            resid = care_residual(A, B, Q, R, P)
-            rel_res = _rel(resid, P, Q)
-    if Po is None:
+            consider(*lift(Po), how)
+    if best[0] > ACCURATE_RTOL and np.isfinite(best[0]) and best[5] is None:
+        if HAVE_EXTENDED:
+            Pe, rel_e, hist = extended_defect_correction(A, B, Q, R, Uo, best[2])
+            notes.append(f"double-precision Newton stalled at {best[0]:.1e}; extended-precision "
+                         f"defect correction: {len(hist) - 1} steps, best {rel_e:.1e}")
+            resid_e = care_residual(A, B, Q, R, Pe)
+            consider(Pe, _rel(resid_e, Pe, Q), resid_e, best[4] + "+extended-newton")
+        else:
+            notes.append(f"double-precision Newton stalled at {best[0]:.1e}; no extended "
+                         "precision type on this platform to refine further")
+    rel_res, P, Po, resid, method, w_obs = best
+    if P is None:
         res = RiccatiResult(None, "failed", "; ".join(notes), np.inf, np.inf, Un, w_un,
                             np.full(n, np.nan), None, unique, udetail, np.nan, method,
                             notes, time.perf_counter() - t0)
         if check:
             raise NumericalFailure(res.message)
         return res
-    if rel_res > ACCURATE_RTOL and np.isfinite(rel_res) and w_obs is None:
-        if HAVE_EXTENDED:
-            Pe, rel_e, hist = extended_defect_correction(A, B, Q, R, Uo, Po)
-            notes.append(f"double-precision Newton stalled at {rel_res:.1e}; extended-precision "
-                         f"defect correction: {len(hist) - 1} steps, best {rel_e:.1e}")
-            if rel_e < rel_res:
-                P = Pe
-                resid = care_residual(A, B, Q, R, P)
-                rel_res = _rel(resid, P, Q)
-                method += "+extended-newton"
-                Po = Uo.T @ P @ Uo   # for the observable closed-loop check below
-                Po = (Po + Po.T) / 2
-        else:
-            notes.append(f"double-precision Newton stalled at {rel_res:.1e}; no extended "
-                         "precision type on this platform to refine further")
     abs_res = float(np.linalg.norm(resid, "fro"))
     K = np.linalg.solve(R, B.T @ P)
     if w_obs is None:
