@@ -496,13 +496,15 @@ class RiccatiResult:
         stabilized), "inaccurate" or "failed".
     message : str
     residual, relative_residual : float
-        ||Res(P)||_F and ||Res(P)||_F / ||P||_F for the full equation (7).
+        ||Res(P)||_F and ||Res(P)||_F / ||P||_F for the full equation (7), formed in
+        double, or in the dual route's multi-float precision when P came from it.
     unobservable_basis : ndarray, shape (n, k)
         Orthonormal basis of the unobservable subspace of (Q, A).
     unobservable_eigenvalues : ndarray
         Eigenvalues of A restricted to that subspace.
     closed_loop_eigenvalues : ndarray
-        Eigenvalues of A - B R^{-1} B^T P, sorted by decreasing real part.
+        Eigenvalues of A - B R^{-1} B^T P, sorted by decreasing real part (for the
+        dual route: those of the similar dual closed loop and of A on U_n).
     gain : ndarray
         K = R^{-1} B^T P, so v = -K x.
     unique_psd : bool
@@ -567,14 +569,21 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     In an orthonormal basis [U_o, U_n] with span(U_n) = N the system is block
     triangular, the cost sees only the observable coordinates, and
     ``P^- = U_o P_o U_o^T`` where P_o is the stabilizing solution of the
-    observable CARE (A_o, B_o, Q_o, R), solved by scipy's Schur method and
-    refined by Newton-Kleinman (with a stabilizing-start fallback when the
-    Schur method fails). When that leaves a relative residual above 1e-10 or
-    fails (||P|| near or beyond 1/eps), P_o = X^{-1} is computed from the
-    dual CARE in double-double, if needed triple-double, arithmetic
-    (:func:`dual_multifloat_riccati`, residual judged in that precision). Only if that route fails too: stabilizing
-    starts from regularised CAREs, the dual CARE or Bass's gain, Newton, and
-    :func:`extended_defect_correction` with residuals in extended precision. The closed loop
+    observable CARE (A_o, B_o, Q_o, R), found in this order, the most accurate
+    candidate kept:
+
+    1. scipy's Schur method, refined by Newton-Kleinman;
+    2. if the Schur solution's relative residual exceeds 1e-8 (an ill-conditioned
+       CARE, ||P|| large), before Newton, or if 1. leaves more than 1e-10 or
+       fails: P_o = X^{-1} from the dual CARE in double-double, if needed
+       triple-double, arithmetic (:func:`dual_multifloat_riccati`, residual judged
+       in that precision);
+    3. only if no candidate exists yet: stabilizing starts from regularised
+       CAREs, the dual CARE or Bass's gain, then Newton;
+    4. a primal candidate still above 1e-10: :func:`extended_defect_correction`
+       with residuals in extended precision.
+
+    The closed loop
     keeps the modes on N exactly, e.g. the paper's zero eigenvalue along psi_1.
 
     Parameters
