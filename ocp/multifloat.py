@@ -229,15 +229,17 @@ def mf_solve_refined(X, C, *, terms=2, steps=8, tol=None):
     # for cond(X) > 1/eps is no preconditioner at all
     Z = mf_matmul(Y0, np.linalg.inv(S), terms)
     Y = mf_matmul(Z, C, terms)
-    hist = []
+    hist, best = [], None
     absX = np.abs(X0)
     for _ in range(steps):
         Rm = mf_add(C, mf_neg(mf_matmul(Xs, Y, terms)), terms)
         scale = absX @ np.abs(Y[0]) + np.abs(C[0])
         hist.append(float(np.max(np.abs(Rm[0]) / np.where(scale > 0, scale, 1.0))))
+        if best is None or hist[-1] < best[1]:
+            best = (Y, hist[-1])
         if tol is not None and hist[-1] <= tol:
             break
         if len(hist) > 1 and hist[-1] >= hist[-2]:
             break   # rounding level of this precision reached
         Y = mf_add(Y, mf_matmul(Z, Rm, terms), terms)
-    return Y, hist
+    return best[0], hist
