@@ -291,3 +291,23 @@ def test_boundary_led_20x24_solved_where_no_double_start_exists():
     assert abs(w[0]) <= 1e-12 * np.linalg.norm(Acl, 2) and abs(res.closed_loop_eigenvalues[0]) <= 1e-12
     assert res.closed_loop_eigenvalues[1].real < 0
     assert abs(w[1] - res.closed_loop_eigenvalues[1]) <= 1e-5 * abs(w[1])
+
+
+def test_minimal_psd_riccati_escalates_to_triple_double():
+    # inputs of size 1e-12 make ||P|| ~ 1e24: double-double's floor (~1e-32 ||P|| ||A||) is
+    # above 1e-10, so the solver must repeat the dual route in triple-double; the stored P's
+    # residual is checked exactly in rationals
+    rng = np.random.default_rng(7)
+    n = 6
+    A = rng.normal(size=(n, n))
+    A[:-1, -1] = 0.0
+    A[-1, -1] = 0.0
+    assert np.linalg.eigvals(A).real.max() > 0
+    B = 1e-12 * rng.normal(size=(n, 2))
+    Q = np.diag([1.0] * (n - 1) + [0.0])
+    res = minimal_psd_riccati(A, B, Q, np.eye(2))
+    assert res.status == "optimal", res.message
+    assert res.method == "dual-triple-double", res.notes
+    assert np.linalg.norm(res.P, 2) > 1e22
+    assert _residual_exact(A, B, Q, res.P) <= 1e-13
+    assert res.unobservable_dim == 1 and np.linalg.norm(res.P[:, -1]) <= 1e-14 * np.linalg.norm(res.P)
