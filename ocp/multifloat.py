@@ -27,6 +27,9 @@ __all__ = ["two_sum", "multifloat", "mf_add", "mf_neg", "mf_transpose", "mf_matm
            "mf_to_float", "mf_solve_refined", "unit_roundoff"]
 
 _BITS = 53   # significand bits of float64
+#: most passes of Rump's preconditioner in :func:`mf_solve_refined` (each gains ~1/eps
+#: of condition number)
+PRECONDITIONER_PASSES = 4
 
 
 def unit_roundoff(terms):
@@ -204,7 +207,8 @@ def mf_solve_refined(X, C, *, terms=2, steps=8, tol=None):
     Rump's preconditioner makes this work beyond cond(X) ~ 1/eps: ``Y0 = inv(X_0)``
     is inaccurate, but ``S = X Y0`` (formed in multi-float) has condition
     ~ eps cond(X), so ``Z = Y0 inv(fl(S))`` (kept as a multi-float) satisfies
-    ||I - X Z|| << 1 while eps cond(S) < 1, i.e. cond(X) up to ~1e30. Iterative
+    ||I - X Z|| << 1 while eps cond(S) < 1, i.e. cond(X) up to ~1e30; the pass is
+    repeated on X Z while ||fl(X Z) - I|| > 1e-8, for larger cond(X). Iterative
     refinement ``Y <- Y + Z (C - X Y)`` with the residual in multi-float then
     converges at that rate; each column's error ends near
     ||X^{-1}|| * u * max|X| * max|y| for that column, i.e. relative to its own size.
@@ -224,10 +228,15 @@ def mf_solve_refined(X, C, *, terms=2, steps=8, tol=None):
     except np.linalg.LinAlgError:
         # X_0 singular in double: any nearby inverse serves as Rump's first factor
         Y0 = np.linalg.inv(X0 + np.finfo(float).eps * np.linalg.norm(X0, 1) * np.eye(X0.shape[0]))
-    S = mf_to_float(mf_matmul(Xs, Y0, terms))
     # Z stays a multi-float: rounded to double it is off by eps |Z| ~ eps ||X^-1||, which
-    # for cond(X) > 1/eps is no preconditioner at all
-    Z = mf_matmul(Y0, np.linalg.inv(S), terms)
+    # for cond(X) > 1/eps is no preconditioner at all. Each pass Z <- Z inv(fl(X Z)) cuts
+    # cond(X Z) by ~eps (Rump 2009), so cond(X) ~ 1e30 needs a second pass.
+    Z, eye = multifloat(Y0, terms), np.eye(X0.shape[0])
+    for _ in range(PRECONDITIONER_PASSES):
+        S = mf_to_float(mf_matmul(Xs, Z, terms))
+        if np.linalg.norm(S - eye, 1) <= 1e-8:
+            break
+        Z = mf_matmul(Z, np.linalg.inv(S), terms)
     Y = mf_matmul(Z, C, terms)
     hist, best = [], None
     absX = np.abs(X0)

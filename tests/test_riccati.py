@@ -204,8 +204,9 @@ def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
     assert abs(w[0]) <= 1e-9 * np.linalg.norm(A - B @ res.gain, 2) and w[1].real < 0
 
 
-def _residual_exact(A, B, Q, P):
-    # eq. (7) with R = I in rational arithmetic: the true residual of the stored float P
+def _residual_exact(A, B, Q, P, R=None):
+    # eq. (7) in rational arithmetic (R 1 x 1, 2 x 2 or None = I): the true residual of the
+    # stored float P
     from fractions import Fraction
     n = A.shape[0]
     F = lambda M: [[Fraction(float(v)) for v in row] for row in M]  # noqa: E731
@@ -214,14 +215,20 @@ def _residual_exact(A, B, Q, P):
                          for j in range(len(Y[0]))] for i in range(len(X))]
     PB = mul(Pf, Bf)
     AtP = mul([list(r) for r in zip(*Af)], Pf)
-    quad = mul(PB, [list(r) for r in zip(*PB)])
+    if R is None:
+        Ri = [[Fraction(int(i == j)) for j in range(B.shape[1])] for i in range(B.shape[1])]
+    else:
+        (a, b), (c, d) = F(R)
+        det = a * d - b * c
+        Ri = [[d / det, -b / det], [-c / det, a / det]]
+    quad = mul(mul(PB, Ri), [list(r) for r in zip(*PB)])
     res = np.array([[float(AtP[i][j] + AtP[j][i] - quad[i][j] + Qf[i][j]) for j in range(n)]
                     for i in range(n)])
     return np.linalg.norm(res) / np.linalg.norm(P)
 
 
-@given(seed=st.integers(0, 2**32 - 1), log_eps=st.integers(-14, 0))
-def test_dual_multifloat_route_has_a_tiny_exact_residual(seed, log_eps):
+@given(seed=st.integers(0, 2**32 - 1), log_eps=st.integers(-14, 0), general_r=st.booleans())
+def test_dual_multifloat_route_has_a_tiny_exact_residual(seed, log_eps, general_r):
     # weak inputs (B ~ eps) make ||P|| ~ 1/eps^2, up to 1e28; e_n is an unobservable,
     # A-invariant direction (as psi_1 in the paper), so the route must work on U_o.
     # Double-double up to ||P|| ~ 1e18, triple-double beyond.
@@ -235,19 +242,25 @@ def test_dual_multifloat_route_has_a_tiny_exact_residual(seed, log_eps):
     B = 10.0 ** log_eps * rng.normal(size=(n, 2))
     Q = np.diag([1.0] * (n - 1) + [0.0])
     Uo = np.eye(n)[:, :-1]
+    # R = I or a random SPD 2 x 2 weight
+    L = np.tril(rng.uniform(0.3, 2.0, (2, 2))) if general_r else np.eye(2)
+    R = L @ L.T
     terms = 2 if log_eps >= -9 else 3
-    P, X, w_obs, notes = dual_multifloat_riccati(A, B, Q, np.eye(2), Uo, terms=terms)
+    P, X, w_obs, notes = dual_multifloat_riccati(A, B, Q, R, Uo, terms=terms)
     assert P is not None, notes
     # the route's floor is ~u ||P|| ||A|| (the dual residual's rounding, mapped through
-    # P Res_dual P), above the rounding of P itself (~eps ||A||)
-    bound = max(100 * unit_roundoff(terms) * np.linalg.norm(P, 2) * n, 1e-14)
-    assert _residual_exact(A, B, Q, P) <= bound
+    # P Res_dual P), above the rounding of P itself (~eps ||A - G P||)
+    Acl = A - B @ np.linalg.solve(R, B.T @ P)
+    bound = max(100 * unit_roundoff(terms) * np.linalg.norm(P, 2) * n,
+                10 * np.finfo(float).eps * np.linalg.norm(Acl, 2), 1e-14)
+    assert _residual_exact(A, B, Q, P, R) <= bound
     nP = np.linalg.norm(P, 2)
-    assert np.linalg.eigvalsh(P).min() >= -1e-13 * nP
+    # P's small eigenvalues carry the same floor, relative to ||P||
+    assert np.linalg.eigvalsh(P).min() >= -max(bound, 1e-13) * nP
     assert np.linalg.norm(P[:, -1]) <= 1e-14 * nP
     # the reported closed-loop spectrum (from the dual) against A - B B^T P formed directly
     # (no cancellation here: B is uniformly small, so double precision resolves it)
-    Acl = (A - B @ B.T @ P)[:-1, :-1]
+    Acl = Acl[:-1, :-1]
     w_direct = np.sort_complex(np.linalg.eigvals(Acl))
     assert w_direct.real.max() < 0
     assert np.allclose(np.sort_complex(w_obs), w_direct, rtol=1e-6, atol=1e-9 * np.abs(w_direct).max())
