@@ -29,7 +29,7 @@ ACCURATE_RTOL = 1e-10
 #: Above this relative residual of scipy's Schur solution the dual multi-float route is
 #: tried before Newton: on a boundary-led stripes grid (||P|| ~ 2e12, N = 266) Newton took
 #: 19 linearly converging steps to 6.9e-11 (1.96x scipy's time), the dual route reached
-#: 7e-16 in 1.75x (measured).
+#: 7e-16 in 1.75-1.84x (two runs, measured).
 DUAL_FIRST_RTOL = 1e-8
 
 
@@ -256,9 +256,9 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     The residual of eq. (7) left this way is ~u ||P|| ||A|| relative (the dual
     residual's rounding mapped through P Res_dual P): double-double reaches 1e-10
     up to ||P|| ~ 1e21, triple-double far beyond. Measured on boundary-led stripes
-    grids (``benchmarks/riccati_scaling.py``): N = 370 (||P|| = 1.9e15) 5.6e-16;
+    grids (``benchmarks/riccati_scaling.py``): N = 370 (||P|| = 1.9e15) 5.4e-16;
     N = 542 (||P|| = 2.2e18), where no double-precision start exists, 3.7e-14;
-    N = 686 (||P|| = 2.2e21) 3.9e-11, all in double-double; N = 846 and 968
+    N = 686 (||P|| = 2.2e21) 3.7e-11, all in double-double; N = 846 and 968
     (||P|| = 2.3e24, 7.8e25) 6.6e-16 and 3.2e-16 in triple-double.
 
     Parameters
