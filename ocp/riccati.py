@@ -404,16 +404,15 @@ def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True):
         return np.max(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ P)).real) < 0
 
     starts = []
-    try:
-        P0 = sla.solve_continuous_are(A, B, Q, R) if schur else None
-        if P0 is None:
-            pass
-        elif stabilizes(P0):
-            starts.append(("scipy-schur", P0))
-        else:
-            notes.append("scipy CARE returned a non-stabilizing solution")
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        notes.append(f"scipy CARE failed: {exc}")
+    if schur:
+        try:
+            P0 = sla.solve_continuous_are(A, B, Q, R)
+            if stabilizes(P0):
+                starts.append(("scipy-schur", P0))
+            else:
+                notes.append("scipy CARE returned a non-stabilizing solution")
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"scipy CARE failed: {exc}")
     q = max(np.linalg.norm(Q, 2), 1.0)
     # Q + f q I: on a 16 x 20 boundary-led stripes grid (||P|| ~ 2e15) scipy found no finite
     # solution at f = 1 with BLAS on two threads but did at f = 3 (and at f = 1 on one thread)
