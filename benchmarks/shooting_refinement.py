@@ -1,7 +1,7 @@
 """Study: graded-mesh multiple shooting against the Riccati ODE on a scenario's horizons.
 
 For each T_f of the scenario's [horizons]: the uniform solve at its intervals per unit
-time, then graded refinements (:func:`scenarios.finite_horizon.graded_shooting_mesh`)
+time, then graded refinements (:func:`ocp.optimality.graded_shooting_mesh`)
 until the relative gap to the closed-form Riccati ODE is <= 1e-6, all solved exactly
 by the backward Riccati recursion on the KKT system (``riccati``; ``--solver kkt-qr`` for
 CasADi's sparse QR) and verified (dynamics, stationarity). Prints, per horizon, J_T, J_inf, the intervals used and needed, the gap
@@ -20,7 +20,7 @@ from ocp import minimal_psd_riccati
 from ocp.riccati_ode import finite_horizon_reference
 from ocp.transcription import FiniteHorizonOCP, MultipleShooting
 from scenarios import load_scenario
-from scenarios.finite_horizon import SHOOTING_TARGET, refine_shooting
+from ocp.optimality import SHOOTING_TARGET, refine_shooting
 
 
 def main():

@@ -1,4 +1,4 @@
-"""Structure-exploiting interior point for the co-design LMI (issue 4, goal b).
+"""Structure-exploiting interior point for the co-design LMI of the chi ladder.
 
 The co-design SDP of :func:`lmi.chi.codesign` has few variables (one symmetric
 T_j per leader and chi) and one large LMI. Clarabel works on the KKT system of
@@ -31,13 +31,13 @@ import numpy as np
 import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
-from ocp.errors import PatternbenchError
+from ocp.errors import NumericalFailure
 from ocp.observer import consensus_basis, leader_error_dynamics
 
-__all__ = ["codesign_barrier", "BarrierError"]
+__all__ = ["codesign_barrier", "BarrierError", "BarrierProblem"]
 
 
-class BarrierError(PatternbenchError):
+class BarrierError(NumericalFailure):
     """The barrier method has no strictly feasible start, or the problem is too large for it."""
 
 
@@ -99,8 +99,8 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     all; ``margin``: strictness of the LMI (scaled units, as in
     :func:`lmi.chi.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
     keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
-    small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a 953 x 953
-    Cholesky factorisation took 10x longer on two contended threads (measured).
+    small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a contended second
+    thread slows such Cholesky factorisations down rather than up.
     Returns ``(chi, T_list, status, info)`` with status "converged" (last centring
     reached, so chi is within nu / t of the optimum), "stalled" (the last centring
     stopped without progress at working precision: chi is feasible, its optimality is
@@ -126,102 +126,177 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
 def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor):
     """The barrier iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
-    N, m = problem.N, problem.m
-    n = m * N
-    Acl = leader_error_dynamics(problem, design)
-    Kc = design.K_coupling
-    s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
-    G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])          # rows E_j K
-    for j in range(m):
-        G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
-    G /= s                                                               # G_j = block-row j
-    Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                       # dM/dchi = -Lt
-    groups = m if per_leader else 1
-    grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
-    iu = np.triu_indices(N)
-    p = iu[0].size
-    flat = _svec_indices(N, iu)
-    flat_m = _svec_indices(N, iu, layout="pr,qs") if not per_leader else None
-    j1, j2, wdiag = _svec_pairs(N, iu)
-
-    def svec_sum(X):
-        """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
-        x = X.reshape(-1)
-        return (x[j1] + x[j2]) * wdiag
-
-    e_trace = svec_sum(np.eye(N))                    # derivative of tr(T) along svec
-    ny = p if use_y else 0                           # Y's svec coordinates come last
-    sy = slice(1 + groups * p, 1 + groups * p + ny)
-    nv = 1 + groups * p + ny
-    # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
-    work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
-    if work > MAX_HESSIAN_BYTES or nv > MAX_NEWTON_DIM:
-        raise BarrierError(
-            f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
-            f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system of "
-            f"{nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
-    nu = n + groups * N + 1 + groups + (N + 1 if use_y else 0)          # barrier parameter
-    Gsum = G.reshape(m, N, n).sum(axis=0)                                # G_S = sum_j G_j
-
-    def build_M(chi, Ts, Y=None):
-        M = np.zeros((n, n))
-        for j in range(m):
-            TG = Ts[grp[j]] @ G[j * N:(j + 1) * N]
-            M[j * N:(j + 1) * N] += TG
-        if Y is not None:   # (1 1^T (x) Y) G = E_S^T Y G_S, E_S = 1^T (x) I
-            M += np.tile(Y @ Gsum, (m, 1))
-        M = M + M.T - chi * Lt
-        return M
-
-    # strictly feasible start: the paper's T (eq. 11, the Lyapunov matrix of the summed leader
-    # error dynamics, so the LMI's consensus block is a negative multiple of I), lambda_min 1.001
-    T0 = design.T
-    lam = np.linalg.eigvalsh(T0)
-    T0 = T0 * (1.001 / lam[0])
-    Ts = [T0.copy() for _ in range(groups)]
-    Y = np.zeros((N, N)) if use_y else None
-    M0 = build_M(0.0, Ts)
-    Uc = consensus_basis(design.L1, N)[0]
-    if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
-        raise BarrierError("no strictly feasible start: the paper's T does not make the "
-                           "consensus block negative definite")
-    chi = 1.0
-    while not _chol_ok(-build_M(chi, Ts) - margin * np.eye(n)):
-        chi *= 2.0
-        if chi > 1e30:
-            raise BarrierError("no strictly feasible start found for chi up to 1e30")
-    chi *= 2.0
+    bp = BarrierProblem(problem, design, per_leader, use_y, margin)
+    chi, Ts, Y = bp.feasible_start()
     # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
     # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
-    tau = trace_factor * float(np.trace(T0))
-    tau_z = tau    # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
+    bp.tau = trace_factor * float(np.trace(Ts[0]))
+    bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
+    t = bp.initial_t(chi, Ts, Y)
+    chi_start = chi
+    newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
+    while newton < max_newton:
+        chi, Ts, Y, dec, steps, stalled = bp.centre(chi, Ts, Y, t, max_newton - newton)
+        newton += steps
+        stalls += stalled
+        outer += 1
+        trace.append((t, chi, newton, dec))
+        # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
+        if bp.nu / t <= tol * max(chi, 1e-6 * chi_start):
+            # the gap bound nu / t holds near the central path only (Newton decrement < 1/2)
+            status = "converged" if dec <= 0.25 else "stalled"
+            break
+        t *= mu
+    info = {"trace_bound_slack": bp.trace_slack(Ts, Y),
+            "stalled_centrings": stalls, "final_newton_decrement": float(dec),
+            "newton_steps": newton, "outer_iterations": outer, "gap_bound": bp.nu / t,
+            "trace": trace, "seconds": time.perf_counter() - t_start,
+            "Y": None if Y is None else (Y + Y.T) / 2}
+    T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
+    return float(chi), T_list, status, info
 
-    def phi(chi, Ts, t, Y=None):
-        F = -build_M(chi, Ts, Y) - margin * np.eye(n)
+
+class BarrierProblem:
+    """The co-design LMI in barrier form: its data, the barrier objective, its Newton system
+    and one centring step; :func:`codesign_barrier` drives it along the central path.
+
+    Variables: chi, then svec(T_g) for each group g (one per leader, or one common T), then
+    svec(Y) for the consensus term. The LMI matrix is M(chi, T, Y) = sum_j E_j^T T_j G_j + its
+    transpose (+ the Y term) - chi Lt, all in the scaled units of :func:`lmi.chi.codesign`;
+    the barrier is t chi - logdet(-M - margin I) - sum logdet(T_g - I) - log chi
+    - sum log(tau - tr T_g) [- logdet(T + m Y) - log(tau_z - tr(T + m Y))].
+    """
+
+    def __init__(self, problem, design, per_leader, use_y, margin):
+        N, m = problem.N, problem.m
+        self.N, self.m, self.n = N, m, m * N
+        self.design, self.per_leader, self.use_y, self.margin = design, per_leader, use_y, margin
+        Acl = leader_error_dynamics(problem, design)
+        Kc = design.K_coupling
+        s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+        G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])          # rows E_j K
+        for j in range(m):
+            G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
+        self.G = G / s                                                      # G_j = block-row j
+        self.Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                 # dM/dchi = -Lt
+        self.groups = m if per_leader else 1
+        self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
+        self.iu = np.triu_indices(N)
+        self.p = p = self.iu[0].size
+        self.flat = _svec_indices(N, self.iu)
+        self.flat_m = _svec_indices(N, self.iu, layout="pr,qs") if not per_leader else None
+        self.j1, self.j2, self.wdiag = _svec_pairs(N, self.iu)
+        self.e_trace = self.svec_sum(np.eye(N))          # derivative of tr(T) along svec
+        ny = p if use_y else 0                           # Y's svec coordinates come last
+        self.sy = slice(1 + self.groups * p, 1 + self.groups * p + ny)
+        self.nv = 1 + self.groups * p + ny
+        # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
+        work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
+        if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:
+            raise BarrierError(
+                f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
+                f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
+                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
+        self.nu = (self.n + self.groups * N + 1 + self.groups
+                   + (N + 1 if use_y else 0))                               # barrier parameter
+        self.Gsum = self.G.reshape(m, N, self.n).sum(axis=0)                # G_S = sum_j G_j
+        self.tau = self.tau_z = None
+
+    def svec_sum(self, X):
+        """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
+        x = X.reshape(-1)
+        return (x[self.j1] + x[self.j2]) * self.wdiag
+
+    def unsvec(self, v):
+        """The symmetric matrix whose svec coordinates (upper triangle) are v."""
+        X = np.zeros((self.N, self.N))
+        X[self.iu] = v
+        return X + np.triu(X, 1).T
+
+    def build_M(self, chi, Ts, Y=None):
+        """The LMI matrix M(chi, T, Y) (negative definite where feasible)."""
+        N, m, n, G = self.N, self.m, self.n, self.G
+        M = np.zeros((n, n))
+        for j in range(m):
+            TG = Ts[self.grp[j]] @ G[j * N:(j + 1) * N]
+            M[j * N:(j + 1) * N] += TG
+        if Y is not None:   # (1 1^T (x) Y) G = E_S^T Y G_S, E_S = 1^T (x) I
+            M += np.tile(Y @ self.Gsum, (m, 1))
+        M = M + M.T - chi * self.Lt
+        return M
+
+    def feasible_start(self):
+        """The paper's T (eq. 11, the Lyapunov matrix of the summed leader error dynamics, so
+        the LMI's consensus block is a negative multiple of I) scaled to lambda_min 1.001, and
+        twice the smallest power of two chi that makes the LMI strictly feasible for it."""
+        N, n, margin = self.N, self.n, self.margin
+        T0 = self.design.T
+        lam = np.linalg.eigvalsh(T0)
+        T0 = T0 * (1.001 / lam[0])
+        Ts = [T0.copy() for _ in range(self.groups)]
+        Y = np.zeros((N, N)) if self.use_y else None
+        M0 = self.build_M(0.0, Ts)
+        Uc = consensus_basis(self.design.L1, N)[0]
+        if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
+            raise BarrierError("no strictly feasible start: the paper's T does not make the "
+                               "consensus block negative definite")
+        chi = 1.0
+        while not _chol_ok(-self.build_M(chi, Ts) - margin * np.eye(n)):
+            chi *= 2.0
+            if chi > 1e30:
+                raise BarrierError("no strictly feasible start found for chi up to 1e30")
+        return chi * 2.0, Ts, Y
+
+    def _slacks(self, Ts, Y):
+        slack = [self.tau - np.trace(T) for T in Ts]
+        if Y is not None:   # tr(T + m Y) <= tau_z bounds Y (T + m Y > 0 bounds it below)
+            slack.append(self.tau_z - np.trace(Ts[0]) - self.m * np.trace(Y))
+        return slack
+
+    def trace_slack(self, Ts, Y):
+        """The trace bounds' smallest relative slack (near 0: the bound is active)."""
+        slacks = [(self.tau - np.trace(T)) / self.tau for T in Ts]
+        if self.use_y:
+            slacks.append((self.tau_z - np.trace(Ts[0]) - self.m * np.trace(Y)) / self.tau_z)
+        return float(min(slacks))
+
+    def phi(self, chi, Ts, t, Y=None):
+        """The barrier objective; inf outside the strictly feasible set."""
+        N, m = self.N, self.m
+        F = -self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)
         try:
             c = np.linalg.cholesky(F)
             zs = [np.linalg.cholesky(T - np.eye(N)) for T in Ts]
             zy = np.linalg.cholesky(Ts[0] + m * Y) if Y is not None else np.eye(1)
         except np.linalg.LinAlgError:
             return np.inf
-        slack = [tau - np.trace(T) for T in Ts]
-        if Y is not None:   # tr(T + m Y) <= tau_z bounds Y (T + m Y > 0 bounds it below)
-            slack.append(tau_z - np.trace(Ts[0]) - m * np.trace(Y))
+        slack = self._slacks(Ts, Y)
         if chi <= 0 or min(slack) <= 0:
             return np.inf
         return (t * chi - 2 * np.log(np.diag(c)).sum()
                 - sum(2 * np.log(np.diag(z)).sum() for z in zs) - np.log(chi)
                 - sum(np.log(sl) for sl in slack) - 2 * np.log(np.diag(zy)).sum())
 
-    def newton_system(chi, Ts, t, Yv=None):
+    def newton_system(self, chi, Ts, t, Yv=None):
         """Gradient and Hessian of the barrier objective at (chi, T[, Y])."""
-        F = -build_M(chi, Ts, Yv) - margin * np.eye(n)
+        F = -self.build_M(chi, Ts, Yv) - self.margin * np.eye(self.n)
         Y = np.linalg.inv(F)
         Y = (Y + Y.T) / 2
+        g = np.zeros(self.nv)
+        H = np.zeros((self.nv, self.nv))
+        blocks = self._lmi_terms(g, H, chi, t, Y)
+        self._t_barrier_terms(g, H, Ts)
+        if Yv is not None:
+            self._y_terms(g, H, Ts, Yv, blocks)
+        H[1:, 0] = H[0, 1:]
+        H = (H + H.T) / 2
+        return g, H
+
+    def _lmi_terms(self, g, H, chi, t, Y):
+        """t chi - log chi - logdet(-M): the chi and T blocks (Y = F^{-1})."""
+        N, m, p, G, Lt = self.N, self.m, self.p, self.G, self.Lt
         GY = G @ Y                                   # block (j, k): G_j Y E_k^T
         GYG = GY @ G.T
-        g = np.zeros(nv)
-        H = np.zeros((nv, nv))
         # chi: d(-logdet F)/dchi = -tr(Y Lt); Hessian tr(Y Lt Y Lt)
         YL = Y @ Lt
         g[0] = t - np.trace(YL) - 1.0 / chi
@@ -232,136 +307,123 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
         Rb = Y.reshape(m, N, m, N).transpose(0, 2, 1, 3)
         GYLY = (G @ YLY).reshape(m, N, m, N)
         for j in range(m):
-            a = grp[j]
+            a = self.grp[j]
             sl = slice(1 + a * p, 1 + (a + 1) * p)
             # gradient wrt T_a: 2 E_j Y G_j^T = 2 P[j,j]^T
-            g[sl] += svec_sum(2 * Pb[j, j].T)
+            g[sl] += self.svec_sum(2 * Pb[j, j].T)
             # chi cross term: E_j Y Lt Y G_j^T + G_j Y Lt Y E_j^T, times -1 (dM/dchi = -Lt)
             Wj = GYLY[:, :, j, :][j]
-            H[0, sl] -= svec_sum(Wj + Wj.T)
+            H[0, sl] -= self.svec_sum(Wj + Wj.T)
         # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
         # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
         # two Kronecker products suffice; all pairs at once, then the svec entries gathered
         PkjT = Pb.transpose(1, 0, 3, 2)
-        if per_leader:
+        if self.per_leader:
             K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
                         + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
-            Hs = _svec_gather(K4, flat).reshape(m, m, p, p)
+            Hs = _svec_gather(K4, self.flat).reshape(m, m, p, p)
             H[1:1 + m * p, 1:1 + m * p] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
         else:
             # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk
             Msum = 2.0 * (PkjT.reshape(m * m, -1).T @ Pb.reshape(m * m, -1)
                           + Rb.reshape(m * m, -1).T @ Qb.reshape(m * m, -1))
-            H[1:1 + p, 1:1 + p] += _svec_gather(Msum.reshape(1, -1), flat_m).reshape(p, p)
-        for a in range(groups):
+            H[1:1 + p, 1:1 + p] += _svec_gather(Msum.reshape(1, -1), self.flat_m).reshape(p, p)
+        return Pb, Qb, Rb, GYLY
+
+    def _t_barrier_terms(self, g, H, Ts):
+        """-logdet(T_g - I) - log(tau - tr T_g) for each group."""
+        N, p, e_trace = self.N, self.p, self.e_trace
+        for a in range(self.groups):
             Zi = np.linalg.inv(Ts[a] - np.eye(N))
             Zi = (Zi + Zi.T) / 2
             sl = slice(1 + a * p, 1 + (a + 1) * p)
-            g[sl] -= svec_sum(Zi)
-            H[sl, sl] += _svec_gather(np.kron(Zi, Zi).reshape(1, -1), flat).reshape(p, p)
+            g[sl] -= self.svec_sum(Zi)
+            H[sl, sl] += _svec_gather(np.kron(Zi, Zi).reshape(1, -1), self.flat).reshape(p, p)
             # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
-            sv = tau - np.trace(Ts[a])
+            sv = self.tau - np.trace(Ts[a])
             g[sl] += e_trace / sv
             H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
-        if Yv is not None:
-            # Y enters as one variable with the summed selectors (E_S, G_S): its blocks are the
-            # sums of the per-pair blocks, P_S = sum_jk P_jk, and T-Y pairs use P_jS = sum_k P_jk
-            ab = slice(1, 1 + p)
-            PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Y E_S^T, G_S Y E_j^T
-            QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
-            PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
-            g[sy] += svec_sum(2 * PSS.T)
-            WS = GYLY.sum(axis=(0, 2))                              # G_S (Y Lt Y) E_S^T
-            H[0, sy] -= svec_sum(WS + WS.T)
-            KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
-            H[sy, sy] += _svec_gather(KYY.reshape(1, -1), flat).reshape(p, p)
-            # cross pairs (T via block j, Y via S): kron(P_Sj^T, P_jS) + kron(R_jS, Q_jS), summed
-            KTY = 2.0 * (np.einsum("jpr,jqs->pqrs", PSj.transpose(0, 2, 1), PjS)
-                         + np.einsum("jpr,jqs->pqrs", RjS, QjS))
-            HTY = _svec_gather(KTY.reshape(1, -1), flat).reshape(p, p)
-            H[ab, sy] += HTY
-            H[sy, ab] += HTY.T
-            # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
-            Zy = np.linalg.inv(Ts[0] + m * Yv)
-            Zy = (Zy + Zy.T) / 2
-            gz = svec_sum(Zy)
-            kz = _svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
-            g[ab] -= gz
-            g[sy] -= m * gz
-            H[ab, ab] += kz
-            H[ab, sy] += m * kz
-            H[sy, ab] += m * kz
-            H[sy, sy] += m * m * kz
-            # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
-            sz = tau_z - np.trace(Ts[0]) - m * np.trace(Yv)
-            ez = np.outer(e_trace, e_trace) / sz ** 2
-            g[ab] += e_trace / sz
-            g[sy] += m * e_trace / sz
-            H[ab, ab] += ez
-            H[ab, sy] += m * ez
-            H[sy, ab] += m * ez
-            H[sy, sy] += m * m * ez
-        H[1:, 0] = H[0, 1:]
-        H = (H + H.T) / 2
 
-        return g, H
+    def _y_terms(self, g, H, Ts, Yv, blocks):
+        """The consensus term's blocks: Y enters as one variable with the summed selectors
+        (E_S, G_S); its blocks are the sums of the per-pair blocks, P_S = sum_jk P_jk, and
+        T-Y pairs use P_jS = sum_k P_jk."""
+        m, p, sy, flat, e_trace = self.m, self.p, self.sy, self.flat, self.e_trace
+        Pb, Qb, Rb, GYLY = blocks
+        ab = slice(1, 1 + p)
+        PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Y E_S^T, G_S Y E_j^T
+        QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
+        PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
+        g[sy] += self.svec_sum(2 * PSS.T)
+        WS = GYLY.sum(axis=(0, 2))                              # G_S (Y Lt Y) E_S^T
+        H[0, sy] -= self.svec_sum(WS + WS.T)
+        KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
+        H[sy, sy] += _svec_gather(KYY.reshape(1, -1), flat).reshape(p, p)
+        # cross pairs (T via block j, Y via S): kron(P_Sj^T, P_jS) + kron(R_jS, Q_jS), summed
+        KTY = 2.0 * (np.einsum("jpr,jqs->pqrs", PSj.transpose(0, 2, 1), PjS)
+                     + np.einsum("jpr,jqs->pqrs", RjS, QjS))
+        HTY = _svec_gather(KTY.reshape(1, -1), flat).reshape(p, p)
+        H[ab, sy] += HTY
+        H[sy, ab] += HTY.T
+        # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
+        Zy = np.linalg.inv(Ts[0] + m * Yv)
+        Zy = (Zy + Zy.T) / 2
+        gz = self.svec_sum(Zy)
+        kz = _svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
+        g[ab] -= gz
+        g[sy] -= m * gz
+        H[ab, ab] += kz
+        H[ab, sy] += m * kz
+        H[sy, ab] += m * kz
+        H[sy, sy] += m * m * kz
+        # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
+        sz = self.tau_z - np.trace(Ts[0]) - m * np.trace(Yv)
+        ez = np.outer(e_trace, e_trace) / sz ** 2
+        g[ab] += e_trace / sz
+        g[sy] += m * e_trace / sz
+        H[ab, ab] += ez
+        H[ab, sy] += m * ez
+        H[sy, ab] += m * ez
+        H[sy, sy] += m * m * ez
 
-    def unsvec(v):
-        """The symmetric matrix whose svec coordinates (upper triangle) are v."""
-        X = np.zeros((N, N))
-        X[iu] = v
-        return X + np.triu(X, 1).T
+    def initial_t(self, chi, Ts, Y):
+        """The point of the central path closest to the start in the Newton metric."""
+        g0, H0 = self.newton_system(chi, Ts, 0.0, Y)
+        h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(self.nv - 1)])
+        return max(-float(h0 @ g0) / float(h0[0]), self.nu / chi)
 
-    # initial t: the point of the central path closest to the start in the Newton metric
-    g0, H0 = newton_system(chi, Ts, 0.0, Y)
-    h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(nv - 1)])
-    t = max(-float(h0 @ g0) / float(h0[0]), nu / chi)
-    chi_start = chi
-    newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
-    while newton < max_newton:
-        # centring by damped Newton
-        dec = np.inf
-        while newton < max_newton:
-            g, H = newton_system(chi, Ts, t, Y)
+    def centre(self, chi, Ts, Y, t, max_steps):
+        """Damped Newton on the barrier at ``t``, at most ``max_steps`` steps.
+
+        Returns (chi, Ts, Y, Newton decrement, steps taken, 1 if it stalled at working
+        precision else 0).
+        """
+        p, groups = self.p, self.groups
+        dec, steps = np.inf, 0
+        while steps < max_steps:
+            g, H = self.newton_system(chi, Ts, t, Y)
             try:
                 cf = sla.cho_factor(H)
                 dx = -sla.cho_solve(cf, g)
             except np.linalg.LinAlgError:
                 dx = -np.linalg.lstsq(H, g, rcond=None)[0]
             dec = float(-g @ dx)
-            newton += 1
+            steps += 1
             if dec / 2 <= 1e-9:
                 break
-            f0 = phi(chi, Ts, t, Y)
+            f0 = self.phi(chi, Ts, t, Y)
             step = 1.0
-            dT = [unsvec(dx[1 + a * p:1 + (a + 1) * p]) for a in range(groups)]
-            dY = unsvec(dx[sy]) if use_y else None
+            dT = [self.unsvec(dx[1 + a * p:1 + (a + 1) * p]) for a in range(groups)]
+            dY = self.unsvec(dx[self.sy]) if self.use_y else None
             while step > 1e-12:
                 c_new = chi + step * dx[0]
                 T_new = [Ts[a] + step * dT[a] for a in range(groups)]
-                Y_new = Y + step * dY if use_y else None
-                f1 = phi(c_new, T_new, t, Y_new)
+                Y_new = Y + step * dY if self.use_y else None
+                f1 = self.phi(c_new, T_new, t, Y_new)
                 if f1 <= f0 - 0.25 * step * dec:
                     break
                 step *= 0.5
             if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
-                stalls += 1               # no progress at working precision: not centred
-                break
+                return chi, Ts, Y, dec, steps, 1     # no progress at working precision
             chi, Ts, Y = c_new, T_new, Y_new
-        outer += 1
-        trace.append((t, chi, newton, dec))
-        # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
-        if nu / t <= tol * max(chi, 1e-6 * chi_start):
-            # the gap bound nu / t holds near the central path only (Newton decrement < 1/2)
-            status = "converged" if dec <= 0.25 else "stalled"
-            break
-        t *= mu
-    slacks = [(tau - np.trace(T)) / tau for T in Ts]
-    if use_y:
-        slacks.append((tau_z - np.trace(Ts[0]) - m * np.trace(Y)) / tau_z)
-    info = {"trace_bound_slack": float(min(slacks)),
-            "stalled_centrings": stalls, "final_newton_decrement": float(dec),
-            "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t, "trace": trace,
-            "seconds": time.perf_counter() - t_start, "Y": None if Y is None else (Y + Y.T) / 2}
-    T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * m)]
-    return float(chi), T_list, status, info
+        return chi, Ts, Y, dec, steps, 0

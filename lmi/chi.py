@@ -34,7 +34,7 @@ from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
-           "certified_closed_form_fixed_T"]
+           "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
 
 #: Relative margin used for strict inequalities (times the data's scale).
 MARGIN = 1e-7
@@ -59,6 +59,8 @@ class ChiResult:
     solver_status : str
     seconds : float
     checks : dict
+    solver : str
+        The solver that ran ("CVXOPT", "CLARABEL" or "barrier").
     """
 
     key: str
@@ -70,6 +72,7 @@ class ChiResult:
     solver_status: str
     seconds: float
     checks: dict = field(default_factory=dict)
+    solver: str = None
 
 
 def _status_ok(prob):
@@ -203,10 +206,33 @@ def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):
 CODESIGN_TOL = 1e-7
 
 
+def scalar_lmi_solver(name="auto"):
+    """The solver for an LMI in one scalar variable with one dense block (Schur, fixed T).
+
+    ``"auto"`` chooses by structure: CVXOPT's interior point costs per iteration about
+    (variables) x (block size)^3, against the square of the svec dimension for a solver
+    that factorises the dense PSD cone's KKT system (Clarabel), so CVXOPT when it is
+    installed. ``"cvxopt"`` and ``"clarabel"`` force one.
+    """
+    if name == "clarabel":
+        return cp.CLARABEL
+    if name == "cvxopt" or (name == "auto" and cp.CVXOPT in cp.installed_solvers()):
+        return cp.CVXOPT
+    return cp.CLARABEL
+
+
+#: CVXOPT's own gap and feasibility tolerances (1e-7) are kept: the certified chi is the
+#: solver's chi inflated by at least 1e-6 (``INFLATION_LADDER``), and 1e-10 makes CVXOPT stop
+#: with a singular KKT system on the Schur LMI of paper_3x3.
+CVXOPT_OPTIONS = {"max_iters": 100}
+
+
 def _solve(prob, solver, tol=1e-10):
     kw = {"solver": solver}
     if solver == cp.CLARABEL:
         kw.update(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=300)
+    elif solver == cp.CVXOPT:
+        kw.update(CVXOPT_OPTIONS)
     try:
         prob.solve(**kw)
     except cp.error.SolverError as exc:
@@ -214,9 +240,13 @@ def _solve(prob, solver, tol=1e-10):
     return prob.status
 
 
-def lmi_schur(problem, design, solver=cp.CLARABEL):
-    """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation)."""
+def lmi_schur(problem, design, solver="auto"):
+    """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation).
+
+    ``solver``: a cvxpy solver name, or "auto", "cvxopt", "clarabel" (:func:`scalar_lmi_solver`).
+    """
     t0 = time.perf_counter()
+    solver = scalar_lmi_solver(solver) if solver in ("auto", "cvxopt", "clarabel") else solver
     N, m = problem.N, problem.m
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
     s = max(np.linalg.norm(design.Phi, 2), np.linalg.norm(X, 2) ** 2, 1.0)   # data scale
@@ -232,21 +262,26 @@ def lmi_schur(problem, design, solver=cp.CLARABEL):
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:
-        return ChiResult("lmi_schur", None, T_list, None, False, f"solver status {st}", str(st), secs)
+        return ChiResult("lmi_schur", None, T_list, None, False, f"solver status {st}", str(st), secs,
+                         solver=solver)
     build = lambda c: np.block([[np.eye(N), -X], [-X.T, 2 * c * l2 * np.eye(m * N) - design.Phi]])  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_schur", float(chi.value), None,
                                          build, +1)
     return ChiResult("lmi_schur", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
-                     str(st), time.perf_counter() - t0, checks)
+                     str(st), time.perf_counter() - t0, checks, solver)
 
 
 def _sym_expr(E):
     return (E + E.T) / 2
 
 
-def lmi_fixed_T(problem, design, solver=cp.CLARABEL):
-    """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated."""
+def lmi_fixed_T(problem, design, solver="auto"):
+    """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated.
+
+    ``solver``: a cvxpy solver name, or "auto", "cvxopt", "clarabel" (:func:`scalar_lmi_solver`).
+    """
     t0 = time.perf_counter()
+    solver = scalar_lmi_solver(solver) if solver in ("auto", "cvxopt", "clarabel") else solver
     N, m = problem.N, problem.m
     # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the
     # condition is the Schur complement 2 chi D - S > 0, scaled by D^{-1/2} on both sides
@@ -264,12 +299,13 @@ def lmi_fixed_T(problem, design, solver=cp.CLARABEL):
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:
-        return ChiResult("lmi_fixed_T", None, T_list, None, False, f"solver status {st}", str(st), secs)
+        return ChiResult("lmi_fixed_T", None, T_list, None, False, f"solver status {st}", str(st), secs,
+                         solver=solver)
     build = lambda c: design.Phi - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_fixed_T", float(chi.value), None,
                                          build, -1)
     return ChiResult("lmi_fixed_T", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
-                     str(st), time.perf_counter() - t0, checks)
+                     str(st), time.perf_counter() - t0, checks, solver)
 
 
 def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_term=None):
@@ -286,8 +322,8 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_ter
     feasibility tolerances ``CODESIGN_TOL``: the returned chi is inflated and
     certified independently anyway (:func:`certify`). ``solver="barrier"`` solves
     the same SDP (same scaling and margin) with the structure-exploiting Newton
-    barrier of :mod:`lmi.barrier` (paper_3x3 per leader: ~25 s against Clarabel's
-    ~120 s, measured); its point is certified the same way.
+    barrier of :mod:`lmi.barrier` (several times faster than Clarabel here, see
+    docs/benchmarks.md); its point is certified the same way.
 
     With a common T the Lyapunov matrix gets a consensus term,
     P = I (x) T + 1 1^T (x) Y (Y symmetric, T + m Y > 0): the LMI above gains
@@ -335,7 +371,7 @@ def _codesign(problem, design, per_leader, solver, use_y):
             return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
                              time.perf_counter() - t0, info)
         Y = info.pop("Y", None)
-        r = _certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
+        r = certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
         if st == "stalled":   # a certified feasible point, not a proven optimum
             r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
                          " at the last centring): chi is an upper bound on the co-design optimum")
@@ -369,11 +405,11 @@ def _codesign(problem, design, per_leader, solver, use_y):
     if st != cp.OPTIMAL or chi.value is None:
         return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
                          time.perf_counter() - t0)
-    return _certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
+    return certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
                              str(st), t0, Y=None if Yv is None else _sym(Yv.value))
 
 
-def _certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):
+def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):
     """Certify a co-design point (chi, T_j[, Y]) independently of the solver that returned it.
 
     With the consensus term Y (common T) the Lyapunov matrix is

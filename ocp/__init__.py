@@ -5,8 +5,8 @@ closed loop (Lemma 3, Theorem 1), simulation, finite-horizon transcriptions
 and the distributed observer (Section 4).
 """
 
-from .errors import (GraphError, InvalidMatrixError, NotStabilizableError,
-                     NumericalFailure, PatternbenchError, PatternError)
+from .errors import (GraphError, InputError, InvalidMatrixError, NotObservableError,
+                     NotStabilizableError, NumericalFailure, PatternbenchError, PatternError)
 from .graphs import (Graph, algebraic_connectivity, cycle_graph, edge_graph,
                      grid_graph, leader_graph, path_graph)
 from .model import PatternProblem
@@ -15,7 +15,8 @@ from .riccati import (RiccatiResult, care_residual, compare_with_scipy_care,
                       minimal_psd_riccati, newton_kleinman)
 
 __all__ = [
-    "Graph", "GraphError", "InvalidMatrixError", "NotStabilizableError",
+    "Graph", "GraphError", "InputError", "InvalidMatrixError", "NotObservableError",
+    "NotStabilizableError",
     "NumericalFailure", "PatternError", "PatternProblem", "PatternbenchError",
     "RiccatiResult", "algebraic_connectivity", "care_residual", "checkerboard",
     "compare_with_scipy_care", "cycle_graph", "edge_graph", "grid_graph",

@@ -3,7 +3,7 @@
 Nodes are 0-based inside the code; scenario files and printed output use the
 paper's 1-based numbering. Grids are numbered column-major, "from top to
 bottom and from left to right": node k (1-based) of an r x c grid sits at row
-(k-1) mod r, column (k-1) div r (NOTES.md, item 9).
+(k-1) mod r, column (k-1) div r (docs/paper-errata.md, item 9).
 """
 
 from dataclasses import dataclass
@@ -96,7 +96,7 @@ def _normalise_edges(n, edges):
 
 
 def grid_graph(rows, cols):
-    """The rows x cols 4-neighbour grid, numbered column-major (NOTES.md item 9)."""
+    """The rows x cols 4-neighbour grid, numbered column-major (docs/paper-errata.md, item 9)."""
     if rows < 1 or cols < 1:
         raise GraphError(f"grid needs rows, cols >= 1, got {rows} x {cols}")
     idx = lambda r, c: c * rows + r  # noqa: E731  column-major

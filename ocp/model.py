@@ -1,11 +1,11 @@
 """The augmented pattern-formation LQ problem (eq. 1-5).
 
-Problem (4) with a control weight r (NOTES.md item 6; r = 1 is eq. 3):
+Problem (4) with a control weight r (docs/paper-errata.md, item 6; r = 1 is eq. 3):
 
     min_v  J = 1/2 int_0^inf ( r ||v||^2 + x^T Q x ) dt
     s.t.   d/dt [x; z] = Abar [x; z] + Bbar v,
 
-    Abar = [[-L + a I_n, B], [0, 0]],   Bbar = [[0_{n x m}], [I_m]]   (NOTES.md item 1),
+    Abar = [[-L + a I_n, B], [0, 0]],   Bbar = [[0_{n x m}], [I_m]]   (docs/paper-errata.md, item 1),
     Qbar = blkdiag(Q, 0_m),              Q = D + A^(1)(alpha) - A^(2)(alpha).
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import PatternbenchError
+from .errors import InputError
 from .graphs import Graph, algebraic_connectivity, leader_graph
 from .pattern import pattern_weight, validate_alpha
 
@@ -50,15 +50,15 @@ class PatternProblem:
         leaders = tuple(int(i) for i in self.leaders)
         object.__setattr__(self, "leaders", leaders)
         if len(leaders) == 0:
-            raise PatternbenchError("at least one leader is needed")
+            raise InputError("at least one leader is needed")
         if len(set(leaders)) != len(leaders):
-            raise PatternbenchError("leaders must not repeat")
+            raise InputError("leaders must not repeat")
         if min(leaders) < 0 or max(leaders) >= self.graph.n:
-            raise PatternbenchError(f"leaders must lie in 1..{self.graph.n}")
+            raise InputError(f"leaders must lie in 1..{self.graph.n}")
         if not (np.isfinite(self.a)):
-            raise PatternbenchError("a must be finite")
+            raise InputError("a must be finite")
         if not (np.isfinite(self.r) and self.r > 0):
-            raise PatternbenchError("r must be a finite positive number")
+            raise InputError("r must be a finite positive number")
 
     # --- sizes -----------------------------------------------------------
     @property

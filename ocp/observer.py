@@ -2,7 +2,7 @@
 
 Conventions. The control weight r enters through the gain K = R^{-1} Bbar^T P
 (r = 1 is the paper), so every "Bbar_k Bbar_k^T P" of the paper reads
-Bbar_k K_k with K_k the k-th row of K. Typos fixed per NOTES.md: eq. (13) uses
+Bbar_k K_k with K_k the k-th row of K. Typos fixed per docs/paper-errata.md: eq. (13) uses
 sum_k Bbar_k K_k (e_k - e_j); (14) uses L_1 (x) I_{n+m}; (15)-(17) use
 T~ K; W = I_{n+m}.
 
@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from .errors import InputError, NotObservableError, NumericalFailure
 from .linalg import spectral_abscissa, unobservable_subspace
 from .simulation import MODAL_COND_LIMIT
 
@@ -22,11 +23,12 @@ __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_m
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
            "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
            "simulate_distributed", "local_rules_similarity_residual", "weighted_error_pencil",
-           "consensus_basis", "leader_error_dynamics", "coupling_direction"]
+           "consensus_basis", "leader_error_dynamics", "coupling_direction", "choose_chi",
+           "amplitude_range", "DistributedRun", "distributed_run", "certified_rerun"]
 
 
-class ObserverDesignError(ValueError):
-    """The observer recipe of Section 4/5 cannot be carried out (named step)."""
+class ObserverDesignError(NumericalFailure):
+    """A numerical step of the observer recipe of Sections 4-5 failed (named in the message)."""
 
 
 def measurement_matrices(problem):
@@ -98,8 +100,10 @@ def design_observer(problem, P):
 
     Raises
     ------
+    NotObservableError
+        (Abar, C) is not observable from the leaders' measurements (an input property).
     ObserverDesignError
-        (Abar, C) not observable, the filter ARE fails, or T is not positive definite.
+        The filter ARE fails, m Abar - F C is not Hurwitz, or T is not positive definite.
     """
     m, N = problem.m, problem.N
     Ab = problem.Abar
@@ -108,7 +112,7 @@ def design_observer(problem, P):
     unobs = unobservable_subspace(Ab, C)
     observable = unobs.shape[1] == 0
     if not observable:
-        raise ObserverDesignError(
+        raise NotObservableError(
             f"(Abar, C) is not observable (unobservable dimension {unobs.shape[1]}): "
             "the leaders' own measurements cannot reconstruct the state")
     checks = {}
@@ -156,18 +160,18 @@ def design_observer(problem, P):
 
 
 def paper_chi_bound(design):
-    """The paper's bound (16), corrected per NOTES.md item 4:
+    """The paper's bound (16), corrected per docs/paper-errata.md, item 4:
 
     chi > lambda_max( Phi + (Lambda~ + T~ K)^T W^{-1} (Lambda~ + T~ K) ) / (2 lambda_2(L_1)),
     W = I. Returns the right-hand side.
 
     Raises
     ------
-    ObserverDesignError
+    InputError
         A single leader (lambda_2(L_1) = 0): the bound is undefined.
     """
     if design.lambda2 <= 0:
-        raise ObserverDesignError(
+        raise InputError(
             "bound (16) needs lambda_2(L_1) > 0; with a single leader L_1 = 0 and chi multiplies "
             "nothing (W does not depend on chi)")
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
@@ -294,11 +298,44 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
     ``evaluations``.
     """
-    evals = [0]
+    sa = _AbscissaOracle(problem, design, T_list)
+    grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
+                                    int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
+    status, scanned, first_stable, marginal0 = _log_scan(sa, grid, chi_min, decades_after)
+    if first_stable is None:
+        return {"threshold": None, "intervals": [], "monotone": None,
+                "scanned_to": scanned[-1] if scanned else None, "evaluations": sa.evaluations,
+                "reason": (f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"
+                           if scanned else "the spectral abscissa of W^(chi) is at its rounding "
+                           "level at every chi tried: stability cannot be decided")}
+    intervals = _stable_runs(status)
+    refined = []
+    for i0, i1 in intervals:
+        lo = (_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min) if i0 > 0
+              else scanned[i0])
+        refined.append([float(lo), float(scanned[i1])])
+    last_ok = intervals[-1][1] == len(status) - 1
+    thr = refined[-1][0] if last_ok else None
+    out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
+           "scanned_to": float(scanned[-1]), "evaluations": sa.evaluations,
+           "marginal_at_zero": marginal0}
+    if thr is None:
+        out["reason"] = "W^(chi) loses stability again before the end of the scan"
+    else:
+        out["abscissa_at_threshold"] = sa(thr)[0]
+    return out
 
-    def sa(c):
-        evals[0] += 1
-        W = error_matrix(problem, design, c, T_list)
+
+class _AbscissaOracle:
+    """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations."""
+
+    def __init__(self, problem, design, T_list):
+        self.problem, self.design, self.T_list = problem, design, T_list
+        self.evaluations = 0
+
+    def __call__(self, c):
+        self.evaluations += 1
+        W = error_matrix(self.problem, self.design, c, self.T_list)
         w = np.linalg.eigvals(W)
         a_ = float(w.real.max())
         noise = 1e-13 * np.linalg.norm(W, 1)
@@ -310,8 +347,10 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
             noise = 10 * np.finfo(float).eps * np.linalg.norm(W, 2) * kappa
         return a_, noise
 
-    grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
-                                    int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
+
+def _log_scan(sa, grid, chi_min, decades_after):
+    """Stability at each chi of ``grid`` until ``decades_after`` decades past the first stable
+    one, or until the abscissa reaches its rounding level (nothing can be decided beyond)."""
     status, first_stable, scanned = [], None, []
     marginal0 = False
     for c in grid:
@@ -323,19 +362,18 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
                 marginal0 = True
                 a_ = 0.0
             else:
-                break   # abscissa at rounding level: nothing can be decided beyond here
+                break
         status.append(a_ < 0)
         scanned.append(c)
         if a_ < 0 and first_stable is None:
             first_stable = len(status) - 1
         if first_stable is not None and c >= max(scanned[first_stable], chi_min) * 10 ** decades_after:
             break
-    if first_stable is None:
-        return {"threshold": None, "intervals": [], "monotone": None,
-                "scanned_to": scanned[-1] if scanned else None, "evaluations": evals[0],
-                "reason": (f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"
-                           if scanned else "the spectral abscissa of W^(chi) is at its rounding "
-                           "level at every chi tried: stability cannot be decided")}
+    return status, scanned, first_stable, marginal0
+
+
+def _stable_runs(status):
+    """(first, last) index of each run of True in ``status``."""
     intervals, start = [], None
     for i, st in enumerate(status):
         if st and start is None:
@@ -345,30 +383,19 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
             start = None
     if start is not None:
         intervals.append((start, len(status) - 1))
+    return intervals
 
-    def bisect(lo, hi):   # lo unstable, hi stable
-        while hi - lo > tol * max(hi, chi_min):   # absolute floor tol * chi_min when lo = 0
-            mid = 0.5 * (lo + hi)
-            if sa(mid)[0] < 0:
-                hi = mid
-            else:
-                lo = mid
-        return hi
 
-    refined = []
-    for i0, i1 in intervals:
-        lo = bisect(scanned[i0 - 1], scanned[i0]) if i0 > 0 else scanned[i0]
-        refined.append([float(lo), float(scanned[i1])])
-    last_ok = intervals[-1][1] == len(status) - 1
-    thr = refined[-1][0] if last_ok else None
-    out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
-           "scanned_to": float(scanned[-1]), "evaluations": evals[0],
-           "marginal_at_zero": marginal0}
-    if thr is None:
-        out["reason"] = "W^(chi) loses stability again before the end of the scan"
-    else:
-        out["abscissa_at_threshold"] = sa(thr)[0]
-    return out
+def _bisect_crossing(sa, lo, hi, tol, chi_min):
+    """Bisection of [lo (unstable), hi (stable)] to relative width ``tol`` (absolute floor
+    ``tol * chi_min`` when lo = 0); returns the stable end."""
+    while hi - lo > tol * max(hi, chi_min):
+        mid = 0.5 * (lo + hi)
+        if sa(mid)[0] < 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def local_rules_similarity_residual(problem, design, chi, T_list=None):
@@ -493,3 +520,103 @@ def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_l
         in_u2 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
     return {"coefficient": coeff, "in_U2": in_u2, "offset": c0, "gradient": y2,
             "relative_accuracy": rel_acc}
+
+
+def choose_chi(spec, bound, threshold, single_leader):
+    """The coupling gain the distributed loop runs with, and why.
+
+    ``spec`` is ``"paper"`` (the bound (16), ``bound``), ``"threshold"`` (twice the
+    exact threshold of W^(chi), ``threshold`` as from :func:`stability_threshold`) or a
+    number. With a single leader L_1 = 0 and chi multiplies nothing: chi = 0.
+
+    Returns
+    -------
+    (chi, how) ; chi is None when the threshold asked for was not found (``how`` then
+    says why).
+    """
+    if single_leader and spec in ("paper", "threshold"):
+        return 0.0, "a single leader: L_1 = 0, so chi multiplies nothing"
+    if spec == "paper":
+        return bound, "the bound (16) as evaluated here"
+    if spec == "threshold":
+        if threshold["threshold"] is None:
+            return None, threshold["reason"]
+        return 2.0 * threshold["threshold"], "twice the exact stability threshold"
+    return float(spec), "given in the scenario"
+
+
+def amplitude_range(limit, low, high):
+    """Range of Theorem 3's limit amplitude over the box ``low <= xhat0 <= high``.
+
+    ``limit`` is :func:`distributed_limit`'s dict: p = offset + gradient^T xhat0 is affine
+    in the observer initial states, so its range over the box is exact.
+    """
+    g = limit["gradient"]
+    centre = limit["offset"] + g.sum() * (low + high) / 2
+    half = np.abs(g).sum() * (high - low) / 2
+    return [centre - half, centre + half]
+
+
+@dataclass(frozen=True)
+class DistributedRun:
+    """Theorem 3's predicted limit and the simulated distributed loop for one chi.
+
+    ``limit`` is None (and the trajectory fields too) when W^(chi) is not Hurwitz.
+    ``errors`` holds the estimation-error norms, shape (time, leader).
+    """
+
+    chi: float
+    abscissa: float
+    limit: dict = None
+    t: np.ndarray = field(default=None, repr=False)
+    xbar: np.ndarray = field(default=None, repr=False)
+    errors: np.ndarray = field(default=None, repr=False)
+    p_simulated: float = None
+    t_final: float = None
+    status: str = None
+    relative_gap: float = None
+
+    @property
+    def hurwitz(self):
+        return self.limit is not None
+
+
+def distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0=None,
+                    T_list=None, t_final=None, n_points=401, cap=2000.0):
+    """Theorem 3's limit and the simulated distributed loop (9)-(10) for one chi (and T_j).
+
+    The horizon is ``t_final``, else 40 / (slowest rate of the loop), capped at ``cap``.
+    """
+    from .pattern import pattern_amplitude
+    from .simulation import settle_time
+
+    a = float(np.max(np.linalg.eigvals(error_matrix(problem, design, chi, T_list)).real))
+    if not a < 0:
+        return DistributedRun(chi, a)
+    T = t_final or settle_time(min(-a, slowest_rate), cap=cap)
+    lim = distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0, T_list=T_list)
+    t, xbar, err, status = simulate_distributed(problem, design, chi, xbar0, xhat0, T, n_points,
+                                                T_list=T_list)
+    p_sim = pattern_amplitude(xbar[-1, :problem.n], problem.alpha)
+    p_pred = lim["coefficient"]   # x* = alpha, so the amplitude is the coefficient
+    return DistributedRun(chi, a, lim, t, xbar, np.linalg.norm(err, axis=2), p_sim, T, status,
+                          abs(p_sim - p_pred) / abs(p_pred) if p_pred else None)
+
+
+def certified_rerun(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0=None,
+                    T_list=None):
+    """The distributed loop re-simulated with a certified chi: does it reach Theorem 3's limit?
+
+    The simulation is modal (exact at any t), so a chi just above its threshold, with a
+    slow error mode, is followed until it settles rather than cut at a plotting horizon.
+    Converges means: errors down to 1e-8 of their start and the limit within 1e-6.
+    """
+    run = distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0,
+                          T_list, n_points=3, cap=np.inf)
+    if not run.hurwitz:
+        return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run.abscissa:.3e})"}
+    e, gap = run.errors, run.relative_gap
+    return {"converges": bool(e[-1].max() <= 1e-8 * e[0].max() and gap is not None and gap <= 1e-6),
+            "estimation_error_final": float(e[-1].max() / e[0].max()),
+            "p_predicted": run.limit["coefficient"], "p_simulated": run.p_simulated,
+            "relative_gap": gap, "t_final": run.t_final, "simulation_status": run.status}

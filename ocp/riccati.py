@@ -27,9 +27,8 @@ __all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residu
 #: Relative residual below which a solve is reported as accurate.
 ACCURATE_RTOL = 1e-10
 #: Above this relative residual of scipy's Schur solution the dual multi-float route is
-#: tried before Newton: on a boundary-led stripes grid (||P|| ~ 2e12, N = 266) Newton took
-#: 19 linearly converging steps to 6.9e-11 (1.96x scipy's time), the dual route reached
-#: 7e-16 in 1.75-1.84x (two runs, measured).
+#: tried before Newton, which converges only linearly once ||P|| approaches 1/eps
+#: (docs/benchmarks.md, the Riccati table).
 DUAL_FIRST_RTOL = 1e-8
 
 
@@ -148,8 +147,7 @@ def extended_defect_correction(A, B, Q, R, Uo, Po, maxiter=12):
        extended precision.
 
     The iterate with the smallest residual of the stored P is returned.
-    On a 16 x 20 boundary-led stripes grid (||P|| = 1.9e15) it takes the relative
-    residual from 1.7e-6 (double Newton's floor) to 1.4e-11 in 9 steps (measured).
+    It takes the relative residual below double Newton's floor when ||P|| nears 1/eps.
 
     Returns (P, relative residual, history) with P in double precision.
     """
@@ -229,6 +227,52 @@ CONVERGED_TOL_ULPS = 32
 CONVERGED_ULPS = 1e4
 
 
+class _DualNewton:
+    """Newton on the dual CARE A_o X + X A_o^T + X Q_o X - G_o = 0, residuals in multi-float."""
+
+    def __init__(self, Ao, Qo, Go, terms, maxiter, notes, name):
+        self.Ao, self.Qo, self.Go = Ao, Qo, Go
+        self.terms, self.maxiter, self.notes, self.name = terms, maxiter, notes, name
+
+    def newton(self, X, k=None, tol=None):
+        """Newton with residuals in k-term multi-float (k = 1: plain double); each Lyapunov
+        correction in double. Stops at the rounding level, or once a step gains less than 2x.
+        Returns ((X, relative residual, X Q_o) of the best iterate, residual history)."""
+        k = self.terms if k is None else k
+        tol = CONVERGED_TOL_ULPS * unit_roundoff(k) if tol is None else tol
+        Ak, Qk, Gk = (multifloat(M, k) for M in (self.Ao, self.Qo, self.Go))
+        X = multifloat(X, k)
+        best, hist = None, []
+        for _ in range(self.maxiter + 1):
+            AX, XQ = mf_matmul(Ak, X, k), mf_matmul(X, Qk, k)
+            F = _mf_sym(mf_add(mf_add(AX, mf_transpose(AX), k),
+                               mf_add(mf_matmul(XQ, X, k), mf_neg(Gk), k), k))
+            rel = float(np.linalg.norm(mf_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
+            hist.append(rel)
+            if best is None or rel < best[1]:
+                best = (X, rel, XQ)
+            stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
+            if not np.isfinite(rel) or rel <= tol or stalled:
+                break
+            try:
+                D = sla.solve_continuous_lyapunov(mf_to_float(mf_add(Ak, XQ, k)), -mf_to_float(F))
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                self.notes.append(f"{self.name} dual route: Lyapunov correction failed: {exc}")
+                break
+            X = _mf_sym(mf_add(X, (D + D.T) / 2, k))
+        return best, hist
+
+    def refine(self, X):
+        """The first steps of a poor (double) start in double, where they are cheap and
+        quadratic convergence carries on from 1e-11; the last ones in multi-float."""
+        hist0 = []
+        if not isinstance(X, tuple):
+            (X1, rel1, _), hist0 = self.newton(X, 1, tol=1e-11)
+            X = X1[0] if rel1 < hist0[0] else X
+        best, hist = self.newton(multifloat(X, self.terms))
+        return best, hist0 + hist
+
+
 def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     """P^- = U_o X^{-1} U_o^T with X the dual CARE's solution, refined in multi-float arithmetic.
 
@@ -255,11 +299,7 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
 
     The residual of eq. (7) left this way is ~u ||P|| ||A|| relative (the dual
     residual's rounding mapped through P Res_dual P): double-double reaches 1e-10
-    up to ||P|| ~ 1e21, triple-double far beyond. Measured on boundary-led stripes
-    grids (``benchmarks/riccati_scaling.py``): N = 370 (||P|| = 1.9e15) 5.4e-16;
-    N = 542 (||P|| = 2.2e18), where no double-precision start exists, 3.7e-14;
-    N = 686 (||P|| = 2.2e21) 3.7e-11, all in double-double; N = 846 and 968
-    (||P|| = 2.3e24, 7.8e25) 6.6e-16 and 3.2e-16 in triple-double.
+    up to ||P|| ~ 1e21, triple-double far beyond (docs/benchmarks.md, the Riccati table).
 
     Parameters
     ----------
@@ -311,42 +351,8 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     Go = _mf_sym(mm(mm(Bo, np.linalg.inv(R)), mf_transpose(Bo)))
     u = unit_roundoff(terms)
 
-    def newton(X, k=terms, tol=None):
-        # Newton on the dual with residuals in k-term multi-float (k = 1: plain double)
-        tol = CONVERGED_TOL_ULPS * unit_roundoff(k) if tol is None else tol
-        Ak, Qk, Gk = (multifloat(M, k) for M in (Ao, Qo, Go))
-        X = multifloat(X, k)
-        best, hist = None, []
-        for _ in range(maxiter + 1):
-            AX, XQ = mf_matmul(Ak, X, k), mf_matmul(X, Qk, k)
-            F = _mf_sym(mf_add(mf_add(AX, mf_transpose(AX), k),
-                               mf_add(mf_matmul(XQ, X, k), mf_neg(Gk), k), k))
-            rel = float(np.linalg.norm(mf_to_float(F)) / max(np.linalg.norm(X[0]), 1e-300))
-            hist.append(rel)
-            if best is None or rel < best[1]:
-                best = (X, rel, XQ)
-            # stop at the rounding level, or once a step gains less than 2x
-            stalled = len(hist) > 2 and rel > 0.5 * hist[-2]
-            if not np.isfinite(rel) or rel <= tol or stalled:
-                break
-            try:
-                D = sla.solve_continuous_lyapunov(mf_to_float(mf_add(Ak, XQ, k)), -mf_to_float(F))
-            except (np.linalg.LinAlgError, ValueError) as exc:
-                notes.append(f"{name} dual route: Lyapunov correction failed: {exc}")
-                break
-            X = _mf_sym(mf_add(X, (D + D.T) / 2, k))
-        return best, hist
-
-    def refine(X):
-        # the first steps of a poor start in double (cheap), the last ones in multi-float
-        hist0 = []
-        if not isinstance(X, tuple):
-            # quadratic convergence carries on from 1e-11 in multi-float
-            (X1, rel1, _), hist0 = newton(X, 1, tol=1e-11)
-            X = X1[0] if rel1 < hist0[0] else X
-        best, hist = newton(multifloat(X, terms))
-        return best, hist0 + hist
-
+    dual = _DualNewton(Ao, Qo, Go, terms, maxiter, notes, name)
+    refine = dual.refine
     if X0 is not None:
         (X, rel, XQ), hist = refine(X0)
         if not rel <= CONVERGED_ULPS * u:
@@ -397,91 +403,119 @@ def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True):
     n = A.shape[0]
     if n == 0:
         return np.zeros((0, 0)), "trivial", []
-
-    def stabilizes(P):
-        if not np.all(np.isfinite(P)):
-            return False
-        return np.max(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ P)).real) < 0
-
-    starts = []
+    stabilizes = _Stabilizes(A, B, R)
+    start = None
     if schur:
-        try:
-            P0 = sla.solve_continuous_are(A, B, Q, R)
-            if stabilizes(P0):
-                starts.append(("scipy-schur", P0))
-            else:
-                notes.append("scipy CARE returned a non-stabilizing solution")
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"scipy CARE failed: {exc}")
-    q = max(np.linalg.norm(Q, 2), 1.0)
-    # Q + f q I: on a 16 x 20 boundary-led stripes grid (||P|| ~ 2e15) scipy found no finite
-    # solution at f = 1 with BLAS on two threads but did at f = 3 (and at f = 1 on one thread)
-    for f in (() if starts or not fallbacks else (1.0, 3.0, 10.0)):
-        try:
-            P0 = sla.solve_continuous_are(A, B, Q + f * q * np.eye(n), R)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) failed: {exc}")
-            continue
-        if stabilizes(P0):
-            # one continuation step, Newton on Q + 0.1 f q I: from the regularised start
-            # straight to Q, Newton stalled at 4.3e-3 on that grid; through it, 1.6e-6 (measured)
-            P1, _ = newton_kleinman(A, B, Q + 0.1 * f * q * np.eye(n), R, P0)
-            if stabilizes(P1):
-                P0 = P1
-            starts.append(("regularised-start", P0))
+        start = _schur_start(A, B, Q, R, stabilizes, notes)
+    for make in ((_regularised_start, _dual_start, _bass_start) if fallbacks else ()):
+        if start is not None:
             break
-        if HAVE_EXTENDED and np.all(np.isfinite(P0)):
-            # with ||P0|| near 1/eps the eigenvalues of A - G P0 are themselves at rounding level;
-            # the extended-precision defect correction converged from such starts (1e-11 in
-            # 9 steps on that grid, measured) and the final checks decide
-            notes.append(f"regularised start (Q + {f:g} ||Q|| I) not verified stabilizing in "
-                         f"double (||P0|| = {np.linalg.norm(P0, 2):.1e}); left to the "
-                         "extended-precision refinement")
-            starts.append(("regularised-start-unverified", P0))
-            break
-        notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) does not stabilize")
-    if not starts and fallbacks:
-        # the dual CARE for X = P^{-1}: (-A^T)^T X + X (-A^T) - X Q X + B R^{-1} B^T = 0, whose
-        # stabilizing solution has closed loop -(A^T + Q X) ~ -(A - G P)^T (Hurwitz iff P's is).
-        # It stays well scaled when P is huge (weakly controllable unstable modes).
-        try:
-            X = _dual_care(A, B @ np.linalg.solve(R, B.T), Q)
-            lx = np.linalg.eigvalsh(X)
-            floor_x = 1e3 * n * np.finfo(float).eps * lx[-1]
-            if lx[0] > floor_x:
-                P0 = np.linalg.inv(X)
-                if stabilizes(P0):
-                    starts.append(("dual-start", (P0 + P0.T) / 2))
-                else:
-                    notes.append("dual CARE start P = X^{-1} does not stabilize numerically")
-            else:
-                notes.append(
-                    f"no start in double from the dual CARE: X = P^-1 has "
-                    f"lambda_min(X) = {lx[0]:.1e} at the rounding level of ||X|| = {lx[-1]:.1e}, so "
-                    f"||P|| >= {1 / floor_x:.1e} if it exists (some unstable modes are nearly "
-                    "uncontrollable; leaders near them would shrink P)")
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"dual CARE failed: {exc}")
-    if not starts and fallbacks:
-        beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
-        Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)
-        # Bass: K = B^T Z^{-1} stabilizes; realise it as P0 = R Z^{-1}-like start via one Lyapunov solve
-        K0 = B.T @ np.linalg.inv(Z)
-        Ac = A - B @ K0
-        if np.max(np.linalg.eigvals(Ac).real) < 0:
-            P0 = sla.solve_continuous_lyapunov(Ac.T, -(Q + K0.T @ R @ K0))
-            starts.append(("bass-start", (P0 + P0.T) / 2))
-        else:
-            notes.append("Bass's stabilizing gain did not stabilize numerically")
-    if not starts:
+        start = make(A, B, Q, R, stabilizes, notes)
+    if start is None:
         return None, "failed", notes
-    method, P0 = starts[0]
+    method, P0 = start
     if not newton:
         return P0, method, notes
     P, hist = newton_kleinman(A, B, Q, R, P0)
     notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
                  f"{hist[0]:.1e} -> {hist[-1]:.1e}")
     return P, method + "+newton", notes
+
+
+class _Stabilizes:
+    """P -> whether A - B R^{-1} B^T P is Hurwitz (False for a non-finite P)."""
+
+    def __init__(self, A, B, R):
+        self.A, self.B, self.R = A, B, R
+
+    def __call__(self, P):
+        if not np.all(np.isfinite(P)):
+            return False
+        return np.max(np.linalg.eigvals(self.A - self.B @ np.linalg.solve(self.R, self.B.T @ P)).real) < 0
+
+
+def _schur_start(A, B, Q, R, stabilizes, notes):
+    try:
+        P0 = sla.solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        notes.append(f"scipy CARE failed: {exc}")
+        return None
+    if stabilizes(P0):
+        return "scipy-schur", P0
+    notes.append("scipy CARE returned a non-stabilizing solution")
+    return None
+
+
+def _regularised_start(A, B, Q, R, stabilizes, notes):
+    """A stabilizing start from the CARE with Q + f ||Q|| I (f = 1, 3, 10), one continuation
+    step towards Q; with an extended type, an unverifiable start (||P0|| near 1/eps) too.
+
+    On ill-conditioned grids scipy can find no finite solution at f = 1 and one at f = 3, and
+    Newton from the regularised start straight to Q can stall where the continuation step
+    through Q + 0.1 f ||Q|| I does not.
+    """
+    n = A.shape[0]
+    q = max(np.linalg.norm(Q, 2), 1.0)
+    for f in (1.0, 3.0, 10.0):
+        try:
+            P0 = sla.solve_continuous_are(A, B, Q + f * q * np.eye(n), R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) failed: {exc}")
+            continue
+        if stabilizes(P0):
+            P1, _ = newton_kleinman(A, B, Q + 0.1 * f * q * np.eye(n), R, P0)
+            if stabilizes(P1):
+                P0 = P1
+            return "regularised-start", P0
+        if HAVE_EXTENDED and np.all(np.isfinite(P0)):
+            # with ||P0|| near 1/eps the eigenvalues of A - G P0 are themselves at rounding
+            # level; the extended-precision defect correction can converge from such starts,
+            # and the final checks decide
+            notes.append(f"regularised start (Q + {f:g} ||Q|| I) not verified stabilizing in "
+                         f"double (||P0|| = {np.linalg.norm(P0, 2):.1e}); left to the "
+                         "extended-precision refinement")
+            return "regularised-start-unverified", P0
+        notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) does not stabilize")
+    return None
+
+
+def _dual_start(A, B, Q, R, stabilizes, notes):
+    """P0 = X^{-1} from the dual CARE (-A^T)^T X + X (-A^T) - X Q X + B R^{-1} B^T = 0, whose
+    stabilizing solution has closed loop -(A^T + Q X) ~ -(A - G P)^T (Hurwitz iff P's is).
+    It stays well scaled when P is huge (weakly controllable unstable modes)."""
+    n = A.shape[0]
+    try:
+        X = _dual_care(A, B @ np.linalg.solve(R, B.T), Q)
+        lx = np.linalg.eigvalsh(X)
+        floor_x = 1e3 * n * np.finfo(float).eps * lx[-1]
+        if lx[0] > floor_x:
+            P0 = np.linalg.inv(X)
+            if stabilizes(P0):
+                return "dual-start", (P0 + P0.T) / 2
+            notes.append("dual CARE start P = X^{-1} does not stabilize numerically")
+        else:
+            notes.append(
+                f"no start in double from the dual CARE: X = P^-1 has "
+                f"lambda_min(X) = {lx[0]:.1e} at the rounding level of ||X|| = {lx[-1]:.1e}, so "
+                f"||P|| >= {1 / floor_x:.1e} if it exists (some unstable modes are nearly "
+                "uncontrollable; leaders near them would shrink P)")
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        notes.append(f"dual CARE failed: {exc}")
+    return None
+
+
+def _bass_start(A, B, Q, R, stabilizes, notes):
+    """Bass's stabilizing gain K = B^T Z^{-1}, realised as a start P0 by one Lyapunov solve."""
+    n = A.shape[0]
+    beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
+    Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)
+    K0 = B.T @ np.linalg.inv(Z)
+    Ac = A - B @ K0
+    if np.max(np.linalg.eigvals(Ac).real) < 0:
+        P0 = sla.solve_continuous_lyapunov(Ac.T, -(Q + K0.T @ R @ K0))
+        return "bass-start", (P0 + P0.T) / 2
+    notes.append("Bass's stabilizing gain did not stabilize numerically")
+    return None
 
 
 @dataclass
@@ -642,55 +676,90 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     """
     t0 = time.perf_counter()
     A, B, Q, R = validate_are(A, B, Q, R)
-    n = A.shape[0]
     bad = _check_stabilizable(A, B, rtol)
     if bad:
         raise NotStabilizableError(
             "(A, B) is not stabilizable: uncontrollable eigenvalue(s) "
             + ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" for z in bad)
             + " in the closed right half-plane; add inputs acting on those modes")
-    Un = unobservable_subspace(A, Q, rtol=rtol)
-    k = Un.shape[1]
-    if k:
-        full = sla.qr(Un, mode="full")[0]
-        Uo = full[:, k:]
-    else:
-        Uo = np.eye(n)
-    Ao, Bo, Qo = Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo
-    Qo = (Qo + Qo.T) / 2
-    a_scale = max(np.linalg.norm(A, 2), 1.0)
-    w_un = np.linalg.eigvals(Un.T @ A @ Un) if k else np.zeros(0)
-    n_anti = int(np.sum(w_un.real > rtol * a_scale))
-    if n_anti:
-        unique, udetail = False, (
-            f"{n_anti} unobservable eigenvalue(s) in the open right half-plane: "
-            "other PSD solutions exist (reflect those modes)")
-    else:
-        unique, udetail = True, (
-            "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
-            "solution vanishes on the unobservable subspace")
-    # candidates in order of cost; the most accurate one is kept:
-    # (relative residual, P, P_o, residual matrix, method, observable closed loop or None)
-    best = [np.inf, None, None, None, "failed", None]
-    notes = []
+    split = _ObservableSplit(A, B, Q, rtol)
+    pool = _CandidatePool(A, B, Q, R, split.Uo)
+    _schur_newton_candidates(pool, split, R)
+    if pool.best_rel > ACCURATE_RTOL and not pool.tried_dual and split.Ao.size:
+        pool.dual_route()
+    if pool.P is None:   # the double-precision start chain, then the 80-bit correction below
+        Po, how, fnotes = _stabilizing_care(split.Ao, split.Bo, split.Qo, R, schur=False)
+        pool.notes += fnotes
+        if Po is not None:
+            pool.consider(*pool.lift(Po), how)
+    if pool.best_rel > ACCURATE_RTOL and np.isfinite(pool.best_rel) and pool.w_obs is None:
+        _extended_candidate(pool)
+    res = _result(pool, split, R, time.perf_counter() - t0)
+    if check and res.status != "optimal":
+        raise NumericalFailure(res.message)
+    return res
 
-    def consider(P, rel, resid, how, w_obs=None):
-        if rel < best[0]:
-            Po_ = Uo.T @ P @ Uo
-            best[:] = [rel, P, (Po_ + Po_.T) / 2, resid, how, w_obs]
 
-    def lift(Po_):
-        P = Uo @ Po_ @ Uo.T
+class _ObservableSplit:
+    """The orthonormal basis [U_o, U_n] of (Q, A)'s unobservable subspace, the observable
+    part (A_o, B_o, Q_o) and the uniqueness verdict among PSD solutions."""
+
+    def __init__(self, A, B, Q, rtol):
+        n = A.shape[0]
+        self.n = n
+        self.Un = unobservable_subspace(A, Q, rtol=rtol)
+        k = self.Un.shape[1]
+        self.Uo = sla.qr(self.Un, mode="full")[0][:, k:] if k else np.eye(n)
+        Uo = self.Uo
+        self.Ao, self.Bo = Uo.T @ A @ Uo, Uo.T @ B
+        Qo = Uo.T @ Q @ Uo
+        self.Qo = (Qo + Qo.T) / 2
+        a_scale = max(np.linalg.norm(A, 2), 1.0)
+        self.w_un = np.linalg.eigvals(self.Un.T @ A @ self.Un) if k else np.zeros(0)
+        n_anti = int(np.sum(self.w_un.real > rtol * a_scale))
+        if n_anti:
+            self.unique, self.detail = False, (
+                f"{n_anti} unobservable eigenvalue(s) in the open right half-plane: "
+                "other PSD solutions exist (reflect those modes)")
+        else:
+            self.unique, self.detail = True, (
+                "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
+                "solution vanishes on the unobservable subspace")
+
+
+class _CandidatePool:
+    """Candidate solutions P of the full ARE; the most accurate one is kept.
+
+    A candidate is (relative residual, P, P_o, residual matrix, method, observable closed-loop
+    eigenvalues or None); ``notes`` records what each route did.
+    """
+
+    def __init__(self, A, B, Q, R, Uo):
+        self.A, self.B, self.Q, self.R, self.Uo = A, B, Q, R, Uo
+        self.best_rel, self.P, self.Po, self.resid, self.method, self.w_obs = (
+            np.inf, None, None, None, "failed", None)
+        self.notes = []
+        self.tried_dual = False
+
+    def consider(self, P, rel, resid, how, w_obs=None):
+        if rel < self.best_rel:
+            Po_ = self.Uo.T @ P @ self.Uo
+            self.best_rel, self.P, self.Po, self.resid, self.method, self.w_obs = (
+                rel, P, (Po_ + Po_.T) / 2, resid, how, w_obs)
+
+    def lift(self, Po_):
+        """P = U_o P_o U_o^T, its residual and relative residual."""
+        P = self.Uo @ Po_ @ self.Uo.T
         P = (P + P.T) / 2
-        resid = care_residual(A, B, Q, R, P)
-        return P, (_rel(resid, P, Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))), resid
+        resid = care_residual(self.A, self.B, self.Q, self.R, P)
+        rel = _rel(resid, P, self.Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))
+        return P, rel, resid
 
-    tried_dual = False
-
-    def dual_route(P_start=None):
-        # ||P|| near or beyond 1/eps: the dual in double-double (the only route once no
-        # double-precision start exists), in triple-double if that is not enough. An
-        # inaccurate primal solution's inverse saves the dual CARE's Schur solve.
+    def dual_route(self, P_start=None):
+        """||P|| near or beyond 1/eps: the dual in double-double (the only route once no
+        double-precision start exists), in triple-double if that is not enough. An inaccurate
+        primal solution's inverse saves the dual CARE's Schur solve."""
+        self.tried_dual = True
         X_prev = None
         if P_start is not None:
             try:
@@ -698,69 +767,74 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
                 X_prev = (X_prev + X_prev.T) / 2
             except np.linalg.LinAlgError:
                 X_prev = None
+        A, B, Q, R = self.A, self.B, self.Q, self.R
         for terms in (2, 3):
-            Pm, X_prev, w_m, mnotes = dual_multifloat_riccati(A, B, Q, R, Uo, terms=terms,
+            Pm, X_prev, w_m, mnotes = dual_multifloat_riccati(A, B, Q, R, self.Uo, terms=terms,
                                                               X0=X_prev)
-            notes.extend(mnotes)
+            self.notes.extend(mnotes)
             if Pm is None:
                 return
             resid_m = care_residual_mf(A, B, Q, R, Pm, terms=terms)
             rel_m = _rel(resid_m, Pm, Q)
-            notes.append(f"{_PRECISION_NAME[terms]} dual route: relative residual {rel_m:.1e} "
-                         f"(formed in {_PRECISION_NAME[terms]})")
-            consider(Pm, rel_m, resid_m, f"dual-{_PRECISION_NAME[terms]}", w_m)
-            if best[0] <= ACCURATE_RTOL:
+            self.notes.append(f"{_PRECISION_NAME[terms]} dual route: relative residual "
+                              f"{rel_m:.1e} (formed in {_PRECISION_NAME[terms]})")
+            self.consider(Pm, rel_m, resid_m, f"dual-{_PRECISION_NAME[terms]}", w_m)
+            if self.best_rel <= ACCURATE_RTOL:
                 return
 
+
+def _schur_newton_candidates(pool, split, R):
+    """scipy's Schur solution on the observable part, refined by Newton-Kleinman; the dual
+    route first when the Schur residual says the CARE is ill-conditioned."""
+    Ao, Bo, Qo = split.Ao, split.Bo, split.Qo
     P0o, how, snotes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False, newton=False)
-    notes += snotes
+    pool.notes += snotes
     if P0o is not None and Ao.size:
         rel0 = _rel(care_residual(Ao, Bo, Qo, R, P0o), P0o, Qo)
         if rel0 > DUAL_FIRST_RTOL:
             # an ill-conditioned CARE (||P|| large): Newton would crawl at the rounding level
-            notes.append(f"scipy's Schur solution has relative residual {rel0:.1e} > "
-                         f"{DUAL_FIRST_RTOL:.0e}: dual route first")
-            dual_route(P0o)
-            tried_dual = True
-    if P0o is not None and best[0] > ACCURATE_RTOL:
+            pool.notes.append(f"scipy's Schur solution has relative residual {rel0:.1e} > "
+                              f"{DUAL_FIRST_RTOL:.0e}: dual route first")
+            pool.dual_route(P0o)
+    if P0o is not None and pool.best_rel > ACCURATE_RTOL:
         Po, hist = newton_kleinman(Ao, Bo, Qo, R, P0o) if Ao.size else (P0o, [0.0])
-        notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
-                     f"{hist[0]:.1e} -> {hist[-1]:.1e}")
-        consider(*lift(Po), how + "+newton")
-    if best[0] > ACCURATE_RTOL and not tried_dual and Ao.size:
-        dual_route()
-    if best[1] is None:
-        # the double-precision start chain, then the 80-bit correction below
-        Po, how, fnotes = _stabilizing_care(Ao, Bo, Qo, R, schur=False)
-        notes += fnotes
-        if Po is not None:
-            consider(*lift(Po), how)
-    if best[0] > ACCURATE_RTOL and np.isfinite(best[0]) and best[5] is None:
-        if HAVE_EXTENDED:
-            Pe, rel_e, hist = extended_defect_correction(A, B, Q, R, Uo, best[2])
-            notes.append(f"double-precision Newton stalled at {best[0]:.1e}; extended-precision "
-                         f"defect correction: {len(hist) - 1} steps, best {rel_e:.1e}")
-            resid_e = care_residual(A, B, Q, R, Pe)
-            consider(Pe, _rel(resid_e, Pe, Q), resid_e, best[4] + "+extended-newton")
-        else:
-            notes.append(f"double-precision Newton stalled at {best[0]:.1e}; no extended "
-                         "precision type on this platform to refine further")
-    rel_res, P, Po, resid, method, w_obs = best
-    if P is None:
-        res = RiccatiResult(None, "failed", "; ".join(notes), np.inf, np.inf, Un, w_un,
-                            np.full(n, np.nan), None, unique, udetail, np.nan, method,
-                            notes, time.perf_counter() - t0)
-        if check:
-            raise NumericalFailure(res.message)
-        return res
-    abs_res = float(np.linalg.norm(resid, "fro"))
+        pool.notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
+                          f"{hist[0]:.1e} -> {hist[-1]:.1e}")
+        pool.consider(*pool.lift(Po), how + "+newton")
+
+
+def _extended_candidate(pool):
+    """A primal candidate stalled above the target: defect correction in 80-bit precision."""
+    if not HAVE_EXTENDED:
+        pool.notes.append(f"double-precision Newton stalled at {pool.best_rel:.1e}; no extended "
+                          "precision type on this platform to refine further")
+        return
+    A, B, Q, R = pool.A, pool.B, pool.Q, pool.R
+    Pe, rel_e, hist = extended_defect_correction(A, B, Q, R, pool.Uo, pool.Po)
+    pool.notes.append(f"double-precision Newton stalled at {pool.best_rel:.1e}; extended-precision "
+                      f"defect correction: {len(hist) - 1} steps, best {rel_e:.1e}")
+    resid_e = care_residual(A, B, Q, R, Pe)
+    pool.consider(Pe, _rel(resid_e, Pe, Q), resid_e, pool.method + "+extended-newton")
+
+
+def _result(pool, split, R, seconds):
+    """The kept candidate judged a posteriori: residual, PSD-ness, stable observable loop."""
+    n, notes, method = split.n, pool.notes, pool.method
+    if pool.P is None:
+        return RiccatiResult(None, "failed", "; ".join(notes), np.inf, np.inf, split.Un,
+                             split.w_un, np.full(n, np.nan), None, split.unique, split.detail,
+                             np.nan, method, notes, seconds)
+    P, Po, rel_res, w_obs = pool.P, pool.Po, pool.best_rel, pool.w_obs
+    A, B = pool.A, pool.B
+    Ao, Bo = split.Ao, split.Bo
+    abs_res = float(np.linalg.norm(pool.resid, "fro"))
     K = np.linalg.solve(R, B.T @ P)
     if w_obs is None:
         w_cl = np.linalg.eigvals(A - B @ K)
     else:
         # A - G P is block triangular in [U_o, U_n]; with ||P|| ~ 1/eps its eigenvalues in
         # double are noise, so the observable block's come from the similar dual closed loop
-        w_cl = np.concatenate([w_obs, w_un])
+        w_cl = np.concatenate([w_obs, split.w_un])
     w_cl = w_cl[np.argsort(-w_cl.real)]
     min_eig = float(np.linalg.eigvalsh(P).min()) if n else 0.0
     p_scale = max(np.linalg.norm(P, 2), 1e-300)
@@ -779,11 +853,8 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
         problems.append("observable part of the closed loop is not Hurwitz")
     status = "optimal" if not problems else "inaccurate"
     msg = "; ".join(problems) if problems else "smallest PSD solution found"
-    res = RiccatiResult(P, status, msg, abs_res, rel_res, Un, w_un, w_cl, K, unique, udetail,
-                        min_eig, method, notes, time.perf_counter() - t0)
-    if check and status != "optimal":
-        raise NumericalFailure(msg)
-    return res
+    return RiccatiResult(P, status, msg, abs_res, rel_res, split.Un, split.w_un, w_cl, K,
+                         split.unique, split.detail, min_eig, method, notes, seconds)
 
 
 def compare_with_scipy_care(A, B, Q, R, P):

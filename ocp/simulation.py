@@ -13,10 +13,10 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
-from .errors import PatternbenchError
+from .errors import InputError
 
 __all__ = ["Trajectory", "simulate_linear", "van_loan_cost", "simulate_centralized",
-           "centralized_cost_weight"]
+           "centralized_cost_weight", "settle_time"]
 
 
 @dataclass
@@ -78,7 +78,7 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
     x0 = np.asarray(x0, dtype=float)
     M = np.zeros((N, N)) if M is None else np.asarray(M, dtype=float)
     if t_final <= 0:
-        raise PatternbenchError("t_final must be positive")
+        raise InputError("t_final must be positive")
     t = np.linspace(0.0, t_final, n_points)
     if method == "expm":
         Phi, G = van_loan_cost(Acl, M, t[1] - t[0])
@@ -108,7 +108,7 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
         return Trajectory(sol.t, Y[:, :N], Y[:, N], "radau", status)
     if method == "eig":
         return _simulate_modal(Acl, x0, t, M)
-    raise PatternbenchError(f"unknown simulation method {method!r}; use 'expm', 'eig' or 'radau'")
+    raise InputError(f"unknown simulation method {method!r}; use 'expm', 'eig' or 'radau'")
 
 
 #: Eigenvector condition number above which modal propagation is refused.
@@ -155,3 +155,14 @@ def simulate_centralized(problem, P, xbar0, t_final, n_points=401, method="expm"
     At = problem.Abar - problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T @ P)
     return simulate_linear(At, xbar0, t_final, centralized_cost_weight(problem, P),
                            n_points=n_points, method=method)
+
+
+def settle_time(rate, factor=40.0, cap=2000.0):
+    """Simulation horizon for a loop whose slowest decay rate is ``rate``: ``factor / rate``.
+
+    A zero, negative or non-finite rate (a loop that does not settle) gets ``cap``, so
+    every horizon is bounded; ``cap = inf`` is for modal propagation, exact at any t.
+    """
+    if not np.isfinite(rate) or rate <= 0:
+        return cap
+    return float(min(factor / rate, cap))

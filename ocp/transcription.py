@@ -25,7 +25,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf as _potrf, dpotrs as _potrs
 
-from .errors import PatternbenchError
+from .errors import InputError, NumericalFailure
 from .simulation import van_loan_cost
 
 __all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizonResult",
@@ -77,13 +77,13 @@ class MultipleShooting:
     def breakpoints(self, Tf):
         """Mesh times 0 = t_0 < ... < t_K = Tf."""
         if self.intervals < 1:
-            raise PatternbenchError("intervals must be >= 1")
+            raise InputError("intervals must be >= 1")
         if self.grid is None:
             return np.linspace(0.0, Tf, self.intervals + 1)
         g = np.asarray(self.grid, dtype=float)
         if g.shape != (self.intervals + 1,) or g[0] != 0.0 or g[-1] != 1.0 \
                 or not np.all(np.diff(g) > 0):
-            raise PatternbenchError(f"MultipleShooting grid must be {self.intervals + 1} increasing "
+            raise InputError(f"MultipleShooting grid must be {self.intervals + 1} increasing "
                                     "fractions from 0 to 1")
         return g * Tf
 
@@ -279,11 +279,11 @@ class FiniteHorizonOCP:
 
     def __init__(self, problem, xbar0, Tf):
         if not Tf > 0:
-            raise PatternbenchError(f"Tf must be positive, got {Tf}")
+            raise InputError(f"Tf must be positive, got {Tf}")
         self.problem = problem
         self.xbar0 = np.asarray(xbar0, dtype=float)
         if self.xbar0.shape != (problem.N,):
-            raise PatternbenchError(f"xbar0 must have {problem.N} entries")
+            raise InputError(f"xbar0 must have {problem.N} entries")
         self.Tf = float(Tf)
 
     # --- assembling ---------------------------------------------------------
@@ -414,17 +414,17 @@ class FiniteHorizonOCP:
             return self._shooting(method.breakpoints(self.Tf))
         if isinstance(method, Collocation):
             if method.scheme not in ("radau", "legendre"):
-                raise PatternbenchError(f"collocation scheme must be 'radau' or 'legendre', got "
+                raise InputError(f"collocation scheme must be 'radau' or 'legendre', got "
                                         f"{method.scheme!r}")
             return self._collocation(method.intervals, method.degree, method.scheme)
-        raise PatternbenchError(f"unknown transcription {method!r}; use MultipleShooting(...) "
+        raise InputError(f"unknown transcription {method!r}; use MultipleShooting(...) "
                                 "or Collocation(...)")
 
     # --- solving --------------------------------------------------------------
     def solve(self, method, solver="hpipm", options=None):
         """Transcribe with ``method`` and solve with ``solver``; see :class:`FiniteHorizonResult`."""
         if solver not in ALL_SOLVERS:
-            raise PatternbenchError(f"unknown solver {solver!r}; choose one of "
+            raise InputError(f"unknown solver {solver!r}; choose one of "
                                     f"{', '.join(ALL_SOLVERS)}")
         t0 = time.perf_counter()
         qp = self.transcribe(method)
@@ -467,7 +467,7 @@ def _casadi_sparse(M):
                  M.data.tolist())
 
 
-#: Tolerances set explicitly for every solver (chosen from measurements, see README).
+#: Tolerances set explicitly for every solver (chosen from measurements, docs/methods.md).
 DEFAULT_OPTIONS = {
     # HPIPM's residual tolerances are absolute: below ~1e-6 it stalls at max-iter on these
     # equality-only QPs although its Riccati recursion has the exact point after 1-2
@@ -499,7 +499,7 @@ def _solve_qp(qp, solver, options):
     n, nc = qp.H.shape[0], qp.A.shape[0]
     if solver in RECURSION_SOLVERS:
         if options:
-            raise PatternbenchError(f"solver 'riccati' takes no options, got {sorted(options)}")
+            raise InputError(f"solver 'riccati' takes no options, got {sorted(options)}")
         return _solve_riccati(qp)
     if solver in KKT_SOLVERS:
         t0 = time.perf_counter()
@@ -556,7 +556,7 @@ def _condensed_type(t):
     Z is an orthonormal basis of ker Cu and E = -Cu^+ Cx, both from one QR of Cu';
     returns (A, B, Q, S, R) of the reduced stage in (x, nu), and (E, Z, Cu^+)
     to map back (u_e = Cu^+ e solves Cu u_e = e) and to recover the stage multipliers
-    (mu = -Cu^+' r for a stationarity residual r in u). Raises RuntimeError if Cu has
+    (mu = -Cu^+' r for a stationarity residual r in u). Raises NumericalFailure if Cu has
     numerically dependent rows (rank decided relative to |Cu|).
     """
     Cx, Cu = t["Cx"], t["Cu"]
@@ -568,7 +568,7 @@ def _condensed_type(t):
         Q1, R1, Z = Qf[:, :ng], Rf[:ng, :ng], Qf[:, ng:]
         dr = np.abs(np.diag(R1))
         if dr.min() <= 1e3 * ng * np.finfo(float).eps * np.abs(Cu).max():
-            raise RuntimeError("stage constraints are rank deficient: cannot eliminate them")
+            raise NumericalFailure("stage constraints are rank deficient: cannot eliminate them")
         pinv = Q1 @ sla.solve_triangular(R1, np.eye(ng), trans="T")    # Cu^+ = Q1 R1^{-T}
         E = -pinv @ Cx
     Q, S, R = t["Q"], t["S"], t["R"]
@@ -600,7 +600,7 @@ class _RiccatiFactor:
         self.red, self.back = zip(*(_condensed_type(t) for t in st.types))
         sizes = {t["Cu"].shape for t in st.types}
         if len(sizes) != 1:
-            raise RuntimeError("Riccati recursion: stages of different sizes are not supported")
+            raise NumericalFailure("Riccati recursion: stages of different sizes are not supported")
         (self.ng, self.nu), = sizes
         K = len(st.kind)
         N = st.types[0]["Fx"].shape[0]
@@ -622,7 +622,7 @@ class _RiccatiFactor:
             # factorisation at these sizes (measured: 60 % of the recursion)
             cf, info = _potrf(M, lower=False, clean=True)
             if info != 0 or not np.all(np.isfinite(cf)):
-                raise RuntimeError(f"Riccati recursion: the reduced Hessian of stage {k} is not "
+                raise NumericalFailure(f"Riccati recursion: the reduced Hessian of stage {k} is not "
                                    f"positive definite (LAPACK potrf info {info})")
             Kk = _potrs(cf, Sux, lower=False)[0]
             Pn = Q + A.T @ PA - Sux.T @ Kk
@@ -737,7 +737,7 @@ def _solve_riccati(qp):
     """
     st = qp.stages
     if st is None:
-        raise RuntimeError("this transcription has no stage form for the Riccati recursion")
+        raise NumericalFailure("this transcription has no stage form for the Riccati recursion")
     t0 = time.perf_counter()
     fac = _RiccatiFactor(st)
     t1 = time.perf_counter()

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp import PatternbenchError
+from ocp import InputError, NumericalFailure
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
+from .records import run_from_dict, run_to_dict
 from .results import fmt_value, write_bytes_atomic, write_json_atomic, write_text_atomic
 
 __all__ = ["main"]
@@ -20,95 +21,122 @@ __all__ = ["main"]
 _fmt = fmt_value
 
 
-def format_assumptions(res):
+def format_assumptions(assumptions):
     from ocp.assumptions import ASSUMPTION_KEYS
     lines = []
     for k in ASSUMPTION_KEYS:
-        d = res["assumptions"][k]
+        d = assumptions[k]
         lines.append(f"  [{'holds' if d['holds'] else 'FAILS'}] {k}: {d['detail']}")
     return "\n".join(lines)
 
 
-def format_summary(res):
-    """Readable text summary of a results dict."""
-    L = [f"scenario {res['scenario']}: n = {res['graph']['n']} agents, m = {res['graph']['m']} "
-         f"leaders, a = {_fmt(res['graph']['a'])}, r = {_fmt(res['graph']['r'])}",
-         "assumptions:", format_assumptions(res)]
-    L.append(f"  lambda_2(L_1) of the leader graph = {res['graph']['lambda2_leader_graph']:.6f}")
-    r = res["riccati"]
-    if r.get("status") == "not_applicable":
-        L.append(f"riccati: not applicable: {r['reason']}")
+def _format_riccati(r):
+    if r.status == "not_applicable":
+        return [f"riccati: not applicable: {r.reason}"]
+    L = [f"riccati (smallest PSD solution P-): {r.status} via {r.method}; "
+         f"unobservable dim {r.unobservable_dim}, residual {r.residual:.2e} "
+         f"(relative {r.relative_residual:.2e}), unique PSD: {_fmt(r.unique_psd)}"]
+    s = r.scipy_care or {}
+    if s.get("status") == "solved":
+        L.append(f"  scipy solve_continuous_are directly: differs by {s['difference']:.2e} "
+                 f"(relative), leaves eigenvalue {s['closest_to_zero_scipy'][0]:.3e} where P- "
+                 f"leaves {s['closest_to_zero_minimal'][0]:.3e}")
+    elif s:
+        L.append(f"  scipy solve_continuous_are directly: {s['status']}")
+    return L
+
+
+def _format_centralized(c, reference):
+    if c.status == "not_applicable":
+        return [f"centralized: not applicable: {c.reason}"]
+    paper = (f" (paper: ~{_fmt(reference.p_centralized)})"
+             if reference.p_centralized is not None else "")
+    return [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
+            f"simulated cost = {c.cost_simulated:.10g}",
+            f"  pattern amplitude p: predicted (Theorem 1) {c.p_predicted:.10g}, simulated "
+            f"{c.p_simulated:.10g}{paper}",
+            f"  zero eigenvalue |.|/||A~|| = {c.zero_eigenvalue_relative:.1e}, "
+            f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {_fmt(c.in_U1)}"]
+
+
+def _format_observer(ob):
+    o, d = ob.observer, ob.distributed
+    if o.status != "ok":
+        return [f"distributed observer: not applicable: {o.reason}"]
+    b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
+           else f"not defined ({o.chi_paper_bound_reason})")
+    L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
+         f"{b16}; exact threshold of W(chi) {_fmt(o.exact_threshold)}"]
+    if d.status == "ok":
+        L.append(f"  Theorem 3: p predicted {d.p_predicted:.10g}, simulated "
+                 f"{d.p_simulated:.10g} (relative gap {d.relative_gap:.1e}); "
+                 f"estimation error at the end {d.estimation_error_final:.1e} of its start")
     else:
-        L.append(f"riccati (smallest PSD solution P-): {r['status']} via {r['method']}; "
-                 f"unobservable dim {r['unobservable_dim']}, residual {r['residual']:.2e} "
-                 f"(relative {r['relative_residual']:.2e}), unique PSD: {_fmt(r['unique_psd'])}")
-        s = r.get("scipy_care") or {}
-        if s.get("status") == "solved":
-            L.append(f"  scipy solve_continuous_are directly: differs by {s['difference']:.2e} "
-                     f"(relative), leaves eigenvalue {s['closest_to_zero_scipy'][0]:.3e} where P- "
-                     f"leaves {s['closest_to_zero_minimal'][0]:.3e}")
-        elif s:
-            L.append(f"  scipy solve_continuous_are directly: {s['status']}")
-    c = res["centralized"]
-    if c.get("status") == "not_applicable":
-        L.append(f"centralized: not applicable: {c['reason']}")
-    else:
-        L.append(f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c['cost_analytic']:.10g}, "
-                 f"simulated cost = {c['cost_simulated']:.10g}")
-        L.append(f"  pattern amplitude p: predicted (Theorem 1) {c['p_predicted']:.10g}, simulated "
-                 f"{c['p_simulated']:.10g} (paper: ~3.3)")
-        L.append(f"  zero eigenvalue |.|/||A~|| = {c['zero_eigenvalue_relative']:.1e}, "
-                 f"slowest rate {c['slowest_rate']:.6g}, xbar0 in U1(p0={c['p0']}): {_fmt(c['in_U1'])}")
-    o, d = res.get("observer"), res.get("distributed")
-    if o is not None:
-        if o.get("status") != "ok":
-            L.append(f"distributed observer: not applicable: {o.get('reason')}")
-        else:
-            b16 = (f"evaluates to {o['chi_paper_bound']:.6g}" if o['chi_paper_bound'] is not None
-                   else f"not defined ({o.get('chi_paper_bound_reason')})")
-            L.append(f"distributed observer: chi used {o['chi_used']:.6g} ({o['chi_choice']}); bound (16) "
-                     f"{b16}; exact threshold of W(chi) {_fmt(o['exact_threshold'])}")
-            if d.get("status") == "ok":
-                L.append(f"  Theorem 3: p predicted {d['p_predicted']:.10g}, simulated "
-                         f"{d['p_simulated']:.10g} (relative gap {d['relative_gap']:.1e}); "
-                         f"estimation error at the end {d['estimation_error_final']:.1e} of its start")
-            else:
-                L.append(f"  distributed loop: {d.get('reason')}")
-    c = res.get("chi")
-    if c is not None and c.get("status") == "not_applicable" and o is not None and o.get("status") == "ok":
-        L.append(f"chi ladder: not applicable: {c.get('reason')}")
-    if c is not None and c.get("status") != "not_applicable":
-        L.append("chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):")
-        from .runner import CHI_KEYS
-        for k in CHI_KEYS:
-            cert = c["certified"][k]
-            L.append(f"  {k:22s} {_fmt(c[k], '.6g'):>14s} {_fmt(c['effective_gain'][k], '.4g'):>12s} "
-                     f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
-                     f"{_fmt(c['ratio_to_exact_threshold'][k], '.4g'):>10s}"
-                     + ("" if cert is not False else f"  [{c['reason'][k]}]"))
-        for k, th in (c.get("codesign_thresholds") or {}).items():
-            L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
-                     f"certified chi is {c[k] / th['threshold']:.3g}x it")
-            if th.get("chain_chi"):
-                L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
-                         f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")
-        for k, rr in (c.get("rerun") or {}).items():
-            L.append(f"  distributed loop re-run with the certified {k} chi: "
-                     + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
-                        f"{_fmt(rr['relative_gap'], '.1e')})" if rr["converges"]
-                        else f"DOES NOT converge ({rr.get('reason') or rr.get('relative_gap')})"))
-    fh = res.get("finite_horizon")
-    if fh:
-        opt = res["optimality"]
-        L.append(f"finite horizon: {len(fh)} transcription rows, "
-                 f"{sum(1 for r in fh if r['status'] == 'solved')} solved; J_inf = {opt['cost_infinite']:.10g}, "
-                 f"|J_inf - J_T|/J_inf at the largest T_f = {opt['max_gap_largest_Tf']:.1e}; "
-                 f"J_T increasing: {_fmt(opt['J_T_increasing'])}")
-        for r in opt["shooting_intervals_needed"]:
-            L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals ({r['mesh']} mesh) "
-                     f"is within {_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
-                     + ("" if r["meets_target"] else f" [misses 1e-6{'; ' + r['note'] if r.get('note') else ''}]"))
-    L.append(f"total {res['seconds_total']:.1f} s")
+        L.append(f"  distributed loop: {d.reason}")
+    return L
+
+
+def _format_ladder(c):
+    L = ["chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):"]
+    for r in c.rungs:
+        cert = r.certified
+        L.append(f"  {r.key:22s} {_fmt(r.chi, '.6g'):>14s} {_fmt(r.effective_gain, '.4g'):>12s} "
+                 f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
+                 f"{_fmt(r.ratio_to_exact_threshold, '.4g'):>10s}"
+                 + ("" if cert is not False else f"  [{r.reason}]"))
+    for k, th in c.codesign_thresholds.items():
+        L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
+                 f"certified chi is {c.rung(k).chi / th['threshold']:.3g}x it")
+        if th.get("chain_chi"):
+            L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
+                     f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")
+    for k, rr in c.rerun.items():
+        L.append(f"  distributed loop re-run with the certified {k} chi: "
+                 + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
+                    f"{_fmt(rr['relative_gap'], '.1e')})" if rr["converges"]
+                    else f"DOES NOT converge ({rr.get('reason') or rr.get('relative_gap')})"))
+    return L
+
+
+def _format_horizons(fh):
+    opt = fh.optimality
+    if opt.status != "ok":
+        return [f"finite horizon: not applicable: {opt.reason}"]
+    L = [f"finite horizon: {len(fh.rows)} transcription rows, "
+         f"{sum(1 for r in fh.rows if r.status == 'solved')} solved; J_inf = {opt.cost_infinite:.10g}, "
+         f"|J_inf - J_T|/J_inf at the largest T_f = {opt.max_gap_largest_Tf:.1e}; "
+         f"J_T increasing: {_fmt(opt.J_T_increasing)}"]
+    for r in opt.shooting_intervals_needed:
+        L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals ({r['mesh']} mesh) "
+                 f"is within {_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
+                 + ("" if r["meets_target"] else f" [misses 1e-6{'; ' + r['note'] if r.get('note') else ''}]"))
+    return L
+
+
+def format_summary(run, reference=None):
+    """Readable text summary of a :class:`~scenarios.records.RunResult`."""
+    from .loader import ReferenceValues
+    reference = reference or ReferenceValues()
+    g = run.core.graph
+    L = [f"scenario {run.scenario}: n = {g.n} agents, m = {g.m} "
+         f"leaders, a = {_fmt(g.a)}, r = {_fmt(g.r)}",
+         "assumptions:", format_assumptions(run.core.assumptions),
+         f"  lambda_2(L_1) of the leader graph = {g.lambda2_leader_graph:.6f}"]
+    L += _format_riccati(run.core.riccati)
+    L += _format_centralized(run.core.centralized, reference)
+    if run.observer is not None:
+        L += _format_observer(run.observer)
+    c = run.chi
+    if c is not None and c.status == "not_applicable" and run.observer is not None \
+            and run.observer.observer.status == "ok":
+        L.append(f"chi ladder: not applicable: {c.reason}")
+    if c is not None and c.status != "not_applicable":
+        L += _format_ladder(c)
+    if run.finite_horizon is not None and run.finite_horizon.rows:
+        L += _format_horizons(run.finite_horizon)
+    if run.seconds:
+        L.append("seconds by section: " + ", ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()))
+    L.append(f"total {run.seconds_total:.1f} s")
     return "\n".join(L)
 
 
@@ -149,36 +177,35 @@ def cmd_run(args):
     if unknown:
         raise ScenarioError(args.scenario, "--sections",
                             f"unknown section {sorted(unknown)[0]!r}; expected {', '.join(SECTIONS)}")
-    res, ctx = run_scenario(sc, sections=sections, progress=_progress(args.quiet))
+    run = run_scenario(sc, sections=sections, progress=_progress(args.quiet))
     # build everything in a staging folder, then move it into place
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        write_json_atomic(stage / "results.json", {k: v for k, v in res.items()
-                                                   if not k.startswith("_")})
+        write_json_atomic(stage / "results.json", run_to_dict(run))
         if not args.no_report:
             from .report import trajectories
-            traj = trajectories(sc, res, ctx)
+            traj = trajectories(run)
             with open(stage / "trajectories.npz", "wb") as fh:
                 np.savez_compressed(fh, **traj)
-            _write_report(stage, sc, res, traj)
+            _write_report(stage, sc, run, traj)
         out.mkdir(exist_ok=True)
         for f in stage.iterdir():
             f.replace(out / f.name)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    print(format_summary(res))
+    print(format_summary(run, sc.reference))
     print(f"results written to {out / 'results.json'}")
     return 0
 
 
-def _write_report(folder, sc, res, traj):
+def _write_report(folder, sc, run, traj):
     from .report import make_figures, render_html, render_markdown
-    figs = make_figures(sc, res, traj)
+    figs = make_figures(sc, run, traj)
     for name, _, png in figs:
         write_bytes_atomic(folder / name, png)
-    write_text_atomic(folder / "report.md", render_markdown(sc, res, figs))
-    write_text_atomic(folder / "report.html", render_html(sc, res, figs))
+    write_text_atomic(folder / "report.md", render_markdown(sc, run, figs))
+    write_text_atomic(folder / "report.html", render_html(sc, run, figs))
 
 
 def cmd_figures(args):
@@ -192,25 +219,30 @@ def cmd_figures(args):
         raise ScenarioError(rpath, "results.json", "not found: run `patternbench run` first") from None
     except json.JSONDecodeError as exc:
         raise ScenarioError(rpath, "results.json", f"not valid JSON: {exc}") from None
-    if res.get("scenario") != sc.name:
-        raise ScenarioError(rpath, "scenario", f"is {res.get('scenario')!r}, expected {sc.name!r}")
+    if not isinstance(res, dict) or res.get("scenario") != sc.name:
+        got = res.get("scenario") if isinstance(res, dict) else None
+        raise ScenarioError(rpath, "scenario", f"is {got!r}, expected {sc.name!r}")
+    try:
+        run = run_from_dict(res)
+    except (KeyError, TypeError) as exc:
+        raise ScenarioError(rpath, "results.json", f"not a patternbench results file ({exc})") from None
     traj = {}
     if (out / "trajectories.npz").exists():
         with np.load(out / "trajectories.npz") as z:
             traj = {k: z[k] for k in z.files}
-    _write_report(out, sc, res, traj)
+    _write_report(out, sc, run, traj)
     print(f"figures and reports regenerated in {out}")
     return 0
 
 
 def cmd_compare(args):
     """Just the analytic-vs-numerical comparison (core + finite horizon, no shooting refinement)."""
-    from .finite_horizon import format_comparison
+    from .report import format_comparison
     from .runner import run_scenario
     sc = load_scenario(args.scenario)
-    res, _ = run_scenario(sc, sections=("core", "finite_horizon"), progress=_progress(args.quiet),
-                          refine=False)
-    print(format_comparison(res))
+    run = run_scenario(sc, sections=("core", "finite_horizon"), progress=_progress(args.quiet),
+                       refine=False)
+    print(format_comparison(run.finite_horizon))
     return 0
 
 
@@ -232,7 +264,7 @@ def build_parser():
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")
     f.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
-    f.add_argument("--out", help="the folder of the earlier run (default out/NAME)")
+    f.add_argument("--out", help="the folder a run wrote (default out/NAME)")
     f.set_defaults(func=cmd_figures)
     cp_ = sub.add_parser("compare", help="print the analytic-vs-numerical comparison only")
     cp_.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
@@ -248,9 +280,13 @@ def main(argv=None):
     except ScenarioError as exc:
         print(f"patternbench: {exc}", file=sys.stderr)
         return 2
-    except PatternbenchError as exc:
+    except InputError as exc:
         print(f"patternbench: {getattr(args, 'scenario', '')}: {exc}", file=sys.stderr)
         return 2
+    except NumericalFailure as exc:   # sections record these; one that escapes is still one line
+        print(f"patternbench: {getattr(args, 'scenario', '')}: numerical failure: {exc}",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

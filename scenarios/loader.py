@@ -11,15 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp import PatternbenchError, PatternProblem, checkerboard, stripes
+from lmi.ladder import LadderSettings as LmiSettings
+from ocp import InputError, PatternProblem, checkerboard, stripes
 from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph
+from ocp.optimality import HorizonSpec
 
-__all__ = ["ScenarioError", "Scenario", "ObserverSpec", "HorizonSpec", "load_scenario",
+__all__ = ["ScenarioError", "Scenario", "ObserverSpec", "HorizonSpec", "LmiSettings",
+           "ReferenceValues", "load_scenario",
            "bundled_scenarios", "resolve_scenario", "parse_scenario"]
 
 SCHEMA = {
     "": {"name", "description", "graph", "pattern", "system", "initial", "observer",
-         "horizons", "lmi"},
+         "horizons", "lmi", "reference"},
     "graph": {"kind", "rows", "cols", "n", "edges"},
     "pattern": {"alpha", "kind", "orientation", "p0"},
     "system": {"a", "r", "leaders"},
@@ -29,12 +32,13 @@ SCHEMA = {
                  "refine", "collocation_max_intervals"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "chain", "chain_max_size",
             "chain_seconds"},
+    "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
             "graph": {"kind"}, "system": {"a", "leaders"}}
 
 
-class ScenarioError(PatternbenchError):
+class ScenarioError(InputError):
     """A scenario file is malformed; the message names the file and the key."""
 
     def __init__(self, path, key, expected):
@@ -55,19 +59,13 @@ class ObserverSpec:
 
 
 @dataclass(frozen=True)
-class HorizonSpec:
-    """[horizons] table: finite-horizon transcriptions to compare (issue 6)."""
+class ReferenceValues:
+    """[reference] table: values the paper prints, compared in the claims table (None: not given)."""
 
-    Tf: tuple = (2.0, 5.0, 10.0, 20.0, 40.0)
-    intervals_per_unit: float = 20.0
-    solvers: tuple = ("hpipm",)
-    degree: int = 3
-    collocation: str = "radau"
-    refine: tuple = (1, 2, 4)
-    #: finest collocation mesh of a ladder (solved by the Riccati recursion, linear in the
-    #: intervals: Radau-3 with 800 intervals on checkerboard_7x7 in 0.9 s, measured); the
-    #: cross-check through the first CasADi plugin uses the ladder's coarsest mesh
-    collocation_max_intervals: int = 800
+    chi: float = None
+    p_centralized: float = None
+    p_distributed: float = None
+    lambda2: float = None
 
 
 @dataclass(frozen=True)
@@ -82,7 +80,8 @@ class Scenario:
     p0: float
     observer: ObserverSpec
     horizons: HorizonSpec
-    lmi: dict = field(default_factory=dict)
+    lmi: LmiSettings = field(default_factory=LmiSettings)
+    reference: ReferenceValues = field(default_factory=ReferenceValues)
     raw: dict = field(default_factory=dict, repr=False)
 
 
@@ -188,7 +187,7 @@ def _graph(rd, g):
                     isinstance(k, int) and not isinstance(k, bool) for k in e) for e in edges)):
             rd.fail("[graph] edges", "expected a list of [i, j] pairs of 1-based node numbers")
         return edge_graph(n, [(i - 1, j - 1) for i, j in edges])
-    except PatternbenchError as exc:
+    except InputError as exc:
         if isinstance(exc, ScenarioError):
             raise
         rd.fail(f"[graph] {kind}", f"cannot build the graph: {exc}")
@@ -232,9 +231,7 @@ def _uniform(rd, t, table, size, shape=None):
     return v if shape is None else v.reshape(shape), seed, low, high
 
 
-def parse_scenario(data, path="<scenario>"):
-    """Build a :class:`Scenario` from an already parsed TOML mapping."""
-    rd = _Reader(path)
+def _parse_header(rd, data):
     unknown = set(data) - SCHEMA[""]
     if unknown:
         rd.fail(sorted(unknown)[0], f"unknown top-level key; allowed: {', '.join(sorted(SCHEMA['']))}")
@@ -247,13 +244,10 @@ def parse_scenario(data, path="<scenario>"):
     desc = data.get("description", "")
     if not isinstance(desc, str):
         rd.fail("description", "expected a string")
+    return name, desc
 
-    graph = _graph(rd, rd.table(data, "graph"))
-    pt = rd.table(data, "pattern")
-    alpha = _alpha(rd, pt, graph)
-    p0 = rd.number(pt, "pattern", "p0", default=1.0, positive=True)
 
-    st = rd.table(data, "system")
+def _parse_system(rd, st, graph, alpha):
     a = rd.number(st, "system", "a")
     r = rd.number(st, "system", "r", default=1.0, positive=True)
     leaders = st["leaders"]
@@ -266,10 +260,10 @@ def parse_scenario(data, path="<scenario>"):
     if len(set(leaders)) != len(leaders):
         dup = next(i for i in leaders if leaders.count(i) > 1)
         rd.fail("[system] leaders", f"expected distinct nodes, {dup} is repeated")
-    problem = PatternProblem(graph, alpha, [i - 1 for i in leaders], a, r)
-    n, m = problem.n, problem.m
+    return PatternProblem(graph, alpha, [i - 1 for i in leaders], a, r)
 
-    it = rd.table(data, "initial")
+
+def _parse_initial(rd, it, n, m):
     explicit = {"x0", "z0"} & set(it)
     random = {"seed", "low", "high"} & set(it)
     if explicit and random:
@@ -278,17 +272,18 @@ def parse_scenario(data, path="<scenario>"):
         for k in ("x0", "z0"):
             if k not in it:
                 rd.fail(f"[initial] {k}", "missing (x0 and z0 go together)")
-        xbar0 = np.concatenate([rd.vector(it, "initial", "x0", n), rd.vector(it, "initial", "z0", m)])
-    else:
-        xbar0 = _uniform(rd, it, "initial", n + m)[0]
+        return np.concatenate([rd.vector(it, "initial", "x0", n), rd.vector(it, "initial", "z0", m)])
+    return _uniform(rd, it, "initial", n + m)[0]
 
-    ot = rd.table(data, "observer")
+
+def _parse_observer(rd, ot, n, m):
     chi = ot.get("chi", "paper")
     if isinstance(chi, str):
         if chi not in ("paper", "threshold"):
             rd.fail("[observer] chi", f"expected \"paper\", \"threshold\" or a positive number, got {chi!r}")
     else:
         chi = rd.number(ot, "observer", "chi", positive=True)
+    t_final = (rd.number(ot, "observer", "t_final", positive=True) if "t_final" in ot else None)
     if "xhat0" in ot:
         if {"seed", "low", "high"} & set(ot):
             rd.fail("[observer]", "give xhat0, or seed (+ low, high), not both")
@@ -296,15 +291,12 @@ def parse_scenario(data, path="<scenario>"):
         if not (isinstance(xh, list) and len(xh) == m and all(isinstance(row, list) for row in xh)):
             rd.fail("[observer] xhat0", f"expected {m} lists (one per leader) of {n + m} numbers")
         rows = [rd.vector({"xhat0": row}, "observer", "xhat0", n + m) for row in xh]
-        ospec = ObserverSpec(chi, np.vstack(rows))
-    else:
-        xh, seed, low, high = _uniform(rd, ot, "observer", m * (n + m), (m, n + m))
-        ospec = ObserverSpec(chi, xh, seed, low, high)
-    if "t_final" in ot:
-        ospec = ObserverSpec(ospec.chi, ospec.xhat0, ospec.seed, ospec.low, ospec.high,
-                             rd.number(ot, "observer", "t_final", positive=True))
+        return ObserverSpec(chi, np.vstack(rows), t_final=t_final)
+    xh, seed, low, high = _uniform(rd, ot, "observer", m * (n + m), (m, n + m))
+    return ObserverSpec(chi, xh, seed, low, high, t_final)
 
-    ht = rd.table(data, "horizons")
+
+def _parse_horizons(rd, ht):
     hdef = HorizonSpec()
     Tf = hdef.Tf
     if "Tf" in ht:
@@ -321,9 +313,8 @@ def parse_scenario(data, path="<scenario>"):
     if "solvers" in ht:
         solvers = tuple(ht["solvers"]) if isinstance(ht["solvers"], list) else None
     from ocp.transcription import ALL_SOLVERS
-    known = ALL_SOLVERS
-    if not solvers or not all(isinstance(s, str) and s in known for s in solvers):
-        rd.fail("[horizons] solvers", f"expected a list of solver names from {', '.join(known)}")
+    if not solvers or not all(isinstance(s, str) and s in ALL_SOLVERS for s in solvers):
+        rd.fail("[horizons] solvers", f"expected a list of solver names from {', '.join(ALL_SOLVERS)}")
     degree = rd.integer(ht, "horizons", "degree", default=hdef.degree, minimum=1)
     coll = ht.get("collocation", hdef.collocation)
     if coll not in ("radau", "legendre"):
@@ -337,21 +328,49 @@ def parse_scenario(data, path="<scenario>"):
         refine = tuple(rv)
     cmax = rd.integer(ht, "horizons", "collocation_max_intervals",
                       default=hdef.collocation_max_intervals, minimum=2)
-    hspec = HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax)
+    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax)
 
-    lt = rd.table(data, "lmi")
+
+def _parse_lmi(rd, lt):
+    d = LmiSettings()
     for k in ("enabled", "codesign", "chain"):
         if k in lt and not isinstance(lt[k], bool):
             rd.fail(f"[lmi] {k}", "expected true or false")
-    csolver = lt.get("codesign_solver", "barrier")
+    csolver = lt.get("codesign_solver", d.codesign_solver)
     if csolver not in ("barrier", "clarabel"):
         rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
-    lmi = {"enabled": lt.get("enabled", True), "codesign": lt.get("codesign", True),
-           "max_size": rd.integer(lt, "lmi", "max_size", default=64, minimum=1),
-           "codesign_solver": csolver, "chain": lt.get("chain", True),
-           "chain_max_size": rd.integer(lt, "lmi", "chain_max_size", default=400, minimum=1),
-           "chain_seconds": rd.number(lt, "lmi", "chain_seconds", default=300.0, positive=True)}
-    return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, data)
+    return LmiSettings(
+        enabled=lt.get("enabled", d.enabled), codesign=lt.get("codesign", d.codesign),
+        max_size=rd.integer(lt, "lmi", "max_size", default=d.max_size, minimum=1),
+        codesign_solver=csolver, chain=lt.get("chain", d.chain),
+        chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
+        chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True))
+
+
+def _parse_reference(rd, ft):
+    vals = {}
+    for k in SCHEMA["reference"]:
+        if k in ft:
+            vals[k] = rd.number(ft, "reference", k)
+    return ReferenceValues(**vals)
+
+
+def parse_scenario(data, path="<scenario>"):
+    """Build a :class:`Scenario` from an already parsed TOML mapping, one table at a time."""
+    rd = _Reader(path)
+    name, desc = _parse_header(rd, data)
+    graph = _graph(rd, rd.table(data, "graph"))
+    pt = rd.table(data, "pattern")
+    alpha = _alpha(rd, pt, graph)
+    p0 = rd.number(pt, "pattern", "p0", default=1.0, positive=True)
+    problem = _parse_system(rd, rd.table(data, "system"), graph, alpha)
+    n, m = problem.n, problem.m
+    xbar0 = _parse_initial(rd, rd.table(data, "initial"), n, m)
+    ospec = _parse_observer(rd, rd.table(data, "observer"), n, m)
+    hspec = _parse_horizons(rd, rd.table(data, "horizons"))
+    lmi = _parse_lmi(rd, rd.table(data, "lmi"))
+    ref = _parse_reference(rd, rd.table(data, "reference"))
+    return Scenario(name, str(path), desc, problem, xbar0, p0, ospec, hspec, lmi, ref, data)
 
 
 def load_scenario(spec):
@@ -370,5 +389,5 @@ def load_scenario(spec):
         return parse_scenario(data, path)
     except ScenarioError:
         raise
-    except PatternbenchError as exc:
+    except InputError as exc:
         raise ScenarioError(path, "scenario", str(exc)) from None

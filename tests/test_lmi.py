@@ -112,11 +112,11 @@ def test_consensus_term_tightens_common_T_and_is_certified():
 
 def test_certifier_rejects_an_indefinite_consensus_term():
     # a forged Y with T + m Y indefinite makes P indefinite: the certificate must fail
-    from lmi.chi import _certify_codesign
+    from lmi.chi import certify_codesign
     pr, d = _path_design(6, 4)
     r = codesign(pr, d, per_leader=False, solver="barrier")
     T = r.T_list[0]
-    bad = _certify_codesign(pr, d, "forged", r.chi, r.T_list, "forged", 0.0, Y=-2 * T / pr.m)
+    bad = certify_codesign(pr, d, "forged", r.chi, r.T_list, "forged", 0.0, Y=-2 * T / pr.m)
     assert not bad.certified and "definite" in bad.reason
 
 
@@ -139,7 +139,7 @@ def test_codesign_barrier_refuses_too_large(small, monkeypatch):
 
 @pytest.mark.slow
 def test_per_leader_codesign_on_paper_beats_paper_T(paper):
-    # issue 4 (b): the certified effective gain is far below the paper T's at its own threshold
+    # the certified effective gain is far below the paper T's at its own threshold
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     r = codesign(pr, d, per_leader=True, solver="barrier")

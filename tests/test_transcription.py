@@ -163,18 +163,18 @@ def test_failed_solver_is_a_failed_row(paper_solved):
 
 
 def test_perturbations_of_the_optimum_never_lower_the_cost(paper_solved):
-    from scenarios.finite_horizon import _perturbation_check
+    from ocp.optimality import perturbation_check
     sc, pr, ric = paper_solved
     fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
     r = fh.solve(MultipleShooting(40), "hpipm")
-    worst = _perturbation_check(fh, r, np.random.default_rng(3), n_trials=6)
+    worst = perturbation_check(fh, r, np.random.default_rng(3), n_trials=6)
     assert worst is not None and worst >= -1e-12
 
 
 def test_graded_shooting_mesh_meets_the_target_with_few_intervals(paper_solved):
     """A mesh graded to |v'|^(2/3) reaches 1e-6 against the Riccati ODE (independent) at T_f = 5,
     where the uniform mesh needs ~5000 intervals (C h^2 with C fitted below)."""
-    from scenarios.finite_horizon import graded_shooting_mesh
+    from ocp.optimality import graded_shooting_mesh
     sc, pr, ric = paper_solved
     Tf = 5.0
     J_T = finite_horizon_value(pr, ric.P, sc.xbar0, Tf)
@@ -218,9 +218,9 @@ def test_equidistributed_grid_properties():
 def test_gap_to_J_inf_decays_at_twice_the_slowest_rate(paper_solved):
     """J_inf - J_T ~ exp(-2 sigma T) far out (sigma from the closed-loop spectrum)."""
     from ocp.closed_loop import analyse_closed_loop
-    from scenarios.finite_horizon import _asymptotic_decay_rate
+    from ocp.optimality import asymptotic_decay_rate
     sc, pr, ric = paper_solved
     cl = analyse_closed_loop(pr, ric, sc.xbar0)
     J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
-    out = _asymptotic_decay_rate(pr, ric.P, sc.xbar0, J_inf, cl)
+    out = asymptotic_decay_rate(pr, ric.P, sc.xbar0, J_inf, cl.slowest_rate)
     assert out["rate"] == pytest.approx(2 * cl.slowest_rate, rel=1e-2)

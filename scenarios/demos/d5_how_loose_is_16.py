@@ -1,4 +1,4 @@
-"""Demo 5: how loose the bound (16) is, rung by rung (issue 4's ladder)."""
+"""Demo 5: how loose the bound (16) is, rung by rung (the chi ladder)."""
 
 from lmi.chi import closed_form_fixed_T
 from ocp import minimal_psd_riccati

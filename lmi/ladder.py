@@ -1,0 +1,300 @@
+"""The chi ladder: bound (16), the LMI rungs, the co-designs, the exact threshold and the chains.
+
+Each rung is a sufficient condition on the coupling gain chi of the
+distributed observer (10); each removes one relaxation of the one before, so
+their effective gains chi * lambda_max(T^-1) fall towards the exact stability
+threshold of W^(chi). Every LMI result is certified a posteriori
+(:func:`lmi.chi.certify`), and every certified chi is re-run through the
+distributed loop by a caller-supplied ``rerun`` (see
+:func:`ocp.observer.certified_rerun`).
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ocp.observer import paper_chi_bound, stability_threshold
+
+from .chain import lyapunov_chain
+from .chi import (certified_closed_form_fixed_T, closed_form_fixed_T, codesign, lmi_fixed_T,
+                  lmi_schur, scalar_lmi_solver)
+
+__all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder",
+           "CHAIN_MARGIN"]
+
+#: The rungs in ladder order (each <= the previous in effective gain), then the Lyapunov
+#: chains, each certifying one design from (1 + CHAIN_MARGIN) x that design's threshold.
+RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
+             "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
+             "chain_codesign_per_leader")
+
+#: Relative distance above a design's exact (bisected) threshold from which its chain starts.
+CHAIN_MARGIN = 1e-2
+
+_CHAIN = "Lyapunov chain"
+
+_COLUMNS = ("effective_gain", "certified", "seconds", "reason", "solver")
+
+
+@dataclass(frozen=True)
+class LadderSettings:
+    """Which rungs run, and the limits they run under (the scenario's ``[lmi]`` table)."""
+
+    enabled: bool = True
+    codesign: bool = True
+    #: largest m(n+m) of the rungs solved by Clarabel (its dense PSD-cone KKT grows with the
+    #: square of the svec dimension); the fixed-T LMI, posed on the (m-1)(n+m) Schur
+    #: complement, is given twice this. CVXOPT's rungs are attempted at every size.
+    max_size: int = 64
+    codesign_solver: str = "barrier"
+    #: solver of the one-variable LMIs (Schur, fixed T): "auto" (CVXOPT when installed, by
+    #: structure), "cvxopt" or "clarabel"
+    lmi_solver: str = "clarabel"
+    chain: bool = True
+    #: largest m(n+m) of the Lyapunov chains
+    chain_max_size: int = 400
+    #: time budget of each chain, in seconds
+    chain_seconds: float = 300.0
+
+
+@dataclass(frozen=True)
+class ChiRung:
+    """One rung: its chi, effective gain, certificate state and the reason for it.
+
+    ``certified`` is None for closed forms (exact numbers, no solver to certify),
+    True or False for solver results. ``solver`` names what produced ``chi``.
+    ``T_list`` holds the Lyapunov matrices the observer uses with this chi (None: the
+    paper's T).
+    """
+
+    key: str
+    chi: float = None
+    effective_gain: float = None
+    certified: bool = None
+    seconds: float = None
+    reason: str = None
+    ratio_to_exact_threshold: float = None
+    solver: str = None
+    T_list: list = field(default=None, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class ChiLadder:
+    """Every rung in :data:`RUNG_KEYS` order, the co-designs' own thresholds, the chains and
+    the re-runs of the distributed loop with each certified chi."""
+
+    lambda2: float
+    rungs: tuple = ()
+    codesign_thresholds: dict = field(default_factory=dict)
+    chain: dict = field(default_factory=dict)
+    codesign_solver: str = None
+    rerun: dict = field(default_factory=dict)
+    status: str = "ok"
+    reason: str = None
+
+    def rung(self, key):
+        """The rung named ``key`` (one of :data:`RUNG_KEYS`)."""
+        for r in self.rungs:
+            if r.key == key:
+                return r
+        raise KeyError(key)
+
+    @classmethod
+    def not_applicable(cls, reason, lambda2):
+        return cls(lambda2, tuple(ChiRung(k) for k in RUNG_KEYS), status="not_applicable",
+                   reason=reason)
+
+    def to_dict(self):
+        """The results.json form: one column dict per attribute, keyed by rung."""
+        if self.status == "not_applicable":
+            d = {k: None for k in RUNG_KEYS}
+            d.update(status="not_applicable", reason=self.reason, lambda2=self.lambda2)
+            for col in ("effective_gain", "certified", "seconds"):
+                d[col] = {k: None for k in RUNG_KEYS}
+            return d
+        d = {"lambda2": self.lambda2}
+        d.update({r.key: r.chi for r in self.rungs})
+        for col in _COLUMNS:
+            d[col] = {r.key: getattr(r, col) for r in self.rungs}
+        d["codesign_thresholds"] = self.codesign_thresholds
+        d["chain"] = self.chain
+        d["codesign_solver"] = self.codesign_solver
+        d["rerun"] = self.rerun
+        d["ratio_to_exact_threshold"] = {r.key: r.ratio_to_exact_threshold for r in self.rungs}
+        return d
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict` (the Lyapunov matrices are not stored)."""
+        if d.get("status") == "not_applicable":
+            return cls.not_applicable(d.get("reason"), d.get("lambda2"))
+        cols = {c: d.get(c) or {} for c in _COLUMNS + ("ratio_to_exact_threshold",)}
+        rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)
+        return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},
+                   d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {})
+
+
+def _max_inverse_eig(T_list):
+    return max(np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in T_list)
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    v = fn()
+    return v, time.perf_counter() - t0
+
+
+def _closed_form_rungs(problem, design, threshold):
+    """paper_bound, closed_form_fixed_T and exact_threshold: exact numbers, no certificate."""
+    lam_T = float(np.linalg.eigvalsh(design.T).min())
+    bound, s_bound = _timed(lambda: paper_chi_bound(design))
+    cf, s_cf = _timed(lambda: closed_form_fixed_T(design, problem.N)[0])
+    thr = threshold.get("threshold")
+    why = "closed form / spectral bisection"
+    return {k: ChiRung(k, v, v / lam_T if v is not None else None, None, s, why, solver=how)
+            for k, v, s, how in (("paper_bound", bound, s_bound, "closed form"),
+                                 ("closed_form_fixed_T", cf, s_cf, "closed form"),
+                                 ("exact_threshold", thr, None, "bisection"))}
+
+
+def _lmi_rungs(problem, design, settings, progress):
+    """The LMI rungs, each certified or with the reason it is not; skipped ones say why."""
+    size = problem.m * problem.N
+    cd_solver = "barrier" if settings.codesign_solver == "barrier" else "CLARABEL"
+    lmi_solver = scalar_lmi_solver(settings.lmi_solver)
+    solvers = {"lmi_schur": lmi_solver, "lmi_fixed_T": lmi_solver,
+               "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
+    fns = {"lmi_schur": lambda: lmi_schur(problem, design, lmi_solver),
+           "lmi_fixed_T": lambda: lmi_fixed_T(problem, design, lmi_solver),
+           "codesign_common": lambda: codesign(problem, design, per_leader=False, solver=cd_solver),
+           "codesign_per_leader": lambda: codesign(problem, design, per_leader=True,
+                                                   solver=cd_solver)}
+    out = {}
+    for k, fn in fns.items():
+        if not settings.enabled or (k.startswith("codesign") and not settings.codesign):
+            out[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=solvers[k])
+            continue
+        limit = 2 * settings.max_size if k == "lmi_fixed_T" else settings.max_size
+        if size > limit and solvers[k] != "CVXOPT":
+            out[k] = ChiRung(k, certified=False, solver=solvers[k], reason=(
+                f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set by "
+                f"[lmi] max_size = {settings.max_size} (Clarabel's dense PSD block costs ~100 s "
+                "per rung at 112, the barrier co-design ~25 s, measured)"))
+            continue
+        progress(f"LMI {k} ({solvers[k]})")
+        r = fn()
+        out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
+                         solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None)
+    return out
+
+
+def _codesign_thresholds(problem, design, lmis):
+    """Each certified co-design's own exact threshold: where its certificate could start."""
+    out = {}
+    for k in ("codesign_common", "codesign_per_leader"):
+        r = lmis[k]
+        if r.certified:
+            th = stability_threshold(problem, design, r.T_list)
+            out[k] = th.get("threshold")
+    return out
+
+
+def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, progress):
+    """Each design certified from 1.01 x its own threshold up to a certified tail."""
+    size = problem.m * problem.N
+    rungs, chains, chain_chi = {}, {}, {}
+    tail_fixed = None
+    for base in ("fixed_T", "codesign_common", "codesign_per_leader"):
+        k = "chain_" + base
+        if not settings.chain:
+            rungs[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=_CHAIN)
+            continue
+        if size > settings.chain_max_size:
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+                f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
+                f"{settings.chain_max_size} (each link is an eigen-decomposition of W, ~0.01 s "
+                "at 112)"))
+            continue
+        if base == "fixed_T":   # the paper's T: its tail is the certified closed form of (14)
+            tail_fixed = certified_closed_form_fixed_T(problem, design)
+            tail = tail_fixed.chi if tail_fixed.certified else None
+            thr_k, T_list = threshold.get("threshold"), None
+        else:
+            r = lmis[base]
+            tail = r.chi if r.certified else None
+            thr_k, T_list = own_thresholds.get(base), r.T_list
+        if tail is None:
+            why = ("no certified tail: the closed form of (14) did not pass its check "
+                   f"({tail_fixed.reason})" if base == "fixed_T" else
+                   f"no certified {base} LMI to end the chain on")
+            rungs[k] = ChiRung(k, certified=False, reason=why, solver=_CHAIN)
+            continue
+        if thr_k is None:
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+                "the design's exact threshold was not found, so there is nowhere to start"))
+            continue
+        progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
+        c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
+                           time_budget=settings.chain_seconds)
+        eff = c.chi * _max_inverse_eig(T_list or [design.T]) if c.chi is not None else None
+        rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
+                           T_list=T_list)
+        chains[k] = {"start": c.start, "tail": c.tail, "intervals": [list(lk) for lk in c.links],
+                     **c.checks,
+                     "ratio_to_own_threshold": c.chi / thr_k if c.chi and thr_k else None}
+        chain_chi[base] = c.chi
+    return rungs, chains, chain_chi
+
+
+def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
+               progress=lambda _msg: None):
+    """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
+
+    Parameters
+    ----------
+    problem : ocp.PatternProblem
+    design : ocp.observer.ObserverDesign
+    threshold : dict
+        :func:`ocp.observer.stability_threshold` of the paper's design.
+    settings : LadderSettings
+    rerun : callable (chi, T_list) -> dict, optional
+        Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
+    progress : callable (str) -> None
+
+    Returns
+    -------
+    ChiLadder
+        Not applicable (with the reason) for a single leader, where L_1 = 0.
+    """
+    if problem.m == 1:
+        return ChiLadder.not_applicable(
+            "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
+            "condition to bound or tighten", problem.lambda2)
+    rungs = _closed_form_rungs(problem, design, threshold)
+    lmis = _lmi_rungs(problem, design, settings, progress)
+    rungs.update(lmis)
+    own = _codesign_thresholds(problem, design, lmis)
+    chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
+                                                  own, progress)
+    rungs.update(chain_rungs)
+    thresholds = {}
+    for k, th in own.items():
+        if th:
+            thresholds[k] = {"threshold": th,
+                             "effective_gain": th * _max_inverse_eig(lmis[k].T_list)}
+            if k in chain_chi:
+                thresholds[k]["chain_chi"] = chain_chi[k]
+    exact = rungs["exact_threshold"].chi
+    ordered = []
+    for k in RUNG_KEYS:
+        r = rungs[k]
+        ratio = r.chi / exact if r.chi is not None and exact else None
+        ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
+                               ratio, r.solver, r.T_list))
+    reruns = {}
+    if rerun is not None:
+        reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered
+                  if r.chi is not None and r.certified}
+    return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
+                     settings.codesign_solver, reruns)

@@ -1,0 +1,204 @@
+"""The analysis sections of a run: each takes the scenario and the upstream records.
+
+``core`` (assumptions, P^-, centralized loop), ``observer`` (Section 4 and the
+distributed loop), ``chi`` (the chi ladder) and ``finite_horizon``
+(transcriptions against the Riccati ODE). Each returns a frozen record of
+:mod:`scenarios.records`; the mathematics lives in :mod:`ocp` and :mod:`lmi`.
+A section that an unmet assumption makes meaningless returns a record with
+``status = "not_applicable"`` and the reason, never nothing.
+"""
+
+import numpy as np
+
+from lmi.ladder import ChiLadder, chi_ladder
+from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
+from ocp.assumptions import check_assumptions
+from ocp.closed_loop import analyse_closed_loop
+from ocp.errors import InputError, NotObservableError, NumericalFailure
+from ocp.observer import (ObserverDesignError, amplitude_range, certified_rerun, choose_chi,
+                          design_observer, distributed_run, error_matrix,
+                          local_rules_similarity_residual, paper_chi_bound, stability_threshold)
+from ocp.optimality import HorizonStudy, finite_horizon_study
+from ocp.pattern import pattern_amplitude
+from ocp.simulation import settle_time, simulate_centralized
+
+from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
+                      ObserverRecord, ObserverResult, RiccatiRecord)
+
+__all__ = ["core_section", "observer_section", "chi_section", "finite_horizon_section"]
+
+#: Longest window of the centralized trajectory figure, in units of 1 / slowest rate.
+FIGURE_WINDOW = 15.0
+
+
+def _quiet(_msg):
+    pass
+
+
+def _graph_summary(pr):
+    return GraphSummary(pr.n, pr.m, len(pr.graph.edges), [i + 1 for i in pr.leaders],
+                        pr.lambda2, pr.alpha, pr.a, pr.r)
+
+
+def _riccati_record(pr, ric, holds_a2):
+    psi_in = None
+    if holds_a2 and ric.unobservable_dim:
+        U, psi = ric.unobservable_basis, pr.psi1
+        psi_in = float(np.linalg.norm(psi - U @ (U.T @ psi)) / np.linalg.norm(psi))
+    scipy_care = (compare_with_scipy_care(pr.Abar, pr.Bbar, pr.Qbar, pr.R, ric.P)
+                  if ric.P is not None else None)
+    return RiccatiRecord(
+        ric.status, None, ric.message, ric.method, ric.unobservable_dim, ric.residual,
+        ric.relative_residual, ric.unique_psd, ric.uniqueness_detail, ric.min_eigenvalue,
+        float(np.linalg.norm(ric.P, 2)) if ric.P is not None else None, psi_in, ric.seconds,
+        ric.notes, scipy_care)
+
+
+def _centralized_record(sc, ric, cl, progress):
+    pr = sc.problem
+    progress("simulating the centralized closed loop")
+    T = settle_time(cl.slowest_rate)
+    tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="eig")
+    tr_ivp = simulate_centralized(pr, ric.P, sc.xbar0, T, method="radau")
+    p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
+    rec = CentralizedRecord(
+        "ok", None,
+        cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0),
+        cost_simulated=float(tr.cost[-1]),
+        cost_simulated_radau=float(tr_ivp.cost[-1]),
+        p_predicted=cl.p_predicted,
+        p_simulated=p_sim,
+        p_simulated_radau=pattern_amplitude(tr_ivp.x[-1, :pr.n], pr.alpha),
+        pattern_residual_final=float(np.linalg.norm(tr.x[-1, :pr.n] - p_sim * pr.alpha)
+                                     / np.linalg.norm(tr.x[-1, :pr.n])),
+        slowest_rate=cl.slowest_rate, t_final=T,
+        zero_eigenvalue=[cl.zero_eigenvalue.real, cl.zero_eigenvalue.imag],
+        zero_eigenvalue_relative=cl.zero_eigenvalue_relative,
+        norm_closed_loop=float(np.linalg.norm(cl.A_closed, 2)),
+        n_nonnegative_eigenvalues=cl.n_nonnegative,
+        psi1_right_residual=cl.right_residual, psi1_hat_left_residual=cl.left_residual,
+        in_U1=cl.in_U1, p0=sc.p0,
+        x_limit_predicted=cl.xbar_limit[:pr.n], z_limit_predicted=cl.xbar_limit[pr.n:],
+        eigenvalues=[[w.real, w.imag] for w in cl.eigenvalues],
+        integrator_status=tr_ivp.status, modal_status=tr.status)
+    # the figure's window: the modal solution is exact at any t, so this is no new simulation
+    Tw = min(T, FIGURE_WINDOW / cl.slowest_rate)
+    fig = simulate_centralized(pr, ric.P, sc.xbar0, Tw, n_points=600, method="eig")
+    return rec, {"t": fig.t, "x": fig.x}
+
+
+def core_section(sc, progress=_quiet):
+    """Assumptions 1-5, the smallest PSD Riccati solution P^- (Lemma 2) and the centralized
+    loop (Lemma 3, Theorem 1)."""
+    pr = sc.problem
+    diag = check_assumptions(pr)
+    assumptions = {k: d.to_dict() for k, d in diag.items()}
+    graph = _graph_summary(pr)
+    progress("solving the smallest PSD Riccati solution")
+    try:
+        ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    except NotStabilizableError as exc:
+        return CoreResult(assumptions, graph, RiccatiRecord("not_applicable", str(exc)),
+                          CentralizedRecord("not_applicable", "no PSD Riccati solution is a "
+                                            "value function: " + str(exc)))
+    a2 = diag["pattern_equilibrium"]
+    riccati = _riccati_record(pr, ric, a2.holds)
+    if not ric.success:
+        return CoreResult(assumptions, graph, riccati, CentralizedRecord(
+            "not_applicable", f"Riccati solve not accurate: {ric.message}"), ric)
+    if not a2.holds:
+        return CoreResult(assumptions, graph, riccati, CentralizedRecord(
+            "not_applicable", "Assumption 2 fails, so there is no pattern equilibrium psi_1 to "
+            "converge to: " + a2.detail, cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0)),
+            ric)
+    cl = analyse_closed_loop(pr, ric, sc.xbar0, p0=sc.p0)
+    centralized, traj = _centralized_record(sc, ric, cl, progress)
+    return CoreResult(assumptions, graph, riccati, centralized, ric, cl, traj)
+
+
+def _observer_not_applicable(lambda2, reason, status="not_applicable", observable=None,
+                             distributed_extra=None):
+    return ObserverResult(ObserverRecord(status, reason, lambda2, observable=observable),
+                          DistributedRecord("not_applicable", reason, **(distributed_extra or {})))
+
+
+def observer_section(sc, core, progress=_quiet):
+    """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
+    and the simulated distributed loop."""
+    pr, ref = sc.problem, sc.reference
+    if not pr.leader_graph.is_connected:
+        return _observer_not_applicable(pr.lambda2, "Assumption 5 fails (leader graph "
+                                        "disconnected): no distributed observer is built")
+    cl = core.closed_loop
+    if cl is None:
+        return _observer_not_applicable(pr.lambda2, "the centralized loop is not applicable, so "
+                                        "there is nothing to distribute")
+    progress("designing the distributed observer")
+    try:
+        des = design_observer(pr, core.solution.P)
+    except NotObservableError as exc:
+        return _observer_not_applicable(pr.lambda2, str(exc), observable=False)
+    except ObserverDesignError as exc:
+        return _observer_not_applicable(pr.lambda2, str(exc), observable=True)
+    single = pr.m == 1   # L_1 = 0: no coupling, W does not depend on chi, (16) is undefined
+    bound = None if single else paper_chi_bound(des)
+    progress("locating the exact stability threshold of W(chi)")
+    thr = stability_threshold(pr, des)
+    chi, how = choose_chi(sc.observer.chi, bound, thr, single)
+    if chi is None:
+        return _observer_not_applicable(pr.lambda2, how, status="failed")
+    W = error_matrix(pr, des, chi)
+    sa_err = float(np.max(np.linalg.eigvals(W).real))
+    printed_abscissa = None
+    if ref.chi is not None:
+        printed_abscissa = float(np.max(np.linalg.eigvals(error_matrix(pr, des, ref.chi)).real))
+    obs = ObserverRecord(
+        "ok", None, pr.lambda2, bound, ref.chi, chi, how, des.observable, thr.get("threshold"),
+        thr.get("intervals"), thr.get("monotone"),
+        bound / thr["threshold"] if thr.get("threshold") and bound else None,
+        "a single leader: lambda_2(L_1) = 0, (16) is undefined" if single else None,
+        des.checks, printed_abscissa)
+    if sa_err >= 0:
+        why = f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
+        return ObserverResult(obs, DistributedRecord("not_applicable", why,
+                                                     spectral_abscissa_error=sa_err), des, thr)
+    progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
+    run = distributed_run(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0, sc.observer.xhat0,
+                          sc.p0, t_final=sc.observer.t_final)
+    lo, hi = sc.observer.low, sc.observer.high
+    p_box = amplitude_range(run.limit, lo, hi)
+    e0 = run.errors[0].max()
+    dist = DistributedRecord(
+        "ok", None, run.limit["coefficient"], run.p_simulated, float(e0),
+        float(run.errors[-1].max() / e0), sa_err, run.limit["in_U2"], run.t_final, p_box,
+        [lo, hi], sc.observer.seed, run.status, local_rules_similarity_residual(pr, des, chi),
+        float(np.linalg.cond(W)), run.relative_gap, run.limit["relative_accuracy"],
+        ref.p_distributed,
+        bool(p_box[0] <= ref.p_distributed <= p_box[1]) if ref.p_distributed is not None else None)
+    return ObserverResult(obs, dist, des, thr, run)
+
+
+def chi_section(sc, core, observer, progress=_quiet):
+    """The chi ladder for the paper's observer (needs the observer section's design)."""
+    pr = sc.problem
+    if observer is None or observer.design is None:
+        return ChiLadder.not_applicable("no distributed observer (see observer.reason)",
+                                        pr.lambda2)
+    cl, des = core.closed_loop, observer.design
+
+    def rerun(chi, T_list):
+        return certified_rerun(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0,
+                               sc.observer.xhat0, sc.p0, T_list)
+
+    return chi_ladder(pr, des, observer.threshold, sc.lmi, rerun, progress)
+
+
+def finite_horizon_section(sc, core, progress=_quiet, refine=True):
+    """Finite-horizon transcriptions against the Riccati ODE and J_inf."""
+    ric = core.solution
+    if ric is None or not ric.success:
+        return HorizonStudy.not_applicable("no accurate P- to compare against")
+    cl = core.closed_loop
+    return finite_horizon_study(sc.problem, ric.P, ric.gain,
+                                cl.slowest_rate if cl is not None else None, sc.xbar0,
+                                sc.horizons, core.centralized.cost_simulated, progress, refine)

@@ -1,0 +1,175 @@
+"""The typed pipeline: records, the serializer, the error hierarchy, the barrier's steps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lmi.barrier import BarrierError, BarrierProblem
+from lmi.ladder import RUNG_KEYS, ChiLadder, LadderSettings, chi_ladder
+from ocp import (InputError, NotObservableError, NumericalFailure, PatternbenchError,
+                 PatternProblem, minimal_psd_riccati, path_graph)
+from ocp.observer import (ObserverDesignError, amplitude_range, choose_chi, design_observer,
+                          distributed_limit, stability_threshold)
+from scenarios import ScenarioError, parse_scenario
+from scenarios.records import run_from_dict, run_to_dict
+from scenarios.report import agrees_with_printed
+from scenarios.results import to_jsonable
+from scenarios.runner import run_scenario
+
+
+def _path_problem(n=5, m=3, a=0.0):
+    alpha = np.ones(n)
+    alpha[-1] = -1
+    return PatternProblem(path_graph(n), alpha, list(range(n - m, n)), a)
+
+
+def _scenario(**tables):
+    data = {"name": "t", "graph": {"kind": "path", "n": 5}, "pattern": {"alpha": [1, 1, 1, 1, -1]},
+            "system": {"a": 0.0, "leaders": [3, 4, 5]}, "initial": {"seed": 5},
+            "observer": {"chi": 1.0, "seed": 55}}
+    data.update(tables)
+    return parse_scenario(data, "t.toml")
+
+
+def test_error_hierarchy_has_two_branches():
+    assert issubclass(InputError, PatternbenchError) and issubclass(InputError, ValueError)
+    assert issubclass(NumericalFailure, PatternbenchError) and issubclass(NumericalFailure, RuntimeError)
+    assert issubclass(ScenarioError, InputError) and issubclass(NotObservableError, InputError)
+    assert issubclass(ObserverDesignError, NumericalFailure)
+    assert issubclass(BarrierError, NumericalFailure)
+    assert not issubclass(NumericalFailure, ValueError)
+
+
+def test_results_round_trip_through_json():
+    """run_to_dict -> JSON -> run_from_dict -> run_to_dict is the identity on what is stored."""
+    sc = _scenario(horizons={"Tf": [1.0, 2.0], "intervals_per_unit": 10, "solvers": ["riccati"]})
+    run = run_scenario(sc, sections=("core", "observer", "chi", "finite_horizon"), refine=False)
+    d = json.loads(json.dumps(to_jsonable(run_to_dict(run))))
+    again = json.loads(json.dumps(to_jsonable(run_to_dict(run_from_dict(d)))))
+    assert again == d
+    assert d["schema_version"] >= 2 and set(d["seconds"]) == {"core", "observer", "chi",
+                                                                "finite_horizon"}
+    # every rung is present in every column, in ladder order
+    for col in ("effective_gain", "certified", "seconds", "reason", "ratio_to_exact_threshold"):
+        assert list(d["chi"][col]) == list(RUNG_KEYS)
+
+
+def test_reference_values_drive_the_claims_rows_not_the_name():
+    from scenarios.report import claims_table
+    plain = _scenario()
+    ref = _scenario(reference={"lambda2": 1.0, "p_centralized": 1.0})
+    run = run_scenario(plain, sections=("core",))
+    assert not any(r[0].startswith("Section 5") for r in claims_table(plain, run))
+    rows = {r[0]: r for r in claims_table(ref, run)}
+    # lambda_2 of the 3-leader path is exactly 1 (closed form 2 - 2 cos(pi / 3))
+    assert rows["Section 5: lambda_2(L_1)"][3] == "holds"
+    p = run.core.centralized.p_predicted
+    assert rows["Section 5: centralized limit ~ 1"][3] == ("holds" if abs(abs(p) - 1) <= 0.5 else
+                                                           "differs")
+    with pytest.raises(ScenarioError, match=r"\[reference\] chi"):
+        _scenario(reference={"chi": "large"})
+    with pytest.raises(ScenarioError, match=r"\[reference\] beta"):
+        _scenario(reference={"beta": 1.0})
+
+
+def test_agrees_with_printed_uses_the_printed_digits():
+    assert agrees_with_printed(0.19806, 0.198) and not agrees_with_printed(0.1986, 0.198)
+    assert agrees_with_printed(3.34, 3.3) and not agrees_with_printed(3.36, 3.3)
+    assert not agrees_with_printed(3297701.5, 3211.0)
+
+
+def test_choose_chi():
+    thr = {"threshold": 2.0}
+    assert choose_chi("paper", 5.0, thr, False)[0] == 5.0
+    assert choose_chi("threshold", 5.0, thr, False)[0] == 4.0
+    assert choose_chi(7.0, 5.0, thr, False)[0] == 7.0
+    assert choose_chi("threshold", None, thr, True)[0] == 0.0
+    chi, why = choose_chi("threshold", 5.0, {"threshold": None, "reason": "lost"}, False)
+    assert chi is None and why == "lost"
+
+
+def test_amplitude_range_is_attained_at_box_corners():
+    """The limit is affine in xhat0, so its range over a box is attained at corners: brute force."""
+    pr = _path_problem(4, 2)
+    ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    des = design_observer(pr, ric.P)
+    from ocp.closed_loop import analyse_closed_loop
+    x0 = np.random.default_rng(1).uniform(-5, 5, pr.N)
+    cl = analyse_closed_loop(pr, ric, x0)
+    chi = 2 * stability_threshold(pr, des)["threshold"] + 1.0
+    lim = distributed_limit(pr, des, cl.psi1_hat, chi, x0, np.zeros((pr.m, pr.N)))
+    lo, hi = amplitude_range(lim, -1.0, 2.0)
+    rng = np.random.default_rng(2)
+    vals = []
+    for _ in range(200):
+        xh = rng.choice([-1.0, 2.0], size=(pr.m, pr.N))
+        vals.append(distributed_limit(pr, des, cl.psi1_hat, chi, x0, xh)["coefficient"])
+    assert lo - 1e-9 * abs(lo) <= min(vals) and max(vals) <= hi + 1e-9 * abs(hi)
+    # the extreme corner itself
+    g = lim["gradient"].reshape(pr.m, pr.N)
+    xh = np.where(g > 0, 2.0, -1.0)
+    assert distributed_limit(pr, des, cl.psi1_hat, chi, x0, xh)["coefficient"] == pytest.approx(hi, rel=1e-10)
+
+
+@pytest.fixture(scope="module")
+def barrier_problem():
+    pr = _path_problem(5, 3)
+    des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    bp = BarrierProblem(pr, des, per_leader=False, use_y=True, margin=1e-7)
+    chi, Ts, Y = bp.feasible_start()
+    bp.tau = bp.tau_z = 1e4 * float(np.trace(Ts[0]))
+    return bp, chi, Ts, Y
+
+
+def test_barrier_start_is_strictly_feasible(barrier_problem):
+    bp, chi, Ts, Y = barrier_problem
+    assert np.linalg.eigvalsh(bp.build_M(chi, Ts, Y)).max() < -bp.margin
+    assert np.linalg.eigvalsh(Ts[0]).min() > 1.0
+    assert np.isfinite(bp.phi(chi, Ts, 1.0, Y))
+    assert bp.phi(-chi, Ts, 1.0, Y) == np.inf          # chi <= 0 is outside the domain
+
+
+def test_barrier_gradient_and_hessian_against_finite_differences(barrier_problem):
+    """The analytic Newton system against central differences of the barrier objective."""
+    bp, chi, Ts, Y = barrier_problem
+    t = 3.0
+    rng = np.random.default_rng(7)
+    Y = 0.01 * np.eye(bp.N)      # a point with the consensus term active
+    g, H = bp.newton_system(chi, Ts, t, Y)
+    d = rng.normal(size=bp.nv)
+
+    def at(x):
+        c = chi + x[0]
+        T = [Ts[0] + bp.unsvec(x[1:1 + bp.p])]
+        return bp.phi(c, T, t, Y + bp.unsvec(x[bp.sy]))
+
+    def grad(x):
+        c = chi + x[0]
+        T = [Ts[0] + bp.unsvec(x[1:1 + bp.p])]
+        return bp.newton_system(c, T, t, Y + bp.unsvec(x[bp.sy]))[0]
+
+    # T - I starts with eigenvalue 1e-3: steps well inside the barrier's curvature radius
+    d *= 1e-7 / np.linalg.norm(d)
+    fd = (at(d) - at(-d)) / 2
+    assert fd == pytest.approx(g @ d, rel=1e-6)
+    hd = (grad(d) - grad(-d)) / 2
+    assert np.allclose(hd, H @ d, rtol=1e-5, atol=1e-8 * np.abs(H @ d).max())
+
+
+def test_barrier_centring_decreases_the_objective(barrier_problem):
+    bp, chi, Ts, Y = barrier_problem
+    t = bp.initial_t(chi, Ts, Y)
+    f0 = bp.phi(chi, Ts, t, Y)
+    c1, T1, Y1, dec, steps, stalled = bp.centre(chi, Ts, Y, t, 50)
+    assert bp.phi(c1, T1, t, Y1) < f0 and steps >= 1
+    assert dec < 1e-6 or stalled
+
+
+def test_ladder_for_a_single_leader_is_not_applicable():
+    pr = _path_problem(4, 1)
+    lad = chi_ladder(pr, None, {}, LadderSettings())
+    assert lad.status == "not_applicable" and "single leader" in lad.reason
+    d = lad.to_dict()
+    assert d["status"] == "not_applicable" and all(d[k] is None for k in RUNG_KEYS)
+    assert ChiLadder.from_dict(d).to_dict() == d
