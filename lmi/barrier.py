@@ -81,6 +81,52 @@ def _svec_gather(K, flat):
             + np.take(K, idx[3], axis=1)) * w
 
 
+def _sym_kron_index(N, iu):
+    """Flat positions in an N x N block of the index pairs that :func:`_sym_kron_svec`
+    combines, and the svec weights."""
+    a, b = iu
+    w = np.where(a == b, 0.5, 1.0)
+
+    def flat(x, y):
+        return (x[:, None] * N + y[None, :]).ravel()
+
+    pairs = ((flat(a, a), flat(b, b)), (flat(a, b), flat(b, a)),
+             (flat(b, a), flat(a, b)), (flat(b, b), flat(a, a)))
+    return pairs, (w[:, None] * w[None, :]).ravel()
+
+
+def _sym_kron_svec(U, V, index):
+    """S^T K S for a batch of K[(p, q), (r, s)] = U[p, r] V[q, s], without forming K.
+
+    U, V : (B, N, N); returns (B, n_s^2) in the svec coordinates (the upper triangle, with
+    weight 1/2 on each diagonal coordinate): the four entries of K that each pair of svec
+    coordinates (p, q), (r, s) collects, U[p,r] V[q,s] + U[p,s] V[q,r] + U[q,r] V[p,s]
+    + U[q,s] V[p,r], gathered straight from the N x N blocks (``index`` from
+    :func:`_sym_kron_index`).
+    """
+    pairs, w = index
+    Uf, Vf = U.reshape(U.shape[0], -1), V.reshape(V.shape[0], -1)
+    out = np.take(Uf, pairs[0][0], axis=1) * np.take(Vf, pairs[0][1], axis=1)
+    for iu_, iv_ in pairs[1:]:
+        out += np.take(Uf, iu_, axis=1) * np.take(Vf, iv_, axis=1)
+    return out * w
+
+
+def _newton_step(H, g):
+    """-H^{-1} g by Cholesky; where rounding makes H numerically indefinite near the end of
+    the path, the least-squares (minimum-norm) solution with singular values below
+    eps * dim * max cut off, as numpy's lstsq does, from the symmetric eigendecomposition
+    (H is symmetric, so its singular values are |eigenvalues|: the same solution at a
+    third of the cost of an SVD)."""
+    try:
+        return -sla.cho_solve(sla.cho_factor(H), g)
+    except np.linalg.LinAlgError:
+        pass
+    w, V = np.linalg.eigh(H)
+    keep = np.abs(w) > np.finfo(float).eps * H.shape[0] * np.abs(w).max()
+    return -(V[:, keep] @ ((V[:, keep].T @ g) / w[keep]))
+
+
 def _chol_ok(X):
     try:
         np.linalg.cholesky(X)
@@ -184,6 +230,7 @@ class BarrierProblem:
         self.iu = np.triu_indices(N)
         self.p = p = self.iu[0].size
         self.flat = _svec_indices(N, self.iu)
+        self.kron_index = _sym_kron_index(N, self.iu) if per_leader else None
         self.flat_m = _svec_indices(N, self.iu, layout="pr,qs") if not per_leader else None
         self.j1, self.j2, self.wdiag = _svec_pairs(N, self.iu)
         self.e_trace = self.svec_sum(np.eye(N))          # derivative of tr(T) along svec
@@ -319,9 +366,11 @@ class BarrierProblem:
         # two Kronecker products suffice; all pairs at once, then the svec entries gathered
         PkjT = Pb.transpose(1, 0, 3, 2)
         if self.per_leader:
-            K4 = 2.0 * (np.einsum("jkpr,jkqs->jkpqrs", PkjT, Pb)
-                        + np.einsum("jkpr,jkqs->jkpqrs", Rb, Qb)).reshape(m * m, -1)
-            Hs = _svec_gather(K4, self.flat).reshape(m, m, p, p)
+            Hs = 2.0 * (_sym_kron_svec(PkjT.reshape(m * m, N, N), Pb.reshape(m * m, N, N),
+                                       self.kron_index)
+                        + _sym_kron_svec(Rb.reshape(m * m, N, N), Qb.reshape(m * m, N, N),
+                                         self.kron_index))
+            Hs = Hs.reshape(m, m, p, p)
             H[1:1 + m * p, 1:1 + m * p] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
         else:
             # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk
@@ -402,11 +451,7 @@ class BarrierProblem:
         dec, steps = np.inf, 0
         while steps < max_steps:
             g, H = self.newton_system(chi, Ts, t, Y)
-            try:
-                cf = sla.cho_factor(H)
-                dx = -sla.cho_solve(cf, g)
-            except np.linalg.LinAlgError:
-                dx = -np.linalg.lstsq(H, g, rcond=None)[0]
+            dx = _newton_step(H, g)
             dec = float(-g @ dx)
             steps += 1
             if dec / 2 <= 1e-9:

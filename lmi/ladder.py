@@ -50,7 +50,7 @@ class LadderSettings:
     codesign_solver: str = "barrier"
     #: solver of the one-variable LMIs (Schur, fixed T): "auto" (CVXOPT when installed, by
     #: structure), "cvxopt" or "clarabel"
-    lmi_solver: str = "clarabel"
+    lmi_solver: str = "auto"
     chain: bool = True
     #: largest m(n+m) of the Lyapunov chains
     chain_max_size: int = 400

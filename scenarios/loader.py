@@ -30,8 +30,8 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine", "collocation_max_intervals"},
-    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "chain", "chain_max_size",
-            "chain_seconds"},
+    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "lmi_solver", "chain",
+            "chain_max_size", "chain_seconds"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -339,10 +339,13 @@ def _parse_lmi(rd, lt):
     csolver = lt.get("codesign_solver", d.codesign_solver)
     if csolver not in ("barrier", "clarabel"):
         rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
+    lsolver = lt.get("lmi_solver", d.lmi_solver)
+    if lsolver not in ("auto", "cvxopt", "clarabel"):
+        rd.fail("[lmi] lmi_solver", f"expected \"auto\", \"cvxopt\" or \"clarabel\", got {lsolver!r}")
     return LmiSettings(
         enabled=lt.get("enabled", d.enabled), codesign=lt.get("codesign", d.codesign),
         max_size=rd.integer(lt, "lmi", "max_size", default=d.max_size, minimum=1),
-        codesign_solver=csolver, chain=lt.get("chain", d.chain),
+        codesign_solver=csolver, lmi_solver=lsolver, chain=lt.get("chain", d.chain),
         chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
         chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True))
 

@@ -54,6 +54,10 @@ BAD_CASES = [
                                     'kind = "edges"\nn = 9\nedges = [[1, 2], [2, 1]]'), "[graph] edges"),
     ("codesign solver", PAPER.replace("max_size = 112", 'max_size = 112\ncodesign_solver = "mosek"'),
      "[lmi] codesign_solver"),
+    ("lmi solver", PAPER.replace("max_size = 112", 'max_size = 112\nlmi_solver = "sdpt3"'),
+     "[lmi] lmi_solver"),
+    ("reference", PAPER.replace("p_centralized = 3.3", 'p_centralized = "3.3"'),
+     "[reference] p_centralized"),
 ]
 
 

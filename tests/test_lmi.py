@@ -24,6 +24,16 @@ def test_schur_closed_form_is_paper_bound(small):
     assert closed_form_schur(d) == pytest.approx(paper_chi_bound(d), rel=1e-14)
 
 
+@pytest.mark.parametrize("fn", [lmi_schur, lmi_fixed_T], ids=["schur", "fixed_T"])
+def test_cvxopt_and_clarabel_certify_the_same_scalar_lmi(small, fn):
+    """Two interior-point solvers on the same one-variable LMI: both certified, same chi."""
+    pr, d = small
+    a, b = fn(pr, d, "cvxopt"), fn(pr, d, "clarabel")
+    assert a.certified and b.certified, (a.reason, b.reason)
+    assert (a.solver, b.solver) == ("CVXOPT", "CLARABEL")
+    assert a.chi == pytest.approx(b.chi, rel=1e-5)
+
+
 def test_schur_lmi_reproduces_bound_16(small):
     pr, d = small
     r = lmi_schur(pr, d)

@@ -1,0 +1,87 @@
+"""Benchmark: the chi LMIs by each solver on the same problems, as ratios in one run.
+
+The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by CVXOPT, Clarabel
+and SCS; the co-designs by the project's barrier method and Clarabel. Every result goes
+through the same independent certificate (:func:`lmi.chi.certify`). BLAS is pinned to
+one thread; each time is the median of ``--repeat`` runs.
+
+    python benchmarks/lmi_solvers.py [--scenarios path_5,paper_3x3] [--repeat 3]
+        [--skip clarabel_schur] [--json out.json]
+
+Prints one row per (problem, rung, solver): seconds, ratio to the project's default
+solver for that rung, chi and whether it is certified.
+"""
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from datetime import date
+
+import cvxpy as cp
+from threadpoolctl import threadpool_limits
+
+from lmi.chi import codesign, lmi_fixed_T, lmi_schur
+from ocp import minimal_psd_riccati
+from ocp.observer import design_observer
+from scenarios import load_scenario
+
+#: (rung, solver label, call); the first solver of each rung is the project's default
+CASES = [
+    ("lmi_schur", "cvxopt", lambda p, d: lmi_schur(p, d, cp.CVXOPT)),
+    ("lmi_schur", "clarabel", lambda p, d: lmi_schur(p, d, cp.CLARABEL)),
+    ("lmi_schur", "scs", lambda p, d: lmi_schur(p, d, cp.SCS)),
+    ("lmi_fixed_T", "cvxopt", lambda p, d: lmi_fixed_T(p, d, cp.CVXOPT)),
+    ("lmi_fixed_T", "clarabel", lambda p, d: lmi_fixed_T(p, d, cp.CLARABEL)),
+    ("lmi_fixed_T", "scs", lambda p, d: lmi_fixed_T(p, d, cp.SCS)),
+    ("codesign_common", "barrier", lambda p, d: codesign(p, d, False, "barrier")),
+    ("codesign_common", "clarabel", lambda p, d: codesign(p, d, False, cp.CLARABEL)),
+    ("codesign_per_leader", "barrier", lambda p, d: codesign(p, d, True, "barrier")),
+    ("codesign_per_leader", "clarabel", lambda p, d: codesign(p, d, True, cp.CLARABEL)),
+]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", default="path_5,paper_3x3")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--skip", default="", help="comma-separated rung_solver pairs to leave out")
+    ap.add_argument("--json", help="write the rows to this file")
+    args = ap.parse_args()
+    skip = set(filter(None, args.skip.split(",")))
+    rows = []
+    with threadpool_limits(limits=1):
+        for name in args.scenarios.split(","):
+            pr = load_scenario(name).problem
+            ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+            des = design_observer(pr, ric.P)
+            base = {}
+            for rung, label, fn in CASES:
+                if f"{rung}_{label}" in skip:
+                    continue
+                times, r = [], None
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    r = fn(pr, des)
+                    times.append(time.perf_counter() - t0)
+                sec = statistics.median(times)
+                base.setdefault(rung, sec)
+                row = {"scenario": name, "size": pr.m * pr.N, "rung": rung, "solver": label,
+                       "seconds": sec, "ratio_to_default": sec / base[rung], "chi": r.chi,
+                       "certified": bool(r.certified), "status": r.solver_status}
+                rows.append(row)
+                print(f"{name:10s} m(n+m)={row['size']:4d} {rung:20s} {label:9s} {sec:9.3f} s "
+                      f"x{row['ratio_to_default']:9.2f}  chi {r.chi}  certified {r.certified} "
+                      f"({r.solver_status})", flush=True)
+    if args.json:
+        meta = {"date": date.today().isoformat(), "machine": platform.machine(),
+                "python": platform.python_version(), "command": "python benchmarks/lmi_solvers.py "
+                + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+                           if v not in (None, "") and k != "json")}
+        with open(args.json, "w") as fh:
+            json.dump({"meta": meta, "rows": rows}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
