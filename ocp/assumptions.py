@@ -65,7 +65,10 @@ def check_assumptions(problem, rtol=DEFAULT_RTOL):
             "connected", "Assumption 1: G connected", False,
             f"G has {len(comps)} components ("
             + "; ".join("{" + _nodes(c) + "}" for c in comps[:4])
-            + "); add edges joining them")
+            + f"); Lemma 1 needs a connected G: ker Q has dimension {len(comps)} (one +-alpha "
+            "block per component), so the pattern set is not one ray and the closed loop can "
+            "have several zero modes, whose combination is the limit (not p alpha); add edges "
+            "joining them")
 
     Aa = p.A @ p.alpha
     scale = max(np.abs(p.A).sum(axis=1).max(), 1.0)
@@ -100,10 +103,12 @@ def check_assumptions(problem, rtol=DEFAULT_RTOL):
                                        "PBH rank test passes on every eigenspace of -L+aI")
     else:
         txt = "; ".join(f"eigenvalue {mu:.6g} (rank deficit {d})" for mu, V, d in fail_o[:4])
+        why = ("ker Q has one direction per component of G, and the modes along them are "
+               "invisible to the cost" if not g.is_connected else
+               "alpha is an eigenvector of L (ker Q = span alpha), so plain LQ could reach this "
+               "pattern; the integrator construction is not needed")
         out["observable"] = Diagnostic(
-            "observable", "Assumption 3: (-L+aI, Q) observable", False,
-            f"PBH fails at {txt}: alpha is an eigenvector of L (ker Q = span alpha), "
-            "so plain LQ could reach this pattern; the integrator construction is not needed")
+            "observable", "Assumption 3: (-L+aI, Q) observable", False, f"PBH fails at {txt}: {why}")
 
     lg = p.leader_graph
     if lg.is_connected and p.m == 1:

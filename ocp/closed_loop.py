@@ -54,12 +54,22 @@ class ClosedLoopAnalysis:
     right_residual, left_residual : float
         ||At psi1|| / (||At|| ||psi1||), same for psi_hat.
     slowest_rate : float
-        -max Re over the non-zero eigenvalues (decay rate to the limit).
+        -max Re over the non-zero eigenvalues (decay rate to the limit); <= 0 when the loop
+        does not settle.
     p_predicted : float
         Pattern amplitude of x_inf = (psi_hat^T xbar0) x*, x* = alpha.
     xbar_limit : ndarray
     in_U1 : bool or None
-        |psi_hat^T xbar0| > p0 sqrt(n)/||x*|| (None if p0 not given).
+        |psi_hat^T xbar0| > p0 sqrt(n)/||x*|| (None if p0 not given, or several zero modes).
+    zero_modes : int
+        Eigenvalues within ``ZERO_RTOL * ||At||`` of zero (Lemma 3: exactly 1 under
+        Assumptions 1-3; a disconnected G can give one per component).
+    semisimple : bool
+        The zero eigenvalue has as many eigenvectors as its multiplicity, so the loop has a
+        limit; with several zero modes it is the oblique projection of xbar0 onto the right
+        kernel along the left one, and psi_hat (not unique) is None.
+    limit_pattern_residual : float
+        ||x_inf - p alpha|| / ||x_inf||: 0 when the limit is a point of the pattern.
     """
 
     A_closed: np.ndarray
@@ -75,10 +85,36 @@ class ClosedLoopAnalysis:
     p_predicted: float
     xbar_limit: np.ndarray
     in_U1: object
+    zero_modes: int = 1
+    semisimple: bool = True
+    limit_pattern_residual: float = None
+
+
+#: Eigenvalues within this fraction of ||At|| count as zero modes.
+ZERO_RTOL = 1e-9
+#: Largest condition number of W^T V (left and right kernel bases) for a semisimple zero.
+SEMISIMPLE_COND = 1e8
+
+
+def _several_zero_modes(problem, At, w, k, nrm, xbar0):
+    """The limit with k > 1 zero modes: the oblique projection V (W^T V)^-1 W^T xbar0."""
+    U, _, Vt = np.linalg.svd(At)
+    V, W = Vt[-k:].T, U[:, -k:]
+    G = W.T @ V
+    semisimple = bool(np.linalg.cond(G) <= SEMISIMPLE_COND)
+    limit = V @ np.linalg.solve(G, W.T @ xbar0) if semisimple else np.full(At.shape[0], np.nan)
+    rr = float(np.linalg.norm(At @ V) / nrm)
+    lr = float(np.linalg.norm(W.T @ At) / nrm)
+    return limit, semisimple, rr, lr
 
 
 def analyse_closed_loop(problem, riccati, xbar0, p0=None):
-    """Lemma 3 and Theorem 1 for a solved problem and an initial state xbar0."""
+    """Lemma 3 and Theorem 1 for a solved problem and an initial state xbar0.
+
+    With one zero mode (Lemma 3) the limit is (psi_hat^T xbar0) psi_1; with several (G
+    disconnected) it is the projection onto the zero eigenspace along the left one, which is
+    reported with its distance from the pattern ray.
+    """
     P = riccati.P
     At = problem.Abar - problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T @ P)
     w = np.linalg.eigvals(At)
@@ -87,6 +123,18 @@ def analyse_closed_loop(problem, riccati, xbar0, p0=None):
     iz = int(np.argmin(np.abs(w)))
     z = complex(w[iz])
     nonneg = int(np.sum(w.real >= -1e-9 * nrm))
+    zero = np.abs(w) <= ZERO_RTOL * nrm
+    k = max(int(zero.sum()), 1)
+    if k > 1:
+        rest = w[~zero]
+        slowest = float(-rest.real.max()) if rest.size else np.inf
+        limit, semisimple, rr, lr = _several_zero_modes(problem, At, w, k, nrm, xbar0)
+        x = limit[:problem.n]
+        p_pred = pattern_amplitude(x, problem.alpha) if semisimple else np.nan
+        resid = (float(np.linalg.norm(x - p_pred * problem.alpha) / np.linalg.norm(x))
+                 if semisimple and np.linalg.norm(x) > 0 else None)
+        return ClosedLoopAnalysis(At, w, z, float(abs(z) / nrm), nonneg, problem.psi1, None, rr,
+                                  lr, slowest, p_pred, limit, None, k, semisimple, resid)
     rest = np.delete(w, iz)
     slowest = float(-rest.real.max()) if rest.size else np.inf
     psi1 = problem.psi1
@@ -99,5 +147,8 @@ def analyse_closed_loop(problem, riccati, xbar0, p0=None):
     if p0 is not None:
         in_u1 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
     p_pred = pattern_amplitude(limit[:problem.n], problem.alpha)
+    x = limit[:problem.n]
+    resid = (float(np.linalg.norm(x - p_pred * problem.alpha) / np.linalg.norm(x))
+             if np.linalg.norm(x) > 0 else None)
     return ClosedLoopAnalysis(At, w, z, float(abs(z) / nrm), nonneg, psi1, psih, rr, lr,
-                              slowest, p_pred, limit, in_u1)
+                              slowest, p_pred, limit, in_u1, 1, True, resid)

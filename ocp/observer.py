@@ -603,16 +603,21 @@ def distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, 
                           abs(p_sim - p_pred) / abs(p_pred) if p_pred else None)
 
 
+#: Longest horizon of a re-run with a certified chi (modal: exact at any t).
+RERUN_CAP = 1e9
+
+
 def certified_rerun(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0=None,
                     T_list=None):
     """The distributed loop re-simulated with a certified chi: does it reach Theorem 3's limit?
 
     The simulation is modal (exact at any t), so a chi just above its threshold, with a
-    slow error mode, is followed until it settles rather than cut at a plotting horizon.
-    Converges means: errors down to 1e-8 of their start and the limit within 1e-6.
+    slow error mode, is followed until it settles (40 / slowest rate, at most ``RERUN_CAP``)
+    rather than cut at a plotting horizon. Converges means: errors down to 1e-8 of their
+    start and the limit within 1e-6.
     """
     run = distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0,
-                          T_list, n_points=3, cap=np.inf)
+                          T_list, n_points=3, cap=RERUN_CAP)
     if not run.hurwitz:
         return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run.abscissa:.3e})"}
     e, gap = run.errors, run.relative_gap

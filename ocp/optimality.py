@@ -172,7 +172,10 @@ def asymptotic_decay_rate(pr, P, x0, J_inf, slowest_rate, floor=1e-12):
     out, g_prev = None, None
     for k in range(1, 400):
         T = k * dT
-        g = J_inf - 0.5 * float(x0 @ riccati_ode_closed_form(pr, P, T) @ x0)
+        try:
+            g = J_inf - 0.5 * float(x0 @ riccati_ode_closed_form(pr, P, T) @ x0)
+        except np.linalg.LinAlgError:
+            break
         if g <= floor * J_inf:     # below this the gap is dominated by rounding in J_T
             break
         if g_prev is not None:
@@ -256,7 +259,7 @@ def _reference_entry(pr, P, x0, Tf):
             "hamiltonian": ref.hamiltonian, "hamiltonian_steps": ref.steps,
             "hamiltonian_double_steps": ref.hamiltonian_double,
             "relative_spread": ref.spread, "relative_uncertainty": ref.uncertainty,
-            "seconds": time.perf_counter() - t0}
+            "note": ref.note, "seconds": time.perf_counter() - t0}
 
 
 def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress):

@@ -51,14 +51,19 @@ def riccati_ode_closed_form(problem, P_minus, s):
     return (P + P.T) / 2
 
 
-def riccati_ode_hamiltonian(problem, Tf, steps=None):
+#: Most Hamiltonian steps a reference may take (a stiff loop, e.g. a tiny control weight,
+#: would need ~Tf ||M||_1 of them); beyond it the closed form is used unchecked, and said so.
+MAX_HAMILTONIAN_STEPS = 20000
+
+
+def riccati_ode_hamiltonian(problem, Tf, steps=None, max_steps=MAX_HAMILTONIAN_STEPS):
     """P_T(0) by exact steps of the Hamiltonian flow (no P^-, no discretisation error).
 
     With M = [[-Abar, G], [Qbar, Abar^T]], G = Bbar R^{-1} Bbar^T, and P = Y X^{-1},
     d/ds [X; Y] = M [X; Y] is the Riccati ODE in the horizon-to-go s. One step of
     length h = Tf / steps maps P to (E21 + E22 P)(E11 + E12 P)^{-1}, E = e^{M h}.
     ``steps`` defaults to ceil(Tf |M|_1), so that |M h|_1 <= 1 and E stays well
-    conditioned. Returns (P, steps).
+    conditioned. Returns (P, steps); (None, steps needed) when that exceeds ``max_steps``.
 
     Examples
     --------
@@ -79,6 +84,8 @@ def riccati_ode_hamiltonian(problem, Tf, steps=None):
     G = problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T)
     M = np.block([[-problem.Abar, G], [problem.Qbar, problem.Abar.T]])
     n = steps or max(1, int(np.ceil(Tf * np.linalg.norm(M, 1))))
+    if n > max_steps:
+        return None, n
     E = sla.expm(M * (Tf / n))
     E11, E12, E21, E22 = E[:N, :N], E[:N, N:], E[N:, :N], E[N:, N:]
     P = np.zeros((N, N))
@@ -122,7 +129,7 @@ class FiniteHorizonReference:
     closed_form, hamiltonian, hamiltonian_double : float
         J_T from the closed form, and from the Hamiltonian steps with n and 2n steps.
     steps : int
-        n.
+        n (the steps that would be needed when ``note`` says they were not run).
     spread : float
         |closed_form - hamiltonian| / cost: how far the two methods are apart (NaN if the
         steps failed: the closed form is then used unchecked).
@@ -139,6 +146,7 @@ class FiniteHorizonReference:
     steps: int
     spread: float
     uncertainty: float
+    note: str = None
 
 
 def finite_horizon_reference(problem, P_minus, xbar0, Tf):
@@ -149,14 +157,27 @@ def finite_horizon_reference(problem, P_minus, xbar0, Tf):
     steps than 10 times that (and 1e-10 relative), in which case it is the outlier
     (the cancellation in P^- - Delta) and the n-step value is used.
     """
-    c = 0.5 * float(xbar0 @ riccati_ode_closed_form(problem, P_minus, Tf) @ xbar0)
+    try:
+        c = 0.5 * float(xbar0 @ riccati_ode_closed_form(problem, P_minus, Tf) @ xbar0)
+    except np.linalg.LinAlgError:   # I - W P^- singular: a loop with growing modes
+        c = np.nan
     try:
         P1, n = riccati_ode_hamiltonian(problem, Tf)
+        if P1 is None:
+            return FiniteHorizonReference(
+                c, "closed_form", c, None, None, n, np.nan, np.nan,
+                f"Hamiltonian steps not run: {n} needed, more than the cap "
+                f"{MAX_HAMILTONIAN_STEPS}; the closed form is unchecked")
         h1 = 0.5 * float(xbar0 @ P1 @ xbar0)
         h2 = 0.5 * float(xbar0 @ riccati_ode_hamiltonian(problem, Tf, 2 * n)[0] @ xbar0) if n else h1
     except np.linalg.LinAlgError:    # a step's E11 + E12 P singular: no second value
         h1 = h2 = np.nan
         n = 0
+    if not np.isfinite(c) and np.isfinite(h1) and np.isfinite(h2):
+        scale = max(abs(h1), 1e-300)
+        return FiniteHorizonReference(h1, "hamiltonian", c, h1, h2, n, np.nan,
+                                      abs(h1 - h2) / scale,
+                                      "the closed form failed (I - W P^- singular)")
     if not (np.isfinite(h1) and np.isfinite(h2)):
         return FiniteHorizonReference(c, "closed_form", c, h1, h2, n, np.nan, np.nan)
     scale = max(abs(c), abs(h1), 1e-300)

@@ -66,12 +66,24 @@ def van_loan_cost(Acl, M, dt):
     return Phi, (G + G.T) / 2
 
 
+#: The Radau integrator's cap: this many right-hand-side evaluations per state, and at least
+#: RADAU_MIN_EVALUATIONS (the bundled 7 x 7 grids need 2.7e3-5.3e3 per state).
+RADAU_EVALUATIONS_PER_STATE = 10000
+RADAU_MIN_EVALUATIONS = 200000
+
+
+class _EvaluationCap(Exception):
+    pass
+
+
 def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=1e-10, atol=1e-12):
     """Simulate xdot = Acl x from x0 on [0, t_final], accumulating 1/2 int x^T M x.
 
-    ``method="expm"`` is exact up to rounding (uniform grid); ``"radau"`` uses
-    scipy's implicit Radau IIA integrator with the analytic Jacobian, suited
-    to the stiff distributed loop.
+    ``method="expm"`` is exact up to rounding (uniform grid); ``"eig"`` is the modal
+    solution; ``"radau"`` uses scipy's implicit Radau IIA integrator with the analytic
+    Jacobian, capped at ``RADAU_EVALUATIONS_PER_STATE`` right-hand-side evaluations per
+    state (at least ``RADAU_MIN_EVALUATIONS``): a run that reaches the cap returns NaN
+    states and says so in ``status``.
     """
     Acl = np.asarray(Acl, dtype=float)
     N = Acl.shape[0]
@@ -91,7 +103,12 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
         X[-1] = sla.expm(Acl * t_final) @ x0  # one-shot end point, no accumulated rounding
         return Trajectory(t, X, c, "expm")
     if method == "radau":
-        def f(_, y):
+        cap, count = max(RADAU_EVALUATIONS_PER_STATE * N, RADAU_MIN_EVALUATIONS), [0]
+
+        def f(t_, y):
+            count[0] += 1
+            if count[0] > cap:
+                raise _EvaluationCap(t_)
             x = y[:N]
             return np.concatenate([Acl @ x, [0.5 * x @ M @ x]])
 
@@ -101,8 +118,14 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
             J[N, :N] = M @ y[:N]
             return J
 
-        sol = solve_ivp(f, (0.0, t_final), np.concatenate([x0, [0.0]]), method="Radau",
-                        t_eval=t, jac=jac, rtol=rtol, atol=atol)
+        try:
+            sol = solve_ivp(f, (0.0, t_final), np.concatenate([x0, [0.0]]), method="Radau",
+                            t_eval=t, jac=jac, rtol=rtol, atol=atol)
+        except _EvaluationCap as stop:
+            X = np.full((n_points, N), np.nan)
+            return Trajectory(t, X, np.full(n_points, np.nan), "radau",
+                              f"failed: evaluation cap {cap} reached at t = {float(stop.args[0]):.4g} "
+                              f"of {t_final:.4g}")
         status = "ok" if sol.success else f"failed: {sol.message}"
         Y = sol.y.T
         return Trajectory(sol.t, Y[:, :N], Y[:, N], "radau", status)

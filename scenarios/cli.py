@@ -51,12 +51,20 @@ def _format_centralized(c, reference):
         return [f"centralized: not applicable: {c.reason}"]
     paper = (f" (paper: ~{_fmt(reference.p_centralized)})"
              if reference.p_centralized is not None else "")
-    return [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
-            f"simulated cost = {c.cost_simulated:.10g}",
-            f"  pattern amplitude p: predicted (Theorem 1) {c.p_predicted:.10g}, simulated "
-            f"{c.p_simulated:.10g}{paper}",
-            f"  zero eigenvalue |.|/||A~|| = {c.zero_eigenvalue_relative:.1e}, "
-            f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {_fmt(c.in_U1)}"]
+    L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
+         f"simulated cost = {c.cost_simulated:.10g}",
+         f"  pattern amplitude p: predicted (Theorem 1) {c.p_predicted:.10g}, simulated "
+         f"{c.p_simulated:.10g}{paper}",
+         f"  zero eigenvalue |.|/||A~|| = {c.zero_eigenvalue_relative:.1e}, "
+         f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {_fmt(c.in_U1)}"]
+    if c.zero_modes is not None and c.zero_modes > 1:
+        L.append(f"  {c.zero_modes} zero modes (Lemma 3 expects one): the limit is their "
+                 f"combination, {_fmt(c.limit_pattern_residual, '.2e')} away from the pattern "
+                 "ray (relative)" + ("" if c.zero_eigenvalue_semisimple else
+                                    "; the zero eigenvalue is defective: no limit"))
+    if c.integrator_status and not c.integrator_status.startswith("ok"):
+        L.append(f"  Radau cross-check: {c.integrator_status}")
+    return L
 
 
 def _format_observer(ob):

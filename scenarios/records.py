@@ -91,6 +91,9 @@ class CentralizedRecord:
     eigenvalues: list = None
     integrator_status: str = None
     modal_status: str = None
+    zero_modes: int = None
+    zero_eigenvalue_semisimple: bool = None
+    limit_pattern_residual: float = None
 
 
 @dataclass(frozen=True)

@@ -66,8 +66,9 @@ def format_comparison(fh):
     for o in opt.riccati_ode or []:
         if "closed_form" in o:
             L.append(f"  J_T at T_f = {o['Tf']:g}: {o['method']} trusted; closed form "
-                     f"{o['closed_form']:.12g}, Hamiltonian steps {o['hamiltonian']:.12g} "
-                     f"({o['hamiltonian_steps']} steps), spread {o['relative_spread']:.1e}")
+                     f"{o['closed_form']:.12g}, Hamiltonian steps {_fmt(o['hamiltonian'], '.12g')} "
+                     f"({o['hamiltonian_steps']} steps), spread {_fmt(o['relative_spread'], '.1e')}"
+                     + (f" [{o['note']}]" if o.get("note") else ""))
     return "\n".join(L)
 
 
@@ -278,10 +279,13 @@ def claims_table(sc, run):
                      f"{c.n_nonnegative_eigenvalues} eigenvalue(s) with Re >= 0; zero eigenvalue "
                      f"relative to norm {c.zero_eigenvalue_relative:.1e}",
                      "holds" if c.n_nonnegative_eigenvalues == 1 else "differs", ""))
-        rel = abs(c.p_simulated - c.p_predicted) / abs(c.p_predicted)
+        rel = abs(c.p_simulated - c.p_predicted) / abs(c.p_predicted) if c.p_predicted else None
+        several = c.zero_modes is not None and c.zero_modes > 1
         rows.append(("Theorem 1: x_inf = (psi_hat' xbar0) x*", "yes",
                      f"predicted {c.p_predicted:.10g}, simulated {c.p_simulated:.10g}",
-                     "holds" if rel < 1e-6 else "differs", f"relative gap {rel:.1e}"))
+                     "differs" if several or rel is None or not rel < 1e-6 else "holds",
+                     (f"{c.zero_modes} zero modes: the limit is {_fmt(c.limit_pattern_residual, '.1e')} "
+                      "away from the pattern ray" if several else f"relative gap {_fmt(rel, '.1e')}")))
     else:
         rows.append(("Lemma 3 / Theorem 1", "yes", "n/a", "not checkable", c.reason or ""))
     d = run.observer.distributed if run.observer is not None else None

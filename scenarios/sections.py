@@ -18,7 +18,7 @@ from ocp.errors import InputError, NotObservableError, NumericalFailure
 from ocp.observer import (ObserverDesignError, amplitude_range, certified_rerun, choose_chi,
                           design_observer, distributed_run, error_matrix,
                           local_rules_similarity_residual, paper_chi_bound, stability_threshold)
-from ocp.optimality import HorizonStudy, finite_horizon_study
+from ocp.optimality import HorizonStudy, Optimality, finite_horizon_study
 from ocp.pattern import pattern_amplitude
 from ocp.simulation import settle_time, simulate_centralized
 
@@ -80,9 +80,10 @@ def _centralized_record(sc, ric, cl, progress):
         in_U1=cl.in_U1, p0=sc.p0,
         x_limit_predicted=cl.xbar_limit[:pr.n], z_limit_predicted=cl.xbar_limit[pr.n:],
         eigenvalues=[[w.real, w.imag] for w in cl.eigenvalues],
-        integrator_status=tr_ivp.status, modal_status=tr.status)
+        integrator_status=tr_ivp.status, modal_status=tr.status, zero_modes=cl.zero_modes,
+        zero_eigenvalue_semisimple=cl.semisimple, limit_pattern_residual=cl.limit_pattern_residual)
     # the figure's window: the modal solution is exact at any t, so this is no new simulation
-    Tw = min(T, FIGURE_WINDOW / cl.slowest_rate)
+    Tw = min(T, FIGURE_WINDOW / cl.slowest_rate) if cl.slowest_rate > 0 else T
     fig = simulate_centralized(pr, ric.P, sc.xbar0, Tw, n_points=600, method="eig")
     return rec, {"t": fig.t, "x": fig.x}
 
@@ -112,8 +113,33 @@ def core_section(sc, progress=_quiet):
             "converge to: " + a2.detail, cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0)),
             ric)
     cl = analyse_closed_loop(pr, ric, sc.xbar0, p0=sc.p0)
+    if not cl.slowest_rate > 0 or not cl.semisimple:
+        return CoreResult(assumptions, graph, riccati, _unsettled_record(sc, ric, cl), ric, cl)
     centralized, traj = _centralized_record(sc, ric, cl, progress)
     return CoreResult(assumptions, graph, riccati, centralized, ric, cl, traj)
+
+
+def _unsettled_record(sc, ric, cl):
+    """A closed loop with a growing or defective mode has no limit: its spectrum, no simulation."""
+    pr = sc.problem
+    if not cl.semisimple:
+        why = (f"the zero eigenvalue of the closed loop is defective ({cl.zero_modes} zero "
+               "modes, fewer eigenvectors): the state drifts, there is no limit")
+    else:
+        grow = [w for w in cl.eigenvalues if abs(w) > 1e-9 * np.linalg.norm(cl.A_closed, 2)
+                and w.real >= 0]
+        why = (f"the closed loop has {len(grow)} non-zero eigenvalue(s) with Re >= 0 (largest "
+               f"Re {max(w.real for w in grow):.4g}): modes that the cost does not see and P- "
+               "leaves unstable (Assumption 3's observability fails), so it does not settle")
+    return CentralizedRecord(
+        "not_applicable", why, cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0),
+        slowest_rate=cl.slowest_rate, zero_eigenvalue=[cl.zero_eigenvalue.real,
+                                                       cl.zero_eigenvalue.imag],
+        zero_eigenvalue_relative=cl.zero_eigenvalue_relative,
+        norm_closed_loop=float(np.linalg.norm(cl.A_closed, 2)),
+        n_nonnegative_eigenvalues=cl.n_nonnegative, p0=sc.p0,
+        eigenvalues=[[w.real, w.imag] for w in cl.eigenvalues], zero_modes=cl.zero_modes,
+        zero_eigenvalue_semisimple=cl.semisimple)
 
 
 def _observer_not_applicable(lambda2, reason, status="not_applicable", observable=None,
@@ -130,9 +156,13 @@ def observer_section(sc, core, progress=_quiet):
         return _observer_not_applicable(pr.lambda2, "Assumption 5 fails (leader graph "
                                         "disconnected): no distributed observer is built")
     cl = core.closed_loop
-    if cl is None:
+    if cl is None or core.centralized.status != "ok":
         return _observer_not_applicable(pr.lambda2, "the centralized loop is not applicable, so "
                                         "there is nothing to distribute")
+    if cl.zero_modes > 1:
+        return _observer_not_applicable(pr.lambda2, (
+            f"the centralized loop has {cl.zero_modes} zero modes, not Lemma 3's one, so "
+            "Theorem 3's limit (psi_hat unique) does not apply"))
     progress("designing the distributed observer")
     try:
         des = design_observer(pr, core.solution.P)
@@ -199,6 +229,9 @@ def finite_horizon_section(sc, core, progress=_quiet, refine=True):
     if ric is None or not ric.success:
         return HorizonStudy.not_applicable("no accurate P- to compare against")
     cl = core.closed_loop
-    return finite_horizon_study(sc.problem, ric.P, ric.gain,
-                                cl.slowest_rate if cl is not None else None, sc.xbar0,
-                                sc.horizons, core.centralized.cost_simulated, progress, refine)
+    try:
+        return finite_horizon_study(sc.problem, ric.P, ric.gain,
+                                    cl.slowest_rate if cl is not None else None, sc.xbar0,
+                                    sc.horizons, core.centralized.cost_simulated, progress, refine)
+    except (NumericalFailure, np.linalg.LinAlgError) as exc:
+        return HorizonStudy((), Optimality(status="failed", reason=f"numerical failure: {exc}"))
