@@ -14,7 +14,7 @@ import numpy as np
 from .errors import GraphError
 
 __all__ = ["Graph", "grid_graph", "path_graph", "cycle_graph", "edge_graph",
-           "leader_graph", "algebraic_connectivity"]
+           "leader_graph", "algebraic_connectivity", "connecting_nodes", "boundary_nodes"]
 
 
 @dataclass(frozen=True)
@@ -148,3 +148,61 @@ def algebraic_connectivity(graph):
         return 0.0
     w = np.linalg.eigvalsh(graph.laplacian)
     return float(max(w[1], 0.0))
+
+
+def connecting_nodes(graph, nodes):
+    """Nodes to add to ``nodes`` so that the induced subgraph becomes connected.
+
+    Components of the induced subgraph are joined one at a time, each time along a
+    shortest path in G from the component holding the smallest node to the nearest other
+    component (ties broken by the smaller node numbers), so the result is deterministic.
+    This is the shortest-path heuristic for the Steiner tree problem: it adds at most twice
+    the fewest nodes needed, not always the fewest. Raises GraphError when ``nodes`` lie
+    in different components of G.
+    """
+    from collections import deque
+
+    chosen = set(int(i) for i in nodes)
+    adj = [[] for _ in range(graph.n)]
+    for i, j in graph.edges:
+        adj[i].append(j)
+        adj[j].append(i)
+    for a in adj:
+        a.sort()
+    added = []
+    while True:
+        sub = leader_graph(graph, sorted(chosen))
+        comps = [sorted(sorted(chosen)[k] for k in c) for c in sub.components()]
+        if len(comps) <= 1:
+            return added
+        comps.sort(key=lambda c: c[0])
+        start = set(comps[0])
+        # BFS from the first component; stop at the first node of another component
+        prev = {v: None for v in start}
+        queue = deque(sorted(start))
+        hit = None
+        while queue and hit is None:
+            v = queue.popleft()
+            for w in adj[v]:
+                if w in prev:
+                    continue
+                prev[w] = v
+                if w in chosen:
+                    hit = w
+                    break
+                queue.append(w)
+        if hit is None:
+            raise GraphError("the nodes lie in different components of G: no path joins them")
+        v = prev[hit]
+        while v is not None and v not in start:
+            chosen.add(v)
+            added.append(v)
+            v = prev[v]
+
+
+def boundary_nodes(graph):
+    """The nodes on the boundary of a grid graph (first and last row and column)."""
+    if graph.kind != "grid":
+        raise GraphError(f"boundary nodes need a grid graph, got kind {graph.kind!r}")
+    rows, cols = graph.shape
+    return [k for k in range(graph.n) if k % rows in (0, rows - 1) or k // rows in (0, cols - 1)]

@@ -4,7 +4,7 @@ import numpy as np
 
 from .errors import PatternError
 
-__all__ = ["validate_alpha", "stripes", "checkerboard", "pattern_weight",
+__all__ = ["required_leaders", "validate_alpha", "stripes", "checkerboard", "pattern_weight",
            "pattern_amplitude"]
 
 
@@ -62,3 +62,16 @@ def pattern_amplitude(x, alpha):
     """Least-squares amplitude p of x ~ p * alpha, i.e. alpha^T x / n."""
     alpha = np.asarray(alpha, dtype=float)
     return float(alpha @ np.asarray(x, dtype=float) / alpha.size)
+
+
+def required_leaders(graph, alpha, a):
+    """The nodes that must lead for Assumption 2: those where ((-L + a I) alpha)_i != 0.
+
+    A follower i rests on the pattern only if (-L + a I) alpha vanishes there, i.e.
+    a = deg_i - alpha_i sum_{j ~ i} alpha_j. The test is exact for integer data and uses a
+    tolerance of 1e-12 times the row scale otherwise.
+    """
+    alpha = validate_alpha(alpha, graph.n)
+    A = -graph.laplacian + a * np.eye(graph.n)
+    scale = max(np.abs(A).sum(axis=1).max(), 1.0)
+    return [i for i in range(graph.n) if abs(A[i] @ alpha) > 1e-12 * scale]

@@ -254,6 +254,54 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_study(args):
+    """A parameter sweep on Dask (a local cluster, or the one at --scheduler)."""
+    from .studies import load_study, run_study
+    study = load_study(args.study)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(out, "--out", "exists and is not a directory")
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(args.study, "--workers", f"expected a positive integer, got {args.workers}")
+    rows, skipped, interrupted = run_study(study, out, args.scheduler, args.workers, args.quiet)
+    failed = sum(1 for r in rows if r["status"] == "failed")
+    na = sum(1 for r in rows if r["status"] == "not_applicable")
+    print(f"study {study.name}: {len(rows)} of {len(study.points)} points finished "
+          f"({skipped} skipped as already done), {failed} failed, {na} not applicable; "
+          f"{out / 'study.csv'}")
+    if interrupted:
+        print("interrupted: the finished points are kept; the same command resumes", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_leaders(args):
+    """Leader selection on Dask: the best k extra leaders for k = 0..K, each verified."""
+    from ocp.leader_selection import OBJECTIVES
+    from .leaders import select_leaders
+    sc = load_scenario(args.scenario)
+    if args.extra < 0:
+        raise ScenarioError(args.scenario, "--extra", f"expected a non-negative integer, got {args.extra}")
+    if args.objective not in OBJECTIVES:
+        raise ScenarioError(args.scenario, "--objective", f"expected one of {', '.join(OBJECTIVES)}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(out, "--out", "exists and is not a directory")
+    res = select_leaders(sc, args.extra, args.objective, out, args.scheduler, args.workers,
+                         args.exhaustive_limit, args.quiet)
+    print(f"leaders for {sc.name}, objective {res['objective']}; required {res['required']}")
+    for e in res["best"]:
+        if e.get("leaders") is None:
+            print(f"  k = {e['extra']}: none ({e['reason']})")
+        else:
+            print(f"  k = {e['extra']}: {e['leaders']} -> {e['value']:.8g} ({e['method']}, "
+                  f"{e['evaluated']} sets; verified by a full run: {_fmt(e['verified'])})")
+    own = res["scenario_leaders"]
+    print(f"  the scenario's own leaders {own['leaders']}: {_fmt(own['value'], '.8g')}")
+    print(f"written to {out / 'leaders.json'}")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="patternbench", description=(
         "Pattern formation by intrinsic optimal control: analytic vs numerical optima, "
@@ -278,6 +326,25 @@ def build_parser():
     cp_.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
     cp_.add_argument("--quiet", action="store_true", help="no progress messages")
     cp_.set_defaults(func=cmd_compare)
+    s = sub.add_parser("study", help="a parameter sweep of a base scenario, on Dask")
+    s.add_argument("study", help="path to a study TOML file")
+    s.add_argument("--out", required=True, help="output folder (resumed if it holds this study)")
+    s.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT); "
+                   "default: a local cluster")
+    s.add_argument("--workers", type=int, help="local workers (default: the cores)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_study)
+    ld = sub.add_parser("leaders", help="choose leaders: the best k extra for k = 0..K, on Dask")
+    ld.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
+    ld.add_argument("--extra", type=int, required=True, help="largest number K of extra leaders")
+    ld.add_argument("--objective", default="trace", help="trace | gain | norm_P")
+    ld.add_argument("--out", required=True, help="output folder")
+    ld.add_argument("--scheduler", help="address of a running Dask scheduler")
+    ld.add_argument("--workers", type=int, help="local workers (default: the cores)")
+    ld.add_argument("--exhaustive-limit", type=int, default=2000,
+                    help="largest number of candidate sets searched exhaustively per k")
+    ld.add_argument("--quiet", action="store_true", help="no progress messages")
+    ld.set_defaults(func=cmd_leaders)
     return p
 
 

@@ -247,10 +247,32 @@ def _parse_header(rd, data):
     return name, desc
 
 
+def _named_leaders(rd, name, graph, alpha, a):
+    """1-based leaders from a keyword: "required", "boundary" or "all"."""
+    from ocp.graphs import boundary_nodes, connecting_nodes
+    from ocp.pattern import required_leaders
+    try:
+        if name == "all":
+            return list(range(1, graph.n + 1))
+        if name == "boundary":
+            return [i + 1 for i in boundary_nodes(graph)]
+        req = required_leaders(graph, alpha, a)
+        if not req:
+            req = [0]    # every node can follow: one leader still drives the integrator
+        return [i + 1 for i in req + connecting_nodes(graph, req)]
+    except InputError as exc:
+        rd.fail("[system] leaders", f"cannot choose the {name!r} leaders: {exc}")
+
+
 def _parse_system(rd, st, graph, alpha):
     a = rd.number(st, "system", "a")
     r = rd.number(st, "system", "r", default=1.0, positive=True)
     leaders = st["leaders"]
+    if isinstance(leaders, str):
+        if leaders not in ("required", "boundary", "all"):
+            rd.fail("[system] leaders", "expected a list of 1-based node numbers or one of "
+                    f"\"required\", \"boundary\", \"all\", got {leaders!r}")
+        leaders = _named_leaders(rd, leaders, graph, alpha, a)
     if not isinstance(leaders, list) or not leaders or not all(
             isinstance(i, int) and not isinstance(i, bool) for i in leaders):
         rd.fail("[system] leaders", "expected a non-empty list of 1-based node numbers")

@@ -386,3 +386,119 @@ def render_html(sc, run, figs):
                      f"<figcaption>{esc(cap)}</figcaption></figure>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _numeric(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def study_figures(study, rows):
+    """(title, png) per numeric result field against each numeric swept key (log axes for
+    positive data spanning more than two decades)."""
+    from .studies import STUDY_FIELDS
+    figs = []
+    keys = [k for k in study.grid if all(_numeric(v) for v in study.grid[k])]
+    for field in (*STUDY_FIELDS, "seconds"):
+        ys = [r.get(field) for r in rows]
+        if not any(_numeric(y) for y in ys):
+            continue
+        for key in keys:
+            pts = [(r[key], r[field]) for r in rows if _numeric(r.get(field))]
+            x, y = np.array(pts, dtype=float).T
+            fig, ax = plt.subplots(figsize=(4.2, 3.0))
+            others = [k for k in study.grid if k != key]
+            if others:   # one line per combination of the other keys
+                groups = {}
+                for r in rows:
+                    if _numeric(r.get(field)):
+                        groups.setdefault(tuple(r[k] for k in others), []).append((r[key], r[field]))
+                for g, pg in groups.items():
+                    pg.sort()
+                    gx, gy = np.array(pg, dtype=float).T
+                    ax.plot(gx, gy, "o-", ms=3, lw=1,
+                            label=", ".join(f"{k}={v}" for k, v in zip(others, g)))
+                if len(groups) <= 8:
+                    ax.legend(fontsize=6)
+            else:
+                order = np.argsort(x)
+                ax.plot(x[order], y[order], "o-", ms=3, lw=1)
+            for axis, vals, setter in ((ax.xaxis, x, ax.set_xscale), (ax.yaxis, y, ax.set_yscale)):
+                if np.all(vals > 0) and vals.max() / vals.min() > 100:
+                    setter("log")
+            ax.set_xlabel(key)
+            ax.set_ylabel(field)
+            figs.append((f"{field} against {key}", _png(fig)))
+    return figs
+
+
+def render_study_html(study, rows):
+    """study.csv's table and the figures, as one self-contained page."""
+    esc = html.escape
+    cols = ["point", *study.grid, "status", "error"]
+    from .studies import STUDY_FIELDS
+    cols += [f for f in (*STUDY_FIELDS, "seconds") if any(r.get(f) not in ("", None) for r in rows)]
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>patternbench study "
+             f"{esc(study.name)}</title><style>body{{font-family:sans-serif;max-width:1200px;"
+             "margin:auto}table{border-collapse:collapse;font-size:12px}td,th{border:1px solid "
+             "#ccc;padding:2px 5px}figure{display:inline-block;margin:6px}</style></head><body>",
+             f"<h1>patternbench study: {esc(study.name)}</h1>",
+             f"<p>base scenario {esc(study.base)}; sections {esc(', '.join(study.sections))}; "
+             f"{len(rows)} of {len(study.points)} points finished.</p><h2>Figures</h2>"]
+    for title, png in study_figures(study, rows):
+        b64 = base64.b64encode(png).decode()
+        parts.append(f"<figure><img alt='{esc(title)}' src='data:image/png;base64,{b64}'>"
+                     f"<figcaption>{esc(title)}</figcaption></figure>")
+    parts.append("<h2>Points</h2><table><tr>" + "".join(f"<th>{esc(c)}</th>" for c in cols) + "</tr>")
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c, "")
+            cells.append(f"<td>{esc(fmt_value(v, '.6g') if isinstance(v, float) else str(v))}</td>")
+        parts.append("<tr>" + "".join(cells) + "</tr>")
+    parts.append("</table></body></html>")
+    return "\n".join(parts)
+
+
+def render_leaders_html(sc, result):
+    """The objective against k, the graph with the chosen leaders for each k, and the table."""
+    from ocp.model import PatternProblem
+    esc = html.escape
+    pr = sc.problem
+    rows = [e for e in result["best"] if e.get("leaders")]
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>patternbench leaders "
+             f"{esc(sc.name)}</title><style>body{{font-family:sans-serif;max-width:1100px;"
+             "margin:auto}table{border-collapse:collapse;font-size:13px}td,th{border:1px solid "
+             "#ccc;padding:3px 6px}figure{display:inline-block;margin:6px;max-width:360px}"
+             "img{max-width:100%}</style></head><body>",
+             f"<h1>Leader selection: {esc(sc.name)}, objective {esc(result['objective'])}</h1>",
+             f"<p>required leaders (Assumption 2): {esc(str(result['required']))}</p>"]
+    if rows:
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        ks = [e["extra"] for e in rows]
+        vals = [e["value"] for e in rows]
+        ax.plot(ks, vals, "o-")
+        if all(v > 0 for v in vals) and max(vals) / min(vals) > 100:
+            ax.set_yscale("log")
+        ax.set_xlabel("extra leaders k")
+        ax.set_ylabel(result["objective"])
+        ax.set_title("best objective against k")
+        b64 = base64.b64encode(_png(fig)).decode()
+        parts.append(f"<figure><img src='data:image/png;base64,{b64}'><figcaption>objective "
+                     "against k</figcaption></figure>")
+    for e in rows:
+        p = PatternProblem(pr.graph, pr.alpha, [i - 1 for i in e["leaders"]], pr.a, pr.r)
+        png = _graph_figure(p)[0][2]
+        b64 = base64.b64encode(png).decode()
+        parts.append(f"<figure><img src='data:image/png;base64,{b64}'><figcaption>k = "
+                     f"{e['extra']}: {esc(str(e['leaders']))}</figcaption></figure>")
+    parts.append("<table><tr><th>k</th><th>leaders</th><th>value</th><th>verified by run</th>"
+                 "<th>method</th><th>sets evaluated</th><th>reason</th></tr>")
+    for e in result["best"]:
+        parts.append("<tr>" + "".join(f"<td>{esc(str(c))}</td>" for c in (
+            e["extra"], e.get("leaders"), fmt_value(e.get("value"), ".8g"),
+            fmt_value(e.get("verified")), e.get("method", ""), e.get("evaluated", ""),
+            e.get("reason", ""))) + "</tr>")
+    own = result["scenario_leaders"]
+    parts.append(f"</table><p>The scenario's own leaders {esc(str(own['leaders']))}: "
+                 f"{esc(fmt_value(own['value'], '.8g'))}</p></body></html>")
+    return "\n".join(parts)

@@ -1,0 +1,57 @@
+"""Benchmark: a study's wall time against the sum of its points' own times, on 1 and 2 workers.
+
+The parallel efficiency is (sum of point seconds) / (workers x wall seconds); 1 means no
+overhead. Runs the same study twice per worker count in fresh folders (so nothing resumes),
+BLAS pinned to one thread per worker.
+
+    python benchmarks/study_scaling.py [--base path_5] [--points 8] [--workers 1,2] [--json F]
+"""
+
+import argparse
+import csv
+import json
+import platform
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+from scenarios.studies import load_study, run_study
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", default="path_5")
+    ap.add_argument("--points", type=int, default=8)
+    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    rs = [round(0.25 * 2 ** (k / 2), 6) for k in range(args.points)]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        sfile = Path(tmp) / "s.toml"
+        sfile.write_text(f'name = "scaling"\nbase = "{args.base}"\nsections = ["core", "observer"]\n'
+                         f'[grid]\n"system.r" = {rs}\n')
+        study = load_study(sfile)
+        for w in (int(x) for x in args.workers.split(",")):
+            out = Path(tmp) / f"w{w}"
+            t0 = time.perf_counter()
+            run_study(study, out, workers=w, quiet=True)
+            wall = time.perf_counter() - t0
+            secs = sum(float(r["seconds"]) for r in csv.DictReader((out / "study.csv").open()))
+            eff = secs / (w * wall)
+            rows.append({"workers": w, "wall": wall, "sum_of_points": secs, "efficiency": eff})
+            print(f"{w} worker(s): wall {wall:.1f} s, points {secs:.1f} s, "
+                  f"efficiency {eff:.2f} (includes the cluster's start)", flush=True)
+    if len(rows) > 1:
+        print(f"speed-up {rows[0]['wall'] / rows[-1]['wall']:.2f} from {rows[0]['workers']} to "
+              f"{rows[-1]['workers']} workers")
+    if args.json:
+        meta = {"date": date.today().isoformat(), "machine": platform.machine(),
+                "command": f"python benchmarks/study_scaling.py --base {args.base} --points "
+                           f"{args.points} --workers {args.workers}"}
+        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

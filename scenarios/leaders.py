@@ -1,0 +1,92 @@
+"""``patternbench leaders``: leader selection on Dask, each optimum verified by a full run."""
+
+import dataclasses
+import sys
+
+import numpy as np
+
+from ocp.leader_selection import OBJECTIVES, leader_objective, search_leaders
+from ocp.model import PatternProblem
+
+from .results import write_json_atomic, write_text_atomic
+
+__all__ = ["select_leaders", "run_value"]
+
+
+def _evaluate_one(problem, leaders, objective):
+    from threadpoolctl import threadpool_limits
+    try:
+        with threadpool_limits(limits=1):
+            return leader_objective(problem, leaders, objective)[0]
+    except Exception:   # noqa: BLE001 - an unevaluable set is a None, the search goes on
+        return None
+
+
+def run_value(sc, leaders, objective):
+    """The objective of ``leaders`` (0-based) recomputed through the full ``run`` path."""
+    from .runner import run_scenario
+    pr = sc.problem
+    N, m = pr.n + len(leaders), len(leaders)
+    rng = np.random.default_rng(0)     # the objectives do not depend on the initial states
+    sc2 = dataclasses.replace(sc, problem=PatternProblem(pr.graph, pr.alpha, list(leaders), pr.a,
+                                                         pr.r),
+                              xbar0=rng.uniform(-1, 1, N),
+                              observer=dataclasses.replace(sc.observer, chi="threshold",
+                                                           xhat0=rng.uniform(-1, 1, (m, N))))
+    run = run_scenario(sc2, sections=("core", "observer") if objective == "gain" else ("core",))
+    if objective == "trace":
+        P = run.core.solution.P
+        return 0.5 * float(np.trace(P[:pr.n, :pr.n]))
+    if objective == "norm_P":
+        return run.core.riccati.norm_P
+    ob = run.observer
+    if ob is None or ob.design is None or not ob.observer.exact_threshold:
+        return None
+    return float(ob.observer.exact_threshold
+                 * np.linalg.eigvalsh(np.linalg.inv(ob.design.T)).max())
+
+
+def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
+                   exhaustive_limit=2000, quiet=False):
+    """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
+    from .studies import _client
+    if objective not in OBJECTIVES:
+        raise ValueError(objective)
+    client, cluster = _client(scheduler, workers)
+    calls = [0]
+    try:
+        problem = client.scatter(sc.problem, broadcast=True)
+
+        def evaluate(sets):
+            calls[0] += len(sets)
+            if not quiet:
+                print(f"  .. evaluating {len(sets)} leader set(s) ({calls[0]} so far)",
+                      file=sys.stderr, flush=True)
+            futs = client.map(_evaluate_one, [problem] * len(sets), sets,
+                              [objective] * len(sets), pure=False)
+            return client.gather(futs)
+
+        req, entries = search_leaders(sc.problem, extra, evaluate, exhaustive_limit)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    best = []
+    for e in entries:
+        e = dict(e)
+        if e.get("leaders") is not None:
+            v = run_value(sc, e["leaders"], objective)
+            e["verified_value"] = v
+            e["verified"] = bool(v is not None and abs(v - e["value"]) <= 1e-9 * max(abs(v), 1e-300))
+            e["leaders"] = [i + 1 for i in e["leaders"]]
+        best.append(e)
+    own = sorted(sc.problem.leaders)
+    result = {"scenario": sc.name, "objective": objective, "required": [i + 1 for i in req],
+              "best": best,
+              "scenario_leaders": {"leaders": [i + 1 for i in own],
+                                   "value": _evaluate_one(sc.problem, tuple(own), objective)}}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "leaders.json", result)
+    from .report import render_leaders_html
+    write_text_atomic(out / "report.html", render_leaders_html(sc, result))
+    return result

@@ -1,0 +1,330 @@
+"""Studies: a base scenario swept over a grid of values, run point by point on Dask.
+
+A study file names a base scenario, the sections to run and a ``[grid]`` of dotted
+scenario keys; every point of the cartesian product is the base scenario with those
+values set, validated like any scenario file and run through
+:func:`scenarios.runner.run_scenario` as one Dask task. The client writes each finished
+point's results.json (atomically) as it arrives, so an interrupted study keeps every
+finished point, and the same command on the same folder resumes it.
+
+The engine is ``dask.distributed``: a :class:`~dask.distributed.LocalCluster` of process
+workers (one thread each, BLAS pinned to one thread) by default, or any running cluster by
+its scheduler address. A worker that dies mid-task loses nothing: the scheduler runs its
+tasks again elsewhere.
+"""
+
+import copy
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from .loader import ScenarioError, parse_scenario, resolve_scenario
+from .records import SECTIONS, run_to_dict
+from .results import to_jsonable, write_json_atomic, write_text_atomic
+
+__all__ = ["Study", "StudyPoint", "load_study", "run_point", "run_study", "STUDY_FIELDS"]
+
+#: The dotted result fields of study.csv, after the point, its grid values and its status.
+STUDY_FIELDS = ("centralized.p_predicted", "centralized.cost_analytic", "centralized.slowest_rate",
+                "riccati.relative_residual", "riccati.norm_P", "observer.chi_paper_bound",
+                "observer.exact_threshold", "distributed.p_predicted", "chi.exact_threshold",
+                "chi.lmi_fixed_T", "chi.chain_fixed_T")
+
+_STUDY_KEYS = {"name", "base", "sections", "grid", "description"}
+
+
+@dataclass(frozen=True)
+class StudyPoint:
+    """One point: its name, the grid values set (by dotted key) and the scenario data."""
+
+    name: str
+    values: dict
+    data: dict
+
+
+@dataclass(frozen=True)
+class Study:
+    """A parsed study file."""
+
+    name: str
+    path: str
+    base: str
+    sections: tuple
+    grid: dict            # dotted key -> list of values, in the file's order
+    points: tuple
+    fingerprint: str      # hash of the study file and the base scenario file
+
+
+def _fail(path, key, expected):
+    raise ScenarioError(path, key, expected)
+
+
+def _set_dotted(data, key, value, path):
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            _fail(path, f"[grid] {key}", f"{p!r} is not a table of the base scenario")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def load_study(spec):
+    """Parse and validate a study file. Raises :class:`ScenarioError` (one line)."""
+    path = Path(spec)
+    try:
+        text = path.read_bytes()
+        raw = tomllib.loads(text.decode("utf-8"))
+    except FileNotFoundError:
+        _fail(path, "file", "does not exist")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        _fail(path, "TOML", f"malformed: {exc}")
+    unknown = set(raw) - _STUDY_KEYS
+    if unknown:
+        _fail(path, sorted(unknown)[0], f"unknown key; allowed: {', '.join(sorted(_STUDY_KEYS))}")
+    for k in ("name", "base", "grid"):
+        if k not in raw:
+            _fail(path, k, "missing required key")
+    name, base = raw["name"], raw["base"]
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
+        _fail(path, "name", "expected a non-empty string without slashes")
+    if not isinstance(base, str) or not base:
+        _fail(path, "base", "expected a bundled scenario name or a path relative to the study file")
+    local = path.parent / base
+    base_path = local if (local.suffix == ".toml" and local.exists()) else resolve_scenario(base)
+    try:
+        base_bytes = Path(base_path).read_bytes()
+        base_raw = tomllib.loads(base_bytes.decode("utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        _fail(path, "base", f"cannot read the base scenario {base_path}: {exc}")
+    sections = raw.get("sections", ["core", "observer"])
+    if (not isinstance(sections, list) or not sections
+            or not all(isinstance(s, str) and s in SECTIONS for s in sections)):
+        _fail(path, "sections", f"expected a list of section names from {', '.join(SECTIONS)}")
+    grid = raw["grid"]
+    if not isinstance(grid, dict) or not grid:
+        _fail(path, "[grid]", "expected a table of dotted scenario keys, each a list of values")
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            _fail(path, f"[grid] {k}", "expected a non-empty list of values")
+        if "." not in k:
+            _fail(path, f"[grid] {k}", "expected a dotted key TABLE.KEY of the scenario, "
+                  "e.g. \"system.r\"")
+    keys = list(grid)
+    points = []
+    for idx, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
+        data = copy.deepcopy(base_raw)
+        values = dict(zip(keys, combo))
+        for k, v in values.items():
+            _set_dotted(data, k, v, path)
+        points.append(StudyPoint(f"p{idx:04d}", values, data))
+    fp = hashlib.sha256(text + b"\0" + base_bytes).hexdigest()[:16]
+    return Study(name, str(path), str(base_path), tuple(sections), grid, tuple(points), fp)
+
+
+def _dotted(d, key):
+    node = d
+    for p in key.split("."):
+        if not isinstance(node, dict) or p not in node:
+            return None
+        node = node[p]
+    return node if isinstance(node, (int, float, str, bool)) or node is None else None
+
+
+def _point_status(res):
+    if not all(v.get("holds") for v in res.get("assumptions", {}).values()):
+        return "not_applicable"
+    for key in ("riccati", "centralized", "observer", "distributed", "chi", "optimality"):
+        sec = res.get(key)
+        if isinstance(sec, dict) and sec.get("status") == "failed":
+            return "failed"
+    return "ok"
+
+
+def run_point(study_name, point_name, data, sections):
+    """Run one point (the Dask task): validate, run, and return its row and results.
+
+    Never raises for the point's own sake: a bad point or a failing run comes back as
+    ``status = "failed"`` with a one-line error. BLAS is pinned to one thread.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from .runner import run_scenario
+
+    t0 = time.perf_counter()
+    try:
+        sc = parse_scenario(data, f"{study_name}:{point_name}")
+        with threadpool_limits(limits=1):
+            run = run_scenario(sc, sections=tuple(sections))
+        res = to_jsonable(run_to_dict(run))
+        return {"status": _point_status(res), "error": "", "results": res,
+                "seconds": time.perf_counter() - t0}
+    except Exception as exc:   # noqa: BLE001 - a point's failure is data for the study
+        line = f"{type(exc).__name__}: {exc}".splitlines()[0][:400]
+        return {"status": "failed", "error": line, "results": None,
+                "seconds": time.perf_counter() - t0}
+
+
+def _row(study, point, outcome):
+    row = {"point": point.name}
+    for k in study.grid:
+        row[k] = point.values[k]
+    row["status"] = outcome["status"]
+    row["error"] = outcome.get("error", "")
+    res = outcome.get("results") or {}
+    for f in STUDY_FIELDS:
+        v = _dotted(res, f)
+        row[f] = "" if v is None else v
+    row["seconds"] = outcome.get("seconds", "")
+    return row
+
+
+def _csv_text(study, rows):
+    buf = io.StringIO()
+    cols = ["point", *study.grid, "status", "error", *STUDY_FIELDS, "seconds"]
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    return buf.getvalue()
+
+
+class _Progress:
+    def __init__(self, total, quiet):
+        self.total, self.quiet, self.t0 = total, quiet, time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def update(self, done, failed, skipped=0):
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if self.tty or now - self.last > 5 or done == self.total:
+            ran = done - skipped
+            rate = ran / (now - self.t0) if ran else 0.0
+            eta = (self.total - done) / rate if rate else math.nan
+            bar = "#" * int(30 * done / max(self.total, 1))
+            msg = (f"[{bar:<30s}] {done}/{self.total} points, {failed} failed, "
+                   f"ETA {eta:.0f} s" if math.isfinite(eta) else
+                   f"[{bar:<30s}] {done}/{self.total} points, {failed} failed")
+            print(("\r" if self.tty else "") + msg, end="" if self.tty else "\n",
+                  file=sys.stderr, flush=True)
+            self.last = now
+
+    def close(self):
+        if not self.quiet and self.tty:
+            print(file=sys.stderr)
+
+
+def _client(scheduler, workers):
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout="20s"), None
+    import logging
+    env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["MPLBACKEND"] = "Agg"
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR, env=env)
+    return Client(cluster), cluster
+
+
+def _manifest(out, study):
+    return {"study": study.name, "fingerprint": study.fingerprint, "base": study.base,
+            "sections": list(study.sections), "grid": study.grid,
+            "points": {p.name: p.values for p in study.points}}
+
+
+def _finished(out, study):
+    """Finished points on disk, after checking the folder belongs to this very study."""
+    mpath = out / "study.json"
+    if not mpath.exists():
+        return {}
+    try:
+        old = json.loads(mpath.read_text())
+    except json.JSONDecodeError:
+        raise ScenarioError(mpath, "study.json", "not valid JSON: remove the folder or use another --out") from None
+    if old.get("fingerprint") != study.fingerprint:
+        raise ScenarioError(mpath, "fingerprint", "this folder holds a study of another study file "
+                            "or base scenario (it changed); use a new --out to keep results apart")
+    done = {}
+    for p in study.points:
+        f = out / "points" / p.name / "outcome.json"
+        if f.exists():
+            try:
+                done[p.name] = json.loads(f.read_text())
+            except json.JSONDecodeError:
+                pass
+    return done
+
+
+def _save_point(out, point, outcome):
+    folder = out / "points" / point.name
+    folder.mkdir(parents=True, exist_ok=True)
+    if outcome.get("results") is not None:
+        write_json_atomic(folder / "results.json", outcome["results"])
+    slim = {k: v for k, v in outcome.items() if k != "results"}
+    slim["values"] = point.values
+    slim["row"] = outcome.get("row")
+    write_json_atomic(folder / "outcome.json", slim)
+
+
+def run_study(study, out, scheduler=None, workers=None, quiet=False):
+    """Run every point not yet finished in ``out``; returns (rows, skipped, interrupted)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    done = _finished(out, study)
+    write_json_atomic(out / "study.json", _manifest(out, study))
+    rows = {name: o["row"] for name, o in done.items() if o.get("row")}
+    todo = [p for p in study.points if p.name not in rows]
+    skipped = len(study.points) - len(todo)
+    if skipped and not quiet:
+        print(f"resuming: {skipped} finished point(s) skipped", file=sys.stderr)
+    prog = _Progress(len(study.points), quiet)
+    failed = sum(1 for r in rows.values() if r["status"] == "failed")
+    prog.update(len(rows), failed, skipped)
+    interrupted = False
+    if todo:
+        from dask.distributed import as_completed
+        client, cluster = _client(scheduler, workers)
+        try:
+            futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
+                                     key=f"{study.name}-{study.fingerprint}-{p.name}",
+                                     pure=False): p for p in todo}
+            try:
+                for fut in as_completed(futures):
+                    p = futures[fut]
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:   # noqa: BLE001 - e.g. a task that killed every worker
+                        outcome = {"status": "failed", "results": None, "seconds": "",
+                                   "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:400]}
+                    outcome["row"] = _row(study, p, outcome)
+                    _save_point(out, p, outcome)
+                    rows[p.name] = outcome["row"]
+                    failed += outcome["status"] == "failed"
+                    prog.update(len(rows), failed, skipped)
+            except KeyboardInterrupt:
+                interrupted = True
+                for fut in futures:
+                    fut.cancel()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    prog.close()
+    ordered = [rows[p.name] for p in study.points if p.name in rows]
+    write_text_atomic(out / "study.csv", _csv_text(study, ordered))
+    from .report import render_study_html
+    write_text_atomic(out / "report.html", render_study_html(study, ordered))
+    return ordered, skipped, interrupted

@@ -1,0 +1,142 @@
+"""Studies and leader selection on a local Dask cluster, against direct runs and brute force."""
+
+import csv
+import itertools
+import json
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from ocp import PatternProblem, grid_graph, minimal_psd_riccati
+from ocp.leader_selection import leader_objective
+from scenarios import load_scenario
+from scenarios.cli import main
+from scenarios.records import run_to_dict
+from scenarios.results import to_jsonable
+from scenarios.runner import run_scenario
+
+STUDY = """name = "r_sweep"
+base = "path_5"
+sections = ["core"]
+[grid]
+"system.r" = [0.5, 1.0, 2.0]
+"system.a" = [0.0, 7.0]
+"""
+
+
+def test_study_matches_direct_runs_and_resumes(tmp_path, capsys):
+    sfile = tmp_path / "s.toml"
+    sfile.write_text(STUDY)
+    out = tmp_path / "out"
+    assert main(["study", str(sfile), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "study.csv").open()))
+    assert [r["point"] for r in rows] == [f"p{i:04d}" for i in range(6)]
+    assert list(rows[0])[:4] == ["point", "system.r", "system.a", "status"]
+    base = load_scenario("path_5")
+    for r in rows:
+        data = json.loads(json.dumps(base.raw))
+        data["system"]["r"], data["system"]["a"] = float(r["system.r"]), float(r["system.a"])
+        from scenarios import parse_scenario
+        with threadpool_limits(limits=1):      # as on the workers: results to the last bit
+            direct = to_jsonable(run_to_dict(run_scenario(parse_scenario(data, "d.toml"),
+                                                          sections=("core",))))
+        saved = json.loads((out / "points" / r["point"] / "results.json").read_text())
+        for key in ("centralized", "riccati"):
+            for k, v in direct[key].items():
+                if "seconds" not in k and k != "notes":
+                    assert saved[key][k] == v, (r["point"], key, k)
+        expected = "ok" if all(d["holds"] for d in direct["assumptions"].values()) else \
+            "not_applicable"
+        assert r["status"] == expected
+    assert {r["status"] for r in rows} == {"ok", "not_applicable"}     # a = 7 breaks Assumption 2
+    capsys.readouterr()
+    # the same command again skips every finished point
+    assert main(["study", str(sfile), "--out", str(out), "--workers", "1"]) == 0
+    assert "6 finished point(s) skipped" in capsys.readouterr().err
+    # a changed study file is refused, and nothing is mixed
+    sfile.write_text(STUDY.replace("2.0]", "3.0]"))
+    assert main(["study", str(sfile), "--out", str(out), "--quiet"]) == 2
+    assert "study.json" in capsys.readouterr().err
+    assert (out / "report.html").read_text().count("<figure>") >= 1
+
+
+def test_a_bad_point_is_recorded_and_the_study_goes_on(tmp_path):
+    sfile = tmp_path / "s.toml"
+    sfile.write_text(STUDY.replace('"system.a" = [0.0, 7.0]', '"system.a" = [0.0]')
+                     .replace("[0.5, 1.0, 2.0]", "[-1.0, 1.0]"))
+    out = tmp_path / "out"
+    assert main(["study", str(sfile), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    rows = {r["point"]: r for r in csv.DictReader((out / "study.csv").open())}
+    assert rows["p0000"]["status"] == "failed" and "[system] r" in rows["p0000"]["error"]
+    assert rows["p0001"]["status"] == "ok" and rows["p0001"]["centralized.p_predicted"]
+
+
+def _brute_force(pr, extra, objective):
+    """Every leader set with the required nodes and k extra followers, checked here: a
+    controllable pair by the rank of the Kalman matrix and a connected leader graph by BFS."""
+    A, alpha = pr.A, pr.alpha
+    req = [i for i in range(pr.n) if abs((A @ alpha)[i]) > 1e-9]
+    adj = pr.graph.adjacency
+    followers = [i for i in range(pr.n) if i not in req]
+
+    def valid(s):
+        B = np.eye(pr.n)[:, list(s)]
+        K = np.hstack([np.linalg.matrix_power(A, j) @ B for j in range(pr.n)])
+        if np.linalg.matrix_rank(K, tol=1e-8 * np.linalg.norm(K)) < pr.n:
+            return False
+        seen, todo = {s[0]}, [s[0]]
+        while todo:
+            v = todo.pop()
+            for w in s:
+                if adj[v, w] and w not in seen:
+                    seen.add(w)
+                    todo.append(w)
+        return len(seen) == len(s)
+
+    best = {}
+    for k in range(extra + 1):
+        vals = []
+        for c in itertools.combinations(followers, k):
+            s = tuple(sorted(req + list(c)))
+            if s and valid(s):
+                vals.append((leader_objective(pr, s, objective)[0], s))
+        best[k] = min(vals) if vals else None
+    return [i + 1 for i in req], best
+
+
+@pytest.mark.parametrize("objective", ["trace", "norm_P"])
+def test_leader_selection_against_brute_force(tmp_path, objective):
+    out = tmp_path / objective
+    sc = load_scenario("paper_3x3")
+    assert main(["leaders", "paper_3x3", "--extra", "2", "--objective", objective, "--out",
+                 str(out), "--workers", "2", "--quiet"]) == 0
+    res = json.loads((out / "leaders.json").read_text())
+    req, best = _brute_force(sc.problem, 2, objective)
+    assert res["required"] == req
+    for e in res["best"]:
+        b = best[e["extra"]]
+        if b is None:
+            assert e["leaders"] is None and e["reason"]
+            continue
+        assert e["method"] == "exhaustive" and e["verified"] is True
+        assert e["value"] == pytest.approx(b[0], rel=1e-12)
+        assert leader_objective(sc.problem, [i - 1 for i in e["leaders"]], objective)[0] == \
+            pytest.approx(b[0], rel=1e-12)
+    assert res["scenario_leaders"]["leaders"] == sorted(i + 1 for i in sc.problem.leaders)
+
+
+def test_required_leaders_keyword_follows_the_grid_size():
+    """[system] leaders = "required": Assumption 2's nodes plus a connecting path, so every
+    size of a stripes grid gets a valid leader set."""
+    from scenarios import parse_scenario
+    for rows, cols in ((3, 3), (4, 6), (5, 5)):
+        data = {"name": "g", "graph": {"kind": "grid", "rows": rows, "cols": cols},
+                "pattern": {"kind": "stripes"}, "system": {"a": 4.0, "leaders": "required"},
+                "initial": {"seed": 1}}
+        pr = parse_scenario(data, "g.toml").problem
+        from ocp.assumptions import check_assumptions
+        d = check_assumptions(pr)
+        assert d["pattern_equilibrium"].holds and d["leader_graph_connected"].holds
+        # the outer columns cannot follow (a = 4, degree 3): they are all leaders
+        assert {k for k in range(rows)} <= set(pr.leaders)
