@@ -1,26 +1,70 @@
-"""Demo 1: why plain LQ cannot produce stripes (Section 3, before eq. 2).
+# %% [markdown]
+# # Demo 1: plain LQ cannot make stripes
+#
+# Plain LQ, min ½∫(uᵀu + xᵀQx) dt subject to ẋ = (−L + aI)x + Bu, drives u → 0, so any
+# limit x∞ satisfies (−L + aI)x∞ = 0: it would be an eigenvector of L (Section 3, before
+# eq. (2)). The stripes α of Example 1 are not one, so plain LQ cannot rest on them: its
+# stabilizing feedback drives the state to 0 instead.
+#
+# Change the value below and run again (a, the self-excitation of eq. (1)).
 
-Plain LQ (min int u'u + x'Qx with xdot = (-L + aI) x + B u) drives u -> 0, so a
-limit x_inf must satisfy (-L + aI) x_inf = 0: it is an eigenvector of L. The
-stripe pattern alpha of Example 1 is not, so plain LQ cannot rest on it.
-"""
+# %%
+A_SELF = 4.0          # the one value to change: a in eq. (1)
 
+# %%
 import numpy as np
+import scipy.linalg as sla
 
-from ocp import grid_graph, stripes
+from ocp import PatternProblem, grid_graph, stripes
+from ocp.simulation import simulate_linear
 
 
-def main():
-    g = grid_graph(7, 7)
-    alpha = stripes(7, 7)
-    L = g.laplacian
-    Lalpha = L @ alpha
-    # best eigenvalue fit: if alpha were an eigenvector, L alpha = mu alpha exactly
-    mu = alpha @ Lalpha / (alpha @ alpha)
-    residual = np.linalg.norm(Lalpha - mu * alpha) / np.linalg.norm(Lalpha)
-    print(f"7x7 stripes: ||L alpha - mu alpha|| / ||L alpha|| = {residual:.3f} (0 for an eigenvector)")
-    print("so no constant a makes (-L + aI) alpha = 0 with u = 0: plain LQ cannot hold the stripes.")
-    return residual
+def lesson(a=A_SELF, rows=7, cols=7):
+    """Plain LQ on the stripes scenario: how far alpha is from an eigenvector of L, and where
+    the plain-LQ loop goes from x(0) = 3 alpha + noise."""
+    g, alpha = grid_graph(rows, cols), stripes(rows, cols)
+    idx = lambda r, c: c * rows + r  # noqa: E731
+    leaders = [idx(r, 0) for r in range(rows)] + [idx(0, c) for c in range(1, cols - 1)] \
+        + [idx(r, cols - 1) for r in range(rows)]
+    pr = PatternProblem(g, alpha, leaders, a)
+    La = g.laplacian @ alpha
+    mu = alpha @ La / (alpha @ alpha)
+    residual = float(np.linalg.norm(La - mu * alpha) / np.linalg.norm(La))
+    P = sla.solve_continuous_are(pr.A, pr.B, pr.Q, np.eye(pr.m))
+    Acl = pr.A - pr.B @ pr.B.T @ P
+    x0 = 3 * alpha + np.random.default_rng(0).normal(scale=0.5, size=pr.n)
+    rate = -float(np.linalg.eigvals(Acl).real.max())      # the slowest decay of the loop
+    tr = simulate_linear(Acl, x0, 12.0 / rate, n_points=300, method="expm")
+    return {"problem": pr, "eigen_residual": residual, "t": tr.t, "x": tr.x, "rate": rate,
+            "final_norm_ratio": float(np.linalg.norm(tr.x[-1]) / np.linalg.norm(x0))}
+
+
+# %%
+def figures(facts, outdir="demo_figures"):
+    import matplotlib.pyplot as plt
+
+    from scenarios.demos._common import save
+    pr = facts["problem"]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(facts["t"], facts["x"], lw=0.8)
+    ax.axhline(3, color="k", ls="--", lw=1, label="target pattern +-3 alpha")
+    ax.axhline(-3, color="k", ls="--", lw=1)
+    ax.set_xlabel("time t")
+    ax.set_ylabel("agent states x_i(t)")
+    ax.set_title(f"plain LQ on the {pr.graph.shape[0]}x{pr.graph.shape[1]} stripes: x -> 0")
+    ax.legend(fontsize=8)
+    return [save(fig, outdir, "d1_plain_lq.png")]
+
+
+# %%
+def main(outdir="demo_figures", a=A_SELF):
+    facts = lesson(a)
+    figures(facts, outdir)
+    print(f"||L alpha - mu alpha|| / ||L alpha|| = {facts['eigen_residual']:.3f} (0 for an "
+          "eigenvector): alpha is not an eigenvector of L")
+    print(f"plain LQ: |x(T)| / |x(0)| = {facts['final_norm_ratio']:.1e} at T = 12 / (slowest "
+          f"rate {facts['rate']:.3g}): the state goes to 0")
+    return facts
 
 
 if __name__ == "__main__":

@@ -1,10 +1,15 @@
-"""Demo 2: the integrator z (u = z, z' = v) lets the control settle at u* != 0 (eq. 2-5).
+# %% [markdown]
+# # Demo 2: the integrator fixes it
+#
+# With u = z, ż = v (eq. (2)) the control may settle at u* ≠ 0. For a = 4 the followers of the
+# 7×7 stripes rest on α ((−L + aI)α vanishes there), so x* = α, u* = −Bᵀ(−L + aI)α is an
+# equilibrium (Assumption 2), and the optimal loop v = −B̄ᵀP⁻x̄ converges to p·α with
+# p = ψ̂₁ᵀx̄(0) (Theorem 1). Compare with Demo 1, where plain LQ sends the state to 0.
 
-With leaders on the two outer columns and the top row, (-L + aI) alpha vanishes
-at every follower for a = 4, so x* = alpha, u* = -B'(-L + aI) alpha is an
-equilibrium, and the optimal loop converges to p * alpha (Theorem 1).
-"""
+# %%
+SEED = 11             # the one value to change: the seed of x(0), z(0)
 
+# %%
 import numpy as np
 
 from ocp import minimal_psd_riccati, pattern_amplitude
@@ -13,16 +18,43 @@ from ocp.simulation import simulate_centralized
 from scenarios import load_scenario
 
 
-def main():
+def lesson(seed=SEED):
     sc = load_scenario("stripes_7x7")
     pr = sc.problem
-    print("u* on the leaders:", np.round(pr.u_star, 3))
+    x0 = np.random.default_rng(seed).uniform(-5, 5, pr.N)
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
-    cl = analyse_closed_loop(pr, ric, sc.xbar0)
-    tr = simulate_centralized(pr, ric.P, sc.xbar0, 40 / cl.slowest_rate, n_points=3, method="eig")
-    p = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
-    print(f"predicted amplitude {cl.p_predicted:.8g}, simulated {p:.8g}")
-    return cl.p_predicted, p
+    cl = analyse_closed_loop(pr, ric, x0)
+    tr = simulate_centralized(pr, ric.P, x0, 15 / cl.slowest_rate, n_points=400, method="eig")
+    p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
+    resid = float(np.linalg.norm(tr.x[-1, :pr.n] - p_sim * pr.alpha) / np.linalg.norm(tr.x[-1, :pr.n]))
+    return {"problem": pr, "p_predicted": cl.p_predicted, "p_simulated": p_sim, "t": tr.t,
+            "x": tr.x[:, :pr.n], "pattern_residual": resid}
+
+
+# %%
+def figures(facts, outdir="demo_figures"):
+    import matplotlib.pyplot as plt
+
+    from scenarios.demos._common import save
+    p = facts["p_predicted"]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(facts["t"], facts["x"], lw=0.8)
+    ax.axhline(p, color="k", ls="--", lw=1, label=f"predicted pattern +-p, p = {p:.4g}")
+    ax.axhline(-p, color="k", ls="--", lw=1)
+    ax.set_xlabel("time t")
+    ax.set_ylabel("agent states x_i(t)")
+    ax.set_title("with the integrator: the stripes are reached (Theorem 1)")
+    ax.legend(fontsize=8)
+    return [save(fig, outdir, "d2_integrator.png")]
+
+
+# %%
+def main(outdir="demo_figures", seed=SEED):
+    facts = lesson(seed)
+    figures(facts, outdir)
+    print(f"predicted amplitude {facts['p_predicted']:.8g}, simulated {facts['p_simulated']:.8g}; "
+          f"distance from the pattern ray {facts['pattern_residual']:.1e}")
+    return facts
 
 
 if __name__ == "__main__":
