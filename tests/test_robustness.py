@@ -229,3 +229,23 @@ def test_a_loop_that_does_not_settle_is_not_simulated(tmp_path):
     # the growing eigenvalue is exactly a (closed form), the loop's slowest "rate" is -a
     assert max(w[0] for w in c["eigenvalues"]) == pytest.approx(2.0, rel=1e-9)
     assert res["observer"]["status"] == "not_applicable"
+
+
+def test_check_compare_and_figures_follow_the_contract(tmp_path, capsys):
+    data = scenario(4, [[1, 2], [3, 4]], [1, -1, 1, -1], 2.0, [1, 3])
+    data["horizons"] = {"Tf": [1.0, 2.0], "intervals_per_unit": 5, "solvers": ["riccati"]}
+    path = write_scenario(tmp_path / "d.toml", data)
+    out = tmp_path / "out"
+    assert main(["check", str(path)]) == 1                      # assumptions fail: exit 1
+    assert main(["compare", str(path), "--quiet"]) == 0
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert main(["figures", str(path), "--out", str(out)]) == 0  # redrawn from results.json
+    assert (out / "report.html").exists()
+    capsys.readouterr()
+    (out / "results.json").write_text("{not json")
+    assert main(["figures", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "results.json" in err[0]
+    (out / "results.json").write_text('{"scenario": "robust"}')
+    assert main(["figures", str(path), "--out", str(out)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
