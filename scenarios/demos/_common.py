@@ -4,7 +4,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-__all__ = ["save", "in_notebook"]
+__all__ = ["save", "in_notebook", "trajectory_figure"]
 
 
 def in_notebook():
@@ -26,3 +26,16 @@ def save(fig, outdir, name):
     else:
         plt.close(fig)
     return path
+
+
+def trajectory_figure(t, x, p, label, title, outdir, name):
+    """Agent states against time with the target levels +-p dashed; saved as OUTDIR/NAME."""
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(t, x, lw=0.8)
+    ax.axhline(p, color="k", ls="--", lw=1, label=label)
+    ax.axhline(-p, color="k", ls="--", lw=1)
+    ax.set_xlabel("time t")
+    ax.set_ylabel("agent states x_i(t)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return save(fig, outdir, name)

@@ -41,19 +41,11 @@ def lesson(a=A_SELF, rows=7, cols=7):
 
 # %%
 def figures(facts, outdir="demo_figures"):
-    import matplotlib.pyplot as plt
-
-    from scenarios.demos._common import save
-    pr = facts["problem"]
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    ax.plot(facts["t"], facts["x"], lw=0.8)
-    ax.axhline(3, color="k", ls="--", lw=1, label="target pattern +-3 alpha")
-    ax.axhline(-3, color="k", ls="--", lw=1)
-    ax.set_xlabel("time t")
-    ax.set_ylabel("agent states x_i(t)")
-    ax.set_title(f"plain LQ on the {pr.graph.shape[0]}x{pr.graph.shape[1]} stripes: x -> 0")
-    ax.legend(fontsize=8)
-    return [save(fig, outdir, "d1_plain_lq.png")]
+    from scenarios.demos._common import trajectory_figure
+    rows, cols = facts["problem"].graph.shape
+    return [trajectory_figure(facts["t"], facts["x"], 3.0, "target pattern +-3 alpha",
+                              f"plain LQ on the {rows}x{cols} stripes: x -> 0", outdir,
+                              "d1_plain_lq.png")]
 
 
 # %%

@@ -33,19 +33,11 @@ def lesson(seed=SEED):
 
 # %%
 def figures(facts, outdir="demo_figures"):
-    import matplotlib.pyplot as plt
-
-    from scenarios.demos._common import save
+    from scenarios.demos._common import trajectory_figure
     p = facts["p_predicted"]
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    ax.plot(facts["t"], facts["x"], lw=0.8)
-    ax.axhline(p, color="k", ls="--", lw=1, label=f"predicted pattern +-p, p = {p:.4g}")
-    ax.axhline(-p, color="k", ls="--", lw=1)
-    ax.set_xlabel("time t")
-    ax.set_ylabel("agent states x_i(t)")
-    ax.set_title("with the integrator: the stripes are reached (Theorem 1)")
-    ax.legend(fontsize=8)
-    return [save(fig, outdir, "d2_integrator.png")]
+    return [trajectory_figure(facts["t"], facts["x"], p, f"predicted pattern +-p, p = {p:.4g}",
+                              "with the integrator: the stripes are reached (Theorem 1)", outdir,
+                              "d2_integrator.png")]
 
 
 # %%
