@@ -387,14 +387,42 @@ def _stable_runs(status):
 
 
 def _bisect_crossing(sa, lo, hi, tol, chi_min):
-    """Bisection of [lo (unstable), hi (stable)] to relative width ``tol`` (absolute floor
-    ``tol * chi_min`` when lo = 0); returns the stable end."""
+    """The crossing in [lo (unstable), hi (stable)], to width ``tol * max(hi, chi_min)``
+    (an absolute floor ``tol * chi_min`` when lo = 0); returns the stable end.
+
+    Regula falsi on the spectral abscissa with the Illinois modification, which converges
+    superlinearly at a simple crossing; a step that would not shrink the bracket by a
+    quarter is replaced by bisection, so the bracket (lo unstable, hi stable, both
+    evaluated) always holds and shrinks at least as fast as bisection every two steps.
+    """
+    f_lo, f_hi = sa(lo)[0], sa(hi)[0]
+    side = 0
     while hi - lo > tol * max(hi, chi_min):
+        width = hi - lo
         mid = 0.5 * (lo + hi)
-        if sa(mid)[0] < 0:
-            hi = mid
+        if np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo > f_hi:
+            x = hi - f_hi * (hi - lo) / (f_hi - f_lo)     # f_lo >= 0 > f_hi
+            # keep away from the ends, where a flat abscissa stalls the secant
+            x = min(max(x, lo + 0.01 * width), hi - 0.01 * width)
         else:
-            lo = mid
+            x = mid
+        fx = sa(x)[0]
+        if fx < 0:
+            hi, f_hi = x, fx
+            if side == -1:
+                f_lo *= 0.5                 # Illinois: the stale end's weight is halved
+            side = -1
+        else:
+            lo, f_lo = x, fx
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+        if hi - lo > 0.75 * width:          # too little progress: bisect once
+            fm = sa(mid)[0]
+            if fm < 0:
+                hi, f_hi = mid, fm
+            else:
+                lo, f_lo = mid, fm
     return hi
 
 
