@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 
 from ocp.errors import NumericalFailure
 from ocp.observer import consensus_basis, leader_error_dynamics
+from ocp.settings import DEFAULTS
 
 __all__ = ["codesign_barrier", "BarrierError", "BarrierProblem"]
 
@@ -42,8 +43,8 @@ class BarrierError(NumericalFailure):
 
 
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
-MAX_HESSIAN_BYTES = 2e9
-MAX_NEWTON_DIM = 6000
+MAX_HESSIAN_BYTES = DEFAULTS.barrier_max_hessian_bytes
+MAX_NEWTON_DIM = DEFAULTS.barrier_max_newton_dim
 
 
 def _svec_pairs(N, iu):

@@ -32,12 +32,13 @@ import scipy.linalg as sla
 
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
+from ocp.settings import DEFAULTS
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link"]
 
 #: Each link's interval is shrunk to this fraction of the exact pencil interval
 #: before its two ends are verified, so they are not on the boundary.
-SHRINK = 0.9
+SHRINK = DEFAULTS.chain_shrink
 
 
 @dataclass

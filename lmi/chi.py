@@ -31,13 +31,14 @@ from lmi.barrier import BarrierError, codesign_barrier
 from ocp.linalg import spectral_abscissa
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
+from ocp.settings import DEFAULTS
 
 __all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
            "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
 
 #: Relative margin used for strict inequalities (times the data's scale).
-MARGIN = 1e-7
+MARGIN = DEFAULTS.lmi_margin
 
 
 @dataclass
@@ -167,7 +168,7 @@ def lyapunov_certificate(problem, design, chi, T_list=None):
     return ok, checks
 
 
-INFLATION_LADDER = (1e-6, 1e-5, 1e-4, 1e-3)
+INFLATION_LADDER = DEFAULTS.inflation_ladder
 
 
 def certified_closed_form_fixed_T(problem, design):
@@ -203,7 +204,7 @@ def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):
 #: Clarabel tolerances of the co-design SDPs: the certified chi is the solver's chi inflated
 #: by at least 1e-6 (``INFLATION_LADDER``), so a tighter gap only buys iterations
 #: (each costs seconds at m(n+m) = 112).
-CODESIGN_TOL = 1e-7
+CODESIGN_TOL = DEFAULTS.codesign_tol
 
 
 def scalar_lmi_solver(name="auto"):

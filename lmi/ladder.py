@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ocp.observer import paper_chi_bound, stability_threshold
+from ocp.settings import DEFAULTS
 
 from .chain import lyapunov_chain
 from .chi import (certified_closed_form_fixed_T, closed_form_fixed_T, codesign, lmi_fixed_T,
@@ -30,7 +31,7 @@ RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "
              "chain_codesign_per_leader")
 
 #: Relative distance above a design's exact (bisected) threshold from which its chain starts.
-CHAIN_MARGIN = 1e-2
+CHAIN_MARGIN = DEFAULTS.chain_margin
 
 _CHAIN = "Lyapunov chain"
 

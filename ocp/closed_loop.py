@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pattern import pattern_amplitude
+from .settings import DEFAULTS
 
 __all__ = ["ClosedLoopAnalysis", "analyse_closed_loop", "left_null_vector"]
 
@@ -91,9 +92,9 @@ class ClosedLoopAnalysis:
 
 
 #: Eigenvalues within this fraction of ||At|| count as zero modes.
-ZERO_RTOL = 1e-9
+ZERO_RTOL = DEFAULTS.zero_mode_rtol
 #: Largest condition number of W^T V (left and right kernel bases) for a semisimple zero.
-SEMISIMPLE_COND = 1e8
+SEMISIMPLE_COND = DEFAULTS.semisimple_cond
 
 
 def _several_zero_modes(problem, At, w, k, nrm, xbar0):

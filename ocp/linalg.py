@@ -8,12 +8,14 @@ on a matrix that is zero up to rounding.
 
 import numpy as np
 
+from .settings import DEFAULTS
+
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "is_hurwitz", "spectral_abscissa"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
-DEFAULT_RTOL = 1e-9
+DEFAULT_RTOL = DEFAULTS.rank_rtol
 
 
 def _scale(*mats):

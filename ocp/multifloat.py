@@ -23,13 +23,15 @@ import math
 
 import numpy as np
 
+from .settings import DEFAULTS
+
 __all__ = ["two_sum", "multifloat", "mf_add", "mf_neg", "mf_transpose", "mf_matmul",
            "mf_to_float", "mf_solve_refined", "unit_roundoff"]
 
 _BITS = 53   # significand bits of float64
 #: most passes of Rump's preconditioner in :func:`mf_solve_refined` (each gains ~1/eps
 #: of condition number)
-PRECONDITIONER_PASSES = 4
+PRECONDITIONER_PASSES = DEFAULTS.multifloat_preconditioner_passes
 
 
 def unit_roundoff(terms):

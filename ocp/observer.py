@@ -18,6 +18,7 @@ import scipy.linalg as sla
 from .errors import InputError, NotObservableError, NumericalFailure
 from .linalg import spectral_abscissa, unobservable_subspace
 from .simulation import MODAL_COND_LIMIT
+from .settings import DEFAULTS
 
 __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_matrix",
            "coupling_matrix", "full_closed_loop", "distributed_loop_matrix",
@@ -632,7 +633,7 @@ def distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, 
 
 
 #: Longest horizon of a re-run with a certified chi (modal: exact at any t).
-RERUN_CAP = 1e9
+RERUN_CAP = DEFAULTS.rerun_horizon_cap
 
 
 def certified_rerun(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0=None,

@@ -18,6 +18,7 @@ import scipy.linalg as sla
 
 from .riccati_ode import finite_horizon_reference, riccati_ode_closed_form
 from .simulation import centralized_cost_weight, van_loan_cost
+from .settings import DEFAULTS
 from .transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
                             equidistributed_grid)
 
@@ -97,25 +98,25 @@ class HorizonStudy:
 
 
 #: Relative agreement with the Riccati ODE that the shooting refinement aims for.
-SHOOTING_TARGET = 1e-6
+SHOOTING_TARGET = DEFAULTS.shooting_target
 #: Largest shooting mesh the refinement tries, and the solver it uses: the exact KKT solve by
 #: the backward Riccati recursion (``riccati``: linear in the intervals, no CasADi set-up).
 #: CasADi's sparse QR on the KKT (``kkt-qr``) fills beyond memory on the 7 x 7 checkerboard,
 #: and HPIPM's set-up through CasADi grows about quadratically with the intervals
 #: (docs/benchmarks.md).
-REFINE_MAX_INTERVALS = 8000
+REFINE_MAX_INTERVALS = DEFAULTS.refine_max_intervals
 REFINE_SOLVER = "riccati"
 #: Largest K (n+m+m_u)^2 (dense stage blocks of the shooting KKT) the QR refinement is given:
 #: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
 #: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
-REFINE_MAX_KKT_BLOCKS = 4.0e7
+REFINE_MAX_KKT_BLOCKS = DEFAULTS.refine_max_kkt_blocks
 #: Runs of graded steps within this factor are made uniform, so that exact shooting needs one
 #: Van Loan exponential per run rather than per step (5 %: the local error h^3 |v'|^2 moves by
 #: at most 16 % against the target's factor-2 margin).
-GRADED_STEP_TOLERANCE = 0.05
+GRADED_STEP_TOLERANCE = DEFAULTS.graded_step_tolerance
 #: Largest collocation mesh re-solved by the first CasADi plugin as a cross-check of the
 #: recursion (HPIPM's set-up dominates above it on the 7 x 7 grids).
-CROSS_CHECK_MAX_INTERVALS = 50
+CROSS_CHECK_MAX_INTERVALS = DEFAULTS.cross_check_max_intervals
 
 
 def _row(Tf, res, J_T, seconds, method=None):

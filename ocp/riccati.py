@@ -20,16 +20,17 @@ from .multifloat import (mf_add, mf_matmul, mf_neg, mf_solve_refined, mf_to_floa
                          multifloat, unit_roundoff)
 from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
 from .linalg import DEFAULT_RTOL, unobservable_subspace
+from .settings import DEFAULTS
 
 __all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
            "dual_multifloat_riccati", "newton_kleinman", "compare_with_scipy_care", "validate_are"]
 
 #: Relative residual below which a solve is reported as accurate.
-ACCURATE_RTOL = 1e-10
+ACCURATE_RTOL = DEFAULTS.riccati_accurate_rtol
 #: Above this relative residual of scipy's Schur solution the dual multi-float route is
 #: tried before Newton, which converges only linearly once ||P|| approaches 1/eps
 #: (docs/benchmarks.md, the Riccati table).
-DUAL_FIRST_RTOL = 1e-8
+DUAL_FIRST_RTOL = DEFAULTS.riccati_dual_first_rtol
 
 
 def validate_are(A, B, Q, R):
@@ -223,8 +224,8 @@ def care_residual_mf(A, B, Q, R, P, *, terms=2):
 _PRECISION_NAME = {2: "double-double", 3: "triple-double"}
 #: dual Newton stops below this many units of roundoff (the residual's own rounding
 #: is a few units), and counts as converged below CONVERGED_ULPS
-CONVERGED_TOL_ULPS = 32
-CONVERGED_ULPS = 1e4
+CONVERGED_TOL_ULPS = DEFAULTS.dual_newton_converged_ulps
+CONVERGED_ULPS = DEFAULTS.dual_newton_kept_ulps
 
 
 class _DualNewton:

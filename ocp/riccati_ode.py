@@ -32,6 +32,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from .simulation import van_loan_cost
+from .settings import DEFAULTS
 
 __all__ = ["riccati_ode_closed_form", "riccati_ode_hamiltonian", "riccati_ode_radau",
            "finite_horizon_value", "finite_horizon_reference", "FiniteHorizonReference"]
@@ -53,7 +54,7 @@ def riccati_ode_closed_form(problem, P_minus, s):
 
 #: Most Hamiltonian steps a reference may take (a stiff loop, e.g. a tiny control weight,
 #: would need ~Tf ||M||_1 of them); beyond it the closed form is used unchecked, and said so.
-MAX_HAMILTONIAN_STEPS = 20000
+MAX_HAMILTONIAN_STEPS = DEFAULTS.max_hamiltonian_steps
 
 
 def riccati_ode_hamiltonian(problem, Tf, steps=None, max_steps=MAX_HAMILTONIAN_STEPS):

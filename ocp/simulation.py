@@ -14,6 +14,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from .errors import InputError
+from .settings import DEFAULTS
 
 __all__ = ["Trajectory", "simulate_linear", "van_loan_cost", "simulate_centralized",
            "centralized_cost_weight", "settle_time"]
@@ -68,8 +69,8 @@ def van_loan_cost(Acl, M, dt):
 
 #: The Radau integrator's cap: this many right-hand-side evaluations per state, and at least
 #: RADAU_MIN_EVALUATIONS (the bundled 7 x 7 grids need 2.7e3-5.3e3 per state).
-RADAU_EVALUATIONS_PER_STATE = 10000
-RADAU_MIN_EVALUATIONS = 200000
+RADAU_EVALUATIONS_PER_STATE = DEFAULTS.radau_evaluations_per_state
+RADAU_MIN_EVALUATIONS = DEFAULTS.radau_min_evaluations
 
 
 class _EvaluationCap(Exception):
@@ -135,7 +136,7 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
 
 
 #: Eigenvector condition number above which modal propagation is refused.
-MODAL_COND_LIMIT = 1e8
+MODAL_COND_LIMIT = DEFAULTS.modal_cond_limit
 
 
 def _simulate_modal(Acl, x0, t, M):

@@ -27,6 +27,7 @@ from scipy.linalg.lapack import dpotrf as _potrf, dpotrs as _potrs
 
 from .errors import InputError, NumericalFailure
 from .simulation import van_loan_cost
+from .settings import DEFAULTS
 
 __all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizonResult",
            "equidistributed_grid",
@@ -44,9 +45,9 @@ RECURSION_SOLVERS = ("riccati",)
 ALL_SOLVERS = QP_SOLVERS + NLP_SOLVERS + KKT_SOLVERS + RECURSION_SOLVERS
 
 #: Relative violation of the transcribed dynamics above which a point is rejected.
-DYNAMICS_TOL = 1e-8
+DYNAMICS_TOL = DEFAULTS.dynamics_tol
 #: Relative KKT stationarity residual |Hw + g + A'lam| above which a point is rejected.
-STATIONARITY_TOL = 1e-6
+STATIONARITY_TOL = DEFAULTS.stationarity_tol
 
 
 def available_solvers():
@@ -583,7 +584,7 @@ def _condensed_type(t):
 #: Iterative refinement of the recursion's KKT solution: at most this many correction
 #: solves, each reusing the factorisation (on the 7 x 7 checkerboard, |P-| = 3e7, one pass
 #: leaves a componentwise KKT residual up to 1.2e-7 and 1-2 corrections 4e-16; measured).
-RICCATI_REFINEMENT_STEPS = 3
+RICCATI_REFINEMENT_STEPS = DEFAULTS.riccati_refinement_steps
 
 
 class _RiccatiFactor:

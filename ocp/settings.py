@@ -1,0 +1,67 @@
+"""The numerical settings of patternbench: every tolerance and cap, each default defined once.
+
+Modules read their values from :data:`DEFAULTS` (a frozen :class:`NumericalSettings`) and
+name them locally for readability; a value is changed here, not in the module. Scenario
+options (what to run, sizes, time budgets) are the scenario's own tables instead:
+``[horizons]`` (:class:`ocp.optimality.HorizonSpec`) and ``[lmi]``
+(:class:`lmi.ladder.LadderSettings`).
+"""
+
+from dataclasses import dataclass
+
+__all__ = ["NumericalSettings", "DEFAULTS"]
+
+
+@dataclass(frozen=True)
+class NumericalSettings:
+    """Tolerances and caps of the numerical methods, grouped by method."""
+
+    # rank and kernel decisions, relative to the norms involved (ocp.linalg)
+    rank_rtol: float = 1e-9
+    # P^- (ocp.riccati): accurate below this relative residual
+    riccati_accurate_rtol: float = 1e-10
+    # the dual multi-float route is tried first when scipy's Schur residual exceeds this
+    riccati_dual_first_rtol: float = 1e-8
+    # dual Newton: converged within this many units of the multi-float roundoff ...
+    dual_newton_converged_ulps: int = 32
+    # ... and a start is kept if Newton from it gets within this many
+    dual_newton_kept_ulps: float = 1e4
+    # Rump preconditioner passes of the refined multi-float solve (ocp.multifloat)
+    multifloat_preconditioner_passes: int = 4
+    # closed loop (ocp.closed_loop): zero modes lie within this fraction of ||A~||
+    zero_mode_rtol: float = 1e-9
+    # largest cond(W^T V) of a semisimple zero eigenvalue
+    semisimple_cond: float = 1e8
+    # simulation (ocp.simulation): modal propagation refused above this cond(V)
+    modal_cond_limit: float = 1e8
+    # Radau's cap: evaluations per state, and at least this many
+    radau_evaluations_per_state: int = 10000
+    radau_min_evaluations: int = 200000
+    # longest horizon of a re-run with a certified chi (ocp.observer; modal, exact at any t)
+    rerun_horizon_cap: float = 1e9
+    # most Hamiltonian steps of a Riccati-ODE reference (ocp.riccati_ode)
+    max_hamiltonian_steps: int = 20000
+    # transcriptions (ocp.transcription): checks of every returned point
+    dynamics_tol: float = 1e-8
+    stationarity_tol: float = 1e-6
+    riccati_refinement_steps: int = 3
+    # the finite-horizon study (ocp.optimality)
+    shooting_target: float = 1e-6
+    refine_max_intervals: int = 8000
+    refine_max_kkt_blocks: float = 4.0e7
+    graded_step_tolerance: float = 0.05
+    cross_check_max_intervals: int = 50
+    # LMIs (lmi.chi): strictness margin, certificate inflations, co-design gap
+    lmi_margin: float = 1e-7
+    inflation_ladder: tuple = (1e-6, 1e-5, 1e-4, 1e-3)
+    codesign_tol: float = 1e-7
+    # the barrier method (lmi.barrier): workspace and Newton-system limits
+    barrier_max_hessian_bytes: float = 2e9
+    barrier_max_newton_dim: int = 6000
+    # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold
+    chain_shrink: float = 0.9
+    chain_margin: float = 1e-2
+
+
+#: The settings every module uses.
+DEFAULTS = NumericalSettings()
