@@ -140,3 +140,21 @@ def test_required_leaders_keyword_follows_the_grid_size():
         assert d["pattern_equilibrium"].holds and d["leader_graph_connected"].holds
         # the outer columns cannot follow (a = 4, degree 3): they are all leaders
         assert {k for k in range(rows)} <= set(pr.leaders)
+
+
+def test_bundled_studies_load_and_every_size_point_is_a_valid_scenario():
+    from importlib import resources
+
+    from ocp.assumptions import check_assumptions
+    from scenarios import parse_scenario
+    from scenarios.studies import load_study
+    root = resources.files("scenarios") / "files" / "studies"
+    for f in ("r_sweep.toml", "stripes_sizes.toml"):
+        study = load_study(str(root / f))
+        assert study.points
+        for p in study.points:
+            sc = parse_scenario(p.data, p.name)
+            if f == "stripes_sizes.toml":    # pattern, leaders and state follow the size
+                d = check_assumptions(sc.problem)
+                assert d["pattern_equilibrium"].holds and d["leader_graph_connected"].holds
+                assert sc.xbar0.size == sc.problem.N
