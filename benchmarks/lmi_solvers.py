@@ -14,6 +14,7 @@ solver for that rung, chi and whether it is certified.
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -76,6 +77,7 @@ def main():
                       f"({r.solver_status})", flush=True)
     if args.json:
         meta = {"date": date.today().isoformat(), "machine": platform.machine(),
+                "cores": os.cpu_count(),
                 "python": platform.python_version(), "command": "python benchmarks/lmi_solvers.py "
                 + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
                            if v not in (None, "") and k != "json")}

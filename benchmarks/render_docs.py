@@ -13,8 +13,8 @@ from pathlib import Path
 
 
 def _stamp(meta):
-    return (f"Measured {meta['date']} on {meta.get('machine', '?')} (Python "
-            f"{meta.get('python', '?')}), BLAS on one thread: `{meta['command']}`")
+    return (f"Measured {meta['date']} on a {meta.get('cores', '?')}-core {meta.get('machine', '?')} "
+            f"machine (Python {meta.get('python', '?')}), BLAS on one thread: `{meta['command']}`")
 
 
 def lmi_solvers(doc):
@@ -42,7 +42,20 @@ def run_times(doc):
     return "\n".join(out)
 
 
-RENDER = {"lmi_solvers": lmi_solvers, "run_times": run_times}
+def study_scaling(doc):
+    out = [_stamp(doc["meta"]), "", "| workers | wall seconds | sum of the points' seconds | "
+           "parallel efficiency |", "|---|---|---|---|"]
+    for r in doc["rows"]:
+        out.append(f"| {r['workers']} | {r['wall']:.1f} | {r['sum_of_points']:.1f} | "
+                   f"{r['efficiency']:.2f} |")
+    if len(doc["rows"]) > 1:
+        a, b = doc["rows"][0], doc["rows"][-1]
+        out += ["", f"Speed-up from {a['workers']} to {b['workers']} workers: "
+                    f"{a['wall'] / b['wall']:.2f} (the walls include the cluster's start)."]
+    return "\n".join(out)
+
+
+RENDER = {"lmi_solvers": lmi_solvers, "run_times": run_times, "study_scaling": study_scaling}
 
 
 def main():

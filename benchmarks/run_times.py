@@ -8,6 +8,7 @@ one thread, and prints the seconds of each section and in all; ``--json`` writes
 
 import argparse
 import json
+import os
 import platform
 import time
 from datetime import date
@@ -34,6 +35,7 @@ def main():
                   + "  ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()), flush=True)
     if args.json:
         meta = {"date": date.today().isoformat(), "machine": platform.machine(),
+                "cores": os.cpu_count(),
                 "python": platform.python_version(),
                 "command": f"python benchmarks/run_times.py --scenarios {args.scenarios}"}
         with open(args.json, "w") as fh:

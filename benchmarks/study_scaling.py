@@ -10,6 +10,7 @@ BLAS pinned to one thread per worker.
 import argparse
 import csv
 import json
+import os
 import platform
 import tempfile
 import time
@@ -48,8 +49,9 @@ def main():
               f"{rows[-1]['workers']} workers")
     if args.json:
         meta = {"date": date.today().isoformat(), "machine": platform.machine(),
-                "command": f"python benchmarks/study_scaling.py --base {args.base} --points "
-                           f"{args.points} --workers {args.workers}"}
+                "cores": os.cpu_count(), "python": platform.python_version(),
+                "command": f"python benchmarks/study_scaling.py --base {args.base} "
+                           f"--points {args.points} --workers {args.workers}"}
         Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
 
 
