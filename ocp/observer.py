@@ -87,7 +87,7 @@ class ObserverDesign:
 
 def coupling_matrix(problem, gain):
     """(K_coupling, K_hat) of eq. (16) and (40) for the feedback gain K = R^{-1} Bbar^T P."""
-    m, N = problem.m, problem.N
+    m = problem.m
     Bb = problem.Bbar
     blocks = [Bb[:, [k]] @ gain[[k], :] for k in range(m)]   # Bbar_k K_k
     K_hat = np.hstack(blocks)

@@ -367,7 +367,6 @@ class FiniteHorizonOCP:
         iu = [k * (nu_k + N) for k in range(K)]
         ix = [None] + [k * (nu_k + N) - N for k in range(1, K + 1)]
         vpos = lambda k, r: iu[k] + r * m                   # noqa: E731
-        Xpos = lambda k, r: iu[k] + d * m + r * N           # noqa: E731
         # stage form (every interval alike): u = [v_1..v_d, X_1..X_d], x_k enters the
         # collocation rows through C[0, r] and the gap through D[0]
         Cx = np.vstack([C[0, r] * np.eye(N) for r in range(1, d + 1)])

@@ -14,7 +14,7 @@ from lmi.ladder import ChiLadder, chi_ladder
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
 from ocp.assumptions import check_assumptions
 from ocp.closed_loop import analyse_closed_loop
-from ocp.errors import InputError, NotObservableError, NumericalFailure
+from ocp.errors import NotObservableError, NumericalFailure
 from ocp.observer import (ObserverDesignError, amplitude_range, certified_rerun, choose_chi,
                           design_observer, distributed_run, error_matrix,
                           local_rules_similarity_residual, paper_chi_bound, stability_threshold)
@@ -121,7 +121,6 @@ def core_section(sc, progress=_quiet):
 
 def _unsettled_record(sc, ric, cl):
     """A closed loop with a growing or defective mode has no limit: its spectrum, no simulation."""
-    pr = sc.problem
     if not cl.semisimple:
         why = (f"the zero eigenvalue of the closed loop is defective ({cl.zero_modes} zero "
                "modes, fewer eigenvectors): the state drifts, there is no limit")

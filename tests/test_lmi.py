@@ -180,7 +180,6 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
     # Hurwitz and can never lie below the design's own threshold found by bisection
     from ocp.assumptions import check_assumptions
     from ocp.observer import ObserverDesignError
-    from lmi.barrier import BarrierError
     assume(pr.m >= 2)
     d = check_assumptions(pr)
     assume(all(x.holds for x in d.values()))

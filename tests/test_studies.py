@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from ocp import PatternProblem, grid_graph, minimal_psd_riccati
 from ocp.leader_selection import leader_objective
 from scenarios import load_scenario
 from scenarios.cli import main
