@@ -611,15 +611,18 @@ class DistributedRun:
 
 
 def distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0=None,
-                    T_list=None, t_final=None, n_points=401, cap=2000.0):
+                    T_list=None, t_final=None, n_points=401, cap=2000.0, abscissa=None):
     """Theorem 3's limit and the simulated distributed loop (9)-(10) for one chi (and T_j).
 
     The horizon is ``t_final``, else 40 / (slowest rate of the loop), capped at ``cap``.
+    ``abscissa``: the spectral abscissa of W^(chi) if the caller has it (saves an
+    eigendecomposition).
     """
     from .pattern import pattern_amplitude
     from .simulation import settle_time
 
-    a = float(np.max(np.linalg.eigvals(error_matrix(problem, design, chi, T_list)).real))
+    a = (float(np.max(np.linalg.eigvals(error_matrix(problem, design, chi, T_list)).real))
+         if abscissa is None else float(abscissa))
     if not a < 0:
         return DistributedRun(chi, a)
     T = t_final or settle_time(min(-a, slowest_rate), cap=cap)

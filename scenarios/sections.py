@@ -193,7 +193,7 @@ def observer_section(sc, core, progress=_quiet):
                                                      spectral_abscissa_error=sa_err), des, thr)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
     run = distributed_run(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0, sc.observer.xhat0,
-                          sc.p0, t_final=sc.observer.t_final)
+                          sc.p0, t_final=sc.observer.t_final, abscissa=sa_err)
     lo, hi = sc.observer.low, sc.observer.high
     p_box = amplitude_range(run.limit, lo, hi)
     e0 = run.errors[0].max()
