@@ -494,6 +494,25 @@ def _merge(a, b):
     return out
 
 
+#: Conic solvers built for a sparsity pattern, reused for the next QP of the same pattern
+#: (CasADi's conic set-up for HPIPM grows about quadratically with the stages; the data of
+#: a call do not enter it). At most ``_CONIC_CACHE_SIZE`` are kept.
+_CONIC_CACHE = {}
+_CONIC_CACHE_SIZE = 8
+
+
+def _conic(solver, H, A, opts):
+    key = (solver, H.sparsity().hash(), A.sparsity().hash(), repr(opts))
+    for Hs, As, S in _CONIC_CACHE.get(key, ()):
+        if Hs.is_equal(H.sparsity()) and As.is_equal(A.sparsity()):
+            return S
+    S = ca.conic("fh", solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
+    if sum(len(v) for v in _CONIC_CACHE.values()) >= _CONIC_CACHE_SIZE:
+        _CONIC_CACHE.clear()
+    _CONIC_CACHE.setdefault(key, []).append((H.sparsity(), A.sparsity(), S))
+    return S
+
+
 def _solve_qp(qp, solver, options):
     opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
     n, nc = qp.H.shape[0], qp.A.shape[0]
@@ -526,7 +545,7 @@ def _solve_qp(qp, solver, options):
     if solver in QP_SOLVERS:
         if solver == "hpipm":
             opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)
-        S = ca.conic("fh", solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        S = _conic(solver, H, A, opts)
         t1 = time.perf_counter()
         sol = S(h=H, g=qp.g, a=A, lba=b, uba=b, lbx=-np.inf * np.ones(n), ubx=np.inf * np.ones(n))
         t2 = time.perf_counter()

@@ -224,3 +224,22 @@ def test_gap_to_J_inf_decays_at_twice_the_slowest_rate(paper_solved):
     J_inf = 0.5 * sc.xbar0 @ ric.P @ sc.xbar0
     out = asymptotic_decay_rate(pr, ric.P, sc.xbar0, J_inf, cl.slowest_rate)
     assert out["rate"] == pytest.approx(2 * cl.slowest_rate, rel=1e-2)
+
+
+def test_a_reused_conic_solver_gives_what_a_fresh_one_gives(paper_solved):
+    """The conic solver is built once per sparsity pattern; reusing it for another horizon's
+    data gives the same point as building it anew (and as the Riccati recursion)."""
+    import ocp.transcription as tr
+    sc, pr, ric = paper_solved
+    fresh, reused = [], []
+    for Tf in (5.0, 10.0):
+        tr._CONIC_CACHE.clear()
+        fresh.append(FiniteHorizonOCP(pr, sc.xbar0, Tf).solve(Collocation(30, 3, "radau"), "hpipm"))
+    tr._CONIC_CACHE.clear()
+    for Tf in (5.0, 10.0):
+        reused.append(FiniteHorizonOCP(pr, sc.xbar0, Tf).solve(Collocation(30, 3, "radau"), "hpipm"))
+    assert reused[1].seconds_setup < fresh[1].seconds_setup
+    for a, b in zip(fresh, reused):
+        assert a.success and b.success and a.cost == b.cost
+    rr = FiniteHorizonOCP(pr, sc.xbar0, 10.0).solve(Collocation(30, 3, "radau"), "riccati")
+    assert reused[1].cost == pytest.approx(rr.cost, rel=1e-10)
