@@ -130,8 +130,14 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     W = error_matrix(problem, design, chi, T_list)
     a = spectral_abscissa(W)
     checks["error_spectral_abscissa"] = a
-    if extreme <= 50 * dim * np.finfo(float).eps * nrm:   # above rounding level
-        return False, f"LMI matrix not {'positive' if sign > 0 else 'negative'} definite at the " \
+    level = 50 * dim * np.finfo(float).eps
+    if extreme <= level * nrm:   # the sign must stand above the rounding level
+        kind = "positive" if sign > 0 else "negative"
+        if extreme > 0:
+            return False, (f"LMI margin {rel:.1e} of its norm ({extreme:.2e} of {nrm:.2e}) is below "
+                           f"the rounding level {level:.1e}: {kind} definiteness cannot be "
+                           "certified in double precision"), checks
+        return False, f"LMI matrix not {kind} definite at the " \
                       f"returned point (extreme eigenvalue {extreme:.2e}, norm {nrm:.2e})", checks
     if a >= 0:
         return False, f"W(chi) not Hurwitz (spectral abscissa {a:.2e})", checks
@@ -241,6 +247,17 @@ def _solve(prob, solver, tol=1e-10):
     return prob.status
 
 
+class _Scaled:
+    """chi = factor * c for a scaled cvxpy variable c (its ``value``, or None)."""
+
+    def __init__(self, var, factor):
+        self.var, self.factor = var, factor
+
+    @property
+    def value(self):
+        return None if self.var.value is None else float(self.var.value) * self.factor
+
+
 def lmi_schur(problem, design, solver="auto"):
     """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation).
 
@@ -251,15 +268,17 @@ def lmi_schur(problem, design, solver="auto"):
     N, m = problem.N, problem.m
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
     s = max(np.linalg.norm(design.Phi, 2), np.linalg.norm(X, 2) ** 2, 1.0)   # data scale
-    chi = cp.Variable()
-    # [[I, -X], [-X^T, 2 chi l2 I - Phi]] / block-scaled: rows of X scaled by 1/sqrt(s)
+    # [[I, -X], [-X^T, 2 chi l2 I - Phi]] / block-scaled: rows of X scaled by 1/sqrt(s); the
+    # variable is c = 2 l2 chi / s, O(1) whatever the scale of chi (1e15 on the 7 x 7 grids)
     Xs = X / np.sqrt(s)
     Ps = _sym(design.Phi) / s
     l2 = design.lambda2
-    blk = cp.bmat([[np.eye(N), -Xs], [-Xs.T, (2 * l2 / s) * chi * np.eye(m * N) - Ps]])
+    c_var = cp.Variable()
+    blk = cp.bmat([[np.eye(N), -Xs], [-Xs.T, c_var * np.eye(m * N) - Ps]])
     cons = [_sym_expr(blk) >> MARGIN * np.eye(N + m * N)]
-    prob = cp.Problem(cp.Minimize(chi), cons)
+    prob = cp.Problem(cp.Minimize(c_var), cons)
     st = _solve(prob, solver)
+    chi = _Scaled(c_var, s / (2 * l2))
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:
@@ -293,10 +312,12 @@ def lmi_fixed_T(problem, design, solver="auto"):
     dh = np.kron(mu, np.ones(N)) ** -0.5
     St = _sym(dh[:, None] * S * dh[None, :])
     s = max(np.linalg.norm(St, 2), 1.0)
-    chi = cp.Variable()
+    # the variable is c = 2 chi / s, O(1) whatever the scale of chi
+    c_var = cp.Variable()
     k = St.shape[0]
-    prob = cp.Problem(cp.Minimize(chi), [(2 / s) * chi * np.eye(k) - St / s >> MARGIN * np.eye(k)])
+    prob = cp.Problem(cp.Minimize(c_var), [c_var * np.eye(k) - St / s >> MARGIN * np.eye(k)])
     st = _solve(prob, solver)
+    chi = _Scaled(c_var, s / 2)
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:

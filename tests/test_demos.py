@@ -56,3 +56,17 @@ def test_d5_the_ladder_descends(tmp_path):
     r = d5.main(tmp_path)["rungs"]
     bound, fixed, thr = r.values()
     assert thr < fixed < bound and (tmp_path / "d5_ladder.png").exists()
+
+
+@pytest.mark.parametrize("path", DEMOS[:1] + DEMOS[3:4], ids=[DEMOS[0].stem, DEMOS[3].stem])
+def test_demo_as_a_notebook_shows_its_figures_inline(path, tmp_path, monkeypatch):
+    """With the notebooks extra: the demo executed as a Jupyter notebook has inline figures."""
+    jupytext = pytest.importorskip("jupytext")
+    nbclient = pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    monkeypatch.chdir(tmp_path)
+    nb = jupytext.read(str(path))
+    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3").execute()
+    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert images

@@ -21,10 +21,10 @@ def save(fig, outdir, name):
     path = Path(outdir) / name
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100, bbox_inches="tight")
-    if in_notebook():
-        plt.show()
-    else:
-        plt.close(fig)
+    if in_notebook():   # the saved PNG, shown inline whatever the matplotlib backend
+        from IPython.display import Image, display
+        display(Image(filename=str(path)))
+    plt.close(fig)
     return path
 
 
