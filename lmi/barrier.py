@@ -137,7 +137,7 @@ def _chol_ok(X):
 
 
 def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=1e-7, mu=50.0,
-                     max_newton=600, margin=1e-7, trace_factor=1e4):
+                     max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None):
     """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
 
     Same problem, scaling and margin as :func:`lmi.chi.codesign`; see the module
@@ -151,7 +151,8 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     Returns ``(chi, T_list, status, info)`` with status "converged" (last centring
     reached, so chi is within nu / t of the optimum), "stalled" (the last centring
     stopped without progress at working precision: chi is feasible, its optimality is
-    not proven) or "max_newton";
+    not proven), "max_newton" or "time budget" (``max_seconds`` reached; the iterate is
+    strictly feasible, not optimal);
     raises :class:`BarrierError` without a strictly feasible start.
 
     ``consensus_term`` (common T only; default: on for a common T): the Lyapunov
@@ -167,12 +168,14 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
         raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
     with threadpool_limits(limits=1):
         return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
-                        trace_factor)
+                        trace_factor, max_seconds)
 
 
-def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor):
+def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor,
+             max_seconds=None):
     """The barrier iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
+    deadline = t_start + max_seconds if max_seconds else None
     bp = BarrierProblem(problem, design, per_leader, use_y, margin)
     chi, Ts, Y = bp.feasible_start()
     # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
@@ -183,7 +186,10 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     chi_start = chi
     newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
     while newton < max_newton:
-        chi, Ts, Y, dec, steps, stalled = bp.centre(chi, Ts, Y, t, max_newton - newton)
+        if deadline is not None and time.perf_counter() > deadline:
+            status = "time budget"
+            break
+        chi, Ts, Y, dec, steps, stalled = bp.centre(chi, Ts, Y, t, max_newton - newton, deadline)
         newton += steps
         stalls += stalled
         outer += 1
@@ -442,8 +448,9 @@ class BarrierProblem:
         h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(self.nv - 1)])
         return max(-float(h0 @ g0) / float(h0[0]), self.nu / chi)
 
-    def centre(self, chi, Ts, Y, t, max_steps):
-        """Damped Newton on the barrier at ``t``, at most ``max_steps`` steps.
+    def centre(self, chi, Ts, Y, t, max_steps, deadline=None):
+        """Damped Newton on the barrier at ``t``, at most ``max_steps`` steps (and not past
+        ``deadline``, a ``time.perf_counter`` value).
 
         Returns (chi, Ts, Y, Newton decrement, steps taken, 1 if it stalled at working
         precision else 0).
@@ -451,6 +458,8 @@ class BarrierProblem:
         p, groups = self.p, self.groups
         dec, steps = np.inf, 0
         while steps < max_steps:
+            if deadline is not None and time.perf_counter() > deadline:
+                break
             g, H = self.newton_system(chi, Ts, t, Y)
             dx = _newton_step(H, g)
             dec = float(-g @ dx)

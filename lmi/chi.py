@@ -330,7 +330,8 @@ def lmi_fixed_T(problem, design, solver="auto"):
                      str(st), time.perf_counter() - t0, checks, solver)
 
 
-def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_term=None):
+def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_term=None,
+             max_seconds=None):
     """Co-design T_j (per leader, or one common T) and chi: minimise chi s.t. T_j >= I and
 
     blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar
@@ -361,18 +362,23 @@ def codesign(problem, design, per_leader=True, solver=cp.CLARABEL, consensus_ter
     """
     if consensus_term is None:
         consensus_term = not per_leader
+    deadline = time.perf_counter() + max_seconds if max_seconds else None
+
+    def left():   # the barrier's remaining budget, shared by both solves
+        return None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+
     if not consensus_term or per_leader:
-        return _codesign(problem, design, per_leader, solver, False)
-    r = _codesign(problem, design, False, solver, True)
+        return _codesign(problem, design, per_leader, solver, False, left())
+    r = _codesign(problem, design, False, solver, True, left())
     if r.certified:
         return r
-    r0 = _codesign(problem, design, False, solver, False)
+    r0 = _codesign(problem, design, False, solver, False, left())
     r0.reason += f"; with the consensus term: not certified ({r.reason})"
     r0.seconds += r.seconds
     return r0 if r0.certified else r
 
 
-def _codesign(problem, design, per_leader, solver, use_y):
+def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
     """One co-design solve; see :func:`codesign`."""
     t0 = time.perf_counter()
     N, m = problem.N, problem.m
@@ -385,15 +391,17 @@ def _codesign(problem, design, per_leader, solver, use_y):
             # paper_3x3 is unchanged (slack 0.99; measured)
             chi_b, T_list, st, info = codesign_barrier(
                 problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
-                trace_factor=1e2 if use_y else 1e4)
+                trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds)
         except BarrierError as exc:
             return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)
-        if st == "max_newton":
-            return ChiResult(key, None, None, None, False, f"barrier method: {st}", st,
-                             time.perf_counter() - t0, info)
         Y = info.pop("Y", None)
         r = certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
+        if st in ("max_newton", "time budget"):   # a strictly feasible iterate, not an optimum
+            cap = ("its Newton-step cap" if st == "max_newton" else
+                   f"its time budget ({max_seconds:.0f} s)")
+            r.reason += (f"; the barrier stopped at {cap} after {info['newton_steps']} Newton "
+                         "steps: chi is a feasible point, not the co-design optimum")
         if st == "stalled":   # a certified feasible point, not a proven optimum
             r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
                          " at the last centring): chi is an upper bound on the co-design optimum")

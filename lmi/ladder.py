@@ -49,12 +49,16 @@ class LadderSettings:
     #: complement, is given twice this. CVXOPT's rungs are attempted at every size.
     max_size: int = 64
     codesign_solver: str = "barrier"
+    #: time budget of each co-design by the barrier method, in seconds (its strictly
+    #: feasible iterate is then certified or not, and the reason says it was stopped)
+    codesign_seconds: float = 120.0
     #: solver of the one-variable LMIs (Schur, fixed T): "auto" (CVXOPT when installed, by
     #: structure), "cvxopt" or "clarabel"
     lmi_solver: str = "auto"
     chain: bool = True
-    #: largest m(n+m) of the Lyapunov chains
-    chain_max_size: int = 400
+    #: largest m(n+m) of the Lyapunov chains (each link is an eigendecomposition of W; the
+    #: default attempts every bundled size, bounded by ``chain_seconds``)
+    chain_max_size: int = 5000
     #: time budget of each chain, in seconds
     chain_seconds: float = 300.0
 
@@ -168,20 +172,24 @@ def _lmi_rungs(problem, design, settings, progress):
                "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
     fns = {"lmi_schur": lambda: lmi_schur(problem, design, lmi_solver),
            "lmi_fixed_T": lambda: lmi_fixed_T(problem, design, lmi_solver),
-           "codesign_common": lambda: codesign(problem, design, per_leader=False, solver=cd_solver),
+           "codesign_common": lambda: codesign(problem, design, per_leader=False, solver=cd_solver,
+                                               max_seconds=settings.codesign_seconds),
            "codesign_per_leader": lambda: codesign(problem, design, per_leader=True,
-                                                   solver=cd_solver)}
+                                                   solver=cd_solver,
+                                                   max_seconds=settings.codesign_seconds)}
     out = {}
     for k, fn in fns.items():
         if not settings.enabled or (k.startswith("codesign") and not settings.codesign):
             out[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=solvers[k])
             continue
         limit = 2 * settings.max_size if k == "lmi_fixed_T" else settings.max_size
-        if size > limit and solvers[k] != "CVXOPT":
+        # Clarabel's cost grows with the square of the svec dimension: it is bounded by size;
+        # CVXOPT runs at every size, the barrier rejects what its workspace cannot hold
+        if size > limit and solvers[k] == "CLARABEL":
             out[k] = ChiRung(k, certified=False, solver=solvers[k], reason=(
                 f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set by "
-                f"[lmi] max_size = {settings.max_size} (Clarabel's dense PSD block costs ~100 s "
-                "per rung at 112, the barrier co-design ~25 s, measured)"))
+                f"[lmi] max_size = {settings.max_size} for Clarabel, whose dense PSD-cone KKT "
+                "system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)"))
             continue
         progress(f"LMI {k} ({solvers[k]})")
         r = fn()

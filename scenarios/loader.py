@@ -30,8 +30,8 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine", "collocation_max_intervals"},
-    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "lmi_solver", "chain",
-            "chain_max_size", "chain_seconds"},
+    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
+            "lmi_solver", "chain", "chain_max_size", "chain_seconds"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -368,6 +368,8 @@ def _parse_lmi(rd, lt):
         enabled=lt.get("enabled", d.enabled), codesign=lt.get("codesign", d.codesign),
         max_size=rd.integer(lt, "lmi", "max_size", default=d.max_size, minimum=1),
         codesign_solver=csolver, lmi_solver=lsolver, chain=lt.get("chain", d.chain),
+        codesign_seconds=rd.number(lt, "lmi", "codesign_seconds", default=d.codesign_seconds,
+                                   positive=True),
         chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
         chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True))
 

@@ -195,3 +195,14 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
     assert np.linalg.eigvals(W).real.max() < 0
     thr = stability_threshold(pr, des, r.T_list)["threshold"]
     assert thr is not None and thr <= r.chi * (1 + 1e-6)
+
+
+def test_barrier_time_budget_returns_a_feasible_point_and_says_so():
+    """Stopped early, the barrier's iterate is strictly feasible: when certified, its chi can
+    only lie above the converged co-design's."""
+    pr, d = _path_design(6, 4)
+    full = codesign(pr, d, per_leader=True, solver="barrier")
+    early = codesign(pr, d, per_leader=True, solver="barrier", max_seconds=0.02)
+    assert "time budget" in early.solver_status and "time budget" in early.reason
+    if early.certified:
+        assert early.chi >= full.chi * (1 - 1e-9)
