@@ -185,6 +185,7 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     t = bp.initial_t(chi, Ts, Y)
     chi_start = chi
     newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
+    dec = np.inf
     while newton < max_newton:
         if deadline is not None and time.perf_counter() > deadline:
             status = "time budget"

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ocp.observer import paper_chi_bound, stability_threshold
+from ocp.errors import NumericalFailure
 from ocp.settings import DEFAULTS
 
 from .chain import lyapunov_chain
@@ -34,6 +35,9 @@ RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "
 CHAIN_MARGIN = DEFAULTS.chain_margin
 
 _CHAIN = "Lyapunov chain"
+
+#: What a rung's solve may raise that is recorded as its failure.
+_FAILURES = (NumericalFailure, np.linalg.LinAlgError, ArithmeticError, MemoryError)
 
 _COLUMNS = ("effective_gain", "certified", "seconds", "reason", "solver")
 
@@ -192,7 +196,12 @@ def _lmi_rungs(problem, design, settings, progress):
                 "system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)"))
             continue
         progress(f"LMI {k} ({solvers[k]})")
-        r = fn()
+        try:
+            r = fn()
+        except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
+            out[k] = ChiRung(k, certified=False, solver=solvers[k],
+                             reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+            continue
         out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                          solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None)
     return out
@@ -244,8 +253,13 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
                 "the design's exact threshold was not found, so there is nowhere to start"))
             continue
         progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
-        c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
-                           time_budget=settings.chain_seconds)
+        try:
+            c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
+                               time_budget=settings.chain_seconds)
+        except _FAILURES as exc:
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN,
+                               reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+            continue
         eff = c.chi * _max_inverse_eig(T_list or [design.T]) if c.chi is not None else None
         rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
                            T_list=T_list)

@@ -206,3 +206,9 @@ def test_barrier_time_budget_returns_a_feasible_point_and_says_so():
     assert "time budget" in early.solver_status and "time budget" in early.reason
     if early.certified:
         assert early.chi >= full.chi * (1 - 1e-9)
+
+
+def test_barrier_budget_spent_before_the_first_centring():
+    pr, d = _path_design(6, 4)
+    r = codesign(pr, d, per_leader=False, solver="barrier", max_seconds=1e-9)
+    assert "time budget" in r.reason
