@@ -133,10 +133,10 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     level = 50 * dim * np.finfo(float).eps
     if extreme <= level * nrm:   # the sign must stand above the rounding level
         kind = "positive" if sign > 0 else "negative"
-        if extreme > 0:
-            return False, (f"LMI margin {rel:.1e} of its norm ({extreme:.2e} of {nrm:.2e}) is below "
-                           f"the rounding level {level:.1e}: {kind} definiteness cannot be "
-                           "certified in double precision"), checks
+        if extreme > -level * nrm:
+            return False, (f"LMI margin {rel:.1e} of its norm ({extreme:.2e} of {nrm:.2e}) is "
+                           f"within the rounding level {level:.1e}: {kind} definiteness cannot be "
+                           "decided in double precision"), checks
         return False, f"LMI matrix not {kind} definite at the " \
                       f"returned point (extreme eigenvalue {extreme:.2e}, norm {nrm:.2e})", checks
     if a >= 0:

@@ -34,9 +34,10 @@ class NumericalSettings:
     semisimple_cond: float = 1e8
     # simulation (ocp.simulation): modal propagation refused above this cond(V)
     modal_cond_limit: float = 1e8
-    # Radau's cap: evaluations per state, and at least this many
-    radau_evaluations_per_state: int = 10000
-    radau_min_evaluations: int = 200000
+    # Radau's cap: evaluations per state, and at least this many (stripes_7x7 needs 5.1e4
+    # per state with BLAS on one thread, 5.3e3 with two: its step control is that sensitive)
+    radau_evaluations_per_state: int = 100000
+    radau_min_evaluations: int = 500000
     # longest horizon of a re-run with a certified chi (ocp.observer; modal, exact at any t)
     rerun_horizon_cap: float = 1e9
     # most Hamiltonian steps of a Riccati-ODE reference (ocp.riccati_ode)

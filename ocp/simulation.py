@@ -68,7 +68,7 @@ def van_loan_cost(Acl, M, dt):
 
 
 #: The Radau integrator's cap: this many right-hand-side evaluations per state, and at least
-#: RADAU_MIN_EVALUATIONS (the bundled 7 x 7 grids need 2.7e3-5.3e3 per state).
+#: RADAU_MIN_EVALUATIONS (ocp.settings says what the bundled grids need).
 RADAU_EVALUATIONS_PER_STATE = DEFAULTS.radau_evaluations_per_state
 RADAU_MIN_EVALUATIONS = DEFAULTS.radau_min_evaluations
 
