@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ocp.observer import paper_chi_bound, stability_threshold
+from ocp.observer import max_inverse_eigenvalue, paper_chi_bound, stability_threshold
 from ocp.errors import NumericalFailure
 from ocp.settings import DEFAULTS
 
@@ -144,10 +144,6 @@ class ChiLadder:
                    d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {})
 
 
-def _max_inverse_eig(T_list):
-    return max(np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in T_list)
-
-
 def _timed(fn):
     t0 = time.perf_counter()
     v = fn()
@@ -260,7 +256,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN,
                                reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
             continue
-        eff = c.chi * _max_inverse_eig(T_list or [design.T]) if c.chi is not None else None
+        eff = c.chi * max_inverse_eigenvalue(T_list or [design.T]) if c.chi is not None else None
         rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
                            T_list=T_list)
         chains[k] = {"start": c.start, "tail": c.tail, "intervals": [list(lk) for lk in c.links],
@@ -305,7 +301,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     for k, th in own.items():
         if th:
             thresholds[k] = {"threshold": th,
-                             "effective_gain": th * _max_inverse_eig(lmis[k].T_list)}
+                             "effective_gain": th * max_inverse_eigenvalue(lmis[k].T_list)}
             if k in chain_chi:
                 thresholds[k]["chain_chi"] = chain_chi[k]
     exact = rungs["exact_threshold"].chi

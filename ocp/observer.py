@@ -25,7 +25,7 @@ __all__ = ["ObserverDesign", "design_observer", "measurement_matrices", "error_m
            "paper_chi_bound", "stability_threshold", "distributed_limit", "ObserverDesignError",
            "simulate_distributed", "local_rules_similarity_residual", "weighted_error_pencil",
            "consensus_basis", "leader_error_dynamics", "coupling_direction", "choose_chi",
-           "amplitude_range", "DistributedRun", "distributed_run", "certified_rerun"]
+           "amplitude_range", "max_inverse_eigenvalue", "DistributedRun", "distributed_run", "certified_rerun"]
 
 
 class ObserverDesignError(NumericalFailure):
@@ -549,6 +549,11 @@ def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_l
         in_u2 = bool(abs(coeff) > p0 * np.sqrt(problem.n) / np.linalg.norm(problem.x_star))
     return {"coefficient": coeff, "in_U2": in_u2, "offset": c0, "gradient": y2,
             "relative_accuracy": rel_acc}
+
+
+def max_inverse_eigenvalue(T_list):
+    """max_j lambda_max(T_j^{-1}): chi times this is the effective coupling gain of (10)."""
+    return max(np.linalg.eigvalsh(np.linalg.inv(T)).max() for T in T_list)
 
 
 def choose_chi(spec, bound, threshold, single_leader):

@@ -7,6 +7,7 @@ import numpy as np
 
 from ocp.leader_selection import OBJECTIVES, leader_objective, search_leaders
 from ocp.model import PatternProblem
+from ocp.observer import max_inverse_eigenvalue
 
 from .results import write_json_atomic, write_text_atomic
 
@@ -42,17 +43,16 @@ def run_value(sc, leaders, objective):
     ob = run.observer
     if ob is None or ob.design is None or not ob.observer.exact_threshold:
         return None
-    return float(ob.observer.exact_threshold
-                 * np.linalg.eigvalsh(np.linalg.inv(ob.design.T)).max())
+    return float(ob.observer.exact_threshold * max_inverse_eigenvalue([ob.design.T]))
 
 
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
                    exhaustive_limit=2000, quiet=False):
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
-    from .studies import _client
+    from .studies import dask_client
     if objective not in OBJECTIVES:
         raise ValueError(objective)
-    client, cluster = _client(scheduler, workers)
+    client, cluster = dask_client(scheduler, workers)
     calls = [0]
     try:
         problem = client.scatter(sc.problem, broadcast=True)

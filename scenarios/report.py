@@ -407,22 +407,18 @@ def study_figures(study, rows):
             x, y = np.array(pts, dtype=float).T
             fig, ax = plt.subplots(figsize=(4.2, 3.0))
             others = [k for k in study.grid if k != key]
-            if others:   # one line per combination of the other keys
-                groups = {}
-                for r in rows:
-                    if _numeric(r.get(field)):
-                        groups.setdefault(tuple(r[k] for k in others), []).append((r[key], r[field]))
-                for g, pg in groups.items():
-                    pg.sort()
-                    gx, gy = np.array(pg, dtype=float).T
-                    ax.plot(gx, gy, "o-", ms=3, lw=1,
-                            label=", ".join(f"{k}={v}" for k, v in zip(others, g)))
-                if len(groups) <= 8:
-                    ax.legend(fontsize=6)
-            else:
-                order = np.argsort(x)
-                ax.plot(x[order], y[order], "o-", ms=3, lw=1)
-            for axis, vals, setter in ((ax.xaxis, x, ax.set_xscale), (ax.yaxis, y, ax.set_yscale)):
+            groups = {}   # one line per combination of the other keys (one line if none)
+            for r in rows:
+                if _numeric(r.get(field)):
+                    groups.setdefault(tuple(r[k] for k in others), []).append((r[key], r[field]))
+            for g, pg in groups.items():
+                pg.sort()
+                gx, gy = np.array(pg, dtype=float).T
+                ax.plot(gx, gy, "o-", ms=3, lw=1,
+                        label=", ".join(f"{k}={v}" for k, v in zip(others, g)))
+            if others and len(groups) <= 8:
+                ax.legend(fontsize=6)
+            for vals, setter in ((x, ax.set_xscale), (y, ax.set_yscale)):
                 if np.all(vals > 0) and vals.max() / vals.min() > 100:
                     setter("log")
             ax.set_xlabel(key)

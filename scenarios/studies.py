@@ -226,7 +226,9 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def _client(scheduler, workers):
+def dask_client(scheduler, workers):
+    """(client, cluster): connected to ``scheduler``, else on a new LocalCluster of ``workers``
+    process workers (one thread each, BLAS pinned); cluster is None for a given scheduler."""
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="20s"), None
@@ -239,7 +241,7 @@ def _client(scheduler, workers):
     return Client(cluster), cluster
 
 
-def _manifest(out, study):
+def _manifest(study):
     return {"study": study.name, "fingerprint": study.fingerprint, "base": study.base,
             "sections": list(study.sections), "grid": study.grid,
             "points": {p.name: p.values for p in study.points}}
@@ -284,7 +286,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     done = _finished(out, study)
-    write_json_atomic(out / "study.json", _manifest(out, study))
+    write_json_atomic(out / "study.json", _manifest(study))
     rows = {name: o["row"] for name, o in done.items() if o.get("row")}
     todo = [p for p in study.points if p.name not in rows]
     skipped = len(study.points) - len(todo)
@@ -296,7 +298,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False):
     interrupted = False
     if todo:
         from dask.distributed import as_completed
-        client, cluster = _client(scheduler, workers)
+        client, cluster = dask_client(scheduler, workers)
         try:
             futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
                                      key=f"{study.name}-{study.fingerprint}-{p.name}",

@@ -11,11 +11,10 @@
 SCENARIO = "paper_3x3"   # the one value to change: any bundled scenario with two or more leaders
 
 # %%
-import numpy as np
-
 from lmi.chi import closed_form_fixed_T
 from ocp import minimal_psd_riccati
-from ocp.observer import design_observer, paper_chi_bound, stability_threshold
+from ocp.observer import (design_observer, max_inverse_eigenvalue, paper_chi_bound,
+                          stability_threshold)
 from scenarios import load_scenario
 
 
@@ -23,7 +22,7 @@ def lesson(scenario=SCENARIO):
     pr = load_scenario(scenario).problem
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
     des = design_observer(pr, ric.P)
-    scale = float(np.linalg.eigvalsh(np.linalg.inv(des.T)).max())
+    scale = float(max_inverse_eigenvalue([des.T]))
     rungs = {"bound (16)": paper_chi_bound(des),
              "exact condition (14), paper's T": closed_form_fixed_T(des, pr.N)[0],
              "true threshold of W(chi)": stability_threshold(pr, des)["threshold"]}
