@@ -28,12 +28,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from lmi.barrier import BarrierError, codesign_barrier
-from ocp.linalg import spectral_abscissa
+from ocp.linalg import abscissa_with_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-__all__ = ["ChiResult", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
+__all__ = ["ChiResult", "ConsensusLMI", "Definiteness", "direct_definiteness", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
            "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
 
@@ -102,45 +102,164 @@ def closed_form_fixed_T(design, N):
     return float(np.linalg.eigvalsh(_sym(d[:, None] * S * d[None, :])).max() / 2), top
 
 
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True)
+class Definiteness:
+    """How far one LMI block is from losing its sign, against what rounding could do to it.
+
+    ``margin`` is the extreme eigenvalue with the required sign (> 0: definite), ``norm`` the
+    norm of the matrix whose eigenvalues were taken and ``level`` the rounding level in the
+    same coordinates: the sign is trusted only when ``margin > level``. ``basis`` says in
+    which coordinates the eigenvalues were taken.
+    """
+
+    margin: float
+    norm: float
+    level: float
+    dim: int
+    basis: str = "original"
+
+    @property
+    def relative(self):
+        return self.margin / self.norm
+
+    @property
+    def decided(self):
+        return self.margin > self.level or self.margin < -self.level
+
+
+def direct_definiteness(M, sign, basis="original"):
+    """Extreme eigenvalue of ``M`` against 50 n eps ||M|| (a backward-stable eigvalsh is exact
+    for a matrix within about n eps ||M|| of M)."""
+    ev = np.linalg.eigvalsh(_sym(M))
+    nrm = max(float(np.abs(ev).max()), 1e-300)
+    extreme = float(ev.min() if sign > 0 else -ev.max())
+    return Definiteness(extreme, nrm, 50 * len(ev) * _EPS * nrm, len(ev), basis)
+
+
+def power_of_two(x):
+    """The power of two nearest to x > 0 (a scaling by it is exact in floating point)."""
+    return float(2.0 ** np.round(np.log2(x)))
+
+
+@dataclass(frozen=True)
+class ConsensusLMI:
+    """The LMI ``base - 2 c (L_1 (x) I_N) < 0``, decided in the consensus basis.
+
+    With U = [U_c, U_r] (:func:`consensus_basis`), U_c spanning the kernel 1_m (x) R^N of
+    the coupling, the congruence U^T (.) U gives ``[[B_cc, B_cr], [B_rc, B_rr - 2 c D]]``,
+    D = diag(mu) (x) I. By Sylvester's law of inertia the LMI holds iff B_cc < 0 and
+    ``2 c I - D^{-1/2} S D^{-1/2} > 0``, S = B_rr - B_rc B_cc^{-1} B_cr. Both are O(1)
+    relative to their own norms, while the matrix itself has norm ~ 2 c mu_max: for
+    chi ~ 1e14 its eigenvalues near B_cc (~ 1/m) lie below the rounding level of that
+    norm and cannot be decided directly (measured on the 7 x 7 grids). Each level
+    bounds the rounding of the terms that formed the reduced matrix, and the coupling's
+    departure from an exact kernel (|L_1 1|, zero for integer weights) is added to it.
+    The unreduced test is sound too and decides where c is moderate.
+    """
+
+    base: np.ndarray
+    L1: np.ndarray
+    N: int
+    c: float
+
+    def definiteness(self, sign=-1):
+        """The better (margin over level) of :meth:`reduced` and :meth:`direct`: both are
+        sound, and where c is small the reduction's terms (B_rc B_cc^-1 B_cr) can cost it
+        more than the direct test's norm does (a path of 6, measured)."""
+        if sign != -1:
+            raise ValueError("ConsensusLMI states a negative definite condition")
+        return max(self.reduced(), self.direct(), key=lambda d: d.margin / d.level)
+
+    def reduced(self):
+        """The test in the consensus basis (see the class docstring)."""
+        Uc, Ur, mu = consensus_basis(self.L1, self.N)
+        base = _sym(self.base)
+        nb = float(np.linalg.norm(base, "fro"))
+        Bcc, Bcr, Brr = Uc.T @ base @ Uc, Uc.T @ base @ Ur, Ur.T @ base @ Ur
+        cc = direct_definiteness(Bcc, -1, "consensus block")
+        # B_cc is formed from base: its rounding is relative to ||base||, not to ||B_cc||
+        cc = Definiteness(cc.margin, cc.norm, 50 * cc.dim * _EPS * nb, cc.dim, cc.basis)
+        if not cc.margin > cc.level:
+            return cc
+        S = Brr - Bcr.T @ np.linalg.solve(Bcc, Bcr)
+        dh = np.kron(mu, np.ones(self.N)) ** -0.5
+        R = 2 * self.c * np.eye(S.shape[0]) - dh[:, None] * S * dh[None, :]
+        rr = direct_definiteness(R, +1, "consensus complement, scaled by D^-1/2")
+        kernel_res = float(np.abs(self.L1 @ np.ones(self.L1.shape[0])).max())
+        inv_cc = 1.0 / cc.margin
+        terms = (nb + np.linalg.norm(Bcr, "fro") ** 2 * inv_cc) * dh.max() ** 2 + 2 * self.c
+        coupling = 2 * self.c * kernel_res * (1 + np.linalg.norm(Bcr, "fro") * inv_cc) \
+            * dh.max() ** 2
+        level = max(rr.level, 50 * rr.dim * _EPS * terms + coupling)
+        return Definiteness(rr.margin, rr.norm, level, rr.dim, rr.basis)
+
+    def direct(self):
+        """The unreduced test of the same matrix (decides when c is moderate)."""
+        return direct_definiteness(self.base - 2 * self.c * np.kron(self.L1, np.eye(self.N)), -1)
+
+
+def _block_definiteness(B, sign):
+    return B.definiteness(sign) if hasattr(B, "definiteness") else direct_definiteness(B, sign)
+
+
+def _hurwitz_check(W, checks):
+    """The spectral abscissa of W^(chi), and whether double precision can decide its sign.
+
+    An abscissa within the rounding level of :func:`ocp.linalg.abscissa_with_level` (chi ~
+    1e14 on the 7 x 7 grids makes ||W|| ~ 1e17) does not decide stability. Returns
+    (abscissa, decided).
+    """
+    a, level = abscissa_with_level(W)
+    checks["error_spectral_abscissa"] = a
+    checks["error_abscissa_rounding_level"] = level
+    return a, abs(a) > level
+
+
 def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng_seed=0):
     """Independent verification of a chi certificate.
 
-    ``lmi_matrix`` is the LMI's matrix rebuilt in numpy from the returned
-    point; ``sign`` is +1 (must be positive definite) or -1 (negative
-    definite). Checks: (1) its extreme eigenvalue has the required sign with a
-    margin of 1e-9 relative to its norm; (2) W^(chi) built from the T_j is
-    Hurwitz; (3) a simulation of the error system from a seeded random e(0)
-    decays by 1e-3 over 20 / rate. The eigenvalue margin is 50 n eps ||M||, the
-    level below which rounding could flip the sign.
+    ``lmi_matrix`` is the LMI's matrix rebuilt in numpy from the returned point: an array,
+    a :class:`ConsensusLMI`, or a tuple of them (a block-diagonal LMI, each block judged
+    against its own norm); ``sign`` is +1 (must be positive definite) or -1 (negative
+    definite). Checks: (1) the extreme eigenvalue of every block has the required sign
+    above its rounding level (:class:`Definiteness`); (2) W^(chi) built from the T_j is
+    Hurwitz; (3) a simulation of the error system from a seeded random e(0) decays by
+    1e-3 over 20 / rate. The LMI is a Lyapunov inequality for W^(chi), so (1) alone
+    implies (2): when the eigenvalues of W^(chi) are below the rounding level of its norm
+    (:func:`_hurwitz_check`), (2) and (3) cannot be carried out in double precision, the
+    certificate rests on (1) and the reason says so; an abscissa decidedly >= 0 rejects.
     """
     checks = {}
-    # a tuple of matrices is a block-diagonal LMI: each block is judged against its own norm
     blocks = lmi_matrix if isinstance(lmi_matrix, (tuple, list)) else (lmi_matrix,)
-    worst = None
-    for B in blocks:
-        M = _sym(B)
-        ev = np.linalg.eigvalsh(M)
-        nrm = max(np.abs(ev).max(), 1e-300)
-        extreme = ev.min() if sign > 0 else -ev.max()
-        rel = extreme / nrm
-        if worst is None or rel < worst[0]:
-            worst = (rel, extreme, nrm, M.shape[0])
-    rel, extreme, nrm, dim = worst
+    worst = min((_block_definiteness(B, sign) for B in blocks), key=lambda d: d.margin / d.level)
+    rel = worst.relative
     checks["lmi_extreme_eigenvalue_relative"] = float(rel)
+    checks["lmi_rounding_level_relative"] = float(worst.level / worst.norm)
+    checks["lmi_basis"] = worst.basis
     W = error_matrix(problem, design, chi, T_list)
-    a = spectral_abscissa(W)
-    checks["error_spectral_abscissa"] = a
-    level = 50 * dim * np.finfo(float).eps
-    if extreme <= level * nrm:   # the sign must stand above the rounding level
+    a, decided = _hurwitz_check(W, checks)
+    level = worst.level / worst.norm
+    where = "" if worst.basis == "original" else f" (in the {worst.basis})"
+    if worst.margin <= worst.level:   # the sign must stand above the rounding level
         kind = "positive" if sign > 0 else "negative"
-        if extreme > -level * nrm:
-            return False, (f"LMI margin {rel:.1e} of its norm ({extreme:.2e} of {nrm:.2e}) is "
-                           f"within the rounding level {level:.1e}: {kind} definiteness cannot be "
-                           "decided in double precision"), checks
+        if worst.margin > -worst.level:
+            return False, (f"LMI margin {rel:.1e} of its norm ({worst.margin:.2e} of "
+                           f"{worst.norm:.2e}){where} is within the rounding level {level:.1e}: "
+                           f"{kind} definiteness cannot be decided in double precision"), checks
         return False, f"LMI matrix not {kind} definite at the " \
-                      f"returned point (extreme eigenvalue {extreme:.2e}, norm {nrm:.2e})", checks
-    if a >= 0:
+                      f"returned point{where} (extreme eigenvalue {worst.margin:.2e}, norm " \
+                      f"{worst.norm:.2e})", checks
+    if decided and a >= 0:
         return False, f"W(chi) not Hurwitz (spectral abscissa {a:.2e})", checks
+    if not decided:
+        checks["hurwitz"] = "by the LMI's Lyapunov inequality"
+        return True, (f"LMI eigenvalues{where} above their rounding level; W(chi)'s spectral "
+                      f"abscissa ({a:.1e}) is within its rounding level "
+                      f"{checks['error_abscissa_rounding_level']:.1e}, so Hurwitz rests on the "
+                      "LMI's Lyapunov inequality and no simulation is run"), checks
     T = t_sim or 20.0 / (-a)
     e0 = np.random.default_rng(rng_seed).normal(size=W.shape[0])
     w, V = np.linalg.eig(W)
@@ -186,9 +305,9 @@ def certified_closed_form_fixed_T(problem, design):
     """
     t0 = time.perf_counter()
     chi_star = closed_form_fixed_T(design, problem.N)[0]
-    Lt = np.kron(design.L1, np.eye(problem.N))
     c, ok, why, checks = _certify_ladder(problem, design, "closed_form_fixed_T", chi_star, None,
-                                         lambda c: design.Phi - 2 * c * Lt, -1)
+                                         lambda c: ConsensusLMI(design.Phi, design.L1,
+                                                                problem.N, c), -1)
     return ChiResult("closed_form_fixed_T", c, [design.T] * problem.m,
                      c / np.linalg.eigvalsh(design.T).min(), ok, why, "closed form",
                      time.perf_counter() - t0, checks)
@@ -284,7 +403,15 @@ def lmi_schur(problem, design, solver="auto"):
     if st != cp.OPTIMAL or chi.value is None:
         return ChiResult("lmi_schur", None, T_list, None, False, f"solver status {st}", str(st), secs,
                          solver=solver)
-    build = lambda c: np.block([[np.eye(N), -X], [-X.T, 2 * c * l2 * np.eye(m * N) - design.Phi]])  # noqa: E731
+
+    def build(c):
+        # congruence by blkdiag(I, sigma I), sigma a power of two near (2 c l2)^-1/2: exact in
+        # floating point, so this is the LMI's own matrix with its entries O(1) (unscaled,
+        # its norm ~ 2 c l2 ~ 1e14 buries the margin on the 7 x 7 grids)
+        sg = power_of_two((2 * c * l2) ** -0.5)
+        return np.block([[np.eye(N), -sg * X],
+                         [-sg * X.T, sg * sg * (2 * c * l2) * np.eye(m * N) - sg * sg * design.Phi]])
+
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_schur", float(chi.value), None,
                                          build, +1)
     return ChiResult("lmi_schur", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
@@ -323,7 +450,7 @@ def lmi_fixed_T(problem, design, solver="auto"):
     if st != cp.OPTIMAL or chi.value is None:
         return ChiResult("lmi_fixed_T", None, T_list, None, False, f"solver status {st}", str(st), secs,
                          solver=solver)
-    build = lambda c: design.Phi - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
+    build = lambda c: ConsensusLMI(design.Phi, design.L1, N, c)  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_fixed_T", float(chi.value), None,
                                          build, -1)
     return ChiResult("lmi_fixed_T", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
@@ -454,12 +581,11 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
         P = Tb + np.kron(np.ones((m, m)), Y)
         Dk = error_matrix(problem, design, 0.0)           # W0 = blkdiag(Abar - F_j C_j) + K
         base = P @ Dk + Dk.T @ P
-        Lt = np.kron(design.L1, np.eye(N))
-        build = lambda c: (base - 2 * c * Lt, -P)  # noqa: E731  (two blocks, each its own norm)
+        build = lambda c: (ConsensusLMI(base, design.L1, N, c), -P)  # noqa: E731  (two blocks)
     else:
         Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
         base = Lnum + Tb @ Kc + Kc.T @ Tb
-        build = lambda c: base - 2 * c * np.kron(design.L1, np.eye(N))  # noqa: E731
+        build = lambda c: ConsensusLMI(base, design.L1, N, c)  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, key, chi_value, T_list, build, -1)
     if Y is not None:
         checks["consensus_term_norm_relative"] = float(np.linalg.norm(Y, 2)

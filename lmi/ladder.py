@@ -55,7 +55,7 @@ class LadderSettings:
     codesign_solver: str = "barrier"
     #: time budget of each co-design by the barrier method, in seconds (its strictly
     #: feasible iterate is then certified or not, and the reason says it was stopped)
-    codesign_seconds: float = 120.0
+    codesign_seconds: float = 30.0
     #: solver of the one-variable LMIs (Schur, fixed T): "auto" (CVXOPT when installed, by
     #: structure), "cvxopt" or "clarabel"
     lmi_solver: str = "auto"

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import InputError, NotObservableError, NumericalFailure
-from .linalg import spectral_abscissa, unobservable_subspace
+from .linalg import abscissa_with_level, spectral_abscissa, unobservable_subspace
 from .simulation import MODAL_COND_LIMIT
 from .settings import DEFAULTS
 
@@ -651,10 +651,20 @@ def certified_rerun(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, 
     The simulation is modal (exact at any t), so a chi just above its threshold, with a
     slow error mode, is followed until it settles (40 / slowest rate, at most ``RERUN_CAP``)
     rather than cut at a plotting horizon. Converges means: errors down to 1e-8 of their
-    start and the limit within 1e-6.
+    start and the limit within 1e-6. ``converges`` is None (not simulated) when the spectral
+    abscissa of W^(chi) is within the rounding level 50 n eps ||W||_1 of its eigenvalues: at
+    chi ~ 1e14 (the 7 x 7 grids) double precision cannot tell its sign, let alone follow
+    the loop; the chi is then certified by its LMI alone.
     """
+    W = error_matrix(problem, design, chi, T_list)
+    a, level = abscissa_with_level(W)
+    if abs(a) <= level:
+        return {"converges": None, "abscissa": a, "abscissa_rounding_level": level,
+                "reason": (f"not simulated: the spectral abscissa of W(chi) ({a:.1e}) is within "
+                           f"the rounding level {level:.1e} of its eigenvalues, so double "
+                           "precision cannot follow the loop at this chi")}
     run = distributed_run(problem, design, psi1_hat, slowest_rate, chi, xbar0, xhat0, p0,
-                          T_list, n_points=3, cap=RERUN_CAP)
+                          T_list, n_points=3, cap=RERUN_CAP, abscissa=a)
     if not run.hurwitz:
         return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run.abscissa:.3e})"}
     e, gap = run.errors, run.relative_gap

@@ -40,6 +40,11 @@ class HorizonSpec:
     #: finest collocation mesh of a ladder (solved by the Riccati recursion, linear in the
     #: intervals); longer horizons get coarser ladders
     collocation_max_intervals: int = 800
+    #: largest set-up work K^2 N (N + m) of uniform shooting given to a CasADi plugin whose
+    #: conic interface takes the stage structure (HPIPM, fatrop): that interface assembles
+    #: its stage blocks one at a time into a growing sparse matrix, so its set-up grows as
+    #: K^2 while the solve grows as K (docs/limitations.md); above it the row says so
+    casadi_setup_limit: float = 4e8
 
 
 @dataclass(frozen=True)
@@ -263,13 +268,27 @@ def _reference_entry(pr, P, x0, Tf):
             "note": ref.note, "seconds": time.perf_counter() - t0}
 
 
-def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress):
+#: CasADi plugins whose set-up assembles the stage blocks one by one (quadratic in the stages).
+STAGE_ASSEMBLY_SOLVERS = ("hpipm", "fatrop")
+
+
+def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress,
+                      setup_limit=HorizonSpec.casadi_setup_limit):
     """Uniform multiple shooting by every solver asked for; returns their results by solver."""
     base_results = {}
+    pr = fh.problem
+    work = float(K0) ** 2 * pr.N * (pr.N + pr.m)
     for s in solvers:
         if s not in have:
             rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s,
                                          "failed: plugin not available", None, J_T, 0.0))
+            continue
+        if s in STAGE_ASSEMBLY_SOLVERS and work > setup_limit:
+            rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s, (
+                f"not run: set-up work K^2 N (N + m) = {work:.2g} exceeds [horizons] "
+                f"casadi_setup_limit = {setup_limit:.2g} (CasADi's {s} interface assembles its "
+                "stage blocks one at a time, so its set-up grows as K^2; raise the limit to "
+                "run it)"), None, J_T, 0.0))
             continue
         r, secs = _timed_solve(fh, MultipleShooting(K0), s, progress)
         base_results[s] = r
@@ -403,7 +422,8 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
                       "riccati_ode_cost": J_T})
         fh = FiniteHorizonOCP(pr, x0, Tf)
         K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
-        base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress)
+        base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress,
+                                         spec.casadi_setup_limit)
         r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
         shooting_needed.append(needed)
         if r.success:

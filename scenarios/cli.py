@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -99,6 +100,9 @@ def _format_ladder(c):
             L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
                      f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")
     for k, rr in c.rerun.items():
+        if rr["converges"] is None:
+            L.append(f"  distributed loop with the certified {k} chi {rr['reason']}")
+            continue
         L.append(f"  distributed loop re-run with the certified {k} chi: "
                  + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
                     f"{_fmt(rr['relative_gap'], '.1e')})" if rr["converges"]
@@ -110,8 +114,11 @@ def _format_horizons(fh):
     opt = fh.optimality
     if opt.status != "ok":
         return [f"finite horizon: not applicable: {opt.reason}"]
+    not_run = sum(1 for r in fh.rows if r.status.startswith("not run"))
     L = [f"finite horizon: {len(fh.rows)} transcription rows, "
-         f"{sum(1 for r in fh.rows if r.status == 'solved')} solved; J_inf = {opt.cost_infinite:.10g}, "
+         f"{sum(1 for r in fh.rows if r.status == 'solved')} solved"
+         + (f", {not_run} not run (see their status)" if not_run else "")
+         + f"; J_inf = {opt.cost_infinite:.10g}, "
          f"|J_inf - J_T|/J_inf at the largest T_f = {opt.max_gap_largest_Tf:.1e}; "
          f"J_T increasing: {_fmt(opt.J_T_increasing)}"]
     for r in opt.shooting_intervals_needed:
@@ -185,7 +192,17 @@ def cmd_run(args):
     if unknown:
         raise ScenarioError(args.scenario, "--sections",
                             f"unknown section {sorted(unknown)[0]!r}; expected {', '.join(SECTIONS)}")
-    run = run_scenario(sc, sections=sections, progress=_progress(args.quiet))
+    client = cluster = None
+    both = "finite_horizon" in sections and bool({"observer", "chi"} & set(sections))
+    if both and not args.serial and (args.scheduler or (os.cpu_count() or 1) >= 2):
+        from .cluster import dask_client
+        client, cluster = dask_client(args.scheduler, 1)
+    try:
+        run = run_scenario(sc, sections=sections, progress=_progress(args.quiet), client=client)
+    finally:
+        if client is not None:
+            from .cluster import close_client
+            close_client(client, cluster)
     # build everything in a staging folder, then move it into place
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
@@ -317,6 +334,11 @@ def build_parser():
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
     r.add_argument("--no-report", action="store_true", help="write results.json only")
+    r.add_argument("--serial", action="store_true",
+                   help="run every section in this process (default with two or more cores: "
+                        "the finite-horizon section runs on a local Dask worker meanwhile)")
+    r.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
+                                       "for the finite-horizon section")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")
     f.add_argument("scenario", help="path to a TOML file or a bundled scenario name")

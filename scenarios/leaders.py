@@ -49,7 +49,7 @@ def run_value(sc, leaders, objective):
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
                    exhaustive_limit=2000, quiet=False):
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
-    from .studies import dask_client
+    from .cluster import dask_client
     if objective not in OBJECTIVES:
         raise ValueError(objective)
     client, cluster = dask_client(scheduler, workers)

@@ -29,7 +29,7 @@ SCHEMA = {
     "initial": {"x0", "z0", "seed", "low", "high"},
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
-                 "refine", "collocation_max_intervals"},
+                 "refine", "collocation_max_intervals", "casadi_setup_limit"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
             "lmi_solver", "chain", "chain_max_size", "chain_seconds"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
@@ -350,7 +350,9 @@ def _parse_horizons(rd, ht):
         refine = tuple(rv)
     cmax = rd.integer(ht, "horizons", "collocation_max_intervals",
                       default=hdef.collocation_max_intervals, minimum=2)
-    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax)
+    setup = rd.number(ht, "horizons", "casadi_setup_limit", default=hdef.casadi_setup_limit,
+                      positive=True)
+    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax, setup)
 
 
 def _parse_lmi(rd, lt):

@@ -1,6 +1,15 @@
-"""The runner: orders the analysis sections of a scenario into one :class:`RunResult`."""
+"""The runner: orders the analysis sections of a scenario into one :class:`RunResult`.
 
+The finite-horizon section needs only the core section, and the observer and chi
+sections need nothing of it: given a Dask client, the runner submits it to a worker as
+soon as the core section is done and runs the observer and chi sections meanwhile. The
+records are the same either way (up to the rounding of the BLAS thread count).
+"""
+
+import contextlib
 import time
+
+from threadpoolctl import threadpool_limits
 
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import chi_section, core_section, finite_horizon_section, observer_section
@@ -12,34 +21,58 @@ def _quiet(_msg):
     pass
 
 
-def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True):
+def _timed_section(fn, *args):
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t0
+
+
+def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=None):
     """Run the requested sections of a scenario (``core`` always runs first).
 
     The chi ladder needs the observer's design, so ``chi`` runs the observer section
     too; its records are then part of the result.
 
+    Parameters
+    ----------
+    client : dask.distributed.Client, optional
+        Runs the finite-horizon section on one of its workers, concurrently with the
+        observer and chi sections (only when both kinds are requested).
+
     Returns
     -------
     RunResult
-        ``seconds`` holds each section's wall time.
+        ``seconds`` holds each section's wall time (the worker's, for a section run there).
     """
     t_start = time.perf_counter()
     seconds = {}
 
-    def timed(name, fn):
-        t0 = time.perf_counter()
-        out = fn()
-        seconds[name] = time.perf_counter() - t0
+    def timed(name, fn, *args):
+        out, seconds[name] = _timed_section(fn, *args)
         return out
 
-    core = timed("core", lambda: core_section(sc, progress))
+    core = timed("core", core_section, sc, progress)
     observer = chi = fh = None
-    if "observer" in sections or "chi" in sections:
-        observer = timed("observer", lambda: observer_section(sc, core, progress))
-    if "chi" in sections:
-        chi = timed("chi", lambda: chi_section(sc, core, observer, progress))
-    if "finite_horizon" in sections:
-        fh = timed("finite_horizon", lambda: finite_horizon_section(sc, core, progress, refine))
+    want_fh = "finite_horizon" in sections
+    want_obs = "observer" in sections or "chi" in sections
+    future, limits = None, contextlib.nullcontext()
+    if want_fh and want_obs and client is not None:
+        progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
+        future = client.submit(_timed_section, finite_horizon_section, sc, core, _quiet, refine,
+                               pure=False)
+        # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
+        # and on two cores three of them made the observer section 2.3x slower (measured)
+        limits = threadpool_limits(1)
+    with limits:
+        if want_obs:
+            observer = timed("observer", observer_section, sc, core, progress)
+        if "chi" in sections:
+            chi = timed("chi", chi_section, sc, core, observer, progress)
+    if future is not None:
+        progress("waiting for the finite-horizon section")
+        fh, seconds["finite_horizon"] = future.result()
+    elif want_fh:
+        fh = timed("finite_horizon", finite_horizon_section, sc, core, progress, refine)
     return RunResult(sc.name, sc.path, sc.description, core,
                      observer if "observer" in sections else None, chi, fh, seconds,
                      time.perf_counter() - t_start)

@@ -20,13 +20,13 @@ import io
 import itertools
 import json
 import math
-import os
 import sys
 import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .cluster import dask_client
 from .loader import ScenarioError, parse_scenario, resolve_scenario
 from .records import SECTIONS, run_to_dict
 from .results import to_jsonable, write_json_atomic, write_text_atomic
@@ -224,21 +224,6 @@ class _Progress:
     def close(self):
         if not self.quiet and self.tty:
             print(file=sys.stderr)
-
-
-def dask_client(scheduler, workers):
-    """(client, cluster): connected to ``scheduler``, else on a new LocalCluster of ``workers``
-    process workers (one thread each, BLAS pinned); cluster is None for a given scheduler."""
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        return Client(scheduler, timeout="20s"), None
-    import logging
-    env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    env["MPLBACKEND"] = "Agg"
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR, env=env)
-    return Client(cluster), cluster
 
 
 def _manifest(study):

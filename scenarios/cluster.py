@@ -1,0 +1,31 @@
+"""Dask clients for the workbench: a local cluster by default, or an existing scheduler."""
+
+import logging
+import os
+
+__all__ = ["dask_client", "close_client"]
+
+#: BLAS and OpenMP pinned to one thread in every local worker: the workers are the
+#: parallelism, and a shared machine's cores are not oversubscribed.
+_PINNED = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def dask_client(scheduler=None, workers=None):
+    """(client, cluster): connected to ``scheduler``, else on a new LocalCluster of ``workers``
+    process workers (one thread each, BLAS pinned); cluster is None for a given scheduler."""
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout="20s"), None
+    env = {k: "1" for k in _PINNED}
+    env["MPLBACKEND"] = "Agg"
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR, env=env)
+    return Client(cluster), cluster
+
+
+def close_client(client, cluster):
+    """Close what :func:`dask_client` opened (a given scheduler is left running)."""
+    client.close()
+    if cluster is not None:
+        cluster.close()
