@@ -34,11 +34,16 @@ def run_times(doc):
     rows = doc["rows"]
     secs = sorted({k for r in rows for k in r["seconds"]},
                   key=["core", "observer", "chi", "finite_horizon"].index)
-    out = [_stamp(doc["meta"]), "", "| scenario | " + " | ".join(secs) + " | total |",
-           "|---|" + "---|" * (len(secs) + 1)]
+    out = [_stamp(doc["meta"]), "", "| scenario | mode | " + " | ".join(secs)
+           + " | wall | wall / serial |", "|---|---|" + "---|" * (len(secs) + 2)]
+    serial = {r["scenario"]: r["total"] for r in rows if r.get("mode", "serial") == "serial"}
     for r in rows:
-        out.append(f"| {r['scenario']} | " + " | ".join(f"{r['seconds'].get(k, 0):.1f}" for k in secs)
-                   + f" | {r['total']:.1f} |")
+        ratio = r["total"] / serial[r["scenario"]] if r["scenario"] in serial else None
+        out.append(f"| {r['scenario']} | {r.get('mode', 'serial')} | "
+                   + " | ".join(f"{r['seconds'].get(k, 0):.1f}" for k in secs)
+                   + f" | {r['total']:.1f} | " + ("–" if ratio is None else f"{ratio:.2f}") + " |")
+    out += ["", "In the `dask` rows the finite-horizon seconds are the worker's, spent while the "
+                "observer and chi sections ran."]
     return "\n".join(out)
 
 

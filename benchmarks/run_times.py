@@ -1,9 +1,14 @@
 """Benchmark: wall time of every section of every bundled scenario, as `run` spends it.
 
 Runs :func:`scenarios.runner.run_scenario` (no report) on each scenario named, BLAS on
-one thread, and prints the seconds of each section and in all; ``--json`` writes them.
+one thread, in two modes side by side: ``serial`` (every section in this process) and
+``dask`` (the finite-horizon section on a one-worker local Dask cluster beside the observer
+and chi sections, as `patternbench run` does on two or more cores; the cluster's start is
+part of the wall). Prints the seconds of each section, the walls and their ratio;
+``--json`` writes them.
 
-    python benchmarks/run_times.py [--scenarios paper_3x3,path_5] [--json out.json]
+    python benchmarks/run_times.py [--scenarios paper_3x3,path_5] [--modes serial,dask]
+                                   [--json out.json]
 """
 
 import argparse
@@ -16,28 +21,54 @@ from datetime import date
 from threadpoolctl import threadpool_limits
 
 from scenarios import bundled_scenarios, load_scenario
+from scenarios.cluster import close_client, dask_client
 from scenarios.runner import run_scenario
+
+MODES = ("serial", "dask")
+
+
+def _timed_run(name, mode):
+    sc = load_scenario(name)
+    t0 = time.perf_counter()
+    if mode == "serial":
+        run = run_scenario(sc)
+    else:
+        client, cluster = dask_client(None, 1)
+        try:
+            run = run_scenario(sc, client=client)
+        finally:
+            close_client(client, cluster)
+    return run, time.perf_counter() - t0
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", default=",".join(bundled_scenarios()))
+    ap.add_argument("--modes", default=",".join(MODES), help="serial, dask or both")
     ap.add_argument("--json", help="write the rows to this file")
     args = ap.parse_args()
+    modes = args.modes.split(",")
+    if set(modes) - set(MODES):
+        ap.error(f"--modes: expected a subset of {', '.join(MODES)}")
     rows = []
     with threadpool_limits(limits=1):
         for name in args.scenarios.split(","):
-            t0 = time.perf_counter()
-            run = run_scenario(load_scenario(name))
-            wall = time.perf_counter() - t0
-            rows.append({"scenario": name, "seconds": run.seconds, "total": wall})
-            print(f"{name:28s} total {wall:8.1f} s   "
-                  + "  ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()), flush=True)
+            walls = {}
+            for mode in modes:
+                run, wall = _timed_run(name, mode)
+                walls[mode] = wall
+                rows.append({"scenario": name, "mode": mode, "seconds": run.seconds,
+                             "total": wall})
+                print(f"{name:28s} {mode:7s} total {wall:8.1f} s   "
+                      + "  ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()), flush=True)
+            if len(walls) == 2:
+                print(f"{name:28s} dask / serial wall: {walls['dask'] / walls['serial']:.2f}")
     if args.json:
         meta = {"date": date.today().isoformat(), "machine": platform.machine(),
                 "cores": os.cpu_count(),
                 "python": platform.python_version(),
-                "command": f"python benchmarks/run_times.py --scenarios {args.scenarios}"}
+                "command": f"python benchmarks/run_times.py --scenarios {args.scenarios} "
+                           f"--modes {args.modes}"}
         with open(args.json, "w") as fh:
             json.dump({"meta": meta, "rows": rows}, fh, indent=1)
 

@@ -155,8 +155,9 @@ class ConsensusLMI:
     relative to their own norms, while the matrix itself has norm ~ 2 c mu_max: for
     chi ~ 1e14 its eigenvalues near B_cc (~ 1/m) lie below the rounding level of that
     norm and cannot be decided directly (measured on the 7 x 7 grids). Each level
-    bounds the rounding of the terms that formed the reduced matrix, and the coupling's
-    departure from an exact kernel (|L_1 1|, zero for integer weights) is added to it.
+    bounds the rounding of the terms that formed the reduced matrix; the coupling's
+    departure from an exact kernel (|L_1 1|, zero for integer weights) and from an exactly
+    diagonal D in the computed basis are added to it.
     The unreduced test is sound too and decides where c is moderate.
     """
 
@@ -193,7 +194,12 @@ class ConsensusLMI:
         terms = (nb + np.linalg.norm(Bcr, "fro") ** 2 * inv_cc) * dh.max() ** 2 + 2 * self.c
         coupling = 2 * self.c * kernel_res * (1 + np.linalg.norm(Bcr, "fro") * inv_cc) \
             * dh.max() ** 2
-        level = max(rr.level, 50 * rr.dim * _EPS * terms + coupling)
+        # U_r^T (L_1 (x) I) U_r is diag(mu) (x) I only up to the rounding of the computed
+        # basis: its off-diagonal part E, times 2 c, is what replacing it by D leaves out
+        _, Vr, mu1 = consensus_basis(self.L1, 1)
+        E = Vr.T @ self.L1 @ Vr - np.diag(mu1)
+        basis = 2 * self.c * float(np.linalg.norm(E, 2)) / float(mu1.min())
+        level = max(rr.level, 50 * rr.dim * _EPS * terms + coupling + basis)
         return Definiteness(rr.margin, rr.norm, level, rr.dim, rr.basis)
 
     def direct(self):

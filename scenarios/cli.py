@@ -196,7 +196,13 @@ def cmd_run(args):
     both = "finite_horizon" in sections and bool({"observer", "chi"} & set(sections))
     if both and not args.serial and (args.scheduler or (os.cpu_count() or 1) >= 2):
         from .cluster import dask_client
-        client, cluster = dask_client(args.scheduler, 1)
+        try:
+            client, cluster = dask_client(args.scheduler, 1)
+        except (OSError, RuntimeError, TimeoutError) as exc:
+            if args.scheduler:   # the user asked for that cluster: say so, write nothing
+                raise ScenarioError(args.scenario, "--scheduler",
+                                    f"cannot reach {args.scheduler}: {exc}") from None
+            _progress(args.quiet)(f"no local Dask worker ({exc}); running every section here")
     try:
         run = run_scenario(sc, sections=sections, progress=_progress(args.quiet), client=client)
     finally:
