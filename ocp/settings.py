@@ -34,8 +34,8 @@ class NumericalSettings:
     semisimple_cond: float = 1e8
     # simulation (ocp.simulation): modal propagation refused above this cond(V)
     modal_cond_limit: float = 1e8
-    # Radau's cap: evaluations per state, and at least this many (stripes_7x7 needs 5.1e4
-    # per state with BLAS on one thread, 5.3e3 with two: its step control is that sensitive)
+    # Radau's cap: evaluations per state, and at least this many (stripes_7x7 has needed
+    # 5.1e4 per state: the count moves with the rounding of the step control's LU factors)
     radau_evaluations_per_state: int = 100000
     radau_min_evaluations: int = 500000
     # longest horizon of a re-run with a certified chi (ocp.observer; modal, exact at any t)
