@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ocp.linalg import eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -170,13 +171,14 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if time_budget is not None and time.perf_counter() - t0 > time_budget:
             reason = f"stopped at the time budget of {time_budget:g} s"
             break
-        link = _link(W0, M, c, covered if covered is not None else start)
+        link, why = _link(W0, M, c, covered if covered is not None else start)
         if link is None and covered is not None and c > covered:
             c = covered   # the guess overshot: build the next link on the covered end itself
-            link = _link(W0, M, c, covered)
+            link, why = _link(W0, M, c, covered)
         if link is None:
-            reason = (f"W(chi) not Hurwitz or no Lyapunov link verified at chi = {c:.6g}"
-                      if covered is None else f"no verified link reaches beyond {covered:.6g}")
+            reason = (f"no Lyapunov link verified at chi = {c:.6g}: {why}"
+                      if covered is None else
+                      f"no verified link reaches beyond {covered:.6g} ({why})")
             break
         a, b, kind = link
         links.append((a, c, b, kind))
@@ -194,14 +196,19 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
 
 
 def _link(W0, M, c, must_cover):
-    """One verified link (a, b, kind) built at chi = c with a <= must_cover, or None."""
+    """One verified link (a, b, kind) built at chi = c with a <= must_cover, or (None, why)."""
     W = W0 - c * M
     w, V = np.linalg.eig(W)
-    if w.real.max() >= 0:
-        return None
+    a_ = float(w.real.max())
+    level = eigenvalue_rounding_level(W)
+    if a_ >= 0 or abs(a_) <= level:
+        return None, (f"W(chi) is {'not Hurwitz' if a_ >= level else 'not decidably Hurwitz'} "
+                      f"there (spectral abscissa {a_:.2e}, rounding level {level:.1e})")
+    why = []
     for kind, P in _candidates(W, V):
         iv = _pencil_interval(P, W, M, c)
         if iv is None:
+            why.append(f"{kind} P: P W + W^T P not negative definite at the centre")
             continue
         lo, hi = iv
         a = max(c - SHRINK * (c - lo), 0.0) if np.isfinite(lo) else 0.0
@@ -209,7 +216,10 @@ def _link(W0, M, c, must_cover):
         if b is None:   # D_P decreasing for ever: verify a finite upper end far out instead
             b = c + 1e3 * max(c, 1.0)
         if a > must_cover:
+            why.append(f"{kind} P: its interval starts at {a:.6g}, above {must_cover:.6g}")
             continue
         if verify_link(P, W0, M, a, b):
-            return a, b, kind
-    return None
+            return (a, b, kind), None
+        why.append(f"{kind} P: its ends [{a:.6g}, {b:.6g}] do not verify above the rounding "
+                   "level")
+    return None, "; ".join(why)

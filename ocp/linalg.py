@@ -133,15 +133,16 @@ def spectral_abscissa(A):
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-def abscissa_with_level(A):
-    """(spectral abscissa of A, the rounding level 50 n eps ||A||_1 of its eigenvalues).
+def eigenvalue_rounding_level(A):
+    """50 n eps ||A||_1: a backward-stable eigensolver returns the eigenvalues of a matrix
+    within about n eps ||A|| of A, so a real part of smaller magnitude has no sign."""
+    return 50 * A.shape[0] * np.finfo(float).eps * float(np.linalg.norm(A, 1))
 
-    A backward-stable eigensolver returns the eigenvalues of a matrix within about
-    n eps ||A|| of A, so an abscissa whose magnitude is below the level does not decide
-    whether A is Hurwitz.
-    """
-    level = 50 * A.shape[0] * np.finfo(float).eps * float(np.linalg.norm(A, 1))
-    return spectral_abscissa(A), level
+
+def abscissa_with_level(A):
+    """(spectral abscissa of A, :func:`eigenvalue_rounding_level` of A): an abscissa whose
+    magnitude is below the level does not decide whether A is Hurwitz."""
+    return spectral_abscissa(A), eigenvalue_rounding_level(A)
 
 
 def is_hurwitz(A, margin=0.0):

@@ -181,6 +181,12 @@ def cmd_check(args):
     return 0 if all(d.holds for d in diag.values()) else 1
 
 
+#: Smallest m(n+m) for which `run` starts a local Dask worker for the finite-horizon section:
+#: the cluster's start costs about 1.5 s (benchmarks/run_times.py: path_5, m(n+m) = 24, 1.4 s
+#: serial against 2.9 s; paper_3x3, 112, 20.2 s against 18.9 s).
+PARALLEL_MIN_SIZE = 100
+
+
 def cmd_run(args):
     from .runner import SECTIONS, run_scenario
     sc = load_scenario(args.scenario)
@@ -194,7 +200,8 @@ def cmd_run(args):
                             f"unknown section {sorted(unknown)[0]!r}; expected {', '.join(SECTIONS)}")
     client = cluster = None
     both = "finite_horizon" in sections and bool({"observer", "chi"} & set(sections))
-    if both and not args.serial and (args.scheduler or (os.cpu_count() or 1) >= 2):
+    big = sc.problem.m * sc.problem.N >= PARALLEL_MIN_SIZE
+    if both and not args.serial and (args.scheduler or ((os.cpu_count() or 1) >= 2 and big)):
         from .cluster import dask_client
         try:
             client, cluster = dask_client(args.scheduler, 1)
@@ -341,8 +348,9 @@ def build_parser():
     r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
     r.add_argument("--no-report", action="store_true", help="write results.json only")
     r.add_argument("--serial", action="store_true",
-                   help="run every section in this process (default with two or more cores: "
-                        "the finite-horizon section runs on a local Dask worker meanwhile)")
+                   help="run every section in this process (default with two or more cores and "
+                        "m(n+m) >= 100: the finite-horizon section runs on a local Dask worker "
+                        "meanwhile)")
     r.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
                                        "for the finite-horizon section")
     r.set_defaults(func=cmd_run)
