@@ -122,3 +122,13 @@ def test_threshold_when_W0_is_marginal():
     assert 0 < th["threshold"] <= 1e-6 * 1e-3    # the absolute floor tol * chi_min
     for c in (1e-6, 1e-2, 1.0):
         assert np.linalg.eigvals(error_matrix(pr, d, c)).real.max() < 0
+
+
+def test_eigenvalue_condition_by_inverse_iteration_matches_full_eigenvectors(rng):
+    import scipy.linalg as sla
+    from ocp.observer import eigenvalue_condition
+    A = rng.normal(size=(30, 30)) + np.triu(rng.normal(size=(30, 30)) * 5, 1)   # non-normal
+    w, vl, vr = sla.eig(A, left=True, right=True)
+    for i in (int(np.argmax(w.real)), int(np.argmin(np.abs(w)))):
+        kappa = 1.0 / abs(vl[:, i].conj() @ vr[:, i])
+        assert eigenvalue_condition(A, w[i]) == pytest.approx(kappa, rel=1e-6)
