@@ -41,7 +41,8 @@ def run_times(doc):
         ratio = r["total"] / serial[r["scenario"]] if r["scenario"] in serial else None
         out.append(f"| {r['scenario']} | {r.get('mode', 'serial')} | "
                    + " | ".join(f"{r['seconds'].get(k, 0):.1f}" for k in secs)
-                   + f" | {r['total']:.1f} | " + ("–" if ratio is None else f"{ratio:.2f}") + " |")
+                   + f" | {r['total']:.1f} | "
+                   + ("–" if ratio is None else f"{ratio:.2f}") + " |")
     out += ["", "In the `dask` rows the finite-horizon seconds are the worker's, spent while the "
                 "observer and chi sections ran."]
     return "\n".join(out)

@@ -33,7 +33,8 @@ from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-__all__ = ["ChiResult", "ConsensusLMI", "Definiteness", "direct_definiteness", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
+__all__ = ["ChiResult", "ConsensusLMI", "Definiteness", "direct_definiteness", "power_of_two",
+           "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
            "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
 
@@ -414,9 +415,10 @@ def lmi_schur(problem, design, solver="auto"):
         # congruence by blkdiag(I, sigma I), sigma a power of two near (2 c l2)^-1/2: exact in
         # floating point, so this is the LMI's own matrix with its entries O(1) (unscaled,
         # its norm ~ 2 c l2 ~ 1e14 buries the margin on the 7 x 7 grids)
-        sg = power_of_two((2 * c * l2) ** -0.5)
+        sg = power_of_two((2 * c * l2) ** -0.5) if c > 0 else 1.0
+        s2 = sg * sg
         return np.block([[np.eye(N), -sg * X],
-                         [-sg * X.T, sg * sg * (2 * c * l2) * np.eye(m * N) - sg * sg * design.Phi]])
+                         [-sg * X.T, s2 * (2 * c * l2) * np.eye(m * N) - s2 * design.Phi]])
 
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_schur", float(chi.value), None,
                                          build, +1)

@@ -7,12 +7,14 @@ on a matrix that is zero up to rounding.
 """
 
 import numpy as np
+import scipy.linalg as sla
 
 from .settings import DEFAULTS
 
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
-           "is_hurwitz", "spectral_abscissa"]
+           "is_hurwitz", "spectral_abscissa", "abscissa_with_level", "eigenvalue_rounding_level",
+           "eigenvalue_condition"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -148,3 +150,24 @@ def abscissa_with_level(A):
 def is_hurwitz(A, margin=0.0):
     """True if every eigenvalue of A has real part < -margin."""
     return spectral_abscissa(A) < -margin
+
+
+def eigenvalue_condition(W, lam, steps=3):
+    """1 / |y^H x| for the unit right and left eigenvectors x, y of W at its eigenvalue lam.
+
+    Both by inverse iteration on one LU factorisation of W - lam I (shifted off lam by
+    eps ||W||, so the factors are finite): a few solves instead of the full eigenvector
+    matrices, which took 2 s per call at n = 1292 (measured in the observer's threshold
+    search). The iterations start from a seeded random vector.
+    """
+    n = W.shape[0]
+    shift = lam + np.finfo(float).eps * np.linalg.norm(W, 1)
+    lu = sla.lu_factor(W.astype(complex) - shift * np.eye(n))
+    x = np.random.default_rng(0).normal(size=n).astype(complex)
+    y = x.copy()
+    for _ in range(steps):
+        x = sla.lu_solve(lu, x)
+        x /= np.linalg.norm(x)
+        y = sla.lu_solve(lu, y, trans=2)     # (W - lam I)^H y = previous y
+        y /= np.linalg.norm(y)
+    return 1.0 / max(abs(np.vdot(y, x)), 1e-300)

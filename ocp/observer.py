@@ -16,7 +16,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import InputError, NotObservableError, NumericalFailure
-from .linalg import abscissa_with_level, spectral_abscissa, unobservable_subspace
+from .linalg import (abscissa_with_level, eigenvalue_condition, spectral_abscissa,
+                     unobservable_subspace)
 from .simulation import MODAL_COND_LIMIT
 from .settings import DEFAULTS
 
@@ -345,27 +346,6 @@ class _AbscissaOracle:
             kappa = eigenvalue_condition(W, w[i])
             noise = 10 * np.finfo(float).eps * np.linalg.norm(W, 2) * kappa
         return a_, noise
-
-
-def eigenvalue_condition(W, lam, steps=3):
-    """1 / |y^H x| for the unit right and left eigenvectors x, y of W at its eigenvalue lam.
-
-    Both by inverse iteration on one LU factorisation of W - lam I (shifted off lam by
-    eps ||W||, so the factors are finite): a few solves instead of the full eigenvector
-    matrices, which took 2 s per call at n = 1292 (the threshold search's ambiguous steps,
-    measured). The iterations start from a seeded random vector.
-    """
-    n = W.shape[0]
-    shift = lam + np.finfo(float).eps * np.linalg.norm(W, 1)
-    lu = sla.lu_factor(W.astype(complex) - shift * np.eye(n))
-    x = np.random.default_rng(0).normal(size=n).astype(complex)
-    y = x.copy()
-    for _ in range(steps):
-        x = sla.lu_solve(lu, x)
-        x /= np.linalg.norm(x)
-        y = sla.lu_solve(lu, y, trans=2)     # (W - lam I)^H y = previous y
-        y /= np.linalg.norm(y)
-    return 1.0 / max(abs(np.vdot(y, x)), 1e-300)
 
 
 def _log_scan(sa, grid, chi_min, decades_after):

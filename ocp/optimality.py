@@ -429,7 +429,9 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         if r.success:
             v_gaps.append(_input_convergence(r, Tf, At, gain, x0))
             if perturb is None and Tf >= min(spec.Tf):
-                rr = base_results.get(main) or fh.solve(MultipleShooting(K0), main)
+                # the main plugin's own point; the recursion's where its row was not run
+                rr = (base_results.get(main) or base_results.get(REFINE_SOLVER)
+                      or fh.solve(MultipleShooting(K0), REFINE_SOLVER))
                 if rr.success:
                     perturb = perturbation_check(fh, rr, rng)
         order_rows.append(_collocation_ladder(fh, Tf, J_T, spec, main, rows, progress))

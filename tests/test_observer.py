@@ -126,7 +126,7 @@ def test_threshold_when_W0_is_marginal():
 
 def test_eigenvalue_condition_by_inverse_iteration_matches_full_eigenvectors(rng):
     import scipy.linalg as sla
-    from ocp.observer import eigenvalue_condition
+    from ocp.linalg import eigenvalue_condition
     A = rng.normal(size=(30, 30)) + np.triu(rng.normal(size=(30, 30)) * 5, 1)   # non-normal
     w, vl, vr = sla.eig(A, left=True, right=True)
     for i in (int(np.argmax(w.real)), int(np.argmin(np.abs(w)))):
