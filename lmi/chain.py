@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import eigenvalue_rounding_level
+from ocp.linalg import eigenvalue_condition, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -199,11 +199,17 @@ def _link(W0, M, c, must_cover):
     """One verified link (a, b, kind) built at chi = c with a <= must_cover, or (None, why)."""
     W = W0 - c * M
     w, V = np.linalg.eig(W)
-    a_ = float(w.real.max())
+    i = int(np.argmax(w.real))
+    a_ = float(w[i].real)
+    if a_ >= 0:
+        return None, f"W(chi) is not Hurwitz there (spectral abscissa {a_:.2e})"
     level = eigenvalue_rounding_level(W)
-    if a_ >= 0 or abs(a_) <= level:
-        return None, (f"W(chi) is {'not Hurwitz' if a_ >= level else 'not decidably Hurwitz'} "
-                      f"there (spectral abscissa {a_:.2e}, rounding level {level:.1e})")
+    if abs(a_) <= level:   # norm-wise undecided: the rightmost eigenvalue's own condition
+        level = 10 * np.finfo(float).eps * float(np.linalg.norm(W, "fro")) \
+            * eigenvalue_condition(W, w[i])
+        if abs(a_) <= level:
+            return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "
+                          f"rounding level of that eigenvalue {level:.1e})")
     why = []
     for kind, P in _candidates(W, V):
         iv = _pencil_interval(P, W, M, c)

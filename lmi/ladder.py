@@ -163,8 +163,12 @@ def _closed_form_rungs(problem, design, threshold):
                                  ("exact_threshold", thr, None, "bisection"))}
 
 
-def _lmi_rungs(problem, design, settings, progress):
-    """The LMI rungs, each certified or with the reason it is not; skipped ones say why."""
+def _lmi_rungs(problem, design, settings, progress, submit=None):
+    """The LMI rungs, each certified or with the reason it is not; skipped ones say why.
+
+    ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
+    ``result()`` is its return value (a Dask future): the Schur rung, which needs nothing
+    of the others, is handed to it first and collected in its place."""
     size = problem.m * problem.N
     cd_solver = "barrier" if settings.codesign_solver == "barrier" else "CLARABEL"
     lmi_solver = scalar_lmi_solver(settings.lmi_solver)
@@ -177,23 +181,31 @@ def _lmi_rungs(problem, design, settings, progress):
            "codesign_per_leader": lambda: codesign(problem, design, per_leader=True,
                                                    solver=cd_solver,
                                                    max_seconds=settings.codesign_seconds)}
-    out = {}
-    for k, fn in fns.items():
+    def skipped(k):
         if not settings.enabled or (k.startswith("codesign") and not settings.codesign):
-            out[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=solvers[k])
-            continue
+            return "disabled in [lmi]"
         limit = 2 * settings.max_size if k == "lmi_fixed_T" else settings.max_size
         # Clarabel's cost grows with the square of the svec dimension: it is bounded by size;
         # CVXOPT runs at every size, the barrier rejects what its workspace cannot hold
         if size > limit and solvers[k] == "CLARABEL":
-            out[k] = ChiRung(k, certified=False, solver=solvers[k], reason=(
-                f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set by "
-                f"[lmi] max_size = {settings.max_size} for Clarabel, whose dense PSD-cone KKT "
-                "system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)"))
+            return (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set "
+                    f"by [lmi] max_size = {settings.max_size} for Clarabel, whose dense PSD-cone "
+                    "KKT system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)")
+        return None
+
+    elsewhere = {}
+    if submit is not None and skipped("lmi_schur") is None:
+        elsewhere["lmi_schur"] = submit(fns["lmi_schur"])
+    out = {}
+    # the rungs run here first; the one handed elsewhere is collected last
+    for k in [k for k in fns if k not in elsewhere] + list(elsewhere):
+        why = skipped(k)
+        if why is not None:
+            out[k] = ChiRung(k, certified=False, reason=why, solver=solvers[k])
             continue
-        progress(f"LMI {k} ({solvers[k]})")
+        progress(f"LMI {k} ({solvers[k]})" + (" on a Dask worker" if k in elsewhere else ""))
         try:
-            r = fn()
+            r = elsewhere[k].result() if k in elsewhere else fns[k]()
         except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
             out[k] = ChiRung(k, certified=False, solver=solvers[k],
                              reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
@@ -267,7 +279,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
 
 
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
-               progress=lambda _msg: None):
+               progress=lambda _msg: None, submit=None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
 
     Parameters
@@ -280,6 +292,9 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rerun : callable (chi, T_list) -> dict, optional
         Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
     progress : callable (str) -> None
+    submit : callable (fn) -> future, optional
+        Runs the Schur rung elsewhere (e.g. ``lambda fn: client.submit(fn, pure=False)`` on a
+        Dask client) while the other rungs run here.
 
     Returns
     -------
@@ -291,7 +306,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
-    lmis = _lmi_rungs(problem, design, settings, progress)
+    lmis = _lmi_rungs(problem, design, settings, progress, submit)
     rungs.update(lmis)
     own = _codesign_thresholds(problem, design, lmis)
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,

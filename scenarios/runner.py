@@ -2,12 +2,14 @@
 
 The finite-horizon section needs only the core section, and the observer and chi
 sections need nothing of it: given a Dask client, the runner submits it to a worker as
-soon as the core section is done and runs the observer and chi sections meanwhile. The
+soon as the core section is done and runs the observer and chi sections meanwhile; the
+chi ladder's Schur rung, independent of its other rungs, follows it on the worker. The
 records are the same either way (up to the rounding of the BLAS thread count).
 """
 
 import contextlib
 import time
+import warnings
 
 from threadpoolctl import threadpool_limits
 
@@ -25,6 +27,14 @@ def _timed_section(fn, *args):
     t0 = time.perf_counter()
     out = fn(*args)
     return out, time.perf_counter() - t0
+
+
+def _submit(client, fn, *args):
+    # a section or rung ships its problem and design (tens of MB on the 7 x 7 grids): the
+    # size is expected, so Dask's advice to load data through Dask does not apply
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Sending large graph")
+        return client.submit(fn, *args, pure=False)
 
 
 def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=None):
@@ -58,8 +68,8 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
     future, limits = None, contextlib.nullcontext()
     if want_fh and want_obs and client is not None:
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
-        future = client.submit(_timed_section, finite_horizon_section, sc, core, _quiet, refine,
-                               pure=False)
+        future = _submit(client, _timed_section, finite_horizon_section, sc, core, _quiet,
+                         refine)
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
         # and on two cores three of them made the observer section 2.3x slower (measured)
         limits = threadpool_limits(1)
@@ -67,7 +77,10 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
         if want_obs:
             observer = timed("observer", observer_section, sc, core, progress)
         if "chi" in sections:
-            chi = timed("chi", chi_section, sc, core, observer, progress)
+            # the worker takes the Schur rung after the finite-horizon section (its queue is
+            # first come, first served), while the other rungs run here
+            submit = None if future is None else (lambda fn: _submit(client, fn))
+            chi = timed("chi", chi_section, sc, core, observer, progress, submit)
     if future is not None:
         progress("waiting for the finite-horizon section")
         fh, seconds["finite_horizon"] = future.result()
