@@ -157,3 +157,24 @@ def test_bundled_studies_load_and_every_size_point_is_a_valid_scenario():
                 d = check_assumptions(sc.problem)
                 assert d["pattern_equilibrium"].holds and d["leader_graph_connected"].holds
                 assert sc.xbar0.size == sc.problem.N
+
+
+def test_sections_on_a_dask_worker_give_the_serial_records():
+    """The finite-horizon section on a worker and the Schur rung after it: the same records as
+    one process (both pinned to one BLAS thread, so the same rounding)."""
+    from scenarios.cluster import close_client, dask_client
+    sc = load_scenario("path_5")
+    with threadpool_limits(limits=1):
+        serial = to_jsonable(run_to_dict(run_scenario(sc)))
+        client, cluster = dask_client(None, 1)
+        try:
+            par = to_jsonable(run_to_dict(run_scenario(sc, client=client)))
+        finally:
+            close_client(client, cluster)
+
+    def timeless(x):   # wall times differ between any two runs
+        if isinstance(x, dict):
+            return {k: timeless(v) for k, v in x.items() if not k.startswith("seconds")}
+        return [timeless(v) for v in x] if isinstance(x, list) else x
+
+    assert timeless(par) == timeless(serial)
