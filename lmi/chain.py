@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import eigenvalue_condition, eigenvalue_rounding_level
+from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -204,9 +204,8 @@ def _link(W0, M, c, must_cover):
     if a_ >= 0:
         return None, f"W(chi) is not Hurwitz there (spectral abscissa {a_:.2e})"
     level = eigenvalue_rounding_level(W)
-    if abs(a_) <= level:   # norm-wise undecided: the rightmost eigenvalue's own condition
-        level = 10 * np.finfo(float).eps * float(np.linalg.norm(W, "fro")) \
-            * eigenvalue_condition(W, w[i])
+    if abs(a_) <= level:   # norm-wise undecided: the level the threshold search decides by
+        level = eigenvalue_level(W, w[i])
         if abs(a_) <= level:
             return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "
                           f"rounding level of that eigenvalue {level:.1e})")

@@ -14,7 +14,7 @@ from .settings import DEFAULTS
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "is_hurwitz", "spectral_abscissa", "abscissa_with_level", "eigenvalue_rounding_level",
-           "eigenvalue_condition"]
+           "eigenvalue_condition", "eigenvalue_level"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -171,3 +171,10 @@ def eigenvalue_condition(W, lam, steps=3):
         y = sla.lu_solve(lu, y, trans=2)     # (W - lam I)^H y = previous y
         y /= np.linalg.norm(y)
     return 1.0 / max(abs(np.vdot(y, x)), 1e-300)
+
+
+def eigenvalue_level(W, lam):
+    """10 eps ||W||_2 kappa(lam): the rounding level of one simple eigenvalue lam of W, with
+    kappa its condition (:func:`eigenvalue_condition`); sharper than the norm-wise
+    :func:`eigenvalue_rounding_level` for a well-conditioned eigenvalue."""
+    return 10 * np.finfo(float).eps * float(np.linalg.norm(W, 2)) * eigenvalue_condition(W, lam)

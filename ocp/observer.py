@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import InputError, NotObservableError, NumericalFailure
-from .linalg import (abscissa_with_level, eigenvalue_condition, spectral_abscissa,
+from .linalg import (abscissa_with_level, eigenvalue_level, spectral_abscissa,
                      unobservable_subspace)
 from .simulation import MODAL_COND_LIMIT
 from .settings import DEFAULTS
@@ -343,8 +343,7 @@ class _AbscissaOracle:
         a_ = float(w[i].real)
         noise = 1e-13 * np.linalg.norm(W, 1)
         if abs(a_) <= noise:   # ambiguous at the norm-wise level: use the eigenvalue's condition
-            kappa = eigenvalue_condition(W, w[i])
-            noise = 10 * np.finfo(float).eps * np.linalg.norm(W, 2) * kappa
+            noise = eigenvalue_level(W, w[i])
         return a_, noise
 
 
