@@ -46,8 +46,8 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
     Parameters
     ----------
     client : dask.distributed.Client, optional
-        Runs the finite-horizon section on one of its workers, concurrently with the
-        observer and chi sections (only when both kinds are requested).
+        Runs the finite-horizon section, then the chi ladder's Schur rung, on its workers,
+        concurrently with the observer and chi sections (only when both kinds are requested).
 
     Returns
     -------
