@@ -324,7 +324,16 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     if thr is None:
         out["reason"] = "W^(chi) loses stability again before the end of the scan"
     else:
-        out["abscissa_at_threshold"] = sa(thr)[0]
+        a_thr, level = sa(thr)
+        out["abscissa_at_threshold"] = a_thr
+        # near the crossing the abscissa's sign is below its rounding level: the chi band
+        # where it is, from the abscissa's slope up to 1.01 x (relative to the threshold)
+        out["abscissa_rounding_level_at_threshold"] = level
+        out["rounding_band_relative"] = None
+        if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
+            slope = (sa(1.01 * thr)[0] - a_thr) / (0.01 * thr)
+            if slope < 0:
+                out["rounding_band_relative"] = float(level / -slope / thr)
     return out
 
 

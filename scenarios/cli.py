@@ -75,7 +75,10 @@ def _format_observer(ob):
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
-         f"{b16}; exact threshold of W(chi) {_fmt(o.exact_threshold)}"]
+         f"{b16}; exact threshold of W(chi) {_fmt(o.exact_threshold)}"
+         + (f" (+-{o.threshold_rounding_band:.1%}: the abscissa's sign is below its rounding "
+            "level there)" if o.threshold_rounding_band and o.threshold_rounding_band > 1e-6
+            else "")]
     if d.status == "ok":
         L.append(f"  Theorem 3: p predicted {d.p_predicted:.10g}, simulated "
                  f"{d.p_simulated:.10g} (relative gap {d.relative_gap:.1e}); "

@@ -128,6 +128,9 @@ class ObserverRecord:
     chi_paper_bound_reason: str = None
     checks: dict = None
     paper_printed_chi_abscissa: float = None
+    #: half-width, relative to the threshold, of the chi band around it where the spectral
+    #: abscissa of W^(chi) is below its rounding level (its sign there is not decided)
+    threshold_rounding_band: float = None
 
 
 @dataclass(frozen=True)

@@ -186,7 +186,7 @@ def observer_section(sc, core, progress=_quiet):
         thr.get("intervals"), thr.get("monotone"),
         bound / thr["threshold"] if thr.get("threshold") and bound else None,
         "a single leader: lambda_2(L_1) = 0, (16) is undefined" if single else None,
-        des.checks, printed_abscissa)
+        des.checks, printed_abscissa, thr.get("rounding_band_relative"))
     if sa_err >= 0:
         why = f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
         return ObserverResult(obs, DistributedRecord("not_applicable", why,

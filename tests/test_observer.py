@@ -132,3 +132,20 @@ def test_eigenvalue_condition_by_inverse_iteration_matches_full_eigenvectors(rng
     for i in (int(np.argmax(w.real)), int(np.argmin(np.abs(w)))):
         kappa = 1.0 / abs(vl[:, i].conj() @ vr[:, i])
         assert eigenvalue_condition(A, w[i]) == pytest.approx(kappa, rel=1e-6)
+
+
+def test_threshold_rounding_band_brackets_the_undecided_signs(paper):
+    """Outside the reported band the abscissa's sign is decided (above its eigenvalue level),
+    with the sign bisection found: unstable below, stable above."""
+    from ocp.linalg import eigenvalue_level
+    from ocp.observer import error_matrix, stability_threshold
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    th = stability_threshold(pr, d)
+    band = th["rounding_band_relative"]
+    assert band is not None and 0 < band < 1e-6
+    for sign in (+1, -1):
+        W = error_matrix(pr, d, th["threshold"] * (1 + sign * 100 * band))
+        w = np.linalg.eigvals(W)
+        i = int(np.argmax(w.real))
+        assert -sign * w[i].real > eigenvalue_level(W, w[i])
