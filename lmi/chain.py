@@ -204,7 +204,7 @@ def _link(W0, M, c, must_cover):
     if a_ >= 0:
         return None, f"W(chi) is not Hurwitz there (spectral abscissa {a_:.2e})"
     level = eigenvalue_rounding_level(W)
-    if abs(a_) <= level:   # norm-wise undecided: the level the threshold search decides by
+    if abs(a_) <= level:   # norm-wise undecided: that eigenvalue's own level (as the oracle)
         level = eigenvalue_level(W, w[i])
         if abs(a_) <= level:
             return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "

@@ -33,7 +33,7 @@ from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-__all__ = ["ChiResult", "ConsensusLMI", "Definiteness", "direct_definiteness", "power_of_two",
+__all__ = ["ChiResult", "ConsensusLMI", "ConsensusReduction", "consensus_reduction", "Definiteness", "direct_definiteness", "power_of_two",
            "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
            "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
@@ -87,6 +87,32 @@ def closed_form_schur(design):
     return float(np.linalg.eigvalsh(_sym(design.Phi + X.T @ X)).max() / (2 * design.lambda2))
 
 
+@dataclass(frozen=True)
+class ConsensusReduction:
+    """``base`` in the consensus basis [U_c, U_r] of L_1 (x) I_N, its kernel eliminated.
+
+    ``B_cc``, ``B_cr``: the blocks U_c^T base U_c, U_c^T base U_r; ``S`` the Schur
+    complement B_rr - B_rc B_cc^{-1} B_cr; ``dh`` = (mu (x) 1_N)^{-1/2}, D = diag(mu) (x) I
+    being U_r^T (L_1 (x) I) U_r; ``S_scaled`` = D^{-1/2} S D^{-1/2}. Then
+    base - 2 c (L_1 (x) I) < 0 iff B_cc < 0 and 2 c I > S_scaled.
+    """
+
+    B_cc: np.ndarray
+    B_cr: np.ndarray
+    S: np.ndarray
+    dh: np.ndarray
+    S_scaled: np.ndarray
+
+
+def consensus_reduction(base, L1, N):
+    """:class:`ConsensusReduction` of ``base`` for the coupling L_1 (x) I_N."""
+    Uc, Ur, mu = consensus_basis(L1, N)
+    Bcc, Bcr, Brr = Uc.T @ base @ Uc, Uc.T @ base @ Ur, Ur.T @ base @ Ur
+    S = _sym(Brr - Bcr.T @ np.linalg.solve(Bcc, Bcr))
+    dh = np.kron(mu, np.ones(N)) ** -0.5
+    return ConsensusReduction(Bcc, Bcr, S, dh, _sym(dh[:, None] * S * dh[None, :]))
+
+
 def closed_form_fixed_T(design, N):
     """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T (generalised eigenvalue).
 
@@ -94,13 +120,9 @@ def closed_form_fixed_T(design, N):
     condition is Phi_cc < 0 and 2 chi D > S := Phi_rr - Phi_rc Phi_cc^{-1} Phi_cr,
     so chi* = lambda_max(D^{-1/2} S D^{-1/2}) / 2. Returns (chi*, lambda_max(Phi_cc)).
     """
-    Uc, Ur, mu = consensus_basis(design.L1, N)
-    P = design.Phi
-    Pcc, Pcr, Prr = Uc.T @ P @ Uc, Uc.T @ P @ Ur, Ur.T @ P @ Ur
-    top = float(np.linalg.eigvalsh(_sym(Pcc)).max())
-    S = _sym(Prr - Pcr.T @ np.linalg.solve(Pcc, Pcr))
-    d = np.kron(mu, np.ones(N)) ** -0.5
-    return float(np.linalg.eigvalsh(_sym(d[:, None] * S * d[None, :])).max() / 2), top
+    red = consensus_reduction(design.Phi, design.L1, N)
+    top = float(np.linalg.eigvalsh(_sym(red.B_cc)).max())
+    return float(np.linalg.eigvalsh(red.S_scaled).max() / 2), top
 
 
 _EPS = np.finfo(float).eps
@@ -177,18 +199,16 @@ class ConsensusLMI:
 
     def reduced(self):
         """The test in the consensus basis (see the class docstring)."""
-        Uc, Ur, mu = consensus_basis(self.L1, self.N)
         base = _sym(self.base)
         nb = float(np.linalg.norm(base, "fro"))
-        Bcc, Bcr, Brr = Uc.T @ base @ Uc, Uc.T @ base @ Ur, Ur.T @ base @ Ur
-        cc = direct_definiteness(Bcc, -1, "consensus block")
+        red = consensus_reduction(base, self.L1, self.N)
+        Bcr, dh = red.B_cr, red.dh
+        cc = direct_definiteness(red.B_cc, -1, "consensus block")
         # B_cc is formed from base: its rounding is relative to ||base||, not to ||B_cc||
         cc = Definiteness(cc.margin, cc.norm, 50 * cc.dim * _EPS * nb, cc.dim, cc.basis)
         if not cc.margin > cc.level:
             return cc
-        S = Brr - Bcr.T @ np.linalg.solve(Bcc, Bcr)
-        dh = np.kron(mu, np.ones(self.N)) ** -0.5
-        R = 2 * self.c * np.eye(S.shape[0]) - dh[:, None] * S * dh[None, :]
+        R = 2 * self.c * np.eye(dh.size) - red.S_scaled
         rr = direct_definiteness(R, +1, "consensus complement, scaled by D^-1/2")
         kernel_res = float(np.abs(self.L1 @ np.ones(self.L1.shape[0])).max())
         inv_cc = 1.0 / cc.margin
@@ -440,12 +460,7 @@ def lmi_fixed_T(problem, design, solver="auto"):
     N, m = problem.N, problem.m
     # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the
     # condition is the Schur complement 2 chi D - S > 0, scaled by D^{-1/2} on both sides
-    Uc, Ur, mu = consensus_basis(design.L1, N)
-    P = design.Phi
-    Pcc, Pcr, Prr = Uc.T @ P @ Uc, Uc.T @ P @ Ur, Ur.T @ P @ Ur
-    S = _sym(Prr - Pcr.T @ np.linalg.solve(Pcc, Pcr))
-    dh = np.kron(mu, np.ones(N)) ** -0.5
-    St = _sym(dh[:, None] * S * dh[None, :])
+    St = consensus_reduction(design.Phi, design.L1, N).S_scaled
     s = max(np.linalg.norm(St, 2), 1.0)
     # the variable is c = 2 chi / s, O(1) whatever the scale of chi
     c_var = cp.Variable()
