@@ -1,12 +1,13 @@
 """Benchmark: the chi LMIs by each solver on the same problems, as ratios in one run.
 
-The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by CVXOPT, Clarabel
-and SCS; the co-designs by the project's barrier method and Clarabel. Every result goes
+The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by the project's
+interior point in one variable, CVXOPT, Clarabel and SCS; the co-designs by the project's
+barrier method and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
 through the same independent certificate (:func:`lmi.chi.certify`). BLAS is pinned to
 one thread; each time is the median of ``--repeat`` runs.
 
     python benchmarks/lmi_solvers.py [--scenarios path_5,paper_3x3] [--repeat 3]
-        [--skip clarabel_schur] [--json out.json]
+        [--skip lmi_schur_clarabel] [--svec-max-size 200] [--json out.json]
 
 Prints one row per (problem, rung, solver): seconds, ratio to the project's default
 solver for that rung, chi and whether it is certified.
@@ -28,19 +29,30 @@ from ocp import minimal_psd_riccati
 from ocp.observer import design_observer
 from scenarios import load_scenario
 
+#: Co-design time budget here (the paper_3x3 co-designs converge well inside it).
+CODESIGN_SECONDS = 120.0
+
 #: (rung, solver label, call); the first solver of each rung is the project's default
 CASES = [
+    ("lmi_schur", "barrier", lambda p, d: lmi_schur(p, d, "barrier")),
     ("lmi_schur", "cvxopt", lambda p, d: lmi_schur(p, d, cp.CVXOPT)),
     ("lmi_schur", "clarabel", lambda p, d: lmi_schur(p, d, cp.CLARABEL)),
     ("lmi_schur", "scs", lambda p, d: lmi_schur(p, d, cp.SCS)),
+    ("lmi_fixed_T", "barrier", lambda p, d: lmi_fixed_T(p, d, "barrier")),
     ("lmi_fixed_T", "cvxopt", lambda p, d: lmi_fixed_T(p, d, cp.CVXOPT)),
     ("lmi_fixed_T", "clarabel", lambda p, d: lmi_fixed_T(p, d, cp.CLARABEL)),
     ("lmi_fixed_T", "scs", lambda p, d: lmi_fixed_T(p, d, cp.SCS)),
-    ("codesign_common", "barrier", lambda p, d: codesign(p, d, False, "barrier")),
+    ("codesign_common", "barrier",
+     lambda p, d: codesign(p, d, False, "barrier", max_seconds=CODESIGN_SECONDS)),
     ("codesign_common", "clarabel", lambda p, d: codesign(p, d, False, cp.CLARABEL)),
-    ("codesign_per_leader", "barrier", lambda p, d: codesign(p, d, True, "barrier")),
+    ("codesign_per_leader", "barrier",
+     lambda p, d: codesign(p, d, True, "barrier", max_seconds=CODESIGN_SECONDS)),
     ("codesign_per_leader", "clarabel", lambda p, d: codesign(p, d, True, cp.CLARABEL)),
 ]
+
+#: Solvers that factorise the svec'd PSD cone (dimension ~ (block size)^2 / 2): not run
+#: above ``--svec-max-size`` (Clarabel took 67 s on the Schur LMI at m(n+m) = 112).
+SVEC_SOLVERS = ("clarabel", "scs")
 
 
 def main():
@@ -48,6 +60,8 @@ def main():
     ap.add_argument("--scenarios", default="path_5,paper_3x3")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--skip", default="", help="comma-separated rung_solver pairs to leave out")
+    ap.add_argument("--svec-max-size", type=int, default=200,
+                    help="largest m(n+m) given to Clarabel and SCS")
     ap.add_argument("--json", help="write the rows to this file")
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
@@ -60,6 +74,8 @@ def main():
             base = {}
             for rung, label, fn in CASES:
                 if f"{rung}_{label}" in skip:
+                    continue
+                if label in SVEC_SOLVERS and pr.m * pr.N > args.svec_max_size:
                     continue
                 times, r = [], None
                 for _ in range(args.repeat):

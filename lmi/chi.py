@@ -27,7 +27,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from lmi.barrier import BarrierError, codesign_barrier
+from lmi.barrier import BarrierError, codesign_barrier, scalar_lmi_barrier
 from ocp.linalg import abscissa_with_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
@@ -36,7 +36,8 @@ from ocp.settings import DEFAULTS
 __all__ = ["ChiResult", "ConsensusLMI", "ConsensusReduction", "consensus_reduction", "Definiteness", "direct_definiteness", "power_of_two",
            "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "closed_form_schur",
            "codesign", "certify", "consensus_basis", "lyapunov_certificate",
-           "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver"]
+           "certified_closed_form_fixed_T", "certify_codesign", "scalar_lmi_solver",
+           "SCALAR_LMI_SOLVERS"]
 
 #: Relative margin used for strict inequalities (times the data's scale).
 MARGIN = DEFAULTS.lmi_margin
@@ -359,19 +360,29 @@ def _certify_ladder(problem, design, key, chi_star, T_list, build, sign):
 CODESIGN_TOL = DEFAULTS.codesign_tol
 
 
+#: The names of :func:`scalar_lmi_solver`.
+SCALAR_LMI_SOLVERS = ("auto", "barrier", "cvxopt", "clarabel")
+
+
 def scalar_lmi_solver(name="auto"):
     """The solver for an LMI in one scalar variable with one dense block (Schur, fixed T).
 
-    ``"auto"`` chooses by structure: CVXOPT's interior point costs per iteration about
-    (variables) x (block size)^3, against the square of the svec dimension for a solver
-    that factorises the dense PSD cone's KKT system (Clarabel), so CVXOPT when it is
-    installed. ``"cvxopt"`` and ``"clarabel"`` force one.
+    ``"auto"`` chooses by structure: with one variable the Newton system is 1 x 1, so the
+    project's interior point in one variable (:func:`lmi.barrier.scalar_lmi_barrier`:
+    one Cholesky of the block per step) is ``"barrier"``. CVXOPT's interior point costs per
+    iteration a few SVD-like passes over the block (Nesterov-Todd scaling), and Clarabel
+    factorises the KKT system of the svec'd PSD cone, whose dimension is the square of the
+    block size (docs/benchmarks.md measures the three). ``"cvxopt"`` and ``"clarabel"``
+    force a cvxpy solver.
     """
+    if name not in SCALAR_LMI_SOLVERS:
+        raise ValueError(f"unknown scalar LMI solver {name!r}; choose one of "
+                         f"{', '.join(SCALAR_LMI_SOLVERS)}")
     if name == "clarabel":
         return cp.CLARABEL
-    if name == "cvxopt" or (name == "auto" and cp.CVXOPT in cp.installed_solvers()):
+    if name == "cvxopt":
         return cp.CVXOPT
-    return cp.CLARABEL
+    return "barrier"
 
 
 #: CVXOPT's own gap and feasibility tolerances (1e-7) are kept: the certified chi is the
@@ -394,23 +405,35 @@ def _solve(prob, solver, tol=1e-10):
 
 
 class _Scaled:
-    """chi = factor * c for a scaled cvxpy variable c (its ``value``, or None)."""
+    """chi = factor * c for a solver's value c of the scaled variable (or None)."""
 
-    def __init__(self, var, factor):
-        self.var, self.factor = var, factor
+    def __init__(self, c, factor):
+        self.c, self.factor = c, factor
 
     @property
     def value(self):
-        return None if self.var.value is None else float(self.var.value) * self.factor
+        return None if self.c is None else float(self.c) * self.factor
+
+
+def _scalar_barrier(F0, k):
+    """(status, c, info) of :func:`lmi.barrier.scalar_lmi_barrier`; status "optimal" when the
+    bracket on the optimum closed to its tolerance, as cvxpy says of a solved problem."""
+    r = scalar_lmi_barrier(F0, k)
+    info = {"barrier_steps": r.steps, "barrier_bracket_relative":
+            None if r.c is None else float(r.gap / max(abs(r.c), 1.0))}
+    if r.status == "converged":
+        return cp.OPTIMAL, r.c, info
+    return f"barrier {r.status}" + (f" ({r.reason})" if r.reason else ""), None, info
 
 
 def lmi_schur(problem, design, solver="auto"):
     """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation).
 
-    ``solver``: a cvxpy solver name, or "auto", "cvxopt", "clarabel" (:func:`scalar_lmi_solver`).
+    ``solver``: a cvxpy solver name, or "auto", "barrier", "cvxopt", "clarabel"
+    (:func:`scalar_lmi_solver`).
     """
     t0 = time.perf_counter()
-    solver = scalar_lmi_solver(solver) if solver in ("auto", "cvxopt", "clarabel") else solver
+    solver = scalar_lmi_solver(solver) if solver in SCALAR_LMI_SOLVERS else solver
     N, m = problem.N, problem.m
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
     s = max(np.linalg.norm(design.Phi, 2), np.linalg.norm(X, 2) ** 2, 1.0)   # data scale
@@ -419,12 +442,17 @@ def lmi_schur(problem, design, solver="auto"):
     Xs = X / np.sqrt(s)
     Ps = _sym(design.Phi) / s
     l2 = design.lambda2
-    c_var = cp.Variable()
-    blk = cp.bmat([[np.eye(N), -Xs], [-Xs.T, c_var * np.eye(m * N) - Ps]])
-    cons = [_sym_expr(blk) >> MARGIN * np.eye(N + m * N)]
-    prob = cp.Problem(cp.Minimize(c_var), cons)
-    st = _solve(prob, solver)
-    chi = _Scaled(c_var, s / (2 * l2))
+    if solver == "barrier":   # blk - margin I = c E - F0, E = blkdiag(0, I_mN)
+        F0 = np.block([[-np.eye(N), Xs], [Xs.T, Ps]]) + MARGIN * np.eye(N + m * N)
+        st, c_val, info = _scalar_barrier(F0, m * N)
+    else:
+        c_var = cp.Variable()
+        blk = cp.bmat([[np.eye(N), -Xs], [-Xs.T, c_var * np.eye(m * N) - Ps]])
+        cons = [_sym_expr(blk) >> MARGIN * np.eye(N + m * N)]
+        prob = cp.Problem(cp.Minimize(c_var), cons)
+        st, info = _solve(prob, solver), {}
+        c_val = c_var.value
+    chi = _Scaled(c_val, s / (2 * l2))
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:
@@ -442,6 +470,7 @@ def lmi_schur(problem, design, solver="auto"):
 
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_schur", float(chi.value), None,
                                          build, +1)
+    checks.update(info)
     return ChiResult("lmi_schur", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
                      str(st), time.perf_counter() - t0, checks, solver)
 
@@ -453,21 +482,26 @@ def _sym_expr(E):
 def lmi_fixed_T(problem, design, solver="auto"):
     """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated.
 
-    ``solver``: a cvxpy solver name, or "auto", "cvxopt", "clarabel" (:func:`scalar_lmi_solver`).
+    ``solver``: a cvxpy solver name, or "auto", "barrier", "cvxopt", "clarabel"
+    (:func:`scalar_lmi_solver`).
     """
     t0 = time.perf_counter()
-    solver = scalar_lmi_solver(solver) if solver in ("auto", "cvxopt", "clarabel") else solver
+    solver = scalar_lmi_solver(solver) if solver in SCALAR_LMI_SOLVERS else solver
     N, m = problem.N, problem.m
     # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the
     # condition is the Schur complement 2 chi D - S > 0, scaled by D^{-1/2} on both sides
     St = consensus_reduction(design.Phi, design.L1, N).S_scaled
     s = max(np.linalg.norm(St, 2), 1.0)
     # the variable is c = 2 chi / s, O(1) whatever the scale of chi
-    c_var = cp.Variable()
     k = St.shape[0]
-    prob = cp.Problem(cp.Minimize(c_var), [c_var * np.eye(k) - St / s >> MARGIN * np.eye(k)])
-    st = _solve(prob, solver)
-    chi = _Scaled(c_var, s / 2)
+    if solver == "barrier":
+        st, c_val, info = _scalar_barrier(St / s + MARGIN * np.eye(k), k)
+    else:
+        c_var = cp.Variable()
+        prob = cp.Problem(cp.Minimize(c_var), [c_var * np.eye(k) - St / s >> MARGIN * np.eye(k)])
+        st, info = _solve(prob, solver), {}
+        c_val = c_var.value
+    chi = _Scaled(c_val, s / 2)
     secs = time.perf_counter() - t0
     T_list = [design.T] * m
     if st != cp.OPTIMAL or chi.value is None:
@@ -476,6 +510,7 @@ def lmi_fixed_T(problem, design, solver="auto"):
     build = lambda c: ConsensusLMI(design.Phi, design.L1, N, c)  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, "lmi_fixed_T", float(chi.value), None,
                                          build, -1)
+    checks.update(info)
     return ChiResult("lmi_fixed_T", c, T_list, c / np.linalg.eigvalsh(design.T).min(), ok, why,
                      str(st), time.perf_counter() - t0, checks, solver)
 

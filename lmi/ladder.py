@@ -50,14 +50,15 @@ class LadderSettings:
     codesign: bool = True
     #: largest m(n+m) of the rungs solved by Clarabel (its dense PSD-cone KKT grows with the
     #: square of the svec dimension); the fixed-T LMI, posed on the (m-1)(n+m) Schur
-    #: complement, is given twice this. CVXOPT's rungs are attempted at every size.
+    #: complement, is given twice this. The barrier's and CVXOPT's rungs are attempted at
+    #: every size.
     max_size: int = 64
     codesign_solver: str = "barrier"
     #: time budget of each co-design by the barrier method, in seconds (its strictly
     #: feasible iterate is then certified or not, and the reason says it was stopped)
     codesign_seconds: float = 30.0
-    #: solver of the one-variable LMIs (Schur, fixed T): "auto" (CVXOPT when installed, by
-    #: structure), "cvxopt" or "clarabel"
+    #: solver of the one-variable LMIs (Schur, fixed T): "auto" (by structure: the barrier in
+    #: one variable), "barrier", "cvxopt" or "clarabel" (:func:`lmi.chi.scalar_lmi_solver`)
     lmi_solver: str = "auto"
     chain: bool = True
     #: largest m(n+m) of the Lyapunov chains (each link is an eigendecomposition of W; the
@@ -186,7 +187,8 @@ def _lmi_rungs(problem, design, settings, progress, submit=None):
             return "disabled in [lmi]"
         limit = 2 * settings.max_size if k == "lmi_fixed_T" else settings.max_size
         # Clarabel's cost grows with the square of the svec dimension: it is bounded by size;
-        # CVXOPT runs at every size, the barrier rejects what its workspace cannot hold
+        # CVXOPT and the scalar barrier run at every size, the co-design barrier rejects what
+        # its workspace cannot hold
         if size > limit and solvers[k] == "CLARABEL":
             return (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set "
                     f"by [lmi] max_size = {settings.max_size} for Clarabel, whose dense PSD-cone "

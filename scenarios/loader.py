@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lmi.ladder import LadderSettings as LmiSettings
+from lmi.chi import SCALAR_LMI_SOLVERS
 from ocp import InputError, PatternProblem, checkerboard, stripes
 from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph
 from ocp.optimality import HorizonSpec
@@ -364,8 +365,9 @@ def _parse_lmi(rd, lt):
     if csolver not in ("barrier", "clarabel"):
         rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
     lsolver = lt.get("lmi_solver", d.lmi_solver)
-    if lsolver not in ("auto", "cvxopt", "clarabel"):
-        rd.fail("[lmi] lmi_solver", f"expected \"auto\", \"cvxopt\" or \"clarabel\", got {lsolver!r}")
+    if lsolver not in SCALAR_LMI_SOLVERS:
+        rd.fail("[lmi] lmi_solver", "expected one of " + ", ".join(f'"{x}"' for x in SCALAR_LMI_SOLVERS)
+                + f", got {lsolver!r}")
     return LmiSettings(
         enabled=lt.get("enabled", d.enabled), codesign=lt.get("codesign", d.codesign),
         max_size=rd.integer(lt, "lmi", "max_size", default=d.max_size, minimum=1),

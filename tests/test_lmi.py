@@ -1,9 +1,11 @@
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from lmi.chi import (certify, closed_form_fixed_T, closed_form_schur, codesign, lmi_fixed_T,
                      lmi_schur)
+from lmi.barrier import scalar_lmi_barrier
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
 
@@ -25,13 +27,49 @@ def test_schur_closed_form_is_paper_bound(small):
 
 
 @pytest.mark.parametrize("fn", [lmi_schur, lmi_fixed_T], ids=["schur", "fixed_T"])
-def test_cvxopt_and_clarabel_certify_the_same_scalar_lmi(small, fn):
-    """Two interior-point solvers on the same one-variable LMI: both certified, same chi."""
+def test_three_solvers_certify_the_same_scalar_lmi(small, fn):
+    """Three interior points on the same one-variable LMI: all certified, the same chi."""
     pr, d = small
-    a, b = fn(pr, d, "cvxopt"), fn(pr, d, "clarabel")
-    assert a.certified and b.certified, (a.reason, b.reason)
-    assert (a.solver, b.solver) == ("CVXOPT", "CLARABEL")
+    a, b, c = fn(pr, d, "cvxopt"), fn(pr, d, "clarabel"), fn(pr, d, "auto")
+    assert a.certified and b.certified and c.certified, (a.reason, b.reason, c.reason)
+    assert (a.solver, b.solver, c.solver) == ("CVXOPT", "CLARABEL", "barrier")
     assert a.chi == pytest.approx(b.chi, rel=1e-5)
+    assert c.chi == pytest.approx(a.chi, rel=1e-5)
+    assert c.checks["barrier_bracket_relative"] <= 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(0, 6), st.integers(1, 30),
+       st.integers(1, 4))
+def test_scalar_barrier_brackets_a_constructed_optimum(seed, n1, k, top):
+    """c* = lambda_max of a Schur complement built from a chosen spectrum (with a ``top``-fold
+    top eigenvalue): the returned c is strictly feasible and the bracket holds c*."""
+    rng = np.random.default_rng(seed)
+    lam = np.sort(rng.uniform(-3.0, 3.0, k))
+    lam[-min(top, k):] = lam[-1]
+    Q = np.linalg.qr(rng.standard_normal((k, k)))[0]
+    S0 = (Q * lam) @ Q.T
+    F11 = -np.eye(n1) - np.diag(rng.uniform(0, 2, n1))      # -F0_11 > 0
+    X = rng.standard_normal((n1, k))
+    # F0_22 chosen so that F0_22 + X^T (-F0_11)^{-1} X = S0
+    F22 = S0 - X.T @ np.linalg.solve(-F11, X)
+    F0 = np.block([[F11, X], [X.T, F22]])
+    r = scalar_lmi_barrier(F0, k)
+    assert r.status == "converged", r
+    cstar = lam[-1]
+    scale = max(abs(cstar), 1.0) * np.linalg.cond(np.block([[-F11, X], [X.T, np.eye(k)]]))
+    assert r.lower_bound <= cstar + 1e-12 * scale
+    assert r.c >= cstar - 1e-12 * scale
+    assert r.gap <= 1e-9 * max(abs(r.c), 1.0)
+    F = -F0.copy()
+    F[n1:, n1:] += r.c * np.eye(k)
+    np.linalg.cholesky(F)                                     # strictly feasible
+
+
+def test_scalar_barrier_reports_infeasibility():
+    F0 = np.diag([1.0, 0.0])      # -F0_11 = -1: F(c) is never positive definite
+    r = scalar_lmi_barrier(F0, 1)
+    assert r.status == "infeasible" and r.c is None and "for any c" in r.reason
 
 
 def test_schur_lmi_reproduces_bound_16(small):
