@@ -110,6 +110,22 @@ def test_fatrop_collocation_matches_the_kkt_solve(paper_solved, scheme, degree):
     assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
 
 
+@pytest.mark.parametrize("scheme, degree", [("radau", 3), ("legendre", 2)])
+def test_hpipm_on_the_stage_eliminated_collocation_qp_matches_the_full_kkt_solve(
+        paper_solved, scheme, degree):
+    """HPIPM gets the collocation QP with its collocation rows eliminated per stage; the point
+    and multipliers it maps back are checked on the full QP, against the full KKT solve."""
+    sc, pr, ric = paper_solved
+    fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
+    ref = fh.solve(Collocation(10, degree, scheme), "kkt-qr")
+    r = fh.solve(Collocation(10, degree, scheme), "hpipm")
+    assert r.success and ref.success, (r.status, ref.status)
+    assert r.cost == pytest.approx(ref.cost, rel=1e-10)
+    assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
+    # the stationarity of the full QP (collocation multipliers recovered) and its dynamics
+    assert r.extra["stationarity"] < 1e-8 and r.dynamics_violation < 1e-10
+
+
 @pytest.mark.parametrize("method", [Collocation(12, 3, "radau"), Collocation(12, 2, "legendre"),
                                     MultipleShooting(30, tuple(np.linspace(0, 1, 31) ** 1.7))])
 def test_riccati_recursion_matches_the_sparse_qr_kkt_solve(paper_solved, method):
