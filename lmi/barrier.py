@@ -185,6 +185,13 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
     bp.tau = trace_factor * float(np.trace(Ts[0]))
     bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
+    if deadline is not None and time.perf_counter() > deadline:   # the start is all there is
+        info = {"trace_bound_slack": bp.trace_slack(Ts, Y), "stalled_centrings": 0,
+                "final_newton_decrement": float("inf"), "newton_steps": 0, "outer_iterations": 0,
+                "gap_bound": None, "trace": [], "seconds": time.perf_counter() - t_start,
+                "Y": Y}
+        return float(chi), [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)], \
+            "time budget", info
     t = bp.initial_t(chi, Ts, Y)
     chi_start = chi
     newton, status, outer, trace, stalls = 0, "max_newton", 0, [], 0
@@ -228,6 +235,16 @@ class BarrierProblem:
         N, m = problem.N, problem.m
         self.N, self.m, self.n = N, m, m * N
         self.design, self.per_leader, self.use_y, self.margin = design, per_leader, use_y, margin
+        self.groups = m if per_leader else 1
+        p = N * (N + 1) // 2
+        self.nv = 1 + self.groups * p + (p if use_y else 0)
+        # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
+        work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
+        if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:   # before any set-up work
+            raise BarrierError(
+                f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
+                f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
+                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
         Acl = leader_error_dynamics(problem, design)
         Kc = design.K_coupling
         s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
@@ -236,7 +253,6 @@ class BarrierProblem:
             G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
         self.G = G / s                                                      # G_j = block-row j
         self.Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                 # dM/dchi = -Lt
-        self.groups = m if per_leader else 1
         self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
         self.iu = np.triu_indices(N)
         self.p = p = self.iu[0].size
@@ -247,14 +263,6 @@ class BarrierProblem:
         self.e_trace = self.svec_sum(np.eye(N))          # derivative of tr(T) along svec
         ny = p if use_y else 0                           # Y's svec coordinates come last
         self.sy = slice(1 + self.groups * p, 1 + self.groups * p + ny)
-        self.nv = 1 + self.groups * p + ny
-        # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
-        work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
-        if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:
-            raise BarrierError(
-                f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
-                f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
-                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
         self.nu = (self.n + self.groups * N + 1 + self.groups
                    + (N + 1 if use_y else 0))                               # barrier parameter
         self.Gsum = self.G.reshape(m, N, self.n).sum(axis=0)                # G_S = sum_j G_j
@@ -461,8 +469,10 @@ class BarrierProblem:
         """
         p, groups = self.p, self.groups
         dec, steps = np.inf, 0
+        last = 0.0      # the last step's seconds: a step that would end past the deadline is not begun
         while steps < max_steps:
-            if deadline is not None and time.perf_counter() > deadline:
+            t_step = time.perf_counter()
+            if deadline is not None and t_step + last > deadline:
                 break
             g, H = self.newton_system(chi, Ts, t, Y)
             dx = _newton_step(H, g)
@@ -485,6 +495,7 @@ class BarrierProblem:
             if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
                 return chi, Ts, Y, dec, steps, 1     # no progress at working precision
             chi, Ts, Y = c_new, T_new, Y_new
+            last = time.perf_counter() - t_step
         return chi, Ts, Y, dec, steps, 0
 
 

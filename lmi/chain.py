@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
+from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level, norm_2
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -95,7 +95,7 @@ def verify_link(P, W0, M, a, b):
         return False
     for chi in (a, b):
         W = W0 - chi * M
-        if _definite_margin(P @ W + W.T @ P, 2 * evp.max() * np.linalg.norm(W, 2)) >= 0:
+        if _definite_margin(P @ W + W.T @ P, 2 * evp.max() * norm_2(W)) >= 0:
             return False
     return True
 

@@ -14,7 +14,7 @@ from .settings import DEFAULTS
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "is_hurwitz", "spectral_abscissa", "abscissa_with_level", "eigenvalue_rounding_level",
-           "eigenvalue_condition", "eigenvalue_level"]
+           "eigenvalue_condition", "eigenvalue_level", "norm_2"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -173,8 +173,28 @@ def eigenvalue_condition(W, lam, steps=3):
     return 1.0 / max(abs(np.vdot(y, x)), 1e-300)
 
 
+#: Below this order the 2-norm is taken from the full SVD.
+_NORM2_DENSE_MAX = 200
+
+
+def norm_2(A):
+    """||A||_2, the largest singular value: by Lanczos bidiagonalisation (ARPACK ``svds``,
+    k = 1, to working precision; a seeded start) above order 200, where the full SVD cost
+    0.9 s at 1292 against 0.05 s (both agreed to 6e-16 on the 7 x 7 grids' W, measured);
+    the full SVD below, or if ARPACK does not converge."""
+    A = np.asarray(A)
+    if min(A.shape) <= _NORM2_DENSE_MAX:
+        return float(np.linalg.norm(A, 2))
+    try:
+        from scipy.sparse.linalg import ArpackNoConvergence, svds
+        return float(svds(A, k=1, return_singular_vectors=False, tol=0,
+                          random_state=np.random.default_rng(0))[0])
+    except ArpackNoConvergence:
+        return float(np.linalg.norm(A, 2))
+
+
 def eigenvalue_level(W, lam):
     """10 eps ||W||_2 kappa(lam): the rounding level of one simple eigenvalue lam of W, with
     kappa its condition (:func:`eigenvalue_condition`); sharper than the norm-wise
     :func:`eigenvalue_rounding_level` for a well-conditioned eigenvalue."""
-    return 10 * np.finfo(float).eps * float(np.linalg.norm(W, 2)) * eigenvalue_condition(W, lam)
+    return 10 * np.finfo(float).eps * norm_2(W) * eigenvalue_condition(W, lam)

@@ -331,29 +331,47 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
         out["abscissa_rounding_level_at_threshold"] = level
         out["rounding_band_relative"] = None
         if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
-            slope = (sa(1.01 * thr)[0] - a_thr) / (0.01 * thr)
+            slope = (sa.abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
             if slope < 0:
                 out["rounding_band_relative"] = float(level / -slope / thr)
     return out
 
 
 class _AbscissaOracle:
-    """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations."""
+    """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations.
+
+    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi's eigenvalues are
+    computed once (the bisection revisits the scan's ends), and the rounding level, which
+    costs a norm and an inverse iteration, only when asked for (:meth:`abscissa` does not).
+    """
 
     def __init__(self, problem, design, T_list):
-        self.problem, self.design, self.T_list = problem, design, T_list
+        self.W0 = _observer_drift(problem, design) + design.K_coupling
+        self.M = coupling_direction(problem, design, T_list)
         self.evaluations = 0
+        self._seen = {}
+
+    def _eig(self, c):
+        if c not in self._seen:
+            self.evaluations += 1
+            w = np.linalg.eigvals(self.W0 - c * self.M)
+            self._seen[c] = [w[int(np.argmax(w.real))], None]   # rightmost eigenvalue, level
+        return self._seen[c]
+
+    def abscissa(self, c):
+        return float(self._eig(c)[0].real)
 
     def __call__(self, c):
-        self.evaluations += 1
-        W = error_matrix(self.problem, self.design, c, self.T_list)
-        w = np.linalg.eigvals(W)
-        i = int(np.argmax(w.real))
-        a_ = float(w[i].real)
-        noise = 1e-13 * np.linalg.norm(W, 1)
-        if abs(a_) <= noise:   # ambiguous at the norm-wise level: use the eigenvalue's condition
-            noise = eigenvalue_level(W, w[i])
-        return a_, noise
+        seen = self._eig(c)
+        lam = seen[0]
+        a_ = float(lam.real)
+        if seen[1] is None:
+            W = self.W0 - c * self.M
+            noise = 1e-13 * np.linalg.norm(W, 1)
+            if abs(a_) <= noise:   # ambiguous at the norm-wise level: the eigenvalue's condition
+                noise = eigenvalue_level(W, lam)
+            seen[1] = noise
+        return a_, seen[1]
 
 
 def _log_scan(sa, grid, chi_min, decades_after):
@@ -403,7 +421,7 @@ def _bisect_crossing(sa, lo, hi, tol, chi_min):
     quarter is replaced by bisection, so the bracket (lo unstable, hi stable, both
     evaluated) always holds and shrinks at least as fast as bisection every two steps.
     """
-    f_lo, f_hi = sa(lo)[0], sa(hi)[0]
+    f_lo, f_hi = sa.abscissa(lo), sa.abscissa(hi)
     side = 0
     while hi - lo > tol * max(hi, chi_min):
         width = hi - lo
@@ -414,7 +432,7 @@ def _bisect_crossing(sa, lo, hi, tol, chi_min):
             x = min(max(x, lo + 0.01 * width), hi - 0.01 * width)
         else:
             x = mid
-        fx = sa(x)[0]
+        fx = sa.abscissa(x)
         if fx < 0:
             hi, f_hi = x, fx
             if side == -1:
@@ -426,7 +444,7 @@ def _bisect_crossing(sa, lo, hi, tol, chi_min):
                 f_hi *= 0.5
             side = 1
         if hi - lo > 0.75 * width:          # too little progress: bisect once
-            fm = sa(mid)[0]
+            fm = sa.abscissa(mid)
             if fm < 0:
                 hi, f_hi = mid, fm
             else:
