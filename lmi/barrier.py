@@ -206,6 +206,9 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
         outer += 1
         trace.append((t, chi, newton, dec))
         # relative gap; absolute against the start's chi when the optimum is ~0 (Hurwitz at chi = 0)
+        if dec > 0.25 and deadline is not None and time.perf_counter() + bp.newton_seconds > deadline:
+            status = "time budget"      # the centring was cut short by the budget
+            break
         if bp.nu / t <= tol * max(chi, 1e-6 * chi_start):
             # the gap bound nu / t holds near the central path only (Newton decrement < 1/2)
             status = "converged" if dec <= 0.25 else "stalled"
@@ -267,6 +270,7 @@ class BarrierProblem:
                    + (N + 1 if use_y else 0))                               # barrier parameter
         self.Gsum = self.G.reshape(m, N, self.n).sum(axis=0)                # G_S = sum_j G_j
         self.tau = self.tau_z = None
+        self.newton_seconds = 0.0
 
     def svec_sum(self, X):
         """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
@@ -344,7 +348,9 @@ class BarrierProblem:
                 - sum(np.log(sl) for sl in slack) - 2 * np.log(np.diag(zy)).sum())
 
     def newton_system(self, chi, Ts, t, Yv=None):
-        """Gradient and Hessian of the barrier objective at (chi, T[, Y])."""
+        """Gradient and Hessian of the barrier objective at (chi, T[, Y]); the seconds it took
+        are kept in ``newton_seconds`` (the cost estimate of the next step)."""
+        t0 = time.perf_counter()
         F = -self.build_M(chi, Ts, Yv) - self.margin * np.eye(self.n)
         Y = np.linalg.inv(F)
         Y = (Y + Y.T) / 2
@@ -356,6 +362,7 @@ class BarrierProblem:
             self._y_terms(g, H, Ts, Yv, blocks)
         H[1:, 0] = H[0, 1:]
         H = (H + H.T) / 2
+        self.newton_seconds = time.perf_counter() - t0
         return g, H
 
     def _lmi_terms(self, g, H, chi, t, Y):
@@ -455,9 +462,12 @@ class BarrierProblem:
         H[sy, sy] += m * m * ez
 
     def initial_t(self, chi, Ts, Y):
-        """The point of the central path closest to the start in the Newton metric."""
+        """The point of the central path closest to the start in the Newton metric (its
+        seconds, one Newton system and one solve, are the first step's cost estimate)."""
+        t0 = time.perf_counter()
         g0, H0 = self.newton_system(chi, Ts, 0.0, Y)
         h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(self.nv - 1)])
+        self.newton_seconds = time.perf_counter() - t0
         return max(-float(h0 @ g0) / float(h0[0]), self.nu / chi)
 
     def centre(self, chi, Ts, Y, t, max_steps, deadline=None):
@@ -469,7 +479,10 @@ class BarrierProblem:
         """
         p, groups = self.p, self.groups
         dec, steps = np.inf, 0
-        last = 0.0      # the last step's seconds: a step that would end past the deadline is not begun
+        # a step that would end past the deadline is not begun: its cost is estimated by the
+        # last one's, the first by the start's Newton system and solve (on the 7 x 7 grids one
+        # step took longer than the whole budget, measured)
+        last = self.newton_seconds
         while steps < max_steps:
             t_step = time.perf_counter()
             if deadline is not None and t_step + last > deadline:

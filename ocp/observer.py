@@ -414,16 +414,25 @@ def _stable_runs(status):
 
 def _bisect_crossing(sa, lo, hi, tol, chi_min):
     """The crossing in [lo (unstable), hi (stable)], to width ``tol * max(hi, chi_min)``
-    (an absolute floor ``tol * chi_min`` when lo = 0); returns the stable end.
+    (an absolute floor ``tol * chi_min`` when lo = 0), or to the width of the rounding band
+    where the abscissa's sign is not decided, if that is wider; returns the stable end.
 
     Regula falsi on the spectral abscissa with the Illinois modification, which converges
     superlinearly at a simple crossing; a step that would not shrink the bracket by a
     quarter is replaced by bisection, so the bracket (lo unstable, hi stable, both
     evaluated) always holds and shrinks at least as fast as bisection every two steps.
+    The bracket is inside that band once its ends' abscissae differ by less than the stable
+    end's rounding level (its width is then below the level over the secant slope): the
+    signs read inside it are rounding noise (on checkerboard_7x7 +-2 % of the threshold,
+    where a tolerance of 1e-6 cost a dozen more eigenvalue problems of order 1752), so the
+    bisection stops there.
     """
     f_lo, f_hi = sa.abscissa(lo), sa.abscissa(hi)
+    a_lo, a_hi = f_lo, f_hi            # the abscissae themselves (Illinois halves f_lo, f_hi)
     side = 0
     while hi - lo > tol * max(hi, chi_min):
+        if a_lo - a_hi <= sa(hi)[1]:
+            break       # the ends' abscissae differ by less than hi's rounding level: in the band
         width = hi - lo
         mid = 0.5 * (lo + hi)
         if np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo > f_hi:
@@ -434,21 +443,21 @@ def _bisect_crossing(sa, lo, hi, tol, chi_min):
             x = mid
         fx = sa.abscissa(x)
         if fx < 0:
-            hi, f_hi = x, fx
+            hi, f_hi, a_hi = x, fx, fx
             if side == -1:
                 f_lo *= 0.5                 # Illinois: the stale end's weight is halved
             side = -1
         else:
-            lo, f_lo = x, fx
+            lo, f_lo, a_lo = x, fx, fx
             if side == 1:
                 f_hi *= 0.5
             side = 1
         if hi - lo > 0.75 * width:          # too little progress: bisect once
             fm = sa.abscissa(mid)
             if fm < 0:
-                hi, f_hi = mid, fm
+                hi, f_hi, a_hi = mid, fm, fm
             else:
-                lo, f_lo = mid, fm
+                lo, f_lo, a_lo = mid, fm, fm
     return hi
 
 

@@ -149,3 +149,34 @@ def test_threshold_rounding_band_brackets_the_undecided_signs(paper):
         w = np.linalg.eigvals(W)
         i = int(np.argmax(w.real))
         assert -sign * w[i].real > eigenvalue_level(W, w[i])
+
+
+class _NoisyCrossing:
+    """abscissa(chi) = s (c* - chi) + rounding noise of size ``level``: a constructed crossing
+    whose sign is decided only outside the band |chi - c*| <= level / s."""
+
+    def __init__(self, cstar, slope, level, seed):
+        self.cstar, self.slope, self.level = cstar, slope, level
+        self.rng = np.random.default_rng(seed)
+        self.evaluations = 0
+
+    def abscissa(self, c):
+        self.evaluations += 1
+        return self.slope * (self.cstar - c) + self.level * self.rng.uniform(-1, 1)
+
+    def __call__(self, c):
+        return self.abscissa(c), self.level
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_threshold_bisection_stops_at_its_rounding_band(seed):
+    from ocp.observer import _bisect_crossing
+    cstar, slope, level = 8.5e6, 1e-7, 1e-3          # band +-1e4 around c*, 1.2e-3 relative
+    sa = _NoisyCrossing(cstar, slope, level, seed)
+    hi = _bisect_crossing(sa, 1e6, 1e7, 1e-6, 1e-3)
+    band = level / slope
+    assert abs(hi - cstar) <= 3 * band               # the crossing, to its band
+    assert sa.evaluations < 30                        # a 1e-6 bisection would need ~40
+    # without noise the same search goes to its tolerance
+    exact = _NoisyCrossing(cstar, slope, 0.0, seed)
+    assert _bisect_crossing(exact, 1e6, 1e7, 1e-6, 1e-3) == pytest.approx(cstar, rel=2e-6)
