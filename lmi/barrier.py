@@ -37,8 +37,8 @@ from ocp.errors import NumericalFailure
 from ocp.observer import consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-__all__ = ["codesign_barrier", "BarrierError", "BarrierProblem", "scalar_lmi_barrier",
-           "ScalarLMIResult"]
+__all__ = ["codesign_barrier", "codesign_scaled_barrier", "BarrierError", "BarrierProblem",
+           "scalar_lmi_barrier", "ScalarLMIResult"]
 
 
 class BarrierError(NumericalFailure):
@@ -248,14 +248,7 @@ class BarrierProblem:
                 f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
                 f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
                 f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
-        Acl = leader_error_dynamics(problem, design)
-        Kc = design.K_coupling
-        s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
-        G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])          # rows E_j K
-        for j in range(m):
-            G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
-        self.G = G / s                                                      # G_j = block-row j
-        self.Lt = np.kron(design.L1, np.eye(N)) * (2.0 / s)                 # dM/dchi = -Lt
+        self.G, self.Lt, _ = _codesign_data(problem, design)    # G_j = block-row j; dM/dchi = -Lt
         self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
         self.iu = np.triu_indices(N)
         self.p = p = self.iu[0].size
@@ -664,3 +657,135 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
             return result(c, gh, "stalled", steps, "the step 1/sqrt(h), feasible in exact "
                           "arithmetic, failed its Cholesky: F(c) is at its rounding level")
         c, gh = c - d, trial
+
+
+def _codesign_data(problem, design):
+    """(G, Lt, s) of the co-design LMI in the scaled units of :func:`lmi.chi.codesign`: G's
+    block-row j is G_j = (Abar - F_j C_j) E_j + E_j K, over s; Lt = (2 / s) L_1 (x) I."""
+    N, m = problem.N, problem.m
+    Acl = leader_error_dynamics(problem, design)
+    Kc = design.K_coupling
+    s = max(np.linalg.norm(Kc, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+    G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])
+    for j in range(m):
+        G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
+    return G / s, np.kron(design.L1, np.eye(N)) * (2.0 / s), s
+
+
+def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=400, margin=1e-7,
+                            max_seconds=None):
+    """The per-leader co-design restricted to T_j = s_j T_0, T_0 the paper's T: minimal chi
+    with s_j T_0 >= I and
+
+        sum_j s_j (E_j^T T_0 G_j + G_j^T T_0 E_j) - chi (2 L_1 (x) I) < 0,
+
+    by the same barrier method as :func:`codesign_barrier`, in m + 1 variables. The
+    restriction keeps the per-leader freedom of scaling each leader's Lyapunov block; its
+    feasible points are feasible for the full per-leader co-design, so its chi bounds that
+    optimum from above. It is what fits where the full Newton system (1 + m N (N + 1) / 2
+    variables) does not. With C = blkdiag(T_0) G, R = C Y, Q = R C^T and Y = F^{-1}, the
+    Hessian of -logdet F in the s_j is 2 tr(R_ji R_ij) + tr(Q_ij Y_ji) + tr(Y_ij Q_ji) (N x N
+    blocks), so a Newton step costs one inverse and two products of order m N.
+
+    Returns ``(chi, T_list, status, info)`` as :func:`codesign_barrier`; raises
+    :class:`BarrierError` without a strictly feasible start.
+    """
+    with threadpool_limits(limits=1):
+        return _scaled_barrier(problem, design, tol, mu, max_newton, margin, max_seconds)
+
+
+def _scaled_barrier(problem, design, tol, mu, max_newton, margin, max_seconds):
+    t_start = time.perf_counter()
+    deadline = t_start + max_seconds if max_seconds else None
+    N, m = problem.N, problem.m
+    n = m * N
+    G, Lt, scale = _codesign_data(problem, design)
+    T0 = (design.T + design.T.T) / 2
+    lam0 = float(np.linalg.eigvalsh(T0)[0])
+    if not lam0 > 0:
+        raise BarrierError("the paper's T is not positive definite")
+    sig = 1.0 / lam0                                    # s_j T_0 >= I iff s_j >= sig
+    C = np.vstack([T0 @ G[j * N:(j + 1) * N] for j in range(m)])
+    L1 = design.L1 * (2.0 / scale)                      # Lt = L1 (x) I
+    nu = n + m + 1                                      # barrier parameter
+
+    def F_of(chi, sv):
+        SC = np.repeat(sv, N)[:, None] * C
+        return -(SC + SC.T) + chi * Lt - margin * np.eye(n)
+
+    def phi(chi, sv, t):
+        if chi <= 0 or np.any(sv <= sig):
+            return np.inf
+        L, info = _potrf(F_of(chi, sv), lower=1, clean=0, overwrite_a=1)
+        if info != 0:
+            return np.inf
+        return (t * chi - 2 * float(np.sum(np.log(np.diag(L)))) - np.log(chi)
+                - float(np.sum(np.log(sv - sig))))
+
+    def system(chi, sv, t):
+        Y = np.linalg.inv(F_of(chi, sv))
+        Y = (Y + Y.T) / 2
+        R = C @ Y
+        Q = R @ C.T
+        R4, Q4, Y4 = (X.reshape(m, N, m, N) for X in (R, Q, Y))
+        # Y Lt and R Lt by the Kronecker structure of Lt = c (L_1 (x) I)
+        YL = np.einsum("iakb,kj->iajb", Y4, L1).reshape(n, n)
+        RL = np.einsum("iakb,kj->iajb", R4, L1).reshape(n, n)
+        g = np.empty(m + 1)
+        H = np.empty((m + 1, m + 1))
+        g[0] = t - np.trace(YL) - 1.0 / chi
+        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
+        d = sv - sig
+        g[1:] = 2 * np.einsum("iaia->i", R4) - 1.0 / d
+        T1 = np.einsum("jaib,ibja->ij", R4, R4)
+        T2 = np.einsum("iajb,jbia->ij", Q4, Y4)
+        H[1:, 1:] = 2 * T1 + T2 + T2.T + np.diag(1.0 / d ** 2)
+        # d^2(-logdet F)/ds_i dchi = -tr(Y A_i Y Lt) = -2 tr((R Lt Y)_ii)
+        H[1:, 0] = H[0, 1:] = -2 * np.einsum("iac,cia->i", RL.reshape(m, N, n),
+                                             Y.reshape(n, m, N))
+        return g, (H + H.T) / 2
+
+    sv = np.full(m, 1.001 * sig)
+    chi = 1.0
+    while not np.isfinite(phi(chi, sv, 0.0)):
+        chi *= 2.0
+        if chi > 1e30:
+            raise BarrierError("no strictly feasible start found for chi up to 1e30")
+    chi *= 2.0
+    chi_start = chi
+    t = nu / chi
+    newton, outer, status, dec, last = 0, 0, "max_newton", np.inf, 0.0
+    while newton < max_newton:
+        # centring at t by damped Newton; a step that would end past the deadline is not begun
+        while newton < max_newton:
+            t_step = time.perf_counter()
+            if deadline is not None and t_step + last > deadline:
+                break
+            g, H = system(chi, sv, t)
+            dx = _newton_step(H, g)
+            dec = float(-g @ dx)
+            newton += 1
+            if dec / 2 <= 1e-9:
+                break
+            f0, step = phi(chi, sv, t), 1.0
+            while step > 1e-12:
+                f1 = phi(chi + step * dx[0], sv + step * dx[1:], t)
+                if f1 <= f0 - 0.25 * step * dec:
+                    break
+                step *= 0.5
+            if step <= 1e-12 or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
+                break                                  # no progress at working precision
+            chi, sv = chi + step * dx[0], sv + step * dx[1:]
+            last = time.perf_counter() - t_step
+        outer += 1
+        if deadline is not None and time.perf_counter() + last > deadline:
+            status = "time budget"
+            break
+        if nu / t <= tol * max(chi, 1e-6 * chi_start):
+            status = "converged" if dec <= 0.25 else "stalled"
+            break
+        t *= mu
+    info = {"newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t,
+            "final_newton_decrement": float(dec), "seconds": time.perf_counter() - t_start,
+            "scalings": [float(x) for x in sv], "restriction": "T_j = s_j T (the paper's T)"}
+    return float(chi), [float(x) * T0 for x in sv], status, info

@@ -23,7 +23,7 @@ from .chi import (certified_closed_form_fixed_T, closed_form_fixed_T, codesign, 
                   lmi_schur, scalar_lmi_solver)
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder",
-           "CHAIN_MARGIN"]
+           "CHAIN_MARGIN", "paper_T_multiple"]
 
 #: The rungs in ladder order (each <= the previous in effective gain), then the Lyapunov
 #: chains, each certifying one design from (1 + CHAIN_MARGIN) x that design's threshold.
@@ -164,12 +164,8 @@ def _closed_form_rungs(problem, design, threshold):
                                  ("exact_threshold", thr, None, "bisection"))}
 
 
-def _lmi_rungs(problem, design, settings, progress, submit=None):
-    """The LMI rungs, each certified or with the reason it is not; skipped ones say why.
-
-    ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
-    ``result()`` is its return value (a Dask future): the Schur rung, which needs nothing
-    of the others, is handed to it first and collected in its place."""
+def _lmi_rungs(problem, design, settings, progress):
+    """The LMI rungs, each certified or with the reason it is not; skipped ones say why."""
     size = problem.m * problem.N
     cd_solver = "barrier" if settings.codesign_solver == "barrier" else "CLARABEL"
     lmi_solver = scalar_lmi_solver(settings.lmi_solver)
@@ -195,19 +191,15 @@ def _lmi_rungs(problem, design, settings, progress, submit=None):
                     "KKT system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)")
         return None
 
-    elsewhere = {}
-    if submit is not None and skipped("lmi_schur") is None:
-        elsewhere["lmi_schur"] = submit(fns["lmi_schur"])
     out = {}
-    # the rungs run here first; the one handed elsewhere is collected last
-    for k in [k for k in fns if k not in elsewhere] + list(elsewhere):
+    for k in fns:
         why = skipped(k)
         if why is not None:
             out[k] = ChiRung(k, certified=False, reason=why, solver=solvers[k])
             continue
-        progress(f"LMI {k} ({solvers[k]})" + (" on a Dask worker" if k in elsewhere else ""))
+        progress(f"LMI {k} ({solvers[k]})")
         try:
-            r = elsewhere[k].result() if k in elsewhere else fns[k]()
+            r = fns[k]()
         except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
             out[k] = ChiRung(k, certified=False, solver=solvers[k],
                              reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
@@ -217,15 +209,38 @@ def _lmi_rungs(problem, design, settings, progress, submit=None):
     return out
 
 
-def _codesign_thresholds(problem, design, lmis):
-    """Each certified co-design's own exact threshold: where its certificate could start."""
-    out = {}
+def paper_T_multiple(design, T_list):
+    """alpha when every T_j equals alpha T (the paper's T) to 1e-14 of its norm, else None.
+
+    Then blkdiag(T_j^{-1}) = blkdiag(T^{-1}) / alpha, so W^(chi) for T_list is the paper's
+    W^(chi / alpha) and its threshold is alpha times the paper's (a co-design stopped at its
+    feasible start, the paper's T scaled to T >= I, is such a design)."""
+    T = design.T
+    alpha = float(np.sum(T_list[0] * T) / np.sum(T * T))
+    if not alpha > 0:
+        return None
+    for Tj in T_list:
+        if np.linalg.norm(Tj - alpha * T) > 1e-14 * np.linalg.norm(Tj):
+            return None
+    return alpha
+
+
+def _codesign_thresholds(problem, design, lmis, threshold):
+    """Each certified co-design's own exact threshold: where its certificate could start;
+    and how it was found."""
+    out, how = {}, {}
     for k in ("codesign_common", "codesign_per_leader"):
         r = lmis[k]
         if r.certified:
-            th = stability_threshold(problem, design, r.T_list)
-            out[k] = th.get("threshold")
-    return out
+            alpha = paper_T_multiple(design, r.T_list)
+            if alpha is not None and threshold.get("threshold") is not None:
+                out[k] = alpha * threshold["threshold"]
+                how[k] = (f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
+                          f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold")
+            else:
+                out[k] = stability_threshold(problem, design, r.T_list).get("threshold")
+                how[k] = "spectral bisection"
+    return out, how
 
 
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, progress):
@@ -281,7 +296,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
 
 
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
-               progress=lambda _msg: None, submit=None):
+               progress=lambda _msg: None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
 
     Parameters
@@ -294,10 +309,6 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rerun : callable (chi, T_list) -> dict, optional
         Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
     progress : callable (str) -> None
-    submit : callable (fn) -> future, optional
-        Runs the Schur rung elsewhere (e.g. ``lambda fn: client.submit(fn, pure=False)`` on a
-        Dask client) while the other rungs run here.
-
     Returns
     -------
     ChiLadder
@@ -308,9 +319,9 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
-    lmis = _lmi_rungs(problem, design, settings, progress, submit)
+    lmis = _lmi_rungs(problem, design, settings, progress)
     rungs.update(lmis)
-    own = _codesign_thresholds(problem, design, lmis)
+    own, own_how = _codesign_thresholds(problem, design, lmis, threshold)
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
                                                   own, progress)
     rungs.update(chain_rungs)
@@ -318,7 +329,8 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     for k, th in own.items():
         if th:
             thresholds[k] = {"threshold": th,
-                             "effective_gain": th * max_inverse_eigenvalue(lmis[k].T_list)}
+                             "effective_gain": th * max_inverse_eigenvalue(lmis[k].T_list),
+                             "found_by": own_how[k]}
             if k in chain_chi:
                 thresholds[k]["chain_chi"] = chain_chi[k]
     exact = rungs["exact_threshold"].chi

@@ -97,8 +97,10 @@ def _format_ladder(c):
                  f"{_fmt(r.ratio_to_exact_threshold, '.4g'):>10s}"
                  + ("" if cert is not False else f"  [{r.reason}]"))
     for k, th in c.codesign_thresholds.items():
+        via = th.get("found_by")
         L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "
-                 f"certified chi is {c.rung(k).chi / th['threshold']:.3g}x it")
+                 f"certified chi is {c.rung(k).chi / th['threshold']:.3g}x it"
+                 + (f" ({via})" if via and via != "spectral bisection" else ""))
         if th.get("chain_chi"):
             L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
                      f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")

@@ -250,3 +250,19 @@ def test_barrier_budget_spent_before_the_first_centring():
     pr, d = _path_design(6, 4)
     r = codesign(pr, d, per_leader=False, solver="barrier", max_seconds=1e-9)
     assert "time budget" in r.reason
+
+
+def test_threshold_of_a_multiple_of_the_paper_T_is_that_multiple(paper):
+    """W(chi) for T_j = alpha T is the paper's W(chi / alpha): the bisected threshold of the
+    scaled design is alpha times the paper's, which the ladder uses for such co-designs."""
+    from lmi.ladder import paper_T_multiple
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    alpha = 3.7
+    T_list = [alpha * d.T] * pr.m
+    assert paper_T_multiple(d, T_list) == pytest.approx(alpha, rel=1e-15)
+    base = stability_threshold(pr, d)["threshold"]
+    scaled = stability_threshold(pr, d, T_list)["threshold"]
+    assert base > 1 and scaled == pytest.approx(alpha * base, rel=3e-6)
+    other = [alpha * d.T] * (pr.m - 1) + [alpha * d.T + 1e-6 * np.eye(pr.N)]
+    assert paper_T_multiple(d, other) is None
