@@ -27,7 +27,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from lmi.barrier import BarrierError, codesign_barrier, scalar_lmi_barrier
+from lmi.barrier import (BarrierError, codesign_barrier, codesign_scaled_barrier,
+                         scalar_lmi_barrier)
 from ocp.linalg import abscissa_with_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
@@ -578,6 +579,12 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
                 problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
                 trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds)
         except BarrierError as exc:
+            if per_leader and "too large" in str(exc):
+                nv = 1 + m * N * (N + 1) // 2
+                return _codesign_scaled(problem, design, (
+                    f"the full per-leader Newton system ({nv} variables, "
+                    f"{16.0 * m * m * N ** 4 / 1e9:.1f} GB of Kronecker workspace) does not fit"),
+                    max_seconds, t0)
             return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)
         Y = info.pop("Y", None)
@@ -622,6 +629,36 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
                          time.perf_counter() - t0)
     return certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
                              str(st), t0, Y=None if Yv is None else _sym(Yv.value))
+
+
+def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
+    """The per-leader co-design where its full Newton system does not fit: restricted to
+    T_j = s_j T (:func:`lmi.barrier.codesign_scaled_barrier`), then chi re-derived for those
+    T_j exactly, as the generalised eigenvalue of the consensus reduction (the barrier's own
+    chi rests on Cholesky factors whose margin is at the rounding level of the LMI's norm on
+    the 7 x 7 grids: it lay 15 % below the exact minimum there, measured), and certified."""
+    key = "codesign_per_leader"
+    try:
+        chi_b, T_list, st, info = codesign_scaled_barrier(problem, design, margin=MARGIN,
+                                                          max_seconds=max_seconds)
+    except BarrierError as exc:
+        return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
+                         f"T_j = s_j T: {exc}", "not run", time.perf_counter() - t0)
+    N = problem.N
+    Acl = leader_error_dynamics(problem, design)
+    Tb = sla.block_diag(*T_list)
+    base = (sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
+            + Tb @ design.K_coupling + design.K_coupling.T @ Tb)
+    red = consensus_reduction(base, design.L1, N)
+    chi_exact = float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
+    info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
+    r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
+                         t0, info)
+    r.reason += (f"; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "
+                 f"variables; barrier {st} after {info['newton_steps']} Newton steps) and chi "
+                 "is the exact minimum for those T_j: a feasible point of the per-leader "
+                 "co-design, not its optimum")
+    return r
 
 
 def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):

@@ -164,20 +164,27 @@ def _closed_form_rungs(problem, design, threshold):
                                  ("exact_threshold", thr, None, "bisection"))}
 
 
-def _lmi_rungs(problem, design, settings, progress):
-    """The LMI rungs, each certified or with the reason it is not; skipped ones say why."""
+def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
+    """The LMI rungs, each certified or with the reason it is not; skipped ones say why; and
+    each certified co-design's own threshold with how it was found.
+
+    ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
+    ``result()`` is its return value (a Dask future): the per-leader co-design and its own
+    threshold search, which need nothing of the other rungs, are handed to it first and
+    collected last."""
     size = problem.m * problem.N
     cd_solver = "barrier" if settings.codesign_solver == "barrier" else "CLARABEL"
     lmi_solver = scalar_lmi_solver(settings.lmi_solver)
     solvers = {"lmi_schur": lmi_solver, "lmi_fixed_T": lmi_solver,
                "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
-    fns = {"lmi_schur": lambda: lmi_schur(problem, design, lmi_solver),
-           "lmi_fixed_T": lambda: lmi_fixed_T(problem, design, lmi_solver),
-           "codesign_common": lambda: codesign(problem, design, per_leader=False, solver=cd_solver,
-                                               max_seconds=settings.codesign_seconds),
-           "codesign_per_leader": lambda: codesign(problem, design, per_leader=True,
-                                                   solver=cd_solver,
-                                                   max_seconds=settings.codesign_seconds)}
+    no_threshold = (None, None)
+    fns = {"lmi_schur": lambda: (lmi_schur(problem, design, lmi_solver), no_threshold),
+           "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), no_threshold),
+           "codesign_common": lambda: _codesign_rung(problem, design, False, cd_solver,
+                                                     settings.codesign_seconds, threshold),
+           "codesign_per_leader": lambda: _codesign_rung(problem, design, True, cd_solver,
+                                                         settings.codesign_seconds, threshold)}
+
     def skipped(k):
         if not settings.enabled or (k.startswith("codesign") and not settings.codesign):
             return "disabled in [lmi]"
@@ -191,22 +198,27 @@ def _lmi_rungs(problem, design, settings, progress):
                     "KKT system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)")
         return None
 
-    out = {}
-    for k in fns:
+    elsewhere = {}
+    if submit is not None and skipped("codesign_per_leader") is None:
+        elsewhere["codesign_per_leader"] = submit(fns["codesign_per_leader"])
+    out, own = {}, {}
+    for k in [k for k in fns if k not in elsewhere] + list(elsewhere):
         why = skipped(k)
         if why is not None:
             out[k] = ChiRung(k, certified=False, reason=why, solver=solvers[k])
             continue
-        progress(f"LMI {k} ({solvers[k]})")
+        progress(f"LMI {k} ({solvers[k]})" + (" on a Dask worker" if k in elsewhere else ""))
         try:
-            r = fns[k]()
+            r, th = elsewhere[k].result() if k in elsewhere else fns[k]()
         except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
             out[k] = ChiRung(k, certified=False, solver=solvers[k],
                              reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
             continue
         out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                          solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None)
-    return out
+        if th[0] is not None:
+            own[k] = th
+    return {k: out[k] for k in fns}, own
 
 
 def paper_T_multiple(design, T_list):
@@ -225,22 +237,19 @@ def paper_T_multiple(design, T_list):
     return alpha
 
 
-def _codesign_thresholds(problem, design, lmis, threshold):
-    """Each certified co-design's own exact threshold: where its certificate could start;
-    and how it was found."""
-    out, how = {}, {}
-    for k in ("codesign_common", "codesign_per_leader"):
-        r = lmis[k]
-        if r.certified:
-            alpha = paper_T_multiple(design, r.T_list)
-            if alpha is not None and threshold.get("threshold") is not None:
-                out[k] = alpha * threshold["threshold"]
-                how[k] = (f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
-                          f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold")
-            else:
-                out[k] = stability_threshold(problem, design, r.T_list).get("threshold")
-                how[k] = "spectral bisection"
-    return out, how
+def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
+    """One co-design and, when it is certified, its own exact threshold (where its chain
+    starts) with how it was found: (ChiResult, (threshold, how))."""
+    r = codesign(problem, design, per_leader=per_leader, solver=solver, max_seconds=seconds)
+    if not r.certified:
+        return r, (None, None)
+    alpha = paper_T_multiple(design, r.T_list)
+    if alpha is not None and threshold.get("threshold") is not None:
+        return r, (alpha * threshold["threshold"],
+                   f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
+                   f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold")
+    return r, (stability_threshold(problem, design, r.T_list).get("threshold"),
+               "spectral bisection")
 
 
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, progress):
@@ -296,7 +305,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
 
 
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
-               progress=lambda _msg: None):
+               progress=lambda _msg: None, submit=None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
 
     Parameters
@@ -309,6 +318,10 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rerun : callable (chi, T_list) -> dict, optional
         Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
     progress : callable (str) -> None
+    submit : callable (fn) -> future, optional
+        Runs the per-leader co-design and its threshold search elsewhere (e.g.
+        ``lambda fn: client.submit(fn, pure=False)`` on a Dask client) while the other rungs
+        run here.
     Returns
     -------
     ChiLadder
@@ -319,9 +332,9 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
-    lmis = _lmi_rungs(problem, design, settings, progress)
+    lmis, own_found = _lmi_rungs(problem, design, settings, threshold, progress, submit)
     rungs.update(lmis)
-    own, own_how = _codesign_thresholds(problem, design, lmis, threshold)
+    own = {k: th for k, (th, _how) in own_found.items()}
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
                                                   own, progress)
     rungs.update(chain_rungs)
@@ -330,7 +343,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         if th:
             thresholds[k] = {"threshold": th,
                              "effective_gain": th * max_inverse_eigenvalue(lmis[k].T_list),
-                             "found_by": own_how[k]}
+                             "found_by": own_found[k][1]}
             if k in chain_chi:
                 thresholds[k]["chain_chi"] = chain_chi[k]
     exact = rungs["exact_threshold"].chi

@@ -2,8 +2,9 @@
 
 The finite-horizon section needs only the core section, and the observer and chi
 sections need nothing of it: given a Dask client, the runner submits it to a worker as
-soon as the core section is done and runs the observer and chi sections meanwhile. The
-records are the same either way (up to the rounding of the BLAS thread count).
+soon as the core section is done and runs the observer and chi sections meanwhile; the
+chi ladder's per-leader co-design, independent of its other rungs, follows it on the
+worker. The records are the same either way (up to the rounding of the BLAS thread count).
 """
 
 import contextlib
@@ -29,7 +30,7 @@ def _timed_section(fn, *args):
 
 
 def _submit(client, fn, *args):
-    # a section ships its problem and core records (tens of MB on the 7 x 7 grids): the
+    # a section or rung ships its problem and design (tens of MB on the 7 x 7 grids): the
     # size is expected, so Dask's advice to load data through Dask does not apply
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sending large graph")
@@ -45,8 +46,9 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
     Parameters
     ----------
     client : dask.distributed.Client, optional
-        Runs the finite-horizon section on its workers, concurrently with the observer and
-        chi sections (only when both kinds are requested).
+        Runs the finite-horizon section, then the chi ladder's per-leader co-design, on its
+        workers, concurrently with the observer and chi sections (only when both kinds are
+        requested).
 
     Returns
     -------
@@ -76,10 +78,11 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
         if want_obs:
             observer = timed("observer", observer_section, sc, core, progress)
         if "chi" in sections:
-            # every rung here: the one-variable LMIs take seconds by the scalar barrier, and
-            # the worker is busy with the finite-horizon section until about the chi
-            # section's end (a Schur rung queued behind it was waited for, measured)
-            chi = timed("chi", chi_section, sc, core, observer, progress)
+            # the worker takes the per-leader co-design and its threshold search after the
+            # finite-horizon section (its queue is first come, first served), while the
+            # other rungs run here
+            submit = None if future is None else (lambda fn: _submit(client, fn))
+            chi = timed("chi", chi_section, sc, core, observer, progress, submit)
     if future is not None:
         progress("waiting for the finite-horizon section")
         fh, seconds["finite_horizon"] = future.result()

@@ -207,8 +207,9 @@ def observer_section(sc, core, progress=_quiet):
     return ObserverResult(obs, dist, des, thr, run)
 
 
-def chi_section(sc, core, observer, progress=_quiet):
-    """The chi ladder for the paper's observer (needs the observer section's design)."""
+def chi_section(sc, core, observer, progress=_quiet, submit=None):
+    """The chi ladder for the paper's observer (needs the observer section's design);
+    ``submit`` as in :func:`lmi.ladder.chi_ladder`."""
     pr = sc.problem
     if observer is None or observer.design is None:
         return ChiLadder.not_applicable("no distributed observer (see observer.reason)",
@@ -219,7 +220,7 @@ def chi_section(sc, core, observer, progress=_quiet):
         return certified_rerun(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0,
                                sc.observer.xhat0, sc.p0, T_list)
 
-    return chi_ladder(pr, des, observer.threshold, sc.lmi, rerun, progress)
+    return chi_ladder(pr, des, observer.threshold, sc.lmi, rerun, progress, submit)
 
 
 def finite_horizon_section(sc, core, progress=_quiet, refine=True):

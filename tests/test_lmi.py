@@ -177,12 +177,23 @@ def test_codesign_per_leader_zero_threshold(small):
     assert min(np.linalg.eigvalsh(T).min() for T in r.T_list) >= 1 - 1e-9
 
 
-def test_codesign_barrier_refuses_too_large(small, monkeypatch):
+def test_too_large_per_leader_codesign_falls_back_to_per_leader_scalings(paper, monkeypatch):
+    """Where the full Newton system does not fit, T_j = s_j T: a certified feasible point of
+    the per-leader co-design, so its effective gain lies between the full co-design's
+    optimum and the fixed-T LMI's (uniform s_j is in the restricted family)."""
     import lmi.barrier
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    full = codesign(pr, d, per_leader=True, solver="barrier")
+    fixed = lmi_fixed_T(pr, d)
     monkeypatch.setattr(lmi.barrier, "MAX_HESSIAN_BYTES", 1.0)
-    pr, d = small
     r = codesign(pr, d, per_leader=True, solver="barrier")
-    assert not r.certified and r.chi is None and "too large" in r.reason
+    assert r.certified, r.reason
+    assert "does not fit" in r.reason and "s_j T" in r.reason
+    Tm = np.linalg.eigvalsh(d.T).min()
+    for Tj, s in zip(r.T_list, r.checks["scalings"]):
+        assert np.allclose(Tj, s * d.T, rtol=1e-14, atol=0) and s * Tm >= 1 - 1e-12
+    assert full.effective_gain * (1 - 1e-6) <= r.effective_gain <= fixed.effective_gain * (1 + 1e-5)
 
 
 @pytest.mark.slow
