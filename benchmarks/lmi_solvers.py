@@ -25,12 +25,14 @@ import cvxpy as cp
 from threadpoolctl import threadpool_limits
 
 from lmi.chi import codesign, lmi_fixed_T, lmi_schur
+from lmi.ladder import LadderSettings
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer
 from scenarios import load_scenario
 
-#: Co-design time budget here (the paper_3x3 co-designs converge well inside it).
-CODESIGN_SECONDS = 120.0
+#: Co-design time budget: the run's default (`[lmi] codesign_seconds`); the paper_3x3
+#: co-designs converge well inside it.
+CODESIGN_SECONDS = LadderSettings().codesign_seconds
 
 #: (rung, solver label, call); the first solver of each rung is the project's default
 CASES = [

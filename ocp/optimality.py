@@ -225,16 +225,15 @@ def perturbation_check(fh, res, rng, n_trials=8):
     qp = fh.transcribe(MultipleShooting(res.intervals, res.extra.get("grid")))
     pr = fh.problem
     N, m, K = pr.N, pr.m, res.intervals
-    w0 = np.zeros(qp.H.shape[0])
+    w0 = np.zeros(qp.nw)
     iu = np.arange(K) * (N + m)
     ix = np.arange(1, K + 1) * (N + m) - N
     for k in range(K):
         w0[iu[k]:iu[k] + m] = res.v[k]
         w0[ix[k]:ix[k] + N] = res.x[k + 1]
-    cost0 = 0.5 * w0 @ (qp.H @ w0) + qp.g @ w0 + qp.c
+    cost0 = 0.5 * w0 @ qp.dot("H", w0) + qp.g @ w0 + qp.c
     # the exact ZOH maps of each interval: x_{k+1} = Phi_k x_k + Gam_k u_k
     Phis, Gams = qp.Phis, qp.Gams
-    absA = abs(qp.A)
     worst, worst_violation = np.inf, 0.0
     for _ in range(n_trials if K > 1 else 0):
         scale = rng.choice([1e-3, 1e-1, 1.0]) * (np.abs(res.v).max() + 1e-12)
@@ -249,8 +248,9 @@ def perturbation_check(fh, res, rng, n_trials=8):
         # componentwise against the size of their terms (on unstable open loops the perturbed
         # states grow by e^{|Abar| T_f}, and so does the rounding of the propagation)
         worst_violation = max(worst_violation, float(np.max(
-            np.abs(qp.A @ w - qp.b) / np.maximum(absA @ np.abs(w) + np.abs(qp.b), 1e-300))))
-        c = 0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c
+            np.abs(qp.dot("A", w) - qp.b)
+            / np.maximum(qp.dot("A", np.abs(w), True) + np.abs(qp.b), 1e-300))))
+        c = 0.5 * w @ qp.dot("H", w) + qp.g @ w + qp.c
         worst = min(worst, (c - cost0) / abs(cost0))
     if worst_violation > 1e-8:
         return None   # the perturbations were not admissible: no statement

@@ -210,12 +210,109 @@ class _Stages:
 
 
 class _QP:
-    """min 1/2 w'Hw + g'w + c  s.t.  A w = b, with per-stage sizes for HPIPM."""
+    """min 1/2 w'Hw + g'w + c  s.t.  A w = b, with per-stage sizes for HPIPM.
 
-    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack, stages=None):
-        self.H, self.g, self.c, self.A, self.b = H, g, c, A, b
+    ``H`` and ``A`` may be given as callables that assemble them: they are then built on
+    first use only (a CasADi solver needs them; the Riccati recursion and the checks of a
+    stage-form QP use the stage-wise products of :meth:`dot`, which on the 7 x 7 grids'
+    graded meshes (K ~ 7000 stages, 7e7 nonzeros) saved the assembly's 40 s, measured).
+    """
+
+    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack, stages=None, shape=None):
+        self._H, self._A = H, A
+        self.g, self.c, self.b = g, c, b
         self.nx, self.nu, self.ng, self.unpack = nx, nu, ng, unpack
         self.stages = stages
+        self.nw = len(g)
+        self.nrow = len(b)
+        self._ops = _StageOps(stages, self.nw, self.nrow) if stages is not None else None
+
+    @property
+    def H(self):
+        if callable(self._H):
+            self._H = self._H()
+        return self._H
+
+    @property
+    def A(self):
+        if callable(self._A):
+            self._A = self._A()
+        return self._A
+
+    def dot(self, which, v, absolute=False):
+        """H v, A v or A' v (``which`` "H", "A", "AT"); with ``absolute``, the same product
+        with |H|, |A| (v is then the caller's |v|). Stage by stage when the QP has a stage
+        form, else by the assembled sparse matrix."""
+        if self._ops is not None:
+            return self._ops.dot(which, v, absolute)
+        M = self.H if which == "H" else self.A
+        if absolute:
+            M = abs(M)
+        return M.T @ v if which == "AT" else M @ v
+
+
+class _StageOps:
+    """Products with the Hessian and constraint matrix of a stage-form QP (:class:`_Stages`),
+    one GEMM per stage type and block, without assembling them.
+
+    Stage k contributes 1/2 [x_k; u_k]' [[Q, S], [S', R]] [x_k; u_k] to the cost (x_0 is not
+    a variable: its terms are in g and b), the rows Cx x_k + Cu u_k and
+    Fx x_k + Fu u_k - x_{k+1}.
+    """
+
+    def __init__(self, st, nw, nrow):
+        self.st, self.nw, self.nrow = st, nw, nrow
+        kind = np.asarray(st.kind)
+        self.K = len(kind)
+        t0 = st.types[0]
+        self.N, self.nu, self.ng = t0["Fx"].shape[0], t0["Cu"].shape[1], t0["Cu"].shape[0]
+        self.groups = [(np.flatnonzero(kind == i), t) for i, t in enumerate(st.types)]
+        self.groups = [(idx, t) for idx, t in self.groups if idx.size]
+        self.iu = st.iu[:, None] + np.arange(self.nu)
+        self.ix = st.ix[1:, None] + np.arange(self.N)
+        self.rg = st.rg[:, None] + np.arange(self.N)
+        self.rc = st.rc[:, None] + np.arange(self.ng)
+
+    def dot(self, which, v, absolute):
+        f = np.abs if absolute else (lambda M: M)
+        K, N, nu, ng = self.K, self.N, self.nu, self.ng
+        if which in ("H", "A"):
+            X = np.zeros((K + 1, N))
+            X[1:] = v[self.ix]
+            U = v[self.iu]
+        if which == "H":
+            out_u, out_x = np.empty((K, nu)), np.zeros((K + 1, N))
+            for idx, t in self.groups:
+                out_u[idx] = U[idx] @ f(t["R"]).T + X[idx] @ f(t["S"])
+                out_x[idx] = X[idx] @ f(t["Q"]).T + U[idx] @ f(t["S"]).T
+            out = np.zeros(self.nw)
+            out[self.iu] = out_u
+            out[self.ix] = out_x[1:]
+            return out
+        if which == "A":
+            out = np.zeros(self.nrow)
+            gap = np.empty((K, N))
+            col = np.empty((K, ng))
+            for idx, t in self.groups:
+                gap[idx] = X[idx] @ f(t["Fx"]).T + U[idx] @ f(t["Fu"]).T
+                if ng:
+                    col[idx] = X[idx] @ f(t["Cx"]).T + U[idx] @ f(t["Cu"]).T
+            out[self.rg] = gap + X[1:] if absolute else gap - X[1:]
+            if ng:
+                out[self.rc] = col
+            return out
+        # A' v: u_k gets Cu' mu_k + Fu' pi_k, x_k (k >= 1) Cx' mu_k + Fx' pi_k - pi_{k-1}
+        P = v[self.rg]
+        Mu = v[self.rc] if ng else np.zeros((K, 0))
+        out_u, out_x = np.empty((K, nu)), np.zeros((K + 1, N))
+        for idx, t in self.groups:
+            out_u[idx] = P[idx] @ f(t["Fu"]) + Mu[idx] @ f(t["Cu"])
+            out_x[idx] = P[idx] @ f(t["Fx"]) + Mu[idx] @ f(t["Cx"])
+        out_x[1:] += P if absolute else -P
+        out = np.zeros(self.nw)
+        out[self.iu] = out_u
+        out[self.ix] = out_x[1:]
+        return out
 
 
 def _blocks_to_csc(shape, placements):
@@ -314,12 +411,10 @@ class FiniteHorizonOCP:
         ix = np.concatenate([[-1], np.arange(1, K + 1) * (N + m) - N])   # x_k at k(N+m) - N
         # stage k >= 1: [x_k, u_k] is contiguous in w, so its Hessian block is the Van Loan
         # cost matrix G_k itself; stage 0 keeps only its u_0 block (x_0 is eliminated)
-        Hb = _shooting_hessian(Gs, N, m)
         g = np.zeros(nvar)
         g[:m] = Gs[0][:N, N:].T @ self.xbar0
         c = 0.5 * float(self.xbar0 @ Gs[0][:N, :N] @ self.xbar0)
         gap = np.arange(K) * N
-        A = _shooting_gaps(Phis, Gams)
         b = np.zeros(K * N)
         b[:N] = -Phis[0] @ self.xbar0
 
@@ -331,7 +426,8 @@ class FiniteHorizonOCP:
         types = [{"Q": G[:N, :N], "S": G[:N, N:], "R": G[N:, N:], "Fx": P[:N, :N], "Fu": P[:N, N:],
                   "Cx": np.zeros((0, N)), "Cu": np.zeros((0, m))} for P, G in PhiG]
         stages = _Stages(self.xbar0, types, np.asarray(inv).ravel(), iu, ix, gap, gap)
-        qp = _QP(Hb, g, c, A, b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack, stages)
+        qp = _QP(lambda: _shooting_hessian(Gs, N, m), g, c, lambda: _shooting_gaps(Phis, Gams),
+                 b, [0] + [N] * K, [m] * K + [0], [0] * (K + 1), unpack, stages)
         qp.Phis, qp.Gams = Phis, Gams
         return qp
 
@@ -437,10 +533,11 @@ class FiniteHorizonOCP:
                                        "exception", None,
                                        seconds_setup=time.perf_counter() - t0)
         sstat = str(stats.get("return_status", stats.get("success")))
-        viol = float(np.abs(qp.A @ w - qp.b).max() / max(1.0, np.abs(qp.b).max()))
-        cost = float(0.5 * w @ (qp.H @ w) + qp.g @ w + qp.c)
-        grad = qp.H @ w + qp.g
-        stat_res = float(np.abs(grad + qp.A.T @ stats["lam"]).max()
+        viol = float(np.abs(qp.dot("A", w) - qp.b).max() / max(1.0, np.abs(qp.b).max()))
+        Hw = qp.dot("H", w)
+        cost = float(0.5 * w @ Hw + qp.g @ w + qp.c)
+        grad = Hw + qp.g
+        stat_res = float(np.abs(grad + qp.dot("AT", stats["lam"])).max()
                          / max(np.abs(grad).max(), np.abs(qp.g).max(), 1e-300))
         ok = bool(stats.get("success", False))
         if not ok:
@@ -555,7 +652,7 @@ def _stage_eliminated(qp):
             U[idx] = X[idx] @ E.T + V[idx] @ Z.T
             ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + lk[idx] @ t["Fu"]   # = -Cu' mu
             mu[idx] = -ru @ pinv
-        w, lam = np.zeros(qp.H.shape[0]), np.zeros(qp.A.shape[0])
+        w, lam = np.zeros(qp.nw), np.zeros(qp.nrow)
         w[st.iu[:, None] + np.arange(nu)] = U
         w[st.ix[1:, None] + np.arange(N)] = X[1:]
         lam[st.rg[:, None] + np.arange(N)] = lk
@@ -573,7 +670,7 @@ ELIMINATE_STAGE_CONSTRAINTS = ("hpipm",)
 
 def _solve_qp(qp, solver, options):
     opts = _merge(DEFAULT_OPTIONS.get(solver, {}), options)
-    n, nc = qp.H.shape[0], qp.A.shape[0]
+    n, nc = qp.nw, qp.nrow
     if solver in ELIMINATE_STAGE_CONSTRAINTS and qp.stages is not None and any(qp.ng):
         t0 = time.perf_counter()
         reduced, expand = _stage_eliminated(qp)
@@ -783,12 +880,13 @@ def _kkt_residuals(qp, w, lam, scale=None):
     |H||w| + |g| + |A'||lam| and |b| + |A||w|: a componentwise backward error. Refinement
     steps reuse the first point's scale (it changes by the corrections only).
     """
-    r1 = -(qp.H @ w + qp.g + qp.A.T @ lam)
-    r2 = qp.b - qp.A @ w
+    r1 = -(qp.dot("H", w) + qp.g + qp.dot("AT", lam))
+    r2 = qp.b - qp.dot("A", w)
     if scale is None:
-        absA = abs(qp.A)
-        scale = (np.maximum(abs(qp.H) @ np.abs(w) + np.abs(qp.g) + absA.T @ np.abs(lam), 1e-300),
-                 np.maximum(np.abs(qp.b) + absA @ np.abs(w), 1e-300))
+        aw = np.abs(w)
+        scale = (np.maximum(qp.dot("H", aw, True) + np.abs(qp.g)
+                            + qp.dot("AT", np.abs(lam), True), 1e-300),
+                 np.maximum(np.abs(qp.b) + qp.dot("A", aw, True), 1e-300))
     rel = max(float(np.max(np.abs(r1) / scale[0], initial=0.0)),
               float(np.max(np.abs(r2) / scale[1], initial=0.0)))
     return r1, r2, rel, scale
@@ -827,7 +925,7 @@ def _solve_riccati(qp):
     fac = _RiccatiFactor(st)
     t1 = time.perf_counter()
     K, N, nu, ng = fac.K, fac.N, fac.nu, fac.ng
-    nw, nrow = qp.H.shape[0], qp.A.shape[0]
+    nw, nrow = qp.nw, qp.nrow
     iu = st.iu[:, None] + np.arange(nu)
     ix = st.ix[1:, None] + np.arange(N)
     rg = st.rg[:, None] + np.arange(N)
@@ -877,5 +975,5 @@ def _hpipm_rows(qp):
     (shooting has no lincon rows, so its order is unchanged)."""
     stages = _stage_rows(qp)
     if not stages:
-        return np.arange(qp.A.shape[0])
+        return np.arange(qp.nrow)
     return np.concatenate([r for lin, gap in stages for r in (gap, lin)])

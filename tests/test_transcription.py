@@ -259,3 +259,21 @@ def test_a_reused_conic_solver_gives_what_a_fresh_one_gives(paper_solved):
         assert a.success and b.success and a.cost == b.cost
     rr = FiniteHorizonOCP(pr, sc.xbar0, 10.0).solve(Collocation(30, 3, "radau"), "riccati")
     assert reused[1].cost == pytest.approx(rr.cost, rel=1e-10)
+
+
+@pytest.mark.parametrize("method", [MultipleShooting(30),
+                                    MultipleShooting(30, tuple(np.linspace(0, 1, 31) ** 1.7)),
+                                    Collocation(12, 3, "radau"), Collocation(12, 2, "legendre")])
+def test_stage_wise_products_match_the_assembled_matrices(paper_solved, method):
+    """The checks and the recursion's refinement use H, A, A' (and |H|, |A|) stage by stage;
+    the assembled sparse matrices are the independent reference."""
+    sc, pr, ric = paper_solved
+    qp = FiniteHorizonOCP(pr, sc.xbar0, 5.0).transcribe(method)
+    rng = np.random.default_rng(7)
+    w, lam = rng.normal(size=qp.nw), rng.normal(size=qp.nrow)
+    H, A = qp.H, qp.A
+    for which, M, v in (("H", H, w), ("A", A, w), ("AT", A.T, lam)):
+        ref = M @ v
+        assert np.abs(qp.dot(which, v) - ref).max() <= 1e-14 * np.abs(ref).max()
+        ref_abs = abs(M) @ np.abs(v)
+        assert np.abs(qp.dot(which, np.abs(v), True) - ref_abs).max() <= 1e-14 * ref_abs.max()
