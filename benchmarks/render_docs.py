@@ -44,7 +44,8 @@ def run_times(doc):
                    + f" | {r['total']:.1f} | "
                    + ("–" if ratio is None else f"{ratio:.2f}") + " |")
     out += ["", "In the `dask` rows the finite-horizon seconds are the worker's, spent while the "
-                "observer and chi sections ran."]
+                "observer and chi sections ran; the chi seconds include the per-leader co-design "
+                "the worker ran after it."]
     return "\n".join(out)
 
 

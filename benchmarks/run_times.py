@@ -2,9 +2,9 @@
 
 Runs :func:`scenarios.runner.run_scenario` (no report) on each scenario named, BLAS on
 one thread, in two modes side by side: ``serial`` (every section in this process) and
-``dask`` (the finite-horizon section on a one-worker local Dask cluster beside the observer
-and chi sections, as `patternbench run` does on two or more cores; the cluster's start is
-part of the wall). Prints the seconds of each section, the walls and their ratio;
+``dask`` (the finite-horizon section, then the per-leader co-design, on a one-worker local
+Dask cluster beside the observer and chi sections, as `patternbench run` does on two or more
+cores; the cluster's start is part of the wall). Prints the seconds of each section, the walls and their ratio;
 ``--json`` writes them.
 
     python benchmarks/run_times.py [--scenarios paper_3x3,path_5] [--modes serial,dask]
@@ -20,6 +20,7 @@ from datetime import date
 
 from threadpoolctl import threadpool_limits
 
+from ocp.transcription import clear_conic_cache
 from scenarios import bundled_scenarios, load_scenario
 from scenarios.cluster import close_client, dask_client
 from scenarios.runner import run_scenario
@@ -29,6 +30,10 @@ MODES = ("serial", "dask")
 
 def _timed_run(name, mode):
     sc = load_scenario(name)
+    # every run starts cold, as a fresh `patternbench run` does: a serial run would otherwise
+    # reuse the conic solvers an earlier run in this process built for the same sparsity
+    # (a Dask worker is a new process each time)
+    clear_conic_cache()
     t0 = time.perf_counter()
     if mode == "serial":
         run = run_scenario(sc)

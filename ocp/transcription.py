@@ -31,7 +31,7 @@ from .settings import DEFAULTS
 
 __all__ = ["FiniteHorizonOCP", "MultipleShooting", "Collocation", "FiniteHorizonResult",
            "equidistributed_grid",
-           "QP_SOLVERS", "NLP_SOLVERS", "available_solvers"]
+           "QP_SOLVERS", "NLP_SOLVERS", "available_solvers", "clear_conic_cache"]
 
 QP_SOLVERS = ("hpipm", "qpoases", "osqp", "proxqp", "daqp")
 NLP_SOLVERS = ("ipopt", "fatrop")
@@ -596,6 +596,11 @@ def _merge(a, b):
 #: a call do not enter it). At most ``_CONIC_CACHE_SIZE`` are kept.
 _CONIC_CACHE = {}
 _CONIC_CACHE_SIZE = 8
+
+
+def clear_conic_cache():
+    """Forget the conic solvers built so far (the next QP of each pattern is set up anew)."""
+    _CONIC_CACHE.clear()
 
 
 def _conic(solver, H, A, opts):

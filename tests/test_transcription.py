@@ -97,32 +97,22 @@ def test_collocation_converges_at_radau_order(paper_solved):
     assert np.log2(errs[0] / errs[1]) == pytest.approx(3.0, abs=0.5)
 
 
+@pytest.mark.parametrize("solver", ["fatrop", "hpipm"])
 @pytest.mark.parametrize("scheme, degree", [("radau", 3), ("legendre", 2)])
-def test_fatrop_collocation_matches_the_kkt_solve(paper_solved, scheme, degree):
-    # fatrop needs stage-ordered rows with x_{k+1} - F(x_k, u_k) gaps; the exact KKT solve
-    # (sparse QR, no iterations) is the independent reference for the same QP
+def test_structured_solvers_on_collocation_match_the_kkt_solve(paper_solved, scheme, degree,
+                                                               solver):
+    """fatrop needs stage-ordered rows with x_{k+1} - F(x_k, u_k) gaps; HPIPM gets the QP with
+    its collocation rows eliminated per stage, and the point and multipliers it maps back are
+    checked on the full QP. The exact KKT solve (sparse QR, no iterations) is the independent
+    reference for the same QP."""
     sc, pr, ric = paper_solved
     fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
     ref = fh.solve(Collocation(10, degree, scheme), "kkt-qr")
-    r = fh.solve(Collocation(10, degree, scheme), "fatrop")
+    r = fh.solve(Collocation(10, degree, scheme), solver)
     assert r.success and ref.success, (r.status, ref.status)
     assert r.cost == pytest.approx(ref.cost, rel=1e-10)
     assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
-
-
-@pytest.mark.parametrize("scheme, degree", [("radau", 3), ("legendre", 2)])
-def test_hpipm_on_the_stage_eliminated_collocation_qp_matches_the_full_kkt_solve(
-        paper_solved, scheme, degree):
-    """HPIPM gets the collocation QP with its collocation rows eliminated per stage; the point
-    and multipliers it maps back are checked on the full QP, against the full KKT solve."""
-    sc, pr, ric = paper_solved
-    fh = FiniteHorizonOCP(pr, sc.xbar0, 2.0)
-    ref = fh.solve(Collocation(10, degree, scheme), "kkt-qr")
-    r = fh.solve(Collocation(10, degree, scheme), "hpipm")
-    assert r.success and ref.success, (r.status, ref.status)
-    assert r.cost == pytest.approx(ref.cost, rel=1e-10)
-    assert np.abs(r.v - ref.v).max() <= 1e-7 * np.abs(ref.v).max()
-    # the stationarity of the full QP (collocation multipliers recovered) and its dynamics
+    # the full QP's stationarity (collocation multipliers included) and dynamics
     assert r.extra["stationarity"] < 1e-8 and r.dynamics_violation < 1e-10
 
 
