@@ -31,7 +31,7 @@ MODES = ("serial", "dask")
 def _timed_run(name, mode):
     sc = load_scenario(name)
     # every run starts cold, as a fresh `patternbench run` does: a serial run would otherwise
-    # reuse the conic solvers an earlier run in this process built for the same sparsity
+    # reuse the conic solvers that a run before it in this process built for the same sparsity
     # (a Dask worker is a new process each time)
     clear_conic_cache()
     t0 = time.perf_counter()

@@ -644,12 +644,7 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     except BarrierError as exc:
         return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
                          f"T_j = s_j T: {exc}", "not run", time.perf_counter() - t0)
-    N = problem.N
-    Acl = leader_error_dynamics(problem, design)
-    Tb = sla.block_diag(*T_list)
-    base = (sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
-            + Tb @ design.K_coupling + design.K_coupling.T @ Tb)
-    red = consensus_reduction(base, design.L1, N)
+    red = consensus_reduction(codesign_base(problem, design, T_list), design.L1, problem.N)
     chi_exact = float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
     info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
     r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
@@ -661,6 +656,16 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     return r
 
 
+def codesign_base(problem, design, T_list):
+    """blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar: the
+    co-design LMI's matrix at chi = 0 for block-diagonal Lyapunov matrices T_j."""
+    Acl = leader_error_dynamics(problem, design)
+    Kc = design.K_coupling
+    Tb = sla.block_diag(*T_list)
+    return (sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
+            + Tb @ Kc + Kc.T @ Tb)
+
+
 def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):
     """Certify a co-design point (chi, T_j[, Y]) independently of the solver that returned it.
 
@@ -669,17 +674,13 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
     each with the rounding margin of its own norm.
     """
     N, m = problem.N, problem.m
-    Acl = leader_error_dynamics(problem, design)
-    Kc = design.K_coupling
-    Tb = sla.block_diag(*T_list)
     if Y is not None:
-        P = Tb + np.kron(np.ones((m, m)), Y)
+        P = sla.block_diag(*T_list) + np.kron(np.ones((m, m)), Y)
         Dk = error_matrix(problem, design, 0.0)           # W0 = blkdiag(Abar - F_j C_j) + K
         base = P @ Dk + Dk.T @ P
         build = lambda c: (ConsensusLMI(base, design.L1, N, c), -P)  # noqa: E731  (two blocks)
     else:
-        Lnum = sla.block_diag(*[A.T @ T + T @ A for A, T in zip(Acl, T_list)])
-        base = Lnum + Tb @ Kc + Kc.T @ Tb
+        base = codesign_base(problem, design, T_list)
         build = lambda c: ConsensusLMI(base, design.L1, N, c)  # noqa: E731
     c, ok, why, checks = _certify_ladder(problem, design, key, chi_value, T_list, build, -1)
     if Y is not None:
