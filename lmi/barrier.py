@@ -37,12 +37,22 @@ from ocp.errors import NumericalFailure
 from ocp.observer import consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-__all__ = ["codesign_barrier", "codesign_scaled_barrier", "BarrierError", "BarrierProblem",
+__all__ = ["codesign_barrier", "codesign_scaled_barrier", "BarrierError", "BarrierTooLarge",
+           "BarrierProblem",
            "scalar_lmi_barrier", "ScalarLMIResult"]
 
 
 class BarrierError(NumericalFailure):
     """The barrier method has no strictly feasible start, or the problem is too large for it."""
+
+
+class BarrierTooLarge(BarrierError):
+    """The co-design's Newton system or its Kronecker workspace exceeds the limits;
+    ``variables`` and ``workspace_bytes`` say by how much."""
+
+    def __init__(self, message, variables, workspace_bytes):
+        super().__init__(message)
+        self.variables, self.workspace_bytes = variables, workspace_bytes
 
 
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
@@ -244,10 +254,11 @@ class BarrierProblem:
         # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
         work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
         if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:   # before any set-up work
-            raise BarrierError(
+            raise BarrierTooLarge(
                 f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
                 f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
-                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T")
+                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T",
+                self.nv, work)
         self.G, self.Lt, _ = _codesign_data(problem, design)    # G_j = block-row j; dM/dchi = -Lt
         self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
         self.iu = np.triu_indices(N)

@@ -27,8 +27,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from lmi.barrier import (BarrierError, codesign_barrier, codesign_scaled_barrier,
-                         scalar_lmi_barrier)
+from lmi.barrier import (BarrierError, BarrierTooLarge, codesign_barrier,
+                         codesign_scaled_barrier, scalar_lmi_barrier)
 from ocp.linalg import abscissa_with_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, error_matrix, leader_error_dynamics
@@ -579,11 +579,10 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
                 problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
                 trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds)
         except BarrierError as exc:
-            if per_leader and "too large" in str(exc):
-                nv = 1 + m * N * (N + 1) // 2
+            if per_leader and isinstance(exc, BarrierTooLarge):
                 return _codesign_scaled(problem, design, (
-                    f"the full per-leader Newton system ({nv} variables, "
-                    f"{16.0 * m * m * N ** 4 / 1e9:.1f} GB of Kronecker workspace) does not fit"),
+                    f"the full per-leader Newton system ({exc.variables} variables, "
+                    f"{exc.workspace_bytes / 1e9:.1f} GB of Kronecker workspace) does not fit"),
                     max_seconds, t0)
             return ChiResult(key, None, None, None, False, str(exc), "not run",
                              time.perf_counter() - t0)

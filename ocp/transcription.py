@@ -208,6 +208,45 @@ class _Stages:
     rc: np.ndarray
     rg: np.ndarray
 
+    def positions(self):
+        """Index arrays of u_k (K x nu) and x_1..x_K (K x N) in w, and of the gap rows
+        (K x N) and stage-constraint rows (K x ng) in A."""
+        ng, nu = self.types[0]["Cu"].shape
+        N = self.types[0]["Fx"].shape[0]
+        return (self.iu[:, None] + np.arange(nu), self.ix[1:, None] + np.arange(N),
+                self.rg[:, None] + np.arange(N), self.rc[:, None] + np.arange(ng))
+
+    def place(self, U, X, lk, mu, nw, nrow):
+        """(w, lam) in the assembled order from inputs U (K x nu), states X (K+1 x N, row 0
+        x_0), gap multipliers lk (K x N) and stage-constraint multipliers mu (K x ng)."""
+        iu, ix, rg, rc = self.positions()
+        w, lam = np.zeros(nw), np.zeros(nrow)
+        w[iu] = U
+        w[ix] = X[1:]
+        lam[rg] = lk
+        if mu.shape[1]:
+            lam[rc] = mu
+        return w, lam
+
+    def inputs(self, back, X, V, lk, ue=0.0, qu=0.0):
+        """Each stage's input u_k = E x_k + Z nu_k + ue_k from its reduced input nu_k (V) and
+        its stage-constraint multipliers mu_k = -(Cu^+)' (S' x_k + R u_k + qu_k + Fu' lam_k)
+        from stationarity in u_k; ``back[type]`` = (E, Z, Cu^+) of ``_condensed_type``.
+        Returns (U, mu); without stage constraints U is V."""
+        ng, nu = self.types[0]["Cu"].shape
+        K = len(self.kind)
+        if ng == 0:
+            return V, np.empty((K, 0))
+        ue, qu = np.broadcast_to(ue, (K, nu)), np.broadcast_to(qu, (K, nu))
+        U, mu = np.empty((K, nu)), np.empty((K, ng))
+        for ti, t in enumerate(self.types):
+            idx = np.flatnonzero(self.kind == ti)
+            E, Z, pinv = back[ti]
+            U[idx] = X[idx] @ E.T + V[idx] @ Z.T + ue[idx]
+            ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + qu[idx] + lk[idx] @ t["Fu"]  # = -Cu' mu
+            mu[idx] = -ru @ pinv
+        return U, mu
+
 
 class _QP:
     """min 1/2 w'Hw + g'w + c  s.t.  A w = b, with per-stage sizes for HPIPM.
@@ -218,7 +257,7 @@ class _QP:
     graded meshes (K ~ 7000 stages, 7e7 nonzeros) saved the assembly's 40 s, measured).
     """
 
-    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack, stages=None, shape=None):
+    def __init__(self, H, g, c, A, b, nx, nu, ng, unpack, stages=None):
         self._H, self._A = H, A
         self.g, self.c, self.b = g, c, b
         self.nx, self.nu, self.ng, self.unpack = nx, nu, ng, unpack
@@ -268,10 +307,7 @@ class _StageOps:
         self.N, self.nu, self.ng = t0["Fx"].shape[0], t0["Cu"].shape[1], t0["Cu"].shape[0]
         self.groups = [(np.flatnonzero(kind == i), t) for i, t in enumerate(st.types)]
         self.groups = [(idx, t) for idx, t in self.groups if idx.size]
-        self.iu = st.iu[:, None] + np.arange(self.nu)
-        self.ix = st.ix[1:, None] + np.arange(self.N)
-        self.rg = st.rg[:, None] + np.arange(self.N)
-        self.rc = st.rc[:, None] + np.arange(self.ng)
+        self.iu, self.ix, self.rg, self.rc = st.positions()
 
     def dot(self, which, v, absolute):
         f = np.abs if absolute else (lambda M: M)
@@ -623,14 +659,14 @@ def _stage_eliminated(qp):
     stage-wise solver gets N states and nu - ng inputs per stage and no general constraints,
     instead of nu inputs and ng two-sided equality rows. The gap multipliers are the same
     rows' multipliers; the stage-constraint ones follow from stationarity in u_k,
-    mu_k = -(Cu^+)' (S' x_k + R u_k + Fu' lam_k), as in the Riccati recursion.
+    mu_k = -(Cu^+)' (S' x_k + R u_k + Fu' lam_k) (:meth:`_Stages.inputs`, as in the Riccati
+    recursion).
     """
     st = qp.stages
     red, back = zip(*(_condensed_type(t) for t in st.types))
     kind = np.asarray(st.kind)
     K, N = len(kind), st.types[0]["Fx"].shape[0]
     nv = red[0][1].shape[1]
-    nu = st.types[0]["Cu"].shape[1]
     Ar = np.stack([r[0] for r in red])[kind]
     Br = np.stack([r[1] for r in red])[kind]
     Gt = np.stack([np.block([[r[2], r[3]], [r[3].T, r[4]]]) for r in red])
@@ -649,20 +685,8 @@ def _stage_eliminated(qp):
         X = np.vstack([x0, wr[ix_r[:, None] + np.arange(N)]])
         V = wr[iu_r[:, None] + np.arange(nv)]
         lk = lam_r.reshape(K, N)
-        U = np.empty((K, nu))
-        mu = np.empty((K, st.types[0]["Cu"].shape[0]))
-        for ti, t in enumerate(st.types):
-            idx = np.flatnonzero(kind == ti)
-            E, Z, pinv = back[ti]
-            U[idx] = X[idx] @ E.T + V[idx] @ Z.T
-            ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + lk[idx] @ t["Fu"]   # = -Cu' mu
-            mu[idx] = -ru @ pinv
-        w, lam = np.zeros(qp.nw), np.zeros(qp.nrow)
-        w[st.iu[:, None] + np.arange(nu)] = U
-        w[st.ix[1:, None] + np.arange(N)] = X[1:]
-        lam[st.rg[:, None] + np.arange(N)] = lk
-        lam[st.rc[:, None] + np.arange(mu.shape[1])] = mu
-        return w, lam
+        U, mu = st.inputs(back, X, V, lk)
+        return st.place(U, X, lk, mu, qp.nw, qp.nrow)
     return reduced, expand
 
 
@@ -860,22 +884,8 @@ class _RiccatiFactor:
         # costates = gradients of V_{k+1} at x_{k+1}; an adjoint sweep would amplify
         # rounding like exp(|Abar| T_f)
         lk = np.einsum("kij,kj->ki", self.P[1:], X[1:]) + p[1:]
-        if self.ng == 0:
-            U = nu
-        else:
-            U = np.empty((K, self.nu))
-        mu = np.empty((K, self.ng))
-        for idx, t, (E, Z, pinv) in self._constrained_types():
-            U[idx] = X[idx] @ E.T + nu[idx] @ Z.T + ue[idx]
-            ru = X[idx] @ t["S"] + U[idx] @ t["R"].T + qu[idx] + lk[idx] @ t["Fu"]  # = -Cu' mu
-            mu[idx] = -ru @ pinv
-        w, lam = np.zeros(nw), np.zeros(nrow)
-        w[st.iu[:, None] + np.arange(self.nu)] = U
-        w[st.ix[1:, None] + np.arange(N)] = X[1:]
-        lam[st.rg[:, None] + np.arange(N)] = lk
-        if self.ng:
-            lam[st.rc[:, None] + np.arange(self.ng)] = mu
-        return w, lam
+        U, mu = st.inputs(self.back, X, nu, lk, ue, qu)
+        return st.place(U, X, lk, mu, nw, nrow)
 
 
 def _kkt_residuals(qp, w, lam, scale=None):
@@ -931,10 +941,7 @@ def _solve_riccati(qp):
     t1 = time.perf_counter()
     K, N, nu, ng = fac.K, fac.N, fac.nu, fac.ng
     nw, nrow = qp.nw, qp.nrow
-    iu = st.iu[:, None] + np.arange(nu)
-    ix = st.ix[1:, None] + np.arange(N)
-    rg = st.rg[:, None] + np.arange(N)
-    rc = st.rc[:, None] + np.arange(ng)
+    iu, ix, rg, rc = st.positions()
     w, lam = fac.solve(st.x0, np.zeros((K, nu)), np.zeros((K + 1, N)), np.zeros((K, N)),
                        np.zeros((K, ng)), nw, nrow)
     r1, r2, rel, scale = _kkt_residuals(qp, w, lam)
