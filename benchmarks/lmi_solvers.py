@@ -3,7 +3,7 @@
 The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by the project's
 interior point in one variable, CVXOPT, Clarabel and SCS; the co-designs by the project's
 barrier method and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
-through the same independent certificate (:func:`lmi.chi.certify`). BLAS is pinned to
+through the same independent certificate (:func:`lmi.certificate.certify`). BLAS is pinned to
 one thread; each time is the median of ``--repeat`` runs.
 
     python benchmarks/lmi_solvers.py [--scenarios path_5,paper_3x3] [--repeat 3]
@@ -21,10 +21,10 @@ import statistics
 import time
 from datetime import date
 
-import cvxpy as cp
 from threadpoolctl import threadpool_limits
 
-from lmi.chi import codesign, lmi_fixed_T, lmi_schur
+from lmi.chi import lmi_fixed_T, lmi_schur
+from lmi.codesign import codesign
 from lmi.ladder import LadderSettings
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer
@@ -37,19 +37,19 @@ CODESIGN_SECONDS = LadderSettings().codesign_seconds
 #: (rung, solver label, call); the first solver of each rung is the project's default
 CASES = [
     ("lmi_schur", "barrier", lambda p, d: lmi_schur(p, d, "barrier")),
-    ("lmi_schur", "cvxopt", lambda p, d: lmi_schur(p, d, cp.CVXOPT)),
-    ("lmi_schur", "clarabel", lambda p, d: lmi_schur(p, d, cp.CLARABEL)),
-    ("lmi_schur", "scs", lambda p, d: lmi_schur(p, d, cp.SCS)),
+    ("lmi_schur", "cvxopt", lambda p, d: lmi_schur(p, d, "cvxopt")),
+    ("lmi_schur", "clarabel", lambda p, d: lmi_schur(p, d, "clarabel")),
+    ("lmi_schur", "scs", lambda p, d: lmi_schur(p, d, "scs")),
     ("lmi_fixed_T", "barrier", lambda p, d: lmi_fixed_T(p, d, "barrier")),
-    ("lmi_fixed_T", "cvxopt", lambda p, d: lmi_fixed_T(p, d, cp.CVXOPT)),
-    ("lmi_fixed_T", "clarabel", lambda p, d: lmi_fixed_T(p, d, cp.CLARABEL)),
-    ("lmi_fixed_T", "scs", lambda p, d: lmi_fixed_T(p, d, cp.SCS)),
+    ("lmi_fixed_T", "cvxopt", lambda p, d: lmi_fixed_T(p, d, "cvxopt")),
+    ("lmi_fixed_T", "clarabel", lambda p, d: lmi_fixed_T(p, d, "clarabel")),
+    ("lmi_fixed_T", "scs", lambda p, d: lmi_fixed_T(p, d, "scs")),
     ("codesign_common", "barrier",
      lambda p, d: codesign(p, d, False, "barrier", max_seconds=CODESIGN_SECONDS)),
-    ("codesign_common", "clarabel", lambda p, d: codesign(p, d, False, cp.CLARABEL)),
+    ("codesign_common", "clarabel", lambda p, d: codesign(p, d, False, "clarabel")),
     ("codesign_per_leader", "barrier",
      lambda p, d: codesign(p, d, True, "barrier", max_seconds=CODESIGN_SECONDS)),
-    ("codesign_per_leader", "clarabel", lambda p, d: codesign(p, d, True, cp.CLARABEL)),
+    ("codesign_per_leader", "clarabel", lambda p, d: codesign(p, d, True, "clarabel")),
 ]
 
 #: Solvers that factorise the svec'd PSD cone (dimension ~ (block size)^2 / 2): not run

@@ -1,9 +1,9 @@
 """Certify W^(chi) Hurwitz on a whole half-line [chi_0, inf) by a chain of Lyapunov matrices.
 
-The structured LMIs of :mod:`lmi.chi` certify every chi above their optimum
-at once (their matrix is ``base - 2 chi (L_1 (x) I)``, monotone in chi), but the
-block structure of V costs a factor over the design's true threshold (2.26x
-per leader on paper_3x3). Here the gap between the threshold and such a
+The structured LMIs of :mod:`lmi.chi` and :mod:`lmi.codesign` certify every chi above
+their optimum at once (their matrix is ``base - 2 chi (L_1 (x) I)``, monotone in chi), but
+the block structure of V costs a factor over the design's true threshold
+(docs/lmi.md). Here the gap between the threshold and such a
 certified ``tail`` is closed by finitely many *unstructured* Lyapunov matrices.
 
 For a fixed P > 0 the Lyapunov derivative of eq. (26),
@@ -19,9 +19,9 @@ certificate prove stability of the design for every chi >= start.
 
 Each link's P is the modal Lyapunov matrix P = Re(V^{-H} V^{-1}) of
 W^(c) = V diag(w) V^{-1} at one chi = c (then D_P(c) = V^{-H} diag(2 Re w) V^{-1});
-its interval is read off the pencil (D_P(c), P M + M^T P). On paper_3x3 it
-reaches 2-7 per cent around c near the threshold, about 100x farther than the
-solution of W^T P + P W = -I (measured); that one is the fallback.
+its interval is read off the pencil (D_P(c), P M + M^T P). Near the threshold it reaches
+much farther than the solution of W^T P + P W = -I (docs/lmi.md); that one is the
+fallback.
 """
 
 import time

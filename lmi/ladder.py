@@ -4,7 +4,7 @@ Each rung is a sufficient condition on the coupling gain chi of the
 distributed observer (10); each removes one relaxation of the one before, so
 their effective gains chi * lambda_max(T^-1) fall towards the exact stability
 threshold of W^(chi). Every LMI result is certified a posteriori
-(:func:`lmi.chi.certify`), and every certified chi is re-run through the
+(:func:`lmi.certificate.certify`), and every certified chi is re-run through the
 distributed loop by a caller-supplied ``rerun`` (see
 :func:`ocp.observer.certified_rerun`).
 """
@@ -14,13 +14,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ocp.observer import max_inverse_eigenvalue, paper_chi_bound, stability_threshold
 from ocp.errors import NumericalFailure
+from ocp.observer import effective_gain, paper_chi_bound, stability_threshold
 from ocp.settings import DEFAULTS
 
+from .certificate import certified_closed_form_fixed_T
 from .chain import lyapunov_chain
-from .chi import (certified_closed_form_fixed_T, closed_form_fixed_T, codesign, lmi_fixed_T,
-                  lmi_schur, scalar_lmi_solver)
+from .chi import lmi_fixed_T, lmi_schur
+from .closed_form import closed_form_fixed_T
+from .codesign import codesign
+from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder",
            "CHAIN_MARGIN", "paper_T_multiple"]
@@ -53,12 +56,14 @@ class LadderSettings:
     #: complement, is given twice this. The barrier's and CVXOPT's rungs are attempted at
     #: every size.
     max_size: int = 64
-    codesign_solver: str = "barrier"
+    #: solver of the co-designs: "auto" (by structure: the barrier method), "barrier" or
+    #: "clarabel" (:mod:`lmi.solvers`)
+    codesign_solver: str = "auto"
     #: time budget of each co-design by the barrier method, in seconds (its strictly
     #: feasible iterate is then certified or not, and the reason says it was stopped)
     codesign_seconds: float = 30.0
-    #: solver of the one-variable LMIs (Schur, fixed T): "auto" (by structure: the barrier in
-    #: one variable), "barrier", "cvxopt" or "clarabel" (:func:`lmi.chi.scalar_lmi_solver`)
+    #: solver of the one-variable LMIs (Schur, fixed T): "auto" (by structure: the interior
+    #: point in one variable), "barrier", "cvxopt", "clarabel" or "scs" (:mod:`lmi.solvers`)
     lmi_solver: str = "auto"
     chain: bool = True
     #: largest m(n+m) of the Lyapunov chains (each link is an eigendecomposition of W; the
@@ -153,12 +158,13 @@ def _timed(fn):
 
 def _closed_form_rungs(problem, design, threshold):
     """paper_bound, closed_form_fixed_T and exact_threshold: exact numbers, no certificate."""
-    lam_T = float(np.linalg.eigvalsh(design.T).min())
+    T_list = [design.T] * problem.m
     bound, s_bound = _timed(lambda: paper_chi_bound(design))
     cf, s_cf = _timed(lambda: closed_form_fixed_T(design, problem.N)[0])
     thr = threshold.get("threshold")
     why = "closed form / spectral bisection"
-    return {k: ChiRung(k, v, v / lam_T if v is not None else None, None, s, why, solver=how)
+    return {k: ChiRung(k, v, effective_gain(v, T_list) if v is not None else None, None, s, why,
+                       solver=how)
             for k, v, s, how in (("paper_bound", bound, s_bound, "closed form"),
                                  ("closed_form_fixed_T", cf, s_cf, "closed form"),
                                  ("exact_threshold", thr, None, "bisection"))}
@@ -173,8 +179,8 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     threshold search, which need nothing of the other rungs, are handed to it first and
     collected last."""
     size = problem.m * problem.N
-    cd_solver = "barrier" if settings.codesign_solver == "barrier" else "CLARABEL"
-    lmi_solver = scalar_lmi_solver(settings.lmi_solver)
+    cd_solver = resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS)
+    lmi_solver = resolve_solver(settings.lmi_solver, SCALAR_LMI_SOLVERS)
     solvers = {"lmi_schur": lmi_solver, "lmi_fixed_T": lmi_solver,
                "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
     no_threshold = (None, None)
@@ -192,10 +198,10 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
         # Clarabel's cost grows with the square of the svec dimension: it is bounded by size;
         # CVXOPT and the scalar barrier run at every size, the co-design barrier rejects what
         # its workspace cannot hold
-        if size > limit and solvers[k] == "CLARABEL":
+        if size > limit and solvers[k] == "clarabel":
             return (f"not attempted: LMI dimension m(n+m) = {size} exceeds the limit {limit} set "
                     f"by [lmi] max_size = {settings.max_size} for Clarabel, whose dense PSD-cone "
-                    "KKT system took 91 s for the Schur LMI at 112 (docs/benchmarks.md)")
+                    "KKT system grows with the square of the svec dimension (docs/benchmarks.md)")
         return None
 
     elsewhere = {}
@@ -265,8 +271,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
         if size > settings.chain_max_size:
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
-                f"{settings.chain_max_size} (each link is an eigen-decomposition of W, ~0.01 s "
-                "at 112)"))
+                f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
         if base == "fixed_T":   # the paper's T: its tail is the certified closed form of (14)
             tail_fixed = certified_closed_form_fixed_T(problem, design)
@@ -294,7 +299,8 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN,
                                reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
             continue
-        eff = c.chi * max_inverse_eigenvalue(T_list or [design.T]) if c.chi is not None else None
+        eff = (effective_gain(c.chi, T_list or [design.T] * problem.m) if c.chi is not None
+               else None)
         rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
                            T_list=T_list)
         chains[k] = {"start": c.start, "tail": c.tail, "intervals": [list(lk) for lk in c.links],
@@ -342,7 +348,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     for k, th in own.items():
         if th:
             thresholds[k] = {"threshold": th,
-                             "effective_gain": th * max_inverse_eigenvalue(lmis[k].T_list),
+                             "effective_gain": effective_gain(th, lmis[k].T_list),
                              "found_by": own_found[k][1]}
             if k in chain_chi:
                 thresholds[k]["chain_chi"] = chain_chi[k]
@@ -358,4 +364,4 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered
                   if r.chi is not None and r.certified}
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
-                     settings.codesign_solver, reruns)
+                     resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns)

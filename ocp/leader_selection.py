@@ -45,7 +45,7 @@ def leader_objective(problem, leaders, objective):
 
     Returns (value, reason).
     """
-    from .observer import design_observer, max_inverse_eigenvalue, stability_threshold
+    from .observer import design_observer, effective_gain, stability_threshold
     from .riccati import minimal_psd_riccati
     pr = PatternProblem(problem.graph, problem.alpha, list(leaders), problem.a, problem.r)
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
@@ -59,7 +59,7 @@ def leader_objective(problem, leaders, objective):
     thr = stability_threshold(pr, des)
     if thr["threshold"] is None:
         return None, thr.get("reason", "no threshold")
-    return float(thr["threshold"] * max_inverse_eigenvalue([des.T])), ""
+    return effective_gain(thr["threshold"], [des.T]), ""
 
 
 def _better(a, b):

@@ -156,9 +156,9 @@ def eigenvalue_condition(W, lam, steps=3):
     """1 / |y^H x| for the unit right and left eigenvectors x, y of W at its eigenvalue lam.
 
     Both by inverse iteration on one LU factorisation of W - lam I (shifted off lam by
-    eps ||W||, so the factors are finite): a few solves instead of the full eigenvector
-    matrices, which took 2 s per call at n = 1292 (measured in the observer's threshold
-    search). The iterations start from a seeded random vector.
+    eps ||W||, so the factors are finite): a few O(n^2) solves after one O(n^3) LU, instead
+    of the full eigenvector matrices, which cost a dense eigendecomposition with vectors on
+    every call of the threshold search. The iterations start from a seeded random vector.
     """
     n = W.shape[0]
     shift = lam + np.finfo(float).eps * np.linalg.norm(W, 1)
@@ -179,9 +179,9 @@ _NORM2_DENSE_MAX = 200
 
 def norm_2(A):
     """||A||_2, the largest singular value: by Lanczos bidiagonalisation (ARPACK ``svds``,
-    k = 1, to working precision; a seeded start) above order 200, where the full SVD cost
-    0.9 s at 1292 against 0.05 s (both agreed to 6e-16 on the 7 x 7 grids' W, measured);
-    the full SVD below, or if ARPACK does not converge."""
+    k = 1, to working precision; a seeded start) above order 200, where a few matrix-vector
+    products cost far less than the full SVD; the full SVD below, or if ARPACK does not
+    converge."""
     A = np.asarray(A)
     if min(A.shape) <= _NORM2_DENSE_MAX:
         return float(np.linalg.norm(A, 2))

@@ -106,21 +106,21 @@ class HorizonStudy:
 SHOOTING_TARGET = DEFAULTS.shooting_target
 #: Largest shooting mesh the refinement tries, and the solver it uses: the exact KKT solve by
 #: the backward Riccati recursion (``riccati``: linear in the intervals, no CasADi set-up).
-#: CasADi's sparse QR on the KKT (``kkt-qr``) fills beyond memory on the 7 x 7 checkerboard,
-#: and HPIPM's set-up through CasADi grows about quadratically with the intervals
+#: CasADi's sparse QR on the KKT (``kkt-qr``) fills beyond memory on the larger grids, and
+#: HPIPM's set-up through CasADi grows about quadratically with the intervals
 #: (docs/benchmarks.md).
 REFINE_MAX_INTERVALS = DEFAULTS.refine_max_intervals
 REFINE_SOLVER = "riccati"
 #: Largest K (n+m+m_u)^2 (dense stage blocks of the shooting KKT) the QR refinement is given:
-#: 3.7e7 ran (stripes_7x7, 4951 intervals), 4.1e7 exhausted 21 GB in the QR fill
-#: (checkerboard_7x7, 4408 intervals); above it the refinement stops and says so.
+#: the QR's fill grows with it and soon exceeds a workstation's memory; above it the
+#: refinement stops and says so.
 REFINE_MAX_KKT_BLOCKS = DEFAULTS.refine_max_kkt_blocks
 #: Runs of graded steps within this factor are made uniform, so that exact shooting needs one
 #: Van Loan exponential per run rather than per step (5 %: the local error h^3 |v'|^2 moves by
 #: at most 16 % against the target's factor-2 margin).
 GRADED_STEP_TOLERANCE = DEFAULTS.graded_step_tolerance
 #: Largest collocation mesh re-solved by the first CasADi plugin as a cross-check of the
-#: recursion (HPIPM's set-up dominates above it on the 7 x 7 grids).
+#: recursion (above it HPIPM's set-up costs more than the whole section's solves).
 CROSS_CHECK_MAX_INTERVALS = DEFAULTS.cross_check_max_intervals
 
 
@@ -378,6 +378,21 @@ def _observed_decay_rate(ode, J_inf):
     return float(-np.log(gaps[i2] / gaps[i1]) / (Ts[i2] - Ts[i1]))
 
 
+def _truncated_feedback(At, Mfb, x0, Tf, J_T):
+    """The cost of the infinite-horizon feedback truncated at Tf (must be >= J_T)."""
+    _, Gfb = van_loan_cost(At, Mfb, Tf)
+    return {"Tf": Tf, "feedback_cost_truncated": 0.5 * float(x0 @ Gfb @ x0),
+            "riccati_ode_cost": J_T}
+
+
+def _perturbation_at(fh, base_results, main, K0, rng):
+    """:func:`perturbation_check` at the main plugin's own point, or the recursion's where
+    that row was not run."""
+    rr = (base_results.get(main) or base_results.get(REFINE_SOLVER)
+          or fh.solve(MultipleShooting(K0), REFINE_SOLVER))
+    return perturbation_check(fh, rr, rng) if rr.success else None
+
+
 def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
                          feedback_cost=None, progress=lambda _msg: None, refine=True):
     """Rows for every horizon and method, the Riccati ODE, J_inf and the optimality checks.
@@ -416,10 +431,7 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         progress(f"horizon T_f = {Tf:g}")
         ode.append(_reference_entry(pr, P, x0, Tf))
         J_T = ode[-1]["cost"]
-        # cost of the infinite-horizon feedback truncated at Tf must be >= J_T
-        _, Gfb = van_loan_cost(At, Mfb, Tf)
-        trunc.append({"Tf": Tf, "feedback_cost_truncated": 0.5 * float(x0 @ Gfb @ x0),
-                      "riccati_ode_cost": J_T})
+        trunc.append(_truncated_feedback(At, Mfb, x0, Tf, J_T))
         fh = FiniteHorizonOCP(pr, x0, Tf)
         K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
         base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress,
@@ -429,11 +441,7 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         if r.success:
             v_gaps.append(_input_convergence(r, Tf, At, gain, x0))
             if perturb is None and Tf >= min(spec.Tf):
-                # the main plugin's own point; the recursion's where its row was not run
-                rr = (base_results.get(main) or base_results.get(REFINE_SOLVER)
-                      or fh.solve(MultipleShooting(K0), REFINE_SOLVER))
-                if rr.success:
-                    perturb = perturbation_check(fh, rr, rng)
+                perturb = _perturbation_at(fh, base_results, main, K0, rng)
         order_rows.append(_collocation_ladder(fh, Tf, J_T, spec, main, rows, progress))
     observed = _observed_decay_rate(ode, J_inf)
     asymptotic = asymptotic_decay_rate(pr, P, x0, J_inf, slowest_rate)

@@ -19,7 +19,7 @@ import scipy.linalg as sla
 from .multifloat import (mf_add, mf_matmul, mf_neg, mf_solve_refined, mf_to_float, mf_transpose,
                          multifloat, unit_roundoff)
 from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
-from .linalg import DEFAULT_RTOL, unobservable_subspace
+from .linalg import DEFAULT_RTOL, spectral_abscissa, unobservable_subspace
 from .settings import DEFAULTS
 
 __all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
@@ -432,7 +432,7 @@ class _Stabilizes:
     def __call__(self, P):
         if not np.all(np.isfinite(P)):
             return False
-        return np.max(np.linalg.eigvals(self.A - self.B @ np.linalg.solve(self.R, self.B.T @ P)).real) < 0
+        return spectral_abscissa(self.A - self.B @ np.linalg.solve(self.R, self.B.T @ P)) < 0
 
 
 def _schur_start(A, B, Q, R, stabilizes, notes):
@@ -508,11 +508,11 @@ def _dual_start(A, B, Q, R, stabilizes, notes):
 def _bass_start(A, B, Q, R, stabilizes, notes):
     """Bass's stabilizing gain K = B^T Z^{-1}, realised as a start P0 by one Lyapunov solve."""
     n = A.shape[0]
-    beta = max(np.max(np.linalg.eigvals(A).real), 0.0) + 1.0
+    beta = max(spectral_abscissa(A), 0.0) + 1.0
     Z = sla.solve_continuous_lyapunov(A + beta * np.eye(n), 2 * B @ B.T)
     K0 = B.T @ np.linalg.inv(Z)
     Ac = A - B @ K0
-    if np.max(np.linalg.eigvals(Ac).real) < 0:
+    if spectral_abscissa(Ac) < 0:
         P0 = sla.solve_continuous_lyapunov(Ac.T, -(Q + K0.T @ R @ K0))
         return "bass-start", (P0 + P0.T) / 2
     notes.append("Bass's stabilizing gain did not stabilize numerically")
@@ -844,7 +844,7 @@ def _result(pool, split, R, seconds):
     elif w_obs is not None:
         obs_stable = bool(np.max(w_obs.real) < 0)
     else:
-        obs_stable = bool(np.max(np.linalg.eigvals(Ao - Bo @ np.linalg.solve(R, Bo.T @ Po)).real) < 0)
+        obs_stable = bool(spectral_abscissa(Ao - Bo @ np.linalg.solve(R, Bo.T @ Po)) < 0)
     problems = []
     if rel_res > ACCURATE_RTOL:
         problems.append(f"relative residual {rel_res:.2e} > {ACCURATE_RTOL:.0e}")

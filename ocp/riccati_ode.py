@@ -18,10 +18,8 @@ gives the exact optimum J_T = 1/2 xbar0^T P_T(0) xbar0 of problem (4) on
   tolerances (for small N: it carries N(N+1)/2 unknowns).
 
 The closed form subtracts Delta from P^-, so it loses digits where P_T(0) is much
-smaller than P^- (short horizons on badly scaled loops: 1.7e-7 relative at T_f = 2 on
-checkerboard_7x7, where the Hamiltonian steps agree with Radau to 1e-10); the steps
-accumulate rounding along the neutral direction of the flow (P^-'s kernel), ~1e-8
-relative there at T_f = 40. :func:`finite_horizon_reference` evaluates both and says
+smaller than P^- (short horizons on badly scaled loops); the steps accumulate rounding
+along the neutral direction of the flow (P^-'s kernel) on long horizons. :func:`finite_horizon_reference` evaluates both and says
 which it trusts.
 """
 

@@ -34,8 +34,8 @@ class NumericalSettings:
     semisimple_cond: float = 1e8
     # simulation (ocp.simulation): modal propagation refused above this cond(V)
     modal_cond_limit: float = 1e8
-    # Radau's cap: evaluations per state, and at least this many (stripes_7x7 has needed
-    # 5.1e4 per state: the count moves with the rounding of the step control's LU factors)
+    # Radau's cap: evaluations per state, and at least this many (the count moves with the
+    # rounding of the step control's LU factors, so the cap leaves a wide margin)
     radau_evaluations_per_state: int = 100000
     radau_min_evaluations: int = 500000
     # longest horizon of a re-run with a certified chi (ocp.observer; modal, exact at any t)
@@ -56,7 +56,7 @@ class NumericalSettings:
     lmi_margin: float = 1e-7
     inflation_ladder: tuple = (1e-6, 1e-5, 1e-4, 1e-3)
     codesign_tol: float = 1e-7
-    # the barrier method (lmi.barrier): workspace and Newton-system limits
+    # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits
     barrier_max_hessian_bytes: float = 2e9
     barrier_max_newton_dim: int = 6000
     # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold

@@ -19,7 +19,6 @@ from .results import fmt_value, write_bytes_atomic, write_json_atomic, write_tex
 __all__ = ["main"]
 
 
-_fmt = fmt_value
 
 
 def format_assumptions(assumptions):
@@ -36,7 +35,7 @@ def _format_riccati(r):
         return [f"riccati: not applicable: {r.reason}"]
     L = [f"riccati (smallest PSD solution P-): {r.status} via {r.method}; "
          f"unobservable dim {r.unobservable_dim}, residual {r.residual:.2e} "
-         f"(relative {r.relative_residual:.2e}), unique PSD: {_fmt(r.unique_psd)}"]
+         f"(relative {r.relative_residual:.2e}), unique PSD: {fmt_value(r.unique_psd)}"]
     s = r.scipy_care or {}
     if s.get("status") == "solved":
         L.append(f"  scipy solve_continuous_are directly: differs by {s['difference']:.2e} "
@@ -50,17 +49,17 @@ def _format_riccati(r):
 def _format_centralized(c, reference):
     if c.status == "not_applicable":
         return [f"centralized: not applicable: {c.reason}"]
-    paper = (f" (paper: ~{_fmt(reference.p_centralized)})"
+    paper = (f" (paper: ~{fmt_value(reference.p_centralized)})"
              if reference.p_centralized is not None else "")
     L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
          f"simulated cost = {c.cost_simulated:.10g}",
          f"  pattern amplitude p: predicted (Theorem 1) {c.p_predicted:.10g}, simulated "
          f"{c.p_simulated:.10g}{paper}",
          f"  zero eigenvalue |.|/||A~|| = {c.zero_eigenvalue_relative:.1e}, "
-         f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {_fmt(c.in_U1)}"]
+         f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {fmt_value(c.in_U1)}"]
     if c.zero_modes is not None and c.zero_modes > 1:
         L.append(f"  {c.zero_modes} zero modes (Lemma 3 expects one): the limit is their "
-                 f"combination, {_fmt(c.limit_pattern_residual, '.2e')} away from the pattern "
+                 f"combination, {fmt_value(c.limit_pattern_residual, '.2e')} away from the pattern "
                  "ray (relative)" + ("" if c.zero_eigenvalue_semisimple else
                                     "; the zero eigenvalue is defective: no limit"))
     if c.integrator_status and not c.integrator_status.startswith("ok"):
@@ -75,7 +74,7 @@ def _format_observer(ob):
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
-         f"{b16}; exact threshold of W(chi) {_fmt(o.exact_threshold)}"
+         f"{b16}; exact threshold of W(chi) {fmt_value(o.exact_threshold)}"
          + (f" (+-{o.threshold_rounding_band:.1%}: the abscissa's sign is below its rounding "
             "level there)" if o.threshold_rounding_band and o.threshold_rounding_band > 1e-6
             else "")]
@@ -92,9 +91,9 @@ def _format_ladder(c):
     L = ["chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):"]
     for r in c.rungs:
         cert = r.certified
-        L.append(f"  {r.key:22s} {_fmt(r.chi, '.6g'):>14s} {_fmt(r.effective_gain, '.4g'):>12s} "
+        L.append(f"  {r.key:22s} {fmt_value(r.chi, '.6g'):>14s} {fmt_value(r.effective_gain, '.4g'):>12s} "
                  f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
-                 f"{_fmt(r.ratio_to_exact_threshold, '.4g'):>10s}"
+                 f"{fmt_value(r.ratio_to_exact_threshold, '.4g'):>10s}"
                  + ("" if cert is not False else f"  [{r.reason}]"))
     for k, th in c.codesign_thresholds.items():
         via = th.get("found_by")
@@ -110,7 +109,7 @@ def _format_ladder(c):
             continue
         L.append(f"  distributed loop re-run with the certified {k} chi: "
                  + (f"converges (errors to {rr['estimation_error_final']:.1e}, limit gap "
-                    f"{_fmt(rr['relative_gap'], '.1e')})" if rr["converges"]
+                    f"{fmt_value(rr['relative_gap'], '.1e')})" if rr["converges"]
                     else f"DOES NOT converge ({rr.get('reason') or rr.get('relative_gap')})"))
     return L
 
@@ -125,10 +124,10 @@ def _format_horizons(fh):
          + (f", {not_run} not run (see their status)" if not_run else "")
          + f"; J_inf = {opt.cost_infinite:.10g}, "
          f"|J_inf - J_T|/J_inf at the largest T_f = {opt.max_gap_largest_Tf:.1e}; "
-         f"J_T increasing: {_fmt(opt.J_T_increasing)}"]
+         f"J_T increasing: {fmt_value(opt.J_T_increasing)}"]
     for r in opt.shooting_intervals_needed:
         L.append(f"  T_f = {r['Tf']:g}: shooting with {r['intervals']} intervals ({r['mesh']} mesh) "
-                 f"is within {_fmt(r['relative_gap'], '.1e')} of the Riccati ODE"
+                 f"is within {fmt_value(r['relative_gap'], '.1e')} of the Riccati ODE"
                  + ("" if r["meets_target"] else f" [misses 1e-6{'; ' + r['note'] if r.get('note') else ''}]"))
     return L
 
@@ -139,7 +138,7 @@ def format_summary(run, reference=None):
     reference = reference or ReferenceValues()
     g = run.core.graph
     L = [f"scenario {run.scenario}: n = {g.n} agents, m = {g.m} "
-         f"leaders, a = {_fmt(g.a)}, r = {_fmt(g.r)}",
+         f"leaders, a = {fmt_value(g.a)}, r = {fmt_value(g.r)}",
          "assumptions:", format_assumptions(run.core.assumptions),
          f"  lambda_2(L_1) of the leader graph = {g.lambda2_leader_graph:.6f}"]
     L += _format_riccati(run.core.riccati)
@@ -187,8 +186,7 @@ def cmd_check(args):
 
 
 #: Smallest m(n+m) for which `run` starts a local Dask worker for the finite-horizon section:
-#: the cluster's start costs about 1.5 s (benchmarks/run_times.py: path_5, m(n+m) = 24, 1.4 s
-#: serial against 2.9 s; paper_3x3, 112, 20.2 s against 18.9 s).
+#: below it the cluster's start costs more than the overlap saves (benchmarks/run_times.py).
 PARALLEL_MIN_SIZE = 100
 
 
@@ -299,6 +297,8 @@ def cmd_study(args):
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(args.study, "--workers", f"expected a positive integer, got {args.workers}")
     rows, skipped, interrupted = run_study(study, out, args.scheduler, args.workers, args.quiet)
+    from .report import render_study_html
+    write_text_atomic(out / "report.html", render_study_html(study, rows))
     failed = sum(1 for r in rows if r["status"] == "failed")
     na = sum(1 for r in rows if r["status"] == "not_applicable")
     print(f"study {study.name}: {len(rows)} of {len(study.points)} points finished "
@@ -324,15 +324,17 @@ def cmd_leaders(args):
         raise ScenarioError(out, "--out", "exists and is not a directory")
     res = select_leaders(sc, args.extra, args.objective, out, args.scheduler, args.workers,
                          args.exhaustive_limit, args.quiet)
+    from .report import render_leaders_html
+    write_text_atomic(out / "report.html", render_leaders_html(sc, res))
     print(f"leaders for {sc.name}, objective {res['objective']}; required {res['required']}")
     for e in res["best"]:
         if e.get("leaders") is None:
             print(f"  k = {e['extra']}: none ({e['reason']})")
         else:
             print(f"  k = {e['extra']}: {e['leaders']} -> {e['value']:.8g} ({e['method']}, "
-                  f"{e['evaluated']} sets; verified by a full run: {_fmt(e['verified'])})")
+                  f"{e['evaluated']} sets; verified by a full run: {fmt_value(e['verified'])})")
     own = res["scenario_leaders"]
-    print(f"  the scenario's own leaders {own['leaders']}: {_fmt(own['value'], '.8g')}")
+    print(f"  the scenario's own leaders {own['leaders']}: {fmt_value(own['value'], '.8g')}")
     print(f"written to {out / 'leaders.json'}")
     return 0
 

@@ -7,9 +7,9 @@ import numpy as np
 
 from ocp.leader_selection import OBJECTIVES, leader_objective, search_leaders
 from ocp.model import PatternProblem
-from ocp.observer import max_inverse_eigenvalue
+from ocp.observer import effective_gain
 
-from .results import write_json_atomic, write_text_atomic
+from .results import write_json_atomic
 
 __all__ = ["select_leaders", "run_value"]
 
@@ -43,7 +43,7 @@ def run_value(sc, leaders, objective):
     ob = run.observer
     if ob is None or ob.design is None or not ob.observer.exact_threshold:
         return None
-    return float(ob.observer.exact_threshold * max_inverse_eigenvalue([ob.design.T]))
+    return effective_gain(ob.observer.exact_threshold, [ob.design.T])
 
 
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
@@ -87,6 +87,4 @@ def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
                                    "value": _evaluate_one(sc.problem, tuple(own), objective)}}
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "leaders.json", result)
-    from .report import render_leaders_html
-    write_text_atomic(out / "report.html", render_leaders_html(sc, result))
     return result

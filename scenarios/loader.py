@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lmi.ladder import LadderSettings as LmiSettings
-from lmi.chi import SCALAR_LMI_SOLVERS
+from lmi.solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS
 from ocp import InputError, PatternProblem, checkerboard, stripes
 from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph
 from ocp.optimality import HorizonSpec
@@ -362,8 +362,9 @@ def _parse_lmi(rd, lt):
         if k in lt and not isinstance(lt[k], bool):
             rd.fail(f"[lmi] {k}", "expected true or false")
     csolver = lt.get("codesign_solver", d.codesign_solver)
-    if csolver not in ("barrier", "clarabel"):
-        rd.fail("[lmi] codesign_solver", f"expected \"barrier\" or \"clarabel\", got {csolver!r}")
+    if csolver not in CODESIGN_SOLVERS:
+        rd.fail("[lmi] codesign_solver", "expected one of "
+                + ", ".join(f'"{x}"' for x in CODESIGN_SOLVERS) + f", got {csolver!r}")
     lsolver = lt.get("lmi_solver", d.lmi_solver)
     if lsolver not in SCALAR_LMI_SOLVERS:
         rd.fail("[lmi] lmi_solver", "expected one of " + ", ".join(f'"{x}"' for x in SCALAR_LMI_SOLVERS)

@@ -16,12 +16,18 @@ from ocp.optimality import HorizonStudy, Optimality, TranscriptionRow
 
 __all__ = ["SCHEMA_VERSION", "GraphSummary", "RiccatiRecord", "CentralizedRecord", "CoreResult",
            "ObserverRecord", "DistributedRecord", "ObserverResult", "RunResult", "run_to_dict",
-           "run_from_dict", "record_to_dict", "SECTIONS"]
+           "run_from_dict", "record_to_dict", "SECTIONS", "STUDY_FIELDS"]
 
 #: Version of the results.json layout. Keys are only ever added.
 SCHEMA_VERSION = 2
 
 SECTIONS = ("core", "observer", "finite_horizon", "chi")
+
+#: The dotted result fields of study.csv, after the point, its grid values and its status.
+STUDY_FIELDS = ("centralized.p_predicted", "centralized.cost_analytic", "centralized.slowest_rate",
+                "riccati.relative_residual", "riccati.norm_P", "observer.chi_paper_bound",
+                "observer.exact_threshold", "distributed.p_predicted", "chi.exact_threshold",
+                "chi.lmi_fixed_T", "chi.chain_fixed_T")
 
 
 def _hidden(default=None):

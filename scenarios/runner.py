@@ -14,13 +14,10 @@ import warnings
 from threadpoolctl import threadpool_limits
 
 from .records import SECTIONS, RunResult, run_to_dict
-from .sections import chi_section, core_section, finite_horizon_section, observer_section
+from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
+                       observer_section)
 
 __all__ = ["run_scenario", "SECTIONS", "run_to_dict"]
-
-
-def _quiet(_msg):
-    pass
 
 
 def _timed_section(fn, *args):
@@ -37,7 +34,7 @@ def _submit(client, fn, *args):
         return client.submit(fn, *args, pure=False)
 
 
-def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=None):
+def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, client=None):
     """Run the requested sections of a scenario (``core`` always runs first).
 
     The chi ladder needs the observer's design, so ``chi`` runs the observer section
@@ -69,10 +66,10 @@ def run_scenario(sc, sections=SECTIONS, progress=_quiet, refine=True, client=Non
     future, limits = None, contextlib.nullcontext()
     if want_fh and want_obs and client is not None:
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
-        future = _submit(client, _timed_section, finite_horizon_section, sc, core, _quiet,
+        future = _submit(client, _timed_section, finite_horizon_section, sc, core, no_progress,
                          refine)
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
-        # and on two cores three of them made the observer section 2.3x slower (measured)
+        # so more threads than cores slow the observer section down
         limits = threadpool_limits(1)
     with limits:
         if want_obs:

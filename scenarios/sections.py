@@ -15,8 +15,10 @@ from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_ricca
 from ocp.assumptions import check_assumptions
 from ocp.closed_loop import analyse_closed_loop
 from ocp.errors import NotObservableError, NumericalFailure
-from ocp.observer import (ObserverDesignError, amplitude_range, certified_rerun, choose_chi,
-                          design_observer, distributed_run, error_matrix,
+from ocp.linalg import spectral_abscissa
+from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_range,
+                          certified_rerun, choose_chi, design_observer, distributed_run,
+                          error_matrix,
                           local_rules_similarity_residual, paper_chi_bound, stability_threshold)
 from ocp.optimality import HorizonStudy, Optimality, finite_horizon_study
 from ocp.pattern import pattern_amplitude
@@ -25,14 +27,15 @@ from ocp.simulation import settle_time, simulate_centralized
 from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
                       ObserverRecord, ObserverResult, RiccatiRecord)
 
-__all__ = ["core_section", "observer_section", "chi_section", "finite_horizon_section"]
+__all__ = ["core_section", "observer_section", "chi_section", "finite_horizon_section",
+           "no_progress"]
 
 #: Longest window of the centralized trajectory figure, in units of 1 / slowest rate.
 FIGURE_WINDOW = 15.0
 
 
-def _quiet(_msg):
-    pass
+def no_progress(_msg):
+    """The progress callback that says nothing."""
 
 
 def _graph_summary(pr):
@@ -48,10 +51,13 @@ def _riccati_record(pr, ric, holds_a2):
     scipy_care = (compare_with_scipy_care(pr.Abar, pr.Bbar, pr.Qbar, pr.R, ric.P)
                   if ric.P is not None else None)
     return RiccatiRecord(
-        ric.status, None, ric.message, ric.method, ric.unobservable_dim, ric.residual,
-        ric.relative_residual, ric.unique_psd, ric.uniqueness_detail, ric.min_eigenvalue,
-        float(np.linalg.norm(ric.P, 2)) if ric.P is not None else None, psi_in, ric.seconds,
-        ric.notes, scipy_care)
+        status=ric.status, message=ric.message, method=ric.method,
+        unobservable_dim=ric.unobservable_dim, residual=ric.residual,
+        relative_residual=ric.relative_residual, unique_psd=ric.unique_psd,
+        uniqueness_detail=ric.uniqueness_detail, min_eigenvalue_P=ric.min_eigenvalue,
+        norm_P=float(np.linalg.norm(ric.P, 2)) if ric.P is not None else None,
+        psi1_distance_from_unobservable_subspace=psi_in, seconds=ric.seconds, notes=ric.notes,
+        scipy_care=scipy_care)
 
 
 def _centralized_record(sc, ric, cl, progress):
@@ -88,7 +94,7 @@ def _centralized_record(sc, ric, cl, progress):
     return rec, {"t": fig.t, "x": fig.x}
 
 
-def core_section(sc, progress=_quiet):
+def core_section(sc, progress=no_progress):
     """Assumptions 1-5, the smallest PSD Riccati solution P^- (Lemma 2) and the centralized
     loop (Lemma 3, Theorem 1)."""
     pr = sc.problem
@@ -147,7 +153,7 @@ def _observer_not_applicable(lambda2, reason, status="not_applicable", observabl
                           DistributedRecord("not_applicable", reason, **(distributed_extra or {})))
 
 
-def observer_section(sc, core, progress=_quiet):
+def observer_section(sc, core, progress=no_progress):
     """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
     and the simulated distributed loop."""
     pr, ref = sc.problem, sc.reference
@@ -177,53 +183,70 @@ def observer_section(sc, core, progress=_quiet):
     if chi is None:
         return _observer_not_applicable(pr.lambda2, how, status="failed")
     W = error_matrix(pr, des, chi)
-    sa_err = float(np.max(np.linalg.eigvals(W).real))
-    printed_abscissa = None
-    if ref.chi is not None:
-        printed_abscissa = float(np.max(np.linalg.eigvals(error_matrix(pr, des, ref.chi)).real))
+    sa_err = spectral_abscissa(W)
     obs = ObserverRecord(
-        "ok", None, pr.lambda2, bound, ref.chi, chi, how, des.observable, thr.get("threshold"),
-        thr.get("intervals"), thr.get("monotone"),
-        bound / thr["threshold"] if thr.get("threshold") and bound else None,
-        "a single leader: lambda_2(L_1) = 0, (16) is undefined" if single else None,
-        des.checks, printed_abscissa, thr.get("rounding_band_relative"))
+        status="ok", lambda2=pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
+        chi_used=chi, chi_choice=how, observable=des.observable,
+        exact_threshold=thr.get("threshold"), threshold_intervals=thr.get("intervals"),
+        threshold_monotone=thr.get("monotone"),
+        bound_over_threshold=bound / thr["threshold"] if thr.get("threshold") and bound else None,
+        chi_paper_bound_reason=("a single leader: lambda_2(L_1) = 0, (16) is undefined" if single
+                                else None),
+        checks=des.checks,
+        paper_printed_chi_abscissa=(spectral_abscissa(error_matrix(pr, des, ref.chi))
+                                    if ref.chi is not None else None),
+        threshold_rounding_band=thr.get("rounding_band_relative"))
     if sa_err >= 0:
         why = f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
         return ObserverResult(obs, DistributedRecord("not_applicable", why,
                                                      spectral_abscissa_error=sa_err), des, thr)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
-    run = distributed_run(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0, sc.observer.xhat0,
-                          sc.p0, t_final=sc.observer.t_final, abscissa=sa_err)
-    lo, hi = sc.observer.low, sc.observer.high
-    p_box = amplitude_range(run.limit, lo, hi)
+    run = distributed_run(_distributed_context(sc, core, des), chi,
+                          t_final=sc.observer.t_final, abscissa=sa_err)
+    return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run)
+
+
+def _distributed_record(sc, des, chi, W, sa_err, run):
+    """The distributed loop's record: Theorem 3's limit against its simulation."""
+    pr, ref, ob = sc.problem, sc.reference, sc.observer
+    p_box = amplitude_range(run.limit, ob.low, ob.high)
     e0 = run.errors[0].max()
-    dist = DistributedRecord(
-        "ok", None, run.limit["coefficient"], run.p_simulated, float(e0),
-        float(run.errors[-1].max() / e0), sa_err, run.limit["in_U2"], run.t_final, p_box,
-        [lo, hi], sc.observer.seed, run.status, local_rules_similarity_residual(pr, des, chi),
-        float(np.linalg.cond(W)), run.relative_gap, run.limit["relative_accuracy"],
-        ref.p_distributed,
-        bool(p_box[0] <= ref.p_distributed <= p_box[1]) if ref.p_distributed is not None else None)
-    return ObserverResult(obs, dist, des, thr, run)
+    return DistributedRecord(
+        status="ok", p_predicted=run.limit["coefficient"], p_simulated=run.p_simulated,
+        estimation_error_initial=float(e0), estimation_error_final=float(run.errors[-1].max() / e0),
+        spectral_abscissa_error=sa_err, in_U2=run.limit["in_U2"], t_final=run.t_final,
+        p_range_over_observer_box=p_box, observer_box=[ob.low, ob.high], observer_seed=ob.seed,
+        simulation_status=run.status,
+        local_rules_similarity_residual=local_rules_similarity_residual(pr, des, chi),
+        condition_W=float(np.linalg.cond(W)), relative_gap=run.relative_gap,
+        prediction_relative_accuracy=run.limit["relative_accuracy"],
+        paper_printed_p=ref.p_distributed,
+        paper_printed_p_reachable_in_box=(bool(p_box[0] <= ref.p_distributed <= p_box[1])
+                                          if ref.p_distributed is not None else None))
 
 
-def chi_section(sc, core, observer, progress=_quiet, submit=None):
+def _distributed_context(sc, core, design):
+    cl = core.closed_loop
+    return DistributedContext(sc.problem, design, cl.psi1_hat, cl.slowest_rate, sc.xbar0,
+                              sc.observer.xhat0, sc.p0)
+
+
+def chi_section(sc, core, observer, progress=no_progress, submit=None):
     """The chi ladder for the paper's observer (needs the observer section's design);
     ``submit`` as in :func:`lmi.ladder.chi_ladder`."""
     pr = sc.problem
     if observer is None or observer.design is None:
         return ChiLadder.not_applicable("no distributed observer (see observer.reason)",
                                         pr.lambda2)
-    cl, des = core.closed_loop, observer.design
+    ctx = _distributed_context(sc, core, observer.design)
 
     def rerun(chi, T_list):
-        return certified_rerun(pr, des, cl.psi1_hat, cl.slowest_rate, chi, sc.xbar0,
-                               sc.observer.xhat0, sc.p0, T_list)
+        return certified_rerun(ctx, chi, T_list)
 
-    return chi_ladder(pr, des, observer.threshold, sc.lmi, rerun, progress, submit)
+    return chi_ladder(pr, observer.design, observer.threshold, sc.lmi, rerun, progress, submit)
 
 
-def finite_horizon_section(sc, core, progress=_quiet, refine=True):
+def finite_horizon_section(sc, core, progress=no_progress, refine=True):
     """Finite-horizon transcriptions against the Riccati ODE and J_inf."""
     ric = core.solution
     if ric is None or not ric.success:

@@ -28,16 +28,10 @@ from pathlib import Path
 
 from .cluster import dask_client
 from .loader import ScenarioError, parse_scenario, resolve_scenario
-from .records import SECTIONS, run_to_dict
+from .records import SECTIONS, STUDY_FIELDS, run_to_dict
 from .results import to_jsonable, write_json_atomic, write_text_atomic
 
 __all__ = ["Study", "StudyPoint", "load_study", "run_point", "run_study", "STUDY_FIELDS"]
-
-#: The dotted result fields of study.csv, after the point, its grid values and its status.
-STUDY_FIELDS = ("centralized.p_predicted", "centralized.cost_analytic", "centralized.slowest_rate",
-                "riccati.relative_residual", "riccati.norm_P", "observer.chi_paper_bound",
-                "observer.exact_threshold", "distributed.p_predicted", "chi.exact_threshold",
-                "chi.lmi_fixed_T", "chi.chain_fixed_T")
 
 _STUDY_KEYS = {"name", "base", "sections", "grid", "description"}
 
@@ -312,6 +306,4 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False):
     prog.close()
     ordered = [rows[p.name] for p in study.points if p.name in rows]
     write_text_atomic(out / "study.csv", _csv_text(study, ordered))
-    from .report import render_study_html
-    write_text_atomic(out / "report.html", render_study_html(study, ordered))
     return ordered, skipped, interrupted

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import assume, given, settings
 
 from lmi.chain import lyapunov_chain, verify_link
-from lmi.chi import certified_closed_form_fixed_T
+from lmi.certificate import certified_closed_form_fixed_T
 from ocp import minimal_psd_riccati
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
 

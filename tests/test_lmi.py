@@ -3,12 +3,15 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from lmi.chi import (certify, closed_form_fixed_T, closed_form_schur, codesign, lmi_fixed_T,
-                     lmi_schur)
-from lmi.barrier import scalar_lmi_barrier
+from lmi.certificate import certify
+from lmi.chi import lmi_fixed_T, lmi_schur
+from lmi.closed_form import closed_form_fixed_T, closed_form_schur
+from lmi.codesign import codesign
+from lmi.scalar_barrier import scalar_lmi_barrier
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
 
+from .problems import path_design
 from .strategies import pattern_problems
 
 
@@ -32,7 +35,7 @@ def test_three_solvers_certify_the_same_scalar_lmi(small, fn):
     pr, d = small
     a, b, c = fn(pr, d, "cvxopt"), fn(pr, d, "clarabel"), fn(pr, d, "auto")
     assert a.certified and b.certified and c.certified, (a.reason, b.reason, c.reason)
-    assert (a.solver, b.solver, c.solver) == ("CVXOPT", "CLARABEL", "barrier")
+    assert (a.solver, b.solver, c.solver) == ("cvxopt", "clarabel", "barrier")
     assert a.chi == pytest.approx(b.chi, rel=1e-5)
     assert c.chi == pytest.approx(a.chi, rel=1e-5)
     assert c.checks["barrier_bracket_relative"] <= 1e-9
@@ -119,20 +122,12 @@ def test_certifier_rejects_non_hurwitz(paper):
     assert not ok and "Hurwitz" in why
 
 
-def _path_design(n, m):
-    from ocp import PatternProblem, path_graph
-    alpha = np.ones(n)
-    alpha[-1] = -1
-    pr = PatternProblem(path_graph(n), alpha, list(range(n - m, n)), 0.0)
-    return pr, design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-
-
 def test_codesign_barrier_agrees_with_clarabel_common_T():
     # two independent interior-point methods on the same SDP (Clarabel through cvxpy, and the
     # structure-exploiting barrier); both points are certified, so both chi are feasible
-    pr, d = _path_design(6, 4)
+    pr, d = path_design(6, 4)
     rb = codesign(pr, d, per_leader=False, solver="barrier")
-    rc = codesign(pr, d, per_leader=False, solver="CLARABEL")
+    rc = codesign(pr, d, per_leader=False, solver="clarabel")
     assert rb.certified and rc.certified, (rb.reason, rc.reason)
     # both are inflated by >= 1e-6 before certification, and Clarabel's gap tolerance (1e-7)
     # is absolute in the scaled problem, ~1e-5 of chi ~ 0.027 here
@@ -146,7 +141,7 @@ def test_consensus_term_tightens_common_T_and_is_certified():
     # P = I (x) T + 1 1^T (x) Y contains the block-diagonal V (Y = 0), so the optimum can only
     # drop; the certified chi stays above the design's own threshold (bisection on W)
     from ocp import PatternProblem, cycle_graph
-    from lmi.barrier import codesign_barrier
+    from lmi.codesign_barrier import codesign_barrier
     # 6-cycle, a = 2, four leaders: the common-T design's threshold is positive (measured 103)
     pr = PatternProblem(cycle_graph(6), np.array([1, 1, -1, -1, -1, 1.0]), [0, 1, 2, 3], 2.0)
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
@@ -160,8 +155,8 @@ def test_consensus_term_tightens_common_T_and_is_certified():
 
 def test_certifier_rejects_an_indefinite_consensus_term():
     # a forged Y with T + m Y indefinite makes P indefinite: the certificate must fail
-    from lmi.chi import certify_codesign
-    pr, d = _path_design(6, 4)
+    from lmi.certificate import certify_codesign
+    pr, d = path_design(6, 4)
     r = codesign(pr, d, per_leader=False, solver="barrier")
     T = r.T_list[0]
     bad = certify_codesign(pr, d, "forged", r.chi, r.T_list, "forged", 0.0, Y=-2 * T / pr.m)
@@ -181,12 +176,12 @@ def test_too_large_per_leader_codesign_falls_back_to_per_leader_scalings(paper, 
     """Where the full Newton system does not fit, T_j = s_j T: a certified feasible point of
     the per-leader co-design, so its effective gain lies between the full co-design's
     optimum and the fixed-T LMI's (uniform s_j is in the restricted family)."""
-    import lmi.barrier
+    import lmi.codesign_barrier
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     full = codesign(pr, d, per_leader=True, solver="barrier")
     fixed = lmi_fixed_T(pr, d)
-    monkeypatch.setattr(lmi.barrier, "MAX_HESSIAN_BYTES", 1.0)
+    monkeypatch.setattr(lmi.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
     r = codesign(pr, d, per_leader=True, solver="barrier")
     assert r.certified, r.reason
     assert "does not fit" in r.reason and "s_j T" in r.reason
@@ -212,7 +207,7 @@ def test_per_leader_codesign_on_paper_beats_paper_T(paper):
 def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
     # Lyapunov's theorem against eigenvalues: just above the threshold W is Hurwitz and a
     # positive definite P exists; below it (W has a right half-plane eigenvalue) it cannot
-    from lmi.chi import lyapunov_certificate
+    from lmi.certificate import lyapunov_certificate
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     thr = stability_threshold(pr, d)["threshold"]
@@ -249,7 +244,7 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
 def test_barrier_time_budget_returns_a_feasible_point_and_says_so():
     """Stopped early, the barrier's iterate is strictly feasible: when certified, its chi can
     only lie above the converged co-design's."""
-    pr, d = _path_design(6, 4)
+    pr, d = path_design(6, 4)
     full = codesign(pr, d, per_leader=True, solver="barrier")
     early = codesign(pr, d, per_leader=True, solver="barrier", max_seconds=0.02)
     assert "time budget" in early.solver_status and "time budget" in early.reason
@@ -258,7 +253,7 @@ def test_barrier_time_budget_returns_a_feasible_point_and_says_so():
 
 
 def test_barrier_budget_spent_before_the_first_centring():
-    pr, d = _path_design(6, 4)
+    pr, d = path_design(6, 4)
     r = codesign(pr, d, per_leader=False, solver="barrier", max_seconds=1e-9)
     assert "time budget" in r.reason
 

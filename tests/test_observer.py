@@ -170,7 +170,7 @@ class _NoisyCrossing:
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_threshold_bisection_stops_at_its_rounding_band(seed):
-    from ocp.observer import _bisect_crossing
+    from ocp.observer.threshold import _bisect_crossing
     cstar, slope, level = 8.5e6, 1e-7, 1e-3          # band +-1e4 around c*, 1.2e-3 relative
     sa = _NoisyCrossing(cstar, slope, level, seed)
     hi = _bisect_crossing(sa, 1e6, 1e7, 1e-6, 1e-3)

@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from lmi.barrier import BarrierError, BarrierProblem
+from lmi.codesign_barrier import BarrierError, BarrierProblem
+from lmi.newton import centre
 from lmi.ladder import RUNG_KEYS, ChiLadder, LadderSettings, chi_ladder
 from ocp import (InputError, NotObservableError, NumericalFailure, PatternbenchError,
-                 PatternProblem, minimal_psd_riccati, path_graph)
+                 minimal_psd_riccati)
 from ocp.observer import (ObserverDesignError, amplitude_range, choose_chi, design_observer,
                           distributed_limit, stability_threshold)
 from scenarios import ScenarioError, parse_scenario
@@ -17,11 +18,7 @@ from scenarios.report import agrees_with_printed
 from scenarios.results import to_jsonable
 from scenarios.runner import run_scenario
 
-
-def _path_problem(n=5, m=3, a=0.0):
-    alpha = np.ones(n)
-    alpha[-1] = -1
-    return PatternProblem(path_graph(n), alpha, list(range(n - m, n)), a)
+from .problems import path_problem
 
 
 def _scenario(**tables):
@@ -91,7 +88,7 @@ def test_choose_chi():
 
 def test_amplitude_range_is_attained_at_box_corners():
     """The limit is affine in xhat0, so its range over a box is attained at corners: brute force."""
-    pr = _path_problem(4, 2)
+    pr = path_problem(4, 2)
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
     des = design_observer(pr, ric.P)
     from ocp.closed_loop import analyse_closed_loop
@@ -114,7 +111,7 @@ def test_amplitude_range_is_attained_at_box_corners():
 
 @pytest.fixture(scope="module")
 def barrier_problem():
-    pr = _path_problem(5, 3)
+    pr = path_problem(5, 3)
     des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     bp = BarrierProblem(pr, des, per_leader=False, use_y=True, margin=1e-7)
     chi, Ts, Y = bp.feasible_start()
@@ -126,8 +123,8 @@ def test_barrier_start_is_strictly_feasible(barrier_problem):
     bp, chi, Ts, Y = barrier_problem
     assert np.linalg.eigvalsh(bp.build_M(chi, Ts, Y)).max() < -bp.margin
     assert np.linalg.eigvalsh(Ts[0]).min() > 1.0
-    assert np.isfinite(bp.phi(chi, Ts, 1.0, Y))
-    assert bp.phi(-chi, Ts, 1.0, Y) == np.inf          # chi <= 0 is outside the domain
+    assert np.isfinite(bp.phi((chi, Ts, Y), 1.0))
+    assert bp.phi((-chi, Ts, Y), 1.0) == np.inf          # chi <= 0 is outside the domain
 
 
 def test_barrier_gradient_and_hessian_against_finite_differences(barrier_problem):
@@ -136,18 +133,18 @@ def test_barrier_gradient_and_hessian_against_finite_differences(barrier_problem
     t = 3.0
     rng = np.random.default_rng(7)
     Y = 0.01 * np.eye(bp.N)      # a point with the consensus term active
-    g, H = bp.newton_system(chi, Ts, t, Y)
+    g, H = bp.newton_system((chi, Ts, Y), t)
     d = rng.normal(size=bp.nv)
 
     def at(x):
         c = chi + x[0]
         T = [Ts[0] + bp.unsvec(x[1:1 + bp.p])]
-        return bp.phi(c, T, t, Y + bp.unsvec(x[bp.sy]))
+        return bp.phi((c, T, Y + bp.unsvec(x[bp.sy])), t)
 
     def grad(x):
         c = chi + x[0]
         T = [Ts[0] + bp.unsvec(x[1:1 + bp.p])]
-        return bp.newton_system(c, T, t, Y + bp.unsvec(x[bp.sy]))[0]
+        return bp.newton_system((c, T, Y + bp.unsvec(x[bp.sy])), t)[0]
 
     # T - I starts with eigenvalue 1e-3: steps well inside the barrier's curvature radius
     d *= 1e-7 / np.linalg.norm(d)
@@ -159,15 +156,15 @@ def test_barrier_gradient_and_hessian_against_finite_differences(barrier_problem
 
 def test_barrier_centring_decreases_the_objective(barrier_problem):
     bp, chi, Ts, Y = barrier_problem
-    t = bp.initial_t(chi, Ts, Y)
-    f0 = bp.phi(chi, Ts, t, Y)
-    c1, T1, Y1, dec, steps, stalled = bp.centre(chi, Ts, Y, t, 50)
-    assert bp.phi(c1, T1, t, Y1) < f0 and steps >= 1
-    assert dec < 1e-6 or stalled
+    t, _ = bp.initial_t((chi, Ts, Y))
+    f0 = bp.phi((chi, Ts, Y), t)
+    c = centre(bp, (chi, Ts, Y), t, 50)
+    assert bp.phi(c.x, t) < f0 and c.steps >= 1
+    assert c.decrement < 1e-6 or c.stalled
 
 
 def test_ladder_for_a_single_leader_is_not_applicable():
-    pr = _path_problem(4, 1)
+    pr = path_problem(4, 1)
     lad = chi_ladder(pr, None, {}, LadderSettings())
     assert lad.status == "not_applicable" and "single leader" in lad.reason
     d = lad.to_dict()

@@ -10,6 +10,8 @@ from ocp.assumptions import check_assumptions
 from ocp.linalg import unobservable_subspace
 from ocp.riccati import HAVE_EXTENDED, extended_defect_correction
 
+from .problems import (boundary_led_stripes, carex_cases, double_integrator,
+                       hidden_integrators, scalar_riccati)
 from .strategies import pattern_problems
 
 
@@ -20,13 +22,10 @@ def _rotate(rng, A, B, Q):
 
 def test_closed_form_decoupled_with_hidden_integrators(rng):
     # x1' = v1 with weight q (P = sqrt(q r)); x2' = v2 and x3' = x2 + ... unobserved: P = 0 there
-    q, r = 3.0, 2.0
-    A = np.zeros((3, 3)); A[2, 1] = 1.0
-    B = np.eye(3)[:, :2]
-    Q = np.diag([q, 0, 0])
+    A, B, Q, R, P = hidden_integrators(3.0, 2.0)
     Ar, Br, Qr, U = _rotate(rng, A, B, Q)
-    res = minimal_psd_riccati(Ar, Br, Qr, r * np.eye(2))
-    P_exact = U @ np.diag([np.sqrt(q * r), 0, 0]) @ U.T
+    res = minimal_psd_riccati(Ar, Br, Qr, R)
+    P_exact = U @ P @ U.T
     assert res.status == "optimal"
     assert res.unobservable_dim == 2
     np.testing.assert_allclose(res.P, P_exact, atol=1e-12)
@@ -34,21 +33,21 @@ def test_closed_form_decoupled_with_hidden_integrators(rng):
 
 
 def test_double_integrator_closed_form():
-    A = np.array([[0., 1.], [0., 0.]]); B = np.array([[0.], [1.]])
-    res = minimal_psd_riccati(A, B, np.diag([1., 0.]), np.eye(1))
-    np.testing.assert_allclose(res.P, [[np.sqrt(2), 1], [1, np.sqrt(2)]], atol=1e-13)
+    A, B, Q, R, P = double_integrator()
+    res = minimal_psd_riccati(A, B, Q, R)
+    np.testing.assert_allclose(res.P, P, atol=1e-13)
     assert res.unobservable_dim == 0
 
 
 @pytest.mark.parametrize("a, unique", [(1.0, False), (0.0, True), (-1.0, True)])
 def test_scalar_uniqueness(a, unique):
     # x' = a x + v, Q = 0: PSD solutions are P = 0 and, if a > 0, P = 2a
-    res = minimal_psd_riccati([[a]], [[1.0]], [[0.0]], [[1.0]])
-    assert res.P[0, 0] == 0.0
-    assert res.unique_psd is unique
-    if not unique:
-        assert care_residual(np.array([[a]]), np.eye(1), np.zeros((1, 1)), np.eye(1),
-                             np.array([[2 * a]]))[0, 0] == 0
+    A, B, Q, R, sols = scalar_riccati(a)
+    res = minimal_psd_riccati(A, B, Q, R)
+    assert res.P[0, 0] == min(sols)
+    assert res.unique_psd is unique and len(sols) == (1 if unique else 2)
+    for p in sols:
+        assert care_residual(A, B, Q, R, np.array([[p]]))[0, 0] == 0
 
 
 def test_paper_against_regularised_stabilizing_limit(paper):
@@ -125,32 +124,14 @@ def test_validator_names_the_bad_matrix(args, name):
         minimal_psd_riccati(*args)
 
 
-# CAREX-style observable benchmark cases (per-case tolerance): the minimal PSD solution is
-# then the stabilizing one, and must agree with scipy's and leave a small residual.
-def _carex_cases():
-    yield "carex1", np.array([[0, 1], [0, 0.]]), np.array([[0], [1.]]), np.eye(2), np.eye(1), 1e-12
-    yield "carex2", np.array([[4, 3], [-4.5, -3.5]]), np.array([[1], [-1.]]), \
-        np.array([[9, 6], [6, 4.]]), np.eye(1), 1e-10
-    eps = 1e-6
-    yield "carex3-eps", np.array([[1, 0], [0, -2.]]), np.array([[eps], [0.]]), np.eye(2), \
-        np.eye(1), 1e-6
-
-
-@pytest.mark.parametrize("name, A, B, Q, R, tol", list(_carex_cases()))
+# CAREX examples with (A, Q) observable, per-case tolerance: the minimal PSD solution is then
+# the stabilizing one, and must agree with scipy's and leave a small residual.
+@pytest.mark.parametrize("name, A, B, Q, R, tol", list(carex_cases()))
 def test_carex_cases(name, A, B, Q, R, tol):
     res = minimal_psd_riccati(A, B, Q, R)
     Ps = sla.solve_continuous_are(A, B, Q, R)
     assert res.relative_residual < tol
     assert np.linalg.norm(res.P - Ps) / np.linalg.norm(Ps) < tol * 1e2
-
-
-def _boundary_led_stripes(rows, cols):
-    # the two outer columns and the top row lead (column-major numbering, 0-based here)
-    from ocp import PatternProblem, grid_graph, stripes
-    idx = lambda r, c: c * rows + r  # noqa: E731
-    leaders = ([idx(r, 0) for r in range(rows)] + [idx(0, c) for c in range(1, cols - 1)]
-               + [idx(r, cols - 1) for r in range(rows)])
-    return PatternProblem(grid_graph(rows, cols), stripes(rows, cols), leaders, 4.0)
 
 
 def _residual_extended(A, B, Q, R, P):
@@ -166,7 +147,7 @@ def _residual_extended(A, B, Q, R, P):
 def test_extended_defect_correction_recovers_a_perturbed_solution(rng):
     # from a P_o perturbed by 1e-7 relative, the refinement must return to the CARE's solution
     # found independently by scipy's Schur method (it succeeds on this 5 x 5 grid)
-    pr = _boundary_led_stripes(5, 5)
+    pr = boundary_led_stripes(5, 5)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
     ref = minimal_psd_riccati(A, B, Q, R)
     Un = ref.unobservable_basis
@@ -187,7 +168,7 @@ def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
     # on the BLAS threads) and double-precision Newton stalls at 1.7e-6; the extended-precision
     # defect correction must bring the residual below 1e-10, checked here by a residual formed
     # independently in extended precision
-    pr = _boundary_led_stripes(16, 20)
+    pr = boundary_led_stripes(16, 20)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
     try:
         X = sla.solve_continuous_are(A, B, Q, R)
@@ -269,7 +250,7 @@ def test_dual_multifloat_route_has_a_tiny_exact_residual(seed, log_eps, general_
 def test_dual_multifloat_route_agrees_with_scipy_where_scipy_is_accurate():
     # 5 x 5 boundary-led stripes: scipy's Schur solve on the observable part succeeds
     from ocp.riccati import dual_multifloat_riccati
-    pr = _boundary_led_stripes(5, 5)
+    pr = boundary_led_stripes(5, 5)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
     Un = unobservable_subspace(A, Q)
     Uo = sla.qr(Un, mode="full")[0][:, Un.shape[1]:]
@@ -285,7 +266,7 @@ def test_boundary_led_20x24_solved_where_no_double_start_exists():
     # N = 542, ||P-|| ~ 2e18: scipy's CARE fails, no double-precision start exists; the
     # double-double dual route must give a P whose residual, formed independently in 80-bit
     # precision, is below 1e-10, PSD, with psi_1's zero mode kept
-    pr = _boundary_led_stripes(20, 24)
+    pr = boundary_led_stripes(20, 24)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
     with pytest.raises((np.linalg.LinAlgError, ValueError)):
         sla.solve_continuous_are(A, B, Q, R)

@@ -239,9 +239,9 @@ def test_a_reused_conic_solver_gives_what_a_fresh_one_gives(paper_solved):
     sc, pr, ric = paper_solved
     fresh, reused = [], []
     for Tf in (5.0, 10.0):
-        tr._CONIC_CACHE.clear()
+        tr.clear_conic_cache()
         fresh.append(FiniteHorizonOCP(pr, sc.xbar0, Tf).solve(Collocation(30, 3, "radau"), "hpipm"))
-    tr._CONIC_CACHE.clear()
+    tr.clear_conic_cache()
     for Tf in (5.0, 10.0):
         reused.append(FiniteHorizonOCP(pr, sc.xbar0, Tf).solve(Collocation(30, 3, "radau"), "hpipm"))
     assert reused[1].seconds_setup < fresh[1].seconds_setup

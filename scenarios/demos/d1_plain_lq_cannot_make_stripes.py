@@ -16,6 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import PatternProblem, grid_graph, stripes
+from ocp.linalg import spectral_abscissa
 from ocp.simulation import simulate_linear
 
 
@@ -33,7 +34,7 @@ def lesson(a=A_SELF, rows=7, cols=7):
     P = sla.solve_continuous_are(pr.A, pr.B, pr.Q, np.eye(pr.m))
     Acl = pr.A - pr.B @ pr.B.T @ P
     x0 = 3 * alpha + np.random.default_rng(0).normal(scale=0.5, size=pr.n)
-    rate = -float(np.linalg.eigvals(Acl).real.max())      # the slowest decay of the loop
+    rate = -spectral_abscissa(Acl)      # the slowest decay of the loop
     tr = simulate_linear(Acl, x0, 12.0 / rate, n_points=300, method="expm")
     return {"problem": pr, "eigen_residual": residual, "t": tr.t, "x": tr.x, "rate": rate,
             "final_norm_ratio": float(np.linalg.norm(tr.x[-1]) / np.linalg.norm(x0))}

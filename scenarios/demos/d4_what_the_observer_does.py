@@ -13,6 +13,7 @@ FACTORS = (0.5, 2.0)   # the one value to change: chi as multiples of the exact 
 import numpy as np
 
 from ocp import minimal_psd_riccati
+from ocp.linalg import spectral_abscissa
 from ocp.observer import (design_observer, error_matrix, paper_chi_bound, simulate_distributed,
                           stability_threshold)
 from scenarios import load_scenario
@@ -31,7 +32,7 @@ def lesson(factors=FACTORS, t_final=100.0):
         norms = np.linalg.norm(e, axis=(1, 2))
         runs[f] = {"t": t, "error": norms, "ratio": float(norms[-1] / norms[0])}
     chis = np.logspace(np.log10(thr) - 1.5, np.log10(thr) + 2, 60)
-    abscissa = [float(np.linalg.eigvals(error_matrix(pr, des, c)).real.max()) for c in chis]
+    abscissa = [spectral_abscissa(error_matrix(pr, des, c)) for c in chis]
     return {"threshold": thr, "bound_16": paper_chi_bound(des), "runs": runs, "chis": chis,
             "abscissa": np.array(abscissa)}
 

@@ -11,9 +11,9 @@
 SCENARIO = "paper_3x3"   # the one value to change: any bundled scenario with two or more leaders
 
 # %%
-from lmi.chi import closed_form_fixed_T
+from lmi.closed_form import closed_form_fixed_T
 from ocp import minimal_psd_riccati
-from ocp.observer import (design_observer, max_inverse_eigenvalue, paper_chi_bound,
+from ocp.observer import (design_observer, effective_gain, paper_chi_bound,
                           stability_threshold)
 from scenarios import load_scenario
 
@@ -22,11 +22,10 @@ def lesson(scenario=SCENARIO):
     pr = load_scenario(scenario).problem
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
     des = design_observer(pr, ric.P)
-    scale = float(max_inverse_eigenvalue([des.T]))
     rungs = {"bound (16)": paper_chi_bound(des),
              "exact condition (14), paper's T": closed_form_fixed_T(des, pr.N)[0],
              "true threshold of W(chi)": stability_threshold(pr, des)["threshold"]}
-    return {"rungs": rungs, "effective": {k: v * scale for k, v in rungs.items()}}
+    return {"rungs": rungs, "effective": {k: effective_gain(v, [des.T]) for k, v in rungs.items()}}
 
 
 # %%

@@ -1,0 +1,183 @@
+"""The co-design rungs of the chi ladder: T (common) or T_j (per leader) chosen with chi.
+
+``codesign_common`` / ``codesign_per_leader``: T (or T_j per leader, used as chi T_j^{-1} in
+eq. 10) as decision variables with chi,
+
+    blkdiag(Lambda_j(T_j)) + T_bar K + K^T T_bar - 2 chi (L_1 (x) I) < 0,   T_j >= I,
+
+minimising chi, which then bounds the effective gain chi lambda_max(T_j^{-1}). Solved by the
+barrier method of :mod:`lmi.codesign_barrier` (by default) or by Clarabel through cvxpy;
+every point is certified by :func:`lmi.certificate.certify_codesign`.
+"""
+
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from ocp.linalg import symmetric_part as _sym
+from ocp.observer import error_matrix, leader_error_dynamics
+
+from .certificate import ChiResult, certify_codesign
+from .closed_form import codesign_base, consensus_reduction
+from .codesign_barrier import (BarrierError, BarrierTooLarge, codesign_barrier, codesign_scale,
+                               codesign_scaled_barrier)
+from .solvers import CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, resolve_solver, solve_cvxpy
+
+__all__ = ["codesign"]
+
+
+def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None,
+             max_seconds=None):
+    """Co-design T_j (per leader, or one common T) and chi: minimise chi s.t. T_j >= I and
+
+    blkdiag((Abar - F_j C_j)^T T_j + T_j (Abar - F_j C_j)) + T_bar K + K^T T_bar
+    - 2 chi (L_1 (x) I) < 0,
+
+    posed in the original coordinates, where the matrix is sparse in the
+    decision variables (a congruence with the dense consensus basis [U_c, U_r]
+    is equivalent but makes every entry depend on every T_j, which slows every Clarabel
+    iteration). With T_j >= I the effective gain chi lambda_max(T_j^{-1}) is at most chi.
+    ``solver`` is one of :data:`lmi.solvers.CODESIGN_SOLVERS`: "auto" and "barrier" solve
+    with the structure-exploiting Newton barrier of :mod:`lmi.codesign_barrier` (same
+    scaling and margin), "clarabel" with Clarabel at gap and feasibility tolerances
+    ``CODESIGN_TOL``; the returned chi is inflated and certified independently either way
+    (:func:`lmi.certificate.certify`). ``max_seconds`` bounds the barrier's time.
+
+    With a common T the Lyapunov matrix gets a consensus term,
+    P = I (x) T + 1 1^T (x) Y (Y symmetric, T + m Y > 0): the LMI above gains
+    (1 1^T (x) Y) W0 + W0^T (1 1^T (x) Y), W0 = blkdiag(Abar - F_j C_j) + K, and stays
+    linear because (1 1^T (x) Y) T_bar^{-1} (L_1 (x) I) = 0. Without it V is block
+    diagonal and the certified chi lies much further above the design's own threshold
+    (docs/lmi.md). Per leader the same term would make the LMI bilinear.
+    ``consensus_term`` (default: on for a common T): when the point with the term is
+    not certified, the co-design is repeated without it and the certified one of the
+    two is returned; the reason says so. (The term's optimum can lie where the LMI's
+    margin is at the rounding level of its norm.)
+    """
+    solver = resolve_solver(solver, CODESIGN_SOLVERS)
+    if consensus_term is None:
+        consensus_term = not per_leader
+    deadline = time.perf_counter() + max_seconds if max_seconds else None
+
+    def left():   # the barrier's remaining budget, shared by both solves
+        return None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+
+    if not consensus_term or per_leader:
+        return _codesign(problem, design, per_leader, solver, False, left())
+    r = _codesign(problem, design, False, solver, True, left())
+    if r.certified:
+        return r
+    r0 = _codesign(problem, design, False, solver, False, left())
+    r0.reason += f"; with the consensus term: not certified ({r.reason})"
+    r0.seconds += r.seconds
+    return r0 if r0.certified else r
+
+
+def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
+    """One co-design solve; see :func:`codesign`."""
+    if solver == "barrier":
+        return _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds)
+    return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
+
+
+def _key(per_leader):
+    return "codesign_per_leader" if per_leader else "codesign_common"
+
+
+def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds):
+    t0 = time.perf_counter()
+    key = _key(per_leader)
+    try:
+        # with the consensus term a tighter trace bound (its slack is reported): with the
+        # looser one the barrier can stall where the LMI's margin reaches the rounding level
+        # of its norm
+        chi_b, T_list, st, info = codesign_barrier(
+            problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
+            trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds)
+    except BarrierError as exc:
+        if per_leader and isinstance(exc, BarrierTooLarge):
+            return _codesign_scaled(problem, design, (
+                f"the full per-leader Newton system ({exc.variables} variables, "
+                f"{exc.workspace_bytes / 1e9:.1f} GB of Kronecker workspace) does not fit"),
+                max_seconds, t0)
+        return ChiResult(key, None, None, None, False, str(exc), "not run",
+                         time.perf_counter() - t0)
+    Y = info.pop("Y", None)
+    r = certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
+    if st in ("max_newton", "time budget"):   # a strictly feasible iterate, not an optimum
+        cap = ("its Newton-step cap" if st == "max_newton" else
+               f"its time budget ({max_seconds:.0f} s)")
+        r.reason += (f"; the barrier stopped at {cap} after {info['newton_steps']} Newton "
+                     "steps: chi is a feasible point, not the co-design optimum")
+    if st == "stalled":   # a certified feasible point, not a proven optimum
+        r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
+                     " at the last centring): chi is an upper bound on the co-design optimum")
+    r.solver = "barrier"
+    return r
+
+
+def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
+    t0 = time.perf_counter()
+    key = _key(per_leader)
+    N, m = problem.N, problem.m
+    Acl = leader_error_dynamics(problem, design)
+    Kc = design.K_coupling
+    s = codesign_scale(problem, design)
+    if per_leader:
+        Ts = [cp.Variable((N, N), symmetric=True) for _ in range(m)]
+    else:
+        Tc = cp.Variable((N, N), symmetric=True)
+        Ts = [Tc] * m
+    chi = cp.Variable()
+    Tbar = cp.bmat([[Ts[j] if j == k else np.zeros((N, N)) for k in range(m)] for j in range(m)])
+    Lam = cp.bmat([[(Acl[j].T @ Ts[j] + Ts[j] @ Acl[j]) / s if j == k else np.zeros((N, N))
+                    for k in range(m)] for j in range(m)])
+    TK = Tbar @ (Kc / s)
+    expr = Lam + TK + TK.T - (2 / s) * chi * np.kron(design.L1, np.eye(N))
+    cons = [chi >= 0]
+    Yv = None
+    if use_y:   # the consensus term of the Lyapunov matrix, as in lmi.codesign_barrier
+        Yv = cp.Variable((N, N), symmetric=True)
+        Dk = error_matrix(problem, design, 0.0) / s      # W0 = blkdiag(Abar - F_j C_j) + K
+        YD = cp.kron(np.ones((m, m)), Yv) @ Dk
+        expr = expr + YD + YD.T
+        cons.append(Tc + m * Yv >> 0)
+    cons.append((expr + expr.T) / 2 << -MARGIN * np.eye(m * N))
+    cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
+    prob = cp.Problem(cp.Minimize(chi), cons)
+    st = solve_cvxpy(prob, solver, tol=CODESIGN_TOL)
+    if st != cp.OPTIMAL or chi.value is None:
+        return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
+                         time.perf_counter() - t0, solver=solver)
+    r = certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
+                         str(st), t0, Y=None if Yv is None else _sym(Yv.value))
+    r.solver = solver
+    return r
+
+
+def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
+    """The per-leader co-design where its full Newton system does not fit: restricted to
+    T_j = s_j T (:func:`lmi.codesign_barrier.codesign_scaled_barrier`), then chi re-derived
+    for those T_j exactly, as the generalised eigenvalue of the consensus reduction (the
+    barrier's own chi rests on Cholesky factors whose margin can sit at the rounding level of
+    the LMI's norm, below the exact minimum), and certified."""
+    key = "codesign_per_leader"
+    try:
+        chi_b, T_list, st, info = codesign_scaled_barrier(problem, design, margin=MARGIN,
+                                                          max_seconds=max_seconds)
+    except BarrierError as exc:
+        return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
+                         f"T_j = s_j T: {exc}", "not run", time.perf_counter() - t0,
+                         solver="barrier")
+    red = consensus_reduction(codesign_base(problem, design, T_list), design.L1, problem.N)
+    chi_exact = float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
+    info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
+    r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
+                         t0, info)
+    r.reason += (f"; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "
+                 f"variables; barrier {st} after {info['newton_steps']} Newton steps) and chi "
+                 "is the exact minimum for those T_j: a feasible point of the per-leader "
+                 "co-design, not its optimum")
+    r.solver = "barrier"
+    return r

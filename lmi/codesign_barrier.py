@@ -1,0 +1,512 @@
+"""Structure-exploiting barrier methods for the co-design LMIs of the chi ladder.
+
+The co-design SDP of :func:`lmi.codesign.codesign` has few variables (one symmetric
+T_j per leader and chi) and one large LMI. Clarabel works on the KKT system of
+the svec'd cone, a dense block of dimension m(n+m)(m(n+m)+1)/2 (6328 on
+paper_3x3), factorised every iteration. A barrier method needs only the Newton
+system in the variables, whose Hessian
+
+    H[u, v] = tr(Y A(u) Y A(v)),   Y = (-M(x) - eps I)^{-1},
+
+is assembled here block by block from Kronecker products of N x N blocks of
+G Y G^T, G Y and Y (:mod:`lmi.svec`), where
+M(x) = sum_j (E_j^T T_j G_j + G_j^T T_j E_j) - chi c L~,
+G_j = (Abar - F_j C_j) E_j + E_j K, E_j the j-th block-row selector, L~ = L_1 (x) I.
+
+The method (Boyd & Vandenberghe, Convex Optimization, Sec. 11.3; :mod:`lmi.newton`):
+minimise t chi - logdet(-M - eps I) - sum_g logdet(T_g - I) - log chi - sum_g log(tau - tr T_g)
+by damped Newton steps, t <- mu t, until the duality-gap bound nu / t is below ``tol``
+times chi (the trace bound tau keeps the homogeneous feasible set bounded; a last
+centring that stalls is reported, since the gap bound then does not hold).
+It starts from the paper's own T (scaled to T >= I), which is strictly feasible
+whenever the fixed-T LMI is. With a common T the Lyapunov matrix may carry the
+consensus term 1 1^T (x) Y (``consensus_term``): Y is one more variable whose blocks
+are the per-pair blocks summed over both leaders, with barriers for T + m Y > 0 and
+tr(T + m Y) <= tau. Where the full per-leader Newton system does not fit,
+:func:`codesign_scaled_barrier` solves the co-design restricted to T_j = s_j T.
+The solver's word is not trusted: every result is certified by
+:func:`lmi.certificate.certify` like every other rung.
+"""
+
+import time
+
+import numpy as np
+from scipy.linalg.lapack import dpotrf as _potrf
+from threadpoolctl import threadpool_limits
+
+from ocp.errors import NumericalFailure
+from ocp.observer import consensus_basis, leader_error_dynamics
+from ocp.settings import DEFAULTS
+
+from .newton import cholesky_ok, first_feasible_doubling, follow_central_path
+from .svec import svec_gather, svec_indices, svec_pairs, sym_kron_index, sym_kron_svec
+
+__all__ = ["codesign_barrier", "codesign_scaled_barrier", "codesign_data", "codesign_scale",
+           "BarrierError", "BarrierTooLarge", "BarrierProblem", "ScaledBarrierProblem"]
+
+
+class BarrierError(NumericalFailure):
+    """The barrier method has no strictly feasible start, or the problem is too large for it."""
+
+
+class BarrierTooLarge(BarrierError):
+    """The co-design's Newton system or its Kronecker workspace exceeds the limits;
+    ``variables`` and ``workspace_bytes`` say by how much."""
+
+    def __init__(self, message, variables, workspace_bytes):
+        super().__init__(message)
+        self.variables, self.workspace_bytes = variables, workspace_bytes
+
+
+#: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
+MAX_HESSIAN_BYTES = DEFAULTS.barrier_max_hessian_bytes
+MAX_NEWTON_DIM = DEFAULTS.barrier_max_newton_dim
+#: A feasible start is looked for at chi = 2^k, k = 0..MAX_DOUBLINGS.
+MAX_DOUBLINGS = 99
+
+
+def codesign_scale(problem, design):
+    """s = max(||K||, max_j ||Abar - F_j C_j||, 1): the co-design LMIs are posed divided by s."""
+    Acl = leader_error_dynamics(problem, design)
+    return max(np.linalg.norm(design.K_coupling, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+
+
+def codesign_data(problem, design):
+    """(G, Lt, s) of the co-design LMI in the scaled units of :func:`lmi.codesign.codesign`:
+    G's block-row j is G_j = (Abar - F_j C_j) E_j + E_j K, over s; Lt = (2 / s) L_1 (x) I."""
+    N, m = problem.N, problem.m
+    Acl = leader_error_dynamics(problem, design)
+    Kc = design.K_coupling
+    s = codesign_scale(problem, design)
+    G = np.vstack([Kc[j * N:(j + 1) * N] for j in range(m)])
+    for j in range(m):
+        G[j * N:(j + 1) * N, j * N:(j + 1) * N] += Acl[j]
+    return G / s, np.kron(design.L1, np.eye(N)) * (2.0 / s), s
+
+
+def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=1e-7, mu=50.0,
+                     max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None):
+    """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
+
+    Same problem, scaling and margin as :func:`lmi.codesign.codesign`; see the module
+    docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
+    below tol * chi; ``mu``: factor on t per centring; ``max_newton``: Newton steps in
+    all; ``margin``: strictness of the LMI (scaled units, as in
+    :func:`lmi.codesign.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
+    keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
+    small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a contended second
+    thread slows such Cholesky factorisations down rather than up.
+    Returns ``(chi, T_list, status, info)`` with status as
+    :func:`lmi.newton.follow_central_path` says ("converged", "stalled", "max_newton" or
+    "time budget", ``max_seconds`` reached); raises :class:`BarrierError` without a
+    strictly feasible start.
+
+    ``consensus_term`` (common T only; default: on for a common T): the Lyapunov
+    matrix is P = I (x) T + 1 1^T (x) Y with Y a further symmetric variable, so
+    V = e^T P e is no longer block diagonal. The LMI stays linear because
+    P blkdiag(T^{-1}) (L_1 (x) I) = L_1 (x) I + (1 1^T L_1) (x) (Y T^{-1}) = L_1 (x) I
+    (1^T L_1 = 0); P > 0 iff T > 0 and T + m Y > 0, which gets its own barrier.
+    ``info["Y"]`` is Y.
+    """
+    if consensus_term is None:
+        consensus_term = not per_leader
+    if consensus_term and per_leader:
+        raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
+    with threadpool_limits(limits=1):
+        return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
+                        trace_factor, max_seconds)
+
+
+def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor,
+             max_seconds=None):
+    """The barrier iteration of :func:`codesign_barrier`."""
+    t_start = time.perf_counter()
+    deadline = t_start + max_seconds if max_seconds else None
+    bp = BarrierProblem(problem, design, per_leader, use_y, margin)
+    chi, Ts, Y = bp.feasible_start()
+    # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
+    # has no minimiser; tr(T_g) <= tau bounds it (reported when active at the end)
+    bp.tau = trace_factor * float(np.trace(Ts[0]))
+    bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
+    x = (chi, Ts, Y)
+    if deadline is not None and time.perf_counter() > deadline:   # the start is all there is
+        status, info = "time budget", {"stalled_centrings": 0,
+                                       "final_newton_decrement": float("inf"), "newton_steps": 0,
+                                       "outer_iterations": 0, "gap_bound": None, "trace": []}
+    else:
+        t, first_step = bp.initial_t(x)
+        x, status, info = follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol,
+                                              max_newton=max_newton, deadline=deadline,
+                                              first_step_seconds=first_step)
+    chi, Ts, Y = x
+    info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=time.perf_counter() - t_start,
+                Y=None if Y is None else (Y + Y.T) / 2)
+    T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
+    return float(chi), T_list, status, info
+
+
+class BarrierProblem:
+    """The co-design LMI in barrier form: its data, the barrier objective, its Newton system
+    and one centring step; :func:`codesign_barrier` drives it along the central path.
+
+    Variables: chi, then svec(T_g) for each group g (one per leader, or one common T), then
+    svec(Y) for the consensus term. The LMI matrix is M(chi, T, Y) = sum_j E_j^T T_j G_j + its
+    transpose (+ the Y term) - chi Lt, all in the scaled units of :func:`lmi.codesign.codesign`;
+    the barrier is t chi - logdet(-M - margin I) - sum logdet(T_g - I) - log chi
+    - sum log(tau - tr T_g) [- logdet(T + m Y) - log(tau_z - tr(T + m Y))].
+    """
+
+    def __init__(self, problem, design, per_leader, use_y, margin):
+        N, m = problem.N, problem.m
+        self.N, self.m, self.n = N, m, m * N
+        self.design, self.per_leader, self.use_y, self.margin = design, per_leader, use_y, margin
+        self.groups = m if per_leader else 1
+        p = N * (N + 1) // 2
+        self.nv = 1 + self.groups * p + (p if use_y else 0)
+        # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
+        work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
+        if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:   # before any set-up work
+            raise BarrierTooLarge(
+                f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
+                f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
+                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T",
+                self.nv, work)
+        self.G, self.Lt, _ = codesign_data(problem, design)    # G_j = block-row j; dM/dchi = -Lt
+        self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)
+        self.iu = np.triu_indices(N)
+        self.p = p = self.iu[0].size
+        self.flat = svec_indices(N, self.iu)
+        self.kron_index = sym_kron_index(N, self.iu) if per_leader else None
+        self.flat_m = svec_indices(N, self.iu, layout="pr,qs") if not per_leader else None
+        self.j1, self.j2, self.wdiag = svec_pairs(N, self.iu)
+        self.e_trace = self.svec_sum(np.eye(N))          # derivative of tr(T) along svec
+        ny = p if use_y else 0                           # Y's svec coordinates come last
+        self.sy = slice(1 + self.groups * p, 1 + self.groups * p + ny)
+        self.nu = (self.n + self.groups * N + 1 + self.groups
+                   + (N + 1 if use_y else 0))                               # barrier parameter
+        self.Gsum = self.G.reshape(m, N, self.n).sum(axis=0)                # G_S = sum_j G_j
+        self.tau = self.tau_z = None
+
+    def svec_sum(self, X):
+        """S^T vec(X): the derivative along each svec coordinate of tr(X^T dT)."""
+        x = X.reshape(-1)
+        return (x[self.j1] + x[self.j2]) * self.wdiag
+
+    def unsvec(self, v):
+        """The symmetric matrix whose svec coordinates (upper triangle) are v."""
+        X = np.zeros((self.N, self.N))
+        X[self.iu] = v
+        return X + np.triu(X, 1).T
+
+    def build_M(self, chi, Ts, Y=None):
+        """The LMI matrix M(chi, T, Y) (negative definite where feasible)."""
+        N, m, n, G = self.N, self.m, self.n, self.G
+        M = np.zeros((n, n))
+        for j in range(m):
+            TG = Ts[self.grp[j]] @ G[j * N:(j + 1) * N]
+            M[j * N:(j + 1) * N] += TG
+        if Y is not None:   # (1 1^T (x) Y) G = E_S^T Y G_S, E_S = 1^T (x) I
+            M += np.tile(Y @ self.Gsum, (m, 1))
+        M = M + M.T - chi * self.Lt
+        return M
+
+    def feasible_start(self):
+        """The paper's T (eq. 11, the Lyapunov matrix of the summed leader error dynamics, so
+        the LMI's consensus block is a negative multiple of I) scaled to lambda_min 1.001, and
+        twice the smallest power of two chi that makes the LMI strictly feasible for it."""
+        N, n, margin = self.N, self.n, self.margin
+        T0 = self.design.T
+        lam = np.linalg.eigvalsh(T0)
+        T0 = T0 * (1.001 / lam[0])
+        Ts = [T0.copy() for _ in range(self.groups)]
+        Y = np.zeros((N, N)) if self.use_y else None
+        M0 = self.build_M(0.0, Ts)
+        Uc = consensus_basis(self.design.L1, N)[0]
+        if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
+            raise BarrierError("no strictly feasible start: the paper's T does not make the "
+                               "consensus block negative definite")
+        chi, _ = first_feasible_doubling(
+            lambda c: cholesky_ok(-self.build_M(c, Ts) - margin * np.eye(n)), 1.0, MAX_DOUBLINGS)
+        if chi is None:
+            raise BarrierError("no strictly feasible start found for chi up to "
+                               f"{2.0 ** MAX_DOUBLINGS:.1e}")
+        return chi * 2.0, Ts, Y
+
+    def _slacks(self, Ts, Y):
+        slack = [self.tau - np.trace(T) for T in Ts]
+        if Y is not None:   # tr(T + m Y) <= tau_z bounds Y (T + m Y > 0 bounds it below)
+            slack.append(self.tau_z - np.trace(Ts[0]) - self.m * np.trace(Y))
+        return slack
+
+    def trace_slack(self, Ts, Y):
+        """The trace bounds' smallest relative slack (near 0: the bound is active)."""
+        slacks = [(self.tau - np.trace(T)) / self.tau for T in Ts]
+        if self.use_y:
+            slacks.append((self.tau_z - np.trace(Ts[0]) - self.m * np.trace(Y)) / self.tau_z)
+        return float(min(slacks))
+
+    def objective(self, x):
+        """chi, the quantity minimised."""
+        return x[0]
+
+    def direction(self, dx):
+        """A Newton step (chi, svec(T_g)..., svec(Y)) as (dchi, [dT_g], dY)."""
+        p = self.p
+        return (dx[0], [self.unsvec(dx[1 + a * p:1 + (a + 1) * p]) for a in range(self.groups)],
+                self.unsvec(dx[self.sy]) if self.use_y else None)
+
+    def moved(self, x, d, step):
+        """x + step d."""
+        chi, Ts, Y = x
+        return (chi + step * d[0], [Ts[a] + step * d[1][a] for a in range(self.groups)],
+                Y + step * d[2] if self.use_y else None)
+
+    def phi(self, x, t):
+        """The barrier objective at x = (chi, [T_g], Y); inf outside the strictly feasible
+        set."""
+        chi, Ts, Y = x
+        N, m = self.N, self.m
+        F = -self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)
+        try:
+            c = np.linalg.cholesky(F)
+            zs = [np.linalg.cholesky(T - np.eye(N)) for T in Ts]
+            zy = np.linalg.cholesky(Ts[0] + m * Y) if Y is not None else np.eye(1)
+        except np.linalg.LinAlgError:
+            return np.inf
+        slack = self._slacks(Ts, Y)
+        if chi <= 0 or min(slack) <= 0:
+            return np.inf
+        return (t * chi - 2 * np.log(np.diag(c)).sum()
+                - sum(2 * np.log(np.diag(z)).sum() for z in zs) - np.log(chi)
+                - sum(np.log(sl) for sl in slack) - 2 * np.log(np.diag(zy)).sum())
+
+    def newton_system(self, x, t):
+        """Gradient and Hessian of the barrier objective at x = (chi, [T_g], Y)."""
+        chi, Ts, Yv = x
+        F = -self.build_M(chi, Ts, Yv) - self.margin * np.eye(self.n)
+        Y = np.linalg.inv(F)
+        Y = (Y + Y.T) / 2
+        g = np.zeros(self.nv)
+        H = np.zeros((self.nv, self.nv))
+        blocks = self._lmi_terms(g, H, chi, t, Y)
+        self._t_barrier_terms(g, H, Ts)
+        if Yv is not None:
+            self._y_terms(g, H, Ts, Yv, blocks)
+        H[1:, 0] = H[0, 1:]
+        return g, (H + H.T) / 2
+
+    def _lmi_terms(self, g, H, chi, t, Y):
+        """t chi - log chi - logdet(-M): the chi and T blocks (Y = F^{-1})."""
+        N, m, p, G, Lt = self.N, self.m, self.p, self.G, self.Lt
+        GY = G @ Y                                   # block (j, k): G_j Y E_k^T
+        GYG = GY @ G.T
+        # chi: d(-logdet F)/dchi = -tr(Y Lt); Hessian tr(Y Lt Y Lt)
+        YL = Y @ Lt
+        g[0] = t - np.trace(YL) - 1.0 / chi
+        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
+        YLY = YL @ Y
+        Pb = GY.reshape(m, N, m, N).transpose(0, 2, 1, 3)          # P[j,k] = G_j Y E_k^T
+        Qb = GYG.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        Rb = Y.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        GYLY = (G @ YLY).reshape(m, N, m, N)
+        for j in range(m):
+            a = self.grp[j]
+            sl = slice(1 + a * p, 1 + (a + 1) * p)
+            # gradient wrt T_a: 2 E_j Y G_j^T = 2 P[j,j]^T
+            g[sl] += self.svec_sum(2 * Pb[j, j].T)
+            # chi cross term: E_j Y Lt Y G_j^T + G_j Y Lt Y E_j^T, times -1 (dM/dchi = -Lt)
+            Wj = GYLY[:, :, j, :][j]
+            H[0, sl] -= self.svec_sum(Wj + Wj.T)
+        # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
+        # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
+        # two Kronecker products suffice; all pairs at once, then the svec entries gathered
+        PkjT = Pb.transpose(1, 0, 3, 2)
+        if self.per_leader:
+            Hs = 2.0 * (sym_kron_svec(PkjT.reshape(m * m, N, N), Pb.reshape(m * m, N, N),
+                                       self.kron_index)
+                        + sym_kron_svec(Rb.reshape(m * m, N, N), Qb.reshape(m * m, N, N),
+                                         self.kron_index))
+            Hs = Hs.reshape(m, m, p, p)
+            H[1:1 + m * p, 1:1 + m * p] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
+        else:
+            # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk
+            Msum = 2.0 * (PkjT.reshape(m * m, -1).T @ Pb.reshape(m * m, -1)
+                          + Rb.reshape(m * m, -1).T @ Qb.reshape(m * m, -1))
+            H[1:1 + p, 1:1 + p] += svec_gather(Msum.reshape(1, -1), self.flat_m).reshape(p, p)
+        return Pb, Qb, Rb, GYLY
+
+    def _t_barrier_terms(self, g, H, Ts):
+        """-logdet(T_g - I) - log(tau - tr T_g) for each group."""
+        N, p, e_trace = self.N, self.p, self.e_trace
+        for a in range(self.groups):
+            Zi = np.linalg.inv(Ts[a] - np.eye(N))
+            Zi = (Zi + Zi.T) / 2
+            sl = slice(1 + a * p, 1 + (a + 1) * p)
+            g[sl] -= self.svec_sum(Zi)
+            H[sl, sl] += svec_gather(np.kron(Zi, Zi).reshape(1, -1), self.flat).reshape(p, p)
+            # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
+            sv = self.tau - np.trace(Ts[a])
+            g[sl] += e_trace / sv
+            H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
+
+    def _y_terms(self, g, H, Ts, Yv, blocks):
+        """The consensus term's blocks: Y enters as one variable with the summed selectors
+        (E_S, G_S); its blocks are the sums of the per-pair blocks, P_S = sum_jk P_jk, and
+        T-Y pairs use P_jS = sum_k P_jk."""
+        m, p, sy, flat, e_trace = self.m, self.p, self.sy, self.flat, self.e_trace
+        Pb, Qb, Rb, GYLY = blocks
+        ab = slice(1, 1 + p)
+        PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Y E_S^T, G_S Y E_j^T
+        QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
+        PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
+        g[sy] += self.svec_sum(2 * PSS.T)
+        WS = GYLY.sum(axis=(0, 2))                              # G_S (Y Lt Y) E_S^T
+        H[0, sy] -= self.svec_sum(WS + WS.T)
+        KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
+        H[sy, sy] += svec_gather(KYY.reshape(1, -1), flat).reshape(p, p)
+        # cross pairs (T via block j, Y via S): kron(P_Sj^T, P_jS) + kron(R_jS, Q_jS), summed
+        KTY = 2.0 * (np.einsum("jpr,jqs->pqrs", PSj.transpose(0, 2, 1), PjS)
+                     + np.einsum("jpr,jqs->pqrs", RjS, QjS))
+        HTY = svec_gather(KTY.reshape(1, -1), flat).reshape(p, p)
+        H[ab, sy] += HTY
+        H[sy, ab] += HTY.T
+        # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
+        Zy = np.linalg.inv(Ts[0] + m * Yv)
+        Zy = (Zy + Zy.T) / 2
+        gz = self.svec_sum(Zy)
+        kz = svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
+        g[ab] -= gz
+        g[sy] -= m * gz
+        H[ab, ab] += kz
+        H[ab, sy] += m * kz
+        H[sy, ab] += m * kz
+        H[sy, sy] += m * m * kz
+        # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
+        sz = self.tau_z - np.trace(Ts[0]) - m * np.trace(Yv)
+        ez = np.outer(e_trace, e_trace) / sz ** 2
+        g[ab] += e_trace / sz
+        g[sy] += m * e_trace / sz
+        H[ab, ab] += ez
+        H[ab, sy] += m * ez
+        H[sy, ab] += m * ez
+        H[sy, sy] += m * m * ez
+
+    def initial_t(self, x):
+        """The point of the central path closest to the start in the Newton metric, and the
+        seconds of its Newton system and solve (the first step's cost estimate)."""
+        t0 = time.perf_counter()
+        g0, H0 = self.newton_system(x, 0.0)
+        h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(self.nv - 1)])
+        return max(-float(h0 @ g0) / float(h0[0]), self.nu / x[0]), time.perf_counter() - t0
+
+
+class ScaledBarrierProblem:
+    """The per-leader co-design restricted to T_j = s_j T_0 in barrier form, x = (chi, s).
+
+    The LMI is F(chi, s) = -sum_j s_j (E_j^T T_0 G_j + G_j^T T_0 E_j) + chi Lt - margin I > 0
+    with s_j > sig = 1 / lambda_min(T_0) (s_j T_0 >= I); the barrier
+    t chi - logdet F - log chi - sum_j log(s_j - sig). With C = blkdiag(T_0) G, R = C Y,
+    Q = R C^T and Y = F^{-1}, the Hessian of -logdet F in the s_j is
+    2 tr(R_ji R_ij) + tr(Q_ij Y_ji) + tr(Y_ij Q_ji) (N x N blocks), so a Newton step costs
+    one inverse and two products of order m N.
+    """
+
+    def __init__(self, problem, design, margin):
+        N, m = problem.N, problem.m
+        self.N, self.m, self.n, self.margin = N, m, m * N, margin
+        G, self.Lt, scale = codesign_data(problem, design)
+        self.T0 = (design.T + design.T.T) / 2
+        lam0 = float(np.linalg.eigvalsh(self.T0)[0])
+        if not lam0 > 0:
+            raise BarrierError("the paper's T is not positive definite")
+        self.sig = 1.0 / lam0                                # s_j T_0 >= I iff s_j >= sig
+        self.C = np.vstack([self.T0 @ G[j * N:(j + 1) * N] for j in range(m)])
+        self.L1 = design.L1 * (2.0 / scale)                  # Lt = L1 (x) I
+        self.nu = self.n + m + 1                             # barrier parameter
+
+    def F(self, chi, sv):
+        SC = np.repeat(sv, self.N)[:, None] * self.C
+        return -(SC + SC.T) + chi * self.Lt - self.margin * np.eye(self.n)
+
+    def objective(self, x):
+        return x[0]
+
+    def direction(self, dx):
+        return dx[0], dx[1:]
+
+    def moved(self, x, d, step):
+        return x[0] + step * d[0], x[1] + step * d[1]
+
+    def phi(self, x, t):
+        chi, sv = x
+        if chi <= 0 or np.any(sv <= self.sig):
+            return np.inf
+        L, info = _potrf(self.F(chi, sv), lower=1, clean=0, overwrite_a=1)
+        if info != 0:
+            return np.inf
+        return (t * chi - 2 * float(np.sum(np.log(np.diag(L)))) - np.log(chi)
+                - float(np.sum(np.log(sv - self.sig))))
+
+    def newton_system(self, x, t):
+        chi, sv = x
+        N, m, n, C = self.N, self.m, self.n, self.C
+        Y = np.linalg.inv(self.F(chi, sv))
+        Y = (Y + Y.T) / 2
+        R = C @ Y
+        Q = R @ C.T
+        R4, Q4, Y4 = (X.reshape(m, N, m, N) for X in (R, Q, Y))
+        # Y Lt and R Lt by the Kronecker structure of Lt = c (L_1 (x) I)
+        YL = np.einsum("iakb,kj->iajb", Y4, self.L1).reshape(n, n)
+        RL = np.einsum("iakb,kj->iajb", R4, self.L1).reshape(n, n)
+        g = np.empty(m + 1)
+        H = np.empty((m + 1, m + 1))
+        g[0] = t - np.trace(YL) - 1.0 / chi
+        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
+        d = sv - self.sig
+        g[1:] = 2 * np.einsum("iaia->i", R4) - 1.0 / d
+        T1 = np.einsum("jaib,ibja->ij", R4, R4)
+        T2 = np.einsum("iajb,jbia->ij", Q4, Y4)
+        H[1:, 1:] = 2 * T1 + T2 + T2.T + np.diag(1.0 / d ** 2)
+        # d^2(-logdet F)/ds_i dchi = -tr(Y A_i Y Lt) = -2 tr((R Lt Y)_ii)
+        H[1:, 0] = H[0, 1:] = -2 * np.einsum("iac,cia->i", RL.reshape(m, N, n),
+                                             Y.reshape(n, m, N))
+        return g, (H + H.T) / 2
+
+    def feasible_start(self):
+        """s_j = 1.001 sig and twice the smallest power of two chi strictly feasible for it."""
+        sv = np.full(self.m, 1.001 * self.sig)
+        chi, _ = first_feasible_doubling(lambda c: bool(np.isfinite(self.phi((c, sv), 0.0))),
+                                         1.0, MAX_DOUBLINGS)
+        if chi is None:
+            raise BarrierError("no strictly feasible start found for chi up to "
+                               f"{2.0 ** MAX_DOUBLINGS:.1e}")
+        return 2.0 * chi, sv
+
+
+def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=400, margin=1e-7,
+                            max_seconds=None):
+    """The per-leader co-design restricted to T_j = s_j T_0, T_0 the paper's T: minimal chi
+    with s_j T_0 >= I and
+
+        sum_j s_j (E_j^T T_0 G_j + G_j^T T_0 E_j) - chi (2 L_1 (x) I) < 0,
+
+    by the same barrier method as :func:`codesign_barrier` (:class:`ScaledBarrierProblem`),
+    in m + 1 variables. The restriction keeps the per-leader freedom of scaling each
+    leader's Lyapunov block; its feasible points are feasible for the full per-leader
+    co-design, so its chi bounds that optimum from above. It is what fits where the full
+    Newton system (1 + m N (N + 1) / 2 variables) does not.
+
+    Returns ``(chi, T_list, status, info)`` as :func:`codesign_barrier`; raises
+    :class:`BarrierError` without a strictly feasible start.
+    """
+    with threadpool_limits(limits=1):
+        t_start = time.perf_counter()
+        deadline = t_start + max_seconds if max_seconds else None
+        sp = ScaledBarrierProblem(problem, design, margin)
+        x = sp.feasible_start()
+        x, status, info = follow_central_path(sp, x, sp.nu / x[0], sp.nu, mu=mu, tol=tol,
+                                              max_newton=max_newton, deadline=deadline)
+        chi, sv = x
+        info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
+                    scalings=[float(v) for v in sv], restriction="T_j = s_j T (the paper's T)")
+        return float(chi), [float(v) * sp.T0 for v in sv], status, info

@@ -1,0 +1,194 @@
+"""The exact stability threshold of W^(chi): the smallest chi with W^(chi) Hurwitz (eq. 26).
+
+An upward log-scan in chi, then a bracketed secant (Illinois regula falsi with a bisection
+safeguard) on the spectral abscissa, each sign trusted only above its rounding level.
+"""
+
+import numpy as np
+
+from ..linalg import eigenvalue_level
+from .error_dynamics import coupling_direction, observer_drift
+
+__all__ = ["stability_threshold"]
+
+
+def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12,
+                        per_decade=1, decades_after=3, tol=1e-6):
+    """Smallest chi with W^(chi) Hurwitz: an upward log-scan, then bisection.
+
+    The scan climbs from ``chi_min`` in ``per_decade`` steps per decade until
+    W^(chi) is Hurwitz, then goes on for ``decades_after`` decades (or to
+    ``chi_max``) to detect non-monotone stability; each stable interval's lower
+    end is bisected to relative accuracy ``tol``. The threshold is the lower
+    end of the last interval (stable up to the end of the scan). The spectral
+    abscissa is only trusted where it exceeds its rounding level
+    ``1e-13 * ||W||``; the scan stops at the first chi where it does not, except
+    at chi = 0, where a marginal W(0) counts as not stable (``marginal_at_zero``)
+    and the threshold is bisected in (0, first stable chi] to an absolute floor
+    ``tol * chi_min``.
+
+    Returns
+    -------
+    dict with ``threshold`` (None if never stable), ``intervals``,
+    ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
+    ``evaluations``.
+    """
+    sa = _AbscissaOracle(problem, design, T_list)
+    grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
+                                    int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
+    status, scanned, first_stable, marginal0 = _log_scan(sa, grid, chi_min, decades_after)
+    if first_stable is None:
+        return {"threshold": None, "intervals": [], "monotone": None,
+                "scanned_to": scanned[-1] if scanned else None, "evaluations": sa.evaluations,
+                "reason": (f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"
+                           if scanned else "the spectral abscissa of W^(chi) is at its rounding "
+                           "level at every chi tried: stability cannot be decided")}
+    intervals = _stable_runs(status)
+    refined = []
+    for i0, i1 in intervals:
+        lo = (_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min) if i0 > 0
+              else scanned[i0])
+        refined.append([float(lo), float(scanned[i1])])
+    last_ok = intervals[-1][1] == len(status) - 1
+    thr = refined[-1][0] if last_ok else None
+    out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
+           "scanned_to": float(scanned[-1]), "evaluations": sa.evaluations,
+           "marginal_at_zero": marginal0}
+    if thr is None:
+        out["reason"] = "W^(chi) loses stability again before the end of the scan"
+    else:
+        a_thr, level = sa(thr)
+        out["abscissa_at_threshold"] = a_thr
+        # near the crossing the abscissa's sign is below its rounding level: the chi band
+        # where it is, from the abscissa's slope up to 1.01 x (relative to the threshold)
+        out["abscissa_rounding_level_at_threshold"] = level
+        out["rounding_band_relative"] = None
+        if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
+            slope = (sa.abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
+            if slope < 0:
+                out["rounding_band_relative"] = float(level / -slope / thr)
+    return out
+
+
+class _AbscissaOracle:
+    """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations.
+
+    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi's eigenvalues are
+    computed once (the bisection revisits the scan's ends), and the rounding level, which
+    costs a norm and an inverse iteration, only when asked for (:meth:`abscissa` does not).
+    """
+
+    def __init__(self, problem, design, T_list):
+        self.W0 = observer_drift(problem, design) + design.K_coupling
+        self.M = coupling_direction(problem, design, T_list)
+        self.evaluations = 0
+        self._seen = {}
+
+    def _eig(self, c):
+        if c not in self._seen:
+            self.evaluations += 1
+            w = np.linalg.eigvals(self.W0 - c * self.M)
+            self._seen[c] = [w[int(np.argmax(w.real))], None]   # rightmost eigenvalue, level
+        return self._seen[c]
+
+    def abscissa(self, c):
+        return float(self._eig(c)[0].real)
+
+    def __call__(self, c):
+        seen = self._eig(c)
+        lam = seen[0]
+        a_ = float(lam.real)
+        if seen[1] is None:
+            W = self.W0 - c * self.M
+            noise = 1e-13 * np.linalg.norm(W, 1)
+            if abs(a_) <= noise:   # ambiguous at the norm-wise level: the eigenvalue's condition
+                noise = eigenvalue_level(W, lam)
+            seen[1] = noise
+        return a_, seen[1]
+
+
+def _log_scan(sa, grid, chi_min, decades_after):
+    """Stability at each chi of ``grid`` until ``decades_after`` decades past the first stable
+    one, or until the abscissa reaches its rounding level (nothing can be decided beyond)."""
+    status, first_stable, scanned = [], None, []
+    marginal0 = False
+    for c in grid:
+        a_, noise = sa(c)
+        if abs(a_) <= noise:
+            if c == 0.0:
+                # W(0) marginal (a zero mode only the coupling moves): count it as not stable
+                # and go on, so the threshold is bisected in (0, first stable chi]
+                marginal0 = True
+                a_ = 0.0
+            else:
+                break
+        status.append(a_ < 0)
+        scanned.append(c)
+        if a_ < 0 and first_stable is None:
+            first_stable = len(status) - 1
+        if first_stable is not None and c >= max(scanned[first_stable], chi_min) * 10 ** decades_after:
+            break
+    return status, scanned, first_stable, marginal0
+
+
+def _stable_runs(status):
+    """(first, last) index of each run of True in ``status``."""
+    intervals, start = [], None
+    for i, st in enumerate(status):
+        if st and start is None:
+            start = i
+        if not st and start is not None:
+            intervals.append((start, i - 1))
+            start = None
+    if start is not None:
+        intervals.append((start, len(status) - 1))
+    return intervals
+
+
+def _bisect_crossing(sa, lo, hi, tol, chi_min):
+    """The crossing in [lo (unstable), hi (stable)], to width ``tol * max(hi, chi_min)``
+    (an absolute floor ``tol * chi_min`` when lo = 0), or to the width of the rounding band
+    where the abscissa's sign is not decided, if that is wider; returns the stable end.
+
+    Regula falsi on the spectral abscissa with the Illinois modification, which converges
+    superlinearly at a simple crossing; a step that would not shrink the bracket by a
+    quarter is replaced by bisection, so the bracket (lo unstable, hi stable, both
+    evaluated) always holds and shrinks at least as fast as bisection every two steps.
+    The bracket is inside that band once its ends' abscissae differ by less than the stable
+    end's rounding level (its width is then below the level over the secant slope): the
+    signs read inside it are rounding noise, and bisecting further would only buy more
+    eigenvalue problems, so the bisection stops there.
+    """
+    f_lo, f_hi = sa.abscissa(lo), sa.abscissa(hi)
+    a_lo, a_hi = f_lo, f_hi            # the abscissae themselves (Illinois halves f_lo, f_hi)
+    side = 0
+    while hi - lo > tol * max(hi, chi_min):
+        if a_lo - a_hi <= sa(hi)[1]:
+            break       # the ends' abscissae differ by less than hi's rounding level: in the band
+        width = hi - lo
+        mid = 0.5 * (lo + hi)
+        if np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo > f_hi:
+            x = hi - f_hi * (hi - lo) / (f_hi - f_lo)     # f_lo >= 0 > f_hi
+            # keep away from the ends, where a flat abscissa stalls the secant
+            x = min(max(x, lo + 0.01 * width), hi - 0.01 * width)
+        else:
+            x = mid
+        fx = sa.abscissa(x)
+        if fx < 0:
+            hi, f_hi, a_hi = x, fx, fx
+            if side == -1:
+                f_lo *= 0.5                 # Illinois: the stale end's weight is halved
+            side = -1
+        else:
+            lo, f_lo, a_lo = x, fx, fx
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+        if hi - lo > 0.75 * width:          # too little progress: bisect once
+            fm = sa.abscissa(mid)
+            if fm < 0:
+                hi, f_hi, a_hi = mid, fm, fm
+            else:
+                lo, f_lo, a_lo = mid, fm, fm
+    return hi
+

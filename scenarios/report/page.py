@@ -1,0 +1,36 @@
+"""One self-contained HTML page: the shared head and style, figures inlined as base64 PNG."""
+
+import base64
+import html
+
+__all__ = ["html_page", "figure_html", "table_html"]
+
+_STYLE = ("body{{font-family:sans-serif;max-width:{width}px;margin:auto}}"
+          "table{{border-collapse:collapse;font-size:{font}px}}"
+          "td,th{{border:1px solid #ccc;padding:{pad}}}"
+          "figure{{display:inline-block;margin:{margin}px;max-width:{fig}}}img{{max-width:100%}}")
+
+
+def html_page(title, parts, width=1100, font=13, pad="3px 6px", margin=8, fig="520px",
+              extra_head=""):
+    """The page around ``parts`` (HTML strings, already escaped)."""
+    style = _STYLE.format(width=width, font=font, pad=pad, margin=margin, fig=fig)
+    head = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{style}</style>{extra_head}</head><body>")
+    return "\n".join([head, *parts, "</body></html>"])
+
+
+def figure_html(png, caption, alt=None):
+    """A figure with its PNG inlined and its caption."""
+    b64 = base64.b64encode(png).decode()
+    esc = html.escape
+    return (f"<figure><img alt='{esc(alt or caption)}' src='data:image/png;base64,{b64}'>"
+            f"<figcaption>{esc(caption)}</figcaption></figure>")
+
+
+def table_html(header, rows, attrs=""):
+    """A table of ``rows`` (cells converted with str and escaped) under ``header``."""
+    esc = html.escape
+    return (f"<table{attrs}><tr>" + "".join(f"<th>{esc(str(h))}</th>" for h in header) + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{esc(str(c))}</td>" for c in r) + "</tr>"
+                      for r in rows) + "</table>")
