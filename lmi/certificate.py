@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import abscissa_with_level
+from ocp.linalg import abscissa_with_level, rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.settings import DEFAULTS
@@ -60,7 +60,6 @@ class ChiResult:
     solver: str = None
 
 
-_EPS = np.finfo(float).eps
 
 
 @dataclass(frozen=True)
@@ -94,7 +93,7 @@ def direct_definiteness(M, sign, basis="original"):
     ev = np.linalg.eigvalsh(_sym(M))
     nrm = max(float(np.abs(ev).max()), 1e-300)
     extreme = float(ev.min() if sign > 0 else -ev.max())
-    return Definiteness(extreme, nrm, 50 * len(ev) * _EPS * nrm, len(ev), basis)
+    return Definiteness(extreme, nrm, rounding_level(len(ev), nrm), len(ev), basis)
 
 
 def power_of_two(x):
@@ -140,7 +139,7 @@ class ConsensusLMI:
         Bcr, dh = red.B_cr, red.dh
         cc = direct_definiteness(red.B_cc, -1, "consensus block")
         # B_cc is formed from base: its rounding is relative to ||base||, not to ||B_cc||
-        cc = Definiteness(cc.margin, cc.norm, 50 * cc.dim * _EPS * nb, cc.dim, cc.basis)
+        cc = Definiteness(cc.margin, cc.norm, rounding_level(cc.dim, nb), cc.dim, cc.basis)
         if not cc.margin > cc.level:
             return cc
         R = 2 * self.c * np.eye(dh.size) - red.S_scaled
@@ -155,7 +154,7 @@ class ConsensusLMI:
         _, Vr, mu1 = consensus_basis(self.L1, 1)
         E = Vr.T @ self.L1 @ Vr - np.diag(mu1)
         basis = 2 * self.c * float(np.linalg.norm(E, 2)) / float(mu1.min())
-        level = max(rr.level, 50 * rr.dim * _EPS * terms + coupling + basis)
+        level = max(rr.level, rounding_level(rr.dim, terms) + coupling + basis)
         return Definiteness(rr.margin, rr.norm, level, rr.dim, rr.basis)
 
     def direct(self):
@@ -251,7 +250,7 @@ def lyapunov_certificate(problem, design, chi, T_list=None):
     res = np.linalg.norm(W.T @ P + P @ W + np.eye(n), 2) / (2 * np.linalg.norm(W, 2) * nP + 1)
     lmin = float(np.linalg.eigvalsh(P).min())
     checks = {"P_min_eigenvalue_relative": lmin / nP, "lyapunov_relative_residual": float(res)}
-    ok = bool(lmin > 50 * n * np.finfo(float).eps * nP and res <= 1e-10)
+    ok = bool(lmin > rounding_level(n, nP) and res <= 1e-10)
     return ok, checks
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level, norm_2
+from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level, norm_2, rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -79,7 +79,7 @@ def _definite_margin(D, scale):
     D = P W + W^T P), so cancellation in forming D cannot fake a sign.
     """
     ev = np.linalg.eigvalsh(_sym(D))
-    return float(ev.max() + 50 * D.shape[0] * np.finfo(float).eps * max(scale, np.abs(ev).max()))
+    return float(ev.max() + rounding_level(D.shape[0], max(scale, np.abs(ev).max())))
 
 
 def verify_link(P, W0, M, a, b):
@@ -91,7 +91,7 @@ def verify_link(P, W0, M, a, b):
     """
     P = _sym(P)
     evp = np.linalg.eigvalsh(P)
-    if evp.min() <= 50 * P.shape[0] * np.finfo(float).eps * evp.max():
+    if evp.min() <= rounding_level(P.shape[0], evp.max()):
         return False
     for chi in (a, b):
         W = W0 - chi * M

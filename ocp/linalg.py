@@ -14,7 +14,7 @@ from .settings import DEFAULTS
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "is_hurwitz", "spectral_abscissa", "abscissa_with_level", "eigenvalue_rounding_level",
-           "eigenvalue_condition", "eigenvalue_level", "norm_2"]
+           "eigenvalue_condition", "eigenvalue_level", "norm_2", "rounding_level"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -135,10 +135,25 @@ def spectral_abscissa(A):
     return float(np.max(np.linalg.eigvals(A).real))
 
 
+#: The factor of the one norm-wise rounding rule (:func:`rounding_level`).
+ROUNDING_FACTOR = 50
+
+
+def rounding_level(n, scale):
+    """50 n eps scale: the norm-wise rounding level of an order-n computation on data of size
+    ``scale`` (an eigenvalue decomposition, or a matrix formed by sums of n products).
+
+    A backward-stable eigensolver returns the eigenvalues of a matrix within about
+    n eps ||A|| of A; the factor 50 covers the constants of the error bounds. This is the one
+    norm-wise rule of the package: an eigenvalue (or margin) of smaller magnitude has no
+    sign. :func:`eigenvalue_level` is the sharper rule for one simple eigenvalue.
+    """
+    return ROUNDING_FACTOR * n * np.finfo(float).eps * float(scale)
+
+
 def eigenvalue_rounding_level(A):
-    """50 n eps ||A||_1: a backward-stable eigensolver returns the eigenvalues of a matrix
-    within about n eps ||A|| of A, so a real part of smaller magnitude has no sign."""
-    return 50 * A.shape[0] * np.finfo(float).eps * float(np.linalg.norm(A, 1))
+    """:func:`rounding_level` of the eigenvalues of A, with ||A||_1 as its scale."""
+    return rounding_level(A.shape[0], np.linalg.norm(A, 1))
 
 
 def abscissa_with_level(A):

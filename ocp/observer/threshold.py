@@ -6,7 +6,7 @@ safeguard) on the spectral abscissa, each sign trusted only above its rounding l
 
 import numpy as np
 
-from ..linalg import eigenvalue_level
+from ..linalg import eigenvalue_level, eigenvalue_rounding_level
 from .error_dynamics import coupling_direction, observer_drift
 
 __all__ = ["stability_threshold"]
@@ -22,7 +22,9 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
     end is bisected to relative accuracy ``tol``. The threshold is the lower
     end of the last interval (stable up to the end of the scan). The spectral
     abscissa is only trusted where it exceeds its rounding level
-    ``1e-13 * ||W||``; the scan stops at the first chi where it does not, except
+    (:func:`ocp.linalg.eigenvalue_rounding_level`, or the sharper
+    :func:`ocp.linalg.eigenvalue_level` of the rightmost eigenvalue where that one does not
+    decide); the scan stops at the first chi where it does not, except
     at chi = 0, where a marginal W(0) counts as not stable (``marginal_at_zero``)
     and the threshold is bisected in (0, first stable chi] to an absolute floor
     ``tol * chi_min``.
@@ -100,7 +102,7 @@ class _AbscissaOracle:
         a_ = float(lam.real)
         if seen[1] is None:
             W = self.W0 - c * self.M
-            noise = 1e-13 * np.linalg.norm(W, 1)
+            noise = eigenvalue_rounding_level(W)
             if abs(a_) <= noise:   # ambiguous at the norm-wise level: the eigenvalue's condition
                 noise = eigenvalue_level(W, lam)
             seen[1] = noise
