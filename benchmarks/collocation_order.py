@@ -10,7 +10,7 @@ Riccati ODE (rtol 1e-11; minutes on the 7 x 7 grids) is a third reference. Error
 the references' disagreement carry no order information and are marked. This is the
 part of ``patternbench run`` too slow for the 7 x 7 scenarios' full runs.
 
-    python benchmarks/collocation_order.py stripes_7x7 [--Tf 2] [--meshes 5,10,20,40]
+    python -m benchmarks.collocation_order stripes_7x7 [--Tf 2] [--meshes 5,10,20,40]
 """
 
 import argparse

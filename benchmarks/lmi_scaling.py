@@ -7,7 +7,7 @@ and certified; sizes stop once one solve exceeds ``--budget`` seconds. BLAS is
 pinned to one thread. Prints size, seconds, certified, and the fitted exponent
 of seconds ~ size^k.
 
-    python benchmarks/lmi_scaling.py [--budget 600] [--rungs lmi_fixed_T,lmi_schur] [--min-size 112]
+    python -m benchmarks.lmi_scaling [--budget 600] [--rungs lmi_fixed_T,lmi_schur] [--min-size 112]
 
 The paper's own problem (paper_3x3, m(n+m) = 112) is included at its size. A rung stops
 at the first size whose predicted time (extrapolated from its last two sizes) exceeds the

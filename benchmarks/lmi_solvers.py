@@ -6,7 +6,7 @@ barrier method and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Eve
 through the same independent certificate (:func:`lmi.certificate.certify`). BLAS is pinned to
 one thread; each time is the median of ``--repeat`` runs.
 
-    python benchmarks/lmi_solvers.py [--scenarios path_5,paper_3x3] [--repeat 3]
+    python -m benchmarks.lmi_solvers [--scenarios path_5,paper_3x3] [--repeat 3]
         [--skip lmi_schur_clarabel] [--svec-max-size 200] [--json out.json]
 
 Prints one row per (problem, rung, solver): seconds, ratio to the project's default
@@ -14,12 +14,8 @@ solver for that rung, chi and whether it is certified.
 """
 
 import argparse
-import json
-import os
-import platform
 import statistics
 import time
-from datetime import date
 
 from threadpoolctl import threadpool_limits
 
@@ -29,6 +25,8 @@ from lmi.ladder import LadderSettings
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer
 from scenarios import load_scenario
+
+from .common import write_rows
 
 #: Co-design time budget: the run's default (`[lmi] codesign_seconds`); the paper_3x3
 #: co-designs converge well inside it.
@@ -53,7 +51,7 @@ CASES = [
 ]
 
 #: Solvers that factorise the svec'd PSD cone (dimension ~ (block size)^2 / 2): not run
-#: above ``--svec-max-size`` (Clarabel took 67 s on the Schur LMI at m(n+m) = 112).
+#: above ``--svec-max-size`` (their KKT system grows with the square of the block size).
 SVEC_SOLVERS = ("clarabel", "scs")
 
 
@@ -94,13 +92,7 @@ def main():
                       f"x{row['ratio_to_default']:9.2f}  chi {r.chi}  certified {r.certified} "
                       f"({r.solver_status})", flush=True)
     if args.json:
-        meta = {"date": date.today().isoformat(), "machine": platform.machine(),
-                "cores": os.cpu_count(),
-                "python": platform.python_version(), "command": "python benchmarks/lmi_solvers.py "
-                + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
-                           if v not in (None, "") and k != "json")}
-        with open(args.json, "w") as fh:
-            json.dump({"meta": meta, "rows": rows}, fh, indent=1)
+        write_rows(args.json, rows)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Render benchmark JSON outputs (``--json``) as the generated tables of docs/benchmarks.md.
 
-    python benchmarks/render_docs.py lmi_solvers.json run_times.json [--docs docs/benchmarks.md]
+    python -m benchmarks.render_docs lmi_solvers.json run_times.json [--docs docs/benchmarks.md]
 
 Each table is stamped with the date, machine and command stored in its JSON file, and
 replaces the text between ``<!-- generated: NAME -->`` and ``<!-- end: NAME -->``.

@@ -6,17 +6,19 @@ from 16 to ~1000, one run, BLAS pinned to one thread. Prints, per size, the
 median time of each over ``--repeat`` runs, the ratio, both relative residuals
 and whether scipy failed outright.
 
-    python benchmarks/riccati_scaling.py [--max-n 1000] [--repeat 3]
+    python -m benchmarks.riccati_scaling [--max-n 1000] [--repeat 3] [--layout boundary|columns]
+        [--json F]
 """
 
 import argparse
-import time
 
 import numpy as np
 import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from ocp import PatternProblem, care_residual, grid_graph, minimal_psd_riccati, stripes
+
+from .common import median_seconds, write_rows
 
 
 def stripes_problem(rows, cols, layout="boundary"):
@@ -34,13 +36,33 @@ def stripes_problem(rows, cols, layout="boundary"):
     return PatternProblem(grid_graph(rows, cols), stripes(rows, cols), leaders, 4.0)
 
 
-def median_time(fn, repeat):
-    ts, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), out
+#: Grids of each layout, in size order.
+SIZES = {"boundary": [(3, 3), (4, 5), (6, 6), (7, 7), (8, 10), (10, 12), (12, 14), (14, 16),
+                      (16, 20), (20, 24), (22, 28), (24, 32), (26, 34)],
+         "columns": [(6, 9), (10, 13), (14, 17), (16, 21), (20, 25), (24, 29), (28, 29)]}
+
+
+def _scipy(A, B, Q, R):
+    try:
+        return sla.solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return exc
+
+
+def measure(rows_, cols_, layout, repeat):
+    """One row: both solvers' median seconds, their relative residuals and ||P-||."""
+    pr = stripes_problem(rows_, cols_, layout)
+    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
+    t1, res = median_seconds(lambda: minimal_psd_riccati(A, B, Q, R), repeat)
+    t2, Ps = median_seconds(lambda: _scipy(A, B, Q, R), repeat)
+    failed = isinstance(Ps, Exception)
+    return {"grid": f"{rows_}x{cols_}", "N": pr.N, "layout": layout, "seconds": t1,
+            "seconds_scipy": t2, "ratio": t1 / t2, "relative_residual": res.relative_residual,
+            "relative_residual_scipy": None if failed else float(
+                np.linalg.norm(care_residual(A, B, Q, R, Ps)) / np.linalg.norm(Ps)),
+            "scipy_failed": str(Ps)[:80] if failed else None,
+            "norm_P": float(np.linalg.norm(res.P, 2)) if res.P is not None else None,
+            "status": res.status, "method": res.method}
 
 
 def main():
@@ -48,39 +70,26 @@ def main():
     ap.add_argument("--max-n", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--layout", choices=("boundary", "columns"), default="boundary")
+    ap.add_argument("--json", help="write the rows to this file")
     args = ap.parse_args()
-    if args.layout == "boundary":
-        sizes = [(3, 3), (4, 5), (6, 6), (7, 7), (8, 10), (10, 12), (12, 14), (14, 16), (16, 20),
-                 (20, 24), (22, 28), (24, 32), (26, 34)]
-    else:
-        sizes = [(6, 9), (10, 13), (14, 17), (16, 21), (20, 25), (24, 29), (28, 29)]
     print(f"{'grid':>7s} {'N':>5s} {'t_min_psd':>10s} {'t_scipy':>9s} {'ratio':>6s} "
           f"{'relres_min_psd':>14s} {'relres_scipy':>12s} {'norm_P':>9s}  status")
+    rows = []
     with threadpool_limits(limits=1):
-        for r, c in sizes:
-            pr = stripes_problem(r, c, args.layout)
-            if pr.N > args.max_n:
+        for r, c in SIZES[args.layout]:
+            if stripes_problem(r, c, args.layout).N > args.max_n:
                 break
-            A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
-            t1, res = median_time(lambda: minimal_psd_riccati(A, B, Q, R), args.repeat)
-
-            def scipy_solve():
-                try:
-                    return sla.solve_continuous_are(A, B, Q, R)
-                except (np.linalg.LinAlgError, ValueError) as exc:
-                    return exc
-            t2, Ps = median_time(scipy_solve, args.repeat)
-            if isinstance(Ps, Exception):
-                rs, note = float("nan"), f"scipy failed: {str(Ps)[:50]}"
-            else:
-                rs = np.linalg.norm(care_residual(A, B, Q, R, Ps)) / np.linalg.norm(Ps)
-                note = ""
-            print(f"{r:>3d}x{c:<3d} {pr.N:5d} {t1:10.3f} {t2:9.3f} {t1 / t2:6.2f} "
-                  f"{res.relative_residual:14.2e} {rs:12.2e} "
-                  f"{np.linalg.norm(res.P, 2) if res.P is not None else float('nan'):9.2e}  "
-                  f"{res.status} {res.method} {note}"
-                  + ("" if res.status == "optimal" else f" [{'; '.join(res.notes)}]"),
+            row = measure(r, c, args.layout, args.repeat)
+            rows.append(row)
+            rs = row["relative_residual_scipy"]
+            print(f"{row['grid']:>7s} {row['N']:5d} {row['seconds']:10.3f} "
+                  f"{row['seconds_scipy']:9.3f} {row['ratio']:6.2f} "
+                  f"{row['relative_residual']:14.2e} {rs if rs is not None else float('nan'):12.2e} "
+                  f"{row['norm_P'] or float('nan'):9.2e}  {row['status']} {row['method']}"
+                  + (f" scipy failed: {row['scipy_failed']}" if row["scipy_failed"] else ""),
                   flush=True)
+    if args.json:
+        write_rows(args.json, rows)
 
 
 if __name__ == "__main__":

@@ -7,16 +7,12 @@ Dask cluster beside the observer and chi sections, as `patternbench run` does on
 cores; the cluster's start is part of the wall). Prints the seconds of each section, the walls and their ratio;
 ``--json`` writes them.
 
-    python benchmarks/run_times.py [--scenarios paper_3x3,path_5] [--modes serial,dask]
+    python -m benchmarks.run_times [--scenarios paper_3x3,path_5] [--modes serial,dask]
                                    [--json out.json]
 """
 
 import argparse
-import json
-import os
-import platform
 import time
-from datetime import date
 
 from threadpoolctl import threadpool_limits
 
@@ -24,6 +20,8 @@ from ocp.transcription import clear_conic_cache
 from scenarios import bundled_scenarios, load_scenario
 from scenarios.cluster import close_client, dask_client
 from scenarios.runner import run_scenario
+
+from .common import write_rows
 
 MODES = ("serial", "dask")
 
@@ -69,13 +67,7 @@ def main():
             if len(walls) == 2:
                 print(f"{name:28s} dask / serial wall: {walls['dask'] / walls['serial']:.2f}")
     if args.json:
-        meta = {"date": date.today().isoformat(), "machine": platform.machine(),
-                "cores": os.cpu_count(),
-                "python": platform.python_version(),
-                "command": f"python benchmarks/run_times.py --scenarios {args.scenarios} "
-                           f"--modes {args.modes}"}
-        with open(args.json, "w") as fh:
-            json.dump({"meta": meta, "rows": rows}, fh, indent=1)
+        write_rows(args.json, rows)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ CasADi's sparse QR) and verified (dynamics, stationarity). Prints, per horizon, 
 and the seconds. This is the part of ``patternbench run`` that is too slow for the
 7 x 7 scenarios' full runs (collocation and every plugin are left out).
 
-    python benchmarks/shooting_refinement.py stripes_7x7 [--Tf 2,5,10,20,40]
+    python -m benchmarks.shooting_refinement stripes_7x7 [--Tf 2,5,10,20,40]
 """
 
 import argparse

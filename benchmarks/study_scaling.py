@@ -4,20 +4,18 @@ The parallel efficiency is (sum of point seconds) / (workers x wall seconds); 1 
 overhead. Runs the same study twice per worker count in fresh folders (so nothing resumes),
 BLAS pinned to one thread per worker.
 
-    python benchmarks/study_scaling.py [--base path_5] [--points 8] [--workers 1,2] [--json F]
+    python -m benchmarks.study_scaling [--base path_5] [--points 8] [--workers 1,2] [--json F]
 """
 
 import argparse
 import csv
-import json
-import os
-import platform
 import tempfile
 import time
-from datetime import date
 from pathlib import Path
 
 from scenarios.studies import load_study, run_study
+
+from .common import write_rows
 
 
 def main():
@@ -48,11 +46,7 @@ def main():
         print(f"speed-up {rows[0]['wall'] / rows[-1]['wall']:.2f} from {rows[0]['workers']} to "
               f"{rows[-1]['workers']} workers")
     if args.json:
-        meta = {"date": date.today().isoformat(), "machine": platform.machine(),
-                "cores": os.cpu_count(), "python": platform.python_version(),
-                "command": f"python benchmarks/study_scaling.py --base {args.base} "
-                           f"--points {args.points} --workers {args.workers}"}
-        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+        write_rows(args.json, rows)
 
 
 if __name__ == "__main__":

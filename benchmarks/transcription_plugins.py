@@ -9,7 +9,7 @@ the backward Riccati recursion (numpy, not a CasADi plugin); its "set-up" is the
 factorisation, its "solve" the forward pass and iterative refinement. The assembly of
 the QP (Van Loan exponentials, sparse matrices) is common to all and not counted.
 
-    python benchmarks/transcription_plugins.py [--solvers hpipm,ipopt,...] [--repeat 3]
+    python -m benchmarks.transcription_plugins [--solvers hpipm,ipopt,...] [--repeat 3]
 """
 
 import argparse

@@ -16,8 +16,9 @@ from scipy.integrate import solve_ivp
 from .errors import InputError
 from .settings import DEFAULTS
 
-__all__ = ["Trajectory", "simulate_linear", "van_loan_cost", "simulate_centralized",
-           "centralized_cost_weight", "settle_time"]
+__all__ = ["Trajectory", "simulate_linear", "van_loan_cost", "van_loan_doublings",
+           "simulate_centralized", "centralized_cost_weight", "settle_time", "Endpoint",
+           "exact_endpoint", "centralized_endpoint"]
 
 
 @dataclass
@@ -43,16 +44,22 @@ class Trajectory:
     status: str = "ok"
 
 
+def van_loan_doublings(Acl, dt):
+    """k = ceil(log2(||Acl||_1 dt)) (0 if that is <= 1): :func:`van_loan_cost` takes its block
+    exponential on dt / 2^k and doubles back k times."""
+    nrm = np.linalg.norm(Acl, 1) * dt
+    return max(0, int(np.ceil(np.log2(nrm))) if nrm > 1 else 0)
+
+
 def van_loan_cost(Acl, M, dt):
     """Phi = expm(Acl dt) and G = int_0^dt expm(Acl^T s) M expm(Acl s) ds (Van Loan 1978).
 
     The block exponential [[-Acl^T, M], [0, Acl]] grows like exp(||Acl|| dt), so
-    it is taken on dt / 2^k with ||Acl|| dt / 2^k <= 1 and doubled back:
-    G(2h) = G(h) + Phi(h)^T G(h) Phi(h), Phi(2h) = Phi(h)^2.
+    it is taken on dt / 2^k with ||Acl|| dt / 2^k <= 1 (:func:`van_loan_doublings`) and
+    doubled back: G(2h) = G(h) + Phi(h)^T G(h) Phi(h), Phi(2h) = Phi(h)^2.
     """
     N = Acl.shape[0]
-    nrm = np.linalg.norm(Acl, 1) * dt
-    k = max(0, int(np.ceil(np.log2(nrm))) if nrm > 1 else 0)
+    k = van_loan_doublings(Acl, dt)
     h = dt / 2 ** k
     H = np.zeros((2 * N, 2 * N))
     H[:N, :N] = -Acl.T
@@ -165,6 +172,64 @@ def _simulate_modal(Acl, x0, t, M):
             f = np.where(small, tk + s * tk ** 2 / 2, np.expm1(s * tk) / np.where(small, 1, s))
         cost[k] = 0.5 * float(np.sum(cc * f).real)
     return Trajectory(t, X, cost, "eig", f"ok (cond V = {condV:.1e})")
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """x(T) and the cost 1/2 int_0^T x^T M x dt of xdot = Acl x from x(0), computed in one shot.
+
+    ``products`` counts the matrix products of order 2N it took (one block exponential, then
+    two products per doubling), a count fixed by ||Acl|| T alone; ``status`` "ok" or why not.
+    """
+
+    x: np.ndarray
+    cost: float
+    t_final: float
+    products: int
+    method: str = "expm (Van Loan, balanced, scaling and squaring)"
+    status: str = "ok"
+
+
+def exact_endpoint(Acl, x0, t_final, M):
+    """The :class:`Endpoint` of xdot = Acl x at ``t_final`` by Van Loan's block exponential
+    (:func:`van_loan_cost` on the whole interval): x(T) = Phi x0, cost = 1/2 x0^T G x0.
+
+    Acl is first balanced, D^{-1} Acl D with D diagonal of powers of two (LAPACK's gebal,
+    no permutation: the similarity is exact in floating point), and the exponential taken of
+    the balanced matrix with the weight D M D: a closed loop with large feedback gains has a
+    norm far above its eigenvalues, and the squaring phase would amplify its rounding by that
+    ratio. Independent of the modal solution (no eigenvectors) and deterministic: its work is
+    one Pade exponential of order 2N and 2k products, k = ceil(log2(||D^-1 Acl D||_1 T)),
+    whatever the rounding or the thread count.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[-1.0, 0.0], [0.0, -2.0]])
+    >>> e = exact_endpoint(A, np.ones(2), 3.0, np.eye(2))
+    >>> exact = 0.5 * ((1 - np.exp(-6)) / 2 + (1 - np.exp(-12)) / 4)
+    >>> bool(abs(e.cost - exact) <= 1e-14 * exact), bool(np.allclose(e.x, np.exp([-3, -6])))
+    (True, True)
+    """
+    Acl = np.asarray(Acl, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    _, (d, _) = sla.matrix_balance(Acl, permute=False, separate=True)
+    Ab = Acl * (1.0 / d)[:, None] * d[None, :]
+    Mb = np.asarray(M, dtype=float) * d[:, None] * d[None, :]
+    Phi, G = van_loan_cost(Ab, Mb, t_final)
+    k = van_loan_doublings(Ab, t_final)
+    y0 = x0 / d
+    x = d * (Phi @ y0)
+    cost = 0.5 * float(y0 @ G @ y0)
+    ok = bool(np.all(np.isfinite(x)) and np.isfinite(cost))
+    return Endpoint(x, cost, float(t_final), 1 + 2 * k,
+                    status="ok" if ok else "failed: non-finite exponential")
+
+
+def centralized_endpoint(problem, P, xbar0, t_final):
+    """:func:`exact_endpoint` of the centralized closed loop (19) with the weight of its cost."""
+    At = problem.Abar - problem.Bbar @ np.linalg.solve(problem.R, problem.Bbar.T @ P)
+    return exact_endpoint(At, xbar0, t_final, centralized_cost_weight(problem, P))
 
 
 def centralized_cost_weight(problem, P):

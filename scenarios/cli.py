@@ -62,8 +62,9 @@ def _format_centralized(c, reference):
                  f"combination, {fmt_value(c.limit_pattern_residual, '.2e')} away from the pattern "
                  "ray (relative)" + ("" if c.zero_eigenvalue_semisimple else
                                     "; the zero eigenvalue is defective: no limit"))
-    if c.integrator_status and not c.integrator_status.startswith("ok"):
-        L.append(f"  Radau cross-check: {c.integrator_status}")
+    x = c.cross_check or {}
+    if x.get("status") and x["status"] != "ok":
+        L.append(f"  cross-check ({x['method']}): {x['status']}")
     return L
 
 

@@ -71,7 +71,12 @@ class RiccatiRecord:
 
 @dataclass(frozen=True)
 class CentralizedRecord:
-    """The centralized loop (19): Lemma 3's spectrum, Theorem 1's limit, two simulations."""
+    """The centralized loop (19): Lemma 3's spectrum, Theorem 1's limit, two simulations.
+
+    The modal solution (``cost_simulated``, ``p_simulated``) is cross-checked by the exact
+    endpoint of one block exponential (``*_expm``, ``cross_check``). ``cost_simulated_radau``,
+    ``p_simulated_radau`` and ``integrator_status`` are kept for old readers and stay null.
+    """
 
     status: str
     reason: str = None
@@ -100,6 +105,9 @@ class CentralizedRecord:
     zero_modes: int = None
     zero_eigenvalue_semisimple: bool = None
     limit_pattern_residual: float = None
+    cost_simulated_expm: float = None
+    p_simulated_expm: float = None
+    cross_check: dict = None
 
 
 @dataclass(frozen=True)

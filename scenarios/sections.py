@@ -8,6 +8,8 @@ A section that an unmet assumption makes meaningless returns a record with
 ``status = "not_applicable"`` and the reason, never nothing.
 """
 
+import time
+
 import numpy as np
 
 from lmi.ladder import ChiLadder, chi_ladder
@@ -22,7 +24,7 @@ from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_ran
                           local_rules_similarity_residual, paper_chi_bound, stability_threshold)
 from ocp.optimality import HorizonStudy, Optimality, finite_horizon_study
 from ocp.pattern import pattern_amplitude
-from ocp.simulation import settle_time, simulate_centralized
+from ocp.simulation import centralized_endpoint, settle_time, simulate_centralized
 
 from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
                       ObserverRecord, ObserverResult, RiccatiRecord)
@@ -65,16 +67,22 @@ def _centralized_record(sc, ric, cl, progress):
     progress("simulating the centralized closed loop")
     T = settle_time(cl.slowest_rate)
     tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="eig")
-    tr_ivp = simulate_centralized(pr, ric.P, sc.xbar0, T, method="radau")
+    # the cross-check: x(T) and the cost by one block exponential, independent of the modal
+    # solution's eigenvectors and of a fixed, small cost
+    t0 = time.perf_counter()
+    end = centralized_endpoint(pr, ric.P, sc.xbar0, T)
+    check = {"method": end.method, "status": end.status, "matrix_products": end.products,
+             "seconds": time.perf_counter() - t0}
     p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
     rec = CentralizedRecord(
         "ok", None,
         cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0),
         cost_simulated=float(tr.cost[-1]),
-        cost_simulated_radau=float(tr_ivp.cost[-1]),
+        cost_simulated_expm=end.cost,
         p_predicted=cl.p_predicted,
         p_simulated=p_sim,
-        p_simulated_radau=pattern_amplitude(tr_ivp.x[-1, :pr.n], pr.alpha),
+        p_simulated_expm=pattern_amplitude(end.x[:pr.n], pr.alpha),
+        cross_check=check,
         pattern_residual_final=float(np.linalg.norm(tr.x[-1, :pr.n] - p_sim * pr.alpha)
                                      / np.linalg.norm(tr.x[-1, :pr.n])),
         slowest_rate=cl.slowest_rate, t_final=T,
@@ -86,7 +94,7 @@ def _centralized_record(sc, ric, cl, progress):
         in_U1=cl.in_U1, p0=sc.p0,
         x_limit_predicted=cl.xbar_limit[:pr.n], z_limit_predicted=cl.xbar_limit[pr.n:],
         eigenvalues=[[w.real, w.imag] for w in cl.eigenvalues],
-        integrator_status=tr_ivp.status, modal_status=tr.status, zero_modes=cl.zero_modes,
+        modal_status=tr.status, zero_modes=cl.zero_modes,
         zero_eigenvalue_semisimple=cl.semisimple, limit_pattern_residual=cl.limit_pattern_residual)
     # the figure's window: the modal solution is exact at any t, so this is no new simulation
     Tw = min(T, FIGURE_WINDOW / cl.slowest_rate) if cl.slowest_rate > 0 else T

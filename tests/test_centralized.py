@@ -63,3 +63,22 @@ def test_random_graph_limit_matches_simulation(pr):
     tr = simulate_centralized(pr, ric.P, x0, 50 / cl.slowest_rate, method="expm", n_points=3)
     scale = np.abs(x0).max() + np.abs(cl.xbar_limit).max()
     np.testing.assert_allclose(tr.x[-1], cl.xbar_limit, atol=1e-7 * scale)
+
+
+@pytest.mark.parametrize("r", [0.5, 1.0, 2.0, 3.0])
+def test_the_cross_check_agrees_with_the_modal_solution_at_a_bounded_cost(paper, r):
+    """The core section's cross-check (one block exponential) against the modal solution and
+    Theorem 1's limit, for every control weight r; its work is a count of matrix products
+    fixed by ||A~|| T, so it cannot run to a cap whatever r does to the loop's stiffness."""
+    import dataclasses
+
+    from scenarios.sections import core_section
+    sc = dataclasses.replace(paper, problem=dataclasses.replace(paper.problem, r=r))
+    core = core_section(sc)
+    c = core.centralized
+    assert c.status == "ok" and c.cross_check["status"] == "ok"
+    assert c.cost_simulated_expm == pytest.approx(c.cost_simulated, rel=1e-10)
+    assert c.cost_simulated_expm == pytest.approx(c.cost_analytic, rel=1e-9)
+    assert c.p_simulated_expm == pytest.approx(c.p_predicted, rel=1e-9)
+    # one exponential and two products per doubling, ||D^-1 A~ D||_1 T <= 2^30 doublings
+    assert c.cross_check["matrix_products"] <= 61

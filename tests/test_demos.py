@@ -58,12 +58,12 @@ def test_d5_the_ladder_descends(tmp_path):
     assert thr < fixed < bound and (tmp_path / "d5_ladder.png").exists()
 
 
-@pytest.mark.parametrize("path", DEMOS[:1] + DEMOS[3:4], ids=[DEMOS[0].stem, DEMOS[3].stem])
+@pytest.mark.parametrize("path", DEMOS, ids=[p.stem for p in DEMOS])
 def test_demo_as_a_notebook_shows_its_figures_inline(path, tmp_path, monkeypatch):
-    """With the notebooks extra: the demo executed as a Jupyter notebook has inline figures."""
-    jupytext = pytest.importorskip("jupytext")
-    nbclient = pytest.importorskip("nbclient")
-    pytest.importorskip("ipykernel")
+    """Each demo executed as a Jupyter notebook (nbclient, a python3 kernel) without an error
+    in any cell, with its figures inline."""
+    import jupytext
+    import nbclient
     monkeypatch.chdir(tmp_path)
     nb = jupytext.read(str(path))
     nbclient.NotebookClient(nb, timeout=300, kernel_name="python3").execute()
