@@ -6,10 +6,10 @@ the svec'd cone, a dense block of dimension m(n+m)(m(n+m)+1)/2 (6328 on
 paper_3x3), factorised every iteration. A barrier method needs only the Newton
 system in the variables, whose Hessian
 
-    H[u, v] = tr(Y A(u) Y A(v)),   Y = (-M(x) - eps I)^{-1},
+    H[u, v] = tr(Z A(u) Z A(v)),   Z = (-M(x) - eps I)^{-1},
 
 is assembled here block by block from Kronecker products of N x N blocks of
-G Y G^T, G Y and Y (:mod:`lmi.svec`), where
+G Z G^T, G Z and Z (:mod:`lmi.svec`), where
 M(x) = sum_j (E_j^T T_j G_j + G_j^T T_j E_j) - chi c L~,
 G_j = (Abar - F_j C_j) E_j + E_j K, E_j the j-th block-row selector, L~ = L_1 (x) I.
 
@@ -282,40 +282,40 @@ class BarrierProblem:
 
     def newton_system(self, x, t):
         """Gradient and Hessian of the barrier objective at x = (chi, [T_g], Y)."""
-        chi, Ts, Yv = x
-        F = -self.build_M(chi, Ts, Yv) - self.margin * np.eye(self.n)
-        Y = np.linalg.inv(F)
-        Y = (Y + Y.T) / 2
+        chi, Ts, Y = x
+        F = -self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)
+        Z = np.linalg.inv(F)
+        Z = (Z + Z.T) / 2
         g = np.zeros(self.nv)
         H = np.zeros((self.nv, self.nv))
-        blocks = self._lmi_terms(g, H, chi, t, Y)
+        blocks = self._lmi_terms(g, H, chi, t, Z)
         self._t_barrier_terms(g, H, Ts)
-        if Yv is not None:
-            self._y_terms(g, H, Ts, Yv, blocks)
+        if Y is not None:
+            self._y_terms(g, H, Ts, Y, blocks)
         H[1:, 0] = H[0, 1:]
         return g, (H + H.T) / 2
 
-    def _lmi_terms(self, g, H, chi, t, Y):
-        """t chi - log chi - logdet(-M): the chi and T blocks (Y = F^{-1})."""
+    def _lmi_terms(self, g, H, chi, t, Z):
+        """t chi - log chi - logdet(-M): the chi and T blocks (Z = F^{-1})."""
         N, m, p, G, Lt = self.N, self.m, self.p, self.G, self.Lt
-        GY = G @ Y                                   # block (j, k): G_j Y E_k^T
-        GYG = GY @ G.T
-        # chi: d(-logdet F)/dchi = -tr(Y Lt); Hessian tr(Y Lt Y Lt)
-        YL = Y @ Lt
-        g[0] = t - np.trace(YL) - 1.0 / chi
-        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
-        YLY = YL @ Y
-        Pb = GY.reshape(m, N, m, N).transpose(0, 2, 1, 3)          # P[j,k] = G_j Y E_k^T
-        Qb = GYG.reshape(m, N, m, N).transpose(0, 2, 1, 3)
-        Rb = Y.reshape(m, N, m, N).transpose(0, 2, 1, 3)
-        GYLY = (G @ YLY).reshape(m, N, m, N)
+        GZ = G @ Z                                   # block (j, k): G_j Z E_k^T
+        GZG = GZ @ G.T
+        # chi: d(-logdet F)/dchi = -tr(Z Lt); Hessian tr(Z Lt Z Lt)
+        ZL = Z @ Lt
+        g[0] = t - np.trace(ZL) - 1.0 / chi
+        H[0, 0] = np.sum(ZL * ZL.T) + 1.0 / chi ** 2
+        ZLZ = ZL @ Z
+        Pb = GZ.reshape(m, N, m, N).transpose(0, 2, 1, 3)          # P[j,k] = G_j Z E_k^T
+        Qb = GZG.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        Rb = Z.reshape(m, N, m, N).transpose(0, 2, 1, 3)
+        GZLZ = (G @ ZLZ).reshape(m, N, m, N)
         for j in range(m):
             a = self.grp[j]
             sl = slice(1 + a * p, 1 + (a + 1) * p)
-            # gradient wrt T_a: 2 E_j Y G_j^T = 2 P[j,j]^T
+            # gradient wrt T_a: 2 E_j Z G_j^T = 2 P[j,j]^T
             g[sl] += self.svec_sum(2 * Pb[j, j].T)
-            # chi cross term: E_j Y Lt Y G_j^T + G_j Y Lt Y E_j^T, times -1 (dM/dchi = -Lt)
-            Wj = GYLY[:, :, j, :][j]
+            # chi cross term: E_j Z Lt Z G_j^T + G_j Z Lt Z E_j^T, times -1 (dM/dchi = -Lt)
+            Wj = GZLZ[:, :, j, :][j]
             H[0, sl] -= self.svec_sum(Wj + Wj.T)
         # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
         # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
@@ -333,7 +333,7 @@ class BarrierProblem:
             Msum = 2.0 * (PkjT.reshape(m * m, -1).T @ Pb.reshape(m * m, -1)
                           + Rb.reshape(m * m, -1).T @ Qb.reshape(m * m, -1))
             H[1:1 + p, 1:1 + p] += svec_gather(Msum.reshape(1, -1), self.flat_m).reshape(p, p)
-        return Pb, Qb, Rb, GYLY
+        return Pb, Qb, Rb, GZLZ
 
     def _t_barrier_terms(self, g, H, Ts):
         """-logdet(T_g - I) - log(tau - tr T_g) for each group."""
@@ -349,18 +349,18 @@ class BarrierProblem:
             g[sl] += e_trace / sv
             H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
 
-    def _y_terms(self, g, H, Ts, Yv, blocks):
+    def _y_terms(self, g, H, Ts, Y, blocks):
         """The consensus term's blocks: Y enters as one variable with the summed selectors
         (E_S, G_S); its blocks are the sums of the per-pair blocks, P_S = sum_jk P_jk, and
         T-Y pairs use P_jS = sum_k P_jk."""
         m, p, sy, flat, e_trace = self.m, self.p, self.sy, self.flat, self.e_trace
-        Pb, Qb, Rb, GYLY = blocks
+        Pb, Qb, Rb, GZLZ = blocks
         ab = slice(1, 1 + p)
-        PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Y E_S^T, G_S Y E_j^T
+        PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Z E_S^T, G_S Z E_j^T
         QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
         PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
         g[sy] += self.svec_sum(2 * PSS.T)
-        WS = GYLY.sum(axis=(0, 2))                              # G_S (Y Lt Y) E_S^T
+        WS = GZLZ.sum(axis=(0, 2))                              # G_S (Z Lt Z) E_S^T
         H[0, sy] -= self.svec_sum(WS + WS.T)
         KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
         H[sy, sy] += svec_gather(KYY.reshape(1, -1), flat).reshape(p, p)
@@ -371,7 +371,7 @@ class BarrierProblem:
         H[ab, sy] += HTY
         H[sy, ab] += HTY.T
         # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
-        Zy = np.linalg.inv(Ts[0] + m * Yv)
+        Zy = np.linalg.inv(Ts[0] + m * Y)
         Zy = (Zy + Zy.T) / 2
         gz = self.svec_sum(Zy)
         kz = svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
@@ -382,7 +382,7 @@ class BarrierProblem:
         H[sy, ab] += m * kz
         H[sy, sy] += m * m * kz
         # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
-        sz = self.tau_z - np.trace(Ts[0]) - m * np.trace(Yv)
+        sz = self.tau_z - np.trace(Ts[0]) - m * np.trace(Y)
         ez = np.outer(e_trace, e_trace) / sz ** 2
         g[ab] += e_trace / sz
         g[sy] += m * e_trace / sz
@@ -405,8 +405,8 @@ class ScaledBarrierProblem:
 
     The LMI is F(chi, s) = -sum_j s_j (E_j^T T_0 G_j + G_j^T T_0 E_j) + chi Lt - margin I > 0
     with s_j > sig = 1 / lambda_min(T_0) (s_j T_0 >= I); the barrier
-    t chi - logdet F - log chi - sum_j log(s_j - sig). With C = blkdiag(T_0) G, R = C Y,
-    Q = R C^T and Y = F^{-1}, the Hessian of -logdet F in the s_j is
+    t chi - logdet F - log chi - sum_j log(s_j - sig). With C = blkdiag(T_0) G, R = C Z,
+    Q = R C^T and Z = F^{-1}, the Hessian of -logdet F in the s_j is
     2 tr(R_ji R_ij) + tr(Q_ij Y_ji) + tr(Y_ij Q_ji) (N x N blocks), so a Newton step costs
     one inverse and two products of order m N.
     """
@@ -450,26 +450,26 @@ class ScaledBarrierProblem:
     def newton_system(self, x, t):
         chi, sv = x
         N, m, n, C = self.N, self.m, self.n, self.C
-        Y = np.linalg.inv(self.F(chi, sv))
-        Y = (Y + Y.T) / 2
-        R = C @ Y
+        Z = np.linalg.inv(self.F(chi, sv))
+        Z = (Z + Z.T) / 2
+        R = C @ Z
         Q = R @ C.T
-        R4, Q4, Y4 = (X.reshape(m, N, m, N) for X in (R, Q, Y))
-        # Y Lt and R Lt by the Kronecker structure of Lt = c (L_1 (x) I)
-        YL = np.einsum("iakb,kj->iajb", Y4, self.L1).reshape(n, n)
+        R4, Q4, Z4 = (X.reshape(m, N, m, N) for X in (R, Q, Z))
+        # Z Lt and R Lt by the Kronecker structure of Lt = c (L_1 (x) I)
+        ZL = np.einsum("iakb,kj->iajb", Z4, self.L1).reshape(n, n)
         RL = np.einsum("iakb,kj->iajb", R4, self.L1).reshape(n, n)
         g = np.empty(m + 1)
         H = np.empty((m + 1, m + 1))
-        g[0] = t - np.trace(YL) - 1.0 / chi
-        H[0, 0] = np.sum(YL * YL.T) + 1.0 / chi ** 2
+        g[0] = t - np.trace(ZL) - 1.0 / chi
+        H[0, 0] = np.sum(ZL * ZL.T) + 1.0 / chi ** 2
         d = sv - self.sig
         g[1:] = 2 * np.einsum("iaia->i", R4) - 1.0 / d
         T1 = np.einsum("jaib,ibja->ij", R4, R4)
-        T2 = np.einsum("iajb,jbia->ij", Q4, Y4)
+        T2 = np.einsum("iajb,jbia->ij", Q4, Z4)
         H[1:, 1:] = 2 * T1 + T2 + T2.T + np.diag(1.0 / d ** 2)
-        # d^2(-logdet F)/ds_i dchi = -tr(Y A_i Y Lt) = -2 tr((R Lt Y)_ii)
+        # d^2(-logdet F)/ds_i dchi = -tr(Z A_i Z Lt) = -2 tr((R Lt Z)_ii)
         H[1:, 0] = H[0, 1:] = -2 * np.einsum("iac,cia->i", RL.reshape(m, N, n),
-                                             Y.reshape(n, m, N))
+                                             Z.reshape(n, m, N))
         return g, (H + H.T) / 2
 
     def feasible_start(self):

@@ -87,7 +87,56 @@ def assert_contract(p, out):
         assert status in ("ok", "optimal", "inaccurate", "failed", "not_applicable"), (key, status)
         if status in ("not_applicable", "failed"):
             assert sec.get("reason"), (key, sec)
+    assert_values(res)
     return res
+
+
+def _close(a, b, rtol):
+    return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
+def assert_values(res):
+    """What a numerical regression would change, each against a second computation: P-'s
+    residual; Theorem 1 against the modal simulation and the block exponential; Theorem 3
+    against its simulation; the chi ladder's order and every certified chi of the paper's
+    T at or above the exact threshold (both sufficient conditions for a Hurwitz W(chi))."""
+    ric, c, o, d, chi = (res[k] for k in ("riccati", "centralized", "observer", "distributed",
+                                          "chi"))
+    if ric["status"] == "optimal":
+        assert ric["relative_residual"] <= 1e-10, ric
+    if all(a["holds"] for a in res["assumptions"].values()):
+        assert ric["status"] == "optimal", ric["message"]
+        assert c["status"] == "ok", c["reason"]
+    if c["status"] == "ok":
+        x = c["cross_check"]
+        assert x["status"] == "ok" and x["matrix_products"] <= 61, x
+        # the two simulations agree at the horizon; where it let the loop settle, with J_inf
+        # and Theorem 1's limit
+        assert _close(c["cost_simulated_expm"], c["cost_simulated"], 1e-7), c
+        assert _close(c["p_simulated_expm"], c["p_simulated"], 1e-7), c
+        if c["slowest_rate"] * c["t_final"] >= 30:
+            scale = max(abs(c["cost_analytic"]), 1e-12)
+            assert abs(c["cost_simulated"] - c["cost_analytic"]) <= 1e-6 * scale, c
+            if c["zero_modes"] == 1:
+                assert _close(c["p_simulated"], c["p_predicted"], 1e-6), c
+    if d["status"] == "ok":
+        assert d["spectral_abscissa_error"] < 0 and d["estimation_error_final"] < 1, d
+        if d["spectral_abscissa_error"] * d["t_final"] <= -30:   # the horizon let it settle
+            assert d["estimation_error_final"] <= 1e-6, d
+            assert d["relative_gap"] <= max(1e-6, 100 * d["prediction_relative_accuracy"]), d
+    if o["status"] == "ok" and o["exact_threshold"] is not None and o["chi_paper_bound"]:
+        band = 1 + (o["threshold_rounding_band"] or 0.0) + 1e-6
+        assert o["exact_threshold"] <= o["chi_paper_bound"] * band, o   # (16) is sufficient
+    if chi.get("status") != "not_applicable" and chi.get("exact_threshold") is not None:
+        thr, band = chi["exact_threshold"], (o["threshold_rounding_band"] or 0.0) + 1e-6
+        for k in ("lmi_schur", "lmi_fixed_T", "chain_fixed_T"):
+            if chi["certified"][k]:
+                assert chi[k] >= thr * (1 - band), (k, chi[k], thr)
+        if chi["lmi_schur"] is not None and chi["paper_bound"] is not None:
+            assert _close(chi["lmi_schur"], chi["paper_bound"], 1e-5)      # (15) = (16)
+        if chi["lmi_fixed_T"] is not None and chi["closed_form_fixed_T"] is not None:
+            assert _close(chi["lmi_fixed_T"], chi["closed_form_fixed_T"], 1e-5)
+            assert chi["closed_form_fixed_T"] <= chi["paper_bound"] * (1 + 1e-9)
 
 
 # ---------------------------------------------------------------- disconnected graphs
