@@ -1,84 +1,397 @@
-"""Render benchmark JSON outputs (``--json``) as the generated tables of docs/benchmarks.md.
+"""Render every generated block of README.md and docs/*.md from the committed data.
 
-    python -m benchmarks.render_docs lmi_solvers.json run_times.json [--docs docs/benchmarks.md]
+    python -m benchmarks.render_docs            # rewrite the generated blocks
+    python -m benchmarks.render_docs --check    # exit 1 when a doc differs from its data
 
-Each table is stamped with the date, machine and command stored in its JSON file, and
-replaces the text between ``<!-- generated: NAME -->`` and ``<!-- end: NAME -->``.
+The data are the runs of :mod:`benchmarks.doc_runs` (``docs/data/runs/NAME/results.json``,
+each with its ``meta.json``) and the benchmarks' ``--json`` files (``docs/data/bench/``).
+Two kinds of marker are rendered, both invisible in the rendered Markdown:
+
+- a table or paragraph, ``<!-- generated: NAME [ARG] -->`` ... ``<!-- end: NAME -->``, by
+  the renderer ``NAME`` of :data:`RENDER` (``ARG``: a scenario, where it takes one);
+- one value in running text, ``<!-- v RUN PATH FORMAT -->`` ... ``<!-- /v -->``: the entry
+  at the dotted ``PATH`` of run ``RUN``'s results.json, formatted by ``FORMAT`` (a Python
+  format spec; ``%`` takes a fraction as a percentage); ``PATH`` may start with ``meta.``
+  for the run's meta.json.
+
+Prose stays prose: only what a run or a benchmark produced is generated.
 """
 
 import argparse
 import json
 import re
+import sys
+from functools import lru_cache
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data"
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+_BLOCK = re.compile(r"<!-- generated: (?P<name>[a-z_0-9]+)(?: (?P<arg>[A-Za-z_0-9]+))? -->\n"
+                    r"(?P<body>.*?)<!-- end: (?P=name) -->", re.S)
+_VALUE = re.compile(r"<!-- v (?P<run>\S+) (?P<path>\S+) (?P<fmt>\S+) -->(?P<text>.*?)<!-- /v -->")
+
+
+class DataError(KeyError):
+    """A marker names data that the committed files do not hold."""
+
+
+@lru_cache(maxsize=None)
+def run(name):
+    """The committed results.json of run ``name``, with its meta.json under ``meta``."""
+    folder = DATA / "runs" / name
+    try:
+        d = json.loads((folder / "results.json").read_text())
+        d["meta"] = json.loads((folder / "meta.json").read_text())
+    except FileNotFoundError as exc:
+        raise DataError(f"no committed run {name!r} ({exc.filename}); "
+                        f"python -m benchmarks.doc_runs --scenarios {name}") from None
+    return d
+
+
+@lru_cache(maxsize=None)
+def bench(name):
+    """The committed ``--json`` output of a benchmark."""
+    try:
+        return json.loads((DATA / "bench" / f"{name}.json").read_text())
+    except FileNotFoundError:
+        raise DataError(f"no committed benchmark data docs/data/bench/{name}.json") from None
+
+
+def lookup(d, path):
+    """The entry at a dotted path (integers index lists)."""
+    for part in path.split("."):
+        if isinstance(d, list):
+            d = d[int(part)]
+        elif isinstance(d, dict) and part in d:
+            d = d[part]
+        else:
+            raise DataError(f"no entry {path!r} (at {part!r})")
+    return d
+
+
+def fmt(v, spec=".4g"):
+    """One rounding rule for every generated number: ``format(v, spec)``; None as "n/a",
+    booleans as yes/no, ``%`` specs on fractions."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        if spec.endswith("%"):
+            return format(100 * v, spec[:-1]) + " %"
+        return format(v, spec)
+    return str(v)
+
+
+def _table(header, rows):
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c).replace("|", "/") for c in r) + " |" for r in rows]
+    return "\n".join(out)
 
 
 def _stamp(meta):
-    return (f"Measured {meta['date']} on a {meta.get('cores', '?')}-core {meta.get('machine', '?')} "
-            f"machine (Python {meta.get('python', '?')}), BLAS on one thread: `{meta['command']}`")
+    return (f"Measured {meta['date']} on a {meta.get('cores', '?')}-core "
+            f"{meta.get('machine', '?')} machine (Python {meta.get('python', '?')}): "
+            f"`{meta['command']}`")
 
 
-def lmi_solvers(doc):
-    rows = doc["rows"]
+def _run_stamp(*names):
+    metas = [run(n)["meta"] for n in names]
+    dates = sorted({m["date"] for m in metas})
+    m = metas[0]
+    return (f"From `patternbench run NAME --no-report` ({', '.join(names)}), measured "
+            f"{' to '.join(dates[::max(len(dates) - 1, 1)])} on a {m.get('cores', '?')}-core "
+            f"{m.get('machine', '?')} machine; data in docs/data/runs/.")
+
+
+# --- renderers of the runs ---------------------------------------------------------------
+
+def paper_headline(_arg=None):
+    """The README's headline: the claims of Section 5 against paper_3x3."""
+    d = run("paper_3x3")
+    c, o, dist, chi = d["centralized"], d["observer"], d["distributed"], d["chi"]
+    ric = d["riccati"]
+    holds = all(a["holds"] for a in d["assumptions"].values())
+    lo, hi = dist["p_range_over_observer_box"]
+    rows = [
+        ("λ₂(L₁) of the 7-leader path", "0.198",
+         f"{fmt(d['graph']['lambda2_leader_graph'], '.6f')} (= 2 − 2cos(π/7))", "holds"),
+        ("Assumptions 1–3, 5", "hold", "all hold" if holds else "some fail",
+         "holds" if holds else "differs"),
+        ("\"an arbitrarily chosen\" PSD solution of (7)", "–",
+         ("the PSD solution is unique" if ric["unique_psd"] else "several PSD solutions")
+         + f" (relative residual {fmt(ric['relative_residual'], '.1e')})",
+         "the choice does not matter" if ric["unique_psd"] else "it matters"),
+        ("centralized limit x₁ ≈ 3.3", "3.3",
+         f"p = {fmt(c['p_predicted'], '.9g')}, predicted = simulated (modal solution and "
+         "block exponential)", "**differs**"),
+        ("χ = 3211 \"following (16)\"", "3211",
+         f"(16) evaluates to {fmt(o['chi_paper_bound'], '.5g')}; the exact threshold of Ŵ(χ) "
+         f"is {fmt(o['exact_threshold'], '.4g')}", "**differs**"),
+        ("χ = 3211 stabilizes the observer", "yes",
+         f"spectral abscissa {fmt(o['paper_printed_chi_abscissa'], '.3f')} at χ = 3211",
+         "holds" if o["paper_printed_chi_abscissa"] < 0 else "differs"),
+        ("distributed limit ≈ 15.0", "15.0",
+         f"{fmt(dist['p_simulated'], '.6g')} for the seeded x̂(0); over x̂(0) ∈ [−5, 5]^"
+         f"{d['graph']['m'] * (d['graph']['n'] + d['graph']['m'])} the limit spans "
+         f"[{fmt(lo, '.4g')}, {fmt(hi, '.4g')}]",
+         "not checkable (x̂(0) not printed); 15.0 is "
+         + ("reachable" if dist["paper_printed_p_reachable_in_box"] else "not reachable")),
+        ("tightest certified χ (Lyapunov chain, paper T)", "–",
+         f"{fmt(chi['chain_fixed_T'], '.5g')}, "
+         f"{fmt(chi['ratio_to_exact_threshold']['chain_fixed_T'], '.4g')}× the exact threshold",
+         "–")]
+    return _table(("claim (Section 5)", "paper", "workbench", "verdict"), rows) + "\n\n" \
+        + _run_stamp("paper_3x3")
+
+
+def finite_horizon_paper(_arg=None):
+    """paper_3x3's uniform and graded shooting against the Riccati ODE, by horizon."""
+    d = run("paper_3x3")
+    rows = []
+    for s in d["optimality"]["shooting_intervals_needed"]:
+        uni = [r for r in d["finite_horizon"] if r["Tf"] == s["Tf"]
+               and r["method"] == "multiple_shooting" and r["solver"] == "riccati"]
+        rows.append((fmt(s["Tf"], "g"), f"{uni[0]['intervals']}: {fmt(uni[0]['relative_gap'], '.1e')}"
+                     if uni else "n/a", s["intervals"], fmt(s["relative_gap"], ".1e")))
+    return _table(("T_f", "uniform mesh: intervals, gap", "graded intervals", "graded gap"),
+                  rows) + "\n\n" + _run_stamp("paper_3x3")
+
+
+def ladder(name):
+    """Every rung of the chi ladder of run ``name``."""
+    d = run(name)
+    chi = d["chi"]
+    if chi.get("status") == "not_applicable":
+        return f"The χ ladder of {name} is not applicable: {chi['reason']}."
+    own = {f"chain_{k}": v["threshold"] for k, v in chi["codesign_thresholds"].items()}
+    own.update({k: v["threshold"] for k, v in chi["codesign_thresholds"].items()})
+    thr = chi["exact_threshold"]
+    rows = []
+    for k in ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
+              "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
+              "chain_codesign_per_leader"):
+        cert = chi["certified"][k]
+        own_thr = own.get(k, thr if k in ("lmi_schur", "lmi_fixed_T", "chain_fixed_T") else None)
+        rows.append((k, fmt(chi[k], ".6g"), fmt(chi["effective_gain"][k], ".4g"),
+                     "closed form" if cert is None else fmt(cert), chi["solver"][k] or "–",
+                     fmt(chi["seconds"][k], ".3g"),
+                     fmt(chi["ratio_to_exact_threshold"][k], ".4g"),
+                     fmt(chi[k] / own_thr if chi[k] is not None and own_thr else None, ".4g")))
+    return _table(("rung", "χ", "effective gain", "certified", "solver", "seconds",
+                   f"ratio to the threshold {fmt(thr, '.6g')}",
+                   "ratio to its own design's threshold"), rows) + "\n\n" + _run_stamp(name)
+
+
+def grids_distributed(_arg=None):
+    """Theorem 3's limit against its simulation on the 7 x 7 grids."""
+    names = ("stripes_7x7", "checkerboard_7x7")
+    rows = []
+    for n in names:
+        d = run(n)["distributed"]
+        rows.append((n, fmt(run(n)["observer"]["chi_used"], ".4g"), fmt(d["p_predicted"], ".12g"),
+                     fmt(d["p_simulated"], ".12g"), fmt(d["relative_gap"], ".1e"),
+                     fmt(d["prediction_relative_accuracy"], ".1e"),
+                     fmt(d["estimation_error_final"], ".1e")))
+    return _table(("scenario", "χ (2 × threshold)", "p predicted", "p simulated", "gap",
+                   "accuracy bound", "final / initial estimation error"), rows) + "\n\n" \
+        + _run_stamp(*names)
+
+
+def _rows_by(d, Tf, method, solver=None):
+    return [r for r in d["finite_horizon"] if r["Tf"] == Tf and r["method"] == method
+            and (solver is None or r["solver"] == solver)]
+
+
+def grid_finite_horizon(name):
+    """One 7 x 7 grid's finite-horizon rows, by horizon."""
+    d = run(name)
+    opt = d["optimality"]
+    J = opt["cost_infinite"]
+    cols = [o["Tf"] for o in opt["riccati_ode"]]
+    need = {s["Tf"]: s for s in opt["shooting_intervals_needed"]}
+    orders = {o["Tf"]: o for o in opt["collocation_orders"]}
+    line = {
+        "(J∞ − J_T)/J∞ (Riccati ODE)": [fmt((J - o["cost"]) / J, ".2g") for o in opt["riccati_ode"]],
+        "J_T trusted": [o["method"].replace("_", " ") for o in opt["riccati_ode"]],
+        "uniform shooting: gap": [fmt(_rows_by(d, T, "multiple_shooting", "riccati")[0]
+                                      ["relative_gap"], ".1e") for T in cols],
+        "graded intervals needed": [need[T]["intervals"] for T in cols],
+        "graded gap": [fmt(need[T]["relative_gap"], ".1e") for T in cols],
+        "graded row, seconds": [fmt(_rows_by(d, T, "multiple_shooting_graded")[0]["seconds"], ".2g")
+                                for T in cols],
+        "Radau-3 ladder: intervals": ["/".join(map(str, orders[T]["intervals"])) for T in cols],
+        "observed orders": [", ".join(fmt(x, ".3g") for x in orders[T]["observed_orders"])
+                            for T in cols],
+        "HPIPM re-solve of one mesh: difference": [
+            fmt((orders[T].get("cross_check") or {}).get("relative_difference"), ".1e")
+            for T in cols]}
+    rows = [(k, *v) for k, v in line.items()]
+    return _table((f"{name}, T_f", *[fmt(T, "g") for T in cols]), rows) + "\n\n" \
+        + _run_stamp(name)
+
+
+def run_summary(_arg=None):
+    """Each bundled run: exit code, wall seconds, sections' seconds, rows and certified rungs."""
+    rows = []
+    for folder in sorted((DATA / "runs").iterdir()):
+        d = run(folder.name)
+        m, s = d["meta"], d["seconds"]
+        fh = d.get("finite_horizon") or []
+        solved = sum(r["status"] == "solved" for r in fh)
+        chi = d.get("chi") or {}
+        cert = [k for k, v in (chi.get("certified") or {}).items() if v]
+        rows.append((folder.name, m["exit_code"], fmt(m["wall_seconds"], ".3g"),
+                     " / ".join(fmt(s.get(k), ".2g") for k in ("core", "observer", "chi",
+                                                                "finite_horizon")),
+                     f"{solved} of {len(fh)}", len(cert)))
+    return _table(("scenario", "exit", "wall s", "core / observer / chi / finite horizon s",
+                   "finite-horizon rows solved", "certified χ rungs"), rows)
+
+
+def grids_ladder_summary(_arg=None):
+    """The tightest certified effective gain of each design on the 7 x 7 grids."""
+    rows = []
+    for n in ("stripes_7x7", "checkerboard_7x7"):
+        chi = run(n)["chi"]
+        eff, cert = chi["effective_gain"], chi["certified"]
+        best = min((eff[k], k) for k in eff if cert[k] and eff[k] is not None)
+        thr_gain = eff["exact_threshold"]
+        rows.append((n, fmt(chi["exact_threshold"], ".5g"), fmt(thr_gain, ".4g"),
+                     f"{best[1]}: {fmt(best[0], '.4g')}", fmt(best[0] / thr_gain, ".3g"),
+                     ", ".join(k for k in cert if cert[k] is False) or "none"))
+    return _table(("scenario", "exact threshold (paper T)", "its effective gain",
+                   "tightest certified rung", "ratio", "rungs not certified"), rows)
+
+
+def r_sweep(_arg=None):
+    """The bundled r_sweep study: the centralized limit against r and a."""
+    import csv
+    path = DATA / "studies" / "r_sweep" / "study.csv"
+    try:
+        rows = list(csv.DictReader(path.open()))
+    except FileNotFoundError:
+        raise DataError(f"no committed study {path.relative_to(ROOT)}") from None
+    rows.sort(key=lambda r: (float(r["system.a"]), float(r["system.r"])))
+    return _table(("a", "control weight r", "status", "p (Theorem 1)", "‖P⁻‖"),
+                  [(fmt(float(r["system.a"]), "g"), fmt(float(r["system.r"]), ".4g"), r["status"],
+                    fmt(float(r["centralized.p_predicted"]), ".7g")
+                    if r["centralized.p_predicted"] else "n/a",
+                    fmt(float(r["riccati.norm_P"]), ".4g") if r["riccati.norm_P"] else "n/a")
+                   for r in rows])
+
+
+# --- renderers of the benchmarks ------------------------------------------------------------
+
+def lmi_solvers(_arg=None):
+    doc = bench("lmi_solvers")
     out = [_stamp(doc["meta"]), "",
-           "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default | chi | certified |",
-           "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        chi = "n/a" if r["chi"] is None else f"{r['chi']:.10g}"
-        out.append(f"| {r['scenario']} | {r['size']} | {r['rung']} | {r['solver']} | "
-                   f"{r['seconds']:.3g} | {r['ratio_to_default']:.3g} | {chi} | "
-                   f"{'yes' if r['certified'] else 'no'} ({r['status']}) |")
-    return "\n".join(out)
-
-
-def run_times(doc):
-    rows = doc["rows"]
-    secs = sorted({k for r in rows for k in r["seconds"]},
-                  key=["core", "observer", "chi", "finite_horizon"].index)
-    out = [_stamp(doc["meta"]), "", "| scenario | mode | " + " | ".join(secs)
-           + " | wall | wall / serial |", "|---|---|" + "---|" * (len(secs) + 2)]
-    serial = {r["scenario"]: r["total"] for r in rows if r.get("mode", "serial") == "serial"}
-    for r in rows:
-        ratio = r["total"] / serial[r["scenario"]] if r["scenario"] in serial else None
-        out.append(f"| {r['scenario']} | {r.get('mode', 'serial')} | "
-                   + " | ".join(f"{r['seconds'].get(k, 0):.1f}" for k in secs)
-                   + f" | {r['total']:.1f} | "
-                   + ("–" if ratio is None else f"{ratio:.2f}") + " |")
-    out += ["", "In the `dask` rows the finite-horizon seconds are the worker's, spent while the "
-                "observer and chi sections ran; the chi seconds include the per-leader co-design "
-                "the worker ran after it."]
-    return "\n".join(out)
-
-
-def study_scaling(doc):
-    out = [_stamp(doc["meta"]), "", "| workers | wall seconds | sum of the points' seconds | "
-           "parallel efficiency |", "|---|---|---|---|"]
+           "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default | chi "
+           "| certified |", "|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
-        out.append(f"| {r['workers']} | {r['wall']:.1f} | {r['sum_of_points']:.1f} | "
-                   f"{r['efficiency']:.2f} |")
+        out.append(f"| {r['scenario']} | {r['size']} | {r['rung']} | {r['solver']} | "
+                   f"{fmt(r['seconds'], '.3g')} | {fmt(r['ratio_to_default'], '.3g')} | "
+                   f"{fmt(r['chi'], '.10g')} | {fmt(r['certified'])} ({r['status']}) |")
+    return "\n".join(out)
+
+
+def run_times(_arg=None):
+    doc = bench("run_times")
+    rows = doc["rows"]
+    secs = [k for k in ("core", "observer", "chi", "finite_horizon")
+            if any(k in r["seconds"] for r in rows)]
+    serial = {r["scenario"]: r["total"] for r in rows if r.get("mode", "serial") == "serial"}
+    table = [(r["scenario"], r.get("mode", "serial"),
+              *[fmt(r["seconds"].get(k, 0.0), ".1f") for k in secs], fmt(r["total"], ".1f"),
+              fmt(r["total"] / serial[r["scenario"]], ".2f") if r["scenario"] in serial else "–")
+             for r in rows]
+    return "\n".join([_stamp(doc["meta"]), "", _table(("scenario", "mode", *secs, "wall",
+                                                        "wall / serial"), table), "",
+                      "In the `dask` rows the finite-horizon seconds are the worker's, spent "
+                      "while the observer and chi sections ran; the chi seconds include the "
+                      "per-leader co-design the worker ran after it."])
+
+
+def study_scaling(_arg=None):
+    doc = bench("study_scaling")
+    rows = [(r["workers"], fmt(r["wall"], ".1f"), fmt(r["warm_up"], ".1f"),
+             fmt(r["sum_of_points"], ".1f"), fmt(r["efficiency"], ".2f"),
+             fmt(r["efficiency_after_warm_up"], ".2f")) for r in doc["rows"]]
+    out = [_stamp(doc["meta"]), "", _table(("workers", "wall seconds", "worker warm-up s",
+                                            "sum of the points' seconds",
+                                            "parallel efficiency", "after the warm-up"), rows)]
     if len(doc["rows"]) > 1:
         a, b = doc["rows"][0], doc["rows"][-1]
         out += ["", f"Speed-up from {a['workers']} to {b['workers']} workers: "
-                    f"{a['wall'] / b['wall']:.2f} (the walls include the cluster's start)."]
+                    f"{fmt(a['wall'] / b['wall'], '.2f')} (the walls include the cluster's start)."]
     return "\n".join(out)
 
 
-RENDER = {"lmi_solvers": lmi_solvers, "run_times": run_times, "study_scaling": study_scaling}
+def riccati_scaling(layout):
+    doc = bench(f"riccati_scaling_{layout}")
+    rows = [(f"{r['N']} ({r['grid']})", fmt(r["ratio"], ".3g"), fmt(r["seconds"], ".3g"),
+             fmt(r["relative_residual"], ".1e"), r["method"],
+             "fails" if r["scipy_failed"] else fmt(r["relative_residual_scipy"], ".1e"),
+             fmt(r["norm_P"], ".1e")) for r in doc["rows"]]
+    return _stamp(doc["meta"]) + "\n\n" + _table(
+        ("N (grid)", "P⁻ time / scipy time", "P⁻ seconds", "rel. residual P⁻", "method",
+         "rel. residual scipy", "‖P⁻‖"), rows)
 
 
-def main():
+RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, grids_distributed,
+                                  r_sweep,
+                                  grid_finite_horizon, run_summary, grids_ladder_summary,
+                                  lmi_solvers, run_times, study_scaling, riccati_scaling)}
+
+
+def render_text(text, where=""):
+    """``text`` with every generated block and value rendered from the data."""
+    def block(m):
+        name, arg = m.group("name"), m.group("arg")
+        if name not in RENDER:
+            raise DataError(f"{where}: unknown generated block {name!r}")
+        head = f"<!-- generated: {name}{' ' + arg if arg else ''} -->\n"
+        return head + RENDER[name](arg).rstrip("\n") + "\n" + f"<!-- end: {name} -->"
+
+    def value(m):
+        v = lookup(run(m.group("run")), m.group("path"))
+        return (f"<!-- v {m.group('run')} {m.group('path')} {m.group('fmt')} -->"
+                f"{fmt(v, m.group('fmt'))}<!-- /v -->")
+    return _VALUE.sub(value, _BLOCK.sub(block, text))
+
+
+def differing(paths=DOCS):
+    """(path, rendered text) of every doc whose text differs from what its data give."""
+    out = []
+    for p in paths:
+        text = p.read_text()
+        new = render_text(text, p.name)
+        if new != text:
+            out.append((p, new))
+    return out
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("files", nargs="+")
-    ap.add_argument("--docs", default="docs/benchmarks.md")
-    args = ap.parse_args()
-    text = Path(args.docs).read_text()
-    for f in args.files:
-        name = Path(f).stem
-        table = RENDER[name](json.loads(Path(f).read_text()))
-        block = f"<!-- generated: {name} -->\n{table}\n<!-- end: {name} -->"
-        pat = re.compile(rf"<!-- generated: {name} -->.*?<!-- end: {name} -->", re.S)
-        text = pat.sub(lambda _m: block, text) if pat.search(text) else text + "\n" + block + "\n"
-    Path(args.docs).write_text(text)
+    ap.add_argument("--check", action="store_true", help="exit 1 when a doc differs, write nothing")
+    args = ap.parse_args(argv)
+    try:
+        diffs = differing()
+    except DataError as exc:
+        print(f"render_docs: {exc.args[0]}", file=sys.stderr)
+        return 2
+    if args.check:
+        for p, _ in diffs:
+            print(f"{p.relative_to(ROOT)} differs from what its data give; "
+                  "run python -m benchmarks.render_docs", file=sys.stderr)
+        return 1 if diffs else 0
+    for p, new in diffs:
+        p.write_text(new)
+        print(f"rewrote {p.relative_to(ROOT)}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,6 +9,7 @@ BLAS pinned to one thread per worker.
 
 import argparse
 import csv
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -38,10 +39,14 @@ def main():
             run_study(study, out, workers=w, quiet=True)
             wall = time.perf_counter() - t0
             secs = sum(float(r["seconds"]) for r in csv.DictReader((out / "study.csv").open()))
+            warm = max(json.loads((out / "study.json").read_text())
+                       ["worker_warm_up_seconds"].values())
             eff = secs / (w * wall)
-            rows.append({"workers": w, "wall": wall, "sum_of_points": secs, "efficiency": eff})
-            print(f"{w} worker(s): wall {wall:.1f} s, points {secs:.1f} s, "
-                  f"efficiency {eff:.2f} (includes the cluster's start)", flush=True)
+            rows.append({"workers": w, "wall": wall, "sum_of_points": secs, "efficiency": eff,
+                         "warm_up": warm, "efficiency_after_warm_up": secs / (w * (wall - warm))})
+            print(f"{w} worker(s): wall {wall:.1f} s, points {secs:.1f} s, warm-up {warm:.1f} s, "
+                  f"efficiency {eff:.2f} (with the cluster's start and the warm-up), "
+                  f"{rows[-1]['efficiency_after_warm_up']:.2f} after the warm-up", flush=True)
     if len(rows) > 1:
         print(f"speed-up {rows[0]['wall'] / rows[-1]['wall']:.2f} from {rows[0]['workers']} to "
               f"{rows[-1]['workers']} workers")

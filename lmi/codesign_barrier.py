@@ -177,6 +177,7 @@ class BarrierProblem:
         self.p = p = self.iu[0].size
         self.flat = svec_indices(N, self.iu)
         self.kron_index = sym_kron_index(N, self.iu) if per_leader else None
+        self.pairs = np.triu_indices(m)                  # the leader pairs j <= k
         self.flat_m = svec_indices(N, self.iu, layout="pr,qs") if not per_leader else None
         self.j1, self.j2, self.wdiag = svec_pairs(N, self.iu)
         self.e_trace = self.svec_sum(np.eye(N))          # derivative of tr(T) along svec
@@ -322,11 +323,14 @@ class BarrierProblem:
         # two Kronecker products suffice; all pairs at once, then the svec entries gathered
         PkjT = Pb.transpose(1, 0, 3, 2)
         if self.per_leader:
-            Hs = 2.0 * (sym_kron_svec(PkjT.reshape(m * m, N, N), Pb.reshape(m * m, N, N),
-                                       self.kron_index)
-                        + sym_kron_svec(Rb.reshape(m * m, N, N), Qb.reshape(m * m, N, N),
-                                         self.kron_index))
-            Hs = Hs.reshape(m, m, p, p)
+            # H is symmetric, so block (k, j) is block (j, k) transposed: the pairs j <= k only
+            jj, kk = self.pairs
+            Hu = 2.0 * (sym_kron_svec(PkjT[jj, kk], Pb[jj, kk], self.kron_index)
+                        + sym_kron_svec(Rb[jj, kk], Qb[jj, kk], self.kron_index))
+            Hu = Hu.reshape(-1, p, p)
+            Hs = np.empty((m, m, p, p))
+            Hs[jj, kk] = Hu
+            Hs[kk, jj] = Hu.transpose(0, 2, 1)
             H[1:1 + m * p, 1:1 + m * p] += Hs.transpose(0, 2, 1, 3).reshape(m * p, m * p)
         else:
             # sum_jk U_jk[p, r] V_jk[q, s] = (U~^T V~)[(p, r), (q, s)], U~ = [vec U_jk]_jk

@@ -47,18 +47,48 @@ class BarrierObjective(Protocol):
 
 
 def newton_step(H, g):
-    """-H^{-1} g by Cholesky; where rounding makes H numerically indefinite near the end of
-    the path, the least-squares (minimum-norm) solution with singular values below
-    eps * dim * max cut off, as numpy's lstsq does, from the symmetric eigendecomposition
-    (H is symmetric, so its singular values are |eigenvalues|: the same solution at a
-    third of the cost of an SVD)."""
+    """-H^{-1} g by Cholesky of the Jacobi-scaled H, D^-1/2 H D^-1/2 with D = diag(H).
+
+    The scaling changes the direction by nothing in exact arithmetic, and it takes out the
+    disparity of the variables' scales (chi against the entries of T), which late on the
+    path makes the unscaled H numerically indefinite. Where the scaled H is still
+    indefinite, the least-squares (minimum-norm) solution in the scaled variables with
+    singular values below eps * dim * max cut off, as numpy's lstsq does, from the symmetric
+    eigendecomposition (H is symmetric, so its singular values are |eigenvalues|).
+    """
+    d = np.sqrt(np.abs(np.diag(H)))
+    d[d == 0] = 1.0
+    Hs = H / d[:, None] / d[None, :]
+    gs = g / d
     try:
-        return -sla.cho_solve(sla.cho_factor(H), g)
+        return -sla.cho_solve(sla.cho_factor(Hs), gs) / d
     except np.linalg.LinAlgError:
         pass
-    w, V = np.linalg.eigh(H)
-    keep = np.abs(w) > np.finfo(float).eps * H.shape[0] * np.abs(w).max()
-    return -(V[:, keep] @ ((V[:, keep].T @ g) / w[keep]))
+    return -_truncated_ldl_solve(Hs, gs) / d
+
+
+def _truncated_ldl_solve(H, g):
+    """H^+ g approximately, from H = L D L^T (Bunch-Kaufman, scipy.linalg.ldl) with the pivots
+    of D below eps dim max|D| treated as zero."""
+    L, D, perm = sla.ldl(H, lower=True)
+    n = H.shape[0]
+    y = sla.solve_triangular(L[perm], g[perm], lower=True, unit_diagonal=True)
+    z = np.zeros(n)
+    i = 0
+    tol = np.finfo(float).eps * n * np.abs(D).max()
+    while i < n:
+        if i + 1 < n and D[i + 1, i] != 0.0:          # a 2 x 2 pivot
+            B = D[i:i + 2, i:i + 2]
+            w, V = np.linalg.eigh(B)
+            keep = np.abs(w) > tol
+            z[i:i + 2] = V[:, keep] @ ((V[:, keep].T @ y[i:i + 2]) / w[keep])
+            i += 2
+        else:
+            z[i] = y[i] / D[i, i] if abs(D[i, i]) > tol else 0.0
+            i += 1
+    x = np.empty(n)
+    x[perm] = sla.solve_triangular(L[perm].T, z, lower=False, unit_diagonal=True)
+    return x
 
 
 def cholesky_ok(X):

@@ -3,7 +3,7 @@
 import logging
 import os
 
-__all__ = ["dask_client", "close_client"]
+__all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker"]
 
 #: BLAS and OpenMP pinned to one thread in every local worker: the workers are the
 #: parallelism, and a shared machine's cores are not oversubscribed.
@@ -29,3 +29,24 @@ def close_client(client, cluster):
     client.close()
     if cluster is not None:
         cluster.close()
+
+
+def warm_up_worker():
+    """Import the workbench and run one small scenario's core section on this process: the
+    one-time costs (imports, BLAS and plugin start-up, first-call caches) that would otherwise
+    land in the first task's seconds. Returns its seconds."""
+    import time
+    t0 = time.perf_counter()
+    from threadpoolctl import threadpool_limits
+
+    from .loader import load_scenario
+    from .runner import run_scenario
+    with threadpool_limits(limits=1):
+        run_scenario(load_scenario("path_5"), sections=("core",))
+    return time.perf_counter() - t0
+
+
+def warm_up(client):
+    """Run :func:`warm_up_worker` once on every worker of ``client``; returns {worker address:
+    seconds}, reported once by the caller so that a task's seconds are its compute alone."""
+    return client.run(warm_up_worker)

@@ -49,12 +49,13 @@ def run_value(sc, leaders, objective):
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
                    exhaustive_limit=2000, quiet=False):
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
-    from .cluster import dask_client
+    from .cluster import dask_client, warm_up
     if objective not in OBJECTIVES:
         raise ValueError(objective)
     client, cluster = dask_client(scheduler, workers)
     calls = [0]
     try:
+        warm = warm_up(client)
         problem = client.scatter(sc.problem, broadcast=True)
 
         def evaluate(sets):
@@ -82,7 +83,7 @@ def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
         best.append(e)
     own = sorted(sc.problem.leaders)
     result = {"scenario": sc.name, "objective": objective, "required": [i + 1 for i in req],
-              "best": best,
+              "best": best, "worker_warm_up_seconds": warm,
               "scenario_leaders": {"leaders": [i + 1 for i in own],
                                    "value": _evaluate_one(sc.problem, tuple(own), objective)}}
     out.mkdir(parents=True, exist_ok=True)

@@ -108,6 +108,7 @@ class CentralizedRecord:
     cost_simulated_expm: float = None
     p_simulated_expm: float = None
     cross_check: dict = None
+    seconds_cross_check: float = None
 
 
 @dataclass(frozen=True)

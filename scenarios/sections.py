@@ -62,6 +62,10 @@ def _riccati_record(pr, ric, holds_a2):
         scipy_care=scipy_care)
 
 
+def _relative(a, b):
+    return float(abs(a - b) / max(abs(a), abs(b), np.finfo(float).tiny))
+
+
 def _centralized_record(sc, ric, cl, progress):
     pr = sc.problem
     progress("simulating the centralized closed loop")
@@ -71,9 +75,12 @@ def _centralized_record(sc, ric, cl, progress):
     # solution's eigenvectors and of a fixed, small cost
     t0 = time.perf_counter()
     end = centralized_endpoint(pr, ric.P, sc.xbar0, T)
-    check = {"method": end.method, "status": end.status, "matrix_products": end.products,
-             "seconds": time.perf_counter() - t0}
+    check_seconds = time.perf_counter() - t0
     p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
+    p_end = pattern_amplitude(end.x[:pr.n], pr.alpha)
+    check = {"method": end.method, "status": end.status, "matrix_products": end.products,
+             "cost_relative_difference": _relative(end.cost, float(tr.cost[-1])),
+             "p_relative_difference": _relative(p_end, p_sim)}
     rec = CentralizedRecord(
         "ok", None,
         cost_analytic=0.5 * float(sc.xbar0 @ ric.P @ sc.xbar0),
@@ -81,8 +88,8 @@ def _centralized_record(sc, ric, cl, progress):
         cost_simulated_expm=end.cost,
         p_predicted=cl.p_predicted,
         p_simulated=p_sim,
-        p_simulated_expm=pattern_amplitude(end.x[:pr.n], pr.alpha),
-        cross_check=check,
+        p_simulated_expm=p_end,
+        cross_check=check, seconds_cross_check=check_seconds,
         pattern_residual_final=float(np.linalg.norm(tr.x[-1, :pr.n] - p_sim * pr.alpha)
                                      / np.linalg.norm(tr.x[-1, :pr.n])),
         slowest_rate=cl.slowest_rate, t_final=T,

@@ -26,7 +26,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .cluster import dask_client
+from .cluster import dask_client, warm_up
 from .loader import ScenarioError, parse_scenario, resolve_scenario
 from .records import SECTIONS, STUDY_FIELDS, run_to_dict
 from .results import to_jsonable, write_json_atomic, write_text_atomic
@@ -279,6 +279,12 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False):
         from dask.distributed import as_completed
         client, cluster = dask_client(scheduler, workers)
         try:
+            warm = warm_up(client)
+            write_json_atomic(out / "study.json", {**_manifest(study),
+                                                   "worker_warm_up_seconds": warm})
+            if not quiet:
+                print(f"{len(warm)} worker(s) warmed up in {max(warm.values()):.1f} s (not "
+                      "counted in the points' seconds)", file=sys.stderr)
             futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
                                      key=f"{study.name}-{study.fingerprint}-{p.name}",
                                      pure=False): p for p in todo}

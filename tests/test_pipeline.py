@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lmi.codesign_barrier import BarrierError, BarrierProblem
-from lmi.newton import centre
+from lmi.newton import centre, newton_step
 from lmi.ladder import RUNG_KEYS, ChiLadder, LadderSettings, chi_ladder
 from ocp import (InputError, NotObservableError, NumericalFailure, PatternbenchError,
                  minimal_psd_riccati)
@@ -184,3 +184,20 @@ def test_casadi_setup_limit_marks_rows_not_run_and_the_rest_agree():
     assert by[(4.0, "hpipm")].status.startswith("not run: set-up work")   # 40 intervals: over
     assert by[(4.0, "hpipm")].cost is None and by[(4.0, "riccati")].status == "solved"
     assert by[(1.0, "hpipm")].cost == pytest.approx(by[(1.0, "riccati")].cost, rel=1e-9)
+
+
+def test_newton_step_on_a_numerically_singular_hessian():
+    """Where H (PSD) is singular to working precision the step still solves H dx = -g for a
+    gradient in H's range, and it is a descent direction (-g^T dx > 0)."""
+    rng = np.random.default_rng(11)
+    V, _ = np.linalg.qr(rng.normal(size=(40, 40)))
+    w = np.r_[np.logspace(0, 8, 30), np.zeros(10)]
+    H = (V * w) @ V.T
+    H = (H + H.T) / 2
+    g = H @ rng.normal(size=40)
+    dx = newton_step(H, g)
+    assert np.linalg.norm(H @ dx + g) <= 1e-8 * np.linalg.norm(g)
+    assert -g @ dx > 0
+    # a definite H: the exact Newton step
+    Hd = (V * np.logspace(0, 3, 40)) @ V.T
+    np.testing.assert_allclose(newton_step(Hd, g), -np.linalg.solve(Hd, g), rtol=1e-10)
