@@ -435,7 +435,45 @@ class _Stabilizes:
         return spectral_abscissa(self.A - self.B @ np.linalg.solve(self.R, self.B.T @ P)) < 0
 
 
+#: Largest condition number of R for which the start comes from the Hamiltonian's Schur form
+#: (which forms B R^{-1} B^T) rather than from scipy's QZ of the extended pencil.
+HAMILTONIAN_R_COND = 1e4
+
+
+def _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes):
+    """P0 = U21 U11^{-1} from the ordered real Schur form of H = [[A, -G], [-Q, -A^T]],
+    G = B R^{-1} B^T, its n stable eigenvalues first.
+
+    One real Schur decomposition of order 2n: several times cheaper than scipy's QZ of the
+    (2n + m) extended pencil, which it replaces where R is well conditioned (forming G is
+    then harmless); Newton-Kleinman refines either start. None (with a note) when H does not
+    have exactly n eigenvalues in the open left half-plane or U11 is singular.
+    """
+    n = A.shape[0]
+    if np.linalg.cond(R) > HAMILTONIAN_R_COND:
+        return None
+    G = B @ np.linalg.solve(R, B.T)
+    H = np.block([[A, -(G + G.T) / 2], [-Q, -A.T]])
+    try:
+        _, Z, sdim = sla.schur(H, output="real", sort="lhp")
+        if sdim != n:
+            notes.append(f"Hamiltonian has {sdim} stable eigenvalues, not {n}")
+            return None
+        P0 = np.linalg.solve(Z[:n, :n].T, Z[n:, :n].T).T
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        notes.append(f"Hamiltonian Schur start failed: {exc}")
+        return None
+    P0 = (P0 + P0.T) / 2
+    if stabilizes(P0):
+        return "hamiltonian-schur", P0
+    notes.append("the Hamiltonian's stable invariant subspace gave a non-stabilizing P")
+    return None
+
+
 def _schur_start(A, B, Q, R, stabilizes, notes):
+    start = _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes)
+    if start is not None:
+        return start
     try:
         P0 = sla.solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:

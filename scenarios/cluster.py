@@ -13,14 +13,21 @@ _PINNED = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def dask_client(scheduler=None, workers=None):
     """(client, cluster): connected to ``scheduler``, else on a new LocalCluster of ``workers``
     process workers (one thread each, BLAS pinned); cluster is None for a given scheduler."""
+    import dask
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="20s"), None
     env = {k: "1" for k in _PINNED}
     env["MPLBACKEND"] = "Agg"
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR, env=env)
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536 (to return memory to the
+    # system); an explicit threshold also switches off glibc's adaptive mmap threshold, so
+    # every temporary array above 128 kB is mapped and unmapped again, and the workbench's
+    # numerical loops, which allocate such temporaries at every step, page-fault at every
+    # step: about twice their time in a process without it. Unset, glibc's defaults apply.
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR, env=env)
     return Client(cluster), cluster
 
 
