@@ -25,6 +25,9 @@ NEAR_PATH_DECREMENT = 0.25
 #: Armijo fraction of the predicted decrease, and the smallest step tried.
 ARMIJO = 0.25
 SMALLEST_STEP = 1e-12
+#: Most Newton steps of one centring: from a centred point the next is a few steps away
+#: (mu = 50), so a centring that needs more is crawling at working precision.
+MAX_CENTRING_STEPS = 60
 
 
 class BarrierObjective(Protocol):
@@ -47,48 +50,21 @@ class BarrierObjective(Protocol):
 
 
 def newton_step(H, g):
-    """-H^{-1} g by Cholesky of the Jacobi-scaled H, D^-1/2 H D^-1/2 with D = diag(H).
-
-    The scaling changes the direction by nothing in exact arithmetic, and it takes out the
-    disparity of the variables' scales (chi against the entries of T), which late on the
-    path makes the unscaled H numerically indefinite. Where the scaled H is still
-    indefinite, the least-squares (minimum-norm) solution in the scaled variables with
-    singular values below eps * dim * max cut off, as numpy's lstsq does, from the symmetric
-    eigendecomposition (H is symmetric, so its singular values are |eigenvalues|).
+    """-H^{-1} g by Cholesky; where rounding makes H numerically indefinite near the end of
+    the path, the least-squares (minimum-norm) solution with singular values below
+    eps * dim * max cut off, as numpy's lstsq does, from the symmetric eigendecomposition
+    (H is symmetric, so its singular values are |eigenvalues|: the same solution at a
+    third of the cost of an SVD). The caller judges the step by its decrement -g^T dx,
+    which is not positive where H's rounding has negative curvature along g
+    (:func:`centre` then stops: no descent direction at working precision).
     """
-    d = np.sqrt(np.abs(np.diag(H)))
-    d[d == 0] = 1.0
-    Hs = H / d[:, None] / d[None, :]
-    gs = g / d
     try:
-        return -sla.cho_solve(sla.cho_factor(Hs), gs) / d
+        return -sla.cho_solve(sla.cho_factor(H), g)
     except np.linalg.LinAlgError:
         pass
-    return -_truncated_ldl_solve(Hs, gs) / d
-
-
-def _truncated_ldl_solve(H, g):
-    """H^+ g approximately, from H = L D L^T (Bunch-Kaufman, scipy.linalg.ldl) with the pivots
-    of D below eps dim max|D| treated as zero."""
-    L, D, perm = sla.ldl(H, lower=True)
-    n = H.shape[0]
-    y = sla.solve_triangular(L[perm], g[perm], lower=True, unit_diagonal=True)
-    z = np.zeros(n)
-    i = 0
-    tol = np.finfo(float).eps * n * np.abs(D).max()
-    while i < n:
-        if i + 1 < n and D[i + 1, i] != 0.0:          # a 2 x 2 pivot
-            B = D[i:i + 2, i:i + 2]
-            w, V = np.linalg.eigh(B)
-            keep = np.abs(w) > tol
-            z[i:i + 2] = V[:, keep] @ ((V[:, keep].T @ y[i:i + 2]) / w[keep])
-            i += 2
-        else:
-            z[i] = y[i] / D[i, i] if abs(D[i, i]) > tol else 0.0
-            i += 1
-    x = np.empty(n)
-    x[perm] = sla.solve_triangular(L[perm].T, z, lower=False, unit_diagonal=True)
-    return x
+    w, V = np.linalg.eigh(H)
+    keep = np.abs(w) > np.finfo(float).eps * H.shape[0] * np.abs(w).max()
+    return -(V[:, keep] @ ((V[:, keep].T @ g) / w[keep]))
 
 
 def cholesky_ok(X):
@@ -132,6 +108,7 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
     begun that would end past ``deadline`` (a ``time.perf_counter`` value; a step's cost is
     estimated by the last one's, the first by ``last_step_seconds``)."""
     dec, steps, last = np.inf, 0, last_step_seconds
+    max_steps = min(max_steps, MAX_CENTRING_STEPS)
     while steps < max_steps:
         t_step = time.perf_counter()
         if deadline is not None and t_step + last > deadline:
@@ -140,6 +117,8 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
         dx = newton_step(H, g)
         dec = float(-g @ dx)
         steps += 1
+        if dec <= 0:      # no descent direction at working precision
+            return Centring(x, dec, steps, True, False, last)
         if dec / 2 <= DECREMENT_TOL:
             break
         f0, step, d = problem.phi(x, t), 1.0, problem.direction(dx)
@@ -150,10 +129,11 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
                 break
             step *= 0.5
         if step <= SMALLEST_STEP or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
-            return Centring(x, dec, steps, True, False, last)    # no progress at working precision
+            # no progress at working precision: stalled unless already near the path
+            return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
         x = x_new
         last = time.perf_counter() - t_step
-    return Centring(x, dec, steps, False, False, last)
+    return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
 
 
 def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600, deadline=None,
@@ -163,14 +143,17 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
     ``nu`` is the barrier parameter (the gap bound is nu / t near the central path). Returns
     (x, status, info) with status "converged" (the last centring ended near the path, so
     c(x) is within nu / t of the optimum), "stalled" (the gap bound was reached with a
-    Newton decrement above :data:`NEAR_PATH_DECREMENT`: x is feasible, its optimality is
-    not proven), "max_newton" or "time budget" (a strictly feasible iterate, not an
-    optimum). ``info`` holds the counts, the last decrement, the gap bound and the path's
-    trace [(t, c(x), Newton steps so far, decrement)].
+    Newton decrement above :data:`NEAR_PATH_DECREMENT`, or a centring stopped without a
+    descent direction at working precision: x is feasible, its optimality is not proven
+    to ``tol``), "max_newton" or "time budget" (a strictly feasible iterate, not an
+    optimum). ``info`` holds the counts, the last decrement, the path's trace
+    [(t, c(x), Newton steps so far, decrement)] and ``gap_bound``: nu / t at the last
+    centring that ended near the path, c(x) there minus it being a lower bound on the
+    optimum (None if no centring did).
     """
     c_start = problem.objective(x)
     newton = outer = stalls = 0
-    status, dec, trace, last = "max_newton", np.inf, [], first_step_seconds
+    status, dec, trace, last, gap = "max_newton", np.inf, [], first_step_seconds, None
     while newton < max_newton:
         if deadline is not None and time.perf_counter() > deadline:
             status = "time budget"
@@ -182,12 +165,16 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
         if c.cut:
             status = "time budget"
             break
+        near = 0 <= dec <= NEAR_PATH_DECREMENT
+        if near:
+            gap = nu / t
         # relative gap; absolute against the start when the optimum is ~0 (Hurwitz at chi = 0)
-        if nu / t <= tol * max(problem.objective(x), 1e-6 * c_start):
-            status = "converged" if dec <= NEAR_PATH_DECREMENT else "stalled"
+        target = tol * max(problem.objective(x), 1e-6 * c_start)
+        if nu / t <= target:
+            status = "converged" if near else "stalled"
             break
         t *= mu
     info = {"stalled_centrings": stalls, "final_newton_decrement": float(dec),
-            "newton_steps": newton, "outer_iterations": outer, "gap_bound": nu / t,
+            "newton_steps": newton, "outer_iterations": outer, "gap_bound": gap,
             "trace": trace}
     return x, status, info
