@@ -191,6 +191,27 @@ def cmd_check(args):
 PARALLEL_MIN_SIZE = 100
 
 
+def _security(args):
+    """The TLS credentials of ``--tls-*`` (None: Dask's own configuration), checked before
+    anything runs; they need ``--scheduler``."""
+    from .cluster import tls_security
+    sec = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
+    if sec is not None and not args.scheduler:
+        raise ScenarioError("--tls-ca-file", "--scheduler", "TLS options are for a running "
+                            "scheduler: give its tls://HOST:PORT address")
+    return sec
+
+
+def _add_cluster_options(p, what):
+    p.add_argument("--scheduler", help=f"address of a running Dask scheduler (tls://HOST:PORT, "
+                   f"or tcp:// on a private network) {what}")
+    p.add_argument("--tls-ca-file", help="CA certificate that signed the scheduler's (as "
+                   "`dask scheduler --tls-ca-file`)")
+    p.add_argument("--tls-cert", help="this client's certificate, signed by a CA the scheduler "
+                   "trusts")
+    p.add_argument("--tls-key", help="this client's private key")
+
+
 def cmd_run(args):
     from .runner import SECTIONS, run_scenario
     sc = load_scenario(args.scenario)
@@ -203,17 +224,19 @@ def cmd_run(args):
         raise ScenarioError(args.scenario, "--sections",
                             f"unknown section {sorted(unknown)[0]!r}; expected {', '.join(SECTIONS)}")
     client = cluster = None
+    security = _security(args)
     both = "finite_horizon" in sections and bool({"observer", "chi"} & set(sections))
     big = sc.problem.m * sc.problem.N >= PARALLEL_MIN_SIZE
     if both and not args.serial and (args.scheduler or ((os.cpu_count() or 1) >= 2 and big)):
         from .cluster import dask_client
-        try:
-            client, cluster = dask_client(args.scheduler, 1)
-        except (OSError, RuntimeError, TimeoutError) as exc:
-            if args.scheduler:   # the user asked for that cluster: say so, write nothing
-                raise ScenarioError(args.scenario, "--scheduler",
-                                    f"cannot reach {args.scheduler}: {exc}") from None
-            _progress(args.quiet)(f"no local Dask worker ({exc}); running every section here")
+        if args.scheduler:   # the user asked for that cluster: a failure is theirs to fix
+            client, cluster = dask_client(args.scheduler, 1, security)
+        else:
+            try:
+                client, cluster = dask_client(None, 1)
+            except (OSError, RuntimeError, TimeoutError) as exc:
+                _progress(args.quiet)(f"no local Dask worker ({exc}); running every section "
+                                      "here")
     try:
         run = run_scenario(sc, sections=sections, progress=_progress(args.quiet), client=client)
     finally:
@@ -297,7 +320,8 @@ def cmd_study(args):
         raise ScenarioError(out, "--out", "exists and is not a directory")
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(args.study, "--workers", f"expected a positive integer, got {args.workers}")
-    rows, skipped, interrupted = run_study(study, out, args.scheduler, args.workers, args.quiet)
+    rows, skipped, interrupted = run_study(study, out, args.scheduler, args.workers, args.quiet,
+                                           _security(args))
     from .report import render_study_html
     write_text_atomic(out / "report.html", render_study_html(study, rows))
     failed = sum(1 for r in rows if r["status"] == "failed")
@@ -324,7 +348,7 @@ def cmd_leaders(args):
     if out.exists() and not out.is_dir():
         raise ScenarioError(out, "--out", "exists and is not a directory")
     res = select_leaders(sc, args.extra, args.objective, out, args.scheduler, args.workers,
-                         args.exhaustive_limit, args.quiet)
+                         args.exhaustive_limit, args.quiet, _security(args))
     from .report import render_leaders_html
     write_text_atomic(out / "report.html", render_leaders_html(sc, res))
     print(f"leaders for {sc.name}, objective {res['objective']}; required {res['required']}")
@@ -359,8 +383,7 @@ def build_parser():
                    help="run every section in this process (default with two or more cores and "
                         "m(n+m) >= 100: the finite-horizon section runs on a local Dask worker "
                         "meanwhile)")
-    r.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
-                                       "for the finite-horizon section")
+    _add_cluster_options(r, "for the finite-horizon section")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")
     f.add_argument("scenario", help="path to a TOML file or a bundled scenario name")
@@ -373,8 +396,7 @@ def build_parser():
     s = sub.add_parser("study", help="a parameter sweep of a base scenario, on Dask")
     s.add_argument("study", help="path to a study TOML file")
     s.add_argument("--out", required=True, help="output folder (resumed if it holds this study)")
-    s.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT); "
-                   "default: a local cluster")
+    _add_cluster_options(s, "(default: a local cluster)")
     s.add_argument("--workers", type=int, help="local workers (default: the cores)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_study)
@@ -383,7 +405,7 @@ def build_parser():
     ld.add_argument("--extra", type=int, required=True, help="largest number K of extra leaders")
     ld.add_argument("--objective", default="trace", help="trace | gain | norm_P")
     ld.add_argument("--out", required=True, help="output folder")
-    ld.add_argument("--scheduler", help="address of a running Dask scheduler")
+    _add_cluster_options(ld, "(default: a local cluster)")
     ld.add_argument("--workers", type=int, help="local workers (default: the cores)")
     ld.add_argument("--exhaustive-limit", type=int, default=2000,
                     help="largest number of candidate sets searched exhaustively per k")

@@ -1,22 +1,160 @@
-"""Dask clients for the workbench: a local cluster by default, or an existing scheduler."""
+"""Dask clients for the workbench: a local cluster by default, or an existing scheduler.
+
+A local cluster binds 127.0.0.1 only. A scheduler that others can reach must speak TLS: a
+plain-TCP Dask scheduler runs whatever code any client that reaches its port sends it.
+:func:`tls_security` builds the ``distributed.Security`` of ``--tls-ca-file``,
+``--tls-cert`` and ``--tls-key`` (named as ``dask scheduler`` and ``dask worker`` name
+them); without them Dask's own configuration (``distributed.comm.tls.*``) applies. A client
+that cannot connect gets one :class:`ClusterError` saying what is wrong and which option to
+set.
+"""
 
 import logging
 import os
+import ssl
+from pathlib import Path
 
-__all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker"]
+from .loader import ScenarioError
+
+__all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker", "tls_security",
+           "ClusterError", "CONNECT_TIMEOUT", "TLS_OPTIONS"]
 
 #: BLAS and OpenMP pinned to one thread in every local worker: the workers are the
 #: parallelism, and a shared machine's cores are not oversubscribed.
 _PINNED = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
+#: How long a client tries to reach a given scheduler (Dask retries within it).
+CONNECT_TIMEOUT = "20s"
 
-def dask_client(scheduler=None, workers=None):
-    """(client, cluster): connected to ``scheduler``, else on a new LocalCluster of ``workers``
-    process workers (one thread each, BLAS pinned); cluster is None for a given scheduler."""
+#: The command-line options and the Security fields they set.
+TLS_OPTIONS = {"--tls-ca-file": "tls_ca_file", "--tls-cert": "tls_client_cert",
+               "--tls-key": "tls_client_key"}
+
+
+class ClusterError(ScenarioError):
+    """The scheduler named by ``--scheduler`` cannot be used; the message says how to fix it."""
+
+
+def tls_security(ca_file=None, cert=None, key=None, where="--scheduler"):
+    """``distributed.Security`` with encryption required, from the three files, or None when
+    none is given (Dask's configuration then applies).
+
+    Raises
+    ------
+    ClusterError
+        Only some of the three are given, or one is not a readable file.
+    """
+    given = {"--tls-ca-file": ca_file, "--tls-cert": cert, "--tls-key": key}
+    if not any(given.values()):
+        return None
+    missing = [k for k, v in given.items() if not v]
+    if missing:
+        raise ClusterError(where, missing[0], "TLS needs all three of --tls-ca-file (the CA that "
+                           "signed the scheduler's certificate), --tls-cert and --tls-key (this "
+                           "client's certificate and key)")
+    for opt, path in given.items():
+        if not Path(path).is_file():
+            raise ClusterError(path, opt, "no such file")
+    ctx = ssl.create_default_context(ssl.Purpose.SERVER_AUTH)
+    try:
+        ctx.load_verify_locations(cafile=str(ca_file))
+    except (ssl.SSLError, ValueError) as exc:
+        raise ClusterError(ca_file, "--tls-ca-file", f"not a PEM CA certificate ({exc})") from None
+    try:
+        ctx.load_cert_chain(str(cert), str(key))
+    except ssl.SSLError as exc:
+        raise ClusterError(key, "--tls-key", "does not belong to --tls-cert, or is not a PEM "
+                           f"key ({exc.reason or exc}): give the key of that certificate") from None
+    for opt, path in (("--tls-cert", cert), ("--tls-ca-file", ca_file)):
+        _check_validity(path, opt)
+    from distributed import Security
+    return Security(require_encryption=True,
+                    **{TLS_OPTIONS[opt]: str(path) for opt, path in given.items()})
+
+
+def _check_validity(path, opt):
+    """A certificate outside its validity period is refused here, before the scheduler would
+    drop the connection without saying why."""
+    import time
+    try:
+        info = ssl._ssl._test_decode_cert(str(path))   # the ssl module's own PEM reader
+    except (AttributeError, ssl.SSLError, OSError):
+        return
+    now = time.time()
+    if "notAfter" in info and ssl.cert_time_to_seconds(info["notAfter"]) < now:
+        raise ClusterError(path, opt, f"the certificate expired on {info['notAfter']}: renew it")
+    if "notBefore" in info and ssl.cert_time_to_seconds(info["notBefore"]) > now:
+        raise ClusterError(path, opt, f"the certificate is not valid before {info['notBefore']}")
+
+
+def _dask_tls_configured():
+    import dask
+    return bool(dask.config.get("distributed.comm.tls.ca-file", None))
+
+
+def _ssl_reason(exc):
+    """The first ssl error in ``exc``'s chain (Dask wraps it in its connection errors)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, ssl.SSLError):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _connect_error(scheduler, security, exc):
+    """One sentence for a failed connection to ``scheduler``, naming the option to set."""
+    tls = scheduler.startswith("tls://")
+    err = _ssl_reason(exc)
+    text = str(getattr(err, "verify_message", "") or err or "").lower()
+    if err is not None and "expired" in text:
+        return ("a certificate has expired (the scheduler's, or --tls-cert): renew it and "
+                "connect again")
+    if err is not None and ("hostname mismatch" in text or "ip address mismatch" in text):
+        return (f"the scheduler's certificate does not name the host of {scheduler}: connect "
+                "by a name or address the certificate carries")
+    if err is not None and isinstance(err, ssl.SSLCertVerificationError):
+        return ("the scheduler's certificate is not signed by the CA in --tls-ca-file: give "
+                "the CA that signed it")
+    if err is not None:
+        return (f"the scheduler refused this client's certificate ({err.reason or err}): give "
+                "--tls-cert and --tls-key signed by a CA the scheduler trusts, and not expired")
+    if tls:
+        return (f"no Dask scheduler answered TLS at {scheduler} within {CONNECT_TIMEOUT} ({exc}); "
+                "check the address and --tls-ca-file, --tls-cert, --tls-key")
+    return (f"no Dask scheduler answered at {scheduler} within {CONNECT_TIMEOUT}; if it uses "
+            "TLS, connect to tls://HOST:PORT with --tls-ca-file, --tls-cert and --tls-key")
+
+
+def connect(scheduler, security=None):
+    """A ``Client`` of the running scheduler at ``scheduler``, or one :class:`ClusterError`."""
+    from dask.distributed import Client
+    if scheduler.startswith("tls://") and security is None and not _dask_tls_configured():
+        raise ClusterError(scheduler, "--scheduler", "a tls:// scheduler needs credentials: "
+                           "give --tls-ca-file, --tls-cert and --tls-key (or set Dask's "
+                           "distributed.comm.tls configuration)")
+    if security is not None and not scheduler.startswith("tls://"):
+        raise ClusterError(scheduler, "--scheduler", "--tls-* options are given, so the address "
+                           "must be tls://HOST:PORT")
+    try:
+        return Client(scheduler, security=security, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:   # noqa: BLE001 - every way a connection fails is one message
+        raise ClusterError(scheduler, "--scheduler", _connect_error(scheduler, security, exc)) \
+            from None
+
+
+def dask_client(scheduler=None, workers=None, security=None):
+    """(client, cluster): connected to ``scheduler`` (with ``security``, see
+    :func:`tls_security`), else on a new LocalCluster of ``workers`` process workers (one
+    thread each, BLAS pinned, bound to 127.0.0.1); cluster is None for a given scheduler."""
     import dask
     from dask.distributed import Client, LocalCluster
     if scheduler:
-        return Client(scheduler, timeout="20s"), None
+        return connect(scheduler, security), None
+    if security is not None:
+        raise ClusterError("--tls-ca-file", "--scheduler", "TLS options are for a running "
+                           "scheduler; the local cluster binds 127.0.0.1 only")
     env = {k: "1" for k in _PINNED}
     env["MPLBACKEND"] = "Agg"
     # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536 (to return memory to the

@@ -47,12 +47,12 @@ def run_value(sc, leaders, objective):
 
 
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
-                   exhaustive_limit=2000, quiet=False):
+                   exhaustive_limit=2000, quiet=False, security=None):
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
     from .cluster import dask_client, warm_up
     if objective not in OBJECTIVES:
         raise ValueError(objective)
-    client, cluster = dask_client(scheduler, workers)
+    client, cluster = dask_client(scheduler, workers, security)
     calls = [0]
     try:
         warm = warm_up(client)

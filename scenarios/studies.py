@@ -260,14 +260,21 @@ def _save_point(out, point, outcome):
     write_json_atomic(folder / "outcome.json", slim)
 
 
-def run_study(study, out, scheduler=None, workers=None, quiet=False):
-    """Run every point not yet finished in ``out``; returns (rows, skipped, interrupted)."""
+def run_study(study, out, scheduler=None, workers=None, quiet=False, security=None):
+    """Run every point not yet finished in ``out``; returns (rows, skipped, interrupted).
+
+    The cluster is reached before anything is written: a scheduler that cannot be used
+    (:class:`scenarios.cluster.ClusterError`) leaves ``out`` as it was.
+    """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     done = _finished(out, study)
-    write_json_atomic(out / "study.json", _manifest(study))
     rows = {name: o["row"] for name, o in done.items() if o.get("row")}
     todo = [p for p in study.points if p.name not in rows]
+    client = cluster = None
+    if todo:
+        client, cluster = dask_client(scheduler, workers, security)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "study.json", _manifest(study))
     skipped = len(study.points) - len(todo)
     if skipped and not quiet:
         print(f"resuming: {skipped} finished point(s) skipped", file=sys.stderr)
@@ -277,7 +284,6 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False):
     interrupted = False
     if todo:
         from dask.distributed import as_completed
-        client, cluster = dask_client(scheduler, workers)
         try:
             warm = warm_up(client)
             write_json_atomic(out / "study.json", {**_manifest(study),
