@@ -11,14 +11,14 @@ from .graphs import (Graph, algebraic_connectivity, cycle_graph, edge_graph,
                      grid_graph, leader_graph, path_graph)
 from .model import PatternProblem
 from .pattern import checkerboard, pattern_amplitude, pattern_weight, stripes
-from .riccati import (RiccatiResult, care_residual, compare_with_scipy_care,
+from .riccati import (RiccatiResult, care_condition, care_residual, compare_with_scipy_care,
                       minimal_psd_riccati, newton_kleinman)
 
 __all__ = [
     "Graph", "GraphError", "InputError", "InvalidMatrixError", "NotObservableError",
     "NotStabilizableError",
     "NumericalFailure", "PatternError", "PatternProblem", "PatternbenchError",
-    "RiccatiResult", "algebraic_connectivity", "care_residual", "checkerboard",
+    "RiccatiResult", "algebraic_connectivity", "care_condition", "care_residual", "checkerboard",
     "compare_with_scipy_care", "cycle_graph", "edge_graph", "grid_graph",
     "leader_graph", "minimal_psd_riccati", "newton_kleinman", "path_graph",
     "pattern_amplitude", "pattern_weight", "stripes",

@@ -10,6 +10,7 @@ detectable, as in the paper, where (Abar, Qbar) has the unobservable
 direction psi_1 by construction.
 """
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
 from .linalg import DEFAULT_RTOL, spectral_abscissa, unobservable_subspace
 from .settings import DEFAULTS
 
-__all__ = ["RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
+__all__ = ["care_condition", "RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
            "dual_multifloat_riccati", "newton_kleinman", "compare_with_scipy_care", "validate_are"]
 
 #: Relative residual below which a solve is reported as accurate.
@@ -383,7 +384,7 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
     return P, X, w_obs, notes
 
 
-def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True):
+def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True, hamiltonian=True):
     """Stabilizing solution of an observable CARE with a fallback chain.
 
     1. (``schur``) scipy's Schur-based solver, then Newton refinement;
@@ -407,7 +408,7 @@ def _stabilizing_care(A, B, Q, R, *, schur=True, fallbacks=True, newton=True):
     stabilizes = _Stabilizes(A, B, R)
     start = None
     if schur:
-        start = _schur_start(A, B, Q, R, stabilizes, notes)
+        start = _schur_start(A, B, Q, R, stabilizes, notes, hamiltonian)
     for make in ((_regularised_start, _dual_start, _bass_start) if fallbacks else ()):
         if start is not None:
             break
@@ -470,8 +471,8 @@ def _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes):
     return None
 
 
-def _schur_start(A, B, Q, R, stabilizes, notes):
-    start = _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes)
+def _schur_start(A, B, Q, R, stabilizes, notes, hamiltonian=True):
+    start = _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes) if hamiltonian else None
     if start is not None:
         return start
     try:
@@ -589,6 +590,13 @@ class RiccatiResult:
     method : str
     notes : list of str
     seconds : float
+    rank_decision : str or None
+        Set where the unobservable subspace was a grey-zone decision: what was decided again
+        and which decision was kept (see :func:`minimal_psd_riccati`).
+    condition : float or None
+        An estimate of the relative condition number of P^- on the observable part (Byers,
+        Kenney-Hewer; :func:`care_condition`): a relative change eps in the data can move P
+        by about ``condition`` eps.
     """
 
     P: np.ndarray
@@ -606,6 +614,8 @@ class RiccatiResult:
     method: str
     notes: list = field(default_factory=list)
     seconds: float = 0.0
+    rank_decision: str = None
+    condition: float = None
 
     @property
     def unobservable_dim(self):
@@ -622,7 +632,23 @@ def _check_stabilizable(A, B, rtol):
     The orthogonal complement of the controllable subspace is the
     unobservable subspace of (B^T, A^T); A restricted to it (in the dual
     sense) carries the uncontrollable modes. No Krylov matrix is formed.
+    Both decisions are norm-relative, and a matrix whose entries span many decades makes
+    its norm a poor yardstick, so the test is repeated on the balanced pair
+    (D^-1 A D, D^-1 B), D an exact power-of-two diagonal similarity (LAPACK gebal), under
+    which stabilizability does not change; a mode counts as not stabilizable only when both
+    coordinates say so (the solution is verified a posteriori either way).
     """
+    bad = _uncontrollable_rhp(A, B, rtol)
+    if not bad:
+        return bad
+    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+    if np.all(d == 1.0):
+        return bad
+    bad_b = _uncontrollable_rhp(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], rtol)
+    return bad if len(bad_b) else []
+
+
+def _uncontrollable_rhp(A, B, rtol):
     Nuc = unobservable_subspace(A.T, B.T, rtol=rtol)
     if Nuc.shape[1] == 0:
         return []
@@ -721,7 +747,102 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
             "(A, B) is not stabilizable: uncontrollable eigenvalue(s) "
             + ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" for z in bad)
             + " in the closed right half-plane; add inputs acting on those modes")
+    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+    if np.all(d == 1.0):
+        return _minimal_psd(A, B, Q, R, rtol, check, t0)
+    # x = D y with D = diag(d) an exact power-of-two similarity (LAPACK gebal): every rank and
+    # stability decision below is relative to a norm, and entries spanning many decades make
+    # such a norm meaningless; P_y = D P_x D, so P_x is the smallest PSD solution exactly when
+    # P_y is
+    res = _minimal_psd(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None],
+                       Q * d[:, None] * d[None, :], R, rtol, False, t0)
+    res = _unbalanced(res, d, A, B, Q, R, time.perf_counter() - t0)
+    if check and res.status != "optimal":
+        raise NumericalFailure(res.message)
+    return res
+
+
+def _observable_condition(A, B, Q, R, P, Un):
+    """:func:`care_condition` on the observable part (where P^- is the stabilizing solution),
+    None for a non-finite P."""
+    if not np.all(np.isfinite(P)) or Un.shape[1] == A.shape[0]:
+        return None
+    Uo = sla.qr(Un, mode="full")[0][:, Un.shape[1]:] if Un.shape[1] else np.eye(A.shape[0])
+    return care_condition(Uo.T @ A @ Uo, Uo.T @ B, Uo.T @ Q @ Uo, R, Uo.T @ P @ Uo)
+
+
+def _unbalanced(res, d, A, B, Q, R, seconds):
+    """The :class:`RiccatiResult` of the balanced problem (x = D y) in the original x."""
+    notes = res.notes + [f"solved on the balanced system (diagonal scaling 2^{np.log2(d.min()):.0f}"
+                         f" .. 2^{np.log2(d.max()):.0f})"]
+    Un = np.linalg.qr(d[:, None] * res.unobservable_basis)[0] if res.unobservable_dim else \
+        res.unobservable_basis
+    if res.P is None:
+        return dataclasses.replace(res, unobservable_basis=Un, notes=notes, seconds=seconds)
+    P = res.P / d[:, None] / d[None, :]
+    P = (P + P.T) / 2
+    if res.method.startswith("dual"):
+        terms = 3 if "triple" in res.method else 2
+        resid = care_residual_mf(A, B, Q, R, P, terms=terms)
+    else:
+        resid = care_residual(A, B, Q, R, P)
+    rel = _rel(resid, P, Q)
+    min_eig = float(np.linalg.eigvalsh(P).min())
+    problems = [m for m in res.message.split("; ") if res.status != "optimal"
+                and not m.startswith("relative residual") and not m.startswith("P has")]
+    if rel > ACCURATE_RTOL:
+        problems.append(f"relative residual {rel:.2e} > {ACCURATE_RTOL:.0e}")
+    if min_eig < -1e-10 * max(np.linalg.norm(P, 2), 1e-300):
+        problems.append(f"P has a negative eigenvalue {min_eig:.2e}")
+    status = "optimal" if not problems else "inaccurate"
+    return dataclasses.replace(
+        res, P=P, status=status, message="; ".join(problems) or "smallest PSD solution found",
+        residual=float(np.linalg.norm(resid, "fro")), relative_residual=rel,
+        unobservable_basis=Un, gain=res.gain / d[None, :], min_eigenvalue=min_eig, notes=notes,
+        seconds=seconds,
+        condition=(_observable_condition(A, B, Q, R, P, Un) if res.condition is not None
+                   else None))
+
+
+#: The rank tolerance of the second, strict decision about the unobservable subspace.
+STRICT_RTOL = 100 * np.finfo(float).eps
+
+
+def _minimal_psd(A, B, Q, R, rtol, check, t0):
+    """:func:`minimal_psd_riccati` on validated, stabilizable data.
+
+    The unobservable subspace is a rank decision. Where it puts an anti-stable mode that Q
+    weights above its rounding level (the tolerance's grey zone) into the subspace, P^- would
+    leave that mode uncontrolled at an infinite cost; the decision is then taken again with
+    the strict tolerance ``STRICT_RTOL``, and the result kept whose P is PSD, accurate and
+    stabilizes what Q sees. The result's ``rank_decision`` says what happened.
+    """
     split = _ObservableSplit(A, B, Q, rtol)
+    res = _solve_split(A, B, Q, R, split, t0)
+    grey = split.grey_modes(A, Q)
+    if grey:
+        strict = _ObservableSplit(A, B, Q, STRICT_RTOL)
+        why = (f"ambiguous: {len(grey)} anti-stable mode(s) of the unobservable subspace at "
+               f"rtol {rtol:.0e} that Q weights above its rounding (relative weight "
+               f"{max(grey):.1e}), so leaving them uncontrolled costs infinitely much")
+        if strict.Un.shape[1] < split.Un.shape[1]:
+            res_s = _solve_split(A, B, Q, R, strict, t0)
+            keep = res_s if res_s.status == "optimal" or res.status != "optimal" else res
+            which = "the strict" if keep is res_s else "the first"
+            res = dataclasses.replace(keep, rank_decision=(
+                f"{why}; decided again at rtol {STRICT_RTOL:.0e} (unobservable dimension "
+                f"{split.Un.shape[1]} -> {strict.Un.shape[1]}): kept {which} decision"),
+                notes=keep.notes + [why])
+        else:
+            res = dataclasses.replace(res, rank_decision=why + "; the strict tolerance "
+                                      "decides the same", notes=res.notes + [why])
+    if check and res.status != "optimal":
+        raise NumericalFailure(res.message)
+    return res
+
+
+def _solve_split(A, B, Q, R, split, t0):
+    """The candidates of every route on the observable part of ``split``, judged."""
     pool = _CandidatePool(A, B, Q, R, split.Uo)
     _schur_newton_candidates(pool, split, R)
     if pool.best_rel > ACCURATE_RTOL and not pool.tried_dual and split.Ao.size:
@@ -733,10 +854,11 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
             pool.consider(*pool.lift(Po), how)
     if pool.best_rel > ACCURATE_RTOL and np.isfinite(pool.best_rel) and pool.w_obs is None:
         _extended_candidate(pool)
-    res = _result(pool, split, R, time.perf_counter() - t0)
-    if check and res.status != "optimal":
-        raise NumericalFailure(res.message)
-    return res
+    return _result(pool, split, R, time.perf_counter() - t0)
+
+
+#: A mode's weight ||Q v|| / (||Q|| ||v||) above this is not rounding.
+GREY_WEIGHT = 100 * np.finfo(float).eps
 
 
 class _ObservableSplit:
@@ -764,6 +886,24 @@ class _ObservableSplit:
             self.unique, self.detail = True, (
                 "unique: every unobservable eigenvalue has Re <= 0, so every PSD "
                 "solution vanishes on the unobservable subspace")
+        self.rtol, self.a_scale = rtol, a_scale
+
+    def grey_modes(self, A, Q):
+        """Relative Q-weights of the anti-stable modes of A on the unobservable subspace that Q
+        weights above its rounding level (an exactly unobservable mode has Q v = 0)."""
+        k = self.Un.shape[1]
+        if k == 0:
+            return []
+        w, Y = np.linalg.eig(self.Un.T @ A @ self.Un)
+        q = max(np.linalg.norm(Q, 2), np.finfo(float).tiny)
+        out = []
+        for lam, y in zip(w, Y.T):
+            if lam.real > self.rtol * self.a_scale:
+                v = self.Un @ y
+                weight = float(np.linalg.norm(Q @ v) / (q * np.linalg.norm(v)))
+                if weight > GREY_WEIGHT:
+                    out.append(weight)
+        return out
 
 
 class _CandidatePool:
@@ -777,14 +917,29 @@ class _CandidatePool:
         self.A, self.B, self.Q, self.R, self.Uo = A, B, Q, R, Uo
         self.best_rel, self.P, self.Po, self.resid, self.method, self.w_obs = (
             np.inf, None, None, None, "failed", None)
+        self.best_stable = False
         self.notes = []
         self.tried_dual = False
 
+    def _stable(self, Po_, w_obs):
+        """Whether the candidate's observable closed loop is Hurwitz: on the observable part
+        the smallest PSD solution is the stabilizing one, so a candidate that is not is
+        another solution of the equation, however small its residual."""
+        if w_obs is not None:
+            return bool(w_obs.size == 0 or np.max(w_obs.real) < 0)
+        Ao, Bo = self.Uo.T @ self.A @ self.Uo, self.Uo.T @ self.B
+        return bool(Ao.size == 0 or spectral_abscissa(Ao - Bo @ np.linalg.solve(self.R, Bo.T @ Po_)) < 0)
+
     def consider(self, P, rel, resid, how, w_obs=None):
-        if rel < self.best_rel:
-            Po_ = self.Uo.T @ P @ self.Uo
+        """Keep the candidate if it beats the best: a stabilizing one beats any that is not,
+        then the smaller relative residual."""
+        Po_ = self.Uo.T @ P @ self.Uo
+        Po_ = (Po_ + Po_.T) / 2
+        stable = self._stable(Po_, w_obs) if np.all(np.isfinite(Po_)) else False
+        if (not stable, rel) < (not self.best_stable, self.best_rel):
             self.best_rel, self.P, self.Po, self.resid, self.method, self.w_obs = (
-                rel, P, (Po_ + Po_.T) / 2, resid, how, w_obs)
+                rel, P, Po_, resid, how, w_obs)
+            self.best_stable = stable
 
     def lift(self, Po_):
         """P = U_o P_o U_o^T, its residual and relative residual."""
@@ -823,16 +978,28 @@ class _CandidatePool:
 
 
 def _schur_newton_candidates(pool, split, R):
-    """scipy's Schur solution on the observable part, refined by Newton-Kleinman; the dual
-    route first when the Schur residual says the CARE is ill-conditioned."""
+    """A Schur solution on the observable part, refined by Newton-Kleinman; the dual route
+    first when its residual says the CARE is ill-conditioned. The Hamiltonian's Schur form
+    gives the start where it can; where that route ends inaccurate or not stabilizing, it is
+    repeated from scipy's QZ of the extended pencil."""
+    _schur_newton_route(pool, split, R, hamiltonian=True)
+    if (pool.best_rel > ACCURATE_RTOL or not pool.best_stable) and \
+            pool.method.startswith(("hamiltonian", "dual")):
+        pool.notes.append("the Hamiltonian Schur start did not end accurate and stabilizing: "
+                          "again from scipy's QZ start")
+        _schur_newton_route(pool, split, R, hamiltonian=False)
+
+
+def _schur_newton_route(pool, split, R, hamiltonian):
     Ao, Bo, Qo = split.Ao, split.Bo, split.Qo
-    P0o, how, snotes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False, newton=False)
+    P0o, how, snotes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False, newton=False,
+                                         hamiltonian=hamiltonian)
     pool.notes += snotes
     if P0o is not None and Ao.size:
         rel0 = _rel(care_residual(Ao, Bo, Qo, R, P0o), P0o, Qo)
         if rel0 > DUAL_FIRST_RTOL:
             # an ill-conditioned CARE (||P|| large): Newton would crawl at the rounding level
-            pool.notes.append(f"scipy's Schur solution has relative residual {rel0:.1e} > "
+            pool.notes.append(f"the Schur start ({how}) has relative residual {rel0:.1e} > "
                               f"{DUAL_FIRST_RTOL:.0e}: dual route first")
             pool.dual_route(P0o)
     if P0o is not None and pool.best_rel > ACCURATE_RTOL:
@@ -892,8 +1059,103 @@ def _result(pool, split, R, seconds):
         problems.append("observable part of the closed loop is not Hurwitz")
     status = "optimal" if not problems else "inaccurate"
     msg = "; ".join(problems) if problems else "smallest PSD solution found"
+    # the sensitivity on the observable part, where P^- is the stabilizing solution (inf
+    # where the closed loop formed in double is not Hurwitz, as for a P near 1/eps)
+    cond = _observable_condition(A, B, pool.Q, R, P, split.Un) if obs_stable else None
     return RiccatiResult(P, status, msg, abs_res, rel_res, split.Un, split.w_un, w_cl, K,
-                         split.unique, split.detail, min_eig, method, notes, seconds)
+                         split.unique, split.detail, min_eig, method, notes, seconds,
+                         condition=cond)
+
+
+class _Lyapunov:
+    """Omega(X) = Ac^T X + X Ac and its adjoint Ac X + X Ac^T, inverted on one real Schur form
+    of Ac (LAPACK trsyl): each solve costs two products and a triangular Sylvester solve."""
+
+    def __init__(self, Ac):
+        self.T, self.U = sla.schur(Ac, output="real")
+
+    def _solve(self, C, trana, tranb):
+        Ct = self.U.T @ C @ self.U
+        X, scale, info = sla.lapack.dtrsyl(self.T, self.T, Ct, trana=trana, tranb=tranb)
+        if info < 0:
+            raise NumericalFailure(f"trsyl failed (info {info})")
+        return self.U @ (X / scale) @ self.U.T
+
+    def inv(self, C):
+        return self._solve(C, "T", "N")
+
+    def inv_adjoint(self, C):
+        return self._solve(C, "N", "T")
+
+
+def _operator_norm(op, adjoint, n, rng, iterations):
+    """||op||_2 in the Frobenius inner product, by power iteration on adjoint(op(.)) from a
+    seeded random symmetric start (a lower bound that converges from below)."""
+    Z = rng.normal(size=(n, n))
+    Z = (Z + Z.T) / 2
+    Z /= np.linalg.norm(Z)
+    est = 0.0
+    for _ in range(iterations):
+        Y = op(Z)
+        est = float(np.linalg.norm(Y))
+        Z = adjoint(Y)
+        nz = np.linalg.norm(Z)
+        if not np.isfinite(nz) or nz == 0:
+            return est if np.isfinite(est) else np.inf
+        Z /= nz
+    return est
+
+
+def care_condition(A, B, Q, R, P, iterations=8, seed=0):
+    """An estimate of the relative condition number of the stabilizing CARE solution P.
+
+    Byers' condition number as Kenney and Hewer write it: with G = B R^{-1} B^T, the closed
+    loop Ac = A - G P and Omega(Z) = Ac^T Z + Z Ac,
+
+        kappa = (||Omega^{-1}|| ||Q|| + ||Theta|| ||A|| + ||Pi|| ||G||) / ||P||,
+
+    Theta(Z) = Omega^{-1}(Z^T P + P Z), Pi(Z) = Omega^{-1}(P Z P), the operator norms induced
+    by the Frobenius norm, each estimated by ``iterations`` steps of the power method on the
+    operator's adjoint times itself (Lyapunov solves on one Schur form of Ac). A relative
+    perturbation eps of A, G and Q moves P by up to about kappa eps (first order).
+
+    Returns inf when Ac is not Hurwitz (the condition number is then not defined).
+
+    References
+    ----------
+    R. Byers, "Numerical condition of the algebraic Riccati equation", Contemp. Math. 47
+    (1985). C. Kenney, G. Hewer, "The sensitivity of the algebraic and differential Riccati
+    equations", SIAM J. Control Optim. 28 (1990).
+
+    Examples
+    --------
+    A scalar CARE a p + p a - p^2 + q = 0 has p = a + sqrt(a^2 + q) and, with d = sqrt(a^2 + q),
+    kappa = (q / (2 d) + 2 |a| p / (2 d) + p^2 / (2 d)) / p:
+
+    >>> import numpy as np
+    >>> a, q = 1.0, 3.0
+    >>> p = a + np.sqrt(a * a + q); d = np.sqrt(a * a + q)
+    >>> k = care_condition([[a]], [[1.0]], [[q]], [[1.0]], [[p]])
+    >>> exact = (q / (2 * d) + 2 * abs(a) * p / (2 * d) + p * p / (2 * d)) / p
+    >>> bool(abs(k - exact) <= 1e-12 * exact)
+    True
+    """
+    A, B, Q, R, P = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, Q, R, P))
+    n = A.shape[0]
+    G = B @ np.linalg.solve(R, B.T)
+    Ac = A - G @ P
+    if n == 0 or not spectral_abscissa(Ac) < 0:
+        return np.inf
+    lyap = _Lyapunov(Ac)
+    rng = np.random.default_rng(seed)
+    omega = _operator_norm(lyap.inv, lyap.inv_adjoint, n, rng, iterations)
+    theta = _operator_norm(lambda Z: lyap.inv(Z.T @ P + P @ Z),
+                           lambda W: 2 * P @ lyap.inv_adjoint(W), n, rng, iterations)
+    pi = _operator_norm(lambda Z: lyap.inv(P @ Z @ P),
+                        lambda W: P @ lyap.inv_adjoint(W) @ P, n, rng, iterations)
+    nP = max(np.linalg.norm(P, "fro"), np.finfo(float).tiny)
+    return float((omega * np.linalg.norm(Q, "fro") + theta * np.linalg.norm(A, "fro")
+                  + pi * np.linalg.norm(G, "fro")) / nP)
 
 
 def compare_with_scipy_care(A, B, Q, R, P):

@@ -67,6 +67,9 @@ class RiccatiRecord:
     seconds: float = None
     notes: list = None
     scipy_care: dict = None
+    #: relative condition estimate of P- on the observable part (ocp.care_condition)
+    condition_estimate: float = None
+    rank_decision: str = None
 
 
 @dataclass(frozen=True)

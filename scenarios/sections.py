@@ -59,7 +59,7 @@ def _riccati_record(pr, ric, holds_a2):
         uniqueness_detail=ric.uniqueness_detail, min_eigenvalue_P=ric.min_eigenvalue,
         norm_P=float(np.linalg.norm(ric.P, 2)) if ric.P is not None else None,
         psi1_distance_from_unobservable_subspace=psi_in, seconds=ric.seconds, notes=ric.notes,
-        scipy_care=scipy_care)
+        scipy_care=scipy_care, condition_estimate=ric.condition, rank_decision=ric.rank_decision)
 
 
 def _relative(a, b):
