@@ -5,7 +5,8 @@ one thread, in two modes side by side: ``serial`` (every section in this process
 ``dask`` (the finite-horizon section, then the per-leader co-design, on a one-worker local
 Dask cluster beside the observer and chi sections, as `patternbench run` does on two or more
 cores; the cluster's start is part of the wall). Prints the seconds of each section, the walls and their ratio;
-``--json`` writes them.
+``--json`` writes them, with P^-'s seconds and the centralized loop's modal simulation
+next to its cross-check's (a check must cost less than what it checks).
 
     python -m benchmarks.run_times [--scenarios paper_3x3,path_5] [--modes serial,dask]
                                    [--json out.json]
@@ -60,8 +61,11 @@ def main():
             for mode in modes:
                 run, wall = _timed_run(name, mode)
                 walls[mode] = wall
+                c = run.core.centralized
                 rows.append({"scenario": name, "mode": mode, "seconds": run.seconds,
-                             "total": wall})
+                             "total": wall, "riccati": run.core.riccati.seconds,
+                             "simulation": c.seconds_simulation,
+                             "cross_check": c.seconds_cross_check})
                 print(f"{name:28s} {mode:7s} total {wall:8.1f} s   "
                       + "  ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()), flush=True)
             if len(walls) == 2:

@@ -112,6 +112,7 @@ class CentralizedRecord:
     p_simulated_expm: float = None
     cross_check: dict = None
     seconds_cross_check: float = None
+    seconds_simulation: float = None
 
 
 @dataclass(frozen=True)

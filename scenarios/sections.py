@@ -70,7 +70,9 @@ def _centralized_record(sc, ric, cl, progress):
     pr = sc.problem
     progress("simulating the centralized closed loop")
     T = settle_time(cl.slowest_rate)
+    t0 = time.perf_counter()
     tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="eig")
+    simulation_seconds = time.perf_counter() - t0
     # the cross-check: x(T) and the cost by one block exponential, independent of the modal
     # solution's eigenvectors and of a fixed, small cost
     t0 = time.perf_counter()
@@ -90,6 +92,7 @@ def _centralized_record(sc, ric, cl, progress):
         p_simulated=p_sim,
         p_simulated_expm=p_end,
         cross_check=check, seconds_cross_check=check_seconds,
+        seconds_simulation=simulation_seconds,
         pattern_residual_final=float(np.linalg.norm(tr.x[-1, :pr.n] - p_sim * pr.alpha)
                                      / np.linalg.norm(tr.x[-1, :pr.n])),
         slowest_rate=cl.slowest_rate, t_final=T,
