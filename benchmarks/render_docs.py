@@ -244,7 +244,7 @@ def run_summary(_arg=None):
         chi = d.get("chi") or {}
         cert = [k for k, v in (chi.get("certified") or {}).items() if v]
         rows.append((folder.name, m["exit_code"], fmt(m["wall_seconds"], ".3g"),
-                     " / ".join(fmt(s.get(k), ".2g") for k in ("core", "observer", "chi",
+                     " / ".join(fmt(s.get(k), ".3g") for k in ("core", "observer", "chi",
                                                                 "finite_horizon")),
                      f"{solved} of {len(fh)}", len(cert)))
     return _table(("scenario", "exit", "wall s", "core / observer / chi / finite horizon s",
@@ -305,10 +305,14 @@ def run_times(_arg=None):
     serial = {r["scenario"]: r["total"] for r in rows if r.get("mode", "serial") == "serial"}
     table = [(r["scenario"], r.get("mode", "serial"),
               *[fmt(r["seconds"].get(k, 0.0), ".1f") for k in secs], fmt(r["total"], ".1f"),
-              fmt(r["total"] / serial[r["scenario"]], ".2f") if r["scenario"] in serial else "–")
+              fmt(r["total"] / serial[r["scenario"]], ".2f") if r["scenario"] in serial else "–",
+              fmt(r.get("riccati"), ".2g"), fmt(r.get("simulation"), ".2g"),
+              fmt(r.get("cross_check"), ".2g"))
              for r in rows]
     return "\n".join([_stamp(doc["meta"]), "", _table(("scenario", "mode", *secs, "wall",
-                                                        "wall / serial"), table), "",
+                                                        "wall / serial", "P⁻ s",
+                                                        "modal simulation s",
+                                                        "its cross-check s"), table), "",
                       "In the `dask` rows the finite-horizon seconds are the worker's, spent "
                       "while the observer and chi sections ran; the chi seconds include the "
                       "per-leader co-design the worker ran after it."])

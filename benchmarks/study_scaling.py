@@ -4,7 +4,8 @@ The parallel efficiency is (sum of point seconds) / (workers x wall seconds); 1 
 overhead. Runs the same study twice per worker count in fresh folders (so nothing resumes),
 BLAS pinned to one thread per worker.
 
-    python -m benchmarks.study_scaling [--base path_5] [--points 8] [--workers 1,2] [--json F]
+    python -m benchmarks.study_scaling [--base stripes_grid] [--sections core,observer]
+        [--points 8] [--workers 1,2] [--json F]
 """
 
 import argparse
@@ -21,7 +22,10 @@ from .common import write_rows
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", default="path_5")
+    ap.add_argument("--base", default="stripes_grid")
+    ap.add_argument("--sections", default="core,observer",
+                    help="the points' sections (each point should take seconds, not the "
+                         "cluster's start)")
     ap.add_argument("--points", type=int, default=8)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--json")
@@ -30,7 +34,8 @@ def main():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         sfile = Path(tmp) / "s.toml"
-        sfile.write_text(f'name = "scaling"\nbase = "{args.base}"\nsections = ["core", "observer"]\n'
+        sections = ", ".join(f'"{s}"' for s in args.sections.split(","))
+        sfile.write_text(f'name = "scaling"\nbase = "{args.base}"\nsections = [{sections}]\n'
                          f'[grid]\n"system.r" = {rs}\n')
         study = load_study(sfile)
         for w in (int(x) for x in args.workers.split(",")):

@@ -1,0 +1,63 @@
+"""The docs are what their data and the code say: generated blocks, code blocks, commands."""
+
+import re
+import shlex
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from benchmarks import render_docs
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def _fenced(path, lang):
+    return re.findall(rf"```{lang}\n(.*?)```", path.read_text(), re.S)
+
+
+def test_every_generated_block_and_value_is_what_the_committed_data_give():
+    stale = [str(p.relative_to(ROOT)) for p, _ in render_docs.differing()]
+    assert not stale, f"run python -m benchmarks.render_docs: {stale}"
+
+
+def test_the_renderer_refuses_a_marker_without_data(tmp_path):
+    with pytest.raises(render_docs.DataError, match="no committed run"):
+        render_docs.render_text("<!-- v no_such_run riccati.norm_P .3g -->?<!-- /v -->")
+    with pytest.raises(render_docs.DataError, match="unknown generated block"):
+        render_docs.render_text("<!-- generated: nothing -->\n<!-- end: nothing -->")
+
+
+@pytest.mark.parametrize("path", [p for p in DOCS if _fenced(p, "python")],
+                         ids=lambda p: p.name)
+def test_python_blocks_run(path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for block in _fenced(path, "python"):
+        exec(compile(block, str(path), "exec"), {"__name__": "__doc_block__"})
+
+
+def test_the_study_shown_is_the_bundled_one():
+    shown, = _fenced(ROOT / "docs" / "studies.md", "toml")
+    bundled = (ROOT / "scenarios" / "files" / "studies" / "r_sweep.toml").read_text()
+    assert tomllib.loads(shown) == tomllib.loads(bundled)
+
+
+def _commands():
+    for p in DOCS:
+        for line in p.read_text().splitlines():
+            line = line.strip()
+            if line.startswith("patternbench ") or " && patternbench " in line:
+                cmd = re.split(r"\s#\s", line[line.index("patternbench "):])[0]
+                yield p.name, cmd.split(" && ")[0].split(" | ")[0]
+
+
+@pytest.mark.parametrize("where, cmd", list(_commands()))
+def test_every_command_shown_parses(where, cmd):
+    """Each `patternbench ...` line of the docs is a valid command line of the CLI."""
+    from scenarios.cli import build_parser
+    args = shlex.split(cmd)[1:]
+    try:
+        build_parser().parse_args(args)
+    except SystemExit as exc:
+        pytest.fail(f"{where}: {cmd!r} does not parse (exit {exc.code})")
