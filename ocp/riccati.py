@@ -1002,7 +1002,8 @@ def _schur_newton_route(pool, split, R, hamiltonian):
             pool.notes.append(f"the Schur start ({how}) has relative residual {rel0:.1e} > "
                               f"{DUAL_FIRST_RTOL:.0e}: dual route first")
             pool.dual_route(P0o)
-    if P0o is not None and pool.best_rel > ACCURATE_RTOL:
+    if P0o is not None and (pool.best_rel > ACCURATE_RTOL or not pool.best_stable):
+        # Kleinman's iteration keeps a stabilizing start stabilizing
         Po, hist = newton_kleinman(Ao, Bo, Qo, R, P0o) if Ao.size else (P0o, [0.0])
         pool.notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
                           f"{hist[0]:.1e} -> {hist[-1]:.1e}")

@@ -72,6 +72,7 @@ def test_carex_against_a_second_method(solved, k):
         ref = hamiltonian_reference(A, B, Q, R)
     else:
         ref = sla.solve_continuous_are(A, B, Q, R)
+    assert res.condition is not None
     kappa = max(res.condition, 1.0)
     # both computations can be off by about kappa eps from the exact P
     assert np.linalg.norm(res.P - ref) <= 100 * kappa * EPS * np.linalg.norm(ref), (k, kappa)

@@ -203,3 +203,21 @@ def test_leaders_and_run_take_the_same_options(tls_scheduler, certs, tmp_path, c
     assert main(["run", "path_5", "--out", str(out), "--no-report", "--quiet", *good]) == 0
     assert (out / "results.json").exists()
     assert Path(certs["ca"]).exists()
+
+
+def test_dask_configuration_applies_without_options(tls_scheduler, certs, tmp_path, monkeypatch,
+                                                    quick):
+    """No --tls-* options: Dask's own TLS settings (here from the environment) are used."""
+    import dask
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TLS__CA_FILE", certs["ca"])
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT", certs["client"][0])
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY", certs["client"][1])
+    dask.config.refresh()
+    try:
+        out = tmp_path / "out"
+        assert main(["study", str(_study(tmp_path)), "--out", str(out), "--scheduler",
+                     tls_scheduler, "--quiet"]) == 0
+        assert (out / "study.csv").read_text().count(",ok,") == 2
+    finally:
+        monkeypatch.undo()
+        dask.config.refresh()
