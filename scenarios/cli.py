@@ -30,9 +30,14 @@ def format_assumptions(assumptions):
     return "\n".join(lines)
 
 
+def _status(status):
+    """A record's status as it is, for a reader ("not_applicable" -> "not applicable")."""
+    return str(status).replace("_", " ")
+
+
 def _format_riccati(r):
     if r.status == "not_applicable":
-        return [f"riccati: not applicable: {r.reason}"]
+        return [f"riccati: {_status(r.status)}: {r.reason}"]
     L = [f"riccati (smallest PSD solution P-): {r.status} via {r.method}; "
          f"unobservable dim {r.unobservable_dim}, residual {r.residual:.2e} "
          f"(relative {r.relative_residual:.2e}), unique PSD: {fmt_value(r.unique_psd)}"]
@@ -48,7 +53,7 @@ def _format_riccati(r):
 
 def _format_centralized(c, reference):
     if c.status == "not_applicable":
-        return [f"centralized: not applicable: {c.reason}"]
+        return [f"centralized: {_status(c.status)}: {c.reason}"]
     paper = (f" (paper: ~{fmt_value(reference.p_centralized)})"
              if reference.p_centralized is not None else "")
     L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
@@ -71,7 +76,7 @@ def _format_centralized(c, reference):
 def _format_observer(ob):
     o, d = ob.observer, ob.distributed
     if o.status != "ok":
-        return [f"distributed observer: not applicable: {o.reason}"]
+        return [f"distributed observer: {_status(o.status)}: {o.reason}"]
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
@@ -118,7 +123,7 @@ def _format_ladder(c):
 def _format_horizons(fh):
     opt = fh.optimality
     if opt.status != "ok":
-        return [f"finite horizon: not applicable: {opt.reason}"]
+        return [f"finite horizon: {_status(opt.status)}: {opt.reason}"]
     not_run = sum(1 for r in fh.rows if r.status.startswith("not run"))
     L = [f"finite horizon: {len(fh.rows)} transcription rows, "
          f"{sum(1 for r in fh.rows if r.status == 'solved')} solved"
@@ -149,7 +154,7 @@ def format_summary(run, reference=None):
     c = run.chi
     if c is not None and c.status == "not_applicable" and run.observer is not None \
             and run.observer.observer.status == "ok":
-        L.append(f"chi ladder: not applicable: {c.reason}")
+        L.append(f"chi ladder: {_status(c.status)}: {c.reason}")
     if c is not None and c.status != "not_applicable":
         L += _format_ladder(c)
     if run.finite_horizon is not None and run.finite_horizon.rows:
