@@ -73,6 +73,13 @@ def _format_centralized(c, reference):
     return L
 
 
+def _threshold(o):
+    if o.threshold_status == "undecided" and o.threshold_bracket:
+        lo, hi = o.threshold_bracket
+        return f"undecided in [{lo:.6g}, {hi:.6g}] (rounding)"
+    return fmt_value(o.exact_threshold)
+
+
 def _format_observer(ob):
     o, d = ob.observer, ob.distributed
     if o.status != "ok":
@@ -80,7 +87,7 @@ def _format_observer(ob):
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
-         f"{b16}; exact threshold of W(chi) {fmt_value(o.exact_threshold)}"
+         f"{b16}; exact threshold of W(chi) {_threshold(o)}"
          + (f" (+-{o.threshold_rounding_band:.1%}: the abscissa's sign is below its rounding "
             "level there)" if o.threshold_rounding_band and o.threshold_rounding_band > 1e-6
             else "")]

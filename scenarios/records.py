@@ -150,6 +150,10 @@ class ObserverRecord:
     #: half-width, relative to the threshold, of the chi band around it where the spectral
     #: abscissa of W^(chi) is below its rounding level (its sign there is not decided)
     threshold_rounding_band: float = None
+    #: "ok", "undecided" (rounding stopped the scan: the threshold is in threshold_bracket,
+    #: whose upper end the bound (16) proves) or "failed"
+    threshold_status: str = None
+    threshold_bracket: list = None
 
 
 @dataclass(frozen=True)

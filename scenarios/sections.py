@@ -17,7 +17,7 @@ from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_ricca
 from ocp.assumptions import check_assumptions
 from ocp.closed_loop import analyse_closed_loop
 from ocp.errors import NotObservableError, NumericalFailure
-from ocp.linalg import spectral_abscissa
+from ocp.linalg import eigenvalue_level, spectral_abscissa
 from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_range,
                           certified_rerun, choose_chi, design_observer, distributed_run,
                           error_matrix,
@@ -199,7 +199,11 @@ def observer_section(sc, core, progress=no_progress):
     thr = stability_threshold(pr, des)
     chi, how = choose_chi(sc.observer.chi, bound, thr, single)
     if chi is None:
-        return _observer_not_applicable(pr.lambda2, how, status="failed")
+        return ObserverResult(ObserverRecord(
+            "failed", how, pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
+            observable=des.observable, threshold_status=thr["status"],
+            threshold_bracket=thr.get("bracket")), DistributedRecord("not_applicable", how),
+            None, thr)
     W = error_matrix(pr, des, chi)
     sa_err = spectral_abscissa(W)
     obs = ObserverRecord(
@@ -213,15 +217,29 @@ def observer_section(sc, core, progress=no_progress):
         checks=des.checks,
         paper_printed_chi_abscissa=(spectral_abscissa(error_matrix(pr, des, ref.chi))
                                     if ref.chi is not None else None),
-        threshold_rounding_band=thr.get("rounding_band_relative"))
+        threshold_rounding_band=thr.get("rounding_band_relative"),
+        threshold_status=thr["status"], threshold_bracket=thr.get("bracket"))
     if sa_err >= 0:
-        why = f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
-        return ObserverResult(obs, DistributedRecord("not_applicable", why,
-                                                     spectral_abscissa_error=sa_err), des, thr)
+        status, why = _not_hurwitz(W, chi, sa_err)
+        return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
+                              des, thr)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
     run = distributed_run(_distributed_context(sc, core, des), chi,
                           t_final=sc.observer.t_final, abscissa=sa_err)
     return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run)
+
+
+def _not_hurwitz(W, chi, sa_err):
+    """(status, reason) of a W(chi) whose computed abscissa is >= 0: "undecided" where that
+    is within the rightmost eigenvalue's rounding level, not "not Hurwitz"."""
+    w = np.linalg.eigvals(W)
+    level = eigenvalue_level(W, w[int(np.argmax(w.real))])
+    if sa_err <= level:
+        return "undecided", (
+            f"at chi = {chi:.6g} the spectral abscissa of W(chi), {sa_err:.3e}, is within its "
+            f"rounding level {level:.3e}: double precision does not decide whether W(chi) is "
+            "Hurwitz, so the distributed loop is not simulated")
+    return "not_applicable", f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
 
 
 def _distributed_record(sc, des, chi, W, sa_err, run):

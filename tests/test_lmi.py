@@ -133,7 +133,8 @@ def test_codesign_barrier_agrees_with_clarabel_common_T():
     # is absolute in the scaled problem, ~1e-5 of chi ~ 0.027 here
     assert abs(rb.chi - rc.chi) <= 5e-5 * rc.chi
     # a certified Lyapunov chi can never be below the same design's true threshold
-    thr = stability_threshold(pr, d, rb.T_list)["threshold"]
+    # the ceiling far above the certified chi, so that the scan decides independently
+    thr = stability_threshold(pr, d, rb.T_list, ceiling=1e3 * rb.chi)["threshold"]
     assert thr <= rb.chi
 
 
@@ -149,7 +150,7 @@ def test_consensus_term_tightens_common_T_and_is_certified():
     r = codesign(pr, d, per_leader=False, solver="barrier")
     assert r.certified, r.reason
     assert r.chi < chi0
-    thr = stability_threshold(pr, d, r.T_list)["threshold"]
+    thr = stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi)["threshold"]
     assert thr <= r.chi <= 2 * thr
 
 
@@ -201,7 +202,7 @@ def test_per_leader_codesign_on_paper_beats_paper_T(paper):
     thr_paper = stability_threshold(pr, d)["threshold"]
     eff_paper = thr_paper / np.linalg.eigvalsh(d.T).min()
     assert r.effective_gain <= eff_paper / 20
-    assert stability_threshold(pr, d, r.T_list)["threshold"] <= r.chi
+    assert stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi)["threshold"] <= r.chi
 
 
 def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
@@ -237,7 +238,7 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
         return
     W = error_matrix(pr, des, r.chi, r.T_list)
     assert np.linalg.eigvals(W).real.max() < 0
-    thr = stability_threshold(pr, des, r.T_list)["threshold"]
+    thr = stability_threshold(pr, des, r.T_list, ceiling=1e3 * r.chi)["threshold"]
     assert thr is not None and thr <= r.chi * (1 + 1e-6)
 
 
@@ -268,7 +269,8 @@ def test_threshold_of_a_multiple_of_the_paper_T_is_that_multiple(paper):
     T_list = [alpha * d.T] * pr.m
     assert paper_T_multiple(d, T_list) == pytest.approx(alpha, rel=1e-15)
     base = stability_threshold(pr, d)["threshold"]
-    scaled = stability_threshold(pr, d, T_list)["threshold"]
+    # W with alpha T at chi is the paper's W at chi / alpha: alpha x (16) proves it
+    scaled = stability_threshold(pr, d, T_list, ceiling=alpha * paper_chi_bound(d))["threshold"]
     assert base > 1 and scaled == pytest.approx(alpha * base, rel=3e-6)
     other = [alpha * d.T] * (pr.m - 1) + [alpha * d.T + 1e-6 * np.eye(pr.N)]
     assert paper_T_multiple(d, other) is None

@@ -180,3 +180,53 @@ def test_threshold_bisection_stops_at_its_rounding_band(seed):
     # without noise the same search goes to its tolerance
     exact = _NoisyCrossing(cstar, slope, 0.0, seed)
     assert _bisect_crossing(exact, 1e6, 1e7, 1e-6, 1e-3) == pytest.approx(cstar, rel=2e-6)
+
+
+class _Crossing:
+    """abscissa(chi) = slope (c* - chi) with a rounding level ``level * chi``: like W^(chi),
+    whose norm, and so its eigenvalues' rounding, grows with chi."""
+
+    def __init__(self, cstar, slope, level):
+        self.cstar, self.slope, self.level, self.evaluations = cstar, slope, level, 0
+
+    def abscissa(self, c):
+        self.evaluations += 1
+        return self.slope * (self.cstar - c)
+
+    def __call__(self, c):
+        return self.abscissa(c), self.level * c
+
+
+def _threshold_of(monkeypatch, oracle, ceiling):
+    from types import SimpleNamespace
+    from ocp.observer import threshold
+    monkeypatch.setattr(threshold, "_AbscissaOracle", lambda problem, design, T_list: oracle)
+    return threshold.stability_threshold(None, SimpleNamespace(lambda2=1.0), ceiling=ceiling)
+
+
+def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(monkeypatch):
+    # decided not stable up to 1e8, within the rounding level from 1e9, proven stable above 5e9
+    th = _threshold_of(monkeypatch, _Crossing(1e9, 1e-9, 1e-9), 5e9)
+    assert th["status"] == "undecided" and th["threshold"] is None
+    assert th["bracket"] == [pytest.approx(1e8), 5e9]
+    assert "not decided" in th["reason"] and "not Hurwitz for any" not in th["reason"]
+
+
+def test_threshold_fails_where_the_ceiling_is_decided_unstable(monkeypatch):
+    th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6)
+    assert th["status"] == "failed" and th["threshold"] is None
+    assert "proves it Hurwitz" in th["reason"]
+
+
+def test_threshold_scan_is_capped_by_bound_16_and_needs_a_ceiling_for_other_T(paper):
+    from ocp import InputError
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    th = stability_threshold(pr, d)
+    assert th["status"] == "ok" and th["ceiling_from"] == "bound (16)"
+    assert th["ceiling"] == paper_chi_bound(d)
+    assert th["threshold"] < th["scanned_to"] <= th["ceiling"]
+    # the ceiling itself is Hurwitz, as Theorem 2 says (an independent eigenvalue check)
+    assert np.linalg.eigvals(error_matrix(pr, d, th["ceiling"])).real.max() < 0
+    with pytest.raises(InputError, match="ceiling"):
+        stability_threshold(pr, d, [d.T] * pr.m)

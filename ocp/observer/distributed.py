@@ -131,8 +131,8 @@ def choose_chi(spec, bound, threshold, single_leader):
     """The coupling gain the distributed loop runs with, and why.
 
     ``spec`` is ``"paper"`` (the bound (16), ``bound``), ``"threshold"`` (twice the
-    exact threshold of W^(chi), ``threshold`` as from :func:`stability_threshold`) or a
-    number. With a single leader L_1 = 0 and chi multiplies nothing: chi = 0.
+    exact threshold of W^(chi), ``threshold`` as from :func:`stability_threshold`; the
+    bound (16) where rounding leaves the threshold undecided) or a number. With a single leader L_1 = 0 and chi multiplies nothing: chi = 0.
 
     Returns
     -------
@@ -144,9 +144,12 @@ def choose_chi(spec, bound, threshold, single_leader):
     if spec == "paper":
         return bound, "the bound (16) as evaluated here"
     if spec == "threshold":
-        if threshold["threshold"] is None:
-            return None, threshold["reason"]
-        return 2.0 * threshold["threshold"], "twice the exact stability threshold"
+        if threshold["threshold"] is not None:
+            return 2.0 * threshold["threshold"], "twice the exact stability threshold"
+        if threshold.get("status") == "undecided" and bound is not None:
+            # Theorem 2 still proves the bound (16): run there rather than not at all
+            return bound, f"the bound (16): the exact threshold is undecided ({threshold['reason']})"
+        return None, threshold["reason"]
     return float(spec), "given in the scenario"
 
 

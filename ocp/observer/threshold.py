@@ -6,45 +6,58 @@ safeguard) on the spectral abscissa, each sign trusted only above its rounding l
 
 import numpy as np
 
+from ..errors import InputError
 from ..linalg import eigenvalue_level, eigenvalue_rounding_level
+from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 
 __all__ = ["stability_threshold"]
 
 
-def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12,
+def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None,
                         per_decade=1, decades_after=3, tol=1e-6):
-    """Smallest chi with W^(chi) Hurwitz: an upward log-scan, then bisection.
+    """Smallest chi with W^(chi) Hurwitz (eq. 26): an upward log-scan, then bisection.
 
-    The scan climbs from ``chi_min`` in ``per_decade`` steps per decade until
-    W^(chi) is Hurwitz, then goes on for ``decades_after`` decades (or to
-    ``chi_max``) to detect non-monotone stability; each stable interval's lower
-    end is bisected to relative accuracy ``tol``. The threshold is the lower
-    end of the last interval (stable up to the end of the scan). The spectral
-    abscissa is only trusted where it exceeds its rounding level
-    (:func:`ocp.linalg.eigenvalue_rounding_level`, or the sharper
-    :func:`ocp.linalg.eigenvalue_level` of the rightmost eigenvalue where that one does not
-    decide); the scan stops at the first chi where it does not, except
-    at chi = 0, where a marginal W(0) counts as not stable (``marginal_at_zero``)
-    and the threshold is bisected in (0, first stable chi] to an absolute floor
-    ``tol * chi_min``.
+    The scan climbs from ``chi_min`` in ``per_decade`` steps per decade until W^(chi) is
+    Hurwitz, then goes on for ``decades_after`` decades to detect non-monotone stability,
+    and never past ``ceiling``: a chi above which W^(chi) is proven Hurwitz, so that the
+    threshold is at most the ceiling. For the paper's T (``T_list`` None) the ceiling is the
+    bound (16) (Theorem 2, :func:`ocp.observer.paper_chi_bound`); for other T_j it must be
+    given, e.g. the chi that an LMI certified for them. Each stable interval's lower end
+    is bisected to relative accuracy ``tol``. The threshold is the lower end of the last
+    interval (stable up to the end of the scan). The spectral abscissa is only trusted
+    where it exceeds its rounding level (:func:`ocp.linalg.eigenvalue_rounding_level`, or
+    the sharper :func:`ocp.linalg.eigenvalue_level` of the rightmost eigenvalue where that
+    one does not decide); the scan stops at the first chi where it does not, except at
+    chi = 0, where a marginal W(0) counts as not stable (``marginal_at_zero``) and the
+    threshold is bisected in (0, first stable chi] to an absolute floor ``tol * chi_min``.
+    With a single leader (lambda_2(L_1) = 0) W does not depend on chi: the threshold is 0
+    if W^(0) is Hurwitz.
 
     Returns
     -------
-    dict with ``threshold`` (None if never stable), ``intervals``,
+    dict with ``status`` ("ok"; "undecided" where rounding stopped the scan before W^(chi)
+    was stable, with the ``bracket`` [last chi decided not stable, ceiling] that holds the
+    threshold; "failed" where W^(chi) is decided not stable at the ceiling itself, which the
+    ceiling's proof excludes), ``threshold`` (None unless "ok"), ``intervals``,
     ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
-    ``evaluations``.
+    ``evaluations``, ``ceiling`` and ``ceiling_from``; ``reason`` unless "ok".
+
+    Raises
+    ------
+    InputError
+        ``T_list`` given without a ``ceiling``.
     """
+    ceiling, ceiling_from = _proven_ceiling(design, T_list, ceiling)
     sa = _AbscissaOracle(problem, design, T_list)
-    grid = [0.0] + list(np.logspace(np.log10(chi_min), np.log10(chi_max),
-                                    int(round(np.log10(chi_max / chi_min) * per_decade)) + 1))
-    status, scanned, first_stable, marginal0 = _log_scan(sa, grid, chi_min, decades_after)
+    grid = _scan_grid(chi_min, ceiling, per_decade)
+    status, scanned, first_stable, marginal0, stop = _log_scan(sa, grid, chi_min, decades_after)
+    head = {"ceiling": ceiling, "ceiling_from": ceiling_from, "evaluations": sa.evaluations,
+            "scanned_to": float(scanned[-1]) if scanned else None}
     if first_stable is None:
-        return {"threshold": None, "intervals": [], "monotone": None,
-                "scanned_to": scanned[-1] if scanned else None, "evaluations": sa.evaluations,
-                "reason": (f"W^(chi) not Hurwitz for any chi scanned up to {scanned[-1]:.3g}"
-                           if scanned else "the spectral abscissa of W^(chi) is at its rounding "
-                           "level at every chi tried: stability cannot be decided")}
+        return {**head, **_no_stable_chi(scanned, status, stop, ceiling, ceiling_from),
+                "threshold": None, "intervals": [], "monotone": None,
+                "evaluations": sa.evaluations}
     intervals = _stable_runs(status)
     refined = []
     for i0, i1 in intervals:
@@ -53,22 +66,70 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, chi_max=1e12
         refined.append([float(lo), float(scanned[i1])])
     last_ok = intervals[-1][1] == len(status) - 1
     thr = refined[-1][0] if last_ok else None
-    out = {"threshold": thr, "intervals": refined, "monotone": len(refined) == 1 and last_ok,
-           "scanned_to": float(scanned[-1]), "evaluations": sa.evaluations,
-           "marginal_at_zero": marginal0}
+    out = {**head, "status": "ok" if last_ok else "failed", "threshold": thr,
+           "intervals": refined, "monotone": len(refined) == 1 and last_ok,
+           "evaluations": sa.evaluations, "marginal_at_zero": marginal0}
     if thr is None:
         out["reason"] = "W^(chi) loses stability again before the end of the scan"
     else:
-        a_thr, level = sa(thr)
-        out["abscissa_at_threshold"] = a_thr
-        # near the crossing the abscissa's sign is below its rounding level: the chi band
-        # where it is, from the abscissa's slope up to 1.01 x (relative to the threshold)
-        out["abscissa_rounding_level_at_threshold"] = level
-        out["rounding_band_relative"] = None
-        if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
-            slope = (sa.abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
-            if slope < 0:
-                out["rounding_band_relative"] = float(level / -slope / thr)
+        out.update(_rounding_band(sa, thr))
+        out["evaluations"] = sa.evaluations
+    return out
+
+
+def _proven_ceiling(design, T_list, ceiling):
+    """(ceiling, where it comes from): the given one, the bound (16) for the paper's T, or 0
+    where W does not depend on chi."""
+    if design.lambda2 <= 0:
+        return 0.0, "a single leader: W does not depend on chi"
+    if ceiling is not None:
+        return float(ceiling), "given"
+    if T_list is not None:
+        raise InputError("stability_threshold needs a ceiling for T_j other than the paper's "
+                         "T: pass ceiling=, a chi proven to make W^(chi) Hurwitz (e.g. the "
+                         "chi an LMI certified for these T_j)")
+    return paper_chi_bound(design), "bound (16)"
+
+
+def _scan_grid(chi_min, ceiling, per_decade):
+    """0, then ``per_decade`` points per decade from ``chi_min`` below the ceiling, then
+    the ceiling itself."""
+    if ceiling <= 0:
+        return [0.0]
+    if ceiling <= chi_min:
+        return [0.0, ceiling]
+    k = int(np.ceil(np.log10(ceiling / chi_min) * per_decade))
+    pts = [c for c in 10.0 ** (np.log10(chi_min) + np.arange(k + 1) / per_decade) if c < ceiling]
+    return [0.0] + pts + [ceiling]
+
+
+def _no_stable_chi(scanned, status, stop, ceiling, ceiling_from):
+    """Status and reason of a scan that met no stable chi."""
+    if stop is not None:
+        lo = scanned[-1] if scanned else 0.0
+        return {"status": "undecided", "bracket": [float(lo), ceiling], "reason": (
+            f"the spectral abscissa of W^(chi) is within its rounding level at chi = "
+            f"{stop:.3g}, so its sign is not decided there; the threshold lies in "
+            f"[{lo:.6g}, {ceiling:.6g}] ({ceiling_from} proves W^(chi) Hurwitz above "
+            f"{ceiling:.6g})")}
+    if ceiling <= 0:
+        return {"status": "failed", "reason": "W does not depend on chi (a single leader) and "
+                "is not Hurwitz"}
+    return {"status": "failed", "bracket": None, "reason": (
+        f"W^(chi) is decided not Hurwitz at chi = {ceiling:.6g}, where {ceiling_from} proves "
+        "it Hurwitz: the design or its data do not meet that proof's assumptions")}
+
+
+def _rounding_band(sa, thr):
+    """The abscissa and its rounding level at the threshold, and the chi band around it
+    where its sign is not decided (from the abscissa's slope up to 1.01 x), relative."""
+    a_thr, level = sa(thr)
+    out = {"abscissa_at_threshold": a_thr, "abscissa_rounding_level_at_threshold": level,
+           "rounding_band_relative": None}
+    if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
+        slope = (sa.abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
+        if slope < 0:
+            out["rounding_band_relative"] = float(level / -slope / thr)
     return out
 
 
@@ -111,18 +172,20 @@ class _AbscissaOracle:
 
 def _log_scan(sa, grid, chi_min, decades_after):
     """Stability at each chi of ``grid`` until ``decades_after`` decades past the first stable
-    one, or until the abscissa reaches its rounding level (nothing can be decided beyond)."""
+    one, or until the abscissa reaches its rounding level (nothing can be decided beyond:
+    that chi is returned as ``stop``)."""
     status, first_stable, scanned = [], None, []
-    marginal0 = False
+    marginal0, stop = False, None
     for c in grid:
         a_, noise = sa(c)
         if abs(a_) <= noise:
-            if c == 0.0:
+            if c == 0.0 and len(grid) > 1:
                 # W(0) marginal (a zero mode only the coupling moves): count it as not stable
                 # and go on, so the threshold is bisected in (0, first stable chi]
                 marginal0 = True
                 a_ = 0.0
             else:
+                stop = c
                 break
         status.append(a_ < 0)
         scanned.append(c)
@@ -130,7 +193,7 @@ def _log_scan(sa, grid, chi_min, decades_after):
             first_stable = len(status) - 1
         if first_stable is not None and c >= max(scanned[first_stable], chi_min) * 10 ** decades_after:
             break
-    return status, scanned, first_stable, marginal0
+    return status, scanned, first_stable, marginal0, stop
 
 
 def _stable_runs(status):
