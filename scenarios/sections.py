@@ -239,7 +239,8 @@ def _not_hurwitz(W, chi, sa_err):
             f"at chi = {chi:.6g} the spectral abscissa of W(chi), {sa_err:.3e}, is within its "
             f"rounding level {level:.3e}: double precision does not decide whether W(chi) is "
             "Hurwitz, so the distributed loop is not simulated")
-    return "not_applicable", f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa {sa_err:.3e})"
+    return "not_applicable", (f"W(chi) is not Hurwitz at chi = {chi:.6g} (spectral abscissa "
+                              f"{sa_err:.3e})")
 
 
 def _distributed_record(sc, des, chi, W, sa_err, run):

@@ -52,12 +52,21 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     sa = _AbscissaOracle(problem, design, T_list)
     grid = _scan_grid(chi_min, ceiling, per_decade)
     status, scanned, first_stable, marginal0, stop = _log_scan(sa, grid, chi_min, decades_after)
-    head = {"ceiling": ceiling, "ceiling_from": ceiling_from, "evaluations": sa.evaluations,
-            "scanned_to": float(scanned[-1]) if scanned else None}
+    out = {"ceiling": ceiling, "ceiling_from": ceiling_from,
+           "scanned_to": float(scanned[-1]) if scanned else None}
     if first_stable is None:
-        return {**head, **_no_stable_chi(scanned, status, stop, ceiling, ceiling_from),
-                "threshold": None, "intervals": [], "monotone": None,
-                "evaluations": sa.evaluations}
+        out.update(_no_stable_chi(scanned, stop, ceiling, ceiling_from), threshold=None,
+                   intervals=[], monotone=None)
+    else:
+        out.update(_threshold_of_scan(sa, status, scanned, tol, chi_min),
+                   marginal_at_zero=marginal0)
+    out["evaluations"] = sa.evaluations
+    return out
+
+
+def _threshold_of_scan(sa, status, scanned, tol, chi_min):
+    """The stable intervals of a scan that met a stable chi, each lower end bisected; the
+    threshold is the last one's, if it reaches the end of the scan."""
     intervals = _stable_runs(status)
     refined = []
     for i0, i1 in intervals:
@@ -66,14 +75,12 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
         refined.append([float(lo), float(scanned[i1])])
     last_ok = intervals[-1][1] == len(status) - 1
     thr = refined[-1][0] if last_ok else None
-    out = {**head, "status": "ok" if last_ok else "failed", "threshold": thr,
-           "intervals": refined, "monotone": len(refined) == 1 and last_ok,
-           "evaluations": sa.evaluations, "marginal_at_zero": marginal0}
+    out = {"status": "ok" if last_ok else "failed", "threshold": thr, "intervals": refined,
+           "monotone": len(refined) == 1 and last_ok}
     if thr is None:
         out["reason"] = "W^(chi) loses stability again before the end of the scan"
     else:
         out.update(_rounding_band(sa, thr))
-        out["evaluations"] = sa.evaluations
     return out
 
 
@@ -103,8 +110,13 @@ def _scan_grid(chi_min, ceiling, per_decade):
     return [0.0] + pts + [ceiling]
 
 
-def _no_stable_chi(scanned, status, stop, ceiling, ceiling_from):
+def _no_stable_chi(scanned, stop, ceiling, ceiling_from):
     """Status and reason of a scan that met no stable chi."""
+    if ceiling <= 0:
+        return {"status": "failed" if stop is None else "undecided", "reason": (
+            "W does not depend on chi (a single leader) and "
+            + ("is not Hurwitz" if stop is None else
+               "its spectral abscissa is within its rounding level"))}
     if stop is not None:
         lo = scanned[-1] if scanned else 0.0
         return {"status": "undecided", "bracket": [float(lo), ceiling], "reason": (
@@ -112,10 +124,7 @@ def _no_stable_chi(scanned, status, stop, ceiling, ceiling_from):
             f"{stop:.3g}, so its sign is not decided there; the threshold lies in "
             f"[{lo:.6g}, {ceiling:.6g}] ({ceiling_from} proves W^(chi) Hurwitz above "
             f"{ceiling:.6g})")}
-    if ceiling <= 0:
-        return {"status": "failed", "reason": "W does not depend on chi (a single leader) and "
-                "is not Hurwitz"}
-    return {"status": "failed", "bracket": None, "reason": (
+    return {"status": "failed", "reason": (
         f"W^(chi) is decided not Hurwitz at chi = {ceiling:.6g}, where {ceiling_from} proves "
         "it Hurwitz: the design or its data do not meet that proof's assumptions")}
 
