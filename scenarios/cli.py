@@ -359,8 +359,13 @@ def cmd_leaders(args):
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ScenarioError(out, "--out", "exists and is not a directory")
+    for key in ("exhaustive_limit", "node_limit"):
+        if getattr(args, key) < 1:
+            raise ScenarioError(args.scenario, "--" + key.replace("_", "-"),
+                                f"expected a positive integer, got {getattr(args, key)}")
     res = select_leaders(sc, args.extra, args.objective, out, args.scheduler, args.workers,
-                         args.exhaustive_limit, args.quiet, _security(args))
+                         args.exhaustive_limit, args.quiet, _security(args),
+                         node_limit=args.node_limit)
     from .report import render_leaders_html
     write_text_atomic(out / "report.html", render_leaders_html(sc, res))
     print(f"leaders for {sc.name}, objective {res['objective']}; required {res['required']}")
@@ -368,8 +373,13 @@ def cmd_leaders(args):
         if e.get("leaders") is None:
             print(f"  k = {e['extra']}: none ({e['reason']})")
         else:
+            proof = "proven optimal" if e["proven_optimal"] else "not proven optimal"
+            if "lower_bound" in e and not e["proven_optimal"]:
+                proof += f", lower bound {e['lower_bound']:.8g}"
+            failed = f", {e['failed']} failed" if e["failed"] else ""
             print(f"  k = {e['extra']}: {e['leaders']} -> {e['value']:.8g} ({e['method']}, "
-                  f"{e['evaluated']} sets; verified by a full run: {fmt_value(e['verified'])})")
+                  f"{proof}; {e['evaluated']} sets evaluated{failed}; verified by a full run: "
+                  f"{fmt_value(e['verified'])})")
     own = res["scenario_leaders"]
     print(f"  the scenario's own leaders {own['leaders']}: {fmt_value(own['value'], '.8g')}")
     print(f"written to {out / 'leaders.json'}")
@@ -420,7 +430,10 @@ def build_parser():
     _add_cluster_options(ld, "(default: a local cluster)")
     ld.add_argument("--workers", type=int, help="local workers (default: the cores)")
     ld.add_argument("--exhaustive-limit", type=int, default=2000,
-                    help="largest number of candidate sets searched exhaustively per k")
+                    help="largest number of connected candidate sets evaluated one by one per "
+                         "k; above it, branch and bound (trace) or greedy + 1-swap")
+    ld.add_argument("--node-limit", type=int, default=20000,
+                    help="largest number of evaluations of one k's branch and bound")
     ld.add_argument("--quiet", action="store_true", help="no progress messages")
     ld.set_defaults(func=cmd_leaders)
     return p

@@ -15,12 +15,14 @@ __all__ = ["select_leaders", "run_value"]
 
 
 def _evaluate_one(problem, leaders, objective):
+    """(value, reason); an evaluation that raises is a None with the exception as its reason,
+    which the search counts as a failure (an exhaustive search with one is not proven)."""
     from threadpoolctl import threadpool_limits
     try:
         with threadpool_limits(limits=1):
-            return leader_objective(problem, leaders, objective)[0]
-    except Exception:   # noqa: BLE001 - an unevaluable set is a None, the search goes on
-        return None
+            return leader_objective(problem, leaders, objective)
+    except Exception as exc:   # noqa: BLE001 - recorded in leaders.json's failures
+        return None, f"{type(exc).__name__}: {exc}"
 
 
 def run_value(sc, leaders, objective):
@@ -47,7 +49,7 @@ def run_value(sc, leaders, objective):
 
 
 def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
-                   exhaustive_limit=2000, quiet=False, security=None):
+                   exhaustive_limit=2000, quiet=False, security=None, node_limit=20000):
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
     from .cluster import dask_client, warm_up
     if objective not in OBJECTIVES:
@@ -67,7 +69,8 @@ def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
                               [objective] * len(sets), pure=False)
             return client.gather(futs)
 
-        req, entries = search_leaders(sc.problem, extra, evaluate, exhaustive_limit)
+        req, entries, failures = search_leaders(sc.problem, extra, evaluate, objective,
+                                                exhaustive_limit, node_limit=node_limit)
     finally:
         client.close()
         if cluster is not None:
@@ -83,9 +86,11 @@ def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
         best.append(e)
     own = sorted(sc.problem.leaders)
     result = {"scenario": sc.name, "objective": objective, "required": [i + 1 for i in req],
-              "best": best, "worker_warm_up_seconds": warm,
+              "best": best, "failures": [{**f, "leaders": [i + 1 for i in f["leaders"]]}
+                                         for f in failures],
+              "worker_warm_up_seconds": warm,
               "scenario_leaders": {"leaders": [i + 1 for i in own],
-                                   "value": _evaluate_one(sc.problem, tuple(own), objective)}}
+                                   "value": _evaluate_one(sc.problem, tuple(own), objective)[0]}}
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "leaders.json", result)
     return result

@@ -178,3 +178,32 @@ def test_sections_on_a_dask_worker_give_the_serial_records():
         return [timeless(v) for v in x] if isinstance(x, list) else x
 
     assert timeless(par) == timeless(serial)
+
+
+def _fake_study(grid):
+    from types import SimpleNamespace
+    n = int(np.prod([len(v) for v in grid.values()]))
+    return SimpleNamespace(name="s", base="path_5", sections=("core",), grid=grid,
+                           points=[None] * n)
+
+
+def test_study_report_draws_grids_as_heat_maps_and_sweeps_as_one_line_per_field():
+    from scenarios.report import render_study_html, study_figures
+    grid = {"system.r": [0.5, 1.0], "system.a": [0.0, 7.0]}
+    rows = []
+    for i, (r, a) in enumerate(itertools.product(*grid.values())):
+        status = ("ok", "ok", "failed", "not_applicable")[i]
+        rows.append({"point": f"p{i:04d}", "system.r": r, "system.a": a, "status": status,
+                     "error": "boom" if status == "failed" else "",
+                     "riccati.norm_P": 10.0 ** (3 * i) if status == "ok" else "",
+                     "seconds": 0.1 + i})
+    figs = study_figures(_fake_study(grid), rows)
+    assert [t for t, _ in figs] == ["riccati.norm_P over system.r and system.a",
+                                    "seconds over system.r and system.a"]
+    page = render_study_html(_fake_study(grid), rows)
+    assert "class='sortable'" in page and "<script>" in page
+    assert "2 ok, 1 failed, 1 not applicable" in page
+    sweep = {"system.r": [0.5, 1.0, 2.0]}
+    figs = study_figures(_fake_study(sweep), [dict(r, **{"system.r": x}) for r, x in
+                                              zip(rows, sweep["system.r"])])
+    assert [t for t, _ in figs] == ["every field against system.r"]

@@ -3,7 +3,38 @@
 import base64
 import html
 
-__all__ = ["html_page", "figure_html", "table_html"]
+__all__ = ["html_page", "figure_html", "table_html", "SORTABLE_SCRIPT"]
+
+#: Sorts a table of class "sortable" by the column whose header is clicked (again: the other
+#: way): numbers by value (a cell's data-sort attribute, else its text), empty cells last.
+SORTABLE_SCRIPT = """<script>
+document.addEventListener('DOMContentLoaded', function () {
+  document.querySelectorAll('table.sortable').forEach(function (table) {
+    var head = table.rows[0];
+    Array.prototype.forEach.call(head.cells, function (th, col) {
+      th.style.cursor = 'pointer';
+      th.title = 'sort by this column';
+      th.addEventListener('click', function () {
+        var dir = th.dataset.dir === 'asc' ? -1 : 1;
+        th.dataset.dir = dir === 1 ? 'asc' : 'desc';
+        var body = Array.prototype.slice.call(table.rows, 1);
+        var key = function (row) {
+          var c = row.cells[col];
+          return c === undefined ? '' : (c.dataset.sort !== undefined ? c.dataset.sort : c.textContent);
+        };
+        body.sort(function (a, b) {
+          var x = key(a), y = key(b);
+          if (x === '' || y === '') { return (x === '') - (y === ''); }
+          var nx = Number(x), ny = Number(y);
+          if (!isNaN(nx) && !isNaN(ny)) { return dir * (nx - ny); }
+          return dir * x.localeCompare(y, undefined, {numeric: true});
+        });
+        body.forEach(function (row) { row.parentNode.appendChild(row); });
+      });
+    });
+  });
+});
+</script>"""
 
 _STYLE = ("body{{font-family:sans-serif;max-width:{width}px;margin:auto}}"
           "table{{border-collapse:collapse;font-size:{font}px}}"

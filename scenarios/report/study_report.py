@@ -1,71 +1,179 @@
-"""The study report: study.csv's table and one figure per numeric field and swept key."""
+"""The study report: a heat map per field over a 2-D grid, one line per field for a 1-D
+sweep, failed and not-applicable points drawn as such, and study.csv's table, sortable."""
 
 import html
 
+import matplotlib.colors
 import matplotlib.pyplot as plt
 import numpy as np
 
 from ..records import STUDY_FIELDS
 from ..results import fmt_value
 from .figures import png_bytes
-from .page import figure_html, html_page
+from .page import SORTABLE_SCRIPT, figure_html, html_page
 
 __all__ = ["study_figures", "render_study_html"]
+
+# a field spanning more than this ratio gets a log axis or colour scale
+_DECADES = 100.0
 
 
 def _numeric(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
 
 
-def _field_figure(study, rows, field, key):
+def _spans_decades(vals):
+    vals = np.asarray([v for v in vals if _numeric(v)], dtype=float)
+    return vals.size > 1 and bool(np.all(vals > 0)) and vals.max() / vals.min() > _DECADES
+
+
+def _state(row, field):
+    """What a point shows for ``field``: its value, "failed" or "n/a"."""
+    if row.get("status") == "failed":
+        return "failed"
+    v = row.get(field)
+    return v if _numeric(v) else "n/a"
+
+
+def _heatmap(study, rows, field, kx, ky):
+    """``field`` over the grid of ``kx`` (columns) and ``ky`` (rows)."""
+    xs, ys = list(study.grid[kx]), list(study.grid[ky])
+    val = np.full((len(ys), len(xs)), np.nan)
+    marks = {}
+    for r in rows:
+        i, j = ys.index(r[ky]), xs.index(r[kx])
+        s = _state(r, field)
+        if isinstance(s, str):
+            marks[(i, j)] = s
+        else:
+            val[i, j] = s
+    fig, ax = plt.subplots(figsize=(1.2 + 0.75 * len(xs), 1.0 + 0.55 * len(ys)))
+    finite = val[np.isfinite(val)]
+    norm = (matplotlib.colors.LogNorm(finite.min(), finite.max()) if _spans_decades(finite)
+            else None)
+    im = ax.imshow(np.ma.masked_invalid(val), cmap="viridis", norm=norm, aspect="auto",
+                   origin="lower")
+    fig.colorbar(im, ax=ax, label=field + (" (log)" if norm is not None else ""))
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            if (i, j) in marks:
+                failed = marks[(i, j)] == "failed"
+                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="white",
+                                           edgecolor="tab:red" if failed else "0.6",
+                                           hatch="xx" if failed else "//", lw=0))
+                ax.text(j, i, marks[(i, j)], ha="center", va="center", fontsize=7,
+                        color="tab:red" if failed else "0.3")
+            elif np.isfinite(val[i, j]) and len(xs) * len(ys) <= 144:
+                ax.text(j, i, f"{val[i, j]:.3g}", ha="center", va="center", fontsize=6,
+                        color="white")
+    ax.set_xticks(range(len(xs)), [f"{x:.4g}" for x in xs], fontsize=7)
+    ax.set_yticks(range(len(ys)), [f"{y:.4g}" for y in ys], fontsize=7)
+    ax.set_xlabel(kx)
+    ax.set_ylabel(ky)
+    ax.set_title(field, fontsize=9)
+    return png_bytes(fig)
+
+
+def _sweep_panels(study, rows, fields, key):
+    """One panel per field against the one swept ``key``: one line, failed and n/a points
+    marked on the axis."""
+    ncol = 3
+    nrow = -(-len(fields) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 2.6 * nrow), squeeze=False)
+    xs = sorted(study.grid[key])
+    log_x = _spans_decades(xs)
+    for ax, field in zip(axes.flat, fields):
+        pts = sorted((r[key], _state(r, field)) for r in rows)
+        good = [(x, s) for x, s in pts if not isinstance(s, str)]
+        if good:
+            ax.plot(*np.array(good, dtype=float).T, "o-", ms=3, lw=1)
+        if _spans_decades([s for _, s in good]):
+            ax.set_yscale("log")
+        for label, colour, marker in (("failed", "tab:red", "x"), ("n/a", "0.5", "|")):
+            bad = [x for x, s in pts if s == label]
+            if bad:
+                ax.plot(bad, [0.02] * len(bad), marker, color=colour, ms=8, ls="none",
+                        transform=ax.get_xaxis_transform(), label=label, clip_on=False)
+        if log_x:
+            ax.set_xscale("log")
+        if any(s in ("failed", "n/a") for _, s in pts):
+            ax.legend(fontsize=6)
+        ax.set_xlabel(key, fontsize=8)
+        ax.set_title(field, fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(fields):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+def _lines(study, rows, field, key):
     """``field`` against ``key``: one line per combination of the other swept keys."""
     fig, ax = plt.subplots(figsize=(4.2, 3.0))
     others = [k for k in study.grid if k != key]
     groups = {}
     for r in rows:
-        if _numeric(r.get(field)):
-            groups.setdefault(tuple(r[k] for k in others), []).append((r[key], r[field]))
+        groups.setdefault(tuple(r[k] for k in others), []).append((r[key], _state(r, field)))
     for g, pg in groups.items():
-        pg.sort()
-        gx, gy = np.array(pg, dtype=float).T
-        ax.plot(gx, gy, "o-", ms=3, lw=1, label=", ".join(f"{k}={v}" for k, v in zip(others, g)))
-    if others and len(groups) <= 8:
+        good = sorted((x, s) for x, s in pg if not isinstance(s, str))
+        if good:
+            ax.plot(*np.array(good, dtype=float).T, "o-", ms=3, lw=1,
+                    label=", ".join(f"{k}={v}" for k, v in zip(others, g)))
+        bad = [x for x, s in pg if s == "failed"]
+        if bad:
+            ax.plot(bad, [0.02] * len(bad), "x", color="tab:red", ms=8, ls="none",
+                    transform=ax.get_xaxis_transform(), clip_on=False)
+    if len(groups) <= 8:
         ax.legend(fontsize=6)
-    x, y = np.array([(r[key], r[field]) for r in rows if _numeric(r.get(field))], dtype=float).T
-    for vals, setter in ((x, ax.set_xscale), (y, ax.set_yscale)):
-        if np.all(vals > 0) and vals.max() / vals.min() > 100:
-            setter("log")
+    if _spans_decades([r[key] for r in rows]):
+        ax.set_xscale("log")
+    if _spans_decades([r.get(field) for r in rows]):
+        ax.set_yscale("log")
     ax.set_xlabel(key)
     ax.set_ylabel(field)
     return png_bytes(fig)
 
 
 def study_figures(study, rows):
-    """(title, png) per numeric result field against each numeric swept key (log axes for
-    positive data spanning more than two decades)."""
+    """(title, png) pairs: a heat map per field for a grid of two numeric keys, one figure
+    with a line per field for a single key, lines per combination of the other keys
+    otherwise. Log scales where a field's positive values span more than two decades."""
     keys = [k for k in study.grid if all(_numeric(v) for v in study.grid[k])]
-    return [(f"{field} against {key}", _field_figure(study, rows, field, key))
-            for field in (*STUDY_FIELDS, "seconds")
-            if any(_numeric(r.get(field)) for r in rows) for key in keys]
+    fields = [f for f in (*STUDY_FIELDS, "seconds") if any(_numeric(r.get(f)) for r in rows)]
+    if not rows or not keys or not fields:
+        return []
+    if len(keys) == 1 and len(study.grid) == 1:
+        return [(f"every field against {keys[0]}", _sweep_panels(study, rows, fields, keys[0]))]
+    if len(keys) == 2 and len(study.grid) == 2:
+        kx, ky = keys
+        return [(f"{f} over {kx} and {ky}", _heatmap(study, rows, f, kx, ky)) for f in fields]
+    return [(f"{f} against {k}", _lines(study, rows, f, k)) for f in fields for k in keys]
 
 
 def render_study_html(study, rows):
-    """study.csv's table and the figures, as one self-contained page."""
+    """The figures and study.csv's table (sortable by a click on a header), one page."""
     esc = html.escape
     cols = ["point", *study.grid, "status", "error"]
     cols += [f for f in (*STUDY_FIELDS, "seconds") if any(r.get(f) not in ("", None) for r in rows)]
+    counts = {s: sum(r.get("status") == s for r in rows) for s in ("ok", "failed",
+                                                                    "not_applicable")}
     parts = [f"<h1>patternbench study: {esc(study.name)}</h1>",
              f"<p>base scenario {esc(study.base)}; sections {esc(', '.join(study.sections))}; "
-             f"{len(rows)} of {len(study.points)} points finished.</p><h2>Figures</h2>"]
+             f"{len(rows)} of {len(study.points)} points finished: "
+             + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items() if v)
+             + ".</p><h2>Figures</h2>"]
     parts += [figure_html(png, title) for title, png in study_figures(study, rows)]
-    parts.append("<h2>Points</h2><table><tr>" + "".join(f"<th>{esc(c)}</th>" for c in cols)
-                 + "</tr>")
+    parts.append("<h2>Points</h2><p>Click a column's header to sort by it.</p>"
+                 "<table class='sortable'><tr>"
+                 + "".join(f"<th>{esc(c)}</th>" for c in cols) + "</tr>")
     for r in rows:
         cells = []
         for c in cols:
             v = r.get(c, "")
-            cells.append(f"<td>{esc(fmt_value(v, '.6g') if isinstance(v, float) else str(v))}</td>")
+            text = fmt_value(v, '.6g') if isinstance(v, float) else str(v)
+            raw = repr(float(v)) if _numeric(v) else text
+            cells.append(f"<td data-sort='{esc(raw)}'>{esc(text)}</td>")
         parts.append("<tr>" + "".join(cells) + "</tr>")
     parts.append("</table>")
     return html_page(f"patternbench study {study.name}", parts, width=1200, font=12,
-                     pad="2px 5px", margin=6, fig="none")
+                     pad="2px 5px", margin=6, fig="none", extra_head=SORTABLE_SCRIPT)
