@@ -285,6 +285,32 @@ def r_sweep(_arg=None):
 
 # --- renderers of the benchmarks ------------------------------------------------------------
 
+def proofs(_arg=None):
+    """chi.certificate of the runs with a ladder: each certified rung's proof."""
+    names = ("paper_3x3", "stripes_7x7", "checkerboard_7x7")
+    rows = []
+    verdict = {True: "proven", False: "disproven", None: "undecided"}
+    for name in names:
+        for k, c in run(name)["chi"].get("certificate", {}).items():
+            rows.append((name, k, c["point"], verdict[c["holds"]], c["precision"],
+                         fmt(c["margin"], ".3g"), fmt(c["level"], ".3g"),
+                         fmt(c["seconds"], ".2g"), c["lyapunov_matrix"]))
+    return _table(("scenario", "rung", "point", "verdict", "precision", "margin", "level",
+                   "seconds", "Lyapunov matrix"), rows) + "\n\n" + _run_stamp(*names)
+
+
+def verification(_arg=None):
+    doc = bench("verification")
+    rows = [(f"1e{r['skew_decades'][0]}–1e{r['skew_decades'][1]}", r["cases"],
+             r["truth_definite"], r["plain_wrong"], r["verdict_wrong"], r["undecided"],
+             ", ".join(f"{k} {v}" for k, v in sorted(r["precision"].items())),
+             fmt(r["verdict_seconds"] * 1e3, ".3g"), fmt(r["ratio"], ".3g"))
+            for r in doc["rows"]]
+    return _stamp(doc["meta"]) + "\n\n" + _table(
+        ("skew size", "cases", "definite (exact)", "plain double test wrong", "verdict wrong",
+         "undecided", "decided at", "verdict ms (median)", "verdict / plain test"), rows)
+
+
 def lmi_solvers(_arg=None):
     doc = bench("lmi_solvers")
     out = [_stamp(doc["meta"]), "",
@@ -347,7 +373,8 @@ def riccati_scaling(layout):
 RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, grids_distributed,
                                   r_sweep,
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
-                                  lmi_solvers, run_times, study_scaling, riccati_scaling)}
+                                  lmi_solvers, run_times, study_scaling, riccati_scaling,
+                                  proofs, verification)}
 
 
 def render_text(text, where=""):

@@ -19,10 +19,15 @@ from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.settings import DEFAULTS
 
 from .closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
+from .verify import lyapunov_verdict
 
 __all__ = ["ChiResult", "Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
            "certify", "certify_inflated", "lyapunov_certificate", "certified_closed_form_fixed_T",
-           "certify_codesign", "INFLATION_LADDER"]
+           "certify_codesign", "INFLATION_LADDER", "rung_proof", "UNSTRUCTURED_MAX_DIM"]
+
+#: Largest m(n+m) at which a rung whose own Lyapunov matrix does not decide is tried with the
+#: unstructured one, P of W^T P + P W = -I (a dense Lyapunov solve).
+UNSTRUCTURED_MAX_DIM = 640
 
 
 @dataclass
@@ -317,3 +322,38 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
     return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, status,
                      time.perf_counter() - t0, checks)
 
+
+
+def rung_proof(problem, design, chi, T_list=None):
+    """A proof that W^(chi) for these T_j is Hurwitz, about the floats of the design and of
+    the returned point: :func:`lmi.verify.lyapunov_verdict` with the rung's own Lyapunov
+    matrix X = blkdiag(T_j), then, where that does not prove it (m(n+m) up to
+    :data:`UNSTRUCTURED_MAX_DIM`), with P of W^T P + P W = -I.
+
+    With X = blkdiag(T_j), X W^(chi) = X W^(0) - chi (L_1 (x) I) exactly (eq. 26), so the
+    inequality is posed on W^(0) with the coupling 2 chi (L_1 (x) I) as its offset: no
+    T_j^{-1} is formed, and the verdict is about the exact W^(chi) of these T_j. The
+    unstructured P is tried on W^(chi) as formed in double. Independent of the LMI's
+    assembly, its reduction and its solver: only the returned point enters.
+    Returns (Verdict, the Lyapunov matrix's name).
+    """
+    m, N = problem.m, problem.N
+    W0 = error_matrix(problem, design, 0.0)
+    Ts = [design.T] * m if T_list is None else list(T_list)
+    X = sla.block_diag(*Ts)
+    X = (X + X.T) / 2           # exactly symmetric in floating point
+    C = (2.0 * chi) * np.kron(design.L1, np.eye(N))
+    C = (C + C.T) / 2
+    c_err = float(np.finfo(float).eps) * float(np.linalg.norm(C, "fro")) * 1.01
+    v, name = lyapunov_verdict(W0, X, offset=C, offset_error=c_err), "blkdiag(T_j)"
+    if v.holds is not True and W0.shape[0] <= UNSTRUCTURED_MAX_DIM:
+        W = error_matrix(problem, design, chi, T_list)
+        try:
+            P = sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0]))
+        except (np.linalg.LinAlgError, ValueError):
+            return v, name
+        P = (P + P.T) / 2
+        v2 = lyapunov_verdict(W, P)
+        if v2.holds is True or v.holds is None:
+            v, name = v2, "P of W^T P + P W = -I (W(chi) as formed)"
+    return v, name

@@ -18,14 +18,14 @@ from ocp.errors import NumericalFailure
 from ocp.observer import effective_gain, paper_chi_bound, stability_threshold
 from ocp.settings import DEFAULTS
 
-from .certificate import certified_closed_form_fixed_T
+from .certificate import certified_closed_form_fixed_T, rung_proof
 from .chain import lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import codesign
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
-__all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder",
+__all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
            "CHAIN_MARGIN", "paper_T_multiple"]
 
 #: The rungs in ladder order (each <= the previous in effective gain), then the Lyapunov
@@ -92,6 +92,38 @@ class ChiRung:
     ratio_to_exact_threshold: float = None
     solver: str = None
     T_list: list = field(default=None, repr=False, compare=False)
+    #: the solver's own status of the point (decides ``certificate.point``); not stored
+    solver_status: str = field(default=None, repr=False, compare=False)
+
+
+def certificate_point(key, solver_status):
+    """What a certified rung's chi is: the solver's optimum or a feasible point, and why."""
+    if key.startswith("chain"):
+        return "chain: every chi above it"
+    st = solver_status or ""
+    for token, point in (("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
+                         ("time budget", "feasible: time budget"),
+                         ("max_newton", "feasible: Newton-step cap"),
+                         ("stalled", "feasible: stalled")):
+        if token in st:
+            return point
+    return "optimum"
+
+
+def _certificates(problem, design, rungs):
+    """``chi.certificate``: for each certified rung, what its point is and the proof that
+    W^(chi) is Hurwitz there (:func:`lmi.certificate.rung_proof`)."""
+    out = {}
+    for r in rungs:
+        if not r.certified or r.chi is None:
+            continue
+        v, matrix = rung_proof(problem, design, r.chi, r.T_list)
+        out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
+                      "lyapunov_matrix": matrix,
+                      "independent": ("X > 0 and W^T X + X W < 0 decided by lmi.verify on "
+                                      "W(chi) formed from the returned chi and T_j alone, not "
+                                      "from the LMI's assembly or its solver")}
+    return out
 
 
 @dataclass(frozen=True)
@@ -107,6 +139,9 @@ class ChiLadder:
     rerun: dict = field(default_factory=dict)
     status: str = "ok"
     reason: str = None
+    #: per certified rung: point, holds, precision, margin, level, seconds, detail,
+    #: lyapunov_matrix, independent (:func:`_certificates`)
+    certificate: dict = field(default_factory=dict)
 
     def rung(self, key):
         """The rung named ``key`` (one of :data:`RUNG_KEYS`)."""
@@ -137,6 +172,7 @@ class ChiLadder:
         d["codesign_solver"] = self.codesign_solver
         d["rerun"] = self.rerun
         d["ratio_to_exact_threshold"] = {r.key: r.ratio_to_exact_threshold for r in self.rungs}
+        d["certificate"] = self.certificate
         return d
 
     @classmethod
@@ -147,7 +183,8 @@ class ChiLadder:
         cols = {c: d.get(c) or {} for c in _COLUMNS + ("ratio_to_exact_threshold",)}
         rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)
         return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},
-                   d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {})
+                   d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {},
+                   certificate=d.get("certificate") or {})
 
 
 def _timed(fn):
@@ -221,7 +258,8 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
                              reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
             continue
         out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                         solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None)
+                         solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None,
+                         solver_status=r.solver_status)
         if th[0] is not None:
             own[k] = th
     return {k: out[k] for k in fns}, own
@@ -359,10 +397,12 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                               ratio, r.solver, r.T_list))
+                               ratio, r.solver, r.T_list, r.solver_status))
     reruns = {}
     if rerun is not None:
         reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered
                   if r.chi is not None and r.certified}
+    progress("verifying every certified rung (lmi.verify)")
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
-                     resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns)
+                     resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns,
+                     certificate=_certificates(problem, design, ordered))

@@ -108,6 +108,12 @@ def _format_ladder(c):
                  f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
                  f"{fmt_value(r.ratio_to_exact_threshold, '.4g'):>10s}"
                  + ("" if cert is not False else f"  [{r.reason}]"))
+    if c.certificate:
+        L.append("  proofs that W(chi) is Hurwitz for the floats at hand (lmi.verify), by rung:")
+    for k, cert in c.certificate.items():
+        verdict = {True: "proven", False: "DISPROVEN", None: "undecided"}[cert["holds"]]
+        L.append(f"    {k:26s} {cert['point']:38s} {verdict} ({cert['precision']}; margin "
+                 f"{cert['margin']:.2e} over level {cert['level']:.2e}; {cert['lyapunov_matrix']})")
     for k, th in c.codesign_thresholds.items():
         via = th.get("found_by")
         L.append(f"  {k}: that design's own exact threshold {th['threshold']:.6g}, so the "

@@ -1,0 +1,110 @@
+"""Benchmark: lmi.verify's verdicts against exact rational arithmetic and a plain double test.
+
+Adversarial Lyapunov inequalities whose products cancel (:func:`skew_cancelling`): for each
+family of skew sizes, how often the plain test in double (extreme eigenvalue against
+50 n eps ||M||, :func:`lmi.certificate.direct_definiteness`) is wrong, how often the verdict
+decides and at which precision, and their median seconds. A verdict that is wrong would be
+a bug; the count is reported, never tuned. BLAS on one thread.
+
+    python -m benchmarks.verification [--cases 200] [--seed 20261215] [--json F]
+"""
+
+import argparse
+import statistics
+import time
+from fractions import Fraction
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from lmi.certificate import direct_definiteness
+from lmi.verify import lyapunov_verdict
+
+from .common import write_rows
+
+__all__ = ["skew_cancelling", "exact_lyapunov"]
+
+
+def skew_cancelling(rng, big_decades=(4, 10)):
+    """(W, X): X = diag(d), W = X^{-1} (K - eps I) with K skew of size ~big and eps near
+    u big. In exact arithmetic X W + W^T X would be -2 eps I, but W's rounding moves it by
+    ~u big, so its sign depends on bits that a test in double does not see."""
+    n = int(rng.integers(3, 7))
+    big = 10.0 ** rng.uniform(*big_decades)
+    eps = big * 2.0 ** -53 * rng.uniform(0.1, 20)
+    d = rng.uniform(0.5, 2.0, n)
+    K = rng.normal(size=(n, n))
+    K = (K - K.T) * big
+    return np.diag(1 / d) @ (-eps * np.eye(n) + K), np.diag(d)
+
+
+def exact_lyapunov(W, X):
+    """-(X W + W^T X) > 0 for the floats W and X, by exact Gaussian elimination on Fractions."""
+    n = W.shape[0]
+    Wf = [[Fraction(float(v)) for v in row] for row in W]
+    Xf = [[Fraction(float(v)) for v in row] for row in X]
+    XW = [[sum(Xf[i][k] * Wf[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    A = [[-(XW[i][j] + XW[j][i]) for j in range(n)] for i in range(n)]
+    for k in range(n):
+        if A[k][k] <= 0:
+            return False
+        for i in range(k + 1, n):
+            f = A[i][k] / A[k][k]
+            for j in range(k + 1, n):
+                A[i][j] -= f * A[k][j]
+    return True
+
+
+def _family(rng, decades, cases):
+    row = {"skew_decades": list(decades), "cases": cases, "truth_definite": 0,
+           "plain_wrong": 0, "verdict_wrong": 0, "verdict_true": 0, "verdict_false": 0,
+           "undecided": 0, "precision": {}}
+    t_plain, t_verdict = [], []
+    for _ in range(cases):
+        W, X = skew_cancelling(rng, decades)
+        truth = exact_lyapunov(W, X)
+        t0 = time.perf_counter()
+        P = X @ W
+        plain = direct_definiteness(P + P.T, -1)
+        t_plain.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        v = lyapunov_verdict(W, X)
+        t_verdict.append(time.perf_counter() - t0)
+        row["truth_definite"] += truth
+        says = plain.margin > plain.level
+        row["plain_wrong"] += says != truth
+        row["verdict_wrong"] += v.holds is not None and v.holds != truth
+        row["verdict_true"] += v.holds is True
+        row["verdict_false"] += v.holds is False
+        row["undecided"] += v.holds is None
+        if v.holds is not None:
+            row["precision"][v.precision] = row["precision"].get(v.precision, 0) + 1
+    row["plain_seconds"] = statistics.median(t_plain)
+    row["verdict_seconds"] = statistics.median(t_verdict)
+    row["ratio"] = row["verdict_seconds"] / row["plain_seconds"]
+    return row
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=20261215)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    with threadpool_limits(limits=1):
+        for decades in ((2, 4), (4, 7), (7, 10), (10, 13)):
+            r = _family(rng, decades, args.cases)
+            rows.append(r)
+            print(f"skew 1e{decades[0]}..1e{decades[1]}: {r['cases']} cases, "
+                  f"{r['truth_definite']} definite; plain double wrong {r['plain_wrong']}, "
+                  f"verdict wrong {r['verdict_wrong']}, undecided {r['undecided']}, "
+                  f"precisions {r['precision']}; verdict {r['verdict_seconds'] * 1e3:.2f} ms "
+                  f"= {r['ratio']:.1f}x the plain test", flush=True)
+    if args.json:
+        write_rows(args.json, rows)
+
+
+if __name__ == "__main__":
+    main()
