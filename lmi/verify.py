@@ -108,8 +108,9 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
     ``diag`` is the matrix's diagonal, ``try_shift(s)`` returns the diagonal of the computed
     fl(A - s I) when a Cholesky of it runs to completion, else None. ``lam_hat`` estimates
     lambda_min(A); the shift is tried at 9/10 and 1/2 of the way from the rounding level to
-    it, then at 1.05 times the level (a larger shift proves a larger margin). The rounding of the shift (u |A_ii - s| on the diagonal) and
-    Rump's bound on the shifted matrix are subtracted, both enlarged past their own rounding.
+    it, then at 1.05 times the level (a larger shift proves a larger margin). The rounding
+    of the shift (u |A_ii - s| on the diagonal) and Rump's bound on the shifted matrix are
+    subtracted, both enlarged past their own rounding.
     """
     n = diag.size
     dmax = float(np.abs(diag).max()) if n else 0.0
@@ -122,7 +123,8 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
             continue
         beta = _rump_beta(d2, n, u)
         shift_err = u * float(np.abs(diag - s).max()) * (1 + 2 * u)
-        margin = (s - beta - shift_err - e) * (1 - 8 * u)
+        # the three subtractions round relative to their operands, not to the result
+        margin = (s - beta - shift_err - e) - 4 * _U * (s + beta + shift_err + e)
         if margin > 0:
             return float(margin), level
     return None, level
@@ -188,9 +190,9 @@ def _mpmath_stage(parts, e, lam_hat, bits=None):
             S = M.copy()
             for i in range(n):
                 S[i, i] = S[i, i] - mpmath.mpf(s)
-            try:
-                mpmath.cholesky(S)
-            except ValueError:
+            try:       # tol 0: mpmath's default rejects pivots below 2^-bits absolute
+                mpmath.cholesky(S, tol=mpmath.mpf(0))
+            except (ValueError, ZeroDivisionError):
                 return None
             return np.array([float(S[i, i]) for i in range(n)])
 
