@@ -35,6 +35,8 @@ import numpy as np
 from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, two_sum
 
+from .newton import cholesky_ok
+
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "MPMATH_MAX_DIM"]
 
 _U = 2.0 ** -53
@@ -86,14 +88,6 @@ def _up(x, k=8):
     return float(x) * (1 + k * _U) + 1e-300
 
 
-def _cholesky_ok(A):
-    try:
-        np.linalg.cholesky(A)
-        return True
-    except np.linalg.LinAlgError:
-        return False
-
-
 def _rump_beta(diag, n, u=_U):
     """Rump's bound: a completed floating-point Cholesky of a symmetric matrix with this
     diagonal has lambda_min >= -beta (padded by 1.25 for the rounding of beta itself)."""
@@ -135,7 +129,7 @@ def _double_shift(A):
 
     def try_shift(s):
         As = A - s * np.eye(n)
-        return np.diag(As).copy() if _cholesky_ok(As) else None
+        return np.diag(As).copy() if cholesky_ok(As) else None
     return try_shift
 
 
