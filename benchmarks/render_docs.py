@@ -92,9 +92,11 @@ def _table(header, rows):
 
 
 def _stamp(meta):
+    # the command as it is typed at the repository's root, wherever the data were written from
+    command = re.sub(r"\S*/(docs/data/\S+)", r"\1", meta["command"])
     return (f"Measured {meta['date']} on a {meta.get('cores', '?')}-core "
             f"{meta.get('machine', '?')} machine (Python {meta.get('python', '?')}): "
-            f"`{meta['command']}`")
+            f"`{command}`")
 
 
 def _run_stamp(*names):

@@ -70,13 +70,13 @@ def _family(rng, decades, cases):
         t0 = time.perf_counter()
         v = lyapunov_verdict(W, X)
         t_verdict.append(time.perf_counter() - t0)
-        row["truth_definite"] += truth
-        says = plain.margin > plain.level
-        row["plain_wrong"] += says != truth
-        row["verdict_wrong"] += v.holds is not None and v.holds != truth
-        row["verdict_true"] += v.holds is True
-        row["verdict_false"] += v.holds is False
-        row["undecided"] += v.holds is None
+        row["truth_definite"] += int(truth)
+        says = bool(plain.margin > plain.level)
+        row["plain_wrong"] += int(says != truth)
+        row["verdict_wrong"] += int(v.holds is not None and v.holds != truth)
+        row["verdict_true"] += int(v.holds is True)
+        row["verdict_false"] += int(v.holds is False)
+        row["undecided"] += int(v.holds is None)
         if v.holds is not None:
             row["precision"][v.precision] = row["precision"].get(v.precision, 0) + 1
     row["plain_seconds"] = statistics.median(t_plain)
