@@ -27,6 +27,7 @@ constants of that analysis need not be tracked. Gradual underflow is not modelle
 entries are assumed far above 2^-1000 or zero.
 """
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -264,6 +265,64 @@ def _quadratic_form(A, v):
     return float(_mf_sum(list(q))[0, 0]), _up(err, n + 8)
 
 
+def _lyapunov_inputs(W, X, offset):
+    """W, X and the offset C as float arrays, checked (InputError names what is wrong)."""
+    W = np.asarray(W, dtype=float)
+    X = np.asarray(X, dtype=float)
+    if W.shape != X.shape or W.ndim != 2 or W.shape[0] != W.shape[1]:
+        raise InputError(f"lyapunov_verdict needs square W and X of one size, got {W.shape} "
+                         f"and {X.shape}")
+    if not np.array_equal(X, X.T):
+        raise InputError("lyapunov_verdict needs an exactly symmetric X")
+    C = np.zeros_like(X) if offset is None else np.asarray(offset, dtype=float)
+    if C.shape != X.shape or not np.array_equal(C, C.T):
+        raise InputError("lyapunov_verdict needs an exactly symmetric offset of X's size")
+    return W, X, C
+
+
+def _formed_in_double(W, X, C, w_term):
+    """(M, e): M = fl(C - fl(P + P^T)), P = fl(X W), exactly symmetric, and the bound e on
+    its distance to C - (X W + W^T X) (gamma_n |X| |W| for the product, u for each sum)."""
+    n = W.shape[0]
+    P = X @ W
+    M = C - (P + P.T)
+    S = np.abs(X) @ np.abs(W)
+    E = _gamma(n) * (S + S.T) + 2 * _U * (np.abs(M) + np.abs(C))
+    return M, _up(np.linalg.norm(E, "fro"), n + 8) + w_term
+
+
+def _formed_exactly(W, X, C, w_term):
+    """(parts, M, e_parts, e): X W formed error-free in triple-double and -(P + P^T) split
+    by two_sum, so that sum(parts) is within e_parts of the exact matrix; M is that sum
+    rounded to double, within e."""
+    n = W.shape[0]
+    Pm, Pb = _mf_product(X, W)
+    parts = [C]
+    for p in Pm:
+        parts.extend(two_sum(-p, -p.T))
+    M = _mf_sum(parts)        # symmetric: every part is
+    e_parts = _up(np.linalg.norm(Pb + Pb.T, "fro"), n + 8) + w_term
+    e = e_parts + _up(np.linalg.norm(_gamma(len(parts)) * sum(np.abs(p) for p in parts), "fro"),
+                      n + 8)
+    return parts, M, e_parts, e
+
+
+def _lyapunov_form(W, X, C, has_offset, v):
+    """(v^T (C - W^T X - X W) v, a bound on its error) in multi-float: v^T C v - 2 z^T y with
+    y = W v and z = X v; the errors of y and z, of the multi-float dot product (its own
+    splitting bound on the rounded magnitudes, enlarged by u) and of v^T C v."""
+    n = W.shape[0]
+    y, yb = _mf_product(W, v[:, None])
+    z, zb = _mf_product(X, v[:, None])
+    q = mf_matmul(tuple(c.T for c in z), y, 3)
+    ya, za = np.abs(_mf_sum(list(y)))[:, 0], np.abs(_mf_sum(list(z)))[:, 0]
+    ey, ez = yb[:, 0], zb[:, 0]
+    err = 2 * (float(za @ ey) + float(ya @ ez) + float(ey @ ez)
+               + _MF_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * _U))
+    qc, qc_err = _quadratic_form(C, v) if has_offset else (0.0, 0.0)
+    return qc - 2 * float(_mf_sum(list(q))[0, 0]), _up(err, n + 8) + qc_err
+
+
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escalate=True):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
@@ -303,92 +362,54 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escal
     (True, True)
     """
     t0 = time.perf_counter()
-    W = np.asarray(W, dtype=float)
-    X = np.asarray(X, dtype=float)
-    if W.shape != X.shape or W.ndim != 2 or W.shape[0] != W.shape[1]:
-        raise InputError(f"lyapunov_verdict needs square W and X of one size, got {W.shape} "
-                         f"and {X.shape}")
-    if not np.array_equal(X, X.T):
-        raise InputError("lyapunov_verdict needs an exactly symmetric X")
-    C = np.zeros_like(X) if offset is None else np.asarray(offset, dtype=float)
-    if C.shape != X.shape or not np.array_equal(C, C.T):
-        raise InputError("lyapunov_verdict needs an exactly symmetric offset of X's size")
+    W, X, C = _lyapunov_inputs(W, X, offset)
     n = W.shape[0]
     vx = definite_verdict(X, escalate=escalate)
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, time.perf_counter() - t0,
                        "X > 0: " + (vx.detail or "fails"))
-    aX = np.abs(X)
     w_term = float(offset_error)
     if W_error is not None:
         # (W + D)^T X + X (W + D) differs by D^T X + X D: at most 2 || |X| |D| ||_F
-        w_term += _up(2 * np.linalg.norm(aX @ np.asarray(W_error, dtype=float), "fro"), n + 8)
-    # double: P = fl(X W), A = fl(C - fl(P + P^T)) is exactly symmetric
-    P = X @ W
-    M = C - (P + P.T)
-    S = aX @ np.abs(W)
-    E = _gamma(n) * (S + S.T) + 2 * _U * (np.abs(M) + np.abs(C))
-    e1 = _up(np.linalg.norm(E, "fro"), n + 8) + w_term
+        w_term += _up(2 * np.linalg.norm(np.abs(X) @ np.asarray(W_error, dtype=float), "fro"),
+                      n + 8)
+    M, e1 = _formed_in_double(W, X, C, w_term)
     lam = float(np.linalg.eigvalsh(M)[0])
     margin, level = _cholesky_stage(np.diag(M).copy(), e1, lam, _double_shift(M))
     if margin is not None:
         return Verdict(True, "double", min(margin, vx.margin), max(level, vx.level),
                        time.perf_counter() - t0)
-
-    def apply(v):
-        y, yb = _mf_product(W, v[:, None])
-        z, zb = _mf_product(X, v[:, None])
-        q = mf_matmul(tuple(c.T for c in z), y, 3)
-        ya, za = np.abs(_mf_sum(list(y)))[:, 0], np.abs(_mf_sum(list(z)))[:, 0]
-        # v^T (C - W^T X - X W) v = v^T C v - 2 z^T y: the errors of y and z, of the dot
-        # product of the multi-floats (its own splitting bound, on the rounded magnitudes
-        # enlarged by u) and of v^T C v
-        ey, ez = yb[:, 0], zb[:, 0]
-        err = 2 * (float(za @ ey) + float(ya @ ez) + float(ey @ ez)
-                   + _MF_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * _U))
-        qc, qc_err = _quadratic_form(C, v) if offset is not None else (0.0, 0.0)
-        return qc - 2 * float(_mf_sum(list(q))[0, 0]), _up(err, n + 8) + qc_err
-
+    apply = functools.partial(_lyapunov_form, W, X, C, offset is not None)
+    mpmath_ok = escalate and n <= MPMATH_MAX_DIM
     beta = _rump_beta(np.diag(M), n)
-    if abs(lam) <= beta and not (escalate and n <= MPMATH_MAX_DIM):
+    if abs(lam) <= beta and not mpmath_ok:
         # within the Cholesky test's own level in double: a better-formed matrix cannot
         # prove it, the dimension is beyond the mpmath stage, and the sign of the estimate
         # is not to be trusted for a witness either
         return Verdict(None, "double", lam, level, time.perf_counter() - t0,
                        f"lambda_min estimate {lam:.3e} within the Cholesky test's own rounding "
                        f"level {beta:.3e} in double")
+    failed = "a vector v on which the Lyapunov inequality is proven to fail"
     if lam < 0:               # a witness from the double matrix costs mat-vec products only
         neg = _negative_witness(apply, np.linalg.eigh(M)[1][:, 0], w_term)
         if neg is not None:
-            return Verdict(False, "double-double", neg, level, time.perf_counter() - t0,
-                           "a vector v on which the Lyapunov inequality is proven to fail")
-    # double-double: X W formed error-free, the matrix rounded once
-    Pm, Pb = _mf_product(X, W)
-    parts = [C]
-    for p in Pm:              # -(p + p^T) as two floats each, error-free (two_sum)
-        parts.extend(two_sum(-p, -p.T))
-    M2 = _mf_sum(parts)       # symmetric: every part is
-    e_mf = _up(np.linalg.norm(Pb + Pb.T, "fro"), n + 8) + w_term
-    e2 = e_mf + _up(np.linalg.norm(_gamma(len(parts)) * sum(np.abs(p) for p in parts), "fro"),
-                    n + 8)
+            return Verdict(False, "double-double", neg, level, time.perf_counter() - t0, failed)
+    parts, M2, e_mf, e2 = _formed_exactly(W, X, C, w_term)
     lam = float(np.linalg.eigvalsh(M2)[0])   # M2 is within u |M| of the exact matrix
     margin, level2 = _cholesky_stage(np.diag(M2).copy(), e2, lam, _double_shift(M2))
     if margin is not None:
         return Verdict(True, "double-double", min(margin, vx.margin), max(level2, vx.level),
                        time.perf_counter() - t0)
-
     if lam < 0:
-        v = np.linalg.eigh(M2)[1][:, 0]
-        neg = _negative_witness(apply, v, w_term)
+        neg = _negative_witness(apply, np.linalg.eigh(M2)[1][:, 0], w_term)
         if neg is not None:
-            return Verdict(False, "double-double", neg, level2, time.perf_counter() - t0,
-                           "a vector v on which the Lyapunov inequality is proven to fail")
-    if escalate and n <= MPMATH_MAX_DIM:
+            return Verdict(False, "double-double", neg, level2, time.perf_counter() - t0, failed)
+    if mpmath_ok:
         m3, l3 = _mpmath_stage(parts, e_mf, lam)
         if m3 is not None:
             return Verdict(True, f"mpmath-{MPMATH_BITS}", min(m3, vx.margin), max(l3, vx.level),
                            time.perf_counter() - t0)
         level2 = l3
-    return Verdict(None, f"mpmath-{MPMATH_BITS}" if escalate and n <= MPMATH_MAX_DIM
-                   else "double-double", lam, level2, time.perf_counter() - t0,
+    return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double", lam,
+                   level2, time.perf_counter() - t0,
                    f"lambda_min estimate {lam:.3e} within the rounding level {level2:.3e}")

@@ -362,16 +362,7 @@ def _branch_and_bound(problem, req, followers, size, ev, node_limit, batch):
                 pruned_bound = min(pruned_bound, lb)
                 continue
             nodes.append((lb, f, g))
-        kids = [(lb, c) for lb, f, g in nodes for c in _children(adj, f, g, size)]
-        leaves, inner = [], []
-        for lb, (f, g) in kids:
-            # a subtree with few sets is cheaper to evaluate than to bound
-            few = _leaves(adj, f, g, size, SMALL_SUBTREE)
-            if few is not None:
-                leaves.extend(few)
-            else:
-                inner.append((lb, f, g))
-        leaves = [s for s in leaves if candidate_ok(problem, s)[0]]
+        leaves, inner = _expand(problem, adj, nodes, size)
         need = [tuple(sorted(f | g)) for lb, f, g in inner]
         values = ev(leaves + need)
         for s, v in zip(leaves, values):
@@ -385,7 +376,27 @@ def _branch_and_bound(problem, req, followers, size, ev, node_limit, batch):
             else:
                 heapq.heappush(heap, (lb, -len(f), next(tick), f, g))
     complete = not heap
-    open_bound = min((h[0] for h in heap), default=math.inf)
+    lower = min(pruned_bound, min((h[0] for h in heap), default=math.inf))
+    return _bnb_entry(best, best_val, complete, lower, leaf_failed, node_limit)
+
+
+def _expand(problem, adj, nodes, size):
+    """The children of the tree nodes (bound, forced, free): the valid leaves among them and
+    below the small subtrees (cheaper to evaluate than to bound), and the inner nodes with
+    their parents' bounds."""
+    leaves, inner = [], []
+    for lb, f, g in nodes:
+        for cf, cg in _children(adj, f, g, size):
+            few = _leaves(adj, cf, cg, size, SMALL_SUBTREE)
+            if few is not None:
+                leaves.extend(few)
+            else:
+                inner.append((lb, cf, cg))
+    return [s for s in leaves if candidate_ok(problem, s)[0]], inner
+
+
+def _bnb_entry(best, best_val, complete, lower, leaf_failed, node_limit):
+    """The search's entry: the incumbent, whether it is proven, and the smallest bound left."""
     if best is None:
         if complete:
             return {"method": "branch-and-bound", "reason": (
@@ -394,7 +405,7 @@ def _branch_and_bound(problem, req, followers, size, ev, node_limit, batch):
         return {"method": "branch-and-bound", "reason": (
             f"branch and bound stopped at its limit of {node_limit} evaluations before a valid "
             "set was found")}
-    lower = min(best_val, pruned_bound, open_bound)
+    lower = min(best_val, lower)
     out = {"leaders": list(best), "value": best_val, "method": "branch-and-bound",
            "proven_optimal": complete and not leaf_failed, "lower_bound": float(lower)}
     if leaf_failed:
