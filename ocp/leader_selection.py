@@ -15,7 +15,7 @@ The candidate sets of one k are the leaves of an include/exclude tree over the f
 pruned where no connected leader graph can be completed (:func:`connected_supersets`).
 Where a k has at most ``exhaustive_limit`` connected sets, every one is evaluated. Above
 it, ``trace`` is searched by branch and bound: adding a leader never raises the optimal
-cost from z(0) = 0 (:func:`superset_bound`), so the value of a node's forced leaders
+cost from z(0) = 0 (:func:`_branch_and_bound`), so the value of a node's forced leaders
 together with all its still-free nodes bounds every completion below. ``gain`` and
 ``norm_P`` have no such bound; above the limit they get greedy forward selection and a
 1-swap search, labelled as a heuristic. The evaluator is a callable on a list of sets, so
@@ -34,10 +34,10 @@ from .model import PatternProblem
 from .pattern import required_leaders
 
 __all__ = ["OBJECTIVES", "BOUNDED_OBJECTIVES", "candidate_ok", "connected_supersets",
-           "leader_objective", "search_leaders", "superset_bound"]
+           "leader_objective", "search_leaders"]
 
 OBJECTIVES = ("trace", "gain", "norm_P")
-# objectives whose value on a superset bounds every subset below (superset_bound)
+# objectives whose value on a superset bounds every subset below (_branch_and_bound)
 BOUNDED_OBJECTIVES = ("trace",)
 # a node is pruned only when its bound exceeds the incumbent by more than this relative
 # amount, which exceeds the relative error of two accepted P^- (whose residual test is
@@ -77,23 +77,6 @@ def leader_objective(problem, leaders, objective):
     if thr["threshold"] is None:
         return None, thr.get("reason", "no threshold")
     return effective_gain(thr["threshold"], [des.T]), ""
-
-
-def superset_bound(problem, leaders):
-    """The ``trace`` objective of a leader superset: a lower bound for each of its subsets.
-
-    For leader sets S subset S', 1/2 tr(P^-_xx(S')) <= 1/2 tr(P^-_xx(S)). The minimal PSD
-    solution P^- of (7) is the value of problem (4) over all inputs (Willems 1971), and
-    Q_bar = blkdiag(Q, 0) does not depend on the leaders. From (x(0), z_S(0), 0), the
-    inputs v_S of S with v_j = 0 for j in S' \\ S keep z_j = 0, so x and z_S move as under
-    S, at the same cost: the infimum over the larger input set is no larger, so
-    x^T P_xx(S') x <= x^T P_xx(S) x for every x, and the traces follow. S' is stabilizable
-    whenever S is (each new z_j is an integrator driven directly by v_j), so P^-(S') exists
-    wherever a valid S below it does. docs/studies.md states it with the search that uses it.
-
-    Returns (value, reason) like :func:`leader_objective`.
-    """
-    return leader_objective(problem, leaders, "trace")
 
 
 # --- the connected-set tree ---------------------------------------------------------------
@@ -210,20 +193,24 @@ def connected_supersets(graph, required, candidates, size, limit=None):
     return [] if free is None else _leaves(adj, forced, free, size, limit)
 
 
-def _leaves(adj, forced, free, size, limit=None):
-    """The connected sets below the tree node (forced, free), or None past ``limit``."""
-    out, stack = [], [(forced, free)]
+def _walk(adj, forced, free, size):
+    """The connected sets below the tree node (forced, free), depth first, include first."""
+    stack = [(forced, free)]
     while stack:
         f, g = stack.pop()
         if _is_leaf(f, g, size):
             s = _leaf_set(f, g, size)
             if len(s) == 1 or _component(adj, [s[0]], set(s)) == set(s):
-                out.append(s)
-                if limit is not None and len(out) > limit:
-                    return None
+                yield s
             continue
         stack.extend(reversed(_children(adj, f, g, size)))
-    return sorted(out)
+
+
+def _leaves(adj, forced, free, size, limit=None):
+    """The connected sets below the tree node (forced, free), sorted, or None past ``limit``."""
+    out = list(itertools.islice(_walk(adj, forced, free, size),
+                                None if limit is None else limit + 1))
+    return None if limit is not None and len(out) > limit else sorted(out)
 
 
 # --- the search ---------------------------------------------------------------------------
@@ -333,9 +320,18 @@ def _best_of(sets, values, method, proven, ev):
 
 
 def _branch_and_bound(problem, req, followers, size, ev, node_limit, batch):
-    """Best-first branch and bound over the connected-set tree, bounded by superset_bound.
+    """Best-first branch and bound over the connected-set tree, for ``trace``.
 
-    A node (forced, free) is bounded by the value of forced | free; an include child keeps
+    For leader sets S subset S', 1/2 tr(P^-_xx(S')) <= 1/2 tr(P^-_xx(S)). The minimal PSD
+    solution P^- of (7) is the value of problem (4) over all inputs (Willems 1971), and
+    Q_bar = blkdiag(Q, 0) does not depend on the leaders. From (x(0), z_S(0), 0), the
+    inputs v_S of S with v_j = 0 for j in S' \\ S keep z_j = 0, so x and z_S move as under
+    S, at the same cost: the infimum over the larger input set is no larger, so
+    x^T P_xx(S') x <= x^T P_xx(S) x for every x, and the traces follow. S' is stabilizable
+    whenever S is (each new z_j is an integrator driven directly by v_j), so P^-(S') exists
+    wherever a valid S below it does (docs/studies.md).
+
+    A node (forced, free) is thus bounded by the value of forced | free; an include child keeps
     its parent's bound (same union), so each expansion evaluates the exclude child's bound
     and the leaves. The incumbent is the best valid leaf so far.
     """
@@ -435,17 +431,10 @@ def _greedy_swap(problem, req, followers, k, prev, ev, max_swaps, limit):
         extras = [i for i in s if i not in req]
     cur = tuple(sorted(req + extras))
     if not candidate_ok(problem, cur)[0]:
-        adj = _adjacency(problem.graph)
-        start, stack = [], [(frozenset(req), _reduce(adj, frozenset(req), frozenset(followers),
-                                                      len(req) + k))]
-        while stack and len(start) < limit and stack[-1][1] is not None:
-            f, g = stack.pop()
-            if _is_leaf(f, g, len(req) + k):
-                s = _leaf_set(f, g, len(req) + k)
-                if candidate_ok(problem, s)[0]:
-                    start.append(s)
-                continue
-            stack.extend(reversed(_children(adj, f, g, len(req) + k)))
+        adj, forced = _adjacency(problem.graph), frozenset(req)
+        free = _reduce(adj, forced, frozenset(followers), len(req) + k)
+        tree = () if free is None else _walk(adj, forced, free, len(req) + k)
+        start = list(itertools.islice((s for s in tree if candidate_ok(problem, s)[0]), limit))
         if not start:
             return {"method": "greedy + 1-swap", "reason": (
                 f"no valid set with {k} extra leader(s) found by greedy forward selection or "
