@@ -8,6 +8,9 @@
 - :mod:`~lmi.scalar_barrier`, :mod:`~lmi.codesign_barrier`, :mod:`~lmi.newton`,
   :mod:`~lmi.svec`: the project's interior-point methods (one variable; the co-designs'
   Newton systems from Kronecker blocks; the one damped-Newton driver; the svec algebra);
+- :mod:`~lmi.verify`: verdicts that are proofs about the floats given (Lyapunov, inertia,
+  definiteness), escalating from double to multi-float and mpmath;
+- :mod:`~lmi.bracket`: the exact threshold as a bracket whose ends are proven;
 - :mod:`~lmi.chain`: Lyapunov chains certifying W^(chi) on intervals of chi;
 - :mod:`~lmi.ladder`: every rung in order, from bound (16) to the exact threshold.
 

@@ -23,7 +23,8 @@ from .verify import lyapunov_verdict
 
 __all__ = ["ChiResult", "Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
            "certify", "certify_inflated", "lyapunov_certificate", "certified_closed_form_fixed_T",
-           "certify_codesign", "INFLATION_LADDER", "rung_proof", "UNSTRUCTURED_MAX_DIM"]
+           "certify_codesign", "INFLATION_LADDER", "rung_proof", "UNSTRUCTURED_MAX_DIM",
+           "consensus_basis_factor"]
 
 #: Largest m(n+m) at which a rung whose own Lyapunov matrix does not decide is tried with the
 #: unstructured one, P of W^T P + P W = -I (a dense Lyapunov solve).
@@ -51,6 +52,8 @@ class ChiResult:
     checks : dict
     solver : str
         The solver that ran (:mod:`lmi.solvers`: "barrier", "cvxopt", "clarabel", "scs").
+    Y : ndarray or None
+        The consensus term of a common-T co-design's Lyapunov matrix I (x) T + 1 1^T (x) Y.
     """
 
     key: str
@@ -63,6 +66,7 @@ class ChiResult:
     seconds: float
     checks: dict = field(default_factory=dict)
     solver: str = None
+    Y: object = None
 
 
 
@@ -320,28 +324,70 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
     if ok and min(tmin) < 1 - 1e-6:
         ok, why = False, f"T_j >= I violated at the returned point (min eigenvalue {min(tmin):.3e})"
     return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, status,
-                     time.perf_counter() - t0, checks)
+                     time.perf_counter() - t0, checks, Y=Y)
 
 
 
-def rung_proof(problem, design, chi, T_list=None):
+def consensus_basis_factor(L1):
+    """S_m = [1, e_2, ..., e_m] and S_m^T L_1 S_m = blkdiag(0, L_1[1:, 1:]), or None where L_1
+    is not an integer matrix with zero row sums (then the product would not be exact).
+
+    With S = S_m (x) I_N, S^T (L_1 (x) I) S has the consensus direction 1_m (x) R^N as its
+    first block row and column, where it vanishes exactly: the coupling of eq. (26) does not
+    enter that block at all (:func:`lmi.verify.lyapunov_verdict`).
+    """
+    L1 = np.asarray(L1, dtype=float)
+    m = L1.shape[0]
+    if (m < 2 or not np.array_equal(L1, np.round(L1)) or np.abs(L1).max() > 2 ** 20
+            or np.any(L1 @ np.ones(m))):
+        return None
+    Sm = np.eye(m)
+    Sm[:, 0] = 1.0
+    return Sm, Sm.T @ L1 @ Sm        # small integers: exact
+
+
+def _consensus_verdict(W0, X, L1, chi, N):
+    """lyapunov_verdict on X (blkdiag(T_j), or with the consensus term as a second part) in
+    the consensus basis, or None where L_1 has no exact one."""
+    f = consensus_basis_factor(L1)
+    if f is None:
+        return None
+    Sm, LS = f
+    C = np.kron((2.0 * chi) * LS, np.eye(N))     # 2 chi is exact, one rounding per entry
+    C = (C + C.T) / 2
+    return lyapunov_verdict(W0, X, offset=C, offset_error=np.abs(C) * (2.0 ** -53 * 1.01),
+                            basis=Sm)
+
+
+def rung_proof(problem, design, chi, T_list=None, Y=None):
     """A proof that W^(chi) for these T_j is Hurwitz, about the floats of the design and of
     the returned point: :func:`lmi.verify.lyapunov_verdict` with the rung's own Lyapunov
-    matrix X = blkdiag(T_j), then, where that does not prove it (m(n+m) up to
-    :data:`UNSTRUCTURED_MAX_DIM`), with P of W^T P + P W = -I.
+    matrix X = blkdiag(T_j) (+ 1 1^T (x) Y for a common-T co-design with its consensus term
+    Y), first in the consensus basis, then in the original one, then, where neither proves
+    it (m(n+m) up to :data:`UNSTRUCTURED_MAX_DIM`), with P of W^T P + P W = -I.
 
     With X = blkdiag(T_j), X W^(chi) = X W^(0) - chi (L_1 (x) I) exactly (eq. 26), so the
     inequality is posed on W^(0) with the coupling 2 chi (L_1 (x) I) as its offset: no
-    T_j^{-1} is formed, and the verdict is about the exact W^(chi) of these T_j. The
-    unstructured P is tried on W^(chi) as formed in double. Independent of the LMI's
-    assembly, its reduction and its solver: only the returned point enters.
-    Returns (Verdict, the Lyapunov matrix's name).
+    T_j^{-1} is formed, and the verdict is about the exact W^(chi) of these T_j. The term
+    1 1^T (x) Y adds nothing to the coupling (1^T L_1 = 0), and it is passed as a second part
+    of X, so that no sum rounds. In the consensus basis (:func:`consensus_basis_factor`) the
+    O(chi) coupling and the O(1) consensus block are apart, so a diagonal scaling resolves
+    both; the original basis can also prove the inequality false. The unstructured P is tried
+    on W^(chi) as formed in double. Independent of the LMI's assembly, its reduction and its
+    solver: only the returned point enters. Returns (Verdict, the Lyapunov matrix's name).
     """
     m, N = problem.m, problem.N
     W0 = error_matrix(problem, design, 0.0)
     Ts = [design.T] * m if T_list is None else list(T_list)
-    X = sla.block_diag(*Ts)
-    X = (X + X.T) / 2           # exactly symmetric in floating point
+    X = sla.block_diag(*[(T + T.T) / 2 for T in Ts])     # exactly symmetric in floating point
+    if Y is not None:
+        Xy = np.kron(np.ones((m, m)), (Y + Y.T) / 2)
+        v = _consensus_verdict(W0, (X, Xy), design.L1, chi, N)
+        if v is not None and v.holds is True:
+            return v, "blkdiag(T_j) + 1 1^T (x) Y in the consensus basis"
+    v = _consensus_verdict(W0, X, design.L1, chi, N)
+    if v is not None and v.holds is True:
+        return v, "blkdiag(T_j) in the consensus basis"
     C = (2.0 * chi) * np.kron(design.L1, np.eye(N))
     C = (C + C.T) / 2
     c_err = float(np.finfo(float).eps) * float(np.linalg.norm(C, "fro")) * 1.01

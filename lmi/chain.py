@@ -12,7 +12,7 @@ For a fixed P > 0 the Lyapunov derivative of eq. (26),
 
 with W^(chi) = W_0 - chi M and M = blkdiag(T_j^{-1}) (L_1 (x) I), is affine in
 chi, and the negative definite matrices form a convex set. So if
-D_P(a) < 0 and D_P(b) < 0 (checked by eigenvalues with a rounding margin),
+D_P(a) < 0 and D_P(b) < 0 (proven by :func:`lmi.verify.lyapunov_verdict`),
 W^(chi) is Hurwitz for every chi in [a, b]: one *link*. Links whose intervals
 overlap, from ``start`` up to ``tail``, together with the tail's own
 certificate prove stability of the design for every chi >= start.
@@ -30,10 +30,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level, norm_2, rounding_level
+from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
+
+from .verify import lyapunov_verdict
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link"]
 
@@ -72,30 +74,20 @@ class ChainResult:
     checks: dict = field(default_factory=dict)
 
 
-def _definite_margin(D, scale):
-    """Return lambda_max(D) + 50 n eps scale: negative means D < 0 above rounding.
-
-    ``scale`` bounds the size of the terms D was formed from (2 ||P|| ||W|| for
-    D = P W + W^T P), so cancellation in forming D cannot fake a sign.
-    """
-    ev = np.linalg.eigvalsh(_sym(D))
-    return float(ev.max() + rounding_level(D.shape[0], max(scale, np.abs(ev).max())))
-
-
 def verify_link(P, W0, M, a, b):
-    """True when P > 0 and D_P(a) < 0 and D_P(b) < 0, each above its rounding level.
+    """True when P > 0 and D_P(a) < 0 and D_P(b) < 0 are proven (:mod:`lmi.verify`).
 
     D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
-    W0 - chi M Hurwitz for every chi in [a, b]. The margin for D_P is
-    50 n eps 2 ||P|| ||W|| (the rounding of the products, not of D_P itself).
+    W0 - chi M Hurwitz for every chi in [a, b]: the proof is about W0 - chi M with W0 and M
+    as formed, the rounding of chi M and of the difference included (``W_error``).
     """
     P = _sym(P)
-    evp = np.linalg.eigvalsh(P)
-    if evp.min() <= rounding_level(P.shape[0], evp.max()):
-        return False
     for chi in (a, b):
-        W = W0 - chi * M
-        if _definite_margin(P @ W + W.T @ P, 2 * evp.max() * norm_2(W)) >= 0:
+        cm = chi * M
+        W = W0 - cm
+        # |fl(W0 - fl(chi M)) - (W0 - chi M)| <= u |chi M| + u |W| (each rounding once)
+        err = (np.abs(cm) + np.abs(W)) * (2.0 ** -53 * 1.01)
+        if lyapunov_verdict(W, P, W_error=err).holds is not True:
             return False
     return True
 
@@ -120,14 +112,18 @@ def _pencil_interval(P, W, M, c):
     return c - down, c + up
 
 
-def _candidates(W, V):
-    """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily)."""
+def _candidates(W, V, w):
+    """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily):
+    the modal P = Re(V^{-H} V^{-1}), then the solution of W^T P + P W = -I, both from the
+    eigendecomposition at hand (P = V^{-H} Z V^{-1} with Z_ij = -(V^H V)_ij / (conj(w_i) + w_j));
+    each is only a candidate, its link is proven by :func:`verify_link`."""
     try:
         Vi = np.linalg.solve(V, np.eye(V.shape[0]))
-        yield "modal", _sym((Vi.conj().T @ Vi).real)
     except np.linalg.LinAlgError:
-        pass
-    yield "lyapunov", _sym(sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0])))
+        return
+    yield "modal", _sym((Vi.conj().T @ Vi).real)
+    Z = -(V.conj().T @ V) / (w.conj()[:, None] + w[None, :])
+    yield "lyapunov", _sym((Vi.conj().T @ Z @ Vi).real)
 
 
 def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, time_budget=None):
@@ -210,7 +206,7 @@ def _link(W0, M, c, must_cover):
             return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "
                           f"rounding level of that eigenvalue {level:.1e})")
     why = []
-    for kind, P in _candidates(W, V):
+    for kind, P in _candidates(W, V, w):
         iv = _pencil_interval(P, W, M, c)
         if iv is None:
             why.append(f"{kind} P: P W + W^T P not negative definite at the centre")
@@ -225,6 +221,5 @@ def _link(W0, M, c, must_cover):
             continue
         if verify_link(P, W0, M, a, b):
             return (a, b, kind), None
-        why.append(f"{kind} P: its ends [{a:.6g}, {b:.6g}] do not verify above the rounding "
-                   "level")
+        why.append(f"{kind} P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.verify")
     return None, "; ".join(why)

@@ -109,7 +109,8 @@ def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds):
         cap = ("its Newton-step cap" if st == "max_newton" else
                f"its time budget ({max_seconds:.0f} s)")
         r.reason += (f"; the barrier stopped at {cap} after {info['newton_steps']} Newton "
-                     "steps: chi is a feasible point, not the co-design optimum")
+                     "steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
+                     + ": chi is a feasible point, not the co-design optimum")
     if st == "stalled":   # a certified feasible point, not a proven optimum
         r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
                      " at the last centring): chi is an upper bound on the co-design optimum")

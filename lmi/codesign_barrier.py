@@ -61,6 +61,9 @@ class BarrierTooLarge(BarrierError):
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
 MAX_HESSIAN_BYTES = DEFAULTS.barrier_max_hessian_bytes
 MAX_NEWTON_DIM = DEFAULTS.barrier_max_newton_dim
+#: Fewest Newton steps a time budget must afford (at the measured cost of the first) for the
+#: barrier to begin.
+MIN_AFFORDABLE_STEPS = DEFAULTS.barrier_min_affordable_steps
 #: A feasible start is looked for at chi = 2^k, k = 0..MAX_DOUBLINGS.
 MAX_DOUBLINGS = 99
 
@@ -135,9 +138,19 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
                                        "outer_iterations": 0, "gap_bound": None, "trace": []}
     else:
         t, first_step = bp.initial_t(x)
-        x, status, info = follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol,
-                                              max_newton=max_newton, deadline=deadline,
-                                              first_step_seconds=first_step)
+        left = None if deadline is None else deadline - time.perf_counter()
+        if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
+            status, info = "time budget", {
+                "stalled_centrings": 0, "final_newton_decrement": float("inf"),
+                "newton_steps": 0, "outer_iterations": 0, "gap_bound": None, "trace": [],
+                "not_begun": (f"its first Newton system ({bp.nv} variables) took "
+                              f"{first_step:.1f} s and {max(left, 0.0):.1f} s of the budget "
+                              f"were left, fewer than {MIN_AFFORDABLE_STEPS} steps' worth, so "
+                              "the barrier was not begun")}
+        else:
+            x, status, info = follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol,
+                                                  max_newton=max_newton, deadline=deadline,
+                                                  first_step_seconds=first_step)
     chi, Ts, Y = x
     info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=time.perf_counter() - t_start,
                 Y=None if Y is None else (Y + Y.T) / 2)

@@ -94,6 +94,8 @@ class ChiRung:
     T_list: list = field(default=None, repr=False, compare=False)
     #: the solver's own status of the point (decides ``certificate.point``); not stored
     solver_status: str = field(default=None, repr=False, compare=False)
+    #: a common-T co-design's consensus term Y (its Lyapunov matrix's); not stored
+    Y: object = field(default=None, repr=False, compare=False)
 
 
 def certificate_point(key, solver_status):
@@ -117,7 +119,7 @@ def _certificates(problem, design, rungs):
     for r in rungs:
         if not r.certified or r.chi is None:
             continue
-        v, matrix = rung_proof(problem, design, r.chi, r.T_list)
+        v, matrix = rung_proof(problem, design, r.chi, r.T_list, r.Y)
         out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
                       "lyapunov_matrix": matrix,
                       "independent": ("X > 0 and W^T X + X W < 0 decided by lmi.verify on "
@@ -259,7 +261,7 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
             continue
         out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                          solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None,
-                         solver_status=r.solver_status)
+                         solver_status=r.solver_status, Y=r.Y)
         if th[0] is not None:
             own[k] = th
     return {k: out[k] for k in fns}, own

@@ -19,6 +19,15 @@ first and escalates only when it cannot decide:
    multi-float matrix (dimension at most :data:`MPMATH_MAX_DIM`): for matrices whose own
    lambda_min is below n u tr(A) in double.
 
+Every Cholesky test runs on D A D with D a diagonal of powers of two that brings A's
+diagonal into [1, 4): exact, and lambda_min(A) >= lambda_min(D A D) / max d_i^2, while
+Rump's level drops from gamma tr(A) to gamma tr(D A D) (van der Sluis: the diagonal
+scaling is within a factor n of the best one). A Lyapunov inequality can also be tested
+in a ``basis`` S = S_m (x) I_N with S_m unit lower triangular and integer: S^T M S > 0 if
+and only if M > 0, and for the observer S_m = [1, e_2, ..., e_m] puts the consensus
+subspace, where the coupling chi (L_1 (x) I) vanishes exactly, into a block of its own, so
+that the scaling separates the O(1) consensus block from the O(chi) rest.
+
 A matrix is proven not definite by a vector v with v^T A v < 0, evaluated in multi-float
 with its error bounded. Where no precision decides, the verdict is ``holds = None``.
 The error bound of the three-term products is taken as 2^-130 n max|a_i| max|b_j| per
@@ -38,12 +47,15 @@ from ocp.multifloat import mf_matmul, two_sum
 
 from .newton import cholesky_ok
 
-__all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "MPMATH_MAX_DIM"]
+__all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict",
+           "MPMATH_MAX_DIM"]
 
 _U = 2.0 ** -53
 #: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
 MPMATH_MAX_DIM = 160
 MPMATH_BITS = 256
+#: the stages, cheapest first
+_PRECISIONS = ("double", "double-double", f"mpmath-{MPMATH_BITS}")
 #: the three-term products' error bound, relative to n max|a_i| max|b_j| (see the module)
 _MF_REL = 2.0 ** -130
 
@@ -123,6 +135,54 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
         if margin > 0:
             return float(margin), level
     return None, level
+
+
+def _scaling(diag):
+    """Powers of two d_i with d_i^2 diag_i in [1, 4) (1 where diag_i <= 0), so that D A D is
+    formed exactly."""
+    d = np.ones_like(diag)
+    pos = np.isfinite(diag) & (diag > 0)
+    d[pos] = np.ldexp(1.0, -(np.floor(np.log2(diag[pos])).astype(int) // 2))
+    return d
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    """The Cholesky test of :func:`_cholesky_stage` on B = D A D; ``margin`` (None when it
+    does not prove A > 0) and ``level`` in A's units, ``lam`` and ``beta`` (Rump's level of
+    the Cholesky itself) in B's."""
+
+    margin: object
+    level: float
+    lam: float
+    beta: float
+    B: np.ndarray
+    d: np.ndarray
+    dmax2: float
+
+    def witness(self):
+        """x = D v for v B's eigenvector of its least eigenvalue: x^T A x = v^T B v."""
+        return np.linalg.eigh(self.B)[1][:, 0] * self.d
+
+    def in_A(self, x):
+        return x / self.dmax2     # exact: dmax2 is a power of two
+
+
+def _scaled_stage(A, E=None, e=0.0):
+    """The Cholesky test on A (exactly symmetric floats) within ``E`` (entrywise) plus ``e``
+    (a 2-norm bound) of the true matrix, run on D A D (see the module)."""
+    n = A.shape[0]
+    d = _scaling(np.diag(A).copy())
+    dd = np.outer(d, d)
+    B = A * dd
+    dmax2 = float(d.max()) ** 2
+    eB = dmax2 * float(e)
+    if E is not None:
+        eB += _up(np.linalg.norm(E * dd, "fro"), n + 8)
+    lam = float(np.linalg.eigvalsh(B)[0]) if n else 0.0
+    margin, level = _cholesky_stage(np.diag(B).copy(), eB, lam, _double_shift(B))
+    return _Scaled(None if margin is None else margin / dmax2, level / dmax2, lam,
+                   _rump_beta(np.diag(B), n), B, d, dmax2)
 
 
 def _double_shift(A):
@@ -230,29 +290,28 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
         return Verdict(None, "double", float("nan"), float("inf"), time.perf_counter() - t0,
                        "the matrix has non-finite entries")
     n = A.shape[0]
-    w, V = np.linalg.eigh(A)
-    lam = float(w[0])
-    margin, level = _cholesky_stage(np.diag(A).copy(), formation_error, lam, _double_shift(A))
-    if margin is not None:
-        return Verdict(True, "double", margin, level, time.perf_counter() - t0)
-
-    def apply(v):
-        return _quadratic_form(A, v)
-
-    if lam < 0:
-        neg = _negative_witness(apply, V[:, 0], formation_error)
+    st = _scaled_stage(A, e=formation_error)
+    if st.margin is not None:
+        return Verdict(True, "double", st.margin, st.level, time.perf_counter() - t0)
+    if st.lam < 0:
+        neg = _negative_witness(functools.partial(_quadratic_form, A), st.witness(),
+                                formation_error)
         if neg is not None:
-            return Verdict(False, "double-double", neg, level, time.perf_counter() - t0,
+            return Verdict(False, "double-double", neg, st.level, time.perf_counter() - t0,
                            "a vector v with v^T A v < 0")
+    level = st.level
     if escalate and n <= MPMATH_MAX_DIM:
-        src = parts if parts is not None else [A]
-        m2, l2 = _mpmath_stage(src, formation_error, lam)
+        dd = np.outer(st.d, st.d)
+        src = [p * dd for p in (parts if parts is not None else [A])]
+        m2, l2 = _mpmath_stage(src, st.dmax2 * formation_error, st.lam)
         if m2 is not None:
-            return Verdict(True, f"mpmath-{MPMATH_BITS}", m2, l2, time.perf_counter() - t0)
-        level = l2
+            return Verdict(True, f"mpmath-{MPMATH_BITS}", st.in_A(m2), st.in_A(l2),
+                           time.perf_counter() - t0)
+        level = st.in_A(l2)
     return Verdict(None, f"mpmath-{MPMATH_BITS}" if escalate and n <= MPMATH_MAX_DIM
-                   else "double", lam, level, time.perf_counter() - t0,
-                   f"lambda_min estimate {lam:.3e} within the rounding level {level:.3e}")
+                   else "double", st.in_A(st.lam), level, time.perf_counter() - t0,
+                   f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
+                   f"{level:.3e}")
 
 
 def _quadratic_form(A, v):
@@ -265,46 +324,133 @@ def _quadratic_form(A, v):
     return float(_mf_sum(list(q))[0, 0]), _up(err, n + 8)
 
 
-def _lyapunov_inputs(W, X, offset):
-    """W, X and the offset C as float arrays, checked (InputError names what is wrong)."""
+def _offset_error(offset_error, shape):
+    """(entrywise bound or None, 2-norm bound) from a scalar or an array ``offset_error``."""
+    oe = np.asarray(offset_error, dtype=float)
+    if oe.ndim == 0:
+        return None, float(oe)
+    if oe.shape != shape or np.any(oe < 0):
+        raise InputError(f"lyapunov_verdict needs offset_error as a number or a non-negative "
+                         f"array of shape {shape}, got shape {oe.shape}")
+    return oe, 0.0
+
+
+def _lyapunov_inputs(W, X, offset, basis):
+    """W, X as a tuple of parts (exact sum), the offset C and the basis factor S_m as float
+    arrays, checked (InputError names what is wrong)."""
     W = np.asarray(W, dtype=float)
-    X = np.asarray(X, dtype=float)
-    if W.shape != X.shape or W.ndim != 2 or W.shape[0] != W.shape[1]:
+    Xp = tuple(np.asarray(p, dtype=float) for p in (X if isinstance(X, (tuple, list)) else (X,)))
+    if not Xp or any(p.shape != W.shape for p in Xp) or W.ndim != 2 or W.shape[0] != W.shape[1]:
         raise InputError(f"lyapunov_verdict needs square W and X of one size, got {W.shape} "
-                         f"and {X.shape}")
-    if not np.array_equal(X, X.T):
-        raise InputError("lyapunov_verdict needs an exactly symmetric X")
-    C = np.zeros_like(X) if offset is None else np.asarray(offset, dtype=float)
-    if C.shape != X.shape or not np.array_equal(C, C.T):
+                         f"and {[p.shape for p in Xp]}")
+    if not all(np.array_equal(p, p.T) for p in Xp):
+        raise InputError("lyapunov_verdict needs an exactly symmetric X (every part of it)")
+    C = np.zeros_like(W) if offset is None else np.asarray(offset, dtype=float)
+    if C.shape != W.shape or not np.array_equal(C, C.T):
         raise InputError("lyapunov_verdict needs an exactly symmetric offset of X's size")
-    return W, X, C
+    if basis is None:
+        return W, Xp, C, None
+    Sm = np.asarray(basis, dtype=float)
+    m = Sm.shape[0] if Sm.ndim == 2 else 0
+    if (Sm.ndim != 2 or Sm.shape != (m, m) or m == 0 or W.shape[0] % m
+            or not np.array_equal(Sm, np.round(Sm)) or np.any(np.triu(Sm, 1))
+            or np.any(np.diag(Sm) != 1)):
+        raise InputError(f"lyapunov_verdict needs basis as an integer, unit lower-triangular "
+                         f"(m, m) array with m dividing {W.shape[0]} (so S = S_m (x) I is "
+                         f"nonsingular), got shape {Sm.shape}")
+    return W, Xp, C, Sm
 
 
-def _formed_in_double(W, X, C, w_term):
-    """(M, e): M = fl(C - fl(P + P^T)), P = fl(X W), exactly symmetric, and the bound e on
-    its distance to C - (X W + W^T X) (gamma_n |X| |W| for the product, u for each sum)."""
+def _formed_in_double(W, X, C):
+    """(M, E): M = fl(C - fl(P + P^T)), P = fl(X W), exactly symmetric, and the entrywise
+    bound E on its distance to C - (X W + W^T X) (gamma_n |X| |W| for the product, u for
+    each sum)."""
     n = W.shape[0]
     P = X @ W
     M = C - (P + P.T)
     S = np.abs(X) @ np.abs(W)
-    E = _gamma(n) * (S + S.T) + 2 * _U * (np.abs(M) + np.abs(C))
-    return M, _up(np.linalg.norm(E, "fro"), n + 8) + w_term
+    return M, (_gamma(n) * (S + S.T) + 2 * _U * (np.abs(M) + np.abs(C))) * (1 + 8 * _U)
 
 
-def _formed_exactly(W, X, C, w_term):
-    """(parts, M, e_parts, e): X W formed error-free in triple-double and -(P + P^T) split
-    by two_sum, so that sum(parts) is within e_parts of the exact matrix; M is that sum
-    rounded to double, within e."""
+def _block_rows(X, N):
+    """X's diagonal blocks when X is block diagonal with N x N blocks, else None."""
+    n = X.shape[0]
+    if N is None or N == n:
+        return None
+    m = n // N
+    blocks = [X[j * N:(j + 1) * N, j * N:(j + 1) * N] for j in range(m)]
+    rest = X.copy()
+    for j in range(m):
+        rest[j * N:(j + 1) * N, j * N:(j + 1) * N] = 0.0
+    return None if np.any(rest) else blocks
+
+
+def _mf_xw(Xp, W, N=None):
+    """X W in multi-float (three terms per part of X) and its entrywise error bound: block
+    row by block row for a part that is block diagonal with N x N blocks (m times fewer
+    operations)."""
+    comps, bound = [], 0.0
+    for X in Xp:
+        blocks = _block_rows(X, N)
+        if blocks is None:
+            P, b = _mf_product(X, W)
+        else:
+            rows = [_mf_product(T, W[j * N:(j + 1) * N]) for j, T in enumerate(blocks)]
+            P = tuple(np.vstack([r[0][k] for r in rows]) for k in range(3))
+            b = np.vstack([r[1] for r in rows])
+        comps.extend(P)
+        bound = bound + b
+    return tuple(comps), bound
+
+
+def _formed_exactly(W, Xp, C, E_C=None, basis=None):
+    """(parts, M, E_parts, E): the exact matrix C - (X W + W^T X), or in the basis
+    S = S_m (x) I the matrix C - S^T (X W + W^T X) S (C then given in that basis), as
+    multi-float parts whose sum is within E_parts (entrywise) of it; M is that sum rounded
+    to double, within E."""
     n = W.shape[0]
-    Pm, Pb = _mf_product(X, W)
+    N = None if basis is None else n // basis.shape[0]
+    Pm, Pb = _mf_xw(Xp, W, N)
+    if basis is not None:
+        Pm, Pb = _congruence(basis, Pm, Pb)
     parts = [C]
     for p in Pm:
         parts.extend(two_sum(-p, -p.T))
     M = _mf_sum(parts)        # symmetric: every part is
-    e_parts = _up(np.linalg.norm(Pb + Pb.T, "fro"), n + 8) + w_term
-    e = e_parts + _up(np.linalg.norm(_gamma(len(parts)) * sum(np.abs(p) for p in parts), "fro"),
-                      n + 8)
-    return parts, M, e_parts, e
+    E_parts = (Pb + Pb.T) * (1 + 8 * _U) + (0.0 if E_C is None else E_C)
+    E = E_parts + _gamma(len(parts)) * sum(np.abs(p) for p in parts) * (1 + 8 * _U)
+    return parts, M, E_parts, E
+
+
+def _left_kron(Sm, parts, bound):
+    """(S_m^T (x) I) applied to a multi-float of n x n arrays, error-free up to the returned
+    entrywise bound (the input's bound carried through |S_m|^T). Block rows whose row of
+    S_m^T is a unit vector are copied; only the others are products."""
+    m, n = Sm.shape[0], parts[0].shape[0]
+    N = n // m
+    St = Sm.T
+    mixed = [r for r in range(m) if np.count_nonzero(St[r]) != 1 or St[r, r] != 1]
+    flat = tuple(p.reshape(m, N * n) for p in parts)
+    out = [p.copy() for p in flat]
+    err = bound.reshape(m, N * n).copy()
+    if mixed:
+        prod = mf_matmul(St[mixed], flat, 3)
+        mag = sum(np.abs(p) for p in flat)
+        rows = np.abs(St[mixed])
+        e = (_MF_REL * m * rows.max(axis=1, keepdims=True) * mag.max(axis=0, keepdims=True)
+             + rows @ bound.reshape(m, N * n)) * (1 + (m + 8) * _U)
+        out.extend(np.zeros_like(out[0]) for _ in range(len(prod) - len(out)))
+        for k, p in enumerate(out):
+            p[mixed] = prod[k] if k < len(prod) else 0.0
+        err[mixed] = e
+    return tuple(p.reshape(n, n) for p in out), err.reshape(n, n)
+
+
+def _congruence(Sm, parts, bound):
+    """S^T P S for S = S_m (x) I, P a multi-float with an entrywise error bound."""
+    left, lb = _left_kron(Sm, parts, bound)
+    right, rb = _left_kron(Sm, tuple(p.T for p in left), lb.T)
+    return tuple(p.T for p in right), rb.T
 
 
 def _lyapunov_form(W, X, C, has_offset, v):
@@ -323,7 +469,36 @@ def _lyapunov_form(W, X, C, has_offset, v):
     return qc - 2 * float(_mf_sum(list(q))[0, 0]), _up(err, n + 8) + qc_err
 
 
-def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escalate=True):
+def _x_definite(Xp, basis, escalate):
+    """X > 0: block by block where X is one block-diagonal part in the basis's blocks; for a
+    sum of parts, on its rounding with that rounding as the formation error."""
+    if len(Xp) > 1:
+        Xf = functools.reduce(np.add, Xp)
+        e = _up(np.linalg.norm(_gamma(len(Xp)) * sum(np.abs(p) for p in Xp), "fro"))
+        return definite_verdict(Xf, formation_error=e, escalate=escalate)
+    X = Xp[0]
+    blocks = None if basis is None else _block_rows(X, X.shape[0] // basis.shape[0])
+    if blocks is None:
+        return definite_verdict(X, escalate=escalate)
+    vs = [definite_verdict(T, escalate=escalate) for T in blocks]
+    worst = min(vs, key=lambda v: (v.holds is True, v.holds is None, v.margin))
+    if worst.holds is not True:
+        return worst
+    return Verdict(True, max((v.precision for v in vs), key=_PRECISIONS.index),
+                   min(v.margin for v in vs), max(v.level for v in vs),
+                   sum(v.seconds for v in vs))
+
+
+def _w_term(Xp, W_error, n):
+    # (W + D)^T X + X (W + D) differs by D^T X + X D: at most 2 || |X| |D| ||_F
+    if W_error is None:
+        return 0.0
+    absx = sum(np.abs(p) for p in Xp)
+    return _up(2 * np.linalg.norm(absx @ np.asarray(W_error, dtype=float), "fro"), n + 8)
+
+
+def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
+                     escalate=True):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
     The products are formed here, and their rounding is part of the bound: first in
@@ -332,16 +507,23 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escal
     Parameters
     ----------
     W : (n, n) array
-    X : (n, n) array, exactly symmetric
+    X : (n, n) array, exactly symmetric, or a tuple of them
+        A tuple is the exact sum of its parts (e.g. blkdiag(T_j) + 1 1^T (x) Y, whose sum
+        would round); then, as with a ``basis``, only True or None is returned.
     offset : (n, n) array, exactly symmetric, optional
         A term C of the inequality known apart from W (W^T X + X W - C < 0); for the
         observer, X W(chi) = X W(0) - chi (L_1 (x) I) exactly when X = blkdiag(T_j), so the
         coupling enters as C = 2 chi (L_1 (x) I) without the rounding of any T_j^{-1}.
-    offset_error : float
-        A bound on ||C_true - C||_2.
+        With a ``basis``, C is given in it: S^T C S.
+    offset_error : float or (n, n) array
+        A bound on ||C_true - C||_2, or an entrywise bound on |C_true - C|.
     W_error : (n, n) array, optional
         An entrywise bound on |W_true - W| (the rounding that formed W from its data); the
-        verdict then holds for every W_true within it.
+        verdict then holds for every W_true within it. Not with a ``basis``.
+    basis : (m, m) array, optional
+        An integer unit lower-triangular S_m: the inequality is tested as
+        S^T (C - W^T X - X W) S > 0 with S = S_m (x) I_{n/m} (nonsingular, so equivalently),
+        formed error-free. Only True or None is returned then.
     escalate : bool
         Try mpmath where double and multi-float formation cannot decide.
 
@@ -350,7 +532,12 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escal
     Verdict
         ``holds`` True only when both are proven, False when one is proven to fail;
         ``margin`` and ``level`` are the weaker of the two tests' (absolute, in the units of
-        W^T X).
+        W^T X; with a basis, of S^T W^T X S).
+
+    Raises
+    ------
+    InputError
+        Shapes, symmetry or the basis not as described.
 
     Examples
     --------
@@ -362,54 +549,122 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, escal
     (True, True)
     """
     t0 = time.perf_counter()
-    W, X, C = _lyapunov_inputs(W, X, offset)
-    n = W.shape[0]
-    vx = definite_verdict(X, escalate=escalate)
+    W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
+    if Sm is not None and W_error is not None:
+        raise InputError("lyapunov_verdict takes W_error or a basis, not both")
+    vx = _x_definite(Xp, Sm, escalate)
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, time.perf_counter() - t0,
                        "X > 0: " + (vx.detail or "fails"))
-    w_term = float(offset_error)
-    if W_error is not None:
-        # (W + D)^T X + X (W + D) differs by D^T X + X D: at most 2 || |X| |D| ||_F
-        w_term += _up(2 * np.linalg.norm(np.abs(X) @ np.asarray(W_error, dtype=float), "fro"),
-                      n + 8)
-    M, e1 = _formed_in_double(W, X, C, w_term)
-    lam = float(np.linalg.eigvalsh(M)[0])
-    margin, level = _cholesky_stage(np.diag(M).copy(), e1, lam, _double_shift(M))
-    if margin is not None:
-        return Verdict(True, "double", min(margin, vx.margin), max(level, vx.level),
-                       time.perf_counter() - t0)
-    apply = functools.partial(_lyapunov_form, W, X, C, offset is not None)
-    mpmath_ok = escalate and n <= MPMATH_MAX_DIM
-    beta = _rump_beta(np.diag(M), n)
-    if abs(lam) <= beta and not mpmath_ok:
+    return _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx)
+
+
+def inertia_verdict(W, X, W_error=None, *, escalate=True):
+    """Whether W has an eigenvalue in the open right half-plane, proven for the float arrays
+    given: W^T X + X W < 0 and a vector v with v^T X v < 0 (Ostrowski and Schneider, Some
+    theorems on the inertia of general matrices, J. Math. Anal. Appl. 4 (1962) 72-84: then W
+    has as many eigenvalues with positive real part as X has negative eigenvalues).
+
+    Parameters as :func:`lyapunov_verdict` (X one exactly symmetric array, no offset, no
+    basis). Returns a Verdict whose ``holds`` is True (proven unstable) or None; ``margin``
+    and ``level`` are the inequality's, and ``detail`` gives v^T X v / v^T v.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> W = np.array([[0.5, 1.0], [0.0, -1.0]])
+    >>> X = np.array([[-1.0, 0.0], [0.0, 1.0]])       # W^T X + X W = [[-1, -1], [-1, -2]]
+    >>> inertia_verdict(W, X).holds
+    True
+    """
+    t0 = time.perf_counter()
+    W, Xp, C, _ = _lyapunov_inputs(W, X, None, None)
+    none = Verdict(True, "double", float("inf"), 0.0, 0.0)
+    v = _inequality_verdict(W, Xp, C, 0.0, W_error, None, escalate, t0, none)
+    if v.holds is not True:
+        return Verdict(None, v.precision, v.margin, v.level, time.perf_counter() - t0,
+                       "W^T X + X W < 0 not proven" + (f": {v.detail}" if v.detail else ""))
+    w, V = np.linalg.eigh(Xp[0])
+    neg = _negative_witness(functools.partial(_quadratic_form, Xp[0]), V[:, 0], 0.0)
+    if neg is None:
+        return Verdict(None, v.precision, v.margin, v.level, time.perf_counter() - t0,
+                       f"no vector with v^T X v < 0 proven (least eigenvalue {w[0]:.3e})")
+    return Verdict(True, v.precision, v.margin, v.level, time.perf_counter() - t0,
+                   f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
+
+
+def _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
+    """The verdict on C - (W^T X + X W) > 0, its margins combined with ``vx`` (X's own)."""
+    E_C, e_C = _offset_error(offset_error, W.shape)
+    w_term = e_C + _w_term(Xp, W_error, W.shape[0])
+    if Sm is None and len(Xp) == 1:
+        X = Xp[0]
+        M, E = _formed_in_double(W, X, C)
+        st = _scaled_stage(M, E if E_C is None else E + E_C, w_term)
+        if st.margin is not None:
+            return Verdict(True, "double", min(st.margin, vx.margin), max(st.level, vx.level),
+                           time.perf_counter() - t0)
+        early = _decided_in_double(W, X, C, st, _witness_term(w_term, E_C), escalate, t0)
+        if early is not None:
+            return early
+    return _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
+
+
+def _witness_term(w_term, E_C):
+    """The 2-norm bound a witness's quadratic form carries: the scalar terms and ||E_C||_F."""
+    return w_term + (0.0 if E_C is None else _up(np.linalg.norm(E_C, "fro")))
+
+
+def _decided_in_double(W, X, C, st, w_term, escalate, t0):
+    """The verdict when the double stage settles it without a proof of the inequality:
+    undecidable at the Cholesky's own level, or a witness that it fails; else None."""
+    n = W.shape[0]
+    if abs(st.lam) <= st.beta and not (escalate and n <= MPMATH_MAX_DIM):
         # within the Cholesky test's own level in double: a better-formed matrix cannot
         # prove it, the dimension is beyond the mpmath stage, and the sign of the estimate
         # is not to be trusted for a witness either
-        return Verdict(None, "double", lam, level, time.perf_counter() - t0,
-                       f"lambda_min estimate {lam:.3e} within the Cholesky test's own rounding "
-                       f"level {beta:.3e} in double")
-    failed = "a vector v on which the Lyapunov inequality is proven to fail"
-    if lam < 0:               # a witness from the double matrix costs mat-vec products only
-        neg = _negative_witness(apply, np.linalg.eigh(M)[1][:, 0], w_term)
-        if neg is not None:
-            return Verdict(False, "double-double", neg, level, time.perf_counter() - t0, failed)
-    parts, M2, e_mf, e2 = _formed_exactly(W, X, C, w_term)
-    lam = float(np.linalg.eigvalsh(M2)[0])   # M2 is within u |M| of the exact matrix
-    margin, level2 = _cholesky_stage(np.diag(M2).copy(), e2, lam, _double_shift(M2))
-    if margin is not None:
-        return Verdict(True, "double-double", min(margin, vx.margin), max(level2, vx.level),
+        return Verdict(None, "double", st.in_A(st.lam), st.level, time.perf_counter() - t0,
+                       f"lambda_min estimate {st.in_A(st.lam):.3e} within the Cholesky test's "
+                       f"own rounding level {st.in_A(st.beta):.3e} in double")
+    if st.lam < 0:            # a witness from the double matrix costs mat-vec products only
+        return _witness_verdict(W, X, C, st, w_term, t0)
+    return None
+
+
+def _witness_verdict(W, X, C, st, w_term, t0):
+    """False, with the witness st.witness() of the double matrix, where its quadratic form
+    in multi-float is proven negative; else None."""
+    neg = _negative_witness(functools.partial(_lyapunov_form, W, X, C, bool(np.any(C))),
+                            st.witness(), w_term)
+    if neg is None:
+        return None
+    return Verdict(False, "double-double", neg, st.level, time.perf_counter() - t0,
+                   "a vector v on which the Lyapunov inequality is proven to fail")
+
+
+def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
+    """The multi-float formation's stage and, for small n, the mpmath stage."""
+    n = W.shape[0]
+    parts, M2, E_mf, E2 = _formed_exactly(W, Xp, C, E_C, Sm)
+    st = _scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
+    if st.margin is not None:
+        return Verdict(True, "double-double", min(st.margin, vx.margin), max(st.level, vx.level),
                        time.perf_counter() - t0)
-    if lam < 0:
-        neg = _negative_witness(apply, np.linalg.eigh(M2)[1][:, 0], w_term)
-        if neg is not None:
-            return Verdict(False, "double-double", neg, level2, time.perf_counter() - t0, failed)
+    if Sm is None and len(Xp) == 1 and st.lam < 0:
+        failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_C), t0)
+        if failed is not None:
+            return failed
+    level = st.level
+    mpmath_ok = escalate and n <= MPMATH_MAX_DIM
     if mpmath_ok:
-        m3, l3 = _mpmath_stage(parts, e_mf, lam)
+        dd = np.outer(st.d, st.d)
+        e = st.dmax2 * w_term + _up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
+        m3, l3 = _mpmath_stage([p * dd for p in parts], e, st.lam)
         if m3 is not None:
-            return Verdict(True, f"mpmath-{MPMATH_BITS}", min(m3, vx.margin), max(l3, vx.level),
-                           time.perf_counter() - t0)
-        level2 = l3
-    return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double", lam,
-                   level2, time.perf_counter() - t0,
-                   f"lambda_min estimate {lam:.3e} within the rounding level {level2:.3e}")
+            return Verdict(True, f"mpmath-{MPMATH_BITS}", min(st.in_A(m3), vx.margin),
+                           max(st.in_A(l3), vx.level), time.perf_counter() - t0)
+        level = st.in_A(l3)
+    return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double",
+                   st.in_A(st.lam), level, time.perf_counter() - t0,
+                   f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
+                   f"{level:.3e}")

@@ -59,6 +59,10 @@ class NumericalSettings:
     # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits
     barrier_max_hessian_bytes: float = 2e9
     barrier_max_newton_dim: int = 6000
+    # ... and the fewest Newton steps, at the first Newton system's measured cost, that a
+    # time budget must afford for the barrier to begin: one step off the central path only
+    # moves towards it, so a budget for fewer returns the certified start at once
+    barrier_min_affordable_steps: int = 2
     # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold
     chain_shrink: float = 0.9
     chain_margin: float = 1e-2

@@ -86,11 +86,18 @@ def _format_observer(ob):
         return [f"distributed observer: {_status(o.status)}: {o.reason}"]
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
+    band = o.threshold_rounding_band
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
          f"{b16}; exact threshold of W(chi) {_threshold(o)}"
-         + (f" (+-{o.threshold_rounding_band:.1%}: the abscissa's sign is below its rounding "
-            "level there)" if o.threshold_rounding_band and o.threshold_rounding_band > 1e-6
-            else "")]
+         + (f" (+-{100 * band:.2g} %: the abscissa's sign is below its rounding level there)"
+            if band and band > 1e-6 else "")]
+    pf = o.threshold_bracket_proof or {}
+    if o.threshold_bracket_proven:
+        lo, hi = o.threshold_bracket
+        L.append(f"  proven bracket [{lo:.8g}, {hi:.8g}] (relative width "
+                 f"{pf['relative_width']:.1e}): W(lo) unstable, W(hi) Hurwitz, by lmi.verify")
+    elif pf.get("reason"):
+        L.append(f"  no proven bracket around the threshold: {pf['reason']}")
     if d.status == "ok":
         L.append(f"  Theorem 3: p predicted {d.p_predicted:.10g}, simulated "
                  f"{d.p_simulated:.10g} (relative gap {d.relative_gap:.1e}); "

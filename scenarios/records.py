@@ -153,7 +153,12 @@ class ObserverRecord:
     #: "ok", "undecided" (rounding stopped the scan: the threshold is in threshold_bracket,
     #: whose upper end the bound (16) proves) or "failed"
     threshold_status: str = None
+    #: [lo, hi]: with threshold_bracket_proven, W^(lo) proven unstable and W^(hi) proven
+    #: Hurwitz (lmi.bracket); else the undecided scan's [last chi decided unstable, ceiling]
     threshold_bracket: list = None
+    threshold_bracket_proven: bool = None
+    #: lmi.bracket's record: both ends' proofs, relative width, seconds, reason
+    threshold_bracket_proof: dict = None
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from lmi.bracket import proven_threshold_bracket
 from lmi.ladder import ChiLadder, chi_ladder
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
 from ocp.assumptions import check_assumptions
@@ -197,6 +198,10 @@ def observer_section(sc, core, progress=no_progress):
     bound = None if single else paper_chi_bound(des)
     progress("locating the exact stability threshold of W(chi)")
     thr = stability_threshold(pr, des)
+    proof = None
+    if thr["status"] == "ok":
+        progress("proving a bracket around the threshold (lmi.verify)")
+        proof = proven_threshold_bracket(pr, des, thr["threshold"])
     chi, how = choose_chi(sc.observer.chi, bound, thr, single)
     if chi is None:
         return ObserverResult(ObserverRecord(
@@ -218,7 +223,7 @@ def observer_section(sc, core, progress=no_progress):
         paper_printed_chi_abscissa=(spectral_abscissa(error_matrix(pr, des, ref.chi))
                                     if ref.chi is not None else None),
         threshold_rounding_band=thr.get("rounding_band_relative"),
-        threshold_status=thr["status"], threshold_bracket=thr.get("bracket"))
+        threshold_status=thr["status"], **_bracket_fields(thr, proof))
     if sa_err >= 0:
         status, why = _not_hurwitz(W, chi, sa_err)
         return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
@@ -227,6 +232,16 @@ def observer_section(sc, core, progress=no_progress):
     run = distributed_run(_distributed_context(sc, core, des), chi,
                           t_final=sc.observer.t_final, abscissa=sa_err)
     return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run)
+
+
+def _bracket_fields(thr, proof):
+    """threshold_bracket (the proven one, or the undecided scan's), whether it is proven, and
+    the proof's record."""
+    if proof is not None and proof["proven"]:
+        return {"threshold_bracket": proof["bracket"], "threshold_bracket_proven": True,
+                "threshold_bracket_proof": proof}
+    return {"threshold_bracket": thr.get("bracket"), "threshold_bracket_proven": False,
+            "threshold_bracket_proof": proof}
 
 
 def _not_hurwitz(W, chi, sa_err):

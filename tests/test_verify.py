@@ -1,11 +1,13 @@
 """lmi.verify against exact rational arithmetic: a verdict is never wrong, and it decides
 where a plain double test is fooled."""
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
 from benchmarks.verification import exact_lyapunov, skew_cancelling
-from lmi.certificate import direct_definiteness
+from lmi.certificate import consensus_basis_factor, direct_definiteness
 from lmi.verify import definite_verdict, lyapunov_verdict
 from ocp.errors import InputError
 
@@ -71,8 +73,88 @@ def test_rung_proofs_on_paper_3x3_prove_stable_and_never_unstable_points():
     des = design_observer(pr, ric.P)
     chi = 1.01 * closed_form_fixed_T(des, pr.N)[0]
     v, matrix = rung_proof(pr, des, chi)
-    assert v.holds is True and matrix == "blkdiag(T_j)" and v.margin > 0
+    assert v.holds is True and matrix.startswith("blkdiag(T_j)") and v.margin > 0
     for chi in (0.0, 10.0, 30.0):
         # numpy's eigenvalues, a route apart from the verdict's, say W(chi) is unstable
         assert np.linalg.eigvals(error_matrix(pr, des, chi)).real.max() > 1e-6
         assert rung_proof(pr, des, chi)[0].holds is not True
+
+
+def _consensus_case(rng, m=3, N=2):
+    """(W0, X, L1, chi): X = I, L1 a path, and W0 whose consensus block of
+    -(X W0 + W0^T X) (its block sum) is diag(1, +-delta) up to rounding: for large chi the
+    inequality's sign rests on delta, which is far below chi u."""
+    L1 = np.diag(np.r_[1.0, 2 * np.ones(m - 2), 1.0]) - np.eye(m, k=1) - np.eye(m, k=-1)
+    W0 = rng.normal(size=(m * N, m * N))
+    G = sum((W0 + W0.T)[j * N:(j + 1) * N, k * N:(k + 1) * N] for j in range(m) for k in range(m))
+    delta = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-15, -5)
+    W0[:N, :N] -= (G + np.diag([1.0, delta])) / 2
+    return W0, np.eye(m * N), L1, 10.0 ** rng.uniform(9, 14)
+
+
+def _exact_consensus(W0, X, L1, chi):
+    """2 chi (L1 (x) I) - (X W0 + W0^T X) > 0 for the floats given (X an array or a tuple of
+    parts, summed exactly), by Fractions."""
+    n, N = W0.shape[0], W0.shape[0] // L1.shape[0]
+    C = np.kron(L1, np.eye(N))
+    Wf = [[Fraction(float(v)) for v in row] for row in W0]
+    parts = X if isinstance(X, tuple) else (X,)
+    Xf = [[sum(Fraction(float(p[i, j])) for p in parts) for j in range(n)] for i in range(n)]
+    c = Fraction(2.0 * chi)
+    XW = [[sum(Xf[i][k] * Wf[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    M = [[c * Fraction(float(C[i, j])) - (XW[i][j] + XW[j][i]) for j in range(n)]
+         for i in range(n)]
+    for k in range(n):
+        if M[k][k] <= 0:
+            return False
+        for i in range(k + 1, n):
+            f = M[i][k] / M[k][k]
+            for j in range(k + 1, n):
+                M[i][j] -= f * M[k][j]
+    return True
+
+
+def test_the_consensus_basis_decides_what_the_original_one_cannot_and_is_never_wrong():
+    rng = np.random.default_rng(20261216)
+    decided = only_in_basis = 0
+    for _ in range(60):
+        W0, X, L1, chi = _consensus_case(rng)
+        truth = _exact_consensus(W0, X, L1, chi)
+        Sm, LS = consensus_basis_factor(L1)
+        N = W0.shape[0] // L1.shape[0]
+        C = np.kron((2.0 * chi) * LS, np.eye(N))
+        v = lyapunov_verdict(W0, X, offset=C, offset_error=np.abs(C) * 2.0 ** -52, basis=Sm)
+        assert v.holds in (True, None) and (v.holds is None or truth)
+        plain = lyapunov_verdict(W0, X, offset=(2.0 * chi) * np.kron(L1, np.eye(N)),
+                                 offset_error=2.0 ** -52 * 4 * chi * 4 * N, escalate=False)
+        assert plain.holds is None or plain.holds == truth
+        decided += v.holds is True
+        only_in_basis += v.holds is True and plain.holds is None
+    assert decided >= 15 and only_in_basis >= 10
+
+
+def test_consensus_basis_factor_is_exact_or_refused():
+    L1 = np.array([[1.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]])
+    Sm, LS = consensus_basis_factor(L1)
+    assert np.array_equal(LS[0], np.zeros(3)) and np.array_equal(LS[1:, 1:], L1[1:, 1:])
+    assert consensus_basis_factor(L1 * 0.3) is None          # not an integer Laplacian
+    with pytest.raises(InputError, match="unit lower-triangular"):
+        lyapunov_verdict(np.eye(6), np.eye(6), basis=np.ones((3, 3)))
+
+
+def test_a_lyapunov_matrix_given_as_an_exact_sum_of_parts_is_never_misjudged():
+    # X = I + 1 1^T (x) Y with Y's entries far below X's ulp in places: fl(I + Y) would round
+    rng = np.random.default_rng(20261217)
+    decided = 0
+    for _ in range(40):
+        W0, X, L1, chi = _consensus_case(rng)
+        N, m = W0.shape[0] // L1.shape[0], L1.shape[0]
+        Y = rng.normal(size=(N, N)) * 10.0 ** rng.uniform(-20, -3)
+        X = (X, np.kron(np.ones((m, m)), (Y + Y.T) / 2))
+        truth = _exact_consensus(W0, X, L1, chi)
+        Sm, LS = consensus_basis_factor(L1)
+        C = np.kron((2.0 * chi) * LS, np.eye(N))
+        v = lyapunov_verdict(W0, X, offset=C, offset_error=np.abs(C) * 2.0 ** -52, basis=Sm)
+        assert v.holds in (True, None) and (v.holds is None or truth)
+        decided += v.holds is True
+    assert decided >= 8
