@@ -1089,16 +1089,20 @@ class _Lyapunov:
         return self._solve(C, "N", "T")
 
 
-def _operator_norm(op, adjoint, n, rng, iterations):
+def _operator_norm(op, adjoint, n, rng, iterations, rtol=1e-3):
     """||op||_2 in the Frobenius inner product, by power iteration on adjoint(op(.)) from a
-    seeded random symmetric start (a lower bound that converges from below)."""
+    seeded random symmetric start (a lower bound that converges from below), at most
+    ``iterations`` steps, stopping once a step raises the estimate by less than ``rtol`` of
+    it."""
     Z = rng.normal(size=(n, n))
     Z = (Z + Z.T) / 2
     Z /= np.linalg.norm(Z)
     est = 0.0
     for _ in range(iterations):
         Y = op(Z)
-        est = float(np.linalg.norm(Y))
+        prev, est = est, float(np.linalg.norm(Y))
+        if est - prev <= rtol * est:
+            break
         Z = adjoint(Y)
         nz = np.linalg.norm(Z)
         if not np.isfinite(nz) or nz == 0:
