@@ -86,7 +86,12 @@ def main():
                       f"chi {r.chi}  certified {r.certified}  ({r.solver_status})", flush=True)
                 if secs > args.budget:
                     alive.discard(k)
-    # the barrier against the reference it must beat (Clarabel on the same SDP), as ratios
+    _summary(data)
+
+
+def _summary(data):
+    """The barrier against the reference it must beat (Clarabel on the same SDP), as ratios,
+    and each rung's fitted exponent."""
     for ref, new in (("codesign_per_leader", "codesign_per_leader_barrier"),
                      ("codesign_common", "codesign_common_barrier")):
         both = dict(data.get(ref, [])), dict(data.get(new, []))

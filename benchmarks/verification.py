@@ -38,13 +38,16 @@ def skew_cancelling(rng, big_decades=(4, 10)):
     return np.diag(1 / d) @ (-eps * np.eye(n) + K), np.diag(d)
 
 
-def exact_lyapunov(W, X):
-    """-(X W + W^T X) > 0 for the floats W and X, by exact Gaussian elimination on Fractions."""
+def exact_lyapunov(W, X, offset=None):
+    """C - (X W + W^T X) > 0 for the floats W, X (an array, or a tuple of parts summed
+    exactly) and the offset C (default 0), by exact Gaussian elimination on Fractions."""
     n = W.shape[0]
+    parts = X if isinstance(X, tuple) else (X,)
     Wf = [[Fraction(float(v)) for v in row] for row in W]
-    Xf = [[Fraction(float(v)) for v in row] for row in X]
+    Xf = [[sum(Fraction(float(p[i, j])) for p in parts) for j in range(n)] for i in range(n)]
+    C = np.zeros((n, n)) if offset is None else offset
     XW = [[sum(Xf[i][k] * Wf[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
-    A = [[-(XW[i][j] + XW[j][i]) for j in range(n)] for i in range(n)]
+    A = [[Fraction(float(C[i, j])) - (XW[i][j] + XW[j][i]) for j in range(n)] for i in range(n)]
     for k in range(n):
         if A[k][k] <= 0:
             return False

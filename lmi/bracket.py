@@ -28,9 +28,11 @@ __all__ = ["proven_threshold_bracket", "coupling_error", "OFFSETS", "BRACKET_MAX
 
 #: Relative distances from the bisected threshold at which each end is tried, nearest first.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
-#: Largest m(n+m) at which the bracket is proven (each try is a dense Lyapunov solve and
-#: its verdict).
-BRACKET_MAX_DIM = 640
+#: Largest m(n+m) at which the bracket is tried: each try is a dense Lyapunov solve and its
+#: verdict, up to eight of them, and above this size the rounding of forming W^(chi) from
+#: its data, times ||X||, outgrows the margin near the crossing (docs/limitations.md), so the
+#: tries would cost several times the threshold search and prove nothing.
+BRACKET_MAX_DIM = 256
 
 _U = 2.0 ** -53
 

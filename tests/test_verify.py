@@ -1,8 +1,6 @@
 """lmi.verify against exact rational arithmetic: a verdict is never wrong, and it decides
 where a plain double test is fooled."""
 
-from fractions import Fraction
-
 import numpy as np
 import pytest
 
@@ -93,25 +91,10 @@ def _consensus_case(rng, m=3, N=2):
 
 
 def _exact_consensus(W0, X, L1, chi):
-    """2 chi (L1 (x) I) - (X W0 + W0^T X) > 0 for the floats given (X an array or a tuple of
-    parts, summed exactly), by Fractions."""
-    n, N = W0.shape[0], W0.shape[0] // L1.shape[0]
-    C = np.kron(L1, np.eye(N))
-    Wf = [[Fraction(float(v)) for v in row] for row in W0]
-    parts = X if isinstance(X, tuple) else (X,)
-    Xf = [[sum(Fraction(float(p[i, j])) for p in parts) for j in range(n)] for i in range(n)]
-    c = Fraction(2.0 * chi)
-    XW = [[sum(Xf[i][k] * Wf[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
-    M = [[c * Fraction(float(C[i, j])) - (XW[i][j] + XW[j][i]) for j in range(n)]
-         for i in range(n)]
-    for k in range(n):
-        if M[k][k] <= 0:
-            return False
-        for i in range(k + 1, n):
-            f = M[i][k] / M[k][k]
-            for j in range(k + 1, n):
-                M[i][j] -= f * M[k][j]
-    return True
+    """2 chi (L1 (x) I) - (X W0 + W0^T X) > 0 for the floats given, by Fractions (2 chi times
+    the Laplacian's entries 1, 2 and -1 is exact in floating point)."""
+    N = W0.shape[0] // L1.shape[0]
+    return exact_lyapunov(W0, X, offset=(2.0 * chi) * np.kron(L1, np.eye(N)))
 
 
 def test_the_consensus_basis_decides_what_the_original_one_cannot_and_is_never_wrong():
