@@ -19,7 +19,7 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
-from ocp.multifloat import mf_matmul, mf_to_float
+from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
 from ocp.observer import coupling_direction, error_matrix
 
 from .verify import inertia_verdict, lyapunov_verdict
@@ -42,11 +42,11 @@ def _inverse_error(T):
     error-free: ||T^{-1} - R|| <= ||R|| ||E|| / (1 - ||E||) where ||E|| < 1; r = inf else."""
     R = np.linalg.inv(T)
     n = T.shape[0]
-    RT = mf_matmul(R, T, 3)
-    E = np.eye(n) - mf_to_float(RT)
-    # the product's own error (Ozaki's splitting, see lmi.verify) and one rounding of E
+    # E = I - R T: the product error-free up to Ozaki's splitting bound (see lmi.verify), the
+    # difference taken in multi-float, then rounded once to double (u |E| per entry)
+    E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
     e = float(np.linalg.norm(E, "fro")) * (1 + 4 * _U) \
-        + 2.0 ** -130 * n * n * float(np.abs(R).max() * np.abs(T).max()) + n * _U ** 2
+        + 2.0 ** -130 * n * n * float(np.abs(R).max() * np.abs(T).max())
     if not e < 0.5:
         return R, float("inf")
     return R, float(np.linalg.norm(R, "fro")) * e / (1 - e) * (1 + 8 * _U)

@@ -380,7 +380,8 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
     W0 = error_matrix(problem, design, 0.0)
     Ts = [design.T] * m if T_list is None else list(T_list)
     X = sla.block_diag(*[(T + T.T) / 2 for T in Ts])     # exactly symmetric in floating point
-    if Y is not None:
+    # 1 1^T (x) Y drops out of the coupling only when every T_j is the same T
+    if Y is not None and all(np.array_equal(T, Ts[0]) for T in Ts):
         Xy = np.kron(np.ones((m, m)), (Y + Y.T) / 2)
         v = _consensus_verdict(W0, (X, Xy), design.L1, chi, N)
         if v is not None and v.holds is True:
