@@ -177,9 +177,13 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
                       f"no verified link reaches beyond {covered:.6g} ({why})")
             break
         a, b, kind = link
+        before = covered if covered is not None else float(start)
         links.append((a, c, b, kind))
         covered = b
         if covered >= tail:
+            break
+        reason = _too_slow(before, covered, tail, max_links - len(links))
+        if reason:
             break
         c = b + SHRINK * (c - a)   # next centre: its down-reach (~ this one's) should cover b
     ok = covered is not None and covered >= tail and reason is None
@@ -189,6 +193,28 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
               "kinds": {k: sum(1 for lk in links if lk[3] == k) for k in ("modal", "lyapunov")}}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
                        links, float(start), float(tail), time.perf_counter() - t0, checks)
+
+
+#: A chain stops early once, at the factor by which its last link advanced, the tail is more
+#: than this many times the links left away: links reach farther as chi moves away from the
+#: threshold, so the count is an overestimate, but not by orders of magnitude.
+CREEP_FACTOR = 10.0
+
+
+def _too_slow(before, covered, tail, links_left):
+    """Why the chain stops early, or None: at the factor by which its last link advanced the
+    covered end, reaching the tail would take :data:`CREEP_FACTOR` times more links than are
+    left."""
+    growth = covered / before if before > 0 else np.inf
+    if growth <= 1.0:
+        needed = np.inf
+    else:
+        needed = np.log(tail / covered) / np.log(growth)
+    if needed <= CREEP_FACTOR * links_left:
+        return None
+    return (f"stopped after its link to {covered:.6g}: it advanced the covered end by a "
+            f"relative {growth - 1:.2e}, at which the tail {tail:.6g} is {needed:.3g} links "
+            f"away, more than {CREEP_FACTOR:g} x the {links_left} left")
 
 
 def _link(W0, M, c, must_cover):

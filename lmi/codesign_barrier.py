@@ -133,20 +133,15 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
     x = (chi, Ts, Y)
     if deadline is not None and time.perf_counter() > deadline:   # the start is all there is
-        status, info = "time budget", {"stalled_centrings": 0,
-                                       "final_newton_decrement": float("inf"), "newton_steps": 0,
-                                       "outer_iterations": 0, "gap_bound": None, "trace": []}
+        status, info = "time budget", _not_begun()
     else:
         t, first_step = bp.initial_t(x)
         left = None if deadline is None else deadline - time.perf_counter()
         if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
-            status, info = "time budget", {
-                "stalled_centrings": 0, "final_newton_decrement": float("inf"),
-                "newton_steps": 0, "outer_iterations": 0, "gap_bound": None, "trace": [],
-                "not_begun": (f"its first Newton system ({bp.nv} variables) took "
-                              f"{first_step:.1f} s and {max(left, 0.0):.1f} s of the budget "
-                              f"were left, fewer than {MIN_AFFORDABLE_STEPS} steps' worth, so "
-                              "the barrier was not begun")}
+            status, info = "time budget", _not_begun(
+                f"its first Newton system ({bp.nv} variables) took {first_step:.1f} s and "
+                f"{max(left, 0.0):.1f} s of the budget were left, fewer than "
+                f"{MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
         else:
             x, status, info = follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol,
                                                   max_newton=max_newton, deadline=deadline,
@@ -156,6 +151,15 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
                 Y=None if Y is None else (Y + Y.T) / 2)
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
     return float(chi), T_list, status, info
+
+
+def _not_begun(why=None):
+    """The path-following record of a barrier that returns its start without a step."""
+    info = {"stalled_centrings": 0, "final_newton_decrement": float("inf"), "newton_steps": 0,
+            "outer_iterations": 0, "gap_bound": None, "trace": []}
+    if why:
+        info["not_begun"] = why
+    return info
 
 
 class BarrierProblem:

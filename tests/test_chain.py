@@ -88,3 +88,11 @@ def test_random_graphs_chain_agrees_with_eigenvalues(pr):
     assert r.chi >= thr * (1 - 1e-6)
     grid = np.concatenate([np.geomspace(max(r.chi, 1e-12), tail.chi, 200), [r.chi]])
     assert (_abscissae(pr, d, grid) < 0).all()
+
+
+def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
+    from lmi.chain import _too_slow
+    # a link that advances by 1e-7 of chi cannot reach a tail six decades up in 399 links
+    assert "links away" in _too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
+    # the paper chain's first link (about 2 %) is within the factor: links reach farther later
+    assert _too_slow(59.5, 60.8, 5.35e5, 399) is None
