@@ -399,7 +399,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                               ratio, r.solver, r.T_list, r.solver_status))
+                               ratio, r.solver, r.T_list, r.solver_status, r.Y))
     reruns = {}
     if rerun is not None:
         reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered

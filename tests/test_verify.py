@@ -76,6 +76,12 @@ def test_rung_proofs_on_paper_3x3_prove_stable_and_never_unstable_points():
         # numpy's eigenvalues, a route apart from the verdict's, say W(chi) is unstable
         assert np.linalg.eigvals(error_matrix(pr, des, chi)).real.max() > 1e-6
         assert rung_proof(pr, des, chi)[0].holds is not True
+    # the common-T co-design's own Lyapunov matrix, with its consensus term Y
+    from lmi.codesign import codesign
+    r = codesign(pr, des, per_leader=False, solver="barrier")
+    v, matrix = rung_proof(pr, des, r.chi, r.T_list, r.Y)
+    assert r.Y is not None and v.holds is True and "Y" in matrix
+    assert np.linalg.eigvals(error_matrix(pr, des, r.chi, r.T_list)).real.max() < 0
 
 
 def _consensus_case(rng, m=3, N=2):
