@@ -22,6 +22,7 @@ import scipy.linalg as sla
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
 from ocp.observer import coupling_direction, error_matrix
 
+from .certificate import unit_lyapunov_solution
 from .verify import inertia_verdict, lyapunov_verdict
 
 __all__ = ["proven_threshold_bracket", "coupling_error", "OFFSETS", "BRACKET_MAX_DIM"]
@@ -79,16 +80,11 @@ def _w_at(W0, M, bound, chi):
     return W, (chi * bound + _U * (np.abs(cm) + np.abs(W))) * (1 + 8 * _U)
 
 
-def _lyapunov_solution(W):
-    X = sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0]))
-    return (X + X.T) / 2
-
-
 def _proof(W0, M, bound, chi, stable):
     """The verdict that W^(chi) is stable (``stable``) or unstable there."""
     W, err = _w_at(W0, M, bound, chi)
     try:
-        X = _lyapunov_solution(W)
+        X = unit_lyapunov_solution(W)
     except (np.linalg.LinAlgError, ValueError) as exc:
         return None, f"no Lyapunov solution at chi = {chi:.8g}: {exc}"
     if not np.all(np.isfinite(X)):

@@ -24,7 +24,7 @@ from .verify import lyapunov_verdict
 __all__ = ["ChiResult", "Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
            "certify", "certify_inflated", "lyapunov_certificate", "certified_closed_form_fixed_T",
            "certify_codesign", "INFLATION_LADDER", "rung_proof", "UNSTRUCTURED_MAX_DIM",
-           "consensus_basis_factor"]
+           "consensus_basis_factor", "unit_lyapunov_solution"]
 
 #: Largest m(n+m) at which a rung whose own Lyapunov matrix does not decide is tried with the
 #: unstructured one, P of W^T P + P W = -I (a dense Lyapunov solve).
@@ -242,6 +242,12 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     return True, "LMI eigenvalues, Hurwitz W(chi) and a simulation agree", checks
 
 
+def unit_lyapunov_solution(W):
+    """The symmetric part of P with W^T P + P W = -I (Bartels-Stewart, scipy): a candidate
+    Lyapunov matrix for W, to be proven or disproven elsewhere. Raises as scipy does."""
+    return _sym(sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0])))
+
+
 def lyapunov_certificate(problem, design, chi, T_list=None):
     """Certify that W^(chi) is Hurwitz by a full Lyapunov matrix (not the LMIs' structured V).
 
@@ -253,8 +259,7 @@ def lyapunov_certificate(problem, design, chi, T_list=None):
     """
     W = error_matrix(problem, design, chi, T_list)
     n = W.shape[0]
-    P = sla.solve_continuous_lyapunov(W.T, -np.eye(n))
-    P = _sym(P)
+    P = unit_lyapunov_solution(W)
     nP = np.linalg.norm(P, 2)
     res = np.linalg.norm(W.T @ P + P @ W + np.eye(n), 2) / (2 * np.linalg.norm(W, 2) * nP + 1)
     lmin = float(np.linalg.eigvalsh(P).min())
@@ -396,10 +401,9 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
     if v.holds is not True and W0.shape[0] <= UNSTRUCTURED_MAX_DIM:
         W = error_matrix(problem, design, chi, T_list)
         try:
-            P = sla.solve_continuous_lyapunov(W.T, -np.eye(W.shape[0]))
+            P = unit_lyapunov_solution(W)
         except (np.linalg.LinAlgError, ValueError):
             return v, name
-        P = (P + P.T) / 2
         v2 = lyapunov_verdict(W, P)
         if v2.holds is True or v.holds is None:
             v, name = v2, "P of W^T P + P W = -I (W(chi) as formed)"
