@@ -16,7 +16,7 @@ from ocp.optimality import HorizonStudy, Optimality, TranscriptionRow
 
 __all__ = ["SCHEMA_VERSION", "GraphSummary", "RiccatiRecord", "CentralizedRecord", "CoreResult",
            "ObserverRecord", "DistributedRecord", "ObserverResult", "RunResult", "run_to_dict",
-           "run_from_dict", "record_to_dict", "SECTIONS", "STUDY_FIELDS"]
+           "run_from_dict", "record_to_dict", "SECTIONS", "STUDY_FIELDS", "GROWTH_FIELDS"]
 
 #: Version of the results.json layout. Keys are only ever added.
 SCHEMA_VERSION = 2
@@ -27,7 +27,12 @@ SECTIONS = ("core", "observer", "finite_horizon", "chi")
 STUDY_FIELDS = ("centralized.p_predicted", "centralized.cost_analytic", "centralized.slowest_rate",
                 "riccati.relative_residual", "riccati.norm_P", "observer.chi_paper_bound",
                 "observer.exact_threshold", "distributed.p_predicted", "chi.exact_threshold",
-                "chi.lmi_fixed_T", "chi.chain_fixed_T")
+                "chi.lmi_fixed_T", "chi.chain_fixed_T", "graph.n", "graph.m")
+
+#: The fields whose growth with the number of agents n a study fits as a power law, where
+#: its points differ in n (:func:`scenarios.studies.growth_exponents`).
+GROWTH_FIELDS = ("observer.exact_threshold", "observer.chi_paper_bound", "chi.lmi_fixed_T",
+                 "riccati.norm_P")
 
 
 def _hidden(default=None):

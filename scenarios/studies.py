@@ -1,8 +1,9 @@
 """Studies: a base scenario swept over a grid of values, run point by point on Dask.
 
-A study file names a base scenario, the sections to run and a ``[grid]`` of dotted
-scenario keys; every point of the cartesian product is the base scenario with those
-values set, validated like any scenario file and run through
+A study file names a base scenario, the sections to run, a ``[grid]`` of dotted
+scenario keys and optionally a ``[zip]`` of dotted keys whose lists, of one length, vary
+together as one more axis (``graph.rows`` and ``graph.cols`` for square grids); every point
+of the cartesian product is the base scenario with those values set, validated like any scenario file and run through
 :func:`scenarios.runner.run_scenario` as one Dask task. The client writes each finished
 point's results.json (atomically) as it arrives, so an interrupted study keeps every
 finished point, and the same command on the same folder resumes it.
@@ -28,12 +29,13 @@ from pathlib import Path
 
 from .cluster import dask_client, warm_up
 from .loader import ScenarioError, parse_scenario, resolve_scenario
-from .records import SECTIONS, STUDY_FIELDS, run_to_dict
+from .records import GROWTH_FIELDS, SECTIONS, STUDY_FIELDS, run_to_dict
 from .results import to_jsonable, write_json_atomic, write_text_atomic
 
-__all__ = ["Study", "StudyPoint", "load_study", "run_point", "run_study", "STUDY_FIELDS"]
+__all__ = ["Study", "StudyPoint", "load_study", "run_point", "run_study", "STUDY_FIELDS",
+           "growth_exponents"]
 
-_STUDY_KEYS = {"name", "base", "sections", "grid", "description"}
+_STUDY_KEYS = {"name", "base", "sections", "grid", "zip", "description"}
 
 
 @dataclass(frozen=True)
@@ -53,22 +55,23 @@ class Study:
     path: str
     base: str
     sections: tuple
-    grid: dict            # dotted key -> list of values, in the file's order
+    grid: dict            # dotted key -> list of values: [grid]'s, then [zip]'s, in order
     points: tuple
     fingerprint: str      # hash of the study file and the base scenario file
+    zipped: tuple = ()    # the keys of [zip], which vary together as one axis
 
 
 def _fail(path, key, expected):
     raise ScenarioError(path, key, expected)
 
 
-def _set_dotted(data, key, value, path):
+def _set_dotted(data, key, value, path, table="grid"):
     parts = key.split(".")
     node = data
     for p in parts[:-1]:
         nxt = node.setdefault(p, {})
         if not isinstance(nxt, dict):
-            _fail(path, f"[grid] {key}", f"{p!r} is not a table of the base scenario")
+            _fail(path, f"[{table}] {key}", f"{p!r} is not a table of the base scenario")
         node = nxt
     node[parts[-1]] = value
 
@@ -86,9 +89,11 @@ def load_study(spec):
     unknown = set(raw) - _STUDY_KEYS
     if unknown:
         _fail(path, sorted(unknown)[0], f"unknown key; allowed: {', '.join(sorted(_STUDY_KEYS))}")
-    for k in ("name", "base", "grid"):
+    for k in ("name", "base"):
         if k not in raw:
             _fail(path, k, "missing required key")
+    if "grid" not in raw and "zip" not in raw:
+        _fail(path, "grid", "missing: a study needs a [grid] or a [zip] table of dotted keys")
     name, base = raw["name"], raw["base"]
     if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
         _fail(path, "name", "expected a non-empty string without slashes")
@@ -105,25 +110,47 @@ def load_study(spec):
     if (not isinstance(sections, list) or not sections
             or not all(isinstance(s, str) and s in SECTIONS for s in sections)):
         _fail(path, "sections", f"expected a list of section names from {', '.join(SECTIONS)}")
-    grid = raw["grid"]
-    if not isinstance(grid, dict) or not grid:
-        _fail(path, "[grid]", "expected a table of dotted scenario keys, each a list of values")
-    for k, v in grid.items():
-        if not isinstance(v, list) or not v:
-            _fail(path, f"[grid] {k}", "expected a non-empty list of values")
-        if "." not in k:
-            _fail(path, f"[grid] {k}", "expected a dotted key TABLE.KEY of the scenario, "
-                  "e.g. \"system.r\"")
-    keys = list(grid)
+    grid = _axes(path, raw, "grid")
+    zipped = _axes(path, raw, "zip")
+    lengths = {len(v) for v in zipped.values()}
+    if len(lengths) > 1:
+        _fail(path, "[zip]", f"expected lists of one length (they vary together), got lengths "
+              f"{sorted(lengths)}")
+    both = set(grid) & set(zipped)
+    if both:
+        _fail(path, f"[zip] {sorted(both)[0]}", "already swept in [grid]; sweep a key once")
+    axes = [list(v) for v in grid.values()]
+    if zipped:
+        axes.append([tuple(vs) for vs in zip(*zipped.values())])
+    keys = list(grid) + list(zipped)
     points = []
-    for idx, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
+    for idx, combo in enumerate(itertools.product(*axes)):
+        flat = list(combo[:len(grid)]) + (list(combo[-1]) if zipped else [])
         data = copy.deepcopy(base_raw)
-        values = dict(zip(keys, combo))
+        values = dict(zip(keys, flat))
         for k, v in values.items():
-            _set_dotted(data, k, v, path)
+            _set_dotted(data, k, v, path, "zip" if k in zipped else "grid")
         points.append(StudyPoint(f"p{idx:04d}", values, data))
     fp = hashlib.sha256(text + b"\0" + base_bytes).hexdigest()[:16]
-    return Study(name, str(path), str(base_path), tuple(sections), grid, tuple(points), fp)
+    return Study(name, str(path), str(base_path), tuple(sections), {**grid, **zipped},
+                 tuple(points), fp, tuple(zipped))
+
+
+def _axes(path, raw, table):
+    """The ``[grid]`` or ``[zip]`` table: dotted key -> non-empty list ({} if absent)."""
+    if table not in raw:
+        return {}
+    axes = raw[table]
+    if not isinstance(axes, dict) or not axes:
+        _fail(path, f"[{table}]", "expected a table of dotted scenario keys, each a list of "
+              "values")
+    for k, v in axes.items():
+        if not isinstance(v, list) or not v:
+            _fail(path, f"[{table}] {k}", "expected a non-empty list of values")
+        if "." not in k:
+            _fail(path, f"[{table}] {k}", "expected a dotted key TABLE.KEY of the scenario, "
+                  "e.g. \"system.r\"")
+    return axes
 
 
 def _dotted(d, key):
@@ -183,6 +210,31 @@ def _row(study, point, outcome):
     return row
 
 
+def growth_exponents(rows, fields=GROWTH_FIELDS, x="graph.n"):
+    """Per field, the least-squares power law y = c n^b over the points with status "ok" and
+    a positive value: {"exponent": b, "prefactor": c, "points": k, "n": [min, max],
+    "log_residual": the largest |log y - log(c n^b)|}; a field with fewer than three such
+    points at distinct n is left out."""
+    out = {}
+    for f in fields:
+        pts = [(float(r[x]), float(r[f])) for r in rows
+               if r.get("status") == "ok" and isinstance(r.get(x), (int, float))
+               and isinstance(r.get(f), (int, float)) and not isinstance(r.get(f), bool)
+               and r[f] > 0 and math.isfinite(r[f]) and r[x] > 0]
+        if len({p[0] for p in pts}) < 3:
+            continue
+        lx = [math.log(p[0]) for p in pts]
+        ly = [math.log(p[1]) for p in pts]
+        mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
+        b = (sum((a - mx) * (c - my) for a, c in zip(lx, ly))
+             / sum((a - mx) ** 2 for a in lx))
+        a0 = my - b * mx
+        out[f] = {"exponent": b, "prefactor": math.exp(a0), "points": len(pts),
+                  "n": [min(p[0] for p in pts), max(p[0] for p in pts)],
+                  "log_residual": max(abs(c - a0 - b * a) for a, c in zip(lx, ly))}
+    return out
+
+
 def _csv_text(study, rows):
     buf = io.StringIO()
     cols = ["point", *study.grid, "status", "error", *STUDY_FIELDS, "seconds"]
@@ -220,9 +272,19 @@ class _Progress:
             print(file=sys.stderr)
 
 
+def _point_size(study, point):
+    """m(n + m), the observer's dimension, of a point (0 if it does not parse): the points
+    are started largest first, so that the longest does not start last and hold the study."""
+    try:
+        pr = parse_scenario(point.data, f"{study.name}:{point.name}").problem
+    except Exception:   # noqa: BLE001 - a bad point fails in its task, with its message
+        return 0
+    return int(pr.m * pr.N)
+
+
 def _manifest(study):
     return {"study": study.name, "fingerprint": study.fingerprint, "base": study.base,
-            "sections": list(study.sections), "grid": study.grid,
+            "sections": list(study.sections), "grid": study.grid, "zip": list(study.zipped),
             "points": {p.name: p.values for p in study.points}}
 
 
@@ -266,6 +328,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
     The cluster is reached before anything is written: a scheduler that cannot be used
     (:class:`scenarios.cluster.ClusterError`) leaves ``out`` as it was.
     """
+    t_start = time.perf_counter()
     out = Path(out)
     done = _finished(out, study)
     rows = {name: o["row"] for name, o in done.items() if o.get("row")}
@@ -293,7 +356,8 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
                       "counted in the points' seconds)", file=sys.stderr)
             futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
                                      key=f"{study.name}-{study.fingerprint}-{p.name}",
-                                     pure=False): p for p in todo}
+                                     pure=False, priority=_point_size(study, p)): p
+                       for p in todo}
             try:
                 for fut in as_completed(futures):
                     p = futures[fut]
@@ -318,4 +382,8 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
     prog.close()
     ordered = [rows[p.name] for p in study.points if p.name in rows]
     write_text_atomic(out / "study.csv", _csv_text(study, ordered))
+    manifest = json.loads((out / "study.json").read_text())
+    write_json_atomic(out / "study.json", {**manifest, "growth": growth_exponents(ordered),
+                                           "wall_seconds": time.perf_counter() - t_start,
+                                           "points_skipped": skipped})
     return ordered, skipped, interrupted

@@ -37,10 +37,16 @@ def test_python_blocks_run(path, tmp_path, monkeypatch):
         exec(compile(block, str(path), "exec"), {"__name__": "__doc_block__"})
 
 
-def test_the_study_shown_is_the_bundled_one():
-    shown, = _fenced(ROOT / "docs" / "studies.md", "toml")
-    bundled = (ROOT / "scenarios" / "files" / "studies" / "r_sweep.toml").read_text()
-    assert tomllib.loads(shown) == tomllib.loads(bundled)
+def test_the_studies_shown_are_the_bundled_ones():
+    """The first study shown is r_sweep.toml whole; every other one is a table of a bundled
+    study file, as it is there."""
+    first, *parts = _fenced(ROOT / "docs" / "studies.md", "toml")
+    folder = ROOT / "scenarios" / "files" / "studies"
+    assert tomllib.loads(first) == tomllib.loads((folder / "r_sweep.toml").read_text())
+    bundled = [tomllib.loads(f.read_text()) for f in sorted(folder.glob("*.toml"))]
+    for part in parts:
+        shown = tomllib.loads(part)
+        assert any(all(b.get(k) == v for k, v in shown.items()) for b in bundled), part
 
 
 def _commands():

@@ -9,7 +9,7 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from ocp.leader_selection import leader_objective
-from scenarios import load_scenario
+from scenarios import ScenarioError, load_scenario
 from scenarios.cli import main
 from scenarios.records import run_to_dict
 from scenarios.results import to_jsonable
@@ -184,7 +184,7 @@ def _fake_study(grid):
     from types import SimpleNamespace
     n = int(np.prod([len(v) for v in grid.values()]))
     return SimpleNamespace(name="s", base="path_5", sections=("core",), grid=grid,
-                           points=[None] * n)
+                           points=[None] * n, zipped=())
 
 
 def test_study_report_draws_grids_as_heat_maps_and_sweeps_as_one_line_per_field():
@@ -207,3 +207,55 @@ def test_study_report_draws_grids_as_heat_maps_and_sweeps_as_one_line_per_field(
     figs = study_figures(_fake_study(sweep), [dict(r, **{"system.r": x}) for r, x in
                                               zip(rows, sweep["system.r"])])
     assert [t for t, _ in figs] == ["every field against system.r"]
+
+
+def test_a_zip_table_sweeps_its_keys_together_and_names_a_bad_one(tmp_path):
+    from scenarios.studies import load_study
+    f = tmp_path / "z.toml"
+    f.write_text('name = "z"\nbase = "stripes_grid"\n[grid]\n"system.r" = [1.0, 2.0]\n'
+                 '[zip]\n"graph.rows" = [3, 4, 5]\n"graph.cols" = [3, 4, 5]\n')
+    st = load_study(f)
+    assert st.zipped == ("graph.rows", "graph.cols") and len(st.points) == 6
+    assert [(p.values["graph.rows"], p.values["graph.cols"]) for p in st.points[:3]] == [
+        (3, 3), (4, 4), (5, 5)]
+    assert {p.values["system.r"] for p in st.points} == {1.0, 2.0}
+    for body, key in (('[zip]\n"graph.rows" = [3, 4]\n"graph.cols" = [3]\n', "[zip]"),
+                      ('[grid]\n"graph.rows" = [3]\n[zip]\n"graph.rows" = [4]\n',
+                       "[zip] graph.rows"),
+                      ('[zip]\n"rows" = [3]\n', "[zip] rows")):
+        f.write_text('name = "z"\nbase = "stripes_grid"\n' + body)
+        with pytest.raises(ScenarioError) as e:
+            load_study(f)
+        assert key in str(e.value)
+
+
+def test_growth_exponents_recover_a_constructed_power_law():
+    from scenarios.studies import growth_exponents
+    ns = [9, 16, 25, 36, 49]
+    rows = [{"status": "ok", "graph.n": n, "riccati.norm_P": 3.0 * n ** 1.5,
+             "observer.exact_threshold": 2.0 * n ** 4} for n in ns]
+    rows.append({"status": "failed", "graph.n": 64, "riccati.norm_P": 1.0})   # not fitted
+    rows.append({"status": "ok", "graph.n": 81, "observer.exact_threshold": ""})
+    g = growth_exponents(rows)
+    assert g["riccati.norm_P"]["exponent"] == pytest.approx(1.5, rel=1e-12)
+    assert g["riccati.norm_P"]["prefactor"] == pytest.approx(3.0, rel=1e-12)
+    assert g["riccati.norm_P"]["points"] == 5 and g["riccati.norm_P"]["n"] == [9, 49]
+    assert g["observer.exact_threshold"]["exponent"] == pytest.approx(4.0, rel=1e-12)
+    assert "chi.lmi_fixed_T" not in g                       # no values: no fit
+
+
+def test_a_size_sweep_is_drawn_against_n_with_its_growth_table():
+    from types import SimpleNamespace
+
+    from scenarios.report import render_study_html, study_figures
+    grid = {"graph.rows": [3, 4, 5], "graph.cols": [3, 4, 5]}
+    st = SimpleNamespace(name="s", base="stripes_grid", sections=("core",), grid=grid,
+                         points=[None] * 3, zipped=tuple(grid))
+    rows = [{"point": f"p{i:04d}", "graph.rows": k, "graph.cols": k, "status": "ok",
+             "error": "", "graph.n": k * k, "riccati.norm_P": float(k ** 3), "seconds": 1.0}
+            for i, k in enumerate((3, 4, 5))]
+    assert [t for t, _ in study_figures(st, rows)] == ["every field against graph.n"]
+    growth = {"riccati.norm_P": {"exponent": 1.5, "prefactor": 1.0, "points": 3, "n": [9, 25],
+                                 "log_residual": 0.0}}
+    page = render_study_html(st, rows, growth)
+    assert "Growth with n" in page and "<td>1.500</td>" in page

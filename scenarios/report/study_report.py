@@ -74,14 +74,14 @@ def _heatmap(study, rows, field, kx, ky):
     return png_bytes(fig)
 
 
-def _sweep_panels(study, rows, fields, key):
-    """One panel per field against the one swept ``key``: one line, failed and n/a points
-    marked on the axis."""
+def _sweep_panels(rows, fields, key):
+    """One panel per field against the one swept ``key`` (a swept key, or a result field such
+    as graph.n): one line, failed and n/a points marked on the axis."""
     ncol = 3
     nrow = -(-len(fields) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 2.6 * nrow), squeeze=False)
-    xs = sorted(study.grid[key])
-    log_x = _spans_decades(xs)
+    rows = [r for r in rows if _numeric(r.get(key))]
+    log_x = _spans_decades([r[key] for r in rows])
     for ax, field in zip(axes.flat, fields):
         pts = sorted((r[key], _state(r, field)) for r in rows)
         good = [(x, s) for x, s in pts if not isinstance(s, str)]
@@ -139,19 +139,44 @@ def study_figures(study, rows):
     with a line per field for a single key, lines per combination of the other keys
     otherwise. Log scales where a field's positive values span more than two decades."""
     keys = [k for k in study.grid if all(_numeric(v) for v in study.grid[k])]
-    fields = [f for f in (*STUDY_FIELDS, "seconds") if any(_numeric(r.get(f)) for r in rows)]
+    # the graph's n and m are the sweep's coordinates, not its outcomes
+    fields = [f for f in (*STUDY_FIELDS, "seconds")
+              if not f.startswith("graph.") and any(_numeric(r.get(f)) for r in rows)]
     if not rows or not keys or not fields:
         return []
+    if study.zipped and set(study.grid) == set(study.zipped):
+        # one axis of keys moving together (a size sweep): against the number of agents
+        x = "graph.n" if any(_numeric(r.get("graph.n")) for r in rows) else study.zipped[0]
+        return [(f"every field against {x}", _sweep_panels(rows, fields, x))]
     if len(keys) == 1 and len(study.grid) == 1:
-        return [(f"every field against {keys[0]}", _sweep_panels(study, rows, fields, keys[0]))]
+        return [(f"every field against {keys[0]}", _sweep_panels(rows, fields, keys[0]))]
     if len(keys) == 2 and len(study.grid) == 2:
         kx, ky = keys
         return [(f"{f} over {kx} and {ky}", _heatmap(study, rows, f, kx, ky)) for f in fields]
     return [(f"{f} against {k}", _lines(study, rows, f, k)) for f in fields for k in keys]
 
 
-def render_study_html(study, rows):
-    """The figures and study.csv's table (sortable by a click on a header), one page."""
+def _growth_table(growth):
+    """The fitted power laws y = c n^b of study.json's ``growth``, as a table."""
+    if not growth:
+        return []
+    esc = html.escape
+    out = ["<h2>Growth with n</h2><p>Least-squares fits of log y on log n over the points "
+           "with a value (study.json <code>growth</code>).</p><table><tr><th>field</th>"
+           "<th>exponent b</th><th>prefactor c</th><th>points</th><th>n</th>"
+           "<th>largest |log residual|</th></tr>"]
+    for f, g in growth.items():
+        out.append(f"<tr><td>{esc(f)}</td><td>{g['exponent']:.3f}</td>"
+                   f"<td>{g['prefactor']:.3g}</td><td>{g['points']}</td>"
+                   f"<td>{g['n'][0]:.0f} to {g['n'][1]:.0f}</td>"
+                   f"<td>{g['log_residual']:.2g}</td></tr>")
+    out.append("</table>")
+    return out
+
+
+def render_study_html(study, rows, growth=None):
+    """The figures, the fitted growth exponents (study.json's ``growth``, if given) and
+    study.csv's table (sortable by a click on a header), one page."""
     esc = html.escape
     cols = ["point", *study.grid, "status", "error"]
     cols += [f for f in (*STUDY_FIELDS, "seconds") if any(r.get(f) not in ("", None) for r in rows)]
@@ -163,6 +188,7 @@ def render_study_html(study, rows):
              + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items() if v)
              + ".</p><h2>Figures</h2>"]
     parts += [figure_html(png, title) for title, png in study_figures(study, rows)]
+    parts += _growth_table(growth)
     parts.append("<h2>Points</h2><p>Click a column's header to sort by it.</p>"
                  "<table class='sortable'><tr>"
                  + "".join(f"<th>{esc(c)}</th>" for c in cols) + "</tr>")
