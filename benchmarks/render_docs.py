@@ -285,7 +285,52 @@ def r_sweep(_arg=None):
                    for r in rows])
 
 
+def stripes_sizes(_arg=None):
+    """The bundled size study: each grid's threshold, bound (16), fixed-T LMI and ||P-||, and
+    the fitted growth exponents of study.json."""
+    import csv
+    folder = DATA / "studies" / "stripes_sizes"
+    try:
+        rows = list(csv.DictReader((folder / "study.csv").open()))
+        meta = json.loads((folder / "study.json").read_text())
+    except FileNotFoundError as exc:
+        raise DataError(f"no committed study {exc.filename}") from None
+
+    def num(r, k, spec):
+        return fmt(float(r[k]), spec) if r.get(k) else "n/a"
+    table = _table(("grid", "n", "m", "status", "exact threshold", "bound (16)",
+                    "lmi_fixed_T", "‖P⁻‖", "seconds"),
+                   [(f"{r['graph.rows']} × {r['graph.cols']}", r["graph.n"], r["graph.m"],
+                     r["status"], num(r, "observer.exact_threshold", ".4g"),
+                     num(r, "observer.chi_paper_bound", ".4g"), num(r, "chi.lmi_fixed_T", ".4g"),
+                     num(r, "riccati.norm_P", ".4g"), num(r, "seconds", ".0f")) for r in rows])
+    growth = _table(("field", "exponent b in c nᵇ", "prefactor c", "points", "n",
+                     "largest log residual"),
+                    [(f, fmt(g["exponent"], ".2f"), fmt(g["prefactor"], ".3g"), g["points"],
+                      f"{g['n'][0]:.0f} to {g['n'][1]:.0f}", fmt(g["log_residual"], ".2g"))
+                     for f, g in meta.get("growth", {}).items()])
+    warm = meta.get("worker_warm_up_seconds") or {}
+    wall = (f"The study's wall: {fmt(meta['wall_seconds'], '.0f')} s on {len(warm)} "
+            f"worker(s), the cluster's start and the warm-up "
+            f"({fmt(max(warm.values()) if warm else None, '.0f')} s) included"
+            + (f", {meta['points_skipped']} point(s) resumed" if meta.get("points_skipped")
+               else "") + ".")
+    return "\n".join([table, "", growth, "", wall])
+
+
 # --- renderers of the benchmarks ------------------------------------------------------------
+
+def section_memory(_arg=None):
+    """Seconds and peak memory of each section against the grid's size."""
+    doc = bench("section_memory")
+    rows = [(f"{r['rows']} × {r['cols']}", r["n"], r["size"], r["section"],
+             fmt(r["seconds"], ".1f"), fmt(r["peak_bytes"] / 2**30, ".2f"),
+             fmt(r["added_bytes"] / 2**30, ".2f"),
+             fmt(r["added_bytes"] / (8.0 * r["size"] ** 2), ".1f"))
+            for r in doc["rows"]]
+    return _stamp(doc["meta"]) + "\n\n" + _table(
+        ("grid", "n", "m(n+m)", "section", "seconds", "peak GiB", "added GiB",
+         "added / (8 m(n+m)²)"), rows)
 
 def proofs(_arg=None):
     """chi.certificate of the runs with a ladder: each certified rung's proof."""
@@ -376,7 +421,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   r_sweep,
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
-                                  proofs, verification)}
+                                  proofs, verification, stripes_sizes, section_memory)}
 
 
 def render_text(text, where=""):

@@ -209,8 +209,6 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
     checks["lmi_extreme_eigenvalue_relative"] = float(rel)
     checks["lmi_rounding_level_relative"] = float(worst.level / worst.norm)
     checks["lmi_basis"] = worst.basis
-    W = error_matrix(problem, design, chi, T_list)
-    a, decided = _hurwitz_check(W, checks)
     level = worst.level / worst.norm
     where = "" if worst.basis == "original" else f" (in the {worst.basis})"
     if worst.margin <= worst.level:   # the sign must stand above the rounding level
@@ -222,6 +220,9 @@ def certify(problem, design, key, chi, T_list, lmi_matrix, sign, t_sim=None, rng
         return False, f"LMI matrix not {kind} definite at the " \
                       f"returned point{where} (extreme eigenvalue {worst.margin:.2e}, norm " \
                       f"{worst.norm:.2e})", checks
+    # W's eigenvalues cost more than the LMI's test: only for an LMI that passed it
+    W = error_matrix(problem, design, chi, T_list)
+    a, decided = _hurwitz_check(W, checks)
     if decided and a >= 0:
         return False, f"W(chi) not Hurwitz (spectral abscissa {a:.2e})", checks
     if not decided:
@@ -298,8 +299,9 @@ def certify_inflated(problem, design, key, chi_star, T_list, build, sign):
         ok, why, checks = certify(problem, design, key, c, T_list, build(c), sign)
         checks["inflation"] = delta
         last = (ok, why, checks, c)
-        if ok:
-            return c, ok, why, checks
+        if ok or checks.get("lmi_basis") == "consensus block":
+            # the consensus block does not depend on chi: a larger chi cannot pass it
+            break
     return last[3], last[0], last[1], last[2]
 
 

@@ -24,7 +24,7 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from ocp.linalg import symmetric_part as _sym
+from ocp.linalg import norm_2, symmetric_part as _sym
 from ocp.observer import effective_gain
 
 from .certificate import ChiResult, ConsensusLMI, certify_inflated, power_of_two
@@ -82,7 +82,7 @@ def lmi_schur(problem, design, solver="auto"):
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)
     N, m = problem.N, problem.m
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
-    s = max(np.linalg.norm(design.Phi, 2), np.linalg.norm(X, 2) ** 2, 1.0)   # data scale
+    s = max(norm_2(design.Phi), norm_2(X) ** 2, 1.0)   # data scale
     # [[I, -X], [-X^T, 2 chi l2 I - Phi]] block-scaled: rows of X scaled by 1/sqrt(s); the
     # variable is c = 2 l2 chi / s, O(1) whatever the scale of chi
     Xs = X / np.sqrt(s)
@@ -113,7 +113,7 @@ def lmi_fixed_T(problem, design, solver="auto"):
     # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the
     # condition is the Schur complement 2 chi D - S > 0, scaled by D^{-1/2} on both sides
     St = consensus_reduction(design.Phi, design.L1, N).S_scaled
-    s = max(np.linalg.norm(St, 2), 1.0)
+    s = max(norm_2(St), 1.0)
     # the variable is c = 2 chi / s, O(1) whatever the scale of chi
     k = St.shape[0]
     return _rung("lmi_fixed_T", problem, design, solver, St / s + MARGIN * np.eye(k), k, s / 2,

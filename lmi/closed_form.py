@@ -6,6 +6,7 @@ D = diag(mu) (x) I, so a condition base - 2 c (L_1 (x) I) < 0 splits into B_cc <
 kernel and a generalised eigenvalue problem on its complement.
 """
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,8 +41,29 @@ class ConsensusReduction:
     S_scaled: np.ndarray
 
 
+#: The last few reductions, by the bytes of (base, L_1, N): the ladder reduces the same Phi
+#: for the fixed-T LMI, the closed form (twice) and each inflation of their certificates.
+_REDUCTIONS = {}
+_REDUCTIONS_KEPT = 2
+
+
 def consensus_reduction(base, L1, N):
-    """:class:`ConsensusReduction` of ``base`` for the coupling L_1 (x) I_N."""
+    """:class:`ConsensusReduction` of ``base`` for the coupling L_1 (x) I_N (its arrays are
+    read-only: an equal ``base`` returns the same reduction)."""
+    base, L1 = np.ascontiguousarray(base, dtype=float), np.ascontiguousarray(L1, dtype=float)
+    key = (hashlib.blake2b(base.tobytes(), digest_size=16).digest(), base.shape,
+           L1.tobytes(), L1.shape, int(N))
+    if key not in _REDUCTIONS:
+        if len(_REDUCTIONS) >= _REDUCTIONS_KEPT:
+            _REDUCTIONS.pop(next(iter(_REDUCTIONS)))
+        red = _consensus_reduction(base, L1, N)
+        for a in (red.B_cc, red.B_cr, red.S, red.dh, red.S_scaled):
+            a.flags.writeable = False
+        _REDUCTIONS[key] = red
+    return _REDUCTIONS[key]
+
+
+def _consensus_reduction(base, L1, N):
     Uc, Ur, mu = consensus_basis(L1, N)
     Bcc, Bcr, Brr = Uc.T @ base @ Uc, Uc.T @ base @ Ur, Ur.T @ base @ Ur
     S = _sym(Brr - Bcr.T @ np.linalg.solve(Bcc, Bcr))

@@ -35,6 +35,7 @@ from scipy.linalg.lapack import dpotrf as _potrf
 from threadpoolctl import threadpool_limits
 
 from ocp.errors import NumericalFailure
+from ocp.linalg import norm_2
 from ocp.observer import consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
@@ -68,10 +69,16 @@ MIN_AFFORDABLE_STEPS = DEFAULTS.barrier_min_affordable_steps
 MAX_DOUBLINGS = 99
 
 
+def barrier_workspace_bytes(m, N, per_leader):
+    """The Kronecker workspace of the barrier's Hessian, in bytes: per leader all m^2
+    Kronecker pairs at once, for a common T their sum as one GEMM (N^4), twice."""
+    return 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
+
+
 def codesign_scale(problem, design):
     """s = max(||K||, max_j ||Abar - F_j C_j||, 1): the co-design LMIs are posed divided by s."""
     Acl = leader_error_dynamics(problem, design)
-    return max(np.linalg.norm(design.K_coupling, 2), max(np.linalg.norm(A, 2) for A in Acl), 1.0)
+    return max(norm_2(design.K_coupling), max(norm_2(A) for A in Acl), 1.0)
 
 
 def codesign_data(problem, design):
@@ -180,8 +187,7 @@ class BarrierProblem:
         self.groups = m if per_leader else 1
         p = N * (N + 1) // 2
         self.nv = 1 + self.groups * p + (p if use_y else 0)
-        # per leader: all m^2 Kronecker pairs at once; common T: their sum as one GEMM (N^4)
-        work = 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
+        work = barrier_workspace_bytes(m, N, per_leader)
         if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:   # before any set-up work
             raise BarrierTooLarge(
                 f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "

@@ -16,6 +16,7 @@ import numpy as np
 
 from ocp.errors import NumericalFailure
 from ocp.observer import effective_gain, paper_chi_bound, stability_threshold
+from ocp.resources import dense_bytes
 from ocp.settings import DEFAULTS
 
 from .certificate import certified_closed_form_fixed_T, rung_proof
@@ -23,9 +24,11 @@ from .chain import lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import codesign
+from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
+           "ladder_memory_bytes",
            "CHAIN_MARGIN", "paper_T_multiple"]
 
 #: The rungs in ladder order (each <= the previous in effective gain), then the Lyapunov
@@ -33,6 +36,9 @@ __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", 
 RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
              "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
              "chain_codesign_per_leader")
+
+#: The ladder's peak in dense double arrays of order m(n+m) (:func:`ladder_memory_bytes`).
+CHI_DENSE_ARRAYS = DEFAULTS.chi_dense_arrays
 
 #: Relative distance above a design's exact (bisected) threshold from which its chain starts.
 CHAIN_MARGIN = DEFAULTS.chain_margin
@@ -98,6 +104,21 @@ class ChiRung:
     Y: object = field(default=None, repr=False, compare=False)
 
 
+def ladder_memory_bytes(problem, settings=LadderSettings()):
+    """(bytes, what they are) of the ladder's peak: :data:`CHI_DENSE_ARRAYS` dense arrays of
+    order m(n+m) and the largest Kronecker workspace a co-design barrier would accept (it
+    refuses one above ``barrier_max_hessian_bytes``)."""
+    m, N = problem.m, problem.N
+    barrier = 0.0
+    if settings.enabled and settings.codesign:
+        barrier = max((w for w in (barrier_workspace_bytes(m, N, per) for per in (False, True))
+                       if w <= MAX_HESSIAN_BYTES), default=0.0)
+    what = f"{CHI_DENSE_ARRAYS} dense arrays of order m(n+m) = {m * N}"
+    if barrier:
+        what += f" and the co-design's Kronecker workspace of {barrier / 2**30:.2f} GiB"
+    return dense_bytes(CHI_DENSE_ARRAYS, m * N) + barrier, what
+
+
 def certificate_point(key, solver_status):
     """What a certified rung's chi is: the solver's optimum or a feasible point, and why."""
     if key.startswith("chain"):
@@ -153,15 +174,22 @@ class ChiLadder:
         raise KeyError(key)
 
     @classmethod
-    def not_applicable(cls, reason, lambda2):
-        return cls(lambda2, tuple(ChiRung(k) for k in RUNG_KEYS), status="not_applicable",
+    def not_applicable(cls, reason, lambda2, status="not_applicable"):
+        """No rung computed: ``status`` "not_applicable" (an assumption fails) or "refused"
+        (the ladder would not fit in memory), with the reason."""
+        return cls(lambda2, tuple(ChiRung(k) for k in RUNG_KEYS), status=status,
                    reason=reason)
+
+    @property
+    def computed(self):
+        """Whether the rungs were computed (not not-applicable, not refused)."""
+        return self.status not in ("not_applicable", "refused")
 
     def to_dict(self):
         """The results.json form: one column dict per attribute, keyed by rung."""
-        if self.status == "not_applicable":
+        if not self.computed:
             d = {k: None for k in RUNG_KEYS}
-            d.update(status="not_applicable", reason=self.reason, lambda2=self.lambda2)
+            d.update(status=self.status, reason=self.reason, lambda2=self.lambda2)
             for col in ("effective_gain", "certified", "seconds"):
                 d[col] = {k: None for k in RUNG_KEYS}
             return d
@@ -180,8 +208,8 @@ class ChiLadder:
     @classmethod
     def from_dict(cls, d):
         """Inverse of :meth:`to_dict` (the Lyapunov matrices are not stored)."""
-        if d.get("status") == "not_applicable":
-            return cls.not_applicable(d.get("reason"), d.get("lambda2"))
+        if d.get("status") in ("not_applicable", "refused"):
+            return cls.not_applicable(d.get("reason"), d.get("lambda2"), d["status"])
         cols = {c: d.get(c) or {} for c in _COLUMNS + ("ratio_to_exact_threshold",)}
         rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)
         return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},

@@ -51,16 +51,19 @@ def _scalar_lmi_oracle(F0, k):
     sel = np.arange(n - k, n)
 
     def oracle(c):
-        F = -F0
+        # F0 is symmetric, so -F0's transpose is F in LAPACK's column order: no copy
+        F = (-F0).T
         F[sel, sel] += c
-        L, info = _potrf(F, lower=1, clean=0, overwrite_a=1)
+        L, info = _potrf(F, lower=1, clean=1, overwrite_a=1)
         if info != 0:
             return None
-        Zi, info = _potri(np.ascontiguousarray(L[n - k:, n - k:]), lower=1)
+        # clean=1 zeroed L's upper triangle, so Zi below is the lower triangle of
+        # (F^{-1})_22 and zeros: its squares sum to (h + the diagonal's) / 2
+        Zi, info = _potri(np.asfortranarray(L[n - k:, n - k:]), lower=1, overwrite_c=1)
         if info != 0:
             return None
-        Z = np.tril(Zi) + np.tril(Zi, -1).T           # (F^{-1})_22, symmetric
-        g, h = float(np.trace(Z)), float(np.sum(Z * Z))
+        d = np.diagonal(Zi)
+        g, h = float(d.sum()), float(2.0 * np.sum(Zi * Zi) - d @ d)
         return (g, h) if np.isfinite(g) and np.isfinite(h) and g > 0 and h > 0 else None
     return oracle
 

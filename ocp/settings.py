@@ -63,6 +63,18 @@ class NumericalSettings:
     # time budget must afford for the barrier to begin: one step off the central path only
     # moves towards it, so a budget for fewer returns the certified start at once
     barrier_min_affordable_steps: int = 2
+    # memory (ocp.resources): upper estimates of each section's peak, checked against the
+    # peaks that benchmarks/section_memory.py measures, and the share of the machine a run
+    # may plan for. The observer and chi sections hold dense arrays of order m(n+m) (chi
+    # also the co-design barrier's Kronecker workspace); the finite-horizon section N x N
+    # matrices on each interval of its finest mesh
+    observer_dense_arrays: int = 24
+    chi_dense_arrays: int = 48
+    horizon_arrays_per_interval: int = 6
+    # ... plus what any section adds before its arrays (modules loaded on first use, the
+    # allocator's arenas)
+    section_floor_bytes: float = 2.0 ** 28
+    memory_fraction: float = 0.8
     # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold
     chain_shrink: float = 0.9
     chain_margin: float = 1e-2

@@ -172,12 +172,13 @@ def format_summary(run, reference=None):
     if run.observer is not None:
         L += _format_observer(run.observer)
     c = run.chi
-    if c is not None and c.status == "not_applicable" and run.observer is not None \
+    if c is not None and not c.computed and run.observer is not None \
             and run.observer.observer.status == "ok":
         L.append(f"chi ladder: {_status(c.status)}: {c.reason}")
-    if c is not None and c.status != "not_applicable":
+    if c is not None and c.computed:
         L += _format_ladder(c)
-    if run.finite_horizon is not None and run.finite_horizon.rows:
+    if run.finite_horizon is not None and (run.finite_horizon.rows
+                                           or run.finite_horizon.optimality.status == "refused"):
         L += _format_horizons(run.finite_horizon)
     if run.seconds:
         L.append("seconds by section: " + ", ".join(f"{k} {v:.1f}" for k, v in run.seconds.items()))
@@ -348,7 +349,8 @@ def cmd_study(args):
     rows, skipped, interrupted = run_study(study, out, args.scheduler, args.workers, args.quiet,
                                            _security(args))
     from .report import render_study_html
-    write_text_atomic(out / "report.html", render_study_html(study, rows))
+    growth = json.loads((out / "study.json").read_text()).get("growth")
+    write_text_atomic(out / "report.html", render_study_html(study, rows, growth))
     failed = sum(1 for r in rows if r["status"] == "failed")
     na = sum(1 for r in rows if r["status"] == "not_applicable")
     print(f"study {study.name}: {len(rows)} of {len(study.points)} points finished "

@@ -13,6 +13,11 @@ import warnings
 
 from threadpoolctl import threadpool_limits
 
+from lmi.ladder import ladder_memory_bytes
+from ocp.optimality import REFINE_MAX_INTERVALS
+from ocp.resources import (SECTION_FLOOR_BYTES, horizon_memory_bytes, memory_budget_bytes,
+                           observer_memory_bytes)
+
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
                        observer_section)
@@ -34,6 +39,17 @@ def _submit(client, fn, *args):
         return client.submit(fn, *args, pure=False)
 
 
+def _fit_side_by_side(sc):
+    """Whether the finite-horizon section and the larger of the observer and chi sections
+    fit the memory budget together (:mod:`ocp.resources`); if not, they run one after the
+    other, each checked against the budget alone."""
+    pr = sc.problem
+    need = (horizon_memory_bytes(pr, REFINE_MAX_INTERVALS)[0]
+            + max(observer_memory_bytes(pr)[0], ladder_memory_bytes(pr, sc.lmi)[0])
+            + 2 * SECTION_FLOOR_BYTES)
+    return need <= memory_budget_bytes()[0]
+
+
 def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, client=None):
     """Run the requested sections of a scenario (``core`` always runs first).
 
@@ -45,7 +61,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     client : dask.distributed.Client, optional
         Runs the finite-horizon section, then the chi ladder's per-leader co-design, on its
         workers, concurrently with the observer and chi sections (only when both kinds are
-        requested).
+        requested, and only when their memory estimates fit the budget together).
 
     Returns
     -------
@@ -64,7 +80,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     want_fh = "finite_horizon" in sections
     want_obs = "observer" in sections or "chi" in sections
     future, limits = None, contextlib.nullcontext()
-    if want_fh and want_obs and client is not None:
+    if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
         future = _submit(client, _timed_section, finite_horizon_section, sc, core, no_progress,
                          refine)

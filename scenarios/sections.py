@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from lmi.bracket import proven_threshold_bracket
-from lmi.ladder import ChiLadder, chi_ladder
+from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
 from ocp.assumptions import check_assumptions
 from ocp.closed_loop import analyse_closed_loop
@@ -23,8 +23,10 @@ from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_ran
                           certified_rerun, choose_chi, design_observer, distributed_run,
                           error_matrix,
                           local_rules_similarity_residual, paper_chi_bound, stability_threshold)
-from ocp.optimality import HorizonStudy, Optimality, finite_horizon_study
+from ocp.optimality import (REFINE_MAX_INTERVALS, HorizonStudy, Optimality,
+                            finite_horizon_study)
 from ocp.pattern import pattern_amplitude
+from ocp.resources import horizon_memory_bytes, memory_refusal, observer_memory_bytes
 from ocp.simulation import centralized_endpoint, settle_time, simulate_centralized
 
 from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
@@ -187,6 +189,9 @@ def observer_section(sc, core, progress=no_progress):
         return _observer_not_applicable(pr.lambda2, (
             f"the centralized loop has {cl.zero_modes} zero modes, not Lemma 3's one, so "
             "Theorem 3's limit (psi_hat unique) does not apply"))
+    refused = memory_refusal("observer", observer_memory_bytes(pr))
+    if refused:
+        return _observer_not_applicable(pr.lambda2, refused, status="refused")
     progress("designing the distributed observer")
     try:
         des = design_observer(pr, core.solution.P)
@@ -210,7 +215,8 @@ def observer_section(sc, core, progress=no_progress):
             threshold_bracket=thr.get("bracket")), DistributedRecord("not_applicable", how),
             None, thr)
     W = error_matrix(pr, des, chi)
-    sa_err = spectral_abscissa(W)
+    w_err = np.linalg.eigvals(W)
+    sa_err = float(np.max(w_err.real))      # = spectral_abscissa(W)
     obs = ObserverRecord(
         status="ok", lambda2=pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
         chi_used=chi, chi_choice=how, observable=des.observable,
@@ -225,7 +231,7 @@ def observer_section(sc, core, progress=no_progress):
         threshold_rounding_band=thr.get("rounding_band_relative"),
         threshold_status=thr["status"], **_bracket_fields(thr, proof))
     if sa_err >= 0:
-        status, why = _not_hurwitz(W, chi, sa_err)
+        status, why = _not_hurwitz(W, chi, w_err)
         return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
                               des, thr)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
@@ -244,10 +250,11 @@ def _bracket_fields(thr, proof):
             "threshold_bracket_proof": proof}
 
 
-def _not_hurwitz(W, chi, sa_err):
-    """(status, reason) of a W(chi) whose computed abscissa is >= 0: "undecided" where that
-    is within the rightmost eigenvalue's rounding level, not "not Hurwitz"."""
-    w = np.linalg.eigvals(W)
+def _not_hurwitz(W, chi, w):
+    """(status, reason) of a W(chi), eigenvalues ``w``, whose computed abscissa is >= 0:
+    "undecided" where that is within the rightmost eigenvalue's rounding level, not "not
+    Hurwitz"."""
+    sa_err = float(np.max(w.real))
     level = eigenvalue_level(W, w[int(np.argmax(w.real))])
     if sa_err <= level:
         return "undecided", (
@@ -290,6 +297,9 @@ def chi_section(sc, core, observer, progress=no_progress, submit=None):
     if observer is None or observer.design is None:
         return ChiLadder.not_applicable("no distributed observer (see observer.reason)",
                                         pr.lambda2)
+    refused = memory_refusal("chi", ladder_memory_bytes(pr, sc.lmi))
+    if refused:
+        return ChiLadder.not_applicable(refused, pr.lambda2, status="refused")
     ctx = _distributed_context(sc, core, observer.design)
 
     def rerun(chi, T_list):
@@ -303,6 +313,10 @@ def finite_horizon_section(sc, core, progress=no_progress, refine=True):
     ric = core.solution
     if ric is None or not ric.success:
         return HorizonStudy.not_applicable("no accurate P- to compare against")
+    refused = memory_refusal("finite_horizon",
+                             horizon_memory_bytes(sc.problem, REFINE_MAX_INTERVALS))
+    if refused:
+        return HorizonStudy((), Optimality(status="refused", reason=refused))
     cl = core.closed_loop
     try:
         return finite_horizon_study(sc.problem, ric.P, ric.gain,

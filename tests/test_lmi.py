@@ -274,3 +274,42 @@ def test_threshold_of_a_multiple_of_the_paper_T_is_that_multiple(paper):
     assert base > 1 and scaled == pytest.approx(alpha * base, rel=3e-6)
     other = [alpha * d.T] * (pr.m - 1) + [alpha * d.T + 1e-6 * np.eye(pr.N)]
     assert paper_T_multiple(d, other) is None
+
+
+def test_first_feasible_doubling_is_the_linear_scan_in_fewer_tests():
+    """The first k of start 2^k, k = 0, 1, ..., where a test passes on a window of k (a
+    definiteness test in floating point fails again where the coupling buries the rest),
+    as the linear scan finds it, in about k / 4 + 3 tests."""
+    from lmi.newton import first_feasible_doubling
+    for start in (1.0, 3.7):
+        for k_star, width in [*((k, 1000) for k in range(12)), (83, 12), (83, 1), (97, 2),
+                              (99, 5), (100, 5)]:
+            calls = []
+
+            def test(x):
+                calls.append(x)
+                k = round(np.log2(x / start))
+                return ("at", x) if k_star <= k < k_star + width else None
+            x, out = first_feasible_doubling(test, start, 99)
+            if k_star > 99:
+                assert (x, out) == (None, None)
+            else:
+                assert x == start * 2.0 ** k_star and out == ("at", x)
+            if width >= 4 and k_star <= 99:
+                assert len(calls) <= k_star / 4 + 5
+
+
+def test_a_failed_consensus_block_is_not_inflated_again(small, monkeypatch):
+    """The consensus block U_c^T base U_c does not depend on chi: once it fails, a larger chi
+    cannot pass, so the inflations stop; a failure elsewhere tries every inflation."""
+    import lmi.certificate as lc
+    pr, des = small
+    for basis, expected in (("consensus block", 1), ("original", len(lc.INFLATION_LADDER))):
+        calls = []
+
+        def fake(*a, basis=basis, **k):
+            calls.append(a[3])
+            return False, "fails", {"lmi_basis": basis}
+        monkeypatch.setattr(lc, "certify", fake)
+        c, ok, _, _ = lc.certify_inflated(pr, des, "test", 1e3, None, lambda c: None, -1)
+        assert not ok and len(calls) == expected and c == calls[-1]

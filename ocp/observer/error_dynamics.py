@@ -28,8 +28,15 @@ def error_matrix(problem, design, chi, T_list=None):
 def coupling_direction(problem, design, T_list=None):
     """M = blkdiag(T_j^{-1}) (L_1 (x) I), so that W^(chi) = W^(0) - chi M (eq. 26)."""
     m, N = problem.m, problem.N
-    Ts = [design.T] * m if T_list is None else list(T_list)
-    return sla.block_diag(*[np.linalg.inv(Tj) for Tj in Ts]) @ np.kron(design.L1, np.eye(N))
+    Tinv = ([np.linalg.inv(design.T)] * m if T_list is None
+            else [np.linalg.inv(Tj) for Tj in T_list])
+    # block (j, k) is L_1[j, k] T_j^{-1}: the product of the block-diagonal factor with
+    # L_1 (x) I has one non-zero term per entry, so this is the same floats without the
+    # (mN)^3 product
+    M = np.empty((m * N, m * N))
+    for j in range(m):
+        M[j * N:(j + 1) * N] = np.kron(design.L1[j], Tinv[j])
+    return M
 
 
 def leader_error_dynamics(problem, design):

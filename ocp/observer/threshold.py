@@ -145,9 +145,11 @@ def _rounding_band(sa, thr):
 class _AbscissaOracle:
     """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations.
 
-    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi's eigenvalues are
-    computed once (the bisection revisits the scan's ends), and the rounding level, which
-    costs a norm and an inverse iteration, only when asked for (:meth:`abscissa` does not).
+    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi's eigenvalues and
+    norm-wise rounding level are computed once, from one W^(chi) (the bisection revisits the
+    scan's ends), and the sharper level of the rightmost eigenvalue, which costs an inverse
+    iteration, only when asked for and only where the norm-wise one does not decide
+    (:meth:`abscissa` does not ask).
     """
 
     def __init__(self, problem, design, T_list):
@@ -159,8 +161,10 @@ class _AbscissaOracle:
     def _eig(self, c):
         if c not in self._seen:
             self.evaluations += 1
-            w = np.linalg.eigvals(self.W0 - c * self.M)
-            self._seen[c] = [w[int(np.argmax(w.real))], None]   # rightmost eigenvalue, level
+            W = self.W0 - c * self.M
+            w = np.linalg.eigvals(W)
+            # rightmost eigenvalue, its norm-wise level, whether that level is final
+            self._seen[c] = [w[int(np.argmax(w.real))], eigenvalue_rounding_level(W), False]
         return self._seen[c]
 
     def abscissa(self, c):
@@ -170,12 +174,10 @@ class _AbscissaOracle:
         seen = self._eig(c)
         lam = seen[0]
         a_ = float(lam.real)
-        if seen[1] is None:
-            W = self.W0 - c * self.M
-            noise = eigenvalue_rounding_level(W)
-            if abs(a_) <= noise:   # ambiguous at the norm-wise level: the eigenvalue's condition
-                noise = eigenvalue_level(W, lam)
-            seen[1] = noise
+        if not seen[2]:
+            if abs(a_) <= seen[1]:   # ambiguous at the norm-wise level: the eigenvalue's condition
+                seen[1] = eigenvalue_level(self.W0 - c * self.M, lam)
+            seen[2] = True
         return a_, seen[1]
 
 

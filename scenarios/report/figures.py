@@ -158,7 +158,7 @@ def _horizon_figures(opt):
 def _ladder_figures(ch):
     """The chi ladder's effective gains on a log axis, coloured by certificate."""
     figs = []
-    if ch is not None and ch.status != "not_applicable":
+    if ch is not None and ch.computed:
         rungs = [r for r in ch.rungs if r.chi]
         keys = [r.key for r in rungs]
         fig, ax = plt.subplots(figsize=(7, 4))

@@ -16,8 +16,8 @@ __all__ = ["format_comparison", "render_markdown", "render_html"]
 def format_comparison(fh):
     """The analytic-vs-numerical table as text (``patternbench compare``)."""
     opt = fh.optimality
-    if opt.status == "not_applicable":
-        return f"comparison not applicable: {opt.reason}"
+    if opt.status in ("not_applicable", "refused"):
+        return f"comparison {opt.status.replace('_', ' ')}: {opt.reason}"
     L = [f"J_inf = 1/2 xbar0' P- xbar0 = {opt.cost_infinite:.12g}",
          f"{'T_f':>6s} {'method':>26s} {'K':>6s} {'solver':>7s} {'cost':>18s} {'Riccati ODE J_T':>18s} "
          f"{'rel. gap':>9s} {'s':>7s}  status"]
@@ -83,7 +83,7 @@ def _tables(sc, run):
                       fmt_value(r.riccati_ode_cost, ".10g"), fmt_value(r.relative_gap, ".2e"),
                       fmt_value(r.seconds, ".3g")) for r in fh.rows]))
     ch = run.chi
-    if ch is not None and ch.status != "not_applicable":
+    if ch is not None and ch.computed:
         out.append(("chi ladder", ("rung", "chi", "effective gain", "certified", "ratio to threshold",
                                    "seconds", "note"),
                     [(r.key, fmt_value(r.chi), fmt_value(r.effective_gain, ".4g"),

@@ -1,0 +1,88 @@
+"""Memory: what a section will hold at its peak, against what this machine can give it.
+
+A section whose workspaces would not fit is refused before it allocates anything, with
+both numbers in its reason, instead of swapping or being killed. The estimates are upper
+bounds in units of the section's dense arrays (:data:`OBSERVER_DENSE_ARRAYS` and the chi
+ladder's in m(n+m)-square doubles, the finite horizon's in N-square doubles per interval of
+its finest mesh), checked against the peaks that ``benchmarks/section_memory.py``
+measures (docs/benchmarks.md). The budget is :data:`MEMORY_FRACTION` of the physical
+memory, or of the cgroup's limit where that is lower, or ``PATTERNBENCH_MEMORY_BYTES``.
+"""
+
+import os
+from pathlib import Path
+
+from .settings import DEFAULTS
+
+__all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "SECTION_FLOOR_BYTES", "memory_budget_bytes",
+           "dense_bytes", "observer_memory_bytes", "horizon_memory_bytes", "memory_refusal"]
+
+#: Share of the machine's memory a run may plan for (the rest: the interpreter, the OS, a
+#: Dask worker beside it).
+MEMORY_FRACTION = DEFAULTS.memory_fraction
+#: The observer section's peak in double arrays of order m(n+m).
+OBSERVER_DENSE_ARRAYS = DEFAULTS.observer_dense_arrays
+#: The finite-horizon section's peak in N x N double arrays per interval of its finest mesh.
+HORIZON_ARRAYS_PER_INTERVAL = DEFAULTS.horizon_arrays_per_interval
+#: What any section adds before its own arrays.
+SECTION_FLOOR_BYTES = DEFAULTS.section_floor_bytes
+
+
+def _cgroup_limit():
+    """The cgroup (v2, then v1) memory limit in bytes, or None where there is none."""
+    for f in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(f).read_text().strip()
+        except OSError:
+            continue
+        if text.isdigit() and int(text) < 1 << 60:
+            return int(text)
+    return None
+
+
+def memory_budget_bytes():
+    """(budget in bytes, where it comes from): ``PATTERNBENCH_MEMORY_BYTES`` if set, else
+    :data:`MEMORY_FRACTION` of min(physical memory, cgroup limit)."""
+    env = os.environ.get("PATTERNBENCH_MEMORY_BYTES")
+    if env:
+        return float(env), "PATTERNBENCH_MEMORY_BYTES"
+    phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    limit = _cgroup_limit()
+    total, what = ((limit, "the cgroup's memory limit") if limit is not None and limit < phys
+                   else (phys, "this machine's memory"))
+    return MEMORY_FRACTION * total, (f"{MEMORY_FRACTION:.0%} of {total / 2**30:.1f} GiB, "
+                                     f"{what}")
+
+
+def dense_bytes(count, order):
+    """Bytes of ``count`` dense double arrays of order ``order``."""
+    return 8.0 * count * order * order
+
+
+def observer_memory_bytes(problem):
+    """(bytes, what they are) of the observer section's peak for ``problem``."""
+    d = problem.m * problem.N
+    return (dense_bytes(OBSERVER_DENSE_ARRAYS, d),
+            f"{OBSERVER_DENSE_ARRAYS} dense arrays of order m(n+m) = {d}")
+
+
+def horizon_memory_bytes(problem, max_intervals):
+    """(bytes, what they are) of the finite-horizon section's peak: N x N matrices on each
+    of at most ``max_intervals`` intervals of its finest mesh."""
+    k = HORIZON_ARRAYS_PER_INTERVAL
+    return (max_intervals * dense_bytes(k, problem.N),
+            f"{k} arrays of order N = {problem.N} on each of up to {max_intervals} intervals")
+
+
+def memory_refusal(section, estimate):
+    """None where the ``estimate`` (bytes, what they are) of ``section``, plus
+    :data:`SECTION_FLOOR_BYTES`, fits the memory budget, else the one-line reason it is
+    refused, with the estimate and the budget."""
+    need, what = estimate
+    need += SECTION_FLOOR_BYTES
+    budget, source = memory_budget_bytes()
+    if need <= budget:
+        return None
+    return (f"the {section} section would need about {need / 2**30:.1f} GiB ({what}), above "
+            f"the memory budget of {budget / 2**30:.1f} GiB ({source}), so it was not "
+            "started; run it on a machine with more memory")
