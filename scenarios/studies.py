@@ -354,10 +354,13 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
             if not quiet:
                 print(f"{len(warm)} worker(s) warmed up in {max(warm.values()):.1f} s (not "
                       "counted in the points' seconds)", file=sys.stderr)
+            # largest first: a task submitted to an idle worker starts before the next one
+            # arrives, so the order of submission, not only the priority, decides
+            sizes = {p.name: _point_size(study, p) for p in todo}
             futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
                                      key=f"{study.name}-{study.fingerprint}-{p.name}",
-                                     pure=False, priority=_point_size(study, p)): p
-                       for p in todo}
+                                     pure=False, priority=sizes[p.name]): p
+                       for p in sorted(todo, key=lambda p: -sizes[p.name])}
             try:
                 for fut in as_completed(futures):
                     p = futures[fut]
