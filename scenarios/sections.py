@@ -177,7 +177,7 @@ def _observer_not_applicable(lambda2, reason, status="not_applicable", observabl
 def observer_section(sc, core, progress=no_progress):
     """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
     and the simulated distributed loop."""
-    pr, ref = sc.problem, sc.reference
+    pr = sc.problem
     if not pr.leader_graph.is_connected:
         return _observer_not_applicable(pr.lambda2, "Assumption 5 fails (leader graph "
                                         "disconnected): no distributed observer is built")
@@ -189,6 +189,13 @@ def observer_section(sc, core, progress=no_progress):
         return _observer_not_applicable(pr.lambda2, (
             f"the centralized loop has {cl.zero_modes} zero modes, not Lemma 3's one, so "
             "Theorem 3's limit (psi_hat unique) does not apply"))
+    return _observer_of_design(sc, core, progress)
+
+
+def _observer_of_design(sc, core, progress):
+    """The observer section once its assumptions hold: the memory check, the design, the
+    threshold and its proof, and the distributed loop."""
+    pr, ref = sc.problem, sc.reference
     refused = memory_refusal("observer", observer_memory_bytes(pr))
     if refused:
         return _observer_not_applicable(pr.lambda2, refused, status="refused")

@@ -3,10 +3,11 @@
 A study file names a base scenario, the sections to run, a ``[grid]`` of dotted
 scenario keys and optionally a ``[zip]`` of dotted keys whose lists, of one length, vary
 together as one more axis (``graph.rows`` and ``graph.cols`` for square grids); every point
-of the cartesian product is the base scenario with those values set, validated like any scenario file and run through
-:func:`scenarios.runner.run_scenario` as one Dask task. The client writes each finished
-point's results.json (atomically) as it arrives, so an interrupted study keeps every
-finished point, and the same command on the same folder resumes it.
+of the cartesian product is the base scenario with those values set, validated like any
+scenario file and run through :func:`scenarios.runner.run_scenario` as one Dask task. The
+client writes each finished point's results.json (atomically) as it arrives, so an
+interrupted study keeps every finished point, and the same command on the same folder
+resumes it.
 
 The engine is ``dask.distributed``: a :class:`~dask.distributed.LocalCluster` of process
 workers (one thread each, BLAS pinned to one thread) by default, or any running cluster by
@@ -322,6 +323,17 @@ def _save_point(out, point, outcome):
     write_json_atomic(folder / "outcome.json", slim)
 
 
+def _submit_points(client, study, todo):
+    """{future: point} of every point of ``todo``, submitted largest first: a task sent to
+    an idle worker starts before the next one arrives, so the order of submission, not only
+    the priority, decides which points run first."""
+    sizes = {p.name: _point_size(study, p) for p in todo}
+    return {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
+                          key=f"{study.name}-{study.fingerprint}-{p.name}", pure=False,
+                          priority=sizes[p.name]): p
+            for p in sorted(todo, key=lambda p: -sizes[p.name])}
+
+
 def run_study(study, out, scheduler=None, workers=None, quiet=False, security=None):
     """Run every point not yet finished in ``out``; returns (rows, skipped, interrupted).
 
@@ -354,13 +366,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
             if not quiet:
                 print(f"{len(warm)} worker(s) warmed up in {max(warm.values()):.1f} s (not "
                       "counted in the points' seconds)", file=sys.stderr)
-            # largest first: a task submitted to an idle worker starts before the next one
-            # arrives, so the order of submission, not only the priority, decides
-            sizes = {p.name: _point_size(study, p) for p in todo}
-            futures = {client.submit(run_point, study.name, p.name, p.data, list(study.sections),
-                                     key=f"{study.name}-{study.fingerprint}-{p.name}",
-                                     pure=False, priority=sizes[p.name]): p
-                       for p in sorted(todo, key=lambda p: -sizes[p.name])}
+            futures = _submit_points(client, study, todo)
             try:
                 for fut in as_completed(futures):
                     p = futures[fut]
