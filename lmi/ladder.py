@@ -37,6 +37,9 @@ RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "
              "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
              "chain_codesign_per_leader")
 
+#: The statuses of a ladder whose rungs were not computed.
+NOT_COMPUTED = ("not_applicable", "refused")
+
 #: The ladder's peak in dense double arrays of order m(n+m) (:func:`ladder_memory_bytes`).
 CHI_DENSE_ARRAYS = DEFAULTS.chi_dense_arrays
 
@@ -183,7 +186,7 @@ class ChiLadder:
     @property
     def computed(self):
         """Whether the rungs were computed (not not-applicable, not refused)."""
-        return self.status not in ("not_applicable", "refused")
+        return self.status not in NOT_COMPUTED
 
     def to_dict(self):
         """The results.json form: one column dict per attribute, keyed by rung."""
@@ -208,7 +211,7 @@ class ChiLadder:
     @classmethod
     def from_dict(cls, d):
         """Inverse of :meth:`to_dict` (the Lyapunov matrices are not stored)."""
-        if d.get("status") in ("not_applicable", "refused"):
+        if d.get("status") in NOT_COMPUTED:
             return cls.not_applicable(d.get("reason"), d.get("lambda2"), d["status"])
         cols = {c: d.get(c) or {} for c in _COLUMNS + ("ratio_to_exact_threshold",)}
         rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)

@@ -12,6 +12,7 @@ memory, or of the cgroup's limit where that is lower, or ``PATTERNBENCH_MEMORY_B
 import os
 from pathlib import Path
 
+from .errors import InputError
 from .settings import DEFAULTS
 
 __all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "SECTION_FLOOR_BYTES", "memory_budget_bytes",
@@ -45,7 +46,14 @@ def memory_budget_bytes():
     :data:`MEMORY_FRACTION` of min(physical memory, cgroup limit)."""
     env = os.environ.get("PATTERNBENCH_MEMORY_BYTES")
     if env:
-        return float(env), "PATTERNBENCH_MEMORY_BYTES"
+        try:
+            value = float(env)
+        except ValueError:
+            value = -1.0
+        if not value > 0:
+            raise InputError(f"environment variable PATTERNBENCH_MEMORY_BYTES: expected a "
+                             f"positive number of bytes, got {env!r}")
+        return value, "PATTERNBENCH_MEMORY_BYTES"
     phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     limit = _cgroup_limit()
     total, what = ((limit, "the cgroup's memory limit") if limit is not None and limit < phys

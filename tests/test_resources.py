@@ -29,6 +29,15 @@ def test_the_budget_is_a_share_of_this_machine_or_the_override(monkeypatch):
     assert memory_budget_bytes() == (8.0 * 2**30, "PATTERNBENCH_MEMORY_BYTES")
 
 
+def test_a_bad_budget_is_one_line_and_exit_2(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("PATTERNBENCH_MEMORY_BYTES", "8GB")
+    assert main(["run", "paper_3x3", "--out", str(tmp_path / "o"), "--sections",
+                 "core,observer", "--no-report", "--quiet", "--serial"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "PATTERNBENCH_MEMORY_BYTES" in err[0] and "'8GB'" in err[0]
+    assert not (tmp_path / "o" / "results.json").exists()
+
+
 def test_a_refusal_names_the_estimate_and_the_budget(monkeypatch):
     pr = load_scenario("paper_3x3").problem
     need, what = observer_memory_bytes(pr)
