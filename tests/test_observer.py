@@ -212,6 +212,14 @@ def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(m
     assert "not decided" in th["reason"] and "not Hurwitz for any" not in th["reason"]
 
 
+def test_a_threshold_far_above_1e8_is_found_below_its_ceiling(monkeypatch):
+    """The scan climbs to the ceiling that the problem proves (here 1e12), not to a fixed
+    1e8: a crossing at 3.7e10, decided above its rounding level, is bisected."""
+    th = _threshold_of(monkeypatch, _Crossing(3.7e10, 1.0, 1e-16), 1e12)
+    assert th["status"] == "ok" and th["threshold"] == pytest.approx(3.7e10, rel=1e-5)
+    assert th["threshold"] >= 3.7e10 and th["scanned_to"] <= 1e12
+
+
 def test_threshold_fails_where_the_ceiling_is_decided_unstable(monkeypatch):
     th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6)
     assert th["status"] == "failed" and th["threshold"] is None
