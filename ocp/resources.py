@@ -16,7 +16,8 @@ from .errors import InputError
 from .settings import DEFAULTS
 
 __all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "SECTION_FLOOR_BYTES", "memory_budget_bytes",
-           "dense_bytes", "observer_memory_bytes", "horizon_memory_bytes", "memory_refusal"]
+           "dense_bytes", "observer_memory_bytes", "horizon_memory_bytes", "memory_refusal",
+           "fit_together"]
 
 #: Share of the machine's memory a run may plan for (the rest: the interpreter, the OS, a
 #: Dask worker beside it).
@@ -82,15 +83,22 @@ def horizon_memory_bytes(problem, max_intervals):
             f"{k} arrays of order N = {problem.N} on each of up to {max_intervals} intervals")
 
 
+def fit_together(*estimates):
+    """Whether sections with these estimates (bytes, what they are), each plus
+    :data:`SECTION_FLOOR_BYTES`, fit the memory budget at the same time."""
+    need = sum(e[0] + SECTION_FLOOR_BYTES for e in estimates)
+    return need <= memory_budget_bytes()[0]
+
+
 def memory_refusal(section, estimate):
     """None where the ``estimate`` (bytes, what they are) of ``section``, plus
-    :data:`SECTION_FLOOR_BYTES`, fits the memory budget, else the one-line reason it is
-    refused, with the estimate and the budget."""
+    :data:`SECTION_FLOOR_BYTES`, fits the memory budget (:func:`fit_together`), else the
+    one-line reason it is refused, with the estimate and the budget."""
+    if fit_together(estimate):
+        return None
     need, what = estimate
     need += SECTION_FLOOR_BYTES
     budget, source = memory_budget_bytes()
-    if need <= budget:
-        return None
     return (f"the {section} section would need about {need / 2**30:.1f} GiB ({what}), above "
             f"the memory budget of {budget / 2**30:.1f} GiB ({source}), so it was not "
             "started; run it on a machine with more memory")

@@ -15,8 +15,7 @@ from threadpoolctl import threadpool_limits
 
 from lmi.ladder import ladder_memory_bytes
 from ocp.optimality import REFINE_MAX_INTERVALS
-from ocp.resources import (SECTION_FLOOR_BYTES, horizon_memory_bytes, memory_budget_bytes,
-                           observer_memory_bytes)
+from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_bytes
 
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
@@ -44,10 +43,8 @@ def _fit_side_by_side(sc):
     fit the memory budget together (:mod:`ocp.resources`); if not, they run one after the
     other, each checked against the budget alone."""
     pr = sc.problem
-    need = (horizon_memory_bytes(pr, REFINE_MAX_INTERVALS)[0]
-            + max(observer_memory_bytes(pr)[0], ladder_memory_bytes(pr, sc.lmi)[0])
-            + 2 * SECTION_FLOOR_BYTES)
-    return need <= memory_budget_bytes()[0]
+    larger = max(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
+    return fit_together(horizon_memory_bytes(pr, REFINE_MAX_INTERVALS), larger)
 
 
 def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, client=None):
