@@ -2,7 +2,7 @@
 
 The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by the project's
 interior point in one variable, CVXOPT, Clarabel and SCS; the co-designs by the project's
-barrier method and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
+primal-dual and barrier methods and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
 through the same independent certificate (:func:`lmi.certificate.certify`). BLAS is pinned to
 one thread; each time is the median of ``--repeat`` runs.
 
@@ -44,7 +44,11 @@ CASES = [
     ("lmi_fixed_T", "scs", lambda p, d: lmi_fixed_T(p, d, "scs")),
     ("codesign_common", "barrier",
      lambda p, d: codesign(p, d, False, "barrier", max_seconds=CODESIGN_SECONDS)),
+    ("codesign_common", "primal_dual",
+     lambda p, d: codesign(p, d, False, "primal_dual", max_seconds=CODESIGN_SECONDS)),
     ("codesign_common", "clarabel", lambda p, d: codesign(p, d, False, "clarabel")),
+    ("codesign_per_leader", "primal_dual",
+     lambda p, d: codesign(p, d, True, "primal_dual", max_seconds=CODESIGN_SECONDS)),
     ("codesign_per_leader", "barrier",
      lambda p, d: codesign(p, d, True, "barrier", max_seconds=CODESIGN_SECONDS)),
     ("codesign_per_leader", "clarabel", lambda p, d: codesign(p, d, True, "clarabel")),

@@ -22,7 +22,8 @@ from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
 from .codesign_barrier import (BarrierError, BarrierTooLarge, codesign_barrier, codesign_scale,
                                codesign_scaled_barrier)
-from .solvers import CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, resolve_solver, solve_cvxpy
+from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, codesign_method, resolve_solver,
+                      solve_cvxpy)
 
 __all__ = ["codesign"]
 
@@ -38,9 +39,10 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     decision variables (a congruence with the dense consensus basis [U_c, U_r]
     is equivalent but makes every entry depend on every T_j, which slows every Clarabel
     iteration). With T_j >= I the effective gain chi lambda_max(T_j^{-1}) is at most chi.
-    ``solver`` is one of :data:`lmi.solvers.CODESIGN_SOLVERS`: "auto" and "barrier" solve
-    with the structure-exploiting Newton barrier of :mod:`lmi.codesign_barrier` (same
-    scaling and margin), "clarabel" with Clarabel at gap and feasibility tolerances
+    ``solver`` is one of :data:`lmi.solvers.CODESIGN_SOLVERS`: "auto", "primal_dual" and
+    "barrier" solve with the structure-exploiting interior points of
+    :mod:`lmi.codesign_barrier` (same scaling and margin; "auto" picks by
+    :func:`lmi.solvers.codesign_method`), "clarabel" with Clarabel at gap and feasibility tolerances
     ``CODESIGN_TOL``; the returned chi is inflated and certified independently either way
     (:func:`lmi.certificate.certify`). ``max_seconds`` bounds the barrier's time.
 
@@ -76,16 +78,29 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
 
 def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
     """One co-design solve; see :func:`codesign`."""
-    if solver == "barrier":
-        return _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds)
-    return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
+    if solver == "clarabel":
+        return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
+    deadline = time.perf_counter() + max_seconds if max_seconds else None
+    methods = codesign_method(solver, per_leader)
+    r = None
+    for method in methods:
+        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+        first = r
+        r = _codesign_by_barrier(problem, design, per_leader, use_y, left, method)
+        if first is not None:
+            r.seconds += first.seconds
+            r.reason += f"; the {first.solver.replace('_', '-')} method first: {first.reason}"
+        # a second method only where the first ran to a point that is not an optimum
+        if r.solver_status.endswith("converged") or not r.solver_status.startswith(method):
+            break
+    return r
 
 
 def _key(per_leader):
     return "codesign_per_leader" if per_leader else "codesign_common"
 
 
-def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds):
+def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds, method):
     t0 = time.perf_counter()
     key = _key(per_leader)
     try:
@@ -94,7 +109,7 @@ def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds):
         # of its norm
         chi_b, T_list, st, info = codesign_barrier(
             problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
-            trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds)
+            trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds, method=method)
     except BarrierError as exc:
         if per_leader and isinstance(exc, BarrierTooLarge):
             return _codesign_scaled(problem, design, (
@@ -104,17 +119,22 @@ def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds):
         return ChiResult(key, None, None, None, False, str(exc), "not run",
                          time.perf_counter() - t0)
     Y = info.pop("Y", None)
-    r = certify_codesign(problem, design, key, chi_b, T_list, f"barrier {st}", t0, info, Y=Y)
+    r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)
+    name = method.replace("_", "-")
     if st in ("max_newton", "time budget"):   # a strictly feasible iterate, not an optimum
-        cap = ("its Newton-step cap" if st == "max_newton" else
+        cap = ("its iteration cap" if st == "max_newton" else
                f"its time budget ({max_seconds:.0f} s)")
-        r.reason += (f"; the barrier stopped at {cap} after {info['newton_steps']} Newton "
-                     "steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
+        r.reason += (f"; the {name} method stopped at {cap} after {info['newton_steps']} "
+                     "Newton steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
                      + ": chi is a feasible point, not the co-design optimum")
     if st == "stalled":   # a certified feasible point, not a proven optimum
-        r.reason += (f"; barrier stalled (Newton decrement {info['final_newton_decrement']:.1e}"
-                     " at the last centring): chi is an upper bound on the co-design optimum")
-    r.solver = "barrier"
+        why = (f"Newton decrement {info['final_newton_decrement']:.1e} at the last centring"
+               if method == "barrier" else
+               f"dual residual {info['dual_residual']:.1e} where the gap was reached, or no "
+               "step left")
+        r.reason += (f"; the {name} method stalled ({why}): chi is an upper bound on the "
+                     "co-design optimum")
+    r.solver = method
     return r
 
 

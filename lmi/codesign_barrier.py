@@ -40,9 +40,11 @@ from ocp.observer import consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
 from .newton import cholesky_ok, first_feasible_doubling, follow_central_path
+from .primal_dual import primal_dual_path
 from .svec import svec_gather, svec_indices, svec_pairs, sym_kron_index, sym_kron_svec
 
-__all__ = ["codesign_barrier", "codesign_scaled_barrier", "codesign_data", "codesign_scale",
+__all__ = ["METHODS", "codesign_barrier", "codesign_scaled_barrier", "codesign_data",
+           "codesign_scale",
            "BarrierError", "BarrierTooLarge", "BarrierProblem", "ScaledBarrierProblem"]
 
 
@@ -94,9 +96,23 @@ def codesign_data(problem, design):
     return G / s, np.kron(design.L1, np.eye(N)) * (2.0 / s), s
 
 
+#: The interior-point methods of :func:`codesign_barrier`.
+METHODS = ("primal_dual", "barrier")
+#: Most iterations of the primal-dual method (each one Newton system, two solves).
+MAX_PRIMAL_DUAL_ITERATIONS = 100
+
+
 def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=1e-7, mu=50.0,
-                     max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None):
-    """Minimal chi with T_j >= I and the co-design LMI, by a Newton barrier method.
+                     max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None,
+                     method="primal_dual"):
+    """Minimal chi with T_j >= I and the co-design LMI, by an interior-point method on the
+    variables' Newton system.
+
+    ``method`` "primal_dual" (default): the Nesterov-Todd predictor-corrector method of
+    :mod:`lmi.primal_dual` from the barrier's start and a constructed strictly feasible dual
+    (:meth:`BarrierProblem.dual_start`), at most :data:`MAX_PRIMAL_DUAL_ITERATIONS`
+    iterations; "barrier": the Newton barrier method of :mod:`lmi.newton`, at most
+    ``max_newton`` steps. Both assemble the same Newton system (:meth:`BarrierProblem.hessian`).
 
     Same problem, scaling and margin as :func:`lmi.codesign.codesign`; see the module
     docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
@@ -122,14 +138,16 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
         consensus_term = not per_leader
     if consensus_term and per_leader:
         raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     with threadpool_limits(limits=1):
         return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
-                        trace_factor, max_seconds)
+                        trace_factor, max_seconds, method)
 
 
 def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor,
-             max_seconds=None):
-    """The barrier iteration of :func:`codesign_barrier`."""
+             max_seconds=None, method="barrier"):
+    """The iteration of :func:`codesign_barrier`."""
     t_start = time.perf_counter()
     deadline = t_start + max_seconds if max_seconds else None
     bp = BarrierProblem(problem, design, per_leader, use_y, margin)
@@ -141,6 +159,10 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     x = (chi, Ts, Y)
     if deadline is not None and time.perf_counter() > deadline:   # the start is all there is
         status, info = "time budget", _not_begun()
+    elif method == "primal_dual":
+        x, _, status, info = primal_dual_path(bp, x, bp.dual_start(x), tol=tol,
+                                              max_iterations=MAX_PRIMAL_DUAL_ITERATIONS,
+                                              deadline=deadline)
     else:
         t, first_step = bp.initial_t(x)
         left = None if deadline is None else deadline - time.perf_counter()
@@ -167,6 +189,20 @@ def _not_begun(why=None):
     if why:
         info["not_begun"] = why
     return info
+
+
+def _shifted_positive(M):
+    """(M + z I, z) with z > 0 the smallest shift that leaves M + z I safely positive
+    definite (a thousandth of M's scale above its most negative eigenvalue)."""
+    w = np.linalg.eigvalsh(M)
+    scale = max(np.abs(w).max(), np.finfo(float).tiny)
+    z = max(0.0, -w[0]) + 1e-3 * scale
+    return M + z * np.eye(M.shape[0]), z
+
+
+def _sym_inverse(S):
+    Z = np.linalg.inv(S)
+    return (Z + Z.T) / 2
 
 
 class BarrierProblem:
@@ -256,6 +292,30 @@ class BarrierProblem:
                                f"{2.0 ** MAX_DOUBLINGS:.1e}")
         return chi * 2.0, Ts, Y
 
+    def dual_start(self, x):
+        """A strictly feasible dual point (sum_k A_k^T(Z_k) = e_chi, every Z_k > 0) for the
+        primal point x: Z_LMI = eps F^{-1} with tr(Z_LMI Lt) = 1/2, the chi bound's dual the
+        other half; each T_g - I bound's dual cancels the LMI's part of the T_g component,
+        shifted by the trace bound's dual (chosen to make it positive definite), and with Y
+        the T + m Y bound's dual cancels the Y component the same way."""
+        N, m, g = self.N, self.m, self.groups
+        Zs = [_sym_inverse(S) for S in self.slacks(x)]
+        X0 = Zs[0] * (0.5 / np.sum(Zs[0] * self.Lt))
+        GX = (self.G @ X0).reshape(m, N, m, N)
+        need = [np.zeros((N, N)) for _ in range(g)]
+        for j in range(m):
+            P = GX[j, :, j, :]
+            need[self.grp[j]] += P + P.T
+        tail = []
+        if self.use_y:
+            P = GX.sum(axis=(0, 2))
+            Xy, xz = _shifted_positive((P + P.T) / m)
+            need[0] -= (P + P.T) / m
+            tail = [Xy, np.array([[xz]])]
+        shifted = [_shifted_positive(M) for M in need]
+        return ([X0] + [X for X, _ in shifted] + [np.array([[1.0 - np.sum(X0 * self.Lt)]])]
+                + [np.array([[z]]) for _, z in shifted] + tail)
+
     def _slacks(self, Ts, Y):
         slack = [self.tau - np.trace(T) for T in Ts]
         if Y is not None:   # tr(T + m Y) <= tau_z bounds Y (T + m Y > 0 bounds it below)
@@ -289,58 +349,117 @@ class BarrierProblem:
         """The barrier objective at x = (chi, [T_g], Y); inf outside the strictly feasible
         set."""
         chi, Ts, Y = x
-        N, m = self.N, self.m
-        F = -self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)
-        try:
-            c = np.linalg.cholesky(F)
-            zs = [np.linalg.cholesky(T - np.eye(N)) for T in Ts]
-            zy = np.linalg.cholesky(Ts[0] + m * Y) if Y is not None else np.eye(1)
-        except np.linalg.LinAlgError:
+        if chi <= 0 or min(self._slacks(Ts, Y)) <= 0:
             return np.inf
-        slack = self._slacks(Ts, Y)
-        if chi <= 0 or min(slack) <= 0:
-            return np.inf
-        return (t * chi - 2 * np.log(np.diag(c)).sum()
-                - sum(2 * np.log(np.diag(z)).sum() for z in zs) - np.log(chi)
-                - sum(np.log(sl) for sl in slack) - 2 * np.log(np.diag(zy)).sum())
+        logdet = 0.0
+        for S in self.slacks(x):
+            L, info = _potrf(S, lower=1, clean=0, overwrite_a=1)
+            if info != 0:
+                return np.inf
+            logdet += 2 * float(np.log(np.diag(L)).sum())
+        return t * chi - logdet
+
+    # The co-design as a conic problem: minimise chi s.t. every slack S_k(x) = h_k + A_k(x)
+    # is positive definite, each a symmetric matrix (1 x 1 for a scalar bound). The barrier
+    # is -sum_k logdet S_k; the primal-dual method (lmi.primal_dual) uses the same maps.
+
+    def slacks(self, x):
+        """S_k(x) in cone order: the LMI's -M - margin I, T_g - I per group, [[chi]],
+        [[tau - tr T_g]] per group, then with Y: T + m Y and [[tau_z - tr(T + m Y)]]."""
+        chi, Ts, Y = x
+        N = self.N
+        out = [-self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)]
+        out += [T - np.eye(N) for T in Ts]
+        out.append(np.array([[chi]], dtype=float))
+        out += [np.array([[s]]) for s in self._slacks(Ts, None)]
+        if Y is not None:
+            out += [Ts[0] + self.m * Y, np.array([[self._slacks(Ts, Y)[-1]]])]
+        return out
+
+    def slack_map(self, d):
+        """A_k(d), the linear part of each slack along d = (dchi, [dT_g], dY)."""
+        dchi, dTs, dY = d
+        out = [-self.build_M(dchi, dTs, dY)]
+        out += list(dTs)
+        out.append(np.array([[dchi]], dtype=float))
+        out += [np.array([[-np.trace(dT)]]) for dT in dTs]
+        if dY is not None:
+            out += [dTs[0] + self.m * dY,
+                    np.array([[-np.trace(dTs[0]) - self.m * np.trace(dY)]])]
+        return out
+
+    def vector(self, x):
+        """x = (chi, [T_g], Y) in the solver's coordinates (chi, svec(T_g)..., svec(Y))."""
+        chi, Ts, Y = x
+        parts = [[chi]] + [T[self.iu] for T in Ts] + ([Y[self.iu]] if Y is not None else [])
+        return np.concatenate(parts)
+
+    def adjoint(self, Xs):
+        """sum_k A_k^T(X_k): the gradient in x of sum_k tr(X_k A_k(x)) (X_k in cone order)."""
+        N, m, g = self.N, self.m, self.groups
+        v = np.zeros(self.nv)
+        X = Xs[0]
+        GX = (self.G @ X).reshape(m, N, m, N)          # block (j, k): G_j X E_k^T
+        v[0] = np.sum(X * self.Lt) + Xs[1 + g][0, 0]
+        for j in range(m):
+            v[self._sl(self.grp[j])] -= self.svec_sum(2 * GX[j, :, j, :].T)
+        for a in range(g):
+            sl = self._sl(a)
+            v[sl] += self.svec_sum(Xs[1 + a]) - Xs[2 + g + a][0, 0] * self.e_trace
+        if self.use_y:
+            ab, sy, Xy, xz = self._sl(0), self.sy, Xs[2 + 2 * g], Xs[3 + 2 * g][0, 0]
+            v[sy] -= self.svec_sum(2 * GX.sum(axis=(0, 2)).T)   # G_S X E_S^T
+            gy = self.svec_sum(Xy) - xz * self.e_trace
+            v[ab] += gy
+            v[sy] += self.m * gy
+        return v
+
+    def _sl(self, a):
+        return slice(1 + a * self.p, 1 + (a + 1) * self.p)
+
+    def hessian(self, Ds):
+        """sum_k A_k^T(D_k A_k(.) D_k) in the solver's coordinates: the barrier's Hessian for
+        D_k = S_k^{-1}, the primal-dual Schur complement for the Nesterov-Todd D_k."""
+        g = self.groups
+        H = np.zeros((self.nv, self.nv))
+        blocks = self._lmi_hessian(H, Ds[0])
+        for a in range(g):
+            sl = self._sl(a)
+            D, d = Ds[1 + a], Ds[2 + g + a][0, 0]
+            H[sl, sl] += svec_gather(np.kron(D, D).reshape(1, -1), self.flat).reshape(self.p,
+                                                                                       self.p)
+            H[sl, sl] += np.outer(self.e_trace, self.e_trace) * d ** 2
+        H[0, 0] += Ds[1 + g][0, 0] ** 2
+        if self.use_y:
+            self._y_hessian(H, blocks, Ds[2 + 2 * g], Ds[3 + 2 * g][0, 0])
+        H[1:, 0] = H[0, 1:]
+        return (H + H.T) / 2
 
     def newton_system(self, x, t):
         """Gradient and Hessian of the barrier objective at x = (chi, [T_g], Y)."""
-        chi, Ts, Y = x
-        F = -self.build_M(chi, Ts, Y) - self.margin * np.eye(self.n)
-        Z = np.linalg.inv(F)
-        Z = (Z + Z.T) / 2
-        g = np.zeros(self.nv)
-        H = np.zeros((self.nv, self.nv))
-        blocks = self._lmi_terms(g, H, chi, t, Z)
-        self._t_barrier_terms(g, H, Ts)
-        if Y is not None:
-            self._y_terms(g, H, Ts, Y, blocks)
-        H[1:, 0] = H[0, 1:]
-        return g, (H + H.T) / 2
+        Zs = [_sym_inverse(S) for S in self.slacks(x)]
+        g = -self.adjoint(Zs)
+        g[0] += t
+        return g, self.hessian(Zs)
 
-    def _lmi_terms(self, g, H, chi, t, Z):
-        """t chi - log chi - logdet(-M): the chi and T blocks (Z = F^{-1})."""
+    def _lmi_hessian(self, H, Z):
+        """The LMI's chi and T blocks of sum A^T(Z A(.) Z)."""
         N, m, p, G, Lt = self.N, self.m, self.p, self.G, self.Lt
         GZ = G @ Z                                   # block (j, k): G_j Z E_k^T
         GZG = GZ @ G.T
-        # chi: d(-logdet F)/dchi = -tr(Z Lt); Hessian tr(Z Lt Z Lt)
+        # chi: A(e_chi) = Lt, so tr(Z Lt Z Lt)
         ZL = Z @ Lt
-        g[0] = t - np.trace(ZL) - 1.0 / chi
-        H[0, 0] = np.sum(ZL * ZL.T) + 1.0 / chi ** 2
+        H[0, 0] += np.sum(ZL * ZL.T)
         ZLZ = ZL @ Z
         Pb = GZ.reshape(m, N, m, N).transpose(0, 2, 1, 3)          # P[j,k] = G_j Z E_k^T
         Qb = GZG.reshape(m, N, m, N).transpose(0, 2, 1, 3)
         Rb = Z.reshape(m, N, m, N).transpose(0, 2, 1, 3)
         GZLZ = (G @ ZLZ).reshape(m, N, m, N)
         for j in range(m):
-            a = self.grp[j]
-            sl = slice(1 + a * p, 1 + (a + 1) * p)
-            # gradient wrt T_a: 2 E_j Z G_j^T = 2 P[j,j]^T
-            g[sl] += self.svec_sum(2 * Pb[j, j].T)
-            # chi cross term: E_j Z Lt Z G_j^T + G_j Z Lt Z E_j^T, times -1 (dM/dchi = -Lt)
+            # chi cross term: E_j Z Lt Z G_j^T + G_j Z Lt Z E_j^T, times -1 (A(e_chi) = Lt,
+            # A(dT_j) = -(E_j^T dT_j G_j + G_j^T dT_j E_j))
             Wj = GZLZ[:, :, j, :][j]
-            H[0, sl] -= self.svec_sum(Wj + Wj.T)
+            H[0, self._sl(self.grp[j])] -= self.svec_sum(Wj + Wj.T)
         # H_jk = kron(P_kj^T, P_jk) + kron(R_jk, Q_jk) + kron(Q_jk, R_jk) + kron(P_jk, P_kj^T);
         # on symmetric directions kron(A, B) and kron(B, A) agree (vec(X^T) = vec(X)), so
         # two Kronecker products suffice; all pairs at once, then the svec entries gathered
@@ -362,31 +481,17 @@ class BarrierProblem:
             H[1:1 + p, 1:1 + p] += svec_gather(Msum.reshape(1, -1), self.flat_m).reshape(p, p)
         return Pb, Qb, Rb, GZLZ
 
-    def _t_barrier_terms(self, g, H, Ts):
-        """-logdet(T_g - I) - log(tau - tr T_g) for each group."""
-        N, p, e_trace = self.N, self.p, self.e_trace
-        for a in range(self.groups):
-            Zi = np.linalg.inv(Ts[a] - np.eye(N))
-            Zi = (Zi + Zi.T) / 2
-            sl = slice(1 + a * p, 1 + (a + 1) * p)
-            g[sl] -= self.svec_sum(Zi)
-            H[sl, sl] += svec_gather(np.kron(Zi, Zi).reshape(1, -1), self.flat).reshape(p, p)
-            # -log(tau - tr T): gradient I / slack, Hessian vec(I) vec(I)^T / slack^2
-            sv = self.tau - np.trace(Ts[a])
-            g[sl] += e_trace / sv
-            H[sl, sl] += np.outer(e_trace, e_trace) / sv ** 2
-
-    def _y_terms(self, g, H, Ts, Y, blocks):
+    def _y_hessian(self, H, blocks, Dy, dz):
         """The consensus term's blocks: Y enters as one variable with the summed selectors
         (E_S, G_S); its blocks are the sums of the per-pair blocks, P_S = sum_jk P_jk, and
-        T-Y pairs use P_jS = sum_k P_jk."""
+        T-Y pairs use P_jS = sum_k P_jk; then the cones T + m Y > 0 (scaling Dy) and
+        tr(T + m Y) <= tau_z (scaling dz)."""
         m, p, sy, flat, e_trace = self.m, self.p, self.sy, self.flat, self.e_trace
         Pb, Qb, Rb, GZLZ = blocks
-        ab = slice(1, 1 + p)
+        ab = self._sl(0)
         PjS, PSj = Pb.sum(axis=1), Pb.sum(axis=0)              # G_j Z E_S^T, G_S Z E_j^T
         QjS, RjS = Qb.sum(axis=1), Rb.sum(axis=1)
         PSS, QSS, RSS = PjS.sum(axis=0), QjS.sum(axis=0), RjS.sum(axis=0)
-        g[sy] += self.svec_sum(2 * PSS.T)
         WS = GZLZ.sum(axis=(0, 2))                              # G_S (Z Lt Z) E_S^T
         H[0, sy] -= self.svec_sum(WS + WS.T)
         KYY = 2.0 * (np.kron(PSS.T, PSS) + np.kron(RSS, QSS))
@@ -397,26 +502,13 @@ class BarrierProblem:
         HTY = svec_gather(KTY.reshape(1, -1), flat).reshape(p, p)
         H[ab, sy] += HTY
         H[sy, ab] += HTY.T
-        # -logdet(T + m Y): P = I (x) T + 1 1^T (x) Y > 0 on the consensus directions
-        Zy = np.linalg.inv(Ts[0] + m * Y)
-        Zy = (Zy + Zy.T) / 2
-        gz = self.svec_sum(Zy)
-        kz = svec_gather(np.kron(Zy, Zy).reshape(1, -1), flat).reshape(p, p)
-        g[ab] -= gz
-        g[sy] -= m * gz
+        # A(dT, dY) = dT + m dY for T + m Y, -tr(dT) - m tr(dY) for the trace bound
+        kz = (svec_gather(np.kron(Dy, Dy).reshape(1, -1), flat).reshape(p, p)
+              + np.outer(e_trace, e_trace) * dz ** 2)
         H[ab, ab] += kz
         H[ab, sy] += m * kz
         H[sy, ab] += m * kz
         H[sy, sy] += m * m * kz
-        # -log(tau_z - tr(T + m Y)): the homogeneous direction in Y is bounded as well
-        sz = self.tau_z - np.trace(Ts[0]) - m * np.trace(Y)
-        ez = np.outer(e_trace, e_trace) / sz ** 2
-        g[ab] += e_trace / sz
-        g[sy] += m * e_trace / sz
-        H[ab, ab] += ez
-        H[ab, sy] += m * ez
-        H[sy, ab] += m * ez
-        H[sy, sy] += m * m * ez
 
     def initial_t(self, x):
         """The point of the central path closest to the start in the Newton metric, and the

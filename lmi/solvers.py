@@ -9,9 +9,13 @@ solver that ran, never ``"auto"``:
   Cholesky of the block per step) runs; CVXOPT pays per iteration a few SVD-like passes over
   the block (Nesterov-Todd scaling) and Clarabel factorises the KKT system of the svec'd PSD
   cone, whose dimension is the square of the block size;
-- the co-designs have few variables (chi and the T_j) and one large LMI, so the barrier
-  method on the variables' Newton system (:mod:`lmi.codesign_barrier`) runs; Clarabel works
-  on the svec'd cone instead.
+- the co-designs have few variables (chi and the T_j) and one large LMI, so an interior
+  point on the variables' Newton system (:mod:`lmi.codesign_barrier`) runs, assembled from
+  N x N Kronecker blocks; Clarabel works on the svec'd cone instead. Per leader the Newton
+  system is the cost (1 + m N (N + 1) / 2 variables), so the primal-dual method
+  (:mod:`lmi.primal_dual`), which needs about a quarter of the barrier method's Newton
+  systems there, runs, and the barrier method after it if it does not converge; with a
+  common T the barrier method runs (:func:`codesign_method`).
 
 docs/benchmarks.md measures the choices side by side.
 """
@@ -22,7 +26,7 @@ from ocp.errors import InputError
 from ocp.settings import DEFAULTS
 
 __all__ = ["SCALAR_LMI_SOLVERS", "CODESIGN_SOLVERS", "resolve_solver", "solve_cvxpy",
-           "CVXOPT_OPTIONS", "CODESIGN_TOL", "MARGIN"]
+           "CVXOPT_OPTIONS", "codesign_method", "CODESIGN_TOL", "MARGIN"]
 
 #: Margin of the strict inequalities as posed to a solver (in each LMI's scaled units).
 MARGIN = DEFAULTS.lmi_margin
@@ -30,7 +34,7 @@ MARGIN = DEFAULTS.lmi_margin
 #: Solvers of the one-variable LMIs.
 SCALAR_LMI_SOLVERS = ("auto", "barrier", "cvxopt", "clarabel", "scs")
 #: Solvers of the co-design LMIs.
-CODESIGN_SOLVERS = ("auto", "barrier", "clarabel")
+CODESIGN_SOLVERS = ("auto", "primal_dual", "barrier", "clarabel")
 
 _CVXPY = {"cvxopt": cp.CVXOPT, "clarabel": cp.CLARABEL, "scs": cp.SCS}
 
@@ -45,8 +49,9 @@ CODESIGN_TOL = DEFAULTS.codesign_tol
 
 
 def resolve_solver(name, allowed=SCALAR_LMI_SOLVERS):
-    """The solver that runs for ``name``: ``"auto"`` resolves to ``"barrier"`` (see the module
-    docstring), any other name of ``allowed`` is itself.
+    """The solver that runs for ``name``: ``"auto"`` resolves to ``"barrier"`` for the
+    one-variable LMIs and stays ``"auto"`` for the co-designs, whose method depends on the
+    co-design (:func:`codesign_method`); any other name of ``allowed`` is itself.
 
     Raises
     ------
@@ -55,7 +60,19 @@ def resolve_solver(name, allowed=SCALAR_LMI_SOLVERS):
     """
     if name not in allowed:
         raise InputError(f"unknown LMI solver {name!r}; choose one of {', '.join(allowed)}")
-    return "barrier" if name == "auto" else name
+    if name == "auto" and allowed is not CODESIGN_SOLVERS:
+        return "barrier"
+    return name
+
+
+def codesign_method(solver, per_leader):
+    """The interior-point methods a co-design runs for ``solver`` (one of
+    :data:`CODESIGN_SOLVERS`, not "clarabel"), in order: "auto" per leader is
+    ("primal_dual", "barrier"), the second run only if the first does not converge; "auto"
+    with a common T is ("barrier",); an explicit name is itself alone."""
+    if solver != "auto":
+        return (solver,)
+    return ("primal_dual", "barrier") if per_leader else ("barrier",)
 
 
 def solve_cvxpy(prob, solver, tol=1e-10):

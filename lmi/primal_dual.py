@@ -1,0 +1,263 @@
+"""A primal-dual interior-point method for LMIs in few variables, on the barrier's own maps.
+
+The problem is the dual-form SDP
+
+    minimise c^T x  subject to  S_k(x) = h_k + A_k(x) > 0  (k = 1..K),
+
+each S_k a symmetric matrix (1 x 1 for a scalar bound), with its dual
+
+    maximise -sum_k tr(h_k Z_k)  subject to  sum_k A_k^T(Z_k) = c,  Z_k >= 0,
+
+and the duality gap c^T x + sum_k tr(h_k Z_k) = sum_k tr(S_k Z_k) for a dual-feasible Z.
+Each iteration solves the Nesterov-Todd Newton system (Todd, Toh & Tutuncu, SIAM J. Optim.
+8 (1998) 769-796): with D_k the inverse of the NT scaling (D_k S_k D_k = Z_k),
+
+    H dx = sigma mu sum_k A_k^T(S_k^{-1}) - c,   H = sum_k A_k^T(D_k A_k(.) D_k),
+    dZ_k = sigma mu S_k^{-1} - Z_k - D_k A_k(dx) D_k,
+
+where mu = sum_k tr(S_k Z_k) / nu, nu = sum_k dim S_k, and sigma is Mehrotra's
+(mu_aff / mu)^3 from an affine step (sigma = 0) with the same factorised H (Mehrotra, SIAM
+J. Optim. 2 (1992) 575-601). H has the form of the barrier's Hessian with S_k^{-1}
+replaced by D_k, so a problem that assembles its barrier Hessian by structure
+(:class:`lmi.codesign_barrier.BarrierProblem`) assembles this one the same way. The primal
+iterate stays strictly feasible (its slacks are formed from x and tested); the dual
+residual c - sum_k A_k^T(Z_k) shrinks by (1 - alpha_dual) at each step.
+
+A primal-dual method takes tens of iterations where the barrier method's centrings take
+about ten Newton steps each (:mod:`lmi.newton`): the same Newton systems, fewer of them.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .newton import factorised
+
+__all__ = ["Scaling", "nt_scaling", "step_to_boundary", "primal_dual_path", "ConicProblem",
+           "STEP_FRACTION", "DUAL_RESIDUAL_TOL"]
+
+#: Fraction of the step to the boundary of the cones that is taken.
+STEP_FRACTION = 0.95
+#: A step shorter than this in both primal and dual is no progress.
+SMALLEST_STEP = 1e-10
+#: Largest dual residual ||c - sum_k A_k^T(Z_k)|| / ||c|| of a converged point: the residual
+#: the rounding of the Newton solves leaves on the ill-conditioned co-designs.
+DUAL_RESIDUAL_TOL = 1e-4
+#: Halvings of a primal step whose slacks rounding makes indefinite.
+MAX_HALVINGS = 30
+
+
+class ConicProblem:
+    """What :func:`primal_dual_path` needs of a problem (``x`` is its own point type):
+    ``slacks(x)`` and ``slack_map(d)`` (lists of symmetric arrays, cone by cone),
+    ``adjoint(Xs)`` and ``hessian(Ds)`` (vector and matrix in the solver's coordinates),
+    ``direction(dx)``, ``moved(x, d, step)``, ``vector(x)`` and ``objective(x)``; c is the
+    first coordinate vector (the objective is the first variable)."""
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """The Nesterov-Todd scaling of one cone at (S, Z): R with R^T S R = diag(lam) =
+    R^{-1} Z R^{-T}, so that D = R R^T satisfies D S D = Z (D is the inverse of the NT
+    point W, W Z W = S)."""
+
+    R: np.ndarray
+    R_inv: np.ndarray
+    lam: np.ndarray
+
+    @property
+    def D(self):
+        D = self.R @ self.R.T
+        return (D + D.T) / 2
+
+
+def nt_scaling(S, Z):
+    """:class:`Scaling` from the Cholesky factors S = L_s L_s^T, Z = L_z L_z^T and the SVD
+    L_z^T L_s = U diag(lam) V^T: R = L_s^{-T} V diag(lam)^{1/2} (Todd, Toh & Tutuncu,
+    Sec. 4)."""
+    Ls = np.linalg.cholesky(S)
+    Lz = np.linalg.cholesky(Z)
+    _, lam, Vt = np.linalg.svd(Lz.T @ Ls)
+    rl = np.sqrt(lam)
+    R = sla.solve_triangular(Ls, Vt.T, lower=True, trans="T") * rl
+    R_inv = (Vt @ Ls.T) / rl[:, None]
+    return Scaling(R, R_inv, lam)
+
+
+def step_to_boundary(S, dS):
+    """The largest alpha with S + alpha dS positive semidefinite (inf if every alpha is),
+    for S positive definite: -1 / lambda_min(L^{-1} dS L^{-T}), S = L L^T."""
+    if S.shape == (1, 1):
+        r = dS[0, 0] / S[0, 0]
+        return -1.0 / r if r < 0 else np.inf
+    L = np.linalg.cholesky(S)
+    X = sla.solve_triangular(L, dS, lower=True)
+    X = sla.solve_triangular(L, X.T, lower=True)
+    lo = np.linalg.eigvalsh((X + X.T) / 2)[0]
+    return -1.0 / lo if lo < 0 else np.inf
+
+
+def _positive_definite(Ss):
+    for S in Ss:
+        if S.shape == (1, 1):
+            if not S[0, 0] > 0:
+                return False
+            continue
+        _, info = sla.lapack.dpotrf(S, lower=1, clean=0, overwrite_a=0)
+        if info != 0:
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class _Step:
+    dx: np.ndarray
+    dS: list
+    dZ: list
+    alpha_primal: float
+    alpha_dual: float
+
+
+def _direction(problem, solve, Ss, Zs, scalings, rhs_matrices):
+    """dx from H dx = sum_k A_k^T(M_k) - c and the dual step dZ_k = M_k - Z_k - D_k dS_k D_k,
+    with M_k = ``rhs_matrices[k]`` (0 for the affine step)."""
+    rhs = problem.adjoint(rhs_matrices) if rhs_matrices is not None else np.zeros(problem.nv)
+    rhs[0] -= 1.0
+    dx = solve(rhs)
+    dS = problem.slack_map(problem.direction(dx))
+    M = rhs_matrices or [0.0] * len(Ss)
+    dZ = []
+    for Mk, Z, sc, dSk in zip(M, Zs, scalings, dS):
+        D = sc.D
+        X = Mk - Z - D @ dSk @ D
+        dZ.append((X + X.T) / 2)
+    ap = min(step_to_boundary(S, d) for S, d in zip(Ss, dS))
+    ad = min(step_to_boundary(Z, d) for Z, d in zip(Zs, dZ))
+    return _Step(dx, dS, dZ, ap, ad)
+
+
+def _corrector_matrix(sc, sigma_mu, dS_aff, dZ_aff):
+    """M = R [lam <> (sigma mu I - dS~ o dZ~)] R^T, the right-hand side of the corrected
+    complementarity (u o v = (u v + v u) / 2, lam <> X the solution Y of lam o Y = X, and
+    dS~ = R^T dS R, dZ~ = R^{-1} dZ R^{-T} the affine step in the scaled space)."""
+    dSs = sc.R.T @ dS_aff @ sc.R
+    dZs = sc.R_inv @ dZ_aff @ sc.R_inv.T
+    X = -(dSs @ dZs + dZs @ dSs) / 2
+    X[np.diag_indices_from(X)] += sigma_mu
+    Y = 2 * X / (sc.lam[:, None] + sc.lam[None, :])
+    M = sc.R @ Y @ sc.R.T
+    return (M + M.T) / 2
+
+
+#: Steps of iterative refinement of each Newton solve.
+REFINEMENT_STEPS = 2
+
+
+def _refined(H):
+    """A solve of H y = b with :data:`REFINEMENT_STEPS` steps of iterative refinement: the
+    Schur complement's scaled condition grows like 1 / mu^2, and the dual step inherits the
+    solve's error as a dual residual, so it is driven to the rounding level of H y."""
+    base = factorised(H)
+
+    def solve(b):
+        y = base(b)
+        for _ in range(REFINEMENT_STEPS):
+            y = y + base(b - H @ y)
+        return y
+    return solve
+
+
+def _gap(Ss, Zs):
+    return float(sum(np.sum(S * Z) for S, Z in zip(Ss, Zs)))
+
+
+def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=None):
+    """Mehrotra predictor-corrector NT steps from a strictly feasible x and a positive
+    definite dual start Zs until the duality gap sum_k tr(S_k Z_k) is below
+    tol max(c(x), 1e-6 c(x_start)).
+
+    Returns (x, Zs, status, info). status: "converged" (the gap is below its target and the
+    dual residual r = c - sum_k A_k^T(Z_k) at most :data:`DUAL_RESIDUAL_TOL` of ||c||, so Z is
+    dual feasible to that accuracy and c(x) is within the gap of the optimum of the problem
+    with c moved by r), "stalled" (the gap reached with a larger residual, no step of length
+    above :data:`SMALLEST_STEP`, or a scaling that rounding made impossible), "max_newton"
+    (``max_iterations`` reached) or "time budget" (the next iteration, estimated by the last,
+    would end past ``deadline``); x is strictly feasible in every case. ``info`` holds the
+    counts, the trace [(mu, c(x), iteration, ||r||)], ``gap_bound`` (the last gap; None
+    unless converged) and ``dual_residual``.
+    """
+    nu = sum(Z.shape[0] for Z in Zs)
+    c_start = problem.objective(x)
+    status, trace, last, gap_bound, it, resid = "max_newton", [], 0.0, None, 0, np.inf
+    Ss = problem.slacks(x)
+    while it < max_iterations:
+        t_step = time.perf_counter()
+        gap = _gap(Ss, Zs)
+        r = -problem.adjoint(Zs)
+        r[0] += 1.0
+        resid = float(np.linalg.norm(r))
+        obj = problem.objective(x)
+        trace.append((gap / nu, obj, it, resid))
+        if gap <= tol * max(obj, 1e-6 * c_start):
+            status = "converged" if resid <= DUAL_RESIDUAL_TOL else "stalled"
+            gap_bound = gap if status == "converged" else None
+            break
+        if deadline is not None and t_step + last > deadline:
+            status = "time budget"
+            break
+        step = _iterate(problem, Ss, Zs, gap / nu)
+        if step is None:
+            status = "stalled"
+            break
+        x, Ss, Zs, moved = _take(problem, x, Zs, step)
+        it += 1
+        last = time.perf_counter() - t_step
+        if not moved:
+            status = "stalled"
+            break
+    info = {"stalled_centrings": int(status == "stalled"), "final_newton_decrement": None,
+            "newton_steps": it, "outer_iterations": it, "gap_bound": gap_bound,
+            "dual_residual": resid, "trace": trace,
+            "method": "primal-dual (Nesterov-Todd, Mehrotra predictor-corrector)"}
+    return x, Zs, status, info
+
+
+def _iterate(problem, Ss, Zs, mu):
+    """The predictor-corrector direction at (Ss, Zs), or None where a scaling fails."""
+    try:
+        scalings = [nt_scaling(S, Z) for S, Z in zip(Ss, Zs)]
+    except np.linalg.LinAlgError:
+        return None
+    solve = _refined(problem.hessian([sc.D for sc in scalings]))
+    aff = _direction(problem, solve, Ss, Zs, scalings, None)
+    ap, ad = min(1.0, aff.alpha_primal), min(1.0, aff.alpha_dual)
+    nu = sum(Z.shape[0] for Z in Zs)
+    mu_aff = _gap([S + ap * d for S, d in zip(Ss, aff.dS)],
+                  [Z + ad * d for Z, d in zip(Zs, aff.dZ)]) / nu
+    sigma = min(1.0, max(mu_aff / mu, 0.0) ** 3)
+    M = [_corrector_matrix(sc, sigma * mu, dS, dZ)
+         for sc, dS, dZ in zip(scalings, aff.dS, aff.dZ)]
+    return _direction(problem, solve, Ss, Zs, scalings, M)
+
+
+def _take(problem, x, Zs, step):
+    """The damped step: primal and dual lengths apart, each STEP_FRACTION of the way to its
+    boundary (at most 1); the primal one halved while rounding leaves a slack indefinite."""
+    ap = min(1.0, STEP_FRACTION * step.alpha_primal)
+    ad = min(1.0, STEP_FRACTION * step.alpha_dual)
+    d = problem.direction(step.dx)
+    for _ in range(MAX_HALVINGS):
+        x_new = problem.moved(x, d, ap)
+        Ss = problem.slacks(x_new)
+        if _positive_definite(Ss):
+            break
+        ap *= 0.5
+    else:
+        return x, problem.slacks(x), Zs, False
+    Zs_new = [Z + ad * dZ for Z, dZ in zip(Zs, step.dZ)]
+    if not _positive_definite(Zs_new):
+        Zs_new = Zs
+        ad = 0.0
+    return x_new, Ss, Zs_new, max(ap, ad) > SMALLEST_STEP
