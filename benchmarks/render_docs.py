@@ -372,7 +372,8 @@ def lmi_solvers(_arg=None):
 
 def run_times(_arg=None):
     doc = bench("run_times")
-    rows = doc["rows"]
+    cli = [r for r in doc["rows"] if r.get("mode") == "cli"]
+    rows = [r for r in doc["rows"] if r.get("mode") != "cli"]
     secs = [k for k in ("core", "observer", "chi", "finite_horizon")
             if any(k in r["seconds"] for r in rows)]
     serial = {r["scenario"]: r["total"] for r in rows if r.get("mode", "serial") == "serial"}
@@ -388,7 +389,11 @@ def run_times(_arg=None):
                                                         "its cross-check s"), table), "",
                       "In the `dask` rows the finite-horizon seconds are the worker's, spent "
                       "while the observer and chi sections ran; the chi seconds include the "
-                      "per-leader co-design the worker ran after it."])
+                      "per-leader co-design the worker ran after it."]
+                     + [f"\nThe main job, `patternbench run {r['scenario']}` with its report in "
+                        f"a fresh process: median {fmt(r['total'], '.1f')} s of "
+                        f"{len(r['walls'])} runs "
+                        f"({', '.join(fmt(w, '.1f') for w in r['walls'])} s)." for r in cli])
 
 
 def study_scaling(_arg=None):

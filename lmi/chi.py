@@ -21,7 +21,6 @@ of the solver (:func:`lmi.certificate.certify`).
 
 import time
 
-import cvxpy as cp
 import numpy as np
 
 from ocp.linalg import norm_2, symmetric_part as _sym
@@ -30,7 +29,7 @@ from ocp.observer import effective_gain
 from .certificate import ChiResult, ConsensusLMI, certify_inflated, power_of_two
 from .closed_form import consensus_reduction
 from .scalar_barrier import scalar_lmi_barrier
-from .solvers import MARGIN, SCALAR_LMI_SOLVERS, resolve_solver, solve_cvxpy
+from .solvers import MARGIN, OPTIMAL, SCALAR_LMI_SOLVERS, resolve_solver, solve_cvxpy
 
 __all__ = ["lmi_schur", "lmi_fixed_T"]
 
@@ -47,8 +46,9 @@ def _solve_scalar(F0, k, solver):
         info = {"barrier_steps": r.steps, "barrier_bracket_relative":
                 None if r.c is None else float(r.gap / max(abs(r.c), 1.0))}
         if r.status == "converged":
-            return cp.OPTIMAL, r.c, info
+            return OPTIMAL, r.c, info
         return f"barrier {r.status}" + (f" ({r.reason})" if r.reason else ""), None, info
+    import cvxpy as cp
     n = F0.shape[0]
     c_var = cp.Variable()
     E = np.zeros((n, n))
@@ -63,7 +63,7 @@ def _rung(key, problem, design, solver, F0, k, factor, build, sign, t0):
     """Solve the scaled LMI, map c to chi = factor c, and certify it (:class:`ChiResult`)."""
     st, c_val, info = _solve_scalar(F0, k, solver)
     T_list = [design.T] * problem.m
-    if st != cp.OPTIMAL or c_val is None:
+    if st != OPTIMAL or c_val is None:
         return ChiResult(key, None, T_list, None, False, f"solver status {st}", str(st),
                          time.perf_counter() - t0, solver=solver)
     c, ok, why, checks = certify_inflated(problem, design, key, c_val * factor, None, build,

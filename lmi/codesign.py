@@ -12,7 +12,6 @@ every point is certified by :func:`lmi.certificate.certify_codesign`.
 
 import time
 
-import cvxpy as cp
 import numpy as np
 
 from ocp.linalg import symmetric_part as _sym
@@ -22,8 +21,8 @@ from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
 from .codesign_barrier import (BarrierError, BarrierTooLarge, codesign_barrier, codesign_scale,
                                codesign_scaled_barrier)
-from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, codesign_method, resolve_solver,
-                      solve_cvxpy)
+from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
+                      resolve_solver, solve_cvxpy)
 
 __all__ = ["codesign"]
 
@@ -139,6 +138,7 @@ def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds, method
 
 
 def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
+    import cvxpy as cp
     t0 = time.perf_counter()
     key = _key(per_leader)
     N, m = problem.N, problem.m
@@ -168,7 +168,7 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = solve_cvxpy(prob, solver, tol=CODESIGN_TOL)
-    if st != cp.OPTIMAL or chi.value is None:
+    if st != OPTIMAL or chi.value is None:
         return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
                          time.perf_counter() - t0, solver=solver)
     r = certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],

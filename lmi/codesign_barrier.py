@@ -100,9 +100,13 @@ def codesign_data(problem, design):
 METHODS = ("primal_dual", "barrier")
 #: Most iterations of the primal-dual method (each one Newton system, two solves).
 MAX_PRIMAL_DUAL_ITERATIONS = 100
+#: The primal-dual method's relative gap: the certificate inflates chi by at least 1e-6
+#: (``DEFAULTS.inflation_ladder``), so a tighter gap buys no tighter certified chi, and the
+#: rounding of its Newton solves stalls it near 1e-7 on ill-conditioned co-designs.
+PRIMAL_DUAL_TOL = 1e-6
 
 
-def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=1e-7, mu=50.0,
+def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=None, mu=50.0,
                      max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None,
                      method="primal_dual"):
     """Minimal chi with T_j >= I and the co-design LMI, by an interior-point method on the
@@ -111,8 +115,9 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     ``method`` "primal_dual" (default): the Nesterov-Todd predictor-corrector method of
     :mod:`lmi.primal_dual` from the barrier's start and a constructed strictly feasible dual
     (:meth:`BarrierProblem.dual_start`), at most :data:`MAX_PRIMAL_DUAL_ITERATIONS`
-    iterations; "barrier": the Newton barrier method of :mod:`lmi.newton`, at most
-    ``max_newton`` steps. Both assemble the same Newton system (:meth:`BarrierProblem.hessian`).
+    iterations, to a relative gap ``tol`` (default :data:`PRIMAL_DUAL_TOL`); "barrier": the
+    Newton barrier method of :mod:`lmi.newton`, at most ``max_newton`` steps, to ``tol``
+    (default 1e-7). Both assemble the same Newton system (:meth:`BarrierProblem.hessian`).
 
     Same problem, scaling and margin as :func:`lmi.codesign.codesign`; see the module
     docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
@@ -140,6 +145,8 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
         raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if tol is None:
+        tol = PRIMAL_DUAL_TOL if method == "primal_dual" else 1e-7
     with threadpool_limits(limits=1):
         return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
                         trace_factor, max_seconds, method)
@@ -353,6 +360,9 @@ class BarrierProblem:
             return np.inf
         logdet = 0.0
         for S in self.slacks(x):
+            if S.shape == (1, 1):       # a scalar bound: its log, not that of a square root
+                logdet += float(np.log(S[0, 0]))
+                continue
             L, info = _potrf(S, lower=1, clean=0, overwrite_a=1)
             if info != 0:
                 return np.inf
@@ -400,7 +410,7 @@ class BarrierProblem:
         v = np.zeros(self.nv)
         X = Xs[0]
         GX = (self.G @ X).reshape(m, N, m, N)          # block (j, k): G_j X E_k^T
-        v[0] = np.sum(X * self.Lt) + Xs[1 + g][0, 0]
+        v[0] = np.trace(X @ self.Lt) + Xs[1 + g][0, 0]
         for j in range(m):
             v[self._sl(self.grp[j])] -= self.svec_sum(2 * GX[j, :, j, :].T)
         for a in range(g):

@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .newton import factorised
 
 __all__ = ["Scaling", "nt_scaling", "step_to_boundary", "primal_dual_path", "ConicProblem",
            "STEP_FRACTION", "DUAL_RESIDUAL_TOL"]
@@ -45,6 +44,10 @@ SMALLEST_STEP = 1e-10
 #: Largest dual residual ||c - sum_k A_k^T(Z_k)|| / ||c|| of a converged point: the residual
 #: the rounding of the Newton solves leaves on the ill-conditioned co-designs.
 DUAL_RESIDUAL_TOL = 1e-4
+#: Iterations in a row whose primal and dual steps are both shorter than :data:`SHORT_STEP`
+#: end the method as stalled: the steps have reached the rounding of the Newton solves.
+SLOW_ITERATIONS = 4
+SHORT_STEP = 0.1
 #: Halvings of a primal step whose slacks rounding makes indefinite.
 MAX_HALVINGS = 30
 
@@ -156,15 +159,27 @@ REFINEMENT_STEPS = 2
 
 
 def _refined(H):
-    """A solve of H y = b with :data:`REFINEMENT_STEPS` steps of iterative refinement: the
-    Schur complement's scaled condition grows like 1 / mu^2, and the dual step inherits the
-    solve's error as a dual residual, so it is driven to the rounding level of H y."""
-    base = factorised(H)
+    """A solve of H y = b: Cholesky, or where rounding makes H numerically indefinite,
+    Cholesky of H + delta diag(H) (delta from n eps up, times 10 until it factorises); then
+    :data:`REFINEMENT_STEPS` steps of iterative refinement against H itself. The Schur
+    complement's scaled condition grows like 1 / mu^2, and the dual step inherits the
+    solve's error as a dual residual, so the error is driven to the rounding level of H y."""
+    n = H.shape[0]
+    d = np.abs(np.diag(H))
+    delta = 0.0
+    while True:
+        try:
+            c = sla.cho_factor(H + np.diag(delta * d) if delta else H, check_finite=False)
+            break
+        except np.linalg.LinAlgError:
+            delta = n * np.finfo(float).eps if not delta else 10 * delta
+            if delta > 1e-2:
+                raise
 
     def solve(b):
-        y = base(b)
+        y = sla.cho_solve(c, b, check_finite=False)
         for _ in range(REFINEMENT_STEPS):
-            y = y + base(b - H @ y)
+            y = y + sla.cho_solve(c, b - H @ y, check_finite=False)
         return y
     return solve
 
@@ -181,8 +196,9 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
     Returns (x, Zs, status, info). status: "converged" (the gap is below its target and the
     dual residual r = c - sum_k A_k^T(Z_k) at most :data:`DUAL_RESIDUAL_TOL` of ||c||, so Z is
     dual feasible to that accuracy and c(x) is within the gap of the optimum of the problem
-    with c moved by r), "stalled" (the gap reached with a larger residual, no step of length
-    above :data:`SMALLEST_STEP`, or a scaling that rounding made impossible), "max_newton"
+    with c moved by r), "stalled" (the gap reached with a larger residual, steps shorter
+    than :data:`SHORT_STEP` in :data:`SLOW_ITERATIONS` iterations in a row, or a scaling or
+    Newton system that rounding made impossible), "max_newton"
     (``max_iterations`` reached) or "time budget" (the next iteration, estimated by the last,
     would end past ``deadline``); x is strictly feasible in every case. ``info`` holds the
     counts, the trace [(mu, c(x), iteration, ||r||)], ``gap_bound`` (the last gap; None
@@ -192,6 +208,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
     c_start = problem.objective(x)
     status, trace, last, gap_bound, it, resid = "max_newton", [], 0.0, None, 0, np.inf
     Ss = problem.slacks(x)
+    slow = 0
     while it < max_iterations:
         t_step = time.perf_counter()
         gap = _gap(Ss, Zs)
@@ -211,10 +228,11 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
         if step is None:
             status = "stalled"
             break
-        x, Ss, Zs, moved = _take(problem, x, Zs, step)
+        x, Ss, Zs, taken = _take(problem, x, Zs, step)
         it += 1
         last = time.perf_counter() - t_step
-        if not moved:
+        slow = slow + 1 if max(taken) < SHORT_STEP else 0
+        if max(taken) <= SMALLEST_STEP or slow >= SLOW_ITERATIONS:
             status = "stalled"
             break
     info = {"stalled_centrings": int(status == "stalled"), "final_newton_decrement": None,
@@ -230,7 +248,10 @@ def _iterate(problem, Ss, Zs, mu):
         scalings = [nt_scaling(S, Z) for S, Z in zip(Ss, Zs)]
     except np.linalg.LinAlgError:
         return None
-    solve = _refined(problem.hessian([sc.D for sc in scalings]))
+    try:
+        solve = _refined(problem.hessian([sc.D for sc in scalings]))
+    except np.linalg.LinAlgError:
+        return None
     aff = _direction(problem, solve, Ss, Zs, scalings, None)
     ap, ad = min(1.0, aff.alpha_primal), min(1.0, aff.alpha_dual)
     nu = sum(Z.shape[0] for Z in Zs)
@@ -244,7 +265,8 @@ def _iterate(problem, Ss, Zs, mu):
 
 def _take(problem, x, Zs, step):
     """The damped step: primal and dual lengths apart, each STEP_FRACTION of the way to its
-    boundary (at most 1); the primal one halved while rounding leaves a slack indefinite."""
+    boundary (at most 1); the primal one halved while rounding leaves a slack indefinite.
+    Returns (x, slacks, Zs, (primal, dual) lengths taken)."""
     ap = min(1.0, STEP_FRACTION * step.alpha_primal)
     ad = min(1.0, STEP_FRACTION * step.alpha_dual)
     d = problem.direction(step.dx)
@@ -255,9 +277,9 @@ def _take(problem, x, Zs, step):
             break
         ap *= 0.5
     else:
-        return x, problem.slacks(x), Zs, False
+        return x, problem.slacks(x), Zs, (0.0, 0.0)
     Zs_new = [Z + ad * dZ for Z, dZ in zip(Zs, step.dZ)]
     if not _positive_definite(Zs_new):
         Zs_new = Zs
         ad = 0.0
-    return x_new, Ss, Zs_new, max(ap, ad) > SMALLEST_STEP
+    return x_new, Ss, Zs_new, (ap, ad)

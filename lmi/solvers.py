@@ -20,13 +20,11 @@ solver that ran, never ``"auto"``:
 docs/benchmarks.md measures the choices side by side.
 """
 
-import cvxpy as cp
-
 from ocp.errors import InputError
 from ocp.settings import DEFAULTS
 
 __all__ = ["SCALAR_LMI_SOLVERS", "CODESIGN_SOLVERS", "resolve_solver", "solve_cvxpy",
-           "CVXOPT_OPTIONS", "codesign_method", "CODESIGN_TOL", "MARGIN"]
+           "CVXOPT_OPTIONS", "codesign_method", "OPTIMAL", "CODESIGN_TOL", "MARGIN"]
 
 #: Margin of the strict inequalities as posed to a solver (in each LMI's scaled units).
 MARGIN = DEFAULTS.lmi_margin
@@ -36,7 +34,13 @@ SCALAR_LMI_SOLVERS = ("auto", "barrier", "cvxopt", "clarabel", "scs")
 #: Solvers of the co-design LMIs.
 CODESIGN_SOLVERS = ("auto", "primal_dual", "barrier", "clarabel")
 
-_CVXPY = {"cvxopt": cp.CVXOPT, "clarabel": cp.CLARABEL, "scs": cp.SCS}
+#: cvxpy's status of a solved problem (cvxpy.OPTIMAL), the status every solver's success
+#: is reported by; cvxpy itself is imported only by the rungs that call it (a third of the
+#: workbench's import time).
+OPTIMAL = "optimal"
+
+#: The cvxpy solver constant of each solver name.
+_CVXPY = {"cvxopt": "CVXOPT", "clarabel": "CLARABEL", "scs": "SCS"}
 
 #: CVXOPT's own gap and feasibility tolerances (1e-7) are kept: the certified chi is the
 #: solver's chi inflated by at least 1e-6 (``DEFAULTS.inflation_ladder``), and a tighter
@@ -78,7 +82,8 @@ def codesign_method(solver, per_leader):
 def solve_cvxpy(prob, solver, tol=1e-10):
     """Solve a cvxpy problem with ``solver`` ("cvxopt", "clarabel" or "scs"); returns cvxpy's
     status, or "solver error: ..." (never raises for a solver failure)."""
-    kw = {"solver": _CVXPY[solver]}
+    import cvxpy as cp
+    kw = {"solver": getattr(cp, _CVXPY[solver])}
     if solver == "clarabel":
         kw.update(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=300)
     elif solver == "cvxopt":

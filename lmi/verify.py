@@ -655,7 +655,10 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
         if failed is not None:
             return failed
     level = st.level
-    mpmath_ok = escalate and n <= MPMATH_MAX_DIM
+    # a lambda_min estimate below minus twice the level fails by more than every rounding
+    # the level bounds: a higher precision cannot make the inequality hold
+    hopeless = st.lam < -2 * st.level * st.dmax2
+    mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
     if mpmath_ok:
         dd = np.outer(st.d, st.d)
         e = st.dmax2 * w_term + _up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
@@ -664,7 +667,8 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
             return Verdict(True, f"mpmath-{MPMATH_BITS}", min(st.in_A(m3), vx.margin),
                            max(st.in_A(l3), vx.level), time.perf_counter() - t0)
         level = st.in_A(l3)
+    where = ("below minus twice the rounding level" if hopeless else
+             "within the rounding level")
     return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double",
                    st.in_A(st.lam), level, time.perf_counter() - t0,
-                   f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
-                   f"{level:.3e}")
+                   f"lambda_min estimate {st.in_A(st.lam):.3e} {where} {level:.3e}")
