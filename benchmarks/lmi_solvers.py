@@ -88,9 +88,11 @@ def main():
                     times.append(time.perf_counter() - t0)
                 sec = statistics.median(times)
                 base.setdefault(rung, sec)
+                checks = r.checks or {}
                 row = {"scenario": name, "size": pr.m * pr.N, "rung": rung, "solver": label,
                        "seconds": sec, "ratio_to_default": sec / base[rung], "chi": r.chi,
-                       "certified": bool(r.certified), "status": r.solver_status}
+                       "certified": bool(r.certified), "status": r.solver_status,
+                       "newton_systems": checks.get("newton_steps", checks.get("barrier_steps"))}
                 rows.append(row)
                 print(f"{name:10s} m(n+m)={row['size']:4d} {rung:20s} {label:9s} {sec:9.3f} s "
                       f"x{row['ratio_to_default']:9.2f}  chi {r.chi}  certified {r.certified} "

@@ -12,7 +12,8 @@ Two kinds of marker are rendered, both invisible in the rendered Markdown:
 - one value in running text, ``<!-- v RUN PATH FORMAT -->`` ... ``<!-- /v -->``: the entry
   at the dotted ``PATH`` of run ``RUN``'s results.json, formatted by ``FORMAT`` (a Python
   format spec; ``%`` takes a fraction as a percentage); ``PATH`` may start with ``meta.``
-  for the run's meta.json.
+  for the run's meta.json. ``RUN`` ``bench:NAME`` reads benchmark NAME's committed
+  ``--json`` output instead (``rows.-1`` is its last row).
 
 Prose stays prose: only what a run or a benchmark produced is generated.
 """
@@ -361,11 +362,12 @@ def verification(_arg=None):
 def lmi_solvers(_arg=None):
     doc = bench("lmi_solvers")
     out = [_stamp(doc["meta"]), "",
-           "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default | chi "
-           "| certified |", "|---|---|---|---|---|---|---|---|"]
+           "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default "
+           "| Newton systems | chi | certified |", "|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         out.append(f"| {r['scenario']} | {r['size']} | {r['rung']} | {r['solver']} | "
                    f"{fmt(r['seconds'], '.3g')} | {fmt(r['ratio_to_default'], '.3g')} | "
+                   f"{fmt(r.get('newton_systems'))} | "
                    f"{fmt(r['chi'], '.10g')} | {fmt(r['certified'])} ({r['status']}) |")
     return "\n".join(out)
 
@@ -439,7 +441,9 @@ def render_text(text, where=""):
         return head + RENDER[name](arg).rstrip("\n") + "\n" + f"<!-- end: {name} -->"
 
     def value(m):
-        v = lookup(run(m.group("run")), m.group("path"))
+        src = m.group("run")
+        data = bench(src[len("bench:"):]) if src.startswith("bench:") else run(src)
+        v = lookup(data, m.group("path"))
         return (f"<!-- v {m.group('run')} {m.group('path')} {m.group('fmt')} -->"
                 f"{fmt(v, m.group('fmt'))}<!-- /v -->")
     return _VALUE.sub(value, _BLOCK.sub(block, text))

@@ -147,3 +147,17 @@ def test_a_lyapunov_matrix_given_as_an_exact_sum_of_parts_is_never_misjudged():
         assert v.holds in (True, None) and (v.holds is None or truth)
         decided += v.holds is True
     assert decided >= 8
+
+
+def test_a_clearly_failing_inequality_is_not_escalated():
+    # W0 = I is unstable: on the consensus block (the kernel of L1) X W0 + W0^T X = 2 X with
+    # nothing to offset it, so the inequality fails by far more than any rounding; a higher
+    # precision cannot make it hold, and none is tried
+    L1 = np.array([[1.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]])
+    N = 3
+    Sm, LS = consensus_basis_factor(L1)
+    C = np.kron(2.0 * LS, np.eye(N))
+    v = lyapunov_verdict(np.eye(9), np.eye(9), offset=C, offset_error=np.abs(C) * 2.0 ** -52,
+                         basis=Sm)
+    assert v.holds is not True
+    assert v.precision == "double-double" and "below minus twice" in v.detail
