@@ -290,8 +290,10 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
             out[k] = ChiRung(k, certified=False, solver=solvers[k],
                              reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
             continue
+        # the record names the solver that ran ("auto" picks by the co-design's structure)
         out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                         solver=solvers[k], T_list=r.T_list if k.startswith("codesign") else None,
+                         solver=r.solver or solvers[k],
+                         T_list=r.T_list if k.startswith("codesign") else None,
                          solver_status=r.solver_status, Y=r.Y)
         if th[0] is not None:
             own[k] = th

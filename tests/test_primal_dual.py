@@ -4,12 +4,16 @@ method and the independent certificate."""
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
 
 from lmi.codesign import codesign
-from lmi.codesign_barrier import BarrierProblem, codesign_barrier
+from lmi.codesign_barrier import BarrierError, BarrierProblem, codesign_barrier
 from lmi.primal_dual import nt_scaling, primal_dual_path, step_to_boundary
 from ocp import PatternProblem, cycle_graph, minimal_psd_riccati
-from ocp.observer import design_observer
+from ocp.errors import NumericalFailure
+from ocp.observer import ObserverDesignError, design_observer
+
+from .strategies import pattern_problems
 
 
 def _spd(rng, n, cond=1e3):
@@ -123,3 +127,30 @@ def test_primal_dual_agrees_with_the_barrier_method_per_leader(per_leader_case):
     assert info_pd["newton_steps"] < 60
     r = codesign(pr, d, per_leader=True)
     assert r.certified and r.solver == "primal_dual", r.reason
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(pattern_problems(min_n=3, max_n=6))
+def test_primal_dual_and_barrier_agree_on_random_graphs(pr):
+    """On random connected graphs the two interior points reach the same per-leader optimum
+    (each chi is a strictly feasible point), and auto's is certified."""
+    assume(pr.m >= 2 and pr.m * pr.N <= 60)
+    try:
+        d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    except (ValueError, ObserverDesignError, NumericalFailure):   # no observer for this graph
+        assume(False)
+    try:
+        chi_pd, _, st_pd, _ = codesign_barrier(pr, d, True, method="primal_dual")
+    except BarrierError:   # no strictly feasible start (the paper's T), for either method
+        assume(False)
+    chi_b, _, st_b, _ = codesign_barrier(pr, d, True, method="barrier")
+    # both stop at a gap relative to max(chi, 1e-6 chi_start): chi ~ 0 is decided absolutely
+    scale = BarrierProblem(pr, d, True, False, 1e-7).feasible_start()[0]
+    if st_pd == "converged" and st_b == "converged":
+        # the primal-dual chi is within its gap (1e-6) of the optimum, so at most that above
+        # the barrier's feasible chi; the barrier's gap bound nu / t assumes an exactly centred
+        # point, and its chi can lie further above (the agreement asked of it is looser)
+        assert chi_pd <= chi_b * (1 + 2e-6) + 1e-6 * scale
+        assert chi_b <= chi_pd * (1 + 1e-4) + 1e-6 * scale
+    r = codesign(pr, d, per_leader=True)
+    assert r.certified, r.reason
