@@ -2,9 +2,10 @@
 
 The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by the project's
 interior point in one variable, CVXOPT, Clarabel and SCS; the co-designs by the project's
-primal-dual and barrier methods and Clarabel. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
-through the same independent certificate (:func:`lmi.certificate.certify`). BLAS is pinned to
-one thread; each time is the median of ``--repeat`` runs.
+primal-dual and barrier methods and Clarabel. Clarabel and SCS run up to
+``--svec-max-size``. Every result goes through the same independent certificate
+(:func:`lmi.certificate.certify`). BLAS is pinned to one thread; each time is the median of
+``--repeat`` runs.
 
     python -m benchmarks.lmi_solvers [--scenarios path_5,paper_3x3] [--repeat 3]
         [--skip lmi_schur_clarabel] [--svec-max-size 200] [--json out.json]

@@ -23,8 +23,8 @@ replaced by D_k, so a problem that assembles its barrier Hessian by structure
 iterate stays strictly feasible (its slacks are formed from x and tested); the dual
 residual c - sum_k A_k^T(Z_k) shrinks by (1 - alpha_dual) at each step.
 
-A primal-dual method takes tens of iterations where the barrier method's centrings take
-about ten Newton steps each (:mod:`lmi.newton`): the same Newton systems, fewer of them.
+A primal-dual method takes tens of iterations where the barrier method takes several
+Newton steps per centring (:mod:`lmi.newton`): the same Newton systems, fewer of them.
 """
 
 import time

@@ -13,9 +13,9 @@ solver that ran, never ``"auto"``:
   point on the variables' Newton system (:mod:`lmi.codesign_barrier`) runs, assembled from
   N x N Kronecker blocks; Clarabel works on the svec'd cone instead. Per leader the Newton
   system is the cost (1 + m N (N + 1) / 2 variables), so the primal-dual method
-  (:mod:`lmi.primal_dual`), which needs about a quarter of the barrier method's Newton
-  systems there, runs, and the barrier method after it if it does not converge; with a
-  common T the barrier method runs (:func:`codesign_method`).
+  (:mod:`lmi.primal_dual`), which needs several times fewer Newton systems than the
+  barrier method's centrings, runs, and the barrier method after it if it does not
+  converge; with a common T the barrier method runs (:func:`codesign_method`).
 
 docs/benchmarks.md measures the choices side by side.
 """
