@@ -398,12 +398,6 @@ class BarrierProblem:
                     np.array([[-np.trace(dTs[0]) - self.m * np.trace(dY)]])]
         return out
 
-    def vector(self, x):
-        """x = (chi, [T_g], Y) in the solver's coordinates (chi, svec(T_g)..., svec(Y))."""
-        chi, Ts, Y = x
-        parts = [[chi]] + [T[self.iu] for T in Ts] + ([Y[self.iu]] if Y is not None else [])
-        return np.concatenate(parts)
-
     def adjoint(self, Xs):
         """sum_k A_k^T(X_k): the gradient in x of sum_k tr(X_k A_k(x)) (X_k in cone order)."""
         N, m, g = self.N, self.m, self.groups

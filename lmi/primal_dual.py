@@ -12,12 +12,15 @@ and the duality gap c^T x + sum_k tr(h_k Z_k) = sum_k tr(S_k Z_k) for a dual-fea
 Each iteration solves the Nesterov-Todd Newton system (Todd, Toh & Tutuncu, SIAM J. Optim.
 8 (1998) 769-796): with D_k the inverse of the NT scaling (D_k S_k D_k = Z_k),
 
-    H dx = sigma mu sum_k A_k^T(S_k^{-1}) - c,   H = sum_k A_k^T(D_k A_k(.) D_k),
-    dZ_k = sigma mu S_k^{-1} - Z_k - D_k A_k(dx) D_k,
+    H dx = sum_k A_k^T(M_k) - c,   H = sum_k A_k^T(D_k A_k(.) D_k),
+    dZ_k = M_k - Z_k - D_k A_k(dx) D_k,
 
-where mu = sum_k tr(S_k Z_k) / nu, nu = sum_k dim S_k, and sigma is Mehrotra's
-(mu_aff / mu)^3 from an affine step (sigma = 0) with the same factorised H (Mehrotra, SIAM
-J. Optim. 2 (1992) 575-601). H has the form of the barrier's Hessian with S_k^{-1}
+with M_k = 0 for the affine (predictor) step and, for the corrector, M_k = R_k [lam_k <>
+(sigma mu I - dS~_k o dZ~_k)] R_k^T in the scaled space of :class:`Scaling` (u o v =
+(u v + v u) / 2, dS~, dZ~ the affine step there; without the second-order term M_k is
+sigma mu S_k^{-1}). mu = sum_k tr(S_k Z_k) / nu, nu = sum_k dim S_k, and sigma is
+Mehrotra's (mu_aff / mu)^3 from the affine step, solved with the same factorised H
+(Mehrotra, SIAM J. Optim. 2 (1992) 575-601). H has the form of the barrier's Hessian with S_k^{-1}
 replaced by D_k, so a problem that assembles its barrier Hessian by structure
 (:class:`lmi.codesign_barrier.BarrierProblem`) assembles this one the same way. The primal
 iterate stays strictly feasible (its slacks are formed from x and tested); the dual
@@ -56,8 +59,8 @@ class ConicProblem:
     """What :func:`primal_dual_path` needs of a problem (``x`` is its own point type):
     ``slacks(x)`` and ``slack_map(d)`` (lists of symmetric arrays, cone by cone),
     ``adjoint(Xs)`` and ``hessian(Ds)`` (vector and matrix in the solver's coordinates),
-    ``direction(dx)``, ``moved(x, d, step)``, ``vector(x)`` and ``objective(x)``; c is the
-    first coordinate vector (the objective is the first variable)."""
+    ``direction(dx)``, ``moved(x, d, step)`` and ``objective(x)``, and ``nv`` (the number of
+    variables); c is the first coordinate vector (the objective is the first variable)."""
 
 
 @dataclass(frozen=True)

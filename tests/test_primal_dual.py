@@ -71,9 +71,6 @@ class _LargestEigenvalue:
     def moved(self, x, d, step):
         return x + step * d
 
-    def vector(self, x):
-        return np.array([x])
-
     def objective(self, x):
         return x
 
