@@ -60,9 +60,10 @@ class NumericalSettings:
     barrier_max_hessian_bytes: float = 2e9
     barrier_max_newton_dim: int = 6000
     # ... and the fewest Newton steps, at the first Newton system's measured cost, that a
-    # time budget must afford for the barrier to begin: one step off the central path only
-    # moves towards it, so a budget for fewer returns the certified start at once
-    barrier_min_affordable_steps: int = 2
+    # time budget must afford for the barrier to begin: the start lies far off the central
+    # path, whose first centring takes several steps and raises chi before the later ones
+    # lower it, so a budget for fewer returns the certified start at once
+    barrier_min_affordable_steps: int = 10
     # memory (ocp.resources): upper estimates of each section's peak, checked against the
     # peaks that benchmarks/section_memory.py measures, and the share of the machine a run
     # may plan for. The observer and chi sections hold dense arrays of order m(n+m) (chi
