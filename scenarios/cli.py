@@ -213,8 +213,9 @@ def cmd_check(args):
 
 
 #: Smallest m(n+m) for which `run` starts a local Dask worker for the finite-horizon section:
-#: below it the cluster's start costs more than the overlap saves (benchmarks/run_times.py).
-PARALLEL_MIN_SIZE = 100
+#: below it the cluster's start costs more than the overlap saves (benchmarks/run_times.py:
+#: the dask / serial wall of the bundled scenarios of each size).
+PARALLEL_MIN_SIZE = 250
 
 
 def _security(args):
