@@ -213,9 +213,10 @@ def cmd_check(args):
 
 
 #: Smallest m(n+m) for which `run` starts a local Dask worker for the finite-horizon section:
-#: below it the cluster's start costs more than the overlap saves (benchmarks/run_times.py:
-#: the dask / serial wall of the bundled scenarios of each size).
-PARALLEL_MIN_SIZE = 250
+#: below it the cluster's start costs more than the overlap saves (benchmarks/run_times.py).
+#: The run with a worker also keeps this process's BLAS on one thread meanwhile, as the chi
+#: section's mid-sized matrices want (a second BLAS thread contends for the core instead).
+PARALLEL_MIN_SIZE = 100
 
 
 def _security(args):
