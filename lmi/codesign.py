@@ -85,7 +85,7 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
     for method in methods:
         left = None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
         first = r
-        r = _codesign_by_barrier(problem, design, per_leader, use_y, left, method)
+        r = _codesign_by_interior_point(problem, design, per_leader, use_y, left, method)
         if first is not None:
             r.seconds += first.seconds
             r.reason += f"; the {first.solver.replace('_', '-')} method first: {first.reason}"
@@ -99,7 +99,7 @@ def _key(per_leader):
     return "codesign_per_leader" if per_leader else "codesign_common"
 
 
-def _codesign_by_barrier(problem, design, per_leader, use_y, max_seconds, method):
+def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds, method):
     t0 = time.perf_counter()
     key = _key(per_leader)
     try:

@@ -35,7 +35,7 @@ from scipy.linalg.lapack import dpotrf as _potrf
 from threadpoolctl import threadpool_limits
 
 from ocp.errors import NumericalFailure
-from ocp.linalg import norm_2
+from ocp.linalg import norm_2, symmetric_part
 from ocp.observer import consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
@@ -207,11 +207,6 @@ def _shifted_positive(M):
     return M + z * np.eye(M.shape[0]), z
 
 
-def _sym_inverse(S):
-    Z = np.linalg.inv(S)
-    return (Z + Z.T) / 2
-
-
 class BarrierProblem:
     """The co-design LMI in barrier form: its data, the barrier objective, its Newton system
     and one centring step; :func:`codesign_barrier` drives it along the central path.
@@ -306,8 +301,8 @@ class BarrierProblem:
         shifted by the trace bound's dual (chosen to make it positive definite), and with Y
         the T + m Y bound's dual cancels the Y component the same way."""
         N, m, g = self.N, self.m, self.groups
-        Zs = [_sym_inverse(S) for S in self.slacks(x)]
-        X0 = Zs[0] * (0.5 / np.sum(Zs[0] * self.Lt))
+        F_inv = symmetric_part(np.linalg.inv(self.slacks(x)[0]))
+        X0 = F_inv * (0.5 / np.sum(F_inv * self.Lt))
         GX = (self.G @ X0).reshape(m, N, m, N)
         need = [np.zeros((N, N)) for _ in range(g)]
         for j in range(m):
@@ -441,7 +436,7 @@ class BarrierProblem:
 
     def newton_system(self, x, t):
         """Gradient and Hessian of the barrier objective at x = (chi, [T_g], Y)."""
-        Zs = [_sym_inverse(S) for S in self.slacks(x)]
+        Zs = [symmetric_part(np.linalg.inv(S)) for S in self.slacks(x)]
         g = -self.adjoint(Zs)
         g[0] += t
         return g, self.hessian(Zs)

@@ -15,8 +15,8 @@ from typing import Protocol
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["BarrierObjective", "Centring", "factorised", "newton_step", "centre",
-           "follow_central_path", "first_feasible_doubling", "cholesky_ok"]
+__all__ = ["BarrierObjective", "Centring", "newton_step", "centre", "follow_central_path",
+           "first_feasible_doubling", "cholesky_ok"]
 
 #: A centring ends when half the squared Newton decrement is below this.
 DECREMENT_TOL = 1e-9
@@ -49,29 +49,22 @@ class BarrierObjective(Protocol):
         """c(x), the quantity minimised (chi)."""
 
 
-def factorised(H):
-    """A solve of H y = b for symmetric H: by Cholesky; where rounding makes H numerically
-    indefinite near the end of the path, the least-squares (minimum-norm) solution with
-    singular values below eps * dim * max cut off, as numpy's lstsq does, from the symmetric
-    eigendecomposition (H is symmetric, so its singular values are |eigenvalues|: the same
-    solution at a third of the cost of an SVD)."""
+def newton_step(H, g):
+    """-H^{-1} g by Cholesky; where rounding makes H numerically indefinite near the end of
+    the path, the least-squares (minimum-norm) solution with singular values below
+    eps * dim * max cut off, as numpy's lstsq does, from the symmetric eigendecomposition
+    (H is symmetric, so its singular values are |eigenvalues|: the same solution at a
+    third of the cost of an SVD). The caller judges the step by its decrement -g^T dx,
+    which is not positive where H's rounding has negative curvature along g
+    (:func:`centre` then stops: no descent direction at working precision).
+    """
     try:
-        c = sla.cho_factor(H)
-        return lambda b: sla.cho_solve(c, b)
+        return -sla.cho_solve(sla.cho_factor(H), g)
     except np.linalg.LinAlgError:
         pass
     w, V = np.linalg.eigh(H)
     keep = np.abs(w) > np.finfo(float).eps * H.shape[0] * np.abs(w).max()
-    Vk, wk = V[:, keep], w[keep]
-    return lambda b: Vk @ ((Vk.T @ b) / wk)
-
-
-def newton_step(H, g):
-    """-H^{-1} g (:func:`factorised`). The caller judges the step by its decrement -g^T dx,
-    which is not positive where H's rounding has negative curvature along g
-    (:func:`centre` then stops: no descent direction at working precision).
-    """
-    return -factorised(H)(g)
+    return -(V[:, keep] @ ((V[:, keep].T @ g) / w[keep]))
 
 
 def cholesky_ok(X):

@@ -36,6 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from ocp.linalg import symmetric_part
+
+from .newton import cholesky_ok
 
 __all__ = ["Scaling", "nt_scaling", "step_to_boundary", "primal_dual_path", "ConicProblem",
            "STEP_FRACTION", "DUAL_RESIDUAL_TOL"]
@@ -72,11 +75,7 @@ class Scaling:
     R: np.ndarray
     R_inv: np.ndarray
     lam: np.ndarray
-
-    @property
-    def D(self):
-        D = self.R @ self.R.T
-        return (D + D.T) / 2
+    D: np.ndarray
 
 
 def nt_scaling(S, Z):
@@ -89,7 +88,7 @@ def nt_scaling(S, Z):
     rl = np.sqrt(lam)
     R = sla.solve_triangular(Ls, Vt.T, lower=True, trans="T") * rl
     R_inv = (Vt @ Ls.T) / rl[:, None]
-    return Scaling(R, R_inv, lam)
+    return Scaling(R, R_inv, lam, symmetric_part(R @ R.T))
 
 
 def step_to_boundary(S, dS):
@@ -101,20 +100,8 @@ def step_to_boundary(S, dS):
     L = np.linalg.cholesky(S)
     X = sla.solve_triangular(L, dS, lower=True)
     X = sla.solve_triangular(L, X.T, lower=True)
-    lo = np.linalg.eigvalsh((X + X.T) / 2)[0]
+    lo = np.linalg.eigvalsh(symmetric_part(X))[0]
     return -1.0 / lo if lo < 0 else np.inf
-
-
-def _positive_definite(Ss):
-    for S in Ss:
-        if S.shape == (1, 1):
-            if not S[0, 0] > 0:
-                return False
-            continue
-        _, info = sla.lapack.dpotrf(S, lower=1, clean=0, overwrite_a=0)
-        if info != 0:
-            return False
-    return True
 
 
 @dataclass(frozen=True)
@@ -136,9 +123,7 @@ def _direction(problem, solve, Ss, Zs, scalings, rhs_matrices):
     M = rhs_matrices or [0.0] * len(Ss)
     dZ = []
     for Mk, Z, sc, dSk in zip(M, Zs, scalings, dS):
-        D = sc.D
-        X = Mk - Z - D @ dSk @ D
-        dZ.append((X + X.T) / 2)
+        dZ.append(symmetric_part(Mk - Z - sc.D @ dSk @ sc.D))
     ap = min(step_to_boundary(S, d) for S, d in zip(Ss, dS))
     ad = min(step_to_boundary(Z, d) for Z, d in zip(Zs, dZ))
     return _Step(dx, dS, dZ, ap, ad)
@@ -153,8 +138,7 @@ def _corrector_matrix(sc, sigma_mu, dS_aff, dZ_aff):
     X = -(dSs @ dZs + dZs @ dSs) / 2
     X[np.diag_indices_from(X)] += sigma_mu
     Y = 2 * X / (sc.lam[:, None] + sc.lam[None, :])
-    M = sc.R @ Y @ sc.R.T
-    return (M + M.T) / 2
+    return symmetric_part(sc.R @ Y @ sc.R.T)
 
 
 #: Steps of iterative refinement of each Newton solve.
@@ -276,13 +260,13 @@ def _take(problem, x, Zs, step):
     for _ in range(MAX_HALVINGS):
         x_new = problem.moved(x, d, ap)
         Ss = problem.slacks(x_new)
-        if _positive_definite(Ss):
+        if all(cholesky_ok(S) for S in Ss):
             break
         ap *= 0.5
     else:
         return x, problem.slacks(x), Zs, (0.0, 0.0)
     Zs_new = [Z + ad * dZ for Z, dZ in zip(Zs, step.dZ)]
-    if not _positive_definite(Zs_new):
+    if not all(cholesky_ok(Z) for Z in Zs_new):
         Zs_new = Zs
         ad = 0.0
     return x_new, Ss, Zs_new, (ap, ad)

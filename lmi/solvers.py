@@ -35,8 +35,8 @@ SCALAR_LMI_SOLVERS = ("auto", "barrier", "cvxopt", "clarabel", "scs")
 CODESIGN_SOLVERS = ("auto", "primal_dual", "barrier", "clarabel")
 
 #: cvxpy's status of a solved problem (cvxpy.OPTIMAL), the status every solver's success
-#: is reported by; cvxpy itself is imported only by the rungs that call it (a third of the
-#: workbench's import time).
+#: is reported by; cvxpy itself (and scipy.stats under it) is heavy to import, so only the
+#: rungs that call it import it.
 OPTIMAL = "optimal"
 
 #: The cvxpy solver constant of each solver name.
