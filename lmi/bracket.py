@@ -7,102 +7,184 @@ abscissa computed in double. Here both ends of a bracket around it are proven:
 - lo unstable: X with W^T X + X W < 0 and v^T X v < 0, so that W has an eigenvalue in the
   open right half-plane (:func:`lmi.verify.inertia_verdict`, Ostrowski-Schneider).
 
-In both X solves W^T X + X W = -I for W = W^(chi) as formed; only the verdict's proof
-counts. Each verdict is about the exact W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I)
-of the design's floats: the rounding of T^{-1}, of the product with L_1 (x) I, of chi M and
-of the difference enter as ``W_error`` (:func:`coupling_error`). The bracket is tried at
-relative distances :data:`OFFSETS` from the bisected threshold on each side, nearest first.
+In both X solves W^T X + X W = -I for W = W^(chi) rounded to double; only the verdict's
+proof counts. Each verdict is about the exact W^(chi) = W_0 - chi blkdiag(T_j^{-1})
+(L_1 (x) I) of the design's floats: W^(chi) is passed to it as a three-term multi-float
+formed error-free from T_j^{-1} in double-double (:func:`w_parts`), and what remains (the
+inverses' own error, below ||T_j^{-1}|| (eps kappa(T_j))^2, and the products' splitting
+bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
+(eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
+7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected
+threshold on each side, nearest first, within :data:`BRACKET_SECONDS`. Offsets at which the
+unit Lyapunov solution in double is predicted too inaccurate to be proven (from W's
+eigendecomposition, farthest offset first) are not tried, and a try whose residual in
+double is already indefinite is not passed to the verdict.
 """
 
 import time
 
 import numpy as np
-import scipy.linalg as sla
 
+from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
-from ocp.observer import coupling_direction, error_matrix
+from ocp.observer import error_matrix
 
 from .certificate import unit_lyapunov_solution
+from .chain import lyapunov_candidates
 from .verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "coupling_error", "OFFSETS", "BRACKET_MAX_DIM"]
+__all__ = ["proven_threshold_bracket", "coupling_parts", "w_parts", "OFFSETS",
+           "BRACKET_MAX_DIM", "BRACKET_SECONDS"]
 
 #: Relative distances from the bisected threshold at which each end is tried, nearest first.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
-#: Largest m(n+m) at which the bracket is tried: each try is a dense Lyapunov solve and its
-#: verdict, up to eight of them, and above this size the rounding of forming W^(chi) from
-#: its data, times ||X||, outgrows the margin near the crossing (docs/limitations.md), so the
-#: tries would cost several times the threshold search and prove nothing.
-BRACKET_MAX_DIM = 256
+#: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
+BRACKET_MAX_DIM = 2048
+#: A try is begun only while the bracket has spent less than this (seconds); tries whose
+#: Lyapunov solution in double is predicted too inaccurate to prove anything are skipped.
+BRACKET_SECONDS = 60.0
+#: Predicted relative residual of the Lyapunov solution in double above which a try is
+#: skipped (:func:`_predicted_residual`).
+MAX_PREDICTED_RESIDUAL = 1.0
 
 _U = 2.0 ** -53
 
 
-def _inverse_error(T):
-    """(R, r): R = fl(T^{-1}) and a bound r >= ||T^{-1} - R||_2, from E = I - R T formed
-    error-free: ||T^{-1} - R|| <= ||R|| ||E|| / (1 - ||E||) where ||E|| < 1; r = inf else."""
-    R = np.linalg.inv(T)
+def _inverse_dd(T):
+    """(R, r): T^{-1} as a double-double R (fl(T^{-1}) and one Newton step, R + E R with
+    E = I - fl(T^{-1}) T formed error-free) and a bound r >= ||T^{-1} - R||_2: with
+    E_2 = I - R T formed error-free, T^{-1} - R = E_2 T^{-1}, so
+    ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||) where ||E_2|| < 1; r = inf else."""
+    R1 = np.linalg.inv(T)
     n = T.shape[0]
-    # E = I - R T: the product error-free up to Ozaki's splitting bound (see lmi.verify), the
-    # difference taken in multi-float, then rounded once to double (u |E| per entry)
-    E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
-    e = float(np.linalg.norm(E, "fro")) * (1 + 4 * _U) \
-        + 2.0 ** -130 * n * n * float(np.abs(R).max() * np.abs(T).max())
+    E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R1, T, 3)), 3))
+    R = mf_add(R1, mf_matmul(E, R1, 2), 2)
+    E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
+    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.verify), the rounding
+    # of E_2 to double u |E_2|
+    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * _U) \
+        + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
     if not e < 0.5:
         return R, float("inf")
-    return R, float(np.linalg.norm(R, "fro")) * e / (1 - e) * (1 + 8 * _U)
+    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * _U)
+    return R, Rn * e / (1 - e) * (1 + 8 * _U)
 
 
-def coupling_error(problem, design, T_list=None):
-    """(W_0, M, bound): M = blkdiag(T_j^{-1}) (L_1 (x) I) as :func:`coupling_direction` forms
-    it and an entrywise bound on its distance to the exact product with the exact inverses:
-    ||T_j^{-1} - fl(T_j^{-1})||_2 |L_1| for the inverses, gamma_n |R| |L_1 (x) I| for the
-    product."""
-    m, N = problem.m, problem.N
+def coupling_parts(problem, design, T_list=None):
+    """(W_0, [(R_j, r_j)], L_1): the data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I)
+    with each T_j^{-1} as a double-double R_j within r_j (2-norm) of the exact inverse of the
+    float T_j (:func:`_inverse_dd`)."""
+    m = problem.m
     Ts = [design.T] * m if T_list is None else list(T_list)
-    W0 = error_matrix(problem, design, 0.0, T_list)
-    M = coupling_direction(problem, design, T_list)
-    L1 = np.abs(design.L1)
-    inv = [_inverse_error(T) for T in Ts]
-    Rabs = sla.block_diag(*[np.abs(R) for R, _ in inv])
-    n = m * N
-    g = n * _U / (1 - n * _U)
-    bound = np.kron(np.diag([r for _, r in inv]) @ L1, np.ones((N, N))) \
-        + g * (Rabs @ np.kron(L1, np.eye(N)))
-    return W0, M, bound * (1 + 8 * _U)
+    return error_matrix(problem, design, 0.0, T_list), [_inverse_dd(T) for T in Ts], design.L1
 
 
-def _w_at(W0, M, bound, chi):
-    """W^(chi) = fl(W_0 - fl(chi M)) and the entrywise bound on its distance to the exact
-    W^(chi): chi times M's bound, and one rounding each of chi M and of the difference."""
-    cm = chi * M
-    W = W0 - cm
-    return W, (chi * bound + _U * (np.abs(cm) + np.abs(W))) * (1 + 8 * _U)
+def w_parts(data, chi):
+    """(W, E): W^(chi) of the exact data as a three-term multi-float W and an entrywise bound
+    E on its distance to the exact W^(chi) (inverses, products and renormalisation).
+
+    chi L_1 is formed exactly as a double-double (outer product of two floats); block row j
+    of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
+    """
+    W0, inv, L1 = data
+    m = L1.shape[0]
+    N = W0.shape[0] // m
+    cl = mf_matmul(np.array([[float(chi)]]), L1.reshape(1, -1), 2)   # exact: 2 x 53 bits
+    cl = tuple(c.reshape(m, m) for c in cl)
+    rows, bound = [], np.zeros_like(W0)
+    eye = np.eye(N)
+    for j, (R, r) in enumerate(inv):
+        S = tuple(np.kron(c[j][None, :], eye) for c in cl)
+        rows.append(mf_matmul(R, S, 3))
+        Sa = np.abs(S[0]) + np.abs(S[1])
+        bound[j * N:(j + 1) * N] = (r * np.kron(np.abs(cl[0][j])[None, :], np.ones((N, N)))
+                                    * (1 + 4 * _U)
+                                    + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
+                                    * Sa.max(axis=0, keepdims=True))
+    CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
+    W = mf_add(W0, mf_neg(CM), 3)
+    bound = (bound + 2.0 ** -130 * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * _U)
+    return W, bound
 
 
-def _proof(W0, M, bound, chi, stable):
-    """The verdict that W^(chi) is stable (``stable``) or unstable there."""
-    W, err = _w_at(W0, M, bound, chi)
+def _predicted_residual(W):
+    """eps ||W||_2 ||X||_2 for X of W^T X + X W = -I built from W's eigendecomposition
+    (:func:`lmi.chain.lyapunov_candidates`, a few times cheaper than the Schur solve): the
+    order of the relative residual the unit Lyapunov solution in double will have, and
+    whether W looks Hurwitz at all; an estimate that skips hopeless tries, no proof."""
+    w, V = np.linalg.eig(W)
+    cands = lyapunov_candidates(W, V, w)
+    if next(cands, None) is None:
+        return float("inf"), float(w.real.max())
+    Xe = next(cands)[1]
+    return 2.0 ** -52 * norm_2(W) * norm_2(Xe), float(w.real.max())
+
+
+def _proof(data, chi, stable):
+    """(verdict, why) that W^(chi) is stable (``stable``) or unstable there; verdict None
+    with the reason where no proof was tried."""
+    W, err = w_parts(data, chi)
+    Wf = W[0]
     try:
-        X = unit_lyapunov_solution(W)
+        X = unit_lyapunov_solution(Wf)
     except (np.linalg.LinAlgError, ValueError) as exc:
         return None, f"no Lyapunov solution at chi = {chi:.8g}: {exc}"
     if not np.all(np.isfinite(X)):
         return None, f"no finite Lyapunov solution at chi = {chi:.8g}"
-    v = lyapunov_verdict(W, X, W_error=err) if stable else inertia_verdict(W, X, W_error=err)
+    R = X @ Wf
+    lam = float(np.linalg.eigvalsh(-(R + R.T)).min())
+    if not lam > 0:     # the residual in double already fails: the proof could not hold
+        return None, (f"not proven at chi = {chi:.8g}: -(W^T X + X W) in double has "
+                      f"lambda_min {lam:.2e} (the Schur solve's residual)")
+    Wp = tuple(c for c in W if np.any(c))
+    v = (lyapunov_verdict(Wp, X, W_error=err) if stable
+         else inertia_verdict(Wp, X, W_error=err))
     return v, None
 
 
-def _end(W0, M, bound, thr, sign):
+def _first_offset(data, thr, sign):
+    """(index into OFFSETS of the nearest offset worth a try, or None, why). The residual is
+    predicted at the farthest offset first: hopeless there, it is hopeless nearer the
+    crossing too (the abscissa shrinks, ||X|| grows); else from the nearest offset outward,
+    the first prediction that passes."""
+    def hopeless(i):
+        chi = thr * (1 + sign * OFFSETS[i])
+        if chi <= 0:
+            return f"chi = {chi:.8g} is not positive"
+        rho, absc = _predicted_residual(w_parts(data, chi)[0][0])
+        if rho < MAX_PREDICTED_RESIDUAL:
+            return None
+        return (f"not tried at chi = {chi:.8g}: the Lyapunov solution in double would have "
+                f"a relative residual of order {rho:.1e} (abscissa {absc:.2e})")
+
+    far = len(OFFSETS) - 1
+    why = hopeless(far)
+    if why is not None:
+        return None, why + ", and nearer the crossing more"
+    for i in range(far):
+        why_i = hopeless(i)
+        if why_i is None:
+            return i, why
+        why = why_i
+    return far, why
+
+
+def _end(data, thr, sign, deadline):
     """The nearest proven end on one side (sign +1: stable above, -1: unstable below):
-    (chi, verdict, tried) or (None, last verdict or reason, tried)."""
-    last = "not tried"
+    (chi, verdict, tried) or (None, last verdict or reason, tried). Offsets nearer than
+    :func:`_first_offset` are not tried."""
+    first, last = _first_offset(data, thr, sign)
     tried = []
-    for d in OFFSETS:
+    if first is None:
+        return None, last or "no positive chi to try", tried
+    for d in OFFSETS[first:]:
         chi = thr * (1 + sign * d)
         if chi <= 0:
             break
-        v, why = _proof(W0, M, bound, chi, sign > 0)
+        if time.perf_counter() > deadline:
+            last += f"; stopped at the bracket's time budget of {BRACKET_SECONDS:g} s"
+            break
+        v, why = _proof(data, chi, sign > 0)
         tried.append(float(chi))
         if v is not None and v.holds is True:
             return float(chi), v, tried
@@ -130,9 +212,10 @@ def proven_threshold_bracket(problem, design, threshold, T_list=None, max_dim=BR
         out["reason"] = (f"not attempted: m(n+m) = {size} exceeds {max_dim} (each end is a "
                          "dense Lyapunov solve and its proof)")
     else:
-        W0, M, bound = coupling_error(problem, design, T_list)
-        hi, vh, _ = _end(W0, M, bound, threshold, +1)
-        lo, vl, _ = _end(W0, M, bound, threshold, -1)
+        data = coupling_parts(problem, design, T_list)
+        deadline = t0 + BRACKET_SECONDS
+        hi, vh, _ = _end(data, threshold, +1, deadline)
+        lo, vl, _ = _end(data, threshold, -1, deadline)
         out["hi_proof"] = vh.as_dict() if hi is not None else None
         out["lo_proof"] = vl.as_dict() if lo is not None else None
         if hi is not None and lo is not None:

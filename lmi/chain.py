@@ -35,13 +35,18 @@ from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
 
-from .verify import lyapunov_verdict
+from .verify import MPMATH_MAX_DIM, lyapunov_verdict
 
-__all__ = ["ChainResult", "lyapunov_chain", "verify_link"]
+__all__ = ["ChainResult", "lyapunov_chain", "verify_link", "lyapunov_candidates"]
 
 #: Each link's interval is shrunk to this fraction of the exact pencil interval
 #: before its two ends are verified, so they are not on the boundary.
 SHRINK = DEFAULTS.chain_shrink
+#: Largest m(n+m) at which a link's ends escalate beyond double-double (lmi.verify's
+#: congruence and mpmath stages). Above it each end's congruence costs two n^3 three-term
+#: products (seconds at m(n+m) ~ 1300), and a chain across the decades between the 7 x 7
+#: grids' thresholds and their LMI tails needs tens of links: it could not finish in a run.
+CHAIN_ESCALATE_MAX_DIM = MPMATH_MAX_DIM
 
 
 @dataclass
@@ -82,12 +87,13 @@ def verify_link(P, W0, M, a, b):
     as formed, the rounding of chi M and of the difference included (``W_error``).
     """
     P = _sym(P)
+    escalate = P.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     for chi in (a, b):
         cm = chi * M
         W = W0 - cm
         # |fl(W0 - fl(chi M)) - (W0 - chi M)| <= u |chi M| + u |W| (each rounding once)
         err = (np.abs(cm) + np.abs(W)) * (2.0 ** -53 * 1.01)
-        if lyapunov_verdict(W, P, W_error=err).holds is not True:
+        if lyapunov_verdict(W, P, W_error=err, escalate=escalate).holds is not True:
             return False
     return True
 
@@ -112,7 +118,7 @@ def _pencil_interval(P, W, M, c):
     return c - down, c + up
 
 
-def _candidates(W, V, w):
+def lyapunov_candidates(W, V, w):
     """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily):
     the modal P = Re(V^{-H} V^{-1}), then the solution of W^T P + P W = -I, both from the
     eigendecomposition at hand (P = V^{-H} Z V^{-1} with Z_ij = -(V^H V)_ij / (conj(w_i) + w_j));
@@ -232,7 +238,7 @@ def _link(W0, M, c, must_cover):
             return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "
                           f"rounding level of that eigenvalue {level:.1e})")
     why = []
-    for kind, P in _candidates(W, V, w):
+    for kind, P in lyapunov_candidates(W, V, w):
         iv = _pencil_interval(P, W, M, c)
         if iv is None:
             why.append(f"{kind} P: P W + W^T P not negative definite at the centre")

@@ -87,12 +87,26 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
         first = r
         r = _codesign_by_interior_point(problem, design, per_leader, use_y, left, method)
         if first is not None:
-            r.seconds += first.seconds
-            r.reason += f"; the {first.solver.replace('_', '-')} method first: {first.reason}"
+            r = _better_of(first, r)
         # a second method only where the first ran to a point that is not an optimum
         if r.solver_status.endswith("converged") or not r.solver_status.startswith(method):
             break
     return r
+
+
+def _better_of(first, second):
+    """The certified point with the lower chi of two methods run one after the other (the
+    second only because the first did not converge), with both methods' seconds and what
+    the other one found in its reason."""
+    total = first.seconds + second.seconds
+    keep_first = first.certified and (not second.certified or first.chi < second.chi)
+    best, other = (first, second) if keep_first else (second, first)
+    order = "after it" if keep_first else "first"
+    chi = "no chi" if other.chi is None else f"chi {other.chi:.6g}"
+    best.reason += (f"; the {other.solver.replace('_', '-')} method {order}: {other.reason} "
+                    f"({chi}{', certified' if other.certified else ''})")
+    best.seconds = total
+    return best
 
 
 def _key(per_leader):

@@ -72,7 +72,8 @@ def resolve_solver(name, allowed=SCALAR_LMI_SOLVERS):
 def codesign_method(solver, per_leader):
     """The interior-point methods a co-design runs for ``solver`` (one of
     :data:`CODESIGN_SOLVERS`, not "clarabel"), in order: "auto" per leader is
-    ("primal_dual", "barrier"), the second run only if the first does not converge; "auto"
+    ("primal_dual", "barrier"), the second run only if the first does not converge (the
+    co-design keeps the lower certified chi of the two); "auto"
     with a common T is ("barrier",); an explicit name is itself alone."""
     if solver != "auto":
         return (solver,)

@@ -15,9 +15,16 @@ first and escalates only when it cannot decide:
    :mod:`ocp.multifloat` (three terms), so the formation error is that of rounding the
    exact matrix once to double, u |M|, instead of gamma_n |W|^T |X|: this decides where
    the products cancel. The Cholesky test is as in 1.
-3. ``"mpmath-<bits>"``: the same Cholesky test in mpmath at ``bits`` of precision on the
-   multi-float matrix (dimension at most :data:`MPMATH_MAX_DIM`): for matrices whose own
-   lambda_min is below n u tr(A) in double.
+3. ``"double-double congruence"``: for a matrix whose own lambda_min is below the Cholesky
+   test's level in double (n u tr(A)), the congruence B = Z A Z^T with Z = Lambda^{-1/2} Q^T
+   from the eigendecomposition of A's rounding, formed error-free from A's multi-float
+   parts (its error bounded entrywise), then the Cholesky test of 1 on B ~ I. B > 0 proves
+   A > 0 for any Z (B > 0 makes Z nonsingular), so Z is only a preconditioner; the margin
+   in A's units is lambda_min(B) / ||Z||_2^2. Dimension at most
+   :data:`CONGRUENCE_MAX_DIM` (two products of n^3, about 30 BLAS products each).
+4. ``"mpmath-<bits>"``: the same Cholesky test in mpmath at ``bits`` of precision on the
+   multi-float matrix (dimension at most :data:`MPMATH_MAX_DIM`): for matrices whose
+   eigendecomposition in double is no preconditioner (lambda_min of the rounding <= 0).
 
 Every Cholesky test runs on D A D with D a diagonal of powers of two that brings A's
 diagonal into [1, 4): exact, and lambda_min(A) >= lambda_min(D A D) / max d_i^2, while
@@ -43,19 +50,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.multifloat import mf_matmul, two_sum
+from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
 
 from .newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict",
-           "MPMATH_MAX_DIM"]
+           "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 _U = 2.0 ** -53
 #: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
 MPMATH_MAX_DIM = 160
 MPMATH_BITS = 256
+#: largest dimension the congruence stage is tried on (two three-term products of n^3)
+CONGRUENCE_MAX_DIM = 2048
+CONGRUENCE = "double-double congruence"
 #: the stages, cheapest first
-_PRECISIONS = ("double", "double-double", f"mpmath-{MPMATH_BITS}")
+_PRECISIONS = ("double", "double-double", CONGRUENCE, f"mpmath-{MPMATH_BITS}")
 #: the three-term products' error bound, relative to n max|a_i| max|b_j| (see the module)
 _MF_REL = 2.0 ** -130
 
@@ -90,6 +100,12 @@ class Verdict:
     def as_dict(self):
         return {"holds": self.holds, "precision": self.precision, "margin": self.margin,
                 "level": self.level, "seconds": self.seconds, "detail": self.detail}
+
+
+def _higher(a, b):
+    """The higher of two stages' precisions (a verdict is as strong as its weakest proof, and
+    needed the precision of its hardest)."""
+    return max(a, b, key=_PRECISIONS.index)
 
 
 def _gamma(k, u=_U):
@@ -218,6 +234,47 @@ def _mf_product(A, B):
     return P, bound
 
 
+def _norm2_bound(Z):
+    """An upper bound on ||Z||_2: sqrt(||Z||_1 ||Z||_inf), rounded up."""
+    a = np.abs(Z)
+    return _up(np.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max())), Z.shape[0] + 8)
+
+
+def _congruence_stage(parts, E=None, e=0.0):
+    """(margin, level) of the congruence test (module, stage 3) on the symmetric matrix
+    A_true within ``E`` (entrywise, or None) plus ``e`` (2-norm) of the exact sum of the
+    float arrays ``parts``, in A's units; margin None when it does not prove A_true > 0.
+
+    A's sum is renormalised to three terms (the truncation, below 2^-130 |A| per entry,
+    is added to E), Z = Lambda^{-1/2} Q^T from the eigendecomposition of its rounding,
+    and B = Z A Z^T formed by two three-term products with their bounds carried through
+    |Z| (|Z| E |Z|^T for A's own error, ||Z||_2^2 e for the 2-norm term); B's symmetric
+    part is rounded once to double and tested by the Cholesky test of stage 1.
+    """
+    n = parts[0].shape[0]
+    A3 = multifloat(tuple(parts), 3)
+    Af = mf_to_float(A3)
+    Ab = np.abs(A3[0]) * 2.0 ** -130 + (0.0 if E is None else E)
+    lam, Q = np.linalg.eigh((Af + Af.T) / 2)
+    if not lam[0] > 0:       # the rounding is not definite: no preconditioner from it
+        return None, float("inf")
+    Z = (Q / np.sqrt(lam)).T
+    Za = np.abs(Z)
+    zn2 = _norm2_bound(Z) ** 2 * (1 + 4 * _U)
+    ZA = mf_matmul(Z, A3, 3)
+    b1 = (_MF_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
+          * 1.01 + Za @ Ab) * (1 + (n + 8) * _U)
+    B3 = mf_matmul(ZA, Z.T, 3)
+    b2 = (_MF_REL * n * np.abs(ZA[0]).max(axis=1, keepdims=True) * Za.max(axis=1)[None, :]
+          * 1.01 + b1 @ Za.T) * (1 + (n + 8) * _U)
+    Bs = mf_to_float(B3)
+    B = (Bs + Bs.T) * 0.5     # exact halving; the sum rounds once (u |B| below)
+    EB = ((b2 + b2.T) * 0.5 + 2 * _U * (np.abs(B) + np.abs(Bs))) * (1 + 8 * _U)
+    st = _scaled_stage(B, EB, zn2 * e)
+    # lambda_min(A) >= lambda_min(B) / ||Z||_2^2 (x = Z^T y: x^T A x = ... >= lam_B |y|^2)
+    return (None if st.margin is None else st.margin / zn2 * (1 - 4 * _U)), st.level / zn2
+
+
 def _mpmath_stage(parts, e, lam_hat, bits=None):
     """The Cholesky test in mpmath on the exact sum of the float arrays ``parts``.
 
@@ -300,6 +357,10 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
             return Verdict(False, "double-double", neg, st.level, time.perf_counter() - t0,
                            "a vector v with v^T A v < 0")
     level = st.level
+    if escalate and n <= CONGRUENCE_MAX_DIM and st.lam > -2 * st.level * st.dmax2:
+        m2, l2 = _congruence_stage(parts if parts is not None else [A], e=formation_error)
+        if m2 is not None:
+            return Verdict(True, CONGRUENCE, m2, l2, time.perf_counter() - t0)
     if escalate and n <= MPMATH_MAX_DIM:
         dd = np.outer(st.d, st.d)
         src = [p * dd for p in (parts if parts is not None else [A])]
@@ -335,21 +396,26 @@ def _offset_error(offset_error, shape):
     return oe, 0.0
 
 
+def _as_parts(A):
+    return tuple(np.asarray(p, dtype=float) for p in (A if isinstance(A, (tuple, list)) else (A,)))
+
+
 def _lyapunov_inputs(W, X, offset, basis):
-    """W, X as a tuple of parts (exact sum), the offset C and the basis factor S_m as float
-    arrays, checked (InputError names what is wrong)."""
-    W = np.asarray(W, dtype=float)
-    Xp = tuple(np.asarray(p, dtype=float) for p in (X if isinstance(X, (tuple, list)) else (X,)))
-    if not Xp or any(p.shape != W.shape for p in Xp) or W.ndim != 2 or W.shape[0] != W.shape[1]:
-        raise InputError(f"lyapunov_verdict needs square W and X of one size, got {W.shape} "
-                         f"and {[p.shape for p in Xp]}")
+    """W and X as tuples of parts (exact sums), the offset C and the basis factor S_m as
+    float arrays, checked (InputError names what is wrong)."""
+    Wp, Xp = _as_parts(W), _as_parts(X)
+    W = Wp[0]
+    if (not Xp or any(p.shape != W.shape for p in Xp + Wp) or W.ndim != 2
+            or W.shape[0] != W.shape[1]):
+        raise InputError(f"lyapunov_verdict needs square W and X of one size, got "
+                         f"{[p.shape for p in Wp]} and {[p.shape for p in Xp]}")
     if not all(np.array_equal(p, p.T) for p in Xp):
         raise InputError("lyapunov_verdict needs an exactly symmetric X (every part of it)")
     C = np.zeros_like(W) if offset is None else np.asarray(offset, dtype=float)
     if C.shape != W.shape or not np.array_equal(C, C.T):
         raise InputError("lyapunov_verdict needs an exactly symmetric offset of X's size")
     if basis is None:
-        return W, Xp, C, None
+        return Wp, Xp, C, None
     Sm = np.asarray(basis, dtype=float)
     m = Sm.shape[0] if Sm.ndim == 2 else 0
     if (Sm.ndim != 2 or Sm.shape != (m, m) or m == 0 or W.shape[0] % m
@@ -358,7 +424,7 @@ def _lyapunov_inputs(W, X, offset, basis):
         raise InputError(f"lyapunov_verdict needs basis as an integer, unit lower-triangular "
                          f"(m, m) array with m dividing {W.shape[0]} (so S = S_m (x) I is "
                          f"nonsingular), got shape {Sm.shape}")
-    return W, Xp, C, Sm
+    return Wp, Xp, C, Sm
 
 
 def _formed_in_double(W, X, C):
@@ -385,12 +451,17 @@ def _block_rows(X, N):
     return None if np.any(rest) else blocks
 
 
-def _mf_xw(Xp, W, N=None):
+def _mf_xw(Xp, Wp, N=None):
     """X W in multi-float (three terms per part of X) and its entrywise error bound: block
     row by block row for a part that is block diagonal with N x N blocks (m times fewer
-    operations)."""
+    operations). W's further parts (below u |W| in a normalised multi-float) are multiplied
+    in double, with gamma_n |X| |W_k| as their bound."""
+    W = Wp[0]
     comps, bound = [], 0.0
     for X in Xp:
+        for Wk in Wp[1:]:
+            comps.append(X @ Wk)
+            bound = bound + _gamma(W.shape[0]) * (np.abs(X) @ np.abs(Wk)) * (1 + 8 * _U)
         blocks = _block_rows(X, N)
         if blocks is None:
             P, b = _mf_product(X, W)
@@ -408,7 +479,7 @@ def _formed_exactly(W, Xp, C, E_C=None, basis=None):
     S = S_m (x) I the matrix C - S^T (X W + W^T X) S (C then given in that basis), as
     multi-float parts whose sum is within E_parts (entrywise) of it; M is that sum rounded
     to double, within E."""
-    n = W.shape[0]
+    n = W[0].shape[0]
     N = None if basis is None else n // basis.shape[0]
     Pm, Pb = _mf_xw(Xp, W, N)
     if basis is not None:
@@ -457,8 +528,12 @@ def _lyapunov_form(W, X, C, has_offset, v):
     """(v^T (C - W^T X - X W) v, a bound on its error) in multi-float: v^T C v - 2 z^T y with
     y = W v and z = X v; the errors of y and z, of the multi-float dot product (its own
     splitting bound on the rounded magnitudes, enlarged by u) and of v^T C v."""
-    n = W.shape[0]
-    y, yb = _mf_product(W, v[:, None])
+    n = W[0].shape[0]
+    y, yb = _mf_product(W[0], v[:, None])
+    for Wk in W[1:]:      # below u |W| each: the sum of the three-term product and W_k v
+        y2, yb2 = _mf_product(Wk, v[:, None])
+        y = multifloat(y + y2, 3)
+        yb = yb + yb2 + 2.0 ** -150 * np.abs(y[0])
     z, zb = _mf_product(X, v[:, None])
     q = mf_matmul(tuple(c.T for c in z), y, 3)
     ya, za = np.abs(_mf_sum(list(y)))[:, 0], np.abs(_mf_sum(list(z)))[:, 0]
@@ -506,7 +581,9 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
 
     Parameters
     ----------
-    W : (n, n) array
+    W : (n, n) array, or a tuple of them
+        A tuple is the exact sum of its parts, e.g. a double-double (hi, lo) formed
+        error-free from W's data; the parts after the first are multiplied in double.
     X : (n, n) array, exactly symmetric, or a tuple of them
         A tuple is the exact sum of its parts (e.g. blkdiag(T_j) + 1 1^T (x) Y, whose sum
         would round); then, as with a ``basis``, only True or None is returned.
@@ -593,21 +670,25 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
 
 
-def _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
-    """The verdict on C - (W^T X + X W) > 0, its margins combined with ``vx`` (X's own)."""
-    E_C, e_C = _offset_error(offset_error, W.shape)
-    w_term = e_C + _w_term(Xp, W_error, W.shape[0])
+def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
+    """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
+    margins combined with ``vx`` (X's own)."""
+    n = C.shape[0]
+    E_C, e_C = _offset_error(offset_error, C.shape)
+    w_term = e_C + _w_term(Xp, W_error, n)
     if Sm is None and len(Xp) == 1:
         X = Xp[0]
-        M, E = _formed_in_double(W, X, C)
-        st = _scaled_stage(M, E if E_C is None else E + E_C, w_term)
+        M, E = _formed_in_double(Wp[0], X, C)
+        # in double, W's further parts enter as a perturbation of its leading part
+        rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * _U) if len(Wp) > 1 else None
+        st = _scaled_stage(M, E if E_C is None else E + E_C, w_term + _w_term(Xp, rest, n))
         if st.margin is not None:
-            return Verdict(True, "double", min(st.margin, vx.margin), max(st.level, vx.level),
-                           time.perf_counter() - t0)
-        early = _decided_in_double(W, X, C, st, _witness_term(w_term, E_C), escalate, t0)
+            return Verdict(True, _higher("double", vx.precision), min(st.margin, vx.margin),
+                           max(st.level, vx.level), time.perf_counter() - t0)
+        early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_C), escalate, t0)
         if early is not None:
             return early
-    return _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
+    return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
 
 
 def _witness_term(w_term, E_C):
@@ -618,11 +699,11 @@ def _witness_term(w_term, E_C):
 def _decided_in_double(W, X, C, st, w_term, escalate, t0):
     """The verdict when the double stage settles it without a proof of the inequality:
     undecidable at the Cholesky's own level, or a witness that it fails; else None."""
-    n = W.shape[0]
-    if abs(st.lam) <= st.beta and not (escalate and n <= MPMATH_MAX_DIM):
+    n = C.shape[0]
+    if abs(st.lam) <= st.beta and not (escalate and n <= CONGRUENCE_MAX_DIM):
         # within the Cholesky test's own level in double: a better-formed matrix cannot
-        # prove it, the dimension is beyond the mpmath stage, and the sign of the estimate
-        # is not to be trusted for a witness either
+        # prove it, the dimension is beyond the congruence and mpmath stages (or they are
+        # not asked for), and the sign of the estimate is not to be trusted for a witness
         return Verdict(None, "double", st.in_A(st.lam), st.level, time.perf_counter() - t0,
                        f"lambda_min estimate {st.in_A(st.lam):.3e} within the Cholesky test's "
                        f"own rounding level {st.in_A(st.beta):.3e} in double")
@@ -643,13 +724,13 @@ def _witness_verdict(W, X, C, st, w_term, t0):
 
 
 def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
-    """The multi-float formation's stage and, for small n, the mpmath stage."""
-    n = W.shape[0]
+    """The multi-float formation's stage, then the congruence and (small n) mpmath stages."""
+    n = C.shape[0]
     parts, M2, E_mf, E2 = _formed_exactly(W, Xp, C, E_C, Sm)
     st = _scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
     if st.margin is not None:
-        return Verdict(True, "double-double", min(st.margin, vx.margin), max(st.level, vx.level),
-                       time.perf_counter() - t0)
+        return Verdict(True, _higher("double-double", vx.precision), min(st.margin, vx.margin),
+                       max(st.level, vx.level), time.perf_counter() - t0)
     if Sm is None and len(Xp) == 1 and st.lam < 0:
         failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_C), t0)
         if failed is not None:
@@ -658,13 +739,19 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     # a lambda_min estimate below minus twice the level fails by more than every rounding
     # the level bounds: a higher precision cannot make the inequality hold
     hopeless = st.lam < -2 * st.level * st.dmax2
+    if escalate and n <= CONGRUENCE_MAX_DIM and not hopeless:
+        m2, l2 = _congruence_stage(parts, E_mf, w_term)
+        if m2 is not None:
+            return Verdict(True, _higher(CONGRUENCE, vx.precision), min(m2, vx.margin),
+                           max(l2, vx.level), time.perf_counter() - t0)
     mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
     if mpmath_ok:
         dd = np.outer(st.d, st.d)
         e = st.dmax2 * w_term + _up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
         m3, l3 = _mpmath_stage([p * dd for p in parts], e, st.lam)
         if m3 is not None:
-            return Verdict(True, f"mpmath-{MPMATH_BITS}", min(st.in_A(m3), vx.margin),
+            return Verdict(True, _higher(f"mpmath-{MPMATH_BITS}", vx.precision),
+                           min(st.in_A(m3), vx.margin),
                            max(st.in_A(l3), vx.level), time.perf_counter() - t0)
         level = st.in_A(l3)
     where = ("below minus twice the rounding level" if hopeless else

@@ -151,3 +151,30 @@ def test_primal_dual_and_barrier_agree_on_random_graphs(pr):
         assert chi_b <= chi_pd * (1 + 1e-4) + 1e-6 * scale
     r = codesign(pr, d, per_leader=True)
     assert r.certified, r.reason
+
+
+def test_auto_keeps_the_primal_dual_point_when_the_barrier_after_it_is_worse(monkeypatch):
+    """The barrier runs after a primal-dual method that did not converge; its point is
+    returned only when it is certified and lower (stand-in results, the rule alone)."""
+    import lmi.codesign as cd
+    from lmi.certificate import ChiResult
+
+    def fake(chis):
+        def run(problem, design, per_leader, use_y, max_seconds, method):
+            chi, certified = chis[method]
+            r = ChiResult("codesign_per_leader", chi, [], chi, certified, f"{method} ran",
+                          f"{method} stalled" if method == "primal_dual" else f"{method} converged",
+                          1.0)
+            r.solver = method
+            return r
+        return run
+
+    for chis, winner in ((({"primal_dual": (10.0, True), "barrier": (12.0, True)}), "primal_dual"),
+                         (({"primal_dual": (10.0, True), "barrier": (9.0, True)}), "barrier"),
+                         (({"primal_dual": (10.0, True), "barrier": (9.0, False)}), "primal_dual"),
+                         (({"primal_dual": (10.0, False), "barrier": (12.0, True)}), "barrier")):
+        monkeypatch.setattr(cd, "_codesign_by_interior_point", fake(chis))
+        r = cd._codesign(None, None, True, "auto", False)
+        assert r.solver == winner and r.seconds == 2.0
+        other = "barrier" if winner == "primal_dual" else "primal-dual"
+        assert f"the {other} method" in r.reason

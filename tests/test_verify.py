@@ -30,10 +30,10 @@ def test_verdicts_agree_with_exact_arithmetic_where_a_double_test_is_fooled():
     assert decided >= 190
 
 
-def test_definite_verdict_escalates_to_mpmath_for_an_ill_conditioned_matrix():
+def test_definite_verdict_escalates_beyond_double_for_an_ill_conditioned_matrix():
     u = 2.0 ** -52
     pd = definite_verdict(np.array([[1.0, 1.0], [1.0, 1.0 + u]]))      # det = u > 0
-    assert pd.holds is True and pd.precision.startswith("mpmath")
+    assert pd.holds is True and pd.precision in ("double-double congruence", "mpmath-256")
     assert 0 < pd.margin < u
     indefinite = definite_verdict(np.array([[1.0, 1.0], [1.0, 1.0 - u]]))   # det = -u
     assert indefinite.holds is False and indefinite.margin < 0
@@ -161,3 +161,56 @@ def test_a_clearly_failing_inequality_is_not_escalated():
                          basis=Sm)
     assert v.holds is not True
     assert v.precision == "double-double" and "below minus twice" in v.detail
+
+
+def _exact_definite(A):
+    """A > 0 for the float array A, by Gaussian elimination on Fractions."""
+    from fractions import Fraction
+    n = A.shape[0]
+    M = [[Fraction(float(v)) for v in row] for row in A]
+    for k in range(n):
+        if M[k][k] <= 0:
+            return False
+        for i in range(k + 1, n):
+            f = M[i][k] / M[k][k]
+            for j in range(k + 1, n):
+                M[i][j] -= f * M[k][j]
+    return True
+
+
+def test_the_congruence_stage_decides_matrices_below_the_double_level_and_is_never_wrong():
+    """lambda_min far below n u ||A||, either sign, against exact rational elimination: the
+    verdict never contradicts it, and where it proves A > 0 it is by the congruence."""
+    rng = np.random.default_rng(20261215)
+    decided = congruence = 0
+    for _ in range(24):
+        n = int(rng.integers(8, 24))
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        lam = np.geomspace(1.0, 10.0 ** -rng.uniform(15, 17), n)
+        lam[-1] *= rng.choice([-1.0, 1.0])
+        A = (Q * lam) @ Q.T
+        A = (A + A.T) / 2
+        truth = _exact_definite(A)
+        v = definite_verdict(A)
+        assert v.holds is None or v.holds == truth
+        decided += v.holds is not None
+        congruence += v.precision == "double-double congruence" and v.holds is True
+    assert decided >= 20 and congruence >= 8
+
+
+def test_a_double_double_w_is_proven_where_its_rounding_to_double_is_not():
+    """W = W_hi + W_lo exactly, with a skew part so large that the rounding of W to double
+    (W_lo dropped) moves X W + W^T X by more than its margin: given as parts, the exact W is
+    proven Hurwitz by X; the leading part alone is not proven with W_lo as its error."""
+    rng = np.random.default_rng(7)
+    n = 5
+    K = rng.normal(size=(n, n))
+    K = (K - K.T) * 2.0 ** 60
+    W_hi = K - np.eye(n)
+    W_lo = np.triu(rng.uniform(-1, 1, (n, n)) * 2.0 ** -53 * np.abs(W_hi), 1)
+    W_lo = W_lo - W_lo.T          # skew: X W + W^T X = -2 I exactly for X = I
+    X = np.eye(n)
+    v = lyapunov_verdict((W_hi, W_lo), X)
+    assert v.holds is True and v.margin > 0.5
+    assert v.margin <= 2.0
+    assert lyapunov_verdict(W_hi, X, W_error=np.abs(W_lo) * 1.01).holds is not True
