@@ -349,13 +349,17 @@ def proofs(_arg=None):
 
 def verification(_arg=None):
     doc = bench("verification")
-    rows = [(f"1e{r['skew_decades'][0]}–1e{r['skew_decades'][1]}", r["cases"],
+    def family(r):
+        d = r["decades"]
+        return (f"skew part 1e{d[0]}–1e{d[1]}" if r["family"] == "skew" else
+                f"λ_min ±1e-{d[0]}–1e-{d[1]}")
+    rows = [(family(r), r["cases"],
              r["truth_definite"], r["plain_wrong"], r["verdict_wrong"], r["undecided"],
              ", ".join(f"{k} {v}" for k, v in sorted(r["precision"].items())),
              fmt(r["verdict_seconds"] * 1e3, ".3g"), fmt(r["ratio"], ".3g"))
             for r in doc["rows"]]
     return _stamp(doc["meta"]) + "\n\n" + _table(
-        ("skew size", "cases", "definite (exact)", "plain double test wrong", "verdict wrong",
+        ("family", "cases", "definite (exact)", "plain double test wrong", "verdict wrong",
          "undecided", "decided at", "verdict ms (median)", "verdict / plain test"), rows)
 
 

@@ -1,10 +1,12 @@
 """Benchmark: lmi.verify's verdicts against exact rational arithmetic and a plain double test.
 
-Adversarial Lyapunov inequalities whose products cancel (:func:`skew_cancelling`): for each
-family of skew sizes, how often the plain test in double (extreme eigenvalue against
-50 n eps ||M||, :func:`lmi.certificate.direct_definiteness`) is wrong, how often the verdict
-decides and at which precision, and their median seconds. A verdict that is wrong would be
-a bug; the count is reported, never tuned. BLAS on one thread.
+Adversarial Lyapunov inequalities whose products cancel (:func:`skew_cancelling`), by the
+size of the skew part, and symmetric matrices whose least eigenvalue lies below the Cholesky
+test's level in double (:func:`ill_conditioned`): for each family, how often the plain test
+in double (extreme eigenvalue against 50 n eps ||M||,
+:func:`lmi.certificate.direct_definiteness`) is wrong, how often the verdict decides and at
+which precision, and their median seconds. A verdict that is wrong would be a bug; the count
+is reported, never tuned. BLAS on one thread.
 
     python -m benchmarks.verification [--cases 200] [--seed 20261215] [--json F]
 """
@@ -18,11 +20,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from lmi.certificate import direct_definiteness
-from lmi.verify import lyapunov_verdict
+from lmi.verify import definite_verdict, lyapunov_verdict
 
 from .common import write_rows
 
-__all__ = ["skew_cancelling", "exact_lyapunov"]
+__all__ = ["skew_cancelling", "exact_lyapunov", "ill_conditioned", "exact_definite", "FAMILIES"]
 
 
 def skew_cancelling(rng, big_decades=(4, 10)):
@@ -58,20 +60,55 @@ def exact_lyapunov(W, X, offset=None):
     return True
 
 
-def _family(rng, decades, cases):
-    row = {"skew_decades": list(decades), "cases": cases, "truth_definite": 0,
+def exact_definite(A):
+    """A > 0 for the float array A, by exact Gaussian elimination on Fractions."""
+    n = A.shape[0]
+    M = [[Fraction(float(v)) for v in row] for row in A]
+    for k in range(n):
+        if M[k][k] <= 0:
+            return False
+        for i in range(k + 1, n):
+            f = M[i][k] / M[k][k]
+            for j in range(k + 1, n):
+                M[i][j] -= f * M[k][j]
+    return True
+
+
+def ill_conditioned(rng, decades=(15, 17)):
+    """A = Q diag(lambda) Q^T, ||A|| ~ 1, with its least eigenvalue +-10^-d, d in ``decades``:
+    below the Cholesky test's level in double (n u tr A), either sign."""
+    n = int(rng.integers(8, 24))
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    lam = np.geomspace(1.0, 10.0 ** -rng.uniform(*decades), n)
+    lam[-1] *= rng.choice([-1.0, 1.0])
+    A = (Q * lam) @ Q.T
+    return (A + A.T) / 2
+
+
+def _skew_case(rng, decades):
+    W, X = skew_cancelling(rng, decades)
+    return (exact_lyapunov(W, X), lambda: direct_definiteness(X @ W + (X @ W).T, -1),
+            lambda: lyapunov_verdict(W, X))
+
+
+def _ill_case(rng, decades):
+    A = ill_conditioned(rng, decades)
+    return exact_definite(A), lambda: direct_definiteness(A, 1), lambda: definite_verdict(A)
+
+
+def _family(rng, name, case, decades, cases):
+    """One row: ``cases`` draws of ``case(rng, decades) -> (truth, plain, verdict)``."""
+    row = {"family": name, "decades": list(decades), "cases": cases, "truth_definite": 0,
            "plain_wrong": 0, "verdict_wrong": 0, "verdict_true": 0, "verdict_false": 0,
            "undecided": 0, "precision": {}}
     t_plain, t_verdict = [], []
     for _ in range(cases):
-        W, X = skew_cancelling(rng, decades)
-        truth = exact_lyapunov(W, X)
+        truth, plain_test, verdict = case(rng, decades)
         t0 = time.perf_counter()
-        P = X @ W
-        plain = direct_definiteness(P + P.T, -1)
+        plain = plain_test()
         t_plain.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        v = lyapunov_verdict(W, X)
+        v = verdict()
         t_verdict.append(time.perf_counter() - t0)
         row["truth_definite"] += int(truth)
         says = bool(plain.margin > plain.level)
@@ -88,6 +125,12 @@ def _family(rng, decades, cases):
     return row
 
 
+#: (family, case, decades): the Lyapunov inequalities whose products cancel, by the size of
+#: the skew part, then symmetric matrices whose least eigenvalue is below double's level.
+FAMILIES = tuple(("skew", _skew_case, d) for d in ((2, 4), (4, 7), (7, 10), (10, 13))) + (
+    ("ill-conditioned", _ill_case, (15, 17)),)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=200)
@@ -97,10 +140,11 @@ def main():
     rng = np.random.default_rng(args.seed)
     rows = []
     with threadpool_limits(limits=1):
-        for decades in ((2, 4), (4, 7), (7, 10), (10, 13)):
-            r = _family(rng, decades, args.cases)
+        for name, case, decades in FAMILIES:
+            cases = args.cases if name == "skew" else max(args.cases // 4, 1)
+            r = _family(rng, name, case, decades, cases)
             rows.append(r)
-            print(f"skew 1e{decades[0]}..1e{decades[1]}: {r['cases']} cases, "
+            print(f"{name} 1e{decades[0]}..1e{decades[1]}: {r['cases']} cases, "
                   f"{r['truth_definite']} definite; plain double wrong {r['plain_wrong']}, "
                   f"verdict wrong {r['verdict_wrong']}, undecided {r['undecided']}, "
                   f"precisions {r['precision']}; verdict {r['verdict_seconds'] * 1e3:.2f} ms "

@@ -4,7 +4,8 @@ where a plain double test is fooled."""
 import numpy as np
 import pytest
 
-from benchmarks.verification import exact_lyapunov, skew_cancelling
+from benchmarks.verification import (exact_definite, exact_lyapunov, ill_conditioned,
+                                     skew_cancelling)
 from lmi.certificate import consensus_basis_factor, direct_definiteness
 from lmi.verify import definite_verdict, lyapunov_verdict
 from ocp.errors import InputError
@@ -163,34 +164,14 @@ def test_a_clearly_failing_inequality_is_not_escalated():
     assert v.precision == "double-double" and "below minus twice" in v.detail
 
 
-def _exact_definite(A):
-    """A > 0 for the float array A, by Gaussian elimination on Fractions."""
-    from fractions import Fraction
-    n = A.shape[0]
-    M = [[Fraction(float(v)) for v in row] for row in A]
-    for k in range(n):
-        if M[k][k] <= 0:
-            return False
-        for i in range(k + 1, n):
-            f = M[i][k] / M[k][k]
-            for j in range(k + 1, n):
-                M[i][j] -= f * M[k][j]
-    return True
-
-
 def test_the_congruence_stage_decides_matrices_below_the_double_level_and_is_never_wrong():
     """lambda_min far below n u ||A||, either sign, against exact rational elimination: the
     verdict never contradicts it, and where it proves A > 0 it is by the congruence."""
     rng = np.random.default_rng(20261215)
     decided = congruence = 0
     for _ in range(24):
-        n = int(rng.integers(8, 24))
-        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
-        lam = np.geomspace(1.0, 10.0 ** -rng.uniform(15, 17), n)
-        lam[-1] *= rng.choice([-1.0, 1.0])
-        A = (Q * lam) @ Q.T
-        A = (A + A.T) / 2
-        truth = _exact_definite(A)
+        A = ill_conditioned(rng)
+        truth = exact_definite(A)
         v = definite_verdict(A)
         assert v.holds is None or v.holds == truth
         decided += v.holds is not None
