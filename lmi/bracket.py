@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from ocp.linalg import norm_2
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
+from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
 from ocp.observer import error_matrix
 
 from .certificate import unit_lyapunov_solution
@@ -83,14 +83,13 @@ def w_parts(data, chi):
     """(W, E): W^(chi) of the exact data as a three-term multi-float W and an entrywise bound
     E on its distance to the exact W^(chi) (inverses, products and renormalisation).
 
-    chi L_1 is formed exactly as a double-double (outer product of two floats); block row j
+    chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`); block row j
     of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
     """
     W0, inv, L1 = data
     m = L1.shape[0]
     N = W0.shape[0] // m
-    cl = mf_matmul(np.array([[float(chi)]]), L1.reshape(1, -1), 2)   # exact: 2 x 53 bits
-    cl = tuple(c.reshape(m, m) for c in cl)
+    cl = two_prod(float(chi), L1)
     rows, bound = [], np.zeros_like(W0)
     eye = np.eye(N)
     for j, (R, r) in enumerate(inv):
@@ -136,7 +135,7 @@ def _proof(data, chi, stable):
     if not lam > 0:     # the residual in double already fails: the proof could not hold
         return None, (f"not proven at chi = {chi:.8g}: -(W^T X + X W) in double has "
                       f"lambda_min {lam:.2e} (the Schur solve's residual)")
-    Wp = tuple(c for c in W if np.any(c))
+    Wp = (W[0],) + tuple(c for c in W[1:] if np.any(c))
     v = (lyapunov_verdict(Wp, X, W_error=err) if stable
          else inertia_verdict(Wp, X, W_error=err))
     return v, None

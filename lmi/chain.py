@@ -32,10 +32,11 @@ import scipy.linalg as sla
 
 from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
+from ocp.multifloat import mf_sub_scaled
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
 
-from .verify import MPMATH_MAX_DIM, lyapunov_verdict
+from .verify import lyapunov_verdict
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "lyapunov_candidates"]
 
@@ -43,10 +44,11 @@ __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "lyapunov_candidates"
 #: before its two ends are verified, so they are not on the boundary.
 SHRINK = DEFAULTS.chain_shrink
 #: Largest m(n+m) at which a link's ends escalate beyond double-double (lmi.verify's
-#: congruence and mpmath stages). Above it each end's congruence costs two n^3 three-term
-#: products (seconds at m(n+m) ~ 1300), and a chain across the decades between the 7 x 7
-#: grids' thresholds and their LMI tails needs tens of links: it could not finish in a run.
-CHAIN_ESCALATE_MAX_DIM = MPMATH_MAX_DIM
+#: congruence and mpmath stages). Each end's congruence costs two n^3 three-term products:
+#: a fraction of a second below this size, seconds at m(n+m) ~ 1300, where a chain across
+#: the decades between the 7 x 7 grids' thresholds and their LMI tails, tens of links,
+#: could not finish in a run.
+CHAIN_ESCALATE_MAX_DIM = 640
 
 
 @dataclass
@@ -84,16 +86,15 @@ def verify_link(P, W0, M, a, b):
 
     D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
     W0 - chi M Hurwitz for every chi in [a, b]: the proof is about W0 - chi M with W0 and M
-    as formed, the rounding of chi M and of the difference included (``W_error``).
+    as formed, passed to the verdict exactly, as a multi-float (no rounding of chi M or of
+    the difference).
     """
     P = _sym(P)
     escalate = P.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     for chi in (a, b):
-        cm = chi * M
-        W = W0 - cm
-        # |fl(W0 - fl(chi M)) - (W0 - chi M)| <= u |chi M| + u |W| (each rounding once)
-        err = (np.abs(cm) + np.abs(W)) * (2.0 ** -53 * 1.01)
-        if lyapunov_verdict(W, P, W_error=err, escalate=escalate).holds is not True:
+        W = mf_sub_scaled(W0, chi, M)
+        W = (W[0],) + tuple(c for c in W[1:] if np.any(c))
+        if lyapunov_verdict(W, P, escalate=escalate).holds is not True:
             return False
     return True
 
@@ -188,7 +189,10 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         covered = b
         if covered >= tail:
             break
-        reason = _too_slow(before, covered, tail, max_links - len(links))
+        spent = time.perf_counter() - t0
+        reason = _too_slow(before, covered, tail, max_links - len(links), spent / len(links),
+                           None if time_budget is None else time_budget - spent,
+                           (covered / float(start)) ** (1.0 / len(links)) if start > 0 else None)
         if reason:
             break
         c = b + SHRINK * (c - a)   # next centre: its down-reach (~ this one's) should cover b
@@ -205,22 +209,37 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
 #: than this many times the links left away: links reach farther as chi moves away from the
 #: threshold, so the count is an overestimate, but not by orders of magnitude.
 CREEP_FACTOR = 10.0
+#: The same for the time budget: the first links, nearest the threshold, are the narrowest,
+#: so the projection from them overestimates several times.
+TIME_CREEP_FACTOR = 3.0
 
 
-def _too_slow(before, covered, tail, links_left):
+def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left=None,
+              mean_growth=None):
     """Why the chain stops early, or None: at the factor by which its last link advanced the
     covered end, reaching the tail would take :data:`CREEP_FACTOR` times more links than are
-    left."""
+    left, or (with a time budget) more than :data:`TIME_CREEP_FACTOR` times the time left at
+    the links' mean advance (``mean_growth``) and mean cost so far."""
     growth = covered / before if before > 0 else np.inf
     if growth <= 1.0:
         needed = np.inf
     else:
         needed = np.log(tail / covered) / np.log(growth)
-    if needed <= CREEP_FACTOR * links_left:
+    away = (f"stopped after its link to {covered:.6g}: it advanced the covered end by a "
+            f"relative {growth - 1:.2e}, at which the tail {tail:.6g} is {needed:.3g} links away")
+    if needed > CREEP_FACTOR * links_left:
+        return f"{away}, more than {CREEP_FACTOR:g} x the {links_left} left"
+    if time_left is None:
         return None
-    return (f"stopped after its link to {covered:.6g}: it advanced the covered end by a "
-            f"relative {growth - 1:.2e}, at which the tail {tail:.6g} is {needed:.3g} links "
-            f"away, more than {CREEP_FACTOR:g} x the {links_left} left")
+    # the time projection at the links' mean advance: one narrow link is no trend
+    mean = mean_growth if mean_growth is not None else growth
+    ahead = np.log(tail / covered) / np.log(mean) if mean > 1.0 else np.inf
+    if ahead * seconds_per_link > TIME_CREEP_FACTOR * time_left:
+        return (f"stopped after its link to {covered:.6g}: at the links' mean relative advance "
+                f"{mean - 1:.2e} the tail {tail:.6g} is {ahead:.3g} links away, at "
+                f"{seconds_per_link:.2g} s per link more than {TIME_CREEP_FACTOR:g} x the "
+                f"{max(time_left, 0.0):.0f} s left of its time budget")
+    return None
 
 
 def _link(W0, M, c, must_cover):

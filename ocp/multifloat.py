@@ -25,8 +25,8 @@ import numpy as np
 
 from .settings import DEFAULTS
 
-__all__ = ["two_sum", "multifloat", "mf_add", "mf_neg", "mf_transpose", "mf_matmul",
-           "mf_to_float", "mf_solve_refined", "unit_roundoff"]
+__all__ = ["two_sum", "two_prod", "mf_sub_scaled", "multifloat", "mf_add", "mf_neg",
+           "mf_transpose", "mf_matmul", "mf_to_float", "mf_solve_refined", "unit_roundoff"]
 
 _BITS = 53   # significand bits of float64
 #: most passes of Rump's preconditioner in :func:`mf_solve_refined` (each gains ~1/eps
@@ -50,6 +50,31 @@ def two_sum(a, b):
     np.subtract(b, bb, out=bb)
     np.add(t, bb, out=t)
     return s, t
+
+
+def _split(a):
+    """Veltkamp's split: ``a == hi + lo`` exactly, each with at most 26 significant bits."""
+    c = 134217729.0 * a          # 2^27 + 1
+    hi = c - (c - a)
+    return hi, a - hi
+
+
+def two_prod(a, b):
+    """Error-free product: ``p + e == a * b`` exactly with ``p = fl(a * b)`` (Dekker), for
+    scalars or arrays (broadcast); no overflow or underflow in the products assumed."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    p = a * b
+    ah, al = _split(a)
+    bh, bl = _split(b)
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return p, e
+
+
+def mf_sub_scaled(A, c, B, terms=3):
+    """``A - c B`` exactly (floats A, B and a float scalar c) as a ``terms``-term multi-float:
+    c B by :func:`two_prod`, the difference by error-free renormalisation."""
+    p, e = two_prod(c, B)
+    return _renormalise([np.asarray(A, dtype=float), -p, -e], terms)
 
 
 def multifloat(x, terms=2):

@@ -96,3 +96,17 @@ def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
     assert "links away" in _too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
     # the paper chain's first link (about 2 %) is within the factor: links reach farther later
     assert _too_slow(59.5, 60.8, 5.35e5, 399) is None
+
+
+def test_a_chain_projected_past_its_time_budget_stops_and_one_within_it_does_not():
+    from lmi.chain import _too_slow
+    # 1 % per link and 2 s per link: five decades are ~1160 links, ~2300 s, against 300 s
+    why = _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
+                    mean_growth=1.01)
+    assert why is not None and "time budget" in why
+    # the same pace to a tail 2.6 x up: ~96 links, ~190 s, within 3 x the time left
+    assert _too_slow(8.0e6, 8.08e6, 2.1e7, 399, seconds_per_link=2.0, time_left=300.0,
+                     mean_growth=1.01) is None
+    # one narrow last link is no trend: the time rule reads the mean advance
+    assert _too_slow(1.2e7, 1.2e7 * (1 + 5e-4), 2.1e7, 300, seconds_per_link=0.8,
+                     time_left=240.0, mean_growth=1.006) is None

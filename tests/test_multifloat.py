@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ocp.multifloat import mf_add, mf_matmul, mf_solve_refined, mf_to_float, two_sum, unit_roundoff
+from ocp.multifloat import (mf_add, mf_matmul, mf_solve_refined, mf_sub_scaled, mf_to_float,
+                            two_prod, two_sum, unit_roundoff)
 
 finite = st.floats(min_value=-1e200, max_value=1e200, allow_nan=False, allow_infinity=False)
 
@@ -17,6 +18,26 @@ finite = st.floats(min_value=-1e200, max_value=1e200, allow_nan=False, allow_inf
 def test_two_sum_is_error_free(a, b):
     s, e = two_sum(np.float64(a), np.float64(b))
     assert Fraction(float(s)) + Fraction(float(e)) == Fraction(a) + Fraction(b)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(min_value=-1e150, max_value=1e150, allow_nan=False, allow_infinity=False),
+       st.floats(min_value=-1e150, max_value=1e150, allow_nan=False, allow_infinity=False))
+def test_two_prod_is_error_free(a, b):
+    p, e = two_prod(np.float64(a), np.float64(b))
+    if a == 0 or b == 0 or abs(a * b) > 1e-250:     # the error term underflows below that
+        assert Fraction(float(p)) + Fraction(float(e)) == Fraction(a) * Fraction(b)
+
+
+def test_mf_sub_scaled_is_exact():
+    rng = np.random.default_rng(20261215)
+    A, B = rng.normal(size=(4, 5)) * 1e9, rng.normal(size=(4, 5))
+    c = float(rng.uniform(1e5, 1e6))
+    W = mf_sub_scaled(A, c, B)
+    for i in range(4):
+        for j in range(5):
+            assert sum(Fraction(float(w[i, j])) for w in W) == \
+                Fraction(A[i, j]) - Fraction(c) * Fraction(B[i, j])
 
 
 def _exact(M):
