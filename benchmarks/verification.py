@@ -50,20 +50,18 @@ def exact_lyapunov(W, X, offset=None):
     C = np.zeros((n, n)) if offset is None else offset
     XW = [[sum(Xf[i][k] * Wf[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
     A = [[Fraction(float(C[i, j])) - (XW[i][j] + XW[j][i]) for j in range(n)] for i in range(n)]
-    for k in range(n):
-        if A[k][k] <= 0:
-            return False
-        for i in range(k + 1, n):
-            f = A[i][k] / A[k][k]
-            for j in range(k + 1, n):
-                A[i][j] -= f * A[k][j]
-    return True
+    return _eliminates_positive(A)
 
 
 def exact_definite(A):
     """A > 0 for the float array A, by exact Gaussian elimination on Fractions."""
-    n = A.shape[0]
-    M = [[Fraction(float(v)) for v in row] for row in A]
+    return _eliminates_positive([[Fraction(float(v)) for v in row] for row in A])
+
+
+def _eliminates_positive(M):
+    """Whether Gaussian elimination of the symmetric Fraction matrix M (a list of rows,
+    overwritten) meets only positive pivots, i.e. M > 0."""
+    n = len(M)
     for k in range(n):
         if M[k][k] <= 0:
             return False
