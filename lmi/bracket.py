@@ -119,10 +119,10 @@ def _predicted_residual(W):
     return 2.0 ** -52 * norm_2(W) * norm_2(Xe), float(w.real.max())
 
 
-def _proof(data, chi, stable):
+def _proof(data, chi, stable, formed=None):
     """(verdict, why) that W^(chi) is stable (``stable``) or unstable there; verdict None
-    with the reason where no proof was tried."""
-    W, err = w_parts(data, chi)
+    with the reason where no proof was tried. ``formed``: :func:`w_parts` at chi, if at hand."""
+    W, err = formed or w_parts(data, chi)
     Wf = W[0]
     try:
         X = unit_lyapunov_solution(Wf)
@@ -135,55 +135,56 @@ def _proof(data, chi, stable):
     if not lam > 0:     # the residual in double already fails: the proof could not hold
         return None, (f"not proven at chi = {chi:.8g}: -(W^T X + X W) in double has "
                       f"lambda_min {lam:.2e} (the Schur solve's residual)")
-    Wp = (W[0],) + tuple(c for c in W[1:] if np.any(c))
-    v = (lyapunov_verdict(Wp, X, W_error=err) if stable
-         else inertia_verdict(Wp, X, W_error=err))
+    v = (lyapunov_verdict(W, X, W_error=err) if stable
+         else inertia_verdict(W, X, W_error=err))
     return v, None
 
 
 def _first_offset(data, thr, sign):
-    """(index into OFFSETS of the nearest offset worth a try, or None, why). The residual is
-    predicted at the farthest offset first: hopeless there, it is hopeless nearer the
-    crossing too (the abscissa shrinks, ||X|| grows); else from the nearest offset outward,
-    the first prediction that passes."""
+    """(index into OFFSETS of the nearest offset worth a try, or None; why; its
+    :func:`w_parts`). The residual is predicted at the farthest offset first: hopeless there,
+    it is hopeless nearer the crossing too (the abscissa shrinks, ||X|| grows); else from the
+    nearest offset outward, the first prediction that passes."""
     def hopeless(i):
         chi = thr * (1 + sign * OFFSETS[i])
         if chi <= 0:
-            return f"chi = {chi:.8g} is not positive"
-        rho, absc = _predicted_residual(w_parts(data, chi)[0][0])
+            return f"chi = {chi:.8g} is not positive", None
+        formed = w_parts(data, chi)
+        rho, absc = _predicted_residual(formed[0][0])
         if rho < MAX_PREDICTED_RESIDUAL:
-            return None
+            return None, formed
         return (f"not tried at chi = {chi:.8g}: the Lyapunov solution in double would have "
-                f"a relative residual of order {rho:.1e} (abscissa {absc:.2e})")
+                f"a relative residual of order {rho:.1e} (abscissa {absc:.2e})"), None
 
     far = len(OFFSETS) - 1
-    why = hopeless(far)
+    why, far_formed = hopeless(far)
     if why is not None:
-        return None, why + ", and nearer the crossing more"
+        return None, why + ", and nearer the crossing more", None
     for i in range(far):
-        why_i = hopeless(i)
+        why_i, formed = hopeless(i)
         if why_i is None:
-            return i, why
+            return i, why, formed
         why = why_i
-    return far, why
+    return far, why, far_formed
 
 
 def _end(data, thr, sign, deadline):
     """The nearest proven end on one side (sign +1: stable above, -1: unstable below):
     (chi, verdict, tried) or (None, last verdict or reason, tried). Offsets nearer than
     :func:`_first_offset` are not tried."""
-    first, last = _first_offset(data, thr, sign)
+    first, last, formed = _first_offset(data, thr, sign)
     tried = []
     if first is None:
         return None, last or "no positive chi to try", tried
-    for d in OFFSETS[first:]:
-        chi = thr * (1 + sign * d)
+    last = last or "not tried"
+    for i in range(first, len(OFFSETS)):
+        chi = thr * (1 + sign * OFFSETS[i])
         if chi <= 0:
             break
         if time.perf_counter() > deadline:
             last += f"; stopped at the bracket's time budget of {BRACKET_SECONDS:g} s"
             break
-        v, why = _proof(data, chi, sign > 0)
+        v, why = _proof(data, chi, sign > 0, formed if i == first else None)
         tried.append(float(chi))
         if v is not None and v.holds is True:
             return float(chi), v, tried

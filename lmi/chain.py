@@ -92,9 +92,7 @@ def verify_link(P, W0, M, a, b):
     P = _sym(P)
     escalate = P.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     for chi in (a, b):
-        W = mf_sub_scaled(W0, chi, M)
-        W = (W[0],) + tuple(c for c in W[1:] if np.any(c))
-        if lyapunov_verdict(W, P, escalate=escalate).holds is not True:
+        if lyapunov_verdict(mf_sub_scaled(W0, chi, M), P, escalate=escalate).holds is not True:
             return False
     return True
 

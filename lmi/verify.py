@@ -405,6 +405,8 @@ def _lyapunov_inputs(W, X, offset, basis):
     float arrays, checked (InputError names what is wrong)."""
     Wp, Xp = _as_parts(W), _as_parts(X)
     W = Wp[0]
+    # W's further parts that are zero (a multi-float short of its terms) cost products only
+    Wp = (W,) + tuple(p for p in Wp[1:] if np.any(p))
     if (not Xp or any(p.shape != W.shape for p in Xp + Wp) or W.ndim != 2
             or W.shape[0] != W.shape[1]):
         raise InputError(f"lyapunov_verdict needs square W and X of one size, got "
