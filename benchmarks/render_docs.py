@@ -25,6 +25,8 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+from lmi.ladder import RUNG_KEYS
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data"
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -173,11 +175,10 @@ def ladder(name):
     own.update({k: v["threshold"] for k, v in chi["codesign_thresholds"].items()})
     thr = chi["exact_threshold"]
     rows = []
-    for k in ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
-              "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
-              "chain_codesign_per_leader"):
+    fixed_T = ("lmi_schur", "lmi_fixed_T", "consensus_lyapunov_fixed_T", "chain_fixed_T")
+    for k in [k for k in RUNG_KEYS if k in chi["certified"]]:
         cert = chi["certified"][k]
-        own_thr = own.get(k, thr if k in ("lmi_schur", "lmi_fixed_T", "chain_fixed_T") else None)
+        own_thr = own.get(k, thr if k in fixed_T else None)
         rows.append((k, fmt(chi[k], ".6g"), fmt(chi["effective_gain"][k], ".4g"),
                      "closed form" if cert is None else fmt(cert), chi["solver"][k] or "–",
                      fmt(chi["seconds"][k], ".3g"),

@@ -33,7 +33,7 @@ from .certificate import unit_lyapunov_solution
 from .chain import lyapunov_candidates
 from .verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "coupling_parts", "w_parts", "OFFSETS",
+__all__ = ["proven_threshold_bracket", "coupling_parts", "w_parts", "inverse_dd", "OFFSETS",
            "BRACKET_MAX_DIM", "BRACKET_SECONDS"]
 
 #: Relative distances from the bisected threshold at which each end is tried, nearest first.
@@ -50,7 +50,7 @@ MAX_PREDICTED_RESIDUAL = 1.0
 _U = 2.0 ** -53
 
 
-def _inverse_dd(T):
+def inverse_dd(T):
     """(R, r): T^{-1} as a double-double R (fl(T^{-1}) and one Newton step, R + E R with
     E = I - fl(T^{-1}) T formed error-free) and a bound r >= ||T^{-1} - R||_2: with
     E_2 = I - R T formed error-free, T^{-1} - R = E_2 T^{-1}, so
@@ -73,10 +73,10 @@ def _inverse_dd(T):
 def coupling_parts(problem, design, T_list=None):
     """(W_0, [(R_j, r_j)], L_1): the data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I)
     with each T_j^{-1} as a double-double R_j within r_j (2-norm) of the exact inverse of the
-    float T_j (:func:`_inverse_dd`)."""
+    float T_j (:func:`inverse_dd`)."""
     m = problem.m
     Ts = [design.T] * m if T_list is None else list(T_list)
-    return error_matrix(problem, design, 0.0, T_list), [_inverse_dd(T) for T in Ts], design.L1
+    return error_matrix(problem, design, 0.0, T_list), [inverse_dd(T) for T in Ts], design.L1
 
 
 def w_parts(data, chi):

@@ -25,6 +25,9 @@ from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import codesign
 from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
+from .consensus_lyapunov import KEY as CONSENSUS_KEY
+from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
+from .consensus_lyapunov import RESTRICTION, consensus_lyapunov
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
@@ -33,9 +36,9 @@ __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", 
 
 #: The rungs in ladder order (each <= the previous in effective gain), then the Lyapunov
 #: chains, each certifying one design from (1 + CHAIN_MARGIN) x that design's threshold.
-RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", "codesign_common",
-             "codesign_per_leader", "exact_threshold", "chain_fixed_T", "chain_codesign_common",
-             "chain_codesign_per_leader")
+RUNG_KEYS = ("paper_bound", "lmi_schur", "lmi_fixed_T", "closed_form_fixed_T", CONSENSUS_KEY,
+             "codesign_common", "codesign_per_leader", "exact_threshold", "chain_fixed_T",
+             "chain_codesign_common", "chain_codesign_per_leader")
 
 #: The statuses of a ladder whose rungs were not computed.
 NOT_COMPUTED = ("not_applicable", "refused")
@@ -47,6 +50,12 @@ CHI_DENSE_ARRAYS = DEFAULTS.chi_dense_arrays
 CHAIN_MARGIN = DEFAULTS.chain_margin
 
 _CHAIN = "Lyapunov chain"
+
+_CONSENSUS_INDEPENDENT = (
+    "X > 0 and W^T X + X W < 0 at chi decided by lmi.verify on W(0) and the coupling formed "
+    "from T's floats (the Riccati construction in the orthonormal consensus basis does not "
+    "enter); T Z + Z T > 0 decided by lmi.verify; L_1's zero row sums and signs checked "
+    "exactly")
 
 #: What a rung's solve may raise that is recorded as its failure.
 _FAILURES = (NumericalFailure, np.linalg.LinAlgError, ArithmeticError, MemoryError)
@@ -105,6 +114,9 @@ class ChiRung:
     solver_status: str = field(default=None, repr=False, compare=False)
     #: a common-T co-design's consensus term Y (its Lyapunov matrix's); not stored
     Y: object = field(default=None, repr=False, compare=False)
+    #: (Verdict, the Lyapunov matrix's name) of a rung that proves itself with a Lyapunov
+    #: matrix other than blkdiag(T_j); not stored apart from ``chi.certificate``
+    proof: object = field(default=None, repr=False, compare=False)
 
 
 def ladder_memory_bytes(problem, settings=LadderSettings()):
@@ -127,7 +139,8 @@ def certificate_point(key, solver_status):
     if key.startswith("chain"):
         return "chain: every chi above it"
     st = solver_status or ""
-    for token, point in (("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
+    for token, point in ((RESTRICTION, "feasible: restricted to " + RESTRICTION),
+                         ("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
                          ("time budget", "feasible: time budget"),
                          ("max_newton", "feasible: Newton-step cap"),
                          ("stalled", "feasible: stalled")):
@@ -143,12 +156,15 @@ def _certificates(problem, design, rungs):
     for r in rungs:
         if not r.certified or r.chi is None:
             continue
-        v, matrix = rung_proof(problem, design, r.chi, r.T_list, r.Y)
+        if r.proof is not None:
+            (v, matrix), independent = r.proof, _CONSENSUS_INDEPENDENT
+        else:
+            v, matrix = rung_proof(problem, design, r.chi, r.T_list, r.Y)
+            independent = ("X > 0 and W^T X + X W < 0 decided by lmi.verify on W(chi) formed "
+                           "from the returned chi and T_j alone, not from the LMI's assembly "
+                           "or its solver")
         out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
-                      "lyapunov_matrix": matrix,
-                      "independent": ("X > 0 and W^T X + X W < 0 decided by lmi.verify on "
-                                      "W(chi) formed from the returned chi and T_j alone, not "
-                                      "from the LMI's assembly or its solver")}
+                      "lyapunov_matrix": matrix, "independent": independent}
     return out
 
 
@@ -300,6 +316,23 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     return {k: out[k] for k in fns}, own
 
 
+def _consensus_rung(problem, design, settings, threshold, progress):
+    """The paper's T certified for every chi above one value by one Lyapunov matrix
+    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`)."""
+    k = CONSENSUS_KEY
+    if not settings.enabled:
+        return ChiRung(k, certified=False, reason="disabled in [lmi]")
+    progress("Lyapunov matrix I (x) Z + 1 1^T (x) Y (Riccati elimination)")
+    try:
+        r = consensus_lyapunov(problem, design, threshold.get("threshold"))
+    except _FAILURES as exc:
+        return ChiRung(k, certified=False, solver="Riccati elimination",
+                       reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+    proof = (r.checks["verdict"], CONSENSUS_MATRIX) if r.certified else None
+    return ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
+                   solver=r.solver, solver_status=r.solver_status, proof=proof)
+
+
 def paper_T_multiple(design, T_list):
     """alpha when every T_j equals alpha T (the paper's T) to 1e-14 of its norm, else None.
 
@@ -332,8 +365,10 @@ def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
                "spectral bisection")
 
 
-def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, progress):
-    """Each design certified from 1.01 x its own threshold up to a certified tail."""
+def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
+                 progress):
+    """Each design certified from 1.01 x its own threshold up to a certified tail
+    (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain)."""
     size = problem.m * problem.N
     rungs, chains, chain_chi = {}, {}, {}
     tail_fixed = None
@@ -347,9 +382,12 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
                 f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
-        if base == "fixed_T":   # the paper's T: its tail is the certified closed form of (14)
+        if base == "fixed_T":
+            # the paper's T: its tail is the lower of the certified closed form of (14) and
+            # the consensus Lyapunov matrix's chi (both prove every chi above them)
             tail_fixed = certified_closed_form_fixed_T(problem, design)
-            tail = tail_fixed.chi if tail_fixed.certified else None
+            tails = [t.chi for t in (tail_fixed, consensus) if t.certified and t.chi]
+            tail = min(tails) if tails else None
             thr_k, T_list = threshold.get("threshold"), None
         else:
             r = lmis[base]
@@ -364,6 +402,11 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, pro
         if thr_k is None:
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
                 "the design's exact threshold was not found, so there is nowhere to start"))
+            continue
+        if tail <= thr_k * (1 + CHAIN_MARGIN):
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+                f"not needed: its tail {tail:.6g} is below {1 + CHAIN_MARGIN:g} x the "
+                "design's threshold"))
             continue
         progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
         try:
@@ -414,9 +457,11 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rungs = _closed_form_rungs(problem, design, threshold)
     lmis, own_found = _lmi_rungs(problem, design, settings, threshold, progress, submit)
     rungs.update(lmis)
+    consensus = _consensus_rung(problem, design, settings, threshold, progress)
+    rungs[CONSENSUS_KEY] = consensus
     own = {k: th for k, (th, _how) in own_found.items()}
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
-                                                  own, progress)
+                                                  own, consensus, progress)
     rungs.update(chain_rungs)
     thresholds = {}
     for k, th in own.items():
@@ -432,7 +477,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                               ratio, r.solver, r.T_list, r.solver_status, r.Y))
+                               ratio, r.solver, r.T_list, r.solver_status, r.Y, r.proof))
     reruns = {}
     if rerun is not None:
         reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered

@@ -246,13 +246,28 @@ def _congruence_stage(parts, E=None, e=0.0):
     float arrays ``parts``, in A's units; margin None when it does not prove A_true > 0.
 
     A's sum is renormalised to three terms (the truncation, below 2^-130 |A| per entry,
-    is added to E), Z = Lambda^{-1/2} Q^T from the eigendecomposition of its rounding,
-    and B = Z A Z^T formed by two three-term products with their bounds carried through
-    |Z| (|Z| E |Z|^T for A's own error, ||Z||_2^2 e for the 2-norm term); B's symmetric
-    part is rounded once to double and tested by the Cholesky test of stage 1.
+    is added to E) and scaled to D A D by the powers of two of :func:`_scaling` (exact; a
+    matrix whose diagonal spans many orders has its small eigenvalues resolved by the
+    eigendecomposition of D A D's rounding, not of A's, and lambda_min(A) >=
+    lambda_min(D A D) / max d_i^2), Z = Lambda^{-1/2} Q^T from the eigendecomposition of
+    its rounding, and B = Z D A D Z^T formed by two three-term products with their bounds
+    carried through |Z| (|Z| E |Z|^T for A's own error, ||Z||_2^2 e for the 2-norm term);
+    B's symmetric part is rounded once to double and tested by the Cholesky test of stage 1.
     """
-    n = parts[0].shape[0]
     A3 = multifloat(tuple(parts), 3)
+    d = _scaling(np.diag(mf_to_float(A3)).copy())
+    dd = np.outer(d, d)
+    dmax2 = float(d.max()) ** 2
+    A3 = tuple(p * dd for p in A3)          # exact: powers of two
+    E = None if E is None else E * dd
+    e = e * dmax2
+    m, level = _congruence_scaled(A3, E, e)
+    return (None if m is None else m / dmax2), level / dmax2
+
+
+def _congruence_scaled(A3, E, e):
+    """:func:`_congruence_stage` on the three-term A3, already scaled."""
+    n = A3[0].shape[0]
     Af = mf_to_float(A3)
     Ab = np.abs(A3[0]) * 2.0 ** -130 + (0.0 if E is None else E)
     lam, Q = np.linalg.eigh((Af + Af.T) / 2)

@@ -109,9 +109,11 @@ def _format_observer(ob):
 
 def _format_ladder(c):
     L = ["chi ladder (chi | effective gain chi*lambda_max(T^-1) | certified | ratio to threshold):"]
+    w = max((len(r.key) for r in c.rungs), default=0)
+    wp = max((len(cert["point"]) for cert in c.certificate.values()), default=0)
     for r in c.rungs:
         cert = r.certified
-        L.append(f"  {r.key:22s} {fmt_value(r.chi, '.6g'):>14s} {fmt_value(r.effective_gain, '.4g'):>12s} "
+        L.append(f"  {r.key:{w}s} {fmt_value(r.chi, '.6g'):>14s} {fmt_value(r.effective_gain, '.4g'):>12s} "
                  f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
                  f"{fmt_value(r.ratio_to_exact_threshold, '.4g'):>10s}"
                  + ("" if cert is not False else f"  [{r.reason}]"))
@@ -119,7 +121,7 @@ def _format_ladder(c):
         L.append("  proofs that W(chi) is Hurwitz for the floats at hand (lmi.verify), by rung:")
     for k, cert in c.certificate.items():
         verdict = {True: "proven", False: "DISPROVEN", None: "undecided"}[cert["holds"]]
-        L.append(f"    {k:26s} {cert['point']:38s} {verdict} ({cert['precision']}; margin "
+        L.append(f"    {k:{w}s} {cert['point']:{wp}s} {verdict} ({cert['precision']}; margin "
                  f"{cert['margin']:.2e} over level {cert['level']:.2e}; {cert['lyapunov_matrix']})")
     for k, th in c.codesign_thresholds.items():
         via = th.get("found_by")

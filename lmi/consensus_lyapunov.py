@@ -1,0 +1,387 @@
+"""Every chi above one value from one Lyapunov matrix X = I_m (x) Z + 1 1^T (x) Y (eq. 26).
+
+For a common T (T_j = T for every leader) the error dynamics (26) are
+W^(chi) = W_0 - chi M with M = blkdiag(T^{-1}) (L_1 (x) I) = L_1 (x) T^{-1}. For
+
+    X = I_m (x) Z + 1 1^T (x) Y,    Z, Y symmetric,
+
+X M = L_1 (x) Z T^{-1} exactly, because 1^T L_1 = 0, so
+
+    W^(chi)^T X + X W^(chi) = W^(chi_0)^T X + X W^(chi_0) - (chi - chi_0) L_1 (x) (Z T^{-1} + T^{-1} Z).
+
+With L_1 >= 0 and Z T^{-1} + T^{-1} Z >= 0 (equivalently T Z + Z T >= 0, by the congruence
+with T^{-1}) the left side decreases with chi; so X > 0 and W^(chi_0)^T X + X W^(chi_0) < 0
+prove W^(chi) Hurwitz for every chi >= chi_0. The paper's V = sum_j e_j^T T e_j (Section 4)
+is Z = T, Y = 0; with Z = T only the consensus term Y is free, and the certified chi stays
+orders of magnitude above the threshold (docs/lmi.md). Here Z = cos(theta) T / ||T||_2 +
+sin(theta) I: the identity part weighs the disagreement directions by how fast they decay
+rather than by T.
+
+Construction (no proof): in the orthonormal consensus basis U = [U_c, U_r]
+(:func:`ocp.observer.consensus_basis`) X is blkdiag(X_c, I (x) Z) with X_c = Z + m Y, and
+U^T M U = blkdiag(0, diag(mu) (x) T^{-1}). With F = chi diag(mu) (x) (Z T^{-1} + T^{-1} Z)
+- sym(2 (I (x) Z) A_rr) > 0 the inequality's Schur complement in the consensus block is the
+Riccati inequality of the bounded real lemma,
+
+    A~^T X_c + X_c A~ + X_c R X_c + Q < 0,   A~ = A_cc + A_cr F^{-1} C^T,
+    R = A_cr F^{-1} A_cr^T,   Q = C F^{-1} C^T,   C = A_rc^T (I (x) Z),
+
+which has a solution X_c > 0 exactly when A~ is Hurwitz and the Hamiltonian
+[[A~, R], [-Q, -A~^T]] has no eigenvalue on the imaginary axis (Zhou, Doyle & Glover,
+Robust and Optimal Control, Sec. 13.4); X_c is then its stabilising solution (with Q
+strictly enlarged). The least such chi is bisected for each theta, and theta is searched.
+
+Proof (independent of the construction): at chi_0 slightly above the bisected value,
+:func:`lmi.verify.lyapunov_verdict` on W^(chi_0) formed error-free from T
+(:func:`lmi.bracket.w_parts`) with X passed as its two exact parts; T Z + Z T > 0 by
+:func:`lmi.verify.definite_verdict` with its formation bounded; and L_1 checked exactly to be
+symmetric with non-positive off-diagonal and zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
+"""
+
+import math
+import time
+
+import numpy as np
+import scipy.linalg as sla
+
+from ocp.linalg import norm_2
+from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
+from ocp.observer import consensus_basis, effective_gain, error_matrix
+
+from .bracket import coupling_parts, inverse_dd, w_parts
+from .certificate import ChiResult, consensus_basis_factor
+from .verify import definite_verdict, lyapunov_verdict
+
+__all__ = ["consensus_lyapunov", "laplacian_exactly_psd", "slope_verdict", "THETAS",
+           "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION", "MATRIX"]
+
+KEY = "consensus_lyapunov_fixed_T"
+#: The family searched (a certified chi is the least found in it, not an optimum).
+RESTRICTION = "Z = cos(theta) T/||T|| + sin(theta) I"
+MATRIX = "I (x) Z + 1 1^T (x) Y in the consensus basis"
+#: The angles theta of Z = cos(theta) T / ||T|| + sin(theta) I searched first (then refined
+#: between the best one's neighbours).
+THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
+#: Relative distances above the bisected chi at which the proof is tried, nearest first.
+PROOF_OFFSETS = (1e-2, 1e-1, 0.5)
+#: No further offset is tried once the proofs have taken this long (seconds).
+PROOF_SECONDS = 60.0
+#: Relative width of the bisection in the search, and of the last one.
+SEARCH_TOL, FINAL_TOL = 1e-2, 1e-4
+#: Strict enlargement of Q in the Riccati equation: in the search relative to ||Q|| and small
+#: (it would move the least chi); for the proof the largest of PROOF_STRICTNESS, relative to
+#: ||A~|| ||X_c||, that still has a solution at the proof's chi (the margin the verdict sees).
+STRICTNESS = 1e-10
+PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
+_SOLVER = "Riccati elimination"
+_U = 2.0 ** -53
+
+
+def laplacian_exactly_psd(L1):
+    """None when the float L_1 is exactly symmetric with non-positive off-diagonal and zero
+    row sums (so it is a sum of w (e_i - e_j)(e_i - e_j)^T with w >= 0: L_1 >= 0 and
+    1^T L_1 = 0 hold exactly), else why not. Row sums by math.fsum: correctly rounded, so
+    zero exactly when the exact sum is."""
+    L1 = np.asarray(L1, dtype=float)
+    if not np.array_equal(L1, L1.T):
+        return "L_1 is not exactly symmetric"
+    off = L1 - np.diag(np.diag(L1))
+    if np.any(off > 0):
+        return "L_1 has a positive off-diagonal entry"
+    if any(math.fsum(row) != 0.0 for row in L1):
+        return "a row of L_1 does not sum to zero exactly"
+    return None
+
+
+def slope_verdict(T, Z):
+    """A proof that T Z + Z T > 0 (so Z T^{-1} + T^{-1} Z > 0) for the float T and Z: the
+    matrix formed in double, its rounding bounded by 2 gamma_n |T| |Z| + u |S| entrywise
+    (Higham, Sec. 3.5), decided by :func:`lmi.verify.definite_verdict`."""
+    n = T.shape[0]
+    P = T @ Z
+    S = P + P.T                       # fl(a + b) = fl(b + a): exactly symmetric
+    g = n * _U / (1 - n * _U)
+    AZ = np.abs(T) @ np.abs(Z)
+    E = (g * (AZ + AZ.T) + _U * np.abs(S)) * (1 + 4 * _U)
+    err = float(np.linalg.norm(E, "fro")) * (1 + 4 * _U)
+    return definite_verdict(S, err, escalate=False)
+
+
+class _Elimination:
+    """The blocks of U^T W_0 U and what the Riccati elimination needs of them (construction
+    only: U is orthonormal in floating point, not exactly)."""
+
+    def __init__(self, problem, design, T):
+        m, N = problem.m, problem.N
+        self.m, self.N, self.T = m, N, T
+        self.Tinv = np.linalg.inv(T)
+        W0 = error_matrix(problem, design, 0.0, [T] * m)
+        _, Ur, mu = consensus_basis(design.L1, N)
+        V = np.hstack([np.ones((m, 1)) / np.sqrt(m), Ur[::N, ::N]])
+        # (V (x) I)^T W_0 (V (x) I) block by block: m^3 N^2, not (mN)^3
+        A = np.einsum("ja,jpkq,kb->apbq", V, W0.reshape(m, N, m, N), V).reshape(m * N, m * N)
+        self.Acc, self.Acr = A[:N, :N], A[:N, N:]
+        self.Arc, self.Arr = A[N:, :N], A[N:, N:]
+        self.mu = mu
+
+    def z_matrix(self, theta):
+        """Z = cos(theta) T / ||T||_2 + sin(theta) I, exactly symmetric."""
+        T = self.T
+        Z = (math.cos(theta) / norm_2(T)) * T
+        Z[np.diag_indices_from(Z)] += math.sin(theta)
+        return (Z + Z.T) / 2
+
+    def setup(self, Z):
+        """(Z, E, C, D) with F(chi) = chi D - E."""
+        N, k = self.N, self.m - 1
+        ZA = np.vstack([Z @ self.Arr[i * N:(i + 1) * N] for i in range(k)])
+        S = Z @ self.Tinv
+        S = S + S.T
+        D = np.kron(np.diag(self.mu), S)
+        C = np.vstack([Z @ self.Arc[i * N:(i + 1) * N] for i in range(k)]).T
+        return Z, ZA + ZA.T, C, D
+
+    def consensus_block(self, st, chi, strictness=STRICTNESS, x_scale=None):
+        """X_c of the Riccati equation at chi, or None where none exists. Q is enlarged by
+        ``strictness`` ||Q|| I, or, given the scale of X_c (``x_scale``), by
+        ``strictness`` ||A~|| x_scale I, and X_c is then refined to a residual below a tenth
+        of that."""
+        _, E, C, D = st
+        try:
+            L = np.linalg.cholesky(chi * D - E)
+        except np.linalg.LinAlgError:
+            return None
+        Y1 = sla.solve_triangular(L, self.Acr.T, lower=True)
+        Y2 = sla.solve_triangular(L, C.T, lower=True)
+        At = self.Acc + Y1.T @ Y2
+        if not np.all(np.isfinite(At)) or np.linalg.eigvals(At).real.max() >= 0:
+            return None
+        R, Q = Y1.T @ Y1, Y2.T @ Y2
+        R, Q = (R + R.T) / 2, (Q + Q.T) / 2
+        ref = norm_2(Q) if x_scale is None else norm_2(At) * x_scale
+        slack = strictness * max(ref, np.finfo(float).tiny)
+        return _bounded_real_riccati(At, R, Q + slack * np.eye(self.N),
+                                     None if x_scale is None else slack)
+
+    def least_chi(self, st, lo, hi, tol):
+        """The least chi in (lo, hi] (hi feasible) with a consensus block, to ``tol``."""
+        while hi > lo * (1 + tol):
+            mid = math.sqrt(lo * hi)
+            if self.consensus_block(st, mid) is None:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
+
+def _bounded_real_riccati(A, R, Q, slack=None, steps=6):
+    """The stabilising X > 0 of A^T X + X A + X R X + Q = 0 (R, Q >= 0, A Hurwitz), or None;
+    with ``slack``, refined until its residual is below slack / 10 (so that the inequality
+    keeps most of the slack Q was enlarged by), or None.
+
+    From the stable invariant subspace of the Hamiltonian [[A, k R], [-Q / k, -A^T]] with
+    k = sqrt(||Q|| / ||R||) (X = k X' balances the quadratic and the constant terms), then
+    Newton steps (A + R X)^T D + D (A + R X) = -residual."""
+    N = A.shape[0]
+    k = math.sqrt(norm_2(Q) / max(norm_2(R), np.finfo(float).tiny))
+    H = np.block([[A, k * R], [-Q / k, -A.T]])
+    ev = np.linalg.eigvals(H)
+    # an eigenvalue on the imaginary axis (to rounding): the bounded-real condition fails
+    if np.abs(ev.real).min() <= 1e-9 * np.abs(ev).max():
+        return None
+    try:
+        _, Zs, dim = sla.schur(H, output="real", sort="lhp")
+    except (np.linalg.LinAlgError, ValueError):     # eigenvalues on the axis: no solution
+        return None
+    if dim != N:
+        return None
+    U1, U2 = Zs[:N, :N], Zs[N:, :N]
+    if np.linalg.cond(U1) > 1e12:
+        return None
+    X = k * np.linalg.solve(U1.T, U2.T).T
+    if norm_2(X - X.T) > 1e-8 * norm_2(X):    # not the Lagrangian subspace: no solution
+        return None
+    X = (X + X.T) / 2
+    for _ in range(steps if slack is not None else 0):
+        if not np.all(np.isfinite(X)):
+            return None
+        res = A.T @ X + X @ A + X @ R @ X + Q
+        res = (res + res.T) / 2
+        if norm_2(res) <= slack / 10:
+            break
+        Acl = A + R @ X
+        try:
+            D = sla.solve_continuous_lyapunov(Acl.T, -res)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        X = X + (D + D.T) / 2
+    else:
+        if slack is not None:
+            return None
+    if np.linalg.eigvals(A + R @ X).real.max() >= 0 or np.linalg.eigvalsh(X).min() <= 0:
+        return None
+    return X
+
+
+def _first_feasible(elim, st, lo, limit):
+    """The first chi = lo 2^k (up to limit) with a consensus block, or None."""
+    chi = lo
+    while chi <= limit:
+        if elim.consensus_block(st, chi) is not None:
+            return chi
+        chi *= 2
+    return None
+
+
+def _search(elim, threshold, limit):
+    """(theta, chi) with the least bisected chi over the angles tried: each angle is first
+    tested just below the best chi so far (one Riccati solve) and bisected only if it is
+    better; then the best angle's neighbours are bisected in log(theta)."""
+    best = (None, math.inf)
+    tried = {}
+
+    def trial(theta):
+        st = elim.setup(elim.z_matrix(theta))
+        top = best[1] / (1 + SEARCH_TOL) if best[1] < math.inf else None
+        if top is not None:
+            if top <= threshold or elim.consensus_block(st, top) is None:
+                return math.inf
+            return elim.least_chi(st, threshold, top, SEARCH_TOL)
+        hi = _first_feasible(elim, st, threshold, limit)
+        return math.inf if hi is None else elim.least_chi(st, max(threshold, hi / 2), hi,
+                                                          SEARCH_TOL)
+
+    for theta in THETAS:
+        tried[theta] = trial(theta)
+        if tried[theta] < best[1]:
+            best = (theta, tried[theta])
+    if best[0] is None:
+        return best
+    order = sorted(tried)
+    i = order.index(best[0])
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(order):
+            theta = math.sqrt(order[j] * best[0])
+            c = trial(theta)
+            if c < best[1]:
+                best = (theta, c)
+    return best
+
+
+def _slope_offset(T, Z, chi, LS):
+    """(C, E): C = chi LS (x) (Z T^{-1} + T^{-1} Z) for the exact inverse of the float T,
+    formed from T^{-1} in double-double (:func:`lmi.bracket.inverse_dd`), and an entrywise
+    bound E on |C - C_true|: the inverse's distance r (2-norm, so entrywise) through Z, the
+    three-term product's splitting bound, and the roundings of the sum and of the two
+    products with chi LS."""
+    n = T.shape[0]
+    R, r = inverse_dd(T)
+    P = mf_matmul(Z, R, 3)
+    S = mf_to_float(mf_add(P, mf_transpose(P), 3))
+    S = (S + S.T) / 2                    # the rounding of an exactly symmetric sum
+    e_S = (2 * (norm_2(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
+           * (1 + 8 * _U) + 2 * _U * np.abs(S))
+    cl = float(chi) * LS
+    C = np.kron(cl, S)
+    E = (np.kron(np.abs(cl), e_S) + 3 * _U * np.abs(C)) * (1 + 8 * _U)
+    return C, E
+
+
+def _proof(problem, design, T, Z, Y, chi):
+    """lmi.verify's verdict that X = I (x) Z + 1 1^T (x) Y > 0 and W^T X + X W < 0 at chi for
+    W^(chi) of the float T: in the consensus basis S = S_m (x) I, where the coupling
+    chi X M = chi L_1 (x) Z T^{-1} vanishes on the consensus block exactly, as the offset
+    C = chi S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S with its formation bounded (W_0's floats are
+    the data); where L_1 has no exact integer basis, on W^(chi) formed error-free."""
+    m = problem.m
+    X = (np.kron(np.eye(m), Z), np.kron(np.ones((m, m)), Y))
+    f = consensus_basis_factor(design.L1)
+    if f is None:
+        W, err = w_parts(coupling_parts(problem, design, [T] * m), chi)
+        return lyapunov_verdict(W, X, W_error=err)
+    Sm, LS = f
+    C, E = _slope_offset(T, Z, chi, LS)
+    W0 = error_matrix(problem, design, 0.0, [T] * m)
+    return lyapunov_verdict(W0, X, offset=C, offset_error=E, basis=Sm)
+
+
+def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
+    """The least chi_0 found for which X = I (x) Z + 1 1^T (x) Y proves W^(chi) Hurwitz for
+    every chi >= chi_0, with T_j = T for every leader (the paper's T by default); see the
+    module for the equation and the proof.
+
+    Parameters
+    ----------
+    problem : ocp.PatternProblem
+    design : ocp.observer.ObserverDesign
+    threshold : float
+        The design's exact (bisected) threshold: the search starts there.
+    T : (N, N) array, optional
+        A common Lyapunov matrix of the design (default: the paper's T of eq. 11).
+
+    Returns
+    -------
+    ChiResult
+        ``certified`` only when the three parts of the proof hold; ``checks`` holds theta,
+        the bisected chi, the verdicts and the Lyapunov matrix's parts ``Z`` and ``Y`` are
+        in ``checks["Z"]`` and ``Y``.
+    """
+    t0 = time.perf_counter()
+    m = problem.m
+    T = design.T if T is None else np.asarray(T, dtype=float)
+    T_list = [T] * m
+
+    def result(chi, ok, why, status, checks=None, Y=None):
+        eff = effective_gain(chi, T_list) if chi is not None else None
+        return ChiResult(key, chi, T_list, eff, ok, why, status, time.perf_counter() - t0,
+                         checks or {}, _SOLVER, Y)
+
+    why = laplacian_exactly_psd(design.L1)
+    if why is not None:
+        return result(None, False, why + ": X M = L_1 (x) Z T^{-1} is not known to be >= 0",
+                      "not attempted")
+    if not threshold or threshold <= 0:
+        return result(None, False, "no positive threshold to start the search at",
+                      "not attempted")
+    elim = _Elimination(problem, design, T)
+    theta, chi = _search(elim, threshold, threshold * 1e12)
+    if theta is None:
+        return result(None, False, "no Riccati solution up to 1e12 x the threshold at any "
+                      "angle tried", "no solution")
+    st = elim.setup(elim.z_matrix(theta))
+    chi = elim.least_chi(st, chi / (1 + 2 * SEARCH_TOL), chi, FINAL_TOL)
+    Z = st[0]
+    slope = slope_verdict(T, Z)
+    checks = {"theta": theta, "bisected_chi": chi, "slope_proof": slope.as_dict(), "Z": Z}
+    if slope.holds is not True:
+        return result(chi, False, f"T Z + Z T > 0 not proven ({slope.detail})",
+                      "slope not proven", checks)
+    last, t_proof = None, time.perf_counter()
+    for off in PROOF_OFFSETS:
+        if time.perf_counter() - t_proof > PROOF_SECONDS:
+            break
+        c = chi * (1 + off)
+        X0 = elim.consensus_block(st, c)
+        if X0 is None:
+            continue
+        scale = norm_2(X0)
+        Xc = next((x for x in (elim.consensus_block(st, c, e, scale) for e in PROOF_STRICTNESS)
+                   if x is not None), None)
+        if Xc is None:
+            continue
+        Y = (Xc - Z) / m
+        Y = (Y + Y.T) / 2
+        v = _proof(problem, design, T, Z, Y, c)
+        if v.holds is True:
+            checks.update(proof=v.as_dict(), verdict=v)
+            return result(c, True, (
+                f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {RESTRICTION} with theta = "
+                f"{theta:.4g}, proven at chi = {c:.6g} by lmi.verify ({v.precision}); "
+                f"T Z + Z T > 0 ({slope.precision}) makes it hold for every larger chi"),
+                f"least chi found, restricted to {RESTRICTION}", checks, Y)
+        last = v
+    detail = ("no Riccati solution at the offsets tried" if last is None
+              else f"{last.precision}: {last.detail or 'undecided'}")
+    return result(None, False, (
+        f"the Lyapunov inequality is not proven at up to {1 + PROOF_OFFSETS[-1]:g} x the "
+        f"bisected chi {chi:.6g} ({detail})"), "not proven", checks)

@@ -1,0 +1,116 @@
+"""lmi.consensus_lyapunov against the spectrum of W(chi) (a second method), on the paper's
+3 x 3 grid and on random connected graphs, and its proof's parts against inputs where they
+must fail."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from benchmarks.verification import exact_definite, ill_conditioned
+from lmi.consensus_lyapunov import (KEY, _proof, consensus_lyapunov, laplacian_exactly_psd,
+                                    slope_verdict)
+from lmi.verify import definite_verdict
+from ocp import minimal_psd_riccati
+from ocp.errors import NotObservableError, NumericalFailure
+from ocp.observer import design_observer, error_matrix, stability_threshold
+
+from .strategies import pattern_problems
+
+
+def _design(pr):
+    return design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+
+
+@pytest.fixture(scope="module")
+def paper_case(paper):
+    pr = paper.problem
+    des = _design(pr)
+    thr = stability_threshold(pr, des)["threshold"]
+    return pr, des, thr, consensus_lyapunov(pr, des, thr)
+
+
+def _abscissa(pr, des, chi):
+    return np.linalg.eigvals(error_matrix(pr, des, chi)).real.max()
+
+
+def test_paper_3x3_is_certified_near_its_threshold_for_every_larger_chi(paper_case):
+    pr, des, thr, r = paper_case
+    assert r.key == KEY and r.certified, r.reason
+    # no certificate can lie below the exact threshold; this one is within 3x of it (the
+    # paper's own Lyapunov matrix, Z = T and Y = 0, needs 9084x)
+    assert thr < r.chi < 3 * thr
+    for k in (1.0, 3.0, 1e2, 1e5):      # numpy's eigenvalues, a route apart from the proof
+        assert _abscissa(pr, des, k * r.chi) < 0
+
+
+def test_the_same_lyapunov_matrix_is_proven_at_larger_chi(paper_case):
+    """The monotonicity the rung rests on, checked by proving the inequality again, with the
+    same X, at chi far above the certified one."""
+    pr, des, thr, r = paper_case
+    Z = r.checks["Z"]
+    for k in (2.0, 1e3):
+        assert _proof(pr, des, des.T, Z, r.Y, k * r.chi).holds is True
+
+
+def test_without_its_consensus_term_the_matrix_does_not_prove_it(paper_case):
+    pr, des, thr, r = paper_case
+    Z = r.checks["Z"]
+    assert _proof(pr, des, des.T, Z, np.zeros_like(Z), r.chi).holds is not True
+
+
+def test_an_indefinite_slope_is_never_proven(paper_case):
+    _, des, _, _ = paper_case
+    T = des.T
+    lam = np.linalg.eigvalsh(T)
+    # T Z + Z T = 2 T (T - c I): indefinite for c between T's extreme eigenvalues
+    Z = T - np.sqrt(lam[0] * lam[-1]) * np.eye(T.shape[0])
+    assert slope_verdict(T, (Z + Z.T) / 2).holds is not True
+    assert slope_verdict(T, np.eye(T.shape[0])).holds is True
+
+
+def test_a_laplacian_is_accepted_only_when_exact():
+    L = np.array([[2.0, -1.0, -1.0], [-1.0, 1.0, 0.0], [-1.0, 0.0, 1.0]])
+    assert laplacian_exactly_psd(L) is None
+    w = np.array([[0.3, -0.1, -0.2], [-0.1, 0.1, 0.0], [-0.2, 0.0, 0.2]])
+    # 0.1 + 0.2 != 0.3 in binary: the first row does not sum to zero exactly
+    assert "sum to zero" in laplacian_exactly_psd(w)
+    assert "positive" in laplacian_exactly_psd(-L)
+    assert "symmetric" in laplacian_exactly_psd(np.triu(L))
+
+
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(pattern_problems(min_n=4, max_n=8))
+def test_random_graphs_certificates_lie_above_the_threshold_and_hold(pr):
+    """Wherever a certificate is given, W(chi) is Hurwitz there and above by its spectrum,
+    and the bisected threshold is not above it."""
+    if pr.m < 2:
+        return
+    try:
+        des = _design(pr)
+    except (NotObservableError, NumericalFailure):
+        return
+    th = stability_threshold(pr, des)
+    if th.get("threshold") is None or th.get("status") != "ok":
+        return
+    r = consensus_lyapunov(pr, des, th["threshold"])
+    if not r.certified:
+        return
+    assert r.chi >= th["threshold"] * (1 - 1e-9)
+    for k in (1.0, 10.0, 1e4):
+        assert _abscissa(pr, des, k * r.chi) < 0
+
+
+def test_congruence_after_diagonal_scaling_is_never_wrong():
+    """Matrices whose diagonal spans 2^-40..2^40 around an ill-conditioned core, either sign,
+    against exact rational elimination: never contradicted, and most decided."""
+    rng = np.random.default_rng(20261216)
+    decided = 0
+    for _ in range(16):
+        A0 = ill_conditioned(rng, decades=(11, 13))
+        d = np.ldexp(1.0, rng.integers(-20, 21, size=A0.shape[0]))
+        A = A0 * np.outer(d, d)            # exact: powers of two
+        v = definite_verdict(A)
+        assert v.holds is None or v.holds == exact_definite(A)
+        decided += v.holds is not None
+    assert decided >= 12
