@@ -67,12 +67,13 @@ PROOF_OFFSETS = (1e-2, 1e-1, 0.5)
 #: No further offset is tried once the proofs have taken this long (seconds).
 PROOF_SECONDS = 60.0
 #: Relative width of the bisection in the search, and of the last one.
-SEARCH_TOL, FINAL_TOL = 1e-2, 1e-4
+SEARCH_TOL, FINAL_TOL = 1e-2, 1e-3
 #: Strict enlargement of Q in the Riccati equation: in the search relative to ||Q|| and small
 #: (it would move the least chi); for the proof the largest of PROOF_STRICTNESS, relative to
-#: ||A~|| ||X_c||, that still has a solution at the proof's chi (the margin the verdict sees).
+#: ||A~|| ||X_c||, that still has a solution at the proof's chi (the margin the verdict sees;
+#: below the last one an offset is not worth a verdict's cost).
 STRICTNESS = 1e-10
-PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
+PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 _SOLVER = "Riccati elimination"
 _U = 2.0 ** -53
 

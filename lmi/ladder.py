@@ -9,6 +9,7 @@ distributed loop by a caller-supplied ``rerun`` (see
 :func:`ocp.observer.certified_rerun`).
 """
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -316,21 +317,33 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     return {k: out[k] for k in fns}, own
 
 
-def _consensus_rung(problem, design, settings, threshold, progress):
+def _consensus_rung(problem, design, settings, threshold, progress, submit=None):
     """The paper's T certified for every chi above one value by one Lyapunov matrix
-    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`)."""
+    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`): a function returning its ChiRung,
+    computed elsewhere meanwhile when ``submit`` is given (as for :func:`_lmi_rungs`)."""
     k = CONSENSUS_KEY
     if not settings.enabled:
-        return ChiRung(k, certified=False, reason="disabled in [lmi]")
-    progress("Lyapunov matrix I (x) Z + 1 1^T (x) Y (Riccati elimination)")
-    try:
-        r = consensus_lyapunov(problem, design, threshold.get("threshold"))
-    except _FAILURES as exc:
-        return ChiRung(k, certified=False, solver="Riccati elimination",
-                       reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
-    proof = (r.checks["verdict"], CONSENSUS_MATRIX) if r.certified else None
-    return ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                   solver=r.solver, solver_status=r.solver_status, proof=proof)
+        return lambda: ChiRung(k, certified=False, reason="disabled in [lmi]")
+    fn = functools.partial(consensus_lyapunov, problem, design, threshold.get("threshold"))
+    what = "Lyapunov matrix I (x) Z + 1 1^T (x) Y (Riccati elimination)"
+    if submit is not None:
+        progress(what + " on a Dask worker")
+        get = submit(fn).result
+    else:
+        def get():
+            progress(what)
+            return fn()
+
+    def collect():
+        try:
+            r = get()
+        except _FAILURES as exc:
+            return ChiRung(k, certified=False, solver="Riccati elimination",
+                           reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+        proof = (r.checks["verdict"], CONSENSUS_MATRIX) if r.certified else None
+        return ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
+                       solver=r.solver, solver_status=r.solver_status, proof=proof)
+    return collect
 
 
 def paper_T_multiple(design, T_list):
@@ -455,9 +468,11 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
+    # handed to the worker first: it runs while the LMI rungs run here
+    consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
     lmis, own_found = _lmi_rungs(problem, design, settings, threshold, progress, submit)
     rungs.update(lmis)
-    consensus = _consensus_rung(problem, design, settings, threshold, progress)
+    consensus = consensus()
     rungs[CONSENSUS_KEY] = consensus
     own = {k: th for k, (th, _how) in own_found.items()}
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,

@@ -468,11 +468,38 @@ def _block_rows(X, N):
     return None if np.any(rest) else blocks
 
 
+def _repeated_block(X, N):
+    """Y when every N x N block of X is the same Y (X = 1 1^T (x) Y), else None."""
+    n = X.shape[0]
+    if N is None or N == n:
+        return None
+    Y = X[:N, :N]
+    m = n // N
+    return Y if np.array_equal(X, np.tile(Y, (m, m))) else None
+
+
+def _repeated_product(Y, W):
+    """(1 1^T (x) Y) W in three-term multi-float and its entrywise bound: every block row is
+    Y S with S the sum of W's block rows, taken exactly to three terms (its truncation below
+    2^-130 sum_k |W_k|), so the product costs m^2 times fewer operations than the dense one."""
+    N = Y.shape[0]
+    m = W.shape[0] // N
+    rows = tuple(W[k * N:(k + 1) * N] for k in range(m))
+    S = multifloat(rows, 3, renormalise=True)
+    P = mf_matmul(Y, S, 3)
+    Sa = np.abs(S[0])
+    trunc = 2.0 ** -130 * sum(np.abs(r) for r in rows)
+    b = (_MF_REL * N * np.abs(Y).max(axis=1, keepdims=True) * Sa.max(axis=0, keepdims=True)
+         * 1.01 + np.abs(Y) @ trunc) * (1 + (N + 8) * _U)
+    return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
+
+
 def _mf_xw(Xp, Wp, N=None):
     """X W in multi-float (three terms per part of X) and its entrywise error bound: block
     row by block row for a part that is block diagonal with N x N blocks (m times fewer
-    operations). W's further parts (below u |W| in a normalised multi-float) are multiplied
-    in double, with gamma_n |X| |W_k| as their bound."""
+    operations), from the sum of W's block rows for a part 1 1^T (x) Y. W's further parts
+    (below u |W| in a normalised multi-float) are multiplied in double, with
+    gamma_n |X| |W_k| as their bound."""
     W = Wp[0]
     comps, bound = [], 0.0
     for X in Xp:
@@ -480,7 +507,10 @@ def _mf_xw(Xp, Wp, N=None):
             comps.append(X @ Wk)
             bound = bound + _gamma(W.shape[0]) * (np.abs(X) @ np.abs(Wk)) * (1 + 8 * _U)
         blocks = _block_rows(X, N)
-        if blocks is None:
+        Y = None if blocks is not None else _repeated_block(X, N)
+        if Y is not None:
+            P, b = _repeated_product(Y, W)
+        elif blocks is None:
             P, b = _mf_product(X, W)
         else:
             rows = [_mf_product(T, W[j * N:(j + 1) * N]) for j, T in enumerate(blocks)]

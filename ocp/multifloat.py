@@ -77,10 +77,11 @@ def mf_sub_scaled(A, c, B, terms=3):
     return _renormalise([np.asarray(A, dtype=float), -p, -e], terms)
 
 
-def multifloat(x, terms=2):
-    """A float array as a ``terms``-term multi-float; a tuple is padded or renormalised."""
+def multifloat(x, terms=2, renormalise=False):
+    """A float array as a ``terms``-term multi-float; a tuple is padded or renormalised
+    (a tuple of ``terms`` arrays is taken as normalised unless ``renormalise``)."""
     if isinstance(x, tuple):
-        return x if len(x) == terms else _renormalise(list(x), terms)
+        return x if len(x) == terms and not renormalise else _renormalise(list(x), terms)
     x = np.asarray(x, dtype=float)
     return (x,) + tuple(np.zeros_like(x) for _ in range(terms - 1))
 

@@ -195,3 +195,21 @@ def test_a_double_double_w_is_proven_where_its_rounding_to_double_is_not():
     assert v.holds is True and v.margin > 0.5
     assert v.margin <= 2.0
     assert lyapunov_verdict(W_hi, X, W_error=np.abs(W_lo) * 1.01).holds is not True
+
+
+def test_a_repeated_block_product_agrees_with_the_dense_one_within_both_bounds():
+    """(1 1^T (x) Y) W from the sum of W's block rows against the dense three-term product
+    (a second method): their sums differ by no more than the two bounds together."""
+    from lmi.verify import _mf_product, _repeated_product
+    rng = np.random.default_rng(11)
+    m, N = 5, 4
+    Y = rng.normal(size=(N, N))
+    W = rng.normal(size=(m * N, m * N)) * np.exp(rng.uniform(-20, 20, size=(m * N, m * N)))
+    X = np.kron(np.ones((m, m)), Y)
+    P1, b1 = _repeated_product(Y, W)
+    P2, b2 = _mf_product(X, W)
+    gap = np.abs((P1[0] - P2[0]) + (P1[1] - P2[1]) + (P1[2] - P2[2]))
+    assert np.all(gap <= (b1 + b2) * 1.01 + 4 * 2.0 ** -53 * np.abs(P1[2]) + 1e-300)
+    # and the bound is that of a three-term product, far below double's rounding
+    scale = np.tile(np.abs(Y) @ sum(np.abs(W[k * N:(k + 1) * N]) for k in range(m)), (m, 1))
+    assert np.all(b1 <= 2.0 ** -100 * scale)
