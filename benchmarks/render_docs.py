@@ -270,6 +270,27 @@ def grids_ladder_summary(_arg=None):
                    "tightest certified rung", "ratio", "rungs not certified"), rows)
 
 
+def consensus_rung(_arg=None):
+    """The consensus Lyapunov rung of every run with a ladder, against the block-diagonal V's
+    closed form of (14) (the paper's Lyapunov matrix, same T)."""
+    key = "consensus_lyapunov_fixed_T"
+    rows, names = [], []
+    for folder in sorted((DATA / "runs").iterdir()):
+        chi = run(folder.name).get("chi") or {}
+        if key not in (chi.get("certified") or {}) or "ratio_to_exact_threshold" not in chi:
+            continue            # no ladder computed (a single leader, or refused)
+        names.append(folder.name)
+        cert = (chi.get("certificate") or {}).get(key) or {}
+        ratio = chi["ratio_to_exact_threshold"]
+        rows.append((folder.name, fmt(chi["exact_threshold"], ".6g"), fmt(chi[key], ".6g"),
+                     fmt(ratio[key], ".4g"), fmt(ratio["closed_form_fixed_T"], ".4g"),
+                     fmt(chi["certified"][key]), cert.get("precision", "–"),
+                     fmt(chi["seconds"][key], ".3g")))
+    return _table(("scenario", "exact threshold", "certified χ (every χ above)",
+                   "ratio to the threshold", "block-diagonal V (14): ratio", "certified",
+                   "proof's precision", "seconds"), rows) + "\n\n" + _run_stamp(*names)
+
+
 def r_sweep(_arg=None):
     """The bundled r_sweep study: the centralized limit against r and a."""
     import csv
@@ -433,7 +454,8 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   r_sweep,
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
-                                  proofs, verification, stripes_sizes, section_memory)}
+                                  proofs, verification, stripes_sizes, section_memory,
+                                  consensus_rung)}
 
 
 def render_text(text, where=""):
