@@ -62,6 +62,8 @@ MATRIX = "I (x) Z + 1 1^T (x) Y in the consensus basis"
 #: The angles theta of Z = cos(theta) T / ||T|| + sin(theta) I searched first (then refined
 #: between the best one's neighbours).
 THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
+#: Where the smallest angle does best, smaller ones are tried down to this.
+MIN_THETA = 1e-6
 #: Relative distances above the bisected chi at which the proof is tried, nearest first.
 PROOF_OFFSETS = (1e-2, 1e-1, 0.5)
 #: No further offset is tried once the proofs have taken this long (seconds).
@@ -237,7 +239,8 @@ def _first_feasible(elim, st, lo, limit):
 def _search(elim, threshold, limit):
     """(theta, chi) with the least bisected chi over the angles tried: each angle is first
     tested just below the best chi so far (one Riccati solve) and bisected only if it is
-    better; then the best angle's neighbours are bisected in log(theta)."""
+    better; where the smallest angle is best, smaller ones follow; then the best angle's
+    neighbours are bisected in log(theta)."""
     best = (None, math.inf)
     tried = {}
 
@@ -258,6 +261,13 @@ def _search(elim, threshold, limit):
             best = (theta, tried[theta])
     if best[0] is None:
         return best
+    # the smallest angle best: smaller ones, a third each, while they do better
+    while best[0] == min(tried) and best[0] > MIN_THETA:
+        theta = best[0] / 3
+        tried[theta] = trial(theta)
+        if not tried[theta] < best[1]:
+            break
+        best = (theta, tried[theta])
     order = sorted(tried)
     i = order.index(best[0])
     for j in (i - 1, i + 1):

@@ -21,7 +21,7 @@ from ocp.resources import dense_bytes
 from ocp.settings import DEFAULTS
 
 from .certificate import certified_closed_form_fixed_T, rung_proof
-from .chain import lyapunov_chain
+from .chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import codesign
@@ -378,13 +378,50 @@ def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
                "spectral bisection")
 
 
+def _common_T_tail(problem, design, T_list, threshold, progress):
+    """[(chi, by)]: the consensus Lyapunov matrix's certified chi for a co-design whose T_j
+    are one T, as a tail for its chain; tried only up to the size at which the chains
+    escalate their proofs (beyond it their links do not verify near the threshold, and the
+    search and proof would cost their time for nothing)."""
+    if (problem.m * problem.N > CHAIN_ESCALATE_MAX_DIM
+            or not all(np.array_equal(T, T_list[0]) for T in T_list)):
+        return []
+    progress("Lyapunov matrix I (x) Z + 1 1^T (x) Y for the common-T co-design's T")
+    try:
+        c = consensus_lyapunov(problem, design, threshold, T=T_list[0])
+    except _FAILURES:
+        return []
+    return [(c.chi, CONSENSUS_KEY)] if c.certified else []
+
+
+def _chain_tail(problem, design, base, threshold, lmis, own_thresholds, consensus, progress):
+    """(tail, what proved it, the design's threshold, T_list, why there is none): the lowest
+    certified chi from which a structured certificate proves every larger chi."""
+    if base == "fixed_T":
+        # the paper's T: the lower of the certified closed form of (14) and the consensus
+        # Lyapunov matrix's chi (both prove every chi above them)
+        closed = certified_closed_form_fixed_T(problem, design)
+        tails = [(t.chi, by) for t, by in ((closed, "closed form of (14)"),
+                                          (consensus, CONSENSUS_KEY)) if t.certified and t.chi]
+        thr_k, T_list = threshold.get("threshold"), None
+        why = f"no certified tail: the closed form of (14) did not pass its check ({closed.reason})"
+    else:
+        r = lmis[base]
+        thr_k, T_list = own_thresholds.get(base), r.T_list
+        tails = [(r.chi, f"{base} LMI")] if r.certified else []
+        if base == "codesign_common" and tails and thr_k:
+            tails += _common_T_tail(problem, design, T_list, thr_k, progress)
+        why = f"no certified {base} LMI to end the chain on"
+    tail, by = min(tails) if tails else (None, None)
+    return tail, by, thr_k, T_list, why
+
+
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
                  progress):
     """Each design certified from 1.01 x its own threshold up to a certified tail
     (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain)."""
     size = problem.m * problem.N
     rungs, chains, chain_chi = {}, {}, {}
-    tail_fixed = None
     for base in ("fixed_T", "codesign_common", "codesign_per_leader"):
         k = "chain_" + base
         if not settings.chain:
@@ -395,21 +432,9 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
                 f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
-        if base == "fixed_T":
-            # the paper's T: its tail is the lower of the certified closed form of (14) and
-            # the consensus Lyapunov matrix's chi (both prove every chi above them)
-            tail_fixed = certified_closed_form_fixed_T(problem, design)
-            tails = [t.chi for t in (tail_fixed, consensus) if t.certified and t.chi]
-            tail = min(tails) if tails else None
-            thr_k, T_list = threshold.get("threshold"), None
-        else:
-            r = lmis[base]
-            tail = r.chi if r.certified else None
-            thr_k, T_list = own_thresholds.get(base), r.T_list
+        tail, tail_by, thr_k, T_list, why = _chain_tail(
+            problem, design, base, threshold, lmis, own_thresholds, consensus, progress)
         if tail is None:
-            why = ("no certified tail: the closed form of (14) did not pass its check "
-                   f"({tail_fixed.reason})" if base == "fixed_T" else
-                   f"no certified {base} LMI to end the chain on")
             rungs[k] = ChiRung(k, certified=False, reason=why, solver=_CHAIN)
             continue
         if thr_k is None:
@@ -433,7 +458,8 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                else None)
         rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
                            T_list=T_list)
-        chains[k] = {"start": c.start, "tail": c.tail, "intervals": [list(lk) for lk in c.links],
+        chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail_by,
+                     "intervals": [list(lk) for lk in c.links],
                      **c.checks,
                      "ratio_to_own_threshold": c.chi / thr_k if c.chi and thr_k else None}
         chain_chi[base] = c.chi

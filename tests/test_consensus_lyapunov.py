@@ -114,3 +114,15 @@ def test_congruence_after_diagonal_scaling_is_never_wrong():
         assert v.holds is None or v.holds == exact_definite(A)
         decided += v.holds is not None
     assert decided >= 12
+
+
+def test_the_chain_of_the_paper_t_ends_on_the_lower_certified_tail(paper_case):
+    from lmi.ladder import ChiRung, _chain_tail
+    pr, des, thr, r = paper_case
+    th = {"threshold": thr}
+
+    def tail(rung):
+        return _chain_tail(pr, des, "fixed_T", th, {}, {}, rung, lambda _m: None)[:2]
+    assert tail(ChiRung(KEY, r.chi, certified=True)) == (r.chi, KEY)
+    chi, by = tail(ChiRung(KEY, r.chi, certified=False))
+    assert by == "closed form of (14)" and chi > 1e3 * r.chi
