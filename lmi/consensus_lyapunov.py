@@ -50,7 +50,7 @@ from ocp.observer import consensus_basis, effective_gain, error_matrix
 
 from .bracket import coupling_parts, inverse_dd, w_parts
 from .certificate import ChiResult, consensus_basis_factor
-from .verify import definite_verdict, lyapunov_verdict
+from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "laplacian_exactly_psd", "slope_verdict", "THETAS",
            "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION", "MATRIX"]
@@ -104,8 +104,8 @@ def slope_verdict(T, Z):
     P = T @ Z
     S = P + P.T                       # fl(a + b) = fl(b + a): exactly symmetric
     g = n * _U / (1 - n * _U)
-    AZ = np.abs(T) @ np.abs(Z)
-    E = (g * (AZ + AZ.T) + _U * np.abs(S)) * (1 + 4 * _U)
+    AZ = np.abs(T) @ np.abs(Z)        # itself rounded down by at most a factor 1 - g
+    E = (g * (AZ + AZ.T) * (1 + 2 * g) + _U * np.abs(S)) * (1 + 4 * _U)
     err = float(np.linalg.norm(E, "fro")) * (1 + 4 * _U)
     return definite_verdict(S, err, escalate=False)
 
@@ -144,11 +144,9 @@ class _Elimination:
         C = np.vstack([Z @ self.Arc[i * N:(i + 1) * N] for i in range(k)]).T
         return Z, ZA + ZA.T, C, D
 
-    def consensus_block(self, st, chi, strictness=STRICTNESS, x_scale=None):
-        """X_c of the Riccati equation at chi, or None where none exists. Q is enlarged by
-        ``strictness`` ||Q|| I, or, given the scale of X_c (``x_scale``), by
-        ``strictness`` ||A~|| x_scale I, and X_c is then refined to a residual below a tenth
-        of that."""
+    def riccati_data(self, st, chi):
+        """(A~, R, Q) of the Riccati inequality at chi, or None where F(chi) is not positive
+        definite or A~ is not Hurwitz (then no consensus block exists)."""
         _, E, C, D = st
         try:
             L = np.linalg.cholesky(chi * D - E)
@@ -160,7 +158,17 @@ class _Elimination:
         if not np.all(np.isfinite(At)) or np.linalg.eigvals(At).real.max() >= 0:
             return None
         R, Q = Y1.T @ Y1, Y2.T @ Y2
-        R, Q = (R + R.T) / 2, (Q + Q.T) / 2
+        return At, (R + R.T) / 2, (Q + Q.T) / 2
+
+    def consensus_block(self, st, chi, strictness=STRICTNESS, x_scale=None, data=None):
+        """X_c of the Riccati equation at chi, or None where none exists. Q is enlarged by
+        ``strictness`` ||Q|| I, or, given the scale of X_c (``x_scale``), by
+        ``strictness`` ||A~|| x_scale I, and X_c is then refined to a residual below a tenth
+        of that. ``data``: :meth:`riccati_data` at chi, if at hand."""
+        data = data or self.riccati_data(st, chi)
+        if data is None:
+            return None
+        At, R, Q = data
         ref = norm_2(Q) if x_scale is None else norm_2(At) * x_scale
         slack = strictness * max(ref, np.finfo(float).tiny)
         return _bounded_real_riccati(At, R, Q + slack * np.eye(self.N),
@@ -290,7 +298,7 @@ def _slope_offset(T, Z, chi, LS):
     P = mf_matmul(Z, R, 3)
     S = mf_to_float(mf_add(P, mf_transpose(P), 3))
     S = (S + S.T) / 2                    # the rounding of an exactly symmetric sum
-    e_S = (2 * (norm_2(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
+    e_S = (2 * (norm2_bound(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
            * (1 + 8 * _U) + 2 * _U * np.abs(S))
     cl = float(chi) * LS
     C = np.kron(cl, S)
@@ -372,16 +380,16 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         if time.perf_counter() - t_proof > PROOF_SECONDS:
             break
         c = chi * (1 + off)
-        X0 = elim.consensus_block(st, c)
+        data = elim.riccati_data(st, c)       # one factorisation for every strictness
+        X0 = elim.consensus_block(st, c, data=data)
         if X0 is None:
             continue
         scale = norm_2(X0)
-        Xc = next((x for x in (elim.consensus_block(st, c, e, scale) for e in PROOF_STRICTNESS)
-                   if x is not None), None)
+        Xc = next((x for x in (elim.consensus_block(st, c, e, scale, data)
+                               for e in PROOF_STRICTNESS) if x is not None), None)
         if Xc is None:
             continue
         Y = (Xc - Z) / m
-        Y = (Y + Y.T) / 2
         v = _proof(problem, design, T, Z, Y, c)
         if v.holds is True:
             checks.update(proof=v.as_dict(), verdict=v)

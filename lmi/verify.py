@@ -54,7 +54,7 @@ from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
 
 from .newton import cholesky_ok
 
-__all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict",
+__all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
            "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 _U = 2.0 ** -53
@@ -234,7 +234,7 @@ def _mf_product(A, B):
     return P, bound
 
 
-def _norm2_bound(Z):
+def norm2_bound(Z):
     """An upper bound on ||Z||_2: sqrt(||Z||_1 ||Z||_inf), rounded up."""
     a = np.abs(Z)
     return _up(np.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max())), Z.shape[0] + 8)
@@ -275,7 +275,7 @@ def _congruence_scaled(A3, E, e):
         return None, float("inf")
     Z = (Q / np.sqrt(lam)).T
     Za = np.abs(Z)
-    zn2 = _norm2_bound(Z) ** 2 * (1 + 4 * _U)
+    zn2 = norm2_bound(Z) ** 2 * (1 + 4 * _U)
     ZA = mf_matmul(Z, A3, 3)
     b1 = (_MF_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
           * 1.01 + Za @ Ab) * (1 + (n + 8) * _U)
