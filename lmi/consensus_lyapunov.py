@@ -31,11 +31,18 @@ which has a solution X_c > 0 exactly when A~ is Hurwitz and the Hamiltonian
 Robust and Optimal Control, Sec. 13.4); X_c is then its stabilising solution (with Q
 strictly enlarged). The least such chi is bisected for each theta, and theta is searched.
 
-Proof (independent of the construction): at chi_0 slightly above the bisected value,
-:func:`lmi.verify.lyapunov_verdict` on W^(chi_0) formed error-free from T
-(:func:`lmi.bracket.w_parts`) with X passed as its two exact parts; T Z + Z T > 0 by
-:func:`lmi.verify.definite_verdict` with its formation bounded; and L_1 checked exactly to be
-symmetric with non-positive off-diagonal and zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
+Proof (independent of the construction), at chi_0 slightly above the bisected value:
+:func:`lmi.verify.lyapunov_verdict` with X passed as its two exact parts, in the integer
+consensus basis S = S_m (x) I (:func:`lmi.certificate.consensus_basis_factor`) on W_0's
+floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset formed from
+T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
+or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
+(:func:`lmi.bracket.w_parts`); T Z + Z T > 0 by :func:`lmi.verify.definite_verdict` with its
+formation bounded; and L_1 checked exactly to be symmetric with non-positive off-diagonal and
+zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
+
+Reference: K. Zhou, J. C. Doyle, K. Glover, Robust and Optimal Control, Prentice Hall 1996,
+Sec. 13.4 (the bounded real lemma and its Riccati equation).
 """
 
 import math
