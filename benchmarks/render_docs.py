@@ -25,6 +25,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+from lmi.consensus_lyapunov import KEY as CONSENSUS_KEY
 from lmi.ladder import RUNG_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,7 +177,7 @@ def ladder(name):
     own.update({k: v["threshold"] for k, v in chi["codesign_thresholds"].items()})
     thr = chi["exact_threshold"]
     rows = []
-    fixed_T = ("lmi_schur", "lmi_fixed_T", "consensus_lyapunov_fixed_T", "chain_fixed_T")
+    fixed_T = ("lmi_schur", "lmi_fixed_T", CONSENSUS_KEY, "chain_fixed_T")
     for k in [k for k in RUNG_KEYS if k in chi["certified"]]:
         cert = chi["certified"][k]
         own_thr = own.get(k, thr if k in fixed_T else None)
@@ -274,7 +275,7 @@ def grids_ladder_summary(_arg=None):
 def consensus_rung(_arg=None):
     """The consensus Lyapunov rung of every run with a ladder, against the block-diagonal V's
     closed form of (14) (the paper's Lyapunov matrix, same T)."""
-    key = "consensus_lyapunov_fixed_T"
+    key = CONSENSUS_KEY
     rows, names = [], []
     for folder in sorted((DATA / "runs").iterdir()):
         chi = run(folder.name).get("chi") or {}

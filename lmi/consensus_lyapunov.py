@@ -60,12 +60,18 @@ from .certificate import ChiResult, consensus_basis_factor
 from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "laplacian_exactly_psd", "slope_verdict", "THETAS",
-           "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION", "MATRIX"]
+           "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION", "MATRIX", "INDEPENDENT"]
 
 KEY = "consensus_lyapunov_fixed_T"
 #: The family searched (a certified chi is the least found in it, not an optimum).
 RESTRICTION = "Z = cos(theta) T/||T|| + sin(theta) I"
 MATRIX = "I (x) Z + 1 1^T (x) Y in the consensus basis"
+#: What the proof checks apart from the construction (``chi.certificate.*.independent``).
+INDEPENDENT = (
+    "X > 0 and W^T X + X W < 0 at chi decided by lmi.verify on W(0) and the coupling formed "
+    "from T's floats (the Riccati construction in the orthonormal consensus basis does not "
+    "enter); T Z + Z T > 0 decided by lmi.verify; L_1's zero row sums and signs checked "
+    "exactly")
 #: The angles theta of Z = cos(theta) T / ||T|| + sin(theta) I searched first (then refined
 #: between the best one's neighbours).
 THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
@@ -252,45 +258,46 @@ def _first_feasible(elim, st, lo, limit):
 
 
 def _search(elim, threshold, limit):
-    """(theta, chi) with the least bisected chi over the angles tried: each angle is first
-    tested just below the best chi so far (one Riccati solve) and bisected only if it is
-    better; where the smallest angle is best, smaller ones follow; then the best angle's
-    neighbours are bisected in log(theta)."""
-    best = (None, math.inf)
+    """(theta, chi, its setup) with the least bisected chi over the angles tried: each angle
+    is first tested just below the best chi so far (one Riccati solve) and bisected only if
+    it is better; where the smallest angle is best, smaller ones follow; then the best
+    angle's neighbours are bisected in log(theta)."""
+    best = (None, math.inf, None)
     tried = {}
 
     def trial(theta):
+        """Keeps (theta, chi, setup) as the best where it is; returns its chi."""
+        nonlocal best
         st = elim.setup(elim.z_matrix(theta))
         top = best[1] / (1 + SEARCH_TOL) if best[1] < math.inf else None
         if top is not None:
             if top <= threshold or elim.consensus_block(st, top) is None:
                 return math.inf
-            return elim.least_chi(st, threshold, top, SEARCH_TOL)
-        hi = _first_feasible(elim, st, threshold, limit)
-        return math.inf if hi is None else elim.least_chi(st, max(threshold, hi / 2), hi,
-                                                          SEARCH_TOL)
+            c = elim.least_chi(st, threshold, top, SEARCH_TOL)
+        else:
+            hi = _first_feasible(elim, st, threshold, limit)
+            if hi is None:
+                return math.inf
+            c = elim.least_chi(st, max(threshold, hi / 2), hi, SEARCH_TOL)
+        if c < best[1]:
+            best = (theta, c, st)
+        return c
 
     for theta in THETAS:
         tried[theta] = trial(theta)
-        if tried[theta] < best[1]:
-            best = (theta, tried[theta])
     if best[0] is None:
         return best
     # the smallest angle best: smaller ones, a third each, while they do better
     while best[0] == min(tried) and best[0] > MIN_THETA:
         theta = best[0] / 3
         tried[theta] = trial(theta)
-        if not tried[theta] < best[1]:
+        if best[0] != theta:
             break
-        best = (theta, tried[theta])
     order = sorted(tried)
     i = order.index(best[0])
     for j in (i - 1, i + 1):
         if 0 <= j < len(order):
-            theta = math.sqrt(order[j] * best[0])
-            c = trial(theta)
-            if c < best[1]:
-                best = (theta, c)
+            trial(math.sqrt(order[j] * best[0]))
     return best
 
 
@@ -370,11 +377,10 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         return result(None, False, "no positive threshold to start the search at",
                       "not attempted")
     elim = _Elimination(problem, design, T)
-    theta, chi = _search(elim, threshold, threshold * 1e12)
+    theta, chi, st = _search(elim, threshold, threshold * 1e12)
     if theta is None:
         return result(None, False, "no Riccati solution up to 1e12 x the threshold at any "
                       "angle tried", "no solution")
-    st = elim.setup(elim.z_matrix(theta))
     chi = elim.least_chi(st, chi / (1 + 2 * SEARCH_TOL), chi, FINAL_TOL)
     Z = st[0]
     slope = slope_verdict(T, Z)

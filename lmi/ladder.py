@@ -26,6 +26,7 @@ from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import codesign
 from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
+from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
 from .consensus_lyapunov import RESTRICTION, consensus_lyapunov
@@ -52,11 +53,6 @@ CHAIN_MARGIN = DEFAULTS.chain_margin
 
 _CHAIN = "Lyapunov chain"
 
-_CONSENSUS_INDEPENDENT = (
-    "X > 0 and W^T X + X W < 0 at chi decided by lmi.verify on W(0) and the coupling formed "
-    "from T's floats (the Riccati construction in the orthonormal consensus basis does not "
-    "enter); T Z + Z T > 0 decided by lmi.verify; L_1's zero row sums and signs checked "
-    "exactly")
 
 #: What a rung's solve may raise that is recorded as its failure.
 _FAILURES = (NumericalFailure, np.linalg.LinAlgError, ArithmeticError, MemoryError)
@@ -115,8 +111,9 @@ class ChiRung:
     solver_status: str = field(default=None, repr=False, compare=False)
     #: a common-T co-design's consensus term Y (its Lyapunov matrix's); not stored
     Y: object = field(default=None, repr=False, compare=False)
-    #: (Verdict, the Lyapunov matrix's name) of a rung that proves itself with a Lyapunov
-    #: matrix other than blkdiag(T_j); not stored apart from ``chi.certificate``
+    #: (Verdict, the Lyapunov matrix's name, what was checked independently) of a rung that
+    #: proves itself with a Lyapunov matrix other than blkdiag(T_j); not stored apart from
+    #: ``chi.certificate``
     proof: object = field(default=None, repr=False, compare=False)
 
 
@@ -158,7 +155,7 @@ def _certificates(problem, design, rungs):
         if not r.certified or r.chi is None:
             continue
         if r.proof is not None:
-            (v, matrix), independent = r.proof, _CONSENSUS_INDEPENDENT
+            v, matrix, independent = r.proof
         else:
             v, matrix = rung_proof(problem, design, r.chi, r.T_list, r.Y)
             independent = ("X > 0 and W^T X + X W < 0 decided by lmi.verify on W(chi) formed "
@@ -340,7 +337,8 @@ def _consensus_rung(problem, design, settings, threshold, progress, submit=None)
         except _FAILURES as exc:
             return ChiRung(k, certified=False, solver="Riccati elimination",
                            reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
-        proof = (r.checks["verdict"], CONSENSUS_MATRIX) if r.certified else None
+        proof = ((r.checks["verdict"], CONSENSUS_MATRIX, CONSENSUS_INDEPENDENT) if r.certified
+                 else None)
         return ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                        solver=r.solver, solver_status=r.solver_status, proof=proof)
     return collect
