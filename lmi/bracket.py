@@ -7,8 +7,11 @@ abscissa computed in double. Here both ends of a bracket around it are proven:
 - lo unstable: X with W^T X + X W < 0 and v^T X v < 0, so that W has an eigenvalue in the
   open right half-plane (:func:`lmi.verify.inertia_verdict`, Ostrowski-Schneider).
 
-In both X solves W^T X + X W = -I for W = W^(chi) rounded to double; only the verdict's
-proof counts. Each verdict is about the exact W^(chi) = W_0 - chi blkdiag(T_j^{-1})
+Each end is first tried in the coordinates of the slow-fast split of W^(chi)
+(:func:`lmi.split_verdict.split_verdict`, a matrix similar to W^(chi) formed error-free up to
+a bound, and a Lyapunov matrix built from its slow subsystem) at :data:`SPLIT_OFFSETS`. Where
+that proves no end, X solves W^T X + X W = -I for W = W^(chi) rounded to double, at
+:data:`OFFSETS`. Only the verdict's proof counts. Each verdict is about the exact W^(chi) = W_0 - chi blkdiag(T_j^{-1})
 (L_1 (x) I) of the design's floats: W^(chi) is passed to it as a three-term multi-float
 formed error-free from T_j^{-1} in double-double (:func:`w_parts`), and what remains (the
 inverses' own error, below ||T_j^{-1}|| (eps kappa(T_j))^2, and the products' splitting
@@ -31,12 +34,20 @@ from ocp.observer import error_matrix
 
 from .certificate import unit_lyapunov_solution
 from .chain import lyapunov_candidates
+from .split_verdict import split_verdict
 from .verify import inertia_verdict, lyapunov_verdict
 
 __all__ = ["proven_threshold_bracket", "coupling_parts", "w_parts", "inverse_dd", "OFFSETS",
            "BRACKET_MAX_DIM", "BRACKET_SECONDS"]
 
-#: Relative distances from the bisected threshold at which each end is tried, nearest first.
+#: Relative distances from the threshold at which each end is tried in the split's
+#: coordinates, nearest first.
+SPLIT_OFFSETS = (4e-5, 4e-4)
+#: Largest m(n+m) at which the split's coordinates are tried: the proof's dense three-term
+#: products cost (m(n+m))^3, and above this one try does not fit in half of
+#: :data:`BRACKET_SECONDS` on two cores.
+SPLIT_MAX_DIM = 1500
+#: ... and then with the unit Lyapunov solution.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
 #: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
 BRACKET_MAX_DIM = 2048
@@ -50,15 +61,17 @@ MAX_PREDICTED_RESIDUAL = 1.0
 _U = 2.0 ** -53
 
 
-def inverse_dd(T):
-    """(R, r): T^{-1} as a double-double R (fl(T^{-1}) and one Newton step, R + E R with
-    E = I - fl(T^{-1}) T formed error-free) and a bound r >= ||T^{-1} - R||_2: with
-    E_2 = I - R T formed error-free, T^{-1} - R = E_2 T^{-1}, so
-    ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||) where ||E_2|| < 1; r = inf else."""
-    R1 = np.linalg.inv(T)
+def inverse_dd(T, steps=2):
+    """(R, r): T^{-1} as a three-term multi-float R (fl(T^{-1}) and ``steps`` Newton steps
+    R + E R with E = I - R T formed error-free, each squaring the relative error, to about
+    (eps kappa(T))^3 after two) and a bound r >= ||T^{-1} - R||_2: with E_2 = I - R T formed
+    error-free, T^{-1} - R = E_2 T^{-1}, so ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||)
+    where ||E_2|| < 1; r = inf else."""
     n = T.shape[0]
-    E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R1, T, 3)), 3))
-    R = mf_add(R1, mf_matmul(E, R1, 2), 2)
+    R = (np.linalg.inv(T),)
+    for _ in range(steps):
+        E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
+        R = mf_add(R, mf_matmul(E, R, 3), 3)
     E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
     # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.verify), the rounding
     # of E_2 to double u |E_2|
@@ -168,15 +181,39 @@ def _first_offset(data, thr, sign):
     return far, why, far_formed
 
 
-def _end(data, thr, sign, deadline):
+def _split_end(data, N, thr, sign, deadline):
+    """The nearest end proven by :func:`lmi.split_verdict.split_verdict` at
+    :data:`SPLIT_OFFSETS`: (chi, verdict) or (None, why)."""
+    m = data[2].shape[0]
+    why = ("not tried (a single leader)" if m < 2 else
+           f"not tried at m(n+m) = {m * N} > {SPLIT_MAX_DIM}" if m * N > SPLIT_MAX_DIM else None)
+    for off in SPLIT_OFFSETS if why is None else ():
+        if time.perf_counter() > deadline:
+            why = "stopped at the bracket's time budget"
+            break
+        chi = thr * (1 + sign * off)
+        W, err = w_parts(data, chi)
+        v, fail = split_verdict(W, err, N, sign > 0)
+        if v is not None and v.holds is True:
+            return float(chi), v
+        why = f"split coordinates at chi = {chi:.8g}: " + (fail or v.detail or "not proven")
+    return None, why
+
+
+def _end(data, N, thr, sign, deadline):
     """The nearest proven end on one side (sign +1: stable above, -1: unstable below):
-    (chi, verdict, tried) or (None, last verdict or reason, tried). Offsets nearer than
-    :func:`_first_offset` are not tried."""
+    (chi, verdict, tried) or (None, last verdict or reason, tried): first in the split's
+    coordinates, then with the unit Lyapunov solution at offsets from :func:`_first_offset`
+    on."""
+    chi, v = _split_end(data, N, thr, sign, deadline)
+    if chi is not None:
+        return chi, v, [chi]
+    split_why = f"{v}; " if v else ""
     first, last, formed = _first_offset(data, thr, sign)
     tried = []
     if first is None:
-        return None, last or "no positive chi to try", tried
-    last = last or "not tried"
+        return None, split_why + (last or "no positive chi to try"), tried
+    last = split_why + (last or "not tried")
     for i in range(first, len(OFFSETS)):
         chi = thr * (1 + sign * OFFSETS[i])
         if chi <= 0:
@@ -188,7 +225,7 @@ def _end(data, thr, sign, deadline):
         tried.append(float(chi))
         if v is not None and v.holds is True:
             return float(chi), v, tried
-        last = why or (v.detail or f"not proven ({v.precision})")
+        last = split_why + (why or (v.detail or f"not proven ({v.precision})"))
     return None, last, tried
 
 
@@ -214,8 +251,8 @@ def proven_threshold_bracket(problem, design, threshold, T_list=None, max_dim=BR
     else:
         data = coupling_parts(problem, design, T_list)
         deadline = t0 + BRACKET_SECONDS
-        hi, vh, _ = _end(data, threshold, +1, deadline)
-        lo, vl, _ = _end(data, threshold, -1, deadline)
+        hi, vh, _ = _end(data, problem.N, threshold, +1, deadline)
+        lo, vl, _ = _end(data, problem.N, threshold, -1, deadline)
         out["hi_proof"] = vh.as_dict() if hi is not None else None
         out["lo_proof"] = vl.as_dict() if lo is not None else None
         if hi is not None and lo is not None:

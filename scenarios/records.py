@@ -155,6 +155,14 @@ class ObserverRecord:
     #: half-width, relative to the threshold, of the chi band around it where the spectral
     #: abscissa of W^(chi) is below its rounding level (its sign there is not decided)
     threshold_rounding_band: float = None
+    #: how exact_threshold was located: "regula falsi on the slow subsystem" (the crossing of
+    #: the slow subsystem of W^(chi), ocp.observer.slow_fast) or "bisection on W^(chi)"
+    threshold_located_by: str = None
+    #: the crossing bisected on the spectral abscissa of W^(chi) itself
+    threshold_bisected: float = None
+    #: the slow subsystem's crossing: threshold, abscissa and level there, its own
+    #: rounding_band_relative, evaluations; or the reason it was not used
+    threshold_slow_subsystem: dict = None
     #: "ok", "undecided" (rounding stopped the scan: the threshold is in threshold_bracket,
     #: whose upper end the bound (16) proves) or "failed"
     threshold_status: str = None

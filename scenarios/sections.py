@@ -236,6 +236,9 @@ def _observer_of_design(sc, core, progress):
         paper_printed_chi_abscissa=(spectral_abscissa(error_matrix(pr, des, ref.chi))
                                     if ref.chi is not None else None),
         threshold_rounding_band=thr.get("rounding_band_relative"),
+        threshold_located_by=thr.get("threshold_located_by"),
+        threshold_bisected=thr.get("bisected_threshold"),
+        threshold_slow_subsystem=thr.get("slow_subsystem"),
         threshold_status=thr["status"], **_bracket_fields(thr, proof))
     if sa_err >= 0:
         status, why = _not_hurwitz(W, chi, w_err)

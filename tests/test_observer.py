@@ -201,6 +201,8 @@ def _threshold_of(monkeypatch, oracle, ceiling):
     from types import SimpleNamespace
     from ocp.observer import threshold
     monkeypatch.setattr(threshold, "_AbscissaOracle", lambda problem, design, T_list: oracle)
+    # the scan and its bisection alone: a synthetic oracle has no slow subsystem
+    monkeypatch.setattr(threshold, "_slow_subsystem_crossing", lambda *args: {})
     return threshold.stability_threshold(None, SimpleNamespace(lambda2=1.0), ceiling=ceiling)
 
 

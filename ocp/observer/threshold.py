@@ -1,15 +1,20 @@
 """The exact stability threshold of W^(chi): the smallest chi with W^(chi) Hurwitz (eq. 26).
 
 An upward log-scan in chi, then a bracketed secant (Illinois regula falsi with a bisection
-safeguard) on the spectral abscissa, each sign trusted only above its rounding level.
+safeguard) on the spectral abscissa, each sign trusted only above its rounding level. With
+two or more leaders the crossing is then located again on the slow subsystem of W^(chi)
+(:mod:`ocp.observer.slow_fast`): the same eigenvalue crossing, read off an N x N matrix
+whose rounding level is that of W(0) rather than of chi ||M||, so that the threshold is
+resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided.
 """
 
 import numpy as np
 
 from ..errors import InputError
-from ..linalg import eigenvalue_level, eigenvalue_rounding_level
+from ..linalg import eigenvalue_condition, eigenvalue_level, eigenvalue_rounding_level
 from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
+from .slow_fast import SlowFastSystem
 
 __all__ = ["stability_threshold"]
 
@@ -60,8 +65,101 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     else:
         out.update(_threshold_of_scan(sa, status, scanned, tol, chi_min),
                    marginal_at_zero=marginal0)
+        if out.get("threshold"):
+            out.update(_slow_subsystem_crossing(problem, design, T_list, out, sa))
     out["evaluations"] = sa.evaluations
     return out
+
+
+#: The relative distance from the bisected threshold at which the slow subsystem's crossing
+#: is first bracketed, doubled until its abscissa changes sign, up to the last value.
+SLOW_BRACKET = (1e-6, 0.25)
+#: Relative width to which the slow subsystem's crossing is located (or its rounding band).
+SLOW_TOL = 1e-12
+
+
+class _SlowOracle:
+    """chi -> (abscissa of the slow subsystem A_s, its level) with the interface of
+    :class:`_AbscissaOracle`; the level is kappa(lam) (10 eps ||A_s||_2 + the estimate of
+    A_s's error from the fixed point's residual). A split that does not converge raises
+    ArithmeticError (no crossing is read from it)."""
+
+    def __init__(self, problem, design, T_list):
+        self.system = SlowFastSystem(problem, design, T_list)
+        self.evaluations = 0
+        self._seen = {}
+
+    def _read(self, c):
+        if c not in self._seen:
+            self.evaluations += 1
+            sp = self.system.split(c)
+            if not sp.converged:
+                raise ArithmeticError(
+                    f"the fast manifold's fixed point did not converge at chi = {c:.8g} "
+                    f"(relative residual {sp.residual:.1e} after {sp.steps} steps)")
+            w = np.linalg.eigvals(sp.slow)
+            lam = w[int(np.argmax(w.real))]
+            self._seen[c] = (sp, lam)
+        return self._seen[c]
+
+    def abscissa(self, c):
+        return float(self._read(c)[1].real)
+
+    def __call__(self, c):
+        sp, lam = self._read(c)
+        kappa = eigenvalue_condition(sp.slow, lam)
+        return float(lam.real), kappa * (eigenvalue_level(sp.slow, lam) / kappa + sp.slow_error)
+
+
+def _slow_subsystem_crossing(problem, design, T_list, scan, sa):
+    """The threshold located on the slow subsystem, or the bisected one kept with the reason.
+
+    The crossing is bracketed outward from the bisected threshold and located by the same
+    regula falsi (:func:`_bisect_crossing`). It is kept only where the spectral abscissa of
+    W^(chi) there is not decided positive (the two readings of one eigenvalue must agree);
+    ``slow_subsystem`` records it either way."""
+    thr = scan["threshold"]
+    rec = {"bisected_threshold": thr, "threshold_located_by": "bisection on W^(chi)"}
+    if problem.m < 2:
+        return rec
+    try:
+        so = _SlowOracle(problem, design, T_list)
+        lo, hi = _slow_bracket(so, thr)
+        if lo is None:
+            rec["slow_subsystem"] = {"reason": hi}
+            return rec
+        x = _bisect_crossing(so, lo, hi, SLOW_TOL, thr)
+        a_full, level = sa(x)
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+        rec["slow_subsystem"] = {"reason": f"no slow-fast split: {exc}"}
+        return rec
+    a_slow, slow_level = so(x)
+    slope = (so.abscissa(x * (1 + 1e-4)) - a_slow) / (1e-4 * x)
+    info = {"threshold": float(x), "abscissa": a_slow, "level": slow_level,
+            "rounding_band_relative": float(slow_level / -slope / x) if slope < 0 else None,
+            "evaluations": so.evaluations, "full_abscissa": a_full, "full_level": level}
+    if a_full > level:
+        info["reason"] = (f"W^(chi) is decided unstable at the slow subsystem's crossing "
+                          f"{x:.10g} (abscissa {a_full:.2e} > level {level:.1e}): not used")
+        rec["slow_subsystem"] = info
+        return rec
+    rec.update(threshold=float(x), slow_subsystem=info,
+               threshold_located_by="regula falsi on the slow subsystem")
+    return rec
+
+
+def _slow_bracket(so, thr):
+    """(lo, hi) around the slow subsystem's crossing near ``thr`` (lo unstable, hi stable),
+    or (None, why)."""
+    d, top = SLOW_BRACKET
+    stable = so.abscissa(thr) < 0
+    while d <= top:
+        c = thr * (1 - d) if stable else thr * (1 + d)
+        if (so.abscissa(c) < 0) != stable:
+            return (c, thr) if stable else (thr, c)
+        d *= 2
+    return None, (f"the slow subsystem's abscissa does not change sign within "
+                  f"{top:g} of the bisected threshold")
 
 
 def _threshold_of_scan(sa, status, scanned, tol, chi_min):

@@ -1,0 +1,255 @@
+"""The slow-fast split of the error dynamics W^(chi) (eq. 26) in the consensus basis.
+
+In the orthonormal consensus basis V (x) I_N, V = [1/sqrt(m), V_r] (:func:`consensus_basis`),
+the coupling M = blkdiag(T_j^{-1}) (L_1 (x) I) of W^(chi) = W_0 - chi M vanishes on the
+consensus block column (L_1 1 = 0), so
+
+    A(chi) = [[A_cc, A_cr(chi)], [A_rc, A_rr(chi)]]
+
+with A_rc independent of chi and A_rr(chi) ~ -chi diag(mu) (x) T^{-1} strongly stable: the
+disagreement directions are fast, the consensus direction slow. The fast manifold r = H c is
+invariant when H solves the non-symmetric Riccati equation
+
+    A_rc + A_rr H - H A_cc - H A_cr H = 0,
+
+and then G = [[I, 0], [-H, I]] (whose inverse [[I, 0], [H, I]] is exact for any float H)
+makes G A G^{-1} = [[A_s, A_cr], [0, A_f]] block triangular, with the slow subsystem
+A_s = A_cc + A_cr H (order N) and the fast one A_f = A_rr - H A_cr. The eigenvalues of
+W^(chi) are those of A_s and of A_f (Kokotovic, Khalil & O'Reilly, Singular Perturbation
+Methods in Control, SIAM 1999, Sec. 2.2, the Chang transformation). Near the stability
+threshold only A_s has an eigenvalue near the imaginary axis; its abscissa, of an N x N matrix
+whose norm is that of W_0 rather than chi ||M||, crosses zero where the spectral abscissa of
+W^(chi) does, but with a rounding level orders of magnitude smaller.
+
+The split also gives a Lyapunov matrix of W^(chi) that reaches the threshold: in the
+coordinates (c, r - H c) the block-triangular system has
+
+    X~ = [[X_s, X_sf], [X_sf^T, beta I (x) Z]],   A_s^T X_s + X_s A_s = -I,
+    A_s^T X_sf + X_sf A_f + X_s A_cr = 0,
+
+so that -(X~ A~ + A~^T X~) = blkdiag(I, beta Q_Z - (A_cr^T X_sf + X_sf^T A_cr)) with
+Q_Z = -(I (x) Z) A_f - A_f^T (I (x) Z) > 0, positive definite once beta lambda_min(Q_Z)
+exceeds the norm of the correction (:func:`split_lyapunov`). Where A_s has an
+eigenvalue in the right half-plane the same X_s is indefinite and X proves instability
+(Ostrowski-Schneider). X_s alone is the slow subsystem's: its norm grows like the inverse of
+the distance to the threshold, but no coupling has to be dominated by shrinking it.
+
+H is found by the fixed point H <- H - A_rr^{-1} (residual), one LU factorisation of
+A_rr(chi) per chi; it contracts while the fast subsystem is much faster than the slow one,
+which is what a chi near the threshold makes it. A split is only a construction: proofs
+about W^(chi) do not rest on it (:mod:`lmi.bracket`).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..linalg import norm_2, rounding_level
+from .error_dynamics import consensus_basis, coupling_direction, error_matrix
+
+__all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
+           "refine_fast_manifold", "split_lyapunov"]
+
+#: The fixed point stops once its relative residual is below this (a few units of rounding).
+RESIDUAL_TOL = 64 * np.finfo(float).eps
+#: ... or after this many steps (then it is reported as not converged).
+MAX_STEPS = 400
+#: The coupling's Sylvester fixed point stops once its residual has not fallen by a tenth in
+#: this many steps (it is then at its rounding level).
+STALL_STEPS = 10
+
+
+def consensus_blocks(W, V, N):
+    """(V (x) I_N)^T W (V (x) I_N) block by block (m^3 N^2 operations, not (mN)^3)."""
+    m = V.shape[0]
+    Wb = np.tensordot(W.reshape(m, N, m, N), V, axes=([2], [0]))       # (j, p, q, b)
+    Wb = np.tensordot(V, Wb, axes=([0], [0]))                          # (a, p, q, b)
+    return Wb.transpose(0, 1, 3, 2).reshape(m * N, m * N)
+
+
+@dataclass(frozen=True)
+class SlowFastSplit:
+    """The split of W^(chi) at one chi (see the module).
+
+    Attributes
+    ----------
+    chi : float or None
+    H : ndarray, ((m-1) N, N)
+        The fast manifold r = H c.
+    slow, fast : ndarray
+        A_s = A_cc + A_cr H and A_f = A_rr - H A_cr.
+    coupling : ndarray, (N, (m-1) N)
+        A_cr(chi), the block above the diagonal of the triangular form.
+    residual : float
+        ||A_rc + A_rr H - H A_cc - H A_cr H||_F relative to ||A_rr||_F ||H||_F + ||A_rc||_F.
+    slow_error : float
+        ||A_cr A_rr^{-1} (residual)||_F: the change of A_s that one more fixed-point step
+        would make, the order of A_s's error from H's (an estimate, no bound).
+    steps : int
+    converged : bool
+        The residual reached :data:`RESIDUAL_TOL` within :data:`MAX_STEPS` steps.
+    """
+
+    chi: float
+    H: np.ndarray
+    slow: np.ndarray
+    fast: np.ndarray
+    coupling: np.ndarray
+    residual: float
+    slow_error: float
+    steps: int
+    converged: bool
+
+    @property
+    def slow_abscissa(self):
+        """The largest real part of A_s's eigenvalues."""
+        return float(np.linalg.eigvals(self.slow).real.max())
+
+
+class SlowFastSystem:
+    """W^(chi) of a design in the orthonormal consensus basis, split at any chi on demand.
+
+    Parameters
+    ----------
+    problem, design : the pattern problem and observer design (eq. 26).
+    T_list : list of ndarray, optional
+        The per-leader T_j (default: the paper's T for every leader).
+    """
+
+    def __init__(self, problem, design, T_list=None):
+        m, N = problem.m, problem.N
+        if m < 2:
+            raise ValueError("a slow-fast split needs m >= 2 leaders (L_1 = 0 otherwise)")
+        self.m, self.N = m, N
+        _, Ur, self.mu = consensus_basis(design.L1, N)
+        self.V = np.hstack([np.ones((m, 1)) / np.sqrt(m), Ur[::N, ::N]])
+        self.A0 = consensus_blocks(error_matrix(problem, design, 0.0, T_list), self.V, N)
+        self.Mh = consensus_blocks(coupling_direction(problem, design, T_list), self.V, N)
+        self.Mh[:, :N] = 0.0       # M (1 (x) I) = 0 exactly; the transform's rounding aside
+        self._last = None
+
+    def blocks(self, chi):
+        """(A_cc, A_cr, A_rc, A_rr) of A(chi) = A_0 - chi M in the consensus basis."""
+        A = self.A0 - chi * self.Mh
+        N = self.N
+        return A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
+
+    def split(self, chi, H0=None):
+        """The :class:`SlowFastSplit` at ``chi``, the fixed point started from ``H0`` (default:
+        the last split's H, else -A_rr^{-1} A_rc)."""
+        sp = fast_manifold(*self.blocks(chi), H0=self._last if H0 is None else H0, chi=chi)
+        if sp.converged:
+            self._last = sp.H
+        return sp
+
+    def basis(self):
+        """U = V (x) I_N, the orthonormal consensus basis the blocks are in."""
+        return np.kron(self.V, np.eye(self.N))
+
+
+def _coupling_sylvester(As, Af, R):
+    """X_sf with A_s^T X_sf + X_sf A_f + R = 0, by the fixed point
+    X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
+    lu = sla.lu_factor(Af.T, check_finite=False)
+    X = -sla.lu_solve(lu, R.T).T
+    scale = np.linalg.norm(R)
+    best, since = np.inf, 0
+    for _ in range(MAX_STEPS):
+        res = As.T @ X + X @ Af + R
+        rel = float(np.linalg.norm(res) / scale)
+        if rel < 0.9 * best:
+            best, since = rel, 0
+        else:
+            since += 1
+        # converged, diverging, or stalled at the rounding of the residual itself
+        if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
+            break
+        X = X - sla.lu_solve(lu, res.T).T
+    if not rel <= 1e3 * RESIDUAL_TOL:
+        raise ValueError(f"the coupling's Sylvester equation did not converge (relative "
+                         f"residual {rel:.1e})")
+    return X
+
+
+def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None):
+    """The :class:`SlowFastSplit` of the block matrix [[A_cc, A_cr], [A_rc, A_rr]]: H of the
+    Riccati equation A_rc + A_rr H - H A_cc - H A_cr H = 0 by the fixed point
+    H <- H - A_rr^{-1} (residual), from ``H0`` (default -A_rr^{-1} A_rc)."""
+    lu = sla.lu_factor(Arr, check_finite=False)
+    H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
+    scale = np.linalg.norm(Arc)
+    r_norm = np.linalg.norm(Arr)
+    rel, steps, best = np.inf, 0, np.inf
+    for steps in range(1, MAX_STEPS + 1):
+        res = Arc + Arr @ H - H @ (Acc + Acr @ H)
+        rel = float(np.linalg.norm(res) / (r_norm * np.linalg.norm(H) + scale))
+        if not np.isfinite(rel) or rel > 1e6 * min(best, 1.0):
+            break                               # diverging: not a contraction here
+        best = min(best, rel)
+        if rel <= RESIDUAL_TOL:
+            break
+        H = H - sla.lu_solve(lu, res)
+    res = Arc + Arr @ H - H @ (Acc + Acr @ H)
+    slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
+    return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,
+                         Acr, rel, slow_error, steps, bool(rel <= RESIDUAL_TOL))
+
+
+def refine_fast_manifold(sp, R, Arr):
+    """H + D for the split ``sp`` of a block matrix with disagreement block ``Arr``, given the
+    Riccati residual R of sp.H computed more accurately than in double (e.g. in multi-float):
+    D solves the linearised equation A_f D - D A_s = -R by the fixed point
+    D <- D - A_rr^{-1} (A_f D - D A_s + R). Returns the new H."""
+    lu = sla.lu_factor(Arr, check_finite=False)
+    D = -sla.lu_solve(lu, R)
+    scale = np.linalg.norm(R)
+    best, since = np.inf, 0
+    for _ in range(MAX_STEPS):
+        res = sp.fast @ D - D @ sp.slow + R
+        rel = float(np.linalg.norm(res) / scale)
+        if rel < 0.9 * best:
+            best, since = rel, 0
+        else:
+            since += 1
+        if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
+            break
+        D = D - sla.lu_solve(lu, res)
+    return sp.H + D
+
+
+def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):
+    """(X~, lam, level): the Lyapunov matrix of [[A_s, A_cr], [0, A_f]] (see the module),
+
+        X~ = [[X_s, X_sf], [X_sf^T, beta P (x) Z]],
+
+    with lambda_min of -(X~ A~ + A~^T X~) in double and its rounding level; X~ is None where
+    Q_Z = -(P (x) Z) A_f - A_f^T (P (x) Z) is not positive definite (no beta makes the fast
+    block so). Z defaults to I_N, the weight P of the disagreement coordinates to I_{m-1}
+    (right for an orthonormal basis; for r = x_k - x_1, k >= 2, it is I - 1 1^T / m, the
+    same quadratic form).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError, ValueError
+        The slow Lyapunov or the coupling's Sylvester equation has no solution.
+    """
+    N = As.shape[0]
+    Xs = sla.solve_continuous_lyapunov(As.T, -np.eye(N))
+    Xs = (Xs + Xs.T) / 2
+    Xsf = _coupling_sylvester(As, Af, Xs @ Acr)
+    C = Acr.T @ Xsf
+    C = C + C.T
+    IZ = np.kron(np.eye(m - 1) if weight is None else weight, np.eye(N) if Z is None else Z)
+    Q = IZ @ Af
+    QZ = -(Q + Q.T)
+    lz = float(np.linalg.eigvalsh(QZ)[0])
+    if not lz > 0:
+        return None, lz, rounding_level(QZ.shape[0], np.linalg.norm(QZ, 1))
+    beta = 2.0 * norm_2(C) / lz
+    Xt = np.block([[Xs, Xsf], [Xsf.T, beta * IZ]])
+    At = np.block([[As, Acr], [np.zeros((Af.shape[0], N)), Af]])
+    Q = Xt @ At
+    Q = -(Q + Q.T)
+    lam = float(np.linalg.eigvalsh(Q)[0])
+    return Xt, lam, rounding_level(Q.shape[0], np.linalg.norm(Q, 1))

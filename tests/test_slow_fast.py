@@ -1,0 +1,142 @@
+"""ocp.observer.slow_fast against the spectrum of W(chi) itself (a second method), on the
+paper's 3 x 3 grid and on random connected graphs."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from lmi.bracket import coupling_parts, w_parts
+from lmi.split_verdict import split_verdict
+from ocp import minimal_psd_riccati
+from ocp.errors import NotObservableError
+from ocp.observer import ObserverDesignError, design_observer, error_matrix, stability_threshold
+from ocp.observer.slow_fast import SlowFastSystem
+
+from .strategies import pattern_problems
+
+
+def _design(pr):
+    return design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+
+
+@pytest.fixture(scope="module")
+def paper_split(paper):
+    pr = paper.problem
+    des = _design(pr)
+    return pr, des, stability_threshold(pr, des), SlowFastSystem(pr, des)
+
+
+def _matched(a, b):
+    """Largest distance from an eigenvalue of a to its nearest in b, relative to max |b|."""
+    return max(np.abs(b - x).min() for x in a) / np.abs(b).max()
+
+
+def test_the_split_has_the_eigenvalues_of_w(paper_split):
+    """eig(A_s) and eig(A_f) together are numpy's eigenvalues of the full W(chi)."""
+    pr, des, thr, sys_ = paper_split
+    for k in (0.5, 1.0, 3.0, 100.0):
+        chi = k * thr["threshold"]
+        sp = sys_.split(chi)
+        assert sp.converged and sp.residual < 1e-13
+        w = np.linalg.eigvals(error_matrix(pr, des, chi))
+        both = np.concatenate([np.linalg.eigvals(sp.slow), np.linalg.eigvals(sp.fast)])
+        assert both.size == w.size
+        assert _matched(both, w) < 1e-9 and _matched(w, both) < 1e-9
+
+
+def test_the_slow_crossing_is_the_threshold_of_w(paper_split):
+    """The threshold located on the slow subsystem lies in the band where W(chi)'s own
+    abscissa is undecided, and W(chi) changes stability across it."""
+    pr, des, thr, _ = paper_split
+    t = thr["threshold"]
+    assert thr["threshold_located_by"] == "regula falsi on the slow subsystem"
+    band = thr["rounding_band_relative"]
+    assert abs(t - thr["bisected_threshold"]) <= 2 * band * t
+    for f, sign in ((1 + 1e-6, -1), (1 - 1e-6, 1)):
+        assert np.sign(np.linalg.eigvals(error_matrix(pr, des, f * t)).real.max()) == sign
+
+
+def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
+    """At 4e-6 from the crossing W(chi) is proven Hurwitz above it and unstable below it in
+    the split's coordinates, on W(chi) formed from the floats (lmi.bracket.w_parts)."""
+    pr, des, thr, _ = paper_split
+    data = coupling_parts(pr, des)
+    t = thr["threshold"]
+    for f in (1 + 4e-6, 1 - 4e-6):
+        W, err = w_parts(data, f * t)
+        v, why = split_verdict(W, err, pr.N, f > 1)
+        assert why is None and v.holds is True, (why, v)
+
+
+def test_a_split_verdict_on_the_wrong_side_is_never_true(paper_split):
+    """Just below the crossing W(chi) is unstable: no Lyapunov proof may hold there, and
+    just above it no instability proof."""
+    pr, des, thr, _ = paper_split
+    data = coupling_parts(pr, des)
+    t = thr["threshold"]
+    for f in (1 - 1e-4, 1 + 1e-4):
+        W, err = w_parts(data, f * t)
+        v, _ = split_verdict(W, err, pr.N, f < 1)
+        assert v is None or v.holds is not True
+
+
+def test_without_its_coupling_block_the_split_matrix_does_not_prove_it(paper_split,
+                                                                        monkeypatch):
+    """X_sf is what lets X~ reach the threshold: with it zero the proof at 1e-5 above the
+    crossing fails."""
+    import ocp.observer.slow_fast as sf
+    pr, des, thr, _ = paper_split
+    W, err = w_parts(coupling_parts(pr, des), (1 + 1e-5) * thr["threshold"])
+    monkeypatch.setattr(sf, "_coupling_sylvester", lambda As, Af, R: np.zeros_like(R))
+    v, why = split_verdict(W, err, pr.N, True)
+    assert v is None or v.holds is not True
+
+
+def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split):
+    """m K^{-1} W K and its bound against the same product in exact rational arithmetic on
+    the multi-float W (a second method: fractions, no splitting)."""
+    from fractions import Fraction
+    from lmi.split_verdict import _sum_difference_basis, split_similarity
+    pr, des, thr, sys_ = paper_split
+    N, m = pr.N, pr.m
+    W, err = w_parts(coupling_parts(pr, des), 1.5 * thr["threshold"])
+    H = sys_.split(1.5 * thr["threshold"]).H
+    Wt, Et = split_similarity(W, np.zeros_like(err), N, H)
+    S, mSi = _sum_difference_basis(m)
+    n = m * N
+    K1 = np.kron(S, np.eye(N))
+    K2 = np.kron(mSi, np.eye(N))
+    G = np.eye(n)
+    G[N:, :N] = -H
+    Gi = np.eye(n)
+    Gi[N:, :N] = H
+    fr = np.vectorize(Fraction, otypes=[object])
+    rows = np.random.default_rng(3).choice(n, 10, replace=False)    # some of every block row
+    rows = np.union1d(rows, [0, N - 1, N, n - 1])
+    left = fr(G[rows]).dot(fr(K1))                # exact rows of G (S (x) I)
+    exact = left.dot(sum(fr(p) for p in W)).dot(fr(K2)).dot(fr(Gi))
+    got = sum(fr(p[rows]) for p in Wt)
+    gap = np.vectorize(lambda a: float(abs(a)))(got - exact)
+    assert np.all(gap <= Et[rows])
+
+
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(pattern_problems(min_n=4, max_n=7))
+def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
+    """On random connected graphs with two or more leaders, W(chi) is unstable just below the
+    threshold located on the slow subsystem and Hurwitz just above it (numpy)."""
+    if pr.m < 2:
+        return
+    try:
+        des = _design(pr)
+    except (NotObservableError, ObserverDesignError):   # no observer to test
+        return
+    thr = stability_threshold(pr, des)
+    if thr["status"] != "ok" or not thr["threshold"]:
+        return
+    t = thr["threshold"]
+    d = max(1e-5, 4 * (thr.get("rounding_band_relative") or 0.0))
+    assert np.linalg.eigvals(error_matrix(pr, des, (1 + d) * t)).real.max() < 0
+    if thr["threshold_located_by"] == "regula falsi on the slow subsystem" and t > 0:
+        assert np.linalg.eigvals(error_matrix(pr, des, (1 - d) * t)).real.max() > 0
