@@ -41,16 +41,15 @@ _MF_REL = 2.0 ** -130
 _U = 2.0 ** -53
 
 
-def _abs(parts):
-    return sum(np.abs(p) for p in parts)
+def _abs(x):
+    return sum(np.abs(p) for p in x) if isinstance(x, tuple) else np.abs(x)
 
 
-def _product(A, B, left_float):
-    """A @ B in three-term multi-float (one operand a float array, the other a multi-float)
-    and the bound on its truncation and renormalisation (entrywise)."""
+def _product(A, B):
+    """A @ B in three-term multi-float (float arrays or multi-floats) and the bound on its
+    truncation and renormalisation (entrywise)."""
     P = mf_matmul(A, B, 3)
-    a = np.abs(A) if left_float else _abs(A)
-    b = _abs(B) if left_float else np.abs(B)
+    a, b = _abs(A), _abs(B)
     inner = a.shape[1]
     trunc = (_MF_REL * inner * a.max(axis=1, keepdims=True) * b.max(axis=0, keepdims=True)
              + _MF_REL * np.abs(P[0]))
@@ -83,26 +82,29 @@ def _sum_difference_similarity(W, E, N):
 
 
 def _g_similarity(Wp, Ep, N, H):
-    """G Wp G^{-1} with G = [[I, 0], [-H, I]] for the multi-float Wp within Ep, as a
-    three-term multi-float with its entrywise bound."""
+    """G Wp G^{-1} with G = [[I, 0], [-H, I]] (H a float array or a multi-float, whose exact
+    sum G then holds) for the multi-float Wp within Ep, as a three-term multi-float with its
+    entrywise bound."""
     n = Wp[0].shape[0]
+    aH = _abs(H) * (1 + 4 * _U)
     # G Wp: the bottom block rows less H times the top ones
     top, bot = tuple(p[:N] for p in Wp), tuple(p[N:] for p in Wp)
-    HT, eh = _product(H, top, True)
-    bot, eb = _sum(bot, mf_neg(HT), Ep[N:] + np.abs(H) @ Ep[:N] * (1 + (N + 8) * _U), eh)
+    HT, eh = _product(H, top)
+    bot, eb = _sum(bot, mf_neg(HT), Ep[N:] + aH @ Ep[:N] * (1 + (N + 8) * _U), eh)
     GW = tuple(np.vstack([t, b]) for t, b in zip(top, bot))
     EG = np.vstack([Ep[:N], eb])
     # (G Wp) G^{-1}: the first block column plus the others times H
     Yc, Yf = tuple(p[:, :N] for p in GW), tuple(p[:, N:] for p in GW)
-    YH, ey = _product(Yf, H, False)
-    Yc, ec = _sum(Yc, YH, EG[:, :N] + EG[:, N:] @ np.abs(H) * (1 + (n + 8) * _U), ey)
+    YH, ey = _product(Yf, H)
+    Yc, ec = _sum(Yc, YH, EG[:, :N] + EG[:, N:] @ aH * (1 + (n + 8) * _U), ey)
     return (tuple(np.hstack([c, f]) for c, f in zip(Yc, Yf)),
             np.hstack([ec, EG[:, N:]]))
 
 
 def split_similarity(W, E, N, H):
-    """(W~, E~): m K^{-1} W K of the module for the multi-float W within the entrywise bound
-    E of the exact matrix, as a three-term multi-float within E~ of the exact m K^{-1} W K."""
+    """(W~, E~): m K^{-1} W K of the module (H a float array or a multi-float) for the
+    multi-float W within the entrywise bound E of the exact matrix, as a three-term
+    multi-float within E~ of the exact m K^{-1} W K."""
     Wp, Ep = _sum_difference_similarity(W, E, N)
     return _g_similarity(Wp, Ep, N, H)
 
@@ -113,9 +115,10 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
     (``stable``) or that it has an eigenvalue in the open right half-plane.
 
     H is refined once against the Riccati residual of the exact similar matrix (its lower
-    left block, formed in multi-float): in double that residual stalls orders of magnitude
-    above what the Lyapunov weight of the fast block, ~1 / (distance to the threshold),
-    tolerates in the proof.
+    left block, formed in multi-float), and kept as the exact sum H + D of the two floats: in
+    double that residual stalls at eps ||A_rr|| ||H||, orders of magnitude above what the
+    Lyapunov weight of the fast block, ~1 / (distance to the threshold), tolerates in the
+    proof.
 
     Returns
     -------
@@ -132,11 +135,13 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
         return None, (f"the fast manifold's fixed point did not converge (relative residual "
                       f"{sp.residual:.1e})")
     Wt, Et = _g_similarity(Wp, Ep, N, sp.H)
-    H = refine_fast_manifold(sp, mf_to_float(tuple(p[N:, :N] for p in Wt)), blocks[3])
+    D = refine_fast_manifold(sp, mf_to_float(tuple(p[N:, :N] for p in Wt)), blocks[3])
+    H = (sp.H, D)
+    Hf = sp.H + D
     Acc, Acr, _, Arr = blocks
     try:
         # the weight of r = x_k - x_1 that is the orthonormal basis' I (x) Z
-        Xt, _, _ = split_lyapunov(Acc + Acr @ H, Arr - H @ Acr, Acr, m, Z,
+        Xt, _, _ = split_lyapunov(Acc + Acr @ Hf, Arr - Hf @ Acr, Acr, m, Z,
                                   weight=np.eye(m - 1) - 1.0 / m)
     except (np.linalg.LinAlgError, ValueError) as exc:
         return None, f"no Lyapunov matrix of the split: {exc}"

@@ -92,29 +92,32 @@ def test_without_its_coupling_block_the_split_matrix_does_not_prove_it(paper_spl
     assert v is None or v.holds is not True
 
 
-def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split):
+@pytest.mark.parametrize("two_floats", [False, True])
+def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split, two_floats):
     """m K^{-1} W K and its bound against the same product in exact rational arithmetic on
-    the multi-float W (a second method: fractions, no splitting)."""
+    the multi-float W (a second method: fractions, no splitting), with H one float array or
+    the exact sum of two."""
     from fractions import Fraction
     from lmi.split_verdict import _sum_difference_basis, split_similarity
     pr, des, thr, sys_ = paper_split
     N, m = pr.N, pr.m
     W, err = w_parts(coupling_parts(pr, des), 1.5 * thr["threshold"])
-    H = sys_.split(1.5 * thr["threshold"]).H
+    H0 = sys_.split(1.5 * thr["threshold"]).H
+    D = np.random.default_rng(5).normal(size=H0.shape) * 1e-17 * np.abs(H0).max()
+    H = (H0, D) if two_floats else H0
     Wt, Et = split_similarity(W, np.zeros_like(err), N, H)
     S, mSi = _sum_difference_basis(m)
     n = m * N
-    K1 = np.kron(S, np.eye(N))
-    K2 = np.kron(mSi, np.eye(N))
-    G = np.eye(n)
-    G[N:, :N] = -H
-    Gi = np.eye(n)
-    Gi[N:, :N] = H
     fr = np.vectorize(Fraction, otypes=[object])
+    Hx = fr(H0) + (fr(D) if two_floats else 0)
+    G = fr(np.eye(n))
+    G[N:, :N] = -Hx
+    Gi = fr(np.eye(n))
+    Gi[N:, :N] = Hx
     rows = np.random.default_rng(3).choice(n, 10, replace=False)    # some of every block row
     rows = np.union1d(rows, [0, N - 1, N, n - 1])
-    left = fr(G[rows]).dot(fr(K1))                # exact rows of G (S (x) I)
-    exact = left.dot(sum(fr(p) for p in W)).dot(fr(K2)).dot(fr(Gi))
+    left = G[rows].dot(fr(np.kron(S, np.eye(N))))     # exact rows of G (S (x) I)
+    exact = left.dot(sum(fr(p) for p in W)).dot(fr(np.kron(mSi, np.eye(N)))).dot(Gi)
     got = sum(fr(p[rows]) for p in Wt)
     gap = np.vectorize(lambda a: float(abs(a)))(got - exact)
     assert np.all(gap <= Et[rows])

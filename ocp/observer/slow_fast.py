@@ -55,8 +55,8 @@ __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold
 RESIDUAL_TOL = 64 * np.finfo(float).eps
 #: ... or after this many steps (then it is reported as not converged).
 MAX_STEPS = 400
-#: The coupling's Sylvester fixed point stops once its residual has not fallen by a tenth in
-#: this many steps (it is then at its rounding level).
+#: A fixed point stops once its residual has not fallen by a tenth in this many steps (it is
+#: then at its rounding level, or contracts too slowly to be of use).
 STALL_STEPS = 10
 
 
@@ -180,14 +180,17 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None):
     H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
     scale = np.linalg.norm(Arc)
     r_norm = np.linalg.norm(Arr)
-    rel, steps, best = np.inf, 0, np.inf
+    rel, steps, best, since = np.inf, 0, np.inf, 0
     for steps in range(1, MAX_STEPS + 1):
         res = Arc + Arr @ H - H @ (Acc + Acr @ H)
         rel = float(np.linalg.norm(res) / (r_norm * np.linalg.norm(H) + scale))
-        if not np.isfinite(rel) or rel > 1e6 * min(best, 1.0):
-            break                               # diverging: not a contraction here
-        best = min(best, rel)
-        if rel <= RESIDUAL_TOL:
+        if rel < 0.9 * best:
+            best, since = rel, 0
+        else:
+            since += 1
+        # converged; diverging (not a contraction here); or stalled above the tolerance
+        if (rel <= RESIDUAL_TOL or not np.isfinite(rel) or rel > 1e6 * min(best, 1.0)
+                or since >= STALL_STEPS):
             break
         H = H - sla.lu_solve(lu, res)
     res = Arc + Arr @ H - H @ (Acc + Acr @ H)
@@ -197,10 +200,11 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None):
 
 
 def refine_fast_manifold(sp, R, Arr):
-    """H + D for the split ``sp`` of a block matrix with disagreement block ``Arr``, given the
-    Riccati residual R of sp.H computed more accurately than in double (e.g. in multi-float):
-    D solves the linearised equation A_f D - D A_s = -R by the fixed point
-    D <- D - A_rr^{-1} (A_f D - D A_s + R). Returns the new H."""
+    """The correction D of sp.H (H + D, kept as two floats, is the refined fast manifold) for
+    the split ``sp`` of a block matrix with disagreement block ``Arr``, given the Riccati
+    residual R of sp.H computed more accurately than in double (e.g. in multi-float): D
+    solves the linearised equation A_f D - D A_s = -R by the fixed point
+    D <- D - A_rr^{-1} (A_f D - D A_s + R)."""
     lu = sla.lu_factor(Arr, check_finite=False)
     D = -sla.lu_solve(lu, R)
     scale = np.linalg.norm(R)
@@ -215,7 +219,7 @@ def refine_fast_manifold(sp, R, Arr):
         if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
             break
         D = D - sla.lu_solve(lu, res)
-    return sp.H + D
+    return D
 
 
 def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):

@@ -71,8 +71,8 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     return out
 
 
-#: The relative distance from the bisected threshold at which the slow subsystem's crossing
-#: is first bracketed, doubled until its abscissa changes sign, up to the last value.
+#: The relative distance from the secant estimate at which the slow subsystem's crossing is
+#: first bracketed, doubled until its abscissa changes sign, up to the last value.
 SLOW_BRACKET = (1e-6, 0.25)
 #: Relative width to which the slow subsystem's crossing is located (or its rounding band).
 SLOW_TOL = 1e-12
@@ -150,13 +150,19 @@ def _slow_subsystem_crossing(problem, design, T_list, scan, sa):
 
 def _slow_bracket(so, thr):
     """(lo, hi) around the slow subsystem's crossing near ``thr`` (lo unstable, hi stable),
-    or (None, why)."""
+    or (None, why): from the secant estimate through thr and thr (1 + 1e-3), outward by
+    relative steps doubling from 1e-6 up to 0.25."""
+    a0 = so.abscissa(thr)
+    slope = (so.abscissa(thr * (1 + 1e-3)) - a0) / (1e-3 * thr)
+    x = thr - a0 / slope if slope < 0 else thr
+    if not 0.5 * thr < x < 2 * thr:
+        x = thr
     d, top = SLOW_BRACKET
-    stable = so.abscissa(thr) < 0
+    stable = so.abscissa(x) < 0
     while d <= top:
-        c = thr * (1 - d) if stable else thr * (1 + d)
+        c = x * (1 - d) if stable else x * (1 + d)
         if (so.abscissa(c) < 0) != stable:
-            return (c, thr) if stable else (thr, c)
+            return (c, x) if stable else (x, c)
         d *= 2
     return None, (f"the slow subsystem's abscissa does not change sign within "
                   f"{top:g} of the bisected threshold")
