@@ -11,10 +11,11 @@ Each end is first tried in the coordinates of the slow-fast split of W^(chi)
 (:func:`lmi.split_verdict.split_verdict`, a matrix similar to W^(chi) formed error-free up to
 a bound, and a Lyapunov matrix built from its slow subsystem) at :data:`SPLIT_OFFSETS`. Where
 that proves no end, X solves W^T X + X W = -I for W = W^(chi) rounded to double, at
-:data:`OFFSETS`. Only the verdict's proof counts. Each verdict is about the exact W^(chi) = W_0 - chi blkdiag(T_j^{-1})
-(L_1 (x) I) of the design's floats: W^(chi) is passed to it as a three-term multi-float
-formed error-free from T_j^{-1} in double-double (:func:`w_parts`), and what remains (the
-inverses' own error, below ||T_j^{-1}|| (eps kappa(T_j))^2, and the products' splitting
+:data:`OFFSETS`. Only the verdict's proof counts. Each verdict is about the exact
+W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I) of the design's floats: W^(chi) is passed
+to it as a three-term multi-float formed error-free from T_j^{-1} in triple-double
+(:func:`w_parts`), and what remains (the inverses' own error, below
+||T_j^{-1}|| (eps kappa(T_j))^3, and the products' splitting
 bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
 (eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
 7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected

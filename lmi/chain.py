@@ -138,7 +138,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     ----------
     problem, design : the pattern problem and observer design (eq. 26).
     start : float
-        Lowest chi to certify (e.g. 1.01 x the bisected threshold).
+        Lowest chi to certify (e.g. 1.01 x the exact threshold).
     tail : float
         A chi from which on stability is certified otherwise (a structured LMI,
         monotone in chi); the chain stops once it reaches it.

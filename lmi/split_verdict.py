@@ -33,11 +33,10 @@ import numpy as np
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
 from ocp.observer.slow_fast import fast_manifold, refine_fast_manifold, split_lyapunov
 
-from .verify import _left_kron, inertia_verdict, lyapunov_verdict
+from .verify import _MF_REL, _left_kron, inertia_verdict, lyapunov_verdict
 
 __all__ = ["split_verdict", "split_similarity"]
 
-_MF_REL = 2.0 ** -130
 _U = 2.0 ** -53
 
 

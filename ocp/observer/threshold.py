@@ -108,16 +108,16 @@ class _SlowOracle:
     def __call__(self, c):
         sp, lam = self._read(c)
         kappa = eigenvalue_condition(sp.slow, lam)
-        return float(lam.real), kappa * (eigenvalue_level(sp.slow, lam) / kappa + sp.slow_error)
+        return float(lam.real), eigenvalue_level(sp.slow, lam) + kappa * sp.slow_error
 
 
 def _slow_subsystem_crossing(problem, design, T_list, scan, sa):
     """The threshold located on the slow subsystem, or the bisected one kept with the reason.
 
-    The crossing is bracketed outward from the bisected threshold and located by the same
-    regula falsi (:func:`_bisect_crossing`). It is kept only where the spectral abscissa of
-    W^(chi) there is not decided positive (the two readings of one eigenvalue must agree);
-    ``slow_subsystem`` records it either way."""
+    The crossing is bracketed around the secant estimate from the bisected threshold
+    (:func:`_slow_bracket`) and located by the same regula falsi (:func:`_bisect_crossing`).
+    It is kept only where the spectral abscissa of W^(chi) there is not decided positive (the
+    two readings of one eigenvalue must agree); ``slow_subsystem`` records it either way."""
     thr = scan["threshold"]
     rec = {"bisected_threshold": thr, "threshold_located_by": "bisection on W^(chi)"}
     if problem.m < 2:
