@@ -148,24 +148,33 @@ class SlowFastSystem:
         return np.kron(self.V, np.eye(self.N))
 
 
-def _coupling_sylvester(As, Af, R):
-    """X_sf with A_s^T X_sf + X_sf A_f + R = 0, by the fixed point
-    X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
-    lu = sla.lu_factor(Af.T, check_finite=False)
-    X = -sla.lu_solve(lu, R.T).T
-    scale = np.linalg.norm(R)
-    best, since = np.inf, 0
-    for _ in range(MAX_STEPS):
-        res = As.T @ X + X @ Af + R
-        rel = float(np.linalg.norm(res) / scale)
+def _fixed_point(residual, correction, X, scale):
+    """(X, rel, steps): X <- X - correction(residual(X)) until the relative residual
+    ||residual(X)||_F / scale(X) reaches :data:`RESIDUAL_TOL`, grows a thousandfold over its
+    best (diverging), or has not fallen by a tenth in :data:`STALL_STEPS` steps (at its
+    rounding level, or contracting too slowly to be of use); at most :data:`MAX_STEPS`."""
+    rel, steps, best, since = np.inf, 0, np.inf, 0
+    for steps in range(1, MAX_STEPS + 1):
+        res = residual(X)
+        rel = float(np.linalg.norm(res) / scale(X))
         if rel < 0.9 * best:
             best, since = rel, 0
         else:
             since += 1
-        # converged, diverging, or stalled at the rounding of the residual itself
         if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
             break
-        X = X - sla.lu_solve(lu, res.T).T
+        X = X - correction(res)
+    return X, rel, steps
+
+
+def _coupling_sylvester(As, Af, R):
+    """X_sf with A_s^T X_sf + X_sf A_f + R = 0, by the fixed point
+    X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
+    lu = sla.lu_factor(Af.T, check_finite=False)
+    scale = np.linalg.norm(R)
+    X, rel, _ = _fixed_point(lambda X: As.T @ X + X @ Af + R,
+                             lambda res: sla.lu_solve(lu, res.T).T,
+                             -sla.lu_solve(lu, R.T).T, lambda X: scale)
     if not rel <= 1e3 * RESIDUAL_TOL:
         raise ValueError(f"the coupling's Sylvester equation did not converge (relative "
                          f"residual {rel:.1e})")
@@ -178,21 +187,10 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None):
     H <- H - A_rr^{-1} (residual), from ``H0`` (default -A_rr^{-1} A_rc)."""
     lu = sla.lu_factor(Arr, check_finite=False)
     H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
-    scale = np.linalg.norm(Arc)
-    r_norm = np.linalg.norm(Arr)
-    rel, steps, best, since = np.inf, 0, np.inf, 0
-    for steps in range(1, MAX_STEPS + 1):
-        res = Arc + Arr @ H - H @ (Acc + Acr @ H)
-        rel = float(np.linalg.norm(res) / (r_norm * np.linalg.norm(H) + scale))
-        if rel < 0.9 * best:
-            best, since = rel, 0
-        else:
-            since += 1
-        # converged; diverging (not a contraction here); or stalled above the tolerance
-        if (rel <= RESIDUAL_TOL or not np.isfinite(rel) or rel > 1e6 * min(best, 1.0)
-                or since >= STALL_STEPS):
-            break
-        H = H - sla.lu_solve(lu, res)
+    scale, r_norm = np.linalg.norm(Arc), np.linalg.norm(Arr)
+    H, rel, steps = _fixed_point(lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H),
+                                 lambda res: sla.lu_solve(lu, res), H,
+                                 lambda H: r_norm * np.linalg.norm(H) + scale)
     res = Arc + Arr @ H - H @ (Acc + Acr @ H)
     slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,
@@ -206,19 +204,10 @@ def refine_fast_manifold(sp, R, Arr):
     solves the linearised equation A_f D - D A_s = -R by the fixed point
     D <- D - A_rr^{-1} (A_f D - D A_s + R)."""
     lu = sla.lu_factor(Arr, check_finite=False)
-    D = -sla.lu_solve(lu, R)
     scale = np.linalg.norm(R)
-    best, since = np.inf, 0
-    for _ in range(MAX_STEPS):
-        res = sp.fast @ D - D @ sp.slow + R
-        rel = float(np.linalg.norm(res) / scale)
-        if rel < 0.9 * best:
-            best, since = rel, 0
-        else:
-            since += 1
-        if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
-            break
-        D = D - sla.lu_solve(lu, res)
+    D, _, _ = _fixed_point(lambda D: sp.fast @ D - D @ sp.slow + R,
+                           lambda res: sla.lu_solve(lu, res), -sla.lu_solve(lu, R),
+                           lambda D: scale)
     return D
 
 
