@@ -54,6 +54,7 @@ import scipy.linalg as sla
 from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
 from ocp.observer import consensus_basis, effective_gain, error_matrix
+from ocp.observer.slow_fast import consensus_blocks
 
 from .bracket import coupling_parts, inverse_dd, w_parts
 from .certificate import ChiResult, consensus_basis_factor
@@ -134,8 +135,7 @@ class _Elimination:
         W0 = error_matrix(problem, design, 0.0, [T] * m)
         _, Ur, mu = consensus_basis(design.L1, N)
         V = np.hstack([np.ones((m, 1)) / np.sqrt(m), Ur[::N, ::N]])
-        # (V (x) I)^T W_0 (V (x) I) block by block: m^3 N^2, not (mN)^3
-        A = np.einsum("ja,jpkq,kb->apbq", V, W0.reshape(m, N, m, N), V).reshape(m * N, m * N)
+        A = consensus_blocks(W0, V, N)
         self.Acc, self.Acr = A[:N, :N], A[:N, N:]
         self.Arc, self.Arr = A[N:, :N], A[N:, N:]
         self.mu = mu

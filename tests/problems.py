@@ -26,10 +26,15 @@ def path_problem(n=5, m=3, a=0.0):
     return PatternProblem(path_graph(n), alpha, list(range(n - m, n)), a)
 
 
+def design_of(pr):
+    """The paper's observer design of ``pr`` from its smallest PSD Riccati solution."""
+    return design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+
+
 def path_design(n, m):
     """(problem, observer design) of :func:`path_problem` with P^- solved."""
     pr = path_problem(n, m)
-    return pr, design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    return pr, design_of(pr)
 
 
 def boundary_led_stripes(rows, cols):

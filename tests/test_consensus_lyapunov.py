@@ -10,21 +10,18 @@ from benchmarks.verification import exact_definite, ill_conditioned
 from lmi.consensus_lyapunov import (KEY, _proof, consensus_lyapunov, laplacian_exactly_psd,
                                     slope_verdict)
 from lmi.verify import definite_verdict
-from ocp import minimal_psd_riccati
 from ocp.errors import NotObservableError, NumericalFailure
-from ocp.observer import design_observer, error_matrix, stability_threshold
+from ocp.observer import error_matrix, stability_threshold
 
+from .problems import design_of
 from .strategies import pattern_problems
 
-
-def _design(pr):
-    return design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
 
 
 @pytest.fixture(scope="module")
 def paper_case(paper):
     pr = paper.problem
-    des = _design(pr)
+    des = design_of(pr)
     thr = stability_threshold(pr, des)["threshold"]
     return pr, des, thr, consensus_lyapunov(pr, des, thr)
 
@@ -87,7 +84,7 @@ def test_random_graphs_certificates_lie_above_the_threshold_and_hold(pr):
     if pr.m < 2:
         return
     try:
-        des = _design(pr)
+        des = design_of(pr)
     except (NotObservableError, NumericalFailure):
         return
     th = stability_threshold(pr, des)

@@ -7,22 +7,19 @@ from hypothesis import HealthCheck, given, settings
 
 from lmi.bracket import coupling_parts, w_parts
 from lmi.split_verdict import split_verdict
-from ocp import minimal_psd_riccati
 from ocp.errors import NotObservableError
-from ocp.observer import ObserverDesignError, design_observer, error_matrix, stability_threshold
+from ocp.observer import ObserverDesignError, error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
 
+from .problems import design_of
 from .strategies import pattern_problems
 
-
-def _design(pr):
-    return design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
 
 
 @pytest.fixture(scope="module")
 def paper_split(paper):
     pr = paper.problem
-    des = _design(pr)
+    des = design_of(pr)
     return pr, des, stability_threshold(pr, des), SlowFastSystem(pr, des)
 
 
@@ -132,7 +129,7 @@ def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
     if pr.m < 2:
         return
     try:
-        des = _design(pr)
+        des = design_of(pr)
     except (NotObservableError, ObserverDesignError):   # no observer to test
         return
     thr = stability_threshold(pr, des)

@@ -143,9 +143,6 @@ class SlowFastSystem:
             self._last = sp.H
         return sp
 
-    def basis(self):
-        """U = V (x) I_N, the orthonormal consensus basis the blocks are in."""
-        return np.kron(self.V, np.eye(self.N))
 
 
 def _fixed_point(residual, correction, X, scale):
