@@ -10,7 +10,7 @@ from benchmarks.verification import exact_definite, ill_conditioned
 from lmi.consensus_lyapunov import (KEY, _proof, consensus_lyapunov, laplacian_exactly_psd,
                                     slope_verdict)
 from lmi.verify import definite_verdict
-from ocp.errors import NotObservableError, NumericalFailure
+from ocp.errors import NotObservableError, NotStabilizableError, NumericalFailure
 from ocp.observer import error_matrix, stability_threshold
 
 from .problems import design_of
@@ -85,8 +85,8 @@ def test_random_graphs_certificates_lie_above_the_threshold_and_hold(pr):
         return
     try:
         des = design_of(pr)
-    except (NotObservableError, NumericalFailure):
-        return
+    except (NotStabilizableError, NotObservableError, NumericalFailure):
+        return      # the problem violates the paper's assumptions: no design to certify
     th = stability_threshold(pr, des)
     if th.get("threshold") is None or th.get("status") != "ok":
         return

@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings
 
 from lmi.bracket import coupling_parts, w_parts
 from lmi.split_verdict import split_verdict
-from ocp.errors import NotObservableError
+from ocp.errors import NotObservableError, NotStabilizableError
 from ocp.observer import ObserverDesignError, error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
 
@@ -130,7 +130,8 @@ def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
         return
     try:
         des = design_of(pr)
-    except (NotObservableError, ObserverDesignError):   # no observer to test
+    except (NotStabilizableError, NotObservableError, ObserverDesignError):
+        # the problem violates the paper's assumptions: no observer to test
         return
     thr = stability_threshold(pr, des)
     if thr["status"] != "ok" or not thr["threshold"]:
