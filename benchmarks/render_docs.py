@@ -293,6 +293,35 @@ def consensus_rung(_arg=None):
                    "proof's precision", "seconds"), rows) + "\n\n" + _run_stamp(*names)
 
 
+#: The rungs whose design is chosen with chi (their certified gain against the paper's T).
+CODESIGN_RUNGS = ("codesign_common", "codesign_per_leader", "chain_codesign_common",
+                  "chain_codesign_per_leader")
+
+
+def codesign_gain(_arg=None):
+    """Every run with a ladder: the co-designs' tightest certified effective gain against the
+    paper design's effective gain at its exact threshold."""
+    rows, names = [], []
+    for folder in sorted((DATA / "runs").iterdir()):
+        chi = run(folder.name).get("chi") or {}
+        eff, cert = chi.get("effective_gain") or {}, chi.get("certified") or {}
+        thr_gain = eff.get("exact_threshold")
+        if "ratio_to_exact_threshold" not in chi or not thr_gain:
+            continue            # no ladder, or a threshold of 0: no gain to compare with
+        names.append(folder.name)
+        found = [(eff[k], k) for k in CODESIGN_RUNGS if cert.get(k) and eff.get(k) is not None]
+        best = min(found) if found else None
+        point = (((chi.get("certificate") or {}).get(best[1]) or {}).get("point", "–")
+                 if best else "–")
+        solver = (chi.get("solver") or {}).get(best[1]) if best else None
+        rows.append((folder.name, fmt(thr_gain, ".4g"),
+                     f"{best[1]}: {fmt(best[0], '.4g')}" if best else "none certified",
+                     solver or "–", point, fmt(best[0] / thr_gain, ".3g") if best else "n/a"))
+    return _table(("scenario", "paper design's gain at its threshold",
+                   "tightest certified co-design gain", "solver", "point", "ratio"),
+                  rows) + "\n\n" + _run_stamp(*names)
+
+
 def r_sweep(_arg=None):
     """The bundled r_sweep study: the centralized limit against r and a."""
     import csv
@@ -457,7 +486,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
-                                  consensus_rung)}
+                                  consensus_rung, codesign_gain)}
 
 
 def render_text(text, where=""):

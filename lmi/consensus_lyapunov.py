@@ -60,8 +60,9 @@ from .bracket import coupling_parts, inverse_dd, w_parts
 from .certificate import ChiResult, consensus_basis_factor
 from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
-__all__ = ["consensus_lyapunov", "laplacian_exactly_psd", "slope_verdict", "THETAS",
-           "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION", "MATRIX", "INDEPENDENT"]
+__all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
+           "THETAS", "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION",
+           "IDENTITY_RESTRICTION", "MATRIX", "INDEPENDENT"]
 
 KEY = "consensus_lyapunov_fixed_T"
 #: The family searched (a certified chi is the least found in it, not an optimum).
@@ -78,6 +79,8 @@ INDEPENDENT = (
 THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
 #: Where the smallest angle does best, smaller ones are tried down to this.
 MIN_THETA = 1e-6
+#: Most halvings below a search's start where the start itself has a consensus block.
+MAX_HALVINGS = 60
 #: Relative distances above the bisected chi at which the proof is tried, nearest first.
 PROOF_OFFSETS = (1e-2, 1e-1, 0.5)
 #: No further offset is tried once the proofs have taken this long (seconds).
@@ -247,21 +250,30 @@ def _bounded_real_riccati(A, R, Q, slack=None, steps=6):
     return X
 
 
-def _first_feasible(elim, st, lo, limit):
-    """The first chi = lo 2^k (up to limit) with a consensus block, or None."""
-    chi = lo
+def _feasible_bracket(elim, st, start, limit):
+    """(lo, hi): hi = start 2^k the first (up to limit) with a consensus block and lo = hi / 2
+    (or ``start`` itself, below which nothing is sought); where ``start`` has one already,
+    hi = start 2^-k the last with one before one without (lo, at most :data:`MAX_HALVINGS`
+    halvings). None where no chi up to limit has one."""
+    chi = start
+    if elim.consensus_block(st, chi) is not None:
+        for _ in range(MAX_HALVINGS):
+            if elim.consensus_block(st, chi / 2) is None:
+                break
+            chi /= 2
+        return chi / 2, chi
     while chi <= limit:
-        if elim.consensus_block(st, chi) is not None:
-            return chi
         chi *= 2
+        if elim.consensus_block(st, chi) is not None:
+            return max(start, chi / 2), chi
     return None
 
 
-def _search(elim, threshold, limit):
+def _search(elim, threshold, limit, thetas=THETAS):
     """(theta, chi, its setup) with the least bisected chi over the angles tried: each angle
     is first tested just below the best chi so far (one Riccati solve) and bisected only if
     it is better; where the smallest angle is best, smaller ones follow; then the best
-    angle's neighbours are bisected in log(theta)."""
+    angle's neighbours are bisected in log(theta). With one angle, only that one."""
     best = (None, math.inf, None)
     tried = {}
 
@@ -275,17 +287,17 @@ def _search(elim, threshold, limit):
                 return math.inf
             c = elim.least_chi(st, threshold, top, SEARCH_TOL)
         else:
-            hi = _first_feasible(elim, st, threshold, limit)
-            if hi is None:
+            br = _feasible_bracket(elim, st, threshold, limit)
+            if br is None:
                 return math.inf
-            c = elim.least_chi(st, max(threshold, hi / 2), hi, SEARCH_TOL)
+            c = elim.least_chi(st, *br, SEARCH_TOL)
         if c < best[1]:
             best = (theta, c, st)
         return c
 
-    for theta in THETAS:
+    for theta in thetas:
         tried[theta] = trial(theta)
-    if best[0] is None:
+    if best[0] is None or len(thetas) == 1:
         return best
     # the smallest angle best: smaller ones, a third each, while they do better
     while best[0] == min(tried) and best[0] > MIN_THETA:
@@ -299,6 +311,12 @@ def _search(elim, threshold, limit):
         if 0 <= j < len(order):
             trial(math.sqrt(order[j] * best[0]))
     return best
+
+
+def _scalar_multiple_of_identity(T):
+    """Whether the float T is exactly t I (t > 0)."""
+    t = T[0, 0]
+    return bool(t > 0 and np.array_equal(T, t * np.eye(T.shape[0])))
 
 
 def _slope_offset(T, Z, chi, LS):
@@ -377,7 +395,10 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         return result(None, False, "no positive threshold to start the search at",
                       "not attempted")
     elim = _Elimination(problem, design, T)
-    theta, chi, st = _search(elim, threshold, threshold * 1e12)
+    # for T = t I every angle gives Z = c I: one matrix, whatever its scale
+    single = _scalar_multiple_of_identity(T)
+    theta, chi, st = _search(elim, threshold, threshold * 1e12,
+                             (math.pi / 2,) if single else THETAS)
     if theta is None:
         return result(None, False, "no Riccati solution up to 1e12 x the threshold at any "
                       "angle tried", "no solution")
@@ -406,14 +427,52 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         v = _proof(problem, design, T, Z, Y, c)
         if v.holds is True:
             checks.update(proof=v.as_dict(), verdict=v)
+            family = "Z = I" if single else f"{RESTRICTION} with theta = {theta:.4g}"
             return result(c, True, (
-                f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {RESTRICTION} with theta = "
-                f"{theta:.4g}, proven at chi = {c:.6g} by lmi.verify ({v.precision}); "
-                f"T Z + Z T > 0 ({slope.precision}) makes it hold for every larger chi"),
-                f"least chi found, restricted to {RESTRICTION}", checks, Y)
+                f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
+                f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
+                "makes it hold for every larger chi"),
+                f"least chi found, restricted to {'Z = I' if single else RESTRICTION}",
+                checks, Y)
         last = v
     detail = ("no Riccati solution at the offsets tried" if last is None
               else f"{last.precision}: {last.detail or 'undecided'}")
     return result(None, False, (
         f"the Lyapunov inequality is not proven at up to {1 + PROOF_OFFSETS[-1]:g} x the "
         f"bisected chi {chi:.6g} ({detail})"), "not proven", checks)
+
+
+#: The restriction of the common-T co-design solved here (``chi.certificate.*.point``).
+IDENTITY_RESTRICTION = "T = I"
+
+
+def identity_codesign(problem, design, start, key="codesign_common"):
+    """The common-T co-design restricted to T = I: the least chi found for which
+    X = I (x) I + 1 1^T (x) Y proves W^(chi) Hurwitz for every larger chi, with T_j = I for
+    every leader, by the Riccati elimination of :func:`consensus_lyapunov` (one scalar
+    search) instead of the co-design's Newton system in T and Y.
+
+    At T = I the co-design's LMI (:func:`lmi.codesign.codesign`, P = I (x) T + 1 1^T (x) Y,
+    T >= I) is this module's inequality with Z = T = I, and the effective gain
+    chi lambda_max(T^{-1}) is chi. Within the Lyapunov matrices I (x) I + 1 1^T (x) Y no
+    common T does better: where one proves W^(chi) Hurwitz for T with effective gain
+    g = chi lambda_max(T^{-1}), L_1 (x) (g I - chi T^{-1}) >= 0, so the same X proves it for
+    T = I at chi = g.
+
+    Parameters
+    ----------
+    start : float
+        Where the search for the least chi begins (it halves below it where it is feasible,
+        and doubles above it where not), e.g. the paper design's effective gain at its exact
+        threshold.
+
+    Returns
+    -------
+    ChiResult
+        As :func:`consensus_lyapunov`, keyed ``key``, with ``solver_status`` naming the
+        restriction :data:`IDENTITY_RESTRICTION`.
+    """
+    r = consensus_lyapunov(problem, design, start, T=np.eye(problem.N), key=key)
+    r.solver_status = f"least chi found, restricted to {IDENTITY_RESTRICTION} and Z = I"
+    r.reason = f"{IDENTITY_RESTRICTION}: {r.reason}"
+    return r

@@ -29,7 +29,8 @@ from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
-from .consensus_lyapunov import RESTRICTION, consensus_lyapunov
+from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, consensus_lyapunov,
+                                 identity_codesign)
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
@@ -138,6 +139,8 @@ def certificate_point(key, solver_status):
         return "chain: every chi above it"
     st = solver_status or ""
     for token, point in ((RESTRICTION, "feasible: restricted to " + RESTRICTION),
+                         ("restricted to " + IDENTITY_RESTRICTION,
+                          "feasible: restricted to " + IDENTITY_RESTRICTION),
                          ("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
                          ("time budget", "feasible: time budget"),
                          ("max_newton", "feasible: Newton-step cap"),
@@ -364,6 +367,8 @@ def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
     """One co-design and, when it is certified, its own exact threshold (where its chain
     starts) with how it was found: (ChiResult, (threshold, how))."""
     r = codesign(problem, design, per_leader=per_leader, solver=solver, max_seconds=seconds)
+    if not per_leader:
+        r = _with_identity_point(problem, design, r, threshold)
     if not r.certified:
         return r, (None, None)
     alpha = paper_T_multiple(design, r.T_list)
@@ -374,6 +379,29 @@ def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
     # the certified chi proves W^(chi) Hurwitz for these T_j: the scan's ceiling
     return r, (stability_threshold(problem, design, r.T_list, ceiling=r.chi).get("threshold"),
                "spectral bisection")
+
+
+def _with_identity_point(problem, design, r, threshold):
+    """Of the common-T co-design's point ``r`` and its restriction to T = I
+    (:func:`lmi.consensus_lyapunov.identity_codesign`, one scalar search where the
+    co-design's Newton system in T and Y can stall), the certified one of lower effective
+    gain, with both seconds and what the other found in its reason. The search starts at the
+    paper design's effective gain at its exact threshold (at bound (16) without one)."""
+    chi0 = threshold.get("threshold") or paper_chi_bound(design)
+    try:
+        i = identity_codesign(problem, design, effective_gain(chi0, [design.T]))
+    except _FAILURES as exc:
+        r.reason += f"; restricted to {IDENTITY_RESTRICTION}: {type(exc).__name__}: {exc}"[:300]
+        return r
+    keep = i.certified and (not r.certified or i.effective_gain < r.effective_gain)
+    best, other = (i, r) if keep else (r, i)
+    gain = ("no gain" if other.effective_gain is None
+            else f"effective gain {other.effective_gain:.6g}")
+    best.reason += (f"; the {other.solver or 'other'} point ({gain}"
+                    f"{', certified' if other.certified else ', not certified'}): "
+                    f"{other.reason}")[:1200]
+    best.seconds = i.seconds + r.seconds
+    return best
 
 
 def _common_T_tail(problem, design, T_list, threshold, progress):

@@ -7,11 +7,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from benchmarks.verification import exact_definite, ill_conditioned
-from lmi.consensus_lyapunov import (KEY, _proof, consensus_lyapunov, laplacian_exactly_psd,
-                                    slope_verdict)
+from lmi.consensus_lyapunov import (IDENTITY_RESTRICTION, KEY, _Elimination, _proof,
+                                    consensus_lyapunov, identity_codesign,
+                                    laplacian_exactly_psd, slope_verdict)
 from lmi.verify import definite_verdict
 from ocp.errors import NotObservableError, NotStabilizableError, NumericalFailure
-from ocp.observer import error_matrix, stability_threshold
+from ocp.observer import effective_gain, error_matrix, stability_threshold
 
 from .problems import design_of
 from .strategies import pattern_problems
@@ -123,3 +124,45 @@ def test_the_chain_of_the_paper_t_ends_on_the_lower_certified_tail(paper_case):
     assert tail(ChiRung(KEY, r.chi, certified=True)) == (r.chi, KEY)
     chi, by = tail(ChiRung(KEY, r.chi, certified=False))
     assert by == "closed form of (14)" and chi > 1e3 * r.chi
+
+
+@pytest.fixture(scope="module")
+def identity_case(paper_case):
+    pr, des, thr, _ = paper_case
+    return identity_codesign(pr, des, effective_gain(thr, [des.T]))
+
+
+def test_the_identity_point_lies_above_its_own_threshold_and_holds(paper_case, identity_case):
+    """T = I: the certified chi is its effective gain, it is not below the exact threshold of
+    W(chi) with T_j = I (spectral bisection, a second method), and numpy's spectrum is
+    Hurwitz there and far above."""
+    pr, des, _, _ = paper_case
+    r = identity_case
+    assert r.certified, r.reason
+    assert all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
+    assert r.effective_gain == pytest.approx(r.chi, rel=1e-15)
+    own = stability_threshold(pr, des, r.T_list, ceiling=r.chi)["threshold"]
+    assert own <= r.chi < 1.5 * own
+    for k in (1.0, 10.0, 1e4):
+        assert np.linalg.eigvals(error_matrix(pr, des, k * r.chi, r.T_list)).real.max() < 0
+    assert IDENTITY_RESTRICTION in r.solver_status
+
+
+def test_no_common_t_certifies_a_lower_gain_with_z_identity(paper_case, identity_case):
+    """The module's argument for T = I, checked by bisecting the least chi of the Riccati
+    elimination with Z = I for random positive definite common T: none has an effective
+    gain chi lambda_max(T^{-1}) below the identity point's bisected chi."""
+    pr, des, _, _ = paper_case
+    rng = np.random.default_rng(20261216)
+    chi_I = identity_case.checks["bisected_chi"]
+    for _ in range(3):
+        B = rng.standard_normal((pr.N, pr.N))
+        T = B @ B.T / pr.N + 0.2 * np.eye(pr.N)
+        T = (T + T.T) / 2
+        elim = _Elimination(pr, des, T)
+        st = elim.setup(np.eye(pr.N))
+        lam = float(np.linalg.eigvalsh(T).min())
+        hi = chi_I * lam * 2.0 ** 20
+        assert elim.consensus_block(st, hi) is not None
+        chi_T = elim.least_chi(st, chi_I * lam / 2, hi, 1e-4)
+        assert chi_T / lam >= chi_I * (1 - 2e-3)

@@ -313,3 +313,22 @@ def test_a_failed_consensus_block_is_not_inflated_again(small, monkeypatch):
         monkeypatch.setattr(lc, "certify", fake)
         c, ok, _, _ = lc.certify_inflated(pr, des, "test", 1e3, None, lambda c: None, -1)
         assert not ok and len(calls) == expected and c == calls[-1]
+
+
+def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper):
+    """The barrier stopped before its first centring: the common-T rung is the point
+    restricted to T = I (its own proof, and the certificate's independent one), said to be
+    restricted, and its own threshold is found with T_j = I."""
+    from lmi.certificate import rung_proof
+    from lmi.ladder import _codesign_rung, certificate_point
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    th = stability_threshold(pr, d)
+    r, (own, how) = _codesign_rung(pr, d, False, "barrier", 1e-9, th)
+    assert r.certified and r.solver == "Riccati elimination", r.reason
+    assert "time budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
+    assert certificate_point("codesign_common", r.solver_status) == "feasible: restricted to T = I"
+    assert rung_proof(pr, d, r.chi, r.T_list, r.Y)[0].holds is True
+    assert how == "spectral bisection" and own <= r.chi
+    W = error_matrix(pr, d, own * (1 - 1e-4), r.T_list)
+    assert np.linalg.eigvals(W).real.max() > 0
