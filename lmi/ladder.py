@@ -250,11 +250,13 @@ def _closed_form_rungs(problem, design, threshold):
     cf, s_cf = _timed(lambda: closed_form_fixed_T(design, problem.N)[0])
     thr = threshold.get("threshold")
     why = "closed form / spectral bisection"
+    # where the slow subsystem located the crossing, the record says so
+    located = threshold.get("threshold_located_by") or "bisection"
     return {k: ChiRung(k, v, effective_gain(v, T_list) if v is not None else None, None, s, why,
                        solver=how)
             for k, v, s, how in (("paper_bound", bound, s_bound, "closed form"),
                                  ("closed_form_fixed_T", cf, s_cf, "closed form"),
-                                 ("exact_threshold", thr, None, "bisection"))}
+                                 ("exact_threshold", thr, None, located))}
 
 
 def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
