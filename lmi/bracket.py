@@ -47,14 +47,16 @@ SPLIT_OFFSETS = (4e-5, 4e-4)
 #: Largest m(n+m) at which the split's coordinates are tried: the proof's dense three-term
 #: products cost (m(n+m))^3, and above this one try does not fit in half of
 #: :data:`BRACKET_SECONDS` on two cores.
-SPLIT_MAX_DIM = 1500
+SPLIT_MAX_DIM = 2048
 #: ... and then with the unit Lyapunov solution.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
 #: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
 BRACKET_MAX_DIM = 2048
-#: A try is begun only while the bracket has spent less than this (seconds); tries whose
-#: Lyapunov solution in double is predicted too inaccurate to prove anything are skipped.
-BRACKET_SECONDS = 60.0
+#: A try is begun only while the bracket has spent less than this (seconds), so that both
+#: ends of a 7 x 7 grid's split proof (about a minute each at m(n+m) ~ 1750 on two cores)
+#: are begun; tries whose Lyapunov solution in double is predicted too inaccurate to prove
+#: anything are skipped.
+BRACKET_SECONDS = 180.0
 #: Predicted relative residual of the Lyapunov solution in double above which a try is
 #: skipped (:func:`_predicted_residual`).
 MAX_PREDICTED_RESIDUAL = 1.0

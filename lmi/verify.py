@@ -611,12 +611,26 @@ def _x_definite(Xp, basis, escalate):
                    sum(v.seconds for v in vs))
 
 
-def _w_term(Xp, W_error, n):
-    # (W + D)^T X + X (W + D) differs by D^T X + X D: at most 2 || |X| |D| ||_F
+def _w_bound(Xp, W_error, n):
+    """An entrywise bound on |D^T X + X D| over every |D| <= W_error: |X| W_error and its
+    transpose (|X| = the sum of the parts' magnitudes), enlarged past the rounding of these
+    sums of non-negative floats (each below the exact one by at most gamma_n relative, and
+    by the underflow of its terms), or None without W_error. Entrywise rather than as a
+    2-norm, so that the diagonal scaling of the Cholesky stages weighs it entry by entry:
+    a 2-norm bound is scaled by the largest weight of all."""
     if W_error is None:
-        return 0.0
+        return None
     absx = sum(np.abs(p) for p in Xp)
-    return _up(2 * np.linalg.norm(absx @ np.asarray(W_error, dtype=float), "fro"), n + 8)
+    F = absx @ np.asarray(W_error, dtype=float)
+    return (F + F.T) * (1 + 2 * (n + len(Xp) + 8) * _U) + 1e-300
+
+
+def _add_bounds(*bounds):
+    """The sum of the entrywise bounds given (None for none), enlarged past its rounding."""
+    given = [b for b in bounds if b is not None]
+    if not given:
+        return None
+    return given[0] if len(given) == 1 else sum(given) * (1 + 4 * len(given) * _U)
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
@@ -721,14 +735,15 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
     margins combined with ``vx`` (X's own)."""
     n = C.shape[0]
-    E_C, e_C = _offset_error(offset_error, C.shape)
-    w_term = e_C + _w_term(Xp, W_error, n)
+    E_C, w_term = _offset_error(offset_error, C.shape)
+    # W's own error joins the offset's: without a basis C is in W's coordinates
+    E_C = _add_bounds(E_C, _w_bound(Xp, W_error, n))
     if Sm is None and len(Xp) == 1:
         X = Xp[0]
         M, E = _formed_in_double(Wp[0], X, C)
         # in double, W's further parts enter as a perturbation of its leading part
         rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * _U) if len(Wp) > 1 else None
-        st = _scaled_stage(M, E if E_C is None else E + E_C, w_term + _w_term(Xp, rest, n))
+        st = _scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
         if st.margin is not None:
             return Verdict(True, _higher("double", vx.precision), min(st.margin, vx.margin),
                            max(st.level, vx.level), time.perf_counter() - t0)

@@ -197,6 +197,22 @@ def test_a_double_double_w_is_proven_where_its_rounding_to_double_is_not():
     assert lyapunov_verdict(W_hi, X, W_error=np.abs(W_lo) * 1.01).holds is not True
 
 
+
+def test_an_input_error_is_weighed_entry_by_entry_and_never_hides_instability():
+    """W = -I with X = diag(1, 1e12): an error of 1e-2 on W's second diagonal entry, weighed
+    by the second diagonal entry of W^T X + X W alone, leaves every W within it stable, and is
+    proven so (as a 2-norm bound, scaled by the first entry's weight, it is 1e10 times the
+    margin); an error of 2 there admits W_22 = +1, and then nothing is proven."""
+    W = -np.eye(2)
+    X = np.diag([1.0, 1e12])
+    small = np.array([[0.0, 0.0], [0.0, 1e-2]])
+    assert lyapunov_verdict(W, X, W_error=small).holds is True
+    big = np.array([[0.0, 0.0], [0.0, 2.0]])
+    assert lyapunov_verdict(W, X, W_error=big).holds is not True
+    # the same with the errors off the diagonal, where they couple the two scales
+    assert lyapunov_verdict(W, X, W_error=np.array([[0.0, 1e-7], [1e-7, 0.0]])).holds is True
+    assert lyapunov_verdict(W, X, W_error=np.array([[0.0, 1.0], [1.0, 0.0]])).holds is not True
+
 def test_a_repeated_block_product_agrees_with_the_dense_one_within_both_bounds():
     """(1 1^T (x) Y) W from the sum of W's block rows against the dense three-term product
     (a second method): their sums differ by no more than the two bounds together."""
