@@ -24,7 +24,7 @@ from .codesign_barrier import (BarrierError, BarrierTooLarge, codesign_barrier, 
 from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
-__all__ = ["codesign"]
+__all__ = ["codesign", "better_of"]
 
 
 def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None,
@@ -87,24 +87,27 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
         first = r
         r = _codesign_by_interior_point(problem, design, per_leader, use_y, left, method)
         if first is not None:
-            r = _better_of(first, r)
+            r = better_of(first, r)
         # a second method only where the first ran to a point that is not an optimum
         if r.solver_status.endswith("converged") or not r.solver_status.startswith(method):
             break
     return r
 
 
-def _better_of(first, second):
-    """The certified point with the lower chi of two methods run one after the other (the
-    second only because the first did not converge), with both methods' seconds and what
-    the other one found in its reason."""
+def better_of(first, second, by="chi"):
+    """The certified one of two co-design points found one after the other, the lower in
+    ``by`` ("chi", or "effective_gain" where their T_j differ in scale), with both methods'
+    seconds and what the other one found in its reason."""
     total = first.seconds + second.seconds
-    keep_first = first.certified and (not second.certified or first.chi < second.chi)
+    a, b = getattr(first, by), getattr(second, by)
+    keep_first = first.certified and (not second.certified or a < b)
     best, other = (first, second) if keep_first else (second, first)
     order = "after it" if keep_first else "first"
-    chi = "no chi" if other.chi is None else f"chi {other.chi:.6g}"
-    best.reason += (f"; the {other.solver.replace('_', '-')} method {order}: {other.reason} "
-                    f"({chi}{', certified' if other.certified else ''})")
+    value = getattr(other, by)
+    what = by.replace("_", " ")
+    found = f"no {what}" if value is None else f"{what} {value:.6g}"
+    best.reason += (f"; the {(other.solver or 'other').replace('_', '-')} method {order}: "
+                    f"{other.reason} ({found}{', certified' if other.certified else ''})")
     best.seconds = total
     return best
 

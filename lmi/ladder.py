@@ -24,7 +24,7 @@ from .certificate import certified_closed_form_fixed_T, rung_proof
 from .chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
-from .codesign import codesign
+from .codesign import better_of, codesign
 from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
@@ -387,23 +387,15 @@ def _with_identity_point(problem, design, r, threshold):
     """Of the common-T co-design's point ``r`` and its restriction to T = I
     (:func:`lmi.consensus_lyapunov.identity_codesign`, one scalar search where the
     co-design's Newton system in T and Y can stall), the certified one of lower effective
-    gain, with both seconds and what the other found in its reason. The search starts at the
-    paper design's effective gain at its exact threshold (at bound (16) without one)."""
+    gain (:func:`lmi.codesign.better_of`). The search starts at the paper design's
+    effective gain at its exact threshold (at bound (16) without one)."""
     chi0 = threshold.get("threshold") or paper_chi_bound(design)
     try:
         i = identity_codesign(problem, design, effective_gain(chi0, [design.T]))
     except _FAILURES as exc:
         r.reason += f"; restricted to {IDENTITY_RESTRICTION}: {type(exc).__name__}: {exc}"[:300]
         return r
-    keep = i.certified and (not r.certified or i.effective_gain < r.effective_gain)
-    best, other = (i, r) if keep else (r, i)
-    gain = ("no gain" if other.effective_gain is None
-            else f"effective gain {other.effective_gain:.6g}")
-    best.reason += (f"; the {other.solver or 'other'} point ({gain}"
-                    f"{', certified' if other.certified else ', not certified'}): "
-                    f"{other.reason}")[:1200]
-    best.seconds = i.seconds + r.seconds
-    return best
+    return better_of(r, i, by="effective_gain")
 
 
 def _common_T_tail(problem, design, T_list, threshold, progress):
