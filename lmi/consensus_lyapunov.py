@@ -62,7 +62,7 @@ from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
            "THETAS", "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION",
-           "IDENTITY_RESTRICTION", "MATRIX", "INDEPENDENT"]
+           "SCALAR_RESTRICTION", "IDENTITY_RESTRICTION", "MATRIX", "INDEPENDENT"]
 
 KEY = "consensus_lyapunov_fixed_T"
 #: The family searched (a certified chi is the least found in it, not an optimum).
@@ -74,6 +74,8 @@ INDEPENDENT = (
     "from T's floats (the Riccati construction in the orthonormal consensus basis does not "
     "enter); T Z + Z T > 0 decided by lmi.verify; L_1's zero row sums and signs checked "
     "exactly")
+#: The family where T = t I: every angle of RESTRICTION gives Z = c I.
+SCALAR_RESTRICTION = "Z = I"
 #: The angles theta of Z = cos(theta) T / ||T|| + sin(theta) I searched first (then refined
 #: between the best one's neighbours).
 THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
@@ -397,6 +399,7 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
     elim = _Elimination(problem, design, T)
     # for T = t I every angle gives Z = c I: one matrix, whatever its scale
     single = _scalar_multiple_of_identity(T)
+    restriction = SCALAR_RESTRICTION if single else RESTRICTION
     theta, chi, st = _search(elim, threshold, threshold * 1e12,
                              (math.pi / 2,) if single else THETAS)
     if theta is None:
@@ -427,13 +430,13 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         v = _proof(problem, design, T, Z, Y, c)
         if v.holds is True:
             checks.update(proof=v.as_dict(), verdict=v)
-            family = "Z = I" if single else f"{RESTRICTION} with theta = {theta:.4g}"
+            family = (SCALAR_RESTRICTION if single
+                      else f"{RESTRICTION} with theta = {theta:.4g}")
             return result(c, True, (
                 f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
                 f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
                 "makes it hold for every larger chi"),
-                f"least chi found, restricted to {'Z = I' if single else RESTRICTION}",
-                checks, Y)
+                f"least chi found, restricted to {restriction}", checks, Y)
         last = v
     detail = ("no Riccati solution at the offsets tried" if last is None
               else f"{last.precision}: {last.detail or 'undecided'}")
@@ -473,6 +476,7 @@ def identity_codesign(problem, design, start, key="codesign_common"):
         restriction :data:`IDENTITY_RESTRICTION`.
     """
     r = consensus_lyapunov(problem, design, start, T=np.eye(problem.N), key=key)
-    r.solver_status = f"least chi found, restricted to {IDENTITY_RESTRICTION} and Z = I"
+    r.solver_status = (f"least chi found, restricted to {IDENTITY_RESTRICTION} and "
+                       f"{SCALAR_RESTRICTION}")
     r.reason = f"{IDENTITY_RESTRICTION}: {r.reason}"
     return r

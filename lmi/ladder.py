@@ -29,8 +29,8 @@ from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
-from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, consensus_lyapunov,
-                                 identity_codesign)
+from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, SCALAR_RESTRICTION,
+                                 consensus_lyapunov, identity_codesign)
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
@@ -141,6 +141,8 @@ def certificate_point(key, solver_status):
     for token, point in ((RESTRICTION, "feasible: restricted to " + RESTRICTION),
                          ("restricted to " + IDENTITY_RESTRICTION,
                           "feasible: restricted to " + IDENTITY_RESTRICTION),
+                         ("restricted to " + SCALAR_RESTRICTION,
+                          "feasible: restricted to " + SCALAR_RESTRICTION),
                          ("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
                          ("time budget", "feasible: time budget"),
                          ("max_newton", "feasible: Newton-step cap"),

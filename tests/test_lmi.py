@@ -328,6 +328,9 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     assert r.certified and r.solver == "Riccati elimination", r.reason
     assert "time budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
     assert certificate_point("codesign_common", r.solver_status) == "feasible: restricted to T = I"
+    # the fixed-T rung for a T = t I searches the one matrix Z = I: restricted, not an optimum
+    assert (certificate_point("consensus_lyapunov_fixed_T", "least chi found, restricted to Z = I")
+            == "feasible: restricted to Z = I")
     assert rung_proof(pr, d, r.chi, r.T_list, r.Y)[0].holds is True
     assert how == "spectral bisection" and own <= r.chi
     W = error_matrix(pr, d, own * (1 - 1e-4), r.T_list)
