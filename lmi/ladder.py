@@ -380,9 +380,10 @@ def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
         return r, (alpha * threshold["threshold"],
                    f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
                    f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold")
-    # the certified chi proves W^(chi) Hurwitz for these T_j: the scan's ceiling
-    return r, (stability_threshold(problem, design, r.T_list, ceiling=r.chi).get("threshold"),
-               "spectral bisection")
+    # the certified chi proves W^(chi) Hurwitz for these T_j: the scan's ceiling, from which
+    # it walks down to the crossing its chain starts from
+    return r, (stability_threshold(problem, design, r.T_list, ceiling=r.chi,
+                                   scan="down").get("threshold"), "spectral bisection")
 
 
 def _with_identity_point(problem, design, r, threshold):

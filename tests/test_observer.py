@@ -197,13 +197,61 @@ class _Crossing:
         return self.abscissa(c), self.level * c
 
 
-def _threshold_of(monkeypatch, oracle, ceiling):
+def _threshold_of(monkeypatch, oracle, ceiling, scan="up"):
     from types import SimpleNamespace
     from ocp.observer import threshold
     monkeypatch.setattr(threshold, "_AbscissaOracle", lambda problem, design, T_list: oracle)
     # the scan and its bisection alone: a synthetic oracle has no slow subsystem
     monkeypatch.setattr(threshold, "_slow_subsystem_crossing", lambda *args: {})
-    return threshold.stability_threshold(None, SimpleNamespace(lambda2=1.0), ceiling=ceiling)
+    return threshold.stability_threshold(None, SimpleNamespace(lambda2=1.0), ceiling=ceiling,
+                                         scan=scan)
+
+
+class _Window(_Crossing):
+    """Stable on (lo, hi) and above c*, unstable elsewhere: a non-monotone W^(chi)."""
+
+    def __init__(self, lo, hi, cstar):
+        super().__init__(cstar, 1.0, 1e-16)
+        self.window = (lo, hi)
+
+    def abscissa(self, c):
+        self.evaluations += 1
+        lo, hi = self.window
+        return -1.0 if lo < c < hi or c > self.cstar else 1.0
+
+
+@pytest.mark.parametrize("cstar", [3.7e4, 2.2e10])
+def test_the_downward_scan_finds_the_upward_scans_threshold_in_fewer_evaluations(
+        monkeypatch, cstar):
+    # a ceiling a little above the crossing, as a co-design's certified chi is
+    up_oracle, down_oracle = _Crossing(cstar, 1.0, 1e-16), _Crossing(cstar, 1.0, 1e-16)
+    up = _threshold_of(monkeypatch, up_oracle, 30 * cstar)
+    down = _threshold_of(monkeypatch, down_oracle, 30 * cstar, scan="down")
+    assert down["status"] == up["status"] == "ok" and down["monotone"] is None
+    # the crossing itself (c* is where the abscissa changes sign), to the bisection's 1e-6
+    assert down["threshold"] == pytest.approx(cstar, rel=2e-6) and down["threshold"] >= cstar
+    assert down_oracle.evaluations < up_oracle.evaluations
+
+
+def test_the_downward_scan_locates_the_stable_interval_that_holds_the_ceiling(monkeypatch):
+    # stable on (0.5, 2) and above 30: the upward scan reports both intervals, the
+    # downward one the upper, whose lower end is the same threshold
+    up = _threshold_of(monkeypatch, _Window(0.5, 2.0, 30.0), 1e3)
+    down = _threshold_of(monkeypatch, _Window(0.5, 2.0, 30.0), 1e3, scan="down")
+    assert len(up["intervals"]) == 2 and up["monotone"] is False
+    assert len(down["intervals"]) == 1
+    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
+    assert down["threshold"] == pytest.approx(30.0, rel=2e-6)
+
+
+def test_the_downward_scan_is_undecided_where_rounding_stops_it_and_fails_at_an_unstable_ceiling(
+        monkeypatch):
+    # decided stable at 1e10 and above, within the rounding level at the crossing 1e9
+    th = _threshold_of(monkeypatch, _Crossing(1e9, 1e-9, 1e-11), 1e12, scan="down")
+    assert th["status"] == "undecided" and th["threshold"] is None
+    assert th["bracket"] == [0.0, pytest.approx(1e10)] and "not decided" in th["reason"]
+    th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6, scan="down")
+    assert th["status"] == "failed" and "proves it Hurwitz" in th["reason"]
 
 
 def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(monkeypatch):
@@ -240,3 +288,17 @@ def test_threshold_scan_is_capped_by_bound_16_and_needs_a_ceiling_for_other_T(pa
     assert np.linalg.eigvals(error_matrix(pr, d, th["ceiling"])).real.max() < 0
     with pytest.raises(InputError, match="ceiling"):
         stability_threshold(pr, d, [d.T] * pr.m)
+
+
+def test_the_downward_scan_on_paper_3x3_with_T_I_matches_the_upward_one_and_the_spectrum(paper):
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    T_list = [np.eye(pr.N)] * pr.m
+    up = stability_threshold(pr, d, T_list, ceiling=1e4)
+    down = stability_threshold(pr, d, T_list, ceiling=1e4, scan="down")
+    assert down["status"] == "ok" and down["evaluations"] < up["evaluations"]
+    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-10)
+    # numpy's spectrum, on either side of the crossing
+    thr = down["threshold"]
+    assert np.linalg.eigvals(error_matrix(pr, d, thr * (1 + 1e-4), T_list)).real.max() < 0
+    assert np.linalg.eigvals(error_matrix(pr, d, thr * (1 - 1e-4), T_list)).real.max() > 0

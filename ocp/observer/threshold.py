@@ -20,7 +20,7 @@ __all__ = ["stability_threshold"]
 
 
 def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None,
-                        per_decade=1, decades_after=3, tol=1e-6):
+                        per_decade=1, decades_after=3, tol=1e-6, scan="up"):
     """Smallest chi with W^(chi) Hurwitz (eq. 26): an upward log-scan, then bisection.
 
     The scan climbs from ``chi_min`` in ``per_decade`` steps per decade until W^(chi) is
@@ -39,6 +39,13 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     With a single leader (lambda_2(L_1) = 0) W does not depend on chi: the threshold is 0
     if W^(0) is Hurwitz.
 
+    ``scan="down"`` walks the same grid from the ceiling downward to the first chi decided
+    not stable: it locates only the stable interval that holds the ceiling, the lower end
+    from which a chain of certificates can start, in the few evaluations between the
+    ceiling and the crossing instead of every decade from ``chi_min`` up. It does not look
+    below the crossing, so ``monotone`` is None; a chi where rounding leaves the sign
+    undecided stops it with status "undecided" and the bracket [0, lowest stable chi seen].
+
     Returns
     -------
     dict with ``status`` ("ok"; "undecided" where rounding stopped the scan before W^(chi)
@@ -46,25 +53,35 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     threshold; "failed" where W^(chi) is decided not stable at the ceiling itself, which the
     ceiling's proof excludes), ``threshold`` (None unless "ok"), ``intervals``,
     ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
-    ``evaluations``, ``ceiling`` and ``ceiling_from``; ``reason`` unless "ok".
+    ``evaluations``, ``ceiling``, ``ceiling_from`` and ``scan``; ``reason`` unless "ok".
 
     Raises
     ------
     InputError
-        ``T_list`` given without a ``ceiling``.
+        ``T_list`` given without a ``ceiling``; ``scan`` neither "up" nor "down".
     """
+    if scan not in ("up", "down"):
+        raise InputError(f"stability_threshold: scan must be 'up' or 'down', not {scan!r}")
     ceiling, ceiling_from = _proven_ceiling(design, T_list, ceiling)
     sa = _AbscissaOracle(problem, design, T_list)
     grid = _scan_grid(chi_min, ceiling, per_decade)
-    status, scanned, first_stable, marginal0, stop = _log_scan(sa, grid, chi_min, decades_after)
-    out = {"ceiling": ceiling, "ceiling_from": ceiling_from,
+    if scan == "up":
+        status, scanned, first_stable, marginal0, stop = _log_scan(sa, grid, chi_min,
+                                                                   decades_after)
+    else:
+        status, scanned, first_stable, marginal0, stop = _down_scan(sa, grid[::-1])
+    out = {"ceiling": ceiling, "ceiling_from": ceiling_from, "scan": scan,
            "scanned_to": float(scanned[-1]) if scanned else None}
     if first_stable is None:
         out.update(_no_stable_chi(scanned, stop, ceiling, ceiling_from), threshold=None,
                    intervals=[], monotone=None)
+    elif scan == "down" and stop is not None:
+        out.update(_undecided_below(scanned, stop, ceiling_from))
     else:
         out.update(_threshold_of_scan(sa, status, scanned, tol, chi_min),
                    marginal_at_zero=marginal0)
+        if scan == "down":
+            out["monotone"] = None   # nothing below the crossing was looked at
         if out.get("threshold"):
             out.update(_slow_subsystem_crossing(problem, design, T_list, out, sa))
     out["evaluations"] = sa.evaluations
@@ -309,6 +326,40 @@ def _log_scan(sa, grid, chi_min, decades_after):
         if first_stable is not None and c >= max(scanned[first_stable], chi_min) * 10 ** decades_after:
             break
     return status, scanned, first_stable, marginal0, stop
+
+
+def _down_scan(sa, grid):
+    """Stability at each chi of the decreasing ``grid`` down to the first chi decided not
+    stable, or to one where rounding leaves the sign undecided (``stop``); returned in
+    increasing chi, as :func:`_log_scan` returns them (a marginal W(0) counts as not
+    stable, as there)."""
+    status, scanned, marginal0, stop = [], [], False, None
+    for c in grid:
+        a_, noise = sa(c)
+        if abs(a_) <= noise:
+            if c != 0.0:
+                stop = c
+                break
+            marginal0, a_ = True, 0.0
+        status.append(a_ < 0)
+        scanned.append(c)
+        if not a_ < 0:
+            break
+    status, scanned = status[::-1], scanned[::-1]
+    first_stable = next((i for i, st in enumerate(status) if st), None)
+    return status, scanned, first_stable, marginal0, stop
+
+
+def _undecided_below(scanned, stop, ceiling_from):
+    """A downward scan stopped by rounding below stable chi: the threshold is at most the
+    lowest stable chi it saw."""
+    lo = float(scanned[0])
+    return {"status": "undecided", "threshold": None, "bracket": [0.0, lo],
+            "intervals": [[lo, float(scanned[-1])]], "monotone": None, "reason": (
+                f"W^(chi) is Hurwitz from {lo:.6g} up to the ceiling ({ceiling_from}), but "
+                f"the spectral abscissa of W^(chi) is within its rounding level at chi = "
+                f"{stop:.3g}, so its sign is not decided there; the threshold lies in "
+                f"[0, {lo:.6g}]")}
 
 
 def _stable_runs(status):
