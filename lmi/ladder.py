@@ -274,9 +274,8 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     lmi_solver = resolve_solver(settings.lmi_solver, SCALAR_LMI_SOLVERS)
     solvers = {"lmi_schur": lmi_solver, "lmi_fixed_T": lmi_solver,
                "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
-    no_threshold = (None, None)
-    fns = {"lmi_schur": lambda: (lmi_schur(problem, design, lmi_solver), no_threshold),
-           "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), no_threshold),
+    fns = {"lmi_schur": lambda: (lmi_schur(problem, design, lmi_solver), None),
+           "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), None),
            "codesign_common": lambda: _codesign_rung(problem, design, False, cd_solver,
                                                      settings.codesign_seconds, threshold),
            "codesign_per_leader": lambda: _codesign_rung(problem, design, True, cd_solver,
@@ -316,7 +315,7 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
                          solver=r.solver or solvers[k],
                          T_list=r.T_list if k.startswith("codesign") else None,
                          solver_status=r.solver_status, Y=r.Y)
-        if th[0] is not None:
+        if th is not None and th["threshold"] is not None:
             own[k] = th
     return {k: out[k] for k in fns}, own
 
@@ -369,21 +368,24 @@ def paper_T_multiple(design, T_list):
 
 def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
     """One co-design and, when it is certified, its own exact threshold (where its chain
-    starts) with how it was found: (ChiResult, (threshold, how))."""
+    starts): (ChiResult, {"threshold", "found_by", "rounding_band_relative"} or None)."""
     r = codesign(problem, design, per_leader=per_leader, solver=solver, max_seconds=seconds)
     if not per_leader:
         r = _with_identity_point(problem, design, r, threshold)
     if not r.certified:
-        return r, (None, None)
+        return r, None
     alpha = paper_T_multiple(design, r.T_list)
     if alpha is not None and threshold.get("threshold") is not None:
-        return r, (alpha * threshold["threshold"],
-                   f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
-                   f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold")
+        # W(chi) is the paper's W(chi / alpha): the same relative rounding band
+        return r, {"threshold": alpha * threshold["threshold"],
+                   "found_by": f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
+                               f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold",
+                   "rounding_band_relative": threshold.get("rounding_band_relative")}
     # the certified chi proves W^(chi) Hurwitz for these T_j: the scan's ceiling, from which
     # it walks down to the crossing its chain starts from
-    return r, (stability_threshold(problem, design, r.T_list, ceiling=r.chi,
-                                   scan="down").get("threshold"), "spectral bisection")
+    th = stability_threshold(problem, design, r.T_list, ceiling=r.chi, scan="down")
+    return r, {"threshold": th.get("threshold"), "found_by": "spectral bisection",
+               "rounding_band_relative": th.get("rounding_band_relative")}
 
 
 def _with_identity_point(problem, design, r, threshold):
@@ -418,25 +420,26 @@ def _common_T_tail(problem, design, T_list, threshold, progress):
 
 
 def _chain_tail(problem, design, base, threshold, lmis, own_thresholds, consensus, progress):
-    """(tail, what proved it, the design's threshold, T_list, why there is none): the lowest
-    certified chi from which a structured certificate proves every larger chi."""
+    """(tail, what proved it, the design's threshold and its relative rounding band, T_list,
+    why there is none): the lowest certified chi from which a structured certificate proves
+    every larger chi."""
     if base == "fixed_T":
         # the paper's T: the lower of the certified closed form of (14) and the consensus
         # Lyapunov matrix's chi (both prove every chi above them)
         closed = certified_closed_form_fixed_T(problem, design)
         tails = [(t.chi, by) for t, by in ((closed, "closed form of (14)"),
                                           (consensus, CONSENSUS_KEY)) if t.certified and t.chi]
-        thr_k, T_list = threshold.get("threshold"), None
+        thr_k, T_list = threshold, None
         why = f"no certified tail: the closed form of (14) did not pass its check ({closed.reason})"
     else:
         r = lmis[base]
-        thr_k, T_list = own_thresholds.get(base), r.T_list
+        thr_k, T_list = own_thresholds.get(base, {}), r.T_list
         tails = [(r.chi, f"{base} LMI")] if r.certified else []
-        if base == "codesign_common" and tails and thr_k:
-            tails += _common_T_tail(problem, design, T_list, thr_k, progress)
+        if base == "codesign_common" and tails and thr_k.get("threshold"):
+            tails += _common_T_tail(problem, design, T_list, thr_k["threshold"], progress)
         why = f"no certified {base} LMI to end the chain on"
     tail, by = min(tails) if tails else (None, None)
-    return tail, by, thr_k, T_list, why
+    return tail, by, thr_k.get("threshold"), thr_k.get("rounding_band_relative"), T_list, why
 
 
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
@@ -455,7 +458,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
                 f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
-        tail, tail_by, thr_k, T_list, why = _chain_tail(
+        tail, tail_by, thr_k, band, T_list, why = _chain_tail(
             problem, design, base, threshold, lmis, own_thresholds, consensus, progress)
         if tail is None:
             rungs[k] = ChiRung(k, certified=False, reason=why, solver=_CHAIN)
@@ -468,6 +471,14 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
                 f"not needed: its tail {tail:.6g} is below {1 + CHAIN_MARGIN:g} x the "
                 "design's threshold"))
+            continue
+        if band is not None and band >= CHAIN_MARGIN:
+            # the first link needs W(start) decidably Hurwitz in double: not inside the band
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+                f"not attempted: its start, {1 + CHAIN_MARGIN:g} x the design's threshold, "
+                f"lies inside the band (+-{band:.2g} relative, measured at the threshold) "
+                "where double precision does not decide the sign of W(chi)'s spectral "
+                "abscissa, so no link can be verified there"))
             continue
         progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
         try:
@@ -523,16 +534,16 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rungs.update(lmis)
     consensus = consensus()
     rungs[CONSENSUS_KEY] = consensus
-    own = {k: th for k, (th, _how) in own_found.items()}
+    own = {k: th["threshold"] for k, th in own_found.items()}
     chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
-                                                  own, consensus, progress)
+                                                  own_found, consensus, progress)
     rungs.update(chain_rungs)
     thresholds = {}
     for k, th in own.items():
         if th:
             thresholds[k] = {"threshold": th,
                              "effective_gain": effective_gain(th, lmis[k].T_list),
-                             "found_by": own_found[k][1]}
+                             "found_by": own_found[k]["found_by"]}
             if k in chain_chi:
                 thresholds[k]["chain_chi"] = chain_chi[k]
     exact = rungs["exact_threshold"].chi

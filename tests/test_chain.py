@@ -110,3 +110,31 @@ def test_a_chain_projected_past_its_time_budget_stops_and_one_within_it_does_not
     # one narrow last link is no trend: the time rule reads the mean advance
     assert _too_slow(1.2e7, 1.2e7 * (1 + 5e-4), 2.1e7, 300, seconds_per_link=0.8,
                      time_left=240.0, mean_growth=1.006) is None
+
+
+def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_design,
+                                                                          monkeypatch):
+    """Inside the band where double precision does not decide the sign of W(chi)'s abscissa,
+    the chain's own first step (an eigen-decomposition and that eigenvalue's level) finds no
+    link either; the ladder then says so without building one."""
+    from lmi import ladder
+    from lmi.chain import _link
+    pr, d = paper_design
+    th = stability_threshold(pr, d)
+    band = th["rounding_band_relative"]
+    W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
+    link, why = _link(W0, M, th["threshold"] * (1 + band / 2), th["threshold"])
+    assert link is None and "Hurwitz" in why
+    # a band wider than the chain's margin: no chain is built for the paper's T
+
+    def no_chain(*args, **kwargs):
+        raise AssertionError("a chain was built inside the rounding band")
+    monkeypatch.setattr(ladder, "lyapunov_chain", no_chain)
+    wide = dict(th, rounding_band_relative=2 * ladder.CHAIN_MARGIN)
+    # no co-design certified, so only the paper's T has a chain to build
+    none = ladder.ChiRung("codesign", certified=False, reason="")
+    lmis = {"codesign_common": none, "codesign_per_leader": none}
+    rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), wide, lmis, {},
+                                           none, lambda _m: None)
+    r = rungs["chain_fixed_T"]
+    assert not r.certified and "inside the band" in r.reason and not chains
