@@ -208,6 +208,9 @@ class ObserverResult:
     design: object = _hidden()          # ocp.observer.ObserverDesign
     threshold: dict = _hidden()         # ocp.observer.stability_threshold of the paper's T
     run: object = _hidden()             # ocp.observer.DistributedRun with chi_used
+    #: the bracket proof while it runs elsewhere (a future); None once its record holds it
+    #: (scenarios.sections.settle_observer)
+    pending_proof: object = _hidden()
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,12 @@
 
 The finite-horizon section needs only the core section, and the observer and chi
 sections need nothing of it: given a Dask client, the runner submits it to a worker as
-soon as the core section is done and runs the observer and chi sections meanwhile; the
-chi ladder's per-leader co-design, independent of its other rungs, follows it on the
-worker. The records are the same either way (up to the rounding of the BLAS thread count).
+soon as the core section is done and runs the observer and chi sections meanwhile. The
+chi ladder's per-leader co-design and consensus Lyapunov rung, independent of its other
+rungs, follow it on the worker, and so does the observer's bracket proof, which the chi
+ladder does not need: it is submitted at a lower priority, so the worker takes the chi
+ladder's tasks first, and collected after the chi section. The records are the same
+either way (up to the rounding of the BLAS thread count).
 """
 
 import contextlib
@@ -19,7 +22,7 @@ from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_by
 
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
-                       observer_section)
+                       observer_section, settle_observer)
 
 __all__ = ["run_scenario", "SECTIONS", "run_to_dict"]
 
@@ -30,12 +33,17 @@ def _timed_section(fn, *args):
     return out, time.perf_counter() - t0
 
 
-def _submit(client, fn, *args):
+#: Dask priority of the observer's bracket proof on the worker: below the chi ladder's
+#: rungs (priority 0), which the chi section waits for, while nothing waits for the proof.
+BRACKET_PRIORITY = -1
+
+
+def _submit(client, fn, *args, priority=0):
     # a section or rung ships its problem and design (tens of MB on the 7 x 7 grids): the
     # size is expected, so Dask's advice to load data through Dask does not apply
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sending large graph")
-        return client.submit(fn, *args, pure=False)
+        return client.submit(fn, *args, pure=False, priority=priority)
 
 
 def _fit_side_by_side(sc):
@@ -47,6 +55,13 @@ def _fit_side_by_side(sc):
     return fit_together(horizon_memory_bytes(pr, REFINE_MAX_INTERVALS), larger)
 
 
+def _fit_proof_beside_ladder(sc):
+    """Whether the observer section (its bracket proof, on the worker) and the chi ladder
+    fit the memory budget together; if not, the proof runs in the observer section."""
+    pr = sc.problem
+    return fit_together(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
+
+
 def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, client=None):
     """Run the requested sections of a scenario (``core`` always runs first).
 
@@ -56,14 +71,17 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     Parameters
     ----------
     client : dask.distributed.Client, optional
-        Runs the finite-horizon section, then the chi ladder's per-leader co-design, on its
-        workers, concurrently with the observer and chi sections (only when both kinds are
-        requested, and only when their memory estimates fit the budget together).
+        Runs the finite-horizon section, then the chi ladder's per-leader co-design and
+        consensus rung, then the observer's bracket proof, on its workers, concurrently with
+        the observer and chi sections (only when both kinds are requested, and only when
+        their memory estimates fit the budget together).
 
     Returns
     -------
     RunResult
-        ``seconds`` holds each section's wall time (the worker's, for a section run there).
+        ``seconds`` holds each section's wall time (the worker's, for a section run there;
+        the observer's in this process, without its bracket proof when that ran on the
+        worker: the proof's own seconds are in its record).
     """
     t_start = time.perf_counter()
     seconds = {}
@@ -76,7 +94,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     observer = chi = fh = None
     want_fh = "finite_horizon" in sections
     want_obs = "observer" in sections or "chi" in sections
-    future, limits = None, contextlib.nullcontext()
+    future, limits, elsewhere = None, contextlib.nullcontext(), None
     if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
         future = _submit(client, _timed_section, finite_horizon_section, sc, core, no_progress,
@@ -84,15 +102,20 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
         # so more threads than cores slow the observer section down
         limits = threadpool_limits(1)
+        if _fit_proof_beside_ladder(sc):
+            def elsewhere(fn, *args):
+                return _submit(client, fn, *args, priority=BRACKET_PRIORITY)
     with limits:
         if want_obs:
-            observer = timed("observer", observer_section, sc, core, progress)
+            observer = timed("observer", observer_section, sc, core, progress, elsewhere)
         if "chi" in sections:
-            # the worker takes the per-leader co-design and its threshold search after the
-            # finite-horizon section (its queue is first come, first served), while the
-            # other rungs run here
+            # the worker takes the ladder's rungs after the finite-horizon section and
+            # before the bracket proof (lower priority), while the other rungs run here
             submit = None if future is None else (lambda fn: _submit(client, fn))
             chi = timed("chi", chi_section, sc, core, observer, progress, submit)
+        if observer is not None and observer.pending_proof is not None:
+            progress("waiting for the bracket proof")
+            observer = settle_observer(observer)
     if future is not None:
         progress("waiting for the finite-horizon section")
         fh, seconds["finite_horizon"] = future.result()

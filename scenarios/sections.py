@@ -8,6 +8,7 @@ A section that an unmet assumption makes meaningless returns a record with
 ``status = "not_applicable"`` and the reason, never nothing.
 """
 
+import dataclasses
 import time
 
 import numpy as np
@@ -32,8 +33,8 @@ from ocp.simulation import centralized_endpoint, settle_time, simulate_centraliz
 from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
                       ObserverRecord, ObserverResult, RiccatiRecord)
 
-__all__ = ["core_section", "observer_section", "chi_section", "finite_horizon_section",
-           "no_progress"]
+__all__ = ["core_section", "observer_section", "settle_observer", "chi_section",
+           "finite_horizon_section", "no_progress"]
 
 #: Longest window of the centralized trajectory figure, in units of 1 / slowest rate.
 FIGURE_WINDOW = 15.0
@@ -174,9 +175,14 @@ def _observer_not_applicable(lambda2, reason, status="not_applicable", observabl
                           DistributedRecord("not_applicable", reason, **(distributed_extra or {})))
 
 
-def observer_section(sc, core, progress=no_progress):
+def observer_section(sc, core, progress=no_progress, submit=None):
     """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
-    and the simulated distributed loop."""
+    and the simulated distributed loop.
+
+    ``submit(fn, *args)``, when given, runs the threshold's bracket proof elsewhere and
+    returns a future: the result then carries it as ``pending_proof`` until
+    :func:`settle_observer` puts it into the record; the chi ladder needs only the design
+    and the threshold, so it can run meanwhile."""
     pr = sc.problem
     if not pr.leader_graph.is_connected:
         return _observer_not_applicable(pr.lambda2, "Assumption 5 fails (leader graph "
@@ -189,10 +195,20 @@ def observer_section(sc, core, progress=no_progress):
         return _observer_not_applicable(pr.lambda2, (
             f"the centralized loop has {cl.zero_modes} zero modes, not Lemma 3's one, so "
             "Theorem 3's limit (psi_hat unique) does not apply"))
-    return _observer_of_design(sc, core, progress)
+    return _observer_of_design(sc, core, progress, submit)
 
 
-def _observer_of_design(sc, core, progress):
+def settle_observer(result):
+    """The observer section's ``result`` with its bracket proof, if that ran elsewhere,
+    collected into its record (the same record as when it runs in place)."""
+    if result is None or result.pending_proof is None:
+        return result
+    fields = _bracket_fields(result.threshold, result.pending_proof.result())
+    return dataclasses.replace(result, observer=dataclasses.replace(result.observer, **fields),
+                               pending_proof=None)
+
+
+def _observer_of_design(sc, core, progress, submit=None):
     """The observer section once its assumptions hold: the memory check, the design, the
     threshold and its proof, and the distributed loop."""
     pr, ref = sc.problem, sc.reference
@@ -210,17 +226,14 @@ def _observer_of_design(sc, core, progress):
     bound = None if single else paper_chi_bound(des)
     progress("locating the exact stability threshold of W(chi)")
     thr = stability_threshold(pr, des)
-    proof = None
-    if thr["status"] == "ok":
-        progress("proving a bracket around the threshold (lmi.verify)")
-        proof = proven_threshold_bracket(pr, des, thr["threshold"])
+    proof, pending = _bracket_proof(pr, des, thr, progress, submit)
     chi, how = choose_chi(sc.observer.chi, bound, thr, single)
     if chi is None:
         return ObserverResult(ObserverRecord(
             "failed", how, pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
             observable=des.observable, threshold_status=thr["status"],
             threshold_bracket=thr.get("bracket")), DistributedRecord("not_applicable", how),
-            None, thr)
+            None, thr, pending_proof=pending)
     W = error_matrix(pr, des, chi)
     w_err = np.linalg.eigvals(W)
     sa_err = float(np.max(w_err.real))      # = spectral_abscissa(W)
@@ -243,11 +256,24 @@ def _observer_of_design(sc, core, progress):
     if sa_err >= 0:
         status, why = _not_hurwitz(W, chi, w_err)
         return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
-                              des, thr)
+                              des, thr, pending_proof=pending)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
     run = distributed_run(_distributed_context(sc, core, des), chi,
                           t_final=sc.observer.t_final, abscissa=sa_err)
-    return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run)
+    return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run,
+                          pending_proof=pending)
+
+
+def _bracket_proof(pr, des, thr, progress, submit):
+    """(the bracket proof's record, None) run here, or (None, its future) with ``submit``;
+    (None, None) where there is no threshold to bracket."""
+    if thr["status"] != "ok":
+        return None, None
+    where = "" if submit is None else " on a Dask worker"
+    progress(f"proving a bracket around the threshold (lmi.verify){where}")
+    if submit is None:
+        return proven_threshold_bracket(pr, des, thr["threshold"]), None
+    return None, submit(proven_threshold_bracket, pr, des, thr["threshold"])
 
 
 def _bracket_fields(thr, proof):

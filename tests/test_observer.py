@@ -244,6 +244,33 @@ def test_the_downward_scan_locates_the_stable_interval_that_holds_the_ceiling(mo
     assert down["threshold"] == pytest.approx(30.0, rel=2e-6)
 
 
+class _HiddenTop(_Crossing):
+    """A crossing at c*, decided everywhere except above ``hide``, where rounding hides the
+    sign (chi ||M|| dwarfing W(0), as at a co-design's certified chi far above its crossing)."""
+
+    def __init__(self, cstar, hide):
+        super().__init__(cstar, 1.0, 0.0)
+        self.hide = hide
+
+    def __call__(self, c):
+        return self.abscissa(c), (np.inf if c > self.hide else 0.0)
+
+
+def test_the_downward_scan_passes_over_a_ceiling_that_rounding_hides(monkeypatch):
+    # the upward scan stops where rounding hides the sign (1e12) and reports the crossing
+    # below; the downward one passes over the hidden top and finds the same crossing
+    up = _threshold_of(monkeypatch, _HiddenTop(8.8e8, 1e12), 1e16)
+    down = _threshold_of(monkeypatch, _HiddenTop(8.8e8, 1e12), 1e16, scan="down")
+    assert up["status"] == down["status"] == "ok"
+    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
+    assert down["threshold"] == pytest.approx(8.8e8, rel=2e-6)
+    # a crossing inside the hidden range is not located: undecided, bracketed by the first
+    # decided chi (not stable) and the ceiling
+    th = _threshold_of(monkeypatch, _HiddenTop(3e13, 1e12), 1e16, scan="down")
+    assert th["status"] == "undecided" and th["threshold"] is None
+    assert th["bracket"] == [pytest.approx(1e12), 1e16]
+
+
 def test_the_downward_scan_is_undecided_where_rounding_stops_it_and_fails_at_an_unstable_ceiling(
         monkeypatch):
     # decided stable at 1e10 and above, within the rounding level at the crossing 1e9

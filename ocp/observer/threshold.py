@@ -330,20 +330,31 @@ def _log_scan(sa, grid, chi_min, decades_after):
 
 def _down_scan(sa, grid):
     """Stability at each chi of the decreasing ``grid`` down to the first chi decided not
-    stable, or to one where rounding leaves the sign undecided (``stop``); returned in
-    increasing chi, as :func:`_log_scan` returns them (a marginal W(0) counts as not
-    stable, as there)."""
-    status, scanned, marginal0, stop = [], [], False, None
+    stable, or to one below a stable chi where rounding leaves the sign undecided
+    (``stop``); returned in increasing chi, as :func:`_log_scan` returns them (a marginal
+    W(0) counts as not stable, as there).
+
+    Undecided chi above every decided one are passed over: where chi ||M|| dwarfs W(0)
+    (a ceiling decades above the crossing) rounding hides the top of the range, which the
+    ceiling's proof covers, as it covers the range above where an upward scan stops. If the
+    first decided chi is then not stable, the crossing lies in the hidden range: ``stop``
+    is the lowest chi passed over."""
+    status, scanned, marginal0, stop, hidden = [], [], False, None, None
     for c in grid:
         a_, noise = sa(c)
-        if abs(a_) <= noise:
-            if c != 0.0:
+        if abs(a_) <= noise and c != 0.0:
+            if any(status):
                 stop = c
                 break
+            hidden = c
+            continue
+        if abs(a_) <= noise:
             marginal0, a_ = True, 0.0
         status.append(a_ < 0)
         scanned.append(c)
         if not a_ < 0:
+            if len(status) == 1:
+                stop = hidden
             break
     status, scanned = status[::-1], scanned[::-1]
     first_stable = next((i for i, st in enumerate(status) if st), None)
