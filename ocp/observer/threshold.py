@@ -43,8 +43,9 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     not stable: it locates only the stable interval that holds the ceiling, the lower end
     from which a chain of certificates can start, in the few evaluations between the
     ceiling and the crossing instead of every decade from ``chi_min`` up. It does not look
-    below the crossing, so ``monotone`` is None; a chi where rounding leaves the sign
-    undecided stops it with status "undecided" and the bracket [0, lowest stable chi seen].
+    below the crossing, so ``monotone`` is None. Undecided chi above every decided one are
+    passed over (the ceiling's proof covers them); one below a stable chi stops it with
+    status "undecided" and the bracket [0, lowest stable chi seen].
 
     Returns
     -------
@@ -367,8 +368,9 @@ def _undecided_below(scanned, stop, ceiling_from):
     lo = float(scanned[0])
     return {"status": "undecided", "threshold": None, "bracket": [0.0, lo],
             "intervals": [[lo, float(scanned[-1])]], "monotone": None, "reason": (
-                f"W^(chi) is Hurwitz from {lo:.6g} up to the ceiling ({ceiling_from}), but "
-                f"the spectral abscissa of W^(chi) is within its rounding level at chi = "
+                f"W^(chi) is decided Hurwitz at each scanned chi from {lo:.6g} to "
+                f"{float(scanned[-1]):.6g} ({ceiling_from} ceiling above), but the spectral "
+                f"abscissa of W^(chi) is within its rounding level at chi = "
                 f"{stop:.3g}, so its sign is not decided there; the threshold lies in "
                 f"[0, {lo:.6g}]")}
 
