@@ -425,8 +425,9 @@ def build_parser():
     r.add_argument("--no-report", action="store_true", help="write results.json only")
     r.add_argument("--serial", action="store_true",
                    help="run every section in this process (default with two or more cores and "
-                        "m(n+m) >= 100: the finite-horizon section runs on a local Dask worker "
-                        "meanwhile)")
+                        "m(n+m) >= 100: the finite-horizon section, then the chi ladder's "
+                        "per-leader co-design and consensus rung and the observer's bracket "
+                        "proof, run on a local Dask worker meanwhile)")
     _add_cluster_options(r, "for the finite-horizon section")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")
