@@ -262,13 +262,15 @@ def _closed_form_rungs(problem, design, threshold):
 
 
 def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
-    """The LMI rungs, each certified or with the reason it is not; skipped ones say why; and
-    each certified co-design's own threshold with how it was found.
+    """The LMI rungs, each certified or with the reason it is not (skipped ones say why),
+    with each certified co-design's own threshold (:func:`_codesign_rung`): ``(here,
+    collect)``, ``here`` the rungs computed here as {key: (ChiRung, own threshold or None)}
+    and ``collect()`` those computed elsewhere, in the same form.
 
     ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
     ``result()`` is its return value (a Dask future): the per-leader co-design and its own
-    threshold search, which need nothing of the other rungs, are handed to it first and
-    collected last."""
+    threshold search, which need nothing of the other rungs, are handed to it first;
+    ``collect`` waits for them."""
     size = problem.m * problem.N
     cd_solver = resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS)
     lmi_solver = resolve_solver(settings.lmi_solver, SCALAR_LMI_SOLVERS)
@@ -294,30 +296,31 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
                     "KKT system grows with the square of the svec dimension (docs/benchmarks.md)")
         return None
 
+    def rung(k, get, where=""):
+        why = skipped(k)
+        if why is not None:
+            return ChiRung(k, certified=False, reason=why, solver=solvers[k]), None
+        progress(f"LMI {k} ({solvers[k]}){where}")
+        try:
+            r, th = get()
+        except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
+            return ChiRung(k, certified=False, solver=solvers[k],
+                           reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400]), None
+        # the record names the solver that ran ("auto" picks by the co-design's structure)
+        return (ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
+                        solver=r.solver or solvers[k],
+                        T_list=r.T_list if k.startswith("codesign") else None,
+                        solver_status=r.solver_status, Y=r.Y),
+                th if th is not None and th["threshold"] is not None else None)
+
     elsewhere = {}
     if submit is not None and skipped("codesign_per_leader") is None:
         elsewhere["codesign_per_leader"] = submit(fns["codesign_per_leader"])
-    out, own = {}, {}
-    for k in [k for k in fns if k not in elsewhere] + list(elsewhere):
-        why = skipped(k)
-        if why is not None:
-            out[k] = ChiRung(k, certified=False, reason=why, solver=solvers[k])
-            continue
-        progress(f"LMI {k} ({solvers[k]})" + (" on a Dask worker" if k in elsewhere else ""))
-        try:
-            r, th = elsewhere[k].result() if k in elsewhere else fns[k]()
-        except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
-            out[k] = ChiRung(k, certified=False, solver=solvers[k],
-                             reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
-            continue
-        # the record names the solver that ran ("auto" picks by the co-design's structure)
-        out[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                         solver=r.solver or solvers[k],
-                         T_list=r.T_list if k.startswith("codesign") else None,
-                         solver_status=r.solver_status, Y=r.Y)
-        if th is not None and th["threshold"] is not None:
-            own[k] = th
-    return {k: out[k] for k in fns}, own
+    here = {k: rung(k, fns[k]) for k in fns if k not in elsewhere}
+
+    def collect():
+        return {k: rung(k, f.result, " on a Dask worker") for k, f in elsewhere.items()}
+    return here, collect
 
 
 def _consensus_rung(problem, design, settings, threshold, progress, submit=None):
@@ -442,13 +445,17 @@ def _chain_tail(problem, design, base, threshold, lmis, own_thresholds, consensu
     return tail, by, thr_k.get("threshold"), thr_k.get("rounding_band_relative"), T_list, why
 
 
+#: The designs that get a chain: the paper's T and the two co-designs.
+CHAIN_BASES = ("fixed_T", "codesign_common", "codesign_per_leader")
+
+
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
-                 progress):
-    """Each design certified from 1.01 x its own threshold up to a certified tail
-    (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain)."""
+                 progress, bases=CHAIN_BASES):
+    """Each design of ``bases`` certified from 1.01 x its own threshold up to a certified
+    tail (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain)."""
     size = problem.m * problem.N
     rungs, chains, chain_chi = {}, {}, {}
-    for base in ("fixed_T", "codesign_common", "codesign_per_leader"):
+    for base in bases:
         k = "chain_" + base
         if not settings.chain:
             rungs[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=_CHAIN)
@@ -500,6 +507,29 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
     return rungs, chains, chain_chi
 
 
+def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit):
+    """The LMI and consensus rungs, the co-designs' own thresholds and the chains: (rungs,
+    own thresholds, chain rungs, chains, chain chi). The chains of the designs computed here
+    are built while the worker (``submit``) finishes the others."""
+    # handed to the worker first: it runs while the LMI rungs run here
+    consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
+    here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
+    lmis, own = {CONSENSUS_KEY: consensus()}, {}
+    chain_rungs, chains, chain_chi = {}, {}, {}
+    for done in (here, collect):
+        done = done() if callable(done) else done
+        lmis.update({k: r for k, (r, _th) in done.items()})
+        own.update({k: th for k, (_r, th) in done.items() if th is not None})
+        ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
+                 and (b == "fixed_T" or b in lmis)]
+        r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
+                               lmis[CONSENSUS_KEY], progress, ready)
+        chain_rungs.update(r)
+        chains.update(c)
+        chain_chi.update(x)
+    return lmis, own, chain_rungs, chains, chain_chi
+
+
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
                progress=lambda _msg: None, submit=None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
@@ -528,16 +558,11 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
-    # handed to the worker first: it runs while the LMI rungs run here
-    consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
-    lmis, own_found = _lmi_rungs(problem, design, settings, threshold, progress, submit)
+    lmis, own_found, chain_rungs, chains, chain_chi = _lmi_and_chain_rungs(
+        problem, design, settings, threshold, progress, submit)
     rungs.update(lmis)
-    consensus = consensus()
-    rungs[CONSENSUS_KEY] = consensus
-    own = {k: th["threshold"] for k, th in own_found.items()}
-    chain_rungs, chains, chain_chi = _chain_rungs(problem, design, settings, threshold, lmis,
-                                                  own_found, consensus, progress)
     rungs.update(chain_rungs)
+    own = {k: th["threshold"] for k, th in own_found.items()}
     thresholds = {}
     for k, th in own.items():
         if th:
