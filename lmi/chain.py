@@ -172,17 +172,20 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if time_budget is not None and time.perf_counter() - t0 > time_budget:
             reason = f"stopped at the time budget of {time_budget:g} s"
             break
-        link, why = _link(W0, M, c, covered if covered is not None else start)
+        before = covered if covered is not None else float(start)
+        # a link ending below this would stop the chain at once (:func:`_too_slow`): not
+        # worth its proof
+        end = _least_useful_end(before, tail, max_links - len(links) - 1)
+        link, why = _link(W0, M, c, before, end)
         if link is None and covered is not None and c > covered:
             c = covered   # the guess overshot: build the next link on the covered end itself
-            link, why = _link(W0, M, c, covered)
+            link, why = _link(W0, M, c, covered, end)
         if link is None:
             reason = (f"no Lyapunov link verified at chi = {c:.6g}: {why}"
                       if covered is None else
                       f"no verified link reaches beyond {covered:.6g} ({why})")
             break
         a, b, kind = link
-        before = covered if covered is not None else float(start)
         links.append((a, c, b, kind))
         covered = b
         if covered >= tail:
@@ -240,8 +243,20 @@ def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_lef
     return None
 
 
-def _link(W0, M, c, must_cover):
-    """One verified link (a, b, kind) built at chi = c with a <= must_cover, or (None, why)."""
+def _least_useful_end(before, tail, links_left):
+    """The least upper end b of a link from ``before`` that :func:`_too_slow`'s link count
+    accepts: b^(K + 1) = before^K tail with K = CREEP_FACTOR x links_left (or the tail)."""
+    if not before > 0:
+        return None
+    k = CREEP_FACTOR * links_left
+    # a hair below, so that no link the rule accepts is turned away by the rounding of exp
+    return min(float(tail), float(np.exp((np.log(tail) + k * np.log(before)) / (k + 1)))) * (
+        1 - 1e-12)
+
+
+def _link(W0, M, c, must_cover, least_end=None):
+    """One verified link (a, b, kind) built at chi = c with a <= must_cover and, when given,
+    b >= least_end, or (None, why)."""
     W = W0 - c * M
     w, V = np.linalg.eig(W)
     i = int(np.argmax(w.real))
@@ -267,6 +282,10 @@ def _link(W0, M, c, must_cover):
             b = c + 1e3 * max(c, 1.0)
         if a > must_cover:
             why.append(f"{kind} P: its interval starts at {a:.6g}, above {must_cover:.6g}")
+            continue
+        if least_end is not None and b < least_end:
+            why.append(f"{kind} P: its interval [{a:.6g}, {b:.6g}] ends below {least_end:.6g}, "
+                       "too near to advance the chain")
             continue
         if verify_link(P, W0, M, a, b):
             return (a, b, kind), None

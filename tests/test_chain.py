@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from lmi.chain import lyapunov_chain, verify_link
 from lmi.certificate import certified_closed_form_fixed_T
@@ -138,3 +139,19 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
                                            none, lambda _m: None)
     r = rungs["chain_fixed_T"]
     assert not r.certified and "inside the band" in r.reason and not chains
+
+
+@given(st.floats(1e-3, 1e12), st.floats(1.0001, 1e6), st.integers(1, 400))
+@settings(max_examples=200, deadline=None)
+def test_the_least_useful_link_end_is_where_the_creep_rule_stops_a_chain(before, ratio, left):
+    """A link ending at the least useful end is accepted by the chain's creep rule, one ending
+    a little below it is stopped: skipping the proof of such a link changes no outcome."""
+    from lmi.chain import _least_useful_end, _too_slow
+    tail = before * ratio
+    end = _least_useful_end(before, tail, left)
+    assert before < end <= tail
+    if end < tail * (1 - 1e-9):
+        assert _too_slow(before, end * (1 + 1e-9), tail, left) is None
+    below = before + (end - before) * (1 - 1e-3)
+    if below > before:
+        assert _too_slow(before, below, tail, left) is not None
