@@ -190,19 +190,25 @@ def eigenvalue_condition(W, lam, steps=3):
 
 #: Below this order the 2-norm is taken from the full SVD.
 _NORM2_DENSE_MAX = 200
+#: Most ARPACK restarts before :func:`norm_2` takes the dense route instead. A largest
+#: singular value of high multiplicity (L_1 (x) I repeats each of L_1's eigenvalues N times)
+#: can keep Lanczos from converging to working precision for thousands of restarts, minutes
+#: at order 1360, where the singular values alone cost a bounded O(n^3).
+NORM2_MAX_RESTARTS = 30
 
 
 def norm_2(A):
     """||A||_2, the largest singular value: by Lanczos bidiagonalisation (ARPACK ``svds``,
     k = 1, to working precision; a seeded start) above order 200, where a few matrix-vector
-    products cost far less than the full SVD; the full SVD below, or if ARPACK does not
-    converge."""
+    products cost far less than the full SVD; the full SVD below, and where ARPACK has not
+    converged within :data:`NORM2_MAX_RESTARTS` restarts."""
     A = np.asarray(A)
     if min(A.shape) <= _NORM2_DENSE_MAX:
         return float(np.linalg.norm(A, 2))
     try:
         from scipy.sparse.linalg import ArpackNoConvergence, svds
         return float(svds(A, k=1, return_singular_vectors=False, tol=0,
+                          maxiter=NORM2_MAX_RESTARTS,
                           random_state=np.random.default_rng(0))[0])
     except ArpackNoConvergence:
         return float(np.linalg.norm(A, 2))

@@ -134,6 +134,20 @@ def test_eigenvalue_condition_by_inverse_iteration_matches_full_eigenvectors(rng
         assert eigenvalue_condition(A, w[i]) == pytest.approx(kappa, rel=1e-6)
 
 
+@pytest.mark.parametrize("multiplicity", [1, 60])
+def test_the_2_norm_is_the_constructed_largest_singular_value(rng, multiplicity):
+    """||U diag(s) V^T||_2 = max(s), with the largest singular value repeated as L_1 (x) I
+    repeats L_1's eigenvalues (where Lanczos can stall at working precision)."""
+    from ocp.linalg import norm_2
+    n = 300
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    s = np.sort(rng.uniform(0.0, 1.0, n))[::-1] * 1e8
+    s[:multiplicity] = 3e8
+    s[multiplicity:multiplicity + 5] = 3e8 * (1 - 1e-9)   # a near-multiple just below
+    assert norm_2((U * s) @ V.T) == pytest.approx(3e8, rel=1e-13)
+
+
 def test_threshold_rounding_band_brackets_the_undecided_signs(paper):
     """Outside the reported band the abscissa's sign is decided (above its eigenvalue level),
     with the sign bisection found: unstable below, stable above."""
