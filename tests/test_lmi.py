@@ -324,7 +324,8 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    r, (own, how) = _codesign_rung(pr, d, False, "barrier", 1e-9, th)
+    r, found = _codesign_rung(pr, d, False, "barrier", 1e-9, th)
+    own, how = found["threshold"], found["found_by"]
     assert r.certified and r.solver == "Riccati elimination", r.reason
     assert "time budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
     assert certificate_point("codesign_common", r.solver_status) == "feasible: restricted to T = I"
