@@ -84,7 +84,7 @@ def test_without_its_coupling_block_the_split_matrix_does_not_prove_it(paper_spl
     import ocp.observer.slow_fast as sf
     pr, des, thr, _ = paper_split
     W, err = w_parts(coupling_parts(pr, des), (1 + 1e-5) * thr["threshold"])
-    monkeypatch.setattr(sf, "_coupling_sylvester", lambda As, Af, R: np.zeros_like(R))
+    monkeypatch.setattr(sf, "coupling_sylvester", lambda As, Af, R: np.zeros_like(R))
     v, why = split_verdict(W, err, pr.N, True)
     assert v is None or v.holds is not True
 

@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..linalg import abscissa_with_level, spectral_abscissa
+from ..linalg import abscissa_with_level, spectral_abscissa, symmetric_part
 from ..pattern import pattern_amplitude
 from ..settings import DEFAULTS
 from ..simulation import MODAL_COND_LIMIT, settle_time, simulate_linear
 from .error_dynamics import consensus_basis, error_matrix, full_closed_loop, pencil_factors
+from .slow_fast import SlowFastSystem, coupling_sylvester
 
 __all__ = ["DistributedContext", "DistributedRun", "distributed_run", "certified_rerun",
            "simulate_distributed", "distributed_limit", "choose_chi", "amplitude_range"]
@@ -37,41 +38,53 @@ def _phi(a, w, t):
     return out
 
 
+#: The slow-manifold form runs where the fast part it leaves out is, from the first sample
+#: after t = 0 on, at most this fraction of the state's initial size (the order of a modal
+#: trajectory's own rounding where ||W^|| is large, and far below what a plot resolves), and
+#: below eps at the horizon, where the run's figures are read; else QZ runs.
+FAST_PART_TOL = 1e-8
+
+
 def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None):
     """Simulation of plant + observers in (xbar, e) coordinates (eq. 40), mode by mode.
 
-    The cascade xbar' = A~ xbar - K^ e, T_bar e' = G e (:func:`weighted_error_pencil`,
-    the same W^ = T_bar^{-1} G) is solved with the eigen-decomposition of A~,
-    the generalised eigen-decomposition (QZ) of the pencil (G, T_bar) in consensus
-    coordinates (:func:`consensus_basis`), and the exact
-    modal convolution int exp(A~ (t-s)) K^ exp(W^ s) ds. This avoids the
-    rounding drift that the local-rule matrix S (entries ~ chi) causes in a
-    matrix exponential, the eigenvector ill-conditioning of the full M^, and
-    the eigenvalue errors eps ||W^|| of W^ itself (||W^|| reaches 1e11 on the
-    7 x 7 loops, which moves their slowest error mode, -0.02, by 1e-4 relative).
-    Each eigenvector condition number is checked against ``MODAL_COND_LIMIT``;
+    The cascade xbar' = A~ xbar - K^ e, e' = W^ e is solved with the eigen-decomposition of
+    A~ and the exact modal convolution int exp(A~ (t-s)) K^ exp(W^ s) ds, in one of two
+    forms (the status names it):
+
+    - *slow manifold*: the split of W^(chi) (:mod:`ocp.observer.slow_fast`) block-triangularises
+      it into the slow A_s (order N) and the fast A_f; the Sylvester equation
+      F Y - Y A_f = -B_f moves the fast part's effect on (xbar, c) into their initial state,
+      after which the loop is the order-2N cascade of A~ and A_s. The fast part
+      exp(A_f t) r~(0) it then leaves out is bounded by exp(mu t) with mu the logarithmic
+      2-norm of A_f; the form is used only where that bound is below
+      :data:`FAST_PART_TOL` from the first sample on and below eps at ``t_final``. No
+      eigen-decomposition of order mN is taken, and A_s's eigenvalues carry errors of
+      eps ||A_s||, not eps ||W^||.
+    - *QZ*: the generalised eigen-decomposition of the pencil (G, T_bar) of
+      :func:`weighted_error_pencil` (the same W^ = T_bar^{-1} G) in consensus coordinates
+      (:func:`consensus_basis`). This avoids the rounding drift that the local-rule matrix S
+      (entries ~ chi) causes in a matrix exponential, the eigenvector ill-conditioning of the
+      full M^, and the eigenvalue errors eps ||W^|| of W^ itself (||W^|| reaches 1e11 on
+      the 7 x 7 loops, which moves their slowest error mode, -0.02, by 1e-4 relative).
+
+    Each eigenvector condition number is checked against ``MODAL_COND_LIMIT`` (beyond it a
+    matrix exponential runs, reported unverified);
     :func:`local_rules_similarity_residual` ties M^ to the local rules.
 
     Returns (t, xbar (k, N), e (k, m, N), status).
     """
     m, N = problem.m, problem.N
     At = problem.Abar - problem.Bbar @ design.gain
-    Tb, DK = pencil_factors(problem, design, T_list)
-    H = Tb @ DK
-    G = H - chi * np.kron(design.L1, np.eye(N))         # = weighted_error_pencil(...)[0]
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
+    t = np.linspace(0.0, t_final, n_points)
     la, Va = np.linalg.eig(At)
-    # QZ in consensus coordinates [U_c, U_r], the disagreement part scaled down when the
-    # coupling chi (L_1 (x) I) dominates: QZ in the original coordinates loses more digits
-    # of the modal limit where chi is large
-    Uc, Ur, _ = consensus_basis(design.L1, N)
-    U = np.hstack([Uc, Ur])
-    h = np.linalg.norm(H, 2)
-    sr = np.sqrt(h / max(h, chi * np.linalg.norm(design.L1, 2)))
-    sc_ = np.concatenate([np.ones(N), np.full(Ur.shape[1], sr)])
-    lw, Vs = sla.eig(sc_[:, None] * (U.T @ G @ U) * sc_[None, :],
-                     sc_[:, None] * (U.T @ Tb @ U) * sc_[None, :])
-    Vw = U @ (sc_[:, None] * Vs)
+    slow = _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list)
+    if slow is None:
+        lw, Vw = _pencil_modes(problem, design, chi, T_list)
+        x0, z0, K, E, form = xbar0, e0, design.K_hat, None, "QZ"
+    else:
+        x0, z0, K, E, lw, Vw, form = slow
     ca, cw = np.linalg.cond(Va), np.linalg.cond(Vw)
     if max(ca, cw) > MODAL_COND_LIMIT or not np.all(np.isfinite(lw)):
         M = full_closed_loop(problem, design, chi, T_list)
@@ -79,18 +92,85 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
                              method="expm")
         return (tr.t, tr.x[:, :N], tr.x[:, N:].reshape(len(tr.t), m, N),
                 f"eigenvectors ill-conditioned (cond {max(ca, cw):.1e}); used expm, unverified")
-    t = np.linspace(0.0, t_final, n_points)
-    a0 = np.linalg.solve(Va, xbar0)
-    c0 = np.linalg.solve(Vw, e0)
-    H = np.linalg.solve(Va, design.K_hat @ Vw)       # modal coupling
-    E = np.exp(np.outer(t, lw)) * c0[None, :]        # modal e(t)
-    e = (E @ Vw.T).real
-    X = np.empty((n_points, N), dtype=complex)
+    xbar, z = _modal_cascade(la, Va, K, lw, Vw, x0, z0, t)
+    e = z
+    if E is not None:
+        e = z @ E.T
+        xbar[0], e[0] = xbar0, e0      # the fast part is not left out at t = 0
+    return (t, xbar, e.reshape(n_points, m, N),
+            f"ok, {form} (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})")
+
+
+def _pencil_modes(problem, design, chi, T_list):
+    """(eigenvalues, eigenvectors) of W^(chi) by QZ on the pencil (G, T_bar) in consensus
+    coordinates [U_c, U_r], the disagreement part scaled down when the coupling
+    chi (L_1 (x) I) dominates: QZ in the original coordinates loses more digits of the modal
+    limit where chi is large."""
+    N = problem.N
+    Tb, DK = pencil_factors(problem, design, T_list)
+    H = Tb @ DK
+    G = H - chi * np.kron(design.L1, np.eye(N))         # = weighted_error_pencil(...)[0]
+    Uc, Ur, _ = consensus_basis(design.L1, N)
+    U = np.hstack([Uc, Ur])
+    h = np.linalg.norm(H, 2)
+    sr = np.sqrt(h / max(h, chi * np.linalg.norm(design.L1, 2)))
+    sc_ = np.concatenate([np.ones(N), np.full(Ur.shape[1], sr)])
+    lw, Vs = sla.eig(sc_[:, None] * (U.T @ G @ U) * sc_[None, :],
+                     sc_[:, None] * (U.T @ Tb @ U) * sc_[None, :])
+    return lw, U @ (sc_[:, None] * Vs)
+
+
+def _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list):
+    """(x0, c0, K_c, E, lw, Vs, form) of the slow-manifold form (see
+    :func:`simulate_distributed`): the cascade xbar' = A~ xbar - K_c c, c' = A_s c from
+    (x0, c0), with e = E c and A_s = Vs diag(lw) Vs^{-1}; None where it does not apply (one
+    leader, a split or Sylvester fixed point that does not converge, a fast part not
+    negligible at the first sample)."""
+    if problem.m < 2 or not chi > 0 or len(t) < 2:
+        return None
+    system = SlowFastSystem(problem, design, T_list)
+    sp = system.split(chi)
+    mu = float(np.linalg.eigvalsh(symmetric_part(sp.fast))[-1]) if sp.converged else np.inf
+    if not mu < 0:
+        return None
+    N = problem.N
+    Uc, Ur = system.basis()
+    E = Uc + Ur @ sp.H                                   # e = E c on the fast manifold
+    c0 = Uc.T @ e0
+    r0 = Ur.T @ e0 - sp.H @ c0                           # r~ = r - H c, r~' = A_f r~
+    F = np.block([[At, -design.K_hat @ E], [np.zeros((N, N)), sp.slow]])
+    Bf = np.vstack([-design.K_hat @ Ur, sp.coupling])
+    try:
+        Y = coupling_sylvester(-F.T, sp.fast, -Bf)       # F Y - Y A_f = -B_f
+    except ValueError:
+        return None
+    # what is left out at t: exp(A_f t) r~(0) in r~, and through Y and E in xbar and e
+    reach = np.linalg.norm(r0) * (1.0 + np.linalg.norm(Y[:N]) + np.linalg.norm(E) *
+                                  np.linalg.norm(Y[N:]))
+    size = max(np.linalg.norm(xbar0), np.linalg.norm(e0), np.finfo(float).tiny)
+    first, last = reach * np.exp(mu * t[1]), reach * np.exp(mu * t[-1])
+    if not (first <= FAST_PART_TOL * size and last <= np.finfo(float).eps * size):
+        return None
+    q0 = np.concatenate([xbar0, c0]) - Y @ r0
+    lw, Vs = np.linalg.eig(sp.slow)
+    form = (f"slow manifold, the fast part left out at most {first / size:.1e} of the "
+            f"initial state from t = {t[1]:.3g} on")
+    return q0[:N], q0[N:], design.K_hat @ E, E, lw, Vs, form
+
+
+def _modal_cascade(la, Va, K, lw, Vw, x0, z0, t):
+    """(xbar(t), z(t)) of xbar' = A~ xbar - K z, z' = Z z from (x0, z0), with
+    A~ = Va diag(la) Va^{-1} and Z = Vw diag(lw) Vw^{-1}: the exact modal convolution
+    int exp(A~ (t-s)) K exp(Z s) ds, stable where modes of A~ and Z nearly coincide."""
+    a0 = np.linalg.solve(Va, x0)
+    c0 = np.linalg.solve(Vw, z0)
+    H = np.linalg.solve(Va, K @ Vw)                   # modal coupling
+    Z = np.exp(np.outer(t, lw)) * c0[None, :]         # modal z(t)
+    X = np.empty((len(t), len(la)), dtype=complex)
     for k, tk in enumerate(t):
         conv = (H * _phi(la[:, None], lw[None, :], tk)) @ c0
         X[k] = np.exp(la * tk) * a0 - conv
-    xbar = (X @ Va.T).real
-    return t, xbar, e.reshape(n_points, m, N), f"ok (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})"
+    return (X @ Va.T).real, (Z @ Vw.T).real
 
 
 def distributed_limit(problem, design, psi1_hat, chi, xbar0, xhat0, p0=None, T_list=None):

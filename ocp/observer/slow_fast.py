@@ -49,7 +49,7 @@ from ..linalg import norm_2, rounding_level
 from .error_dynamics import consensus_basis, coupling_direction, error_matrix
 
 __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
-           "refine_fast_manifold", "split_lyapunov"]
+           "refine_fast_manifold", "split_lyapunov", "coupling_sylvester"]
 
 #: The fixed point stops once its relative residual is below this (a few units of rounding).
 RESIDUAL_TOL = 64 * np.finfo(float).eps
@@ -129,6 +129,12 @@ class SlowFastSystem:
         self.Mh[:, :N] = 0.0       # M (1 (x) I) = 0 exactly; the transform's rounding aside
         self._last = None
 
+    def basis(self):
+        """(U_c, U_r) = V (x) I_N split into its consensus and disagreement columns: the
+        coordinates (c, r) of the blocks are (U_c^T e, U_r^T e)."""
+        U = np.kron(self.V, np.eye(self.N))
+        return U[:, :self.N], U[:, self.N:]
+
     def blocks(self, chi):
         """(A_cc, A_cr, A_rc, A_rr) of A(chi) = A_0 - chi M in the consensus basis."""
         A = self.A0 - chi * self.Mh
@@ -164,7 +170,7 @@ def _fixed_point(residual, correction, X, scale):
     return X, rel, steps
 
 
-def _coupling_sylvester(As, Af, R):
+def coupling_sylvester(As, Af, R):
     """X_sf with A_s^T X_sf + X_sf A_f + R = 0, by the fixed point
     X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
     lu = sla.lu_factor(Af.T, check_finite=False)
@@ -227,7 +233,7 @@ def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):
     N = As.shape[0]
     Xs = sla.solve_continuous_lyapunov(As.T, -np.eye(N))
     Xs = (Xs + Xs.T) / 2
-    Xsf = _coupling_sylvester(As, Af, Xs @ Acr)
+    Xsf = coupling_sylvester(As, Af, Xs @ Acr)
     C = Acr.T @ Xsf
     C = C + C.T
     IZ = np.kron(np.eye(m - 1) if weight is None else weight, np.eye(N) if Z is None else Z)
