@@ -6,12 +6,15 @@ soon as the core section is done and runs the observer and chi sections meanwhil
 chi ladder's per-leader co-design and consensus Lyapunov rung, independent of its other
 rungs, follow it on the worker, and so does the observer's bracket proof, which the chi
 ladder does not need: it is submitted at a lower priority, so the worker takes the chi
-ladder's tasks first, and collected after the chi section. The records are the same
-either way (up to the rounding of the BLAS thread count).
+ladder's tasks first, and collected after the chi section. Where this process would wait
+(for a rung, or for the proof) while the worker has not begun the proof, it runs the proof
+itself; one Dask lock decides which side does. The records are the same either way (up to
+the rounding of the BLAS thread count).
 """
 
 import contextlib
 import time
+import uuid
 import warnings
 
 from threadpoolctl import threadpool_limits
@@ -44,6 +47,53 @@ def _submit(client, fn, *args, priority=0):
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sending large graph")
         return client.submit(fn, *args, pure=False, priority=priority)
+
+
+def _unless_claimed(lock_name, fn, *args):
+    """A worker's run of ``fn(*args)``, or None where this process claimed it first
+    (:class:`_Claimable`)."""
+    from dask.distributed import Lock
+    if not Lock(lock_name).acquire(blocking=False):
+        return None
+    return fn(*args)
+
+
+class _Claimable:
+    """``fn(*args)`` submitted to a Dask worker, which this process takes over (:meth:`claim`)
+    if the worker has not begun it by the time this process would otherwise wait: the two
+    race for one Dask lock, the worker's task when it starts, this process when it claims.
+    Whichever wins runs ``fn``, so the result is the same function's either way."""
+
+    def __init__(self, client, fn, args, priority):
+        from dask.distributed import Lock
+        self._fn, self._args, self._local = fn, args, None
+        name = f"patternbench-claim-{uuid.uuid4().hex}"
+        self._lock = Lock(name)
+        self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority)
+
+    def claim(self):
+        """Run it here, unless the worker has begun it (or it is done)."""
+        if self._local is None and not self._future.done() and self._lock.acquire(
+                blocking=False):
+            self._future.cancel()
+            self._local = (self._fn(*self._args),)
+
+    def result(self):
+        return self._local[0] if self._local is not None else self._future.result()
+
+
+class _ClaimingFuture:
+    """A future whose :meth:`result`, where it would wait, first lets this process claim the
+    ``claimables`` the worker has not begun."""
+
+    def __init__(self, future, claimables):
+        self._future, self._claimables = future, claimables
+
+    def result(self):
+        if not self._future.done():
+            for task in self._claimables:
+                task.claim()
+        return self._future.result()
 
 
 def _fit_side_by_side(sc):
@@ -94,7 +144,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     observer = chi = fh = None
     want_fh = "finite_horizon" in sections
     want_obs = "observer" in sections or "chi" in sections
-    future, limits, elsewhere = None, contextlib.nullcontext(), None
+    future, limits, elsewhere, claimables = None, contextlib.nullcontext(), None, []
     if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
         future = _submit(client, _timed_section, finite_horizon_section, sc, core, no_progress,
@@ -104,15 +154,22 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         limits = threadpool_limits(1)
         if _fit_proof_beside_ladder(sc):
             def elsewhere(fn, *args):
-                return _submit(client, fn, *args, priority=BRACKET_PRIORITY)
+                task = _Claimable(client, fn, args, BRACKET_PRIORITY)
+                claimables.append(task)
+                return task
     with limits:
         if want_obs:
             observer = timed("observer", observer_section, sc, core, progress, elsewhere)
         if "chi" in sections:
             # the worker takes the ladder's rungs after the finite-horizon section and
-            # before the bracket proof (lower priority), while the other rungs run here
-            submit = None if future is None else (lambda fn: _submit(client, fn))
+            # before the bracket proof (lower priority), while the other rungs run here;
+            # where this process would wait for a rung, it takes the proof if the worker
+            # has not begun it
+            submit = None if future is None else (
+                lambda fn: _ClaimingFuture(_submit(client, fn), claimables))
             chi = timed("chi", chi_section, sc, core, observer, progress, submit)
+        for task in claimables:    # not begun on the worker: nothing is left to run here
+            task.claim()
         if observer is not None and observer.pending_proof is not None:
             progress("waiting for the bracket proof")
             observer = settle_observer(observer)

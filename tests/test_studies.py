@@ -3,6 +3,7 @@
 import csv
 import itertools
 import json
+import time
 
 import numpy as np
 import pytest
@@ -179,6 +180,45 @@ def test_sections_on_a_dask_worker_give_the_serial_records():
         return [timeless(v) for v in x] if isinstance(x, list) else x
 
     assert timeless(par) == timeless(serial)
+
+
+def _wait_for(path, seconds=120.0):
+    t0 = time.monotonic()
+    while not path.exists():
+        assert time.monotonic() - t0 < seconds, f"{path} did not appear"
+        time.sleep(0.05)
+
+
+def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
+    """The runner's claimable task (the bracket proof): taken over by this process while the
+    worker is busy with something else, left to the worker once it has begun it."""
+    import os
+
+    from scenarios.cluster import close_client, dask_client
+    from scenarios.runner import _Claimable
+
+    def wait_then_pid(begun, release):     # pickled by value for the worker
+        begun.touch()
+        while release is not None and not release.exists():
+            time.sleep(0.05)
+        return os.getpid()
+
+    client, cluster = dask_client(None, 1)
+    try:
+        busy = client.submit(wait_then_pid, tmp_path / "busy", tmp_path / "go", pure=False)
+        _wait_for(tmp_path / "busy")
+        here = _Claimable(client, wait_then_pid, (tmp_path / "a", None), -1)
+        here.claim()                              # the worker is busy: it runs here
+        assert here.result() == os.getpid()
+        (tmp_path / "go").touch()
+        assert busy.result() != os.getpid()
+        there = _Claimable(client, wait_then_pid, (tmp_path / "b", tmp_path / "go2"), -1)
+        _wait_for(tmp_path / "b")                 # the worker has begun it
+        there.claim()
+        (tmp_path / "go2").touch()
+        assert there.result() not in (None, os.getpid())
+    finally:
+        close_client(client, cluster)
 
 
 def _fake_study(grid):
