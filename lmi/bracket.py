@@ -19,7 +19,7 @@ to it as a three-term multi-float formed error-free from T_j^{-1} in triple-doub
 bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
 (eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
 7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected
-threshold on each side, nearest first, within :data:`BRACKET_SECONDS`. Offsets at which the
+threshold on each side, nearest first, each side within half of :data:`BRACKET_SECONDS`. Offsets at which the
 unit Lyapunov solution in double is predicted too inaccurate to be proven (from W's
 eigendecomposition, farthest offset first) are not tried, and a try whose residual in
 double is already indefinite is not passed to the verdict.
@@ -38,7 +38,7 @@ from .chain import lyapunov_candidates
 from .split_verdict import split_verdict
 from .verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "coupling_parts", "w_parts", "inverse_dd", "OFFSETS",
+__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends", "coupling_parts", "w_parts", "inverse_dd", "OFFSETS",
            "BRACKET_MAX_DIM", "BRACKET_SECONDS"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
@@ -52,9 +52,9 @@ SPLIT_MAX_DIM = 2048
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
 #: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
 BRACKET_MAX_DIM = 2048
-#: A try is begun only while the bracket has spent less than this (seconds), so that both
-#: ends of a 7 x 7 grid's split proof (about a minute each at m(n+m) ~ 1750 on two cores)
-#: are begun; tries whose Lyapunov solution in double is predicted too inaccurate to prove
+#: A try of one end is begun only while that end has spent less than half of this (seconds),
+#: so that both ends of a 7 x 7 grid's split proof (about a minute each at m(n+m) ~ 1750 on
+#: two cores) are begun, in one place or two; tries whose Lyapunov solution in double is predicted too inaccurate to prove
 #: anything are skipped.
 BRACKET_SECONDS = 180.0
 #: Predicted relative residual of the Lyapunov solution in double above which a try is
@@ -222,7 +222,7 @@ def _end(data, N, thr, sign, deadline):
         if chi <= 0:
             break
         if time.perf_counter() > deadline:
-            last += f"; stopped at the bracket's time budget of {BRACKET_SECONDS:g} s"
+            last += f"; stopped at this end's time budget of {BRACKET_SECONDS / 2:g} s"
             break
         v, why = _proof(data, chi, sign > 0, formed if i == first else None)
         tried.append(float(chi))
@@ -232,9 +232,60 @@ def _end(data, N, thr, sign, deadline):
     return None, last, tried
 
 
+def proven_bracket_end(problem, design, threshold, side, T_list=None,
+                       max_dim=BRACKET_MAX_DIM):
+    """One end of :func:`proven_threshold_bracket`, on its own (so that the two can run in
+    two places): ``side`` +1 is the stable end above the threshold, -1 the unstable end
+    below. Its tries begin within :data:`BRACKET_SECONDS` / 2 of its start.
+
+    Returns
+    -------
+    dict with ``chi`` (the proven end, or None), ``proof`` (its Verdict dict, or None),
+    ``why`` (where not proven), ``tried`` (False where the end was not attempted) and
+    ``seconds``.
+    """
+    t0 = time.perf_counter()
+    out = {"chi": None, "proof": None, "why": None, "tried": False}
+    if not threshold or threshold <= 0:
+        out["why"] = "no positive threshold to bracket"
+    elif problem.m * problem.N > max_dim:
+        out["why"] = (f"not attempted: m(n+m) = {problem.m * problem.N} exceeds {max_dim} "
+                      "(each end is a dense Lyapunov solve and its proof)")
+    else:
+        out["tried"] = True
+        data = coupling_parts(problem, design, T_list)
+        chi, v, _ = _end(data, problem.N, threshold, side, t0 + BRACKET_SECONDS / 2)
+        if chi is None:
+            out["why"] = v
+        else:
+            out.update(chi=chi, proof=v.as_dict())
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def bracket_of_ends(threshold, hi, lo):
+    """The record of :func:`proven_threshold_bracket` from its two ends
+    (:func:`proven_bracket_end` with side +1 and -1), wherever each ran; ``seconds`` is the
+    sum of theirs."""
+    out = {"bracket": None, "proven": False, "relative_width": None,
+           "lo_proof": lo["proof"], "hi_proof": hi["proof"],
+           "seconds": hi["seconds"] + lo["seconds"], "reason": None}
+    if hi["chi"] is not None and lo["chi"] is not None:
+        out.update(bracket=[lo["chi"], hi["chi"]], proven=True,
+                   relative_width=(hi["chi"] - lo["chi"]) / threshold)
+    elif not hi["tried"]:
+        out["reason"] = hi["why"]          # neither end was tried, for the same reason
+    else:
+        out["reason"] = "; ".join(
+            f"{name} not proven within {OFFSETS[-1]:g} of the threshold ({end['why']})"
+            for name, end in (("stable end", hi), ("unstable end", lo)) if end["chi"] is None)
+    return out
+
+
 def proven_threshold_bracket(problem, design, threshold, T_list=None, max_dim=BRACKET_MAX_DIM):
     """A bracket [lo, hi] around the bisected ``threshold`` with W^(lo) proven unstable and
-    W^(hi) proven Hurwitz (see the module).
+    W^(hi) proven Hurwitz (see the module): its two ends (:func:`proven_bracket_end`), one
+    after the other.
 
     Returns
     -------
@@ -242,28 +293,6 @@ def proven_threshold_bracket(problem, design, threshold, T_list=None, max_dim=BR
     ``relative_width`` ((hi - lo) / threshold), ``lo_proof`` and ``hi_proof`` (Verdict
     dicts), ``seconds`` and ``reason`` (why not, where not proven).
     """
-    t0 = time.perf_counter()
-    size = problem.m * problem.N
-    out = {"bracket": None, "proven": False, "relative_width": None, "lo_proof": None,
-           "hi_proof": None, "seconds": None, "reason": None}
-    if not threshold or threshold <= 0:
-        out["reason"] = "no positive threshold to bracket"
-    elif size > max_dim:
-        out["reason"] = (f"not attempted: m(n+m) = {size} exceeds {max_dim} (each end is a "
-                         "dense Lyapunov solve and its proof)")
-    else:
-        data = coupling_parts(problem, design, T_list)
-        deadline = t0 + BRACKET_SECONDS
-        hi, vh, _ = _end(data, problem.N, threshold, +1, deadline)
-        lo, vl, _ = _end(data, problem.N, threshold, -1, deadline)
-        out["hi_proof"] = vh.as_dict() if hi is not None else None
-        out["lo_proof"] = vl.as_dict() if lo is not None else None
-        if hi is not None and lo is not None:
-            out.update(bracket=[lo, hi], proven=True, relative_width=(hi - lo) / threshold)
-        else:
-            out["reason"] = "; ".join(
-                f"{side} not proven within {OFFSETS[-1]:g} of the threshold ({why})"
-                for side, end, why in (("stable end", hi, vh), ("unstable end", lo, vl))
-                if end is None)
-    out["seconds"] = time.perf_counter() - t0
-    return out
+    hi, lo = (proven_bracket_end(problem, design, threshold, side, T_list, max_dim)
+              for side in (+1, -1))
+    return bracket_of_ends(threshold, hi, lo)

@@ -6,9 +6,10 @@ soon as the core section is done and runs the observer and chi sections meanwhil
 chi ladder's per-leader co-design and consensus Lyapunov rung, independent of its other
 rungs, follow it on the worker, and so does the observer's bracket proof, which the chi
 ladder does not need: it is submitted at a lower priority, so the worker takes the chi
-ladder's tasks first, and collected after the chi section. Where this process would wait
-(for a rung, or for the proof) while the worker has not begun the proof, it runs the proof
-itself; one Dask lock decides which side does. The records are the same either way (up to
+ladder's tasks first, and collected after the chi section. Its two ends are two tasks:
+where this process would wait (for a rung, or for the proof) while the worker has not begun
+an end, it runs that end itself, one per wait; one Dask lock per end decides which side
+does. The records are the same either way (up to
 the rounding of the BLAS thread count).
 """
 
@@ -72,27 +73,29 @@ class _Claimable:
         self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority)
 
     def claim(self):
-        """Run it here, unless the worker has begun it (or it is done)."""
+        """Run it here, unless the worker has begun it (or it is done); whether it ran here."""
         if self._local is None and not self._future.done() and self._lock.acquire(
                 blocking=False):
             self._future.cancel()
             self._local = (self._fn(*self._args),)
+            return True
+        return False
 
     def result(self):
         return self._local[0] if self._local is not None else self._future.result()
 
 
 class _ClaimingFuture:
-    """A future whose :meth:`result`, where it would wait, first lets this process claim the
-    ``claimables`` the worker has not begun."""
+    """A future whose :meth:`result`, where it would wait, first lets this process claim one
+    of the ``claimables`` the worker has not begun (one per wait, so that the worker, once
+    free, takes the others)."""
 
     def __init__(self, future, claimables):
         self._future, self._claimables = future, claimables
 
     def result(self):
         if not self._future.done():
-            for task in self._claimables:
-                task.claim()
+            any(task.claim() for task in self._claimables)
         return self._future.result()
 
 

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from lmi.bracket import proven_threshold_bracket
+from lmi.bracket import bracket_of_ends, proven_bracket_end, proven_threshold_bracket
 from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
 from ocp.assumptions import check_assumptions
@@ -179,8 +179,8 @@ def observer_section(sc, core, progress=no_progress, submit=None):
     """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
     and the simulated distributed loop.
 
-    ``submit(fn, *args)``, when given, runs the threshold's bracket proof elsewhere and
-    returns a future: the result then carries it as ``pending_proof`` until
+    ``submit(fn, *args)``, when given, runs each end of the threshold's bracket proof
+    elsewhere and returns a future: the result then carries the two as ``pending_proof`` until
     :func:`settle_observer` puts it into the record; the chi ladder needs only the design
     and the threshold, so it can run meanwhile."""
     pr = sc.problem
@@ -203,7 +203,9 @@ def settle_observer(result):
     collected into its record (the same record as when it runs in place)."""
     if result is None or result.pending_proof is None:
         return result
-    fields = _bracket_fields(result.threshold, result.pending_proof.result())
+    hi, lo = (end.result() for end in result.pending_proof)
+    fields = _bracket_fields(result.threshold,
+                             bracket_of_ends(result.threshold["threshold"], hi, lo))
     return dataclasses.replace(result, observer=dataclasses.replace(result.observer, **fields),
                                pending_proof=None)
 
@@ -265,15 +267,16 @@ def _observer_of_design(sc, core, progress, submit=None):
 
 
 def _bracket_proof(pr, des, thr, progress, submit):
-    """(the bracket proof's record, None) run here, or (None, its future) with ``submit``;
-    (None, None) where there is no threshold to bracket."""
+    """(the bracket proof's record, None) run here, or (None, the futures of its two ends)
+    with ``submit``; (None, None) where there is no threshold to bracket."""
     if thr["status"] != "ok":
         return None, None
     where = "" if submit is None else " on a Dask worker"
     progress(f"proving a bracket around the threshold (lmi.verify){where}")
     if submit is None:
         return proven_threshold_bracket(pr, des, thr["threshold"]), None
-    return None, submit(proven_threshold_bracket, pr, des, thr["threshold"])
+    return None, tuple(submit(proven_bracket_end, pr, des, thr["threshold"], side)
+                       for side in (+1, -1))
 
 
 def _bracket_fields(thr, proof):

@@ -110,27 +110,26 @@ def test_stiff_loop_modal_limit_matches_theorem3_and_the_raw_error_matrix_route(
                                                                           rel=1e-7)
 
 
-def test_slow_manifold_form_follows_the_qz_form(solved, monkeypatch):
+def test_slow_manifold_form_follows_the_qz_form(solved):
     """Where the fast part has died out by the first sample (chi = 1e6, ||W^|| ~ 1e8) the
     slow-manifold form (the split and one Sylvester equation, no eigen-decomposition of
     order mN) runs and its trajectory is the QZ form's, sample by sample; just above the
     threshold the fast part is alive at the first of 401 samples, so QZ runs."""
-    import ocp.observer.distributed as dist
     sc, pr, ric, d, cl = solved
     chi = 1e6
     rate = min(-np.linalg.eigvals(error_matrix(pr, d, chi)).real.max(), cl.slowest_rate)
     args = (pr, d, chi, sc.xbar0, sc.observer.xhat0, 40.0 / rate, 401)
     t, xs, es, status = simulate_distributed(*args)
     assert status.startswith("ok, slow manifold")
-    with monkeypatch.context() as mp:
-        mp.setattr(dist, "_slow_manifold_form", lambda *a: None)
-        _, xq, eq, status_q = simulate_distributed(*args)
+    _, xq, eq, status_q = simulate_distributed(*args, form="qz")
     assert status_q.startswith("ok, QZ")
     np.testing.assert_allclose(xs, xq, atol=1e-9 * np.abs(xq).max())
     np.testing.assert_allclose(es, eq, atol=1e-9 * np.abs(eq).max())
     chi = 2.0 * stability_threshold(pr, d)["threshold"]
     status = simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0, 100.0, 401)[3]
     assert status.startswith("ok, QZ")
+    with pytest.raises(ValueError, match="form must be"):
+        simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0, 1.0, 3, form="modal")
 
 
 def test_threshold_when_W0_is_marginal():

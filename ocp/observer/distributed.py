@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ..errors import InputError
 from ..linalg import abscissa_with_level, spectral_abscissa, symmetric_part
 from ..pattern import pattern_amplitude
 from ..settings import DEFAULTS
@@ -45,7 +46,8 @@ def _phi(a, w, t):
 FAST_PART_TOL = 1e-8
 
 
-def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None):
+def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=401, T_list=None,
+                         form="auto"):
     """Simulation of plant + observers in (xbar, e) coordinates (eq. 40), mode by mode.
 
     The cascade xbar' = A~ xbar - K^ e, e' = W^ e is solved with the eigen-decomposition of
@@ -68,18 +70,27 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
       full M^, and the eigenvalue errors eps ||W^|| of W^ itself (||W^|| reaches 1e11 on
       the 7 x 7 loops, which moves their slowest error mode, -0.02, by 1e-4 relative).
 
-    Each eigenvector condition number is checked against ``MODAL_COND_LIMIT`` (beyond it a
+    ``form`` is "auto" (the slow manifold where it applies, else QZ) or "qz". Each
+    eigenvector condition number is checked against ``MODAL_COND_LIMIT`` (beyond it a
     matrix exponential runs, reported unverified);
     :func:`local_rules_similarity_residual` ties M^ to the local rules.
 
     Returns (t, xbar (k, N), e (k, m, N), status).
+
+    Raises
+    ------
+    InputError
+        ``form`` is neither "auto" nor "qz".
     """
+    if form not in ("auto", "qz"):
+        raise InputError(f"simulate_distributed: form must be 'auto' or 'qz', not {form!r}")
     m, N = problem.m, problem.N
     At = problem.Abar - problem.Bbar @ design.gain
     e0 = (np.asarray(xhat0) - np.asarray(xbar0)[None, :]).ravel()
     t = np.linspace(0.0, t_final, n_points)
     la, Va = np.linalg.eig(At)
-    slow = _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list)
+    slow = (None if form == "qz" else
+            _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list))
     if slow is None:
         lw, Vw = _pencil_modes(problem, design, chi, T_list)
         x0, z0, K, E, form = xbar0, e0, design.K_hat, None, "QZ"
