@@ -416,6 +416,19 @@ def verification(_arg=None):
          "undecided", "decided at", "verdict ms (median)", "verdict / plain test"), rows)
 
 
+def distributed_simulation(_arg=None):
+    """The distributed loop's simulation by QZ against the form the run picks."""
+    doc = bench("distributed_simulation")
+    rows = [(r["scenario"], r["order"], fmt(r["chi"], ".4g"), fmt(r["qz"]["seconds"], ".3g"),
+             fmt(r["auto"]["seconds"], ".3g"), r["auto"]["status"].split(" (")[0].split(",")[1].strip(),
+             fmt(r["ratio"], ".3g"), fmt(r["qz"]["gap"], ".1e"), fmt(r["auto"]["gap"], ".1e"),
+             fmt(r["accuracy_bound"], ".1e"))
+            for r in doc["rows"]]
+    return _stamp(doc["meta"]) + "\n\n" + _table(
+        ("scenario", "order mN", "χ", "QZ s", "picked s", "picked form", "QZ / picked",
+         "gap QZ", "gap picked", "accuracy bound"), rows)
+
+
 def lmi_solvers(_arg=None):
     doc = bench("lmi_solvers")
     out = [_stamp(doc["meta"]), "",
@@ -486,7 +499,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
-                                  consensus_rung, codesign_gain)}
+                                  consensus_rung, codesign_gain, distributed_simulation)}
 
 
 def render_text(text, where=""):
