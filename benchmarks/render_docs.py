@@ -419,8 +419,11 @@ def verification(_arg=None):
 def distributed_simulation(_arg=None):
     """The distributed loop's simulation by QZ against the form the run picks."""
     doc = bench("distributed_simulation")
+
+    def form(status):     # "ok, FORM[, what it leaves out] (conditions)"
+        return status.split(" (")[0].split(",")[1].strip()
     rows = [(r["scenario"], r["order"], fmt(r["chi"], ".4g"), fmt(r["qz"]["seconds"], ".3g"),
-             fmt(r["auto"]["seconds"], ".3g"), r["auto"]["status"].split(" (")[0].split(",")[1].strip(),
+             fmt(r["auto"]["seconds"], ".3g"), form(r["auto"]["status"]),
              fmt(r["ratio"], ".3g"), fmt(r["qz"]["gap"], ".1e"), fmt(r["auto"]["gap"], ".1e"),
              fmt(r["accuracy_bound"], ".1e"))
             for r in doc["rows"]]

@@ -19,10 +19,10 @@ to it as a three-term multi-float formed error-free from T_j^{-1} in triple-doub
 bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
 (eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
 7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected
-threshold on each side, nearest first, each side within half of :data:`BRACKET_SECONDS`. Offsets at which the
-unit Lyapunov solution in double is predicted too inaccurate to be proven (from W's
-eigendecomposition, farthest offset first) are not tried, and a try whose residual in
-double is already indefinite is not passed to the verdict.
+threshold on each side, nearest first, each side within half of :data:`BRACKET_SECONDS`.
+Offsets at which the unit Lyapunov solution in double is predicted too inaccurate to be
+proven (from W's eigendecomposition, farthest offset first) are not tried, and a try whose
+residual in double is already indefinite is not passed to the verdict.
 """
 
 import time
@@ -38,8 +38,9 @@ from .chain import lyapunov_candidates
 from .split_verdict import split_verdict
 from .verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends", "coupling_parts", "w_parts", "inverse_dd", "OFFSETS",
-           "BRACKET_MAX_DIM", "BRACKET_SECONDS"]
+__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends",
+           "coupling_parts", "w_parts", "inverse_dd", "OFFSETS", "BRACKET_MAX_DIM",
+           "BRACKET_SECONDS"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
 #: coordinates, nearest first.
@@ -54,8 +55,8 @@ OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
 BRACKET_MAX_DIM = 2048
 #: A try of one end is begun only while that end has spent less than half of this (seconds),
 #: so that both ends of a 7 x 7 grid's split proof (about a minute each at m(n+m) ~ 1750 on
-#: two cores) are begun, in one place or two; tries whose Lyapunov solution in double is predicted too inaccurate to prove
-#: anything are skipped.
+#: two cores) are begun, in one place or two; tries whose Lyapunov solution in double is
+#: predicted too inaccurate to prove anything are skipped.
 BRACKET_SECONDS = 180.0
 #: Predicted relative residual of the Lyapunov solution in double above which a try is
 #: skipped (:func:`_predicted_residual`).

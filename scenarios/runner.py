@@ -9,8 +9,7 @@ ladder does not need: it is submitted at a lower priority, so the worker takes t
 ladder's tasks first, and collected after the chi section. Its two ends are two tasks:
 where this process would wait (for a rung, or for the proof) while the worker has not begun
 an end, it runs that end itself, one per wait; one Dask lock per end decides which side
-does. The records are the same either way (up to
-the rounding of the BLAS thread count).
+does. The records are the same either way (up to the rounding of the BLAS thread count).
 """
 
 import contextlib
@@ -166,12 +165,12 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         if "chi" in sections:
             # the worker takes the ladder's rungs after the finite-horizon section and
             # before the bracket proof (lower priority), while the other rungs run here;
-            # where this process would wait for a rung, it takes the proof if the worker
-            # has not begun it
+            # where this process would wait for a rung, it takes an end of the proof that
+            # the worker has not begun
             submit = None if future is None else (
                 lambda fn: _ClaimingFuture(_submit(client, fn), claimables))
             chi = timed("chi", chi_section, sc, core, observer, progress, submit)
-        for task in claimables:    # not begun on the worker: nothing is left to run here
+        for task in claimables:   # ends the worker has not begun: nothing else is left here
             task.claim()
         if observer is not None and observer.pending_proof is not None:
             progress("waiting for the bracket proof")
