@@ -93,9 +93,9 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
             _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list))
     if slow is None:
         lw, Vw = _pencil_modes(problem, design, chi, T_list)
-        x0, z0, K, E, form = xbar0, e0, design.K_hat, None, "QZ"
+        x0, z0, K, E, used = xbar0, e0, design.K_hat, None, "QZ"
     else:
-        x0, z0, K, E, lw, Vw, form = slow
+        x0, z0, K, E, lw, Vw, used = slow
     ca, cw = np.linalg.cond(Va), np.linalg.cond(Vw)
     if max(ca, cw) > MODAL_COND_LIMIT or not np.all(np.isfinite(lw)):
         M = full_closed_loop(problem, design, chi, T_list)
@@ -109,7 +109,7 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
         e = z @ E.T
         xbar[0], e[0] = xbar0, e0      # the fast part is not left out at t = 0
     return (t, xbar, e.reshape(n_points, m, N),
-            f"ok, {form} (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})")
+            f"ok, {used} (cond V_A = {ca:.1e}, cond V_W = {cw:.1e})")
 
 
 def _pencil_modes(problem, design, chi, T_list):
@@ -132,7 +132,7 @@ def _pencil_modes(problem, design, chi, T_list):
 
 
 def _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list):
-    """(x0, c0, K_c, E, lw, Vs, form) of the slow-manifold form (see
+    """(x0, c0, K_c, E, lw, Vs, its name) of the slow-manifold form (see
     :func:`simulate_distributed`): the cascade xbar' = A~ xbar - K_c c, c' = A_s c from
     (x0, c0), with e = E c and A_s = Vs diag(lw) Vs^{-1}; None where it does not apply (one
     leader, a split or Sylvester fixed point that does not converge, a fast part not
@@ -164,9 +164,9 @@ def _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list):
         return None
     q0 = np.concatenate([xbar0, c0]) - Y @ r0
     lw, Vs = np.linalg.eig(sp.slow)
-    form = (f"slow manifold, the fast part left out at most {first / size:.1e} of the "
+    used = (f"slow manifold, the fast part left out at most {first / size:.1e} of the "
             f"initial state from t = {t[1]:.3g} on")
-    return q0[:N], q0[N:], design.K_hat @ E, E, lw, Vs, form
+    return q0[:N], q0[N:], design.K_hat @ E, E, lw, Vs, used
 
 
 def _modal_cascade(la, Va, K, lw, Vw, x0, z0, t):
