@@ -18,9 +18,8 @@ from threadpoolctl import threadpool_limits
 
 from ocp import pattern_amplitude
 from ocp.observer import (choose_chi, design_observer, distributed_limit, error_matrix,
-                          simulate_distributed, stability_threshold)
+                          loop_horizon, simulate_distributed, stability_threshold)
 from ocp.linalg import spectral_abscissa
-from ocp.simulation import settle_time
 from scenarios import load_scenario
 from scenarios.sections import core_section
 
@@ -37,7 +36,7 @@ def _row(name, repeat):
     des = design_observer(pr, core.solution.P)
     chi, _how = choose_chi(sc.observer.chi, None, stability_threshold(pr, des), pr.m == 1)
     a = spectral_abscissa(error_matrix(pr, des, chi))
-    T = sc.observer.t_final or settle_time(min(-a, cl.slowest_rate))
+    T = loop_horizon(a, cl.slowest_rate, sc.observer.t_final)
     lim = distributed_limit(pr, des, cl.psi1_hat, chi, sc.xbar0, sc.observer.xhat0)
     row = {"scenario": name, "order": pr.m * pr.N, "chi": chi, "t_final": T,
            "accuracy_bound": lim["relative_accuracy"]}

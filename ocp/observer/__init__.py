@@ -11,7 +11,8 @@
 from .design import (ObserverDesign, ObserverDesignError, coupling_matrix, design_observer,
                      lyapunov_phi, measurement_matrices, paper_chi_bound)
 from .distributed import (DistributedContext, DistributedRun, amplitude_range, certified_rerun,
-                          choose_chi, distributed_limit, distributed_run, simulate_distributed)
+                          choose_chi, distributed_limit, distributed_run, loop_horizon,
+                          simulate_distributed)
 from .error_dynamics import (consensus_basis, coupling_direction, distributed_loop_matrix,
                              effective_gain, error_matrix, full_closed_loop,
                              leader_error_dynamics, local_rules_similarity_residual,
@@ -24,4 +25,5 @@ __all__ = ["ObserverDesign", "ObserverDesignError", "design_observer", "measurem
            "full_closed_loop", "distributed_loop_matrix", "local_rules_similarity_residual",
            "effective_gain", "stability_threshold", "DistributedContext", "DistributedRun",
            "distributed_run", "certified_rerun", "simulate_distributed", "distributed_limit",
+           "loop_horizon",
            "choose_chi", "amplitude_range"]

@@ -20,7 +20,8 @@ from .error_dynamics import consensus_basis, error_matrix, full_closed_loop, pen
 from .slow_fast import SlowFastSystem, coupling_sylvester
 
 __all__ = ["DistributedContext", "DistributedRun", "distributed_run", "certified_rerun",
-           "simulate_distributed", "distributed_limit", "choose_chi", "amplitude_range"]
+           "simulate_distributed", "distributed_limit", "loop_horizon", "choose_chi",
+           "amplitude_range"]
 
 
 def _phi(a, w, t):
@@ -296,6 +297,13 @@ class DistributedContext:
     p0: float = None
 
 
+def loop_horizon(abscissa, slowest_rate, t_final=None, cap=2000.0):
+    """The horizon a distributed loop is followed to: ``t_final`` if given, else
+    40 / (its slowest rate: that of W^(chi), -``abscissa``, or of the centralized loop),
+    at most ``cap``."""
+    return t_final or settle_time(min(-abscissa, slowest_rate), cap=cap)
+
+
 def distributed_run(ctx, chi, T_list=None, t_final=None, n_points=401, cap=2000.0,
                     abscissa=None):
     """Theorem 3's limit and the simulated distributed loop (9)-(10) of ``ctx``
@@ -310,7 +318,7 @@ def distributed_run(ctx, chi, T_list=None, t_final=None, n_points=401, cap=2000.
          else float(abscissa))
     if not a < 0:
         return DistributedRun(chi, a)
-    T = t_final or settle_time(min(-a, ctx.slowest_rate), cap=cap)
+    T = loop_horizon(a, ctx.slowest_rate, t_final, cap)
     lim = distributed_limit(pr, des, ctx.psi1_hat, chi, ctx.xbar0, ctx.xhat0, ctx.p0,
                             T_list=T_list)
     t, xbar, err, status = simulate_distributed(pr, des, chi, ctx.xbar0, ctx.xhat0, T, n_points,
