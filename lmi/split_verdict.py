@@ -100,6 +100,20 @@ def _g_similarity(Wp, Ep, N, H):
             np.hstack([ec, EG[:, N:]]))
 
 
+def _riccati_residual(Wp, N, H):
+    """The lower left block of G Wp G^{-1}, [-H, I] Wp [I; H] = (W_rc - H W_cc) +
+    (W_rr - H W_cr) H, the Riccati residual of H for Wp, in three-term multi-float: the
+    products that block needs alone, all of N columns, and no bound (it only chooses H's
+    correction)."""
+    def block(rows, cols):
+        return tuple(p[rows, cols] for p in Wp)
+    top, bot, left, right = slice(None, N), slice(N, None), slice(None, N), slice(N, None)
+    crH = mf_matmul(block(top, right), H, 3)
+    first = mf_add(block(bot, left), mf_neg(mf_matmul(H, block(top, left), 3)), 3)
+    second = mf_add(mf_matmul(block(bot, right), H, 3), mf_neg(mf_matmul(H, crH, 3)), 3)
+    return mf_add(first, second, 3)
+
+
 def split_similarity(W, E, N, H):
     """(W~, E~): m K^{-1} W K of the module (H a float array or a multi-float) for the
     multi-float W within the entrywise bound E of the exact matrix, as a three-term
@@ -133,8 +147,7 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
     if not sp.converged:
         return None, (f"the fast manifold's fixed point did not converge (relative residual "
                       f"{sp.residual:.1e})")
-    Wt, Et = _g_similarity(Wp, Ep, N, sp.H)
-    D = refine_fast_manifold(sp, mf_to_float(tuple(p[N:, :N] for p in Wt)), blocks[3])
+    D = refine_fast_manifold(sp, mf_to_float(_riccati_residual(Wp, N, sp.H)), blocks[3])
     H = (sp.H, D)
     Hf = sp.H + D
     Acc, Acr, _, Arr = blocks

@@ -198,7 +198,10 @@ def _exact_product(A, B, terms):
             if i + j >= count:
                 break
             t = Ai @ Bj   # exact
-            for level in range(terms - 1):
+            # a pair below 2**(-53 L) of the maxima enters at component L: the sum stays
+            # exact, and the last component, the only one rounded, stays of the size the
+            # carries from above give it (the error-free sums are the hot loop)
+            for level in range(min(rho * (i + j) // _BITS, terms - 1), terms - 1):
                 acc[level], t = two_sum(acc[level], t)
             acc[-1] = acc[-1] + t
     return _renormalise(acc, terms)

@@ -232,11 +232,18 @@ class _Crossing:
     def __call__(self, c):
         return self.abscissa(c), self.level * c
 
+    # one reading: W^(chi) itself
+    full, full_abscissa = __call__, abscissa
+
+    @property
+    def full_evaluations(self):
+        return self.evaluations
+
 
 def _threshold_of(monkeypatch, oracle, ceiling, scan="up"):
     from types import SimpleNamespace
     from ocp.observer import threshold
-    monkeypatch.setattr(threshold, "_AbscissaOracle", lambda problem, design, T_list: oracle)
+    monkeypatch.setattr(threshold, "_AbscissaOracle", lambda problem, design, T_list, eager: oracle)
     # the scan and its bisection alone: a synthetic oracle has no slow subsystem
     monkeypatch.setattr(threshold, "_slow_subsystem_crossing", lambda *args: {})
     return threshold.stability_threshold(None, SimpleNamespace(lambda2=1.0), ceiling=ceiling,

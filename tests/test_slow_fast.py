@@ -141,3 +141,33 @@ def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
     assert np.linalg.eigvals(error_matrix(pr, des, (1 + d) * t)).real.max() < 0
     if thr["threshold_located_by"] == "regula falsi on the slow subsystem" and t > 0:
         assert np.linalg.eigvals(error_matrix(pr, des, (1 - d) * t)).real.max() > 0
+
+
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(pattern_problems(min_n=4, max_n=7))
+def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
+    """Where the threshold search reads the sign of W(chi)'s abscissa off the split (its slow
+    subsystem, and the fast block's logarithmic norm for a stable reading), numpy's
+    eigenvalues of W(chi) itself, where decided, have the same sign."""
+    from ocp.linalg import eigenvalue_rounding_level
+    from ocp.observer import threshold
+    if pr.m < 2:
+        return
+    try:
+        des = design_of(pr)
+    except (NotStabilizableError, NotObservableError, ObserverDesignError):
+        return
+    thr = stability_threshold(pr, des)
+    if thr["status"] != "ok" or not thr["threshold"]:
+        return
+    sa = threshold._AbscissaOracle(pr, des, None, eager=True)
+    for k in (0.3, 0.9, 0.999, 1.001, 1.1, 3.0, 1e3):
+        chi = k * thr["threshold"]
+        reading = sa._split_reading(chi)
+        if reading is None or abs(reading[0].real) <= reading[1]:
+            continue
+        W = error_matrix(pr, des, chi)
+        a = np.linalg.eigvals(W).real.max()
+        if abs(a) > eigenvalue_rounding_level(W):
+            assert np.sign(a) == np.sign(reading[0].real), (k, a, reading)

@@ -141,23 +141,26 @@ class SlowFastSystem:
         N = self.N
         return A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
 
-    def split(self, chi, H0=None):
+    def split(self, chi, H0=None, max_steps=None):
         """The :class:`SlowFastSplit` at ``chi``, the fixed point started from ``H0`` (default:
-        the last split's H, else -A_rr^{-1} A_rc)."""
-        sp = fast_manifold(*self.blocks(chi), H0=self._last if H0 is None else H0, chi=chi)
+        the last split's H, else -A_rr^{-1} A_rc), of at most ``max_steps`` steps (default
+        :data:`MAX_STEPS`)."""
+        sp = fast_manifold(*self.blocks(chi), H0=self._last if H0 is None else H0, chi=chi,
+                           max_steps=max_steps)
         if sp.converged:
             self._last = sp.H
         return sp
 
 
 
-def _fixed_point(residual, correction, X, scale):
+def _fixed_point(residual, correction, X, scale, max_steps=None):
     """(X, rel, steps): X <- X - correction(residual(X)) until the relative residual
     ||residual(X)||_F / scale(X) reaches :data:`RESIDUAL_TOL`, grows a thousandfold over its
     best (diverging), or has not fallen by a tenth in :data:`STALL_STEPS` steps (at its
-    rounding level, or contracting too slowly to be of use); at most :data:`MAX_STEPS`."""
+    rounding level, or contracting too slowly to be of use); at most ``max_steps``
+    (default :data:`MAX_STEPS`)."""
     rel, steps, best, since = np.inf, 0, np.inf, 0
-    for steps in range(1, MAX_STEPS + 1):
+    for steps in range(1, (max_steps or MAX_STEPS) + 1):
         res = residual(X)
         rel = float(np.linalg.norm(res) / scale(X))
         if rel < 0.9 * best:
@@ -184,16 +187,17 @@ def coupling_sylvester(As, Af, R):
     return X
 
 
-def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None):
+def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None):
     """The :class:`SlowFastSplit` of the block matrix [[A_cc, A_cr], [A_rc, A_rr]]: H of the
     Riccati equation A_rc + A_rr H - H A_cc - H A_cr H = 0 by the fixed point
-    H <- H - A_rr^{-1} (residual), from ``H0`` (default -A_rr^{-1} A_rc)."""
+    H <- H - A_rr^{-1} (residual), from ``H0`` (default -A_rr^{-1} A_rc), of at most
+    ``max_steps`` steps (default :data:`MAX_STEPS`)."""
     lu = sla.lu_factor(Arr, check_finite=False)
     H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
     scale, r_norm = np.linalg.norm(Arc), np.linalg.norm(Arr)
     H, rel, steps = _fixed_point(lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H),
                                  lambda res: sla.lu_solve(lu, res), H,
-                                 lambda H: r_norm * np.linalg.norm(H) + scale)
+                                 lambda H: r_norm * np.linalg.norm(H) + scale, max_steps)
     res = Arc + Arr @ H - H @ (Acc + Acr @ H)
     slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,

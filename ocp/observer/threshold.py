@@ -2,7 +2,10 @@
 
 An upward log-scan in chi, then a bracketed secant (Illinois regula falsi with a bisection
 safeguard) on the spectral abscissa, each sign trusted only above its rounding level. With
-two or more leaders the crossing is then located again on the slow subsystem of W^(chi)
+two or more leaders a chi is read off the slow-fast split of W^(chi) wherever the split
+converges and decides the sign, at the cost of an N x N eigenvalue problem and one LU
+instead of the eigenvalue problem of order mN (:class:`_AbscissaOracle`), and the crossing
+is then located again on the slow subsystem of W^(chi)
 (:mod:`ocp.observer.slow_fast`): the same eigenvalue crossing, read off an N x N matrix
 whose rounding level is that of W(0) rather than of chi ||M||, so that the threshold is
 resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided.
@@ -11,7 +14,8 @@ resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided
 import numpy as np
 
 from ..errors import InputError
-from ..linalg import eigenvalue_condition, eigenvalue_level, eigenvalue_rounding_level
+from ..linalg import (eigenvalue_condition, eigenvalue_level, eigenvalue_rounding_level,
+                      rounding_level)
 from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
@@ -64,7 +68,7 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     if scan not in ("up", "down"):
         raise InputError(f"stability_threshold: scan must be 'up' or 'down', not {scan!r}")
     ceiling, ceiling_from = _proven_ceiling(design, T_list, ceiling)
-    sa = _AbscissaOracle(problem, design, T_list)
+    sa = _AbscissaOracle(problem, design, T_list, eager=scan == "down")
     grid = _scan_grid(chi_min, ceiling, per_decade)
     if scan == "up":
         status, scanned, first_stable, marginal0, stop = _log_scan(sa, grid, chi_min,
@@ -84,8 +88,11 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
         if scan == "down":
             out["monotone"] = None   # nothing below the crossing was looked at
         if out.get("threshold"):
-            out.update(_slow_subsystem_crossing(problem, design, T_list, out, sa))
-    out["evaluations"] = sa.evaluations
+            out.update(_slow_subsystem_crossing(out, sa))
+            slow = out.get("slow_subsystem") or {}
+            out.update(_rounding_band(sa, out["threshold"], slow.get("slope")
+                                      if "reason" not in slow else None))
+    out.update(evaluations=sa.evaluations, eigenvalue_problems=sa.full_evaluations)
     return out
 
 
@@ -102,8 +109,8 @@ class _SlowOracle:
     A_s's error from the fixed point's residual). A split that does not converge raises
     ArithmeticError (no crossing is read from it)."""
 
-    def __init__(self, problem, design, T_list):
-        self.system = SlowFastSystem(problem, design, T_list)
+    def __init__(self, system):
+        self.system = system
         self.evaluations = 0
         self._seen = {}
 
@@ -129,7 +136,7 @@ class _SlowOracle:
         return float(lam.real), eigenvalue_level(sp.slow, lam) + kappa * sp.slow_error
 
 
-def _slow_subsystem_crossing(problem, design, T_list, scan, sa):
+def _slow_subsystem_crossing(scan, sa):
     """The threshold located on the slow subsystem, or the bisected one kept with the reason.
 
     The crossing is bracketed around the secant estimate from the bisected threshold
@@ -138,22 +145,22 @@ def _slow_subsystem_crossing(problem, design, T_list, scan, sa):
     two readings of one eigenvalue must agree); ``slow_subsystem`` records it either way."""
     thr = scan["threshold"]
     rec = {"bisected_threshold": thr, "threshold_located_by": "bisection on W^(chi)"}
-    if problem.m < 2:
+    if sa.system is None:
         return rec
     try:
-        so = _SlowOracle(problem, design, T_list)
+        so = _SlowOracle(sa.system)
         lo, hi = _slow_bracket(so, thr)
         if lo is None:
             rec["slow_subsystem"] = {"reason": hi}
             return rec
         x = _bisect_crossing(so, lo, hi, SLOW_TOL, thr)
-        a_full, level = sa(x)
+        a_full, level = sa.full(x)
     except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
         rec["slow_subsystem"] = {"reason": f"no slow-fast split: {exc}"}
         return rec
     a_slow, slow_level = so(x)
     slope = (so.abscissa(x * (1 + 1e-4)) - a_slow) / (1e-4 * x)
-    info = {"threshold": float(x), "abscissa": a_slow, "level": slow_level,
+    info = {"threshold": float(x), "abscissa": a_slow, "level": slow_level, "slope": float(slope),
             "rounding_band_relative": float(slow_level / -slope / x) if slope < 0 else None,
             "evaluations": so.evaluations, "full_abscissa": a_full, "full_level": level}
     if a_full > level:
@@ -201,8 +208,6 @@ def _threshold_of_scan(sa, status, scanned, tol, chi_min):
            "monotone": len(refined) == 1 and last_ok}
     if thr is None:
         out["reason"] = "W^(chi) loses stability again before the end of the scan"
-    else:
-        out.update(_rounding_band(sa, thr))
     return out
 
 
@@ -251,56 +256,134 @@ def _no_stable_chi(scanned, stop, ceiling, ceiling_from):
         "it Hurwitz: the design or its data do not meet that proof's assumptions")}
 
 
-def _rounding_band(sa, thr):
-    """The abscissa and its rounding level at the threshold, and the chi band around it
-    where its sign is not decided (from the abscissa's slope up to 1.01 x), relative."""
-    a_thr, level = sa(thr)
+def _rounding_band(sa, thr, slope=None):
+    """The abscissa of W^(chi) itself and its rounding level at the threshold, and the chi
+    band around it where its sign is not decided in double, relative: the level over the
+    abscissa's slope, ``slope`` where given (the slow subsystem's, whose eigenvalue is the
+    one that crosses), else W^(chi)'s own up to 1.01 x."""
+    a_thr, level = sa.full(thr)
     out = {"abscissa_at_threshold": a_thr, "abscissa_rounding_level_at_threshold": level,
            "rounding_band_relative": None}
     if thr > 0:   # (a threshold of 0 is W(0) Hurwitz: no crossing to resolve)
-        slope = (sa.abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
+        if slope is None:
+            slope = (sa.full_abscissa(1.01 * thr) - a_thr) / (0.01 * thr)
         if slope < 0:
             out["rounding_band_relative"] = float(level / -slope / thr)
     return out
 
 
+#: Fixed-point steps a split gets where it stands in for the eigenvalue problem of W^(chi):
+#: one that contracts more slowly costs about as much as the eigenvalue problem it saves.
+READING_SPLIT_STEPS = 30
+
+
 class _AbscissaOracle:
     """chi -> (spectral abscissa of W^(chi), its rounding level); counts its evaluations.
 
-    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi's eigenvalues and
-    norm-wise rounding level are computed once, from one W^(chi) (the bisection revisits the
-    scan's ends), and the sharper level of the rightmost eigenvalue, which costs an inverse
-    iteration, only when asked for and only where the norm-wise one does not decide
-    (:meth:`abscissa` does not ask).
+    W^(chi) = W^(0) - chi M with W^(0) and M formed once; each chi is read once (the
+    bisection revisits the scan's ends). With two or more leaders a chi is first read off
+    the slow-fast split (:meth:`_split_reading`): an N x N eigenvalue problem and one LU of
+    the fast block instead of the eigenvalue problem of order mN, where the split converges
+    within :data:`READING_SPLIT_STEPS` steps: the sign of the slow subsystem's rightmost
+    eigenvalue, where it is beyond its level, and for a stable reading only where the fast
+    block's logarithmic norm is below minus its level. It is tried at a chi only above every
+    chi where a split did not converge, and, unless ``eager``, only from a tenth of the
+    lowest chi read stable: the split converges where the fast modes are fast, which they
+    are not far below the crossing. Elsewhere, and at every chi :meth:`full` is asked for,
+    the eigenvalues of W^(chi) itself are computed, with the norm-wise rounding level, and
+    the sharper level of the rightmost eigenvalue, which costs an inverse iteration, only
+    when asked for and only where the norm-wise one does not decide (:meth:`abscissa` does
+    not ask). A split reading's abscissa is the slow subsystem's, the eigenvalue that
+    crosses; its level is an estimate (:class:`_SlowOracle`), as the double-precision
+    reading of W^(chi) is: proofs about W^(chi) are :mod:`lmi.bracket`'s.
     """
 
-    def __init__(self, problem, design, T_list):
+    def __init__(self, problem, design, T_list, eager=False):
         self.W0 = observer_drift(problem, design) + design.K_coupling
         self.M = coupling_direction(problem, design, T_list)
-        self.evaluations = 0
-        self._seen = {}
+        self.system = (SlowFastSystem(problem, design, T_list)
+                       if problem.m >= 2 and design.lambda2 > 0 else None)
+        self.evaluations = self.full_evaluations = 0
+        self._eager, self._split_failed, self._lowest_stable = eager, 0.0, np.inf
+        self._seen, self._full = {}, {}
+
+    def _full_eig(self, c):
+        if c not in self._full:
+            self.full_evaluations += 1
+            W = self.W0 - c * self.M
+            w = np.linalg.eigvals(W)
+            # rightmost eigenvalue, its norm-wise level, whether that level is final
+            self._full[c] = [w[int(np.argmax(w.real))], eigenvalue_rounding_level(W), False]
+        return self._full[c]
+
+    def _split_worth(self, c):
+        return (self.system is not None and c > self._split_failed
+                and (self._eager or c >= 0.1 * self._lowest_stable))
+
+    def _split_reading(self, c):
+        """[rightmost eigenvalue of A_s, its level, True] from the split at c; None where the
+        split does not converge, or where A_s is stable but the fast block is not shown to be
+        (:func:`_fast_block_stable`)."""
+        sp = self.system.split(c, max_steps=READING_SPLIT_STEPS)
+        if not sp.converged:
+            self._split_failed = max(self._split_failed, c)
+            return None
+        w = np.linalg.eigvals(sp.slow)
+        lam = w[int(np.argmax(w.real))]
+        level = (eigenvalue_level(sp.slow, lam)
+                 + eigenvalue_condition(sp.slow, lam) * sp.slow_error)
+        # within its level the slow reading leaves the sign undecided, and W^(chi)'s own
+        # reading, whose level is larger, would too
+        if lam.real >= -level or _fast_block_stable(self.system, sp):
+            return [lam, level, True]
+        return None
 
     def _eig(self, c):
         if c not in self._seen:
             self.evaluations += 1
-            W = self.W0 - c * self.M
-            w = np.linalg.eigvals(W)
-            # rightmost eigenvalue, its norm-wise level, whether that level is final
-            self._seen[c] = [w[int(np.argmax(w.real))], eigenvalue_rounding_level(W), False]
+            reading = self._split_reading(c) if self._split_worth(c) else None
+            self._seen[c] = reading or self._full_eig(c)
+            if self._seen[c][0].real < 0:
+                self._lowest_stable = min(self._lowest_stable, c)
         return self._seen[c]
+
+    @staticmethod
+    def _decided(seen, W):
+        lam = seen[0]
+        if not seen[2]:
+            if abs(lam.real) <= seen[1]:   # ambiguous at the norm-wise level: lam's condition
+                seen[1] = eigenvalue_level(W(), lam)
+            seen[2] = True
+        return float(lam.real), seen[1]
 
     def abscissa(self, c):
         return float(self._eig(c)[0].real)
 
     def __call__(self, c):
-        seen = self._eig(c)
-        lam = seen[0]
-        a_ = float(lam.real)
-        if not seen[2]:
-            if abs(a_) <= seen[1]:   # ambiguous at the norm-wise level: the eigenvalue's condition
-                seen[1] = eigenvalue_level(self.W0 - c * self.M, lam)
-            seen[2] = True
-        return a_, seen[1]
+        return self._decided(self._eig(c), lambda: self.W0 - c * self.M)
+
+    def full(self, c):
+        """(abscissa, level) of W^(chi) itself, from its own eigenvalues."""
+        return self._decided(self._full_eig(c), lambda: self.W0 - c * self.M)
+
+    def full_abscissa(self, c):
+        return float(self._full_eig(c)[0].real)
+
+
+def _fast_block_stable(system, sp):
+    """Whether -(A_f + A_f^T) exceeds 2 (its rounding level + the Riccati residual's norm)
+    by a Cholesky factorisation: the fast block's logarithmic norm, and so its abscissa, is
+    then negative beyond what the split's rounding moves."""
+    _, _, Arc, Arr = system.blocks(sp.chi)
+    res = sp.residual * (np.linalg.norm(Arr) * np.linalg.norm(sp.H) + np.linalg.norm(Arc))
+    Q = -(sp.fast + sp.fast.T)
+    Q[np.diag_indices_from(Q)] -= 2 * (rounding_level(Q.shape[0], np.linalg.norm(sp.fast, 1))
+                                       + res)
+    try:
+        np.linalg.cholesky(Q)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _log_scan(sa, grid, chi_min, decades_after):
