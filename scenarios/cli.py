@@ -427,8 +427,9 @@ def build_parser():
                    help="run every section in this process (default with two or more cores and "
                         "m(n+m) >= 100: the finite-horizon section, then the chi ladder's "
                         "per-leader co-design and consensus rung and the observer's bracket "
-                        "proof, run on a local Dask worker meanwhile, an end of the proof taken back here where "
-                        "this process would wait and the worker has not begun it)")
+                        "proof, run on a local Dask worker meanwhile; a rung, or else an end "
+                        "of the proof, taken back here where this process would wait and the "
+                        "worker has not begun it)")
     _add_cluster_options(r, "for the finite-horizon section")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("figures", help="regenerate figures/reports from an existing results.json")

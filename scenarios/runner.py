@@ -6,10 +6,12 @@ soon as the core section is done and runs the observer and chi sections meanwhil
 chi ladder's per-leader co-design and consensus Lyapunov rung, independent of its other
 rungs, follow it on the worker, and so does the observer's bracket proof, which the chi
 ladder does not need: it is submitted at a lower priority, so the worker takes the chi
-ladder's tasks first, and collected after the chi section. Its two ends are two tasks:
-where this process would wait (for a rung, or for the proof) while the worker has not begun
-an end, it runs that end itself, one per wait; one Dask lock per end decides which side
-does. The records are the same either way (up to the rounding of the BLAS thread count).
+ladder's tasks first, and collected after the chi section. Its two ends are two tasks.
+Where this process would wait for a rung that the worker has not begun, it runs the rung
+itself; where it would wait for one the worker has begun (or for the proof) while the
+worker has not begun an end, it runs that end itself, one per wait. One Dask lock per task
+decides which side runs it. The records are the same either way (up to the rounding of the
+BLAS thread count).
 """
 
 import contextlib
@@ -71,6 +73,9 @@ class _Claimable:
         self._lock = Lock(name)
         self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority)
 
+    def done(self):
+        return self._local is not None or self._future.done()
+
     def claim(self):
         """Run it here, unless the worker has begun it (or it is done); whether it ran here."""
         if self._local is None and not self._future.done() and self._lock.acquire(
@@ -85,17 +90,18 @@ class _Claimable:
 
 
 class _ClaimingFuture:
-    """A future whose :meth:`result`, where it would wait, first lets this process claim one
-    of the ``claimables`` the worker has not begun (one per wait, so that the worker, once
-    free, takes the others)."""
+    """A claimable rung whose :meth:`result`, where it would wait, runs the rung here if the
+    worker has not begun it, else first lets this process claim one of the ``claimables``
+    the worker has not begun (one per wait, so that the worker, once free, takes the
+    others)."""
 
-    def __init__(self, future, claimables):
-        self._future, self._claimables = future, claimables
+    def __init__(self, task, claimables):
+        self._task, self._claimables = task, claimables
 
     def result(self):
-        if not self._future.done():
+        if not self._task.done() and not self._task.claim():
             any(task.claim() for task in self._claimables)
-        return self._future.result()
+        return self._task.result()
 
 
 def _fit_side_by_side(sc):
@@ -165,10 +171,10 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         if "chi" in sections:
             # the worker takes the ladder's rungs after the finite-horizon section and
             # before the bracket proof (lower priority), while the other rungs run here;
-            # where this process would wait for a rung, it takes an end of the proof that
-            # the worker has not begun
+            # where this process would wait for a rung, it runs that rung itself if the
+            # worker has not begun it, else an end of the proof the worker has not begun
             submit = None if future is None else (
-                lambda fn: _ClaimingFuture(_submit(client, fn), claimables))
+                lambda fn: _ClaimingFuture(_Claimable(client, fn, (), 0), claimables))
             chi = timed("chi", chi_section, sc, core, observer, progress, submit)
         for task in claimables:   # ends the worker has not begun: nothing else is left here
             task.claim()

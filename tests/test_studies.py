@@ -190,12 +190,13 @@ def _wait_for(path, seconds=120.0):
 
 
 def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
-    """The runner's claimable task (the bracket proof): taken over by this process while the
-    worker is busy with something else, left to the worker once it has begun it."""
+    """The runner's claimable task (an end of the bracket proof, a rung): taken over by this
+    process while the worker is busy with something else, left to the worker once it has
+    begun it."""
     import os
 
     from scenarios.cluster import close_client, dask_client
-    from scenarios.runner import _Claimable
+    from scenarios.runner import _Claimable, _ClaimingFuture
 
     def wait_then_pid(begun, release):     # pickled by value for the worker
         begun.touch()
@@ -217,6 +218,14 @@ def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
         there.claim()
         (tmp_path / "go2").touch()
         assert there.result() not in (None, os.getpid())
+        # a rung this process waits for while the worker is busy: it runs the rung itself
+        busy = client.submit(wait_then_pid, tmp_path / "busy2", tmp_path / "go3", pure=False)
+        _wait_for(tmp_path / "busy2")
+        rung = _ClaimingFuture(_Claimable(client, wait_then_pid, (tmp_path / "c", None), 0),
+                               [])
+        assert rung.result() == os.getpid()
+        (tmp_path / "go3").touch()
+        assert busy.result() != os.getpid()
     finally:
         close_client(client, cluster)
 
