@@ -120,21 +120,30 @@ def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split, two
     assert np.all(gap <= Et[rows])
 
 
+def _leaders_design_threshold(pr):
+    """(design, threshold record) of a problem with two or more leaders and a positive
+    threshold, else (None, None)."""
+    if pr.m < 2:
+        return None, None
+    try:
+        des = design_of(pr)
+    except (NotStabilizableError, NotObservableError, ObserverDesignError):
+        # the problem violates the paper's assumptions: no observer to test
+        return None, None
+    thr = stability_threshold(pr, des)
+    if thr["status"] != "ok" or not thr["threshold"]:
+        return None, None
+    return des, thr
+
+
 @settings(max_examples=12, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(pattern_problems(min_n=4, max_n=7))
 def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
     """On random connected graphs with two or more leaders, W(chi) is unstable just below the
     threshold located on the slow subsystem and Hurwitz just above it (numpy)."""
-    if pr.m < 2:
-        return
-    try:
-        des = design_of(pr)
-    except (NotStabilizableError, NotObservableError, ObserverDesignError):
-        # the problem violates the paper's assumptions: no observer to test
-        return
-    thr = stability_threshold(pr, des)
-    if thr["status"] != "ok" or not thr["threshold"]:
+    des, thr = _leaders_design_threshold(pr)
+    if thr is None:
         return
     t = thr["threshold"]
     d = max(1e-5, 4 * (thr.get("rounding_band_relative") or 0.0))
@@ -152,14 +161,8 @@ def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
     eigenvalues of W(chi) itself, where decided, have the same sign."""
     from ocp.linalg import eigenvalue_rounding_level
     from ocp.observer import threshold
-    if pr.m < 2:
-        return
-    try:
-        des = design_of(pr)
-    except (NotStabilizableError, NotObservableError, ObserverDesignError):
-        return
-    thr = stability_threshold(pr, des)
-    if thr["status"] != "ok" or not thr["threshold"]:
+    des, thr = _leaders_design_threshold(pr)
+    if thr is None:
         return
     sa = threshold._AbscissaOracle(pr, des, None, eager=True)
     for k in (0.3, 0.9, 0.999, 1.001, 1.1, 3.0, 1e3):
