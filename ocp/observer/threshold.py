@@ -58,7 +58,9 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     threshold; "failed" where W^(chi) is decided not stable at the ceiling itself, which the
     ceiling's proof excludes), ``threshold`` (None unless "ok"), ``intervals``,
     ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
-    ``evaluations``, ``ceiling``, ``ceiling_from`` and ``scan``; ``reason`` unless "ok".
+    ``evaluations`` (the chi read), ``eigenvalue_problems`` (those of W^(chi) itself among
+    them and the threshold's own reading; the others were read off the slow-fast split),
+    ``ceiling``, ``ceiling_from`` and ``scan``; ``reason`` unless "ok".
 
     Raises
     ------
