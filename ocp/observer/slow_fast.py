@@ -83,6 +83,8 @@ class SlowFastSplit:
         A_cr(chi), the block above the diagonal of the triangular form.
     residual : float
         ||A_rc + A_rr H - H A_cc - H A_cr H||_F relative to ||A_rr||_F ||H||_F + ||A_rc||_F.
+    residual_norm : float
+        That Frobenius norm itself, at the returned H.
     slow_error : float
         ||A_cr A_rr^{-1} (residual)||_F: the change of A_s that one more fixed-point step
         would make, the order of A_s's error from H's (an estimate, no bound).
@@ -97,6 +99,7 @@ class SlowFastSplit:
     fast: np.ndarray
     coupling: np.ndarray
     residual: float
+    residual_norm: float
     slow_error: float
     steps: int
     converged: bool
@@ -201,7 +204,8 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None):
     res = Arc + Arr @ H - H @ (Acc + Acr @ H)
     slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,
-                         Acr, rel, slow_error, steps, bool(rel <= RESIDUAL_TOL))
+                         Acr, rel, float(np.linalg.norm(res)), slow_error, steps,
+                         bool(rel <= RESIDUAL_TOL))
 
 
 def refine_fast_manifold(sp, R, Arr):

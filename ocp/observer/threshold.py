@@ -336,7 +336,7 @@ class _AbscissaOracle:
                  + eigenvalue_condition(sp.slow, lam) * sp.slow_error)
         # within its level the slow reading leaves the sign undecided, and W^(chi)'s own
         # reading, whose level is larger, would too
-        if lam.real >= -level or _fast_block_stable(self.system, sp):
+        if lam.real >= -level or _fast_block_stable(sp):
             return [lam, level, True]
         return None
 
@@ -372,15 +372,13 @@ class _AbscissaOracle:
         return float(self._full_eig(c)[0].real)
 
 
-def _fast_block_stable(system, sp):
+def _fast_block_stable(sp):
     """Whether -(A_f + A_f^T) exceeds 2 (its rounding level + the Riccati residual's norm)
     by a Cholesky factorisation: the fast block's logarithmic norm, and so its abscissa, is
     then negative beyond what the split's rounding moves."""
-    _, _, Arc, Arr = system.blocks(sp.chi)
-    res = sp.residual * (np.linalg.norm(Arr) * np.linalg.norm(sp.H) + np.linalg.norm(Arc))
     Q = -(sp.fast + sp.fast.T)
     Q[np.diag_indices_from(Q)] -= 2 * (rounding_level(Q.shape[0], np.linalg.norm(sp.fast, 1))
-                                       + res)
+                                       + sp.residual_norm)
     try:
         np.linalg.cholesky(Q)
     except np.linalg.LinAlgError:
