@@ -124,9 +124,7 @@ class _SlowOracle:
                 raise ArithmeticError(
                     f"the fast manifold's fixed point did not converge at chi = {c:.8g} "
                     f"(relative residual {sp.residual:.1e} after {sp.steps} steps)")
-            w = np.linalg.eigvals(sp.slow)
-            lam = w[int(np.argmax(w.real))]
-            self._seen[c] = (sp, lam)
+            self._seen[c] = (sp, _rightmost(sp.slow))
         return self._seen[c]
 
     def abscissa(self, c):
@@ -134,8 +132,19 @@ class _SlowOracle:
 
     def __call__(self, c):
         sp, lam = self._read(c)
-        kappa = eigenvalue_condition(sp.slow, lam)
-        return float(lam.real), eigenvalue_level(sp.slow, lam) + kappa * sp.slow_error
+        return float(lam.real), _slow_level(sp, lam)
+
+
+def _rightmost(A):
+    """The eigenvalue of A with the largest real part."""
+    w = np.linalg.eigvals(A)
+    return w[int(np.argmax(w.real))]
+
+
+def _slow_level(sp, lam):
+    """The level of the eigenvalue lam of A_s: its rounding level plus kappa(lam) times the
+    estimate of A_s's error from the fixed point's residual."""
+    return eigenvalue_level(sp.slow, lam) + eigenvalue_condition(sp.slow, lam) * sp.slow_error
 
 
 def _slow_subsystem_crossing(scan, sa):
@@ -313,9 +322,8 @@ class _AbscissaOracle:
         if c not in self._full:
             self.full_evaluations += 1
             W = self.W0 - c * self.M
-            w = np.linalg.eigvals(W)
             # rightmost eigenvalue, its norm-wise level, whether that level is final
-            self._full[c] = [w[int(np.argmax(w.real))], eigenvalue_rounding_level(W), False]
+            self._full[c] = [_rightmost(W), eigenvalue_rounding_level(W), False]
         return self._full[c]
 
     def _split_worth(self, c):
@@ -330,10 +338,8 @@ class _AbscissaOracle:
         if not sp.converged:
             self._split_failed = max(self._split_failed, c)
             return None
-        w = np.linalg.eigvals(sp.slow)
-        lam = w[int(np.argmax(w.real))]
-        level = (eigenvalue_level(sp.slow, lam)
-                 + eigenvalue_condition(sp.slow, lam) * sp.slow_error)
+        lam = _rightmost(sp.slow)
+        level = _slow_level(sp, lam)
         # within its level the slow reading leaves the sign undecided, and W^(chi)'s own
         # reading, whose level is larger, would too
         if lam.real >= -level or _fast_block_stable(sp):
