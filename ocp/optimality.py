@@ -45,6 +45,11 @@ class HorizonSpec:
     #: its stage blocks one at a time into a growing sparse matrix, so its set-up grows as
     #: K^2 while the solve grows as K (docs/limitations.md); above it the row says so
     casadi_setup_limit: float = 4e8
+    #: largest K (N + m)^2 (the dense stage blocks of the shooting KKT) of uniform shooting
+    #: given to ``kkt-qr``: CasADi's sparse QR of the whole KKT matrix, a cross-check of the
+    #: Riccati recursion on the same QP, costs tens of times the recursion's solve (its
+    #: symbolic analysis grows with the blocks), so above it the row says it was not run
+    kkt_qr_limit: float = 2e6
 
 
 @dataclass(frozen=True)
@@ -272,23 +277,37 @@ def _reference_entry(pr, P, x0, Tf):
 STAGE_ASSEMBLY_SOLVERS = ("hpipm", "fatrop")
 
 
-def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress,
-                      setup_limit=HorizonSpec.casadi_setup_limit):
+def _not_run_why(solver, K, pr, spec):
+    """Why uniform shooting on K intervals is not given to ``solver`` (None: it is)."""
+    if solver in STAGE_ASSEMBLY_SOLVERS:
+        work = float(K) ** 2 * pr.N * (pr.N + pr.m)
+        if work > spec.casadi_setup_limit:
+            return (f"not run: set-up work K^2 N (N + m) = {work:.2g} exceeds [horizons] "
+                    f"casadi_setup_limit = {spec.casadi_setup_limit:.2g} (CasADi's {solver} "
+                    "interface assembles its stage blocks one at a time, so its set-up grows "
+                    "as K^2; raise the limit to run it)")
+    if solver == "kkt-qr":
+        blocks = float(K) * (pr.N + pr.m) ** 2
+        if blocks > spec.kkt_qr_limit:
+            return (f"not run: K (N + m)^2 = {blocks:.2g} exceeds [horizons] kkt_qr_limit = "
+                    f"{spec.kkt_qr_limit:.2g} (the sparse QR of the whole KKT matrix costs "
+                    "tens of times the Riccati recursion it cross-checks; raise the limit to "
+                    "run it)")
+    return None
+
+
+def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec=HorizonSpec()):
     """Uniform multiple shooting by every solver asked for; returns their results by solver."""
     base_results = {}
     pr = fh.problem
-    work = float(K0) ** 2 * pr.N * (pr.N + pr.m)
     for s in solvers:
         if s not in have:
             rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s,
                                          "failed: plugin not available", None, J_T, 0.0))
             continue
-        if s in STAGE_ASSEMBLY_SOLVERS and work > setup_limit:
-            rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s, (
-                f"not run: set-up work K^2 N (N + m) = {work:.2g} exceeds [horizons] "
-                f"casadi_setup_limit = {setup_limit:.2g} (CasADi's {s} interface assembles its "
-                "stage blocks one at a time, so its set-up grows as K^2; raise the limit to "
-                "run it)"), None, J_T, 0.0))
+        why = _not_run_why(s, K0, pr, spec)
+        if why:
+            rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s, why, None, J_T, 0.0))
             continue
         r, secs = _timed_solve(fh, MultipleShooting(K0), s, progress)
         base_results[s] = r
@@ -434,8 +453,7 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         trunc.append(_truncated_feedback(At, Mfb, x0, Tf, J_T))
         fh = FiniteHorizonOCP(pr, x0, Tf)
         K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
-        base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress,
-                                         spec.casadi_setup_limit)
+        base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec)
         r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
         shooting_needed.append(needed)
         if r.success:

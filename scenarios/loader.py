@@ -30,7 +30,8 @@ SCHEMA = {
     "initial": {"x0", "z0", "seed", "low", "high"},
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
-                 "refine", "collocation_max_intervals", "casadi_setup_limit"},
+                 "refine", "collocation_max_intervals", "casadi_setup_limit",
+                 "kkt_qr_limit"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
             "lmi_solver", "chain", "chain_max_size", "chain_seconds"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
@@ -353,7 +354,8 @@ def _parse_horizons(rd, ht):
                       default=hdef.collocation_max_intervals, minimum=2)
     setup = rd.number(ht, "horizons", "casadi_setup_limit", default=hdef.casadi_setup_limit,
                       positive=True)
-    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax, setup)
+    kkt = rd.number(ht, "horizons", "kkt_qr_limit", default=hdef.kkt_qr_limit, positive=True)
+    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax, setup, kkt)
 
 
 def _parse_lmi(rd, lt):

@@ -50,6 +50,8 @@ BAD_CASES = [
                             'kind = "edges"\nn = 3\nedges = [[1, 4]]'), "[graph] edges"),
     ("collocation cap", PAPER.replace('collocation = "radau"', 'collocation = "radau"\ncollocation_max_intervals = 1'),
      "[horizons] collocation_max_intervals"),
+    ("kkt-qr limit", PAPER.replace('collocation = "radau"', 'collocation = "radau"\nkkt_qr_limit = 0'),
+     "[horizons] kkt_qr_limit"),
     ("repeated edge", PAPER.replace('kind = "grid"\nrows = 3\ncols = 3',
                                     'kind = "edges"\nn = 9\nedges = [[1, 2], [2, 1]]'), "[graph] edges"),
     ("codesign solver", PAPER.replace("max_size = 112", 'max_size = 112\ncodesign_solver = "mosek"'),

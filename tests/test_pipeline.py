@@ -172,18 +172,23 @@ def test_ladder_for_a_single_leader_is_not_applicable():
     assert ChiLadder.from_dict(d).to_dict() == d
 
 
-def test_casadi_setup_limit_marks_rows_not_run_and_the_rest_agree():
-    """A uniform mesh over the set-up limit is not given to HPIPM; the recursion still
-    solves it, and on the meshes under the limit both agree (two methods, one QP)."""
-    sc = _scenario(horizons={"Tf": [1.0, 4.0], "intervals_per_unit": 10, "solvers": ["hpipm"],
-                             "casadi_setup_limit": 20.0 ** 2 * 8 * 11})   # N = 8, m = 3
+def test_casadi_setup_limits_mark_rows_not_run_and_the_rest_agree():
+    """A uniform mesh over a set-up limit is not given to HPIPM or to the KKT's sparse QR;
+    the recursion still solves it, and on the meshes under the limits all three agree (three
+    methods, one QP)."""
+    sc = _scenario(horizons={"Tf": [1.0, 4.0], "intervals_per_unit": 10,
+                             "solvers": ["hpipm", "kkt-qr"],
+                             "casadi_setup_limit": 20.0 ** 2 * 8 * 11,   # N = 8, m = 3
+                             "kkt_qr_limit": 20.0 * 11 ** 2})
     run = run_scenario(sc, sections=("core", "finite_horizon"))
     rows = [r for r in run.finite_horizon.rows if r.method == "multiple_shooting"]
     by = {(r.Tf, r.solver): r for r in rows}
-    assert by[(1.0, "hpipm")].status == "solved"                       # 10 intervals: under
-    assert by[(4.0, "hpipm")].status.startswith("not run: set-up work")   # 40 intervals: over
-    assert by[(4.0, "hpipm")].cost is None and by[(4.0, "riccati")].status == "solved"
-    assert by[(1.0, "hpipm")].cost == pytest.approx(by[(1.0, "riccati")].cost, rel=1e-9)
+    for s, limit in (("hpipm", "not run: set-up work"), ("kkt-qr", "not run: K (N + m)^2")):
+        assert by[(1.0, s)].status == "solved"                       # 10 intervals: under
+        assert by[(4.0, s)].status.startswith(limit)                 # 40 intervals: over
+        assert by[(4.0, s)].cost is None
+        assert by[(1.0, s)].cost == pytest.approx(by[(1.0, "riccati")].cost, rel=1e-9)
+    assert by[(4.0, "riccati")].status == "solved"
 
 
 def test_newton_step_on_a_numerically_singular_hessian():
