@@ -34,7 +34,7 @@ from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
 from ocp.observer import error_matrix
 
 from .certificate import unit_lyapunov_solution
-from .chain import lyapunov_candidates
+from .chain import unit_lyapunov_from_eigen
 from .split_verdict import split_verdict
 from .verify import inertia_verdict, lyapunov_verdict
 
@@ -125,14 +125,13 @@ def w_parts(data, chi):
 
 def _predicted_residual(W):
     """eps ||W||_2 ||X||_2 for X of W^T X + X W = -I built from W's eigendecomposition
-    (:func:`lmi.chain.lyapunov_candidates`, a few times cheaper than the Schur solve): the
-    order of the relative residual the unit Lyapunov solution in double will have, and
+    (:func:`lmi.chain.unit_lyapunov_from_eigen`, a few times cheaper than the Schur solve):
+    the order of the relative residual the unit Lyapunov solution in double will have, and
     whether W looks Hurwitz at all; an estimate that skips hopeless tries, no proof."""
     w, V = np.linalg.eig(W)
-    cands = lyapunov_candidates(W, V, w)
-    if next(cands, None) is None:
+    Xe = unit_lyapunov_from_eigen(V, w)
+    if Xe is None:
         return float("inf"), float(w.real.max())
-    Xe = next(cands)[1]
     return 2.0 ** -52 * norm_2(W) * norm_2(Xe), float(w.real.max())
 
 

@@ -20,8 +20,8 @@ certificate prove stability of the design for every chi >= start.
 Each link's P is the modal Lyapunov matrix P = Re(V^{-H} V^{-1}) of
 W^(c) = V diag(w) V^{-1} at one chi = c (then D_P(c) = V^{-H} diag(2 Re w) V^{-1});
 its interval is read off the pencil (D_P(c), P M + M^T P). Near the threshold it reaches
-much farther than the solution of W^T P + P W = -I (docs/lmi.md); that one is the
-fallback.
+much farther than the solution of W^T P + P W = -I (docs/lmi.md), so it is the only P
+tried: where it fails, that one would fail sooner.
 """
 
 import time
@@ -38,7 +38,8 @@ from ocp.settings import DEFAULTS
 
 from .verify import lyapunov_verdict
 
-__all__ = ["ChainResult", "lyapunov_chain", "verify_link", "lyapunov_candidates"]
+__all__ = ["ChainResult", "lyapunov_chain", "verify_link", "modal_lyapunov_matrix",
+           "unit_lyapunov_from_eigen"]
 
 #: Each link's interval is shrunk to this fraction of the exact pencil interval
 #: before its two ends are verified, so they are not on the boundary.
@@ -65,7 +66,7 @@ class ChainResult:
     reason : str
     links : list of (a, c, b, kind)
         Each verified interval [a, b], the chi = c where its P was built and
-        the P's kind (``modal`` or ``lyapunov``).
+        the P's kind (``modal``).
     start, tail : float
     seconds : float
     checks : dict
@@ -117,18 +118,29 @@ def _pencil_interval(P, W, M, c):
     return c - down, c + up
 
 
-def lyapunov_candidates(W, V, w):
-    """Lyapunov matrices for a Hurwitz W = V diag(w) V^{-1}, best reach first (built lazily):
-    the modal P = Re(V^{-H} V^{-1}), then the solution of W^T P + P W = -I, both from the
-    eigendecomposition at hand (P = V^{-H} Z V^{-1} with Z_ij = -(V^H V)_ij / (conj(w_i) + w_j));
-    each is only a candidate, its link is proven by :func:`verify_link`."""
+def _inverse(V):
     try:
-        Vi = np.linalg.solve(V, np.eye(V.shape[0]))
+        return np.linalg.solve(V, np.eye(V.shape[0]))
     except np.linalg.LinAlgError:
-        return
-    yield "modal", _sym((Vi.conj().T @ Vi).real)
+        return None
+
+
+def modal_lyapunov_matrix(V):
+    """The modal Lyapunov matrix P = Re(V^{-H} V^{-1}) of W = V diag(w) V^{-1}, or None where
+    V is singular: for a Hurwitz W, P W + W^T P = Re(V^{-H} diag(2 Re w) V^{-1}) < 0 in exact
+    arithmetic. Only a candidate: its link is proven by :func:`verify_link`."""
+    Vi = _inverse(V)
+    return None if Vi is None else _sym((Vi.conj().T @ Vi).real)
+
+
+def unit_lyapunov_from_eigen(V, w):
+    """The solution of W^T P + P W = -I from W = V diag(w) V^{-1} at hand:
+    P = V^{-H} Z V^{-1} with Z_ij = -(V^H V)_ij / (conj(w_i) + w_j); None where V is singular."""
+    Vi = _inverse(V)
+    if Vi is None:
+        return None
     Z = -(V.conj().T @ V) / (w.conj()[:, None] + w[None, :])
-    yield "lyapunov", _sym((Vi.conj().T @ Z @ Vi).real)
+    return _sym((Vi.conj().T @ Z @ Vi).real)
 
 
 def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, time_budget=None):
@@ -201,7 +213,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     # the first link reaches below start, every link's lower end is >= 0
     chi = min(lk[0] for lk in links) if ok else None
     checks = {"links": len(links), "covered_to": covered,
-              "kinds": {k: sum(1 for lk in links if lk[3] == k) for k in ("modal", "lyapunov")}}
+              "kinds": {"modal": len(links)}}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
                        links, float(start), float(tail), time.perf_counter() - t0, checks)
 
@@ -269,25 +281,22 @@ def _link(W0, M, c, must_cover, least_end=None):
         if abs(a_) <= level:
             return None, (f"W(chi) is not decidably Hurwitz there (spectral abscissa {a_:.2e}, "
                           f"rounding level of that eigenvalue {level:.1e})")
-    why = []
-    for kind, P in lyapunov_candidates(W, V, w):
-        iv = _pencil_interval(P, W, M, c)
-        if iv is None:
-            why.append(f"{kind} P: P W + W^T P not negative definite at the centre")
-            continue
-        lo, hi = iv
-        a = max(c - SHRINK * (c - lo), 0.0) if np.isfinite(lo) else 0.0
-        b = c + SHRINK * (hi - c) if np.isfinite(hi) else None
-        if b is None:   # D_P decreasing for ever: verify a finite upper end far out instead
-            b = c + 1e3 * max(c, 1.0)
-        if a > must_cover:
-            why.append(f"{kind} P: its interval starts at {a:.6g}, above {must_cover:.6g}")
-            continue
-        if least_end is not None and b < least_end:
-            why.append(f"{kind} P: its interval [{a:.6g}, {b:.6g}] ends below {least_end:.6g}, "
-                       "too near to advance the chain")
-            continue
-        if verify_link(P, W0, M, a, b):
-            return (a, b, kind), None
-        why.append(f"{kind} P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.verify")
-    return None, "; ".join(why)
+    P = modal_lyapunov_matrix(V)
+    if P is None:
+        return None, "the eigenvector matrix of W(chi) is singular: no modal P"
+    iv = _pencil_interval(P, W, M, c)
+    if iv is None:
+        return None, "modal P: P W + W^T P not negative definite at the centre"
+    lo, hi = iv
+    a = max(c - SHRINK * (c - lo), 0.0) if np.isfinite(lo) else 0.0
+    b = c + SHRINK * (hi - c) if np.isfinite(hi) else None
+    if b is None:   # D_P decreasing for ever: verify a finite upper end far out instead
+        b = c + 1e3 * max(c, 1.0)
+    if a > must_cover:
+        return None, f"modal P: its interval starts at {a:.6g}, above {must_cover:.6g}"
+    if least_end is not None and b < least_end:
+        return None, (f"modal P: its interval [{a:.6g}, {b:.6g}] ends below {least_end:.6g}, "
+                      "too near to advance the chain")
+    if verify_link(P, W0, M, a, b):
+        return (a, b, "modal"), None
+    return None, f"modal P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.verify"
