@@ -106,13 +106,35 @@ def _vecsum_extract(parts, count):
     return out
 
 
+#: Entries per row block of :func:`_renormalise` on large matrices: its error-free sums are
+#: elementwise, so a block's whole chain runs on arrays that stay in cache, where the same
+#: chain on whole matrices streams each of its many passes through memory.
+RENORMALISE_BLOCK = 1 << 14
+
+
 def _renormalise(parts, terms):
     """``terms`` non-overlapping components (largest first) of the exact sum of ``parts``.
 
     Extraction to ``terms + 1`` components, then two VecSum sweeps over those few
     (smallest first) so that each component lies below half an ulp of the previous one
-    even after cancellation.
+    even after cancellation. Every operation is elementwise, so a large matrix is done
+    by blocks of rows, with the same floats.
     """
+    first = parts[0]
+    if (np.ndim(first) != 2 or first.size <= 2 * RENORMALISE_BLOCK
+            or any(np.shape(p) != first.shape for p in parts)):
+        return _renormalise_entries(parts, terms)
+    rows = max(1, RENORMALISE_BLOCK // first.shape[1])
+    out = tuple(np.empty(first.shape) for _ in range(terms))
+    for i in range(0, first.shape[0], rows):
+        block = _renormalise_entries([p[i:i + rows] for p in parts], terms)
+        for o, b in zip(out, block):
+            o[i:i + rows] = b
+    return out
+
+
+def _renormalise_entries(parts, terms):
+    """:func:`_renormalise` on arrays taken whole."""
     c = _vecsum_extract(parts, terms + 1)
     p = c[::-1]
     out = []
@@ -197,14 +219,25 @@ def _exact_product(A, B, terms):
         for j, Bj in enumerate(sb):
             if i + j >= count:
                 break
-            t = Ai @ Bj   # exact
             # a pair below 2**(-53 L) of the maxima enters at component L: the sum stays
             # exact, and the last component, the only one rounded, stays of the size the
             # carries from above give it (the error-free sums are the hot loop)
-            for level in range(min(rho * (i + j) // _BITS, terms - 1), terms - 1):
-                acc[level], t = two_sum(acc[level], t)
-            acc[-1] = acc[-1] + t
+            _accumulate(acc, Ai @ Bj, min(rho * (i + j) // _BITS, terms - 1))
     return _renormalise(acc, terms)
+
+
+def _accumulate(acc, t, level):
+    """``acc[level:] += t`` in place (``t``'s entries exact): error-free sums into every
+    component but the last, which takes the rest rounded; by blocks of rows, as
+    :func:`_renormalise`."""
+    rows = max(1, RENORMALISE_BLOCK // max(t.shape[1], 1))
+    for r in range(0, t.shape[0], rows):
+        tb = t[r:r + rows]
+        for a in acc[level:-1]:
+            ab = a[r:r + rows]
+            s, tb = two_sum(ab, tb)
+            ab[...] = s
+        acc[-1][r:r + rows] += tb
 
 
 def mf_matmul(x, y, terms=2):

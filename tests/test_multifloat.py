@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ocp.multifloat import (mf_add, mf_matmul, mf_solve_refined, mf_sub_scaled, mf_to_float,
-                            two_prod, two_sum, unit_roundoff)
+                            multifloat, two_prod, two_sum, unit_roundoff)
 
 finite = st.floats(min_value=-1e200, max_value=1e200, allow_nan=False, allow_infinity=False)
 
@@ -69,6 +69,27 @@ def test_mf_matmul_matches_the_exact_product(rng, inner, terms):
     # renormalised: each component below half an ulp of the one before
     for hi, lo in zip(C[:-1], C[1:]):
         assert np.all(np.abs(lo) <= np.spacing(np.abs(hi)) / 2)
+
+
+@pytest.mark.parametrize("terms", [2, 3])
+def test_blocked_accumulation_and_renormalisation_are_exact(rng, terms):
+    """A product with more entries than a row block of the error-free sums (the path of the
+    large verifier matrices): sampled entries against rational arithmetic, and the whole
+    result against the same sums taken on whole arrays."""
+    from ocp.multifloat import RENORMALISE_BLOCK, _renormalise_entries
+    rows, inner = 3 * RENORMALISE_BLOCK // 150 + 7, 40
+    A, B = _wide_matrix(rng, (rows, inner)), _wide_matrix(rng, (inner, 150))
+    assert A.shape[0] * B.shape[1] > 2 * RENORMALISE_BLOCK
+    C = mf_matmul(A, B, terms)
+    scale = inner * np.abs(A).max(axis=1)[:, None] * np.abs(B).max(axis=0)[None, :]
+    for i, j in zip(rng.integers(0, rows, 25), rng.integers(0, 150, 25)):
+        exact = sum(Fraction(A[i, k]) * Fraction(B[k, j]) for k in range(inner))
+        err = abs(_exact([c[i, j] for c in C]) - exact)
+        assert float(err) <= 8 * unit_roundoff(terms) * scale[i, j]
+    parts = [_wide_matrix(rng, (rows, 150)) for _ in range(5)]
+    whole = _renormalise_entries(parts, terms)
+    blocked = multifloat(tuple(parts), terms, renormalise=True)
+    assert all(np.array_equal(x, y) for x, y in zip(whole, blocked))
 
 
 @pytest.mark.parametrize("terms", [2, 3])
