@@ -211,6 +211,12 @@ class ObserverResult:
     #: the bracket proof while it runs elsewhere (a future); None once its record holds it
     #: (scenarios.sections.settle_observer)
     pending_proof: object = _hidden()
+    #: the threshold's readings below its crossing while they run elsewhere (a future)
+    pending_survey: object = _hidden()
+
+    @property
+    def pending(self):
+        return self.pending_proof is not None or self.pending_survey is not None
 
 
 @dataclass(frozen=True)

@@ -178,7 +178,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
             chi = timed("chi", chi_section, sc, core, observer, progress, submit)
         for task in claimables:   # ends the worker has not begun: nothing else is left here
             task.claim()
-        if observer is not None and observer.pending_proof is not None:
+        if observer is not None and observer.pending:
             progress("waiting for the bracket proof")
             observer = settle_observer(observer)
     if future is not None:

@@ -23,7 +23,8 @@ from ocp.linalg import eigenvalue_level, spectral_abscissa
 from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_range,
                           certified_rerun, choose_chi, design_observer, distributed_run,
                           error_matrix,
-                          local_rules_similarity_residual, paper_chi_bound, stability_threshold)
+                          local_rules_similarity_residual, paper_chi_bound, stability_threshold,
+                          threshold_survey, with_survey)
 from ocp.optimality import (REFINE_MAX_INTERVALS, HorizonStudy, Optimality,
                             finite_horizon_study)
 from ocp.pattern import pattern_amplitude
@@ -201,13 +202,17 @@ def observer_section(sc, core, progress=no_progress, submit=None):
 def settle_observer(result):
     """The observer section's ``result`` with its bracket proof, if that ran elsewhere,
     collected into its record (the same record as when it runs in place)."""
-    if result is None or result.pending_proof is None:
+    if result is None or not result.pending:
         return result
-    hi, lo = (end.result() for end in result.pending_proof)
-    fields = _bracket_fields(result.threshold,
-                             bracket_of_ends(result.threshold["threshold"], hi, lo))
+    thr, fields = result.threshold, {}
+    if result.pending_survey is not None:
+        thr = with_survey(thr, result.pending_survey.result())
+        fields.update(threshold_intervals=thr["intervals"], threshold_monotone=thr["monotone"])
+    if result.pending_proof is not None:
+        hi, lo = (end.result() for end in result.pending_proof)
+        fields.update(_bracket_fields(thr, bracket_of_ends(thr["threshold"], hi, lo)))
     return dataclasses.replace(result, observer=dataclasses.replace(result.observer, **fields),
-                               pending_proof=None)
+                               threshold=thr, pending_proof=None, pending_survey=None)
 
 
 def _observer_of_design(sc, core, progress, submit=None):
@@ -227,7 +232,8 @@ def _observer_of_design(sc, core, progress, submit=None):
     single = pr.m == 1   # L_1 = 0: no coupling, W does not depend on chi, (16) is undefined
     bound = None if single else paper_chi_bound(des)
     progress("locating the exact stability threshold of W(chi)")
-    thr = stability_threshold(pr, des)
+    thr = _located_threshold(pr, des)
+    thr, survey = _survey_below(pr, des, thr, progress, submit)
     proof, pending = _bracket_proof(pr, des, thr, progress, submit)
     chi, how = choose_chi(sc.observer.chi, bound, thr, single)
     if chi is None:
@@ -235,7 +241,7 @@ def _observer_of_design(sc, core, progress, submit=None):
             "failed", how, pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
             observable=des.observable, threshold_status=thr["status"],
             threshold_bracket=thr.get("bracket")), DistributedRecord("not_applicable", how),
-            None, thr, pending_proof=pending)
+            None, thr, pending_proof=pending, pending_survey=survey)
     W = error_matrix(pr, des, chi)
     w_err = np.linalg.eigvals(W)
     sa_err = float(np.max(w_err.real))      # = spectral_abscissa(W)
@@ -258,12 +264,31 @@ def _observer_of_design(sc, core, progress, submit=None):
     if sa_err >= 0:
         status, why = _not_hurwitz(W, chi, w_err)
         return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
-                              des, thr, pending_proof=pending)
+                              des, thr, pending_proof=pending, pending_survey=survey)
     progress(f"simulating the distributed loop ({pr.N * (pr.m + 1)} states, chi = {chi:.4g})")
     run = distributed_run(_distributed_context(sc, core, des), chi,
                           t_final=sc.observer.t_final, abscissa=sa_err)
     return ObserverResult(obs, _distributed_record(sc, des, chi, W, sa_err, run), des, thr, run,
-                          pending_proof=pending)
+                          pending_proof=pending, pending_survey=survey)
+
+
+def _located_threshold(pr, des):
+    """The exact threshold located from the ceiling down (its decades below are
+    :func:`_survey_below`'s), or by the upward scan where the downward one does not decide."""
+    thr = stability_threshold(pr, des, scan="down")
+    return thr if thr["status"] == "ok" else stability_threshold(pr, des)
+
+
+def _survey_below(pr, des, thr, progress, submit):
+    """(the threshold with the readings below its crossing, None) run here, or (the
+    threshold, their future) with ``submit``; nothing to add after an upward scan."""
+    if "scanned_from" not in thr:
+        return thr, None
+    where = "" if submit is None else " on a Dask worker"
+    progress(f"reading W(chi) at the decades below the crossing{where}")
+    if submit is None:
+        return with_survey(thr, threshold_survey(pr, des, thr)), None
+    return thr, submit(threshold_survey, pr, des, thr)
 
 
 def _bracket_proof(pr, des, thr, progress, submit):

@@ -287,6 +287,28 @@ def test_the_downward_scan_locates_the_stable_interval_that_holds_the_ceiling(mo
     assert down["threshold"] == pytest.approx(30.0, rel=2e-6)
 
 
+@pytest.mark.parametrize("window", [None, (0.5, 2.0)])
+def test_the_survey_below_a_downward_scan_gives_the_upward_scans_intervals(monkeypatch, window):
+    """The downward scan and the readings below its crossing, put together, report what the
+    upward scan alone reports: every stable interval and whether there is only one."""
+    from types import SimpleNamespace
+    from ocp.observer import threshold
+    oracle = (lambda: _Window(*window, 30.0)) if window else (lambda: _Crossing(30.0, 1.0, 1e-16))
+    up = _threshold_of(monkeypatch, oracle(), 1e3)
+    down = _threshold_of(monkeypatch, oracle(), 1e3, scan="down")
+    survey_oracle = oracle()
+    monkeypatch.setattr(threshold, "_AbscissaOracle",
+                        lambda problem, design, T_list, eager=False: survey_oracle)
+    survey = threshold.threshold_survey(None, SimpleNamespace(lambda2=1.0), down)
+    both = threshold.with_survey(down, survey)
+    assert both["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
+    assert both["monotone"] is up["monotone"] is (window is None)
+    assert len(both["intervals"]) == len(up["intervals"])
+    for (a, b), (c, d) in zip(both["intervals"][:-1], up["intervals"][:-1]):
+        assert a == pytest.approx(c, rel=1e-12) and b == d
+    assert survey_oracle.evaluations > 0 and "scanned_from" in down
+
+
 class _HiddenTop(_Crossing):
     """A crossing at c*, decided everywhere except above ``hide``, where rounding hides the
     sign (chi ||M|| dwarfing W(0), as at a co-design's certified chi far above its crossing)."""

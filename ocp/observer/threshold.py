@@ -20,7 +20,7 @@ from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
 
-__all__ = ["stability_threshold"]
+__all__ = ["stability_threshold", "threshold_survey", "with_survey"]
 
 
 def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None,
@@ -85,6 +85,8 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     elif scan == "down" and stop is not None:
         out.update(_undecided_below(scanned, stop, ceiling_from))
     else:
+        if scan == "down":   # where the readings below start (threshold_survey)
+            out["scanned_from"] = float(scanned[0])
         out.update(_threshold_of_scan(sa, status, scanned, tol, chi_min),
                    marginal_at_zero=marginal0)
         if scan == "down":
@@ -96,6 +98,58 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
                                       if "reason" not in slow else None))
     out.update(evaluations=sa.evaluations, eigenvalue_problems=sa.full_evaluations)
     return out
+
+
+def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_decade=1,
+                     tol=1e-6):
+    """The upward scan's readings below a downward scan's crossing (eq. 26).
+
+    A downward scan (``scan="down"`` of :func:`stability_threshold`) locates the threshold
+    without looking below it; this reads W^(chi) at every point of the upward scan's grid
+    (the same ``chi_min`` and ``per_decade``) below the lowest chi that scan read, from the
+    bottom up, and bisects the lower end of each stable run it meets as the upward scan
+    does. :func:`with_survey` puts the two together. The readings are independent of the
+    threshold's, so they can run elsewhere while the threshold is used.
+
+    Returns
+    -------
+    dict with ``monotone`` (True: no chi read below is stable; False: some are, their
+    ``intervals_below``; None where a reading's sign is within its rounding level, at
+    ``undecided_at``, or where there was no downward scan to survey below, with ``reason``),
+    ``intervals_below``, ``evaluations`` and ``eigenvalue_problems``.
+    """
+    lowest = threshold.get("scanned_from")
+    if threshold.get("status") != "ok" or lowest is None:
+        return {"monotone": None, "intervals_below": [], "evaluations": 0,
+                "eigenvalue_problems": 0, "reason": "no downward scan's crossing to survey below"}
+    sa = _AbscissaOracle(problem, design, T_list)
+    status, scanned, stop = [], [], None
+    for c in _scan_grid(chi_min, threshold["ceiling"], per_decade):
+        if c >= lowest:
+            break
+        a_, noise = sa(c)
+        if abs(a_) <= noise and c != 0.0:
+            stop = c
+            break
+        # a marginal W(0) counts as not stable, as in the upward scan
+        status.append(abs(a_) > noise and a_ < 0)
+        scanned.append(c)
+    intervals = [[float(_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min)
+                        if i0 > 0 else scanned[i0]), float(scanned[i1])]
+                 for i0, i1 in _stable_runs(status)]
+    monotone = False if intervals else (None if stop is not None else True)
+    out = {"monotone": monotone, "intervals_below": intervals, "evaluations": sa.evaluations,
+           "eigenvalue_problems": sa.full_evaluations}
+    if stop is not None:
+        out["undecided_at"] = float(stop)
+    return out
+
+
+def with_survey(threshold, survey):
+    """A downward scan's threshold record with :func:`threshold_survey`'s readings below it:
+    the stable intervals below first, and ``monotone`` as the upward scan would give it."""
+    return {**threshold, "intervals": survey["intervals_below"] + threshold["intervals"],
+            "monotone": survey["monotone"], "survey": survey}
 
 
 #: The relative distance from the secant estimate at which the slow subsystem's crossing is
