@@ -215,6 +215,7 @@ def _exact_product(A, B, terms):
     # i + j >= count contribute below 2**-bits
     count = math.ceil(bits / rho)
     acc = [np.zeros((A.shape[0], B.shape[1])) for _ in range(terms)]
+    matmul = _structured_matmul(A, B)
     for i, Ai in enumerate(sa):
         for j, Bj in enumerate(sb):
             if i + j >= count:
@@ -222,8 +223,70 @@ def _exact_product(A, B, terms):
             # a pair below 2**(-53 L) of the maxima enters at component L: the sum stays
             # exact, and the last component, the only one rounded, stays of the size the
             # carries from above give it (the error-free sums are the hot loop)
-            _accumulate(acc, Ai @ Bj, min(rho * (i + j) // _BITS, terms - 1))
+            _accumulate(acc, matmul(Ai, Bj), min(rho * (i + j) // _BITS, terms - 1))
     return _renormalise(acc, terms)
+
+
+#: Share of a row's (column's) entries above which it is multiplied densely by
+#: :func:`_structured_matmul`; the other nonzeros go through a sparse product.
+DENSE_LINE_SHARE = 0.25
+#: A sparse product's cost per nonzero and right-hand column, in dense (BLAS) multiply-adds:
+#: it runs without blocking or vector units.
+SPARSE_COST = 4.0
+#: Largest share of the dense product's work at which the split product is used.
+STRUCTURED_MAX_SHARE = 0.5
+
+
+class _SplitOperand:
+    """A matrix cut into its dense rows, then its dense columns (in the rest) and a sparse
+    remainder, so that a product with any matrix of its zero pattern runs the dense parts
+    in BLAS and the remainder as a sparse product."""
+
+    def __init__(self, M):
+        import scipy.sparse
+        self._sparse = scipy.sparse
+        nz = M != 0
+        r, k = M.shape
+        self.rows = np.flatnonzero(nz.sum(axis=1) > DENSE_LINE_SHARE * k)
+        self.rest = np.setdiff1d(np.arange(r), self.rows)
+        sub = nz[self.rest]
+        self.cols = np.flatnonzero(sub.sum(axis=0) > DENSE_LINE_SHARE * max(len(self.rest), 1))
+        sub[:, self.cols] = False
+        self.ri, self.ci = np.nonzero(sub)   # the remainder's entries, row by row
+        self.shape = (len(self.rest), k)
+        self.work = (len(self.rows) * k + len(self.rest) * len(self.cols)
+                     + SPARSE_COST * len(self.ri)) / max(M.size, 1)
+
+    def matmul(self, X, Y):
+        """X @ Y for X of this operand's zero pattern."""
+        out = np.zeros((X.shape[0], Y.shape[1]))
+        if len(self.rows):
+            out[self.rows] = X[self.rows] @ Y
+        if not len(self.rest):
+            return out
+        part = (X[np.ix_(self.rest, self.cols)] @ Y[self.cols] if len(self.cols)
+                else np.zeros((len(self.rest), Y.shape[1])))
+        if len(self.ri):
+            S = self._sparse.csr_matrix((X[self.rest[self.ri], self.ci], (self.ri, self.ci)),
+                                        shape=self.shape)
+            part += S @ Y
+        out[self.rest] = part
+        return out
+
+
+def _structured_matmul(A, B):
+    """``A @ B`` for the slices of A and B (whose zero entries are A's and B's), split by
+    :class:`_SplitOperand` on the sparser of the two where that is at most
+    :data:`STRUCTURED_MAX_SHARE` of the dense work. Every partial sum of a slice product is
+    exact, so the split product gives the same floats as the dense one."""
+    if min(A.shape + B.shape) < 64:
+        return np.matmul
+    a, b = _SplitOperand(A), _SplitOperand(B.T)
+    if min(a.work, b.work) > STRUCTURED_MAX_SHARE:
+        return np.matmul
+    if a.work <= b.work:
+        return a.matmul
+    return lambda X, Y: b.matmul(Y.T, X.T).T
 
 
 def _accumulate(acc, t, level):

@@ -148,3 +148,32 @@ def test_refined_solve_beyond_one_over_eps(n, terms, tol):
     assert col_err(np.linalg.solve(X, C)).max() > 1e-2
     Y, hist = mf_solve_refined(X, C, terms=terms)
     assert col_err(mf_to_float(Y)).max() <= tol
+
+
+@pytest.mark.parametrize("terms", [2, 3])
+def test_products_split_by_zero_pattern_are_exact(rng, terms):
+    """An operand with dense rows, dense columns and scattered nonzeros (the shape of W^(chi)
+    in the split's coordinates) is multiplied by parts: the same floats as the dense product,
+    and sampled entries against rational arithmetic."""
+    import ocp.multifloat as mfm
+    n = 96
+    A = np.where(rng.random((n, n)) < 0.03, _wide_matrix(rng, (n, n)), 0.0)
+    A[:8] = _wide_matrix(rng, (8, n))
+    A[:, :6] = _wide_matrix(rng, (n, 6))
+    B = _wide_matrix(rng, (n, 5 * n // 4))
+    split = mfm._SplitOperand(A)
+    assert split.work <= mfm.STRUCTURED_MAX_SHARE and len(split.ri) > 0
+    for X, Y in ((A, B), (B.T, A.T)):
+        C = mf_matmul(X, Y, terms)
+        dense = mfm._structured_matmul
+        try:
+            mfm._structured_matmul = lambda _a, _b: np.matmul
+            D = mf_matmul(X, Y, terms)
+        finally:
+            mfm._structured_matmul = dense
+        assert all(np.array_equal(c, d) for c, d in zip(C, D))
+        scale = n * np.abs(X).max(axis=1)[:, None] * np.abs(Y).max(axis=0)[None, :]
+        for i, j in zip(rng.integers(0, X.shape[0], 6), rng.integers(0, Y.shape[1], 6)):
+            exact = sum(Fraction(X[i, k]) * Fraction(Y[k, j]) for k in range(n))
+            err = abs(_exact([c[i, j] for c in C]) - exact)
+            assert float(err) <= 8 * unit_roundoff(terms) * scale[i, j]
