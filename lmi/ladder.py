@@ -152,9 +152,10 @@ def certificate_point(key, solver_status):
     return "optimum"
 
 
-def _certificates(problem, design, rungs):
+def _certificates(rungs, proofs):
     """``chi.certificate``: for each certified rung, what its point is and the proof that
-    W^(chi) is Hurwitz there (:func:`lmi.certificate.rung_proof`)."""
+    W^(chi) is Hurwitz there (its own, or :func:`lmi.certificate.rung_proof`'s in
+    ``proofs``)."""
     out = {}
     for r in rungs:
         if not r.certified or r.chi is None:
@@ -162,13 +163,33 @@ def _certificates(problem, design, rungs):
         if r.proof is not None:
             v, matrix, independent = r.proof
         else:
-            v, matrix = rung_proof(problem, design, r.chi, r.T_list, r.Y)
+            v, matrix = proofs[r.key]
             independent = ("X > 0 and W^T X + X W < 0 decided by lmi.verify on W(chi) formed "
                            "from the returned chi and T_j alone, not from the LMI's assembly "
                            "or its solver")
         out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
                       "lyapunov_matrix": matrix, "independent": independent}
     return out
+
+
+def _reruns_and_proofs(problem, design, rungs, rerun, submit):
+    """({key: the distributed loop re-run with a certified rung's chi}, {key: its
+    :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``submit``
+    first where it is given, so that the workers and this process share them."""
+    certified = [r for r in rungs if r.chi is not None and r.certified]
+    tasks = {("proof", r.key): functools.partial(rung_proof, problem, design, r.chi, r.T_list,
+                                                 r.Y)
+             for r in certified if r.proof is None}
+    if rerun is not None:
+        tasks.update({("rerun", r.key): functools.partial(rerun, r.chi, r.T_list)
+                      for r in certified})
+    if submit is None:
+        done = {k: fn() for k, fn in tasks.items()}
+    else:
+        futures = {k: submit(fn) for k, fn in tasks.items()}
+        done = {k: f.result() for k, f in futures.items()}
+    return ({key: v for (kind, key), v in done.items() if kind == "rerun"},
+            {key: v for (kind, key), v in done.items() if kind == "proof"})
 
 
 @dataclass(frozen=True)
@@ -578,11 +599,9 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                                ratio, r.solver, r.T_list, r.solver_status, r.Y, r.proof))
-    reruns = {}
-    if rerun is not None:
-        reruns = {r.key: rerun(r.chi, r.T_list) for r in ordered
-                  if r.chi is not None and r.certified}
-    progress("verifying every certified rung (lmi.verify)")
+    progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
+             + ("" if submit is None else ", shared with the Dask workers"))
+    reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit)
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
                      resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns,
-                     certificate=_certificates(problem, design, ordered))
+                     certificate=_certificates(ordered, proofs))

@@ -90,10 +90,10 @@ class _Claimable:
 
 
 class _ClaimingFuture:
-    """A claimable rung whose :meth:`result`, where it would wait, runs the rung here if the
-    worker has not begun it, else first lets this process claim one of the ``claimables``
-    the worker has not begun (one per wait, so that the worker, once free, takes the
-    others)."""
+    """A claimable task of the ladder whose :meth:`result`, where it would wait, runs the task
+    here if the worker has not begun it, else first lets this process claim one of the
+    ``claimables`` the worker has not begun (one per wait, so that the worker, once free,
+    takes the others)."""
 
     def __init__(self, task, claimables):
         self._task, self._claimables = task, claimables
@@ -169,13 +169,16 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         if want_obs:
             observer = timed("observer", observer_section, sc, core, progress, elsewhere)
         if "chi" in sections:
-            # the worker takes the ladder's rungs after the finite-horizon section and
+            # the worker takes the ladder's tasks after the finite-horizon section and
             # before the bracket proof (lower priority), while the other rungs run here;
-            # where this process would wait for a rung, it runs that rung itself if the
-            # worker has not begun it, else an end of the proof the worker has not begun
-            submit = None if future is None else (
-                lambda fn: _ClaimingFuture(_Claimable(client, fn, (), 0), claimables))
-            chi = timed("chi", chi_section, sc, core, observer, progress, submit)
+            # where this process would wait for a task, it runs that task itself if the
+            # worker has not begun it, else another task the worker has not begun
+            def submit(fn):
+                task = _Claimable(client, fn, (), 0)
+                claimables.append(task)
+                return _ClaimingFuture(task, claimables)
+            chi = timed("chi", chi_section, sc, core, observer, progress,
+                        None if future is None else submit)
         for task in claimables:   # ends the worker has not begun: nothing else is left here
             task.claim()
         if observer is not None and observer.pending:
