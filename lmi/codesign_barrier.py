@@ -31,12 +31,12 @@ The solver's word is not trusted: every result is certified by
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri
 from threadpoolctl import threadpool_limits
 
 from ocp.errors import NumericalFailure
 from ocp.linalg import norm_2, symmetric_part
-from ocp.observer import consensus_basis, leader_error_dynamics
+from ocp.observer import consensus_basis, leader_consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
 from .newton import cholesky_ok, first_feasible_doubling, follow_central_path
@@ -541,10 +541,25 @@ class ScaledBarrierProblem:
         self.C = np.vstack([self.T0 @ G[j * N:(j + 1) * N] for j in range(m)])
         self.L1 = design.L1 * (2.0 / scale)                  # Lt = L1 (x) I
         self.nu = self.n + m + 1                             # barrier parameter
+        # F is posed in the basis V (x) I of L_1's eigenvectors (V orthogonal, its first
+        # column 1/sqrt(m) 1): there chi multiplies diag(0, mu) (x) I, exactly zero on the
+        # consensus block, whose margin is O(1); in the original basis the rounding of
+        # chi Lt, eps chi ||Lt||, outgrows that margin before chi dominates the coupling
+        self.V, mu = leader_consensus_basis(design.L1)
+        self.Lt_diag = np.repeat(np.r_[0.0, mu] * (2.0 / scale), N)
+
+    def _in_basis(self, M, inverse=False):
+        """(V (x) I)^T M (V (x) I), or (V (x) I) M (V (x) I)^T with ``inverse``."""
+        m, N, V = self.m, self.N, self.V
+        spec = "ia,aPbQ,jb->iPjQ" if inverse else "ia,iPjQ,jb->aPbQ"
+        return np.einsum(spec, V, M.reshape(m, N, m, N), V, optimize=True).reshape(self.n, self.n)
 
     def F(self, chi, sv):
-        SC = np.repeat(sv, self.N)[:, None] * self.C
-        return -(SC + SC.T) + chi * self.Lt - self.margin * np.eye(self.n)
+        """The LMI's matrix in the basis V (x) I (see ``__init__``)."""
+        SC = self._in_basis(np.repeat(sv, self.N)[:, None] * self.C)
+        F = -(SC + SC.T)
+        F[np.diag_indices(self.n)] += chi * self.Lt_diag - self.margin
+        return F
 
     def objective(self, x):
         return x[0]
@@ -568,7 +583,15 @@ class ScaledBarrierProblem:
     def newton_system(self, x, t):
         chi, sv = x
         N, m, n, C = self.N, self.m, self.n, self.C
-        Z = np.linalg.inv(self.F(chi, sv))
+        # F^{-1} from the Cholesky factor in the basis V (x) I, which is accurate however far
+        # apart the O(1) consensus block and the O(chi) rest lie
+        L, info = _potrf(self.F(chi, sv), lower=1, clean=1, overwrite_a=1)
+        Zi, info2 = _potri(L, lower=1) if info == 0 else (None, info)
+        if info != 0 or info2 != 0:
+            raise NumericalFailure("scaled co-design barrier: F is not positive definite at "
+                                   "the Newton point")
+        Zi = np.tril(Zi) + np.tril(Zi, -1).T
+        Z = self._in_basis(Zi, inverse=True)
         Z = (Z + Z.T) / 2
         R = C @ Z
         Q = R @ C.T

@@ -192,6 +192,26 @@ def test_too_large_per_leader_codesign_falls_back_to_per_leader_scalings(paper, 
     assert full.effective_gain * (1 - 1e-6) <= r.effective_gain <= fixed.effective_gain * (1 + 1e-5)
 
 
+def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
+    """F of the restricted co-design in the basis V (x) I of L_1's eigenvectors is the LMI of
+    its docstring, -sum_j s_j (C_j + C_j^T) + chi Lt - margin I, under that orthogonal
+    congruence; and there it stays positive definite however large chi grows past its
+    feasible start (chi Lt is zero on the consensus block in that basis), as it does in
+    exact arithmetic."""
+    from lmi.codesign_barrier import ScaledBarrierProblem
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    sp = ScaledBarrierProblem(pr, d, 1e-7)
+    chi, sv = sp.feasible_start()
+    S = np.kron(sp.V, np.eye(sp.N))
+    assert np.allclose(S.T @ S, np.eye(sp.n), atol=1e-14)
+    SC = np.repeat(sv, sp.N)[:, None] * sp.C
+    original = -(SC + SC.T) + chi * sp.Lt - sp.margin * np.eye(sp.n)
+    F = sp.F(chi, sv)
+    assert np.linalg.norm(F - S.T @ original @ S, 2) <= 1e-12 * np.linalg.norm(original, 2)
+    assert all(np.isfinite(sp.phi((chi * 2.0 ** k, sv), 0.0)) for k in range(0, 160, 8))
+
+
 @pytest.mark.slow
 def test_per_leader_codesign_on_paper_beats_paper_T(paper):
     # the certified effective gain is far below the paper T's at its own threshold

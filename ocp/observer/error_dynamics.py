@@ -49,12 +49,9 @@ def observer_drift(problem, design):
     return sla.block_diag(*leader_error_dynamics(problem, design))
 
 
-def consensus_basis(L1, N):
-    """Orthonormal U = [U_c, U_r] with U_c = (1/sqrt m) 1_m (x) I_N and U_r spanning its complement.
-
-    U_r^T (L1 (x) I) U_r = diag(mu_2..mu_m) (x) I_N with mu the Laplacian's non-zero eigenvalues.
-    Returns (U_c, U_r, mu) — mu sorted, of length m - 1.
-    """
+def leader_consensus_basis(L1):
+    """(V, mu): orthonormal V = [1/sqrt(m) 1_m, V_r] (m x m) with V_r^T L1 V_r = diag(mu),
+    mu the Laplacian's non-zero eigenvalues, sorted (length m - 1)."""
     w, V = np.linalg.eigh(L1)
     m = L1.shape[0]
     # the eigenvector of 0 is +-1/sqrt(m); force it exactly
@@ -62,8 +59,18 @@ def consensus_basis(L1, N):
     Vr = Vr - np.outer(np.ones(m) / m, np.ones(m) @ Vr)
     Vr, _ = np.linalg.qr(Vr)
     mu = np.diag(Vr.T @ L1 @ Vr)
-    Uc = np.kron(np.ones((m, 1)) / np.sqrt(m), np.eye(N))
-    Ur = np.kron(Vr, np.eye(N))
+    return np.hstack([np.ones((m, 1)) / np.sqrt(m), Vr]), mu
+
+
+def consensus_basis(L1, N):
+    """Orthonormal U = [U_c, U_r] with U_c = (1/sqrt m) 1_m (x) I_N and U_r spanning its complement.
+
+    U_r^T (L1 (x) I) U_r = diag(mu_2..mu_m) (x) I_N with mu the Laplacian's non-zero eigenvalues.
+    Returns (U_c, U_r, mu) — mu sorted, of length m - 1.
+    """
+    V, mu = leader_consensus_basis(L1)
+    Uc = np.kron(V[:, :1], np.eye(N))
+    Ur = np.kron(V[:, 1:], np.eye(N))
     return Uc, Ur, mu
 
 
