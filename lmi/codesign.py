@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from ocp.linalg import symmetric_part as _sym
-from ocp.observer import error_matrix, leader_error_dynamics
+from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
 from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
@@ -194,6 +194,13 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     return r
 
 
+def _least_chi_for(problem, design, T_list):
+    """The least chi at which T_list satisfies the co-design LMI: the generalised eigenvalue of
+    the consensus reduction."""
+    red = consensus_reduction(codesign_base(problem, design, T_list), design.L1, problem.N)
+    return float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
+
+
 def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     """The per-leader co-design where its full Newton system does not fit: restricted to
     T_j = s_j T (:func:`lmi.codesign_barrier.codesign_scaled_barrier`), then chi re-derived
@@ -208,14 +215,24 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
         return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
                          f"T_j = s_j T: {exc}", "not run", time.perf_counter() - t0,
                          solver="barrier")
-    red = consensus_reduction(codesign_base(problem, design, T_list), design.L1, problem.N)
-    chi_exact = float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
+    chi_exact = _least_chi_for(problem, design, T_list)
     info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
+    # a central path cut short by the budget can end above its start (uniform s_j, the
+    # paper's T up to scale): the start is then the better feasible point
+    T0 = (design.T + design.T.T) / 2          # as the barrier's T_0
+    start = [s * T0 for s in info["start_scalings"]]
+    chi_start = _least_chi_for(problem, design, start)
+    kept = "its last point kept"
+    if effective_gain(chi_start, start) < effective_gain(chi_exact, T_list):
+        info.update(chi_exact_for_its_start=chi_start, last_scalings=info["scalings"],
+                    scalings=info["start_scalings"])
+        chi_exact, T_list, kept = chi_start, start, (
+            "its start, uniform s_j, kept: a lower effective gain than its last point's")
     r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
                          t0, info)
     r.reason += (f"; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "
-                 f"variables; barrier {st} after {info['newton_steps']} Newton steps) and chi "
-                 "is the exact minimum for those T_j: a feasible point of the per-leader "
-                 "co-design, not its optimum")
+                 f"variables; barrier {st} after {info['newton_steps']} Newton steps, {kept}) "
+                 "and chi is the exact minimum for those T_j: a feasible point of the "
+                 "per-leader co-design, not its optimum")
     r.solver = "barrier"
     return r

@@ -645,9 +645,11 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
         deadline = t_start + max_seconds if max_seconds else None
         sp = ScaledBarrierProblem(problem, design, margin)
         x = sp.feasible_start()
+        start = [float(v) for v in x[1]]
         x, status, info = follow_central_path(sp, x, sp.nu / x[0], sp.nu, mu=mu, tol=tol,
                                               max_newton=max_newton, deadline=deadline)
         chi, sv = x
         info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
-                    scalings=[float(v) for v in sv], restriction="T_j = s_j T (the paper's T)")
+                    scalings=[float(v) for v in sv], start_scalings=start,
+                    restriction="T_j = s_j T (the paper's T)")
         return float(chi), [float(v) * sp.T0 for v in sv], status, info
