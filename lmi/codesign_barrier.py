@@ -532,7 +532,7 @@ class ScaledBarrierProblem:
     def __init__(self, problem, design, margin):
         N, m = problem.N, problem.m
         self.N, self.m, self.n, self.margin = N, m, m * N, margin
-        G, self.Lt, scale = codesign_data(problem, design)
+        G, _, scale = codesign_data(problem, design)
         self.T0 = (design.T + design.T.T) / 2
         lam0 = float(np.linalg.eigvalsh(self.T0)[0])
         if not lam0 > 0:

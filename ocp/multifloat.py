@@ -22,6 +22,7 @@ Japan J. Indust. Appl. Math. 26 (2009) 249-277.
 import math
 
 import numpy as np
+from scipy import sparse as _sparse
 
 from .settings import DEFAULTS
 
@@ -243,8 +244,6 @@ class _SplitOperand:
     in BLAS and the remainder as a sparse product."""
 
     def __init__(self, M):
-        import scipy.sparse
-        self._sparse = scipy.sparse
         nz = M != 0
         r, k = M.shape
         self.rows = np.flatnonzero(nz.sum(axis=1) > DENSE_LINE_SHARE * k)
@@ -267,7 +266,7 @@ class _SplitOperand:
         part = (X[np.ix_(self.rest, self.cols)] @ Y[self.cols] if len(self.cols)
                 else np.zeros((len(self.rest), Y.shape[1])))
         if len(self.ri):
-            S = self._sparse.csr_matrix((X[self.rest[self.ri], self.ci], (self.ri, self.ci)),
+            S = _sparse.csr_matrix((X[self.rest[self.ri], self.ci], (self.ri, self.ci)),
                                         shape=self.shape)
             part += S @ Y
         out[self.rest] = part

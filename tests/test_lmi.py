@@ -198,7 +198,7 @@ def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
     congruence; and there it stays positive definite however large chi grows past its
     feasible start (chi Lt is zero on the consensus block in that basis), as it does in
     exact arithmetic."""
-    from lmi.codesign_barrier import ScaledBarrierProblem
+    from lmi.codesign_barrier import ScaledBarrierProblem, codesign_data
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     sp = ScaledBarrierProblem(pr, d, 1e-7)
@@ -206,7 +206,8 @@ def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
     S = np.kron(sp.V, np.eye(sp.N))
     assert np.allclose(S.T @ S, np.eye(sp.n), atol=1e-14)
     SC = np.repeat(sv, sp.N)[:, None] * sp.C
-    original = -(SC + SC.T) + chi * sp.Lt - sp.margin * np.eye(sp.n)
+    _, Lt, _ = codesign_data(pr, d)
+    original = -(SC + SC.T) + chi * Lt - sp.margin * np.eye(sp.n)
     F = sp.F(chi, sv)
     assert np.linalg.norm(F - S.T @ original @ S, 2) <= 1e-12 * np.linalg.norm(original, 2)
     assert all(np.isfinite(sp.phi((chi * 2.0 ** k, sv), 0.0)) for k in range(0, 160, 8))
