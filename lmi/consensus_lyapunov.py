@@ -358,6 +358,32 @@ def _proof(problem, design, T, Z, Y, chi):
     return lyapunov_verdict(W0, X, offset=C, offset_error=E, basis=Sm)
 
 
+def _proven_above(problem, design, T, elim, st, chi):
+    """(c, verdict, Y) at the first of chi (1 + :data:`PROOF_OFFSETS`) whose Lyapunov matrix
+    I (x) Z + 1 1^T (x) Y (Z = st[0]) is proven, tried within :data:`PROOF_SECONDS`; else
+    (None, the last verdict or None, None)."""
+    Z, last, t_proof = st[0], None, time.perf_counter()
+    for off in PROOF_OFFSETS:
+        if time.perf_counter() - t_proof > PROOF_SECONDS:
+            break
+        c = chi * (1 + off)
+        data = elim.riccati_data(st, c)       # one factorisation for every strictness
+        X0 = elim.consensus_block(st, c, data=data)
+        if X0 is None:
+            continue
+        scale = norm_2(X0)
+        Xc = next((x for x in (elim.consensus_block(st, c, e, scale, data)
+                               for e in PROOF_STRICTNESS) if x is not None), None)
+        if Xc is None:
+            continue
+        Y = (Xc - Z) / problem.m
+        v = _proof(problem, design, T, Z, Y, c)
+        if v.holds is True:
+            return c, v, Y
+        last = v
+    return None, last, None
+
+
 def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
     """The least chi_0 found for which X = I (x) Z + 1 1^T (x) Y proves W^(chi) Hurwitz for
     every chi >= chi_0, with T_j = T for every leader (the paper's T by default); see the
@@ -412,34 +438,17 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
     if slope.holds is not True:
         return result(chi, False, f"T Z + Z T > 0 not proven ({slope.detail})",
                       "slope not proven", checks)
-    last, t_proof = None, time.perf_counter()
-    for off in PROOF_OFFSETS:
-        if time.perf_counter() - t_proof > PROOF_SECONDS:
-            break
-        c = chi * (1 + off)
-        data = elim.riccati_data(st, c)       # one factorisation for every strictness
-        X0 = elim.consensus_block(st, c, data=data)
-        if X0 is None:
-            continue
-        scale = norm_2(X0)
-        Xc = next((x for x in (elim.consensus_block(st, c, e, scale, data)
-                               for e in PROOF_STRICTNESS) if x is not None), None)
-        if Xc is None:
-            continue
-        Y = (Xc - Z) / m
-        v = _proof(problem, design, T, Z, Y, c)
-        if v.holds is True:
-            checks.update(proof=v.as_dict(), verdict=v)
-            family = (SCALAR_RESTRICTION if single
-                      else f"{RESTRICTION} with theta = {theta:.4g}")
-            return result(c, True, (
-                f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
-                f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
-                "makes it hold for every larger chi"),
-                f"least chi found, restricted to {restriction}", checks, Y)
-        last = v
-    detail = ("no Riccati solution at the offsets tried" if last is None
-              else f"{last.precision}: {last.detail or 'undecided'}")
+    c, v, Y = _proven_above(problem, design, T, elim, st, chi)
+    if v is not None and v.holds is True:
+        checks.update(proof=v.as_dict(), verdict=v)
+        family = SCALAR_RESTRICTION if single else f"{RESTRICTION} with theta = {theta:.4g}"
+        return result(c, True, (
+            f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
+            f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
+            "makes it hold for every larger chi"),
+            f"least chi found, restricted to {restriction}", checks, Y)
+    detail = ("no Riccati solution at the offsets tried" if v is None
+              else f"{v.precision}: {v.detail or 'undecided'}")
     return result(None, False, (
         f"the Lyapunov inequality is not proven at up to {1 + PROOF_OFFSETS[-1]:g} x the "
         f"bisected chi {chi:.6g} ({detail})"), "not proven", checks)
