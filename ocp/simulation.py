@@ -80,6 +80,9 @@ RADAU_EVALUATIONS_PER_STATE = DEFAULTS.radau_evaluations_per_state
 RADAU_MIN_EVALUATIONS = DEFAULTS.radau_min_evaluations
 
 
+_TINY = np.finfo(float).tiny
+
+
 class _EvaluationCap(Exception):
     pass
 
@@ -89,7 +92,8 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
 
     ``method="expm"`` is exact up to rounding (uniform grid); ``"eig"`` is the modal
     solution; ``"radau"`` uses scipy's implicit Radau IIA integrator with the analytic
-    Jacobian, capped at ``RADAU_EVALUATIONS_PER_STATE`` right-hand-side evaluations per
+    Jacobian (``atol`` in units of max|x0| for the state, of max|x0|^2 max|M| for the
+    cost), capped at ``RADAU_EVALUATIONS_PER_STATE`` right-hand-side evaluations per
     state (at least ``RADAU_MIN_EVALUATIONS``): a run that reaches the cap returns NaN
     states and says so in ``status``.
     """
@@ -112,6 +116,13 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
         return Trajectory(t, X, c, "expm")
     if method == "radau":
         cap, count = max(RADAU_EVALUATIONS_PER_STATE * N, RADAU_MIN_EVALUATIONS), [0]
+        # atol in the state's units (|x0|) and the cost's (|x0|^2 max|M|): an absolute atol
+        # below the rounding of a state that settles at a non-zero pattern leaves Radau's
+        # Newton increments at rounding noise, its convergence test fails there, and its
+        # steps collapse for the rest of the horizon
+        scale = float(np.abs(x0).max())
+        atol = np.r_[np.full(N, atol * max(scale, _TINY)),
+                     atol * max(scale ** 2 * float(np.abs(M).max()), _TINY)]
 
         def f(t_, y):
             count[0] += 1
