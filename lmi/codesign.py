@@ -219,8 +219,7 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
     # a central path cut short by the budget can end above its start (uniform s_j, the
     # paper's T up to scale): the start is then the better feasible point
-    T0 = (design.T + design.T.T) / 2          # as the barrier's T_0
-    start = [s * T0 for s in info["start_scalings"]]
+    start = info["start_T_list"]
     chi_start = _least_chi_for(problem, design, start)
     kept = "its last point kept"
     if effective_gain(chi_start, start) < effective_gain(chi_exact, T_list):

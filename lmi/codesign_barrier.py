@@ -651,5 +651,6 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
         chi, sv = x
         info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
                     scalings=[float(v) for v in sv], start_scalings=start,
+                    start_T_list=[v * sp.T0 for v in start],
                     restriction="T_j = s_j T (the paper's T)")
         return float(chi), [float(v) * sp.T0 for v in sv], status, info

@@ -134,9 +134,7 @@ def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_
         # a marginal W(0) counts as not stable, as in the upward scan
         status.append(abs(a_) > noise and a_ < 0)
         scanned.append(c)
-    intervals = [[float(_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min)
-                        if i0 > 0 else scanned[i0]), float(scanned[i1])]
-                 for i0, i1 in _stable_runs(status)]
+    intervals = _refined_intervals(sa, _stable_runs(status), scanned, tol, chi_min)
     monotone = False if intervals else (None if stop is not None else True)
     out = {"monotone": monotone, "intervals_below": intervals, "evaluations": sa.evaluations,
            "eigenvalue_problems": sa.full_evaluations}
@@ -262,11 +260,7 @@ def _threshold_of_scan(sa, status, scanned, tol, chi_min):
     """The stable intervals of a scan that met a stable chi, each lower end bisected; the
     threshold is the last one's, if it reaches the end of the scan."""
     intervals = _stable_runs(status)
-    refined = []
-    for i0, i1 in intervals:
-        lo = (_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min) if i0 > 0
-              else scanned[i0])
-        refined.append([float(lo), float(scanned[i1])])
+    refined = _refined_intervals(sa, intervals, scanned, tol, chi_min)
     last_ok = intervals[-1][1] == len(status) - 1
     thr = refined[-1][0] if last_ok else None
     out = {"status": "ok" if last_ok else "failed", "threshold": thr, "intervals": refined,
@@ -516,6 +510,13 @@ def _undecided_below(scanned, stop, ceiling_from):
                 f"abscissa of W^(chi) is within its rounding level at chi = "
                 f"{stop:.3g}, so its sign is not decided there; the threshold lies in "
                 f"[0, {lo:.6g}]")}
+
+
+def _refined_intervals(sa, runs, scanned, tol, chi_min):
+    """[lo, hi] of each stable run (:func:`_stable_runs`) of a scan, its lower end bisected
+    where a chi decided not stable lies below it."""
+    return [[float(_bisect_crossing(sa, scanned[i0 - 1], scanned[i0], tol, chi_min)
+                   if i0 > 0 else scanned[i0]), float(scanned[i1])] for i0, i1 in runs]
 
 
 def _stable_runs(status):
