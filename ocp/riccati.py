@@ -920,6 +920,7 @@ class _CandidatePool:
         self.best_stable = False
         self.notes = []
         self.tried_dual = False
+        self.dual_X = None
 
     def _stable(self, Po_, w_obs):
         """Whether the candidate's observable closed loop is Hurwitz: on the observable part
@@ -949,12 +950,13 @@ class _CandidatePool:
         rel = _rel(resid, P, self.Q) if np.linalg.norm(P) > 0 else float(np.linalg.norm(resid))
         return P, rel, resid
 
-    def dual_route(self, P_start=None):
+    def dual_route(self, P_start=None, terms_tried=(2, 3)):
         """||P|| near or beyond 1/eps: the dual in double-double (the only route once no
         double-precision start exists), in triple-double if that is not enough. An inaccurate
-        primal solution's inverse saves the dual CARE's Schur solve."""
+        primal solution's inverse saves the dual CARE's Schur solve; a later call with
+        ``P_start=None`` goes on from the dual solution of the call before."""
         self.tried_dual = True
-        X_prev = None
+        X_prev = self.dual_X
         if P_start is not None:
             try:
                 X_prev = np.linalg.inv(P_start)
@@ -962,9 +964,10 @@ class _CandidatePool:
             except np.linalg.LinAlgError:
                 X_prev = None
         A, B, Q, R = self.A, self.B, self.Q, self.R
-        for terms in (2, 3):
+        for terms in terms_tried:
             Pm, X_prev, w_m, mnotes = dual_multifloat_riccati(A, B, Q, R, self.Uo, terms=terms,
                                                               X0=X_prev)
+            self.dual_X = X_prev
             self.notes.extend(mnotes)
             if Pm is None:
                 return
@@ -995,19 +998,24 @@ def _schur_newton_route(pool, split, R, hamiltonian):
     P0o, how, snotes = _stabilizing_care(Ao, Bo, Qo, R, fallbacks=False, newton=False,
                                          hamiltonian=hamiltonian)
     pool.notes += snotes
+    rel0 = 0.0
     if P0o is not None and Ao.size:
         rel0 = _rel(care_residual(Ao, Bo, Qo, R, P0o), P0o, Qo)
         if rel0 > DUAL_FIRST_RTOL:
             # an ill-conditioned CARE (||P|| large): Newton would crawl at the rounding level
             pool.notes.append(f"the Schur start ({how}) has relative residual {rel0:.1e} > "
                               f"{DUAL_FIRST_RTOL:.0e}: dual route first")
-            pool.dual_route(P0o)
+            pool.dual_route(P0o, terms_tried=(2,))
     if P0o is not None and (pool.best_rel > ACCURATE_RTOL or not pool.best_stable):
         # Kleinman's iteration keeps a stabilizing start stabilizing
         Po, hist = newton_kleinman(Ao, Bo, Qo, R, P0o) if Ao.size else (P0o, [0.0])
         pool.notes.append(f"Newton-Kleinman: {len(hist) - 1} steps, relative residual "
                           f"{hist[0]:.1e} -> {hist[-1]:.1e}")
         pool.consider(*pool.lift(Po), how + "+newton")
+        if rel0 > DUAL_FIRST_RTOL and (pool.best_rel > ACCURATE_RTOL or not pool.best_stable):
+            # triple-double costs several double-double routes: only where double Newton,
+            # a few Lyapunov solves, did not reach the target either
+            pool.dual_route(terms_tried=(3,))
 
 
 def _extended_candidate(pool):

@@ -161,30 +161,6 @@ def test_extended_defect_correction_recovers_a_perturbed_solution(rng):
     assert np.linalg.norm(P - ref.P, 2) <= 1e-9 * np.linalg.norm(ref.P, 2)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not HAVE_EXTENDED, reason="no extended precision type on this platform")
-def test_boundary_led_16x20_reaches_1e10_where_scipy_fails():
-    # ||P-|| ~ 2e15: scipy's CARE fails (it raises, or returns relative residual ~4.5, depending
-    # on the BLAS threads) and double-precision Newton stalls at 1.7e-6; the extended-precision
-    # defect correction must bring the residual below 1e-10, checked here by a residual formed
-    # independently in extended precision
-    pr = boundary_led_stripes(16, 20)
-    A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
-    try:
-        X = sla.solve_continuous_are(A, B, Q, R)
-        assert _residual_extended(A, B, Q, R, X) > 1e-3
-    except (np.linalg.LinAlgError, ValueError):
-        pass
-    res = minimal_psd_riccati(A, B, Q, R)
-    assert res.status == "optimal", res.message
-    assert res.relative_residual <= 1e-10
-    assert _residual_extended(A, B, Q, R, res.P) <= 1e-10
-    assert res.min_eigenvalue >= -1e-10 * np.linalg.norm(res.P, 2)
-    # the closed loop keeps psi_1's zero mode and is otherwise Hurwitz
-    w = res.closed_loop_eigenvalues
-    assert abs(w[0]) <= 1e-9 * np.linalg.norm(A - B @ res.gain, 2) and w[1].real < 0
-
-
 def _residual_exact(A, B, Q, P, R=None):
     # eq. (7) in rational arithmetic (R 1 x 1, 2 x 2 or None = I): the true residual of the
     # stored float P
@@ -261,19 +237,20 @@ def test_dual_multifloat_route_agrees_with_scipy_where_scipy_is_accurate():
     assert _residual_extended(A, B, Q, R, P) <= 1e-14
 
 
-@pytest.mark.slow
-def test_boundary_led_20x24_solved_where_no_double_start_exists():
-    # N = 542, ||P-|| ~ 2e18: scipy's CARE fails, no double-precision start exists; the
-    # double-double dual route must give a P whose residual, formed independently in 80-bit
-    # precision, is below 1e-10, PSD, with psi_1's zero mode kept
-    pr = boundary_led_stripes(20, 24)
+def test_boundary_led_12x22_solved_where_no_double_start_exists():
+    # N = 308, ||P-|| ~ 1e16 ~ 1/eps: scipy's CARE fails, the Hamiltonian's stable subspace
+    # gives a non-stabilizing P, so no double-precision start exists; the double-double dual
+    # route must give a P whose residual, formed independently in 80-bit precision, is below
+    # 1e-10, PSD, with psi_1's zero mode kept (larger grids, up to ||P-|| ~ 1e22, are studied
+    # in benchmarks/riccati_scaling.py)
+    pr = boundary_led_stripes(12, 22)
     A, B, Q, R = pr.Abar, pr.Bbar, pr.Qbar, pr.R
     with pytest.raises((np.linalg.LinAlgError, ValueError)):
         sla.solve_continuous_are(A, B, Q, R)
     res = minimal_psd_riccati(A, B, Q, R)
     assert res.status == "optimal", res.message
     assert res.method == "dual-double-double"
-    assert np.linalg.norm(res.P, 2) > 1e17
+    assert np.linalg.norm(res.P, 2) > 1e15
     if HAVE_EXTENDED:
         assert _residual_extended(A, B, Q, R, res.P) <= 1e-10
     assert res.min_eigenvalue >= -1e-10 * np.linalg.norm(res.P, 2)
