@@ -220,13 +220,16 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     # a central path cut short by the budget can end above its start (uniform s_j, the
     # paper's T up to scale): the start is then the better feasible point
     start = info["start_T_list"]
-    chi_start = _least_chi_for(problem, design, start)
     kept = "its last point kept"
-    if effective_gain(chi_start, start) < effective_gain(chi_exact, T_list):
-        info.update(chi_exact_for_its_start=chi_start, last_scalings=info["scalings"],
-                    scalings=info["start_scalings"])
-        chi_exact, T_list, kept = chi_start, start, (
-            "its start, uniform s_j, kept: a lower effective gain than its last point's")
+    if info.get("not_begun"):      # T_list is its start
+        kept = f"its start, uniform s_j, kept: {info['not_begun']}"
+    else:
+        chi_start = _least_chi_for(problem, design, start)
+        if effective_gain(chi_start, start) < effective_gain(chi_exact, T_list):
+            info.update(chi_exact_for_its_start=chi_start, last_scalings=info["scalings"],
+                        scalings=info["start_scalings"])
+            chi_exact, T_list, kept = chi_start, start, (
+                "its start, uniform s_j, kept: a lower effective gain than its last point's")
     r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
                          t0, info)
     r.reason += (f"; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "

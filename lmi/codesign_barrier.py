@@ -539,7 +539,6 @@ class ScaledBarrierProblem:
             raise BarrierError("the paper's T is not positive definite")
         self.sig = 1.0 / lam0                                # s_j T_0 >= I iff s_j >= sig
         self.C = np.vstack([self.T0 @ G[j * N:(j + 1) * N] for j in range(m)])
-        self.L1 = design.L1 * (2.0 / scale)                  # Lt = L1 (x) I
         self.nu = self.n + m + 1                             # barrier parameter
         # F is posed in the basis V (x) I of L_1's eigenvectors (V orthogonal, its first
         # column 1/sqrt(m) 1): there chi multiplies diag(0, mu) (x) I, exactly zero on the
@@ -547,6 +546,7 @@ class ScaledBarrierProblem:
         # chi Lt, eps chi ||Lt||, outgrows that margin before chi dominates the coupling
         self.V, mu = leader_consensus_basis(design.L1)
         self.Lt_diag = np.repeat(np.r_[0.0, mu] * (2.0 / scale), N)
+        self._last_system = None
 
     def _in_basis(self, M, inverse=False):
         """(V (x) I)^T M (V (x) I), or (V (x) I) M (V (x) I)^T with ``inverse``."""
@@ -581,6 +581,16 @@ class ScaledBarrierProblem:
                 - float(np.sum(np.log(sv - self.sig))))
 
     def newton_system(self, x, t):
+        # the start's system is formed once to measure its cost (codesign_scaled_barrier),
+        # then again by the first centring: kept for that one repeat
+        key = (float(x[0]), x[1].tobytes(), float(t))
+        if self._last_system is not None and self._last_system[0] == key:
+            return self._last_system[1]
+        out = self._newton_system(x, t)
+        self._last_system = (key, out)
+        return out
+
+    def _newton_system(self, x, t):
         chi, sv = x
         N, m, n, C = self.N, self.m, self.n, self.C
         # F^{-1} from the Cholesky factor in the basis V (x) I, which is accurate however far
@@ -596,21 +606,24 @@ class ScaledBarrierProblem:
         R = C @ Z
         Q = R @ C.T
         R4, Q4, Z4 = (X.reshape(m, N, m, N) for X in (R, Q, Z))
-        # Z Lt and R Lt by the Kronecker structure of Lt = c (L_1 (x) I)
-        ZL = np.einsum("iakb,kj->iajb", Z4, self.L1).reshape(n, n)
-        RL = np.einsum("iakb,kj->iajb", R4, self.L1).reshape(n, n)
+        # the chi terms from Zi, in the basis where Lt is diagonal and zero on the consensus
+        # block: there Z's O(1) consensus block drops out exactly, while Z (L_1 (x) I) in the
+        # original basis leaves its rounding, eps ||Z||, far above the O(1/chi) terms sought
+        ZL = Zi * self.Lt_diag[None, :]
         g = np.empty(m + 1)
         H = np.empty((m + 1, m + 1))
-        g[0] = t - np.trace(ZL) - 1.0 / chi
-        H[0, 0] = np.sum(ZL * ZL.T) + 1.0 / chi ** 2
+        g[0] = t - float(np.sum(np.diag(ZL))) - 1.0 / chi
+        H[0, 0] = float(np.sum(ZL * ZL.T)) + 1.0 / chi ** 2
         d = sv - self.sig
         g[1:] = 2 * np.einsum("iaia->i", R4) - 1.0 / d
         T1 = np.einsum("jaib,ibja->ij", R4, R4)
         T2 = np.einsum("iajb,jbia->ij", Q4, Z4)
         H[1:, 1:] = 2 * T1 + T2 + T2.T + np.diag(1.0 / d ** 2)
-        # d^2(-logdet F)/ds_i dchi = -tr(Z A_i Z Lt) = -2 tr((R Lt Z)_ii)
-        H[1:, 0] = H[0, 1:] = -2 * np.einsum("iac,cia->i", RL.reshape(m, N, n),
-                                             Z.reshape(n, m, N))
+        # d^2(-logdet F)/ds_i dchi = -tr(Z A_i Z Lt) = -2 tr((C Z Lt Z)_ii), with
+        # Z Lt Z = (V (x) I) Zi Lt Zi (V (x) I)^T formed in that basis
+        ZLZ = self._in_basis(ZL @ Zi, inverse=True)
+        H[1:, 0] = H[0, 1:] = -2 * np.einsum("iac,cia->i", C.reshape(m, N, n),
+                                             ZLZ.reshape(n, m, N))
         return g, (H + H.T) / 2
 
     def feasible_start(self):
@@ -646,8 +659,22 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
         sp = ScaledBarrierProblem(problem, design, margin)
         x = sp.feasible_start()
         start = [float(v) for v in x[1]]
-        x, status, info = follow_central_path(sp, x, sp.nu / x[0], sp.nu, mu=mu, tol=tol,
-                                              max_newton=max_newton, deadline=deadline)
+        t = sp.nu / x[0]
+        t_step = time.perf_counter()
+        sp.newton_system(x, t)
+        first_step = time.perf_counter() - t_step
+        left = None if deadline is None else deadline - time.perf_counter()
+        if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
+            # the first centring raises chi before later ones lower it (as for
+            # codesign_barrier): a budget for fewer steps would end at or above the start
+            status, info = "time budget", _not_begun(
+                f"its first Newton system ({sp.m + 1} variables, order {sp.n}) took "
+                f"{first_step:.1f} s and {max(left, 0.0):.1f} s of the budget were left, "
+                f"fewer than {MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
+        else:
+            x, status, info = follow_central_path(sp, x, t, sp.nu, mu=mu, tol=tol,
+                                                  max_newton=max_newton, deadline=deadline,
+                                                  first_step_seconds=first_step)
         chi, sv = x
         info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
                     scalings=[float(v) for v in sv], start_scalings=start,

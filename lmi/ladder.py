@@ -299,10 +299,11 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
                "codesign_common": cd_solver, "codesign_per_leader": cd_solver}
     fns = {"lmi_schur": lambda: (lmi_schur(problem, design, lmi_solver), None),
            "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), None),
-           "codesign_common": lambda: _codesign_rung(problem, design, False, cd_solver,
-                                                     settings.codesign_seconds, threshold),
-           "codesign_per_leader": lambda: _codesign_rung(problem, design, True, cd_solver,
-                                                         settings.codesign_seconds, threshold)}
+           "codesign_common": functools.partial(_codesign_rung, problem, design, False,
+                                                cd_solver, settings.codesign_seconds, threshold),
+           "codesign_per_leader": functools.partial(_codesign_rung, problem, design, True,
+                                                    cd_solver, settings.codesign_seconds,
+                                                    threshold)}
 
     def skipped(k):
         if not settings.enabled or (k.startswith("codesign") and not settings.codesign):

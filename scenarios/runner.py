@@ -43,12 +43,20 @@ def _timed_section(fn, *args):
 BRACKET_PRIORITY = -1
 
 
-def _submit(client, fn, *args, priority=0):
+def _task_name(fn):
+    """The name of the function a task runs (through ``functools.partial`` and lambdas'
+    closures it is the innermost named one), for the task's Dask key."""
+    fn = getattr(fn, "func", fn)
+    return getattr(fn, "__qualname__", type(fn).__name__).replace(".<locals>", "")
+
+
+def _submit(client, fn, *args, priority=0, name=None):
     # a section or rung ships its problem and design (tens of MB on the 7 x 7 grids): the
     # size is expected, so Dask's advice to load data through Dask does not apply
+    key = f"{name or _task_name(fn)}-{uuid.uuid4().hex}"
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sending large graph")
-        return client.submit(fn, *args, pure=False, priority=priority)
+        return client.submit(fn, *args, pure=False, priority=priority, key=key)
 
 
 def _unless_claimed(lock_name, fn, *args):
@@ -71,7 +79,8 @@ class _Claimable:
         self._fn, self._args, self._local = fn, args, None
         name = f"patternbench-claim-{uuid.uuid4().hex}"
         self._lock = Lock(name)
-        self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority)
+        self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority,
+                               name=_task_name(fn))
 
     def done(self):
         return self._local is not None or self._future.done()

@@ -192,6 +192,25 @@ def test_too_large_per_leader_codesign_falls_back_to_per_leader_scalings(paper, 
     assert full.effective_gain * (1 - 1e-6) <= r.effective_gain <= fixed.effective_gain * (1 + 1e-5)
 
 
+def test_restricted_codesign_keeps_its_start_when_the_budget_cannot_afford_the_path(
+        paper, monkeypatch):
+    """Measured on its first Newton system, a budget for fewer than MIN_AFFORDABLE_STEPS
+    steps is not spent: the start (uniform s_j, the paper's T up to scale) is returned at
+    once, certified, and its effective gain is the fixed-T LMI's (the same LMI up to scale)."""
+    import lmi.codesign_barrier
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    fixed = lmi_fixed_T(pr, d)
+    monkeypatch.setattr(lmi.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
+    monkeypatch.setattr(lmi.codesign_barrier, "MIN_AFFORDABLE_STEPS", 10 ** 9)
+    r = codesign(pr, d, per_leader=True, solver="barrier", max_seconds=30.0)
+    assert r.certified, r.reason
+    assert "the barrier was not begun" in r.reason and r.checks["newton_steps"] == 0
+    s = r.checks["scalings"]
+    assert s == r.checks["start_scalings"] and len(set(s)) == 1
+    assert r.effective_gain == pytest.approx(fixed.effective_gain, rel=1e-5)
+
+
 def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
     """F of the restricted co-design in the basis V (x) I of L_1's eigenvectors is the LMI of
     its docstring, -sum_j s_j (C_j + C_j^T) + chi Lt - margin I, under that orthogonal
