@@ -211,6 +211,31 @@ def test_restricted_codesign_keeps_its_start_when_the_budget_cannot_afford_the_p
     assert r.effective_gain == pytest.approx(fixed.effective_gain, rel=1e-5)
 
 
+def test_scaled_barrier_chi_derivatives_match_finite_differences_on_a_7x7_grid():
+    """At the restricted co-design's start on stripes_7x7 (chi ~ 1e16, F's consensus block
+    O(1)), the barrier's chi gradient, chi curvature and mixed terms against central
+    differences of its own barrier value and gradient (formed in the original basis, the
+    chi gradient's O(1/chi) terms were lost under the rounding of the O(1) block: half
+    its value)."""
+    from lmi.codesign_barrier import ScaledBarrierProblem
+    from scenarios import load_scenario
+    pr = load_scenario("stripes_7x7").problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    sp = ScaledBarrierProblem(pr, d, 1e-7)
+    chi, sv = sp.feasible_start()
+    t = sp.nu / chi
+    g, H = sp.newton_system((chi, sv), t)
+    h = 1e-4 * chi
+    fd = (sp.phi((chi + h, sv), t) - sp.phi((chi - h, sv), t)) / (2 * h)
+    gp, _ = sp.newton_system((chi + h, sv), t)
+    gm, _ = sp.newton_system((chi - h, sv), t)
+    dg = (gp - gm) / (2 * h)
+    # central differences: O(h^2) relative truncation, 1e-8 here
+    assert g[0] == pytest.approx(fd, rel=1e-6)
+    assert H[0, 0] == pytest.approx(dg[0], rel=1e-6)
+    assert np.allclose(H[1:, 0], dg[1:], rtol=1e-5, atol=1e-6 * np.abs(dg[1:]).max())
+
+
 def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
     """F of the restricted co-design in the basis V (x) I of L_1's eigenvectors is the LMI of
     its docstring, -sum_j s_j (C_j + C_j^T) + chi Lt - margin I, under that orthogonal
