@@ -172,21 +172,30 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
                                               deadline=deadline)
     else:
         t, first_step = bp.initial_t(x)
-        left = None if deadline is None else deadline - time.perf_counter()
-        if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
-            status, info = "time budget", _not_begun(
-                f"its first Newton system ({bp.nv} variables) took {first_step:.1f} s and "
-                f"{max(left, 0.0):.1f} s of the budget were left, fewer than "
-                f"{MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
-        else:
-            x, status, info = follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol,
-                                                  max_newton=max_newton, deadline=deadline,
-                                                  first_step_seconds=first_step)
+        x, status, info = _path_if_affordable(bp, x, t, first_step, deadline,
+                                              f"{bp.nv} variables", mu=mu, tol=tol,
+                                              max_newton=max_newton)
     chi, Ts, Y = x
     info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=time.perf_counter() - t_start,
                 Y=None if Y is None else (Y + Y.T) / 2)
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
     return float(chi), T_list, status, info
+
+
+def _path_if_affordable(bp, x, t, first_step, deadline, what, *, mu, tol, max_newton):
+    """:func:`lmi.newton.follow_central_path` from ``x`` at ``t``, unless the budget left
+    affords fewer than :data:`MIN_AFFORDABLE_STEPS` steps at ``first_step`` seconds, the
+    measured cost of the first Newton system (``what`` it was): then ``x`` itself, with
+    status "time budget" and why. The start lies far off the central path, whose first
+    centring raises chi before later ones lower it, so fewer steps end at or above it."""
+    left = None if deadline is None else deadline - time.perf_counter()
+    if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
+        return x, "time budget", _not_begun(
+            f"its first Newton system ({what}) took {first_step:.1f} s and "
+            f"{max(left, 0.0):.1f} s of the budget were left, fewer than "
+            f"{MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
+    return follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol, max_newton=max_newton,
+                               deadline=deadline, first_step_seconds=first_step)
 
 
 def _not_begun(why=None):
@@ -662,19 +671,9 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
         t = sp.nu / x[0]
         t_step = time.perf_counter()
         sp.newton_system(x, t)
-        first_step = time.perf_counter() - t_step
-        left = None if deadline is None else deadline - time.perf_counter()
-        if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
-            # the first centring raises chi before later ones lower it (as for
-            # codesign_barrier): a budget for fewer steps would end at or above the start
-            status, info = "time budget", _not_begun(
-                f"its first Newton system ({sp.m + 1} variables, order {sp.n}) took "
-                f"{first_step:.1f} s and {max(left, 0.0):.1f} s of the budget were left, "
-                f"fewer than {MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
-        else:
-            x, status, info = follow_central_path(sp, x, t, sp.nu, mu=mu, tol=tol,
-                                                  max_newton=max_newton, deadline=deadline,
-                                                  first_step_seconds=first_step)
+        x, status, info = _path_if_affordable(sp, x, t, time.perf_counter() - t_step, deadline,
+                                              f"{sp.m + 1} variables, order {sp.n}", mu=mu,
+                                              tol=tol, max_newton=max_newton)
         chi, sv = x
         info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
                     scalings=[float(v) for v in sv], start_scalings=start,
