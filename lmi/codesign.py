@@ -19,12 +19,15 @@ from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
 from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
-from .codesign_barrier import (BarrierError, BarrierTooLarge, codesign_barrier, codesign_scale,
-                               codesign_scaled_barrier)
+from .codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
+                               codesign_scale, codesign_scaled_barrier)
 from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
 __all__ = ["codesign", "better_of"]
+
+#: The solver status of a co-design whose barrier found no strictly feasible start.
+NO_START = "no strictly feasible start"
 
 
 def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None,
@@ -67,7 +70,8 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     if not consensus_term or per_leader:
         return _codesign(problem, design, per_leader, solver, False, left())
     r = _codesign(problem, design, False, solver, True, left())
-    if r.certified:
+    # the start has Y = 0, so without a start with the term there is none without it either
+    if r.certified or r.solver_status == NO_START:
         return r
     r0 = _codesign(problem, design, False, solver, False, left())
     r0.reason += f"; with the consensus term: not certified ({r.reason})"
@@ -132,7 +136,8 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
                 f"the full per-leader Newton system ({exc.variables} variables, "
                 f"{exc.workspace_bytes / 1e9:.1f} GB of Kronecker workspace) does not fit"),
                 max_seconds, t0)
-        return ChiResult(key, None, None, None, False, str(exc), "not run",
+        return ChiResult(key, None, None, None, False, str(exc),
+                         NO_START if isinstance(exc, NoFeasibleStart) else "not run",
                          time.perf_counter() - t0)
     Y = info.pop("Y", None)
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)

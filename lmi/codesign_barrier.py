@@ -28,6 +28,7 @@ The solver's word is not trusted: every result is certified by
 :func:`lmi.certificate.certify` like every other rung.
 """
 
+import math
 import time
 
 import numpy as np
@@ -44,12 +45,17 @@ from .primal_dual import primal_dual_path
 from .svec import svec_gather, svec_indices, svec_pairs, sym_kron_index, sym_kron_svec
 
 __all__ = ["METHODS", "codesign_barrier", "codesign_scaled_barrier", "codesign_data",
-           "codesign_scale",
-           "BarrierError", "BarrierTooLarge", "BarrierProblem", "ScaledBarrierProblem"]
+           "codesign_scale", "BarrierError", "BarrierTooLarge", "NoFeasibleStart",
+           "BarrierProblem", "ScaledBarrierProblem"]
 
 
 class BarrierError(NumericalFailure):
     """The barrier method has no strictly feasible start, or the problem is too large for it."""
+
+
+class NoFeasibleStart(BarrierError):
+    """No strictly feasible start was found for the barrier (the paper's T, scaled, with
+    Y = 0 and a power of two chi)."""
 
 
 class BarrierTooLarge(BarrierError):
@@ -69,6 +75,9 @@ MAX_NEWTON_DIM = DEFAULTS.barrier_max_newton_dim
 MIN_AFFORDABLE_STEPS = DEFAULTS.barrier_min_affordable_steps
 #: A feasible start is looked for at chi = 2^k, k = 0..MAX_DOUBLINGS.
 MAX_DOUBLINGS = 99
+#: Where the strided search misses, the powers of two tried above the least one feasible in
+#: L_1's eigenbasis (the original basis's rounding window, if any, starts there).
+NEAR_DOUBLINGS = 3
 
 
 def barrier_workspace_bytes(m, N, per_leader):
@@ -231,6 +240,7 @@ class BarrierProblem:
         N, m = problem.N, problem.m
         self.N, self.m, self.n = N, m, m * N
         self.design, self.per_leader, self.use_y, self.margin = design, per_leader, use_y, margin
+        self.problem = problem
         self.groups = m if per_leader else 1
         p = N * (N + 1) // 2
         self.nv = 1 + self.groups * p + (p if use_y else 0)
@@ -294,14 +304,40 @@ class BarrierProblem:
         M0 = self.build_M(0.0, Ts)
         Uc = consensus_basis(self.design.L1, N)[0]
         if np.linalg.eigvalsh(Uc.T @ M0 @ Uc).max() >= -margin:
-            raise BarrierError("no strictly feasible start: the paper's T does not make the "
-                               "consensus block negative definite")
+            raise NoFeasibleStart("no strictly feasible start: the paper's T does not make the "
+                                  "consensus block negative definite")
+        near = []
+
+        def exponents_near():
+            near.extend(self._exponents_near_exact_start())
+            return near
+
         chi, _ = first_feasible_doubling(
-            lambda c: cholesky_ok(-self.build_M(c, Ts) - margin * np.eye(n)), 1.0, MAX_DOUBLINGS)
+            lambda c: cholesky_ok(-self.build_M(c, Ts) - margin * np.eye(n)), 1.0, MAX_DOUBLINGS,
+            near=exponents_near)
         if chi is None:
-            raise BarrierError("no strictly feasible start found for chi up to "
-                               f"{2.0 ** MAX_DOUBLINGS:.1e}")
+            where = (f"; of 2^{near[0]} (the least power of two feasible in L_1's eigenbasis) "
+                     f"to 2^{near[-1]}, none is in this basis, whose rounding of chi Lt "
+                     "outgrows the consensus block's margin" if near else "")
+            raise NoFeasibleStart("no strictly feasible start found for chi up to "
+                                  f"{2.0 ** MAX_DOUBLINGS:.1e}{where}")
         return chi * 2.0, Ts, Y
+
+    def _exponents_near_exact_start(self):
+        """The exponents k of the NEAR_DOUBLINGS + 1 powers of two from the least one that
+        makes the start's LMI strictly feasible posed in L_1's eigenbasis
+        (:class:`ScaledBarrierProblem` at uniform s_j: the same LMI, with chi multiplying an
+        exact zero on the consensus block, so its feasibility is a ray in chi); where none of
+        them passes here, no larger chi does, since the rounding of chi Lt in this basis
+        only grows with chi."""
+        try:
+            chi = ScaledBarrierProblem(self.problem, self.design, self.margin).least_feasible_power()
+        except BarrierError:
+            return []
+        if chi is None:
+            return []
+        k0 = int(round(math.log2(chi)))
+        return list(range(k0, min(k0 + NEAR_DOUBLINGS, MAX_DOUBLINGS) + 1))
 
     def dual_start(self, x):
         """A strictly feasible dual point (sum_k A_k^T(Z_k) = e_chi, every Z_k > 0) for the
@@ -635,14 +671,20 @@ class ScaledBarrierProblem:
                                              ZLZ.reshape(n, m, N))
         return g, (H + H.T) / 2
 
-    def feasible_start(self):
-        """s_j = 1.001 sig and twice the smallest power of two chi strictly feasible for it."""
+    def least_feasible_power(self):
+        """The smallest power of two chi strictly feasible at s_j = 1.001 sig, or None."""
         sv = np.full(self.m, 1.001 * self.sig)
         chi, _ = first_feasible_doubling(lambda c: bool(np.isfinite(self.phi((c, sv), 0.0))),
                                          1.0, MAX_DOUBLINGS)
+        return chi
+
+    def feasible_start(self):
+        """s_j = 1.001 sig and twice the smallest power of two chi strictly feasible for it."""
+        sv = np.full(self.m, 1.001 * self.sig)
+        chi = self.least_feasible_power()
         if chi is None:
-            raise BarrierError("no strictly feasible start found for chi up to "
-                               f"{2.0 ** MAX_DOUBLINGS:.1e}")
+            raise NoFeasibleStart("no strictly feasible start found for chi up to "
+                                  f"{2.0 ** MAX_DOUBLINGS:.1e}")
         return 2.0 * chi, sv
 
 

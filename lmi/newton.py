@@ -80,7 +80,7 @@ def cholesky_ok(X):
 DOUBLING_STRIDE = 4
 
 
-def first_feasible_doubling(test, start, max_doublings):
+def first_feasible_doubling(test, start, max_doublings, near=None):
     """(x, test(x)) for the first x = start 2^k, k = 0..max_doublings, where ``test`` returns
     something other than None or False; (None, None) if there is none.
 
@@ -89,7 +89,9 @@ def first_feasible_doubling(test, start, max_doublings):
     feasible start 2^83 away is 24 Cholesky factorisations, not 84). A definiteness test
     passes on a window of k, not on a ray: in floating point a coupling 2^99 times the data
     buries the block it does not multiply, so the probes are no bisection; where every
-    stride misses a window narrower than the stride, every k is tried in order."""
+    stride misses a window narrower than the stride, every k is tried in order, or, given
+    ``near`` (a function returning exponents), only the k it returns: those where a test free
+    of that rounding says the window must lie."""
     def passes(k):
         out = test(start * 2.0 ** k)
         return None if out is None or out is False else out
@@ -108,7 +110,7 @@ def first_feasible_doubling(test, start, max_doublings):
                 if o is not None:
                     return start * 2.0 ** j, o
             return start * 2.0 ** k, out
-    for k in range(max_doublings + 1):
+    for k in (range(max_doublings + 1) if near is None else near()):
         if k not in tried:
             out = passes(k)
             if out is not None:

@@ -364,6 +364,23 @@ def test_first_feasible_doubling_is_the_linear_scan_in_fewer_tests():
                 assert len(calls) <= k_star / 4 + 5
 
 
+def test_first_feasible_doubling_tries_only_the_exponents_near_gives_where_strides_miss():
+    """A window of width 1 between the strides: without ``near`` every k is tried in order;
+    with it only the exponents it returns, so a window it names is found and one it does
+    not name is not."""
+    from lmi.newton import first_feasible_doubling
+    for k_star, near, found in [(45, [45, 46], True), (45, [60, 61], False), (45, [], False)]:
+        calls = []
+
+        def test(x):
+            calls.append(round(np.log2(x)))
+            return True if calls[-1] == k_star else None
+        x, _ = first_feasible_doubling(test, 1.0, 99, near=lambda: near)
+        assert (x == 2.0 ** k_star) if found else x is None
+        strides = set(range(0, 100, 4)) | {99}
+        assert set(calls) <= strides | set(near)
+
+
 def test_a_failed_consensus_block_is_not_inflated_again(small, monkeypatch):
     """The consensus block U_c^T base U_c does not depend on chi: once it fails, a larger chi
     cannot pass, so the inflations stop; a failure elsewhere tries every inflation."""
