@@ -77,6 +77,7 @@ class _Claimable:
     def __init__(self, client, fn, args, priority):
         from dask.distributed import Lock
         self._fn, self._args, self._local = fn, args, None
+        self.priority = priority
         name = f"patternbench-claim-{uuid.uuid4().hex}"
         self._lock = Lock(name)
         self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority,
@@ -102,14 +103,16 @@ class _ClaimingFuture:
     """A claimable task of the ladder whose :meth:`result`, where it would wait, runs the task
     here if the worker has not begun it, else first lets this process claim one of the
     ``claimables`` the worker has not begun (one per wait, so that the worker, once free,
-    takes the others)."""
+    takes the others): the one the worker would take next, by its Dask priority (the ladder's
+    rungs before the bracket proof), so that the two share the longer tasks."""
 
     def __init__(self, task, claimables):
         self._task, self._claimables = task, claimables
 
     def result(self):
         if not self._task.done() and not self._task.claim():
-            any(task.claim() for task in self._claimables)
+            # sorted is stable: within a priority, in the order submitted, as Dask takes them
+            any(task.claim() for task in sorted(self._claimables, key=lambda t: -t.priority))
         return self._task.result()
 
 

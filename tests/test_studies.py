@@ -230,6 +230,41 @@ def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
         close_client(client, cluster)
 
 
+def test_a_waiting_process_claims_the_task_the_worker_would_take_next():
+    """Where the task waited for has begun elsewhere, this process claims one task the
+    worker has not begun: the highest Dask priority first (the ladder's rungs before the
+    bracket proof), in the order submitted within a priority, and only one per wait."""
+    from scenarios.runner import _ClaimingFuture
+
+    claimed = []
+
+    class Task:
+        def __init__(self, name, priority, begun=False):
+            self.name, self.priority, self.begun = name, priority, begun
+
+        def done(self):
+            return False
+
+        def claim(self):
+            if self.begun:
+                return False
+            claimed.append(self.name)
+            self.begun = True
+            return True
+
+        def result(self):
+            return self.name
+
+    waited = Task("consensus", 0, begun=True)
+    tasks = [Task("bracket lo", -1), Task("bracket hi", -1), waited, Task("per leader", 0),
+             Task("proof", 0)]
+    assert _ClaimingFuture(waited, tasks).result() == "consensus"
+    assert claimed == ["per leader"]
+    tasks[3].begun = tasks[4].begun = True
+    _ClaimingFuture(waited, tasks).result()
+    assert claimed == ["per leader", "bracket lo"]
+
+
 def _fake_study(grid):
     from types import SimpleNamespace
     n = int(np.prod([len(v) for v in grid.values()]))
