@@ -1002,7 +1002,8 @@ def _schur_newton_route(pool, split, R, hamiltonian):
     if P0o is not None and Ao.size:
         rel0 = _rel(care_residual(Ao, Bo, Qo, R, P0o), P0o, Qo)
         if rel0 > DUAL_FIRST_RTOL:
-            # an ill-conditioned CARE (||P|| large): Newton would crawl at the rounding level
+            # an ill-conditioned CARE: where ||P|| is large, Newton crawls at the rounding
+            # level, so the double-double dual route goes first
             pool.notes.append(f"the Schur start ({how}) has relative residual {rel0:.1e} > "
                               f"{DUAL_FIRST_RTOL:.0e}: dual route first")
             pool.dual_route(P0o, terms_tried=(2,))

@@ -44,8 +44,8 @@ BRACKET_PRIORITY = -1
 
 
 def _task_name(fn):
-    """The name of the function a task runs (through ``functools.partial`` and lambdas'
-    closures it is the innermost named one), for the task's Dask key."""
+    """The name of the function a task runs (that of the function inside a
+    ``functools.partial``), for the task's Dask key."""
     fn = getattr(fn, "func", fn)
     return getattr(fn, "__qualname__", type(fn).__name__).replace(".<locals>", "")
 
