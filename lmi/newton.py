@@ -174,14 +174,16 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
     c(x) is within nu / t of the optimum), "stalled" (the gap bound was reached with a
     Newton decrement above :data:`NEAR_PATH_DECREMENT`, or a centring stopped without a
     descent direction at working precision: x is feasible, its optimality is not proven
-    to ``tol``), "max_newton" or "time budget" (a strictly feasible iterate, not an
-    optimum). ``info`` holds the counts, the last decrement, the path's trace
+    to ``tol``; two such centrings in a row end the path, as a larger t changes only the
+    gradient, not the Hessian whose rounding stopped them), "max_newton" or "time budget"
+    (a strictly feasible iterate, not an optimum). ``info`` holds the counts, the last decrement, the path's trace
     [(t, c(x), Newton steps so far, decrement)] and ``gap_bound``: nu / t at the last
     centring that ended near the path, c(x) there minus it being a lower bound on the
     optimum (None if no centring did).
     """
     c_start = problem.objective(x)
     newton = outer = stalls = 0
+    stalled_before = False   # the last centring found no descent direction
     status, dec, trace, last, gap = "max_newton", np.inf, [], first_step_seconds, None
     while newton < max_newton:
         if deadline is not None and time.perf_counter() > deadline:
@@ -189,11 +191,17 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
             break
         c = centre(problem, x, t, max_newton - newton, deadline, last)
         x, dec, last = c.x, c.decrement, c.last_step_seconds
-        newton, outer, stalls = newton + c.steps, outer + 1, stalls + c.stalled
+        newton, outer = newton + c.steps, outer + 1
         trace.append((t, problem.objective(x), newton, dec))
         if c.cut:
             status = "time budget"
             break
+        stalls += c.stalled
+        no_descent = c.stalled and dec <= 0
+        if no_descent and stalled_before:
+            status = "stalled"
+            break
+        stalled_before = no_descent
         near = 0 <= dec <= NEAR_PATH_DECREMENT
         if near:
             gap = nu / t

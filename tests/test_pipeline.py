@@ -206,3 +206,36 @@ def test_newton_step_on_a_numerically_singular_hessian():
     # a definite H: the exact Newton step
     Hd = (V * np.logspace(0, 3, 40)) @ V.T
     np.testing.assert_allclose(newton_step(Hd, g), -np.linalg.solve(Hd, g), rtol=1e-10)
+
+
+def test_two_centrings_without_a_descent_direction_end_the_path():
+    """A barrier whose Newton direction ascends at every point (an indefinite Hessian, as
+    rounding leaves on the 7 x 7 grids' restricted co-design): the first centring stalls,
+    the second at t mu stalls at its first step, and the path ends there, "stalled", with
+    its feasible start, instead of raising t until the gap test."""
+    from lmi.newton import follow_central_path
+
+    class Indefinite:
+        systems = 0
+
+        def phi(self, x, t):
+            return t * x[0] - np.log(x[0])
+
+        def newton_system(self, x, t):
+            self.systems += 1
+            return np.array([t - 1.0 / x[0]]), np.array([[-1.0]])
+
+        def direction(self, dx):
+            return dx
+
+        def moved(self, x, d, step):
+            return x + step * d
+
+        def objective(self, x):
+            return float(x[0])
+
+    pb = Indefinite()
+    x, status, info = follow_central_path(pb, np.array([1.0]), 10.0, 1.0, mu=10.0, tol=1e-12)
+    assert status == "stalled" and x[0] == 1.0
+    assert info["outer_iterations"] == 2 and info["newton_steps"] == 2 == pb.systems
+    assert info["stalled_centrings"] == 2
