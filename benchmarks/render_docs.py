@@ -293,6 +293,29 @@ def consensus_rung(_arg=None):
                    "proof's precision", "seconds"), rows) + "\n\n" + _run_stamp(*names)
 
 
+def split_chains(_arg=None):
+    """Every chain of every run built in the slow-fast split's coordinates."""
+    rows, names = [], []
+    for folder in sorted((DATA / "runs").iterdir()):
+        chi = run(folder.name).get("chi") or {}
+        for key, ch in sorted((chi.get("chain") or {}).items()):
+            if "split" not in (ch.get("kinds") or {}):
+                continue
+            names.append(folder.name)
+            ratio = ch["ratio_to_own_threshold"]     # chi / the design's threshold
+            rows.append((folder.name, key, ch["tail_by"],
+                         fmt(ch["tail"] * ratio / ch["covered_to"], ".4g"), fmt(ratio, ".4g"),
+                         fmt(ch["links"]), ", ".join(ch.get("precisions") or []) or "–",
+                         fmt(ch.get("least_margin_over_level"), ".3g"),
+                         fmt(chi["seconds"][key], ".3g")))
+    if not rows:
+        return "No bundled run builds a chain in the split's coordinates."
+    return _table(("scenario", "chain", "tail", "tail / threshold",
+                   "certified χ / threshold (every χ above)", "links", "precision",
+                   "least margin / level", "seconds"), rows) + "\n\n" + _run_stamp(
+        *dict.fromkeys(names))
+
+
 #: The rungs whose design is chosen with chi (their certified gain against the paper's T).
 CODESIGN_RUNGS = ("codesign_common", "codesign_per_leader", "chain_codesign_common",
                   "chain_codesign_per_leader")
@@ -502,7 +525,8 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   grid_finite_horizon, run_summary, grids_ladder_summary,
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
-                                  consensus_rung, codesign_gain, distributed_simulation)}
+                                  consensus_rung, codesign_gain, distributed_simulation,
+                                  split_chains)}
 
 
 def render_text(text, where=""):

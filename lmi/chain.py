@@ -70,6 +70,7 @@ class ChainResult:
     start, tail : float
     seconds : float
     checks : dict
+    proof : tuple or None
     """
 
     chi: object
@@ -80,6 +81,10 @@ class ChainResult:
     tail: float
     seconds: float
     checks: dict = field(default_factory=dict)
+    #: (Verdict, the Lyapunov matrix's name, what was checked independently) at the lowest
+    #: certified chi, where the links prove it themselves (None: proven afterwards, as for
+    #: any certified rung)
+    proof: object = None
 
 
 def verify_link(P, W0, M, a, b):

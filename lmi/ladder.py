@@ -32,6 +32,7 @@ from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
 from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, SCALAR_RESTRICTION,
                                  consensus_lyapunov, identity_codesign)
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
+from .split_chain import split_chain
 
 __all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
            "ladder_memory_bytes",
@@ -87,6 +88,10 @@ class LadderSettings:
     chain_max_size: int = 5000
     #: time budget of each chain, in seconds
     chain_seconds: float = 300.0
+    #: time budget shared by the chains built in the slow-fast split's coordinates
+    #: (:mod:`lmi.split_chain`), in seconds: where the modal chain verifies nothing, they are
+    #: built down from the tail, the paper's T first, each link lowering the certified chi
+    split_chain_seconds: float = 45.0
 
 
 @dataclass(frozen=True)
@@ -471,11 +476,70 @@ def _chain_tail(problem, design, base, threshold, lmis, own_thresholds, consensu
 CHAIN_BASES = ("fixed_T", "codesign_common", "codesign_per_leader")
 
 
+class SharedBudget:
+    """Seconds shared by several calls, each taking what it spent; ``least`` is the least a
+    call costs to be of use, once one has measured it (0 before)."""
+
+    def __init__(self, seconds):
+        self.left = float(seconds)
+        self.least = 0.0
+
+    def spend(self, seconds, least=None):
+        self.left -= float(seconds)
+        if least is not None:
+            self.least = max(self.least, float(least))
+
+
+def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, progress):
+    """(ChainResult, reason) of :func:`lmi.split_chain.split_chain` for a design whose modal
+    chain verified nothing (``modal_why``), within what is left of ``budget``; (None, why)
+    where it proves no link or no budget is left."""
+    if budget.left <= budget.least:
+        return None, (f"{modal_why}; no chain in the split's coordinates: {budget.left:.0f} s "
+                      f"of [lmi] split_chain_seconds were left, below the {budget.least:.0f} s "
+                      "its first link took in an earlier chain")
+    progress(f"Lyapunov chain for {base} in the slow-fast split's coordinates, down from "
+             f"its tail")
+    try:
+        c = split_chain(problem, design, tail, floor, T_list, time_budget=budget.left)
+    except _FAILURES as exc:
+        return None, (f"{modal_why}; in the split's coordinates: numerical failure: "
+                      f"{type(exc).__name__}: {exc}")[:400]
+    budget.spend(c.seconds, c.checks.get("first_link_seconds"))
+    if not c.certified:
+        return None, f"{modal_why}; in the split's coordinates: {c.reason}"
+    return c, f"{c.reason} (the modal chain: {modal_why})"
+
+
+def _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings, progress):
+    """(ChainResult or None, reason) of :func:`lmi.chain.lyapunov_chain` from 1.01 x the
+    design's threshold ``thr_k``, unless that start lies inside the rounding ``band``."""
+    if band is not None and band >= CHAIN_MARGIN:
+        # the first link needs W(start) decidably Hurwitz in double: not inside the band
+        return None, (
+            f"not attempted: its start, {1 + CHAIN_MARGIN:g} x the design's threshold, "
+            f"lies inside the band (+-{band:.2g} relative, measured at the threshold) "
+            "where double precision does not decide the sign of W(chi)'s spectral "
+            "abscissa, so no link can be verified there")
+    progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
+    try:
+        c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
+                           time_budget=settings.chain_seconds)
+    except _FAILURES as exc:
+        return None, f"numerical failure: {type(exc).__name__}: {exc}"[:400]
+    return c, c.reason
+
+
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
-                 progress, bases=CHAIN_BASES):
+                 progress, bases=CHAIN_BASES, split_budget=None):
     """Each design of ``bases`` certified from 1.01 x its own threshold up to a certified
-    tail (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain)."""
+    tail (``consensus``: the paper's T's consensus Lyapunov rung, a tail for its chain) by
+    modal links (:mod:`lmi.chain`); where they verify nothing, down from the tail by links in
+    the split's coordinates (:mod:`lmi.split_chain`) within ``split_budget``
+    (:class:`SharedBudget`, default ``settings.split_chain_seconds``)."""
     size = problem.m * problem.N
+    if split_budget is None:
+        split_budget = SharedBudget(settings.split_chain_seconds)
     rungs, chains, chain_chi = {}, {}, {}
     for base in bases:
         k = "chain_" + base
@@ -501,26 +565,19 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                 f"not needed: its tail {tail:.6g} is below {1 + CHAIN_MARGIN:g} x the "
                 "design's threshold"))
             continue
-        if band is not None and band >= CHAIN_MARGIN:
-            # the first link needs W(start) decidably Hurwitz in double: not inside the band
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
-                f"not attempted: its start, {1 + CHAIN_MARGIN:g} x the design's threshold, "
-                f"lies inside the band (+-{band:.2g} relative, measured at the threshold) "
-                "where double precision does not decide the sign of W(chi)'s spectral "
-                "abscissa, so no link can be verified there"))
-            continue
-        progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
-        try:
-            c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
-                               time_budget=settings.chain_seconds)
-        except _FAILURES as exc:
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN,
-                               reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+        c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
+                              progress)
+        if c is None or not c.certified:
+            split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
+                                      T_list, split_budget, why, progress)
+            c = split or c
+        if c is None:
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=why)
             continue
         eff = (effective_gain(c.chi, T_list or [design.T] * problem.m) if c.chi is not None
                else None)
-        rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, c.reason, solver=_CHAIN,
-                           T_list=T_list)
+        rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, why, solver=_CHAIN,
+                           T_list=T_list, proof=c.proof)
         chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail_by,
                      "intervals": [list(lk) for lk in c.links],
                      **c.checks,
@@ -538,6 +595,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
     here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
     lmis, own = {CONSENSUS_KEY: consensus()}, {}
     chain_rungs, chains, chain_chi = {}, {}, {}
+    split_budget = SharedBudget(settings.split_chain_seconds)
     for done in (here, collect):
         done = done() if callable(done) else done
         lmis.update({k: r for k, (r, _th) in done.items()})
@@ -545,7 +603,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
                  and (b == "fixed_T" or b in lmis)]
         r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
-                               lmis[CONSENSUS_KEY], progress, ready)
+                               lmis[CONSENSUS_KEY], progress, ready, split_budget)
         chain_rungs.update(r)
         chains.update(c)
         chain_chi.update(x)

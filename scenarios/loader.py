@@ -33,7 +33,7 @@ SCHEMA = {
                  "refine", "collocation_max_intervals", "casadi_setup_limit",
                  "kkt_qr_limit"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
-            "lmi_solver", "chain", "chain_max_size", "chain_seconds"},
+            "lmi_solver", "chain", "chain_max_size", "chain_seconds", "split_chain_seconds"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -378,7 +378,9 @@ def _parse_lmi(rd, lt):
         codesign_seconds=rd.number(lt, "lmi", "codesign_seconds", default=d.codesign_seconds,
                                    positive=True),
         chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
-        chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True))
+        chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True),
+        split_chain_seconds=rd.number(lt, "lmi", "split_chain_seconds",
+                                      default=d.split_chain_seconds, positive=True))
 
 
 def _parse_reference(rd, ft):

@@ -117,7 +117,8 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
                                                                           monkeypatch):
     """Inside the band where double precision does not decide the sign of W(chi)'s abscissa,
     the chain's own first step (an eigen-decomposition and that eigenvalue's level) finds no
-    link either; the ladder then says so without building one."""
+    link either; the ladder then says so without building one, and builds the chain in the
+    split's coordinates instead."""
     from lmi import ladder
     from lmi.chain import _link
     pr, d = paper_design
@@ -137,8 +138,17 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     lmis = {"codesign_common": none, "codesign_per_leader": none}
     rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), wide, lmis, {},
                                            none, lambda _m: None)
+    # the chain in the split's coordinates is built instead, down from the tail, and says why
     r = rungs["chain_fixed_T"]
-    assert not r.certified and "inside the band" in r.reason and not chains
+    assert r.certified and "inside the band" in r.reason and r.chi >= th["threshold"]
+    assert set(chains) == {"chain_fixed_T"} and chains["chain_fixed_T"]["kinds"] == {
+        "split": chains["chain_fixed_T"]["links"]}
+    # without a budget for it, nothing is built and the reason says so
+    rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(),
+                                           wide, lmis, {}, none, lambda _m: None,
+                                           split_budget=ladder.SharedBudget(0.0))
+    r = rungs["chain_fixed_T"]
+    assert not r.certified and "no chain in the split's coordinates" in r.reason and not chains
 
 
 @given(st.floats(1e-3, 1e12), st.floats(1.0001, 1e6), st.integers(1, 400))

@@ -1,0 +1,284 @@
+"""Certify W^(chi) (eq. 26) Hurwitz from a certified tail down toward its threshold, by links
+built in the coordinates of its slow-fast split.
+
+A link of :mod:`lmi.chain` needs the eigendecomposition of the whole W^(chi), which near the
+threshold of the 7 x 7 grids is not accurate enough to build a Lyapunov matrix from: the slow
+consensus mode's eigenvalue sits inside the rounding level of a matrix of norm ~chi. In the
+coordinates of :mod:`lmi.split_verdict`,
+
+    W~(chi) = m K^{-1} W^(chi) K,   K^{-1} = G (S (x) I),   G = [[I, 0], [-H_c, I]],
+
+with H_c the fast manifold at the link's centre chi = c, the slow block of W~(c) is the slow
+subsystem A_s (order N, norm that of W_0), whose eigenvalues are accurate in double. The
+link's matrix is the split Lyapunov matrix of :func:`ocp.observer.slow_fast.split_lyapunov`,
+
+    X~ = [[X_s, X_sf], [X_sf^T, beta P (x) I]],   X_s = Re(V^{-H} diag(|Re w|^{-1/2}) V^{-1}),
+
+for A_s = V diag(w) V^{-1}: the modal matrix with each mode weighted by |Re w|^{-1/2}, so that
+the slow block of its inequality, V^{-H} diag(2 |Re w|^{1/2}) V^{-1}, weighs the slowest
+modes neither as little as the modal matrix (diag(2 |Re w|)) nor as much as the unit
+Lyapunov solution, whose norm makes the link narrow. X_sf solves the coupling's Sylvester
+equation and beta is the least multiple of ||C|| / lambda_min(Q_Z) that dominates it by
+:data:`BETA_FACTOR`: away from c the fast manifold H_c no longer fits, and the mismatch enters
+the inequality through the fast block's weight beta, so a larger one shortens the link.
+
+For the fixed P = K^{-T} X~ K^{-1}, P W^(chi) + W^(chi)^T P is affine in chi, so X~ > 0 and
+W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.verify.lyapunov_verdict`, on W~
+formed error-free from W^(chi) of the design's floats, :func:`lmi.bracket.w_parts`, up to its
+bound) prove W^(chi) Hurwitz on [a, b]. The interval is read off the pencil in double, in
+the coordinates scaled by the inequality's diagonal (where its least eigenvalue is not lost
+to the fast block's norm), and shrunk by :data:`lmi.chain.SHRINK`. The chain is built
+downward from the tail, so that every link it adds lowers the certified chi: it stops at
+its floor, at its time budget, or at the first link that is not proven, and it certifies
+[lowest proven end, inf) with the tail's certificate.
+"""
+
+import time
+
+import numpy as np
+import scipy.linalg as sla
+
+from ocp.linalg import norm_2
+from ocp.linalg import symmetric_part as _sym
+from ocp.observer import coupling_direction, error_matrix
+from ocp.multifloat import _renormalise, multifloat, two_prod
+from ocp.observer.slow_fast import coupling_sylvester, fast_manifold
+
+from .bracket import coupling_parts, w_parts
+from .chain import CHAIN_ESCALATE_MAX_DIM, SHRINK, ChainResult
+from .split_verdict import _g_similarity, _sum_difference_similarity
+from .verify import _MF_REL, lyapunov_verdict
+
+__all__ = ["split_chain", "split_link_matrix", "BETA_FACTOR", "SLOW_WEIGHT_POWER"]
+
+_U = 2.0 ** -53
+#: The Lyapunov matrix of the lowest link, whose lower end is the certified chi.
+MATRIX = ("K^-T [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) I]] K^-1 in the slow-fast "
+          "split's coordinates at the lowest link's centre")
+INDEPENDENT = ("each link's ends decided by lmi.verify on W(chi) formed error-free from the "
+               "design's floats in the split's coordinates (the links' construction in double "
+               "does not enter); the tail by its own certificate")
+
+#: beta dominates the slow-fast cross term by this factor (see the module).
+BETA_FACTOR = 1.2
+#: The slow modes' weights |Re w|^-p in X_s (see the module).
+SLOW_WEIGHT_POWER = 0.5
+#: A link's centre is placed so that its upper end, at the previous link's relative reach,
+#: clears the end it must cover by this fraction of that reach.
+REACH_SAFETY = 0.85
+#: Most tries of one link's centre (the first at the previous link's reach, then at its own).
+CENTRE_TRIES = 3
+
+
+def _sum_difference_double(A, N):
+    """(S (x) I) A (m S^{-1} (x) I) in double (construction only), block by block: the first
+    block row the sum of all, the others each less the first; then the same on the columns
+    with m S^{-1} = [1, m e_k - 1]."""
+    m = A.shape[0] // N
+    B = A.reshape(m, N, A.shape[1])
+    rows = np.concatenate([B.sum(axis=0, keepdims=True), B[1:] - B[:1]]).reshape(A.shape)
+    C = rows.reshape(A.shape[0], m, N)
+    total = C.sum(axis=1, keepdims=True)
+    cols = np.concatenate([total, m * C[:, 1:] - total], axis=1)
+    return cols.reshape(A.shape)
+
+
+def _g_similarity_double(A, H, N):
+    """G A G^{-1} with G = [[I, 0], [-H, I]] in double (construction only)."""
+    B = A.copy()
+    B[N:] -= H @ A[:N]
+    B[:, :N] += B[:, N:] @ H
+    return B
+
+
+def _weighted(Xs, Xsf, beta, m, N, B):
+    """X~ B for X~ = [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) I]] without forming the
+    Kronecker block: O(N n^2) instead of n^3."""
+    top, bot = B[:N], B[N:]
+    blocks = bot.reshape(m - 1, N, B.shape[1])
+    fast = beta * (blocks - blocks.sum(axis=0, keepdims=True) / m).reshape(bot.shape)
+    return np.vstack([Xs @ top + Xsf @ bot, Xsf.T @ top + fast])
+
+
+def _pencil_extremes(L, E):
+    """(g_min, g_max) of L^{-1} E L^{-T} by Lanczos (products by triangular solves, never
+    formed)."""
+    from scipy.sparse.linalg import LinearOperator, eigsh
+    n = L.shape[0]
+
+    def mv(v):
+        y = sla.solve_triangular(L, v, lower=True, trans="T", check_finite=False)
+        return sla.solve_triangular(L, E @ y, lower=True, check_finite=False)
+    op = LinearOperator((n, n), matvec=mv, dtype=float)
+    rng = np.random.default_rng(0)
+    v0 = rng.standard_normal(n)
+    lo = float(eigsh(op, k=1, which="SA", v0=v0, tol=1e-6, return_eigenvectors=False)[0])
+    hi = float(eigsh(op, k=1, which="LA", v0=v0, tol=1e-6, return_eigenvectors=False)[0])
+    return lo, hi
+
+
+def split_link_matrix(Wp0, Mp, N, c):
+    """(H, X~, (lo, hi)) of the module at chi = c from the double sum-difference matrices
+    W_0 and M (:func:`_sum_difference_double`): the fast manifold, the link's Lyapunov
+    matrix and the interval of the pencil in double where its inequality holds, or
+    (None, None, why)."""
+    m = Wp0.shape[0] // N
+    A = Wp0 - c * Mp
+    Acc, Acr, Arc, Arr = A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
+    sp = fast_manifold(Acc, Acr, Arc, Arr)
+    if not sp.converged:
+        return None, None, (f"the fast manifold's fixed point did not converge at chi = {c:.6g} "
+                            f"(relative residual {sp.residual:.1e})")
+    H, As, Af = sp.H, sp.slow, sp.fast
+    w, V = np.linalg.eig(As)
+    if not w.real.max() < 0:
+        return None, None, f"the slow subsystem is not Hurwitz at chi = {c:.6g}"
+    try:
+        Vi = np.linalg.inv(V)
+        Xs = _sym((Vi.conj().T @ (np.abs(w.real)[:, None] ** -SLOW_WEIGHT_POWER * Vi)).real)
+        Xsf = coupling_sylvester(As, Af, Xs @ Acr)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return None, None, f"no split Lyapunov matrix at chi = {c:.6g}: {exc}"
+    C = Acr.T @ Xsf
+    QZ = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, m, N,
+                   np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
+    lz = float(np.linalg.eigvalsh(-(QZ + QZ.T))[0])
+    if not lz > 0:
+        return None, None, "the fast block admits no Lyapunov weight"
+    beta = BETA_FACTOR * norm_2(C + C.T) / lz
+    D = _weighted(Xs, Xsf, beta, m, N, _g_similarity_double(A, H, N))
+    E = _weighted(Xs, Xsf, beta, m, N, _g_similarity_double(Mp, H, N))
+    D, E = -(D + D.T), E + E.T
+    d = np.abs(np.diag(D)) ** -0.5
+    try:
+        L = np.linalg.cholesky(d[:, None] * D * d[None, :])
+    except np.linalg.LinAlgError:
+        return None, None, f"the split matrix's inequality is not definite at chi = {c:.6g}"
+    g_min, g_max = _pencil_extremes(L, d[:, None] * E * d[None, :])
+    # -D(c + t) = L (I + t G) L^T
+    lo = c - (np.inf if g_max <= 0 else 1.0 / g_max)
+    hi = c + (np.inf if g_min >= 0 else 1.0 / -g_min)
+    IZ = np.kron(np.eye(m - 1) - 1.0 / m, np.eye(N))
+    Xt = np.block([[Xs, Xsf], [Xsf.T, beta * IZ]])
+    return H, (Xt + Xt.T) / 2, (lo, hi)
+
+
+class _ExactParts:
+    """W^(chi) of the design's floats in the sum-difference coordinates, as W_0~ + chi C~
+    with both three-term multi-floats and their entrywise bounds formed once
+    (W_0 exactly, the coupling by :func:`lmi.bracket.w_parts` at chi = 1), so
+    that each end of each link needs one G-similarity, not the whole formation."""
+
+    def __init__(self, data, N):
+        W0, inv, L1 = data
+        self.N = N
+        # W_0 is the design's floats themselves: exact, with no bound to carry
+        self.W0, self.E0 = _sum_difference_similarity(multifloat(W0, 3), np.zeros_like(W0), N)
+        C, EC = w_parts((np.zeros_like(W0), inv, L1), 1.0)     # -blkdiag(T_j^-1)(L_1 (x) I)
+        self.C, self.EC = _sum_difference_similarity(C, EC, N)
+
+    def in_link(self, H):
+        """(W_0~, E_0, C~, E_C) in the coordinates of G = [[I, 0], [-H, I]]."""
+        W0, E0 = _g_similarity(self.W0, self.E0, self.N, H)
+        C, EC = _g_similarity(self.C, self.EC, self.N, H)
+        return W0, E0, C, EC
+
+
+def _at(parts, chi):
+    """W~(chi) = W_0~ + chi C~ (``parts`` of :meth:`_ExactParts.in_link`), chi C~ exact by
+    :func:`ocp.multifloat.two_prod`, renormalised to three terms, with its bound: the two
+    inputs' and the renormalisation's, 2^-130 of the parts' magnitudes (lmi.verify)."""
+    W0, E0, C, EC = parts
+    terms = list(W0)
+    for p in C:
+        terms.extend(two_prod(float(chi), p))
+    W = _renormalise(terms, 3)
+    mag = sum(np.abs(t) for t in terms)
+    bound = (E0 + abs(float(chi)) * EC * (1 + 4 * _U) + 4 * _MF_REL * mag) * (1 + 8 * _U)
+    return W, bound
+
+
+def _centred_link(Wp0, Mp, N, need, reach):
+    """(c, a, b, H, X~) of a link whose shrunk upper end b reaches ``need``, centred at the
+    previous link's relative reach and then at its own, or (None, ..., why)."""
+    why = None
+    for _ in range(CENTRE_TRIES):
+        c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
+        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c)
+        if H is None:
+            return None, None, None, None, None, iv
+        lo, hi = iv
+        b = c + SHRINK * (hi - c) if np.isfinite(hi) else need
+        a = max(c - SHRINK * (c - lo), 0.0)
+        if b >= need:
+            return c, a, b, H, Xt, None
+        reach = (hi - c) / c
+        why = (f"its pencil interval at chi = {c:.6g} ends at {hi:.6g}, below "
+               f"{need:.6g}")
+    return None, None, None, None, None, why
+
+
+def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
+                max_links=60):
+    """Links of the module from ``tail`` down to ``floor``: every chi above the lowest
+    proven end is certified, given the tail's own certificate of [tail, inf).
+
+    Returns
+    -------
+    ChainResult
+        ``chi`` is the lowest proven end (None without a proven link), ``certified`` True
+        when at least one link is proven, ``links`` the (a, c, b, "split") links, top first,
+        ``checks`` their count, the verdicts' precisions and least margin over level, why
+        the chain stopped and the seconds to its first proven link (set-up included).
+    """
+    t0 = time.perf_counter()
+    N = problem.N
+    W0 = error_matrix(problem, design, 0.0, T_list)
+    M = coupling_direction(problem, design, T_list)
+    if escalate is None:   # as the modal links: beyond double-double only where it is cheap
+        escalate = W0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
+    Wp0, Mp = _sum_difference_double(W0, N), _sum_difference_double(M, N)
+    exact = _ExactParts(coupling_parts(problem, design, T_list), N)
+    links, verdicts, need, reach = [], [], float(tail), 0.01
+    why = first = None
+    while need > floor:
+        spent = time.perf_counter() - t0
+        per_link = spent / len(links) if links else 0.0
+        if time_budget is not None and spent + per_link > time_budget:
+            why = f"stopped at its time budget of {time_budget:g} s"
+            break
+        if len(links) >= max_links:
+            why = f"stopped after {max_links} links"
+            break
+        c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach)
+        if c is None:
+            break
+        a = max(a, float(floor))
+        parts = exact.in_link(H)
+        ends = []
+        for x in (b, a):
+            W, bound = _at(parts, x)
+            ends.append(lyapunov_verdict(W, Xt, W_error=bound, escalate=escalate))
+            if ends[-1].holds is not True:
+                break
+        if not all(v.holds is True for v in ends):
+            why = (f"the link [{a:.6g}, {b:.6g}] built at chi = {c:.6g} is not proven by "
+                   f"lmi.verify ({'; '.join(v.precision for v in ends)})")
+            break
+        links.append((float(a), float(c), float(b), "split"))
+        first = first if first is not None else time.perf_counter() - t0
+        verdicts.extend(ends)
+        reach = min(c - a, b - c) / c
+        need = a
+    chi = links[-1][0] if links else None
+    reason = (f"{len(links)} split links cover [{chi:.6g}, {tail:.6g}]"
+              + (f"; {why}" if why else "") if links else
+              f"no split link proven below the tail {tail:.6g}: {why}")
+    checks = {"links": len(links), "covered_to": chi, "kinds": {"split": len(links)},
+              "precisions": sorted({v.precision for v in verdicts}),
+              "least_margin_over_level": (min(v.margin / v.level for v in verdicts)
+                                          if verdicts else None),
+              "stopped": why, "first_link_seconds": first}
+    proof = (verdicts[-1], MATRIX, INDEPENDENT) if links else None
+    return ChainResult(chi, bool(links), reason, links, float(floor), float(tail),
+                       time.perf_counter() - t0, checks, proof)

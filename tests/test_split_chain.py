@@ -1,0 +1,102 @@
+"""Chains of links in the slow-fast split's coordinates (lmi.split_chain) against eigenvalues,
+dense products and the bracket's own formation of W(chi)."""
+
+import numpy as np
+import pytest
+
+from lmi.bracket import coupling_parts, w_parts
+from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _sum_difference_double,
+                             _weighted, split_chain, split_link_matrix)
+from lmi.split_verdict import _g_similarity, _sum_difference_basis, _sum_difference_similarity
+from lmi.verify import lyapunov_verdict
+from ocp import minimal_psd_riccati
+from ocp.multifloat import mf_to_float
+from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
+
+
+@pytest.fixture(scope="module")
+def paper_design(paper):
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    return pr, d, stability_threshold(pr, d)["threshold"]
+
+
+def _abscissa(pr, d, chi):
+    return float(np.linalg.eigvals(error_matrix(pr, d, chi)).real.max())
+
+
+def test_split_chain_certifies_the_paper_T_and_eigenvalues_agree(paper_design):
+    """Down from 2 x the threshold to 1.01 x: the links overlap, the top one reaches the tail,
+    and W(chi)'s eigenvalues (accurate on the 3 x 3 grid) are in the left half-plane on a
+    dense grid of what they certify."""
+    pr, d, thr = paper_design
+    r = split_chain(pr, d, 2 * thr, 1.01 * thr, time_budget=60)
+    assert r.certified and r.chi == pytest.approx(1.01 * thr, rel=1e-15), r.reason
+    assert r.links[0][2] >= 2 * thr
+    for (a_hi, _, _, _), (_, _, b_lo, kind) in zip(r.links, r.links[1:]):
+        assert b_lo >= a_hi and kind == "split"
+    assert r.proof[0].holds is True and r.checks["links"] == len(r.links)
+    grid = np.geomspace(r.chi, 2 * thr, 200)
+    assert max(_abscissa(pr, d, c) for c in grid) < 0
+
+
+def test_split_chain_stops_above_the_threshold(paper_design):
+    """With its floor below the threshold the chain certifies nothing below the threshold:
+    its lowest end is where W(chi) is Hurwitz by its eigenvalues."""
+    pr, d, thr = paper_design
+    r = split_chain(pr, d, 1.05 * thr, 0.9 * thr, time_budget=60)
+    assert r.chi is None or (r.chi > thr and _abscissa(pr, d, r.chi) < 0)
+
+
+def test_a_link_end_beyond_its_pencil_interval_is_not_proven(paper_design):
+    """Above the interval the pencil gives in double, the link's inequality fails: the
+    verdict must not say it holds there, while it does at the shrunk ends."""
+    pr, d, thr = paper_design
+    N = pr.N
+    Wp0 = _sum_difference_double(error_matrix(pr, d, 0.0), N)
+    Mp = _sum_difference_double(coupling_direction(pr, d), N)
+    c = 1.2 * thr
+    H, Xt, (lo, hi) = split_link_matrix(Wp0, Mp, N, c)
+    parts = _ExactParts(coupling_parts(pr, d), N).in_link(H)
+    for chi, holds in ((c + 0.9 * (hi - c), True), (c - 0.9 * (c - lo), True),
+                       (hi + 0.5 * (hi - c), False)):
+        W, bound = _at(parts, chi)
+        v = lyapunov_verdict(W, Xt, W_error=bound)
+        assert (v.holds is True) is holds, (chi / thr, v)
+
+
+def test_structured_products_are_the_dense_ones():
+    rng = np.random.default_rng(7)
+    m, N = 5, 3
+    n = m * N
+    A = rng.standard_normal((n, n))
+    S, mSi = _sum_difference_basis(m)
+    dense = np.kron(S, np.eye(N)) @ A @ np.kron(mSi, np.eye(N))
+    assert np.allclose(_sum_difference_double(A, N), dense, rtol=0, atol=1e-13)
+    H = rng.standard_normal((n - N, N))
+    G, Gi = np.eye(n), np.eye(n)
+    G[N:, :N], Gi[N:, :N] = -H, H
+    assert np.allclose(_g_similarity_double(A, H, N), G @ A @ Gi, rtol=0, atol=1e-12)
+    Xs, Xsf, beta = rng.standard_normal((N, N)), rng.standard_normal((N, n - N)), 2.5
+    Xt = np.block([[Xs, Xsf], [Xsf.T, beta * np.kron(np.eye(m - 1) - 1.0 / m, np.eye(N))]])
+    assert np.allclose(_weighted(Xs, Xsf, beta, m, N, A), Xt @ A, rtol=0, atol=1e-12)
+
+
+def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
+    """W~(chi) as W_0~ + chi C~ and as the bracket forms it at chi (w_parts, then the two
+    similarities): the same matrix, within the sum of their bounds."""
+    pr, d, thr = paper_design
+    N = pr.N
+    data = coupling_parts(pr, d)
+    Wp0 = _sum_difference_double(error_matrix(pr, d, 0.0), N)
+    Mp = _sum_difference_double(coupling_direction(pr, d), N)
+    H, _, _ = split_link_matrix(Wp0, Mp, N, 1.3 * thr)
+    parts = _ExactParts(data, N).in_link(H)
+    chi = 1.3 * thr * (1 + 2.0 ** -30)
+    W1, E1 = _at(parts, chi)
+    W, E = w_parts(data, chi)
+    W2, E2 = _g_similarity(*_sum_difference_similarity(W, E, N), N, H)
+    diff = np.abs((mf_to_float(W1) - mf_to_float(W2)))
+    # each side's sum rounded to double is within u |W| of its exact sum
+    tol = E1 + E2 + 2.0 ** -52 * (np.abs(mf_to_float(W1)) + np.abs(mf_to_float(W2)))
+    assert (diff <= tol).all() and E1.max() < 1e-20 * np.abs(W1[0]).max()
