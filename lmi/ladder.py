@@ -567,7 +567,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             continue
         c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
                               progress)
-        if c is None or not c.certified:
+        if c is None or not c.links:   # the modal chain verified nothing
             split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
                                       T_list, split_budget, why, progress)
             c = split or c

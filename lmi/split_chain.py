@@ -49,12 +49,14 @@ from .chain import CHAIN_ESCALATE_MAX_DIM, SHRINK, ChainResult
 from .split_verdict import _g_similarity, _sum_difference_similarity
 from .verify import _MF_REL, lyapunov_verdict
 
-__all__ = ["split_chain", "split_link_matrix", "BETA_FACTOR", "SLOW_WEIGHT_POWER"]
+__all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR",
+           "SLOW_WEIGHT_POWER", "THETAS"]
 
 _U = 2.0 ** -53
 #: The Lyapunov matrix of the lowest link, whose lower end is the certified chi.
-MATRIX = ("K^-T [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) I]] K^-1 in the slow-fast "
-          "split's coordinates at the lowest link's centre")
+MATRIX = ("K^-T [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) Z]] K^-1 in the slow-fast "
+          "split's coordinates at the lowest link's centre, Z = cos(theta) T/||T|| + "
+          "sin(theta) I")
 INDEPENDENT = ("each link's ends decided by lmi.verify on W(chi) formed error-free from the "
                "design's floats in the split's coordinates (the links' construction in double "
                "does not enter); the tail by its own certificate")
@@ -66,6 +68,11 @@ SLOW_WEIGHT_POWER = 0.5
 #: A link's centre is placed so that its upper end, at the previous link's relative reach,
 #: clears the end it must cover by this fraction of that reach.
 REACH_SAFETY = 0.85
+#: The angles theta of the fast block's weight Z (:func:`fast_weight`) tried at a chain's
+#: first link: the consensus rung's below its two largest (whose Z, near I, leaves the fast
+#: block as ill-conditioned as T), and one below them, where Z nearer T conditions the fast
+#: block better until (P (x) Z) A_f stops being negative definite.
+THETAS = (0.15, 0.05, 0.015, 0.005, 0.0015)
 #: Most tries of one link's centre (the first at the previous link's reach, then at its own).
 CENTRE_TRIES = 3
 
@@ -91,13 +98,23 @@ def _g_similarity_double(A, H, N):
     return B
 
 
-def _weighted(Xs, Xsf, beta, m, N, B):
-    """X~ B for X~ = [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) I]] without forming the
+def _weighted(Xs, Xsf, beta, Z, B):
+    """X~ B for X~ = [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) Z]] without forming the
     Kronecker block: O(N n^2) instead of n^3."""
+    N = Z.shape[0]
     top, bot = B[:N], B[N:]
-    blocks = bot.reshape(m - 1, N, B.shape[1])
-    fast = beta * (blocks - blocks.sum(axis=0, keepdims=True) / m).reshape(bot.shape)
+    blocks = bot.reshape(-1, N, B.shape[1])
+    blocks = blocks - blocks.sum(axis=0, keepdims=True) / (blocks.shape[0] + 1)
+    fast = beta * np.einsum("pq,iqk->ipk", Z, blocks).reshape(bot.shape)
     return np.vstack([Xs @ top + Xsf @ bot, Xsf.T @ top + fast])
+
+
+def fast_weight(T, theta):
+    """Z = cos(theta) T / ||T||_2 + sin(theta) I, the consensus rung's family
+    (:mod:`lmi.consensus_lyapunov`): with Z near T the fast block's weight (P (x) Z) A_f is
+    near -chi (P D (x) I), well conditioned however ill-conditioned T is."""
+    T = (T + T.T) / 2
+    return np.cos(theta) * T / norm_2(T) + np.sin(theta) * np.eye(T.shape[0])
 
 
 def _pencil_extremes(L, E):
@@ -117,50 +134,75 @@ def _pencil_extremes(L, E):
     return lo, hi
 
 
-def split_link_matrix(Wp0, Mp, N, c):
+class _SplitAt:
+    """What a link at chi = c needs whatever its fast block's weight: the fast manifold H, the
+    slow subsystem's X_s and the coupling's X_sf, and G W~(c) G^{-1}, G M~ G^{-1} in double
+    (construction only); ``why`` where there is none."""
+
+    def __init__(self, Wp0, Mp, N, c):
+        self.c, self.N, self.why = c, N, None
+        A = Wp0 - c * Mp
+        Acc, Acr, Arc, Arr = A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
+        sp = fast_manifold(Acc, Acr, Arc, Arr)
+        if not sp.converged:
+            self.why = (f"the fast manifold's fixed point did not converge at chi = {c:.6g} "
+                        f"(relative residual {sp.residual:.1e})")
+            return
+        self.H, As, self.Af = sp.H, sp.slow, sp.fast
+        w, V = np.linalg.eig(As)
+        if not w.real.max() < 0:
+            self.why = f"the slow subsystem is not Hurwitz at chi = {c:.6g}"
+            return
+        try:
+            Vi = np.linalg.inv(V)
+            self.Xs = _sym((Vi.conj().T @ (np.abs(w.real)[:, None] ** -SLOW_WEIGHT_POWER
+                                           * Vi)).real)
+            self.Xsf = coupling_sylvester(As, self.Af, self.Xs @ Acr)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            self.why = f"no split Lyapunov matrix at chi = {c:.6g}: {exc}"
+            return
+        C = Acr.T @ self.Xsf
+        self.C_norm = norm_2(C + C.T)
+        self.GA = _g_similarity_double(A, self.H, N)
+        self.GM = _g_similarity_double(Mp, self.H, N)
+
+    def link(self, Z):
+        """(X~, (lo, hi)) for the fast block's weight Z, or (None, why)."""
+        N, c, Af = self.N, self.c, self.Af
+        QZ = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, Z,
+                       np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
+        lz = float(np.linalg.eigvalsh(-(QZ + QZ.T))[0])
+        if not lz > 0:
+            return None, "the fast block admits no Lyapunov weight"
+        beta = BETA_FACTOR * self.C_norm / lz
+        D = _weighted(self.Xs, self.Xsf, beta, Z, self.GA)
+        E = _weighted(self.Xs, self.Xsf, beta, Z, self.GM)
+        D, E = -(D + D.T), E + E.T
+        d = np.abs(np.diag(D)) ** -0.5
+        try:
+            L = np.linalg.cholesky(d[:, None] * D * d[None, :])
+        except np.linalg.LinAlgError:
+            return None, f"the split matrix's inequality is not definite at chi = {c:.6g}"
+        g_min, g_max = _pencil_extremes(L, d[:, None] * E * d[None, :])
+        # -D(c + t) = L (I + t G) L^T
+        lo = c - (np.inf if g_max <= 0 else 1.0 / g_max)
+        hi = c + (np.inf if g_min >= 0 else 1.0 / -g_min)
+        m = Af.shape[0] // N + 1
+        Xt = np.block([[self.Xs, self.Xsf],
+                       [self.Xsf.T, beta * np.kron(np.eye(m - 1) - 1.0 / m, Z)]])
+        return (Xt + Xt.T) / 2, (lo, hi)
+
+
+def split_link_matrix(Wp0, Mp, N, c, Z=None):
     """(H, X~, (lo, hi)) of the module at chi = c from the double sum-difference matrices
-    W_0 and M (:func:`_sum_difference_double`): the fast manifold, the link's Lyapunov
-    matrix and the interval of the pencil in double where its inequality holds, or
-    (None, None, why)."""
-    m = Wp0.shape[0] // N
-    A = Wp0 - c * Mp
-    Acc, Acr, Arc, Arr = A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
-    sp = fast_manifold(Acc, Acr, Arc, Arr)
-    if not sp.converged:
-        return None, None, (f"the fast manifold's fixed point did not converge at chi = {c:.6g} "
-                            f"(relative residual {sp.residual:.1e})")
-    H, As, Af = sp.H, sp.slow, sp.fast
-    w, V = np.linalg.eig(As)
-    if not w.real.max() < 0:
-        return None, None, f"the slow subsystem is not Hurwitz at chi = {c:.6g}"
-    try:
-        Vi = np.linalg.inv(V)
-        Xs = _sym((Vi.conj().T @ (np.abs(w.real)[:, None] ** -SLOW_WEIGHT_POWER * Vi)).real)
-        Xsf = coupling_sylvester(As, Af, Xs @ Acr)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        return None, None, f"no split Lyapunov matrix at chi = {c:.6g}: {exc}"
-    C = Acr.T @ Xsf
-    QZ = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, m, N,
-                   np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
-    lz = float(np.linalg.eigvalsh(-(QZ + QZ.T))[0])
-    if not lz > 0:
-        return None, None, "the fast block admits no Lyapunov weight"
-    beta = BETA_FACTOR * norm_2(C + C.T) / lz
-    D = _weighted(Xs, Xsf, beta, m, N, _g_similarity_double(A, H, N))
-    E = _weighted(Xs, Xsf, beta, m, N, _g_similarity_double(Mp, H, N))
-    D, E = -(D + D.T), E + E.T
-    d = np.abs(np.diag(D)) ** -0.5
-    try:
-        L = np.linalg.cholesky(d[:, None] * D * d[None, :])
-    except np.linalg.LinAlgError:
-        return None, None, f"the split matrix's inequality is not definite at chi = {c:.6g}"
-    g_min, g_max = _pencil_extremes(L, d[:, None] * E * d[None, :])
-    # -D(c + t) = L (I + t G) L^T
-    lo = c - (np.inf if g_max <= 0 else 1.0 / g_max)
-    hi = c + (np.inf if g_min >= 0 else 1.0 / -g_min)
-    IZ = np.kron(np.eye(m - 1) - 1.0 / m, np.eye(N))
-    Xt = np.block([[Xs, Xsf], [Xsf.T, beta * IZ]])
-    return H, (Xt + Xt.T) / 2, (lo, hi)
+    W_0 and M (:func:`_sum_difference_double`), with the fast block's weight Z (default I):
+    the fast manifold, the link's Lyapunov matrix and the interval of the pencil in double
+    where its inequality holds, or (None, None, why)."""
+    sp = _SplitAt(Wp0, Mp, N, c)
+    if sp.why:
+        return None, None, sp.why
+    Xt, iv = sp.link(np.eye(N) if Z is None else Z)
+    return (None, None, iv) if Xt is None else (sp.H, Xt, iv)
 
 
 class _ExactParts:
@@ -198,15 +240,37 @@ def _at(parts, chi):
     return W, bound
 
 
-def _centred_link(Wp0, Mp, N, need, reach):
+def _widest_weight(Wp0, Mp, N, need, reach, T):
+    """(theta, its relative reach) of :data:`THETAS` whose weight Z gives the link centred
+    below ``need`` (as :func:`_centred_link` centres it) the widest pencil interval, or
+    (None, reach) where none gives a link: chosen once, at a chain's first link, on one
+    split (only the weight's part of a link depends on theta)."""
+    c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
+    sp = _SplitAt(Wp0, Mp, N, c)
+    best = (None, reach)
+    if sp.why:
+        return best
+    for theta in THETAS:
+        Xt, iv = sp.link(fast_weight(T, theta))
+        if Xt is not None:
+            width = min(c - iv[0], iv[1] - c) / c
+            if width > best[1] or best[0] is None:
+                best = (theta, width)
+    return best
+
+
+def _centred_link(Wp0, Mp, N, need, reach, Z, floor):
     """(c, a, b, H, X~) of a link whose shrunk upper end b reaches ``need``, centred at the
-    previous link's relative reach and then at its own, or (None, ..., why)."""
+    previous link's relative reach (not below ``floor``) and then at its own, or at a
+    quarter of it where no link could be built there (links narrow toward the threshold, so
+    the previous reach can carry the centre past it), or (None, ..., why)."""
     why = None
     for _ in range(CENTRE_TRIES):
-        c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
-        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c)
+        c = max(need / (1.0 + REACH_SAFETY * SHRINK * reach), floor)
+        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c, Z)
         if H is None:
-            return None, None, None, None, None, iv
+            why, reach = iv, reach / 4
+            continue
         lo, hi = iv
         b = c + SHRINK * (hi - c) if np.isfinite(hi) else need
         a = max(c - SHRINK * (c - lo), 0.0)
@@ -240,17 +304,25 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     Wp0, Mp = _sum_difference_double(W0, N), _sum_difference_double(M, N)
     exact = _ExactParts(coupling_parts(problem, design, T_list), N)
     links, verdicts, need, reach = [], [], float(tail), 0.01
-    why = first = None
+    why = first = theta = None
+    T_ref = design.T if T_list is None else T_list[0]
+    last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
         spent = time.perf_counter() - t0
-        per_link = spent / len(links) if links else 0.0
-        if time_budget is not None and spent + per_link > time_budget:
+        if time_budget is not None and spent + last > time_budget:
             why = f"stopped at its time budget of {time_budget:g} s"
             break
         if len(links) >= max_links:
             why = f"stopped after {max_links} links"
             break
-        c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach)
+        if theta is None:
+            theta, reach = _widest_weight(Wp0, Mp, N, need, reach, T_ref)
+            if theta is None:
+                why = f"no weight of THETAS gives a link below {need:.6g}"
+                break
+        t_link = time.perf_counter()
+        c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach,
+                                            fast_weight(T_ref, theta), float(floor))
         if c is None:
             break
         a = max(a, float(floor))
@@ -267,6 +339,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
             break
         links.append((float(a), float(c), float(b), "split"))
         first = first if first is not None else time.perf_counter() - t0
+        last = time.perf_counter() - t_link
         verdicts.extend(ends)
         reach = min(c - a, b - c) / c
         need = a
@@ -278,7 +351,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
               "precisions": sorted({v.precision for v in verdicts}),
               "least_margin_over_level": (min(v.margin / v.level for v in verdicts)
                                           if verdicts else None),
-              "stopped": why, "first_link_seconds": first}
+              "stopped": why, "first_link_seconds": first, "theta": theta}
     proof = (verdicts[-1], MATRIX, INDEPENDENT) if links else None
     return ChainResult(chi, bool(links), reason, links, float(floor), float(tail),
                        time.perf_counter() - t0, checks, proof)

@@ -6,7 +6,7 @@ import pytest
 
 from lmi.bracket import coupling_parts, w_parts
 from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _sum_difference_double,
-                             _weighted, split_chain, split_link_matrix)
+                             _weighted, fast_weight, split_chain, split_link_matrix)
 from lmi.split_verdict import _g_similarity, _sum_difference_basis, _sum_difference_similarity
 from lmi.verify import lyapunov_verdict
 from ocp import minimal_psd_riccati
@@ -41,11 +41,17 @@ def test_split_chain_certifies_the_paper_T_and_eigenvalues_agree(paper_design):
 
 
 def test_split_chain_stops_above_the_threshold(paper_design):
-    """With its floor below the threshold the chain certifies nothing below the threshold:
-    its lowest end is where W(chi) is Hurwitz by its eigenvalues."""
+    """With its floor below the threshold the chain certifies nothing where W(chi) is proven
+    unstable: its lowest end lies above the lower end of the proven bracket (an
+    Ostrowski-Schneider proof of an eigenvalue in the right half-plane, lmi.bracket), and at
+    a hundredth of the threshold above it the eigenvalues agree that W(chi) is Hurwitz."""
+    from lmi.bracket import proven_threshold_bracket
     pr, d, thr = paper_design
+    br = proven_threshold_bracket(pr, d, thr)
+    assert br["proven"]
     r = split_chain(pr, d, 1.05 * thr, 0.9 * thr, time_budget=60)
-    assert r.chi is None or (r.chi > thr and _abscissa(pr, d, r.chi) < 0)
+    assert r.certified and br["bracket"][0] < r.chi < 1.05 * thr
+    assert _abscissa(pr, d, r.chi + 0.01 * thr) < 0
 
 
 def test_a_link_end_beyond_its_pencil_interval_is_not_proven(paper_design):
@@ -79,7 +85,10 @@ def test_structured_products_are_the_dense_ones():
     assert np.allclose(_g_similarity_double(A, H, N), G @ A @ Gi, rtol=0, atol=1e-12)
     Xs, Xsf, beta = rng.standard_normal((N, N)), rng.standard_normal((N, n - N)), 2.5
     Xt = np.block([[Xs, Xsf], [Xsf.T, beta * np.kron(np.eye(m - 1) - 1.0 / m, np.eye(N))]])
-    assert np.allclose(_weighted(Xs, Xsf, beta, m, N, A), Xt @ A, rtol=0, atol=1e-12)
+    assert np.allclose(_weighted(Xs, Xsf, beta, np.eye(N), A), Xt @ A, rtol=0, atol=1e-12)
+    Z = fast_weight(rng.standard_normal((N, N)) + 3 * np.eye(N), 0.1)
+    Xt[N:, N:] = beta * np.kron(np.eye(m - 1) - 1.0 / m, Z)
+    assert np.allclose(_weighted(Xs, Xsf, beta, Z, A), Xt @ A, rtol=0, atol=1e-12)
 
 
 def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
