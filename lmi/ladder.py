@@ -477,12 +477,15 @@ CHAIN_BASES = ("fixed_T", "codesign_common", "codesign_per_leader")
 
 
 class SharedBudget:
-    """Seconds shared by several calls, each taking what it spent; ``least`` is the least a
-    call costs to be of use, once one has measured it (0 before)."""
+    """Seconds shared by the chains in the split's coordinates, each taking what it spent;
+    ``least`` is the least one costs to be of use, once one has measured it (0 before).
+    ``modal_hopeless`` is why no further modal chain is tried, once one at a size where its
+    ends cannot escalate beyond double-double verified no link (None before)."""
 
     def __init__(self, seconds):
         self.left = float(seconds)
         self.least = 0.0
+        self.modal_hopeless = None
 
     def spend(self, seconds, least=None):
         self.left -= float(seconds)
@@ -565,8 +568,17 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                 f"not needed: its tail {tail:.6g} is below {1 + CHAIN_MARGIN:g} x the "
                 "design's threshold"))
             continue
-        c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
-                              progress)
+        if split_budget.modal_hopeless:
+            c, why = None, split_budget.modal_hopeless
+        else:
+            c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
+                                  progress)
+            if c is not None and not c.links and size > CHAIN_ESCALATE_MAX_DIM:
+                # the co-designs' first links meet the same dimension and the same
+                # limit of precision: they are not tried
+                split_budget.modal_hopeless = (
+                    f"not attempted: at m(n+m) = {size}, where its ends are decided in "
+                    f"double-double at most, the modal chain of {base} verified no link")
         if c is None or not c.links:   # the modal chain verified nothing
             split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
                                       T_list, split_budget, why, progress)

@@ -282,6 +282,18 @@ def _centred_link(Wp0, Mp, N, need, reach, Z, floor):
     return None, None, None, None, None, why
 
 
+def _link_verdicts(parts, Xt, ends, escalate):
+    """The verdicts of X~ at the link's ``ends`` (:meth:`_ExactParts.in_link` ``parts``),
+    stopping at the first that does not hold."""
+    out = []
+    for x in ends:
+        W, bound = _at(parts, x)
+        out.append(lyapunov_verdict(W, Xt, W_error=bound, escalate=escalate))
+        if out[-1].holds is not True:
+            break
+    return out
+
+
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
                 max_links=60):
     """Links of the module from ``tail`` down to ``floor``: every chi above the lowest
@@ -326,13 +338,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         if c is None:
             break
         a = max(a, float(floor))
-        parts = exact.in_link(H)
-        ends = []
-        for x in (b, a):
-            W, bound = _at(parts, x)
-            ends.append(lyapunov_verdict(W, Xt, W_error=bound, escalate=escalate))
-            if ends[-1].holds is not True:
-                break
+        ends = _link_verdicts(exact.in_link(H), Xt, (b, a), escalate)
         if not all(v.holds is True for v in ends):
             why = (f"the link [{a:.6g}, {b:.6g}] built at chi = {c:.6g} is not proven by "
                    f"lmi.verify ({'; '.join(v.precision for v in ends)})")

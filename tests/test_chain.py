@@ -165,3 +165,34 @@ def test_the_least_useful_link_end_is_where_the_creep_rule_stops_a_chain(before,
     below = before + (end - before) * (1 - 1e-3)
     if below > before:
         assert _too_slow(before, below, tail, left) is not None
+
+
+def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeated(
+        paper_design, monkeypatch):
+    """Once a modal chain verified no link at a size where its ends cannot escalate beyond
+    double-double, the later designs' modal chains are not built: their reason says why, and
+    the chain in the split's coordinates is still tried for them."""
+    from lmi import ladder
+    from lmi.chain import ChainResult
+    pr, d = paper_design
+    th = stability_threshold(pr, d)
+    none = ladder.ChiRung("codesign", certified=False, reason="")
+    lmis = {"codesign_common": none, "codesign_per_leader": none}
+    built, split_tried = [], []
+
+    def empty_chain(*args, **kwargs):
+        built.append(1)
+        return ChainResult(None, False, "no Lyapunov link verified", [], 1.0, 2.0, 0.1)
+
+    def no_split(problem, design, base, *args):
+        split_tried.append(base)
+        return None, "no split link"
+    monkeypatch.setattr(ladder, "lyapunov_chain", empty_chain)
+    monkeypatch.setattr(ladder, "_split_chain", no_split)
+    monkeypatch.setattr(ladder, "CHAIN_ESCALATE_MAX_DIM", pr.m * pr.N - 1)
+    budget = ladder.SharedBudget(10.0)
+    for _ in range(2):
+        rungs, _, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), th, lmis, {}, none,
+                                          lambda _m: None, ("fixed_T",), budget)
+    assert built == [1] and split_tried == ["fixed_T", "fixed_T"]
+    assert "verified no link" in budget.modal_hopeless
