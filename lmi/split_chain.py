@@ -10,9 +10,9 @@ coordinates of :mod:`lmi.split_verdict`,
 
 with H_c the fast manifold at the link's centre chi = c, the slow block of W~(c) is the slow
 subsystem A_s (order N, norm that of W_0), whose eigenvalues are accurate in double. The
-link's matrix is the split Lyapunov matrix of :func:`ocp.observer.slow_fast.split_lyapunov`,
+link's matrix has the blocks of :func:`ocp.observer.slow_fast.split_lyapunov`'s,
 
-    X~ = [[X_s, X_sf], [X_sf^T, beta P (x) I]],   X_s = Re(V^{-H} diag(|Re w|^{-1/2}) V^{-1}),
+    X~ = [[X_s, X_sf], [X_sf^T, beta P (x) Z]],   X_s = Re(V^{-H} diag(|Re w|^{-1/2}) V^{-1}),
 
 for A_s = V diag(w) V^{-1}: the modal matrix with each mode weighted by |Re w|^{-1/2}, so that
 the slow block of its inequality, V^{-H} diag(2 |Re w|^{1/2}) V^{-1}, weighs the slowest
@@ -20,7 +20,10 @@ modes neither as little as the modal matrix (diag(2 |Re w|)) nor as much as the 
 Lyapunov solution, whose norm makes the link narrow. X_sf solves the coupling's Sylvester
 equation and beta is the least multiple of ||C|| / lambda_min(Q_Z) that dominates it by
 :data:`BETA_FACTOR`: away from c the fast manifold H_c no longer fits, and the mismatch enters
-the inequality through the fast block's weight beta, so a larger one shortens the link.
+the inequality through the fast block's weight beta, so a larger one shortens the link. Z
+(:func:`fast_weight`, P = I - 1 1^T / m) is chosen once per chain, at its first link, for the
+widest interval: near T it conditions the fast block, ~ -chi (P D (x) Z T^{-1}), however
+ill-conditioned T is.
 
 For the fixed P = K^{-T} X~ K^{-1}, P W^(chi) + W^(chi)^T P is affine in chi, so X~ > 0 and
 W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.verify.lyapunov_verdict`, on W~
@@ -282,16 +285,39 @@ def _centred_link(Wp0, Mp, N, need, reach, Z, floor):
     return None, None, None, None, None, why
 
 
-def _link_verdicts(parts, Xt, ends, escalate):
-    """The verdicts of X~ at the link's ``ends`` (:meth:`_ExactParts.in_link` ``parts``),
-    stopping at the first that does not hold."""
+def _g_congruence_double(X, H, N):
+    """G^T X G with G = [[I, 0], [-H, I]] in double, exactly symmetric."""
+    Y = X.copy()
+    Y[:, :N] -= Y[:, N:] @ H
+    Y[:N] -= H.T @ Y[N:]
+    return (Y + Y.T) / 2
+
+
+def _verdicts(parts, X, ends, escalate, extended=True):
+    """The verdicts of X at ``ends`` for W~ = W_0~ + chi C~ of ``parts``, stopping at the
+    first that does not hold."""
     out = []
     for x in ends:
         W, bound = _at(parts, x)
-        out.append(lyapunov_verdict(W, Xt, W_error=bound, escalate=escalate))
+        out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate,
+                                    extended=extended))
         if out[-1].holds is not True:
             break
     return out
+
+
+def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
+    """(verdicts of the link at its ``ends``, whether the first route proved them in double):
+    with ``direct``, first in the sum-difference coordinates with the Lyapunov matrix
+    G^T X~ G rounded to double (any float matrix is a candidate there, and these
+    coordinates need no similarity by G in multi-float); then, or else, X~ itself in the
+    split's coordinates, where the matrix's scales are apart."""
+    if direct:
+        out = _verdicts((exact.W0, exact.E0, exact.C, exact.EC),
+                        _g_congruence_double(Xt, H, exact.N), ends, escalate, extended=False)
+        if all(v.holds is True for v in out):
+            return out, True
+    return _verdicts(exact.in_link(H), Xt, ends, escalate), False
 
 
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
@@ -317,6 +343,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     exact = _ExactParts(coupling_parts(problem, design, T_list), N)
     links, verdicts, need, reach = [], [], float(tail), 0.01
     why = first = theta = None
+    direct = True
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
@@ -338,7 +365,8 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         if c is None:
             break
         a = max(a, float(floor))
-        ends = _link_verdicts(exact.in_link(H), Xt, (b, a), escalate)
+        # once the direct route needs more than double, it is not tried again in this chain
+        ends, direct = _link_verdicts(exact, H, Xt, (b, a), escalate, direct)
         if not all(v.holds is True for v in ends):
             why = (f"the link [{a:.6g}, {b:.6g}] built at chi = {c:.6g} is not proven by "
                    f"lmi.verify ({'; '.join(v.precision for v in ends)})")

@@ -634,7 +634,7 @@ def _add_bounds(*bounds):
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
-                     escalate=True):
+                     escalate=True, extended=True):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
     The products are formed here, and their rounding is part of the bound: first in
@@ -664,6 +664,10 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         formed error-free. Only True or None is returned then.
     escalate : bool
         Try mpmath where double and multi-float formation cannot decide.
+    extended : bool
+        Form the products in multi-float where the double stage does not prove the
+        inequality (for X a float array without a basis); with False such a verdict is
+        undecided ("double"): for a caller with a cheaper second candidate.
 
     Returns
     -------
@@ -694,7 +698,8 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, time.perf_counter() - t0,
                        "X > 0: " + (vx.detail or "fails"))
-    return _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx)
+    return _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
+                               extended)
 
 
 def inertia_verdict(W, X, W_error=None, *, escalate=True):
@@ -731,7 +736,8 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
 
 
-def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
+def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
+                        extended=True):
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
     margins combined with ``vx`` (X's own)."""
     n = C.shape[0]
@@ -750,6 +756,9 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx):
         early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_C), escalate, t0)
         if early is not None:
             return early
+        if not extended:
+            return Verdict(None, "double", st.in_A(st.lam), st.level, time.perf_counter() - t0,
+                           "not proven in double; multi-float formation not asked for")
     return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
 
 

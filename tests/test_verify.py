@@ -195,6 +195,9 @@ def test_a_double_double_w_is_proven_where_its_rounding_to_double_is_not():
     assert v.holds is True and v.margin > 0.5
     assert v.margin <= 2.0
     assert lyapunov_verdict(W_hi, X, W_error=np.abs(W_lo) * 1.01).holds is not True
+    # without the multi-float formation the double stage alone leaves it undecided
+    short = lyapunov_verdict((W_hi, W_lo), X, extended=False)
+    assert short.holds is None and short.precision == "double" and v.precision != "double"
 
 
 
