@@ -176,8 +176,9 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
     descent direction at working precision: x is feasible, its optimality is not proven
     to ``tol``; two such centrings in a row end the path, as a larger t changes only the
     gradient, not the Hessian whose rounding stopped them), "max_newton" or "time budget"
-    (a strictly feasible iterate, not an optimum). ``info`` holds the counts, the last decrement, the path's trace
-    [(t, c(x), Newton steps so far, decrement)] and ``gap_bound``: nu / t at the last
+    (a strictly feasible iterate, not an optimum). ``info`` holds the counts, the last
+    decrement, the path's trace [(t, c(x), Newton steps so far, decrement)] and
+    ``gap_bound``: nu / t at the last
     centring that ended near the path, c(x) there minus it being a lower bound on the
     optimum (None if no centring did).
     """

@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
@@ -123,7 +124,6 @@ def fast_weight(T, theta):
 def _pencil_extremes(L, E):
     """(g_min, g_max) of L^{-1} E L^{-T} by Lanczos (products by triangular solves, never
     formed)."""
-    from scipy.sparse.linalg import LinearOperator, eigsh
     n = L.shape[0]
 
     def mv(v):
@@ -324,6 +324,22 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                 max_links=60):
     """Links of the module from ``tail`` down to ``floor``: every chi above the lowest
     proven end is certified, given the tail's own certificate of [tail, inf).
+
+    Parameters
+    ----------
+    problem, design : the pattern problem and observer design (eq. 26).
+    tail : float
+        A chi from which on W^(chi) is proven Hurwitz otherwise (a monotone certificate).
+    floor : float
+        The least chi the chain goes down to (e.g. 1.01 x the design's threshold).
+    T_list : list of ndarray, optional
+        The per-leader T_j (default: the paper's T for every leader).
+    time_budget : float, optional
+        Seconds; no link is begun that the last one's cost would carry past it.
+    escalate : bool, optional
+        Passed to :func:`lmi.verify.lyapunov_verdict` (default: as :mod:`lmi.chain`, up to
+        m(n+m) = :data:`lmi.chain.CHAIN_ESCALATE_MAX_DIM`).
+    max_links : int
 
     Returns
     -------
