@@ -46,7 +46,7 @@ from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction, error_matrix
 from ocp.multifloat import _renormalise, multifloat, two_prod
-from ocp.observer.slow_fast import coupling_sylvester, fast_manifold
+from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
 
 from .bracket import coupling_parts, w_parts
 from .chain import CHAIN_ESCALATE_MAX_DIM, SHRINK, ChainResult
@@ -172,12 +172,11 @@ class _SplitAt:
     def link(self, Z):
         """(X~, (lo, hi)) for the fast block's weight Z, or (None, why)."""
         N, c, Af = self.N, self.c, self.Af
-        QZ = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, Z,
-                       np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
-        lz = float(np.linalg.eigvalsh(-(QZ + QZ.T))[0])
-        if not lz > 0:
+        Q = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, Z,
+                      np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
+        beta, _, _ = dominating_weight(Q, self.C_norm, BETA_FACTOR)
+        if beta is None:
             return None, "the fast block admits no Lyapunov weight"
-        beta = BETA_FACTOR * self.C_norm / lz
         D = _weighted(self.Xs, self.Xsf, beta, Z, self.GA)
         E = _weighted(self.Xs, self.Xsf, beta, Z, self.GM)
         D, E = -(D + D.T), E + E.T

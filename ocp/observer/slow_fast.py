@@ -49,7 +49,8 @@ from ..linalg import norm_2, rounding_level
 from .error_dynamics import consensus_basis, coupling_direction, error_matrix
 
 __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
-           "refine_fast_manifold", "split_lyapunov", "coupling_sylvester"]
+           "refine_fast_manifold", "split_lyapunov", "coupling_sylvester",
+           "dominating_weight"]
 
 #: The fixed point stops once its relative residual is below this (a few units of rounding).
 RESIDUAL_TOL = 64 * np.finfo(float).eps
@@ -222,6 +223,16 @@ def refine_fast_manifold(sp, R, Arr):
     return D
 
 
+def dominating_weight(Q, cross_norm, factor):
+    """(beta, lambda_min, Q_Z) for the fast block of a split Lyapunov matrix: Q_Z =
+    -(Q + Q^T) with Q = (P (x) Z) A_f, and beta = factor ||C|| / lambda_min(Q_Z) (``cross_norm``
+    = ||C||_2 of the slow-fast cross term), the weight at which beta Q_Z dominates C by
+    ``factor``; beta is None where Q_Z is not positive definite."""
+    QZ = -(Q + Q.T)
+    lz = float(np.linalg.eigvalsh(QZ)[0])
+    return (factor * cross_norm / lz if lz > 0 else None), lz, QZ
+
+
 def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):
     """(X~, lam, level): the Lyapunov matrix of [[A_s, A_cr], [0, A_f]] (see the module),
 
@@ -245,12 +256,9 @@ def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):
     C = Acr.T @ Xsf
     C = C + C.T
     IZ = np.kron(np.eye(m - 1) if weight is None else weight, np.eye(N) if Z is None else Z)
-    Q = IZ @ Af
-    QZ = -(Q + Q.T)
-    lz = float(np.linalg.eigvalsh(QZ)[0])
-    if not lz > 0:
+    beta, lz, QZ = dominating_weight(IZ @ Af, norm_2(C), 2.0)
+    if beta is None:
         return None, lz, rounding_level(QZ.shape[0], np.linalg.norm(QZ, 1))
-    beta = 2.0 * norm_2(C) / lz
     Xt = np.block([[Xs, Xsf], [Xsf.T, beta * IZ]])
     At = np.block([[As, Acr], [np.zeros((Af.shape[0], N)), Af]])
     Q = Xt @ At
