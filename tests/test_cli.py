@@ -60,6 +60,8 @@ BAD_CASES = [
      "[lmi] lmi_solver"),
     ("reference", PAPER.replace("p_centralized = 3.3", 'p_centralized = "3.3"'),
      "[reference] p_centralized"),
+    ("split chain budget", PAPER.replace("max_size = 112", "max_size = 112\nsplit_chain_seconds = 0"),
+     "[lmi] split_chain_seconds"),
 ]
 
 
