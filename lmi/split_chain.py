@@ -44,7 +44,7 @@ from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
-from ocp.observer import coupling_direction, error_matrix
+from ocp.observer import coupling_direction
 from ocp.multifloat import _renormalise, multifloat, two_prod
 from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
 
@@ -102,15 +102,20 @@ def _g_similarity_double(A, H, N):
     return B
 
 
+def _fast_weighted(Z, B):
+    """((I - 1 1^T / m) (x) Z) B for B of (m - 1) N rows, without the Kronecker matrix."""
+    N = Z.shape[0]
+    blocks = B.reshape(-1, N, B.shape[1])
+    blocks = blocks - blocks.sum(axis=0, keepdims=True) / (blocks.shape[0] + 1)
+    return np.einsum("pq,iqk->ipk", Z, blocks).reshape(B.shape)
+
+
 def _weighted(Xs, Xsf, beta, Z, B):
     """X~ B for X~ = [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) Z]] without forming the
     Kronecker block: O(N n^2) instead of n^3."""
     N = Z.shape[0]
     top, bot = B[:N], B[N:]
-    blocks = bot.reshape(-1, N, B.shape[1])
-    blocks = blocks - blocks.sum(axis=0, keepdims=True) / (blocks.shape[0] + 1)
-    fast = beta * np.einsum("pq,iqk->ipk", Z, blocks).reshape(bot.shape)
-    return np.vstack([Xs @ top + Xsf @ bot, Xsf.T @ top + fast])
+    return np.vstack([Xs @ top + Xsf @ bot, Xsf.T @ top + beta * _fast_weighted(Z, bot)])
 
 
 def fast_weight(T, theta):
@@ -172,9 +177,7 @@ class _SplitAt:
     def link(self, Z):
         """(X~, (lo, hi)) for the fast block's weight Z, or (None, why)."""
         N, c, Af = self.N, self.c, self.Af
-        Q = _weighted(np.zeros((N, N)), np.zeros((N, Af.shape[0])), 1.0, Z,
-                      np.vstack([np.zeros((N, Af.shape[0])), Af]))[N:]
-        beta, _, _ = dominating_weight(Q, self.C_norm, BETA_FACTOR)
+        beta, _, _ = dominating_weight(_fast_weighted(Z, Af), self.C_norm, BETA_FACTOR)
         if beta is None:
             return None, "the fast block admits no Lyapunov weight"
         D = _weighted(self.Xs, self.Xsf, beta, Z, self.GA)
@@ -210,8 +213,8 @@ def split_link_matrix(Wp0, Mp, N, c, Z=None):
 class _ExactParts:
     """W^(chi) of the design's floats in the sum-difference coordinates, as W_0~ + chi C~
     with both three-term multi-floats and their entrywise bounds formed once
-    (W_0 exactly, the coupling by :func:`lmi.bracket.w_parts` at chi = 1), so
-    that each end of each link needs one G-similarity, not the whole formation."""
+    (W_0 exactly, the coupling by :func:`lmi.bracket.w_parts` at chi = 1), so that a link
+    needs at most one G-similarity of each, not the whole formation at each end."""
 
     def __init__(self, data, N):
         W0, inv, L1 = data
@@ -350,12 +353,13 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     """
     t0 = time.perf_counter()
     N = problem.N
-    W0 = error_matrix(problem, design, 0.0, T_list)
+    data = coupling_parts(problem, design, T_list)
+    W0 = data[0]        # W^(0), the same floats as error_matrix's
     M = coupling_direction(problem, design, T_list)
     if escalate is None:   # as the modal links: beyond double-double only where it is cheap
         escalate = W0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     Wp0, Mp = _sum_difference_double(W0, N), _sum_difference_double(M, N)
-    exact = _ExactParts(coupling_parts(problem, design, T_list), N)
+    exact = _ExactParts(data, N)
     links, verdicts, need, reach = [], [], float(tail), 0.01
     why = first = theta = None
     direct = True
