@@ -84,7 +84,7 @@ MIN_THETA = 1e-6
 #: Most halvings below a search's start where the start itself has a consensus block.
 MAX_HALVINGS = 60
 #: Relative distances above the bisected chi at which the proof is tried, nearest first.
-PROOF_OFFSETS = (1e-2, 1e-1, 0.5)
+PROOF_OFFSETS = (1e-2, 3e-2, 1e-1, 0.5)
 #: No further offset is tried once the proofs have taken this long (seconds).
 PROOF_SECONDS = 60.0
 #: Relative width of the bisection in the search, and of the last one.

@@ -121,6 +121,9 @@ class ChiRung:
     #: proves itself with a Lyapunov matrix other than blkdiag(T_j); not stored apart from
     #: ``chi.certificate``
     proof: object = field(default=None, repr=False, compare=False)
+    #: the rung whose point, certificate and re-run this one's are (the same chi and T_j):
+    #: a per-leader co-design at the common-T point, a chain with no link below its tail
+    proof_of: str = field(default=None, repr=False, compare=False)
 
 
 def ladder_memory_bytes(problem, settings=LadderSettings()):
@@ -163,7 +166,7 @@ def _certificates(rungs, proofs):
     ``proofs``)."""
     out = {}
     for r in rungs:
-        if not r.certified or r.chi is None:
+        if not r.certified or r.chi is None or r.proof_of is not None:
             continue
         if r.proof is not None:
             v, matrix, independent = r.proof
@@ -174,14 +177,21 @@ def _certificates(rungs, proofs):
                            "or its solver")
         out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
                       "lyapunov_matrix": matrix, "independent": independent}
-    return out
+    for r in rungs:
+        if r.certified and r.proof_of in out:
+            shared = out[r.proof_of]
+            out[r.key] = {**shared, "point": certificate_point(r.key, r.solver_status),
+                          "independent": f"{shared['independent']} ({r.proof_of}'s "
+                                         "certificate: the same chi and T_j)"}
+    return {r.key: out[r.key] for r in rungs if r.key in out}
 
 
 def _reruns_and_proofs(problem, design, rungs, rerun, submit):
     """({key: the distributed loop re-run with a certified rung's chi}, {key: its
     :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``submit``
-    first where it is given, so that the workers and this process share them."""
-    certified = [r for r in rungs if r.chi is not None and r.certified]
+    first where it is given, so that the workers and this process share them. A rung that
+    shares another's point (``proof_of``) shares its re-run, computed once."""
+    certified = [r for r in rungs if r.chi is not None and r.certified and r.proof_of is None]
     tasks = {("proof", r.key): functools.partial(rung_proof, problem, design, r.chi, r.T_list,
                                                  r.Y)
              for r in certified if r.proof is None}
@@ -193,8 +203,13 @@ def _reruns_and_proofs(problem, design, rungs, rerun, submit):
     else:
         futures = {k: submit(fn) for k, fn in tasks.items()}
         done = {k: f.result() for k, f in futures.items()}
-    return ({key: v for (kind, key), v in done.items() if kind == "rerun"},
-            {key: v for (kind, key), v in done.items() if kind == "proof"})
+    reruns = {}
+    for r in rungs:      # in rung order, so that a shared point's re-run is found
+        if r.certified and r.proof_of is None and ("rerun", r.key) in done:
+            reruns[r.key] = done[("rerun", r.key)]
+        elif r.certified and r.proof_of in reruns:
+            reruns[r.key] = reruns[r.proof_of]
+    return reruns, {key: v for (kind, key), v in done.items() if kind == "proof"}
 
 
 @dataclass(frozen=True)
@@ -449,27 +464,40 @@ def _common_T_tail(problem, design, T_list, threshold, progress):
     return [(c.chi, CONSENSUS_KEY)] if c.certified else []
 
 
+@dataclass(frozen=True)
+class _Tail:
+    """A chain's tail: the lowest certified chi from which a structured certificate proves
+    every larger chi, what proved it, and the rung whose chi and certificate it is (None
+    where it is not a rung's)."""
+
+    chi: float
+    by: str
+    rung: str = None
+
+
 def _chain_tail(problem, design, base, threshold, lmis, own_thresholds, consensus, progress):
-    """(tail, what proved it, the design's threshold and its relative rounding band, T_list,
-    why there is none): the lowest certified chi from which a structured certificate proves
-    every larger chi."""
+    """(:class:`_Tail`, the design's threshold and its relative rounding band, T_list, why
+    there is no tail)."""
     if base == "fixed_T":
         # the paper's T: the lower of the certified closed form of (14) and the consensus
         # Lyapunov matrix's chi (both prove every chi above them)
         closed = certified_closed_form_fixed_T(problem, design)
-        tails = [(t.chi, by) for t, by in ((closed, "closed form of (14)"),
-                                          (consensus, CONSENSUS_KEY)) if t.certified and t.chi]
+        tails = [(t.chi, by, key) for t, by, key in ((closed, "closed form of (14)", None),
+                                                     (consensus, CONSENSUS_KEY, CONSENSUS_KEY))
+                 if t.certified and t.chi]
         thr_k, T_list = threshold, None
         why = f"no certified tail: the closed form of (14) did not pass its check ({closed.reason})"
     else:
         r = lmis[base]
         thr_k, T_list = own_thresholds.get(base, {}), r.T_list
-        tails = [(r.chi, f"{base} LMI")] if r.certified else []
+        tails = [(r.chi, f"{base} LMI", base)] if r.certified else []
         if base == "codesign_common" and tails and thr_k.get("threshold"):
-            tails += _common_T_tail(problem, design, T_list, thr_k["threshold"], progress)
+            tails += [(chi, by, None) for chi, by in
+                      _common_T_tail(problem, design, T_list, thr_k["threshold"], progress)]
         why = f"no certified {base} LMI to end the chain on"
-    tail, by = min(tails) if tails else (None, None)
-    return tail, by, thr_k.get("threshold"), thr_k.get("rounding_band_relative"), T_list, why
+    tail, by, key = min(tails, key=lambda t: t[0]) if tails else (None, None, None)
+    return (_Tail(tail, by, key), thr_k.get("threshold"), thr_k.get("rounding_band_relative"),
+            T_list, why)
 
 
 #: The designs that get a chain: the paper's T and the two co-designs.
@@ -533,6 +561,29 @@ def _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings, pro
     return c, c.reason
 
 
+def _links(problem, design, base, tail, thr_k, band, T_list, settings, split_budget,
+           progress):
+    """(ChainResult or None, reason): the modal chain from 1.01 x the design's threshold
+    ``thr_k`` up to ``tail``, and where it verifies nothing, the split one down from it."""
+    size = problem.m * problem.N
+    if split_budget.modal_hopeless:
+        c, why = None, split_budget.modal_hopeless
+    else:
+        c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
+                              progress)
+        if c is not None and not c.links and size > CHAIN_ESCALATE_MAX_DIM:
+            # the co-designs' first links meet the same dimension and the same limit of
+            # precision: they are not tried
+            split_budget.modal_hopeless = (
+                f"not attempted: at m(n+m) = {size}, where its ends are decided in "
+                f"double-double at most, the modal chain of {base} verified no link")
+    if c is None or not c.links:   # the modal chain verified nothing
+        split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
+                                  T_list, split_budget, why, progress)
+        c = split or c
+    return c, why
+
+
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
                  progress, bases=CHAIN_BASES, split_budget=None):
     """Each design of ``bases`` certified from 1.01 x its own threshold up to a certified
@@ -554,48 +605,88 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
                 f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
-        tail, tail_by, thr_k, band, T_list, why = _chain_tail(
+        tail, thr_k, band, T_list, why = _chain_tail(
             problem, design, base, threshold, lmis, own_thresholds, consensus, progress)
-        if tail is None:
+        if tail.chi is None:
             rungs[k] = ChiRung(k, certified=False, reason=why, solver=_CHAIN)
             continue
         if thr_k is None:
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
                 "the design's exact threshold was not found, so there is nowhere to start"))
             continue
-        if tail <= thr_k * (1 + CHAIN_MARGIN):
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
-                f"not needed: its tail {tail:.6g} is below {1 + CHAIN_MARGIN:g} x the "
-                "design's threshold"))
-            continue
-        if split_budget.modal_hopeless:
-            c, why = None, split_budget.modal_hopeless
+        if tail.chi <= thr_k * (1 + CHAIN_MARGIN):
+            c, why = None, (f"none needed: its tail is below {1 + CHAIN_MARGIN:g} x the "
+                            "design's threshold")
         else:
-            c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
-                                  progress)
-            if c is not None and not c.links and size > CHAIN_ESCALATE_MAX_DIM:
-                # the co-designs' first links meet the same dimension and the same
-                # limit of precision: they are not tried
-                split_budget.modal_hopeless = (
-                    f"not attempted: at m(n+m) = {size}, where its ends are decided in "
-                    f"double-double at most, the modal chain of {base} verified no link")
-        if c is None or not c.links:   # the modal chain verified nothing
-            split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
-                                      T_list, split_budget, why, progress)
-            c = split or c
+            c, why = _links(problem, design, base, tail.chi, thr_k, band, T_list, settings,
+                            split_budget, progress)
+        eff = effective_gain(tail.chi if c is None or c.chi is None else c.chi,
+                             T_list or [design.T] * problem.m)
+        if (c is None or not c.links) and tail.rung is not None:
+            # no link below the tail: the tail's own certificate is the design's chain
+            rungs[k] = ChiRung(k, tail.chi, eff, True, 0.0 if c is None else c.seconds, (
+                f"no link below its tail ({why}): the tail alone, {tail.by}, certifies every "
+                f"chi above {tail.chi:.6g}, {tail.chi / thr_k:.4g} x the design's threshold"),
+                solver=_CHAIN, T_list=T_list, proof_of=tail.rung)
+            chains[k] = {"start": None if c is None else c.start, "tail": tail.chi,
+                         "tail_by": tail.by, "intervals": [],
+                         **({} if c is None else c.checks), "links": 0,
+                         "covered_to": tail.chi, "ratio_to_own_threshold": tail.chi / thr_k}
+            chain_chi[base] = tail.chi
+            continue
         if c is None:
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=why)
             continue
-        eff = (effective_gain(c.chi, T_list or [design.T] * problem.m) if c.chi is not None
-               else None)
-        rungs[k] = ChiRung(k, c.chi, eff, c.certified, c.seconds, why, solver=_CHAIN,
-                           T_list=T_list, proof=c.proof)
-        chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail_by,
+        rungs[k] = ChiRung(k, c.chi, eff if c.chi is not None else None, c.certified,
+                           c.seconds, why, solver=_CHAIN, T_list=T_list, proof=c.proof)
+        chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail.by,
                      "intervals": [list(lk) for lk in c.links],
                      **c.checks,
                      "ratio_to_own_threshold": c.chi / thr_k if c.chi and thr_k else None}
         chain_chi[base] = c.chi
     return rungs, chains, chain_chi
+
+
+_PER, _COMMON = "codesign_per_leader", "codesign_common"
+
+
+def _common_point_per_leader(lmis, own):
+    """Where the common-T co-design's certified effective gain is below the per-leader one's
+    (or the per-leader one is not certified), the per-leader rung takes that point: T_j = T
+    for every leader is a point of the per-leader LMI, so its optimum is no higher. The
+    per-leader solve's own result stays in the reason."""
+    p, c = lmis.get(_PER), lmis.get(_COMMON)
+    if (p is None or c is None or p.proof_of is not None or not c.certified
+            or c.effective_gain is None):
+        return
+    if p.certified and p.effective_gain is not None and p.effective_gain <= c.effective_gain:
+        return
+    found = (f"effective gain {p.effective_gain:.6g}, certified" if p.certified
+             else "not certified")
+    lmis[_PER] = ChiRung(_PER, c.chi, c.effective_gain, True, p.seconds, (
+        f"the common-T co-design's point (T_j = T for every leader is a per-leader point), "
+        f"effective gain {c.effective_gain:.6g}: {c.reason}; the {p.solver or 'per-leader'} "
+        f"method: {p.reason} ({found})"), solver=c.solver, T_list=c.T_list,
+        solver_status=c.solver_status, Y=c.Y, proof_of=_COMMON)
+    if _COMMON in own:
+        own[_PER] = own[_COMMON]
+
+
+def _shared_chain(lmis, chain_rungs, chains, chain_chi):
+    """The per-leader co-design's chain where it took the common-T point: the common one's."""
+    k, kc = "chain_" + _PER, "chain_" + _COMMON
+    p = lmis.get(_PER)
+    if p is None or p.proof_of != _COMMON or k in chain_rungs or kc not in chain_rungs:
+        return
+    r = chain_rungs[kc]
+    chain_rungs[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, 0.0,
+                             f"the common-T co-design's chain (the same design): {r.reason}",
+                             solver=r.solver, T_list=r.T_list,
+                             proof_of=kc if r.certified else None)
+    if kc in chains:
+        chains[k] = chains[kc]
+    if _COMMON in chain_chi:
+        chain_chi[_PER] = chain_chi[_COMMON]
 
 
 def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit):
@@ -612,6 +703,8 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
         done = done() if callable(done) else done
         lmis.update({k: r for k, (r, _th) in done.items()})
         own.update({k: th for k, (_r, th) in done.items() if th is not None})
+        _common_point_per_leader(lmis, own)
+        _shared_chain(lmis, chain_rungs, chains, chain_chi)
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
                  and (b == "fixed_T" or b in lmis)]
         r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
@@ -669,7 +762,8 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                               ratio, r.solver, r.T_list, r.solver_status, r.Y, r.proof))
+                               ratio, r.solver, r.T_list, r.solver_status, r.Y, r.proof,
+                               r.proof_of))
     progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
              + ("" if submit is None else ", shared with the Dask workers"))
     reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit)

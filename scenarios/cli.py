@@ -132,8 +132,8 @@ def _format_ladder(c):
                  f"certified chi is {c.rung(k).chi / th['threshold']:.3g}x it"
                  + (f" ({via})" if via and via != "spectral bisection" else ""))
         if th.get("chain_chi"):
-            L.append(f"    a chain of unstructured Lyapunov matrices certifies that design for every "
-                     f"chi >= {th['chain_chi']:.6g} ({th['chain_chi'] / th['threshold']:.4g}x)")
+            L.append(f"    its chain certifies that design for every chi >= {th['chain_chi']:.6g} "
+                     f"({th['chain_chi'] / th['threshold']:.4g}x)")
     for k, rr in c.rerun.items():
         if rr["converges"] is None:
             L.append(f"  distributed loop with the certified {k} chi {rr['reason']}")

@@ -196,3 +196,70 @@ def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeate
                                           lambda _m: None, ("fixed_T",), budget)
     assert built == [1] and split_tried == ["fixed_T", "fixed_T"]
     assert "verified no link" in budget.modal_hopeless
+
+
+def test_a_chain_without_a_link_is_its_tails_certificate(paper_design, monkeypatch):
+    """Where no link is added below a certified tail, the design's chain is the tail itself:
+    the same chi, the tail rung's certificate and re-run shared, not recomputed; numpy's
+    spectrum agrees that W(chi) is Hurwitz there."""
+    from lmi import ladder
+    from lmi.consensus_lyapunov import KEY, consensus_lyapunov
+    pr, d = paper_design
+    th = stability_threshold(pr, d)
+    c = consensus_lyapunov(pr, d, th["threshold"])
+    assert c.certified
+    tail = ladder.ChiRung(KEY, c.chi, c.effective_gain, True, solver=c.solver,
+                          proof=(c.checks["verdict"], "X", "independent"))
+    monkeypatch.setattr(ladder, "_links", lambda *a, **k: (None, "no link proven"))
+    none = ladder.ChiRung("codesign", certified=False, reason="")
+    rungs, chains, chain_chi = ladder._chain_rungs(
+        pr, d, ladder.LadderSettings(), th, {}, {}, tail, lambda _m: None, ("fixed_T",))
+    r = rungs["chain_fixed_T"]
+    assert r.certified and r.chi == c.chi and r.proof_of == KEY and "no link" in r.reason
+    assert chains["chain_fixed_T"]["links"] == 0 and chain_chi["fixed_T"] == c.chi
+    assert np.linalg.eigvals(error_matrix(pr, d, r.chi)).real.max() < 0
+    ran = []
+    reruns, proofs = ladder._reruns_and_proofs(pr, d, [tail, none, r],
+                                               lambda chi, T: ran.append(chi) or chi, None)
+    assert ran == [c.chi] and reruns == {KEY: c.chi, "chain_fixed_T": c.chi} and not proofs
+    cert = ladder._certificates([tail, r], proofs)
+    assert list(cert) == [KEY, "chain_fixed_T"]
+    assert cert["chain_fixed_T"]["point"] == "chain: every chi above it"
+    assert {k: v for k, v in cert["chain_fixed_T"].items() if k not in ("point", "independent")} \
+        == {k: v for k, v in cert[KEY].items() if k not in ("point", "independent")}
+
+
+def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
+    """T_j = T for every leader is a point of the per-leader LMI: where the common-T
+    co-design's certified effective gain is lower, or the per-leader one is not certified,
+    the per-leader rung takes that point, its own threshold and, later, its chain; where the
+    per-leader one is lower it is kept."""
+    from lmi import ladder
+    T = [np.eye(2)] * 3
+    common = ladder.ChiRung("codesign_common", 10.0, 10.0, True, 1.0, "common's proof",
+                            solver="Riccati elimination", T_list=T, solver_status="T = I")
+    for per, taken in ((ladder.ChiRung("codesign_per_leader", 3.0, 20.0, True, 5.0, "barrier's",
+                                       solver="barrier"), True),
+                       (ladder.ChiRung("codesign_per_leader", certified=False, reason="failed",
+                                       solver="barrier"), True),
+                       (ladder.ChiRung("codesign_per_leader", 2.0, 5.0, True, 5.0, "barrier's",
+                                       solver="barrier"), False)):
+        lmis = {"codesign_common": common, "codesign_per_leader": per}
+        own = {"codesign_common": {"threshold": 9.0}}
+        ladder._common_point_per_leader(lmis, own)
+        p = lmis["codesign_per_leader"]
+        if not taken:
+            assert p is per and "codesign_per_leader" not in own
+            continue
+        assert (p.chi, p.effective_gain, p.T_list, p.proof_of) == (10.0, 10.0, T,
+                                                                  "codesign_common")
+        assert "common's proof" in p.reason and per.reason in p.reason
+        assert own["codesign_per_leader"] == own["codesign_common"]
+        chain = ladder.ChiRung("chain_codesign_common", 9.5, 9.5, True, 2.0, "two links",
+                               T_list=T)
+        rungs, chains, chi = {"chain_codesign_common": chain}, {"chain_codesign_common": {}}, {
+            "codesign_common": 9.5}
+        ladder._shared_chain(lmis, rungs, chains, chi)
+        s = rungs["chain_codesign_per_leader"]
+        assert (s.chi, s.certified, s.proof_of) == (9.5, True, "chain_codesign_common")
+        assert chi["codesign_per_leader"] == 9.5 and "chain_codesign_per_leader" in chains

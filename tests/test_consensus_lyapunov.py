@@ -120,10 +120,11 @@ def test_the_chain_of_the_paper_t_ends_on_the_lower_certified_tail(paper_case):
     th = {"threshold": thr}
 
     def tail(rung):
-        return _chain_tail(pr, des, "fixed_T", th, {}, {}, rung, lambda _m: None)[:2]
-    assert tail(ChiRung(KEY, r.chi, certified=True)) == (r.chi, KEY)
-    chi, by = tail(ChiRung(KEY, r.chi, certified=False))
-    assert by == "closed form of (14)" and chi > 1e3 * r.chi
+        t = _chain_tail(pr, des, "fixed_T", th, {}, {}, rung, lambda _m: None)[0]
+        return t.chi, t.by, t.rung
+    assert tail(ChiRung(KEY, r.chi, certified=True)) == (r.chi, KEY, KEY)
+    chi, by, rung = tail(ChiRung(KEY, r.chi, certified=False))
+    assert by == "closed form of (14)" and chi > 1e3 * r.chi and rung is None
 
 
 @pytest.fixture(scope="module")
