@@ -309,9 +309,9 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     and ``collect()`` those computed elsewhere, in the same form.
 
     ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
-    ``result()`` is its return value (a Dask future): the per-leader co-design and its own
-    threshold search, which need nothing of the other rungs, are handed to it first;
-    ``collect`` waits for them."""
+    ``result()`` is its return value (a Dask future): the per-leader co-design, which needs
+    nothing of the other rungs, is handed to it first; ``collect`` waits for it. Its own
+    threshold is left to the caller, which seeks it only where the rung keeps its point."""
     size = problem.m * problem.N
     cd_solver = resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS)
     lmi_solver = resolve_solver(settings.lmi_solver, SCALAR_LMI_SOLVERS)
@@ -321,9 +321,11 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
            "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), None),
            "codesign_common": functools.partial(_codesign_rung, problem, design, False,
                                                 cd_solver, settings.codesign_seconds, threshold),
+           # its own threshold is sought once it is known to be kept (it may take the
+           # common-T point instead: :func:`_common_point_per_leader`)
            "codesign_per_leader": functools.partial(_codesign_rung, problem, design, True,
                                                     cd_solver, settings.codesign_seconds,
-                                                    threshold)}
+                                                    threshold, own=False)}
 
     def skipped(k):
         if not settings.enabled or (k.startswith("codesign") and not settings.codesign):
@@ -411,26 +413,33 @@ def paper_T_multiple(design, T_list):
     return alpha
 
 
-def _codesign_rung(problem, design, per_leader, solver, seconds, threshold):
-    """One co-design and, when it is certified, its own exact threshold (where its chain
-    starts): (ChiResult, {"threshold", "found_by", "rounding_band_relative"} or None)."""
+def _codesign_rung(problem, design, per_leader, solver, seconds, threshold, own=True):
+    """One co-design and, when it is certified and ``own``, its own exact threshold (where its
+    chain starts): (ChiResult, {"threshold", "found_by", "rounding_band_relative"} or None).
+    """
     r = codesign(problem, design, per_leader=per_leader, solver=solver, max_seconds=seconds)
     if not per_leader:
         r = _with_identity_point(problem, design, r, threshold)
-    if not r.certified:
+    if not r.certified or not own:
         return r, None
-    alpha = paper_T_multiple(design, r.T_list)
+    return r, _own_threshold(problem, design, r.chi, r.T_list, threshold)
+
+
+def _own_threshold(problem, design, chi, T_list, threshold):
+    """{"threshold", "found_by", "rounding_band_relative"} of the design with these T_j,
+    certified at ``chi``."""
+    alpha = paper_T_multiple(design, T_list)
     if alpha is not None and threshold.get("threshold") is not None:
         # W(chi) is the paper's W(chi / alpha): the same relative rounding band
-        return r, {"threshold": alpha * threshold["threshold"],
-                   "found_by": f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
-                               f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold",
-                   "rounding_band_relative": threshold.get("rounding_band_relative")}
+        return {"threshold": alpha * threshold["threshold"],
+                "found_by": f"T_j = {alpha:.6g} x the paper's T, so W(chi) is the paper's "
+                            f"W(chi / {alpha:.6g}): {alpha:.6g} x the paper's threshold",
+                "rounding_band_relative": threshold.get("rounding_band_relative")}
     # the certified chi proves W^(chi) Hurwitz for these T_j: the scan's ceiling, from which
     # it walks down to the crossing its chain starts from
-    th = stability_threshold(problem, design, r.T_list, ceiling=r.chi, scan="down")
-    return r, {"threshold": th.get("threshold"), "found_by": "spectral bisection",
-               "rounding_band_relative": th.get("rounding_band_relative")}
+    th = stability_threshold(problem, design, T_list, ceiling=chi, scan="down")
+    return {"threshold": th.get("threshold"), "found_by": "spectral bisection",
+            "rounding_band_relative": th.get("rounding_band_relative")}
 
 
 def _with_identity_point(problem, design, r, threshold):
@@ -704,6 +713,12 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
         lmis.update({k: r for k, (r, _th) in done.items()})
         own.update({k: th for k, (_r, th) in done.items() if th is not None})
         _common_point_per_leader(lmis, own)
+        p = lmis.get(_PER)
+        if p is not None and p.proof_of is None and p.certified and _PER not in own:
+            progress("the per-leader co-design's own threshold")
+            found = _own_threshold(problem, design, p.chi, p.T_list, threshold)
+            if found["threshold"] is not None:
+                own[_PER] = found
         _shared_chain(lmis, chain_rungs, chains, chain_chi)
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
                  and (b == "fixed_T" or b in lmis)]
@@ -730,7 +745,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
     progress : callable (str) -> None
     submit : callable (fn) -> future, optional
-        Runs the per-leader co-design and its threshold search elsewhere (e.g.
+        Runs the per-leader co-design elsewhere (e.g.
         ``lambda fn: client.submit(fn, pure=False)`` on a Dask client) while the other rungs
         run here.
     Returns
