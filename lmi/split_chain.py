@@ -50,8 +50,8 @@ from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_m
 
 from .bracket import coupling_parts, w_parts
 from .chain import CHAIN_ESCALATE_MAX_DIM, SHRINK, ChainResult
-from .split_verdict import _g_similarity, _sum_difference_similarity
-from .verify import _MF_REL, lyapunov_verdict
+from .split_verdict import _g_similarity, _product, _sum_difference_similarity
+from .verify import _MF_REL, _gamma, definite_verdict, lyapunov_verdict
 
 __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR",
            "SLOW_WEIGHT_POWER", "THETAS"]
@@ -147,11 +147,11 @@ class _SplitAt:
     slow subsystem's X_s and the coupling's X_sf, and G W~(c) G^{-1}, G M~ G^{-1} in double
     (construction only); ``why`` where there is none."""
 
-    def __init__(self, Wp0, Mp, N, c):
+    def __init__(self, Wp0, Mp, N, c, H0=None):
         self.c, self.N, self.why = c, N, None
         A = Wp0 - c * Mp
         Acc, Acr, Arc, Arr = A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
-        sp = fast_manifold(Acc, Acr, Arc, Arr)
+        sp = fast_manifold(Acc, Acr, Arc, Arr, H0=H0)
         if not sp.converged:
             self.why = (f"the fast manifold's fixed point did not converge at chi = {c:.6g} "
                         f"(relative residual {sp.residual:.1e})")
@@ -198,12 +198,13 @@ class _SplitAt:
         return (Xt + Xt.T) / 2, (lo, hi)
 
 
-def split_link_matrix(Wp0, Mp, N, c, Z=None):
+def split_link_matrix(Wp0, Mp, N, c, Z=None, H0=None):
     """(H, X~, (lo, hi)) of the module at chi = c from the double sum-difference matrices
     W_0 and M (:func:`_sum_difference_double`), with the fast block's weight Z (default I):
-    the fast manifold, the link's Lyapunov matrix and the interval of the pencil in double
-    where its inequality holds, or (None, None, why)."""
-    sp = _SplitAt(Wp0, Mp, N, c)
+    the fast manifold (its fixed point started at ``H0`` where given), the link's Lyapunov
+    matrix and the interval of the pencil in double where its inequality holds, or
+    (None, None, why)."""
+    sp = _SplitAt(Wp0, Mp, N, c, H0)
     if sp.why:
         return None, None, sp.why
     Xt, iv = sp.link(np.eye(N) if Z is None else Z)
@@ -264,15 +265,18 @@ def _widest_weight(Wp0, Mp, N, need, reach, T):
     return best
 
 
-def _centred_link(Wp0, Mp, N, need, reach, Z, floor):
+def _centred_link(Wp0, Mp, N, need, reach, Z, floor, prev=None):
     """(c, a, b, H, X~) of a link whose shrunk upper end b reaches ``need``, centred at the
     previous link's relative reach (not below ``floor``) and then at its own, or at a
     quarter of it where no link could be built there (links narrow toward the threshold, so
-    the previous reach can carry the centre past it), or (None, ..., why)."""
+    the previous reach can carry the centre past it), or (None, ..., why). ``prev``: the
+    previous link's (H, c), whose H c / chi starts the fast manifold's fixed point (to first
+    order in 1 / chi the manifold is H_1 / chi)."""
     why = None
     for _ in range(CENTRE_TRIES):
         c = max(need / (1.0 + REACH_SAFETY * SHRINK * reach), floor)
-        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c, Z)
+        H0 = None if prev is None else prev[0] * (prev[1] / c)
+        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c, Z, H0)
         if H is None:
             why, reach = iv, reach / 4
             continue
@@ -287,6 +291,59 @@ def _centred_link(Wp0, Mp, N, need, reach, Z, floor):
     return None, None, None, None, None, why
 
 
+def _abs_similarity(F, aH, N):
+    """|G| F |G^{-1}| for a non-negative F, |G| = [[I, 0], [|H|, I]] = |G^{-1}|."""
+    F = F.copy()
+    F[N:] += aH @ F[:N]
+    F[:, :N] += F[:, N:] @ aH
+    return F
+
+
+def _split_in_double(exact, H, chi):
+    """(W~, E): W~(chi) of ``exact`` (:class:`_ExactParts`) in the coordinates of
+    G = [[I, 0], [-H, I]] rounded to double, and an entrywise bound E on its distance to the
+    exact G W~(chi) G^{-1} of the design's floats. W_0~ + chi C~ is rounded to double (its
+    lower terms and bounds carried in E) and multiplied by G in double (gamma_N |H| |.|,
+    N inner terms); the product by H on the right, whose (m - 1) N inner terms would cost
+    gamma_(mN) in double where its sums cancel (the fast manifold makes the lower left block
+    small), in three-term multi-float (:func:`lmi.split_verdict._product`). One such product
+    instead of the four of :meth:`_ExactParts.in_link`."""
+    N, n = exact.N, exact.W0[0].shape[0]
+    p = float(chi) * exact.C[0]
+    A = exact.W0[0] + p
+    R = (sum(np.abs(t) for t in exact.W0[1:]) + exact.E0
+         + abs(float(chi)) * (sum(np.abs(t) for t in exact.C[1:]) + exact.EC)
+         + _U * (np.abs(A) + np.abs(p)))
+    aH = np.abs(H)
+    B = A.copy()
+    B[N:] -= H @ A[:N]
+    e1 = np.zeros_like(A)
+    e1[N:] = _gamma(N) * (aH @ np.abs(A[:N])) + _U * np.abs(B[N:])
+    e1[:, :N] += e1[:, N:] @ aH                   # step one's error carried through G^{-1}
+    P, trunc = _product(B[:, N:], H)
+    s1 = B[:, :N] + P[0]
+    s2 = s1 + P[1]
+    B[:, :N] = s2 + P[2]
+    e1[:, :N] += trunc + _U * (np.abs(s1) + np.abs(s2) + np.abs(B[:, :N]))
+    # every bound above is a float sum or product of non-negative floats: enlarged past
+    # their own roundings (gamma_(n + 16) relative covers each)
+    E = (_abs_similarity(R, aH, N) + e1) * (1 + 2 * _gamma(n + 16))
+    return B, E
+
+
+def _double_verdicts(exact, H, X, ends, escalate, vx):
+    """The verdicts of X at ``ends`` on :func:`_split_in_double`'s W~ within its bound, in
+    double only, stopping at the first that does not hold (``vx``: X > 0 decided)."""
+    out = []
+    for x in ends:
+        W, bound = _split_in_double(exact, H, x)
+        out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate, extended=False,
+                                    x_verdict=vx))
+        if out[-1].holds is not True:
+            break
+    return out
+
+
 def _g_congruence_double(X, H, N):
     """G^T X G with G = [[I, 0], [-H, I]] in double, exactly symmetric."""
     Y = X.copy()
@@ -295,14 +352,15 @@ def _g_congruence_double(X, H, N):
     return (Y + Y.T) / 2
 
 
-def _verdicts(parts, X, ends, escalate, extended=True):
+def _verdicts(parts, X, ends, escalate, extended=True, vx=None):
     """The verdicts of X at ``ends`` for W~ = W_0~ + chi C~ of ``parts``, stopping at the
-    first that does not hold."""
+    first that does not hold (``vx``: X > 0 already decided)."""
     out = []
+    vx = vx or definite_verdict(X, escalate=escalate)
     for x in ends:
         W, bound = _at(parts, x)
         out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate,
-                                    extended=extended))
+                                    extended=extended, x_verdict=vx))
         if out[-1].holds is not True:
             break
     return out
@@ -319,7 +377,11 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
                         _g_congruence_double(Xt, H, exact.N), ends, escalate, extended=False)
         if all(v.holds is True for v in out):
             return out, True
-    return _verdicts(exact.in_link(H), Xt, ends, escalate), False
+    vx = definite_verdict(Xt, escalate=escalate)      # X~ > 0 once for every end and route
+    out = _double_verdicts(exact, H, Xt, ends, escalate, vx)
+    if all(v.holds is True for v in out):
+        return out, False
+    return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx), False
 
 
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
@@ -362,7 +424,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     exact = _ExactParts(data, N)
     links, verdicts, need, reach = [], [], float(tail), 0.01
     why = first = theta = None
-    direct = True
+    direct, prev = True, None
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
@@ -380,7 +442,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                 break
         t_link = time.perf_counter()
         c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach,
-                                            fast_weight(T_ref, theta), float(floor))
+                                            fast_weight(T_ref, theta), float(floor), prev)
         if c is None:
             break
         a = max(a, float(floor))
@@ -391,6 +453,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                    f"lmi.verify ({'; '.join(v.precision for v in ends)})")
             break
         links.append((float(a), float(c), float(b), "split"))
+        prev = (H, c)
         first = first if first is not None else time.perf_counter() - t0
         last = time.perf_counter() - t_link
         verdicts.extend(ends)

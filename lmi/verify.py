@@ -634,7 +634,7 @@ def _add_bounds(*bounds):
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
-                     escalate=True, extended=True):
+                     escalate=True, extended=True, x_verdict=None):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
     The products are formed here, and their rounding is part of the bound: first in
@@ -668,6 +668,9 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         Form the products in multi-float where the double stage does not prove the
         inequality (for X a float array without a basis); with False such a verdict is
         undecided ("double"): for a caller with a cheaper second candidate.
+    x_verdict : Verdict, optional
+        :func:`definite_verdict` of this same X (a float array, no basis), for a caller that
+        tests one X against several W: X > 0 is then not decided again.
 
     Returns
     -------
@@ -694,7 +697,8 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
     if Sm is not None and W_error is not None:
         raise InputError("lyapunov_verdict takes W_error or a basis, not both")
-    vx = _x_definite(Xp, Sm, escalate)
+    reuse = x_verdict is not None and Sm is None and len(Xp) == 1
+    vx = x_verdict if reuse else _x_definite(Xp, Sm, escalate)
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, time.perf_counter() - t0,
                        "X > 0: " + (vx.detail or "fails"))

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from lmi.bracket import coupling_parts, w_parts
-from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _sum_difference_double,
-                             _weighted, fast_weight, split_chain, split_link_matrix)
+from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
+                             _sum_difference_double, _weighted, fast_weight, split_chain,
+                             split_link_matrix)
 from lmi.split_verdict import _g_similarity, _sum_difference_basis, _sum_difference_similarity
 from lmi.verify import lyapunov_verdict
 from ocp import minimal_psd_riccati
@@ -109,3 +110,23 @@ def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
     # each side's sum rounded to double is within u |W| of its exact sum
     tol = E1 + E2 + 2.0 ** -52 * (np.abs(mf_to_float(W1)) + np.abs(mf_to_float(W2)))
     assert (diff <= tol).all() and E1.max() < 1e-20 * np.abs(W1[0]).max()
+
+
+def test_w_in_double_lies_within_its_bound_of_the_multi_float_formation(paper_design):
+    """W~(chi) in the split's coordinates rounded to double with its bound, against the
+    three-term multi-float formation of the same matrix (within 2^-130 of its parts): the
+    exact matrix lies within both bounds of each, and the double bound is not vacuous."""
+    pr, d, thr = paper_design
+    N = pr.N
+    exact = _ExactParts(coupling_parts(pr, d), N)
+    Wp0 = _sum_difference_double(error_matrix(pr, d, 0.0), N)
+    Mp = _sum_difference_double(coupling_direction(pr, d), N)
+    for f in (1.05, 1.3, 3.0):
+        H, _, _ = split_link_matrix(Wp0, Mp, N, f * thr)
+        chi = f * thr * (1 + 2.0 ** -20)
+        B, E = _split_in_double(exact, H, chi)
+        Wm, Em = _at(exact.in_link(H), chi)
+        # the multi-float side summed exactly enough: its terms fall by 2^-53 each
+        diff = np.abs(((B - Wm[0]) - Wm[1]) - Wm[2])
+        assert (diff <= E + Em + 2.0 ** -100 * np.abs(Wm[0])).all()
+        assert E.max() < 1e-10 * np.abs(B).max()

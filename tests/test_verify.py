@@ -232,3 +232,22 @@ def test_a_repeated_block_product_agrees_with_the_dense_one_within_both_bounds()
     # and the bound is that of a three-term product, far below double's rounding
     scale = np.tile(np.abs(Y) @ sum(np.abs(W[k * N:(k + 1) * N]) for k in range(m)), (m, 1))
     assert np.all(b1 <= 2.0 ** -100 * scale)
+
+
+def test_an_x_verdict_passed_in_decides_as_the_verdict_of_x_itself():
+    """One X against several W: its definite_verdict passed in gives the same verdicts, on
+    stable and unstable W (the exact answer by eigenvalues), and an X proven not definite
+    fails every W."""
+    rng = np.random.default_rng(20261219)
+    n = 12
+    X = np.diag(rng.uniform(1.0, 3.0, n))
+    vx = definite_verdict(X)
+    for shift in (-2.0, -0.2, 4.0):
+        W = rng.standard_normal((n, n)) * 0.3 + shift * np.eye(n)
+        a, b = lyapunov_verdict(W, X), lyapunov_verdict(W, X, x_verdict=vx)
+        assert (a.holds, a.precision) == (b.holds, b.precision)
+        if a.holds:
+            assert np.linalg.eigvals(W).real.max() < 0
+    neg = -np.eye(n)
+    v = lyapunov_verdict(-np.eye(n), neg, x_verdict=definite_verdict(neg))
+    assert v.holds is not True
