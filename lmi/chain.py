@@ -232,29 +232,38 @@ CREEP_FACTOR = 10.0
 TIME_CREEP_FACTOR = 3.0
 
 
+def links_to(ratio, growth):
+    """How many links, each advancing the covered end by the factor ``growth``, cover the
+    factor ``ratio`` that is left (inf where they do not advance)."""
+    return float(np.log(ratio) / np.log(growth)) if growth > 1.0 else np.inf
+
+
 def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left=None,
-              mean_growth=None):
+              mean_growth=None, downward=False):
     """Why the chain stops early, or None: at the factor by which its last link advanced the
     covered end, reaching the tail would take :data:`CREEP_FACTOR` times more links than are
     left, or (with a time budget) more than :data:`TIME_CREEP_FACTOR` times the time left at
-    the links' mean advance (``mean_growth``) and mean cost so far."""
-    growth = covered / before if before > 0 else np.inf
-    if growth <= 1.0:
-        needed = np.inf
-    else:
-        needed = np.log(tail / covered) / np.log(growth)
+    the links' mean advance (``mean_growth``) and mean cost so far. ``downward``: a chain
+    built down from its tail (:mod:`lmi.split_chain`), whose covered end falls toward
+    ``tail``, its floor."""
+    num, den = (before, covered) if downward else (covered, before)
+    growth = num / den if den > 0 else np.inf
+    ratio = covered / tail if downward else tail / covered
+    target = "floor" if downward else "tail"
+    needed = links_to(ratio, growth)
     away = (f"stopped after its link to {covered:.6g}: it advanced the covered end by a "
-            f"relative {growth - 1:.2e}, at which the tail {tail:.6g} is {needed:.3g} links away")
+            f"relative {growth - 1:.2e}, at which the {target} {tail:.6g} is {needed:.3g} links "
+            "away")
     if needed > CREEP_FACTOR * links_left:
         return f"{away}, more than {CREEP_FACTOR:g} x the {links_left} left"
     if time_left is None:
         return None
     # the time projection at the links' mean advance: one narrow link is no trend
     mean = mean_growth if mean_growth is not None else growth
-    ahead = np.log(tail / covered) / np.log(mean) if mean > 1.0 else np.inf
+    ahead = links_to(ratio, mean)
     if ahead * seconds_per_link > TIME_CREEP_FACTOR * time_left:
         return (f"stopped after its link to {covered:.6g}: at the links' mean relative advance "
-                f"{mean - 1:.2e} the tail {tail:.6g} is {ahead:.3g} links away, at "
+                f"{mean - 1:.2e} the {target} {tail:.6g} is {ahead:.3g} links away, at "
                 f"{seconds_per_link:.2g} s per link more than {TIME_CREEP_FACTOR:g} x the "
                 f"{max(time_left, 0.0):.0f} s left of its time budget")
     return None

@@ -91,7 +91,8 @@ class LadderSettings:
     #: time budget shared by the chains built in the slow-fast split's coordinates
     #: (:mod:`lmi.split_chain`), in seconds: where the modal chain verifies nothing, they are
     #: built down from the tail, the paper's T first, each link lowering the certified chi
-    split_chain_seconds: float = 45.0
+    #: (the default leaves a 7 x 7 grid's whole run within three minutes on two cores)
+    split_chain_seconds: float = 60.0
 
 
 @dataclass(frozen=True)
@@ -523,11 +524,15 @@ class SharedBudget:
         self.left = float(seconds)
         self.least = 0.0
         self.modal_hopeless = None
+        #: seconds per link of the last chain that built one (None before)
+        self.per_link = None
 
-    def spend(self, seconds, least=None):
+    def spend(self, seconds, least=None, per_link=None):
         self.left -= float(seconds)
         if least is not None:
             self.least = max(self.least, float(least))
+        if per_link is not None:
+            self.per_link = float(per_link)
 
 
 def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, progress):
@@ -541,11 +546,12 @@ def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, 
     progress(f"Lyapunov chain for {base} in the slow-fast split's coordinates, down from "
              f"its tail")
     try:
-        c = split_chain(problem, design, tail, floor, T_list, time_budget=budget.left)
+        c = split_chain(problem, design, tail, floor, T_list, time_budget=budget.left,
+                        link_seconds=budget.per_link)
     except _FAILURES as exc:
         return None, (f"{modal_why}; in the split's coordinates: numerical failure: "
                       f"{type(exc).__name__}: {exc}")[:400]
-    budget.spend(c.seconds, c.checks.get("first_link_seconds"))
+    budget.spend(c.seconds, c.checks.get("first_link_seconds"), c.checks.get("link_seconds"))
     if not c.certified:
         return None, f"{modal_why}; in the split's coordinates: {c.reason}"
     return c, f"{c.reason} (the modal chain: {modal_why})"

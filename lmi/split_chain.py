@@ -49,7 +49,9 @@ from ocp.multifloat import _renormalise, multifloat, two_prod
 from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
 
 from .bracket import coupling_parts, w_parts
-from .chain import CHAIN_ESCALATE_MAX_DIM, SHRINK, ChainResult
+from .chain import (CHAIN_ESCALATE_MAX_DIM, SHRINK, TIME_CREEP_FACTOR, ChainResult,
+                    _too_slow, links_to)
+from .consensus_lyapunov import _scalar_multiple_of_identity
 from .split_verdict import _g_similarity, _product, _sum_difference_similarity
 from .verify import _MF_REL, _gamma, definite_verdict, lyapunov_verdict
 
@@ -256,7 +258,8 @@ def _widest_weight(Wp0, Mp, N, need, reach, T):
     best = (None, reach)
     if sp.why:
         return best
-    for theta in THETAS:
+    # for T = t I every angle gives Z = I, up to the scale beta absorbs
+    for theta in THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS:
         Xt, iv = sp.link(fast_weight(T, theta))
         if Xt is not None:
             width = min(c - iv[0], iv[1] - c) / c
@@ -384,8 +387,24 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
     return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx), False
 
 
+def _not_worth_beginning(need, floor, width, link_seconds, time_left):
+    """Why a chain is not begun, or None: links of the relative pencil half-width ``width``
+    (its first link's, at the weight chosen) would, at ``link_seconds`` each (an earlier
+    chain's), take more than :data:`lmi.chain.TIME_CREEP_FACTOR` times the time left to
+    reach the floor (an estimate from above of their advance, so it stops none that could)."""
+    if not link_seconds or time_left is None:
+        return None
+    est = links_to(need / floor, 1.0 + 2.0 * SHRINK * width)
+    if est * link_seconds <= TIME_CREEP_FACTOR * time_left:
+        return None
+    return (f"not begun: at its first link's pencil interval (+-{width:.2g} relative) the "
+            f"floor {floor:.6g} is about {est:.3g} links away, at {link_seconds:.2g} s per link "
+            f"(an earlier chain's) more than {TIME_CREEP_FACTOR:g} x the "
+            f"{max(time_left, 0.0):.0f} s left")
+
+
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
-                max_links=60):
+                max_links=60, link_seconds=None):
     """Links of the module from ``tail`` down to ``floor``: every chi above the lowest
     proven end is certified, given the tail's own certificate of [tail, inf).
 
@@ -404,6 +423,9 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         Passed to :func:`lmi.verify.lyapunov_verdict` (default: as :mod:`lmi.chain`, up to
         m(n+m) = :data:`lmi.chain.CHAIN_ESCALATE_MAX_DIM`).
     max_links : int
+    link_seconds : float, optional
+        An earlier chain's seconds per link: the chain is not begun where, at its first
+        link's pencil interval, the floor lies too many such links away for the budget.
 
     Returns
     -------
@@ -415,30 +437,29 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     """
     t0 = time.perf_counter()
     N = problem.N
-    data = coupling_parts(problem, design, T_list)
-    W0 = data[0]        # W^(0), the same floats as error_matrix's
-    M = coupling_direction(problem, design, T_list)
+    Wp0, Mp, exact = _chain_data(problem, design, T_list)
     if escalate is None:   # as the modal links: beyond double-double only where it is cheap
-        escalate = W0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
-    Wp0, Mp = _sum_difference_double(W0, N), _sum_difference_double(M, N)
-    exact = _ExactParts(data, N)
+        escalate = Wp0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     links, verdicts, need, reach = [], [], float(tail), 0.01
     why = first = theta = None
-    direct, prev = True, None
+    direct, prev, costs = True, None, []
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
         spent = time.perf_counter() - t0
-        if time_budget is not None and spent + last > time_budget:
-            why = f"stopped at its time budget of {time_budget:g} s"
-            break
-        if len(links) >= max_links:
-            why = f"stopped after {max_links} links"
+        why = (f"stopped at its time budget of {time_budget:g} s"
+               if time_budget is not None and spent + last > time_budget else
+               f"stopped after {max_links} links" if len(links) >= max_links else None)
+        if why:
             break
         if theta is None:
             theta, reach = _widest_weight(Wp0, Mp, N, need, reach, T_ref)
             if theta is None:
                 why = f"no weight of THETAS gives a link below {need:.6g}"
+                break
+            why = _not_worth_beginning(need, floor, reach, link_seconds,
+                                       None if time_budget is None else time_budget - spent)
+            if why:
                 break
         t_link = time.perf_counter()
         c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach,
@@ -456,9 +477,34 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         prev = (H, c)
         first = first if first is not None else time.perf_counter() - t0
         last = time.perf_counter() - t_link
+        costs.append(last)
         verdicts.extend(ends)
         reach = min(c - a, b - c) / c
-        need = a
+        before, need = need, a
+        if need > floor:    # a chain that creeps stops here, as the modal chains do
+            left = None if time_budget is None else time_budget - (time.perf_counter() - t0)
+            why = _too_slow(before, need, float(floor), max_links - len(links),
+                            float(np.mean(costs)), left,
+                            (float(tail) / need) ** (1.0 / len(links)), downward=True)
+            if why:
+                break
+    return _chain_result(links, verdicts, why, floor, tail, time.perf_counter() - t0,
+                         {"first_link_seconds": first, "theta": theta,
+                          "link_seconds": float(np.mean(costs)) if costs else None})
+
+
+def _chain_data(problem, design, T_list):
+    """(W_0~, M~ in double, for the links' construction; :class:`_ExactParts`, for their
+    proofs), W_0 the same floats as error_matrix's."""
+    data = coupling_parts(problem, design, T_list)
+    M = coupling_direction(problem, design, T_list)
+    N = problem.N
+    return (_sum_difference_double(data[0], N), _sum_difference_double(M, N),
+            _ExactParts(data, N))
+
+
+def _chain_result(links, verdicts, why, floor, tail, seconds, extra):
+    """The ChainResult of :func:`split_chain`'s links (top first) and their verdicts."""
     chi = links[-1][0] if links else None
     reason = (f"{len(links)} split links cover [{chi:.6g}, {tail:.6g}]"
               + (f"; {why}" if why else "") if links else
@@ -467,7 +513,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
               "precisions": sorted({v.precision for v in verdicts}),
               "least_margin_over_level": (min(v.margin / v.level for v in verdicts)
                                           if verdicts else None),
-              "stopped": why, "first_link_seconds": first, "theta": theta}
+              "stopped": why, **extra}
     proof = (verdicts[-1], MATRIX, INDEPENDENT) if links else None
-    return ChainResult(chi, bool(links), reason, links, float(floor), float(tail),
-                       time.perf_counter() - t0, checks, proof)
+    return ChainResult(chi, bool(links), reason, links, float(floor), float(tail), seconds,
+                       checks, proof)

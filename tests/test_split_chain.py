@@ -130,3 +130,26 @@ def test_w_in_double_lies_within_its_bound_of_the_multi_float_formation(paper_de
         diff = np.abs(((B - Wm[0]) - Wm[1]) - Wm[2])
         assert (diff <= E + Em + 2.0 ** -100 * np.abs(Wm[0])).all()
         assert E.max() < 1e-10 * np.abs(B).max()
+
+
+def test_a_chain_down_stops_as_the_same_chain_up_in_the_reciprocals():
+    """The creep rule of a chain built downward from its tail decides as the upward rule of
+    lmi.chain on 1 / chi (the same ratios), and a chain whose first link's interval puts the
+    floor out of reach of its budget is not begun."""
+    from lmi.chain import _too_slow
+    rng = np.random.default_rng(20261219)
+    for _ in range(200):
+        floor = rng.uniform(1.0, 10.0)
+        covered = floor * np.exp(rng.uniform(1e-6, 3.0))
+        before = covered * np.exp(rng.uniform(1e-7, 0.5))
+        left, per, t = int(rng.integers(1, 60)), rng.uniform(0.1, 20), rng.uniform(1, 100)
+        down = _too_slow(before, covered, floor, left, per, t, None, downward=True)
+        up = _too_slow(1 / before, 1 / covered, 1 / floor, left, per, t, None)
+        assert (down is None) == (up is None)
+        assert down is None or "floor" in down
+
+
+def test_a_split_chain_out_of_reach_of_its_budget_is_not_begun(paper_design):
+    pr, d, thr = paper_design
+    r = split_chain(pr, d, 3.0 * thr, 1.01 * thr, time_budget=5.0, link_seconds=1e6)
+    assert not r.certified and not r.links and "not begun" in r.reason
