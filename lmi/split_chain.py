@@ -250,7 +250,8 @@ def _at(parts, chi):
 
 def _widest_weight(Wp0, Mp, N, need, reach, T):
     """(theta, its relative reach) of :data:`THETAS` whose weight Z gives the link centred
-    below ``need`` (as :func:`_centred_link` centres it) the widest pencil interval, or
+    below ``need`` (as :func:`_centred_link` centres it) the widest pencil interval, found
+    by a local search over the angles (from the middle one, toward the wider neighbour), or
     (None, reach) where none gives a link: chosen once, at a chain's first link, on one
     split (only the weight's part of a link depends on theta)."""
     c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
@@ -259,13 +260,22 @@ def _widest_weight(Wp0, Mp, N, need, reach, T):
     if sp.why:
         return best
     # for T = t I every angle gives Z = I, up to the scale beta absorbs
-    for theta in THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS:
-        Xt, iv = sp.link(fast_weight(T, theta))
-        if Xt is not None:
-            width = min(c - iv[0], iv[1] - c) / c
-            if width > best[1] or best[0] is None:
-                best = (theta, width)
-    return best
+    thetas = THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS
+    widths = {}
+
+    def width(i):
+        if i not in widths:
+            Xt, iv = sp.link(fast_weight(T, thetas[i]))
+            widths[i] = -np.inf if Xt is None else min(c - iv[0], iv[1] - c) / c
+        return widths[i]
+    # a local search from the middle angle, toward the wider neighbour while it widens
+    i = len(thetas) // 2
+    while True:
+        j = max((k for k in (i - 1, i + 1) if 0 <= k < len(thetas)), key=width, default=None)
+        if j is None or not width(j) > width(i):
+            break
+        i = j
+    return best if width(i) == -np.inf else (thetas[i], width(i))
 
 
 def _centred_link(Wp0, Mp, N, need, reach, Z, floor, prev=None):
@@ -302,6 +312,19 @@ def _abs_similarity(F, aH, N):
     return F
 
 
+def _in_double(exact, chi):
+    """(A, R): W~(chi) = W_0~ + chi C~ of ``exact`` (:class:`_ExactParts`) in the
+    sum-difference coordinates rounded to double, and an entrywise bound R on its distance
+    to the exact matrix of the design's floats (the multi-floats' lower terms and bounds,
+    the roundings of chi C~_0 and of the sum), enlarged past its own rounding."""
+    p = float(chi) * exact.C[0]
+    A = exact.W0[0] + p
+    R = (sum(np.abs(t) for t in exact.W0[1:]) + exact.E0
+         + abs(float(chi)) * (sum(np.abs(t) for t in exact.C[1:]) + exact.EC)
+         + _U * (np.abs(A) + np.abs(p))) * (1 + 16 * _U)
+    return A, R
+
+
 def _split_in_double(exact, H, chi):
     """(W~, E): W~(chi) of ``exact`` (:class:`_ExactParts`) in the coordinates of
     G = [[I, 0], [-H, I]] rounded to double, and an entrywise bound E on its distance to the
@@ -312,11 +335,7 @@ def _split_in_double(exact, H, chi):
     small), in three-term multi-float (:func:`lmi.split_verdict._product`). One such product
     instead of the four of :meth:`_ExactParts.in_link`."""
     N, n = exact.N, exact.W0[0].shape[0]
-    p = float(chi) * exact.C[0]
-    A = exact.W0[0] + p
-    R = (sum(np.abs(t) for t in exact.W0[1:]) + exact.E0
-         + abs(float(chi)) * (sum(np.abs(t) for t in exact.C[1:]) + exact.EC)
-         + _U * (np.abs(A) + np.abs(p)))
+    A, R = _in_double(exact, chi)
     aH = np.abs(H)
     B = A.copy()
     B[N:] -= H @ A[:N]
@@ -335,11 +354,13 @@ def _split_in_double(exact, H, chi):
 
 
 def _double_verdicts(exact, H, X, ends, escalate, vx):
-    """The verdicts of X at ``ends`` on :func:`_split_in_double`'s W~ within its bound, in
-    double only, stopping at the first that does not hold (``vx``: X > 0 decided)."""
+    """The verdicts of X at ``ends`` on W~ rounded to double within its bound (in the split's
+    coordinates, :func:`_split_in_double`; in the sum-difference ones, :func:`_in_double`,
+    for H None), in double only, stopping at the first that does not hold (``vx``: X > 0
+    decided)."""
     out = []
     for x in ends:
-        W, bound = _split_in_double(exact, H, x)
+        W, bound = _in_double(exact, x) if H is None else _split_in_double(exact, H, x)
         out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate, extended=False,
                                     x_verdict=vx))
         if out[-1].holds is not True:
@@ -376,8 +397,9 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
     coordinates need no similarity by G in multi-float); then, or else, X~ itself in the
     split's coordinates, where the matrix's scales are apart."""
     if direct:
-        out = _verdicts((exact.W0, exact.E0, exact.C, exact.EC),
-                        _g_congruence_double(Xt, H, exact.N), ends, escalate, extended=False)
+        X = _g_congruence_double(Xt, H, exact.N)
+        out = _double_verdicts(exact, None, X, ends, escalate,
+                               definite_verdict(X, escalate=escalate))
         if all(v.holds is True for v in out):
             return out, True
     vx = definite_verdict(Xt, escalate=escalate)      # X~ > 0 once for every end and route
