@@ -268,13 +268,16 @@ def _widest_weight(Wp0, Mp, N, need, reach, T):
             Xt, iv = sp.link(fast_weight(T, thetas[i]))
             widths[i] = -np.inf if Xt is None else min(c - iv[0], iv[1] - c) / c
         return widths[i]
-    # a local search from the middle angle, toward the wider neighbour while it widens
+    # a local search from the middle angle, toward the wider neighbour while it widens;
+    # where none near the middle gives a link, every angle
     i = len(thetas) // 2
     while True:
         j = max((k for k in (i - 1, i + 1) if 0 <= k < len(thetas)), key=width, default=None)
         if j is None or not width(j) > width(i):
             break
         i = j
+    if width(i) == -np.inf:
+        i = max(range(len(thetas)), key=width)
     return best if width(i) == -np.inf else (thetas[i], width(i))
 
 
