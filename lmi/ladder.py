@@ -90,9 +90,13 @@ class LadderSettings:
     chain_seconds: float = 300.0
     #: time budget shared by the chains built in the slow-fast split's coordinates
     #: (:mod:`lmi.split_chain`), in seconds: where the modal chain verifies nothing, they are
-    #: built down from the tail, the paper's T first, each link lowering the certified chi
-    #: (the default leaves a 7 x 7 grid's whole run within three minutes on two cores)
-    split_chain_seconds: float = 60.0
+    #: built down from the tail, the paper's T first, each link lowering the certified chi.
+    #: A safety bound: a wall-clock budget makes the certified chi follow the machine's load,
+    #: so the default binds only well beyond the bundled runs' cost
+    split_chain_seconds: float = 120.0
+    #: most links of each such chain: the bound that decides where it stops, the same on
+    #: every machine (a chain whose floor lies more links away is not begun)
+    split_chain_links: int = 16
 
 
 @dataclass(frozen=True)
@@ -520,8 +524,10 @@ class SharedBudget:
     ``modal_hopeless`` is why no further modal chain is tried, once one at a size where its
     ends cannot escalate beyond double-double verified no link (None before)."""
 
-    def __init__(self, seconds):
+    def __init__(self, seconds, max_links=16):
         self.left = float(seconds)
+        #: most links of each chain
+        self.max_links = int(max_links)
         self.least = 0.0
         self.modal_hopeless = None
         #: seconds per link of the last chain that built one (None before)
@@ -547,7 +553,7 @@ def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, 
              f"its tail")
     try:
         c = split_chain(problem, design, tail, floor, T_list, time_budget=budget.left,
-                        link_seconds=budget.per_link)
+                        max_links=budget.max_links, link_seconds=budget.per_link)
     except _FAILURES as exc:
         return None, (f"{modal_why}; in the split's coordinates: numerical failure: "
                       f"{type(exc).__name__}: {exc}")[:400]
@@ -608,7 +614,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
     (:class:`SharedBudget`, default ``settings.split_chain_seconds``)."""
     size = problem.m * problem.N
     if split_budget is None:
-        split_budget = SharedBudget(settings.split_chain_seconds)
+        split_budget = SharedBudget(settings.split_chain_seconds, settings.split_chain_links)
     rungs, chains, chain_chi = {}, {}, {}
     for base in bases:
         k = "chain_" + base
@@ -713,7 +719,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
     here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
     lmis, own = {CONSENSUS_KEY: consensus()}, {}
     chain_rungs, chains, chain_chi = {}, {}, {}
-    split_budget = SharedBudget(settings.split_chain_seconds)
+    split_budget = SharedBudget(settings.split_chain_seconds, settings.split_chain_links)
     for done in (here, collect):
         done = done() if callable(done) else done
         lmis.update({k: r for k, (r, _th) in done.items()})

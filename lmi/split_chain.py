@@ -412,20 +412,24 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
     return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx), False
 
 
-def _not_worth_beginning(need, floor, width, link_seconds, time_left):
+def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left):
     """Why a chain is not begun, or None: links of the relative pencil half-width ``width``
-    (its first link's, at the weight chosen) would, at ``link_seconds`` each (an earlier
-    chain's), take more than :data:`lmi.chain.TIME_CREEP_FACTOR` times the time left to
-    reach the floor (an estimate from above of their advance, so it stops none that could)."""
+    (its first link's, at the weight chosen; links narrow toward the threshold, so this
+    overestimates their advance) would, within ``max_links``, cover less than half of the
+    way in log chi to the floor, or, at ``link_seconds`` each (an earlier chain's), take
+    more than :data:`lmi.chain.TIME_CREEP_FACTOR` times the time left to reach it."""
+    est = links_to(need / floor, 1.0 + 2.0 * SHRINK * width)
+    away = (f"not begun: at its first link's pencil interval (+-{width:.2g} relative) the "
+            f"floor {floor:.6g} is about {est:.3g} links away")
+    if est > 2 * max_links:
+        return (f"{away}: within the {max_links} allowed ([lmi] split_chain_links) it would "
+                "cover less than half of the way")
     if not link_seconds or time_left is None:
         return None
-    est = links_to(need / floor, 1.0 + 2.0 * SHRINK * width)
     if est * link_seconds <= TIME_CREEP_FACTOR * time_left:
         return None
-    return (f"not begun: at its first link's pencil interval (+-{width:.2g} relative) the "
-            f"floor {floor:.6g} is about {est:.3g} links away, at {link_seconds:.2g} s per link "
-            f"(an earlier chain's) more than {TIME_CREEP_FACTOR:g} x the "
-            f"{max(time_left, 0.0):.0f} s left")
+    return (f"{away}, at {link_seconds:.2g} s per link (an earlier chain's) more than "
+            f"{TIME_CREEP_FACTOR:g} x the {max(time_left, 0.0):.0f} s left")
 
 
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
@@ -482,7 +486,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
             if theta is None:
                 why = f"no weight of THETAS gives a link below {need:.6g}"
                 break
-            why = _not_worth_beginning(need, floor, reach, link_seconds,
+            why = _not_worth_beginning(need, floor, reach, max_links, link_seconds,
                                        None if time_budget is None else time_budget - spent)
             if why:
                 break

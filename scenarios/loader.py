@@ -33,7 +33,8 @@ SCHEMA = {
                  "refine", "collocation_max_intervals", "casadi_setup_limit",
                  "kkt_qr_limit"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
-            "lmi_solver", "chain", "chain_max_size", "chain_seconds", "split_chain_seconds"},
+            "lmi_solver", "chain", "chain_max_size", "chain_seconds", "split_chain_seconds",
+            "split_chain_links"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -380,7 +381,9 @@ def _parse_lmi(rd, lt):
         chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
         chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True),
         split_chain_seconds=rd.number(lt, "lmi", "split_chain_seconds",
-                                      default=d.split_chain_seconds, positive=True))
+                                      default=d.split_chain_seconds, positive=True),
+        split_chain_links=rd.integer(lt, "lmi", "split_chain_links",
+                                     default=d.split_chain_links, minimum=1))
 
 
 def _parse_reference(rd, ft):

@@ -133,22 +133,27 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
         raise AssertionError("a chain was built inside the rounding band")
     monkeypatch.setattr(ladder, "lyapunov_chain", no_chain)
     wide = dict(th, rounding_band_relative=2 * ladder.CHAIN_MARGIN)
-    # no co-design certified, so only the paper's T has a chain to build
+    # no co-design certified, so only the paper's T has a chain to build, down from the
+    # consensus Lyapunov rung's tail
+    from lmi.consensus_lyapunov import KEY, consensus_lyapunov
+    c = consensus_lyapunov(pr, d, th["threshold"])
+    tail = ladder.ChiRung(KEY, c.chi, c.effective_gain, True)
     none = ladder.ChiRung("codesign", certified=False, reason="")
     lmis = {"codesign_common": none, "codesign_per_leader": none}
     rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), wide, lmis, {},
-                                           none, lambda _m: None)
+                                           tail, lambda _m: None)
     # the chain in the split's coordinates is built instead, down from the tail, and says why
     r = rungs["chain_fixed_T"]
-    assert r.certified and "inside the band" in r.reason and r.chi >= th["threshold"]
+    assert r.certified and "inside the band" in r.reason and th["threshold"] <= r.chi < c.chi
     assert set(chains) == {"chain_fixed_T"} and chains["chain_fixed_T"]["kinds"] == {
         "split": chains["chain_fixed_T"]["links"]}
-    # without a budget for it, nothing is built and the reason says so
+    # without a budget for it, nothing is built and the reason says so: the tail alone
     rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(),
-                                           wide, lmis, {}, none, lambda _m: None,
+                                           wide, lmis, {}, tail, lambda _m: None,
                                            split_budget=ladder.SharedBudget(0.0))
     r = rungs["chain_fixed_T"]
-    assert not r.certified and "no chain in the split's coordinates" in r.reason and not chains
+    assert "no chain in the split's coordinates" in r.reason
+    assert (r.chi, r.proof_of, chains["chain_fixed_T"]["links"]) == (c.chi, KEY, 0)
 
 
 @given(st.floats(1e-3, 1e12), st.floats(1.0001, 1e6), st.integers(1, 400))

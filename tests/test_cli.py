@@ -62,6 +62,8 @@ BAD_CASES = [
      "[reference] p_centralized"),
     ("split chain budget", PAPER.replace("max_size = 112", "max_size = 112\nsplit_chain_seconds = 0"),
      "[lmi] split_chain_seconds"),
+    ("split chain links", PAPER.replace("max_size = 112", "max_size = 112\nsplit_chain_links = 0"),
+     "[lmi] split_chain_links"),
 ]
 
 

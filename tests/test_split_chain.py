@@ -153,3 +153,6 @@ def test_a_split_chain_out_of_reach_of_its_budget_is_not_begun(paper_design):
     pr, d, thr = paper_design
     r = split_chain(pr, d, 3.0 * thr, 1.01 * thr, time_budget=5.0, link_seconds=1e6)
     assert not r.certified and not r.links and "not begun" in r.reason
+    # and one whose floor lies more links away than it may build, whatever the time
+    r = split_chain(pr, d, 1e3 * thr, 1.01 * thr, max_links=2)
+    assert not r.links and "split_chain_links" in r.reason
