@@ -459,12 +459,15 @@ def lmi_solvers(_arg=None):
     doc = bench("lmi_solvers")
     out = [_stamp(doc["meta"]), "",
            "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default "
-           "| Newton systems | chi | certified |", "|---|---|---|---|---|---|---|---|---|"]
+           "| peak MiB | Newton systems | chi | effective gain | gain / paper design's at "
+           "its threshold | certified |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         out.append(f"| {r['scenario']} | {r['size']} | {r['rung']} | {r['solver']} | "
                    f"{fmt(r['seconds'], '.3g')} | {fmt(r['ratio_to_default'], '.3g')} | "
-                   f"{fmt(r.get('newton_systems'))} | "
-                   f"{fmt(r['chi'], '.10g')} | {fmt(r['certified'])} ({r['status']}) |")
+                   f"{fmt(r.get('peak_mib'), '.3g')} | {fmt(r.get('newton_systems'))} | "
+                   f"{fmt(r['chi'], '.10g')} | {fmt(r.get('effective_gain'), '.4g')} | "
+                   f"{fmt(r.get('gain_ratio'), '.3g')} | {fmt(r['certified'])} "
+                   f"({r['status']}) |")
     return "\n".join(out)
 
 

@@ -86,6 +86,22 @@ def barrier_workspace_bytes(m, N, per_leader):
     return 2 * 8.0 * (m * m * N ** 4 if per_leader else 2 * N ** 4)
 
 
+def newton_size(m, N, per_leader, use_y=False):
+    """(variables, Kronecker workspace bytes) of the barrier's full Newton system: chi, one
+    symmetric N x N T per group (each leader, or one common T) and Y with the consensus
+    term."""
+    p = N * (N + 1) // 2
+    return (1 + (m if per_leader else 1) * p + (p if use_y else 0),
+            barrier_workspace_bytes(m, N, per_leader))
+
+
+def newton_fits(m, N, per_leader, use_y=False):
+    """Whether the full Newton system fits :data:`MAX_HESSIAN_BYTES` and
+    :data:`MAX_NEWTON_DIM` (else the barrier raises :class:`BarrierTooLarge`)."""
+    nv, work = newton_size(m, N, per_leader, use_y)
+    return work <= MAX_HESSIAN_BYTES and nv <= MAX_NEWTON_DIM
+
+
 def codesign_scale(problem, design):
     """s = max(||K||, max_j ||Abar - F_j C_j||, 1): the co-design LMIs are posed divided by s."""
     Acl = leader_error_dynamics(problem, design)
@@ -242,14 +258,13 @@ class BarrierProblem:
         self.design, self.per_leader, self.use_y, self.margin = design, per_leader, use_y, margin
         self.problem = problem
         self.groups = m if per_leader else 1
-        p = N * (N + 1) // 2
-        self.nv = 1 + self.groups * p + (p if use_y else 0)
-        work = barrier_workspace_bytes(m, N, per_leader)
-        if work > MAX_HESSIAN_BYTES or self.nv > MAX_NEWTON_DIM:   # before any set-up work
+        self.nv, work = newton_size(m, N, per_leader, use_y)
+        if not newton_fits(m, N, per_leader, use_y):   # before any set-up work
             raise BarrierTooLarge(
                 f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
                 f"Kronecker workspace (limit {MAX_HESSIAN_BYTES / 1e9:.0f}) and a Newton system "
-                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader or a common T",
+                f"of {self.nv} (limit {MAX_NEWTON_DIM}); use fewer states per leader"
+                + ("" if not per_leader else " or a common T"),
                 self.nv, work)
         self.G, self.Lt, _ = codesign_data(problem, design)    # G_j = block-row j; dM/dchi = -Lt
         self.grp = np.arange(m) if per_leader else np.zeros(m, dtype=int)

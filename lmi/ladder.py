@@ -25,7 +25,7 @@ from .chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import better_of, codesign
-from .codesign_barrier import MAX_HESSIAN_BYTES, barrier_workspace_bytes
+from .codesign_barrier import barrier_workspace_bytes, newton_fits, newton_size
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
@@ -134,12 +134,13 @@ class ChiRung:
 def ladder_memory_bytes(problem, settings=LadderSettings()):
     """(bytes, what they are) of the ladder's peak: :data:`CHI_DENSE_ARRAYS` dense arrays of
     order m(n+m) and the largest Kronecker workspace a co-design barrier would accept (it
-    refuses one above ``barrier_max_hessian_bytes``)."""
+    refuses one above ``barrier_max_hessian_bytes``, or a Newton system above
+    ``barrier_max_newton_dim``)."""
     m, N = problem.m, problem.N
     barrier = 0.0
     if settings.enabled and settings.codesign:
-        barrier = max((w for w in (barrier_workspace_bytes(m, N, per) for per in (False, True))
-                       if w <= MAX_HESSIAN_BYTES), default=0.0)
+        barrier = max((barrier_workspace_bytes(m, N, per) for per in (False, True)
+                       if newton_fits(m, N, per, use_y=not per)), default=0.0)
     what = f"{CHI_DENSE_ARRAYS} dense arrays of order m(n+m) = {m * N}"
     if barrier:
         what += f" and the co-design's Kronecker workspace of {barrier / 2**30:.2f} GiB"
@@ -307,6 +308,9 @@ def _closed_form_rungs(problem, design, threshold):
                                  ("exact_threshold", thr, None, located))}
 
 
+_PER, _COMMON = "codesign_per_leader", "codesign_common"
+
+
 def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     """The LMI rungs, each certified or with the reason it is not (skipped ones say why),
     with each certified co-design's own threshold (:func:`_codesign_rung`): ``(here,
@@ -316,7 +320,9 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
     ``result()`` is its return value (a Dask future): the per-leader co-design, which needs
     nothing of the other rungs, is handed to it first; ``collect`` waits for it. Its own
-    threshold is left to the caller, which seeks it only where the rung keeps its point."""
+    threshold is left to the caller, which seeks it only where the rung keeps its point.
+    Where its full Newton system does not fit, it is run here after the common-T
+    co-design, and only where that one is not certified (:func:`_per_leader_after`)."""
     size = problem.m * problem.N
     cd_solver = resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS)
     lmi_solver = resolve_solver(settings.lmi_solver, SCALAR_LMI_SOLVERS)
@@ -362,14 +368,37 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
                         solver_status=r.solver_status, Y=r.Y),
                 th if th is not None and th["threshold"] is not None else None)
 
-    elsewhere = {}
-    if submit is not None and skipped("codesign_per_leader") is None:
-        elsewhere["codesign_per_leader"] = submit(fns["codesign_per_leader"])
-    here = {k: rung(k, fns[k]) for k in fns if k not in elsewhere}
+    elsewhere, after = {}, _per_leader_after(problem, cd_solver)
+    if after is None and submit is not None and skipped(_PER) is None:
+        elsewhere[_PER] = submit(fns[_PER])
+    here = {k: rung(k, fns[k]) for k in fns if k not in elsewhere and k != _PER}
+    if _PER not in elsewhere:
+        common = here["codesign_common"][0]
+        here[_PER] = (rung(_PER, fns[_PER]) if after is None or not common.certified
+                      or skipped(_PER) is not None
+                      else (ChiRung(_PER, certified=False, reason=after, solver=cd_solver,
+                                    solver_status="not run"), None))
 
     def collect():
         return {k: rung(k, f.result, " on a Dask worker") for k, f in elsewhere.items()}
     return here, collect
+
+
+def _per_leader_after(problem, solver):
+    """Why the per-leader co-design is not run where the common-T one is certified, or None:
+    its full Newton system does not fit, so the interior points would restrict T_j to
+    s_j T, the paper's T up to one scale per leader, a family near the design the co-designs
+    improve on; T_j = T for every leader is a per-leader point, so the common-T co-design's
+    certified point is one of the per-leader LMI, and the rung takes it instead
+    (:func:`_common_point_per_leader`)."""
+    m, N = problem.m, problem.N
+    if solver == "clarabel" or newton_fits(m, N, True):
+        return None
+    nv, work = newton_size(m, N, True)
+    return (f"not run: the full per-leader Newton system ({nv} variables, {work / 1e9:.1f} GB "
+            "of Kronecker workspace) does not fit, and its restriction to T_j = s_j T (the "
+            "paper's T up to one scale per leader) is not run where the common-T co-design "
+            "is certified")
 
 
 def _consensus_rung(problem, design, settings, threshold, progress, submit=None):
@@ -668,8 +697,6 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
     return rungs, chains, chain_chi
 
 
-_PER, _COMMON = "codesign_per_leader", "codesign_common"
-
 
 def _common_point_per_leader(lmis, own):
     """Where the common-T co-design's certified effective gain is below the per-leader one's
@@ -682,12 +709,13 @@ def _common_point_per_leader(lmis, own):
         return
     if p.certified and p.effective_gain is not None and p.effective_gain <= c.effective_gain:
         return
-    found = (f"effective gain {p.effective_gain:.6g}, certified" if p.certified
-             else "not certified")
+    found = ("" if p.solver_status == "not run" else
+             f" (effective gain {p.effective_gain:.6g}, certified)" if p.certified
+             else " (not certified)")
     lmis[_PER] = ChiRung(_PER, c.chi, c.effective_gain, True, p.seconds, (
         f"the common-T co-design's point (T_j = T for every leader is a per-leader point), "
         f"effective gain {c.effective_gain:.6g}: {c.reason}; the {p.solver or 'per-leader'} "
-        f"method: {p.reason} ({found})"), solver=c.solver, T_list=c.T_list,
+        f"method: {p.reason}{found}"), solver=c.solver, T_list=c.T_list,
         solver_status=c.solver_status, Y=c.Y, proof_of=_COMMON)
     if _COMMON in own:
         own[_PER] = own[_COMMON]
@@ -731,14 +759,15 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
             found = _own_threshold(problem, design, p.chi, p.T_list, threshold)
             if found["threshold"] is not None:
                 own[_PER] = found
-        _shared_chain(lmis, chain_rungs, chains, chain_chi)
+        # a per-leader rung at the common-T point shares that design's chain
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
-                 and (b == "fixed_T" or b in lmis)]
+                 and (b == "fixed_T" or b in lmis and lmis[b].proof_of != _COMMON)]
         r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
                                lmis[CONSENSUS_KEY], progress, ready, split_budget)
         chain_rungs.update(r)
         chains.update(c)
         chain_chi.update(x)
+        _shared_chain(lmis, chain_rungs, chains, chain_chi)
     return lmis, own, chain_rungs, chains, chain_chi
 
 

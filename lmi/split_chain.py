@@ -18,12 +18,15 @@ for A_s = V diag(w) V^{-1}: the modal matrix with each mode weighted by |Re w|^{
 the slow block of its inequality, V^{-H} diag(2 |Re w|^{1/2}) V^{-1}, weighs the slowest
 modes neither as little as the modal matrix (diag(2 |Re w|)) nor as much as the unit
 Lyapunov solution, whose norm makes the link narrow. X_sf solves the coupling's Sylvester
-equation and beta is the least multiple of ||C|| / lambda_min(Q_Z) that dominates it by
-:data:`BETA_FACTOR`: away from c the fast manifold H_c no longer fits, and the mismatch enters
-the inequality through the fast block's weight beta, so a larger one shortens the link. Z
-(:func:`fast_weight`, P = I - 1 1^T / m) is chosen once per chain, at its first link, for the
-widest interval: near T it conditions the fast block, ~ -chi (P D (x) Z T^{-1}), however
-ill-conditioned T is.
+equation at c and beta = f ||C|| / lambda_min(Q_Z), f times the least weight that dominates
+C. Away from c two mismatches enter the inequality: the fast manifold H_c no longer fits,
+through the fast block's weight beta, so a larger beta shortens the link; and X_sf no longer
+solves the Sylvester equation, whose residual, -(chi - c) X_sf M_rr, the fast block's margin
+must absorb, so a larger beta lengthens it. Which one binds depends on the design (for the
+paper's T the first, for T = I the second, by orders of magnitude), so f is chosen among
+:data:`BETA_FACTORS`, and Z (:func:`fast_weight`, P = I - 1 1^T / m) among :data:`THETAS`,
+once per chain, at its first link, for the widest interval: Z near T conditions the fast
+block, ~ -chi (P D (x) Z T^{-1}), however ill-conditioned T is.
 
 For the fixed P = K^{-T} X~ K^{-1}, P W^(chi) + W^(chi)^T P is affine in chi, so X~ > 0 and
 W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.verify.lyapunov_verdict`, on W~
@@ -55,7 +58,7 @@ from .consensus_lyapunov import _scalar_multiple_of_identity
 from .split_verdict import _g_similarity, _product, _sum_difference_similarity
 from .verify import _MF_REL, _gamma, definite_verdict, lyapunov_verdict
 
-__all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR",
+__all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BETA_FACTORS",
            "SLOW_WEIGHT_POWER", "THETAS"]
 
 _U = 2.0 ** -53
@@ -67,8 +70,13 @@ INDEPENDENT = ("each link's ends decided by lmi.verify on W(chi) formed error-fr
                "design's floats in the split's coordinates (the links' construction in double "
                "does not enter); the tail by its own certificate")
 
-#: beta dominates the slow-fast cross term by this factor (see the module).
+#: beta dominates the slow-fast cross term by this factor, where the search over
+#: :data:`BETA_FACTORS` begins (see the module).
 BETA_FACTOR = 1.2
+#: The factors f of the fast block's weight tried at a chain's first link, a decade apart
+#: (near its optimum the interval varies slowly with f): below BETA_FACTOR where the fast
+#: manifold's mismatch binds, far above it where the coupling's Sylvester residual does.
+BETA_FACTORS = tuple(BETA_FACTOR * 10.0 ** k for k in range(-2, 8))
 #: The slow modes' weights |Re w|^-p in X_s (see the module).
 SLOW_WEIGHT_POWER = 0.5
 #: A link's centre is placed so that its upper end, at the previous link's relative reach,
@@ -176,10 +184,11 @@ class _SplitAt:
         self.GA = _g_similarity_double(A, self.H, N)
         self.GM = _g_similarity_double(Mp, self.H, N)
 
-    def link(self, Z):
-        """(X~, (lo, hi)) for the fast block's weight Z, or (None, why)."""
+    def link(self, Z, factor=BETA_FACTOR):
+        """(X~, (lo, hi)) for the fast block's weight Z, beta ``factor`` times the least that
+        dominates the cross term, or (None, why)."""
         N, c, Af = self.N, self.c, self.Af
-        beta, _, _ = dominating_weight(_fast_weighted(Z, Af), self.C_norm, BETA_FACTOR)
+        beta, _, _ = dominating_weight(_fast_weighted(Z, Af), self.C_norm, factor)
         if beta is None:
             return None, "the fast block admits no Lyapunov weight"
         D = _weighted(self.Xs, self.Xsf, beta, Z, self.GA)
@@ -200,16 +209,16 @@ class _SplitAt:
         return (Xt + Xt.T) / 2, (lo, hi)
 
 
-def split_link_matrix(Wp0, Mp, N, c, Z=None, H0=None):
+def split_link_matrix(Wp0, Mp, N, c, Z=None, H0=None, factor=BETA_FACTOR):
     """(H, X~, (lo, hi)) of the module at chi = c from the double sum-difference matrices
-    W_0 and M (:func:`_sum_difference_double`), with the fast block's weight Z (default I):
-    the fast manifold (its fixed point started at ``H0`` where given), the link's Lyapunov
-    matrix and the interval of the pencil in double where its inequality holds, or
-    (None, None, why)."""
+    W_0 and M (:func:`_sum_difference_double`), with the fast block's weight Z (default I)
+    and beta ``factor``: the fast manifold (its fixed point started at ``H0`` where given),
+    the link's Lyapunov matrix and the interval of the pencil in double where its
+    inequality holds, or (None, None, why)."""
     sp = _SplitAt(Wp0, Mp, N, c, H0)
     if sp.why:
         return None, None, sp.why
-    Xt, iv = sp.link(np.eye(N) if Z is None else Z)
+    Xt, iv = sp.link(np.eye(N) if Z is None else Z, factor)
     return (None, None, iv) if Xt is None else (sp.H, Xt, iv)
 
 
@@ -248,41 +257,53 @@ def _at(parts, chi):
     return W, bound
 
 
-def _widest_weight(Wp0, Mp, N, need, reach, T):
-    """(theta, its relative reach) of :data:`THETAS` whose weight Z gives the link centred
-    below ``need`` (as :func:`_centred_link` centres it) the widest pencil interval, found
-    by a local search over the angles (from the middle one, toward the wider neighbour), or
-    (None, reach) where none gives a link: chosen once, at a chain's first link, on one
-    split (only the weight's part of a link depends on theta)."""
-    c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
-    sp = _SplitAt(Wp0, Mp, N, c)
-    best = (None, reach)
-    if sp.why:
-        return best
-    # for T = t I every angle gives Z = I, up to the scale beta absorbs
-    thetas = THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS
-    widths = {}
-
-    def width(i):
-        if i not in widths:
-            Xt, iv = sp.link(fast_weight(T, thetas[i]))
-            widths[i] = -np.inf if Xt is None else min(c - iv[0], iv[1] - c) / c
-        return widths[i]
-    # a local search from the middle angle, toward the wider neighbour while it widens;
-    # where none near the middle gives a link, every angle
-    i = len(thetas) // 2
+def _local_widest(n, start, width):
+    """The index in range(n) a local search finds widest by ``width(i)`` (from ``start``,
+    toward the wider neighbour while it widens; where none near ``start`` gives a link,
+    -inf, the widest of all), or None where none does."""
+    i = start
     while True:
-        j = max((k for k in (i - 1, i + 1) if 0 <= k < len(thetas)), key=width, default=None)
+        j = max((k for k in (i - 1, i + 1) if 0 <= k < n), key=width, default=None)
         if j is None or not width(j) > width(i):
             break
         i = j
     if width(i) == -np.inf:
-        i = max(range(len(thetas)), key=width)
-    return best if width(i) == -np.inf else (thetas[i], width(i))
+        i = max(range(n), key=width)
+    return None if width(i) == -np.inf else i
 
 
-def _centred_link(Wp0, Mp, N, need, reach, Z, floor, prev=None):
-    """(c, a, b, H, X~) of a link whose shrunk upper end b reaches ``need``, centred at the
+def _widest_weight(Wp0, Mp, N, need, reach, T):
+    """(theta, f, their relative reach) of :data:`THETAS` and :data:`BETA_FACTORS` whose
+    fast block's weight beta (P (x) Z) gives the link centred below ``need`` (as
+    :func:`_centred_link` centres it) the widest pencil interval, or (None, None, reach)
+    where none gives a link: chosen once, at a chain's first link, on one split (only the
+    weight's part of a link depends on them), by a local search over the angles from the
+    middle one at :data:`BETA_FACTOR`, then over the factors from BETA_FACTOR."""
+    c = need / (1.0 + REACH_SAFETY * SHRINK * reach)
+    sp = _SplitAt(Wp0, Mp, N, c)
+    if sp.why:
+        return None, None, reach
+    # for T = t I every angle gives Z = I, up to the scale beta absorbs
+    thetas = THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS
+    widths = {}
+
+    def width(theta, f):
+        if (theta, f) not in widths:
+            Xt, iv = sp.link(fast_weight(T, theta), f)
+            widths[theta, f] = -np.inf if Xt is None else min(c - iv[0], iv[1] - c) / c
+        return widths[theta, f]
+    i = _local_widest(len(thetas), len(thetas) // 2, lambda k: width(thetas[k], BETA_FACTOR))
+    if i is None:
+        return None, None, reach
+    theta = thetas[i]
+    k = _local_widest(len(BETA_FACTORS), BETA_FACTORS.index(BETA_FACTOR),
+                      lambda k: width(theta, BETA_FACTORS[k]))
+    return theta, BETA_FACTORS[k], width(theta, BETA_FACTORS[k])
+
+
+def _centred_link(Wp0, Mp, N, need, reach, Z, floor, prev=None, factor=BETA_FACTOR):
+    """(c, a, b, H, X~) of a link whose shrunk upper end b reaches ``need`` (the fast block's
+    weight Z, its beta ``factor`` times the least dominating one), centred at the
     previous link's relative reach (not below ``floor``) and then at its own, or at a
     quarter of it where no link could be built there (links narrow toward the threshold, so
     the previous reach can carry the centre past it), or (None, ..., why). ``prev``: the
@@ -292,7 +313,7 @@ def _centred_link(Wp0, Mp, N, need, reach, Z, floor, prev=None):
     for _ in range(CENTRE_TRIES):
         c = max(need / (1.0 + REACH_SAFETY * SHRINK * reach), floor)
         H0 = None if prev is None else prev[0] * (prev[1] / c)
-        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c, Z, H0)
+        H, Xt, iv = split_link_matrix(Wp0, Mp, N, c, Z, H0, factor)
         if H is None:
             why, reach = iv, reach / 4
             continue
@@ -470,7 +491,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     if escalate is None:   # as the modal links: beyond double-double only where it is cheap
         escalate = Wp0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     links, verdicts, need, reach = [], [], float(tail), 0.01
-    why = first = theta = None
+    why = first = theta = factor = None
     direct, prev, costs = True, None, []
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
@@ -482,7 +503,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         if why:
             break
         if theta is None:
-            theta, reach = _widest_weight(Wp0, Mp, N, need, reach, T_ref)
+            theta, factor, reach = _widest_weight(Wp0, Mp, N, need, reach, T_ref)
             if theta is None:
                 why = f"no weight of THETAS gives a link below {need:.6g}"
                 break
@@ -492,7 +513,8 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                 break
         t_link = time.perf_counter()
         c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach,
-                                            fast_weight(T_ref, theta), float(floor), prev)
+                                            fast_weight(T_ref, theta), float(floor), prev,
+                                            factor)
         if c is None:
             break
         a = max(a, float(floor))
@@ -519,6 +541,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                 break
     return _chain_result(links, verdicts, why, floor, tail, time.perf_counter() - t0,
                          {"first_link_seconds": first, "theta": theta,
+                          "beta_factor": factor,
                           "link_seconds": float(np.mean(costs)) if costs else None})
 
 

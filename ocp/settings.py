@@ -56,9 +56,12 @@ class NumericalSettings:
     lmi_margin: float = 1e-7
     inflation_ladder: tuple = (1e-6, 1e-5, 1e-4, 1e-3)
     codesign_tol: float = 1e-7
-    # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits
+    # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits. A dense
+    # Newton system of d variables costs d^3 / 3 for its Cholesky factor after m^2 Kronecker
+    # pairs to assemble it: above 4000 one system takes seconds, and a path needs tens to
+    # hundreds of them, more than a co-design budget of tens of seconds buys
     barrier_max_hessian_bytes: float = 2e9
-    barrier_max_newton_dim: int = 6000
+    barrier_max_newton_dim: int = 4000
     # ... and the fewest Newton steps, at the first Newton system's measured cost, that a
     # time budget must afford for the barrier to begin: the start lies far off the central
     # path, whose first centring takes several steps and raises chi before the later ones

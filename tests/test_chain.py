@@ -268,3 +268,39 @@ def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
         s = rungs["chain_codesign_per_leader"]
         assert (s.chi, s.certified, s.proof_of) == (9.5, True, "chain_codesign_common")
         assert chi["codesign_per_leader"] == 9.5 and "chain_codesign_per_leader" in chains
+
+
+def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_common_point(
+        paper_design, monkeypatch):
+    """Where the full per-leader Newton system does not fit (its workspace limit set between
+    the common-T and the per-leader one's), the restricted per-leader barrier is not run
+    while the common-T co-design is certified: the rung says why and takes that point, whose
+    certificate (lmi.verify) holds; where the common one is not certified it runs."""
+    import lmi.codesign_barrier as cb
+    from lmi import ladder
+    from lmi.certificate import ChiResult
+    from lmi.codesign_barrier import barrier_workspace_bytes
+    pr, d = paper_design
+    th = stability_threshold(pr, d)
+    monkeypatch.setattr(cb, "MAX_HESSIAN_BYTES", 2 * barrier_workspace_bytes(pr.m, pr.N, False))
+    calls = []
+    real = ladder.codesign
+
+    def counted(problem, design, per_leader=True, **kw):
+        calls.append(per_leader)
+        return real(problem, design, per_leader=per_leader, **kw)
+    monkeypatch.setattr(ladder, "codesign", counted)
+    here, collect = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
+    assert calls == [False] and collect() == {}
+    lmis = {k: r for k, (r, _) in here.items()}
+    p = lmis["codesign_per_leader"]
+    assert not p.certified and p.solver_status == "not run" and "does not fit" in p.reason
+    ladder._common_point_per_leader(lmis, {})
+    p, c = lmis["codesign_per_leader"], lmis["codesign_common"]
+    assert p.certified and p.proof_of == "codesign_common" and p.chi == c.chi
+    # where the common-T co-design is not certified, the restricted per-leader one runs
+    monkeypatch.setattr(ladder, "_codesign_rung", lambda pr_, d_, per, *a, **k: (
+        (real(pr_, d_, per_leader=True, max_seconds=5.0), None) if per else
+        (ChiResult("codesign_common", None, None, None, False, "failed", "x", 0.0), None)))
+    here, _ = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
+    assert "s_j T" in here["codesign_per_leader"][0].reason

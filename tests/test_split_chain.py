@@ -156,3 +156,27 @@ def test_a_split_chain_out_of_reach_of_its_budget_is_not_begun(paper_design):
     # and one whose floor lies more links away than it may build, whatever the time
     r = split_chain(pr, d, 1e3 * thr, 1.01 * thr, max_links=2)
     assert not r.links and "split_chain_links" in r.reason
+
+
+def test_for_T_identity_the_fast_weights_factor_is_sought_and_widens_the_links(
+        paper_design, monkeypatch):
+    """For T = I the coupling's Sylvester residual binds, not the fast manifold's mismatch:
+    the factor search takes beta far above BETA_FACTOR, the chain needs fewer links than at
+    BETA_FACTOR alone, and W(chi)'s eigenvalues (accurate on the 3 x 3 grid) agree on a dense
+    grid of what it certifies."""
+    import lmi.split_chain as sc
+    from lmi.consensus_lyapunov import identity_codesign
+    from ocp.observer import effective_gain
+    pr, d, thr = paper_design
+    T_I = [np.eye(pr.N)] * pr.m
+    top = identity_codesign(pr, d, effective_gain(thr, [d.T]))
+    assert top.certified
+    own = stability_threshold(pr, d, T_I, ceiling=top.chi, scan="down")["threshold"]
+    r = split_chain(pr, d, top.chi, 1.01 * own, T_I, time_budget=60)
+    assert r.certified and r.chi == pytest.approx(1.01 * own, rel=1e-15), r.reason
+    assert r.checks["beta_factor"] > 10 * sc.BETA_FACTOR
+    grid = np.geomspace(r.chi, top.chi, 200)
+    assert max(np.linalg.eigvals(error_matrix(pr, d, c, T_I)).real.max() for c in grid) < 0
+    monkeypatch.setattr(sc, "BETA_FACTORS", (sc.BETA_FACTOR,))
+    fixed = split_chain(pr, d, top.chi, 1.01 * own, T_I, time_budget=60)
+    assert len(fixed.links) > len(r.links) or not fixed.certified

@@ -1,6 +1,7 @@
 """Studies and leader selection on a local Dask cluster, against direct runs and brute force."""
 
 import csv
+import io
 import itertools
 import json
 import time
@@ -30,7 +31,7 @@ def test_study_matches_direct_runs_and_resumes(tmp_path, capsys):
     sfile.write_text(STUDY)
     out = tmp_path / "out"
     assert main(["study", str(sfile), "--out", str(out), "--workers", "2", "--quiet"]) == 0
-    rows = list(csv.DictReader((out / "study.csv").open()))
+    rows = list(csv.DictReader(io.StringIO((out / "study.csv").read_text())))
     assert [r["point"] for r in rows] == [f"p{i:04d}" for i in range(6)]
     assert list(rows[0])[:4] == ["point", "system.r", "system.a", "status"]
     base = load_scenario("path_5")
@@ -67,7 +68,7 @@ def test_a_bad_point_is_recorded_and_the_study_goes_on(tmp_path):
                      .replace("[0.5, 1.0, 2.0]", "[-1.0, 1.0]"))
     out = tmp_path / "out"
     assert main(["study", str(sfile), "--out", str(out), "--workers", "1", "--quiet"]) == 0
-    rows = {r["point"]: r for r in csv.DictReader((out / "study.csv").open())}
+    rows = {r["point"]: r for r in csv.DictReader(io.StringIO((out / "study.csv").read_text()))}
     assert rows["p0000"]["status"] == "failed" and "[system] r" in rows["p0000"]["error"]
     assert rows["p0001"]["status"] == "ok" and rows["p0001"]["centralized.p_predicted"]
 

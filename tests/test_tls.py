@@ -102,18 +102,22 @@ def tls_scheduler(certs, tmp_path_factory):
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
            "MPLBACKEND": "Agg", "MALLOC_TRIM_THRESHOLD_": str(2 ** 30),
            "MALLOC_MMAP_THRESHOLD_": str(2 ** 30)}
-    procs = []
+    procs, files = [], []
+
+    def log(name):
+        files.append((logs / name).open("w"))
+        return files[-1]
     try:
         procs.append(subprocess.Popen(
             dask + ["distributed.cli.dask_scheduler", "--protocol", "tls", "--host", "127.0.0.1",
                     "--port", str(port), "--no-dashboard", *tls],
-            stdout=(logs / "scheduler.log").open("w"), stderr=subprocess.STDOUT, env=env))
+            stdout=log("scheduler.log"), stderr=subprocess.STDOUT, env=env))
         wtls = ["--tls-ca-file", certs["ca"], "--tls-cert", certs["client"][0],
                 "--tls-key", certs["client"][1]]
         procs.append(subprocess.Popen(
             dask + ["distributed.cli.dask_worker", addr, "--nthreads", "1", "--nworkers", "1",
                     "--no-dashboard", "--host", "127.0.0.1", *wtls],
-            stdout=(logs / "worker.log").open("w"), stderr=subprocess.STDOUT, env=env))
+            stdout=log("worker.log"), stderr=subprocess.STDOUT, env=env))
         sec = cluster.tls_security(certs["ca"], *certs["client"])
         deadline = time.monotonic() + 120
         while True:
@@ -130,6 +134,8 @@ def tls_scheduler(certs, tmp_path_factory):
     finally:
         for p in reversed(procs):
             _stop(p)
+        for f in files:
+            f.close()
 
 
 @pytest.fixture
