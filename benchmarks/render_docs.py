@@ -19,6 +19,7 @@ Prose stays prose: only what a run or a benchmark produced is generated.
 """
 
 import argparse
+import io
 import json
 import re
 import sys
@@ -350,7 +351,7 @@ def r_sweep(_arg=None):
     import csv
     path = DATA / "studies" / "r_sweep" / "study.csv"
     try:
-        rows = list(csv.DictReader(path.open()))
+        rows = list(csv.DictReader(io.StringIO(path.read_text())))
     except FileNotFoundError:
         raise DataError(f"no committed study {path.relative_to(ROOT)}") from None
     rows.sort(key=lambda r: (float(r["system.a"]), float(r["system.r"])))
@@ -368,7 +369,7 @@ def stripes_sizes(_arg=None):
     import csv
     folder = DATA / "studies" / "stripes_sizes"
     try:
-        rows = list(csv.DictReader((folder / "study.csv").open()))
+        rows = list(csv.DictReader(io.StringIO((folder / "study.csv").read_text())))
         meta = json.loads((folder / "study.json").read_text())
     except FileNotFoundError as exc:
         raise DataError(f"no committed study {exc.filename}") from None

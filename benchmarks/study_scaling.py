@@ -10,6 +10,7 @@ BLAS pinned to one thread per worker.
 
 import argparse
 import csv
+import io
 import json
 import tempfile
 import time
@@ -43,7 +44,7 @@ def main():
             t0 = time.perf_counter()
             run_study(study, out, workers=w, quiet=True)
             wall = time.perf_counter() - t0
-            secs = sum(float(r["seconds"]) for r in csv.DictReader((out / "study.csv").open()))
+            secs = sum(float(r["seconds"]) for r in csv.DictReader(io.StringIO((out / "study.csv").read_text())))
             warm = max(json.loads((out / "study.json").read_text())
                        ["worker_warm_up_seconds"].values())
             eff = secs / (w * wall)
