@@ -745,9 +745,16 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
     # handed to the worker first: it runs while the LMI rungs run here
     consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
     here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
-    lmis, own = {CONSENSUS_KEY: consensus()}, {}
+    lmis, own = {}, {}
     chain_rungs, chains, chain_chi = {}, {}, {}
     split_budget = SharedBudget(settings.split_chain_seconds, settings.split_chain_links)
+
+    def build(bases):
+        r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
+                               lmis.get(CONSENSUS_KEY), progress, bases, split_budget)
+        chain_rungs.update(r)
+        chains.update(c)
+        chain_chi.update(x)
     for done in (here, collect):
         done = done() if callable(done) else done
         lmis.update({k: r for k, (r, _th) in done.items()})
@@ -762,12 +769,13 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
         # a per-leader rung at the common-T point shares that design's chain
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
                  and (b == "fixed_T" or b in lmis and lmis[b].proof_of != _COMMON)]
-        r, c, x = _chain_rungs(problem, design, settings, threshold, lmis, own,
-                               lmis[CONSENSUS_KEY], progress, ready, split_budget)
-        chain_rungs.update(r)
-        chains.update(c)
-        chain_chi.update(x)
+        # the paper's T's chain ends on the consensus rung (on the worker): the others first
+        build([b for b in ready if b != "fixed_T"])
+        if CONSENSUS_KEY not in lmis:
+            lmis[CONSENSUS_KEY] = consensus()
+        build([b for b in ready if b == "fixed_T"])
         _shared_chain(lmis, chain_rungs, chains, chain_chi)
+    chains = {k: chains[k] for k in ("chain_" + b for b in CHAIN_BASES) if k in chains}
     return lmis, own, chain_rungs, chains, chain_chi
 
 

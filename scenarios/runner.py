@@ -8,9 +8,9 @@ rungs, follow it on the worker, and so does the observer's bracket proof, which 
 ladder does not need: it is submitted at a lower priority, so the worker takes the chi
 ladder's tasks first, and collected after the chi section. Its two ends are two tasks.
 Where this process would wait for a rung that the worker has not begun, it runs the rung
-itself; where it would wait for one the worker has begun (or for the proof) while the
-worker has not begun an end, it runs that end itself, one per wait. One Dask lock per task
-decides which side runs it. The records are the same either way (up to the rounding of the
+itself; where it would wait for one the worker has begun (or for the proof), it runs
+the tasks the worker has not begun itself, one at a time while it waits. One Dask lock per
+task decides which side runs it. The records are the same either way (up to the rounding of the
 BLAS thread count).
 """
 
@@ -101,10 +101,10 @@ class _Claimable:
 
 class _ClaimingFuture:
     """A claimable task of the ladder whose :meth:`result`, where it would wait, runs the task
-    here if the worker has not begun it, else first lets this process claim one of the
-    ``claimables`` the worker has not begun (one per wait, so that the worker, once free,
-    takes the others): the one the worker would take next, by its Dask priority (the ladder's
-    rungs before the bracket proof), so that the two share the longer tasks."""
+    here if the worker has not begun it, else lets this process claim the ``claimables`` the
+    worker has not begun, one at a time while the task is not done (so that the worker, once
+    free, takes the others): each the one the worker would take next, by its Dask priority
+    (the ladder's rungs before the bracket proof), so that the two share the longer tasks."""
 
     def __init__(self, task, claimables):
         self._task, self._claimables = task, claimables
@@ -112,7 +112,10 @@ class _ClaimingFuture:
     def result(self):
         if not self._task.done() and not self._task.claim():
             # sorted is stable: within a priority, in the order submitted, as Dask takes them
-            any(task.claim() for task in sorted(self._claimables, key=lambda t: -t.priority))
+            for task in sorted(self._claimables, key=lambda t: -t.priority):
+                if self._task.done():
+                    break
+                task.claim()
         return self._task.result()
 
 

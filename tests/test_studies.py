@@ -231,20 +231,22 @@ def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
         close_client(client, cluster)
 
 
-def test_a_waiting_process_claims_the_task_the_worker_would_take_next():
-    """Where the task waited for has begun elsewhere, this process claims one task the
-    worker has not begun: the highest Dask priority first (the ladder's rungs before the
-    bracket proof), in the order submitted within a priority, and only one per wait."""
+def test_a_waiting_process_claims_the_tasks_the_worker_would_take_next_while_it_waits():
+    """Where the task waited for has begun elsewhere, this process claims the tasks the
+    worker has not begun, one at a time: the highest Dask priority first (the ladder's rungs
+    before the bracket proof), in the order submitted within a priority, and none once the
+    task waited for is done."""
     from scenarios.runner import _ClaimingFuture
 
     claimed = []
 
     class Task:
-        def __init__(self, name, priority, begun=False):
+        def __init__(self, name, priority, begun=False, done_after=None):
             self.name, self.priority, self.begun = name, priority, begun
+            self.done_after = done_after
 
         def done(self):
-            return False
+            return self.done_after is not None and len(claimed) >= self.done_after
 
         def claim(self):
             if self.begun:
@@ -256,14 +258,17 @@ def test_a_waiting_process_claims_the_task_the_worker_would_take_next():
         def result(self):
             return self.name
 
-    waited = Task("consensus", 0, begun=True)
+    # done once this process has claimed two tasks
+    waited = Task("consensus", 0, begun=True, done_after=2)
     tasks = [Task("bracket lo", -1), Task("bracket hi", -1), waited, Task("per leader", 0),
              Task("proof", 0)]
     assert _ClaimingFuture(waited, tasks).result() == "consensus"
-    assert claimed == ["per leader"]
-    tasks[3].begun = tasks[4].begun = True
+    assert claimed == ["per leader", "proof"]
+    waited.done_after = 3
     _ClaimingFuture(waited, tasks).result()
-    assert claimed == ["per leader", "bracket lo"]
+    assert claimed == ["per leader", "proof", "bracket lo"]
+    _ClaimingFuture(waited, tasks).result()       # done: nothing more is claimed
+    assert claimed == ["per leader", "proof", "bracket lo"]
 
 
 def _fake_study(grid):
