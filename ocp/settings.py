@@ -71,9 +71,12 @@ class NumericalSettings:
     # peaks that benchmarks/section_memory.py measures, and the share of the machine a run
     # may plan for. The observer and chi sections hold dense arrays of order m(n+m) (chi
     # also the co-design barrier's Kronecker workspace); the finite-horizon section N x N
-    # matrices on each interval of its finest mesh
-    observer_dense_arrays: int = 24
-    chi_dense_arrays: int = 48
+    # matrices on each interval of its finest mesh. Both sections' proofs (lmi.verify)
+    # peak in the congruence stage: a three-term product holds its operands' parts, up to
+    # nine slices of each and its accumulators, beside the matrix's parts and bounds, about
+    # fifty arrays
+    observer_dense_arrays: int = 64
+    chi_dense_arrays: int = 64
     horizon_arrays_per_interval: int = 6
     # ... plus what any section adds before its arrays (modules loaded on first use, the
     # allocator's arenas)
