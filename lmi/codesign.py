@@ -74,9 +74,13 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     if r.certified or r.solver_status == NO_START:
         return r
     r0 = _codesign(problem, design, False, solver, False, left())
-    r0.reason += f"; with the consensus term: not certified ({r.reason})"
-    r0.seconds += r.seconds
-    return r0 if r0.certified else r
+    if r0.certified:
+        r0.reason += f"; with the consensus term: not certified ({r.reason})"
+        r0.seconds += r.seconds
+        return r0
+    r.reason += f"; without the consensus term: not certified ({r0.reason})"
+    r.seconds += r0.seconds
+    return r
 
 
 def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
