@@ -192,11 +192,9 @@ def _certificates(rungs, proofs):
     return {r.key: out[r.key] for r in rungs if r.key in out}
 
 
-def _reruns_and_proofs(problem, design, rungs, rerun, submit):
-    """({key: the distributed loop re-run with a certified rung's chi}, {key: its
-    :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``submit``
-    first where it is given, so that the workers and this process share them. A rung that
-    shares another's point (``proof_of``) shares its re-run, computed once."""
+def _proof_and_rerun_tasks(problem, design, rungs, rerun):
+    """{(kind, key): task} of each certified rung with its own point: its
+    :func:`lmi.certificate.rung_proof` (where it has none) and its re-run."""
     certified = [r for r in rungs if r.chi is not None and r.certified and r.proof_of is None]
     tasks = {("proof", r.key): functools.partial(rung_proof, problem, design, r.chi, r.T_list,
                                                  r.Y)
@@ -204,10 +202,22 @@ def _reruns_and_proofs(problem, design, rungs, rerun, submit):
     if rerun is not None:
         tasks.update({("rerun", r.key): functools.partial(rerun, r.chi, r.T_list)
                       for r in certified})
+    return tasks
+
+
+def _reruns_and_proofs(problem, design, rungs, rerun, submit, early=None):
+    """({key: the distributed loop re-run with a certified rung's chi}, {key: its
+    :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``submit``
+    first where it is given, so that the workers and this process share them; ``early``
+    holds the futures of those handed over before (:func:`_hand_off`). A rung that shares
+    another's point (``proof_of``) shares its re-run, computed once."""
+    early = early or {}
+    tasks = {k: fn for k, fn in _proof_and_rerun_tasks(problem, design, rungs, rerun).items()
+             if k not in early}
     if submit is None:
         done = {k: fn() for k, fn in tasks.items()}
     else:
-        futures = {k: submit(fn) for k, fn in tasks.items()}
+        futures = {**early, **{k: submit(fn) for k, fn in tasks.items()}}
         done = {k: f.result() for k, f in futures.items()}
     reruns = {}
     for r in rungs:      # in rung order, so that a shared point's re-run is found
@@ -738,10 +748,28 @@ def _shared_chain(lmis, chain_rungs, chains, chain_chi):
         chain_chi[_PER] = chain_chi[_COMMON]
 
 
-def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit):
+#: The rungs whose proofs and re-runs are handed to the worker as soon as they are computed
+#: (no later step replaces their points), so that it takes them while it would otherwise
+#: wait for the chains.
+_EARLY = ("lmi_schur", "lmi_fixed_T", _COMMON)
+
+
+def _hand_off(problem, design, lmis, rerun, submit, early):
+    """Submit the proof and re-run tasks of the :data:`_EARLY` rungs in ``lmis`` (as
+    :func:`_reruns_and_proofs` would at the end) into ``early``."""
+    if submit is None:
+        return
+    rungs = [lmis[k] for k in _EARLY if k in lmis]
+    for k, fn in _proof_and_rerun_tasks(problem, design, rungs, rerun).items():
+        early.setdefault(k, submit(fn))
+
+
+def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit, rerun=None,
+                         early=None):
     """The LMI and consensus rungs, the co-designs' own thresholds and the chains: (rungs,
     own thresholds, chain rungs, chains, chain chi). The chains of the designs computed here
-    are built while the worker (``submit``) finishes the others."""
+    are built while the worker (``submit``) finishes the others; the :data:`_EARLY` rungs'
+    proofs and re-runs are handed to it before them, into ``early``."""
     # handed to the worker first: it runs while the LMI rungs run here
     consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
     here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
@@ -760,6 +788,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit)
         lmis.update({k: r for k, (r, _th) in done.items()})
         own.update({k: th for k, (_r, th) in done.items() if th is not None})
         _common_point_per_leader(lmis, own)
+        _hand_off(problem, design, lmis, rerun, submit, {} if early is None else early)
         p = lmis.get(_PER)
         if p is not None and p.proof_of is None and p.certified and _PER not in own:
             progress("the per-leader co-design's own threshold")
@@ -807,8 +836,9 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
             "a single leader: L_1 = 0, so chi multiplies nothing and there is no chi "
             "condition to bound or tighten", problem.lambda2)
     rungs = _closed_form_rungs(problem, design, threshold)
+    early = {}
     lmis, own_found, chain_rungs, chains, chain_chi = _lmi_and_chain_rungs(
-        problem, design, settings, threshold, progress, submit)
+        problem, design, settings, threshold, progress, submit, rerun, early)
     rungs.update(lmis)
     rungs.update(chain_rungs)
     own = {k: th["threshold"] for k, th in own_found.items()}
@@ -830,7 +860,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
                                r.proof_of))
     progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
              + ("" if submit is None else ", shared with the Dask workers"))
-    reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit)
+    reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit, early)
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
                      resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns,
                      certificate=_certificates(ordered, proofs))

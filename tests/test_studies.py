@@ -162,9 +162,10 @@ def test_bundled_studies_load_and_every_size_point_is_a_valid_scenario():
 
 
 def test_sections_on_a_dask_worker_give_the_serial_records():
-    """The finite-horizon section on a worker, the per-leader co-design and the observer's
-    bracket proof after it: the same records as one process (both pinned to one BLAS
-    thread, so the same rounding)."""
+    """The finite-horizon section on a worker, the per-leader co-design, the rungs' proofs
+    and re-runs (the LMI rungs' handed over before the chains) and the observer's bracket
+    proof after it: the same records as one process (both pinned to one BLAS thread, so
+    the same rounding)."""
     from scenarios.cluster import close_client, dask_client
     sc = load_scenario("path_5")
     with threadpool_limits(limits=1):
