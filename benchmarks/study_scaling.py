@@ -44,7 +44,8 @@ def main():
             t0 = time.perf_counter()
             run_study(study, out, workers=w, quiet=True)
             wall = time.perf_counter() - t0
-            secs = sum(float(r["seconds"]) for r in csv.DictReader(io.StringIO((out / "study.csv").read_text())))
+            table = io.StringIO((out / "study.csv").read_text())
+            secs = sum(float(r["seconds"]) for r in csv.DictReader(table))
             warm = max(json.loads((out / "study.json").read_text())
                        ["worker_warm_up_seconds"].values())
             eff = secs / (w * wall)

@@ -707,7 +707,6 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
     return rungs, chains, chain_chi
 
 
-
 def _common_point_per_leader(lmis, own):
     """Where the common-T co-design's certified effective gain is below the per-leader one's
     (or the per-leader one is not certified), the per-leader rung takes that point: T_j = T

@@ -10,8 +10,8 @@ ladder's tasks first, and collected after the chi section. Its two ends are two 
 Where this process would wait for a rung that the worker has not begun, it runs the rung
 itself; where it would wait for one the worker has begun (or for the proof), it runs
 the tasks the worker has not begun itself, one at a time while it waits. One Dask lock per
-task decides which side runs it. The records are the same either way (up to the rounding of the
-BLAS thread count).
+task decides which side runs it. The records are the same either way (up to the rounding of
+the BLAS thread count).
 """
 
 import contextlib
