@@ -20,7 +20,7 @@ from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
 from .codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
-                               codesign_scale, codesign_scaled_barrier)
+                               codesign_scale, codesign_scaled_barrier, per_leader_misfit)
 from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
@@ -136,9 +136,8 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
             trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds, method=method)
     except BarrierError as exc:
         if per_leader and isinstance(exc, BarrierTooLarge):
-            return _codesign_scaled(problem, design, (
-                f"the full per-leader Newton system ({exc.variables} variables, "
-                f"{exc.workspace_bytes / 1e9:.1f} GB of Kronecker workspace) does not fit"),
+            return _codesign_scaled(
+                problem, design, per_leader_misfit(exc.variables, exc.workspace_bytes),
                 max_seconds, t0)
         return ChiResult(key, None, None, None, False, str(exc),
                          NO_START if isinstance(exc, NoFeasibleStart) else "not run",

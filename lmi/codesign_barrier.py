@@ -46,7 +46,8 @@ from .svec import svec_gather, svec_indices, svec_pairs, sym_kron_index, sym_kro
 
 __all__ = ["METHODS", "codesign_barrier", "codesign_scaled_barrier", "codesign_data",
            "codesign_scale", "BarrierError", "BarrierTooLarge", "NoFeasibleStart",
-           "BarrierProblem", "ScaledBarrierProblem"]
+           "BarrierProblem", "ScaledBarrierProblem", "newton_size", "newton_fits",
+           "per_leader_misfit"]
 
 
 class BarrierError(NumericalFailure):
@@ -100,6 +101,12 @@ def newton_fits(m, N, per_leader, use_y=False):
     :data:`MAX_NEWTON_DIM` (else the barrier raises :class:`BarrierTooLarge`)."""
     nv, work = newton_size(m, N, per_leader, use_y)
     return work <= MAX_HESSIAN_BYTES and nv <= MAX_NEWTON_DIM
+
+
+def per_leader_misfit(variables, workspace_bytes):
+    """The reason the full per-leader Newton system is not solved (:func:`newton_size`)."""
+    return (f"the full per-leader Newton system ({variables} variables, "
+            f"{workspace_bytes / 1e9:.1f} GB of Kronecker workspace) does not fit")
 
 
 def codesign_scale(problem, design):

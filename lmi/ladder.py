@@ -25,7 +25,8 @@ from .chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
 from .chi import lmi_fixed_T, lmi_schur
 from .closed_form import closed_form_fixed_T
 from .codesign import better_of, codesign
-from .codesign_barrier import barrier_workspace_bytes, newton_fits, newton_size
+from .codesign_barrier import (barrier_workspace_bytes, newton_fits, newton_size,
+                               per_leader_misfit)
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
@@ -139,8 +140,10 @@ def ladder_memory_bytes(problem, settings=LadderSettings()):
     m, N = problem.m, problem.N
     barrier = 0.0
     if settings.enabled and settings.codesign:
+        # the common-T system without the consensus term is set up where the one with it
+        # does not fit: its workspace is the same
         barrier = max((barrier_workspace_bytes(m, N, per) for per in (False, True)
-                       if newton_fits(m, N, per, use_y=not per)), default=0.0)
+                       if newton_fits(m, N, per)), default=0.0)
     what = f"{CHI_DENSE_ARRAYS} dense arrays of order m(n+m) = {m * N}"
     if barrier:
         what += f" and the co-design's Kronecker workspace of {barrier / 2**30:.2f} GiB"
@@ -404,11 +407,9 @@ def _per_leader_after(problem, solver):
     m, N = problem.m, problem.N
     if solver == "clarabel" or newton_fits(m, N, True):
         return None
-    nv, work = newton_size(m, N, True)
-    return (f"not run: the full per-leader Newton system ({nv} variables, {work / 1e9:.1f} GB "
-            "of Kronecker workspace) does not fit, and its restriction to T_j = s_j T (the "
-            "paper's T up to one scale per leader) is not run where the common-T co-design "
-            "is certified")
+    return (f"not run: {per_leader_misfit(*newton_size(m, N, True))}, and its restriction "
+            "to T_j = s_j T (the paper's T up to one scale per leader) is not run where the "
+            "common-T co-design is certified")
 
 
 def _consensus_rung(problem, design, settings, threshold, progress, submit=None):
