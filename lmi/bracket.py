@@ -25,10 +25,10 @@ proven (from W's eigendecomposition, farthest offset first) are not tried, and a
 residual in double is already indefinite is not passed to the verdict.
 """
 
-import time
 
 import numpy as np
 
+from ocp import clock
 from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
 from ocp.observer import error_matrix
@@ -191,7 +191,7 @@ def _split_end(data, N, thr, sign, deadline):
     why = ("not tried (a single leader)" if m < 2 else
            f"not tried at m(n+m) = {m * N} > {SPLIT_MAX_DIM}" if m * N > SPLIT_MAX_DIM else None)
     for off in SPLIT_OFFSETS if why is None else ():
-        if time.perf_counter() > deadline:
+        if clock.now() > deadline:
             why = "stopped at the bracket's time budget"
             break
         chi = thr * (1 + sign * off)
@@ -221,7 +221,7 @@ def _end(data, N, thr, sign, deadline):
         chi = thr * (1 + sign * OFFSETS[i])
         if chi <= 0:
             break
-        if time.perf_counter() > deadline:
+        if clock.now() > deadline:
             last += f"; stopped at this end's time budget of {BRACKET_SECONDS / 2:g} s"
             break
         v, why = _proof(data, chi, sign > 0, formed if i == first else None)
@@ -244,7 +244,7 @@ def proven_bracket_end(problem, design, threshold, side, T_list=None,
     ``why`` (where not proven), ``tried`` (False where the end was not attempted) and
     ``seconds``.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     out = {"chi": None, "proof": None, "why": None, "tried": False}
     if not threshold or threshold <= 0:
         out["why"] = "no positive threshold to bracket"
@@ -259,7 +259,7 @@ def proven_bracket_end(problem, design, threshold, side, T_list=None,
             out["why"] = v
         else:
             out.update(chi=chi, proof=v.as_dict())
-    out["seconds"] = time.perf_counter() - t0
+    out["seconds"] = clock.now() - t0
     return out
 
 

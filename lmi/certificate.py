@@ -7,12 +7,12 @@ decays. The solver's chi is inflated along ``DEFAULTS.inflation_ladder`` until o
 (:func:`certify_inflated`).
 """
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from ocp.linalg import abscissa_with_level, rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import consensus_basis, effective_gain, error_matrix
@@ -279,14 +279,14 @@ def certified_closed_form_fixed_T(problem, design):
     chi holds for every larger chi too (a tail for :func:`lmi.chain.lyapunov_chain`).
     Returns a :class:`ChiResult` with key ``closed_form_fixed_T``.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     chi_star = closed_form_fixed_T(design, problem.N)[0]
     c, ok, why, checks = certify_inflated(problem, design, "closed_form_fixed_T", chi_star, None,
                                          lambda c: ConsensusLMI(design.Phi, design.L1,
                                                                 problem.N, c), -1)
     T_list = [design.T] * problem.m
     return ChiResult("closed_form_fixed_T", c, T_list, effective_gain(c, T_list), ok, why,
-                     "closed form", time.perf_counter() - t0, checks)
+                     "closed form", clock.now() - t0, checks)
 
 
 def certify_inflated(problem, design, key, chi_star, T_list, build, sign):
@@ -331,7 +331,7 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
     if ok and min(tmin) < 1 - 1e-6:
         ok, why = False, f"T_j >= I violated at the returned point (min eigenvalue {min(tmin):.3e})"
     return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, status,
-                     time.perf_counter() - t0, checks, Y=Y)
+                     clock.now() - t0, checks, Y=Y)
 
 
 

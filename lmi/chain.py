@@ -24,12 +24,12 @@ much farther than the solution of W^T P + P W = -I (docs/lmi.md), so it is the o
 tried: where it fails, that one would fail sooner.
 """
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.multifloat import mf_sub_scaled
@@ -175,7 +175,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     link's upper end, and is moved back onto that end if it does not. A link
     is accepted only when :func:`verify_link` passes at both ends.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     W0 = error_matrix(problem, design, 0.0, T_list)
     M = coupling_direction(problem, design, T_list)
     links = []
@@ -186,7 +186,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if len(links) >= max_links:
             reason = f"stopped after {max_links} links"
             break
-        if time_budget is not None and time.perf_counter() - t0 > time_budget:
+        if time_budget is not None and clock.now() - t0 > time_budget:
             reason = f"stopped at the time budget of {time_budget:g} s"
             break
         before = covered if covered is not None else float(start)
@@ -207,7 +207,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         covered = b
         if covered >= tail:
             break
-        spent = time.perf_counter() - t0
+        spent = clock.now() - t0
         reason = _too_slow(before, covered, tail, max_links - len(links), spent / len(links),
                            None if time_budget is None else time_budget - spent,
                            (covered / float(start)) ** (1.0 / len(links)) if start > 0 else None)
@@ -220,7 +220,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     checks = {"links": len(links), "covered_to": covered,
               "kinds": {"modal": len(links)}}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
-                       links, float(start), float(tail), time.perf_counter() - t0, checks)
+                       links, float(start), float(tail), clock.now() - t0, checks)
 
 
 #: A chain stops early once, at the factor by which its last link advanced, the tail is more

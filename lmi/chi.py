@@ -19,10 +19,10 @@ variable, or CVXOPT, Clarabel or SCS through cvxpy. Every result is verified ind
 of the solver (:func:`lmi.certificate.certify`).
 """
 
-import time
 
 import numpy as np
 
+from ocp import clock
 from ocp.linalg import norm_2, symmetric_part as _sym
 from ocp.observer import effective_gain
 
@@ -65,12 +65,12 @@ def _rung(key, problem, design, solver, F0, k, factor, build, sign, t0):
     T_list = [design.T] * problem.m
     if st != OPTIMAL or c_val is None:
         return ChiResult(key, None, T_list, None, False, f"solver status {st}", str(st),
-                         time.perf_counter() - t0, solver=solver)
+                         clock.now() - t0, solver=solver)
     c, ok, why, checks = certify_inflated(problem, design, key, c_val * factor, None, build,
                                           sign)
     checks.update(info)
     return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, str(st),
-                     time.perf_counter() - t0, checks, solver)
+                     clock.now() - t0, checks, solver)
 
 
 def lmi_schur(problem, design, solver="auto"):
@@ -78,7 +78,7 @@ def lmi_schur(problem, design, solver="auto"):
 
     ``solver``: one of :data:`lmi.solvers.SCALAR_LMI_SOLVERS`.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)
     N, m = problem.N, problem.m
     X = design.Lambda_tilde + design.T_tilde @ design.K_coupling
@@ -107,7 +107,7 @@ def lmi_fixed_T(problem, design, solver="auto"):
 
     ``solver``: one of :data:`lmi.solvers.SCALAR_LMI_SOLVERS`.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)
     N = problem.N
     # eliminate the consensus subspace exactly: Phi_cc < 0 is fixed (= -I/m), so the

@@ -10,10 +10,10 @@ barrier method of :mod:`lmi.codesign_barrier` (by default) or by Clarabel throug
 every point is certified by :func:`lmi.certificate.certify_codesign`.
 """
 
-import time
 
 import numpy as np
 
+from ocp import clock
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
@@ -62,10 +62,10 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     solver = resolve_solver(solver, CODESIGN_SOLVERS)
     if consensus_term is None:
         consensus_term = not per_leader
-    deadline = time.perf_counter() + max_seconds if max_seconds else None
+    deadline = clock.now() + max_seconds if max_seconds else None
 
     def left():   # the barrier's remaining budget, shared by both solves
-        return None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+        return None if deadline is None else max(deadline - clock.now(), 1e-3)
 
     if not consensus_term or per_leader:
         return _codesign(problem, design, per_leader, solver, False, left())
@@ -87,11 +87,11 @@ def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
     """One co-design solve; see :func:`codesign`."""
     if solver == "clarabel":
         return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
-    deadline = time.perf_counter() + max_seconds if max_seconds else None
+    deadline = clock.now() + max_seconds if max_seconds else None
     methods = codesign_method(solver, per_leader)
     r = None
     for method in methods:
-        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+        left = None if deadline is None else max(deadline - clock.now(), 1e-3)
         first = r
         r = _codesign_by_interior_point(problem, design, per_leader, use_y, left, method)
         if first is not None:
@@ -125,7 +125,7 @@ def _key(per_leader):
 
 
 def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds, method):
-    t0 = time.perf_counter()
+    t0 = clock.now()
     key = _key(per_leader)
     try:
         # with the consensus term a tighter trace bound (its slack is reported): with the
@@ -141,7 +141,7 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
                 max_seconds, t0)
         return ChiResult(key, None, None, None, False, str(exc),
                          NO_START if isinstance(exc, NoFeasibleStart) else "not run",
-                         time.perf_counter() - t0)
+                         clock.now() - t0)
     Y = info.pop("Y", None)
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)
     name = method.replace("_", "-")
@@ -164,7 +164,7 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
 
 def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     import cvxpy as cp
-    t0 = time.perf_counter()
+    t0 = clock.now()
     key = _key(per_leader)
     N, m = problem.N, problem.m
     Acl = leader_error_dynamics(problem, design)
@@ -195,7 +195,7 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     st = solve_cvxpy(prob, solver, tol=CODESIGN_TOL)
     if st != OPTIMAL or chi.value is None:
         return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
-                         time.perf_counter() - t0, solver=solver)
+                         clock.now() - t0, solver=solver)
     r = certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
                          str(st), t0, Y=None if Yv is None else _sym(Yv.value))
     r.solver = solver
@@ -221,7 +221,7 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
                                                           max_seconds=max_seconds)
     except BarrierError as exc:
         return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
-                         f"T_j = s_j T: {exc}", "not run", time.perf_counter() - t0,
+                         f"T_j = s_j T: {exc}", "not run", clock.now() - t0,
                          solver="barrier")
     chi_exact = _least_chi_for(problem, design, T_list)
     info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)

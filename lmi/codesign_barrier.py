@@ -29,12 +29,12 @@ The solver's word is not trusted: every result is certified by
 """
 
 import math
-import time
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri
 from threadpoolctl import threadpool_limits
 
+from ocp import clock
 from ocp.errors import NumericalFailure
 from ocp.linalg import norm_2, symmetric_part
 from ocp.observer import consensus_basis, leader_consensus_basis, leader_error_dynamics
@@ -187,7 +187,7 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
 def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor,
              max_seconds=None, method="barrier"):
     """The iteration of :func:`codesign_barrier`."""
-    t_start = time.perf_counter()
+    t_start = clock.now()
     deadline = t_start + max_seconds if max_seconds else None
     bp = BarrierProblem(problem, design, per_leader, use_y, margin)
     chi, Ts, Y = bp.feasible_start()
@@ -196,7 +196,7 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     bp.tau = trace_factor * float(np.trace(Ts[0]))
     bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
     x = (chi, Ts, Y)
-    if deadline is not None and time.perf_counter() > deadline:   # the start is all there is
+    if deadline is not None and clock.now() > deadline:   # the start is all there is
         status, info = "time budget", _not_begun()
     elif method == "primal_dual":
         x, _, status, info = primal_dual_path(bp, x, bp.dual_start(x), tol=tol,
@@ -208,7 +208,7 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
                                               f"{bp.nv} variables", mu=mu, tol=tol,
                                               max_newton=max_newton)
     chi, Ts, Y = x
-    info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=time.perf_counter() - t_start,
+    info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=clock.now() - t_start,
                 Y=None if Y is None else (Y + Y.T) / 2)
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
     return float(chi), T_list, status, info
@@ -220,7 +220,7 @@ def _path_if_affordable(bp, x, t, first_step, deadline, what, *, mu, tol, max_ne
     measured cost of the first Newton system (``what`` it was): then ``x`` itself, with
     status "time budget" and why. The start lies far off the central path, whose first
     centring raises chi before later ones lower it, so fewer steps end at or above it."""
-    left = None if deadline is None else deadline - time.perf_counter()
+    left = None if deadline is None else deadline - clock.now()
     if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
         return x, "time budget", _not_begun(
             f"its first Newton system ({what}) took {first_step:.1f} s and "
@@ -579,10 +579,10 @@ class BarrierProblem:
     def initial_t(self, x):
         """The point of the central path closest to the start in the Newton metric, and the
         seconds of its Newton system and solve (the first step's cost estimate)."""
-        t0 = time.perf_counter()
+        t0 = clock.now()
         g0, H0 = self.newton_system(x, 0.0)
         h0 = np.linalg.solve(H0, np.r_[1.0, np.zeros(self.nv - 1)])
-        return max(-float(h0 @ g0) / float(h0[0]), self.nu / x[0]), time.perf_counter() - t0
+        return max(-float(h0 @ g0) / float(h0[0]), self.nu / x[0]), clock.now() - t0
 
 
 class ScaledBarrierProblem:
@@ -727,19 +727,19 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
     :class:`BarrierError` without a strictly feasible start.
     """
     with threadpool_limits(limits=1):
-        t_start = time.perf_counter()
+        t_start = clock.now()
         deadline = t_start + max_seconds if max_seconds else None
         sp = ScaledBarrierProblem(problem, design, margin)
         x = sp.feasible_start()
         start = [float(v) for v in x[1]]
         t = sp.nu / x[0]
-        t_step = time.perf_counter()
+        t_step = clock.now()
         sp.newton_system(x, t)
-        x, status, info = _path_if_affordable(sp, x, t, time.perf_counter() - t_step, deadline,
+        x, status, info = _path_if_affordable(sp, x, t, clock.now() - t_step, deadline,
                                               f"{sp.m + 1} variables, order {sp.n}", mu=mu,
                                               tol=tol, max_newton=max_newton)
         chi, sv = x
-        info.update(trace_bound_slack=None, seconds=time.perf_counter() - t_start,
+        info.update(trace_bound_slack=None, seconds=clock.now() - t_start,
                     scalings=[float(v) for v in sv], start_scalings=start,
                     start_T_list=[v * sp.T0 for v in start],
                     restriction="T_j = s_j T (the paper's T)")

@@ -46,11 +46,11 @@ Sec. 13.4 (the bounded real lemma and its Riccati equation).
 """
 
 import math
-import time
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
 from ocp.observer import consensus_basis, effective_gain, error_matrix
@@ -362,9 +362,9 @@ def _proven_above(problem, design, T, elim, st, chi):
     """(c, verdict, Y) at the first of chi (1 + :data:`PROOF_OFFSETS`) whose Lyapunov matrix
     I (x) Z + 1 1^T (x) Y (Z = st[0]) is proven, tried within :data:`PROOF_SECONDS`; else
     (None, the last verdict or None, None)."""
-    Z, last, t_proof = st[0], None, time.perf_counter()
+    Z, last, t_proof = st[0], None, clock.now()
     for off in PROOF_OFFSETS:
-        if time.perf_counter() - t_proof > PROOF_SECONDS:
+        if clock.now() - t_proof > PROOF_SECONDS:
             break
         c = chi * (1 + off)
         data = elim.riccati_data(st, c)       # one factorisation for every strictness
@@ -405,14 +405,14 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         the bisected chi, the verdicts and the Lyapunov matrix's parts ``Z`` and ``Y`` are
         in ``checks["Z"]`` and ``Y``.
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     m = problem.m
     T = design.T if T is None else np.asarray(T, dtype=float)
     T_list = [T] * m
 
     def result(chi, ok, why, status, checks=None, Y=None):
         eff = effective_gain(chi, T_list) if chi is not None else None
-        return ChiResult(key, chi, T_list, eff, ok, why, status, time.perf_counter() - t0,
+        return ChiResult(key, chi, T_list, eff, ok, why, status, clock.now() - t0,
                          checks or {}, _SOLVER, Y)
 
     why = laplacian_exactly_psd(design.L1)

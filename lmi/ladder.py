@@ -10,11 +10,11 @@ distributed loop by a caller-supplied ``rerun`` (see
 """
 
 import functools
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocp import clock
 from ocp.errors import NumericalFailure
 from ocp.observer import effective_gain, paper_chi_bound, stability_threshold
 from ocp.resources import dense_bytes
@@ -300,9 +300,9 @@ class ChiLadder:
 
 
 def _timed(fn):
-    t0 = time.perf_counter()
+    t0 = clock.now()
     v = fn()
-    return v, time.perf_counter() - t0
+    return v, clock.now() - t0
 
 
 def _closed_form_rungs(problem, design, threshold):

@@ -8,12 +8,13 @@ bound nu / t is below ``tol`` times the objective. Both co-design barriers
 (:mod:`lmi.codesign_barrier`) run through it, with the same budget and stall rules.
 """
 
-import time
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 import scipy.linalg as sla
+
+from ocp import clock
 
 __all__ = ["BarrierObjective", "Centring", "newton_step", "centre", "follow_central_path",
            "first_feasible_doubling", "cholesky_ok"]
@@ -139,7 +140,7 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
     dec, steps, last = np.inf, 0, last_step_seconds
     max_steps = min(max_steps, MAX_CENTRING_STEPS)
     while steps < max_steps:
-        t_step = time.perf_counter()
+        t_step = clock.now()
         if deadline is not None and t_step + last > deadline:
             return Centring(x, dec, steps, False, True, last)
         g, H = problem.newton_system(x, t)
@@ -161,7 +162,7 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
             # no progress at working precision: stalled unless already near the path
             return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
         x = x_new
-        last = time.perf_counter() - t_step
+        last = clock.now() - t_step
     return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
 
 
@@ -187,7 +188,7 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
     stalled_before = False   # the last centring found no descent direction
     status, dec, trace, last, gap = "max_newton", np.inf, [], first_step_seconds, None
     while newton < max_newton:
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and clock.now() > deadline:
             status = "time budget"
             break
         c = centre(problem, x, t, max_newton - newton, deadline, last)

@@ -30,12 +30,12 @@ A primal-dual method takes tens of iterations where the barrier method takes sev
 Newton steps per centring (:mod:`lmi.newton`): the same Newton systems, fewer of them.
 """
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from ocp.linalg import symmetric_part
 
 from .newton import cholesky_ok
@@ -197,7 +197,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
     Ss = problem.slacks(x)
     slow = 0
     while it < max_iterations:
-        t_step = time.perf_counter()
+        t_step = clock.now()
         gap = _gap(Ss, Zs)
         r = -problem.adjoint(Zs)
         r[0] += 1.0
@@ -217,7 +217,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
             break
         x, Ss, Zs, taken = _take(problem, x, Zs, step)
         it += 1
-        last = time.perf_counter() - t_step
+        last = clock.now() - t_step
         slow = slow + 1 if max(taken) < SHORT_STEP else 0
         if max(taken) <= SMALLEST_STEP or slow >= SLOW_ITERATIONS:
             status = "stalled"

@@ -5,12 +5,12 @@ smallest c with F(c) = c E - F0 positive definite, E = blkdiag(0, I_k): one Chol
 step, and a bracket on the optimum at every iterate (:func:`scalar_lmi_barrier`).
 """
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri
 
+from ocp import clock
 from .newton import cholesky_ok, first_feasible_doubling
 
 __all__ = ["scalar_lmi_barrier", "ScalarLMIResult"]
@@ -121,7 +121,7 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
     >>> bool(np.linalg.eigvalsh(r.c * np.eye(3) - F0).min() > 0)
     True
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     F0 = np.asarray(F0, dtype=float)
     if F0.ndim != 2 or F0.shape[0] != F0.shape[1]:
         raise ValueError(f"F0 must be a square matrix, got shape {F0.shape}")
@@ -136,7 +136,7 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
     def result(c, gh, status, steps, reason=None):
         lower = None if c is None else c - gh[0] / gh[1]
         return ScalarLMIResult(None if c is None else float(c), lower, status, steps,
-                               time.perf_counter() - t0, reason)
+                               clock.now() - t0, reason)
 
     if k < n and not cholesky_ok(-F0[:n - k, :n - k]):
         return result(None, None, "infeasible", 0, "the block that c does not multiply is not "
@@ -154,7 +154,7 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
             return result(c, gh, "converged", steps)
         if steps >= max_steps:
             return result(c, gh, "max_steps", steps)
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and clock.now() > deadline:
             return result(c, gh, "time budget", steps)
         d = 0.99 * upper
         while True:

@@ -39,12 +39,12 @@ its floor, at its time budget, or at the first link that is not proven, and it c
 [lowest proven end, inf) with the tail's certificate.
 """
 
-import time
 
 import numpy as np
 import scipy.linalg as sla
 from scipy.sparse.linalg import LinearOperator, eigsh
 
+from ocp import clock
 from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction
@@ -485,7 +485,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         ``checks`` their count, the verdicts' precisions and least margin over level, why
         the chain stopped and the seconds to its first proven link (set-up included).
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     N = problem.N
     Wp0, Mp, exact = _chain_data(problem, design, T_list)
     if escalate is None:   # as the modal links: beyond double-double only where it is cheap
@@ -496,7 +496,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
-        spent = time.perf_counter() - t0
+        spent = clock.now() - t0
         why = (f"stopped at its time budget of {time_budget:g} s"
                if time_budget is not None and spent + last > time_budget else
                f"stopped after {max_links} links" if len(links) >= max_links else None)
@@ -511,7 +511,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
                                        None if time_budget is None else time_budget - spent)
             if why:
                 break
-        t_link = time.perf_counter()
+        t_link = clock.now()
         c, a, b, H, Xt, why = _centred_link(Wp0, Mp, N, need, reach,
                                             fast_weight(T_ref, theta), float(floor), prev,
                                             factor)
@@ -526,20 +526,20 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
             break
         links.append((float(a), float(c), float(b), "split"))
         prev = (H, c)
-        first = first if first is not None else time.perf_counter() - t0
-        last = time.perf_counter() - t_link
+        first = first if first is not None else clock.now() - t0
+        last = clock.now() - t_link
         costs.append(last)
         verdicts.extend(ends)
         reach = min(c - a, b - c) / c
         before, need = need, a
         if need > floor:    # a chain that creeps stops here, as the modal chains do
-            left = None if time_budget is None else time_budget - (time.perf_counter() - t0)
+            left = None if time_budget is None else time_budget - (clock.now() - t0)
             why = _too_slow(before, need, float(floor), max_links - len(links),
                             float(np.mean(costs)), left,
                             (float(tail) / need) ** (1.0 / len(links)), downward=True)
             if why:
                 break
-    return _chain_result(links, verdicts, why, floor, tail, time.perf_counter() - t0,
+    return _chain_result(links, verdicts, why, floor, tail, clock.now() - t0,
                          {"first_link_seconds": first, "theta": theta,
                           "beta_factor": factor,
                           "link_seconds": float(np.mean(costs)) if costs else None})

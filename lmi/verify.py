@@ -44,11 +44,11 @@ entries are assumed far above 2^-1000 or zero.
 """
 
 import functools
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from ocp import clock
 from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
 
@@ -354,38 +354,38 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
     >>> v.holds, v.precision, v.margin > 0.85
     (True, 'double', True)
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     A = np.asarray(A, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.array_equal(A, A.T):
         raise InputError("definite_verdict needs an exactly symmetric square matrix")
     if not np.all(np.isfinite(A)):
-        return Verdict(None, "double", float("nan"), float("inf"), time.perf_counter() - t0,
+        return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
                        "the matrix has non-finite entries")
     n = A.shape[0]
     st = _scaled_stage(A, e=formation_error)
     if st.margin is not None:
-        return Verdict(True, "double", st.margin, st.level, time.perf_counter() - t0)
+        return Verdict(True, "double", st.margin, st.level, clock.now() - t0)
     if st.lam < 0:
         neg = _negative_witness(functools.partial(_quadratic_form, A), st.witness(),
                                 formation_error)
         if neg is not None:
-            return Verdict(False, "double-double", neg, st.level, time.perf_counter() - t0,
+            return Verdict(False, "double-double", neg, st.level, clock.now() - t0,
                            "a vector v with v^T A v < 0")
     level = st.level
     if escalate and n <= CONGRUENCE_MAX_DIM and st.lam > -2 * st.level * st.dmax2:
         m2, l2 = _congruence_stage(parts if parts is not None else [A], e=formation_error)
         if m2 is not None:
-            return Verdict(True, CONGRUENCE, m2, l2, time.perf_counter() - t0)
+            return Verdict(True, CONGRUENCE, m2, l2, clock.now() - t0)
     if escalate and n <= MPMATH_MAX_DIM:
         dd = np.outer(st.d, st.d)
         src = [p * dd for p in (parts if parts is not None else [A])]
         m2, l2 = _mpmath_stage(src, st.dmax2 * formation_error, st.lam)
         if m2 is not None:
             return Verdict(True, f"mpmath-{MPMATH_BITS}", st.in_A(m2), st.in_A(l2),
-                           time.perf_counter() - t0)
+                           clock.now() - t0)
         level = st.in_A(l2)
     return Verdict(None, f"mpmath-{MPMATH_BITS}" if escalate and n <= MPMATH_MAX_DIM
-                   else "double", st.in_A(st.lam), level, time.perf_counter() - t0,
+                   else "double", st.in_A(st.lam), level, clock.now() - t0,
                    f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
                    f"{level:.3e}")
 
@@ -693,14 +693,14 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     >>> v.holds, bool(np.linalg.eigvalsh(W.T @ X + X @ W).max() < -v.margin)
     (True, True)
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
     if Sm is not None and W_error is not None:
         raise InputError("lyapunov_verdict takes W_error or a basis, not both")
     reuse = x_verdict is not None and Sm is None and len(Xp) == 1
     vx = x_verdict if reuse else _x_definite(Xp, Sm, escalate)
     if vx.holds is not True:
-        return Verdict(vx.holds, vx.precision, vx.margin, vx.level, time.perf_counter() - t0,
+        return Verdict(vx.holds, vx.precision, vx.margin, vx.level, clock.now() - t0,
                        "X > 0: " + (vx.detail or "fails"))
     return _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
                                extended)
@@ -724,19 +724,19 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
     >>> inertia_verdict(W, X).holds
     True
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     W, Xp, C, _ = _lyapunov_inputs(W, X, None, None)
     none = Verdict(True, "double", float("inf"), 0.0, 0.0)
     v = _inequality_verdict(W, Xp, C, 0.0, W_error, None, escalate, t0, none)
     if v.holds is not True:
-        return Verdict(None, v.precision, v.margin, v.level, time.perf_counter() - t0,
+        return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        "W^T X + X W < 0 not proven" + (f": {v.detail}" if v.detail else ""))
     w, V = np.linalg.eigh(Xp[0])
     neg = _negative_witness(functools.partial(_quadratic_form, Xp[0]), V[:, 0], 0.0)
     if neg is None:
-        return Verdict(None, v.precision, v.margin, v.level, time.perf_counter() - t0,
+        return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        f"no vector with v^T X v < 0 proven (least eigenvalue {w[0]:.3e})")
-    return Verdict(True, v.precision, v.margin, v.level, time.perf_counter() - t0,
+    return Verdict(True, v.precision, v.margin, v.level, clock.now() - t0,
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
 
 
@@ -756,12 +756,12 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
         st = _scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
         if st.margin is not None:
             return Verdict(True, _higher("double", vx.precision), min(st.margin, vx.margin),
-                           max(st.level, vx.level), time.perf_counter() - t0)
+                           max(st.level, vx.level), clock.now() - t0)
         early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_C), escalate, t0)
         if early is not None:
             return early
         if not extended:
-            return Verdict(None, "double", st.in_A(st.lam), st.level, time.perf_counter() - t0,
+            return Verdict(None, "double", st.in_A(st.lam), st.level, clock.now() - t0,
                            "not proven in double; multi-float formation not asked for")
     return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
 
@@ -779,7 +779,7 @@ def _decided_in_double(W, X, C, st, w_term, escalate, t0):
         # within the Cholesky test's own level in double: a better-formed matrix cannot
         # prove it, the dimension is beyond the congruence and mpmath stages (or they are
         # not asked for), and the sign of the estimate is not to be trusted for a witness
-        return Verdict(None, "double", st.in_A(st.lam), st.level, time.perf_counter() - t0,
+        return Verdict(None, "double", st.in_A(st.lam), st.level, clock.now() - t0,
                        f"lambda_min estimate {st.in_A(st.lam):.3e} within the Cholesky test's "
                        f"own rounding level {st.in_A(st.beta):.3e} in double")
     if st.lam < 0:            # a witness from the double matrix costs mat-vec products only
@@ -794,7 +794,7 @@ def _witness_verdict(W, X, C, st, w_term, t0):
                             st.witness(), w_term)
     if neg is None:
         return None
-    return Verdict(False, "double-double", neg, st.level, time.perf_counter() - t0,
+    return Verdict(False, "double-double", neg, st.level, clock.now() - t0,
                    "a vector v on which the Lyapunov inequality is proven to fail")
 
 
@@ -805,7 +805,7 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     st = _scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
     if st.margin is not None:
         return Verdict(True, _higher("double-double", vx.precision), min(st.margin, vx.margin),
-                       max(st.level, vx.level), time.perf_counter() - t0)
+                       max(st.level, vx.level), clock.now() - t0)
     if Sm is None and len(Xp) == 1 and st.lam < 0:
         failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_C), t0)
         if failed is not None:
@@ -818,7 +818,7 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
         m2, l2 = _congruence_stage(parts, E_mf, w_term)
         if m2 is not None:
             return Verdict(True, _higher(CONGRUENCE, vx.precision), min(m2, vx.margin),
-                           max(l2, vx.level), time.perf_counter() - t0)
+                           max(l2, vx.level), clock.now() - t0)
     mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
     if mpmath_ok:
         dd = np.outer(st.d, st.d)
@@ -827,10 +827,10 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
         if m3 is not None:
             return Verdict(True, _higher(f"mpmath-{MPMATH_BITS}", vx.precision),
                            min(st.in_A(m3), vx.margin),
-                           max(st.in_A(l3), vx.level), time.perf_counter() - t0)
+                           max(st.in_A(l3), vx.level), clock.now() - t0)
         level = st.in_A(l3)
     where = ("below minus twice the rounding level" if hopeless else
              "within the rounding level")
     return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double",
-                   st.in_A(st.lam), level, time.perf_counter() - t0,
+                   st.in_A(st.lam), level, clock.now() - t0,
                    f"lambda_min estimate {st.in_A(st.lam):.3e} {where} {level:.3e}")

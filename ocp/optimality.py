@@ -10,12 +10,12 @@ random admissible perturbations never lower the cost, and the truncated
 infinite-horizon feedback costs at least J_T.
 """
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from .riccati_ode import finite_horizon_reference, riccati_ode_closed_form
 from .simulation import centralized_cost_weight, van_loan_cost
 from .settings import DEFAULTS
@@ -139,9 +139,9 @@ def _row(Tf, res, J_T, seconds, method=None):
 def _timed_solve(fh, method, solver, progress=None):
     if progress is not None:   # these solves take minutes on the 7 x 7 grids: say what runs
         progress(f"  {type(method).__name__} with {method.intervals} intervals ({solver})")
-    t0 = time.perf_counter()
+    t0 = clock.now()
     r = fh.solve(method, solver)
-    return r, time.perf_counter() - t0
+    return r, clock.now() - t0
 
 
 def graded_shooting_mesh(res, gap, target, max_intervals):
@@ -264,13 +264,13 @@ def perturbation_check(fh, res, rng, n_trials=8):
 
 def _reference_entry(pr, P, x0, Tf):
     """J_T from the Riccati ODE (closed form and Hamiltonian steps) for one horizon."""
-    t0 = time.perf_counter()
+    t0 = clock.now()
     ref = finite_horizon_reference(pr, P, x0, Tf)
     return {"Tf": Tf, "cost": ref.cost, "method": ref.method, "closed_form": ref.closed_form,
             "hamiltonian": ref.hamiltonian, "hamiltonian_steps": ref.steps,
             "hamiltonian_double_steps": ref.hamiltonian_double,
             "relative_spread": ref.spread, "relative_uncertainty": ref.uncertainty,
-            "note": ref.note, "seconds": time.perf_counter() - t0}
+            "note": ref.note, "seconds": clock.now() - t0}
 
 
 #: CasADi plugins whose set-up assembles the stage blocks one by one (quadratic in the stages).

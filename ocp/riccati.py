@@ -11,12 +11,12 @@ direction psi_1 by construction.
 """
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
 
+from ocp import clock
 from .multifloat import (mf_add, mf_matmul, mf_neg, mf_solve_refined, mf_to_float, mf_transpose,
                          multifloat, unit_roundoff)
 from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
@@ -739,7 +739,7 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     >>> bool(np.linalg.norm(care_residual(A, B, Q, R, res.P)) < 1e-12)
     True
     """
-    t0 = time.perf_counter()
+    t0 = clock.now()
     A, B, Q, R = validate_are(A, B, Q, R)
     bad = _check_stabilizable(A, B, rtol)
     if bad:
@@ -756,7 +756,7 @@ def minimal_psd_riccati(A, B, Q, R, *, rtol=DEFAULT_RTOL, check=False):
     # P_y is
     res = _minimal_psd(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None],
                        Q * d[:, None] * d[None, :], R, rtol, False, t0)
-    res = _unbalanced(res, d, A, B, Q, R, time.perf_counter() - t0)
+    res = _unbalanced(res, d, A, B, Q, R, clock.now() - t0)
     if check and res.status != "optimal":
         raise NumericalFailure(res.message)
     return res
@@ -854,7 +854,7 @@ def _solve_split(A, B, Q, R, split, t0):
             pool.consider(*pool.lift(Po), how)
     if pool.best_rel > ACCURATE_RTOL and np.isfinite(pool.best_rel) and pool.w_obs is None:
         _extended_candidate(pool)
-    return _result(pool, split, R, time.perf_counter() - t0)
+    return _result(pool, split, R, clock.now() - t0)
 
 
 #: A mode's weight ||Q v|| / (||Q|| ||v||) above this is not rounding.

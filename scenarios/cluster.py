@@ -14,6 +14,7 @@ import os
 import ssl
 from pathlib import Path
 
+from ocp import clock
 from .loader import ScenarioError
 
 __all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker", "tls_security",
@@ -180,15 +181,14 @@ def warm_up_worker():
     """Import the workbench and run one small scenario's core section on this process: the
     one-time costs (imports, BLAS and plugin start-up, first-call caches) that would otherwise
     land in the first task's seconds. Returns its seconds."""
-    import time
-    t0 = time.perf_counter()
+    t0 = clock.now()
     from threadpoolctl import threadpool_limits
 
     from .loader import load_scenario
     from .runner import run_scenario
     with threadpool_limits(limits=1):
         run_scenario(load_scenario("path_5"), sections=("core",))
-    return time.perf_counter() - t0
+    return clock.now() - t0
 
 
 def warm_up(client):

@@ -15,13 +15,13 @@ the BLAS thread count).
 """
 
 import contextlib
-import time
 import uuid
 import warnings
 
 from threadpoolctl import threadpool_limits
 
 from lmi.ladder import ladder_memory_bytes
+from ocp import clock
 from ocp.optimality import REFINE_MAX_INTERVALS
 from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_bytes
 
@@ -33,9 +33,9 @@ __all__ = ["run_scenario", "SECTIONS", "run_to_dict"]
 
 
 def _timed_section(fn, *args):
-    t0 = time.perf_counter()
+    t0 = clock.now()
     out = fn(*args)
-    return out, time.perf_counter() - t0
+    return out, clock.now() - t0
 
 
 #: Dask priority of the observer's bracket proof on the worker: below the chi ladder's
@@ -156,7 +156,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         the observer's in this process, without its bracket proof when that ran on the
         worker: the proof's own seconds are in its record).
     """
-    t_start = time.perf_counter()
+    t_start = clock.now()
     seconds = {}
 
     def timed(name, fn, *args):
@@ -206,4 +206,4 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         fh = timed("finite_horizon", finite_horizon_section, sc, core, progress, refine)
     return RunResult(sc.name, sc.path, sc.description, core,
                      observer if "observer" in sections else None, chi, fh, seconds,
-                     time.perf_counter() - t_start)
+                     clock.now() - t_start)

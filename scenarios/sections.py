@@ -9,12 +9,12 @@ A section that an unmet assumption makes meaningless returns a record with
 """
 
 import dataclasses
-import time
 
 import numpy as np
 
 from lmi.bracket import bracket_of_ends, proven_bracket_end, proven_threshold_bracket
 from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
+from ocp import clock
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
 from ocp.assumptions import check_assumptions
 from ocp.closed_loop import analyse_closed_loop
@@ -75,14 +75,14 @@ def _centralized_record(sc, ric, cl, progress):
     pr = sc.problem
     progress("simulating the centralized closed loop")
     T = settle_time(cl.slowest_rate)
-    t0 = time.perf_counter()
+    t0 = clock.now()
     tr = simulate_centralized(pr, ric.P, sc.xbar0, T, method="eig")
-    simulation_seconds = time.perf_counter() - t0
+    simulation_seconds = clock.now() - t0
     # the cross-check: x(T) and the cost by one block exponential, independent of the modal
     # solution's eigenvectors and of a fixed, small cost
-    t0 = time.perf_counter()
+    t0 = clock.now()
     end = centralized_endpoint(pr, ric.P, sc.xbar0, T)
-    check_seconds = time.perf_counter() - t0
+    check_seconds = clock.now() - t0
     p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
     p_end = pattern_amplitude(end.x[:pr.n], pr.alpha)
     check = {"method": end.method, "status": end.status, "matrix_products": end.products,

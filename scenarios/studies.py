@@ -23,11 +23,11 @@ import itertools
 import json
 import math
 import sys
-import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from ocp import clock
 from .cluster import dask_client, warm_up
 from .loader import ScenarioError, parse_scenario, resolve_scenario
 from .records import GROWTH_FIELDS, SECTIONS, STUDY_FIELDS, run_to_dict
@@ -183,18 +183,18 @@ def run_point(study_name, point_name, data, sections):
 
     from .runner import run_scenario
 
-    t0 = time.perf_counter()
+    t0 = clock.now()
     try:
         sc = parse_scenario(data, f"{study_name}:{point_name}")
         with threadpool_limits(limits=1):
             run = run_scenario(sc, sections=tuple(sections))
         res = to_jsonable(run_to_dict(run))
         return {"status": _point_status(res), "error": "", "results": res,
-                "seconds": time.perf_counter() - t0}
+                "seconds": clock.now() - t0}
     except Exception as exc:   # noqa: BLE001 - a point's failure is data for the study
         line = f"{type(exc).__name__}: {exc}".splitlines()[0][:400]
         return {"status": "failed", "error": line, "results": None,
-                "seconds": time.perf_counter() - t0}
+                "seconds": clock.now() - t0}
 
 
 def _row(study, point, outcome):
@@ -248,14 +248,14 @@ def _csv_text(study, rows):
 
 class _Progress:
     def __init__(self, total, quiet):
-        self.total, self.quiet, self.t0 = total, quiet, time.perf_counter()
+        self.total, self.quiet, self.t0 = total, quiet, clock.now()
         self.tty = sys.stderr.isatty()
         self.last = 0.0
 
     def update(self, done, failed, skipped=0):
         if self.quiet:
             return
-        now = time.perf_counter()
+        now = clock.now()
         if self.tty or now - self.last > 5 or done == self.total:
             ran = done - skipped
             rate = ran / (now - self.t0) if ran else 0.0
@@ -340,7 +340,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
     The cluster is reached before anything is written: a scheduler that cannot be used
     (:class:`scenarios.cluster.ClusterError`) leaves ``out`` as it was.
     """
-    t_start = time.perf_counter()
+    t_start = clock.now()
     out = Path(out)
     done = _finished(out, study)
     rows = {name: o["row"] for name, o in done.items() if o.get("row")}
@@ -393,6 +393,6 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
     write_text_atomic(out / "study.csv", _csv_text(study, ordered))
     manifest = json.loads((out / "study.json").read_text())
     write_json_atomic(out / "study.json", {**manifest, "growth": growth_exponents(ordered),
-                                           "wall_seconds": time.perf_counter() - t_start,
+                                           "wall_seconds": clock.now() - t_start,
                                            "points_skipped": skipped})
     return ordered, skipped, interrupted

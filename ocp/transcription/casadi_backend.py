@@ -7,12 +7,12 @@ forgets them). HPIPM gets the collocation QP with its stage constraints eliminat
 slacks, which costs it many more iterations than the eliminated shooting form.
 """
 
-import time
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from ocp import clock
 from .qp import StageQP, condensed_type, shooting_gaps, shooting_hessian
 
 __all__ = ["QP_SOLVERS", "NLP_SOLVERS", "KKT_SOLVERS", "CASADI_SOLVERS", "DEFAULT_OPTIONS",
@@ -148,9 +148,9 @@ def solve_casadi(qp, solver, options):
     ``lam`` the multipliers of ``qp``'s rows (H w + g + A^T lam = 0).
     """
     if solver in ELIMINATE_STAGE_CONSTRAINTS and qp.stages is not None and any(qp.ng):
-        t0 = time.perf_counter()
+        t0 = clock.now()
         reduced, expand = stage_eliminated(qp)
-        t1 = time.perf_counter()
+        t1 = clock.now()
         wr, stats, t_setup, t_solve = solve_casadi(reduced, solver, options)
         w, stats["lam"] = expand(wr, stats["lam"])
         stats["stage_constraints"] = "eliminated"
@@ -179,12 +179,12 @@ def solve_casadi(qp, solver, options):
 def _solve_kkt(qp, solver):
     """[[H, A^T], [A, 0]] [w; lam] = [-g; b] by a CasADi sparse linear solver."""
     n = qp.nw
-    t0 = time.perf_counter()
+    t0 = clock.now()
     KKT = _casadi_sparse(sp.bmat([[qp.H, qp.A.T], [qp.A, None]], format="csc"))
     L = ca.Linsol("kkt", solver.split("-", 1)[1], KKT.sparsity())
-    t1 = time.perf_counter()
+    t1 = clock.now()
     z = np.array(L.solve(KKT, ca.DM(np.concatenate([-qp.g, qp.b])))).ravel()
-    t2 = time.perf_counter()
+    t2 = clock.now()
     ok = bool(np.all(np.isfinite(z)))
     stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
              "iter_count": 0, "lam": z[n:]}
@@ -196,11 +196,11 @@ def _solve_conic(qp, solver, opts, H, A, b):
     n = qp.nw
     if solver == "hpipm":
         opts = _merge({"N": len(qp.nu) - 1, "nx": qp.nx, "nu": qp.nu, "ng": qp.ng}, opts)
-    t0 = time.perf_counter()
+    t0 = clock.now()
     S = _conic(solver, H, A, opts)
-    t1 = time.perf_counter()
+    t1 = clock.now()
     sol = S(h=H, g=qp.g, a=A, lba=b, uba=b, lbx=-np.inf * np.ones(n), ubx=np.inf * np.ones(n))
-    t2 = time.perf_counter()
+    t2 = clock.now()
     return (np.array(sol["x"]).ravel(), dict(S.stats()), t1 - t0, t2 - t1,
             np.array(sol["lam_a"]).ravel())
 
@@ -210,13 +210,13 @@ def _solve_nlp(qp, solver, opts, H, A, b):
     n = qp.nw
     if solver == "fatrop":
         opts = _merge({"equality": [True] * qp.nrow}, opts)
-    t0 = time.perf_counter()
+    t0 = clock.now()
     w = ca.MX.sym("w", n)
     f = 0.5 * ca.dot(w, ca.mtimes(H, w)) + ca.dot(ca.DM(qp.g), w)
     S = ca.nlpsol("fh", solver, {"x": w, "f": f, "g": ca.mtimes(A, w)}, opts)
-    t1 = time.perf_counter()
+    t1 = clock.now()
     sol = S(x0=np.zeros(n), lbg=b, ubg=b)
-    t2 = time.perf_counter()
+    t2 = clock.now()
     return (np.array(sol["x"]).ravel(), dict(S.stats()), t1 - t0, t2 - t1,
             np.array(sol["lam_g"]).ravel())
 

@@ -7,11 +7,11 @@ stationarity, whatever the solver says: a point violating them is a failed row, 
 number.
 """
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocp import clock
 from ..errors import InputError
 from ..settings import DEFAULTS
 from .casadi_backend import (CASADI_SOLVERS,
@@ -116,7 +116,7 @@ class FiniteHorizonOCP:
         if solver not in ALL_SOLVERS:
             raise InputError(f"unknown solver {solver!r}; choose one of "
                              f"{', '.join(ALL_SOLVERS)}")
-        t0 = time.perf_counter()
+        t0 = clock.now()
         qp = self.transcribe(method)
         name, K = method.name, method.intervals
         try:
@@ -124,7 +124,7 @@ class FiniteHorizonOCP:
         except RuntimeError as exc:
             return FiniteHorizonResult(name, solver, K, f"failed: {exc}".splitlines()[0][:300],
                                        "exception", None,
-                                       seconds_setup=time.perf_counter() - t0)
+                                       seconds_setup=clock.now() - t0)
         sstat = str(stats.get("return_status", stats.get("success")))
         cost, viol, stat_res = _point_checks(qp, w, stats["lam"])
         status = _verdict(bool(stats.get("success", False)), sstat, viol, stat_res)

@@ -5,11 +5,11 @@ O(K (N+m)^3) time, O(K N^2) memory, no CasADi set-up. Not a CasADi plugin; its p
 verified like every solver's.
 """
 
-import time
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _potrf, dpotrs as _potrs
 
+from ocp import clock
 from ..errors import NumericalFailure
 from ..settings import DEFAULTS
 from .qp import condensed_type, kkt_residuals
@@ -148,9 +148,9 @@ def solve_riccati(qp):
     st = qp.stages
     if st is None:
         raise NumericalFailure("this transcription has no stage form for the Riccati recursion")
-    t0 = time.perf_counter()
+    t0 = clock.now()
     fac = RiccatiFactor(st)
-    t1 = time.perf_counter()
+    t1 = clock.now()
     K, N, nu, ng = fac.K, fac.N, fac.nu, fac.ng
     nw, nrow = qp.nw, qp.nrow
     iu, ix, rg, rc = st.positions()
@@ -169,7 +169,7 @@ def solve_riccati(qp):
             break
         w, lam, r1, r2, rel = w + dw, lam + dl, r1n, r2n, reln
         history.append(rel)
-    t2 = time.perf_counter()
+    t2 = clock.now()
     ok = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(lam)))
     stats = {"success": ok, "return_status": "factorised" if ok else "non-finite solution",
              "iter_count": len(history) - 1, "lam": lam, "kkt_residuals": history}
