@@ -35,9 +35,9 @@ from scenarios import load_scenario
 
 from .common import write_rows
 
-#: Co-design time budget: the run's default (`[lmi] codesign_seconds`); the paper_3x3
+#: Co-design work budget: the run's default (`[lmi] codesign_gflop`); the paper_3x3
 #: co-designs converge well inside it.
-CODESIGN_SECONDS = LadderSettings().codesign_seconds
+CODESIGN_GFLOP = LadderSettings().codesign_gflop
 
 #: (rung, solver label, call(problem, design, the paper design's effective gain at its exact
 #: threshold)); the first solver of each rung is the project's default
@@ -51,18 +51,18 @@ CASES = [
     ("lmi_fixed_T", "clarabel", lambda p, d, _g: lmi_fixed_T(p, d, "clarabel")),
     ("lmi_fixed_T", "scs", lambda p, d, _g: lmi_fixed_T(p, d, "scs")),
     ("codesign_common", "barrier",
-     lambda p, d, _g: codesign(p, d, False, "barrier", max_seconds=CODESIGN_SECONDS)),
+     lambda p, d, _g: codesign(p, d, False, "barrier", gflop=CODESIGN_GFLOP)),
     ("codesign_common", "primal_dual",
-     lambda p, d, _g: codesign(p, d, False, "primal_dual", max_seconds=CODESIGN_SECONDS)),
+     lambda p, d, _g: codesign(p, d, False, "primal_dual", gflop=CODESIGN_GFLOP)),
     ("codesign_common", "clarabel", lambda p, d, _g: codesign(p, d, False, "clarabel")),
     # the search starts where the run's does: the paper design's gain at its threshold, or
     # at bound (16) without one
     ("codesign_common", "identity", lambda p, d, g: identity_codesign(
         p, d, g or effective_gain(paper_chi_bound(d), [d.T]))),
     ("codesign_per_leader", "primal_dual",
-     lambda p, d, _g: codesign(p, d, True, "primal_dual", max_seconds=CODESIGN_SECONDS)),
+     lambda p, d, _g: codesign(p, d, True, "primal_dual", gflop=CODESIGN_GFLOP)),
     ("codesign_per_leader", "barrier",
-     lambda p, d, _g: codesign(p, d, True, "barrier", max_seconds=CODESIGN_SECONDS)),
+     lambda p, d, _g: codesign(p, d, True, "barrier", gflop=CODESIGN_GFLOP)),
     ("codesign_per_leader", "clarabel", lambda p, d, _g: codesign(p, d, True, "clarabel")),
 ]
 

@@ -19,8 +19,8 @@ to it as a three-term multi-float formed error-free from T_j^{-1} in triple-doub
 bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
 (eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
 7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected
-threshold on each side, nearest first, each side within half of :data:`BRACKET_SECONDS`.
-Offsets at which the unit Lyapunov solution in double is predicted too inaccurate to be
+threshold on each side, nearest first: the offsets are the end's budget, the same on every
+machine. Offsets at which the unit Lyapunov solution in double is predicted too inaccurate to be
 proven (from W's eigendecomposition, farthest offset first) are not tried, and a try whose
 residual in double is already indefinite is not passed to the verdict.
 """
@@ -39,25 +39,18 @@ from .split_verdict import split_verdict
 from .verify import inertia_verdict, lyapunov_verdict
 
 __all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends",
-           "coupling_parts", "w_parts", "inverse_dd", "OFFSETS", "BRACKET_MAX_DIM",
-           "BRACKET_SECONDS"]
+           "coupling_parts", "w_parts", "inverse_dd", "OFFSETS", "BRACKET_MAX_DIM"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
 #: coordinates, nearest first.
 SPLIT_OFFSETS = (4e-5, 4e-4)
 #: Largest m(n+m) at which the split's coordinates are tried: the proof's dense three-term
-#: products cost (m(n+m))^3, and above this one try does not fit in half of
-#: :data:`BRACKET_SECONDS` on two cores.
+#: products cost (m(n+m))^3, and above this one try costs more than the section it proves.
 SPLIT_MAX_DIM = 2048
 #: ... and then with the unit Lyapunov solution.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
 #: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
 BRACKET_MAX_DIM = 2048
-#: A try of one end is begun only while that end has spent less than half of this (seconds),
-#: so that both ends of a 7 x 7 grid's split proof (about a minute each at m(n+m) ~ 1750 on
-#: two cores) are begun, in one place or two; tries whose Lyapunov solution in double is
-#: predicted too inaccurate to prove anything are skipped.
-BRACKET_SECONDS = 180.0
 #: Predicted relative residual of the Lyapunov solution in double above which a try is
 #: skipped (:func:`_predicted_residual`).
 MAX_PREDICTED_RESIDUAL = 1.0
@@ -184,16 +177,13 @@ def _first_offset(data, thr, sign):
     return far, why, far_formed
 
 
-def _split_end(data, N, thr, sign, deadline):
+def _split_end(data, N, thr, sign):
     """The nearest end proven by :func:`lmi.split_verdict.split_verdict` at
     :data:`SPLIT_OFFSETS`: (chi, verdict) or (None, why)."""
     m = data[2].shape[0]
     why = ("not tried (a single leader)" if m < 2 else
            f"not tried at m(n+m) = {m * N} > {SPLIT_MAX_DIM}" if m * N > SPLIT_MAX_DIM else None)
     for off in SPLIT_OFFSETS if why is None else ():
-        if clock.now() > deadline:
-            why = "stopped at the bracket's time budget"
-            break
         chi = thr * (1 + sign * off)
         W, err = w_parts(data, chi)
         v, fail = split_verdict(W, err, N, sign > 0)
@@ -203,12 +193,12 @@ def _split_end(data, N, thr, sign, deadline):
     return None, why
 
 
-def _end(data, N, thr, sign, deadline):
+def _end(data, N, thr, sign):
     """The nearest proven end on one side (sign +1: stable above, -1: unstable below):
     (chi, verdict, tried) or (None, last verdict or reason, tried): first in the split's
     coordinates, then with the unit Lyapunov solution at offsets from :func:`_first_offset`
     on."""
-    chi, v = _split_end(data, N, thr, sign, deadline)
+    chi, v = _split_end(data, N, thr, sign)
     if chi is not None:
         return chi, v, [chi]
     split_why = f"{v}; " if v else ""
@@ -220,9 +210,6 @@ def _end(data, N, thr, sign, deadline):
     for i in range(first, len(OFFSETS)):
         chi = thr * (1 + sign * OFFSETS[i])
         if chi <= 0:
-            break
-        if clock.now() > deadline:
-            last += f"; stopped at this end's time budget of {BRACKET_SECONDS / 2:g} s"
             break
         v, why = _proof(data, chi, sign > 0, formed if i == first else None)
         tried.append(float(chi))
@@ -236,7 +223,8 @@ def proven_bracket_end(problem, design, threshold, side, T_list=None,
                        max_dim=BRACKET_MAX_DIM):
     """One end of :func:`proven_threshold_bracket`, on its own (so that the two can run in
     two places): ``side`` +1 is the stable end above the threshold, -1 the unstable end
-    below. Its tries begin within :data:`BRACKET_SECONDS` / 2 of its start.
+    below. It tries :data:`SPLIT_OFFSETS`, then :data:`OFFSETS`, nearest first, until one
+    is proven.
 
     Returns
     -------
@@ -254,7 +242,7 @@ def proven_bracket_end(problem, design, threshold, side, T_list=None,
     else:
         out["tried"] = True
         data = coupling_parts(problem, design, T_list)
-        chi, v, _ = _end(data, problem.N, threshold, side, t0 + BRACKET_SECONDS / 2)
+        chi, v, _ = _end(data, problem.N, threshold, side)
         if chi is None:
             out["why"] = v
         else:

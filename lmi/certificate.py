@@ -54,6 +54,8 @@ class ChiResult:
         The solver that ran (:mod:`lmi.solvers`: "barrier", "cvxopt", "clarabel", "scs").
     Y : ndarray or None
         The consensus term of a common-T co-design's Lyapunov matrix I (x) T + 1 1^T (x) Y.
+    wall_clock : bool
+        Whether the user's opt-in wall-clock limit stopped a solve behind this point.
     """
 
     key: str
@@ -67,6 +69,8 @@ class ChiResult:
     checks: dict = field(default_factory=dict)
     solver: str = None
     Y: object = None
+    #: whether the user's opt-in wall-clock limit stopped the solve behind this point
+    wall_clock: bool = False
 
 
 

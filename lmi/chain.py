@@ -30,6 +30,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
+from ocp.clock import Deadline
 from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.multifloat import mf_sub_scaled
@@ -161,8 +162,12 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         monotone in chi); the chain stops once it reaches it.
     T_list : list of ndarray, optional
         The per-leader T_j (default: the paper's T for every leader).
-    max_links, time_budget : limits; when hit, the chain is returned uncertified
-        (``chi`` None); its verified links still cover [start, checks["covered_to"]].
+    max_links : int
+        The chain's budget of links: when hit, the chain is returned uncertified (``chi``
+        None); its verified links still cover [start, checks["covered_to"]].
+    time_budget : float, optional
+        The user's opt-in wall-clock limit in seconds (None: none), with the same effect;
+        ``checks["wall_clock"]`` is True where it stopped the chain.
 
     Returns
     -------
@@ -176,6 +181,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     is accepted only when :func:`verify_link` passes at both ends.
     """
     t0 = clock.now()
+    deadline = Deadline(time_budget)
     W0 = error_matrix(problem, design, 0.0, T_list)
     M = coupling_direction(problem, design, T_list)
     links = []
@@ -186,8 +192,8 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if len(links) >= max_links:
             reason = f"stopped after {max_links} links"
             break
-        if time_budget is not None and clock.now() - t0 > time_budget:
-            reason = f"stopped at the time budget of {time_budget:g} s"
+        if deadline.passed():
+            reason = f"stopped at the user's time limit of {time_budget:g} s"
             break
         before = covered if covered is not None else float(start)
         # a link ending below this would stop the chain at once (:func:`_too_slow`): not
@@ -208,9 +214,11 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if covered >= tail:
             break
         spent = clock.now() - t0
-        reason = _too_slow(before, covered, tail, max_links - len(links), spent / len(links),
-                           None if time_budget is None else time_budget - spent,
-                           (covered / float(start)) ** (1.0 / len(links)) if start > 0 else None)
+        reason, by_clock = _too_slow(before, covered, tail, max_links - len(links),
+                                     spent / len(links), deadline.left(),
+                                     (covered / float(start)) ** (1.0 / len(links))
+                                     if start > 0 else None)
+        deadline.hit = deadline.hit or by_clock
         if reason:
             break
         c = b + SHRINK * (c - a)   # next centre: its down-reach (~ this one's) should cover b
@@ -218,7 +226,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     # the first link reaches below start, every link's lower end is >= 0
     chi = min(lk[0] for lk in links) if ok else None
     checks = {"links": len(links), "covered_to": covered,
-              "kinds": {"modal": len(links)}}
+              "kinds": {"modal": len(links)}, "wall_clock": deadline.hit}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
                        links, float(start), float(tail), clock.now() - t0, checks)
 
@@ -227,9 +235,10 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
 #: than this many times the links left away: links reach farther as chi moves away from the
 #: threshold, so the count is an overestimate, but not by orders of magnitude.
 CREEP_FACTOR = 10.0
-#: The same for the time budget: the first links, nearest the threshold, are the narrowest,
-#: so the projection from them overestimates several times.
+#: The same for the user's opt-in time limit: the first links, nearest the threshold, are the
+#: narrowest, so the projection from them overestimates several times.
 TIME_CREEP_FACTOR = 3.0
+
 
 
 def links_to(ratio, growth):
@@ -240,12 +249,13 @@ def links_to(ratio, growth):
 
 def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left=None,
               mean_growth=None, downward=False):
-    """Why the chain stops early, or None: at the factor by which its last link advanced the
-    covered end, reaching the tail would take :data:`CREEP_FACTOR` times more links than are
-    left, or (with a time budget) more than :data:`TIME_CREEP_FACTOR` times the time left at
-    the links' mean advance (``mean_growth``) and mean cost so far. ``downward``: a chain
-    built down from its tail (:mod:`lmi.split_chain`), whose covered end falls toward
-    ``tail``, its floor."""
+    """(why the chain stops early or None, whether the user's time limit is why): at the factor
+    by which its last link advanced the covered end, reaching the tail would take
+    :data:`CREEP_FACTOR` times more links than are left, or (with the user's time limit
+    ``time_left``) more than :data:`TIME_CREEP_FACTOR` times the time left at the links'
+    mean advance (``mean_growth``) and mean cost so far. ``downward``: a chain built down
+    from its tail (:mod:`lmi.split_chain`), whose covered end falls toward ``tail``, its
+    floor."""
     num, den = (before, covered) if downward else (covered, before)
     growth = num / den if den > 0 else np.inf
     ratio = covered / tail if downward else tail / covered
@@ -255,18 +265,18 @@ def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_lef
             f"relative {growth - 1:.2e}, at which the {target} {tail:.6g} is {needed:.3g} links "
             "away")
     if needed > CREEP_FACTOR * links_left:
-        return f"{away}, more than {CREEP_FACTOR:g} x the {links_left} left"
+        return f"{away}, more than {CREEP_FACTOR:g} x the {links_left} left", False
     if time_left is None:
-        return None
+        return None, False
     # the time projection at the links' mean advance: one narrow link is no trend
     mean = mean_growth if mean_growth is not None else growth
     ahead = links_to(ratio, mean)
     if ahead * seconds_per_link > TIME_CREEP_FACTOR * time_left:
-        return (f"stopped after its link to {covered:.6g}: at the links' mean relative advance "
-                f"{mean - 1:.2e} the {target} {tail:.6g} is {ahead:.3g} links away, at "
+        return (f"stopped after its link to {covered:.6g}: at the links' mean relative "
+                f"advance {mean - 1:.2e} the {target} {tail:.6g} is {ahead:.3g} links away, at "
                 f"{seconds_per_link:.2g} s per link more than {TIME_CREEP_FACTOR:g} x the "
-                f"{max(time_left, 0.0):.0f} s left of its time budget")
-    return None
+                f"{max(time_left, 0.0):.0f} s left of the user's time limit"), True
+    return None, False
 
 
 def _least_useful_end(before, tail, links_left):

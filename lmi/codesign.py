@@ -14,6 +14,7 @@ every point is certified by :func:`lmi.certificate.certify_codesign`.
 import numpy as np
 
 from ocp import clock
+from ocp.clock import Deadline
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
@@ -21,6 +22,7 @@ from .certificate import ChiResult, certify_codesign
 from .closed_form import codesign_base, consensus_reduction
 from .codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
                                codesign_scale, codesign_scaled_barrier, per_leader_misfit)
+from .newton import TIME_BUDGET, WORK_BUDGET, PathBudget
 from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
@@ -30,7 +32,7 @@ __all__ = ["codesign", "better_of"]
 NO_START = "no strictly feasible start"
 
 
-def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None,
+def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None, gflop=None,
              max_seconds=None):
     """Co-design T_j (per leader, or one common T) and chi: minimise chi s.t. T_j >= I and
 
@@ -46,7 +48,11 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     :mod:`lmi.codesign_barrier` (same scaling and margin; "auto" picks by
     :func:`lmi.solvers.codesign_method`), "clarabel" with Clarabel at gap and feasibility tolerances
     ``CODESIGN_TOL``; the returned chi is inflated and certified independently either way
-    (:func:`lmi.certificate.certify`). ``max_seconds`` bounds the barrier's time.
+    (:func:`lmi.certificate.certify`). ``gflop`` bounds the estimated work of the interior
+    points' Newton systems (:func:`lmi.codesign_barrier.newton_flops`), shared by every solve
+    of this call (None: no bound beyond their iteration caps); ``max_seconds`` is the user's
+    opt-in wall-clock limit (None: none). A point either stopped is feasible, not an
+    optimum, and its reason says which stopped it.
 
     With a common T the Lyapunov matrix gets a consensus term,
     P = I (x) T + 1 1^T (x) Y (Y symmetric, T + m Y > 0): the LMI above gains
@@ -62,18 +68,16 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     solver = resolve_solver(solver, CODESIGN_SOLVERS)
     if consensus_term is None:
         consensus_term = not per_leader
-    deadline = clock.now() + max_seconds if max_seconds else None
-
-    def left():   # the barrier's remaining budget, shared by both solves
-        return None if deadline is None else max(deadline - clock.now(), 1e-3)
-
+    # one budget for every solve of this call
+    budget = PathBudget(None if gflop is None else 1e9 * gflop, Deadline(max_seconds))
     if not consensus_term or per_leader:
-        return _codesign(problem, design, per_leader, solver, False, left())
-    r = _codesign(problem, design, False, solver, True, left())
+        return _codesign(problem, design, per_leader, solver, False, budget)
+    r = _codesign(problem, design, False, solver, True, budget)
     # the start has Y = 0, so without a start with the term there is none without it either
     if r.certified or r.solver_status == NO_START:
         return r
-    r0 = _codesign(problem, design, False, solver, False, left())
+    r0 = _codesign(problem, design, False, solver, False, budget)
+    r.wall_clock = r0.wall_clock = r.wall_clock or r0.wall_clock
     if r0.certified:
         r0.reason += f"; with the consensus term: not certified ({r.reason})"
         r0.seconds += r.seconds
@@ -83,17 +87,16 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     return r
 
 
-def _codesign(problem, design, per_leader, solver, use_y, max_seconds=None):
-    """One co-design solve; see :func:`codesign`."""
+def _codesign(problem, design, per_leader, solver, use_y, budget):
+    """One co-design solve within ``budget`` (a :class:`lmi.newton.PathBudget`); see
+    :func:`codesign`."""
     if solver == "clarabel":
         return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
-    deadline = clock.now() + max_seconds if max_seconds else None
     methods = codesign_method(solver, per_leader)
     r = None
     for method in methods:
-        left = None if deadline is None else max(deadline - clock.now(), 1e-3)
         first = r
-        r = _codesign_by_interior_point(problem, design, per_leader, use_y, left, method)
+        r = _codesign_by_interior_point(problem, design, per_leader, use_y, budget, method)
         if first is not None:
             r = better_of(first, r)
         # a second method only where the first ran to a point that is not an optimum
@@ -117,6 +120,7 @@ def better_of(first, second, by="chi"):
     best.reason += (f"; the {(other.solver or 'other').replace('_', '-')} method {order}: "
                     f"{other.reason} ({found}{', certified' if other.certified else ''})")
     best.seconds = total
+    best.wall_clock = first.wall_clock or second.wall_clock
     return best
 
 
@@ -124,7 +128,7 @@ def _key(per_leader):
     return "codesign_per_leader" if per_leader else "codesign_common"
 
 
-def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds, method):
+def _codesign_by_interior_point(problem, design, per_leader, use_y, budget, method):
     t0 = clock.now()
     key = _key(per_leader)
     try:
@@ -133,21 +137,23 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
         # of its norm
         chi_b, T_list, st, info = codesign_barrier(
             problem, design, per_leader, consensus_term=use_y, margin=MARGIN,
-            trace_factor=1e2 if use_y else 1e4, max_seconds=max_seconds, method=method)
+            trace_factor=1e2 if use_y else 1e4, budget=budget, method=method)
     except BarrierError as exc:
         if per_leader and isinstance(exc, BarrierTooLarge):
             return _codesign_scaled(
                 problem, design, per_leader_misfit(exc.variables, exc.workspace_bytes),
-                max_seconds, t0)
+                budget, t0)
         return ChiResult(key, None, None, None, False, str(exc),
                          NO_START if isinstance(exc, NoFeasibleStart) else "not run",
                          clock.now() - t0)
     Y = info.pop("Y", None)
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)
     name = method.replace("_", "-")
-    if st in ("max_newton", "time budget"):   # a strictly feasible iterate, not an optimum
-        cap = ("its iteration cap" if st == "max_newton" else
-               f"its time budget ({max_seconds:.0f} s)")
+    if st in ("max_newton", WORK_BUDGET, TIME_BUDGET):   # a strictly feasible iterate
+        cap = {"max_newton": "its iteration cap",
+               WORK_BUDGET: f"its work budget ({_gflop(budget)} of [lmi] codesign_gflop)",
+               TIME_BUDGET: "the user's time limit "
+                            f"([lmi] codesign_seconds = {budget.deadline.seconds:g})"}[st]
         r.reason += (f"; the {name} method stopped at {cap} after {info['newton_steps']} "
                      "Newton steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
                      + ": chi is a feasible point, not the co-design optimum")
@@ -159,6 +165,7 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, max_seconds,
         r.reason += (f"; the {name} method stalled ({why}): chi is an upper bound on the "
                      "co-design optimum")
     r.solver = method
+    r.wall_clock = st == TIME_BUDGET
     return r
 
 
@@ -209,7 +216,11 @@ def _least_chi_for(problem, design, T_list):
     return float(np.linalg.eigvalsh(red.S_scaled).max() / 2)
 
 
-def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
+def _gflop(budget):
+    return f"{budget.flops / 1e9:g} Gflop" if budget.flops is not None else "no limit"
+
+
+def _codesign_scaled(problem, design, why_not_full, budget, t0):
     """The per-leader co-design where its full Newton system does not fit: restricted to
     T_j = s_j T (:func:`lmi.codesign_barrier.codesign_scaled_barrier`), then chi re-derived
     for those T_j exactly, as the generalised eigenvalue of the consensus reduction (the
@@ -218,7 +229,7 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
     key = "codesign_per_leader"
     try:
         chi_b, T_list, st, info = codesign_scaled_barrier(problem, design, margin=MARGIN,
-                                                          max_seconds=max_seconds)
+                                                          budget=budget)
     except BarrierError as exc:
         return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
                          f"T_j = s_j T: {exc}", "not run", clock.now() - t0,
@@ -245,4 +256,5 @@ def _codesign_scaled(problem, design, why_not_full, max_seconds, t0):
                  "and chi is the exact minimum for those T_j: a feasible point of the "
                  "per-leader co-design, not its optimum")
     r.solver = "barrier"
+    r.wall_clock = st == TIME_BUDGET
     return r

@@ -40,13 +40,15 @@ from ocp.linalg import norm_2, symmetric_part
 from ocp.observer import consensus_basis, leader_consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
 
-from .newton import cholesky_ok, first_feasible_doubling, follow_central_path
+from .newton import (TIME_BUDGET, WORK_BUDGET, PathBudget, cholesky_ok, first_feasible_doubling,
+                     follow_central_path)
 from .primal_dual import primal_dual_path
 from .svec import svec_gather, svec_indices, svec_pairs, sym_kron_index, sym_kron_svec
 
 __all__ = ["METHODS", "codesign_barrier", "codesign_scaled_barrier", "codesign_data",
            "codesign_scale", "BarrierError", "BarrierTooLarge", "NoFeasibleStart",
-           "BarrierProblem", "ScaledBarrierProblem", "newton_size", "newton_fits",
+           "BarrierProblem", "ScaledBarrierProblem", "newton_size", "newton_fits", "newton_flops",
+           "scaled_newton_flops",
            "per_leader_misfit"]
 
 
@@ -71,7 +73,7 @@ class BarrierTooLarge(BarrierError):
 #: Largest Kronecker workspace (m^2 N^4 doubles, twice) and Newton system accepted.
 MAX_HESSIAN_BYTES = DEFAULTS.barrier_max_hessian_bytes
 MAX_NEWTON_DIM = DEFAULTS.barrier_max_newton_dim
-#: Fewest Newton steps a time budget must afford (at the measured cost of the first) for the
+#: Fewest Newton systems the budget left must afford (at :func:`newton_flops` each) for the
 #: barrier to begin.
 MIN_AFFORDABLE_STEPS = DEFAULTS.barrier_min_affordable_steps
 #: A feasible start is looked for at chi = 2^k, k = 0..MAX_DOUBLINGS.
@@ -94,6 +96,27 @@ def newton_size(m, N, per_leader, use_y=False):
     p = N * (N + 1) // 2
     return (1 + (m if per_leader else 1) * p + (p if use_y else 0),
             barrier_workspace_bytes(m, N, per_leader))
+
+
+def newton_flops(m, N, per_leader, use_y=False):
+    """Estimated floating-point operations of one Newton system of :class:`BarrierProblem`: the
+    slack's inverse and the products by G of order n = m N (about 14 n^3), the Kronecker
+    pairs of N x N blocks (at most 4 m^2 N^4) and the Cholesky factor of its
+    :func:`newton_size` variables (d^3 / 3). The work budgets count these, so that a path
+    stops at the same step on every machine.
+
+    >>> newton_flops(2, 3, True) == 14 * 6**3 + 4 * 4 * 3**4 + 13**3 / 3
+    True
+    """
+    n, d = m * N, newton_size(m, N, per_leader, use_y)[0]
+    return 14.0 * n ** 3 + 4.0 * m * m * N ** 4 + d ** 3 / 3.0
+
+
+def scaled_newton_flops(m, N):
+    """Estimated floating-point operations of one Newton system of
+    :class:`ScaledBarrierProblem`: a Cholesky factor, its inverse, two changes of basis and
+    two products, all of order n = m N (about 15 n^3)."""
+    return 15.0 * (m * N) ** 3
 
 
 def newton_fits(m, N, per_leader, use_y=False):
@@ -139,7 +162,7 @@ PRIMAL_DUAL_TOL = 1e-6
 
 
 def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, tol=None, mu=50.0,
-                     max_newton=600, margin=1e-7, trace_factor=1e4, max_seconds=None,
+                     max_newton=600, margin=1e-7, trace_factor=1e4, budget=None,
                      method="primal_dual"):
     """Minimal chi with T_j >= I and the co-design LMI, by an interior-point method on the
     variables' Newton system.
@@ -160,9 +183,10 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a contended second
     thread slows such Cholesky factorisations down rather than up.
     Returns ``(chi, T_list, status, info)`` with status as
-    :func:`lmi.newton.follow_central_path` says ("converged", "stalled", "max_newton" or
-    "time budget", ``max_seconds`` reached); raises :class:`BarrierError` without a
-    strictly feasible start.
+    :func:`lmi.newton.follow_central_path` says ("converged", "stalled", "max_newton", or
+    "work budget" / "time budget" where ``budget``, a :class:`lmi.newton.PathBudget` of the
+    Newton systems' estimated flops (:func:`newton_flops`) and the user's opt-in deadline,
+    stopped it); raises :class:`BarrierError` without a strictly feasible start.
 
     ``consensus_term`` (common T only; default: on for a common T): the Lyapunov
     matrix is P = I (x) T + 1 1^T (x) Y with Y a further symmetric variable, so
@@ -181,14 +205,14 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
         tol = PRIMAL_DUAL_TOL if method == "primal_dual" else 1e-7
     with threadpool_limits(limits=1):
         return _barrier(problem, design, per_leader, consensus_term, tol, mu, max_newton, margin,
-                        trace_factor, max_seconds, method)
+                        trace_factor, budget, method)
 
 
 def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, trace_factor,
-             max_seconds=None, method="barrier"):
+             budget=None, method="barrier"):
     """The iteration of :func:`codesign_barrier`."""
     t_start = clock.now()
-    deadline = t_start + max_seconds if max_seconds else None
+    budget = budget if budget is not None else PathBudget()
     bp = BarrierProblem(problem, design, per_leader, use_y, margin)
     chi, Ts, Y = bp.feasible_start()
     # the LMI is homogeneous in (T, chi), so its feasible set is unbounded and the barrier
@@ -196,15 +220,17 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     bp.tau = trace_factor * float(np.trace(Ts[0]))
     bp.tau_z = bp.tau   # tr(T + m Y) <= tau_z, as loose as the bound on T (Y = 0 at the start)
     x = (chi, Ts, Y)
-    if deadline is not None and clock.now() > deadline:   # the start is all there is
-        status, info = "time budget", _not_begun()
+    not_begun = _unaffordable(bp, budget, f"{bp.nv} variables")
+    if not_begun is not None:   # the start is all there is
+        status, info = not_begun
     elif method == "primal_dual":
         x, _, status, info = primal_dual_path(bp, x, bp.dual_start(x), tol=tol,
                                               max_iterations=MAX_PRIMAL_DUAL_ITERATIONS,
-                                              deadline=deadline)
+                                              budget=budget)
     else:
         t, first_step = bp.initial_t(x)
-        x, status, info = _path_if_affordable(bp, x, t, first_step, deadline,
+        budget.spend(bp.newton_flops)
+        x, status, info = _path_if_affordable(bp, x, t, first_step, budget,
                                               f"{bp.nv} variables", mu=mu, tol=tol,
                                               max_newton=max_newton)
     chi, Ts, Y = x
@@ -214,20 +240,33 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     return float(chi), T_list, status, info
 
 
-def _path_if_affordable(bp, x, t, first_step, deadline, what, *, mu, tol, max_newton):
-    """:func:`lmi.newton.follow_central_path` from ``x`` at ``t``, unless the budget left
-    affords fewer than :data:`MIN_AFFORDABLE_STEPS` steps at ``first_step`` seconds, the
+def _unaffordable(bp, budget, what):
+    """(status, info) of a path not begun, or None: the work ``budget`` left affords fewer than
+    :data:`MIN_AFFORDABLE_STEPS` Newton systems of ``bp.newton_flops`` (``what`` they are).
+    The start lies far off the central path, whose first centring raises chi before later
+    ones lower it, so fewer steps end at or above it."""
+    left = budget.flops_left
+    if left is None or left >= MIN_AFFORDABLE_STEPS * bp.newton_flops:
+        return None
+    return WORK_BUDGET, _not_begun(
+        f"{MIN_AFFORDABLE_STEPS} of its Newton systems ({what}, about "
+        f"{bp.newton_flops / 1e9:.3g} Gflop each) exceed the {max(left, 0.0) / 1e9:.3g} Gflop "
+        "left of [lmi] codesign_gflop, so the barrier was not begun")
+
+
+def _path_if_affordable(bp, x, t, first_step, budget, what, *, mu, tol, max_newton):
+    """:func:`lmi.newton.follow_central_path` from ``x`` at ``t``, unless the user's deadline
+    leaves fewer than :data:`MIN_AFFORDABLE_STEPS` steps at ``first_step`` seconds, the
     measured cost of the first Newton system (``what`` it was): then ``x`` itself, with
-    status "time budget" and why. The start lies far off the central path, whose first
-    centring raises chi before later ones lower it, so fewer steps end at or above it."""
-    left = None if deadline is None else deadline - clock.now()
-    if left is not None and left < MIN_AFFORDABLE_STEPS * first_step:
-        return x, "time budget", _not_begun(
+    status "time budget" and why (the work budget was checked before that system)."""
+    left = budget.deadline.left()
+    if left is not None and budget.deadline.passed(MIN_AFFORDABLE_STEPS * first_step):
+        return x, TIME_BUDGET, _not_begun(
             f"its first Newton system ({what}) took {first_step:.1f} s and "
-            f"{max(left, 0.0):.1f} s of the budget were left, fewer than "
-            f"{MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
+            f"{max(left, 0.0):.1f} s of the user's [lmi] codesign_seconds were left, fewer "
+            f"than {MIN_AFFORDABLE_STEPS} steps' worth, so the barrier was not begun")
     return follow_central_path(bp, x, t, bp.nu, mu=mu, tol=tol, max_newton=max_newton,
-                               deadline=deadline, first_step_seconds=first_step)
+                               budget=budget, first_step_seconds=first_step)
 
 
 def _not_begun(why=None):
@@ -266,6 +305,7 @@ class BarrierProblem:
         self.problem = problem
         self.groups = m if per_leader else 1
         self.nv, work = newton_size(m, N, per_leader, use_y)
+        self.newton_flops = newton_flops(m, N, per_leader, use_y)
         if not newton_fits(m, N, per_leader, use_y):   # before any set-up work
             raise BarrierTooLarge(
                 f"too large for the barrier co-design: the Hessian needs {work / 1e9:.1f} GB of "
@@ -599,6 +639,7 @@ class ScaledBarrierProblem:
     def __init__(self, problem, design, margin):
         N, m = problem.N, problem.m
         self.N, self.m, self.n, self.margin = N, m, m * N, margin
+        self.newton_flops = scaled_newton_flops(m, N)
         G, _, scale = codesign_data(problem, design)
         self.T0 = (design.T + design.T.T) / 2
         lam0 = float(np.linalg.eigvalsh(self.T0)[0])
@@ -711,7 +752,7 @@ class ScaledBarrierProblem:
 
 
 def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=400, margin=1e-7,
-                            max_seconds=None):
+                            budget=None):
     """The per-leader co-design restricted to T_j = s_j T_0, T_0 the paper's T: minimal chi
     with s_j T_0 >= I and
 
@@ -723,21 +764,25 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
     co-design, so its chi bounds that optimum from above. It is what fits where the full
     Newton system (1 + m N (N + 1) / 2 variables) does not.
 
-    Returns ``(chi, T_list, status, info)`` as :func:`codesign_barrier`; raises
-    :class:`BarrierError` without a strictly feasible start.
+    Returns ``(chi, T_list, status, info)`` as :func:`codesign_barrier` (``budget`` as
+    there); raises :class:`BarrierError` without a strictly feasible start.
     """
+    budget = budget if budget is not None else PathBudget()
     with threadpool_limits(limits=1):
         t_start = clock.now()
-        deadline = t_start + max_seconds if max_seconds else None
         sp = ScaledBarrierProblem(problem, design, margin)
         x = sp.feasible_start()
         start = [float(v) for v in x[1]]
         t = sp.nu / x[0]
-        t_step = clock.now()
-        sp.newton_system(x, t)
-        x, status, info = _path_if_affordable(sp, x, t, clock.now() - t_step, deadline,
-                                              f"{sp.m + 1} variables, order {sp.n}", mu=mu,
-                                              tol=tol, max_newton=max_newton)
+        what = f"{sp.m + 1} variables, order {sp.n}"
+        not_begun = _unaffordable(sp, budget, what)
+        if not_begun is not None:
+            status, info = not_begun
+        else:
+            t_step = clock.now()
+            sp.newton_system(x, t)     # kept for the first centring, which counts it
+            x, status, info = _path_if_affordable(sp, x, t, clock.now() - t_step, budget, what,
+                                                  mu=mu, tol=tol, max_newton=max_newton)
         chi, sv = x
         info.update(trace_bound_slack=None, seconds=clock.now() - t_start,
                     scalings=[float(v) for v in sv], start_scalings=start,

@@ -61,7 +61,7 @@ from .certificate import ChiResult, consensus_basis_factor
 from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
-           "THETAS", "PROOF_OFFSETS", "PROOF_SECONDS", "KEY", "RESTRICTION",
+           "THETAS", "PROOF_OFFSETS", "KEY", "RESTRICTION",
            "SCALAR_RESTRICTION", "IDENTITY_RESTRICTION", "MATRIX", "INDEPENDENT"]
 
 KEY = "consensus_lyapunov_fixed_T"
@@ -83,10 +83,9 @@ THETAS = (math.pi / 2, 0.5, 0.15, 0.05, 0.015, 0.005)
 MIN_THETA = 1e-6
 #: Most halvings below a search's start where the start itself has a consensus block.
 MAX_HALVINGS = 60
-#: Relative distances above the bisected chi at which the proof is tried, nearest first.
+#: Relative distances above the bisected chi at which the proof is tried, nearest first
+#: (the proof's budget: one Riccati solve and one verdict each).
 PROOF_OFFSETS = (1e-2, 3e-2, 1e-1, 0.5)
-#: No further offset is tried once the proofs have taken this long (seconds).
-PROOF_SECONDS = 60.0
 #: Relative width of the bisection in the search, and of the last one.
 SEARCH_TOL, FINAL_TOL = 1e-2, 1e-3
 #: Strict enlargement of Q in the Riccati equation: in the search relative to ||Q|| and small
@@ -360,12 +359,10 @@ def _proof(problem, design, T, Z, Y, chi):
 
 def _proven_above(problem, design, T, elim, st, chi):
     """(c, verdict, Y) at the first of chi (1 + :data:`PROOF_OFFSETS`) whose Lyapunov matrix
-    I (x) Z + 1 1^T (x) Y (Z = st[0]) is proven, tried within :data:`PROOF_SECONDS`; else
-    (None, the last verdict or None, None)."""
-    Z, last, t_proof = st[0], None, clock.now()
+    I (x) Z + 1 1^T (x) Y (Z = st[0]) is proven; else (None, the last verdict or None,
+    None)."""
+    Z, last = st[0], None
     for off in PROOF_OFFSETS:
-        if clock.now() - t_proof > PROOF_SECONDS:
-            break
         c = chi * (1 + off)
         data = elim.riccati_data(st, c)       # one factorisation for every strictness
         X0 = elim.consensus_block(st, c, data=data)

@@ -10,7 +10,7 @@ distributed loop by a caller-supplied ``rerun`` (see
 """
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
 from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, SCALAR_RESTRICTION,
                                  consensus_lyapunov, identity_codesign)
+from .newton import TIME_BUDGET, WORK_BUDGET
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 from .split_chain import split_chain
 
@@ -77,24 +78,29 @@ class LadderSettings:
     #: solver of the co-designs: "auto" (by structure: the barrier method), "barrier" or
     #: "clarabel" (:mod:`lmi.solvers`)
     codesign_solver: str = "auto"
-    #: time budget of each co-design by the barrier method, in seconds (its strictly
-    #: feasible iterate is then certified or not, and the reason says it was stopped)
-    codesign_seconds: float = 30.0
+    #: work budget of each co-design by the interior points: the estimated Gflop of their
+    #: Newton systems (:func:`lmi.codesign_barrier.newton_flops`), shared by its solves; a
+    #: path it stops ends at a strictly feasible iterate, certified or not, and the reason
+    #: says so. Counted, not timed, so the same on every machine
+    codesign_gflop: float = 300.0
+    #: the user's opt-in wall-clock limit of each co-design, in seconds (None: none)
+    codesign_seconds: float = None
     #: solver of the one-variable LMIs (Schur, fixed T): "auto" (by structure: the interior
     #: point in one variable), "barrier", "cvxopt", "clarabel" or "scs" (:mod:`lmi.solvers`)
     lmi_solver: str = "auto"
     chain: bool = True
     #: largest m(n+m) of the Lyapunov chains (each link is an eigendecomposition of W; the
-    #: default attempts every bundled size, bounded by ``chain_seconds``)
+    #: default attempts every bundled size, bounded by ``chain_links``)
     chain_max_size: int = 5000
-    #: time budget of each chain, in seconds
-    chain_seconds: float = 300.0
-    #: time budget shared by the chains built in the slow-fast split's coordinates
-    #: (:mod:`lmi.split_chain`), in seconds: where the modal chain verifies nothing, they are
-    #: built down from the tail, the paper's T first, each link lowering the certified chi.
-    #: A safety bound: a wall-clock budget makes the certified chi follow the machine's load,
-    #: so the default binds only well beyond the bundled runs' cost
-    split_chain_seconds: float = 120.0
+    #: most links of each modal chain (:mod:`lmi.chain`)
+    chain_links: int = 400
+    #: the user's opt-in wall-clock limit of each modal chain, in seconds (None: none)
+    chain_seconds: float = None
+    #: the user's opt-in wall-clock limit shared by the chains built in the slow-fast split's
+    #: coordinates (:mod:`lmi.split_chain`), in seconds (None: none); where the modal chain
+    #: verifies nothing, they are built down from the tail, the paper's T first, each link
+    #: lowering the certified chi
+    split_chain_seconds: float = None
     #: most links of each such chain: the bound that decides where it stops, the same on
     #: every machine (a chain whose floor lies more links away is not begun)
     split_chain_links: int = 16
@@ -130,6 +136,9 @@ class ChiRung:
     #: the rung whose point, certificate and re-run this one's are (the same chi and T_j):
     #: a per-leader co-design at the common-T point, a chain with no link below its tail
     proof_of: str = field(default=None, repr=False, compare=False)
+    #: whether the user's opt-in wall-clock limit stopped the solve or chain behind it
+    #: (listed in ``chi.wall_clock_stopped``)
+    wall_clock: bool = field(default=False, repr=False, compare=False)
 
 
 def ladder_memory_bytes(problem, settings=LadderSettings()):
@@ -161,7 +170,8 @@ def certificate_point(key, solver_status):
                          ("restricted to " + SCALAR_RESTRICTION,
                           "feasible: restricted to " + SCALAR_RESTRICTION),
                          ("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
-                         ("time budget", "feasible: time budget"),
+                         (TIME_BUDGET, "feasible: time limit"),
+                         (WORK_BUDGET, "feasible: work budget"),
                          ("max_newton", "feasible: Newton-step cap"),
                          ("stalled", "feasible: stalled")):
         if token in st:
@@ -247,6 +257,8 @@ class ChiLadder:
     #: per certified rung: point, holds, precision, margin, level, seconds, detail,
     #: lyapunov_matrix, independent (:func:`_certificates`)
     certificate: dict = field(default_factory=dict)
+    #: the rungs that the user's opt-in wall-clock limits stopped (empty by default)
+    wall_clock_stopped: tuple = ()
 
     def rung(self, key):
         """The rung named ``key`` (one of :data:`RUNG_KEYS`)."""
@@ -285,6 +297,7 @@ class ChiLadder:
         d["rerun"] = self.rerun
         d["ratio_to_exact_threshold"] = {r.key: r.ratio_to_exact_threshold for r in self.rungs}
         d["certificate"] = self.certificate
+        d["wall_clock_stopped"] = list(self.wall_clock_stopped)
         return d
 
     @classmethod
@@ -296,7 +309,8 @@ class ChiLadder:
         rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)
         return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},
                    d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {},
-                   certificate=d.get("certificate") or {})
+                   certificate=d.get("certificate") or {},
+                   wall_clock_stopped=tuple(d.get("wall_clock_stopped") or ()))
 
 
 def _timed(fn):
@@ -344,11 +358,11 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     fns = {"lmi_schur": lambda: (lmi_schur(problem, design, lmi_solver), None),
            "lmi_fixed_T": lambda: (lmi_fixed_T(problem, design, lmi_solver), None),
            "codesign_common": functools.partial(_codesign_rung, problem, design, False,
-                                                cd_solver, settings.codesign_seconds, threshold),
+                                                cd_solver, settings, threshold),
            # its own threshold is sought once it is known to be kept (it may take the
            # common-T point instead: :func:`_common_point_per_leader`)
            "codesign_per_leader": functools.partial(_codesign_rung, problem, design, True,
-                                                    cd_solver, settings.codesign_seconds,
+                                                    cd_solver, settings,
                                                     threshold, own=False)}
 
     def skipped(k):
@@ -378,7 +392,7 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
         return (ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
                         solver=r.solver or solvers[k],
                         T_list=r.T_list if k.startswith("codesign") else None,
-                        solver_status=r.solver_status, Y=r.Y),
+                        solver_status=r.solver_status, Y=r.Y, wall_clock=r.wall_clock),
                 th if th is not None and th["threshold"] is not None else None)
 
     elsewhere, after = {}, _per_leader_after(problem, cd_solver)
@@ -458,11 +472,14 @@ def paper_T_multiple(design, T_list):
     return alpha
 
 
-def _codesign_rung(problem, design, per_leader, solver, seconds, threshold, own=True):
-    """One co-design and, when it is certified and ``own``, its own exact threshold (where its
-    chain starts): (ChiResult, {"threshold", "found_by", "rounding_band_relative"} or None).
+def _codesign_rung(problem, design, per_leader, solver, settings, threshold, own=True):
+    """One co-design within ``settings.codesign_gflop`` (and the user's
+    ``codesign_seconds``) and, when it is certified and ``own``, its own exact threshold
+    (where its chain starts): (ChiResult, {"threshold", "found_by",
+    "rounding_band_relative"} or None).
     """
-    r = codesign(problem, design, per_leader=per_leader, solver=solver, max_seconds=seconds)
+    r = codesign(problem, design, per_leader=per_leader, solver=solver,
+                 gflop=settings.codesign_gflop, max_seconds=settings.codesign_seconds)
     if not per_leader:
         r = _with_identity_point(problem, design, r, threshold)
     if not r.certified or not own:
@@ -559,22 +576,26 @@ CHAIN_BASES = ("fixed_T", "codesign_common", "codesign_per_leader")
 
 
 class SharedBudget:
-    """Seconds shared by the chains in the split's coordinates, each taking what it spent;
-    ``least`` is the least one costs to be of use, once one has measured it (0 before).
-    ``modal_hopeless`` is why no further modal chain is tried, once one at a size where its
-    ends cannot escalate beyond double-double verified no link (None before)."""
+    """What the chains in the split's coordinates share: ``max_links`` each, and the user's
+    opt-in ``seconds`` (None: no limit), each chain taking what it spent; ``least`` is the
+    least one costs to be of use, once one has measured it (0 before). ``modal_hopeless`` is
+    why no further modal chain is tried, once one at a size where its ends cannot escalate
+    beyond double-double verified no link (None before)."""
 
-    def __init__(self, seconds, max_links=16):
-        self.left = float(seconds)
+    def __init__(self, seconds=None, max_links=16):
+        self.left = None if seconds is None else float(seconds)
         #: most links of each chain
         self.max_links = int(max_links)
         self.least = 0.0
         self.modal_hopeless = None
+        #: whether the user's limit kept a chain from being begun
+        self.clock_stopped = False
         #: seconds per link of the last chain that built one (None before)
         self.per_link = None
 
     def spend(self, seconds, least=None, per_link=None):
-        self.left -= float(seconds)
+        if self.left is not None:
+            self.left -= float(seconds)
         if least is not None:
             self.least = max(self.least, float(least))
         if per_link is not None:
@@ -585,10 +606,11 @@ def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, 
     """(ChainResult, reason) of :func:`lmi.split_chain.split_chain` for a design whose modal
     chain verified nothing (``modal_why``), within what is left of ``budget``; (None, why)
     where it proves no link or no budget is left."""
-    if budget.left <= budget.least:
+    if budget.left is not None and budget.left <= budget.least:
+        budget.clock_stopped = True
         return None, (f"{modal_why}; no chain in the split's coordinates: {budget.left:.0f} s "
-                      f"of [lmi] split_chain_seconds were left, below the {budget.least:.0f} s "
-                      "its first link took in an earlier chain")
+                      f"of the user's [lmi] split_chain_seconds were left, below the "
+                      f"{budget.least:.0f} s its first link took in an earlier chain")
     progress(f"Lyapunov chain for {base} in the slow-fast split's coordinates, down from "
              f"its tail")
     try:
@@ -598,6 +620,7 @@ def _split_chain(problem, design, base, tail, floor, T_list, budget, modal_why, 
         return None, (f"{modal_why}; in the split's coordinates: numerical failure: "
                       f"{type(exc).__name__}: {exc}")[:400]
     budget.spend(c.seconds, c.checks.get("first_link_seconds"), c.checks.get("link_seconds"))
+    budget.clock_stopped = budget.clock_stopped or bool(c.checks.get("wall_clock"))
     if not c.certified:
         return None, f"{modal_why}; in the split's coordinates: {c.reason}"
     return c, f"{c.reason} (the modal chain: {modal_why})"
@@ -616,7 +639,7 @@ def _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings, pro
     progress(f"Lyapunov chain for {base} from {1 + CHAIN_MARGIN:g} x its threshold")
     try:
         c = lyapunov_chain(problem, design, thr_k * (1 + CHAIN_MARGIN), tail, T_list,
-                           time_budget=settings.chain_seconds)
+                           max_links=settings.chain_links, time_budget=settings.chain_seconds)
     except _FAILURES as exc:
         return None, f"numerical failure: {type(exc).__name__}: {exc}"[:400]
     return c, c.reason
@@ -624,14 +647,17 @@ def _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings, pro
 
 def _links(problem, design, base, tail, thr_k, band, T_list, settings, split_budget,
            progress):
-    """(ChainResult or None, reason): the modal chain from 1.01 x the design's threshold
-    ``thr_k`` up to ``tail``, and where it verifies nothing, the split one down from it."""
+    """(ChainResult or None, reason, whether the user's wall-clock limit stopped either): the
+    modal chain from 1.01 x the design's threshold ``thr_k`` up to ``tail``, and where it
+    verifies nothing, the split one down from it."""
     size = problem.m * problem.N
+    split_budget.clock_stopped = False
     if split_budget.modal_hopeless:
         c, why = None, split_budget.modal_hopeless
     else:
         c, why = _modal_chain(problem, design, base, tail, thr_k, band, T_list, settings,
                               progress)
+        split_budget.clock_stopped = c is not None and bool(c.checks.get("wall_clock"))
         if c is not None and not c.links and size > CHAIN_ESCALATE_MAX_DIM:
             # the co-designs' first links meet the same dimension and the same limit of
             # precision: they are not tried
@@ -642,7 +668,7 @@ def _links(problem, design, base, tail, thr_k, band, T_list, settings, split_bud
         split, why = _split_chain(problem, design, base, tail, thr_k * (1 + CHAIN_MARGIN),
                                   T_list, split_budget, why, progress)
         c = split or c
-    return c, why
+    return c, why, split_budget.clock_stopped
 
 
 def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, consensus,
@@ -675,12 +701,13 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
                 "the design's exact threshold was not found, so there is nowhere to start"))
             continue
+        clocked = False
         if tail.chi <= thr_k * (1 + CHAIN_MARGIN):
             c, why = None, (f"none needed: its tail is below {1 + CHAIN_MARGIN:g} x the "
                             "design's threshold")
         else:
-            c, why = _links(problem, design, base, tail.chi, thr_k, band, T_list, settings,
-                            split_budget, progress)
+            c, why, clocked = _links(problem, design, base, tail.chi, thr_k, band, T_list,
+                                     settings, split_budget, progress)
         eff = effective_gain(tail.chi if c is None or c.chi is None else c.chi,
                              T_list or [design.T] * problem.m)
         if (c is None or not c.links) and tail.rung is not None:
@@ -688,7 +715,7 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             rungs[k] = ChiRung(k, tail.chi, eff, True, 0.0 if c is None else c.seconds, (
                 f"no link below its tail ({why}): the tail alone, {tail.by}, certifies every "
                 f"chi above {tail.chi:.6g}, {tail.chi / thr_k:.4g} x the design's threshold"),
-                solver=_CHAIN, T_list=T_list, proof_of=tail.rung)
+                solver=_CHAIN, T_list=T_list, proof_of=tail.rung, wall_clock=clocked)
             chains[k] = {"start": None if c is None else c.start, "tail": tail.chi,
                          "tail_by": tail.by, "intervals": [],
                          **({} if c is None else c.checks), "links": 0,
@@ -696,10 +723,11 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             chain_chi[base] = tail.chi
             continue
         if c is None:
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=why)
+            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=why, wall_clock=clocked)
             continue
         rungs[k] = ChiRung(k, c.chi, eff if c.chi is not None else None, c.certified,
-                           c.seconds, why, solver=_CHAIN, T_list=T_list, proof=c.proof)
+                           c.seconds, why, solver=_CHAIN, T_list=T_list, proof=c.proof,
+                           wall_clock=clocked)
         chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail.by,
                      "intervals": [list(lk) for lk in c.links],
                      **c.checks,
@@ -726,7 +754,8 @@ def _common_point_per_leader(lmis, own):
         f"the common-T co-design's point (T_j = T for every leader is a per-leader point), "
         f"effective gain {c.effective_gain:.6g}: {c.reason}; the {p.solver or 'per-leader'} "
         f"method: {p.reason}{found}"), solver=c.solver, T_list=c.T_list,
-        solver_status=c.solver_status, Y=c.Y, proof_of=_COMMON)
+        solver_status=c.solver_status, Y=c.Y, proof_of=_COMMON,
+        wall_clock=c.wall_clock or p.wall_clock)
     if _COMMON in own:
         own[_PER] = own[_COMMON]
 
@@ -741,7 +770,7 @@ def _shared_chain(lmis, chain_rungs, chains, chain_chi):
     chain_rungs[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, 0.0,
                              f"the common-T co-design's chain (the same design): {r.reason}",
                              solver=r.solver, T_list=r.T_list,
-                             proof_of=kc if r.certified else None)
+                             proof_of=kc if r.certified else None, wall_clock=r.wall_clock)
     if kc in chains:
         chains[k] = chains[kc]
     if _COMMON in chain_chi:
@@ -855,12 +884,11 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     for k in RUNG_KEYS:
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
-        ordered.append(ChiRung(r.key, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                               ratio, r.solver, r.T_list, r.solver_status, r.Y, r.proof,
-                               r.proof_of))
+        ordered.append(replace(r, ratio_to_exact_threshold=ratio))
     progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
              + ("" if submit is None else ", shared with the Dask workers"))
     reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit, early)
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
                      resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns,
-                     certificate=_certificates(ordered, proofs))
+                     certificate=_certificates(ordered, proofs),
+                     wall_clock_stopped=tuple(r.key for r in ordered if r.wall_clock))

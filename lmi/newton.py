@@ -6,6 +6,10 @@ of its feasible set for increasing t (Boyd & Vandenberghe, Convex Optimization, 
 :func:`follow_central_path` multiplies t by mu after each centring until the duality-gap
 bound nu / t is below ``tol`` times the objective. Both co-design barriers
 (:mod:`lmi.codesign_barrier`) run through it, with the same budget and stall rules.
+
+A path's budget (:class:`PathBudget`) counts work: the estimated floating-point operations of
+its Newton systems (``problem.newton_flops`` each), the same on every machine. A wall-clock
+limit (:class:`ocp.clock.Deadline`) applies only where the user set one.
 """
 
 from dataclasses import dataclass
@@ -15,9 +19,47 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
+from ocp.clock import Deadline
 
-__all__ = ["BarrierObjective", "Centring", "newton_step", "centre", "follow_central_path",
-           "first_feasible_doubling", "cholesky_ok"]
+__all__ = ["BarrierObjective", "Centring", "PathBudget", "WORK_BUDGET", "TIME_BUDGET",
+           "newton_step", "centre", "follow_central_path", "first_feasible_doubling",
+           "cholesky_ok"]
+
+#: The statuses of a path that its budget stopped: the work one, and the user's wall clock.
+WORK_BUDGET, TIME_BUDGET = "work budget", "time budget"
+
+
+class PathBudget:
+    """What the Newton systems of one or more paths may cost: ``flops`` (estimated floating-point
+    operations, None for no limit) and the user's opt-in ``deadline`` (an
+    :class:`ocp.clock.Deadline`; by default none).
+
+    Examples
+    --------
+    >>> b = PathBudget(flops=10.0)
+    >>> b.stops(4.0), b.spend(4.0), b.stops(4.0), b.spend(4.0), b.stops(4.0)
+    (None, None, None, None, 'work budget')
+    """
+
+    def __init__(self, flops=None, deadline=None):
+        self.flops_left = None if flops is None else float(flops)
+        self.flops = self.flops_left
+        self.deadline = deadline if deadline is not None else Deadline()
+
+    def stops(self, step_flops, step_seconds=0.0):
+        """:data:`WORK_BUDGET` where a step of ``step_flops`` is not affordable,
+        :data:`TIME_BUDGET` where the user's deadline would pass within ``step_seconds``, else
+        None."""
+        if self.flops_left is not None and step_flops > self.flops_left:
+            return WORK_BUDGET
+        if self.deadline.passed(step_seconds):
+            return TIME_BUDGET
+        return None
+
+    def spend(self, step_flops):
+        """Count one Newton system of ``step_flops``."""
+        if self.flops_left is not None:
+            self.flops_left -= float(step_flops)
 
 #: A centring ends when half the squared Newton decrement is below this.
 DECREMENT_TOL = 1e-9
@@ -122,33 +164,42 @@ def first_feasible_doubling(test, start, max_doublings, near=None):
 @dataclass(frozen=True)
 class Centring:
     """The outcome of :func:`centre`: the point, its Newton decrement, the steps taken, whether
-    the line search stalled at working precision, whether the deadline cut it short, and the
-    seconds of its last step (the cost estimate of the next)."""
+    the line search stalled at working precision, the budget status that cut it short (None
+    where none did), and the seconds of its last step (for the user's opt-in deadline)."""
 
     x: object
     decrement: float
     steps: int
     stalled: bool
-    cut: bool
+    cut: str
     last_step_seconds: float
 
 
-def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
+def _step_flops(problem):
+    return float(getattr(problem, "newton_flops", 0.0))
+
+
+def centre(problem, x, t, max_steps, budget=None, last_step_seconds=0.0):
     """Damped Newton on ``problem.phi(., t)`` from ``x``: at most ``max_steps`` steps, and none
-    begun that would end past ``deadline`` (a ``time.perf_counter`` value; a step's cost is
-    estimated by the last one's, the first by ``last_step_seconds``)."""
+    begun that ``budget`` (a :class:`PathBudget`) does not afford, each step costing
+    ``problem.newton_flops`` (for the user's deadline, the last step's seconds, the first's
+    ``last_step_seconds``)."""
+    budget = budget if budget is not None else PathBudget()
     dec, steps, last = np.inf, 0, last_step_seconds
     max_steps = min(max_steps, MAX_CENTRING_STEPS)
+    flops = _step_flops(problem)
     while steps < max_steps:
         t_step = clock.now()
-        if deadline is not None and t_step + last > deadline:
-            return Centring(x, dec, steps, False, True, last)
+        cut = budget.stops(flops, last)
+        if cut:
+            return Centring(x, dec, steps, False, cut, last)
         g, H = problem.newton_system(x, t)
+        budget.spend(flops)
         dx = newton_step(H, g)
         dec = float(-g @ dx)
         steps += 1
         if dec <= 0:      # no descent direction at working precision
-            return Centring(x, dec, steps, True, False, last)
+            return Centring(x, dec, steps, True, None, last)
         if dec / 2 <= DECREMENT_TOL:
             break
         f0, step, d = problem.phi(x, t), 1.0, problem.direction(dx)
@@ -160,13 +211,13 @@ def centre(problem, x, t, max_steps, deadline=None, last_step_seconds=0.0):
             step *= 0.5
         if step <= SMALLEST_STEP or f0 - f1 <= 1e-15 * max(1.0, abs(f0)):
             # no progress at working precision: stalled unless already near the path
-            return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
+            return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, None, last)
         x = x_new
         last = clock.now() - t_step
-    return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, False, last)
+    return Centring(x, dec, steps, dec > NEAR_PATH_DECREMENT, None, last)
 
 
-def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600, deadline=None,
+def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600, budget=None,
                         first_step_seconds=0.0):
     """Centre at t, t mu, t mu^2, ... until nu / t <= tol max(c(x), 1e-6 c(x_start)).
 
@@ -176,27 +227,26 @@ def follow_central_path(problem, x, t, nu, *, mu=50.0, tol=1e-7, max_newton=600,
     Newton decrement above :data:`NEAR_PATH_DECREMENT`, or a centring stopped without a
     descent direction at working precision: x is feasible, its optimality is not proven
     to ``tol``; two such centrings in a row end the path, as a larger t changes only the
-    gradient, not the Hessian whose rounding stopped them), "max_newton" or "time budget"
-    (a strictly feasible iterate, not an optimum). ``info`` holds the counts, the last
+    gradient, not the Hessian whose rounding stopped them), "max_newton",
+    :data:`WORK_BUDGET` or :data:`TIME_BUDGET` (``budget``, a :class:`PathBudget`, stopped
+    it: a strictly feasible iterate, not an optimum). ``info`` holds the counts, the last
     decrement, the path's trace [(t, c(x), Newton steps so far, decrement)] and
     ``gap_bound``: nu / t at the last
     centring that ended near the path, c(x) there minus it being a lower bound on the
     optimum (None if no centring did).
     """
+    budget = budget if budget is not None else PathBudget()
     c_start = problem.objective(x)
     newton = outer = stalls = 0
     stalled_before = False   # the last centring found no descent direction
     status, dec, trace, last, gap = "max_newton", np.inf, [], first_step_seconds, None
     while newton < max_newton:
-        if deadline is not None and clock.now() > deadline:
-            status = "time budget"
-            break
-        c = centre(problem, x, t, max_newton - newton, deadline, last)
+        c = centre(problem, x, t, max_newton - newton, budget, last)
         x, dec, last = c.x, c.decrement, c.last_step_seconds
         newton, outer = newton + c.steps, outer + 1
         trace.append((t, problem.objective(x), newton, dec))
         if c.cut:
-            status = "time budget"
+            status = c.cut
             break
         stalls += c.stalled
         no_descent = c.stalled and dec <= 0

@@ -38,7 +38,7 @@ import scipy.linalg as sla
 from ocp import clock
 from ocp.linalg import symmetric_part
 
-from .newton import cholesky_ok
+from .newton import PathBudget, cholesky_ok
 
 __all__ = ["Scaling", "nt_scaling", "step_to_boundary", "primal_dual_path", "ConicProblem",
            "STEP_FRACTION", "DUAL_RESIDUAL_TOL"]
@@ -175,7 +175,7 @@ def _gap(Ss, Zs):
     return float(sum(np.sum(S * Z) for S, Z in zip(Ss, Zs)))
 
 
-def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=None):
+def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=None):
     """Mehrotra predictor-corrector NT steps from a strictly feasible x and a positive
     definite dual start Zs until the duality gap sum_k tr(S_k Z_k) is below
     tol max(c(x), 1e-6 c(x_start)).
@@ -186,11 +186,15 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
     with c moved by r), "stalled" (the gap reached with a larger residual, steps shorter
     than :data:`SHORT_STEP` in :data:`SLOW_ITERATIONS` iterations in a row, or a scaling or
     Newton system that rounding made impossible), "max_newton"
-    (``max_iterations`` reached) or "time budget" (the next iteration, estimated by the last,
-    would end past ``deadline``); x is strictly feasible in every case. ``info`` holds the
+    (``max_iterations`` reached), "work budget" or "time budget" (``budget``, a
+    :class:`lmi.newton.PathBudget`, does not afford the next iteration: one Newton system of
+    ``problem.newton_flops``, or the user's deadline within the last iteration's seconds); x
+    is strictly feasible in every case. ``info`` holds the
     counts, the trace [(mu, c(x), iteration, ||r||)], ``gap_bound`` (the last gap; None
     unless converged) and ``dual_residual``.
     """
+    budget = budget if budget is not None else PathBudget()
+    flops = float(getattr(problem, "newton_flops", 0.0))
     nu = sum(Z.shape[0] for Z in Zs)
     c_start = problem.objective(x)
     status, trace, last, gap_bound, it, resid = "max_newton", [], 0.0, None, 0, np.inf
@@ -208,10 +212,12 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, deadline=N
             status = "converged" if resid <= DUAL_RESIDUAL_TOL else "stalled"
             gap_bound = gap if status == "converged" else None
             break
-        if deadline is not None and t_step + last > deadline:
-            status = "time budget"
+        cut = budget.stops(flops, last)
+        if cut:
+            status = cut
             break
         step = _iterate(problem, Ss, Zs, gap / nu)
+        budget.spend(flops)
         if step is None:
             status = "stalled"
             break

@@ -23,7 +23,7 @@ class ScalarLMIResult:
     ``c`` is strictly feasible (F(c) positive definite by Cholesky), so it bounds the optimum
     c* from above; ``lower_bound`` = c - tr(F^{-1} E) / tr((F^{-1} E)^2) bounds it from
     below (see :func:`scalar_lmi_barrier`). ``status``: "converged" (the bracket is within
-    ``tol`` of |c|), "max_steps" or "time budget" (a feasible point; the bracket as reported)
+    ``tol`` of |c|), "max_steps" (a feasible point; the bracket as reported)
     or "infeasible" (``c`` is None, ``reason`` says why).
     """
 
@@ -68,8 +68,7 @@ def _scalar_lmi_oracle(F0, k):
     return oracle
 
 
-def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
-                       max_doublings=200):
+def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_doublings=200):
     """Minimal c with F(c) = c E - F0 positive definite, E = blkdiag(0, I_k): an interior point
     method in one variable.
 
@@ -96,8 +95,8 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
         Order of the trailing block multiplied by c (default n: E = I).
     tol : float
         Stop when the bracket g / h is below ``tol * max(|c|, 1)``.
-    max_steps, max_seconds : int, float
-        Limits on the steps (Cholesky factorisations after the start) and on the time.
+    max_steps : int
+        Most steps (Cholesky factorisations after the start).
     max_doublings : int
         The feasible start is found by doubling c from max(1, ||F0||_F).
 
@@ -130,7 +129,6 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
     k = n if k is None else int(k)
     if not 0 < k <= n:
         raise ValueError(f"k must be in 1..{n}, got {k}")
-    deadline = t0 + max_seconds if max_seconds else None
     oracle = _scalar_lmi_oracle(F0, k)
 
     def result(c, gh, status, steps, reason=None):
@@ -154,8 +152,6 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_seconds=None,
             return result(c, gh, "converged", steps)
         if steps >= max_steps:
             return result(c, gh, "max_steps", steps)
-        if deadline is not None and clock.now() > deadline:
-            return result(c, gh, "time budget", steps)
         d = 0.99 * upper
         while True:
             steps += 1

@@ -35,7 +35,7 @@ bound) prove W^(chi) Hurwitz on [a, b]. The interval is read off the pencil in d
 the coordinates scaled by the inequality's diagonal (where its least eigenvalue is not lost
 to the fast block's norm), and shrunk by :data:`lmi.chain.SHRINK`. The chain is built
 downward from the tail, so that every link it adds lowers the certified chi: it stops at
-its floor, at its time budget, or at the first link that is not proven, and it certifies
+its floor, at its link budget, or at the first link that is not proven, and it certifies
 [lowest proven end, inf) with the tail's certificate.
 """
 
@@ -45,6 +45,7 @@ import scipy.linalg as sla
 from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ocp import clock
+from ocp.clock import Deadline
 from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction
@@ -434,7 +435,8 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
 
 
 def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left):
-    """Why a chain is not begun, or None: links of the relative pencil half-width ``width``
+    """(why a chain is not begun or None, whether the user's time limit is why): links of
+    the relative pencil half-width ``width``
     (its first link's, at the weight chosen; links narrow toward the threshold, so this
     overestimates their advance) would, within ``max_links``, cover less than half of the
     way in log chi to the floor, or, at ``link_seconds`` each (an earlier chain's), take
@@ -444,13 +446,14 @@ def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left)
             f"floor {floor:.6g} is about {est:.3g} links away")
     if est > 2 * max_links:
         return (f"{away}: within the {max_links} allowed ([lmi] split_chain_links) it would "
-                "cover less than half of the way")
+                "cover less than half of the way"), False
     if not link_seconds or time_left is None:
-        return None
+        return None, False
     if est * link_seconds <= TIME_CREEP_FACTOR * time_left:
-        return None
+        return None, False
     return (f"{away}, at {link_seconds:.2g} s per link (an earlier chain's) more than "
-            f"{TIME_CREEP_FACTOR:g} x the {max(time_left, 0.0):.0f} s left")
+            f"{TIME_CREEP_FACTOR:g} x the {max(time_left, 0.0):.0f} s left of the user's "
+            "time limit"), True
 
 
 def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, escalate=None,
@@ -468,14 +471,18 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     T_list : list of ndarray, optional
         The per-leader T_j (default: the paper's T for every leader).
     time_budget : float, optional
-        Seconds; no link is begun that the last one's cost would carry past it.
+        The user's opt-in wall-clock limit in seconds (None: none): no link is begun that
+        the last one's cost would carry past it; ``checks["wall_clock"]`` says whether it
+        stopped the chain.
     escalate : bool, optional
         Passed to :func:`lmi.verify.lyapunov_verdict` (default: as :mod:`lmi.chain`, up to
         m(n+m) = :data:`lmi.chain.CHAIN_ESCALATE_MAX_DIM`).
     max_links : int
+        The chain's budget of links: the chain is not begun where, at its first link's
+        pencil interval, the floor lies more than twice as many links away.
     link_seconds : float, optional
-        An earlier chain's seconds per link: the chain is not begun where, at its first
-        link's pencil interval, the floor lies too many such links away for the budget.
+        An earlier chain's seconds per link: with ``time_budget``, the chain is not begun
+        where the floor lies too many such links away for the time left.
 
     Returns
     -------
@@ -486,6 +493,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         the chain stopped and the seconds to its first proven link (set-up included).
     """
     t0 = clock.now()
+    deadline = Deadline(time_budget)
     N = problem.N
     Wp0, Mp, exact = _chain_data(problem, design, T_list)
     if escalate is None:   # as the modal links: beyond double-double only where it is cheap
@@ -496,10 +504,9 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
-        spent = clock.now() - t0
-        why = (f"stopped at its time budget of {time_budget:g} s"
-               if time_budget is not None and spent + last > time_budget else
-               f"stopped after {max_links} links" if len(links) >= max_links else None)
+        why = (f"stopped after {max_links} links" if len(links) >= max_links else
+               f"stopped at the user's time limit of {time_budget:g} s"
+               if deadline.passed(last) else None)
         if why:
             break
         if theta is None:
@@ -507,8 +514,8 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
             if theta is None:
                 why = f"no weight of THETAS gives a link below {need:.6g}"
                 break
-            why = _not_worth_beginning(need, floor, reach, max_links, link_seconds,
-                                       None if time_budget is None else time_budget - spent)
+            why, deadline.hit = _not_worth_beginning(need, floor, reach, max_links,
+                                                     link_seconds, deadline.left())
             if why:
                 break
         t_link = clock.now()
@@ -533,15 +540,16 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         reach = min(c - a, b - c) / c
         before, need = need, a
         if need > floor:    # a chain that creeps stops here, as the modal chains do
-            left = None if time_budget is None else time_budget - (clock.now() - t0)
-            why = _too_slow(before, need, float(floor), max_links - len(links),
-                            float(np.mean(costs)), left,
-                            (float(tail) / need) ** (1.0 / len(links)), downward=True)
+            why, by_clock = _too_slow(before, need, float(floor), max_links - len(links),
+                                      float(np.mean(costs)), deadline.left(),
+                                      (float(tail) / need) ** (1.0 / len(links)),
+                                      downward=True)
+            deadline.hit = deadline.hit or by_clock
             if why:
                 break
     return _chain_result(links, verdicts, why, floor, tail, clock.now() - t0,
                          {"first_link_seconds": first, "theta": theta,
-                          "beta_factor": factor,
+                          "beta_factor": factor, "wall_clock": deadline.hit,
                           "link_seconds": float(np.mean(costs)) if costs else None})
 
 

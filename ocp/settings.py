@@ -59,13 +59,13 @@ class NumericalSettings:
     # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits. A dense
     # Newton system of d variables costs d^3 / 3 for its Cholesky factor after m^2 Kronecker
     # pairs to assemble it: above 4000 one system takes seconds, and a path needs tens to
-    # hundreds of them, more than a co-design budget of tens of seconds buys
+    # hundreds of them, more than a co-design's work budget buys
     barrier_max_hessian_bytes: float = 2e9
     barrier_max_newton_dim: int = 4000
-    # ... and the fewest Newton steps, at the first Newton system's measured cost, that a
-    # time budget must afford for the barrier to begin: the start lies far off the central
-    # path, whose first centring takes several steps and raises chi before the later ones
-    # lower it, so a budget for fewer returns the certified start at once
+    # ... and the fewest Newton steps, at their estimated flops, that a work budget must
+    # afford for the barrier to begin: the start lies far off the central path, whose first
+    # centring takes several steps and raises chi before the later ones lower it, so a
+    # budget for fewer returns the certified start at once
     barrier_min_affordable_steps: int = 10
     # memory (ocp.resources): upper estimates of each section's peak, checked against the
     # peaks that benchmarks/section_memory.py measures, and the share of the machine a run

@@ -32,9 +32,9 @@ SCHEMA = {
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine", "collocation_max_intervals", "casadi_setup_limit",
                  "kkt_qr_limit"},
-    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_seconds",
-            "lmi_solver", "chain", "chain_max_size", "chain_seconds", "split_chain_seconds",
-            "split_chain_links"},
+    "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_gflop",
+            "codesign_seconds", "lmi_solver", "chain", "chain_max_size", "chain_links",
+            "chain_seconds", "split_chain_seconds", "split_chain_links"},
     "reference": {"chi", "p_centralized", "p_distributed", "lambda2"},
 }
 REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
@@ -127,9 +127,10 @@ class _Reader:
                 self.fail(f"[{name}] {k}", "missing required key")
         return t
 
-    def number(self, t, table, key, default=None, positive=False, nonneg=False):
+    def number(self, t, table, key, default=None, positive=False, nonneg=False,
+               optional=False):
         if key not in t:
-            if default is None:
+            if default is None and not optional:
                 self.fail(f"[{table}] {key}", "missing required key")
             return default
         v = t[key]
@@ -376,12 +377,17 @@ def _parse_lmi(rd, lt):
         enabled=lt.get("enabled", d.enabled), codesign=lt.get("codesign", d.codesign),
         max_size=rd.integer(lt, "lmi", "max_size", default=d.max_size, minimum=1),
         codesign_solver=csolver, lmi_solver=lsolver, chain=lt.get("chain", d.chain),
+        codesign_gflop=rd.number(lt, "lmi", "codesign_gflop", default=d.codesign_gflop,
+                                 positive=True),
         codesign_seconds=rd.number(lt, "lmi", "codesign_seconds", default=d.codesign_seconds,
-                                   positive=True),
+                                   positive=True, optional=True),
         chain_max_size=rd.integer(lt, "lmi", "chain_max_size", default=d.chain_max_size, minimum=1),
-        chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds, positive=True),
+        chain_links=rd.integer(lt, "lmi", "chain_links", default=d.chain_links, minimum=1),
+        chain_seconds=rd.number(lt, "lmi", "chain_seconds", default=d.chain_seconds,
+                                positive=True, optional=True),
         split_chain_seconds=rd.number(lt, "lmi", "split_chain_seconds",
-                                      default=d.split_chain_seconds, positive=True),
+                                      default=d.split_chain_seconds, positive=True,
+                                      optional=True),
         split_chain_links=rd.integer(lt, "lmi", "split_chain_links",
                                      default=d.split_chain_links, minimum=1))
 
