@@ -150,10 +150,10 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, budget, meth
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)
     name = method.replace("_", "-")
     if st in ("max_newton", WORK_BUDGET, TIME_BUDGET):   # a strictly feasible iterate
-        cap = {"max_newton": "its iteration cap",
-               WORK_BUDGET: f"its work budget ({_gflop(budget)} of [lmi] codesign_gflop)",
-               TIME_BUDGET: "the user's time limit "
-                            f"([lmi] codesign_seconds = {budget.deadline.seconds:g})"}[st]
+        cap = ("its iteration cap" if st == "max_newton" else
+               f"its work budget ({_gflop(budget)} of [lmi] codesign_gflop)"
+               if st == WORK_BUDGET else
+               f"the user's time limit ([lmi] codesign_seconds = {budget.deadline.seconds:g})")
         r.reason += (f"; the {name} method stopped at {cap} after {info['newton_steps']} "
                      "Newton steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
                      + ": chi is a feasible point, not the co-design optimum")

@@ -298,12 +298,16 @@ def cmd_run(args):
 
 
 def _write_report(folder, sc, run, traj):
+    """Write the figures and reports into ``folder``; returns (filenames, why) of each figure
+    the records do not support."""
     from .report import make_figures, render_html, render_markdown
-    figs = make_figures(sc, run, traj)
+    skipped = []
+    figs = make_figures(sc, run, traj, skipped)
     for name, _, png in figs:
         write_bytes_atomic(folder / name, png)
     write_text_atomic(folder / "report.md", render_markdown(sc, run, figs))
     write_text_atomic(folder / "report.html", render_html(sc, run, figs))
+    return skipped
 
 
 def cmd_figures(args):
@@ -328,8 +332,10 @@ def cmd_figures(args):
     if (out / "trajectories.npz").exists():
         with np.load(out / "trajectories.npz") as z:
             traj = {k: z[k] for k in z.files}
-    _write_report(out, sc, run, traj)
+    skipped = _write_report(out, sc, run, traj)
     print(f"figures and reports regenerated in {out}")
+    for names, why in skipped:
+        print(f"  not drawn: {', '.join(names)}: {why}")
     return 0
 
 
@@ -366,7 +372,8 @@ def cmd_study(args):
     if interrupted:
         print("interrupted: the finished points are kept; the same command resumes", file=sys.stderr)
         return 130
-    return 0
+    # a study whose every point failed has answered nothing
+    return 1 if rows and failed == len(rows) else 0
 
 
 def cmd_leaders(args):
@@ -424,7 +431,8 @@ def build_parser():
     r.add_argument("--sections", help="comma-separated subset of core,observer,finite_horizon,chi")
     r.add_argument("--no-report", action="store_true", help="write results.json only")
     r.add_argument("--serial", action="store_true",
-                   help="run every section in this process (default with two or more cores and "
+                   help="run every section in this process, with BLAS on every core (default: "
+                        "one BLAS thread per process; with two or more cores and "
                         "m(n+m) >= 100: the finite-horizon section, then the chi ladder's "
                         "per-leader co-design and consensus rung and the observer's bracket "
                         "proof, run on a local Dask worker meanwhile; a rung, or else an end "
@@ -464,10 +472,23 @@ def build_parser():
     return p
 
 
+def blas_threads(args):
+    """The BLAS threads of this process: every core with ``run --serial``, else one. The
+    parallelism of a run is across processes (a local Dask worker has one thread too), so
+    that the processes of a run never use more threads than there are cores, and a busy
+    machine's cores are not oversubscribed (OpenBLAS threads spin while they wait)."""
+    return (os.cpu_count() or 1) if getattr(args, "serial", False) else 1
+
+
 def main(argv=None):
+    from threadpoolctl import threadpool_limits
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with threadpool_limits(limits=blas_threads(args)):
+            return args.func(args)
+    except KeyboardInterrupt:     # the results are written atomically: nothing is half-done
+        print("patternbench: interrupted", file=sys.stderr)
+        return 130
     except ScenarioError as exc:
         print(f"patternbench: {exc}", file=sys.stderr)
         return 2

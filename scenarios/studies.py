@@ -28,8 +28,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ocp import clock
+
 from .cluster import dask_client, warm_up
-from .loader import ScenarioError, parse_scenario, resolve_scenario
+from .loader import SCHEMA, ScenarioError, parse_scenario, resolve_scenario
 from .records import GROWTH_FIELDS, SECTIONS, STUDY_FIELDS, run_to_dict
 from .results import to_jsonable, write_json_atomic, write_text_atomic
 
@@ -151,6 +152,13 @@ def _axes(path, raw, table):
         if "." not in k:
             _fail(path, f"[{table}] {k}", "expected a dotted key TABLE.KEY of the scenario, "
                   "e.g. \"system.r\"")
+        name, _, key = k.partition(".")
+        if name not in SCHEMA or not name:
+            _fail(path, f"[{table}] {k}", f"{name!r} is not a scenario table; expected one of "
+                  + ", ".join(sorted(t for t in SCHEMA if t)))
+        if key not in SCHEMA[name]:
+            _fail(path, f"[{table}] {k}", f"{key!r} is not a key of [{name}]; expected one of "
+                  + ", ".join(sorted(SCHEMA[name])))
     return axes
 
 

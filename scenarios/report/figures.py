@@ -84,9 +84,20 @@ def graph_figure(pr):
              "pattern alpha (paper Fig. 5).", png_bytes(fig))]
 
 
-def _centralized_figures(pr, c, traj):
+#: The figures each producer draws, for the names of those it cannot.
+_CENTRALIZED = ("centralized.png", "pattern_reached.png")
+_DISTRIBUTED = ("distributed.png", "estimation_errors.png")
+_NO_TRAJECTORIES = ("trajectories.npz has no {} trajectory (a run written with --no-report "
+                    "keeps none: run again without it)")
+
+
+def _centralized_figures(pr, c, traj, skipped):
     """The centralized trajectories (paper Fig. 2) and the pattern reached against the target."""
+    if c is None or getattr(c, "status", None) == "not_applicable":
+        skipped.append((_CENTRALIZED, "the centralized loop is not applicable"))
+        return []
     if "central_t" not in traj:
+        skipped.append((_CENTRALIZED, _NO_TRAJECTORIES.format("centralized")))
         return []
     figs = []
     png = _trajectory_png(traj["central_t"], traj["central_x"], pr.n, c.p_predicted,
@@ -108,9 +119,14 @@ def _centralized_figures(pr, c, traj):
     return figs
 
 
-def _distributed_figures(pr, d, traj):
+def _distributed_figures(pr, d, traj, skipped):
     """The distributed trajectories (paper Fig. 3) and the estimation errors (log)."""
-    if "dist_t" not in traj or d is None:
+    if d is None or d.status != "ok":
+        skipped.append((_DISTRIBUTED, "results.json has no distributed loop (the observer "
+                        "section was not run, or its loop is not applicable)"))
+        return []
+    if "dist_t" not in traj:
+        skipped.append((_DISTRIBUTED, _NO_TRAJECTORIES.format("distributed")))
         return []
     figs = []
     png = _trajectory_png(traj["dist_t"], traj["dist_xbar"], pr.n, d.p_predicted,
@@ -133,10 +149,13 @@ def _distributed_figures(pr, d, traj):
     return figs
 
 
-def _horizon_figures(opt):
+def _horizon_figures(opt, skipped):
     """J_inf - J_T against the horizon, with the predicted rate."""
     figs = []
-    if opt is not None and opt.riccati_ode:
+    if opt is None or not opt.riccati_ode:
+        skipped.append((("horizon_gap.png",), "results.json has no Riccati-ODE costs (the "
+                        "finite-horizon section was not run, or not applicable)"))
+    else:
         Ts = np.array([o["Tf"] for o in opt.riccati_ode])
         gaps = np.array([opt.cost_infinite - o["cost"] for o in opt.riccati_ode])
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -155,10 +174,13 @@ def _horizon_figures(opt):
     return figs
 
 
-def _ladder_figures(ch):
+def _ladder_figures(ch, skipped):
     """The chi ladder's effective gains on a log axis, coloured by certificate."""
     figs = []
-    if ch is not None and ch.computed:
+    if ch is None or not ch.computed:
+        skipped.append((("chi_ladder.png",), "results.json has no chi ladder (the chi section "
+                        "was not run, or not applicable)"))
+    else:
         rungs = [r for r in ch.rungs if r.chi]
         keys = [r.key for r in rungs]
         fig, ax = plt.subplots(figsize=(7, 4))
@@ -176,11 +198,14 @@ def _ladder_figures(ch):
     return figs
 
 
-def make_figures(sc, run, traj):
-    """Returns a list of (filename, caption, png bytes), from a run and its trajectories."""
+def make_figures(sc, run, traj, skipped=None):
+    """Returns a list of (filename, caption, png bytes), from a run and its trajectories;
+    ``skipped``, a list where given, receives (filenames, why) of each figure not drawn."""
+    skipped = [] if skipped is None else skipped
     pr = sc.problem
     d = run.observer.distributed if run.observer is not None else None
     opt = run.finite_horizon.optimality if run.finite_horizon is not None else None
-    return (graph_figure(pr) + _centralized_figures(pr, run.core.centralized, traj)
-            + _distributed_figures(pr, d, traj) + _horizon_figures(opt) + _ladder_figures(run.chi))
+    return (graph_figure(pr) + _centralized_figures(pr, run.core.centralized, traj, skipped)
+            + _distributed_figures(pr, d, traj, skipped) + _horizon_figures(opt, skipped)
+            + _ladder_figures(run.chi, skipped))
 
