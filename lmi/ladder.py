@@ -712,14 +712,16 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
                              T_list or [design.T] * problem.m)
         if (c is None or not c.links) and tail.rung is not None:
             # no link below the tail: the tail's own certificate is the design's chain
+            ratio = tail.chi / thr_k if thr_k else None     # a threshold of 0: W(0) Hurwitz
             rungs[k] = ChiRung(k, tail.chi, eff, True, 0.0 if c is None else c.seconds, (
                 f"no link below its tail ({why}): the tail alone, {tail.by}, certifies every "
-                f"chi above {tail.chi:.6g}, {tail.chi / thr_k:.4g} x the design's threshold"),
+                f"chi above {tail.chi:.6g}"
+                + ("" if ratio is None else f", {ratio:.4g} x the design's threshold")),
                 solver=_CHAIN, T_list=T_list, proof_of=tail.rung, wall_clock=clocked)
             chains[k] = {"start": None if c is None else c.start, "tail": tail.chi,
                          "tail_by": tail.by, "intervals": [],
                          **({} if c is None else c.checks), "links": 0,
-                         "covered_to": tail.chi, "ratio_to_own_threshold": tail.chi / thr_k}
+                         "covered_to": tail.chi, "ratio_to_own_threshold": ratio}
             chain_chi[base] = tail.chi
             continue
         if c is None:

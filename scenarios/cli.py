@@ -120,6 +120,9 @@ def _format_ladder(c):
                  f"{'n/a (closed form)' if cert is None else ('yes' if cert else 'NO'):>18s} "
                  f"{fmt_value(r.ratio_to_exact_threshold, '.4g'):>10s}"
                  + ("" if cert is not False else f"  [{r.reason}]"))
+    if c.wall_clock_stopped:
+        L.append("  stopped by a wall-clock limit of [lmi] (*_seconds), so they can differ on "
+                 f"another machine: {', '.join(c.wall_clock_stopped)}")
     if c.certificate:
         L.append("  proofs that W(chi) is Hurwitz for the floats at hand (lmi.verify), by rung:")
     for k, cert in c.certificate.items():

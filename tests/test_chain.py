@@ -94,23 +94,27 @@ def test_random_graphs_chain_agrees_with_eigenvalues(pr):
 def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
     from lmi.chain import _too_slow
     # a link that advances by 1e-7 of chi cannot reach a tail six decades up in 399 links
-    assert "links away" in _too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
+    why, by_clock = _too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
+    assert "links away" in why and not by_clock
     # the paper chain's first link (about 2 %) is within the factor: links reach farther later
-    assert _too_slow(59.5, 60.8, 5.35e5, 399) is None
+    assert _too_slow(59.5, 60.8, 5.35e5, 399) == (None, False)
 
 
-def test_a_chain_projected_past_its_time_budget_stops_and_one_within_it_does_not():
+def test_a_chain_projected_past_the_users_time_limit_stops_and_one_within_it_does_not():
     from lmi.chain import _too_slow
     # 1 % per link and 2 s per link: five decades are ~1160 links, ~2300 s, against 300 s
-    why = _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
-                    mean_growth=1.01)
-    assert why is not None and "time budget" in why
+    why, by_clock = _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
+                              mean_growth=1.01)
+    assert why is not None and "time limit" in why and by_clock
     # the same pace to a tail 2.6 x up: ~96 links, ~190 s, within 3 x the time left
     assert _too_slow(8.0e6, 8.08e6, 2.1e7, 399, seconds_per_link=2.0, time_left=300.0,
-                     mean_growth=1.01) is None
+                     mean_growth=1.01) == (None, False)
     # one narrow last link is no trend: the time rule reads the mean advance
     assert _too_slow(1.2e7, 1.2e7 * (1 + 5e-4), 2.1e7, 300, seconds_per_link=0.8,
-                     time_left=240.0, mean_growth=1.006) is None
+                     time_left=240.0, mean_growth=1.006) == (None, False)
+    # without a time limit (the default) the clock decides nothing
+    assert _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0,
+                     mean_growth=1.01) == (None, False)
 
 
 def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_design,
@@ -300,7 +304,7 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
     assert p.certified and p.proof_of == "codesign_common" and p.chi == c.chi
     # where the common-T co-design is not certified, the restricted per-leader one runs
     monkeypatch.setattr(ladder, "_codesign_rung", lambda pr_, d_, per, *a, **k: (
-        (real(pr_, d_, per_leader=True, max_seconds=5.0), None) if per else
+        (real(pr_, d_, per_leader=True, gflop=300.0), None) if per else
         (ChiResult("codesign_common", None, None, None, False, "failed", "x", 0.0), None)))
     here, _ = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
     assert "s_j T" in here["codesign_per_leader"][0].reason

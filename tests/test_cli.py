@@ -64,6 +64,10 @@ BAD_CASES = [
      "[lmi] split_chain_seconds"),
     ("split chain links", PAPER.replace("max_size = 112", "max_size = 112\nsplit_chain_links = 0"),
      "[lmi] split_chain_links"),
+    ("co-design work", PAPER.replace("max_size = 112", "max_size = 112\ncodesign_gflop = -1"),
+     "[lmi] codesign_gflop"),
+    ("chain links", PAPER.replace("max_size = 112", "max_size = 112\nchain_links = 0"),
+     "[lmi] chain_links"),
 ]
 
 
@@ -226,3 +230,59 @@ def test_collocation_ladder_capped(tmp_path):
     assert ref["method"] in ("closed_form", "hamiltonian") and ref["relative_spread"] < 1e-9
     assert opt["shooting_not_below_J_T"] is True
     assert {r["solver"] for r in res["finite_horizon"]} >= {"hpipm", "riccati"}
+
+
+PATH5 = (Path(__file__).parents[1] / "scenarios" / "files" / "path_5.toml").read_text()
+
+
+def test_a_wall_clock_limit_the_user_sets_is_marked_and_said(tmp_path, capsys):
+    """Off by default; set, it stops the chains at once under a clock that leaps a second
+    per reading, and both results.json and the summary say which rungs it stopped."""
+    from ocp.clock import use_clock
+    p = _bad(tmp_path, PATH5 + "\n[lmi]\nchain_seconds = 0.5\n", "timed.toml")
+    out = tmp_path / "o"
+    ticks = iter(range(10 ** 9))
+    with use_clock(lambda: float(next(ticks))):
+        assert main(["run", str(p), "--out", str(out), "--quiet", "--no-report",
+                     "--sections", "core,observer,chi"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    stopped = res["chi"]["wall_clock_stopped"]
+    assert "chain_fixed_T" in stopped
+    assert "stopped by a wall-clock limit" in capsys.readouterr().out
+    assert res["chi"]["chain"]["chain_fixed_T"]["wall_clock"] is True
+
+
+def test_ctrl_c_is_one_line_exit_130_and_nothing_written(tmp_path, capsys, monkeypatch):
+    import scenarios.runner
+
+    def interrupted(*_a, **_k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(scenarios.runner, "run_scenario", interrupted)
+    out = tmp_path / "o"
+    assert main(["run", "paper_3x3", "--out", str(out), "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "patternbench: interrupted"
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_blas_threads_one_per_process_unless_serial():
+    import os
+
+    from scenarios.cli import blas_threads, build_parser
+    assert blas_threads(build_parser().parse_args(["run", "paper_3x3"])) == 1
+    assert blas_threads(build_parser().parse_args(["run", "paper_3x3", "--serial"])) == (
+        os.cpu_count() or 1)
+    assert blas_threads(build_parser().parse_args(["list"])) == 1
+
+
+def test_figures_name_what_they_cannot_draw(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", "path_5", "--out", str(out), "--quiet", "--no-report",
+                 "--sections", "core,observer"]) == 0
+    capsys.readouterr()
+    assert main(["figures", "path_5", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    for name in ("centralized.png", "pattern_reached.png", "distributed.png",
+                 "estimation_errors.png", "horizon_gap.png", "chi_ladder.png"):
+        assert name in said and not (out / name).exists()
+    assert "--no-report" in said and (out / "graph_pattern.png").exists()

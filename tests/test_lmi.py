@@ -203,7 +203,7 @@ def test_restricted_codesign_keeps_its_start_when_the_budget_cannot_afford_the_p
     fixed = lmi_fixed_T(pr, d)
     monkeypatch.setattr(lmi.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
     monkeypatch.setattr(lmi.codesign_barrier, "MIN_AFFORDABLE_STEPS", 10 ** 9)
-    r = codesign(pr, d, per_leader=True, solver="barrier", max_seconds=30.0)
+    r = codesign(pr, d, per_leader=True, solver="barrier", gflop=300.0)
     assert r.certified, r.reason
     assert "the barrier was not begun" in r.reason and r.checks["newton_steps"] == 0
     s = r.checks["scalings"]
@@ -307,21 +307,49 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
     assert thr is not None and thr <= r.chi * (1 + 1e-6)
 
 
-def test_barrier_time_budget_returns_a_feasible_point_and_says_so():
-    """Stopped early, the barrier's iterate is strictly feasible: when certified, its chi can
-    only lie above the converged co-design's."""
+def test_barrier_work_budget_returns_a_feasible_point_and_says_so():
+    """Stopped by its work budget (a count of Newton systems at their estimated flops), the
+    barrier's iterate is strictly feasible: when certified, its chi can only lie above the
+    converged co-design's, and the steps taken are those the budget affords."""
+    from lmi.codesign_barrier import newton_flops
     pr, d = path_design(6, 4)
     full = codesign(pr, d, per_leader=True, solver="barrier")
-    early = codesign(pr, d, per_leader=True, solver="barrier", max_seconds=0.02)
-    assert "time budget" in early.solver_status and "time budget" in early.reason
+    steps = 15
+    early = codesign(pr, d, per_leader=True, solver="barrier",
+                     gflop=steps * newton_flops(pr.m, pr.N, True) / 1e9)
+    assert "work budget" in early.solver_status and "work budget" in early.reason
+    assert full.checks["newton_steps"] > steps >= early.checks["newton_steps"] > 0
     if early.certified:
         assert early.chi >= full.chi * (1 - 1e-9)
 
 
-def test_barrier_budget_spent_before_the_first_centring():
+def test_barrier_work_budget_is_the_same_under_any_clock():
+    """The work budget reads no clock: a clock that runs a thousand times fast gives the same
+    point, bit for bit."""
+    from lmi.codesign_barrier import newton_flops
+    from ocp.clock import use_clock
     pr, d = path_design(6, 4)
-    r = codesign(pr, d, per_leader=False, solver="barrier", max_seconds=1e-9)
-    assert "time budget" in r.reason
+    g = 15 * newton_flops(pr.m, pr.N, True) / 1e9
+    real = codesign(pr, d, per_leader=True, solver="barrier", gflop=g)
+    ticks = iter(range(10 ** 9))
+    with use_clock(lambda: 1000.0 * next(ticks)):
+        fast = codesign(pr, d, per_leader=True, solver="barrier", gflop=g)
+    assert fast.chi == real.chi and fast.checks["newton_steps"] == real.checks["newton_steps"]
+    assert all(np.array_equal(a, b) for a, b in zip(fast.T_list, real.T_list))
+
+
+def test_barrier_budget_spent_before_the_first_centring():
+    """A work budget below the fewest affordable Newton systems returns the start at once;
+    so does the user's time limit, under a clock that runs fast."""
+    from ocp.clock import use_clock
+    pr, d = path_design(6, 4)
+    r = codesign(pr, d, per_leader=False, solver="barrier", gflop=1e-9)
+    assert "work budget" in r.reason and "not begun" in r.reason
+    assert r.checks["newton_steps"] == 0
+    ticks = iter(range(10 ** 9))
+    with use_clock(lambda: 1.0 * next(ticks)):     # one second per reading
+        t = codesign(pr, d, per_leader=False, solver="barrier", max_seconds=5.0)
+    assert "time limit" in t.reason and t.wall_clock
 
 
 def test_threshold_of_a_multiple_of_the_paper_T_is_that_multiple(paper):
@@ -402,14 +430,14 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     restricted to T = I (its own proof, and the certificate's independent one), said to be
     restricted, and its own threshold is found with T_j = I."""
     from lmi.certificate import rung_proof
-    from lmi.ladder import _codesign_rung, certificate_point
+    from lmi.ladder import LadderSettings, _codesign_rung, certificate_point
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    r, found = _codesign_rung(pr, d, False, "barrier", 1e-9, th)
+    r, found = _codesign_rung(pr, d, False, "barrier", LadderSettings(codesign_gflop=1e-9), th)
     own, how = found["threshold"], found["found_by"]
     assert r.certified and r.solver == "Riccati elimination", r.reason
-    assert "time budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
+    assert "work budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
     assert certificate_point("codesign_common", r.solver_status) == "feasible: restricted to T = I"
     # the fixed-T rung for a T = t I searches the one matrix Z = I: restricted, not an optimum
     assert (certificate_point("consensus_lyapunov_fixed_T", "least chi found, restricted to Z = I")

@@ -160,7 +160,7 @@ def test_auto_keeps_the_primal_dual_point_when_the_barrier_after_it_is_worse(mon
     from lmi.certificate import ChiResult
 
     def fake(chis):
-        def run(problem, design, per_leader, use_y, max_seconds, method):
+        def run(problem, design, per_leader, use_y, budget, method):
             chi, certified = chis[method]
             r = ChiResult("codesign_per_leader", chi, [], chi, certified, f"{method} ran",
                           f"{method} stalled" if method == "primal_dual" else f"{method} converged",

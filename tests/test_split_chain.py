@@ -31,7 +31,7 @@ def test_split_chain_certifies_the_paper_T_and_eigenvalues_agree(paper_design):
     and W(chi)'s eigenvalues (accurate on the 3 x 3 grid) are in the left half-plane on a
     dense grid of what they certify."""
     pr, d, thr = paper_design
-    r = split_chain(pr, d, 2 * thr, 1.01 * thr, time_budget=60)
+    r = split_chain(pr, d, 2 * thr, 1.01 * thr, )
     assert r.certified and r.chi == pytest.approx(1.01 * thr, rel=1e-15), r.reason
     assert r.links[0][2] >= 2 * thr
     for (a_hi, _, _, _), (_, _, b_lo, kind) in zip(r.links, r.links[1:]):
@@ -50,7 +50,7 @@ def test_split_chain_stops_above_the_threshold(paper_design):
     pr, d, thr = paper_design
     br = proven_threshold_bracket(pr, d, thr)
     assert br["proven"]
-    r = split_chain(pr, d, 1.05 * thr, 0.9 * thr, time_budget=60)
+    r = split_chain(pr, d, 1.05 * thr, 0.9 * thr, )
     assert r.certified and br["bracket"][0] < r.chi < 1.05 * thr
     assert _abscissa(pr, d, r.chi + 0.01 * thr) < 0
 
@@ -143,8 +143,8 @@ def test_a_chain_down_stops_as_the_same_chain_up_in_the_reciprocals():
         covered = floor * np.exp(rng.uniform(1e-6, 3.0))
         before = covered * np.exp(rng.uniform(1e-7, 0.5))
         left, per, t = int(rng.integers(1, 60)), rng.uniform(0.1, 20), rng.uniform(1, 100)
-        down = _too_slow(before, covered, floor, left, per, t, None, downward=True)
-        up = _too_slow(1 / before, 1 / covered, 1 / floor, left, per, t, None)
+        down, _ = _too_slow(before, covered, floor, left, per, t, None, downward=True)
+        up, _ = _too_slow(1 / before, 1 / covered, 1 / floor, left, per, t, None)
         assert (down is None) == (up is None)
         assert down is None or "floor" in down
 
@@ -153,6 +153,7 @@ def test_a_split_chain_out_of_reach_of_its_budget_is_not_begun(paper_design):
     pr, d, thr = paper_design
     r = split_chain(pr, d, 3.0 * thr, 1.01 * thr, time_budget=5.0, link_seconds=1e6)
     assert not r.certified and not r.links and "not begun" in r.reason
+    assert r.checks["wall_clock"]       # the user's limit is why, and the record says so
     # and one whose floor lies more links away than it may build, whatever the time
     r = split_chain(pr, d, 1e3 * thr, 1.01 * thr, max_links=2)
     assert not r.links and "split_chain_links" in r.reason
@@ -172,11 +173,11 @@ def test_for_T_identity_the_fast_weights_factor_is_sought_and_widens_the_links(
     top = identity_codesign(pr, d, effective_gain(thr, [d.T]))
     assert top.certified
     own = stability_threshold(pr, d, T_I, ceiling=top.chi, scan="down")["threshold"]
-    r = split_chain(pr, d, top.chi, 1.01 * own, T_I, time_budget=60)
+    r = split_chain(pr, d, top.chi, 1.01 * own, T_I, )
     assert r.certified and r.chi == pytest.approx(1.01 * own, rel=1e-15), r.reason
     assert r.checks["beta_factor"] > 10 * sc.BETA_FACTOR
     grid = np.geomspace(r.chi, top.chi, 200)
     assert max(np.linalg.eigvals(error_matrix(pr, d, c, T_I)).real.max() for c in grid) < 0
     monkeypatch.setattr(sc, "BETA_FACTORS", (sc.BETA_FACTOR,))
-    fixed = split_chain(pr, d, top.chi, 1.01 * own, T_I, time_budget=60)
+    fixed = split_chain(pr, d, top.chi, 1.01 * own, T_I, )
     assert len(fixed.links) > len(r.links) or not fixed.certified
