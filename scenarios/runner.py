@@ -98,6 +98,11 @@ class _Claimable:
     def result(self):
         return self._local[0] if self._local is not None else self._future.result()
 
+    def close(self):
+        """Release the task's lock here: Dask refreshes a held lease on a timer, which would
+        otherwise outlive the client and fail on its closed connections."""
+        self._lock.close()
+
 
 class _ClaimingFuture:
     """A claimable task of the ladder whose :meth:`result`, where it would wait, runs the task
@@ -133,6 +138,34 @@ def _fit_proof_beside_ladder(sc):
     fit the memory budget together; if not, the proof runs in the observer section."""
     pr = sc.problem
     return fit_together(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
+
+
+def _observer_and_chi(sc, core, sections, progress, timed, limits, elsewhere, client, future,
+                      claimables):
+    """The observer and chi sections of :func:`run_scenario`, with the ladder's tasks
+    claimable from the worker (kept in ``claimables``)."""
+    observer = chi = None
+    want_obs = "observer" in sections or "chi" in sections
+    with limits:
+        if want_obs:
+            observer = timed("observer", observer_section, sc, core, progress, elsewhere)
+        if "chi" in sections:
+            # the worker takes the ladder's tasks after the finite-horizon section and
+            # before the bracket proof (lower priority), while the other rungs run here;
+            # where this process would wait for a task, it runs that task itself if the
+            # worker has not begun it, else another task the worker has not begun
+            def submit(fn):
+                task = _Claimable(client, fn, (), 0)
+                claimables.append(task)
+                return _ClaimingFuture(task, claimables)
+            chi = timed("chi", chi_section, sc, core, observer, progress,
+                        None if future is None else submit)
+        for task in claimables:   # ends the worker has not begun: nothing else is left here
+            task.claim()
+        if observer is not None and observer.pending:
+            progress("waiting for the bracket proof")
+            observer = settle_observer(observer)
+    return observer, chi
 
 
 def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, client=None):
@@ -180,25 +213,12 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
                 task = _Claimable(client, fn, args, BRACKET_PRIORITY)
                 claimables.append(task)
                 return task
-    with limits:
-        if want_obs:
-            observer = timed("observer", observer_section, sc, core, progress, elsewhere)
-        if "chi" in sections:
-            # the worker takes the ladder's tasks after the finite-horizon section and
-            # before the bracket proof (lower priority), while the other rungs run here;
-            # where this process would wait for a task, it runs that task itself if the
-            # worker has not begun it, else another task the worker has not begun
-            def submit(fn):
-                task = _Claimable(client, fn, (), 0)
-                claimables.append(task)
-                return _ClaimingFuture(task, claimables)
-            chi = timed("chi", chi_section, sc, core, observer, progress,
-                        None if future is None else submit)
-        for task in claimables:   # ends the worker has not begun: nothing else is left here
-            task.claim()
-        if observer is not None and observer.pending:
-            progress("waiting for the bracket proof")
-            observer = settle_observer(observer)
+    try:
+        observer, chi = _observer_and_chi(sc, core, sections, progress, timed, limits,
+                                          elsewhere, client, future, claimables)
+    finally:
+        for task in claimables:
+            task.close()
     if future is not None:
         progress("waiting for the finite-horizon section")
         fh, seconds["finite_horizon"] = future.result()
