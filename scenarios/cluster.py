@@ -164,8 +164,11 @@ def dask_client(scheduler=None, workers=None, security=None):
     # numerical loops, which allocate such temporaries at every step, page-fault at every
     # step: about twice their time in a process without it. Unset, glibc's defaults apply.
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free loopback
+        # port, so that a second cluster on this machine does not contend for 8787
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                processes=True, dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
     return Client(cluster), cluster
 
