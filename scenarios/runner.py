@@ -99,9 +99,14 @@ class _Claimable:
         return self._local[0] if self._local is not None else self._future.result()
 
     def close(self):
-        """Release the task's lock here: Dask refreshes a held lease on a timer, which would
-        otherwise outlive the client and fail on its closed connections."""
-        self._lock.close()
+        """Close the task's lock: Dask refreshes a held lease on a timer, which would
+        otherwise outlive the client and fail on its closed connections. The winner's lease
+        is still held by design (it is what kept the other side from running the task), so
+        the scheduler's warning about it says nothing."""
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Closing semaphore patternbench-claim",
+                                    category=RuntimeWarning)
+            self._lock.close()
 
 
 class _ClaimingFuture:
