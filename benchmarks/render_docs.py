@@ -498,6 +498,17 @@ def run_times(_arg=None):
                         f"({', '.join(fmt(w, '.1f') for w in r['walls'])} s)." for r in cli])
 
 
+def thread_load(_arg=None):
+    doc = bench("thread_load")
+    rows = [(r["scenario"], "--serial" if r["serial"] else "default", r["busy"],
+             fmt(r["median"], ".1f"), len(r["walls"]), r["certified"],
+             fmt(r["chain_fixed_T_ratio"], ".3g"),
+             "yes" if r["claims_as_committed"] else "NO") for r in doc["rows"]]
+    return _stamp(doc["meta"]) + "\n\n" + _table(
+        ("scenario", "threads", "busy processes", "median wall s", "runs",
+         "certified rungs", "chain_fixed_T / threshold", "claims as in docs/data/runs"), rows)
+
+
 def study_scaling(_arg=None):
     doc = bench("study_scaling")
     rows = [(r["workers"], fmt(r["wall"], ".1f"), fmt(r["warm_up"], ".1f"),
@@ -530,7 +541,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
                                   consensus_rung, codesign_gain, distributed_simulation,
-                                  split_chains)}
+                                  split_chains, thread_load)}
 
 
 def render_text(text, where=""):

@@ -314,7 +314,9 @@ def test_a_zip_table_sweeps_its_keys_together_and_names_a_bad_one(tmp_path):
     for body, key in (('[zip]\n"graph.rows" = [3, 4]\n"graph.cols" = [3]\n', "[zip]"),
                       ('[grid]\n"graph.rows" = [3]\n[zip]\n"graph.rows" = [4]\n',
                        "[zip] graph.rows"),
-                      ('[zip]\n"rows" = [3]\n', "[zip] rows")):
+                      ('[zip]\n"rows" = [3]\n', "[zip] rows"),
+                      ('[grid]\n"system.rr" = [1.0]\n', "[grid] system.rr"),
+                      ('[zip]\n"graphs.rows" = [3]\n', "[zip] graphs.rows")):
         f.write_text('name = "z"\nbase = "stripes_grid"\n' + body)
         with pytest.raises(ScenarioError) as e:
             load_study(f)
@@ -351,3 +353,14 @@ def test_a_size_sweep_is_drawn_against_n_with_its_growth_table():
                                  "log_residual": 0.0}}
     page = render_study_html(st, rows, growth)
     assert "Growth with n" in page and "<td>1.500</td>" in page
+
+
+def test_a_misspelt_study_key_is_one_line_exit_2_and_nothing_runs(tmp_path, capsys):
+    from scenarios.cli import main
+    sfile = tmp_path / "s.toml"
+    sfile.write_text('name = "typo"\nbase = "paper_3x3"\n[grid]\n"system.rr" = [1.0, 2.0]\n')
+    out = tmp_path / "out"
+    assert main(["study", str(sfile), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[grid] system.rr" in err[0] and "a, leaders, r" in err[0]
+    assert not out.exists()
