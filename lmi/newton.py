@@ -22,7 +22,7 @@ from ocp import clock
 from ocp.clock import Deadline
 
 __all__ = ["BarrierObjective", "Centring", "PathBudget", "WORK_BUDGET", "TIME_BUDGET",
-           "newton_step", "centre", "follow_central_path", "first_feasible_doubling",
+           "step_flops", "newton_step", "centre", "follow_central_path", "first_feasible_doubling",
            "cholesky_ok"]
 
 #: The statuses of a path that its budget stopped: the work one, and the user's wall clock.
@@ -175,7 +175,9 @@ class Centring:
     last_step_seconds: float
 
 
-def _step_flops(problem):
+def step_flops(problem):
+    """The estimated flops of one of ``problem``'s Newton systems (0 where it states none:
+    such a problem is bounded by its step counts alone)."""
     return float(getattr(problem, "newton_flops", 0.0))
 
 
@@ -187,7 +189,7 @@ def centre(problem, x, t, max_steps, budget=None, last_step_seconds=0.0):
     budget = budget if budget is not None else PathBudget()
     dec, steps, last = np.inf, 0, last_step_seconds
     max_steps = min(max_steps, MAX_CENTRING_STEPS)
-    flops = _step_flops(problem)
+    flops = step_flops(problem)
     while steps < max_steps:
         t_step = clock.now()
         cut = budget.stops(flops, last)

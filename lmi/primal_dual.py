@@ -38,7 +38,7 @@ import scipy.linalg as sla
 from ocp import clock
 from ocp.linalg import symmetric_part
 
-from .newton import PathBudget, cholesky_ok
+from .newton import PathBudget, cholesky_ok, step_flops
 
 __all__ = ["Scaling", "nt_scaling", "step_to_boundary", "primal_dual_path", "ConicProblem",
            "STEP_FRACTION", "DUAL_RESIDUAL_TOL"]
@@ -194,7 +194,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
     unless converged) and ``dual_residual``.
     """
     budget = budget if budget is not None else PathBudget()
-    flops = float(getattr(problem, "newton_flops", 0.0))
+    flops = step_flops(problem)
     nu = sum(Z.shape[0] for Z in Zs)
     c_start = problem.objective(x)
     status, trace, last, gap_bound, it, resid = "max_newton", [], 0.0, None, 0, np.inf

@@ -11,10 +11,15 @@ set.
 
 import logging
 import os
+import signal
 import ssl
+import threading
 from pathlib import Path
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
 from ocp import clock
+
 from .loader import ScenarioError
 
 __all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker", "tls_security",
@@ -170,7 +175,28 @@ def dask_client(scheduler=None, workers=None, security=None):
                                processes=True, dashboard_address=None,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
-    return Client(cluster), cluster
+    client = Client(cluster)
+    client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
+    return client, cluster
+
+
+class _IgnoreInterrupt(WorkerPlugin):
+    """A Dask worker plugin: the local workers ignore SIGINT. Ctrl-C in a terminal reaches
+    every process of its group; the main process stops the run and closes the cluster, which
+    ends the workers, and each worker would otherwise print its own traceback first."""
+
+    idempotent = True
+
+    def setup(self, worker):
+        """Ignore SIGINT in this worker process (signals are set in its main thread only)."""
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def teardown(self, worker):
+        """Nothing to undo: the worker process ends with the cluster."""
+
+    def transition(self, key, start, finish, **kwargs):
+        """No task transition matters here."""
 
 
 def close_client(client, cluster):

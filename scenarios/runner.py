@@ -63,9 +63,15 @@ def _unless_claimed(lock_name, fn, *args):
     """A worker's run of ``fn(*args)``, or None where this process claimed it first
     (:class:`_Claimable`)."""
     from dask.distributed import Lock
-    if not Lock(lock_name).acquire(blocking=False):
+    lock = Lock(lock_name)
+    if not lock.acquire(blocking=False):
         return None
-    return fn(*args)
+    try:
+        return fn(*args)
+    finally:
+        # the lease is held for good (the claim is decided), but no longer refreshed: its
+        # timer would otherwise outlive the cluster and fail on its closed connections
+        lock.refresh_leases = False
 
 
 class _Claimable:

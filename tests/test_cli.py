@@ -286,3 +286,20 @@ def test_figures_name_what_they_cannot_draw(tmp_path, capsys):
                  "estimation_errors.png", "horizon_gap.png", "chi_ladder.png"):
         assert name in said and not (out / name).exists()
     assert "--no-report" in said and (out / "graph_pattern.png").exists()
+
+
+def test_a_run_with_a_local_worker_writes_only_progress_lines_to_stderr(tmp_path):
+    """A 4 x 4 stripes grid (m(n+m) = 260) runs its finite-horizon section on a local Dask
+    worker: stderr holds the progress lines and nothing else (no dashboard port warning, no
+    tracebacks from the cluster's shutdown)."""
+    base = (Path(__file__).parents[1] / "scenarios" / "files" / "stripes_grid.toml").read_text()
+    p = _bad(tmp_path, base.replace("rows = 5", "rows = 4").replace("cols = 5", "cols = 4"),
+             "grid4.toml")
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "scenarios.cli", "run", str(p), "--out",
+                           str(out), "--no-report", "--sections", "core,observer,finite_horizon"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert any("on a Dask worker" in ln for ln in lines)
+    assert all(ln.startswith("  .. ") for ln in lines), proc.stderr

@@ -161,6 +161,11 @@ def test_bundled_studies_load_and_every_size_point_is_a_valid_scenario():
                 assert sc.xbar0.size == sc.problem.N
 
 
+def _ignores_sigint():
+    import signal
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
 def test_sections_on_a_dask_worker_give_the_serial_records():
     """The finite-horizon section on a worker, the per-leader co-design, the rungs' proofs
     and re-runs (the LMI rungs' handed over before the chains) and the observer's bracket
@@ -173,6 +178,8 @@ def test_sections_on_a_dask_worker_give_the_serial_records():
         client, cluster = dask_client(None, 1)
         try:
             par = to_jsonable(run_to_dict(run_scenario(sc, client=client)))
+            # Ctrl-C is the main process's to handle: the local workers ignore SIGINT
+            assert all(client.run(_ignores_sigint).values())
         finally:
             close_client(client, cluster)
 
