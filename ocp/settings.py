@@ -2,7 +2,8 @@
 
 Modules read their values from :data:`DEFAULTS` (a frozen :class:`NumericalSettings`) and
 name them locally for readability; a value is changed here, not in the module. Scenario
-options (what to run, sizes, time budgets) are the scenario's own tables instead:
+options (what to run, sizes, work budgets, the user's wall-clock limits) are the scenario's
+own tables instead:
 ``[horizons]`` (:class:`ocp.optimality.HorizonSpec`) and ``[lmi]``
 (:class:`lmi.ladder.LadderSettings`).
 """
