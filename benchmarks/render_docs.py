@@ -501,9 +501,11 @@ def run_times(_arg=None):
 def thread_load(_arg=None):
     doc = bench("thread_load")
     rows = [(r["scenario"], "--serial" if r["serial"] else "default", r["busy"],
-             fmt(r["median"], ".1f"), len(r["walls"]), r["certified"],
-             fmt(r["chain_fixed_T_ratio"], ".3g"),
-             "yes" if r["claims_as_committed"] else "NO") for r in doc["rows"]]
+             fmt(r["median"], ".1f") if r["median"] is not None
+             else f"> {fmt(r['timed_out_after'], '.0f')} (ended)", len(r["walls"]) or 1,
+             fmt(r["certified"]), fmt(r["chain_fixed_T_ratio"], ".3g"),
+             {True: "yes", False: "NO", None: "n/a"}[r["claims_as_committed"]])
+            for r in doc["rows"]]
     return _stamp(doc["meta"]) + "\n\n" + _table(
         ("scenario", "threads", "busy processes", "median wall s", "runs",
          "certified rungs", "chain_fixed_T / threshold", "claims as in docs/data/runs"), rows)

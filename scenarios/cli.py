@@ -269,7 +269,8 @@ def cmd_run(args):
             client, cluster = dask_client(args.scheduler, 1, security)
         else:
             try:
-                client, cluster = dask_client(None, 1)
+                # the worker joins while the core section runs here
+                client, cluster = dask_client(None, 1, wait=False)
             except (OSError, RuntimeError, TimeoutError) as exc:
                 _progress(args.quiet)(f"no local Dask worker ({exc}); running every section "
                                       "here")

@@ -150,10 +150,13 @@ def connect(scheduler, security=None):
             from None
 
 
-def dask_client(scheduler=None, workers=None, security=None):
+def dask_client(scheduler=None, workers=None, security=None, wait=True):
     """(client, cluster): connected to ``scheduler`` (with ``security``, see
     :func:`tls_security`), else on a new LocalCluster of ``workers`` process workers (one
-    thread each, BLAS pinned, bound to 127.0.0.1); cluster is None for a given scheduler."""
+    thread each, BLAS pinned, bound to 127.0.0.1); cluster is None for a given scheduler.
+    ``wait`` False returns as soon as the local scheduler is up, the workers joining while
+    the caller works (its tasks must then be claimable, so that none waits on a worker that
+    has not come)."""
     import dask
     from dask.distributed import Client, LocalCluster
     if scheduler:
@@ -171,12 +174,15 @@ def dask_client(scheduler=None, workers=None, security=None):
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free loopback
         # port, so that a second cluster on this machine does not contend for 8787
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n if wait else 0, threads_per_worker=1,
                                processes=True, dashboard_address=None,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
     client = Client(cluster)
     client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
+    if not wait:
+        cluster.scale(n)
     return client, cluster
 
 

@@ -214,8 +214,9 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     future, limits, elsewhere, claimables = None, contextlib.nullcontext(), None, []
     if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
-        future = _submit(client, _timed_section, finite_horizon_section, sc, core, no_progress,
-                         refine)
+        # claimable: where no worker has begun it when the rest is done, it runs here
+        future = _Claimable(client, _timed_section,
+                            (finite_horizon_section, sc, core, no_progress, refine), 0)
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
         # so more threads than cores slow the observer section down
         limits = threadpool_limits(1)
@@ -231,8 +232,12 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         for task in claimables:
             task.close()
     if future is not None:
-        progress("waiting for the finite-horizon section")
-        fh, seconds["finite_horizon"] = future.result()
+        try:
+            if not future.claim():
+                progress("waiting for the finite-horizon section")
+            fh, seconds["finite_horizon"] = future.result()
+        finally:
+            future.close()
     elif want_fh:
         fh = timed("finite_horizon", finite_horizon_section, sc, core, progress, refine)
     return RunResult(sc.name, sc.path, sc.description, core,
