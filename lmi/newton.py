@@ -111,7 +111,10 @@ def newton_step(H, g):
 
 
 def cholesky_ok(X):
-    """True when a Cholesky factorisation of X succeeds (X numerically positive definite)."""
+    """True when a Cholesky factorisation of X succeeds (X numerically positive definite);
+    False for a matrix with a NaN or infinite entry, which LAPACK may factor silently."""
+    if not np.all(np.isfinite(X)):
+        return False
     try:
         np.linalg.cholesky(X)
         return True

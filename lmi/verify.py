@@ -55,7 +55,7 @@ from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
 from .newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
-           "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
+           "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 _U = 2.0 ** -53
 #: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
@@ -358,6 +358,9 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
     A = np.asarray(A, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.array_equal(A, A.T):
         raise InputError("definite_verdict needs an exactly symmetric square matrix")
+    if A.shape[0] == 0:
+        raise InputError("definite_verdict needs a non-empty matrix")
+    formation_error = error_bound(formation_error, "formation_error")
     if not np.all(np.isfinite(A)):
         return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
                        "the matrix has non-finite entries")
@@ -400,14 +403,33 @@ def _quadratic_form(A, v):
     return float(_mf_sum(list(q))[0, 0]), _up(err, n + 8)
 
 
+def error_bound(value, name, shape=None):
+    """``value`` as a float (or, with ``shape``, an array of that shape or a float): a bound,
+    so every entry is a non-negative number (inf allowed: nothing is then proven). A negative
+    or NaN bound would enlarge the margin it is meant to shrink.
+
+    Raises
+    ------
+    InputError
+        An entry is negative or NaN, or an array's shape is not ``shape``.
+
+    >>> error_bound(0.5, "offset_error")
+    0.5
+    """
+    b = np.asarray(value, dtype=float)
+    if b.ndim and (shape is None or b.shape != shape):
+        raise InputError(f"{name} needs a number" + ("" if shape is None else
+                         f" or an array of shape {shape}") + f", got shape {b.shape}")
+    if np.any(np.isnan(b)) or np.any(b < 0):
+        raise InputError(f"{name} is a bound: every entry must be a non-negative number")
+    return float(b) if b.ndim == 0 else b
+
+
 def _offset_error(offset_error, shape):
     """(entrywise bound or None, 2-norm bound) from a scalar or an array ``offset_error``."""
-    oe = np.asarray(offset_error, dtype=float)
-    if oe.ndim == 0:
-        return None, float(oe)
-    if oe.shape != shape or np.any(oe < 0):
-        raise InputError(f"lyapunov_verdict needs offset_error as a number or a non-negative "
-                         f"array of shape {shape}, got shape {oe.shape}")
+    oe = error_bound(offset_error, "offset_error", shape)
+    if np.ndim(oe) == 0:
+        return None, oe
     return oe, 0.0
 
 
@@ -426,6 +448,8 @@ def _lyapunov_inputs(W, X, offset, basis):
             or W.shape[0] != W.shape[1]):
         raise InputError(f"lyapunov_verdict needs square W and X of one size, got "
                          f"{[p.shape for p in Wp]} and {[p.shape for p in Xp]}")
+    if W.shape[0] == 0:
+        raise InputError("lyapunov_verdict needs a non-empty W and X")
     if not all(np.array_equal(p, p.T) for p in Xp):
         raise InputError("lyapunov_verdict needs an exactly symmetric X (every part of it)")
     C = np.zeros_like(W) if offset is None else np.asarray(offset, dtype=float)
@@ -695,6 +719,8 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     """
     t0 = clock.now()
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
+    if W_error is not None:
+        W_error = error_bound(W_error, "W_error", W[0].shape)
     if Sm is not None and W_error is not None:
         raise InputError("lyapunov_verdict takes W_error or a basis, not both")
     reuse = x_verdict is not None and Sm is None and len(Xp) == 1
@@ -726,6 +752,8 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
     """
     t0 = clock.now()
     W, Xp, C, _ = _lyapunov_inputs(W, X, None, None)
+    if W_error is not None:
+        W_error = error_bound(W_error, "W_error", W[0].shape)
     none = Verdict(True, "double", float("inf"), 0.0, 0.0)
     v = _inequality_verdict(W, Xp, C, 0.0, W_error, None, escalate, t0, none)
     if v.holds is not True:

@@ -251,3 +251,37 @@ def test_an_x_verdict_passed_in_decides_as_the_verdict_of_x_itself():
     neg = -np.eye(n)
     v = lyapunov_verdict(-np.eye(n), neg, x_verdict=definite_verdict(neg))
     assert v.holds is not True
+
+
+def test_a_negative_or_nan_bound_is_an_input_error_never_a_larger_margin():
+    """A bound that is negative or NaN would enlarge the margin it is meant to shrink."""
+    from ocp import InputError
+    from lmi.verify import definite_verdict, inertia_verdict, lyapunov_verdict
+    eye = np.eye(2)
+    for bad in (-10.0, float("nan")):
+        with pytest.raises(InputError):
+            lyapunov_verdict(-eye, eye, offset_error=bad)
+        with pytest.raises(InputError):
+            definite_verdict(-eye, formation_error=bad)
+        with pytest.raises(InputError):
+            lyapunov_verdict(-eye, eye, W_error=np.full((2, 2), bad))
+        with pytest.raises(InputError):
+            inertia_verdict(-eye, eye, W_error=np.full((2, 2), bad))
+    with pytest.raises(InputError):
+        lyapunov_verdict(-eye, eye, offset_error=-np.ones((2, 2)))
+    # an honest bound of zero, and an infinite one, are taken (the latter proves nothing)
+    assert lyapunov_verdict(-eye, eye, offset_error=0.0).holds is True
+    assert definite_verdict(eye, formation_error=float("inf")).holds is not True
+
+
+def test_an_empty_matrix_is_an_input_error_and_nan_is_not_definite():
+    from ocp import InputError
+    from lmi.newton import cholesky_ok
+    from lmi.verify import definite_verdict, lyapunov_verdict
+    with pytest.raises(InputError):
+        definite_verdict(np.zeros((0, 0)))
+    with pytest.raises(InputError):
+        lyapunov_verdict(np.zeros((0, 0)), np.zeros((0, 0)))
+    assert not cholesky_ok(np.array([[np.nan, 0.0], [0.0, 1.0]]))
+    assert not cholesky_ok(np.array([[np.inf, 0.0], [0.0, 1.0]]))
+    assert cholesky_ok(np.eye(2))
