@@ -503,7 +503,7 @@ def thread_load(_arg=None):
     rows = [(r["scenario"], "--serial" if r["serial"] else "default", r["busy"],
              fmt(r["median"], ".1f") if r["median"] is not None
              else f"> {fmt(r['timed_out_after'], '.0f')} (ended)", len(r["walls"]) or 1,
-             fmt(r["certified"]), fmt(r["chain_fixed_T_ratio"], ".3g"),
+             fmt(r["certified"]), fmt(r["chain_fixed_T_ratio"], ".4g"),
              {True: "yes", False: "NO", None: "n/a"}[r["claims_as_committed"]])
             for r in doc["rows"]]
     return _stamp(doc["meta"]) + "\n\n" + _table(
