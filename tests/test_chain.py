@@ -170,10 +170,10 @@ def test_the_least_useful_link_end_is_where_the_creep_rule_stops_a_chain(before,
     end = _least_useful_end(before, tail, left)
     assert before < end <= tail
     if end < tail * (1 - 1e-9):
-        assert _too_slow(before, end * (1 + 1e-9), tail, left) is None
+        assert _too_slow(before, end * (1 + 1e-9), tail, left)[0] is None
     below = before + (end - before) * (1 - 1e-3)
     if below > before:
-        assert _too_slow(before, below, tail, left) is not None
+        assert _too_slow(before, below, tail, left)[0] is not None
 
 
 def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeated(
@@ -219,7 +219,7 @@ def test_a_chain_without_a_link_is_its_tails_certificate(paper_design, monkeypat
     assert c.certified
     tail = ladder.ChiRung(KEY, c.chi, c.effective_gain, True, solver=c.solver,
                           proof=(c.checks["verdict"], "X", "independent"))
-    monkeypatch.setattr(ladder, "_links", lambda *a, **k: (None, "no link proven"))
+    monkeypatch.setattr(ladder, "_links", lambda *a, **k: (None, "no link proven", False))
     none = ladder.ChiRung("codesign", certified=False, reason="")
     rungs, chains, chain_chi = ladder._chain_rungs(
         pr, d, ladder.LadderSettings(), th, {}, {}, tail, lambda _m: None, ("fixed_T",))

@@ -174,7 +174,7 @@ def test_auto_keeps_the_primal_dual_point_when_the_barrier_after_it_is_worse(mon
                          (({"primal_dual": (10.0, True), "barrier": (9.0, False)}), "primal_dual"),
                          (({"primal_dual": (10.0, False), "barrier": (12.0, True)}), "barrier")):
         monkeypatch.setattr(cd, "_codesign_by_interior_point", fake(chis))
-        r = cd._codesign(None, None, True, "auto", False)
+        r = cd._codesign(None, None, True, "auto", False, None)
         assert r.solver == winner and r.seconds == 2.0
         other = "barrier" if winner == "primal_dual" else "primal-dual"
         assert f"the {other} method" in r.reason
