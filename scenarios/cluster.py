@@ -179,6 +179,7 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
                                processes=True, dashboard_address=None,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
+    _quiet_lease_refresh()
     client = Client(cluster)
     client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
     if not wait:
@@ -186,8 +187,26 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
     return client, cluster
 
 
+class _LeaseRefreshAfterClose(logging.Filter):
+    """Drops the error Dask logs when a lock's lease-refresh timer fires after the
+    connections closed: a run stopped mid-task (Ctrl-C) closes the cluster while a worker's
+    task still holds its claim lock, and nothing is lost but that timer's last call."""
+
+    def filter(self, record):
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, RuntimeError) and "ConnectionPool is closed" in str(exc)
+                    and "_refresh_leases" in record.getMessage())
+
+
+def _quiet_lease_refresh():
+    log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _LeaseRefreshAfterClose) for f in log.filters):
+        log.addFilter(_LeaseRefreshAfterClose())
+
+
 class _IgnoreInterrupt(WorkerPlugin):
-    """A Dask worker plugin: the local workers ignore SIGINT. Ctrl-C in a terminal reaches
+    """A Dask worker plugin: the local workers ignore SIGINT, and drop the log of a lease
+    refresh after close (:class:`_LeaseRefreshAfterClose`). Ctrl-C in a terminal reaches
     every process of its group; the main process stops the run and closes the cluster, which
     ends the workers, and each worker would otherwise print its own traceback first."""
 
@@ -197,6 +216,7 @@ class _IgnoreInterrupt(WorkerPlugin):
         """Ignore SIGINT in this worker process (signals are set in its main thread only)."""
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _quiet_lease_refresh()
 
     def teardown(self, worker):
         """Nothing to undo: the worker process ends with the cluster."""
