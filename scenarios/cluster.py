@@ -31,6 +31,9 @@ _PINNED = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 #: How long a client tries to reach a given scheduler (Dask retries within it).
 CONNECT_TIMEOUT = "20s"
+#: How long the workers of a local cluster that does not wait for them may take to join
+#: before Dask's setting for their start is restored (seconds).
+WORKERS_JOIN_TIMEOUT = 120
 
 #: The command-line options and the Security fields they set.
 TLS_OPTIONS = {"--tls-ca-file": "tls_ca_file", "--tls-cert": "tls_client_cert",
@@ -171,20 +174,41 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
     # every temporary array above 128 kB is mapped and unmapped again, and the workbench's
     # numerical loops, which allocate such temporaries at every step, page-fault at every
     # step: about twice their time in a process without it. Unset, glibc's defaults apply.
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+    # A nanny reads that setting when it is made: workers that join later (``wait`` False)
+    # need it held until they are up.
+    held = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+    n = workers or os.cpu_count() or 1
+    try:
         # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free loopback
         # port, so that a second cluster on this machine does not contend for 8787
-        n = workers or os.cpu_count() or 1
         cluster = LocalCluster(n_workers=n if wait else 0, threads_per_worker=1,
                                processes=True, dashboard_address=None,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
-    _quiet_lease_refresh()
-    client = Client(cluster)
-    client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
-    if not wait:
+        _quiet_lease_refresh()
+        client = Client(cluster)
+        client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
+    except BaseException:
+        held.__exit__(None, None, None)
+        raise
+    if wait:
+        held.__exit__(None, None, None)
+    else:
         cluster.scale(n)
+        threading.Thread(target=_release_when_up, args=(client, n, held), daemon=True,
+                         name="patternbench-workers-joining").start()
     return client, cluster
+
+
+def _release_when_up(client, n, held):
+    """Restore the Dask setting ``held`` once ``n`` workers have joined ``client`` (or it
+    closed, or they did not come within :data:`WORKERS_JOIN_TIMEOUT`)."""
+    try:
+        client.wait_for_workers(n, timeout=WORKERS_JOIN_TIMEOUT)
+    except Exception:   # noqa: BLE001 - the run goes on without them: its tasks are claimable
+        pass
+    finally:
+        held.__exit__(None, None, None)
 
 
 class _LeaseRefreshAfterClose(logging.Filter):
