@@ -498,8 +498,10 @@ def run_times(_arg=None):
                         f"({', '.join(fmt(w, '.1f') for w in r['walls'])} s)." for r in cli])
 
 
-def thread_load(_arg=None):
-    doc = bench("thread_load")
+def thread_load(arg=None):
+    """The table of one ``benchmarks.thread_load`` file (``arg``: the part of its name after
+    ``thread_load_``, or none)."""
+    doc = bench("thread_load" + (f"_{arg}" if arg else ""))
     rows = [(r["scenario"], "--serial" if r["serial"] else "default", r["busy"],
              fmt(r["median"], ".1f") if r["median"] is not None
              else f"> {fmt(r['timed_out_after'], '.0f')} (ended)", len(r["walls"]) or 1,
