@@ -11,12 +11,9 @@ set.
 
 import logging
 import os
-import signal
 import ssl
 import threading
 from pathlib import Path
-
-from distributed.diagnostics.plugin import WorkerPlugin
 
 from ocp import clock
 
@@ -185,9 +182,10 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
                                processes=True, dashboard_address=None,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR, env=env)
-        _quiet_lease_refresh()
+        from .worker_setup import IgnoreInterrupt, quiet_lease_refresh
+        quiet_lease_refresh()
         client = Client(cluster)
-        client.register_plugin(_IgnoreInterrupt(), name="patternbench-ignore-sigint")
+        client.register_plugin(IgnoreInterrupt(), name="patternbench-ignore-sigint")
     except BaseException:
         held.__exit__(None, None, None)
         raise
@@ -209,44 +207,6 @@ def _release_when_up(client, n, held):
         pass
     finally:
         held.__exit__(None, None, None)
-
-
-class _LeaseRefreshAfterClose(logging.Filter):
-    """Drops the error Dask logs when a lock's lease-refresh timer fires after the
-    connections closed: a run stopped mid-task (Ctrl-C) closes the cluster while a worker's
-    task still holds its claim lock, and nothing is lost but that timer's last call."""
-
-    def filter(self, record):
-        exc = record.exc_info[1] if record.exc_info else None
-        return not (isinstance(exc, RuntimeError) and "ConnectionPool is closed" in str(exc)
-                    and "_refresh_leases" in record.getMessage())
-
-
-def _quiet_lease_refresh():
-    log = logging.getLogger("tornado.application")
-    if not any(isinstance(f, _LeaseRefreshAfterClose) for f in log.filters):
-        log.addFilter(_LeaseRefreshAfterClose())
-
-
-class _IgnoreInterrupt(WorkerPlugin):
-    """A Dask worker plugin: the local workers ignore SIGINT, and drop the log of a lease
-    refresh after close (:class:`_LeaseRefreshAfterClose`). Ctrl-C in a terminal reaches
-    every process of its group; the main process stops the run and closes the cluster, which
-    ends the workers, and each worker would otherwise print its own traceback first."""
-
-    idempotent = True
-
-    def setup(self, worker):
-        """Ignore SIGINT in this worker process (signals are set in its main thread only)."""
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-        _quiet_lease_refresh()
-
-    def teardown(self, worker):
-        """Nothing to undo: the worker process ends with the cluster."""
-
-    def transition(self, key, start, finish, **kwargs):
-        """No task transition matters here."""
 
 
 def close_client(client, cluster):
