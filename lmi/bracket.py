@@ -32,6 +32,8 @@ from ocp import clock
 from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
 from ocp.observer import error_matrix
+from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL
+from ocp.errors import reraise_input_error
 
 from .certificate import unit_lyapunov_solution
 from .chain import unit_lyapunov_from_eigen
@@ -55,7 +57,6 @@ BRACKET_MAX_DIM = 2048
 #: skipped (:func:`_predicted_residual`).
 MAX_PREDICTED_RESIDUAL = 1.0
 
-_U = 2.0 ** -53
 
 
 def inverse_dd(T, steps=2):
@@ -72,12 +73,12 @@ def inverse_dd(T, steps=2):
     E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
     # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.verify), the rounding
     # of E_2 to double u |E_2|
-    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * _U) \
+    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * U) \
         + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
     if not e < 0.5:
         return R, float("inf")
-    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * _U)
-    return R, Rn * e / (1 - e) * (1 + 8 * _U)
+    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * U)
+    return R, Rn * e / (1 - e) * (1 + 8 * U)
 
 
 def coupling_parts(problem, design, T_list=None):
@@ -107,12 +108,12 @@ def w_parts(data, chi):
         rows.append(mf_matmul(R, S, 3))
         Sa = np.abs(S[0]) + np.abs(S[1])
         bound[j * N:(j + 1) * N] = (r * np.kron(np.abs(cl[0][j])[None, :], np.ones((N, N)))
-                                    * (1 + 4 * _U)
+                                    * (1 + 4 * U)
                                     + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
                                     * Sa.max(axis=0, keepdims=True))
     CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
     W = mf_add(W0, mf_neg(CM), 3)
-    bound = (bound + 2.0 ** -130 * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * _U)
+    bound = (bound + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * U)
     return W, bound
 
 
@@ -136,6 +137,7 @@ def _proof(data, chi, stable, formed=None):
     try:
         X = unit_lyapunov_solution(Wf)
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         return None, f"no Lyapunov solution at chi = {chi:.8g}: {exc}"
     if not np.all(np.isfinite(X)):
         return None, f"no finite Lyapunov solution at chi = {chi:.8g}"

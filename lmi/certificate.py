@@ -13,10 +13,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
-from ocp.linalg import abscissa_with_level, rounding_level
+from ocp.linalg import abscissa_with_level
 from ocp.linalg import symmetric_part as _sym
+from ocp.rounding import rounding_level
 from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.settings import DEFAULTS
+from ocp.errors import InputError, reraise_input_error
 
 from .closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
 from .verify import lyapunov_verdict
@@ -141,7 +143,7 @@ class ConsensusLMI:
         sound, and where c is small the reduction's terms (B_rc B_cc^-1 B_cr) can cost it
         more than the direct test's norm does."""
         if sign != -1:
-            raise ValueError("ConsensusLMI states a negative definite condition")
+            raise InputError("ConsensusLMI states a negative definite condition")
         return max(self.reduced(), self.direct(), key=lambda d: d.margin / d.level)
 
     def reduced(self):
@@ -408,7 +410,8 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
         W = error_matrix(problem, design, chi, T_list)
         try:
             P = unit_lyapunov_solution(W)
-        except (np.linalg.LinAlgError, ValueError):
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            reraise_input_error(exc)
             return v, name
         v2 = lyapunov_verdict(W, P)
         if v2.holds is True or v.holds is None:

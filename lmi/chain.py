@@ -31,8 +31,9 @@ import scipy.linalg as sla
 
 from ocp import clock
 from ocp.clock import Deadline
-from ocp.linalg import eigenvalue_level, eigenvalue_rounding_level
+from ocp.linalg import eigenvalue_level
 from ocp.linalg import symmetric_part as _sym
+from ocp.rounding import eigenvalue_rounding_level
 from ocp.multifloat import mf_sub_scaled
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
@@ -196,7 +197,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
             reason = f"stopped at the user's time limit of {time_budget:g} s"
             break
         before = covered if covered is not None else float(start)
-        # a link ending below this would stop the chain at once (:func:`_too_slow`): not
+        # a link ending below this would stop the chain at once (:func:`too_slow`): not
         # worth its proof
         end = _least_useful_end(before, tail, max_links - len(links) - 1)
         link, why = _link(W0, M, c, before, end)
@@ -214,7 +215,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         if covered >= tail:
             break
         spent = clock.now() - t0
-        reason, by_clock = _too_slow(before, covered, tail, max_links - len(links),
+        reason, by_clock = too_slow(before, covered, tail, max_links - len(links),
                                      spent / len(links), deadline.left(),
                                      (covered / float(start)) ** (1.0 / len(links))
                                      if start > 0 else None)
@@ -247,7 +248,7 @@ def links_to(ratio, growth):
     return float(np.log(ratio) / np.log(growth)) if growth > 1.0 else np.inf
 
 
-def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left=None,
+def too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left=None,
               mean_growth=None, downward=False):
     """(why the chain stops early or None, whether the user's time limit is why): at the factor
     by which its last link advanced the covered end, reaching the tail would take
@@ -280,7 +281,7 @@ def _too_slow(before, covered, tail, links_left, seconds_per_link=None, time_lef
 
 
 def _least_useful_end(before, tail, links_left):
-    """The least upper end b of a link from ``before`` that :func:`_too_slow`'s link count
+    """The least upper end b of a link from ``before`` that :func:`too_slow`'s link count
     accepts: b^(K + 1) = before^K tail with K = CREEP_FACTOR x links_left (or the tail)."""
     if not before > 0:
         return None

@@ -35,7 +35,7 @@ from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri
 from threadpoolctl import threadpool_limits
 
 from ocp import clock
-from ocp.errors import NumericalFailure
+from ocp.errors import InputError, NumericalFailure
 from ocp.linalg import norm_2, symmetric_part
 from ocp.observer import consensus_basis, leader_consensus_basis, leader_error_dynamics
 from ocp.settings import DEFAULTS
@@ -198,9 +198,9 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     if consensus_term is None:
         consensus_term = not per_leader
     if consensus_term and per_leader:
-        raise ValueError("consensus_term needs a common T (per leader the LMI would be bilinear)")
+        raise InputError("consensus_term needs a common T (per leader the LMI would be bilinear)")
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if tol is None:
         tol = PRIMAL_DUAL_TOL if method == "primal_dual" else 1e-7
     with threadpool_limits(limits=1):

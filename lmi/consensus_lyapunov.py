@@ -55,6 +55,8 @@ from ocp.linalg import norm_2
 from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
 from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.observer.slow_fast import consensus_blocks
+from ocp.rounding import UNIT_ROUNDOFF as U, gamma
+from ocp.errors import reraise_input_error
 
 from .bracket import coupling_parts, inverse_dd, w_parts
 from .certificate import ChiResult, consensus_basis_factor
@@ -95,7 +97,6 @@ SEARCH_TOL, FINAL_TOL = 1e-2, 1e-3
 STRICTNESS = 1e-10
 PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 _SOLVER = "Riccati elimination"
-_U = 2.0 ** -53
 
 
 def laplacian_exactly_psd(L1):
@@ -121,10 +122,10 @@ def slope_verdict(T, Z):
     n = T.shape[0]
     P = T @ Z
     S = P + P.T                       # fl(a + b) = fl(b + a): exactly symmetric
-    g = n * _U / (1 - n * _U)
+    g = gamma(n)
     AZ = np.abs(T) @ np.abs(Z)        # itself rounded down by at most a factor 1 - g
-    E = (g * (AZ + AZ.T) * (1 + 2 * g) + _U * np.abs(S)) * (1 + 4 * _U)
-    err = float(np.linalg.norm(E, "fro")) * (1 + 4 * _U)
+    E = (g * (AZ + AZ.T) * (1 + 2 * g) + U * np.abs(S)) * (1 + 4 * U)
+    err = float(np.linalg.norm(E, "fro")) * (1 + 4 * U)
     return definite_verdict(S, err, escalate=False)
 
 
@@ -219,7 +220,8 @@ def _bounded_real_riccati(A, R, Q, slack=None, steps=6):
         return None
     try:
         _, Zs, dim = sla.schur(H, output="real", sort="lhp")
-    except (np.linalg.LinAlgError, ValueError):     # eigenvalues on the axis: no solution
+    except (np.linalg.LinAlgError, ValueError) as exc:     # eigenvalues on the axis: no solution
+        reraise_input_error(exc)
         return None
     if dim != N:
         return None
@@ -240,7 +242,8 @@ def _bounded_real_riccati(A, R, Q, slack=None, steps=6):
         Acl = A + R @ X
         try:
             D = sla.solve_continuous_lyapunov(Acl.T, -res)
-        except (np.linalg.LinAlgError, ValueError):
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            reraise_input_error(exc)
             return None
         X = X + (D + D.T) / 2
     else:
@@ -314,7 +317,7 @@ def _search(elim, threshold, limit, thetas=THETAS):
     return best
 
 
-def _scalar_multiple_of_identity(T):
+def scalar_multiple_of_identity(T):
     """Whether the float T is exactly t I (t > 0)."""
     t = T[0, 0]
     return bool(t > 0 and np.array_equal(T, t * np.eye(T.shape[0])))
@@ -332,10 +335,10 @@ def _slope_offset(T, Z, chi, LS):
     S = mf_to_float(mf_add(P, mf_transpose(P), 3))
     S = (S + S.T) / 2                    # the rounding of an exactly symmetric sum
     e_S = (2 * (norm2_bound(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
-           * (1 + 8 * _U) + 2 * _U * np.abs(S))
+           * (1 + 8 * U) + 2 * U * np.abs(S))
     cl = float(chi) * LS
     C = np.kron(cl, S)
-    E = (np.kron(np.abs(cl), e_S) + 3 * _U * np.abs(C)) * (1 + 8 * _U)
+    E = (np.kron(np.abs(cl), e_S) + 3 * U * np.abs(C)) * (1 + 8 * U)
     return C, E
 
 
@@ -421,7 +424,7 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
                       "not attempted")
     elim = _Elimination(problem, design, T)
     # for T = t I every angle gives Z = c I: one matrix, whatever its scale
-    single = _scalar_multiple_of_identity(T)
+    single = scalar_multiple_of_identity(T)
     restriction = SCALAR_RESTRICTION if single else RESTRICTION
     theta, chi, st = _search(elim, threshold, threshold * 1e12,
                              (math.pi / 2,) if single else THETAS)

@@ -11,6 +11,7 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri
 
 from ocp import clock
+from ocp.errors import InputError, InvalidMatrixError
 from .newton import cholesky_ok, first_feasible_doubling
 
 __all__ = ["scalar_lmi_barrier", "ScalarLMIResult"]
@@ -123,12 +124,12 @@ def scalar_lmi_barrier(F0, k=None, *, tol=1e-9, max_steps=200, max_doublings=200
     t0 = clock.now()
     F0 = np.asarray(F0, dtype=float)
     if F0.ndim != 2 or F0.shape[0] != F0.shape[1]:
-        raise ValueError(f"F0 must be a square matrix, got shape {F0.shape}")
+        raise InvalidMatrixError(f"F0 must be a square matrix, got shape {F0.shape}")
     F0 = (F0 + F0.T) / 2
     n = F0.shape[0]
     k = n if k is None else int(k)
     if not 0 < k <= n:
-        raise ValueError(f"k must be in 1..{n}, got {k}")
+        raise InputError(f"k must be in 1..{n}, got {k}")
     oracle = _scalar_lmi_oracle(F0, k)
 
     def result(c, gh, status, steps, reason=None):

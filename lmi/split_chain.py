@@ -46,23 +46,24 @@ from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ocp import clock
 from ocp.clock import Deadline
+from ocp.errors import NumericalFailure
 from ocp.linalg import norm_2
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction
-from ocp.multifloat import _renormalise, multifloat, two_prod
+from ocp.multifloat import mf_renormalise, multifloat, two_prod
 from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
+from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 
 from .bracket import coupling_parts, w_parts
 from .chain import (CHAIN_ESCALATE_MAX_DIM, SHRINK, TIME_CREEP_FACTOR, ChainResult,
-                    _too_slow, links_to)
-from .consensus_lyapunov import _scalar_multiple_of_identity
-from .split_verdict import _g_similarity, _product, _sum_difference_similarity
-from .verify import _MF_REL, _gamma, definite_verdict, lyapunov_verdict
+                    too_slow, links_to)
+from .consensus_lyapunov import scalar_multiple_of_identity
+from .split_verdict import g_similarity, bounded_product, sum_difference_similarity
+from .verify import definite_verdict, lyapunov_verdict
 
 __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BETA_FACTORS",
            "SLOW_WEIGHT_POWER", "THETAS"]
 
-_U = 2.0 ** -53
 #: The Lyapunov matrix of the lowest link, whose lower end is the certified chi.
 MATRIX = ("K^-T [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) Z]] K^-1 in the slow-fast "
           "split's coordinates at the lowest link's centre, Z = cos(theta) T/||T|| + "
@@ -177,7 +178,7 @@ class _SplitAt:
             self.Xs = _sym((Vi.conj().T @ (np.abs(w.real)[:, None] ** -SLOW_WEIGHT_POWER
                                            * Vi)).real)
             self.Xsf = coupling_sylvester(As, self.Af, self.Xs @ Acr)
-        except (np.linalg.LinAlgError, ValueError) as exc:
+        except (np.linalg.LinAlgError, NumericalFailure) as exc:
             self.why = f"no split Lyapunov matrix at chi = {c:.6g}: {exc}"
             return
         C = Acr.T @ self.Xsf
@@ -233,14 +234,14 @@ class _ExactParts:
         W0, inv, L1 = data
         self.N = N
         # W_0 is the design's floats themselves: exact, with no bound to carry
-        self.W0, self.E0 = _sum_difference_similarity(multifloat(W0, 3), np.zeros_like(W0), N)
+        self.W0, self.E0 = sum_difference_similarity(multifloat(W0, 3), np.zeros_like(W0), N)
         C, EC = w_parts((np.zeros_like(W0), inv, L1), 1.0)     # -blkdiag(T_j^-1)(L_1 (x) I)
-        self.C, self.EC = _sum_difference_similarity(C, EC, N)
+        self.C, self.EC = sum_difference_similarity(C, EC, N)
 
     def in_link(self, H):
         """(W_0~, E_0, C~, E_C) in the coordinates of G = [[I, 0], [-H, I]]."""
-        W0, E0 = _g_similarity(self.W0, self.E0, self.N, H)
-        C, EC = _g_similarity(self.C, self.EC, self.N, H)
+        W0, E0 = g_similarity(self.W0, self.E0, self.N, H)
+        C, EC = g_similarity(self.C, self.EC, self.N, H)
         return W0, E0, C, EC
 
 
@@ -252,9 +253,9 @@ def _at(parts, chi):
     terms = list(W0)
     for p in C:
         terms.extend(two_prod(float(chi), p))
-    W = _renormalise(terms, 3)
+    W = mf_renormalise(terms, 3)
     mag = sum(np.abs(t) for t in terms)
-    bound = (E0 + abs(float(chi)) * EC * (1 + 4 * _U) + 4 * _MF_REL * mag) * (1 + 8 * _U)
+    bound = (E0 + abs(float(chi)) * EC * (1 + 4 * U) + 4 * MULTIFLOAT_REL * mag) * (1 + 8 * U)
     return W, bound
 
 
@@ -285,7 +286,7 @@ def _widest_weight(Wp0, Mp, N, need, reach, T):
     if sp.why:
         return None, None, reach
     # for T = t I every angle gives Z = I, up to the scale beta absorbs
-    thetas = THETAS[:1] if _scalar_multiple_of_identity(T) else THETAS
+    thetas = THETAS[:1] if scalar_multiple_of_identity(T) else THETAS
     widths = {}
 
     def width(theta, f):
@@ -346,7 +347,7 @@ def _in_double(exact, chi):
     A = exact.W0[0] + p
     R = (sum(np.abs(t) for t in exact.W0[1:]) + exact.E0
          + abs(float(chi)) * (sum(np.abs(t) for t in exact.C[1:]) + exact.EC)
-         + _U * (np.abs(A) + np.abs(p))) * (1 + 16 * _U)
+         + U * (np.abs(A) + np.abs(p))) * (1 + 16 * U)
     return A, R
 
 
@@ -357,7 +358,7 @@ def _split_in_double(exact, H, chi):
     lower terms and bounds carried in E) and multiplied by G in double (gamma_N |H| |.|,
     N inner terms); the product by H on the right, whose (m - 1) N inner terms would cost
     gamma_(mN) in double where its sums cancel (the fast manifold makes the lower left block
-    small), in three-term multi-float (:func:`lmi.split_verdict._product`). One such product
+    small), in three-term multi-float (:func:`lmi.split_verdict.bounded_product`). One such product
     instead of the four of :meth:`_ExactParts.in_link`."""
     N, n = exact.N, exact.W0[0].shape[0]
     A, R = _in_double(exact, chi)
@@ -365,16 +366,16 @@ def _split_in_double(exact, H, chi):
     B = A.copy()
     B[N:] -= H @ A[:N]
     e1 = np.zeros_like(A)
-    e1[N:] = _gamma(N) * (aH @ np.abs(A[:N])) + _U * np.abs(B[N:])
+    e1[N:] = gamma(N) * (aH @ np.abs(A[:N])) + U * np.abs(B[N:])
     e1[:, :N] += e1[:, N:] @ aH                   # step one's error carried through G^{-1}
-    P, trunc = _product(B[:, N:], H)
+    P, trunc = bounded_product(B[:, N:], H)
     s1 = B[:, :N] + P[0]
     s2 = s1 + P[1]
     B[:, :N] = s2 + P[2]
-    e1[:, :N] += trunc + _U * (np.abs(s1) + np.abs(s2) + np.abs(B[:, :N]))
+    e1[:, :N] += trunc + U * (np.abs(s1) + np.abs(s2) + np.abs(B[:, :N]))
     # every bound above is a float sum or product of non-negative floats: enlarged past
     # their own roundings (gamma_(n + 16) relative covers each)
-    E = (_abs_similarity(R, aH, N) + e1) * (1 + 2 * _gamma(n + 16))
+    E = (_abs_similarity(R, aH, N) + e1) * (1 + 2 * gamma(n + 16))
     return B, E
 
 
@@ -540,7 +541,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         reach = min(c - a, b - c) / c
         before, need = need, a
         if need > floor:    # a chain that creeps stops here, as the modal chains do
-            why, by_clock = _too_slow(before, need, float(floor), max_links - len(links),
+            why, by_clock = too_slow(before, need, float(floor), max_links - len(links),
                                       float(np.mean(costs)), deadline.left(),
                                       (float(tail) / need) ** (1.0 / len(links)),
                                       downward=True)

@@ -17,7 +17,7 @@ does not change which half-plane an eigenvalue is in. As 1^T L_1 = 0 and L_1 1 =
 coupling chi M enters only the disagreement block, as in the orthonormal consensus basis. W^(chi) is formed as in
 :func:`lmi.bracket.w_parts` (three-term multi-float within an entrywise bound of the exact
 W^(chi) of the design's floats), the integer similarity error-free by
-``lmi.verify._left_kron``, and the products with H in three-term multi-float, each with its
+``lmi.verify.left_kron``, and the products with H in three-term multi-float, each with its
 truncation bound and the input's bound carried through |G| and |G^{-1}|. H and X~ are built
 from the double part of S^{-1} W S (:func:`ocp.observer.slow_fast.fast_manifold`); they only
 choose the coordinates and the candidate. Then
@@ -32,33 +32,34 @@ import numpy as np
 
 from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
 from ocp.observer.slow_fast import fast_manifold, refine_fast_manifold, split_lyapunov
+from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL
+from ocp.errors import NumericalFailure, reraise_input_error
 
-from .verify import _MF_REL, _left_kron, inertia_verdict, lyapunov_verdict
+from .verify import left_kron, inertia_verdict, lyapunov_verdict
 
 __all__ = ["split_verdict", "split_similarity"]
 
-_U = 2.0 ** -53
 
 
 def _abs(x):
     return sum(np.abs(p) for p in x) if isinstance(x, tuple) else np.abs(x)
 
 
-def _product(A, B):
+def bounded_product(A, B):
     """A @ B in three-term multi-float (float arrays or multi-floats) and the bound on its
     truncation and renormalisation (entrywise)."""
     P = mf_matmul(A, B, 3)
     a, b = _abs(A), _abs(B)
     inner = a.shape[1]
-    trunc = (_MF_REL * inner * a.max(axis=1, keepdims=True) * b.max(axis=0, keepdims=True)
-             + _MF_REL * np.abs(P[0]))
-    return P, trunc * (1 + 8 * _U)
+    trunc = (MULTIFLOAT_REL * inner * a.max(axis=1, keepdims=True) * b.max(axis=0, keepdims=True)
+             + MULTIFLOAT_REL * np.abs(P[0]))
+    return P, trunc * (1 + 8 * U)
 
 
 def _sum(x, y, ex, ey):
     """x + y renormalised to three terms, with the inputs' bounds and the renormalisation's."""
     s = mf_add(x, y, 3)
-    return s, (ex + ey + _MF_REL * (np.abs(x[0]) + np.abs(y[0]))) * (1 + 8 * _U)
+    return s, (ex + ey + MULTIFLOAT_REL * (np.abs(x[0]) + np.abs(y[0]))) * (1 + 8 * U)
 
 
 def _sum_difference_basis(m):
@@ -71,31 +72,31 @@ def _sum_difference_basis(m):
     return S, mSi
 
 
-def _sum_difference_similarity(W, E, N):
+def sum_difference_similarity(W, E, N):
     """(S (x) I) W (m S^{-1} (x) I) for the multi-float W within E of the exact matrix, error-free
     up to the returned entrywise bound."""
     S, mSi = _sum_difference_basis(W[0].shape[0] // N)
-    A, Ea = _left_kron(S.T, W, E)                                   # (S (x) I) W
-    B, Eb = _left_kron(mSi, tuple(p.T for p in A), Ea.T)            # ... (m S^{-1} (x) I), transposed
+    A, Ea = left_kron(S.T, W, E)                                   # (S (x) I) W
+    B, Eb = left_kron(mSi, tuple(p.T for p in A), Ea.T)            # ... (m S^{-1} (x) I), transposed
     return tuple(p.T for p in B), Eb.T
 
 
-def _g_similarity(Wp, Ep, N, H):
+def g_similarity(Wp, Ep, N, H):
     """G Wp G^{-1} with G = [[I, 0], [-H, I]] (H a float array or a multi-float, whose exact
     sum G then holds) for the multi-float Wp within Ep, as a three-term multi-float with its
     entrywise bound."""
     n = Wp[0].shape[0]
-    aH = _abs(H) * (1 + 4 * _U)
+    aH = _abs(H) * (1 + 4 * U)
     # G Wp: the bottom block rows less H times the top ones
     top, bot = tuple(p[:N] for p in Wp), tuple(p[N:] for p in Wp)
-    HT, eh = _product(H, top)
-    bot, eb = _sum(bot, mf_neg(HT), Ep[N:] + aH @ Ep[:N] * (1 + (N + 8) * _U), eh)
+    HT, eh = bounded_product(H, top)
+    bot, eb = _sum(bot, mf_neg(HT), Ep[N:] + aH @ Ep[:N] * (1 + (N + 8) * U), eh)
     GW = tuple(np.vstack([t, b]) for t, b in zip(top, bot))
     EG = np.vstack([Ep[:N], eb])
     # (G Wp) G^{-1}: the first block column plus the others times H
     Yc, Yf = tuple(p[:, :N] for p in GW), tuple(p[:, N:] for p in GW)
-    YH, ey = _product(Yf, H)
-    Yc, ec = _sum(Yc, YH, EG[:, :N] + EG[:, N:] @ aH * (1 + (n + 8) * _U), ey)
+    YH, ey = bounded_product(Yf, H)
+    Yc, ec = _sum(Yc, YH, EG[:, :N] + EG[:, N:] @ aH * (1 + (n + 8) * U), ey)
     return (tuple(np.hstack([c, f]) for c, f in zip(Yc, Yf)),
             np.hstack([ec, EG[:, N:]]))
 
@@ -118,8 +119,8 @@ def split_similarity(W, E, N, H):
     """(W~, E~): m K^{-1} W K of the module (H a float array or a multi-float) for the
     multi-float W within the entrywise bound E of the exact matrix, as a three-term
     multi-float within E~ of the exact m K^{-1} W K."""
-    Wp, Ep = _sum_difference_similarity(W, E, N)
-    return _g_similarity(Wp, Ep, N, H)
+    Wp, Ep = sum_difference_similarity(W, E, N)
+    return g_similarity(Wp, Ep, N, H)
 
 
 def split_verdict(W, E, N, stable, Z=None, escalate=True):
@@ -139,7 +140,7 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
     split's fixed point does not converge, or its fast block admits no Lyapunov weight).
     """
     m = W[0].shape[0] // N
-    Wp, Ep = _sum_difference_similarity(W, E, N)
+    Wp, Ep = sum_difference_similarity(W, E, N)
     # the construction from the double part (no bound needed: it only chooses)
     A = mf_to_float(Wp)
     blocks = A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
@@ -155,12 +156,13 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
         # the weight of r = x_k - x_1 that is the orthonormal basis' I (x) Z
         Xt, _, _ = split_lyapunov(Acc + Acr @ Hf, Arr - Hf @ Acr, Acr, m, Z,
                                   weight=np.eye(m - 1) - 1.0 / m)
-    except (np.linalg.LinAlgError, ValueError) as exc:
+    except (np.linalg.LinAlgError, NumericalFailure, ValueError) as exc:
+        reraise_input_error(exc)
         return None, f"no Lyapunov matrix of the split: {exc}"
     if Xt is None:
         return None, "the fast block admits no Lyapunov weight (Q_Z is not positive definite)"
     Xt = (Xt + Xt.T) / 2
-    Wt, Et = _g_similarity(Wp, Ep, N, H)
+    Wt, Et = g_similarity(Wp, Ep, N, H)
     v = (lyapunov_verdict(Wt, Xt, W_error=Et, escalate=escalate) if stable
          else inertia_verdict(Wt, Xt, W_error=Et, escalate=escalate))
     return v, None

@@ -51,13 +51,13 @@ import numpy as np
 from ocp import clock
 from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
+from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma, round_up
 
 from .newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
            "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
-_U = 2.0 ** -53
 #: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
 MPMATH_MAX_DIM = 160
 MPMATH_BITS = 256
@@ -66,8 +66,6 @@ CONGRUENCE_MAX_DIM = 2048
 CONGRUENCE = "double-double congruence"
 #: the stages, cheapest first
 _PRECISIONS = ("double", "double-double", CONGRUENCE, f"mpmath-{MPMATH_BITS}")
-#: the three-term products' error bound, relative to n max|a_i| max|b_j| (see the module)
-_MF_REL = 2.0 ** -130
 
 
 @dataclass(frozen=True)
@@ -108,23 +106,14 @@ def _higher(a, b):
     return max(a, b, key=_PRECISIONS.index)
 
 
-def _gamma(k, u=_U):
-    return k * u / (1 - k * u)
-
-
-def _up(x, k=8):
-    """x enlarged past the rounding of the few operations that computed it."""
-    return float(x) * (1 + k * _U) + 1e-300
-
-
-def _rump_beta(diag, n, u=_U):
+def _rump_beta(diag, n, u=U):
     """Rump's bound: a completed floating-point Cholesky of a symmetric matrix with this
     diagonal has lambda_min >= -beta (padded by 1.25 for the rounding of beta itself)."""
-    g = _gamma(n + 1, u)
+    g = gamma(n + 1, u)
     return 1.25 * g / (1 - 2 * g) * float(np.sum(np.abs(diag))) * (1 + 4 * u)
 
 
-def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
+def _cholesky_stage(diag, e, lam_hat, try_shift, u=U):
     """(margin, level): a proven lower bound on lambda_min of the matrix (formation error e)
     by a shifted Cholesky, or (None, level).
 
@@ -137,7 +126,7 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
     """
     n = diag.size
     dmax = float(np.abs(diag).max()) if n else 0.0
-    level = _up(_rump_beta(diag, n, u) + 2 * u * (dmax + abs(lam_hat)) + e)
+    level = round_up(_rump_beta(diag, n, u) + 2 * u * (dmax + abs(lam_hat)) + e)
     if not lam_hat > level:
         return None, level
     for s in (level + 0.9 * (lam_hat - level), level + 0.5 * (lam_hat - level), 1.05 * level):
@@ -147,7 +136,7 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=_U):
         beta = _rump_beta(d2, n, u)
         shift_err = u * float(np.abs(diag - s).max()) * (1 + 2 * u)
         # the three subtractions round relative to their operands, not to the result
-        margin = (s - beta - shift_err - e) - 4 * _U * (s + beta + shift_err + e)
+        margin = (s - beta - shift_err - e) - 4 * U * (s + beta + shift_err + e)
         if margin > 0:
             return float(margin), level
     return None, level
@@ -194,7 +183,7 @@ def _scaled_stage(A, E=None, e=0.0):
     dmax2 = float(d.max()) ** 2
     eB = dmax2 * float(e)
     if E is not None:
-        eB += _up(np.linalg.norm(E * dd, "fro"), n + 8)
+        eB += round_up(np.linalg.norm(E * dd, "fro"), n + 8)
     lam = float(np.linalg.eigvalsh(B)[0]) if n else 0.0
     margin, level = _cholesky_stage(np.diag(B).copy(), eB, lam, _double_shift(B))
     return _Scaled(None if margin is None else margin / dmax2, level / dmax2, lam,
@@ -213,8 +202,8 @@ def _double_shift(A):
 def _negative_witness(apply, v, err):
     """A proven bound v^T A v / v^T v < 0, from ``apply(v) -> (q, q_err)``, else None."""
     q, q_err = apply(v)
-    vv = float(v @ v) * (1 - 4 * _U)
-    bound = (q + q_err + err * float(v @ v) * (1 + 4 * _U)) / vv
+    vv = float(v @ v) * (1 - 4 * U)
+    bound = (q + q_err + err * float(v @ v) * (1 + 4 * U)) / vv
     return float(bound) if bound < 0 else None
 
 
@@ -229,7 +218,7 @@ def _mf_product(A, B):
     """A @ B in three-term multi-float and the bound on its error (entrywise)."""
     P = mf_matmul(A, B, 3)
     inner = A.shape[1]
-    bound = _MF_REL * inner * np.abs(A).max(axis=1, keepdims=True) \
+    bound = MULTIFLOAT_REL * inner * np.abs(A).max(axis=1, keepdims=True) \
         * np.abs(B).max(axis=0, keepdims=True)
     return P, bound
 
@@ -237,7 +226,7 @@ def _mf_product(A, B):
 def norm2_bound(Z):
     """An upper bound on ||Z||_2: sqrt(||Z||_1 ||Z||_inf), rounded up."""
     a = np.abs(Z)
-    return _up(np.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max())), Z.shape[0] + 8)
+    return round_up(np.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max())), Z.shape[0] + 8)
 
 
 def _congruence_stage(parts, E=None, e=0.0):
@@ -275,19 +264,19 @@ def _congruence_scaled(A3, E, e):
         return None, float("inf")
     Z = (Q / np.sqrt(lam)).T
     Za = np.abs(Z)
-    zn2 = norm2_bound(Z) ** 2 * (1 + 4 * _U)
+    zn2 = norm2_bound(Z) ** 2 * (1 + 4 * U)
     ZA = mf_matmul(Z, A3, 3)
-    b1 = (_MF_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
-          * 1.01 + Za @ Ab) * (1 + (n + 8) * _U)
+    b1 = (MULTIFLOAT_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
+          * 1.01 + Za @ Ab) * (1 + (n + 8) * U)
     B3 = mf_matmul(ZA, Z.T, 3)
-    b2 = (_MF_REL * n * np.abs(ZA[0]).max(axis=1, keepdims=True) * Za.max(axis=1)[None, :]
-          * 1.01 + b1 @ Za.T) * (1 + (n + 8) * _U)
+    b2 = (MULTIFLOAT_REL * n * np.abs(ZA[0]).max(axis=1, keepdims=True) * Za.max(axis=1)[None, :]
+          * 1.01 + b1 @ Za.T) * (1 + (n + 8) * U)
     Bs = mf_to_float(B3)
     B = (Bs + Bs.T) * 0.5     # exact halving; the sum rounds once (u |B| below)
-    EB = ((b2 + b2.T) * 0.5 + 2 * _U * (np.abs(B) + np.abs(Bs))) * (1 + 8 * _U)
+    EB = ((b2 + b2.T) * 0.5 + 2 * U * (np.abs(B) + np.abs(Bs))) * (1 + 8 * U)
     st = _scaled_stage(B, EB, zn2 * e)
     # lambda_min(A) >= lambda_min(B) / ||Z||_2^2 (x = Z^T y: x^T A x = ... >= lam_B |y|^2)
-    return (None if st.margin is None else st.margin / zn2 * (1 - 4 * _U)), st.level / zn2
+    return (None if st.margin is None else st.margin / zn2 * (1 - 4 * U)), st.level / zn2
 
 
 def _mpmath_stage(parts, e, lam_hat, bits=None):
@@ -310,7 +299,7 @@ def _mpmath_stage(parts, e, lam_hat, bits=None):
             for j in range(n):
                 M[i, j] = +exact[i][j]          # rounded to bits
         absM = np.array([[abs(float(exact[i][j])) for j in range(n)] for i in range(n)])
-        e = e + _up(2 * u * np.linalg.norm(absM, "fro"))
+        e = e + round_up(2 * u * np.linalg.norm(absM, "fro"))
         diag = np.array([float(M[i, i]) for i in range(n)])
 
         def try_shift(s):
@@ -324,7 +313,7 @@ def _mpmath_stage(parts, e, lam_hat, bits=None):
             return np.array([float(S[i, i]) for i in range(n)])
 
         # the diagonals' conversions to float (2^-53 relative) are covered by the 1.25 of
-        # Rump's bound and by _up
+        # Rump's bound and by round_up
         return _cholesky_stage(diag, e, lam_hat, try_shift, u)
 
 
@@ -399,8 +388,8 @@ def _quadratic_form(A, v):
     y, yb = _mf_product(A, v[:, None])
     q = mf_matmul(v[None, :], y, 3)
     ya = np.abs(_mf_sum(list(y)))[:, 0]
-    err = float(np.abs(v) @ yb[:, 0]) + _MF_REL * n * float(np.abs(v).max()) * float(ya.max())
-    return float(_mf_sum(list(q))[0, 0]), _up(err, n + 8)
+    err = float(np.abs(v) @ yb[:, 0]) + MULTIFLOAT_REL * n * float(np.abs(v).max()) * float(ya.max())
+    return float(_mf_sum(list(q))[0, 0]), round_up(err, n + 8)
 
 
 def error_bound(value, name, shape=None):
@@ -476,7 +465,7 @@ def _formed_in_double(W, X, C):
     P = X @ W
     M = C - (P + P.T)
     S = np.abs(X) @ np.abs(W)
-    return M, (_gamma(n) * (S + S.T) + 2 * _U * (np.abs(M) + np.abs(C))) * (1 + 8 * _U)
+    return M, (gamma(n) * (S + S.T) + 2 * U * (np.abs(M) + np.abs(C))) * (1 + 8 * U)
 
 
 def _block_rows(X, N):
@@ -513,8 +502,8 @@ def _repeated_product(Y, W):
     P = mf_matmul(Y, S, 3)
     Sa = np.abs(S[0])
     trunc = 2.0 ** -130 * sum(np.abs(r) for r in rows)
-    b = (_MF_REL * N * np.abs(Y).max(axis=1, keepdims=True) * Sa.max(axis=0, keepdims=True)
-         * 1.01 + np.abs(Y) @ trunc) * (1 + (N + 8) * _U)
+    b = (MULTIFLOAT_REL * N * np.abs(Y).max(axis=1, keepdims=True) * Sa.max(axis=0, keepdims=True)
+         * 1.01 + np.abs(Y) @ trunc) * (1 + (N + 8) * U)
     return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
 
 
@@ -529,7 +518,7 @@ def _mf_xw(Xp, Wp, N=None):
     for X in Xp:
         for Wk in Wp[1:]:
             comps.append(X @ Wk)
-            bound = bound + _gamma(W.shape[0]) * (np.abs(X) @ np.abs(Wk)) * (1 + 8 * _U)
+            bound = bound + gamma(W.shape[0]) * (np.abs(X) @ np.abs(Wk)) * (1 + 8 * U)
         blocks = _block_rows(X, N)
         Y = None if blocks is not None else _repeated_block(X, N)
         if Y is not None:
@@ -559,12 +548,12 @@ def _formed_exactly(W, Xp, C, E_C=None, basis=None):
     for p in Pm:
         parts.extend(two_sum(-p, -p.T))
     M = _mf_sum(parts)        # symmetric: every part is
-    E_parts = (Pb + Pb.T) * (1 + 8 * _U) + (0.0 if E_C is None else E_C)
-    E = E_parts + _gamma(len(parts)) * sum(np.abs(p) for p in parts) * (1 + 8 * _U)
+    E_parts = (Pb + Pb.T) * (1 + 8 * U) + (0.0 if E_C is None else E_C)
+    E = E_parts + gamma(len(parts)) * sum(np.abs(p) for p in parts) * (1 + 8 * U)
     return parts, M, E_parts, E
 
 
-def _left_kron(Sm, parts, bound):
+def left_kron(Sm, parts, bound):
     """(S_m^T (x) I) applied to a multi-float of n x n arrays, error-free up to the returned
     entrywise bound (the input's bound carried through |S_m|^T). Block rows whose row of
     S_m^T is a unit vector are copied; only the others are products."""
@@ -579,8 +568,8 @@ def _left_kron(Sm, parts, bound):
         prod = mf_matmul(St[mixed], flat, 3)
         mag = sum(np.abs(p) for p in flat)
         rows = np.abs(St[mixed])
-        e = (_MF_REL * m * rows.max(axis=1, keepdims=True) * mag.max(axis=0, keepdims=True)
-             + rows @ bound.reshape(m, N * n)) * (1 + (m + 8) * _U)
+        e = (MULTIFLOAT_REL * m * rows.max(axis=1, keepdims=True) * mag.max(axis=0, keepdims=True)
+             + rows @ bound.reshape(m, N * n)) * (1 + (m + 8) * U)
         out.extend(np.zeros_like(out[0]) for _ in range(len(prod) - len(out)))
         for k, p in enumerate(out):
             p[mixed] = prod[k] if k < len(prod) else 0.0
@@ -590,8 +579,8 @@ def _left_kron(Sm, parts, bound):
 
 def _congruence(Sm, parts, bound):
     """S^T P S for S = S_m (x) I, P a multi-float with an entrywise error bound."""
-    left, lb = _left_kron(Sm, parts, bound)
-    right, rb = _left_kron(Sm, tuple(p.T for p in left), lb.T)
+    left, lb = left_kron(Sm, parts, bound)
+    right, rb = left_kron(Sm, tuple(p.T for p in left), lb.T)
     return tuple(p.T for p in right), rb.T
 
 
@@ -610,9 +599,9 @@ def _lyapunov_form(W, X, C, has_offset, v):
     ya, za = np.abs(_mf_sum(list(y)))[:, 0], np.abs(_mf_sum(list(z)))[:, 0]
     ey, ez = yb[:, 0], zb[:, 0]
     err = 2 * (float(za @ ey) + float(ya @ ez) + float(ey @ ez)
-               + _MF_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * _U))
+               + MULTIFLOAT_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * U))
     qc, qc_err = _quadratic_form(C, v) if has_offset else (0.0, 0.0)
-    return qc - 2 * float(_mf_sum(list(q))[0, 0]), _up(err, n + 8) + qc_err
+    return qc - 2 * float(_mf_sum(list(q))[0, 0]), round_up(err, n + 8) + qc_err
 
 
 def _x_definite(Xp, basis, escalate):
@@ -620,7 +609,7 @@ def _x_definite(Xp, basis, escalate):
     sum of parts, on its rounding with that rounding as the formation error."""
     if len(Xp) > 1:
         Xf = functools.reduce(np.add, Xp)
-        e = _up(np.linalg.norm(_gamma(len(Xp)) * sum(np.abs(p) for p in Xp), "fro"))
+        e = round_up(np.linalg.norm(gamma(len(Xp)) * sum(np.abs(p) for p in Xp), "fro"))
         return definite_verdict(Xf, formation_error=e, escalate=escalate)
     X = Xp[0]
     blocks = None if basis is None else _block_rows(X, X.shape[0] // basis.shape[0])
@@ -646,7 +635,7 @@ def _w_bound(Xp, W_error, n):
         return None
     absx = sum(np.abs(p) for p in Xp)
     F = absx @ np.asarray(W_error, dtype=float)
-    return (F + F.T) * (1 + 2 * (n + len(Xp) + 8) * _U) + 1e-300
+    return (F + F.T) * (1 + 2 * (n + len(Xp) + 8) * U) + 1e-300
 
 
 def _add_bounds(*bounds):
@@ -654,7 +643,7 @@ def _add_bounds(*bounds):
     given = [b for b in bounds if b is not None]
     if not given:
         return None
-    return given[0] if len(given) == 1 else sum(given) * (1 + 4 * len(given) * _U)
+    return given[0] if len(given) == 1 else sum(given) * (1 + 4 * len(given) * U)
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
@@ -780,7 +769,7 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
         X = Xp[0]
         M, E = _formed_in_double(Wp[0], X, C)
         # in double, W's further parts enter as a perturbation of its leading part
-        rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * _U) if len(Wp) > 1 else None
+        rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * U) if len(Wp) > 1 else None
         st = _scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
         if st.margin is not None:
             return Verdict(True, _higher("double", vx.precision), min(st.margin, vx.margin),
@@ -796,7 +785,7 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
 
 def _witness_term(w_term, E_C):
     """The 2-norm bound a witness's quadratic form carries: the scalar terms and ||E_C||_F."""
-    return w_term + (0.0 if E_C is None else _up(np.linalg.norm(E_C, "fro")))
+    return w_term + (0.0 if E_C is None else round_up(np.linalg.norm(E_C, "fro")))
 
 
 def _decided_in_double(W, X, C, st, w_term, escalate, t0):
@@ -850,7 +839,7 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
     if mpmath_ok:
         dd = np.outer(st.d, st.d)
-        e = st.dmax2 * w_term + _up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
+        e = st.dmax2 * w_term + round_up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
         m3, l3 = _mpmath_stage([p * dd for p in parts], e, st.lam)
         if m3 is not None:
             return Verdict(True, _higher(f"mpmath-{MPMATH_BITS}", vx.precision),

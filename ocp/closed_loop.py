@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pattern import pattern_amplitude
+from .rounding import ZERO_RTOL
 from .settings import DEFAULTS
 
 __all__ = ["ClosedLoopAnalysis", "analyse_closed_loop", "left_null_vector"]
@@ -91,8 +92,6 @@ class ClosedLoopAnalysis:
     limit_pattern_residual: float = None
 
 
-#: Eigenvalues within this fraction of ||At|| count as zero modes.
-ZERO_RTOL = DEFAULTS.zero_mode_rtol
 #: Largest condition number of W^T V (left and right kernel bases) for a semisimple zero.
 SEMISIMPLE_COND = DEFAULTS.semisimple_cond
 
@@ -123,7 +122,7 @@ def analyse_closed_loop(problem, riccati, xbar0, p0=None):
     nrm = np.linalg.norm(At, 2)
     iz = int(np.argmin(np.abs(w)))
     z = complex(w[iz])
-    nonneg = int(np.sum(w.real >= -1e-9 * nrm))
+    nonneg = int(np.sum(w.real >= -ZERO_RTOL * nrm))
     zero = np.abs(w) <= ZERO_RTOL * nrm
     k = max(int(zero.sum()), 1)
     if k > 1:

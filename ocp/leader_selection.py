@@ -30,6 +30,7 @@ from collections import deque
 import numpy as np
 
 from .assumptions import check_assumptions
+from .errors import InputError
 from .model import PatternProblem
 from .pattern import required_leaders
 
@@ -267,7 +268,7 @@ def search_leaders(problem, extra_max, evaluate, objective="trace", exhaustive_l
         heuristic "local_optimum". ``failures`` lists each set whose evaluation failed, by k.
     """
     if objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+        raise InputError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     req = required_leaders(problem.graph, problem.alpha, problem.a)
     followers = [i for i in range(problem.n) if i not in req]
     entries, failures, prev_best = [], [], None

@@ -9,12 +9,13 @@ on a matrix that is zero up to rounding.
 import numpy as np
 import scipy.linalg as sla
 
+from .rounding import EPS, eigenvalue_rounding_level
 from .settings import DEFAULTS
 
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
-           "is_hurwitz", "spectral_abscissa", "abscissa_with_level", "eigenvalue_rounding_level",
-           "eigenvalue_condition", "eigenvalue_level", "norm_2", "rounding_level"]
+           "spectral_abscissa", "abscissa_with_level", "eigenvalue_condition",
+           "eigenvalue_level", "norm_2"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -135,36 +136,10 @@ def spectral_abscissa(A):
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-#: The factor of the one norm-wise rounding rule (:func:`rounding_level`).
-ROUNDING_FACTOR = 50
-
-
-def rounding_level(n, scale):
-    """50 n eps scale: the norm-wise rounding level of an order-n computation on data of size
-    ``scale`` (an eigenvalue decomposition, or a matrix formed by sums of n products).
-
-    A backward-stable eigensolver returns the eigenvalues of a matrix within about
-    n eps ||A|| of A; the factor 50 covers the constants of the error bounds. This is the one
-    norm-wise rule of the package: an eigenvalue (or margin) of smaller magnitude has no
-    sign. :func:`eigenvalue_level` is the sharper rule for one simple eigenvalue.
-    """
-    return ROUNDING_FACTOR * n * np.finfo(float).eps * float(scale)
-
-
-def eigenvalue_rounding_level(A):
-    """:func:`rounding_level` of the eigenvalues of A, with ||A||_1 as its scale."""
-    return rounding_level(A.shape[0], np.linalg.norm(A, 1))
-
-
 def abscissa_with_level(A):
     """(spectral abscissa of A, :func:`eigenvalue_rounding_level` of A): an abscissa whose
     magnitude is below the level does not decide whether A is Hurwitz."""
     return spectral_abscissa(A), eigenvalue_rounding_level(A)
-
-
-def is_hurwitz(A, margin=0.0):
-    """True if every eigenvalue of A has real part < -margin."""
-    return spectral_abscissa(A) < -margin
 
 
 def eigenvalue_condition(W, lam, steps=3):
@@ -218,4 +193,4 @@ def eigenvalue_level(W, lam):
     """10 eps ||W||_2 kappa(lam): the rounding level of one simple eigenvalue lam of W, with
     kappa its condition (:func:`eigenvalue_condition`); sharper than the norm-wise
     :func:`eigenvalue_rounding_level` for a well-conditioned eigenvalue."""
-    return 10 * np.finfo(float).eps * norm_2(W) * eigenvalue_condition(W, lam)
+    return 10 * EPS * norm_2(W) * eigenvalue_condition(W, lam)

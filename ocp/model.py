@@ -9,7 +9,7 @@ Problem (4) with a control weight r (docs/paper-errata.md, item 6; r = 1 is eq. 
     Qbar = blkdiag(Q, 0_m),              Q = D + A^(1)(alpha) - A^(2)(alpha).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,7 +43,6 @@ class PatternProblem:
     leaders: tuple
     a: float
     r: float = 1.0
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "alpha", validate_alpha(self.alpha, self.graph.n))

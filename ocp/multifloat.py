@@ -75,14 +75,14 @@ def mf_sub_scaled(A, c, B, terms=3):
     """``A - c B`` exactly (floats A, B and a float scalar c) as a ``terms``-term multi-float:
     c B by :func:`two_prod`, the difference by error-free renormalisation."""
     p, e = two_prod(c, B)
-    return _renormalise([np.asarray(A, dtype=float), -p, -e], terms)
+    return mf_renormalise([np.asarray(A, dtype=float), -p, -e], terms)
 
 
 def multifloat(x, terms=2, renormalise=False):
     """A float array as a ``terms``-term multi-float; a tuple is padded or renormalised
     (a tuple of ``terms`` arrays is taken as normalised unless ``renormalise``)."""
     if isinstance(x, tuple):
-        return x if len(x) == terms and not renormalise else _renormalise(list(x), terms)
+        return x if len(x) == terms and not renormalise else mf_renormalise(list(x), terms)
     x = np.asarray(x, dtype=float)
     return (x,) + tuple(np.zeros_like(x) for _ in range(terms - 1))
 
@@ -92,7 +92,7 @@ def _vecsum_extract(parts, count):
 
     Each pass sums the remaining errors error-free and keeps the rounded sum; what is
     left after ``count`` passes (~eps**count of sum |parts|) is dropped. Under
-    cancellation the components may overlap; :func:`_renormalise` fixes that.
+    cancellation the components may overlap; :func:`mf_renormalise` fixes that.
     """
     out, rest = [], list(parts)
     for _ in range(count):
@@ -107,13 +107,13 @@ def _vecsum_extract(parts, count):
     return out
 
 
-#: Entries per row block of :func:`_renormalise` on large matrices: its error-free sums are
+#: Entries per row block of :func:`mf_renormalise` on large matrices: its error-free sums are
 #: elementwise, so a block's whole chain runs on arrays that stay in cache, where the same
 #: chain on whole matrices streams each of its many passes through memory.
 RENORMALISE_BLOCK = 1 << 14
 
 
-def _renormalise(parts, terms):
+def mf_renormalise(parts, terms):
     """``terms`` non-overlapping components (largest first) of the exact sum of ``parts``.
 
     Extraction to ``terms + 1`` components, then two VecSum sweeps over those few
@@ -135,7 +135,7 @@ def _renormalise(parts, terms):
 
 
 def _renormalise_entries(parts, terms):
-    """:func:`_renormalise` on arrays taken whole."""
+    """:func:`mf_renormalise` on arrays taken whole."""
     c = _vecsum_extract(parts, terms + 1)
     p = c[::-1]
     out = []
@@ -153,7 +153,7 @@ def _renormalise_entries(parts, terms):
 
 def mf_add(x, y, terms=2):
     """``x + y`` for multi-floats (or float arrays), renormalised to ``terms`` components."""
-    return _renormalise(list(multifloat(x, terms)) + list(multifloat(y, terms)), terms)
+    return mf_renormalise(list(multifloat(x, terms)) + list(multifloat(y, terms)), terms)
 
 
 def mf_neg(x):
@@ -225,7 +225,7 @@ def _exact_product(A, B, terms):
             # exact, and the last component, the only one rounded, stays of the size the
             # carries from above give it (the error-free sums are the hot loop)
             _accumulate(acc, matmul(Ai, Bj), min(rho * (i + j) // _BITS, terms - 1))
-    return _renormalise(acc, terms)
+    return mf_renormalise(acc, terms)
 
 
 #: Share of a row's (column's) entries above which it is multiplied densely by
@@ -291,7 +291,7 @@ def _structured_matmul(A, B):
 def _accumulate(acc, t, level):
     """``acc[level:] += t`` in place (``t``'s entries exact): error-free sums into every
     component but the last, which takes the rest rounded; by blocks of rows, as
-    :func:`_renormalise`."""
+    :func:`mf_renormalise`."""
     rows = max(1, RENORMALISE_BLOCK // max(t.shape[1], 1))
     for r in range(0, t.shape[0], rows):
         tb = t[r:r + rows]
@@ -324,7 +324,7 @@ def mf_matmul(x, y, terms=2):
                 parts.extend(_exact_product(xs[i], ys[j], terms - i - j))
     if not parts:
         return multifloat(np.zeros((xs[0].shape[0], ys[0].shape[1])), terms)
-    return _renormalise(parts, terms)
+    return mf_renormalise(parts, terms)
 
 
 def mf_solve_refined(X, C, *, terms=2, steps=8, tol=None):

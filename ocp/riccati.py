@@ -19,8 +19,9 @@ import scipy.linalg as sla
 from ocp import clock
 from .multifloat import (mf_add, mf_matmul, mf_neg, mf_solve_refined, mf_to_float, mf_transpose,
                          multifloat, unit_roundoff)
-from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure
+from .errors import InvalidMatrixError, NotStabilizableError, NumericalFailure, reraise_input_error
 from .linalg import DEFAULT_RTOL, spectral_abscissa, unobservable_subspace
+from .rounding import PSD_RTOL, pivot_floor
 from .settings import DEFAULTS
 
 __all__ = ["care_condition", "RiccatiResult", "minimal_psd_riccati", "care_residual", "care_residual_mf",
@@ -176,7 +177,8 @@ def extended_defect_correction(A, B, Q, R, Uo, Po, maxiter=12):
         Ak = (UL.T @ (AL - GL @ PL) @ UL).astype(float)
         try:
             D = sla.solve_continuous_lyapunov(Ak.T, -Ro)
-        except (np.linalg.LinAlgError, ValueError):
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            reraise_input_error(exc)
             break
         X = X + np.asarray((D + D.T) / 2, dtype=L)
         X = (X + X.T) / 2
@@ -259,6 +261,7 @@ class _DualNewton:
             try:
                 D = sla.solve_continuous_lyapunov(mf_to_float(mf_add(Ak, XQ, k)), -mf_to_float(F))
             except (np.linalg.LinAlgError, ValueError) as exc:
+                reraise_input_error(exc)
                 self.notes.append(f"{self.name} dual route: Lyapunov correction failed: {exc}")
                 break
             X = _mf_sym(mf_add(X, (D + D.T) / 2, k))
@@ -365,6 +368,7 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
         try:
             Xf = _dual_care(mf_to_float(Ao), mf_to_float(Go), mf_to_float(Qo))
         except (np.linalg.LinAlgError, ValueError) as exc:
+            reraise_input_error(exc)
             return None, None, None, notes + [f"{name} dual route: dual CARE failed: {exc}"]
         if not np.all(np.isfinite(Xf)):
             return None, None, None, notes + [f"{name} dual route: dual CARE returned a "
@@ -462,6 +466,7 @@ def _hamiltonian_schur_start(A, B, Q, R, stabilizes, notes):
             return None
         P0 = np.linalg.solve(Z[:n, :n].T, Z[n:, :n].T).T
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         notes.append(f"Hamiltonian Schur start failed: {exc}")
         return None
     P0 = (P0 + P0.T) / 2
@@ -478,6 +483,7 @@ def _schur_start(A, B, Q, R, stabilizes, notes, hamiltonian=True):
     try:
         P0 = sla.solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         notes.append(f"scipy CARE failed: {exc}")
         return None
     if stabilizes(P0):
@@ -500,6 +506,7 @@ def _regularised_start(A, B, Q, R, stabilizes, notes):
         try:
             P0 = sla.solve_continuous_are(A, B, Q + f * q * np.eye(n), R)
         except (np.linalg.LinAlgError, ValueError) as exc:
+            reraise_input_error(exc)
             notes.append(f"regularised CARE (Q + {f:g} ||Q|| I) failed: {exc}")
             continue
         if stabilizes(P0):
@@ -527,7 +534,7 @@ def _dual_start(A, B, Q, R, stabilizes, notes):
     try:
         X = _dual_care(A, B @ np.linalg.solve(R, B.T), Q)
         lx = np.linalg.eigvalsh(X)
-        floor_x = 1e3 * n * np.finfo(float).eps * lx[-1]
+        floor_x = pivot_floor(n, lx[-1])
         if lx[0] > floor_x:
             P0 = np.linalg.inv(X)
             if stabilizes(P0):
@@ -540,6 +547,7 @@ def _dual_start(A, B, Q, R, stabilizes, notes):
                 f"||P|| >= {1 / floor_x:.1e} if it exists (some unstable modes are nearly "
                 "uncontrollable; leaders near them would shrink P)")
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         notes.append(f"dual CARE failed: {exc}")
     return None
 
@@ -792,7 +800,7 @@ def _unbalanced(res, d, A, B, Q, R, seconds):
                 and not m.startswith("relative residual") and not m.startswith("P has")]
     if rel > ACCURATE_RTOL:
         problems.append(f"relative residual {rel:.2e} > {ACCURATE_RTOL:.0e}")
-    if min_eig < -1e-10 * max(np.linalg.norm(P, 2), 1e-300):
+    if min_eig < -PSD_RTOL * max(np.linalg.norm(P, 2), 1e-300):
         problems.append(f"P has a negative eigenvalue {min_eig:.2e}")
     status = "optimal" if not problems else "inaccurate"
     return dataclasses.replace(
@@ -1063,7 +1071,7 @@ def _result(pool, split, R, seconds):
     problems = []
     if rel_res > ACCURATE_RTOL:
         problems.append(f"relative residual {rel_res:.2e} > {ACCURATE_RTOL:.0e}")
-    if min_eig < -1e-10 * p_scale:
+    if min_eig < -PSD_RTOL * p_scale:
         problems.append(f"P has a negative eigenvalue {min_eig:.2e}")
     if not obs_stable:
         problems.append("observable part of the closed loop is not Hurwitz")
@@ -1193,6 +1201,7 @@ def compare_with_scipy_care(A, B, Q, R, P):
     try:
         Ps = sla.solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         out["status"] = f"failed: {exc}"
         return out
     if not np.all(np.isfinite(Ps)):

@@ -1,4 +1,7 @@
-"""The numerical settings of patternbench: every tolerance and cap, each default defined once.
+"""The numerical settings of patternbench: the methods' tolerances and caps, each defined once.
+
+The rounding rules (the unit roundoff, gamma_n, the rounding levels, the PSD and zero
+tolerances) are :mod:`ocp.rounding`'s.
 
 Modules read their values from :data:`DEFAULTS` (a frozen :class:`NumericalSettings`) and
 name them locally for readability; a value is changed here, not in the module. Scenario
@@ -83,6 +86,11 @@ class NumericalSettings:
     # allocator's arenas)
     section_floor_bytes: float = 2.0 ** 28
     memory_fraction: float = 0.8
+    # the paper's claims (ocp.observer.distributed, scenarios.report.claims): Theorems 1
+    # and 3 hold when the simulated limit is within this of the predicted one ...
+    theorem_relative_gap: float = 1e-6
+    # ... and Theorem 2 when the estimation errors fall below this fraction of their start
+    error_decay: float = 1e-8
     # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold
     chain_shrink: float = 0.9
     chain_margin: float = 1e-2

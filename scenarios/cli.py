@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ocp import InputError, NumericalFailure
+from ocp.errors import LocatedError
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
 from .records import run_from_dict, run_to_dict
@@ -493,7 +494,7 @@ def main(argv=None):
     except KeyboardInterrupt:     # the results are written atomically: nothing is half-done
         print("patternbench: interrupted", file=sys.stderr)
         return 130
-    except ScenarioError as exc:
+    except LocatedError as exc:      # a file or option, and what was expected of it
         print(f"patternbench: {exc}", file=sys.stderr)
         return 2
     except InputError as exc:

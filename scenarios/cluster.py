@@ -4,9 +4,9 @@ A local cluster binds 127.0.0.1 only. A scheduler that others can reach must spe
 plain-TCP Dask scheduler runs whatever code any client that reaches its port sends it.
 :func:`tls_security` builds the ``distributed.Security`` of ``--tls-ca-file``,
 ``--tls-cert`` and ``--tls-key`` (named as ``dask scheduler`` and ``dask worker`` name
-them); without them Dask's own configuration (``distributed.comm.tls.*``) applies. A client
-that cannot connect gets one :class:`ClusterError` saying what is wrong and which option to
-set.
+them); without them Dask's own configuration (``distributed.comm.tls.*``) applies. Bad
+options raise one :class:`ClusterError`; a scheduler that does not answer, one
+:class:`ClusterConnectionError`. Each says what is wrong and which option to set.
 """
 
 import logging
@@ -16,11 +16,11 @@ import threading
 from pathlib import Path
 
 from ocp import clock
+from ocp.errors import ConnectionFailure, InputError, LocatedError
 
-from .loader import ScenarioError
 
 __all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker", "tls_security",
-           "ClusterError", "CONNECT_TIMEOUT", "TLS_OPTIONS"]
+           "ClusterError", "ClusterConnectionError", "CONNECT_TIMEOUT", "TLS_OPTIONS"]
 
 #: BLAS and OpenMP pinned to one thread in every local worker: the workers are the
 #: parallelism, and a shared machine's cores are not oversubscribed.
@@ -37,8 +37,14 @@ TLS_OPTIONS = {"--tls-ca-file": "tls_ca_file", "--tls-cert": "tls_client_cert",
                "--tls-key": "tls_client_key"}
 
 
-class ClusterError(ScenarioError):
-    """The scheduler named by ``--scheduler`` cannot be used; the message says how to fix it."""
+class ClusterError(LocatedError, InputError):
+    """The cluster options cannot be used (a missing or invalid TLS file, a mismatched
+    address); the message says how to fix them."""
+
+
+class ClusterConnectionError(LocatedError, ConnectionFailure):
+    """No scheduler answered at ``--scheduler``, or it refused the connection; the message
+    says what to check."""
 
 
 def tls_security(ca_file=None, cert=None, key=None, where="--scheduler"):
@@ -134,7 +140,15 @@ def _connect_error(scheduler, security, exc):
 
 
 def connect(scheduler, security=None):
-    """A ``Client`` of the running scheduler at ``scheduler``, or one :class:`ClusterError`."""
+    """A ``Client`` of the running scheduler at ``scheduler``.
+
+    Raises
+    ------
+    ClusterError
+        The options do not fit the address.
+    ClusterConnectionError
+        No scheduler answered, or the TLS handshake failed.
+    """
     from dask.distributed import Client
     if scheduler.startswith("tls://") and security is None and not _dask_tls_configured():
         raise ClusterError(scheduler, "--scheduler", "a tls:// scheduler needs credentials: "
@@ -146,8 +160,8 @@ def connect(scheduler, security=None):
     try:
         return Client(scheduler, security=security, timeout=CONNECT_TIMEOUT)
     except Exception as exc:   # noqa: BLE001 - every way a connection fails is one message
-        raise ClusterError(scheduler, "--scheduler", _connect_error(scheduler, security, exc)) \
-            from None
+        raise ClusterConnectionError(scheduler, "--scheduler",
+                                     _connect_error(scheduler, security, exc)) from None
 
 
 def dask_client(scheduler=None, workers=None, security=None, wait=True):

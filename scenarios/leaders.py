@@ -5,6 +5,7 @@ import sys
 
 import numpy as np
 
+from ocp.errors import InputError
 from ocp.leader_selection import OBJECTIVES, leader_objective, search_leaders
 from ocp.model import PatternProblem
 from ocp.observer import effective_gain
@@ -53,7 +54,7 @@ def select_leaders(sc, extra, objective, out, scheduler=None, workers=None,
     """Best leaders for k = 0..extra extra followers; writes DIR/leaders.json and report.html."""
     from .cluster import dask_client, warm_up
     if objective not in OBJECTIVES:
-        raise ValueError(objective)
+        raise InputError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     client, cluster = dask_client(scheduler, workers, security)
     calls = [0]
     try:

@@ -14,6 +14,7 @@ import numpy as np
 from lmi.ladder import LadderSettings as LmiSettings
 from lmi.solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS
 from ocp import InputError, PatternProblem, checkerboard, stripes
+from ocp.errors import LocatedError
 from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph
 from ocp.optimality import HorizonSpec
 
@@ -41,12 +42,9 @@ REQUIRED = {"": {"name", "graph", "pattern", "system", "initial"},
             "graph": {"kind"}, "system": {"a", "leaders"}}
 
 
-class ScenarioError(InputError):
-    """A scenario file is malformed; the message names the file and the key."""
-
-    def __init__(self, path, key, expected):
-        self.path, self.key, self.expected = str(path), key, expected
-        super().__init__(f"{path}: {key}: {expected}")
+class ScenarioError(LocatedError, InputError):
+    """A scenario file or a command-line value is malformed; the message names the file
+    and the key."""
 
 
 @dataclass(frozen=True)

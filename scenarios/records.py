@@ -19,7 +19,7 @@ __all__ = ["SCHEMA_VERSION", "GraphSummary", "RiccatiRecord", "CentralizedRecord
            "run_from_dict", "record_to_dict", "SECTIONS", "STUDY_FIELDS", "GROWTH_FIELDS"]
 
 #: Version of the results.json layout. Keys are only ever added.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 SECTIONS = ("core", "observer", "finite_horizon", "chi")
 
@@ -82,18 +82,15 @@ class CentralizedRecord:
     """The centralized loop (19): Lemma 3's spectrum, Theorem 1's limit, two simulations.
 
     The modal solution (``cost_simulated``, ``p_simulated``) is cross-checked by the exact
-    endpoint of one block exponential (``*_expm``, ``cross_check``). ``cost_simulated_radau``,
-    ``p_simulated_radau`` and ``integrator_status`` are kept for old readers and stay null.
+    endpoint of one block exponential (``*_expm``, ``cross_check``).
     """
 
     status: str
     reason: str = None
     cost_analytic: float = None
     cost_simulated: float = None
-    cost_simulated_radau: float = None
     p_predicted: float = None
     p_simulated: float = None
-    p_simulated_radau: float = None
     pattern_residual_final: float = None
     slowest_rate: float = None
     t_final: float = None
@@ -108,7 +105,6 @@ class CentralizedRecord:
     x_limit_predicted: np.ndarray = None
     z_limit_predicted: np.ndarray = None
     eigenvalues: list = None
-    integrator_status: str = None
     modal_status: str = None
     zero_modes: int = None
     zero_eigenvalue_semisimple: bool = None

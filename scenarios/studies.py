@@ -346,7 +346,7 @@ def run_study(study, out, scheduler=None, workers=None, quiet=False, security=No
     """Run every point not yet finished in ``out``; returns (rows, skipped, interrupted).
 
     The cluster is reached before anything is written: a scheduler that cannot be used
-    (:class:`scenarios.cluster.ClusterError`) leaves ``out`` as it was.
+    (:class:`scenarios.cluster.ClusterError`, :class:`~scenarios.cluster.ClusterConnectionError`) leaves ``out`` as it was.
     """
     t_start = clock.now()
     out = Path(out)

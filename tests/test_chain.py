@@ -92,28 +92,28 @@ def test_random_graphs_chain_agrees_with_eigenvalues(pr):
 
 
 def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
-    from lmi.chain import _too_slow
+    from lmi.chain import too_slow
     # a link that advances by 1e-7 of chi cannot reach a tail six decades up in 399 links
-    why, by_clock = _too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
+    why, by_clock = too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
     assert "links away" in why and not by_clock
     # the paper chain's first link (about 2 %) is within the factor: links reach farther later
-    assert _too_slow(59.5, 60.8, 5.35e5, 399) == (None, False)
+    assert too_slow(59.5, 60.8, 5.35e5, 399) == (None, False)
 
 
 def test_a_chain_projected_past_the_users_time_limit_stops_and_one_within_it_does_not():
-    from lmi.chain import _too_slow
+    from lmi.chain import too_slow
     # 1 % per link and 2 s per link: five decades are ~1160 links, ~2300 s, against 300 s
-    why, by_clock = _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
+    why, by_clock = too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
                               mean_growth=1.01)
     assert why is not None and "time limit" in why and by_clock
     # the same pace to a tail 2.6 x up: ~96 links, ~190 s, within 3 x the time left
-    assert _too_slow(8.0e6, 8.08e6, 2.1e7, 399, seconds_per_link=2.0, time_left=300.0,
+    assert too_slow(8.0e6, 8.08e6, 2.1e7, 399, seconds_per_link=2.0, time_left=300.0,
                      mean_growth=1.01) == (None, False)
     # one narrow last link is no trend: the time rule reads the mean advance
-    assert _too_slow(1.2e7, 1.2e7 * (1 + 5e-4), 2.1e7, 300, seconds_per_link=0.8,
+    assert too_slow(1.2e7, 1.2e7 * (1 + 5e-4), 2.1e7, 300, seconds_per_link=0.8,
                      time_left=240.0, mean_growth=1.006) == (None, False)
     # without a time limit (the default) the clock decides nothing
-    assert _too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0,
+    assert too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0,
                      mean_growth=1.01) == (None, False)
 
 
@@ -165,15 +165,15 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
 def test_the_least_useful_link_end_is_where_the_creep_rule_stops_a_chain(before, ratio, left):
     """A link ending at the least useful end is accepted by the chain's creep rule, one ending
     a little below it is stopped: skipping the proof of such a link changes no outcome."""
-    from lmi.chain import _least_useful_end, _too_slow
+    from lmi.chain import _least_useful_end, too_slow
     tail = before * ratio
     end = _least_useful_end(before, tail, left)
     assert before < end <= tail
     if end < tail * (1 - 1e-9):
-        assert _too_slow(before, end * (1 + 1e-9), tail, left)[0] is None
+        assert too_slow(before, end * (1 + 1e-9), tail, left)[0] is None
     below = before + (end - before) * (1 - 1e-3)
     if below > before:
-        assert _too_slow(before, below, tail, left)[0] is not None
+        assert too_slow(before, below, tail, left)[0] is not None
 
 
 def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeated(

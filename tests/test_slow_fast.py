@@ -159,7 +159,7 @@ def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
     """Where the threshold search reads the sign of W(chi)'s abscissa off the split (its slow
     subsystem, and the fast block's logarithmic norm for a stable reading), numpy's
     eigenvalues of W(chi) itself, where decided, have the same sign."""
-    from ocp.linalg import eigenvalue_rounding_level
+    from ocp.rounding import eigenvalue_rounding_level
     from ocp.observer import threshold
     des, thr = _leaders_design_threshold(pr)
     if thr is None:

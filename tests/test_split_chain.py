@@ -8,7 +8,7 @@ from lmi.bracket import coupling_parts, w_parts
 from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
                              _sum_difference_double, _weighted, fast_weight, split_chain,
                              split_link_matrix)
-from lmi.split_verdict import _g_similarity, _sum_difference_basis, _sum_difference_similarity
+from lmi.split_verdict import g_similarity, _sum_difference_basis, sum_difference_similarity
 from lmi.verify import lyapunov_verdict
 from ocp import minimal_psd_riccati
 from ocp.multifloat import mf_to_float
@@ -105,7 +105,7 @@ def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
     chi = 1.3 * thr * (1 + 2.0 ** -30)
     W1, E1 = _at(parts, chi)
     W, E = w_parts(data, chi)
-    W2, E2 = _g_similarity(*_sum_difference_similarity(W, E, N), N, H)
+    W2, E2 = g_similarity(*sum_difference_similarity(W, E, N), N, H)
     diff = np.abs((mf_to_float(W1) - mf_to_float(W2)))
     # each side's sum rounded to double is within u |W| of its exact sum
     tol = E1 + E2 + 2.0 ** -52 * (np.abs(mf_to_float(W1)) + np.abs(mf_to_float(W2)))
@@ -136,15 +136,15 @@ def test_a_chain_down_stops_as_the_same_chain_up_in_the_reciprocals():
     """The creep rule of a chain built downward from its tail decides as the upward rule of
     lmi.chain on 1 / chi (the same ratios), and a chain whose first link's interval puts the
     floor out of reach of its budget is not begun."""
-    from lmi.chain import _too_slow
+    from lmi.chain import too_slow
     rng = np.random.default_rng(20261219)
     for _ in range(200):
         floor = rng.uniform(1.0, 10.0)
         covered = floor * np.exp(rng.uniform(1e-6, 3.0))
         before = covered * np.exp(rng.uniform(1e-7, 0.5))
         left, per, t = int(rng.integers(1, 60)), rng.uniform(0.1, 20), rng.uniform(1, 100)
-        down, _ = _too_slow(before, covered, floor, left, per, t, None, downward=True)
-        up, _ = _too_slow(1 / before, 1 / covered, 1 / floor, left, per, t, None)
+        down, _ = too_slow(before, covered, floor, left, per, t, None, downward=True)
+        up, _ = too_slow(1 / before, 1 / covered, 1 / floor, left, per, t, None)
         assert (down is None) == (up is None)
         assert down is None or "floor" in down
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import InputError, NotObservableError, NumericalFailure
+from ..errors import InputError, NotObservableError, NumericalFailure, reraise_input_error
 from ..linalg import spectral_abscissa, unobservable_subspace
 from ..riccati import newton_kleinman
 
@@ -106,6 +106,7 @@ def _filter_gain(problem, C, checks):
     try:
         Ph = sla.solve_continuous_are((m * Ab).T, C.T, np.eye(N), np.eye(C.shape[0]))
     except (np.linalg.LinAlgError, ValueError) as exc:
+        reraise_input_error(exc)
         raise ObserverDesignError(f"filter ARE failed: {exc}") from None
     Ph = (Ph + Ph.T) / 2
     Ph, _ = newton_kleinman((m * Ab).T, C.T, np.eye(N), np.eye(C.shape[0]), Ph)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import InputError
+from ..errors import InputError, NumericalFailure
 from ..linalg import abscissa_with_level, spectral_abscissa, symmetric_part
 from ..pattern import pattern_amplitude
 from ..settings import DEFAULTS
@@ -154,7 +154,7 @@ def _slow_manifold_form(problem, design, chi, At, xbar0, e0, t, T_list):
     Bf = np.vstack([-design.K_hat @ Ur, sp.coupling])
     try:
         Y = coupling_sylvester(-F.T, sp.fast, -Bf)       # F Y - Y A_f = -B_f
-    except ValueError:
+    except (NumericalFailure, np.linalg.LinAlgError):
         return None
     # what is left out at t: exp(A_f t) r~(0) in r~, and through Y and E in xbar and e
     reach = np.linalg.norm(r0) * (1.0 + np.linalg.norm(Y[:N]) + np.linalg.norm(E) *
@@ -355,7 +355,8 @@ def certified_rerun(ctx, chi, T_list=None):
     if not run.hurwitz:
         return {"converges": False, "reason": f"W(chi) not Hurwitz (abscissa {run.abscissa:.3e})"}
     e, gap = run.errors, run.relative_gap
-    return {"converges": bool(e[-1].max() <= 1e-8 * e[0].max() and gap is not None and gap <= 1e-6),
+    return {"converges": bool(e[-1].max() <= DEFAULTS.error_decay * e[0].max() and gap is not None
+                              and gap <= DEFAULTS.theorem_relative_gap),
             "estimation_error_final": float(e[-1].max() / e[0].max()),
             "p_predicted": run.limit["coefficient"], "p_simulated": run.p_simulated,
             "relative_gap": gap, "t_final": run.t_final, "simulation_status": run.status}

@@ -45,7 +45,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..linalg import norm_2, rounding_level
+from ..errors import InputError, NumericalFailure
+from ..linalg import norm_2
+from ..rounding import rounding_level
 from .error_dynamics import consensus_basis, coupling_direction, error_matrix
 
 __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
@@ -124,7 +126,7 @@ class SlowFastSystem:
     def __init__(self, problem, design, T_list=None):
         m, N = problem.m, problem.N
         if m < 2:
-            raise ValueError("a slow-fast split needs m >= 2 leaders (L_1 = 0 otherwise)")
+            raise InputError("a slow-fast split needs m >= 2 leaders (L_1 = 0 otherwise)")
         self.m, self.N = m, N
         _, Ur, self.mu = consensus_basis(design.L1, N)
         self.V = np.hstack([np.ones((m, 1)) / np.sqrt(m), Ur[::N, ::N]])
@@ -186,8 +188,8 @@ def coupling_sylvester(As, Af, R):
                              lambda res: sla.lu_solve(lu, res.T).T,
                              -sla.lu_solve(lu, R.T).T, lambda X: scale)
     if not rel <= 1e3 * RESIDUAL_TOL:
-        raise ValueError(f"the coupling's Sylvester equation did not converge (relative "
-                         f"residual {rel:.1e})")
+        raise NumericalFailure(f"the coupling's Sylvester equation did not converge (relative "
+                               f"residual {rel:.1e})")
     return X
 
 
@@ -246,7 +248,7 @@ def split_lyapunov(As, Af, Acr, m, Z=None, weight=None):
 
     Raises
     ------
-    numpy.linalg.LinAlgError, ValueError
+    numpy.linalg.LinAlgError, NumericalFailure
         The slow Lyapunov or the coupling's Sylvester equation has no solution.
     """
     N = As.shape[0]

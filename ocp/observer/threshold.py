@@ -13,9 +13,9 @@ resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided
 
 import numpy as np
 
-from ..errors import InputError
-from ..linalg import (eigenvalue_condition, eigenvalue_level, eigenvalue_rounding_level,
-                      rounding_level)
+from ..errors import InputError, NumericalFailure
+from ..linalg import eigenvalue_condition, eigenvalue_level
+from ..rounding import eigenvalue_rounding_level, rounding_level
 from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
@@ -161,7 +161,7 @@ class _SlowOracle:
     """chi -> (abscissa of the slow subsystem A_s, its level) with the interface of
     :class:`_AbscissaOracle`; the level is kappa(lam) (10 eps ||A_s||_2 + the estimate of
     A_s's error from the fixed point's residual). A split that does not converge raises
-    ArithmeticError (no crossing is read from it)."""
+    NumericalFailure (no crossing is read from it)."""
 
     def __init__(self, system):
         self.system = system
@@ -173,7 +173,7 @@ class _SlowOracle:
             self.evaluations += 1
             sp = self.system.split(c)
             if not sp.converged:
-                raise ArithmeticError(
+                raise NumericalFailure(
                     f"the fast manifold's fixed point did not converge at chi = {c:.8g} "
                     f"(relative residual {sp.residual:.1e} after {sp.steps} steps)")
             self._seen[c] = (sp, _rightmost(sp.slow))
@@ -218,7 +218,7 @@ def _slow_subsystem_crossing(scan, sa):
             return rec
         x = _bisect_crossing(so, lo, hi, SLOW_TOL, thr)
         a_full, level = sa.full(x)
-    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+    except (NumericalFailure, np.linalg.LinAlgError) as exc:
         rec["slow_subsystem"] = {"reason": f"no slow-fast split: {exc}"}
         return rec
     a_slow, slow_level = so(x)

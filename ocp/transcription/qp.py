@@ -17,6 +17,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from ..errors import NumericalFailure
+from ..rounding import pivot_floor
 
 __all__ = ["StageQP", "Stages", "blocks_to_csc", "shooting_hessian", "shooting_gaps",
            "condensed_type", "kkt_residuals"]
@@ -259,7 +260,7 @@ def condensed_type(t):
         Qf, Rf = sla.qr(Cu.T)
         Q1, R1, Z = Qf[:, :ng], Rf[:ng, :ng], Qf[:, ng:]
         dr = np.abs(np.diag(R1))
-        if dr.min() <= 1e3 * ng * np.finfo(float).eps * np.abs(Cu).max():
+        if dr.min() <= pivot_floor(ng, np.abs(Cu).max()):
             raise NumericalFailure("stage constraints are rank deficient: cannot eliminate them")
         pinv = Q1 @ sla.solve_triangular(R1, np.eye(ng), trans="T")    # Cu^+ = Q1 R1^{-T}
         E = -pinv @ Cx

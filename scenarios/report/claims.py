@@ -4,14 +4,16 @@ A verdict is read off the records, never recomputed: "holds", "differs", "not ch
 or "n/a". The tolerances below are what a claim of the paper is held to.
 """
 
+from ocp.settings import DEFAULTS
+
 from ..results import fmt_value
 
 __all__ = ["claims_table", "agrees_with_printed", "THEOREM_RELATIVE_GAP", "ERROR_DECAY"]
 
 #: Theorems 1 and 3 hold when the simulated limit is within this of the predicted one.
-THEOREM_RELATIVE_GAP = 1e-6
+THEOREM_RELATIVE_GAP = DEFAULTS.theorem_relative_gap
 #: Theorem 2 holds when the estimation errors fall below this fraction of their start.
-ERROR_DECAY = 1e-8
+ERROR_DECAY = DEFAULTS.error_decay
 
 def agrees_with_printed(value, printed):
     """True when ``value`` rounds to ``printed`` at the digits the paper printed it with."""

@@ -1,0 +1,97 @@
+"""The rounding rules of patternbench, each defined once.
+
+Every module that decides a sign, a rank or a proof from floating-point numbers takes its
+rule from here:
+
+============================  ==============================================================
+:data:`UNIT_ROUNDOFF`         u = 2^-53, the unit roundoff of IEEE double precision
+:func:`gamma`                 gamma_k = k u / (1 - k u), the bound of a k-term sum or dot
+                              product (Higham, *Accuracy and Stability*, Lemma 3.1)
+:func:`round_up`              a computed bound enlarged past its own few roundings
+:data:`MULTIFLOAT_REL`        the three-term products' error, relative to
+                              n max|a_i| max|b_j| (:mod:`lmi.verify`)
+:func:`rounding_level`        50 n eps scale: the norm-wise level below which an eigenvalue
+                              or margin has no sign
+:func:`eigenvalue_rounding_level`  that level for the eigenvalues of one matrix
+:func:`pivot_floor`           1e3 n eps scale: the smallest pivot a factorisation accepts
+                              before it calls the matrix singular
+:data:`PSD_RTOL`              a symmetric matrix is PSD when lambda_min >= -PSD_RTOL ||P||
+:data:`ZERO_RTOL`             an eigenvalue is zero within ZERO_RTOL times its matrix's norm
+============================  ==============================================================
+
+The tolerances of the methods (residual targets, iteration caps) are
+:mod:`ocp.settings`' instead.
+"""
+
+import numpy as np
+
+from .settings import DEFAULTS
+
+__all__ = ["UNIT_ROUNDOFF", "EPS", "MULTIFLOAT_REL", "gamma", "round_up", "ROUNDING_FACTOR",
+           "rounding_level", "eigenvalue_rounding_level", "PIVOT_FACTOR", "pivot_floor",
+           "PSD_RTOL", "ZERO_RTOL"]
+
+#: u, the unit roundoff of double precision: fl(x op y) = (x op y)(1 + d), |d| <= u.
+UNIT_ROUNDOFF = 2.0 ** -53
+#: The machine epsilon, 2u: the spacing of doubles at 1.
+EPS = float(np.finfo(float).eps)
+#: The error bound of a three-term product (:mod:`lmi.verify`), relative to
+#: n max|a_i| max|b_j| per entry: far above the splitting's own 2^-150 (Ozaki, Ogita,
+#: Oishi, Rump 2012), so the constants of that analysis need not be tracked.
+MULTIFLOAT_REL = 2.0 ** -130
+#: The factor of the norm-wise rounding rule (:func:`rounding_level`).
+ROUNDING_FACTOR = 50
+#: The factor of the pivot rule (:func:`pivot_floor`).
+PIVOT_FACTOR = 1e3
+#: The PSD test: lambda_min(P) >= -PSD_RTOL ||P||_2 (a Riccati solution's rounding).
+PSD_RTOL = 1e-10
+#: Zero modes lie within this fraction of their matrix's norm (:mod:`ocp.closed_loop`).
+ZERO_RTOL = DEFAULTS.zero_mode_rtol
+
+
+def gamma(k, u=UNIT_ROUNDOFF):
+    """gamma_k = k u / (1 - k u): the relative error bound of a sum of k terms.
+
+    Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Lemma 3.1.
+
+    >>> gamma(1) > 2.0 ** -53
+    True
+    """
+    return k * u / (1 - k * u)
+
+
+def round_up(x, k=8):
+    """x enlarged past the rounding of the k or fewer operations that computed it.
+
+    The term 1e-300 keeps a bound that rounded to zero positive.
+    """
+    return float(x) * (1 + k * UNIT_ROUNDOFF) + 1e-300
+
+
+def rounding_level(n, scale):
+    """50 n eps scale: the norm-wise rounding level of an order-n computation on data of size
+    ``scale`` (an eigenvalue decomposition, or a matrix formed by sums of n products).
+
+    A backward-stable eigensolver returns the eigenvalues of a matrix within about
+    n eps ||A|| of A; the factor 50 covers the constants of the error bounds. An eigenvalue
+    (or margin) of smaller magnitude has no sign. :func:`ocp.linalg.eigenvalue_level` is the
+    sharper rule for one simple eigenvalue.
+    """
+    return ROUNDING_FACTOR * n * EPS * float(scale)
+
+
+def eigenvalue_rounding_level(A):
+    """:func:`rounding_level` of the eigenvalues of A, with ||A||_1 as its scale."""
+    return rounding_level(A.shape[0], np.linalg.norm(A, 1))
+
+
+def pivot_floor(n, scale):
+    """1e3 n eps scale: the smallest pivot (or eigenvalue of a factor) of an order-n matrix
+    of size ``scale`` that a factorisation treats as nonzero.
+
+    It is looser than :func:`rounding_level` on purpose. A pivot just above the rounding
+    level is decided, but inverting it amplifies the rounding by its reciprocal: the routes
+    that take it (a dual Riccati solution's inverse, a stage-constraint elimination) refuse
+    it and fall back to a better-conditioned method.
+    """
+    return PIVOT_FACTOR * n * EPS * float(scale)
