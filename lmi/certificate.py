@@ -7,7 +7,7 @@ decays. The solver's chi is inflated along ``DEFAULTS.inflation_ladder`` until o
 (:func:`certify_inflated`).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
@@ -21,9 +21,10 @@ from ocp.settings import DEFAULTS
 from ocp.errors import InputError, reraise_input_error
 
 from .closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
+from .rung import RungResult, RungStatus
 from .verify import lyapunov_verdict
 
-__all__ = ["ChiResult", "Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
+__all__ = ["Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
            "certify", "certify_inflated", "lyapunov_certificate", "certified_closed_form_fixed_T",
            "certify_codesign", "INFLATION_LADDER", "rung_proof", "UNSTRUCTURED_MAX_DIM",
            "consensus_basis_factor", "unit_lyapunov_solution"]
@@ -31,50 +32,6 @@ __all__ = ["ChiResult", "Definiteness", "direct_definiteness", "power_of_two", "
 #: Largest m(n+m) at which a rung whose own Lyapunov matrix does not decide is tried with the
 #: unstructured one, P of W^T P + P W = -I (a dense Lyapunov solve).
 UNSTRUCTURED_MAX_DIM = 640
-
-
-@dataclass
-class ChiResult:
-    """One rung of the chi ladder.
-
-    Attributes
-    ----------
-    key : str
-    chi : float or None
-        The (inflated) chi that was certified, or the solver's value if not certified.
-    T_list : list of ndarray
-        The Lyapunov matrices the observer uses with this chi.
-    effective_gain : float
-        chi * max_j lambda_max(T_j^{-1}).
-    certified : bool
-    reason : str
-        Why it is (not) certified.
-    solver_status : str
-    seconds : float
-    checks : dict
-    solver : str
-        The solver that ran (:mod:`lmi.solvers`: "barrier", "cvxopt", "clarabel", "scs").
-    Y : ndarray or None
-        The consensus term of a common-T co-design's Lyapunov matrix I (x) T + 1 1^T (x) Y.
-    wall_clock : bool
-        Whether the user's opt-in wall-clock limit stopped a solve behind this point.
-    """
-
-    key: str
-    chi: object
-    T_list: list
-    effective_gain: object
-    certified: bool
-    reason: str
-    solver_status: str
-    seconds: float
-    checks: dict = field(default_factory=dict)
-    solver: str = None
-    Y: object = None
-    #: whether the user's opt-in wall-clock limit stopped the solve behind this point
-    wall_clock: bool = False
-
-
 
 
 @dataclass(frozen=True)
@@ -283,7 +240,7 @@ def certified_closed_form_fixed_T(problem, design):
 
     The matrix Phi - 2 chi (L_1 (x) I) only decreases with chi, so the certified
     chi holds for every larger chi too (a tail for :func:`lmi.chain.lyapunov_chain`).
-    Returns a :class:`ChiResult` with key ``closed_form_fixed_T``.
+    Returns a :class:`lmi.rung.RungResult` with key ``closed_form_fixed_T``.
     """
     t0 = clock.now()
     chi_star = closed_form_fixed_T(design, problem.N)[0]
@@ -291,8 +248,9 @@ def certified_closed_form_fixed_T(problem, design):
                                          lambda c: ConsensusLMI(design.Phi, design.L1,
                                                                 problem.N, c), -1)
     T_list = [design.T] * problem.m
-    return ChiResult("closed_form_fixed_T", c, T_list, effective_gain(c, T_list), ok, why,
-                     "closed form", clock.now() - t0, checks)
+    return RungResult("closed_form_fixed_T", c, effective_gain(c, T_list), ok,
+                      clock.now() - t0, why, solver="closed form", status=RungStatus.OPTIMUM,
+                      T_list=T_list, checks=checks, solver_status="closed form")
 
 
 def certify_inflated(problem, design, key, chi_star, T_list, build, sign):
@@ -311,8 +269,12 @@ def certify_inflated(problem, design, key, chi_star, T_list, build, sign):
     return last[3], last[0], last[1], last[2]
 
 
-def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks0=None, Y=None):
+def certify_codesign(problem, design, key, chi_value, T_list, solver_status, t0, checks0=None,
+                     Y=None, **point):
     """Certify a co-design point (chi, T_j[, Y]) independently of the solver that returned it.
+
+    ``point`` holds the :class:`lmi.rung.RungResult` fields that say what kind of point it
+    is (``status``, ``restriction``, ``limit``, ``solver``).
 
     With the consensus term Y (common T) the Lyapunov matrix is
     P = I (x) T + 1 1^T (x) Y; the blocks checked are P W + W^T P < 0 at chi and P > 0,
@@ -336,8 +298,8 @@ def certify_codesign(problem, design, key, chi_value, T_list, status, t0, checks
     checks["T_min_eigenvalue"] = float(min(tmin))
     if ok and min(tmin) < 1 - 1e-6:
         ok, why = False, f"T_j >= I violated at the returned point (min eigenvalue {min(tmin):.3e})"
-    return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, status,
-                     clock.now() - t0, checks, Y=Y)
+    return RungResult(key, c, effective_gain(c, T_list), ok, clock.now() - t0, why, T_list=T_list,
+                      checks=checks, Y=Y, solver_status=solver_status, **point)
 
 
 

@@ -26,8 +26,9 @@ from ocp import clock
 from ocp.linalg import norm_2, symmetric_part as _sym
 from ocp.observer import effective_gain
 
-from .certificate import ChiResult, ConsensusLMI, certify_inflated, power_of_two
+from .certificate import ConsensusLMI, certify_inflated, power_of_two
 from .closed_form import consensus_reduction
+from .rung import RungResult, RungStatus
 from .scalar_barrier import scalar_lmi_barrier
 from .solvers import MARGIN, OPTIMAL, SCALAR_LMI_SOLVERS, resolve_solver, solve_cvxpy
 
@@ -60,17 +61,19 @@ def _solve_scalar(F0, k, solver):
 
 
 def _rung(key, problem, design, solver, F0, k, factor, build, sign, t0):
-    """Solve the scaled LMI, map c to chi = factor c, and certify it (:class:`ChiResult`)."""
+    """Solve the scaled LMI, map c to chi = factor c, and certify it (:class:`lmi.rung.RungResult`)."""
     st, c_val, info = _solve_scalar(F0, k, solver)
     T_list = [design.T] * problem.m
     if st != OPTIMAL or c_val is None:
-        return ChiResult(key, None, T_list, None, False, f"solver status {st}", str(st),
-                         clock.now() - t0, solver=solver)
+        return RungResult(key, None, None, False, clock.now() - t0, f"solver status {st}",
+                          solver=solver, status=RungStatus.FAILED, T_list=T_list,
+                          solver_status=str(st))
     c, ok, why, checks = certify_inflated(problem, design, key, c_val * factor, None, build,
                                           sign)
     checks.update(info)
-    return ChiResult(key, c, T_list, effective_gain(c, T_list), ok, why, str(st),
-                     clock.now() - t0, checks, solver)
+    return RungResult(key, c, effective_gain(c, T_list), ok, clock.now() - t0, why,
+                      solver=solver, status=RungStatus.OPTIMUM, T_list=T_list, checks=checks,
+                      solver_status=str(st))
 
 
 def lmi_schur(problem, design, solver="auto"):

@@ -18,11 +18,12 @@ from ocp.clock import Deadline
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
-from .certificate import ChiResult, certify_codesign
+from .certificate import certify_codesign
 from .closed_form import codesign_base, consensus_reduction
 from .codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
                                codesign_scale, codesign_scaled_barrier, per_leader_misfit)
 from .newton import TIME_BUDGET, WORK_BUDGET, PathBudget
+from .rung import RungResult, RungStatus
 from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
@@ -30,6 +31,13 @@ __all__ = ["codesign", "better_of"]
 
 #: The solver status of a co-design whose barrier found no strictly feasible start.
 NO_START = "no strictly feasible start"
+
+#: How an interior point's path ended (:func:`lmi.newton.follow_central_path`), as the
+#: rung's (status, limit).
+PATH_ENDS = {"converged": (RungStatus.OPTIMUM, None), "stalled": (RungStatus.STALLED, None),
+             "max_newton": (RungStatus.FEASIBLE, "Newton-step cap"),
+             WORK_BUDGET: (RungStatus.BUDGET, "work budget"),
+             TIME_BUDGET: (RungStatus.BUDGET, "time limit")}
 
 
 def codesign(problem, design, per_leader=True, solver="auto", consensus_term=None, gflop=None,
@@ -74,17 +82,16 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
         return _codesign(problem, design, per_leader, solver, False, budget)
     r = _codesign(problem, design, False, solver, True, budget)
     # the start has Y = 0, so without a start with the term there is none without it either
-    if r.certified or r.solver_status == NO_START:
+    if r.certified or r.checks.get("feasible_start") is False:
         return r
     r0 = _codesign(problem, design, False, solver, False, budget)
-    r.wall_clock = r0.wall_clock = r.wall_clock or r0.wall_clock
+    clocked = r.wall_clock or r0.wall_clock
+    seconds = r.seconds + r0.seconds
     if r0.certified:
-        r0.reason += f"; with the consensus term: not certified ({r.reason})"
-        r0.seconds += r.seconds
-        return r0
-    r.reason += f"; without the consensus term: not certified ({r0.reason})"
-    r.seconds += r0.seconds
-    return r
+        return r0.but(reason=f"{r0.reason}; with the consensus term: not certified ({r.reason})",
+                      seconds=seconds, wall_clock=clocked)
+    return r.but(reason=f"{r.reason}; without the consensus term: not certified ({r0.reason})",
+                 seconds=seconds, wall_clock=clocked)
 
 
 def _codesign(problem, design, per_leader, solver, use_y, budget):
@@ -100,7 +107,7 @@ def _codesign(problem, design, per_leader, solver, use_y, budget):
         if first is not None:
             r = better_of(first, r)
         # a second method only where the first ran to a point that is not an optimum
-        if r.solver_status.endswith("converged") or not r.solver_status.startswith(method):
+        if r.status in (RungStatus.OPTIMUM, RungStatus.RESTRICTED) or r.solver != method:
             break
     return r
 
@@ -117,11 +124,10 @@ def better_of(first, second, by="chi"):
     value = getattr(other, by)
     what = by.replace("_", " ")
     found = f"no {what}" if value is None else f"{what} {value:.6g}"
-    best.reason += (f"; the {(other.solver or 'other').replace('_', '-')} method {order}: "
-                    f"{other.reason} ({found}{', certified' if other.certified else ''})")
-    best.seconds = total
-    best.wall_clock = first.wall_clock or second.wall_clock
-    return best
+    return best.but(reason=(f"{best.reason}; the {(other.solver or 'other').replace('_', '-')} "
+                            f"method {order}: {other.reason} "
+                            f"({found}{', certified' if other.certified else ''})"),
+                    seconds=total, wall_clock=first.wall_clock or second.wall_clock)
 
 
 def _key(per_leader):
@@ -143,30 +149,34 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, budget, meth
             return _codesign_scaled(
                 problem, design, per_leader_misfit(exc.variables, exc.workspace_bytes),
                 budget, t0)
-        return ChiResult(key, None, None, None, False, str(exc),
-                         NO_START if isinstance(exc, NoFeasibleStart) else "not run",
-                         clock.now() - t0)
+        no_start = isinstance(exc, NoFeasibleStart)
+        return RungResult(key, None, None, False, clock.now() - t0, str(exc),
+                          status=RungStatus.FAILED if no_start else RungStatus.NOT_RUN,
+                          checks={"feasible_start": False} if no_start else {},
+                          solver_status=NO_START if no_start else "not run")
     Y = info.pop("Y", None)
-    r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y)
+    status, limit = PATH_ENDS[st]
+    r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y,
+                         status=status, limit=limit, solver=method,
+                         wall_clock=st == TIME_BUDGET)
     name = method.replace("_", "-")
+    more = ""
     if st in ("max_newton", WORK_BUDGET, TIME_BUDGET):   # a strictly feasible iterate
         cap = ("its iteration cap" if st == "max_newton" else
                f"its work budget ({_gflop(budget)} of [lmi] codesign_gflop)"
                if st == WORK_BUDGET else
                f"the user's time limit ([lmi] codesign_seconds = {budget.deadline.seconds:g})")
-        r.reason += (f"; the {name} method stopped at {cap} after {info['newton_steps']} "
-                     "Newton steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
-                     + ": chi is a feasible point, not the co-design optimum")
+        more = (f"; the {name} method stopped at {cap} after {info['newton_steps']} "
+                "Newton steps" + (f" ({info['not_begun']})" if info.get("not_begun") else "")
+                + ": chi is a feasible point, not the co-design optimum")
     if st == "stalled":   # a certified feasible point, not a proven optimum
         why = (f"Newton decrement {info['final_newton_decrement']:.1e} at the last centring"
                if method == "barrier" else
                f"dual residual {info['dual_residual']:.1e} where the gap was reached, or no "
                "step left")
-        r.reason += (f"; the {name} method stalled ({why}): chi is an upper bound on the "
-                     "co-design optimum")
-    r.solver = method
-    r.wall_clock = st == TIME_BUDGET
-    return r
+        more = (f"; the {name} method stalled ({why}): chi is an upper bound on the "
+                "co-design optimum")
+    return r.but(reason=r.reason + more)
 
 
 def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
@@ -201,12 +211,11 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = solve_cvxpy(prob, solver, tol=CODESIGN_TOL)
     if st != OPTIMAL or chi.value is None:
-        return ChiResult(key, None, None, None, False, f"solver status {st}", str(st),
-                         clock.now() - t0, solver=solver)
-    r = certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
-                         str(st), t0, Y=None if Yv is None else _sym(Yv.value))
-    r.solver = solver
-    return r
+        return RungResult(key, None, None, False, clock.now() - t0, f"solver status {st}",
+                          solver=solver, status=RungStatus.FAILED, solver_status=str(st))
+    return certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
+                            str(st), t0, Y=None if Yv is None else _sym(Yv.value),
+                            status=RungStatus.OPTIMUM, solver=solver)
 
 
 def _least_chi_for(problem, design, T_list):
@@ -231,9 +240,9 @@ def _codesign_scaled(problem, design, why_not_full, budget, t0):
         chi_b, T_list, st, info = codesign_scaled_barrier(problem, design, margin=MARGIN,
                                                           budget=budget)
     except BarrierError as exc:
-        return ChiResult(key, None, None, None, False, f"{why_not_full}; restricted to "
-                         f"T_j = s_j T: {exc}", "not run", clock.now() - t0,
-                         solver="barrier")
+        return RungResult.not_run(key, f"{why_not_full}; restricted to T_j = s_j T: {exc}",
+                                  seconds=clock.now() - t0, solver="barrier",
+                                  solver_status="not run")
     chi_exact = _least_chi_for(problem, design, T_list)
     info.update(barrier_chi=chi_b, chi_exact_for_its_T=chi_exact)
     # a central path cut short by the budget can end above its start (uniform s_j, the
@@ -249,12 +258,14 @@ def _codesign_scaled(problem, design, why_not_full, budget, t0):
                         scalings=info["start_scalings"])
             chi_exact, T_list, kept = chi_start, start, (
                 "its start, uniform s_j, kept: a lower effective gain than its last point's")
+    # the restriction's optimum where its path converged, else what stopped it
+    status, limit = PATH_ENDS[st]
     r = certify_codesign(problem, design, key, chi_exact, T_list, f"barrier (T_j = s_j T) {st}",
-                         t0, info)
-    r.reason += (f"; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "
-                 f"variables; barrier {st} after {info['newton_steps']} Newton steps, {kept}) "
-                 "and chi is the exact minimum for those T_j: a feasible point of the "
-                 "per-leader co-design, not its optimum")
-    r.solver = "barrier"
-    r.wall_clock = st == TIME_BUDGET
-    return r
+                         t0, info, status=RungStatus.RESTRICTED if status is RungStatus.OPTIMUM
+                         else status, restriction="T_j = s_j T", limit=limit, solver="barrier",
+                         wall_clock=st == TIME_BUDGET)
+    return r.but(reason=(
+        f"{r.reason}; {why_not_full}, so T_j is restricted to s_j T (the paper's T, m + 1 "
+        f"variables; barrier {st} after {info['newton_steps']} Newton steps, {kept}) "
+        "and chi is the exact minimum for those T_j: a feasible point of the "
+        "per-leader co-design, not its optimum"))

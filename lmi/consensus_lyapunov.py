@@ -59,7 +59,8 @@ from ocp.rounding import UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
 from .bracket import coupling_parts, inverse_dd, w_parts
-from .certificate import ChiResult, consensus_basis_factor
+from .certificate import consensus_basis_factor
+from .rung import RungResult, RungStatus
 from .verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
@@ -400,7 +401,7 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
 
     Returns
     -------
-    ChiResult
+    lmi.rung.RungResult
         ``certified`` only when the three parts of the proof hold; ``checks`` holds theta,
         the bisected chi, the verdicts and the Lyapunov matrix's parts ``Z`` and ``Y`` are
         in ``checks["Z"]`` and ``Y``.
@@ -410,18 +411,20 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
     T = design.T if T is None else np.asarray(T, dtype=float)
     T_list = [T] * m
 
-    def result(chi, ok, why, status, checks=None, Y=None):
+    def result(chi, ok, why, solver_status, checks=None, Y=None, status=RungStatus.FAILED,
+               restriction=None):
         eff = effective_gain(chi, T_list) if chi is not None else None
-        return ChiResult(key, chi, T_list, eff, ok, why, status, clock.now() - t0,
-                         checks or {}, _SOLVER, Y)
+        return RungResult(key, chi, eff, ok, clock.now() - t0, why, solver=_SOLVER,
+                          status=status, restriction=restriction, T_list=T_list, Y=Y,
+                          checks=checks or {}, solver_status=solver_status)
 
     why = laplacian_exactly_psd(design.L1)
     if why is not None:
         return result(None, False, why + ": X M = L_1 (x) Z T^{-1} is not known to be >= 0",
-                      "not attempted")
+                      "not attempted", status=RungStatus.NOT_RUN)
     if not threshold or threshold <= 0:
         return result(None, False, "no positive threshold to start the search at",
-                      "not attempted")
+                      "not attempted", status=RungStatus.NOT_RUN)
     elim = _Elimination(problem, design, T)
     # for T = t I every angle gives Z = c I: one matrix, whatever its scale
     single = scalar_multiple_of_identity(T)
@@ -446,7 +449,8 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
             f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
             f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
             "makes it hold for every larger chi"),
-            f"least chi found, restricted to {restriction}", checks, Y)
+            f"least chi found, restricted to {restriction}", checks, Y,
+            status=RungStatus.RESTRICTED, restriction=restriction)
     detail = ("no Riccati solution at the offsets tried" if v is None
               else f"{v.precision}: {v.detail or 'undecided'}")
     return result(None, False, (
@@ -480,12 +484,11 @@ def identity_codesign(problem, design, start, key="codesign_common"):
 
     Returns
     -------
-    ChiResult
-        As :func:`consensus_lyapunov`, keyed ``key``, with ``solver_status`` naming the
-        restriction :data:`IDENTITY_RESTRICTION`.
+    lmi.rung.RungResult
+        As :func:`consensus_lyapunov`, keyed ``key``, restricted to
+        :data:`IDENTITY_RESTRICTION`.
     """
     r = consensus_lyapunov(problem, design, start, T=np.eye(problem.N), key=key)
-    r.solver_status = (f"least chi found, restricted to {IDENTITY_RESTRICTION} and "
-                       f"{SCALAR_RESTRICTION}")
-    r.reason = f"{IDENTITY_RESTRICTION}: {r.reason}"
-    return r
+    return r.but(solver_status=(f"least chi found, restricted to {IDENTITY_RESTRICTION} and "
+                                f"{SCALAR_RESTRICTION}"),
+                 restriction=IDENTITY_RESTRICTION, reason=f"{IDENTITY_RESTRICTION}: {r.reason}")

@@ -30,13 +30,12 @@ from .codesign_barrier import (barrier_workspace_bytes, newton_fits, newton_size
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
-from .consensus_lyapunov import (IDENTITY_RESTRICTION, RESTRICTION, SCALAR_RESTRICTION,
-                                 consensus_lyapunov, identity_codesign)
-from .newton import TIME_BUDGET, WORK_BUDGET
+from .consensus_lyapunov import IDENTITY_RESTRICTION, consensus_lyapunov, identity_codesign
+from .rung import RungResult, RungStatus
 from .solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 from .split_chain import split_chain
 
-__all__ = ["RUNG_KEYS", "LadderSettings", "ChiRung", "ChiLadder", "chi_ladder", "certificate_point",
+__all__ = ["RUNG_KEYS", "LadderSettings", "ChiLadder", "chi_ladder",
            "ladder_memory_bytes",
            "CHAIN_MARGIN", "paper_T_multiple"]
 
@@ -106,41 +105,6 @@ class LadderSettings:
     split_chain_links: int = 16
 
 
-@dataclass(frozen=True)
-class ChiRung:
-    """One rung: its chi, effective gain, certificate state and the reason for it.
-
-    ``certified`` is None for closed forms (exact numbers, no solver to certify),
-    True or False for solver results. ``solver`` names what produced ``chi``.
-    ``T_list`` holds the Lyapunov matrices the observer uses with this chi (None: the
-    paper's T).
-    """
-
-    key: str
-    chi: float = None
-    effective_gain: float = None
-    certified: bool = None
-    seconds: float = None
-    reason: str = None
-    ratio_to_exact_threshold: float = None
-    solver: str = None
-    T_list: list = field(default=None, repr=False, compare=False)
-    #: the solver's own status of the point (decides ``certificate.point``); not stored
-    solver_status: str = field(default=None, repr=False, compare=False)
-    #: a common-T co-design's consensus term Y (its Lyapunov matrix's); not stored
-    Y: object = field(default=None, repr=False, compare=False)
-    #: (Verdict, the Lyapunov matrix's name, what was checked independently) of a rung that
-    #: proves itself with a Lyapunov matrix other than blkdiag(T_j); not stored apart from
-    #: ``chi.certificate``
-    proof: object = field(default=None, repr=False, compare=False)
-    #: the rung whose point, certificate and re-run this one's are (the same chi and T_j):
-    #: a per-leader co-design at the common-T point, a chain with no link below its tail
-    proof_of: str = field(default=None, repr=False, compare=False)
-    #: whether the user's opt-in wall-clock limit stopped the solve or chain behind it
-    #: (listed in ``chi.wall_clock_stopped``)
-    wall_clock: bool = field(default=False, repr=False, compare=False)
-
-
 def ladder_memory_bytes(problem, settings=LadderSettings()):
     """(bytes, what they are) of the ladder's peak: :data:`CHI_DENSE_ARRAYS` dense arrays of
     order m(n+m) and the largest Kronecker workspace a co-design barrier would accept (it
@@ -159,26 +123,6 @@ def ladder_memory_bytes(problem, settings=LadderSettings()):
     return dense_bytes(CHI_DENSE_ARRAYS, m * N) + barrier, what
 
 
-def certificate_point(key, solver_status):
-    """What a certified rung's chi is: the solver's optimum or a feasible point, and why."""
-    if key.startswith("chain"):
-        return "chain: every chi above it"
-    st = solver_status or ""
-    for token, point in ((RESTRICTION, "feasible: restricted to " + RESTRICTION),
-                         ("restricted to " + IDENTITY_RESTRICTION,
-                          "feasible: restricted to " + IDENTITY_RESTRICTION),
-                         ("restricted to " + SCALAR_RESTRICTION,
-                          "feasible: restricted to " + SCALAR_RESTRICTION),
-                         ("T_j = s_j T", "feasible: restricted to T_j = s_j T"),
-                         (TIME_BUDGET, "feasible: time limit"),
-                         (WORK_BUDGET, "feasible: work budget"),
-                         ("max_newton", "feasible: Newton-step cap"),
-                         ("stalled", "feasible: stalled")):
-        if token in st:
-            return point
-    return "optimum"
-
-
 def _certificates(rungs, proofs):
     """``chi.certificate``: for each certified rung, what its point is and the proof that
     W^(chi) is Hurwitz there (its own, or :func:`lmi.certificate.rung_proof`'s in
@@ -194,12 +138,12 @@ def _certificates(rungs, proofs):
             independent = ("X > 0 and W^T X + X W < 0 decided by lmi.verify on W(chi) formed "
                            "from the returned chi and T_j alone, not from the LMI's assembly "
                            "or its solver")
-        out[r.key] = {"point": certificate_point(r.key, r.solver_status), **v.as_dict(),
+        out[r.key] = {"point": r.point, **v.as_dict(),
                       "lyapunov_matrix": matrix, "independent": independent}
     for r in rungs:
         if r.certified and r.proof_of in out:
             shared = out[r.proof_of]
-            out[r.key] = {**shared, "point": certificate_point(r.key, r.solver_status),
+            out[r.key] = {**shared, "point": r.point,
                           "independent": f"{shared['independent']} ({r.proof_of}'s "
                                          "certificate: the same chi and T_j)"}
     return {r.key: out[r.key] for r in rungs if r.key in out}
@@ -218,19 +162,19 @@ def _proof_and_rerun_tasks(problem, design, rungs, rerun):
     return tasks
 
 
-def _reruns_and_proofs(problem, design, rungs, rerun, submit, early=None):
+def _reruns_and_proofs(problem, design, rungs, rerun, executor, early=None):
     """({key: the distributed loop re-run with a certified rung's chi}, {key: its
-    :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``submit``
-    first where it is given, so that the workers and this process share them; ``early``
+    :func:`lmi.certificate.rung_proof`}): each an independent task, handed to ``executor``
+    first where it is given, so that it and this process share them; ``early``
     holds the futures of those handed over before (:func:`_hand_off`). A rung that shares
     another's point (``proof_of``) shares its re-run, computed once."""
     early = early or {}
     tasks = {k: fn for k, fn in _proof_and_rerun_tasks(problem, design, rungs, rerun).items()
              if k not in early}
-    if submit is None:
+    if executor is None:
         done = {k: fn() for k, fn in tasks.items()}
     else:
-        futures = {**early, **{k: submit(fn) for k, fn in tasks.items()}}
+        futures = {**early, **{k: executor.submit(fn) for k, fn in tasks.items()}}
         done = {k: f.result() for k, f in futures.items()}
     reruns = {}
     for r in rungs:      # in rung order, so that a shared point's re-run is found
@@ -271,7 +215,8 @@ class ChiLadder:
     def not_applicable(cls, reason, lambda2, status="not_applicable"):
         """No rung computed: ``status`` "not_applicable" (an assumption fails) or "refused"
         (the ladder would not fit in memory), with the reason."""
-        return cls(lambda2, tuple(ChiRung(k) for k in RUNG_KEYS), status=status,
+        return cls(lambda2, tuple(RungResult(k, status=RungStatus.NOT_RUN) for k in RUNG_KEYS),
+                   status=status,
                    reason=reason)
 
     @property
@@ -306,7 +251,8 @@ class ChiLadder:
         if d.get("status") in NOT_COMPUTED:
             return cls.not_applicable(d.get("reason"), d.get("lambda2"), d["status"])
         cols = {c: d.get(c) or {} for c in _COLUMNS + ("ratio_to_exact_threshold",)}
-        rungs = tuple(ChiRung(k, d.get(k), **{c: cols[c].get(k) for c in cols}) for k in RUNG_KEYS)
+        rungs = tuple(RungResult(k, d.get(k), **{c: cols[c].get(k) for c in cols})
+                      for k in RUNG_KEYS)
         return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},
                    d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {},
                    certificate=d.get("certificate") or {},
@@ -328,8 +274,8 @@ def _closed_form_rungs(problem, design, threshold):
     why = "closed form / spectral bisection"
     # where the slow subsystem located the crossing, the record says so
     located = threshold.get("threshold_located_by") or "bisection"
-    return {k: ChiRung(k, v, effective_gain(v, T_list) if v is not None else None, None, s, why,
-                       solver=how)
+    return {k: RungResult(k, v, effective_gain(v, T_list) if v is not None else None, None, s,
+                          why, solver=how, status=RungStatus.OPTIMUM)
             for k, v, s, how in (("paper_bound", bound, s_bound, "closed form"),
                                  ("closed_form_fixed_T", cf, s_cf, "closed form"),
                                  ("exact_threshold", thr, None, located))}
@@ -338,14 +284,14 @@ def _closed_form_rungs(problem, design, threshold):
 _PER, _COMMON = "codesign_per_leader", "codesign_common"
 
 
-def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
+def _lmi_rungs(problem, design, settings, threshold, progress, executor=None):
     """The LMI rungs, each certified or with the reason it is not (skipped ones say why),
     with each certified co-design's own threshold (:func:`_codesign_rung`): ``(here,
-    collect)``, ``here`` the rungs computed here as {key: (ChiRung, own threshold or None)}
+    collect)``, ``here`` the rungs computed here as {key: (RungResult, own threshold or None)}
     and ``collect()`` those computed elsewhere, in the same form.
 
-    ``submit(fn)``, when given, runs ``fn`` elsewhere and returns an object whose
-    ``result()`` is its return value (a Dask future): the per-leader co-design, which needs
+    ``executor.submit(fn)``, when given, runs ``fn`` elsewhere and returns a future whose
+    ``result()`` is its return value: the per-leader co-design, which needs
     nothing of the other rungs, is handed to it first; ``collect`` waits for it. Its own
     threshold is left to the caller, which seeks it only where the rung keeps its point.
     Where its full Newton system does not fit, it is run here after the common-T
@@ -381,33 +327,30 @@ def _lmi_rungs(problem, design, settings, threshold, progress, submit=None):
     def rung(k, get, where=""):
         why = skipped(k)
         if why is not None:
-            return ChiRung(k, certified=False, reason=why, solver=solvers[k]), None
+            return RungResult.not_run(k, why, solver=solvers[k]), None
         progress(f"LMI {k} ({solvers[k]}){where}")
         try:
             r, th = get()
         except _FAILURES as exc:   # a failed solve is a reported failure, never a traceback
-            return ChiRung(k, certified=False, solver=solvers[k],
-                           reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400]), None
+            return RungResult.failure(k, exc, solver=solvers[k]), None
         # the record names the solver that ran ("auto" picks by the co-design's structure)
-        return (ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                        solver=r.solver or solvers[k],
-                        T_list=r.T_list if k.startswith("codesign") else None,
-                        solver_status=r.solver_status, Y=r.Y, wall_clock=r.wall_clock),
+        return (r.but(solver=r.solver or solvers[k],
+                      T_list=r.T_list if k.startswith("codesign") else None),
                 th if th is not None and th["threshold"] is not None else None)
 
     elsewhere, after = {}, _per_leader_after(problem, cd_solver)
-    if after is None and submit is not None and skipped(_PER) is None:
-        elsewhere[_PER] = submit(fns[_PER])
+    if after is None and executor is not None and skipped(_PER) is None:
+        elsewhere[_PER] = executor.submit(fns[_PER])
     here = {k: rung(k, fns[k]) for k in fns if k not in elsewhere and k != _PER}
     if _PER not in elsewhere:
         common = here["codesign_common"][0]
         here[_PER] = (rung(_PER, fns[_PER]) if after is None or not common.certified
                       or skipped(_PER) is not None
-                      else (ChiRung(_PER, certified=False, reason=after, solver=cd_solver,
-                                    solver_status="not run"), None))
+                      else (RungResult.not_run(_PER, after, solver=cd_solver,
+                                               solver_status="not run"), None))
 
     def collect():
-        return {k: rung(k, f.result, " on a Dask worker") for k, f in elsewhere.items()}
+        return {k: rung(k, f.result, " (submitted)") for k, f in elsewhere.items()}
     return here, collect
 
 
@@ -426,18 +369,18 @@ def _per_leader_after(problem, solver):
             "common-T co-design is certified")
 
 
-def _consensus_rung(problem, design, settings, threshold, progress, submit=None):
+def _consensus_rung(problem, design, settings, threshold, progress, executor=None):
     """The paper's T certified for every chi above one value by one Lyapunov matrix
-    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`): a function returning its ChiRung,
-    computed elsewhere meanwhile when ``submit`` is given (as for :func:`_lmi_rungs`)."""
+    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`): a function returning its RungResult,
+    computed elsewhere meanwhile when ``executor`` is given (as for :func:`_lmi_rungs`)."""
     k = CONSENSUS_KEY
     if not settings.enabled:
-        return lambda: ChiRung(k, certified=False, reason="disabled in [lmi]")
+        return lambda: RungResult.not_run(k, "disabled in [lmi]")
     fn = functools.partial(consensus_lyapunov, problem, design, threshold.get("threshold"))
     what = "Lyapunov matrix I (x) Z + 1 1^T (x) Y (Riccati elimination)"
-    if submit is not None:
-        progress(what + " on a Dask worker")
-        get = submit(fn).result
+    if executor is not None:
+        progress(what + " (submitted)")
+        get = executor.submit(fn).result
     else:
         def get():
             progress(what)
@@ -447,12 +390,11 @@ def _consensus_rung(problem, design, settings, threshold, progress, submit=None)
         try:
             r = get()
         except _FAILURES as exc:
-            return ChiRung(k, certified=False, solver="Riccati elimination",
-                           reason=f"numerical failure: {type(exc).__name__}: {exc}"[:400])
+            return RungResult.failure(k, exc, solver="Riccati elimination")
         proof = ((r.checks["verdict"], CONSENSUS_MATRIX, CONSENSUS_INDEPENDENT) if r.certified
                  else None)
-        return ChiRung(k, r.chi, r.effective_gain, r.certified, r.seconds, r.reason,
-                       solver=r.solver, solver_status=r.solver_status, proof=proof)
+        # the paper's T: no T_list, and no consensus term for the ladder's own proof
+        return r.but(proof=proof, T_list=None, Y=None)
     return collect
 
 
@@ -475,7 +417,7 @@ def paper_T_multiple(design, T_list):
 def _codesign_rung(problem, design, per_leader, solver, settings, threshold, own=True):
     """One co-design within ``settings.codesign_gflop`` (and the user's
     ``codesign_seconds``) and, when it is certified and ``own``, its own exact threshold
-    (where its chain starts): (ChiResult, {"threshold", "found_by",
+    (where its chain starts): (RungResult, {"threshold", "found_by",
     "rounding_band_relative"} or None).
     """
     r = codesign(problem, design, per_leader=per_leader, solver=solver,
@@ -514,8 +456,8 @@ def _with_identity_point(problem, design, r, threshold):
     try:
         i = identity_codesign(problem, design, effective_gain(chi0, [design.T]))
     except _FAILURES as exc:
-        r.reason += f"; restricted to {IDENTITY_RESTRICTION}: {type(exc).__name__}: {exc}"[:300]
-        return r
+        return r.but(reason=r.reason + f"; restricted to {IDENTITY_RESTRICTION}: "
+                            f"{type(exc).__name__}: {exc}"[:300])
     return better_of(r, i, by="effective_gain")
 
 
@@ -685,20 +627,21 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
     for base in bases:
         k = "chain_" + base
         if not settings.chain:
-            rungs[k] = ChiRung(k, certified=False, reason="disabled in [lmi]", solver=_CHAIN)
+            rungs[k] = RungResult.not_run(k, "disabled in [lmi]", solver=_CHAIN)
             continue
         if size > settings.chain_max_size:
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+            rungs[k] = RungResult.not_run(k, solver=_CHAIN, reason=(
                 f"not attempted: m(n+m) = {size} exceeds [lmi] chain_max_size = "
                 f"{settings.chain_max_size} (each link is an eigen-decomposition of W)"))
             continue
         tail, thr_k, band, T_list, why = _chain_tail(
             problem, design, base, threshold, lmis, own_thresholds, consensus, progress)
         if tail.chi is None:
-            rungs[k] = ChiRung(k, certified=False, reason=why, solver=_CHAIN)
+            rungs[k] = RungResult(k, certified=False, reason=why, solver=_CHAIN,
+                                  status=RungStatus.FAILED)
             continue
         if thr_k is None:
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=(
+            rungs[k] = RungResult(k, certified=False, solver=_CHAIN, status=RungStatus.FAILED, reason=(
                 "the design's exact threshold was not found, so there is nowhere to start"))
             continue
         clocked = False
@@ -713,11 +656,12 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
         if (c is None or not c.links) and tail.rung is not None:
             # no link below the tail: the tail's own certificate is the design's chain
             ratio = tail.chi / thr_k if thr_k else None     # a threshold of 0: W(0) Hurwitz
-            rungs[k] = ChiRung(k, tail.chi, eff, True, 0.0 if c is None else c.seconds, (
+            rungs[k] = RungResult(k, tail.chi, eff, True, 0.0 if c is None else c.seconds, (
                 f"no link below its tail ({why}): the tail alone, {tail.by}, certifies every "
                 f"chi above {tail.chi:.6g}"
                 + ("" if ratio is None else f", {ratio:.4g} x the design's threshold")),
-                solver=_CHAIN, T_list=T_list, proof_of=tail.rung, wall_clock=clocked)
+                solver=_CHAIN, status=RungStatus.OPTIMUM, T_list=T_list, proof_of=tail.rung,
+                wall_clock=clocked)
             chains[k] = {"start": None if c is None else c.start, "tail": tail.chi,
                          "tail_by": tail.by, "intervals": [],
                          **({} if c is None else c.checks), "links": 0,
@@ -725,10 +669,12 @@ def _chain_rungs(problem, design, settings, threshold, lmis, own_thresholds, con
             chain_chi[base] = tail.chi
             continue
         if c is None:
-            rungs[k] = ChiRung(k, certified=False, solver=_CHAIN, reason=why, wall_clock=clocked)
+            rungs[k] = RungResult(k, certified=False, solver=_CHAIN, reason=why,
+                                  status=RungStatus.FAILED, wall_clock=clocked)
             continue
-        rungs[k] = ChiRung(k, c.chi, eff if c.chi is not None else None, c.certified,
-                           c.seconds, why, solver=_CHAIN, T_list=T_list, proof=c.proof,
+        rungs[k] = RungResult(k, c.chi, eff if c.chi is not None else None, c.certified,
+                              c.seconds, why, solver=_CHAIN, T_list=T_list, proof=c.proof,
+                              status=RungStatus.OPTIMUM if c.certified else RungStatus.FAILED,
                            wall_clock=clocked)
         chains[k] = {"start": c.start, "tail": c.tail, "tail_by": tail.by,
                      "intervals": [list(lk) for lk in c.links],
@@ -749,14 +695,13 @@ def _common_point_per_leader(lmis, own):
         return
     if p.certified and p.effective_gain is not None and p.effective_gain <= c.effective_gain:
         return
-    found = ("" if p.solver_status == "not run" else
+    found = ("" if p.status is RungStatus.NOT_RUN else
              f" (effective gain {p.effective_gain:.6g}, certified)" if p.certified
              else " (not certified)")
-    lmis[_PER] = ChiRung(_PER, c.chi, c.effective_gain, True, p.seconds, (
+    lmis[_PER] = c.but(key=_PER, seconds=p.seconds, reason=(
         f"the common-T co-design's point (T_j = T for every leader is a per-leader point), "
         f"effective gain {c.effective_gain:.6g}: {c.reason}; the {p.solver or 'per-leader'} "
-        f"method: {p.reason}{found}"), solver=c.solver, T_list=c.T_list,
-        solver_status=c.solver_status, Y=c.Y, proof_of=_COMMON,
+        f"method: {p.reason}{found}"), proof=None, proof_of=_COMMON,
         wall_clock=c.wall_clock or p.wall_clock)
     if _COMMON in own:
         own[_PER] = own[_COMMON]
@@ -769,41 +714,41 @@ def _shared_chain(lmis, chain_rungs, chains, chain_chi):
     if p is None or p.proof_of != _COMMON or k in chain_rungs or kc not in chain_rungs:
         return
     r = chain_rungs[kc]
-    chain_rungs[k] = ChiRung(k, r.chi, r.effective_gain, r.certified, 0.0,
-                             f"the common-T co-design's chain (the same design): {r.reason}",
-                             solver=r.solver, T_list=r.T_list,
-                             proof_of=kc if r.certified else None, wall_clock=r.wall_clock)
+    chain_rungs[k] = RungResult(k, r.chi, r.effective_gain, r.certified, 0.0,
+                                f"the common-T co-design's chain (the same design): {r.reason}",
+                                solver=r.solver, status=r.status, T_list=r.T_list,
+                                proof_of=kc if r.certified else None, wall_clock=r.wall_clock)
     if kc in chains:
         chains[k] = chains[kc]
     if _COMMON in chain_chi:
         chain_chi[_PER] = chain_chi[_COMMON]
 
 
-#: The rungs whose proofs and re-runs are handed to the worker as soon as they are computed
+#: The rungs whose proofs and re-runs are handed to the executor as soon as they are computed
 #: (no later step replaces their points), so that it takes them while it would otherwise
 #: wait for the chains.
 _EARLY = ("lmi_schur", "lmi_fixed_T", _COMMON)
 
 
-def _hand_off(problem, design, lmis, rerun, submit, early):
+def _hand_off(problem, design, lmis, rerun, executor, early):
     """Submit the proof and re-run tasks of the :data:`_EARLY` rungs in ``lmis`` (as
     :func:`_reruns_and_proofs` would at the end) into ``early``."""
-    if submit is None:
+    if executor is None:
         return
     rungs = [lmis[k] for k in _EARLY if k in lmis]
     for k, fn in _proof_and_rerun_tasks(problem, design, rungs, rerun).items():
-        early.setdefault(k, submit(fn))
+        early.setdefault(k, executor.submit(fn))
 
 
-def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit, rerun=None,
+def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, executor, rerun=None,
                          early=None):
     """The LMI and consensus rungs, the co-designs' own thresholds and the chains: (rungs,
     own thresholds, chain rungs, chains, chain chi). The chains of the designs computed here
-    are built while the worker (``submit``) finishes the others; the :data:`_EARLY` rungs'
+    are built while the ``executor`` finishes the others; the :data:`_EARLY` rungs'
     proofs and re-runs are handed to it before them, into ``early``."""
-    # handed to the worker first: it runs while the LMI rungs run here
-    consensus = _consensus_rung(problem, design, settings, threshold, progress, submit)
-    here, collect = _lmi_rungs(problem, design, settings, threshold, progress, submit)
+    # handed to the executor first: it runs while the LMI rungs run here
+    consensus = _consensus_rung(problem, design, settings, threshold, progress, executor)
+    here, collect = _lmi_rungs(problem, design, settings, threshold, progress, executor)
     lmis, own = {}, {}
     chain_rungs, chains, chain_chi = {}, {}, {}
     split_budget = SharedBudget(settings.split_chain_seconds, settings.split_chain_links)
@@ -819,7 +764,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit,
         lmis.update({k: r for k, (r, _th) in done.items()})
         own.update({k: th for k, (_r, th) in done.items() if th is not None})
         _common_point_per_leader(lmis, own)
-        _hand_off(problem, design, lmis, rerun, submit, {} if early is None else early)
+        _hand_off(problem, design, lmis, rerun, executor, {} if early is None else early)
         p = lmis.get(_PER)
         if p is not None and p.proof_of is None and p.certified and _PER not in own:
             progress("the per-leader co-design's own threshold")
@@ -829,7 +774,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit,
         # a per-leader rung at the common-T point shares that design's chain
         ready = [b for b in CHAIN_BASES if "chain_" + b not in chain_rungs
                  and (b == "fixed_T" or b in lmis and lmis[b].proof_of != _COMMON)]
-        # the paper's T's chain ends on the consensus rung (on the worker): the others first
+        # the paper's T's chain ends on the consensus rung (submitted): the others first
         build([b for b in ready if b != "fixed_T"])
         if CONSENSUS_KEY not in lmis:
             lmis[CONSENSUS_KEY] = consensus()
@@ -840,7 +785,7 @@ def _lmi_and_chain_rungs(problem, design, settings, threshold, progress, submit,
 
 
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
-               progress=lambda _msg: None, submit=None):
+               progress=lambda _msg: None, executor=None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
 
     Parameters
@@ -853,10 +798,11 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rerun : callable (chi, T_list) -> dict, optional
         Re-runs the distributed loop with a certified chi; its dicts are kept by rung.
     progress : callable (str) -> None
-    submit : callable (fn) -> future, optional
-        Runs the per-leader co-design elsewhere (e.g.
-        ``lambda fn: client.submit(fn, pure=False)`` on a Dask client) while the other rungs
-        run here.
+    executor : object with ``submit(fn)`` returning a future, optional
+        ``concurrent.futures``-style: the per-leader co-design, the consensus rung and the
+        proofs and re-runs are submitted to it, and run elsewhere while the other rungs run
+        here (None: every rung runs here, in ladder order). The result is the same either
+        way.
     Returns
     -------
     ChiLadder
@@ -869,7 +815,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
     rungs = _closed_form_rungs(problem, design, threshold)
     early = {}
     lmis, own_found, chain_rungs, chains, chain_chi = _lmi_and_chain_rungs(
-        problem, design, settings, threshold, progress, submit, rerun, early)
+        problem, design, settings, threshold, progress, executor, rerun, early)
     rungs.update(lmis)
     rungs.update(chain_rungs)
     own = {k: th["threshold"] for k, th in own_found.items()}
@@ -888,8 +834,8 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(replace(r, ratio_to_exact_threshold=ratio))
     progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
-             + ("" if submit is None else ", shared with the Dask workers"))
-    reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, submit, early)
+             + ("" if executor is None else ", shared with the executor"))
+    reruns, proofs = _reruns_and_proofs(problem, design, ordered, rerun, executor, early)
     return ChiLadder(problem.lambda2, tuple(ordered), thresholds, chains,
                      resolve_solver(settings.codesign_solver, CODESIGN_SOLVERS), reruns,
                      certificate=_certificates(ordered, proofs),

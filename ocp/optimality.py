@@ -10,6 +10,7 @@ random admissible perturbations never lower the cost, and the truncated
 infinite-horizon feedback costs at least J_T.
 """
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from .settings import DEFAULTS
 from .transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
                             equidistributed_grid)
 
-__all__ = ["HorizonSpec", "TranscriptionRow", "Optimality", "HorizonStudy", "finite_horizon_study",
+__all__ = ["HorizonSpec", "RowOutcome", "TranscriptionRow", "Optimality", "HorizonStudy", "finite_horizon_study",
            "refine_shooting", "graded_shooting_mesh", "perturbation_check",
            "asymptotic_decay_rate", "SHOOTING_TARGET"]
 
@@ -52,9 +53,21 @@ class HorizonSpec:
     kkt_qr_limit: float = 2e6
 
 
+class RowOutcome(str, enum.Enum):
+    """How one transcription row ended (stored in results.json by its value)."""
+
+    SOLVED = "solved"
+    FAILED = "failed"
+    #: a limit of [horizons] kept it from its solver; ``status`` names the limit
+    NOT_RUN = "not run"
+
+
 @dataclass(frozen=True)
 class TranscriptionRow:
-    """One solve: a transcription of the horizon-``Tf`` problem by one solver, against J_T."""
+    """One solve: a transcription of the horizon-``Tf`` problem by one solver, against J_T.
+
+    ``outcome`` is a :class:`RowOutcome`; ``status`` is "solved" or, for people, why not.
+    """
 
     Tf: float
     method: str
@@ -69,6 +82,7 @@ class TranscriptionRow:
     dynamics_violation: float = None
     stationarity: float = None
     seconds_solve: float = None
+    outcome: RowOutcome = None
 
 
 @dataclass(frozen=True)
@@ -133,7 +147,8 @@ def _row(Tf, res, J_T, seconds, method=None):
     return TranscriptionRow(
         Tf, method or res.method, res.intervals, res.solver, res.status, res.cost, J_T, seconds,
         res.solver_status, (res.cost - J_T) / J_T if res.cost is not None and J_T else None,
-        res.dynamics_violation, res.extra.get("stationarity"), res.seconds_solve)
+        res.dynamics_violation, res.extra.get("stationarity"), res.seconds_solve,
+        RowOutcome.SOLVED if res.success else RowOutcome.FAILED)
 
 
 def _timed_solve(fh, method, solver, progress=None):
@@ -303,11 +318,13 @@ def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec=Horiz
     for s in solvers:
         if s not in have:
             rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s,
-                                         "failed: plugin not available", None, J_T, 0.0))
+                                         "failed: plugin not available", None, J_T, 0.0,
+                                         outcome=RowOutcome.FAILED))
             continue
         why = _not_run_why(s, K0, pr, spec)
         if why:
-            rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s, why, None, J_T, 0.0))
+            rows.append(TranscriptionRow(Tf, "multiple_shooting", K0, s, why, None, J_T, 0.0,
+                                         outcome=RowOutcome.NOT_RUN))
             continue
         r, secs = _timed_solve(fh, MultipleShooting(K0), s, progress)
         base_results[s] = r

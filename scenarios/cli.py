@@ -12,6 +12,7 @@ import numpy as np
 
 from ocp import InputError, NumericalFailure
 from ocp.errors import LocatedError
+from ocp.optimality import RowOutcome
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
 from .records import run_from_dict, run_to_dict
@@ -153,9 +154,9 @@ def _format_horizons(fh):
     opt = fh.optimality
     if opt.status != "ok":
         return [f"finite horizon: {_status(opt.status)}: {opt.reason}"]
-    not_run = sum(1 for r in fh.rows if r.status.startswith("not run"))
+    not_run = sum(1 for r in fh.rows if r.outcome == RowOutcome.NOT_RUN)
     L = [f"finite horizon: {len(fh.rows)} transcription rows, "
-         f"{sum(1 for r in fh.rows if r.status == 'solved')} solved"
+         f"{sum(1 for r in fh.rows if r.outcome == RowOutcome.SOLVED)} solved"
          + (f", {not_run} not run (see their status)" if not_run else "")
          + f"; J_inf = {opt.cost_infinite:.10g}, "
          f"|J_inf - J_T|/J_inf at the largest T_f = {opt.max_gap_largest_Tf:.1e}; "

@@ -15,8 +15,6 @@ the BLAS thread count).
 """
 
 import contextlib
-import uuid
-import warnings
 
 from threadpoolctl import threadpool_limits
 
@@ -25,6 +23,7 @@ from ocp import clock
 from ocp.optimality import REFINE_MAX_INTERVALS
 from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_bytes
 
+from .executor import Claimable, ClaimingExecutor
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
                        observer_section, settle_observer)
@@ -43,98 +42,6 @@ def _timed_section(fn, *args):
 BRACKET_PRIORITY = -1
 
 
-def _task_name(fn):
-    """The name of the function a task runs (that of the function inside a
-    ``functools.partial``), for the task's Dask key."""
-    fn = getattr(fn, "func", fn)
-    return getattr(fn, "__qualname__", type(fn).__name__).replace(".<locals>", "")
-
-
-def _submit(client, fn, *args, priority=0, name=None):
-    # a section or rung ships its problem and design (tens of MB on the 7 x 7 grids): the
-    # size is expected, so Dask's advice to load data through Dask does not apply
-    key = f"{name or _task_name(fn)}-{uuid.uuid4().hex}"
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Sending large graph")
-        return client.submit(fn, *args, pure=False, priority=priority, key=key)
-
-
-def _unless_claimed(lock_name, fn, *args):
-    """A worker's run of ``fn(*args)``, or None where this process claimed it first
-    (:class:`_Claimable`)."""
-    from dask.distributed import Lock
-    lock = Lock(lock_name)
-    if not lock.acquire(blocking=False):
-        return None
-    try:
-        return fn(*args)
-    finally:
-        # the lease is held for good (the claim is decided), but no longer refreshed: its
-        # timer would otherwise outlive the cluster and fail on its closed connections
-        lock.refresh_leases = False
-
-
-class _Claimable:
-    """``fn(*args)`` submitted to a Dask worker, which this process takes over (:meth:`claim`)
-    if the worker has not begun it by the time this process would otherwise wait: the two
-    race for one Dask lock, the worker's task when it starts, this process when it claims.
-    Whichever wins runs ``fn``, so the result is the same function's either way."""
-
-    def __init__(self, client, fn, args, priority):
-        from dask.distributed import Lock
-        self._fn, self._args, self._local = fn, args, None
-        self.priority = priority
-        name = f"patternbench-claim-{uuid.uuid4().hex}"
-        self._lock = Lock(name)
-        self._future = _submit(client, _unless_claimed, name, fn, *args, priority=priority,
-                               name=_task_name(fn))
-
-    def done(self):
-        return self._local is not None or self._future.done()
-
-    def claim(self):
-        """Run it here, unless the worker has begun it (or it is done); whether it ran here."""
-        if self._local is None and not self._future.done() and self._lock.acquire(
-                blocking=False):
-            self._future.cancel()
-            self._local = (self._fn(*self._args),)
-            return True
-        return False
-
-    def result(self):
-        return self._local[0] if self._local is not None else self._future.result()
-
-    def close(self):
-        """Close the task's lock: Dask refreshes a held lease on a timer, which would
-        otherwise outlive the client and fail on its closed connections. The winner's lease
-        is still held by design (it is what kept the other side from running the task), so
-        the scheduler's warning about it says nothing."""
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Closing semaphore patternbench-claim",
-                                    category=RuntimeWarning)
-            self._lock.close()
-
-
-class _ClaimingFuture:
-    """A claimable task of the ladder whose :meth:`result`, where it would wait, runs the task
-    here if the worker has not begun it, else lets this process claim the ``claimables`` the
-    worker has not begun, one at a time while the task is not done (so that the worker, once
-    free, takes the others): each the one the worker would take next, by its Dask priority
-    (the ladder's rungs before the bracket proof), so that the two share the longer tasks."""
-
-    def __init__(self, task, claimables):
-        self._task, self._claimables = task, claimables
-
-    def result(self):
-        if not self._task.done() and not self._task.claim():
-            # sorted is stable: within a priority, in the order submitted, as Dask takes them
-            for task in sorted(self._claimables, key=lambda t: -t.priority):
-                if self._task.done():
-                    break
-                task.claim()
-        return self._task.result()
-
-
 def _fit_side_by_side(sc):
     """Whether the finite-horizon section and the larger of the observer and chi sections
     fit the memory budget together (:mod:`ocp.resources`); if not, they run one after the
@@ -151,28 +58,23 @@ def _fit_proof_beside_ladder(sc):
     return fit_together(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
 
 
-def _observer_and_chi(sc, core, sections, progress, timed, limits, elsewhere, client, future,
-                      claimables):
-    """The observer and chi sections of :func:`run_scenario`, with the ladder's tasks
-    claimable from the worker (kept in ``claimables``)."""
+def _observer_and_chi(sc, core, sections, progress, timed, limits, proof_executor,
+                      ladder_executor):
+    """The observer and chi sections of :func:`run_scenario`, the bracket proof's tasks and the
+    ladder's handed to their executors (None: run here)."""
     observer = chi = None
     want_obs = "observer" in sections or "chi" in sections
     with limits:
         if want_obs:
-            observer = timed("observer", observer_section, sc, core, progress, elsewhere)
+            observer = timed("observer", observer_section, sc, core, progress, proof_executor)
         if "chi" in sections:
             # the worker takes the ladder's tasks after the finite-horizon section and
             # before the bracket proof (lower priority), while the other rungs run here;
             # where this process would wait for a task, it runs that task itself if the
             # worker has not begun it, else another task the worker has not begun
-            def submit(fn):
-                task = _Claimable(client, fn, (), 0)
-                claimables.append(task)
-                return _ClaimingFuture(task, claimables)
-            chi = timed("chi", chi_section, sc, core, observer, progress,
-                        None if future is None else submit)
-        for task in claimables:   # ends the worker has not begun: nothing else is left here
-            task.claim()
+            chi = timed("chi", chi_section, sc, core, observer, progress, ladder_executor)
+        for executor in {id(e): e for e in (proof_executor, ladder_executor) if e}.values():
+            executor.claim_rest()   # tasks no worker has begun: nothing else is left here
         if observer is not None and observer.pending:
             progress("waiting for the bracket proof")
             observer = settle_observer(observer)
@@ -211,26 +113,24 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     observer = chi = fh = None
     want_fh = "finite_horizon" in sections
     want_obs = "observer" in sections or "chi" in sections
-    future, limits, elsewhere, claimables = None, contextlib.nullcontext(), None, []
+    future, limits, ladder, proof = None, contextlib.nullcontext(), None, None
     if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
         progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
         # claimable: where no worker has begun it when the rest is done, it runs here
-        future = _Claimable(client, _timed_section,
-                            (finite_horizon_section, sc, core, no_progress, refine), 0)
+        future = Claimable(client, _timed_section,
+                           (finite_horizon_section, sc, core, no_progress, refine), 0)
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
         # so more threads than cores slow the observer section down
         limits = threadpool_limits(1)
+        ladder = ClaimingExecutor(client)
         if _fit_proof_beside_ladder(sc):
-            def elsewhere(fn, *args):
-                task = _Claimable(client, fn, args, BRACKET_PRIORITY)
-                claimables.append(task)
-                return task
+            proof = ladder.at_priority(BRACKET_PRIORITY)
     try:
-        observer, chi = _observer_and_chi(sc, core, sections, progress, timed, limits,
-                                          elsewhere, client, future, claimables)
+        observer, chi = _observer_and_chi(sc, core, sections, progress, timed, limits, proof,
+                                          ladder)
     finally:
-        for task in claimables:
-            task.close()
+        if ladder is not None:
+            ladder.close()
     if future is not None:
         try:
             if not future.claim():

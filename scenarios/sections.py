@@ -176,11 +176,11 @@ def _observer_not_applicable(lambda2, reason, status="not_applicable", observabl
                           DistributedRecord("not_applicable", reason, **(distributed_extra or {})))
 
 
-def observer_section(sc, core, progress=no_progress, submit=None):
+def observer_section(sc, core, progress=no_progress, executor=None):
     """Section 4: observer design, the bound (16), the exact threshold of W^(chi), Theorem 3
     and the simulated distributed loop.
 
-    ``submit(fn, *args)``, when given, runs each end of the threshold's bracket proof
+    ``executor.submit(fn, *args)``, when given, runs each end of the threshold's bracket proof
     elsewhere and returns a future: the result then carries the two as ``pending_proof`` until
     :func:`settle_observer` puts it into the record; the chi ladder needs only the design
     and the threshold, so it can run meanwhile."""
@@ -196,7 +196,7 @@ def observer_section(sc, core, progress=no_progress, submit=None):
         return _observer_not_applicable(pr.lambda2, (
             f"the centralized loop has {cl.zero_modes} zero modes, not Lemma 3's one, so "
             "Theorem 3's limit (psi_hat unique) does not apply"))
-    return _observer_of_design(sc, core, progress, submit)
+    return _observer_of_design(sc, core, progress, executor)
 
 
 def settle_observer(result):
@@ -215,7 +215,7 @@ def settle_observer(result):
                                threshold=thr, pending_proof=None, pending_survey=None)
 
 
-def _observer_of_design(sc, core, progress, submit=None):
+def _observer_of_design(sc, core, progress, executor=None):
     """The observer section once its assumptions hold: the memory check, the design, the
     threshold and its proof, and the distributed loop."""
     pr, ref = sc.problem, sc.reference
@@ -233,8 +233,8 @@ def _observer_of_design(sc, core, progress, submit=None):
     bound = None if single else paper_chi_bound(des)
     progress("locating the exact stability threshold of W(chi)")
     thr = _located_threshold(pr, des)
-    thr, survey = _survey_below(pr, des, thr, progress, submit)
-    proof, pending = _bracket_proof(pr, des, thr, progress, submit)
+    thr, survey = _survey_below(pr, des, thr, progress, executor)
+    proof, pending = _bracket_proof(pr, des, thr, progress, executor)
     chi, how = choose_chi(sc.observer.chi, bound, thr, single)
     if chi is None:
         return ObserverResult(ObserverRecord(
@@ -279,28 +279,28 @@ def _located_threshold(pr, des):
     return thr if thr["status"] == "ok" else stability_threshold(pr, des)
 
 
-def _survey_below(pr, des, thr, progress, submit):
+def _survey_below(pr, des, thr, progress, executor):
     """(the threshold with the readings below its crossing, None) run here, or (the
-    threshold, their future) with ``submit``; nothing to add after an upward scan."""
+    threshold, their future) with ``executor``; nothing to add after an upward scan."""
     if "scanned_from" not in thr:
         return thr, None
-    where = "" if submit is None else " on a Dask worker"
+    where = "" if executor is None else " on a Dask worker"
     progress(f"reading W(chi) at the decades below the crossing{where}")
-    if submit is None:
+    if executor is None:
         return with_survey(thr, threshold_survey(pr, des, thr)), None
-    return thr, submit(threshold_survey, pr, des, thr)
+    return thr, executor.submit(threshold_survey, pr, des, thr)
 
 
-def _bracket_proof(pr, des, thr, progress, submit):
+def _bracket_proof(pr, des, thr, progress, executor):
     """(the bracket proof's record, None) run here, or (None, the futures of its two ends)
-    with ``submit``; (None, None) where there is no threshold to bracket."""
+    with ``executor``; (None, None) where there is no threshold to bracket."""
     if thr["status"] != "ok":
         return None, None
-    where = "" if submit is None else " on a Dask worker"
+    where = "" if executor is None else " on a Dask worker"
     progress(f"proving a bracket around the threshold (lmi.verify){where}")
-    if submit is None:
+    if executor is None:
         return proven_threshold_bracket(pr, des, thr["threshold"]), None
-    return None, tuple(submit(proven_bracket_end, pr, des, thr["threshold"], side)
+    return None, tuple(executor.submit(proven_bracket_end, pr, des, thr["threshold"], side)
                        for side in (+1, -1))
 
 
@@ -354,9 +354,9 @@ def _distributed_context(sc, core, design):
                               sc.observer.xhat0, sc.p0)
 
 
-def chi_section(sc, core, observer, progress=no_progress, submit=None):
+def chi_section(sc, core, observer, progress=no_progress, executor=None):
     """The chi ladder for the paper's observer (needs the observer section's design);
-    ``submit`` as in :func:`lmi.ladder.chi_ladder`."""
+    ``executor`` as in :func:`lmi.ladder.chi_ladder`."""
     pr = sc.problem
     if observer is None or observer.design is None:
         return ChiLadder.not_applicable("no distributed observer (see observer.reason)",
@@ -369,7 +369,7 @@ def chi_section(sc, core, observer, progress=no_progress, submit=None):
     def rerun(chi, T_list):
         return certified_rerun(ctx, chi, T_list)
 
-    return chi_ladder(pr, observer.design, observer.threshold, sc.lmi, rerun, progress, submit)
+    return chi_ladder(pr, observer.design, observer.threshold, sc.lmi, rerun, progress, executor)
 
 
 def finite_horizon_section(sc, core, progress=no_progress, refine=True):

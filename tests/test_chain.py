@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from lmi.chain import lyapunov_chain, verify_link
 from lmi.certificate import certified_closed_form_fixed_T
+from lmi.rung import RungResult, RungStatus
 from ocp import minimal_psd_riccati
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
 
@@ -141,8 +142,8 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     # consensus Lyapunov rung's tail
     from lmi.consensus_lyapunov import KEY, consensus_lyapunov
     c = consensus_lyapunov(pr, d, th["threshold"])
-    tail = ladder.ChiRung(KEY, c.chi, c.effective_gain, True)
-    none = ladder.ChiRung("codesign", certified=False, reason="")
+    tail = RungResult(KEY, c.chi, c.effective_gain, True)
+    none = RungResult("codesign", certified=False, reason="")
     lmis = {"codesign_common": none, "codesign_per_leader": none}
     rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), wide, lmis, {},
                                            tail, lambda _m: None)
@@ -185,7 +186,7 @@ def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeate
     from lmi.chain import ChainResult
     pr, d = paper_design
     th = stability_threshold(pr, d)
-    none = ladder.ChiRung("codesign", certified=False, reason="")
+    none = RungResult("codesign", certified=False, reason="")
     lmis = {"codesign_common": none, "codesign_per_leader": none}
     built, split_tried = [], []
 
@@ -217,10 +218,10 @@ def test_a_chain_without_a_link_is_its_tails_certificate(paper_design, monkeypat
     th = stability_threshold(pr, d)
     c = consensus_lyapunov(pr, d, th["threshold"])
     assert c.certified
-    tail = ladder.ChiRung(KEY, c.chi, c.effective_gain, True, solver=c.solver,
+    tail = RungResult(KEY, c.chi, c.effective_gain, True, solver=c.solver,
                           proof=(c.checks["verdict"], "X", "independent"))
     monkeypatch.setattr(ladder, "_links", lambda *a, **k: (None, "no link proven", False))
-    none = ladder.ChiRung("codesign", certified=False, reason="")
+    none = RungResult("codesign", certified=False, reason="")
     rungs, chains, chain_chi = ladder._chain_rungs(
         pr, d, ladder.LadderSettings(), th, {}, {}, tail, lambda _m: None, ("fixed_T",))
     r = rungs["chain_fixed_T"]
@@ -245,14 +246,15 @@ def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
     per-leader one is lower it is kept."""
     from lmi import ladder
     T = [np.eye(2)] * 3
-    common = ladder.ChiRung("codesign_common", 10.0, 10.0, True, 1.0, "common's proof",
-                            solver="Riccati elimination", T_list=T, solver_status="T = I")
-    for per, taken in ((ladder.ChiRung("codesign_per_leader", 3.0, 20.0, True, 5.0, "barrier's",
-                                       solver="barrier"), True),
-                       (ladder.ChiRung("codesign_per_leader", certified=False, reason="failed",
-                                       solver="barrier"), True),
-                       (ladder.ChiRung("codesign_per_leader", 2.0, 5.0, True, 5.0, "barrier's",
-                                       solver="barrier"), False)):
+    common = RungResult("codesign_common", 10.0, 10.0, True, 1.0, "common's proof",
+                        solver="Riccati elimination", T_list=T,
+                        status=RungStatus.RESTRICTED, restriction="T = I")
+    for per, taken in ((RungResult("codesign_per_leader", 3.0, 20.0, True, 5.0, "barrier's",
+                                   solver="barrier"), True),
+                       (RungResult("codesign_per_leader", certified=False, reason="failed",
+                                   solver="barrier"), True),
+                       (RungResult("codesign_per_leader", 2.0, 5.0, True, 5.0, "barrier's",
+                                   solver="barrier"), False)):
         lmis = {"codesign_common": common, "codesign_per_leader": per}
         own = {"codesign_common": {"threshold": 9.0}}
         ladder._common_point_per_leader(lmis, own)
@@ -264,7 +266,7 @@ def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
                                                                   "codesign_common")
         assert "common's proof" in p.reason and per.reason in p.reason
         assert own["codesign_per_leader"] == own["codesign_common"]
-        chain = ladder.ChiRung("chain_codesign_common", 9.5, 9.5, True, 2.0, "two links",
+        chain = RungResult("chain_codesign_common", 9.5, 9.5, True, 2.0, "two links",
                                T_list=T)
         rungs, chains, chi = {"chain_codesign_common": chain}, {"chain_codesign_common": {}}, {
             "codesign_common": 9.5}
@@ -282,7 +284,6 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
     certificate (lmi.verify) holds; where the common one is not certified it runs."""
     import lmi.codesign_barrier as cb
     from lmi import ladder
-    from lmi.certificate import ChiResult
     from lmi.codesign_barrier import barrier_workspace_bytes
     pr, d = paper_design
     th = stability_threshold(pr, d)
@@ -298,13 +299,14 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
     assert calls == [False] and collect() == {}
     lmis = {k: r for k, (r, _) in here.items()}
     p = lmis["codesign_per_leader"]
-    assert not p.certified and p.solver_status == "not run" and "does not fit" in p.reason
+    assert not p.certified and p.status is RungStatus.NOT_RUN and "does not fit" in p.reason
     ladder._common_point_per_leader(lmis, {})
     p, c = lmis["codesign_per_leader"], lmis["codesign_common"]
     assert p.certified and p.proof_of == "codesign_common" and p.chi == c.chi
     # where the common-T co-design is not certified, the restricted per-leader one runs
     monkeypatch.setattr(ladder, "_codesign_rung", lambda pr_, d_, per, *a, **k: (
         (real(pr_, d_, per_leader=True, gflop=300.0), None) if per else
-        (ChiResult("codesign_common", None, None, None, False, "failed", "x", 0.0), None)))
+        (RungResult("codesign_common", certified=False, reason="failed",
+                    status=RungStatus.FAILED), None)))
     here, _ = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
     assert "s_j T" in here["codesign_per_leader"][0].reason

@@ -115,15 +115,16 @@ def test_congruence_after_diagonal_scaling_is_never_wrong():
 
 
 def test_the_chain_of_the_paper_t_ends_on_the_lower_certified_tail(paper_case):
-    from lmi.ladder import ChiRung, _chain_tail
+    from lmi.ladder import _chain_tail
+    from lmi.rung import RungResult
     pr, des, thr, r = paper_case
     th = {"threshold": thr}
 
     def tail(rung):
         t = _chain_tail(pr, des, "fixed_T", th, {}, {}, rung, lambda _m: None)[0]
         return t.chi, t.by, t.rung
-    assert tail(ChiRung(KEY, r.chi, certified=True)) == (r.chi, KEY, KEY)
-    chi, by, rung = tail(ChiRung(KEY, r.chi, certified=False))
+    assert tail(RungResult(KEY, r.chi, certified=True)) == (r.chi, KEY, KEY)
+    chi, by, rung = tail(RungResult(KEY, r.chi, certified=False))
     assert by == "closed form of (14)" and chi > 1e3 * r.chi and rung is None
 
 
@@ -146,7 +147,7 @@ def test_the_identity_point_lies_above_its_own_threshold_and_holds(paper_case, i
     assert own <= r.chi < 1.5 * own
     for k in (1.0, 10.0, 1e4):
         assert np.linalg.eigvals(error_matrix(pr, des, k * r.chi, r.T_list)).real.max() < 0
-    assert IDENTITY_RESTRICTION in r.solver_status
+    assert r.restriction == IDENTITY_RESTRICTION and r.point.endswith(IDENTITY_RESTRICTION)
 
 
 def test_no_common_t_certifies_a_lower_gain_with_z_identity(paper_case, identity_case):

@@ -7,6 +7,7 @@ from lmi.certificate import certify
 from lmi.chi import lmi_fixed_T, lmi_schur
 from lmi.closed_form import closed_form_fixed_T, closed_form_schur
 from lmi.codesign import codesign
+from lmi.rung import RungStatus
 from lmi.scalar_barrier import scalar_lmi_barrier
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
@@ -317,7 +318,8 @@ def test_barrier_work_budget_returns_a_feasible_point_and_says_so():
     steps = 15
     early = codesign(pr, d, per_leader=True, solver="barrier",
                      gflop=steps * newton_flops(pr.m, pr.N, True) / 1e9)
-    assert "work budget" in early.solver_status and "work budget" in early.reason
+    assert early.status is RungStatus.BUDGET and early.limit == "work budget"
+    assert "work budget" in early.reason and early.point == "feasible: work budget"
     assert full.checks["newton_steps"] > steps >= early.checks["newton_steps"] > 0
     if early.certified:
         assert early.chi >= full.chi * (1 - 1e-9)
@@ -430,7 +432,7 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     restricted to T = I (its own proof, and the certificate's independent one), said to be
     restricted, and its own threshold is found with T_j = I."""
     from lmi.certificate import rung_proof
-    from lmi.ladder import LadderSettings, _codesign_rung, certificate_point
+    from lmi.ladder import LadderSettings, _codesign_rung
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
@@ -438,10 +440,10 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     own, how = found["threshold"], found["found_by"]
     assert r.certified and r.solver == "Riccati elimination", r.reason
     assert "work budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
-    assert certificate_point("codesign_common", r.solver_status) == "feasible: restricted to T = I"
-    # the fixed-T rung for a T = t I searches the one matrix Z = I: restricted, not an optimum
-    assert (certificate_point("consensus_lyapunov_fixed_T", "least chi found, restricted to Z = I")
-            == "feasible: restricted to Z = I")
+    assert r.status is RungStatus.RESTRICTED and r.restriction == "T = I"
+    assert r.point == "feasible: restricted to T = I"
+    # the point is data: rewording the solver's message changes nothing
+    assert r.but(solver_status="reworded", reason="reworded").point == r.point
     assert rung_proof(pr, d, r.chi, r.T_list, r.Y)[0].holds is True
     assert how == "spectral bisection" and own <= r.chi
     W = error_matrix(pr, d, own * (1 - 1e-4), r.T_list)

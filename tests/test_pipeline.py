@@ -36,6 +36,46 @@ def test_error_hierarchy_has_two_branches():
     assert issubclass(ObserverDesignError, NumericalFailure)
     assert issubclass(BarrierError, NumericalFailure)
     assert not issubclass(NumericalFailure, ValueError)
+    # a scheduler that does not answer is not a bad scenario file, and bad options are input
+    from ocp.errors import ConnectionFailure
+    from scenarios.cluster import ClusterConnectionError, ClusterError
+    assert issubclass(ClusterConnectionError, ConnectionFailure)
+    assert not issubclass(ClusterConnectionError, (InputError, ScenarioError))
+    assert issubclass(ClusterError, InputError) and not issubclass(ClusterError, ScenarioError)
+
+
+def test_a_library_value_error_is_recorded_but_an_input_error_is_not():
+    """The blocks that record numpy's and scipy's ValueError as a failed solve re-raise the
+    package's own InputError (also a ValueError)."""
+    from ocp.errors import reraise_input_error
+    from ocp.observer.slow_fast import SlowFastSystem
+    with pytest.raises(InputError):
+        try:
+            SlowFastSystem(path_problem(3, 1), None)
+        except ValueError as exc:
+            reraise_input_error(exc)
+    assert reraise_input_error(ValueError("array must not contain infs or NaNs")) is None
+
+
+def test_the_ladder_is_the_same_with_an_executor():
+    """Its tasks handed to a thread pool (a concurrent.futures executor) or run in order here,
+    the ladder's record is the same: where a task runs does not change what it returns."""
+    from concurrent.futures import ThreadPoolExecutor
+    pr = path_problem(5, 3)
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    th = stability_threshold(pr, d)
+    here = chi_ladder(pr, d, th, LadderSettings())
+    with ThreadPoolExecutor(2) as pool:
+        there = chi_ladder(pr, d, th, LadderSettings(), executor=pool)
+
+    def claims(lad):
+        out = lad.to_dict()
+        out.pop("seconds")
+        for v in out["certificate"].values():
+            v.pop("seconds")
+        return json.loads(json.dumps(to_jsonable(out)))
+    assert claims(here) == claims(there)
+    assert sum(r.certified is True for r in here.rungs) >= 5
 
 
 def test_results_round_trip_through_json():

@@ -157,16 +157,15 @@ def test_auto_keeps_the_primal_dual_point_when_the_barrier_after_it_is_worse(mon
     """The barrier runs after a primal-dual method that did not converge; its point is
     returned only when it is certified and lower (stand-in results, the rule alone)."""
     import lmi.codesign as cd
-    from lmi.certificate import ChiResult
+    from lmi.rung import RungResult, RungStatus
 
     def fake(chis):
         def run(problem, design, per_leader, use_y, budget, method):
             chi, certified = chis[method]
-            r = ChiResult("codesign_per_leader", chi, [], chi, certified, f"{method} ran",
-                          f"{method} stalled" if method == "primal_dual" else f"{method} converged",
-                          1.0)
-            r.solver = method
-            return r
+            return RungResult("codesign_per_leader", chi, chi, certified, 1.0, f"{method} ran",
+                              solver=method, T_list=[],
+                              status=(RungStatus.STALLED if method == "primal_dual"
+                                      else RungStatus.OPTIMUM))
         return run
 
     for chis, winner in ((({"primal_dual": (10.0, True), "barrier": (12.0, True)}), "primal_dual"),

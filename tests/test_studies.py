@@ -205,7 +205,7 @@ def test_a_claimable_task_runs_where_it_is_begun_first(tmp_path):
     import os
 
     from scenarios.cluster import close_client, dask_client
-    from scenarios.runner import _Claimable, _ClaimingFuture
+    from scenarios.executor import Claimable as _Claimable, ClaimingFuture as _ClaimingFuture
 
     def wait_then_pid(begun, release):     # pickled by value for the worker
         begun.touch()
@@ -244,7 +244,7 @@ def test_a_waiting_process_claims_the_tasks_the_worker_would_take_next_while_it_
     worker has not begun, one at a time: the highest Dask priority first (the ladder's rungs
     before the bracket proof), in the order submitted within a priority, and none once the
     task waited for is done."""
-    from scenarios.runner import _ClaimingFuture
+    from scenarios.executor import ClaimingFuture as _ClaimingFuture
 
     claimed = []
 
