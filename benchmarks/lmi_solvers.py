@@ -101,7 +101,7 @@ def _case_row(name, pr, des, gain, rung, label, fn, repeat, memory):
 
 def _threshold_gain(pr, des):
     """The paper design's effective gain at its exact threshold (None without one)."""
-    th = stability_threshold(pr, des).get("threshold")
+    th = stability_threshold(pr, des).threshold
     return None if th is None else effective_gain(th, [des.T])
 
 

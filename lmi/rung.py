@@ -76,6 +76,9 @@ class RungResult:
         The rung whose point, certificate and re-run this one's are.
     wall_clock : bool
         Whether the user's opt-in wall-clock limit stopped a solve behind this point.
+    own_threshold : lmi.ladder.context.OwnThreshold or None
+        A certified co-design's own exact threshold, where its chain starts (not stored
+        here: ``chi.codesign_thresholds`` holds it).
     checks : dict
         The certificate's and the solver's details (not stored).
     solver_status : str or None
@@ -98,6 +101,7 @@ class RungResult:
     proof: object = field(default=None, repr=False, compare=False)
     proof_of: str = field(default=None, repr=False, compare=False)
     wall_clock: bool = field(default=False, repr=False, compare=False)
+    own_threshold: object = field(default=None, repr=False, compare=False)
     checks: dict = field(default_factory=dict, repr=False, compare=False)
     solver_status: str = field(default=None, repr=False, compare=False)
 

@@ -75,9 +75,9 @@ def leader_objective(problem, leaders, objective):
         return float(np.linalg.norm(ric.P, 2)), ""
     des = design_observer(pr, ric.P)
     thr = stability_threshold(pr, des)
-    if thr["threshold"] is None:
-        return None, thr.get("reason", "no threshold")
-    return effective_gain(thr["threshold"], [des.T]), ""
+    if thr.threshold is None:
+        return None, thr.reason or "no threshold"
+    return effective_gain(thr.threshold, [des.T]), ""
 
 
 # --- the connected-set tree ---------------------------------------------------------------

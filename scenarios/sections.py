@@ -22,9 +22,8 @@ from ocp.errors import NotObservableError, NumericalFailure
 from ocp.linalg import eigenvalue_level, spectral_abscissa
 from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_range,
                           certified_rerun, choose_chi, design_observer, distributed_run,
-                          error_matrix,
-                          local_rules_similarity_residual, paper_chi_bound, stability_threshold,
-                          threshold_survey, with_survey)
+                          error_matrix, local_rules_similarity_residual, paper_chi_bound,
+                          stability_threshold, threshold_survey, with_survey, ThresholdStatus)
 from ocp.optimality import (REFINE_MAX_INTERVALS, HorizonStudy, Optimality,
                             finite_horizon_study)
 from ocp.pattern import pattern_amplitude
@@ -207,10 +206,10 @@ def settle_observer(result):
     thr, fields = result.threshold, {}
     if result.pending_survey is not None:
         thr = with_survey(thr, result.pending_survey.result())
-        fields.update(threshold_intervals=thr["intervals"], threshold_monotone=thr["monotone"])
+        fields.update(threshold_intervals=thr.intervals, threshold_monotone=thr.monotone)
     if result.pending_proof is not None:
         hi, lo = (end.result() for end in result.pending_proof)
-        fields.update(_bracket_fields(thr, bracket_of_ends(thr["threshold"], hi, lo)))
+        fields.update(_bracket_fields(thr, bracket_of_ends(thr.threshold, hi, lo)))
     return dataclasses.replace(result, observer=dataclasses.replace(result.observer, **fields),
                                threshold=thr, pending_proof=None, pending_survey=None)
 
@@ -239,8 +238,8 @@ def _observer_of_design(sc, core, progress, executor=None):
     if chi is None:
         return ObserverResult(ObserverRecord(
             "failed", how, pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
-            observable=des.observable, threshold_status=thr["status"],
-            threshold_bracket=thr.get("bracket")), DistributedRecord("not_applicable", how),
+            observable=des.observable, threshold_status=thr.status.value,
+            threshold_bracket=thr.bracket), DistributedRecord("not_applicable", how),
             None, thr, pending_proof=pending, pending_survey=survey)
     W = error_matrix(pr, des, chi)
     w_err = np.linalg.eigvals(W)
@@ -248,19 +247,19 @@ def _observer_of_design(sc, core, progress, executor=None):
     obs = ObserverRecord(
         status="ok", lambda2=pr.lambda2, chi_paper_bound=bound, chi_paper_printed=ref.chi,
         chi_used=chi, chi_choice=how, observable=des.observable,
-        exact_threshold=thr.get("threshold"), threshold_intervals=thr.get("intervals"),
-        threshold_monotone=thr.get("monotone"),
-        bound_over_threshold=bound / thr["threshold"] if thr.get("threshold") and bound else None,
+        exact_threshold=thr.threshold, threshold_intervals=thr.intervals,
+        threshold_monotone=thr.monotone,
+        bound_over_threshold=bound / thr.threshold if thr.threshold and bound else None,
         chi_paper_bound_reason=("a single leader: lambda_2(L_1) = 0, (16) is undefined" if single
                                 else None),
         checks=des.checks,
         paper_printed_chi_abscissa=(spectral_abscissa(error_matrix(pr, des, ref.chi))
                                     if ref.chi is not None else None),
-        threshold_rounding_band=thr.get("rounding_band_relative"),
-        threshold_located_by=thr.get("threshold_located_by"),
-        threshold_bisected=thr.get("bisected_threshold"),
-        threshold_slow_subsystem=thr.get("slow_subsystem"),
-        threshold_status=thr["status"], **_bracket_fields(thr, proof))
+        threshold_rounding_band=thr.rounding_band_relative,
+        threshold_located_by=thr.threshold_located_by,
+        threshold_bisected=thr.bisected_threshold,
+        threshold_slow_subsystem=thr.slow_subsystem,
+        threshold_status=thr.status.value, **_bracket_fields(thr, proof))
     if sa_err >= 0:
         status, why = _not_hurwitz(W, chi, w_err)
         return ObserverResult(obs, DistributedRecord(status, why, spectral_abscissa_error=sa_err),
@@ -276,13 +275,13 @@ def _located_threshold(pr, des):
     """The exact threshold located from the ceiling down (its decades below are
     :func:`_survey_below`'s), or by the upward scan where the downward one does not decide."""
     thr = stability_threshold(pr, des, scan="down")
-    return thr if thr["status"] == "ok" else stability_threshold(pr, des)
+    return thr if thr.status is ThresholdStatus.OK else stability_threshold(pr, des)
 
 
 def _survey_below(pr, des, thr, progress, executor):
     """(the threshold with the readings below its crossing, None) run here, or (the
     threshold, their future) with ``executor``; nothing to add after an upward scan."""
-    if "scanned_from" not in thr:
+    if thr.scanned_from is None:
         return thr, None
     where = "" if executor is None else " on a Dask worker"
     progress(f"reading W(chi) at the decades below the crossing{where}")
@@ -294,13 +293,13 @@ def _survey_below(pr, des, thr, progress, executor):
 def _bracket_proof(pr, des, thr, progress, executor):
     """(the bracket proof's record, None) run here, or (None, the futures of its two ends)
     with ``executor``; (None, None) where there is no threshold to bracket."""
-    if thr["status"] != "ok":
+    if thr.status is not ThresholdStatus.OK:
         return None, None
     where = "" if executor is None else " on a Dask worker"
     progress(f"proving a bracket around the threshold (lmi.verify){where}")
     if executor is None:
-        return proven_threshold_bracket(pr, des, thr["threshold"]), None
-    return None, tuple(executor.submit(proven_bracket_end, pr, des, thr["threshold"], side)
+        return proven_threshold_bracket(pr, des, thr.threshold), None
+    return None, tuple(executor.submit(proven_bracket_end, pr, des, thr.threshold, side)
                        for side in (+1, -1))
 
 
@@ -310,7 +309,7 @@ def _bracket_fields(thr, proof):
     if proof is not None and proof["proven"]:
         return {"threshold_bracket": proof["bracket"], "threshold_bracket_proven": True,
                 "threshold_bracket_proof": proof}
-    return {"threshold_bracket": thr.get("bracket"), "threshold_bracket_proven": False,
+    return {"threshold_bracket": thr.bracket, "threshold_bracket_proven": False,
             "threshold_bracket_proof": proof}
 
 

@@ -19,7 +19,7 @@ def paper_design(paper):
 
 def test_paper_threshold_is_proven_within_1e_4(paper_design):
     pr, des = paper_design
-    thr = stability_threshold(pr, des)["threshold"]
+    thr = stability_threshold(pr, des).threshold
     b = proven_threshold_bracket(pr, des, thr)
     assert b["proven"] and b["relative_width"] <= 1e-4
     lo, hi = b["bracket"]
@@ -31,7 +31,7 @@ def test_paper_threshold_is_proven_within_1e_4(paper_design):
 
 def test_a_bracket_around_a_wrong_threshold_is_not_proven(paper_design):
     pr, des = paper_design
-    thr = stability_threshold(pr, des)["threshold"]
+    thr = stability_threshold(pr, des).threshold
     b = proven_threshold_bracket(pr, des, 0.5 * thr)     # W is unstable all around 0.5 thr
     assert not b["proven"] and b["hi_proof"] is None and "stable end" in b["reason"]
 
@@ -100,7 +100,7 @@ def test_stripes_grid_threshold_is_proven_within_1e_4_with_inverses_in_double_do
     from scenarios import load_scenario
     pr = load_scenario("stripes_grid").problem
     des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    thr = stability_threshold(pr, des)["threshold"]
+    thr = stability_threshold(pr, des).threshold
     b = proven_threshold_bracket(pr, des, thr)
     assert b["proven"] and b["relative_width"] <= 1e-4, b["reason"]
     lo, hi = b["bracket"]

@@ -1,5 +1,7 @@
 """The Lyapunov chain of lmi.chain against eigenvalues (a second, independent method)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -31,7 +33,7 @@ def test_chain_certifies_the_paper_T_down_to_its_threshold(paper_design):
     pr, d = paper_design
     tail = certified_closed_form_fixed_T(pr, d)
     assert tail.certified, tail.reason
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     r = lyapunov_chain(pr, d, 1.01 * thr, tail.chi)
     assert r.certified, r.reason
     assert thr * (1 - 1e-6) <= r.chi <= 1.01 * thr
@@ -45,7 +47,7 @@ def test_chain_certifies_the_paper_T_down_to_its_threshold(paper_design):
 
 def test_chain_started_below_the_threshold_is_not_certified(paper_design):
     pr, d = paper_design
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     r = lyapunov_chain(pr, d, 0.95 * thr, 2 * thr)
     assert not r.certified and r.chi is None and "not Hurwitz" in r.reason
 
@@ -53,7 +55,7 @@ def test_chain_started_below_the_threshold_is_not_certified(paper_design):
 def test_forged_links_are_rejected(paper_design):
     # a verified link stretched below the threshold, or an indefinite P, must fail the check
     pr, d = paper_design
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     r = lyapunov_chain(pr, d, 1.5 * thr, 1.6 * thr)
     assert r.certified, r.reason
     a, c, b, _ = r.links[0]
@@ -80,7 +82,7 @@ def test_random_graphs_chain_agrees_with_eigenvalues(pr):
         d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     except ObserverDesignError:
         assume(False)
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     tail = certified_closed_form_fixed_T(pr, d)
     assume(thr is not None and tail.certified and tail.chi > thr)
     r = lyapunov_chain(pr, d, 1.05 * thr, tail.chi, max_links=200)
@@ -126,36 +128,36 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     split's coordinates instead."""
     from lmi import ladder
     from lmi.chain import _link
+    from lmi.ladder import chain_rungs as cr
+    from lmi.ladder.context import LadderContext
     pr, d = paper_design
     th = stability_threshold(pr, d)
-    band = th["rounding_band_relative"]
+    band = th.rounding_band_relative
     W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
-    link, why = _link(W0, M, th["threshold"] * (1 + band / 2), th["threshold"])
+    link, why = _link(W0, M, th.threshold * (1 + band / 2), th.threshold)
     assert link is None and "Hurwitz" in why
     # a band wider than the chain's margin: no chain is built for the paper's T
 
     def no_chain(*args, **kwargs):
         raise AssertionError("a chain was built inside the rounding band")
-    monkeypatch.setattr(ladder, "lyapunov_chain", no_chain)
-    wide = dict(th, rounding_band_relative=2 * ladder.CHAIN_MARGIN)
+    monkeypatch.setattr(cr, "lyapunov_chain", no_chain)
+    wide = replace(th, rounding_band_relative=2 * ladder.CHAIN_MARGIN)
+    ctx = LadderContext(pr, d, ladder.LadderSettings(), wide)
     # no co-design certified, so only the paper's T has a chain to build, down from the
     # consensus Lyapunov rung's tail
     from lmi.consensus_lyapunov import KEY, consensus_lyapunov
-    c = consensus_lyapunov(pr, d, th["threshold"])
+    c = consensus_lyapunov(pr, d, th.threshold)
     tail = RungResult(KEY, c.chi, c.effective_gain, True)
     none = RungResult("codesign", certified=False, reason="")
     lmis = {"codesign_common": none, "codesign_per_leader": none}
-    rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), wide, lmis, {},
-                                           tail, lambda _m: None)
+    rungs, chains, _ = cr.chain_rungs(ctx, lmis, tail)
     # the chain in the split's coordinates is built instead, down from the tail, and says why
     r = rungs["chain_fixed_T"]
-    assert r.certified and "inside the band" in r.reason and th["threshold"] <= r.chi < c.chi
+    assert r.certified and "inside the band" in r.reason and th.threshold <= r.chi < c.chi
     assert set(chains) == {"chain_fixed_T"} and chains["chain_fixed_T"]["kinds"] == {
         "split": chains["chain_fixed_T"]["links"]}
     # without a budget for it, nothing is built and the reason says so: the tail alone
-    rungs, chains, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(),
-                                           wide, lmis, {}, tail, lambda _m: None,
-                                           split_budget=ladder.SharedBudget(0.0))
+    rungs, chains, _ = cr.chain_rungs(ctx, lmis, tail, split_budget=cr.SharedBudget(0.0))
     r = rungs["chain_fixed_T"]
     assert "no chain in the split's coordinates" in r.reason
     assert (r.chi, r.proof_of, chains["chain_fixed_T"]["links"]) == (c.chi, KEY, 0)
@@ -184,6 +186,8 @@ def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeate
     the chain in the split's coordinates is still tried for them."""
     from lmi import ladder
     from lmi.chain import ChainResult
+    from lmi.ladder import chain_rungs as cr
+    from lmi.ladder.context import LadderContext
     pr, d = paper_design
     th = stability_threshold(pr, d)
     none = RungResult("codesign", certified=False, reason="")
@@ -194,16 +198,16 @@ def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeate
         built.append(1)
         return ChainResult(None, False, "no Lyapunov link verified", [], 1.0, 2.0, 0.1)
 
-    def no_split(problem, design, base, *args):
+    def no_split(ctx, base, *args):
         split_tried.append(base)
         return None, "no split link"
-    monkeypatch.setattr(ladder, "lyapunov_chain", empty_chain)
-    monkeypatch.setattr(ladder, "_split_chain", no_split)
-    monkeypatch.setattr(ladder, "CHAIN_ESCALATE_MAX_DIM", pr.m * pr.N - 1)
-    budget = ladder.SharedBudget(10.0)
+    monkeypatch.setattr(cr, "lyapunov_chain", empty_chain)
+    monkeypatch.setattr(cr, "_split_chain", no_split)
+    monkeypatch.setattr(cr, "CHAIN_ESCALATE_MAX_DIM", pr.m * pr.N - 1)
+    budget = cr.SharedBudget(10.0)
+    ctx = LadderContext(pr, d, ladder.LadderSettings(), th)
     for _ in range(2):
-        rungs, _, _ = ladder._chain_rungs(pr, d, ladder.LadderSettings(), th, lmis, {}, none,
-                                          lambda _m: None, ("fixed_T",), budget)
+        rungs, _, _ = cr.chain_rungs(ctx, lmis, none, ("fixed_T",), budget)
     assert built == [1] and split_tried == ["fixed_T", "fixed_T"]
     assert "verified no link" in budget.modal_hopeless
 
@@ -214,25 +218,29 @@ def test_a_chain_without_a_link_is_its_tails_certificate(paper_design, monkeypat
     spectrum agrees that W(chi) is Hurwitz there."""
     from lmi import ladder
     from lmi.consensus_lyapunov import KEY, consensus_lyapunov
+    from lmi.ladder import chain_rungs as cr
+    from lmi.ladder import run
+    from lmi.ladder.context import LadderContext
+    from lmi.ladder.record import certificates
     pr, d = paper_design
     th = stability_threshold(pr, d)
-    c = consensus_lyapunov(pr, d, th["threshold"])
+    c = consensus_lyapunov(pr, d, th.threshold)
     assert c.certified
     tail = RungResult(KEY, c.chi, c.effective_gain, True, solver=c.solver,
-                          proof=(c.checks["verdict"], "X", "independent"))
-    monkeypatch.setattr(ladder, "_links", lambda *a, **k: (None, "no link proven", False))
+                      proof=(c.checks["verdict"], "X", "independent"))
+    monkeypatch.setattr(cr, "_links", lambda *a, **k: (None, "no link proven", False))
     none = RungResult("codesign", certified=False, reason="")
-    rungs, chains, chain_chi = ladder._chain_rungs(
-        pr, d, ladder.LadderSettings(), th, {}, {}, tail, lambda _m: None, ("fixed_T",))
+    ran = []
+    ctx = LadderContext(pr, d, ladder.LadderSettings(), th,
+                        rerun=lambda chi, T: ran.append(chi) or chi)
+    rungs, chains, chain_chi = cr.chain_rungs(ctx, {}, tail, ("fixed_T",))
     r = rungs["chain_fixed_T"]
     assert r.certified and r.chi == c.chi and r.proof_of == KEY and "no link" in r.reason
     assert chains["chain_fixed_T"]["links"] == 0 and chain_chi["fixed_T"] == c.chi
     assert np.linalg.eigvals(error_matrix(pr, d, r.chi)).real.max() < 0
-    ran = []
-    reruns, proofs = ladder._reruns_and_proofs(pr, d, [tail, none, r],
-                                               lambda chi, T: ran.append(chi) or chi, None)
+    reruns, proofs = run._reruns_and_proofs(ctx, [tail, none, r], {})
     assert ran == [c.chi] and reruns == {KEY: c.chi, "chain_fixed_T": c.chi} and not proofs
-    cert = ladder._certificates([tail, r], proofs)
+    cert = certificates([tail, r], proofs)
     assert list(cert) == [KEY, "chain_fixed_T"]
     assert cert["chain_fixed_T"]["point"] == "chain: every chi above it"
     assert {k: v for k, v in cert["chain_fixed_T"].items() if k not in ("point", "independent")} \
@@ -244,11 +252,14 @@ def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
     co-design's certified effective gain is lower, or the per-leader one is not certified,
     the per-leader rung takes that point, its own threshold and, later, its chain; where the
     per-leader one is lower it is kept."""
-    from lmi import ladder
+    from lmi.ladder.chain_rungs import shared_chain
+    from lmi.ladder.context import OwnThreshold
+    from lmi.ladder.rungs import common_point_per_leader
     T = [np.eye(2)] * 3
     common = RungResult("codesign_common", 10.0, 10.0, True, 1.0, "common's proof",
                         solver="Riccati elimination", T_list=T,
-                        status=RungStatus.RESTRICTED, restriction="T = I")
+                        status=RungStatus.RESTRICTED, restriction="T = I",
+                        own_threshold=OwnThreshold(9.0, "spectral bisection"))
     for per, taken in ((RungResult("codesign_per_leader", 3.0, 20.0, True, 5.0, "barrier's",
                                    solver="barrier"), True),
                        (RungResult("codesign_per_leader", certified=False, reason="failed",
@@ -256,21 +267,21 @@ def test_the_per_leader_rung_takes_a_lower_common_point_and_its_chain():
                        (RungResult("codesign_per_leader", 2.0, 5.0, True, 5.0, "barrier's",
                                    solver="barrier"), False)):
         lmis = {"codesign_common": common, "codesign_per_leader": per}
-        own = {"codesign_common": {"threshold": 9.0}}
-        ladder._common_point_per_leader(lmis, own)
+        common_point_per_leader(lmis)
         p = lmis["codesign_per_leader"]
         if not taken:
-            assert p is per and "codesign_per_leader" not in own
+            assert p is per and p.own_threshold is None
             continue
         assert (p.chi, p.effective_gain, p.T_list, p.proof_of) == (10.0, 10.0, T,
                                                                   "codesign_common")
         assert "common's proof" in p.reason and per.reason in p.reason
-        assert own["codesign_per_leader"] == own["codesign_common"]
+        assert p.own_threshold == common.own_threshold
+        assert p.point == common.point == "feasible: restricted to T = I"
         chain = RungResult("chain_codesign_common", 9.5, 9.5, True, 2.0, "two links",
-                               T_list=T)
+                           T_list=T)
         rungs, chains, chi = {"chain_codesign_common": chain}, {"chain_codesign_common": {}}, {
             "codesign_common": 9.5}
-        ladder._shared_chain(lmis, rungs, chains, chi)
+        shared_chain(lmis, rungs, chains, chi)
         s = rungs["chain_codesign_per_leader"]
         assert (s.chi, s.certified, s.proof_of) == (9.5, True, "chain_codesign_common")
         assert chi["codesign_per_leader"] == 9.5 and "chain_codesign_per_leader" in chains
@@ -283,30 +294,31 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
     while the common-T co-design is certified: the rung says why and takes that point, whose
     certificate (lmi.verify) holds; where the common one is not certified it runs."""
     import lmi.codesign_barrier as cb
-    from lmi import ladder
     from lmi.codesign_barrier import barrier_workspace_bytes
+    from lmi.ladder import LadderContext, LadderSettings
+    from lmi.ladder import rungs as lr
     pr, d = paper_design
     th = stability_threshold(pr, d)
     monkeypatch.setattr(cb, "MAX_HESSIAN_BYTES", 2 * barrier_workspace_bytes(pr.m, pr.N, False))
     calls = []
-    real = ladder.codesign
+    real = lr.codesign
 
     def counted(problem, design, per_leader=True, **kw):
         calls.append(per_leader)
         return real(problem, design, per_leader=per_leader, **kw)
-    monkeypatch.setattr(ladder, "codesign", counted)
-    here, collect = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
+    monkeypatch.setattr(lr, "codesign", counted)
+    ctx = LadderContext(pr, d, LadderSettings(), th)
+    lmis, collect = lr.lmi_rungs(ctx)
     assert calls == [False] and collect() == {}
-    lmis = {k: r for k, (r, _) in here.items()}
     p = lmis["codesign_per_leader"]
     assert not p.certified and p.status is RungStatus.NOT_RUN and "does not fit" in p.reason
-    ladder._common_point_per_leader(lmis, {})
+    lr.common_point_per_leader(lmis)
     p, c = lmis["codesign_per_leader"], lmis["codesign_common"]
     assert p.certified and p.proof_of == "codesign_common" and p.chi == c.chi
     # where the common-T co-design is not certified, the restricted per-leader one runs
-    monkeypatch.setattr(ladder, "_codesign_rung", lambda pr_, d_, per, *a, **k: (
-        (real(pr_, d_, per_leader=True, gflop=300.0), None) if per else
-        (RungResult("codesign_common", certified=False, reason="failed",
-                    status=RungStatus.FAILED), None)))
-    here, _ = ladder._lmi_rungs(pr, d, ladder.LadderSettings(), th, lambda _m: None)
-    assert "s_j T" in here["codesign_per_leader"][0].reason
+    monkeypatch.setattr(lr, "codesign_rung", lambda ctx_, per, **k: (
+        real(ctx_.problem, ctx_.design, per_leader=True, gflop=300.0) if per else
+        RungResult("codesign_common", certified=False, reason="failed",
+                   status=RungStatus.FAILED)))
+    here, _ = lr.lmi_rungs(ctx)
+    assert "s_j T" in here["codesign_per_leader"].reason

@@ -23,7 +23,7 @@ from .strategies import pattern_problems
 def paper_case(paper):
     pr = paper.problem
     des = design_of(pr)
-    thr = stability_threshold(pr, des)["threshold"]
+    thr = stability_threshold(pr, des).threshold
     return pr, des, thr, consensus_lyapunov(pr, des, thr)
 
 
@@ -89,12 +89,12 @@ def test_random_graphs_certificates_lie_above_the_threshold_and_hold(pr):
     except (NotStabilizableError, NotObservableError, NumericalFailure):
         return      # the problem violates the paper's assumptions: no design to certify
     th = stability_threshold(pr, des)
-    if th.get("threshold") is None or th.get("status") != "ok":
+    if th.threshold is None or th.status != "ok":
         return
-    r = consensus_lyapunov(pr, des, th["threshold"])
+    r = consensus_lyapunov(pr, des, th.threshold)
     if not r.certified:
         return
-    assert r.chi >= th["threshold"] * (1 - 1e-9)
+    assert r.chi >= th.threshold * (1 - 1e-9)
     for k in (1.0, 10.0, 1e4):
         assert _abscissa(pr, des, k * r.chi) < 0
 
@@ -115,13 +115,15 @@ def test_congruence_after_diagonal_scaling_is_never_wrong():
 
 
 def test_the_chain_of_the_paper_t_ends_on_the_lower_certified_tail(paper_case):
-    from lmi.ladder import _chain_tail
+    from lmi.ladder import LadderContext, LadderSettings
+    from lmi.ladder.chain_rungs import chain_tail
     from lmi.rung import RungResult
+    from ocp.observer import ThresholdResult, ThresholdStatus
     pr, des, thr, r = paper_case
-    th = {"threshold": thr}
+    th = ThresholdResult(ThresholdStatus.OK, thr)
 
     def tail(rung):
-        t = _chain_tail(pr, des, "fixed_T", th, {}, {}, rung, lambda _m: None)[0]
+        t = chain_tail(LadderContext(pr, des, LadderSettings(), th), "fixed_T", {}, rung)[0]
         return t.chi, t.by, t.rung
     assert tail(RungResult(KEY, r.chi, certified=True)) == (r.chi, KEY, KEY)
     chi, by, rung = tail(RungResult(KEY, r.chi, certified=False))
@@ -143,7 +145,7 @@ def test_the_identity_point_lies_above_its_own_threshold_and_holds(paper_case, i
     assert r.certified, r.reason
     assert all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
     assert r.effective_gain == pytest.approx(r.chi, rel=1e-15)
-    own = stability_threshold(pr, des, r.T_list, ceiling=r.chi)["threshold"]
+    own = stability_threshold(pr, des, r.T_list, ceiling=r.chi).threshold
     assert own <= r.chi < 1.5 * own
     for k in (1.0, 10.0, 1e4):
         assert np.linalg.eigvals(error_matrix(pr, des, k * r.chi, r.T_list)).real.max() < 0

@@ -98,7 +98,7 @@ def test_fixed_T_lmi_matches_generalised_eigenvalue(small):
 
 def test_ladder_is_monotone_and_above_threshold(small):
     pr, d = small
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     cf, _ = closed_form_fixed_T(d, pr.N)
     assert thr <= cf * (1 + 1e-9) <= paper_chi_bound(d) * (1 + 1e-9)
 
@@ -115,7 +115,7 @@ def test_perturbed_certificate_is_rejected(small):
 def test_certifier_rejects_non_hurwitz(paper):
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     chi = 0.5 * thr
     assert np.linalg.eigvals(error_matrix(pr, d, chi)).real.max() > 0
     # give the certifier a matrix that is (falsely) definite: the Hurwitz check must catch it
@@ -135,7 +135,7 @@ def test_codesign_barrier_agrees_with_clarabel_common_T():
     assert abs(rb.chi - rc.chi) <= 5e-5 * rc.chi
     # a certified Lyapunov chi can never be below the same design's true threshold
     # the ceiling far above the certified chi, so that the scan decides independently
-    thr = stability_threshold(pr, d, rb.T_list, ceiling=1e3 * rb.chi)["threshold"]
+    thr = stability_threshold(pr, d, rb.T_list, ceiling=1e3 * rb.chi).threshold
     assert thr <= rb.chi
 
 
@@ -151,7 +151,7 @@ def test_consensus_term_tightens_common_T_and_is_certified():
     r = codesign(pr, d, per_leader=False, solver="barrier")
     assert r.certified, r.reason
     assert r.chi < chi0
-    thr = stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi)["threshold"]
+    thr = stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi).threshold
     assert thr <= r.chi <= 2 * thr
 
 
@@ -265,10 +265,10 @@ def test_per_leader_codesign_on_paper_beats_paper_T(paper):
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     r = codesign(pr, d, per_leader=True, solver="barrier")
     assert r.certified, r.reason
-    thr_paper = stability_threshold(pr, d)["threshold"]
+    thr_paper = stability_threshold(pr, d).threshold
     eff_paper = thr_paper / np.linalg.eigvalsh(d.T).min()
     assert r.effective_gain <= eff_paper / 20
-    assert stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi)["threshold"] <= r.chi
+    assert stability_threshold(pr, d, r.T_list, ceiling=1e3 * r.chi).threshold <= r.chi
 
 
 def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
@@ -277,7 +277,7 @@ def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
     from lmi.certificate import lyapunov_certificate
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     ok, checks = lyapunov_certificate(pr, d, 1.01 * thr)
     assert ok, checks
     ok, _ = lyapunov_certificate(pr, d, 0.5 * thr)
@@ -304,7 +304,7 @@ def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
         return
     W = error_matrix(pr, des, r.chi, r.T_list)
     assert np.linalg.eigvals(W).real.max() < 0
-    thr = stability_threshold(pr, des, r.T_list, ceiling=1e3 * r.chi)["threshold"]
+    thr = stability_threshold(pr, des, r.T_list, ceiling=1e3 * r.chi).threshold
     assert thr is not None and thr <= r.chi * (1 + 1e-6)
 
 
@@ -363,9 +363,9 @@ def test_threshold_of_a_multiple_of_the_paper_T_is_that_multiple(paper):
     alpha = 3.7
     T_list = [alpha * d.T] * pr.m
     assert paper_T_multiple(d, T_list) == pytest.approx(alpha, rel=1e-15)
-    base = stability_threshold(pr, d)["threshold"]
+    base = stability_threshold(pr, d).threshold
     # W with alpha T at chi is the paper's W at chi / alpha: alpha x (16) proves it
-    scaled = stability_threshold(pr, d, T_list, ceiling=alpha * paper_chi_bound(d))["threshold"]
+    scaled = stability_threshold(pr, d, T_list, ceiling=alpha * paper_chi_bound(d)).threshold
     assert base > 1 and scaled == pytest.approx(alpha * base, rel=3e-6)
     other = [alpha * d.T] * (pr.m - 1) + [alpha * d.T + 1e-6 * np.eye(pr.N)]
     assert paper_T_multiple(d, other) is None
@@ -432,12 +432,15 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     restricted to T = I (its own proof, and the certificate's independent one), said to be
     restricted, and its own threshold is found with T_j = I."""
     from lmi.certificate import rung_proof
-    from lmi.ladder import LadderSettings, _codesign_rung
+    from lmi.ladder import LadderContext, LadderSettings
+    from lmi.ladder.rungs import codesign_rung
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    r, found = _codesign_rung(pr, d, False, "barrier", LadderSettings(codesign_gflop=1e-9), th)
-    own, how = found["threshold"], found["found_by"]
+    ctx = LadderContext(pr, d, LadderSettings(codesign_gflop=1e-9, codesign_solver="barrier"),
+                        th)
+    r = codesign_rung(ctx, False)
+    own, how = r.own_threshold.threshold, r.own_threshold.found_by
     assert r.certified and r.solver == "Riccati elimination", r.reason
     assert "work budget" in r.reason and all(np.array_equal(T, np.eye(pr.N)) for T in r.T_list)
     assert r.status is RungStatus.RESTRICTED and r.restriction == "T = I"

@@ -50,7 +50,7 @@ def test_local_rules_reproduce_error_dynamics(solved):
 def test_local_rule_simulation_by_radau_matches_theorem3(solved):
     # independent: integrate the stacked plant + observers built from (9)-(10) with Radau
     sc, pr, ric, d, cl = solved
-    thr = stability_threshold(pr, d)["threshold"]
+    thr = stability_threshold(pr, d).threshold
     chi = 2.0 * thr
     S = distributed_loop_matrix(pr, d, chi)
     X0 = np.concatenate([sc.xbar0, sc.observer.xhat0.ravel()])
@@ -69,11 +69,11 @@ def test_local_rule_simulation_by_radau_matches_theorem3(solved):
 def test_errors_decay_at_paper_chi_and_grow_below_threshold(solved):
     sc, pr, ric, d, cl = solved
     thr = stability_threshold(pr, d)
-    assert thr["monotone"] and 1.0 < thr["threshold"] < 3211.0
-    assert np.linalg.eigvals(error_matrix(pr, d, thr["threshold"] * 1.01)).real.max() < 0
-    assert np.linalg.eigvals(error_matrix(pr, d, thr["threshold"] * 0.99)).real.max() > 0
+    assert thr.monotone and 1.0 < thr.threshold < 3211.0
+    assert np.linalg.eigvals(error_matrix(pr, d, thr.threshold * 1.01)).real.max() < 0
+    assert np.linalg.eigvals(error_matrix(pr, d, thr.threshold * 0.99)).real.max() > 0
     # below the threshold the estimation errors visibly grow (a wrong sign would not)
-    t, xbar, e, _ = simulate_distributed(pr, d, 0.5 * thr["threshold"], sc.xbar0,
+    t, xbar, e, _ = simulate_distributed(pr, d, 0.5 * thr.threshold, sc.xbar0,
                                          sc.observer.xhat0, 200.0, 5)
     assert np.linalg.norm(e[-1]) > 1e3 * np.linalg.norm(e[0])
     t, xbar, e, _ = simulate_distributed(pr, d, 3211.0, sc.xbar0, sc.observer.xhat0, 200.0, 5)
@@ -125,7 +125,7 @@ def test_slow_manifold_form_follows_the_qz_form(solved):
     assert status_q.startswith("ok, QZ")
     np.testing.assert_allclose(xs, xq, atol=1e-9 * np.abs(xq).max())
     np.testing.assert_allclose(es, eq, atol=1e-9 * np.abs(eq).max())
-    chi = 2.0 * stability_threshold(pr, d)["threshold"]
+    chi = 2.0 * stability_threshold(pr, d).threshold
     status = simulate_distributed(pr, d, chi, sc.xbar0, sc.observer.xhat0, 100.0, 401)[3]
     assert status.startswith("ok, QZ")
     with pytest.raises(ValueError, match="form must be"):
@@ -140,8 +140,8 @@ def test_threshold_when_W0_is_marginal():
                         np.array([-1., -1., -1., 1.]), [1, 2, 3], 0.0, 0.5)
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    assert th["marginal_at_zero"] and th["monotone"]
-    assert 0 < th["threshold"] <= 1e-6 * 1e-3    # the absolute floor tol * chi_min
+    assert th.marginal_at_zero and th.monotone
+    assert 0 < th.threshold <= 1e-6 * 1e-3    # the absolute floor tol * chi_min
     for c in (1e-6, 1e-2, 1.0):
         assert np.linalg.eigvals(error_matrix(pr, d, c)).real.max() < 0
 
@@ -178,10 +178,10 @@ def test_threshold_rounding_band_brackets_the_undecided_signs(paper):
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    band = th["rounding_band_relative"]
+    band = th.rounding_band_relative
     assert band is not None and 0 < band < 1e-6
     for sign in (+1, -1):
-        W = error_matrix(pr, d, th["threshold"] * (1 + sign * 100 * band))
+        W = error_matrix(pr, d, th.threshold * (1 + sign * 100 * band))
         w = np.linalg.eigvals(W)
         i = int(np.argmax(w.real))
         assert -sign * w[i].real > eigenvalue_level(W, w[i])
@@ -270,9 +270,9 @@ def test_the_downward_scan_finds_the_upward_scans_threshold_in_fewer_evaluations
     up_oracle, down_oracle = _Crossing(cstar, 1.0, 1e-16), _Crossing(cstar, 1.0, 1e-16)
     up = _threshold_of(monkeypatch, up_oracle, 30 * cstar)
     down = _threshold_of(monkeypatch, down_oracle, 30 * cstar, scan="down")
-    assert down["status"] == up["status"] == "ok" and down["monotone"] is None
+    assert down.status == up.status == "ok" and down.monotone is None
     # the crossing itself (c* is where the abscissa changes sign), to the bisection's 1e-6
-    assert down["threshold"] == pytest.approx(cstar, rel=2e-6) and down["threshold"] >= cstar
+    assert down.threshold == pytest.approx(cstar, rel=2e-6) and down.threshold >= cstar
     assert down_oracle.evaluations < up_oracle.evaluations
 
 
@@ -281,10 +281,10 @@ def test_the_downward_scan_locates_the_stable_interval_that_holds_the_ceiling(mo
     # downward one the upper, whose lower end is the same threshold
     up = _threshold_of(monkeypatch, _Window(0.5, 2.0, 30.0), 1e3)
     down = _threshold_of(monkeypatch, _Window(0.5, 2.0, 30.0), 1e3, scan="down")
-    assert len(up["intervals"]) == 2 and up["monotone"] is False
-    assert len(down["intervals"]) == 1
-    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
-    assert down["threshold"] == pytest.approx(30.0, rel=2e-6)
+    assert len(up.intervals) == 2 and up.monotone is False
+    assert len(down.intervals) == 1
+    assert down.threshold == pytest.approx(up.threshold, rel=1e-12)
+    assert down.threshold == pytest.approx(30.0, rel=2e-6)
 
 
 @pytest.mark.parametrize("window", [None, (0.5, 2.0)])
@@ -301,12 +301,12 @@ def test_the_survey_below_a_downward_scan_gives_the_upward_scans_intervals(monke
                         lambda problem, design, T_list, eager=False: survey_oracle)
     survey = threshold.threshold_survey(None, SimpleNamespace(lambda2=1.0), down)
     both = threshold.with_survey(down, survey)
-    assert both["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
-    assert both["monotone"] is up["monotone"] is (window is None)
-    assert len(both["intervals"]) == len(up["intervals"])
-    for (a, b), (c, d) in zip(both["intervals"][:-1], up["intervals"][:-1]):
+    assert both.threshold == pytest.approx(up.threshold, rel=1e-12)
+    assert both.monotone is up.monotone is (window is None)
+    assert len(both.intervals) == len(up.intervals)
+    for (a, b), (c, d) in zip(both.intervals[:-1], up.intervals[:-1]):
         assert a == pytest.approx(c, rel=1e-12) and b == d
-    assert survey_oracle.evaluations > 0 and "scanned_from" in down
+    assert survey_oracle.evaluations > 0 and down.scanned_from is not None
 
 
 class _HiddenTop(_Crossing):
@@ -326,46 +326,46 @@ def test_the_downward_scan_passes_over_a_ceiling_that_rounding_hides(monkeypatch
     # below; the downward one passes over the hidden top and finds the same crossing
     up = _threshold_of(monkeypatch, _HiddenTop(8.8e8, 1e12), 1e16)
     down = _threshold_of(monkeypatch, _HiddenTop(8.8e8, 1e12), 1e16, scan="down")
-    assert up["status"] == down["status"] == "ok"
-    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-12)
-    assert down["threshold"] == pytest.approx(8.8e8, rel=2e-6)
+    assert up.status == down.status == "ok"
+    assert down.threshold == pytest.approx(up.threshold, rel=1e-12)
+    assert down.threshold == pytest.approx(8.8e8, rel=2e-6)
     # a crossing inside the hidden range is not located: undecided, bracketed by the first
     # decided chi (not stable) and the ceiling
     th = _threshold_of(monkeypatch, _HiddenTop(3e13, 1e12), 1e16, scan="down")
-    assert th["status"] == "undecided" and th["threshold"] is None
-    assert th["bracket"] == [pytest.approx(1e12), 1e16]
+    assert th.status == "undecided" and th.threshold is None
+    assert th.bracket == [pytest.approx(1e12), 1e16]
 
 
 def test_the_downward_scan_is_undecided_where_rounding_stops_it_and_fails_at_an_unstable_ceiling(
         monkeypatch):
     # decided stable at 1e10 and above, within the rounding level at the crossing 1e9
     th = _threshold_of(monkeypatch, _Crossing(1e9, 1e-9, 1e-11), 1e12, scan="down")
-    assert th["status"] == "undecided" and th["threshold"] is None
-    assert th["bracket"] == [0.0, pytest.approx(1e10)] and "not decided" in th["reason"]
+    assert th.status == "undecided" and th.threshold is None
+    assert th.bracket == [0.0, pytest.approx(1e10)] and "not decided" in th.reason
     th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6, scan="down")
-    assert th["status"] == "failed" and "proves it Hurwitz" in th["reason"]
+    assert th.status == "failed" and "proves it Hurwitz" in th.reason
 
 
 def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(monkeypatch):
     # decided not stable up to 1e8, within the rounding level from 1e9, proven stable above 5e9
     th = _threshold_of(monkeypatch, _Crossing(1e9, 1e-9, 1e-9), 5e9)
-    assert th["status"] == "undecided" and th["threshold"] is None
-    assert th["bracket"] == [pytest.approx(1e8), 5e9]
-    assert "not decided" in th["reason"] and "not Hurwitz for any" not in th["reason"]
+    assert th.status == "undecided" and th.threshold is None
+    assert th.bracket == [pytest.approx(1e8), 5e9]
+    assert "not decided" in th.reason and "not Hurwitz for any" not in th.reason
 
 
 def test_a_threshold_far_above_1e8_is_found_below_its_ceiling(monkeypatch):
     """The scan climbs to the ceiling that the problem proves (here 1e12), not to a fixed
     1e8: a crossing at 3.7e10, decided above its rounding level, is bisected."""
     th = _threshold_of(monkeypatch, _Crossing(3.7e10, 1.0, 1e-16), 1e12)
-    assert th["status"] == "ok" and th["threshold"] == pytest.approx(3.7e10, rel=1e-5)
-    assert th["threshold"] >= 3.7e10 and th["scanned_to"] <= 1e12
+    assert th.status == "ok" and th.threshold == pytest.approx(3.7e10, rel=1e-5)
+    assert th.threshold >= 3.7e10 and th.scanned_to <= 1e12
 
 
 def test_threshold_fails_where_the_ceiling_is_decided_unstable(monkeypatch):
     th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6)
-    assert th["status"] == "failed" and th["threshold"] is None
-    assert "proves it Hurwitz" in th["reason"]
+    assert th.status == "failed" and th.threshold is None
+    assert "proves it Hurwitz" in th.reason
 
 
 def test_threshold_scan_is_capped_by_bound_16_and_needs_a_ceiling_for_other_T(paper):
@@ -373,11 +373,11 @@ def test_threshold_scan_is_capped_by_bound_16_and_needs_a_ceiling_for_other_T(pa
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     th = stability_threshold(pr, d)
-    assert th["status"] == "ok" and th["ceiling_from"] == "bound (16)"
-    assert th["ceiling"] == paper_chi_bound(d)
-    assert th["threshold"] < th["scanned_to"] <= th["ceiling"]
+    assert th.status == "ok" and th.ceiling_from == "bound (16)"
+    assert th.ceiling == paper_chi_bound(d)
+    assert th.threshold < th.scanned_to <= th.ceiling
     # the ceiling itself is Hurwitz, as Theorem 2 says (an independent eigenvalue check)
-    assert np.linalg.eigvals(error_matrix(pr, d, th["ceiling"])).real.max() < 0
+    assert np.linalg.eigvals(error_matrix(pr, d, th.ceiling)).real.max() < 0
     with pytest.raises(InputError, match="ceiling"):
         stability_threshold(pr, d, [d.T] * pr.m)
 
@@ -388,9 +388,9 @@ def test_the_downward_scan_on_paper_3x3_with_T_I_matches_the_upward_one_and_the_
     T_list = [np.eye(pr.N)] * pr.m
     up = stability_threshold(pr, d, T_list, ceiling=1e4)
     down = stability_threshold(pr, d, T_list, ceiling=1e4, scan="down")
-    assert down["status"] == "ok" and down["evaluations"] < up["evaluations"]
-    assert down["threshold"] == pytest.approx(up["threshold"], rel=1e-10)
+    assert down.status == "ok" and down.evaluations < up.evaluations
+    assert down.threshold == pytest.approx(up.threshold, rel=1e-10)
     # numpy's spectrum, on either side of the crossing
-    thr = down["threshold"]
+    thr = down.threshold
     assert np.linalg.eigvals(error_matrix(pr, d, thr * (1 + 1e-4), T_list)).real.max() < 0
     assert np.linalg.eigvals(error_matrix(pr, d, thr * (1 - 1e-4), T_list)).real.max() > 0

@@ -117,12 +117,14 @@ def test_agrees_with_printed_uses_the_printed_digits():
 
 
 def test_choose_chi():
-    thr = {"threshold": 2.0}
+    from ocp.observer import ThresholdResult, ThresholdStatus
+    thr = ThresholdResult(ThresholdStatus.OK, 2.0)
     assert choose_chi("paper", 5.0, thr, False)[0] == 5.0
     assert choose_chi("threshold", 5.0, thr, False)[0] == 4.0
     assert choose_chi(7.0, 5.0, thr, False)[0] == 7.0
     assert choose_chi("threshold", None, thr, True)[0] == 0.0
-    chi, why = choose_chi("threshold", 5.0, {"threshold": None, "reason": "lost"}, False)
+    chi, why = choose_chi("threshold", 5.0,
+                          ThresholdResult(ThresholdStatus.FAILED, reason="lost"), False)
     assert chi is None and why == "lost"
 
 
@@ -134,7 +136,7 @@ def test_amplitude_range_is_attained_at_box_corners():
     from ocp.closed_loop import analyse_closed_loop
     x0 = np.random.default_rng(1).uniform(-5, 5, pr.N)
     cl = analyse_closed_loop(pr, ric, x0)
-    chi = 2 * stability_threshold(pr, des)["threshold"] + 1.0
+    chi = 2 * stability_threshold(pr, des).threshold + 1.0
     lim = distributed_limit(pr, des, cl.psi1_hat, chi, x0, np.zeros((pr.m, pr.N)))
     lo, hi = amplitude_range(lim, -1.0, 2.0)
     rng = np.random.default_rng(2)

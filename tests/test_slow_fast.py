@@ -32,7 +32,7 @@ def test_the_split_has_the_eigenvalues_of_w(paper_split):
     """eig(A_s) and eig(A_f) together are numpy's eigenvalues of the full W(chi)."""
     pr, des, thr, sys_ = paper_split
     for k in (0.5, 1.0, 3.0, 100.0):
-        chi = k * thr["threshold"]
+        chi = k * thr.threshold
         sp = sys_.split(chi)
         assert sp.converged and sp.residual < 1e-13
         w = np.linalg.eigvals(error_matrix(pr, des, chi))
@@ -45,10 +45,10 @@ def test_the_slow_crossing_is_the_threshold_of_w(paper_split):
     """The threshold located on the slow subsystem lies in the band where W(chi)'s own
     abscissa is undecided, and W(chi) changes stability across it."""
     pr, des, thr, _ = paper_split
-    t = thr["threshold"]
-    assert thr["threshold_located_by"] == "regula falsi on the slow subsystem"
-    band = thr["rounding_band_relative"]
-    assert abs(t - thr["bisected_threshold"]) <= 2 * band * t
+    t = thr.threshold
+    assert thr.threshold_located_by == "regula falsi on the slow subsystem"
+    band = thr.rounding_band_relative
+    assert abs(t - thr.bisected_threshold) <= 2 * band * t
     for f, sign in ((1 + 1e-6, -1), (1 - 1e-6, 1)):
         assert np.sign(np.linalg.eigvals(error_matrix(pr, des, f * t)).real.max()) == sign
 
@@ -58,7 +58,7 @@ def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
     the split's coordinates, on W(chi) formed from the floats (lmi.bracket.w_parts)."""
     pr, des, thr, _ = paper_split
     data = coupling_parts(pr, des)
-    t = thr["threshold"]
+    t = thr.threshold
     for f in (1 + 4e-6, 1 - 4e-6):
         W, err = w_parts(data, f * t)
         v, why = split_verdict(W, err, pr.N, f > 1)
@@ -70,7 +70,7 @@ def test_a_split_verdict_on_the_wrong_side_is_never_true(paper_split):
     just above it no instability proof."""
     pr, des, thr, _ = paper_split
     data = coupling_parts(pr, des)
-    t = thr["threshold"]
+    t = thr.threshold
     for f in (1 - 1e-4, 1 + 1e-4):
         W, err = w_parts(data, f * t)
         v, _ = split_verdict(W, err, pr.N, f < 1)
@@ -83,7 +83,7 @@ def test_without_its_coupling_block_the_split_matrix_does_not_prove_it(paper_spl
     crossing fails."""
     import ocp.observer.slow_fast as sf
     pr, des, thr, _ = paper_split
-    W, err = w_parts(coupling_parts(pr, des), (1 + 1e-5) * thr["threshold"])
+    W, err = w_parts(coupling_parts(pr, des), (1 + 1e-5) * thr.threshold)
     monkeypatch.setattr(sf, "coupling_sylvester", lambda As, Af, R: np.zeros_like(R))
     v, why = split_verdict(W, err, pr.N, True)
     assert v is None or v.holds is not True
@@ -98,8 +98,8 @@ def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split, two
     from lmi.split_verdict import _sum_difference_basis, split_similarity
     pr, des, thr, sys_ = paper_split
     N, m = pr.N, pr.m
-    W, err = w_parts(coupling_parts(pr, des), 1.5 * thr["threshold"])
-    H0 = sys_.split(1.5 * thr["threshold"]).H
+    W, err = w_parts(coupling_parts(pr, des), 1.5 * thr.threshold)
+    H0 = sys_.split(1.5 * thr.threshold).H
     D = np.random.default_rng(5).normal(size=H0.shape) * 1e-17 * np.abs(H0).max()
     H = (H0, D) if two_floats else H0
     Wt, Et = split_similarity(W, np.zeros_like(err), N, H)
@@ -131,7 +131,7 @@ def _leaders_design_threshold(pr):
         # the problem violates the paper's assumptions: no observer to test
         return None, None
     thr = stability_threshold(pr, des)
-    if thr["status"] != "ok" or not thr["threshold"]:
+    if thr.status != "ok" or not thr.threshold:
         return None, None
     return des, thr
 
@@ -145,10 +145,10 @@ def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
     des, thr = _leaders_design_threshold(pr)
     if thr is None:
         return
-    t = thr["threshold"]
-    d = max(1e-5, 4 * (thr.get("rounding_band_relative") or 0.0))
+    t = thr.threshold
+    d = max(1e-5, 4 * (thr.rounding_band_relative or 0.0))
     assert np.linalg.eigvals(error_matrix(pr, des, (1 + d) * t)).real.max() < 0
-    if thr["threshold_located_by"] == "regula falsi on the slow subsystem" and t > 0:
+    if thr.threshold_located_by == "regula falsi on the slow subsystem" and t > 0:
         assert np.linalg.eigvals(error_matrix(pr, des, (1 - d) * t)).real.max() > 0
 
 
@@ -166,7 +166,7 @@ def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
         return
     sa = threshold._AbscissaOracle(pr, des, None, eager=True)
     for k in (0.3, 0.9, 0.999, 1.001, 1.1, 3.0, 1e3):
-        chi = k * thr["threshold"]
+        chi = k * thr.threshold
         reading = sa._split_reading(chi)
         if reading is None or abs(reading[0].real) <= reading[1]:
             continue

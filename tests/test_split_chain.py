@@ -19,7 +19,7 @@ from ocp.observer import coupling_direction, design_observer, error_matrix, stab
 def paper_design(paper):
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    return pr, d, stability_threshold(pr, d)["threshold"]
+    return pr, d, stability_threshold(pr, d).threshold
 
 
 def _abscissa(pr, d, chi):
@@ -172,7 +172,7 @@ def test_for_T_identity_the_fast_weights_factor_is_sought_and_widens_the_links(
     T_I = [np.eye(pr.N)] * pr.m
     top = identity_codesign(pr, d, effective_gain(thr, [d.T]))
     assert top.certified
-    own = stability_threshold(pr, d, T_I, ceiling=top.chi, scan="down")["threshold"]
+    own = stability_threshold(pr, d, T_I, ceiling=top.chi, scan="down").threshold
     r = split_chain(pr, d, top.chi, 1.01 * own, T_I, )
     assert r.certified and r.chi == pytest.approx(1.01 * own, rel=1e-15), r.reason
     assert r.checks["beta_factor"] > 10 * sc.BETA_FACTOR

@@ -17,14 +17,15 @@ from .error_dynamics import (consensus_basis, coupling_direction, distributed_lo
                              effective_gain, error_matrix, full_closed_loop,
                              leader_consensus_basis, leader_error_dynamics,
                              local_rules_similarity_residual, weighted_error_pencil)
-from .threshold import stability_threshold, threshold_survey, with_survey
+from .threshold import (ThresholdResult, ThresholdStatus, stability_threshold, threshold_survey,
+                        with_survey)
 
 __all__ = ["ObserverDesign", "ObserverDesignError", "design_observer", "measurement_matrices",
            "coupling_matrix", "paper_chi_bound", "lyapunov_phi", "error_matrix", "coupling_direction",
            "leader_error_dynamics", "consensus_basis", "leader_consensus_basis",
            "weighted_error_pencil",
            "full_closed_loop", "distributed_loop_matrix", "local_rules_similarity_residual",
-           "effective_gain", "stability_threshold", "threshold_survey", "with_survey",
+           "effective_gain", "ThresholdResult", "ThresholdStatus", "stability_threshold", "threshold_survey", "with_survey",
            "DistributedContext", "DistributedRun",
            "distributed_run", "certified_rerun", "simulate_distributed", "distributed_limit",
            "loop_horizon",

@@ -18,6 +18,7 @@ from ..settings import DEFAULTS
 from ..simulation import MODAL_COND_LIMIT, settle_time, simulate_linear
 from .error_dynamics import consensus_basis, error_matrix, full_closed_loop, pencil_factors
 from .slow_fast import SlowFastSystem, coupling_sylvester
+from .threshold import ThresholdStatus
 
 __all__ = ["DistributedContext", "DistributedRun", "distributed_run", "certified_rerun",
            "simulate_distributed", "distributed_limit", "loop_horizon", "choose_chi",
@@ -236,12 +237,12 @@ def choose_chi(spec, bound, threshold, single_leader):
     if spec == "paper":
         return bound, "the bound (16) as evaluated here"
     if spec == "threshold":
-        if threshold["threshold"] is not None:
-            return 2.0 * threshold["threshold"], "twice the exact stability threshold"
-        if threshold.get("status") == "undecided" and bound is not None:
+        if threshold.threshold is not None:
+            return 2.0 * threshold.threshold, "twice the exact stability threshold"
+        if threshold.status == ThresholdStatus.UNDECIDED and bound is not None:
             # Theorem 2 still proves the bound (16): run there rather than not at all
-            return bound, f"the bound (16): the exact threshold is undecided ({threshold['reason']})"
-        return None, threshold["reason"]
+            return bound, f"the bound (16): the exact threshold is undecided ({threshold.reason})"
+        return None, threshold.reason
     return float(spec), "given in the scenario"
 
 

@@ -11,6 +11,9 @@ whose rounding level is that of W(0) rather than of chi ||M||, so that the thres
 resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided.
 """
 
+import enum
+from dataclasses import dataclass, field, fields, replace
+
 import numpy as np
 
 from ..errors import InputError, NumericalFailure
@@ -20,7 +23,93 @@ from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
 
-__all__ = ["stability_threshold", "threshold_survey", "with_survey"]
+__all__ = ["ThresholdStatus", "ThresholdResult", "stability_threshold", "threshold_survey",
+           "with_survey"]
+
+
+class ThresholdStatus(str, enum.Enum):
+    """How the threshold search ended (stored in results.json by its value)."""
+
+    #: the threshold was found
+    OK = "ok"
+    #: rounding stopped the scan before W^(chi) was stable; ``bracket`` holds the threshold
+    UNDECIDED = "undecided"
+    #: W^(chi) is decided not stable at the proven ceiling itself
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class ThresholdResult:
+    """The exact stability threshold of W^(chi) and how it was found (eq. 26).
+
+    Attributes
+    ----------
+    status : ThresholdStatus
+    threshold : float or None
+        The smallest chi with W^(chi) Hurwitz (None unless ``status`` is OK).
+    intervals : list of [lo, hi]
+        The chi intervals read stable.
+    monotone : bool or None
+        One stable interval on the scanned range (None: not looked at below the crossing).
+    reason : str or None
+        Why there is no threshold (for people).
+    bracket : list or None
+        [last chi decided not stable, ceiling] where the scan was undecided.
+    ceiling, ceiling_from :
+        The proven ceiling of the scan and what proves it.
+    scan : str
+        "up" or "down".
+    scanned_to, scanned_from : float or None
+        The last and the first chi a scan read.
+    evaluations, eigenvalue_problems : int
+        The chi read, and the eigenvalue problems of W^(chi) itself among them.
+    marginal_at_zero : bool or None
+    rounding_band_relative : float or None
+        Half-width, relative to the threshold, of the band where the sign of the spectral
+        abscissa is below its rounding level.
+    abscissa_at_threshold, abscissa_rounding_level_at_threshold : float or None
+    bisected_threshold : float or None
+        The crossing bisected on W^(chi) itself.
+    threshold_located_by : str or None
+        What located the threshold (the bisection, or the slow subsystem).
+    slow_subsystem : dict or None
+        The slow subsystem's crossing, or why there is none.
+    survey : dict or None
+        :func:`threshold_survey`'s readings below a downward scan (:func:`with_survey`).
+    """
+
+    status: ThresholdStatus
+    threshold: float = None
+    intervals: list = field(default_factory=list)
+    monotone: bool = None
+    reason: str = None
+    bracket: list = None
+    ceiling: float = None
+    ceiling_from: str = None
+    scan: str = None
+    scanned_to: float = None
+    scanned_from: float = None
+    evaluations: int = 0
+    eigenvalue_problems: int = 0
+    marginal_at_zero: bool = None
+    rounding_band_relative: float = None
+    abscissa_at_threshold: float = None
+    abscissa_rounding_level_at_threshold: float = None
+    bisected_threshold: float = None
+    threshold_located_by: str = None
+    slow_subsystem: dict = None
+    survey: dict = None
+
+    @classmethod
+    def of(cls, record):
+        """From the search's record (unknown keys are a bug: they raise TypeError)."""
+        return cls(**{**record, "status": ThresholdStatus(record["status"])})
+
+    def as_dict(self):
+        """Every field, by name (``status`` by its value)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["status"] = self.status.value
+        return out
 
 
 def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None,
@@ -53,14 +142,12 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
 
     Returns
     -------
-    dict with ``status`` ("ok"; "undecided" where rounding stopped the scan before W^(chi)
-    was stable, with the ``bracket`` [last chi decided not stable, ceiling] that holds the
-    threshold; "failed" where W^(chi) is decided not stable at the ceiling itself, which the
-    ceiling's proof excludes), ``threshold`` (None unless "ok"), ``intervals``,
-    ``monotone`` (one stable interval on the scanned range), ``scanned_to``,
-    ``evaluations`` (the chi read), ``eigenvalue_problems`` (those of W^(chi) itself among
-    them and the threshold's own reading; the others were read off the slow-fast split),
-    ``ceiling``, ``ceiling_from`` and ``scan``; ``reason`` unless "ok".
+    ThresholdResult
+        ``status`` OK; UNDECIDED where rounding stopped the scan before W^(chi) was stable,
+        with the ``bracket`` [last chi decided not stable, ceiling] that holds the
+        threshold; FAILED where W^(chi) is decided not stable at the ceiling itself, which
+        the ceiling's proof excludes. ``eigenvalue_problems`` counts those of W^(chi) itself
+        among the chi read (the others were read off the slow-fast split).
 
     Raises
     ------
@@ -97,7 +184,7 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
             out.update(_rounding_band(sa, out["threshold"], slow.get("slope")
                                       if "reason" not in slow else None))
     out.update(evaluations=sa.evaluations, eigenvalue_problems=sa.full_evaluations)
-    return out
+    return ThresholdResult.of(out)
 
 
 def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_decade=1,
@@ -118,13 +205,13 @@ def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_
     ``undecided_at``, or where there was no downward scan to survey below, with ``reason``),
     ``intervals_below``, ``evaluations`` and ``eigenvalue_problems``.
     """
-    lowest = threshold.get("scanned_from")
-    if threshold.get("status") != "ok" or lowest is None:
+    lowest = threshold.scanned_from
+    if threshold.status != ThresholdStatus.OK or lowest is None:
         return {"monotone": None, "intervals_below": [], "evaluations": 0,
                 "eigenvalue_problems": 0, "reason": "no downward scan's crossing to survey below"}
     sa = _AbscissaOracle(problem, design, T_list)
     status, scanned, stop = [], [], None
-    for c in _scan_grid(chi_min, threshold["ceiling"], per_decade):
+    for c in _scan_grid(chi_min, threshold.ceiling, per_decade):
         if c >= lowest:
             break
         a_, noise = sa(c)
@@ -146,8 +233,8 @@ def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_
 def with_survey(threshold, survey):
     """A downward scan's threshold record with :func:`threshold_survey`'s readings below it:
     the stable intervals below first, and ``monotone`` as the upward scan would give it."""
-    return {**threshold, "intervals": survey["intervals_below"] + threshold["intervals"],
-            "monotone": survey["monotone"], "survey": survey}
+    return replace(threshold, intervals=survey["intervals_below"] + threshold.intervals,
+                   monotone=survey["monotone"], survey=survey)
 
 
 #: The relative distance from the secant estimate at which the slow subsystem's crossing is

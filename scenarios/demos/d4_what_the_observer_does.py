@@ -24,7 +24,7 @@ def lesson(factors=FACTORS, t_final=100.0):
     pr = sc.problem
     ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
     des = design_observer(pr, ric.P)
-    thr = stability_threshold(pr, des)["threshold"]
+    thr = stability_threshold(pr, des).threshold
     runs = {}
     for f in factors:
         t, _, e, _ = simulate_distributed(pr, des, f * thr, sc.xbar0, sc.observer.xhat0,

@@ -24,7 +24,7 @@ def lesson(scenario=SCENARIO):
     des = design_observer(pr, ric.P)
     rungs = {"bound (16)": paper_chi_bound(des),
              "exact condition (14), paper's T": closed_form_fixed_T(des, pr.N)[0],
-             "true threshold of W(chi)": stability_threshold(pr, des)["threshold"]}
+             "true threshold of W(chi)": stability_threshold(pr, des).threshold}
     return {"rungs": rungs, "effective": {k: effective_gain(v, [des.T]) for k, v in rungs.items()}}
 
 
