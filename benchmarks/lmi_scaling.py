@@ -21,8 +21,8 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from lmi.chi import lmi_fixed_T, lmi_schur
-from lmi.codesign import codesign
+from lmi.ladder.chi import lmi_fixed_T, lmi_schur
+from lmi.ladder.codesign import codesign
 from ocp import PatternProblem, minimal_psd_riccati, path_graph
 from ocp.assumptions import check_assumptions
 from ocp.observer import design_observer

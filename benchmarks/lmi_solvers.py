@@ -3,7 +3,7 @@
 The one-variable LMIs (Schur condition (15), fixed-T condition (14)) by the project's
 interior point in one variable, CVXOPT, Clarabel and SCS; the co-designs by the project's
 primal-dual and barrier methods, Clarabel, and the common-T co-design restricted to T = I
-(:func:`lmi.consensus_lyapunov.identity_codesign`, one scalar search), which the run takes
+(:func:`lmi.ladder.consensus_lyapunov.identity_codesign`, one scalar search), which the run takes
 where its gain is lower. Clarabel and SCS run up to ``--svec-max-size``. Every result goes
 through its own independent certificate. BLAS is pinned to one thread; each time is the
 median of ``--repeat`` runs; the peak memory (numpy's allocations, as tracemalloc sees them)
@@ -24,9 +24,9 @@ import tracemalloc
 
 from threadpoolctl import threadpool_limits
 
-from lmi.chi import lmi_fixed_T, lmi_schur
-from lmi.codesign import codesign
-from lmi.consensus_lyapunov import identity_codesign
+from lmi.ladder.chi import lmi_fixed_T, lmi_schur
+from lmi.ladder.codesign import codesign
+from lmi.ladder.consensus_lyapunov import identity_codesign
 from lmi.ladder import LadderSettings
 from ocp import minimal_psd_riccati
 from ocp.observer import (design_observer, effective_gain, paper_chi_bound,

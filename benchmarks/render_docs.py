@@ -26,7 +26,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-from lmi.consensus_lyapunov import KEY as CONSENSUS_KEY
+from lmi.ladder.consensus_lyapunov import KEY as CONSENSUS_KEY
 from lmi.ladder import RUNG_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,10 +1,10 @@
-"""Benchmark: lmi.verify's verdicts against exact rational arithmetic and a plain double test.
+"""Benchmark: lmi.proofs.verify's verdicts against exact rational arithmetic and a plain double test.
 
 Adversarial Lyapunov inequalities whose products cancel (:func:`skew_cancelling`), by the
 size of the skew part, and symmetric matrices whose least eigenvalue lies below the Cholesky
 test's level in double (:func:`ill_conditioned`): for each family, how often the plain test
 in double (extreme eigenvalue against 50 n eps ||M||,
-:func:`lmi.certificate.direct_definiteness`) is wrong, how often the verdict decides and at
+:func:`lmi.proofs.certificate.direct_definiteness`) is wrong, how often the verdict decides and at
 which precision, and their median seconds. A verdict that is wrong would be a bug; the count
 is reported, never tuned. BLAS on one thread.
 
@@ -19,8 +19,8 @@ from fractions import Fraction
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from lmi.certificate import direct_definiteness
-from lmi.verify import definite_verdict, lyapunov_verdict
+from lmi.proofs.certificate import direct_definiteness
+from lmi.proofs.verify import definite_verdict, lyapunov_verdict
 
 from .common import write_rows
 

@@ -1,19 +1,21 @@
 """lmi: the coupling-gain condition of Section 4 as LMIs, solved by structure and certified.
 
-- :mod:`~lmi.chi`: the one-variable LMIs (Schur condition (15), fixed-T condition (14));
-- :mod:`~lmi.codesign`: the co-designs of T (common) or T_j (per leader) with chi;
-- :mod:`~lmi.closed_form`: their closed forms and the consensus reduction;
-- :mod:`~lmi.certificate`: the solver-independent certificates of every point;
-- :mod:`~lmi.solvers`: the solver vocabulary and which one each structure calls for;
-- :mod:`~lmi.scalar_barrier`, :mod:`~lmi.codesign_barrier`, :mod:`~lmi.newton`,
-  :mod:`~lmi.svec`: the project's interior-point methods (one variable; the co-designs'
-  Newton systems from Kronecker blocks; the one damped-Newton driver; the svec algebra);
-- :mod:`~lmi.verify`: verdicts that are proofs about the floats given (Lyapunov, inertia,
-  definiteness), escalating from double to multi-float and mpmath;
-- :mod:`~lmi.bracket`: the exact threshold as a bracket whose ends are proven;
-- :mod:`~lmi.chain`: Lyapunov chains certifying W^(chi) on intervals of chi;
-- :mod:`~lmi.ladder`: every rung in order, from bound (16) to the exact threshold.
+Four subpackages and two shared modules, each importing only those listed before it:
 
-By default no cvxpy solver runs: the one-variable LMIs and the co-designs are solved by the
-project's barrier methods; CVXOPT, Clarabel and SCS are selectable (``[lmi]`` in a scenario).
+- :mod:`~lmi.rung` and :mod:`~lmi.closed_form`: one rung's record (:class:`~lmi.rung.RungResult`
+  and its status), and the closed forms of (14) and (15) with the consensus reduction;
+- :mod:`~lmi.interior`: the project's interior-point methods (one variable; the co-designs'
+  Newton systems from Kronecker blocks; the one damped-Newton driver; the svec algebra) and
+  the solver vocabulary;
+- :mod:`~lmi.proofs`: verdicts that are proofs about the floats given (Lyapunov, inertia,
+  definiteness), escalating from double to multi-float and mpmath, and the
+  solver-independent certificate of every LMI point;
+- :mod:`~lmi.chains`: Lyapunov chains certifying W^(chi) on intervals of chi, and the exact
+  threshold as a bracket whose ends are proven;
+- :mod:`~lmi.ladder`: the rungs (the one-variable LMIs, the co-designs, the consensus
+  Lyapunov matrix) and the ladder that orders them, from bound (16) to the exact threshold.
+
+Nothing here knows where a task runs: the ladder takes an executor. By default no cvxpy
+solver runs: the one-variable LMIs and the co-designs are solved by the project's barrier
+methods; CVXOPT, Clarabel and SCS are selectable (``[lmi]`` in a scenario).
 """

@@ -57,7 +57,7 @@ class RungResult:
         Why it is (not) certified; for people, never read by the code.
     ratio_to_exact_threshold : float or None
     solver : str or None
-        What produced ``chi`` (:mod:`lmi.solvers`, "closed form", "Lyapunov chain", ...).
+        What produced ``chi`` (:mod:`lmi.interior.solvers`, "closed form", "Lyapunov chain", ...).
     status : RungStatus or None
         How the method ended (None for a rung read back from results.json).
     restriction : str or None

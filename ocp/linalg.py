@@ -14,7 +14,7 @@ from .settings import DEFAULTS
 
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
-           "spectral_abscissa", "abscissa_with_level", "eigenvalue_condition",
+           "spectral_abscissa", "abscissa_with_level", "scalar_multiple_of_identity", "eigenvalue_condition",
            "eigenvalue_level", "norm_2"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
@@ -124,6 +124,12 @@ def pbh_symmetric(S, M, rtol=DEFAULT_RTOL):
         if r < len(idx):
             failing.append((float(np.mean(w[idx])), V, len(idx) - r))
     return failing
+
+
+def scalar_multiple_of_identity(T):
+    """Whether the float T is exactly t I (t > 0)."""
+    t = T[0, 0]
+    return bool(t > 0 and np.array_equal(T, t * np.eye(T.shape[0])))
 
 
 def symmetric_part(M):

@@ -9,7 +9,7 @@ rule from here:
                               product (Higham, *Accuracy and Stability*, Lemma 3.1)
 :func:`round_up`              a computed bound enlarged past its own few roundings
 :data:`MULTIFLOAT_REL`        the three-term products' error, relative to
-                              n max|a_i| max|b_j| (:mod:`lmi.verify`)
+                              n max|a_i| max|b_j| (:mod:`lmi.proofs.verify`)
 :func:`rounding_level`        50 n eps scale: the norm-wise level below which an eigenvalue
                               or margin has no sign
 :func:`eigenvalue_rounding_level`  that level for the eigenvalues of one matrix
@@ -35,7 +35,7 @@ __all__ = ["UNIT_ROUNDOFF", "EPS", "MULTIFLOAT_REL", "gamma", "round_up", "ROUND
 UNIT_ROUNDOFF = 2.0 ** -53
 #: The machine epsilon, 2u: the spacing of doubles at 1.
 EPS = float(np.finfo(float).eps)
-#: The error bound of a three-term product (:mod:`lmi.verify`), relative to
+#: The error bound of a three-term product (:mod:`lmi.proofs.verify`), relative to
 #: n max|a_i| max|b_j| per entry: far above the splitting's own 2^-150 (Ozaki, Ogita,
 #: Oishi, Rump 2012), so the constants of that analysis need not be tracked.
 MULTIFLOAT_REL = 2.0 ** -130

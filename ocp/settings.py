@@ -56,11 +56,11 @@ class NumericalSettings:
     refine_max_kkt_blocks: float = 4.0e7
     graded_step_tolerance: float = 0.05
     cross_check_max_intervals: int = 50
-    # LMIs (lmi.chi): strictness margin, certificate inflations, co-design gap
+    # LMIs (lmi.ladder.chi): strictness margin, certificate inflations, co-design gap
     lmi_margin: float = 1e-7
     inflation_ladder: tuple = (1e-6, 1e-5, 1e-4, 1e-3)
     codesign_tol: float = 1e-7
-    # the barrier method (lmi.codesign_barrier): workspace and Newton-system limits. A dense
+    # the barrier method (lmi.interior.codesign_barrier): workspace and Newton-system limits. A dense
     # Newton system of d variables costs d^3 / 3 for its Cholesky factor after m^2 Kronecker
     # pairs to assemble it: above 4000 one system takes seconds, and a path needs tens to
     # hundreds of them, more than a co-design's work budget buys
@@ -75,7 +75,7 @@ class NumericalSettings:
     # peaks that benchmarks/section_memory.py measures, and the share of the machine a run
     # may plan for. The observer and chi sections hold dense arrays of order m(n+m) (chi
     # also the co-design barrier's Kronecker workspace); the finite-horizon section N x N
-    # matrices on each interval of its finest mesh. Both sections' proofs (lmi.verify)
+    # matrices on each interval of its finest mesh. Both sections' proofs (lmi.proofs.verify)
     # peak in the congruence stage: a three-term product holds its operands' parts, up to
     # nine slices of each and its accumulators, beside the matrix's parts and bounds, about
     # fifty arrays
@@ -91,7 +91,7 @@ class NumericalSettings:
     theorem_relative_gap: float = 1e-6
     # ... and Theorem 2 when the estimation errors fall below this fraction of their start
     error_decay: float = 1e-8
-    # Lyapunov chains (lmi.chain, lmi.ladder): link shrink factor, start above the threshold
+    # Lyapunov chains (lmi.chains.chain, lmi.ladder): link shrink factor, start above the threshold
     chain_shrink: float = 0.9
     chain_margin: float = 1e-2
 

@@ -100,7 +100,7 @@ def _format_observer(ob):
     if o.threshold_bracket_proven:
         lo, hi = o.threshold_bracket
         L.append(f"  proven bracket [{lo:.8g}, {hi:.8g}] (relative width "
-                 f"{pf['relative_width']:.1e}): W(lo) unstable, W(hi) Hurwitz, by lmi.verify")
+                 f"{pf['relative_width']:.1e}): W(lo) unstable, W(hi) Hurwitz, by lmi.proofs.verify")
     elif pf.get("reason"):
         L.append(f"  no proven bracket around the threshold: {pf['reason']}")
     if d.status == "ok":
@@ -126,7 +126,7 @@ def _format_ladder(c):
         L.append("  stopped by a wall-clock limit of [lmi] (*_seconds), so they can differ on "
                  f"another machine: {', '.join(c.wall_clock_stopped)}")
     if c.certificate:
-        L.append("  proofs that W(chi) is Hurwitz for the floats at hand (lmi.verify), by rung:")
+        L.append("  proofs that W(chi) is Hurwitz for the floats at hand (lmi.proofs.verify), by rung:")
     for k, cert in c.certificate.items():
         verdict = {True: "proven", False: "DISPROVEN", None: "undecided"}[cert["holds"]]
         L.append(f"    {k:{w}s} {cert['point']:{wp}s} {verdict} ({cert['precision']}; margin "

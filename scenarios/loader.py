@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lmi.ladder import LadderSettings as LmiSettings
-from lmi.solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS
+from lmi.interior.solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS
 from ocp import InputError, PatternProblem, checkerboard, stripes
 from ocp.errors import LocatedError
 from ocp.graphs import cycle_graph, edge_graph, grid_graph, path_graph

@@ -163,10 +163,10 @@ class ObserverRecord:
     #: whose upper end the bound (16) proves) or "failed"
     threshold_status: str = None
     #: [lo, hi]: with threshold_bracket_proven, W^(lo) proven unstable and W^(hi) proven
-    #: Hurwitz (lmi.bracket); else the undecided scan's [last chi decided unstable, ceiling]
+    #: Hurwitz (lmi.chains.bracket); else the undecided scan's [last chi decided unstable, ceiling]
     threshold_bracket: list = None
     threshold_bracket_proven: bool = None
-    #: lmi.bracket's record: both ends' proofs, relative width, seconds, reason
+    #: lmi.chains.bracket's record: both ends' proofs, relative width, seconds, reason
     threshold_bracket_proof: dict = None
 
 

@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from lmi.bracket import bracket_of_ends, proven_bracket_end, proven_threshold_bracket
+from lmi.chains.bracket import bracket_of_ends, proven_bracket_end, proven_threshold_bracket
 from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
 from ocp import clock
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
@@ -296,7 +296,7 @@ def _bracket_proof(pr, des, thr, progress, executor):
     if thr.status is not ThresholdStatus.OK:
         return None, None
     where = "" if executor is None else " on a Dask worker"
-    progress(f"proving a bracket around the threshold (lmi.verify){where}")
+    progress(f"proving a bracket around the threshold (lmi.proofs.verify){where}")
     if executor is None:
         return proven_threshold_bracket(pr, des, thr.threshold), None
     return None, tuple(executor.submit(proven_bracket_end, pr, des, thr.threshold, side)

@@ -1,12 +1,12 @@
-"""lmi.bracket and lmi.verify.inertia_verdict against eigenvalues (a second method) and a
+"""lmi.chains.bracket and lmi.proofs.verify.inertia_verdict against eigenvalues (a second method) and a
 bracket placed where it cannot hold."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lmi.bracket import coupling_parts, proven_threshold_bracket, w_parts
-from lmi.verify import inertia_verdict
+from lmi.chains.bracket import coupling_parts, proven_threshold_bracket, w_parts
+from lmi.proofs.verify import inertia_verdict
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, stability_threshold
 

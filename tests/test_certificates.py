@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from lmi.certificate import ConsensusLMI, direct_definiteness, power_of_two
+from lmi.proofs.certificate import ConsensusLMI, direct_definiteness, power_of_two
 from ocp.linalg import abscissa_with_level
 
 from .strategies import connected_graphs

@@ -1,4 +1,4 @@
-"""The Lyapunov chain of lmi.chain against eigenvalues (a second, independent method)."""
+"""The Lyapunov chain of lmi.chains.chain against eigenvalues (a second, independent method)."""
 
 from dataclasses import replace
 
@@ -7,8 +7,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from lmi.chain import lyapunov_chain, verify_link
-from lmi.certificate import certified_closed_form_fixed_T
+from lmi.chains.chain import lyapunov_chain, verify_link
+from lmi.proofs.certificate import certified_closed_form_fixed_T
 from lmi.rung import RungResult, RungStatus
 from ocp import minimal_psd_riccati
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
@@ -95,7 +95,7 @@ def test_random_graphs_chain_agrees_with_eigenvalues(pr):
 
 
 def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
-    from lmi.chain import too_slow
+    from lmi.chains.chain import too_slow
     # a link that advances by 1e-7 of chi cannot reach a tail six decades up in 399 links
     why, by_clock = too_slow(1e4, 1e4 * (1 + 1e-7), 1e10, 399)
     assert "links away" in why and not by_clock
@@ -104,7 +104,7 @@ def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
 
 
 def test_a_chain_projected_past_the_users_time_limit_stops_and_one_within_it_does_not():
-    from lmi.chain import too_slow
+    from lmi.chains.chain import too_slow
     # 1 % per link and 2 s per link: five decades are ~1160 links, ~2300 s, against 300 s
     why, by_clock = too_slow(8.0e4, 8.08e4, 1e10, 399, seconds_per_link=2.0, time_left=300.0,
                               mean_growth=1.01)
@@ -127,7 +127,7 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     link either; the ladder then says so without building one, and builds the chain in the
     split's coordinates instead."""
     from lmi import ladder
-    from lmi.chain import _link
+    from lmi.chains.chain import _link
     from lmi.ladder import chain_rungs as cr
     from lmi.ladder.context import LadderContext
     pr, d = paper_design
@@ -145,7 +145,7 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     ctx = LadderContext(pr, d, ladder.LadderSettings(), wide)
     # no co-design certified, so only the paper's T has a chain to build, down from the
     # consensus Lyapunov rung's tail
-    from lmi.consensus_lyapunov import KEY, consensus_lyapunov
+    from lmi.ladder.consensus_lyapunov import KEY, consensus_lyapunov
     c = consensus_lyapunov(pr, d, th.threshold)
     tail = RungResult(KEY, c.chi, c.effective_gain, True)
     none = RungResult("codesign", certified=False, reason="")
@@ -168,7 +168,7 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
 def test_the_least_useful_link_end_is_where_the_creep_rule_stops_a_chain(before, ratio, left):
     """A link ending at the least useful end is accepted by the chain's creep rule, one ending
     a little below it is stopped: skipping the proof of such a link changes no outcome."""
-    from lmi.chain import _least_useful_end, too_slow
+    from lmi.chains.chain import _least_useful_end, too_slow
     tail = before * ratio
     end = _least_useful_end(before, tail, left)
     assert before < end <= tail
@@ -185,7 +185,7 @@ def test_a_modal_chain_without_a_link_at_a_size_beyond_escalation_is_not_repeate
     double-double, the later designs' modal chains are not built: their reason says why, and
     the chain in the split's coordinates is still tried for them."""
     from lmi import ladder
-    from lmi.chain import ChainResult
+    from lmi.chains.chain import ChainResult
     from lmi.ladder import chain_rungs as cr
     from lmi.ladder.context import LadderContext
     pr, d = paper_design
@@ -217,7 +217,7 @@ def test_a_chain_without_a_link_is_its_tails_certificate(paper_design, monkeypat
     the same chi, the tail rung's certificate and re-run shared, not recomputed; numpy's
     spectrum agrees that W(chi) is Hurwitz there."""
     from lmi import ladder
-    from lmi.consensus_lyapunov import KEY, consensus_lyapunov
+    from lmi.ladder.consensus_lyapunov import KEY, consensus_lyapunov
     from lmi.ladder import chain_rungs as cr
     from lmi.ladder import run
     from lmi.ladder.context import LadderContext
@@ -292,9 +292,9 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
     """Where the full per-leader Newton system does not fit (its workspace limit set between
     the common-T and the per-leader one's), the restricted per-leader barrier is not run
     while the common-T co-design is certified: the rung says why and takes that point, whose
-    certificate (lmi.verify) holds; where the common one is not certified it runs."""
-    import lmi.codesign_barrier as cb
-    from lmi.codesign_barrier import barrier_workspace_bytes
+    certificate (lmi.proofs.verify) holds; where the common one is not certified it runs."""
+    import lmi.interior.codesign_barrier as cb
+    from lmi.interior.codesign_barrier import barrier_workspace_bytes
     from lmi.ladder import LadderContext, LadderSettings
     from lmi.ladder import rungs as lr
     pr, d = paper_design

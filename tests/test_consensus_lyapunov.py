@@ -1,4 +1,4 @@
-"""lmi.consensus_lyapunov against the spectrum of W(chi) (a second method), on the paper's
+"""lmi.ladder.consensus_lyapunov against the spectrum of W(chi) (a second method), on the paper's
 3 x 3 grid and on random connected graphs, and its proof's parts against inputs where they
 must fail."""
 
@@ -7,10 +7,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from benchmarks.verification import exact_definite, ill_conditioned
-from lmi.consensus_lyapunov import (IDENTITY_RESTRICTION, KEY, _Elimination, _proof,
+from lmi.ladder.consensus_lyapunov import (IDENTITY_RESTRICTION, KEY, _Elimination, _proof,
                                     consensus_lyapunov, identity_codesign,
                                     laplacian_exactly_psd, slope_verdict)
-from lmi.verify import definite_verdict
+from lmi.proofs.verify import definite_verdict
 from ocp.errors import NotObservableError, NotStabilizableError, NumericalFailure
 from ocp.observer import effective_gain, error_matrix, stability_threshold
 

@@ -3,12 +3,12 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from lmi.certificate import certify
-from lmi.chi import lmi_fixed_T, lmi_schur
+from lmi.proofs.certificate import certify
+from lmi.ladder.chi import lmi_fixed_T, lmi_schur
 from lmi.closed_form import closed_form_fixed_T, closed_form_schur
-from lmi.codesign import codesign
+from lmi.ladder.codesign import codesign
 from lmi.rung import RungStatus
-from lmi.scalar_barrier import scalar_lmi_barrier
+from lmi.interior.scalar_barrier import scalar_lmi_barrier
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
 
@@ -143,7 +143,7 @@ def test_consensus_term_tightens_common_T_and_is_certified():
     # P = I (x) T + 1 1^T (x) Y contains the block-diagonal V (Y = 0), so the optimum can only
     # drop; the certified chi stays above the design's own threshold (bisection on W)
     from ocp import PatternProblem, cycle_graph
-    from lmi.codesign_barrier import codesign_barrier
+    from lmi.interior.codesign_barrier import codesign_barrier
     # 6-cycle, a = 2, four leaders: the common-T design's threshold is positive (measured 103)
     pr = PatternProblem(cycle_graph(6), np.array([1, 1, -1, -1, -1, 1.0]), [0, 1, 2, 3], 2.0)
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
@@ -157,7 +157,7 @@ def test_consensus_term_tightens_common_T_and_is_certified():
 
 def test_certifier_rejects_an_indefinite_consensus_term():
     # a forged Y with T + m Y indefinite makes P indefinite: the certificate must fail
-    from lmi.certificate import certify_codesign
+    from lmi.proofs.certificate import certify_codesign
     pr, d = path_design(6, 4)
     r = codesign(pr, d, per_leader=False, solver="barrier")
     T = r.T_list[0]
@@ -178,12 +178,12 @@ def test_too_large_per_leader_codesign_falls_back_to_per_leader_scalings(paper, 
     """Where the full Newton system does not fit, T_j = s_j T: a certified feasible point of
     the per-leader co-design, so its effective gain lies between the full co-design's
     optimum and the fixed-T LMI's (uniform s_j is in the restricted family)."""
-    import lmi.codesign_barrier
+    import lmi.interior.codesign_barrier
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     full = codesign(pr, d, per_leader=True, solver="barrier")
     fixed = lmi_fixed_T(pr, d)
-    monkeypatch.setattr(lmi.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
+    monkeypatch.setattr(lmi.interior.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
     r = codesign(pr, d, per_leader=True, solver="barrier")
     assert r.certified, r.reason
     assert "does not fit" in r.reason and "s_j T" in r.reason
@@ -198,12 +198,12 @@ def test_restricted_codesign_keeps_its_start_when_the_budget_cannot_afford_the_p
     """Measured on its first Newton system, a budget for fewer than MIN_AFFORDABLE_STEPS
     steps is not spent: the start (uniform s_j, the paper's T up to scale) is returned at
     once, certified, and its effective gain is the fixed-T LMI's (the same LMI up to scale)."""
-    import lmi.codesign_barrier
+    import lmi.interior.codesign_barrier
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     fixed = lmi_fixed_T(pr, d)
-    monkeypatch.setattr(lmi.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
-    monkeypatch.setattr(lmi.codesign_barrier, "MIN_AFFORDABLE_STEPS", 10 ** 9)
+    monkeypatch.setattr(lmi.interior.codesign_barrier, "MAX_HESSIAN_BYTES", 1.0)
+    monkeypatch.setattr(lmi.interior.codesign_barrier, "MIN_AFFORDABLE_STEPS", 10 ** 9)
     r = codesign(pr, d, per_leader=True, solver="barrier", gflop=300.0)
     assert r.certified, r.reason
     assert "the barrier was not begun" in r.reason and r.checks["newton_steps"] == 0
@@ -218,7 +218,7 @@ def test_scaled_barrier_chi_derivatives_match_finite_differences_on_a_7x7_grid()
     differences of its own barrier value and gradient (formed in the original basis, the
     chi gradient's O(1/chi) terms were lost under the rounding of the O(1) block: half
     its value)."""
-    from lmi.codesign_barrier import ScaledBarrierProblem
+    from lmi.interior.codesign_barrier import ScaledBarrierProblem
     from scenarios import load_scenario
     pr = load_scenario("stripes_7x7").problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
@@ -243,7 +243,7 @@ def test_scaled_codesign_lmi_is_the_same_matrix_in_the_leader_eigenbasis(paper):
     congruence; and there it stays positive definite however large chi grows past its
     feasible start (chi Lt is zero on the consensus block in that basis), as it does in
     exact arithmetic."""
-    from lmi.codesign_barrier import ScaledBarrierProblem, codesign_data
+    from lmi.interior.codesign_barrier import ScaledBarrierProblem, codesign_data
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     sp = ScaledBarrierProblem(pr, d, 1e-7)
@@ -274,7 +274,7 @@ def test_per_leader_codesign_on_paper_beats_paper_T(paper):
 def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
     # Lyapunov's theorem against eigenvalues: just above the threshold W is Hurwitz and a
     # positive definite P exists; below it (W has a right half-plane eigenvalue) it cannot
-    from lmi.certificate import lyapunov_certificate
+    from lmi.proofs.certificate import lyapunov_certificate
     pr = paper.problem
     d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
     thr = stability_threshold(pr, d).threshold
@@ -312,7 +312,7 @@ def test_barrier_work_budget_returns_a_feasible_point_and_says_so():
     """Stopped by its work budget (a count of Newton systems at their estimated flops), the
     barrier's iterate is strictly feasible: when certified, its chi can only lie above the
     converged co-design's, and the steps taken are those the budget affords."""
-    from lmi.codesign_barrier import newton_flops
+    from lmi.interior.codesign_barrier import newton_flops
     pr, d = path_design(6, 4)
     full = codesign(pr, d, per_leader=True, solver="barrier")
     steps = 15
@@ -328,7 +328,7 @@ def test_barrier_work_budget_returns_a_feasible_point_and_says_so():
 def test_barrier_work_budget_is_the_same_under_any_clock():
     """The work budget reads no clock: a clock that runs a thousand times fast gives the same
     point, bit for bit."""
-    from lmi.codesign_barrier import newton_flops
+    from lmi.interior.codesign_barrier import newton_flops
     from ocp.clock import use_clock
     pr, d = path_design(6, 4)
     g = 15 * newton_flops(pr.m, pr.N, True) / 1e9
@@ -375,7 +375,7 @@ def test_first_feasible_doubling_is_the_linear_scan_in_fewer_tests():
     """The first k of start 2^k, k = 0, 1, ..., where a test passes on a window of k (a
     definiteness test in floating point fails again where the coupling buries the rest),
     as the linear scan finds it, in about k / 4 + 3 tests."""
-    from lmi.newton import first_feasible_doubling
+    from lmi.interior.newton import first_feasible_doubling
     for start in (1.0, 3.7):
         for k_star, width in [*((k, 1000) for k in range(12)), (83, 12), (83, 1), (97, 2),
                               (99, 5), (100, 5)]:
@@ -398,7 +398,7 @@ def test_first_feasible_doubling_tries_only_the_exponents_near_gives_where_strid
     """A window of width 1 between the strides: without ``near`` every k is tried in order;
     with it only the exponents it returns, so a window it names is found and one it does
     not name is not."""
-    from lmi.newton import first_feasible_doubling
+    from lmi.interior.newton import first_feasible_doubling
     for k_star, near, found in [(45, [45, 46], True), (45, [60, 61], False), (45, [], False)]:
         calls = []
 
@@ -414,7 +414,7 @@ def test_first_feasible_doubling_tries_only_the_exponents_near_gives_where_strid
 def test_a_failed_consensus_block_is_not_inflated_again(small, monkeypatch):
     """The consensus block U_c^T base U_c does not depend on chi: once it fails, a larger chi
     cannot pass, so the inflations stop; a failure elsewhere tries every inflation."""
-    import lmi.certificate as lc
+    import lmi.proofs.certificate as lc
     pr, des = small
     for basis, expected in (("consensus block", 1), ("original", len(lc.INFLATION_LADDER))):
         calls = []
@@ -431,7 +431,7 @@ def test_a_common_codesign_stopped_at_its_budget_keeps_the_identity_point(paper)
     """The barrier stopped before its first centring: the common-T rung is the point
     restricted to T = I (its own proof, and the certificate's independent one), said to be
     restricted, and its own threshold is found with T_j = I."""
-    from lmi.certificate import rung_proof
+    from lmi.proofs.certificate import rung_proof
     from lmi.ladder import LadderContext, LadderSettings
     from lmi.ladder.rungs import codesign_rung
     pr = paper.problem

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from lmi.codesign_barrier import BarrierError, BarrierProblem
-from lmi.newton import centre, newton_step
+from lmi.interior.codesign_barrier import BarrierError, BarrierProblem
+from lmi.interior.newton import centre, newton_step
 from lmi.ladder import RUNG_KEYS, ChiLadder, LadderSettings, chi_ladder
 from ocp import (InputError, NotObservableError, NumericalFailure, PatternbenchError,
                  minimal_psd_riccati)
@@ -255,7 +255,7 @@ def test_two_centrings_without_a_descent_direction_end_the_path():
     rounding leaves on the 7 x 7 grids' restricted co-design): the first centring stalls,
     the second at t mu stalls at its first step, and the path ends there, "stalled", with
     its feasible start, instead of raising t until the gap test."""
-    from lmi.newton import follow_central_path
+    from lmi.interior.newton import follow_central_path
 
     class Indefinite:
         systems = 0

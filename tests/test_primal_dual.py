@@ -1,4 +1,4 @@
-"""The primal-dual interior point (lmi.primal_dual): its scaling and step rules against their
+"""The primal-dual interior point (lmi.interior.primal_dual): its scaling and step rules against their
 definitions, its optimum against closed forms, and on the co-design against the barrier
 method and the independent certificate."""
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 
-from lmi.codesign import codesign
-from lmi.codesign_barrier import BarrierError, BarrierProblem, codesign_barrier
-from lmi.primal_dual import nt_scaling, primal_dual_path, step_to_boundary
+from lmi.ladder.codesign import codesign
+from lmi.interior.codesign_barrier import BarrierError, BarrierProblem, codesign_barrier
+from lmi.interior.primal_dual import nt_scaling, primal_dual_path, step_to_boundary
 from ocp import PatternProblem, cycle_graph, minimal_psd_riccati
 from ocp.errors import NumericalFailure
 from ocp.observer import ObserverDesignError, design_observer
@@ -156,7 +156,7 @@ def test_primal_dual_and_barrier_agree_on_random_graphs(pr):
 def test_auto_keeps_the_primal_dual_point_when_the_barrier_after_it_is_worse(monkeypatch):
     """The barrier runs after a primal-dual method that did not converge; its point is
     returned only when it is certified and lower (stand-in results, the rule alone)."""
-    import lmi.codesign as cd
+    import lmi.ladder.codesign as cd
     from lmi.rung import RungResult, RungStatus
 
     def fake(chis):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from lmi.bracket import coupling_parts, w_parts
-from lmi.split_verdict import split_verdict
+from lmi.chains.bracket import coupling_parts, w_parts
+from lmi.proofs.split_verdict import split_verdict
 from ocp.errors import NotObservableError, NotStabilizableError
 from ocp.observer import ObserverDesignError, error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
@@ -55,7 +55,7 @@ def test_the_slow_crossing_is_the_threshold_of_w(paper_split):
 
 def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
     """At 4e-6 from the crossing W(chi) is proven Hurwitz above it and unstable below it in
-    the split's coordinates, on W(chi) formed from the floats (lmi.bracket.w_parts)."""
+    the split's coordinates, on W(chi) formed from the floats (lmi.chains.bracket.w_parts)."""
     pr, des, thr, _ = paper_split
     data = coupling_parts(pr, des)
     t = thr.threshold
@@ -95,7 +95,7 @@ def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split, two
     the multi-float W (a second method: fractions, no splitting), with H one float array or
     the exact sum of two."""
     from fractions import Fraction
-    from lmi.split_verdict import _sum_difference_basis, split_similarity
+    from lmi.proofs.split_verdict import _sum_difference_basis, split_similarity
     pr, des, thr, sys_ = paper_split
     N, m = pr.N, pr.m
     W, err = w_parts(coupling_parts(pr, des), 1.5 * thr.threshold)

@@ -1,15 +1,15 @@
-"""Chains of links in the slow-fast split's coordinates (lmi.split_chain) against eigenvalues,
+"""Chains of links in the slow-fast split's coordinates (lmi.chains.split_chain) against eigenvalues,
 dense products and the bracket's own formation of W(chi)."""
 
 import numpy as np
 import pytest
 
-from lmi.bracket import coupling_parts, w_parts
-from lmi.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
+from lmi.chains.bracket import coupling_parts, w_parts
+from lmi.chains.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
                              _sum_difference_double, _weighted, fast_weight, split_chain,
                              split_link_matrix)
-from lmi.split_verdict import g_similarity, _sum_difference_basis, sum_difference_similarity
-from lmi.verify import lyapunov_verdict
+from lmi.proofs.split_verdict import g_similarity, _sum_difference_basis, sum_difference_similarity
+from lmi.proofs.verify import lyapunov_verdict
 from ocp import minimal_psd_riccati
 from ocp.multifloat import mf_to_float
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
@@ -44,9 +44,9 @@ def test_split_chain_certifies_the_paper_T_and_eigenvalues_agree(paper_design):
 def test_split_chain_stops_above_the_threshold(paper_design):
     """With its floor below the threshold the chain certifies nothing where W(chi) is proven
     unstable: its lowest end lies above the lower end of the proven bracket (an
-    Ostrowski-Schneider proof of an eigenvalue in the right half-plane, lmi.bracket), and at
+    Ostrowski-Schneider proof of an eigenvalue in the right half-plane, lmi.chains.bracket), and at
     a hundredth of the threshold above it the eigenvalues agree that W(chi) is Hurwitz."""
-    from lmi.bracket import proven_threshold_bracket
+    from lmi.chains.bracket import proven_threshold_bracket
     pr, d, thr = paper_design
     br = proven_threshold_bracket(pr, d, thr)
     assert br["proven"]
@@ -134,9 +134,9 @@ def test_w_in_double_lies_within_its_bound_of_the_multi_float_formation(paper_de
 
 def test_a_chain_down_stops_as_the_same_chain_up_in_the_reciprocals():
     """The creep rule of a chain built downward from its tail decides as the upward rule of
-    lmi.chain on 1 / chi (the same ratios), and a chain whose first link's interval puts the
+    lmi.chains.chain on 1 / chi (the same ratios), and a chain whose first link's interval puts the
     floor out of reach of its budget is not begun."""
-    from lmi.chain import too_slow
+    from lmi.chains.chain import too_slow
     rng = np.random.default_rng(20261219)
     for _ in range(200):
         floor = rng.uniform(1.0, 10.0)
@@ -165,8 +165,8 @@ def test_for_T_identity_the_fast_weights_factor_is_sought_and_widens_the_links(
     the factor search takes beta far above BETA_FACTOR, the chain needs fewer links than at
     BETA_FACTOR alone, and W(chi)'s eigenvalues (accurate on the 3 x 3 grid) agree on a dense
     grid of what it certifies."""
-    import lmi.split_chain as sc
-    from lmi.consensus_lyapunov import identity_codesign
+    import lmi.chains.split_chain as sc
+    from lmi.ladder.consensus_lyapunov import identity_codesign
     from ocp.observer import effective_gain
     pr, d, thr = paper_design
     T_I = [np.eye(pr.N)] * pr.m

@@ -1,4 +1,4 @@
-"""lmi.verify against exact rational arithmetic: a verdict is never wrong, and it decides
+"""lmi.proofs.verify against exact rational arithmetic: a verdict is never wrong, and it decides
 where a plain double test is fooled."""
 
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 
 from benchmarks.verification import (exact_definite, exact_lyapunov, ill_conditioned,
                                      skew_cancelling)
-from lmi.certificate import consensus_basis_factor, direct_definiteness
-from lmi.verify import definite_verdict, lyapunov_verdict
+from lmi.proofs.certificate import consensus_basis_factor, direct_definiteness
+from lmi.proofs.verify import definite_verdict, lyapunov_verdict
 from ocp.errors import InputError
 
 
@@ -62,7 +62,7 @@ def test_bad_input_names_what_was_expected():
 
 
 def test_rung_proofs_on_paper_3x3_prove_stable_and_never_unstable_points():
-    from lmi.certificate import rung_proof
+    from lmi.proofs.certificate import rung_proof
     from lmi.closed_form import closed_form_fixed_T
     from ocp.observer import design_observer, error_matrix
     from ocp.riccati import minimal_psd_riccati
@@ -78,7 +78,7 @@ def test_rung_proofs_on_paper_3x3_prove_stable_and_never_unstable_points():
         assert np.linalg.eigvals(error_matrix(pr, des, chi)).real.max() > 1e-6
         assert rung_proof(pr, des, chi)[0].holds is not True
     # the common-T co-design's own Lyapunov matrix, with its consensus term Y
-    from lmi.codesign import codesign
+    from lmi.ladder.codesign import codesign
     r = codesign(pr, des, per_leader=False, solver="barrier")
     v, matrix = rung_proof(pr, des, r.chi, r.T_list, r.Y)
     assert r.Y is not None and v.holds is True and "Y" in matrix
@@ -219,7 +219,7 @@ def test_an_input_error_is_weighed_entry_by_entry_and_never_hides_instability():
 def test_a_repeated_block_product_agrees_with_the_dense_one_within_both_bounds():
     """(1 1^T (x) Y) W from the sum of W's block rows against the dense three-term product
     (a second method): their sums differ by no more than the two bounds together."""
-    from lmi.verify import _mf_product, _repeated_product
+    from lmi.proofs.verify import _mf_product, _repeated_product
     rng = np.random.default_rng(11)
     m, N = 5, 4
     Y = rng.normal(size=(N, N))
@@ -256,7 +256,7 @@ def test_an_x_verdict_passed_in_decides_as_the_verdict_of_x_itself():
 def test_a_negative_or_nan_bound_is_an_input_error_never_a_larger_margin():
     """A bound that is negative or NaN would enlarge the margin it is meant to shrink."""
     from ocp import InputError
-    from lmi.verify import definite_verdict, inertia_verdict, lyapunov_verdict
+    from lmi.proofs.verify import definite_verdict, inertia_verdict, lyapunov_verdict
     eye = np.eye(2)
     for bad in (-10.0, float("nan")):
         with pytest.raises(InputError):
@@ -276,8 +276,8 @@ def test_a_negative_or_nan_bound_is_an_input_error_never_a_larger_margin():
 
 def test_an_empty_matrix_is_an_input_error_and_nan_is_not_definite():
     from ocp import InputError
-    from lmi.newton import cholesky_ok
-    from lmi.verify import definite_verdict, lyapunov_verdict
+    from lmi.interior.newton import cholesky_ok
+    from lmi.proofs.verify import definite_verdict, lyapunov_verdict
     with pytest.raises(InputError):
         definite_verdict(np.zeros((0, 0)))
     with pytest.raises(InputError):

@@ -3,12 +3,16 @@
 Each rung is a sufficient condition on the coupling gain chi of the distributed observer
 (10); each removes one relaxation of the one before, so their effective gains
 chi * lambda_max(T^-1) fall towards the exact stability threshold of W^(chi). Every LMI
-result is certified a posteriori (:func:`lmi.certificate.certify`), and every certified
+result is certified a posteriori (:func:`lmi.proofs.certificate.certify`), and every certified
 chi is re-run through the distributed loop by a caller-supplied ``rerun`` (see
 :func:`ocp.observer.certified_rerun`).
 
 Modules
 -------
+- :mod:`~lmi.ladder.chi`: the one-variable LMIs (Schur condition (15), fixed-T condition (14));
+- :mod:`~lmi.ladder.codesign`: the co-designs of T (common) or T_j (per leader) with chi;
+- :mod:`~lmi.ladder.consensus_lyapunov`: one Lyapunov matrix I (x) Z + 1 1^T (x) Y for every
+  chi above one value;
 - :mod:`~lmi.ladder.settings`: the ``[lmi]`` settings and the memory estimate;
 - :mod:`~lmi.ladder.context`: :class:`LadderContext`, what every rung is a function of;
 - :mod:`~lmi.ladder.rungs`: the rungs below the chains, and their :data:`REGISTRY`;
@@ -16,7 +20,7 @@ Modules
 - :mod:`~lmi.ladder.record`: :class:`ChiLadder`, the ladder's record;
 - :mod:`~lmi.ladder.run`: :func:`chi_ladder`, which orders them.
 
-It imports the rest of :mod:`lmi` and :mod:`ocp`; nothing in :mod:`lmi` imports it. It
+It imports the rest of :mod:`lmi` and :mod:`ocp`; nothing else in :mod:`lmi` imports it. It
 knows nothing of where its tasks run: an executor is passed in.
 """
 

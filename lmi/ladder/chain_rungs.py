@@ -2,8 +2,8 @@
 
 A design's chain runs from (1 + :data:`CHAIN_MARGIN`) x its own exact threshold up to a
 tail, the lowest chi from which a structured certificate proves every larger chi. Its links
-are modal (:mod:`lmi.chain`); where they verify nothing, they are built down from the tail
-in the slow-fast split's coordinates (:mod:`lmi.split_chain`), within a budget the chains
+are modal (:mod:`lmi.chains.chain`); where they verify nothing, they are built down from the tail
+in the slow-fast split's coordinates (:mod:`lmi.chains.split_chain`), within a budget the chains
 share (:class:`SharedBudget`).
 """
 
@@ -13,12 +13,12 @@ import numpy as np
 
 from ocp.observer import effective_gain
 
-from ..certificate import certified_closed_form_fixed_T
-from ..chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
-from ..consensus_lyapunov import KEY as CONSENSUS_KEY
-from ..consensus_lyapunov import consensus_lyapunov
+from ..proofs.certificate import certified_closed_form_fixed_T
+from ..chains.chain import CHAIN_ESCALATE_MAX_DIM, lyapunov_chain
+from .consensus_lyapunov import KEY as CONSENSUS_KEY
+from .consensus_lyapunov import consensus_lyapunov
 from ..rung import RungResult, RungStatus
-from ..split_chain import split_chain
+from ..chains.split_chain import split_chain
 from .context import FAILURES
 from .rungs import COMMON, PER_LEADER
 from .settings import CHAIN_MARGIN
@@ -111,7 +111,7 @@ class SharedBudget:
 
 
 def _split_chain(ctx, base, tail, floor, T_list, budget, modal_why):
-    """(ChainResult, reason) of :func:`lmi.split_chain.split_chain` for a design whose modal
+    """(ChainResult, reason) of :func:`lmi.chains.split_chain.split_chain` for a design whose modal
     chain verified nothing (``modal_why``), within what is left of ``budget``; (None, why)
     where it proves no link or no budget is left."""
     if budget.left is not None and budget.left <= budget.least:
@@ -135,7 +135,7 @@ def _split_chain(ctx, base, tail, floor, T_list, budget, modal_why):
 
 
 def _modal_chain(ctx, base, tail, thr_k, band, T_list):
-    """(ChainResult or None, reason) of :func:`lmi.chain.lyapunov_chain` from 1.01 x the
+    """(ChainResult or None, reason) of :func:`lmi.chains.chain.lyapunov_chain` from 1.01 x the
     design's threshold ``thr_k``, unless that start lies inside the rounding ``band``."""
     if band is not None and band >= CHAIN_MARGIN:
         # the first link needs W(start) decidably Hurwitz in double: not inside the band

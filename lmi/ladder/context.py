@@ -13,7 +13,7 @@ import numpy as np
 from ocp.errors import NumericalFailure
 from ocp.observer import stability_threshold
 
-from ..solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
+from ..interior.solvers import CODESIGN_SOLVERS, SCALAR_LMI_SOLVERS, resolve_solver
 from .settings import LadderSettings
 
 __all__ = ["LadderContext", "OwnThreshold", "FAILURES", "paper_T_multiple", "own_threshold"]

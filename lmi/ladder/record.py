@@ -6,7 +6,7 @@
 
 from dataclasses import dataclass, field
 
-from ..consensus_lyapunov import KEY as CONSENSUS_KEY
+from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from ..rung import RungResult, RungStatus
 
 __all__ = ["RUNG_KEYS", "NOT_COMPUTED", "ChiLadder", "certificates"]
@@ -25,7 +25,7 @@ _COLUMNS = ("effective_gain", "certified", "seconds", "reason", "solver")
 
 def certificates(rungs, proofs):
     """``chi.certificate``: for each certified rung, what its point is and the proof that
-    W^(chi) is Hurwitz there (its own, or :func:`lmi.certificate.rung_proof`'s in
+    W^(chi) is Hurwitz there (its own, or :func:`lmi.proofs.certificate.rung_proof`'s in
     ``proofs``)."""
     out = {}
     for r in rungs:
@@ -35,7 +35,7 @@ def certificates(rungs, proofs):
             v, matrix, independent = r.proof
         else:
             v, matrix = proofs[r.key]
-            independent = ("X > 0 and W^T X + X W < 0 decided by lmi.verify on W(chi) formed "
+            independent = ("X > 0 and W^T X + X W < 0 decided by lmi.proofs.verify on W(chi) formed "
                            "from the returned chi and T_j alone, not from the LMI's assembly "
                            "or its solver")
         out[r.key] = {"point": r.point, **v.as_dict(),

@@ -6,8 +6,8 @@ from dataclasses import replace
 
 from ocp.observer import effective_gain
 
-from ..certificate import rung_proof
-from ..consensus_lyapunov import KEY as CONSENSUS_KEY
+from ..proofs.certificate import rung_proof
+from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .chain_rungs import CHAIN_BASES, SharedBudget, chain_rungs, shared_chain
 from .context import LadderContext, own_threshold
 from .record import RUNG_KEYS, ChiLadder, certificates
@@ -25,7 +25,7 @@ _EARLY = ("lmi_schur", "lmi_fixed_T", COMMON)
 
 def _proof_and_rerun_tasks(ctx, rungs):
     """{(kind, key): task} of each certified rung with its own point: its
-    :func:`lmi.certificate.rung_proof` (where it has none) and its re-run."""
+    :func:`lmi.proofs.certificate.rung_proof` (where it has none) and its re-run."""
     certified = [r for r in rungs if r.chi is not None and r.certified and r.proof_of is None]
     tasks = {("proof", r.key): functools.partial(rung_proof, ctx.problem, ctx.design, r.chi,
                                                  r.T_list, r.Y)
@@ -38,7 +38,7 @@ def _proof_and_rerun_tasks(ctx, rungs):
 
 def _reruns_and_proofs(ctx, rungs, early):
     """({key: the distributed loop re-run with a certified rung's chi}, {key: its
-    :func:`lmi.certificate.rung_proof`}): each an independent task, submitted to the
+    :func:`lmi.proofs.certificate.rung_proof`}): each an independent task, submitted to the
     executor where there is one, so that it and this process share them; ``early`` holds
     the futures of those submitted before (:func:`_hand_off`). A rung that shares another's
     point (``proof_of``) shares its re-run, computed once."""
@@ -161,7 +161,7 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
         r = rungs[k]
         ratio = r.chi / exact if r.chi is not None and exact else None
         ordered.append(replace(r, ratio_to_exact_threshold=ratio))
-    progress("re-running the distributed loop and verifying every certified rung (lmi.verify)"
+    progress("re-running the distributed loop and verifying every certified rung (lmi.proofs.verify)"
              + ("" if executor is None else ", shared with the executor"))
     reruns, proofs = _reruns_and_proofs(ctx, ordered, early)
     return ChiLadder(problem.lambda2, tuple(ordered), _codesign_thresholds(lmis, chain_chi),

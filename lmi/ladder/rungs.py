@@ -11,14 +11,14 @@ import functools
 from ocp import clock
 from ocp.observer import effective_gain, paper_chi_bound
 
-from ..chi import lmi_fixed_T, lmi_schur
+from .chi import lmi_fixed_T, lmi_schur
 from ..closed_form import closed_form_fixed_T
-from ..codesign import better_of, codesign
-from ..codesign_barrier import newton_fits, newton_size, per_leader_misfit
-from ..consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
-from ..consensus_lyapunov import KEY as CONSENSUS_KEY
-from ..consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
-from ..consensus_lyapunov import IDENTITY_RESTRICTION, consensus_lyapunov, identity_codesign
+from .codesign import better_of, codesign
+from ..interior.codesign_barrier import newton_fits, newton_size, per_leader_misfit
+from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
+from .consensus_lyapunov import KEY as CONSENSUS_KEY
+from .consensus_lyapunov import MATRIX as CONSENSUS_MATRIX
+from .consensus_lyapunov import IDENTITY_RESTRICTION, consensus_lyapunov, identity_codesign
 from ..rung import RungResult, RungStatus
 from .context import FAILURES, own_threshold
 
@@ -51,12 +51,12 @@ def closed_form_rungs(ctx):
 
 
 def lmi_schur_rung(ctx):
-    """The Schur-complement condition (15) for the paper's T (:func:`lmi.chi.lmi_schur`)."""
+    """The Schur-complement condition (15) for the paper's T (:func:`lmi.ladder.chi.lmi_schur`)."""
     return lmi_schur(ctx.problem, ctx.design, ctx.lmi_solver)
 
 
 def lmi_fixed_T_rung(ctx):
-    """The LMI (14) for the paper's T (:func:`lmi.chi.lmi_fixed_T`)."""
+    """The LMI (14) for the paper's T (:func:`lmi.ladder.chi.lmi_fixed_T`)."""
     return lmi_fixed_T(ctx.problem, ctx.design, ctx.lmi_solver)
 
 
@@ -73,7 +73,7 @@ def codesign_per_leader_rung(ctx):
 
 def consensus_rung(ctx):
     """The paper's T certified for every chi above one value by one Lyapunov matrix
-    I (x) Z + 1 1^T (x) Y (:mod:`lmi.consensus_lyapunov`)."""
+    I (x) Z + 1 1^T (x) Y (:mod:`lmi.ladder.consensus_lyapunov`)."""
     r = consensus_lyapunov(ctx.problem, ctx.design, ctx.threshold.threshold)
     proof = ((r.checks["verdict"], CONSENSUS_MATRIX, CONSENSUS_INDEPENDENT) if r.certified
              else None)
@@ -204,9 +204,9 @@ def codesign_rung(ctx, per_leader, own=True):
 
 def _with_identity_point(ctx, r):
     """Of the common-T co-design's point ``r`` and its restriction to T = I
-    (:func:`lmi.consensus_lyapunov.identity_codesign`, one scalar search where the
+    (:func:`lmi.ladder.consensus_lyapunov.identity_codesign`, one scalar search where the
     co-design's Newton system in T and Y can stall), the certified one of lower effective
-    gain (:func:`lmi.codesign.better_of`). The search starts at the paper design's
+    gain (:func:`lmi.ladder.codesign.better_of`). The search starts at the paper design's
     effective gain at its exact threshold (at bound (16) without one)."""
     design = ctx.design
     chi0 = ctx.threshold.threshold or paper_chi_bound(design)

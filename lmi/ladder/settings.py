@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from ocp.resources import dense_bytes
 from ocp.settings import DEFAULTS
 
-from ..codesign_barrier import barrier_workspace_bytes, newton_fits
+from ..interior.codesign_barrier import barrier_workspace_bytes, newton_fits
 
 __all__ = ["LadderSettings", "ladder_memory_bytes", "CHI_DENSE_ARRAYS", "CHAIN_MARGIN"]
 
@@ -28,28 +28,28 @@ class LadderSettings:
     #: every size.
     max_size: int = 64
     #: solver of the co-designs: "auto" (by structure: the barrier method), "barrier" or
-    #: "clarabel" (:mod:`lmi.solvers`)
+    #: "clarabel" (:mod:`lmi.interior.solvers`)
     codesign_solver: str = "auto"
     #: work budget of each co-design by the interior points: the estimated Gflop of their
-    #: Newton systems (:func:`lmi.codesign_barrier.newton_flops`), shared by its solves; a
+    #: Newton systems (:func:`lmi.interior.codesign_barrier.newton_flops`), shared by its solves; a
     #: path it stops ends at a strictly feasible iterate, certified or not, and the reason
     #: says so. Counted, not timed, so the same on every machine
     codesign_gflop: float = 300.0
     #: the user's opt-in wall-clock limit of each co-design, in seconds (None: none)
     codesign_seconds: float = None
     #: solver of the one-variable LMIs (Schur, fixed T): "auto" (by structure: the interior
-    #: point in one variable), "barrier", "cvxopt", "clarabel" or "scs" (:mod:`lmi.solvers`)
+    #: point in one variable), "barrier", "cvxopt", "clarabel" or "scs" (:mod:`lmi.interior.solvers`)
     lmi_solver: str = "auto"
     chain: bool = True
     #: largest m(n+m) of the Lyapunov chains (each link is an eigendecomposition of W; the
     #: default attempts every bundled size, bounded by ``chain_links``)
     chain_max_size: int = 5000
-    #: most links of each modal chain (:mod:`lmi.chain`)
+    #: most links of each modal chain (:mod:`lmi.chains.chain`)
     chain_links: int = 400
     #: the user's opt-in wall-clock limit of each modal chain, in seconds (None: none)
     chain_seconds: float = None
     #: the user's opt-in wall-clock limit shared by the chains built in the slow-fast split's
-    #: coordinates (:mod:`lmi.split_chain`), in seconds (None: none); where the modal chain
+    #: coordinates (:mod:`lmi.chains.split_chain`), in seconds (None: none); where the modal chain
     #: verifies nothing, they are built down from the tail, the paper's T first, each link
     #: lowering the certified chi
     split_chain_seconds: float = None

@@ -37,7 +37,7 @@ the distance to the threshold, but no coupling has to be dominated by shrinking 
 H is found by the fixed point H <- H - A_rr^{-1} (residual), one LU factorisation of
 A_rr(chi) per chi; it contracts while the fast subsystem is much faster than the slow one,
 which is what a chi near the threshold makes it. A split is only a construction: proofs
-about W^(chi) do not rest on it (:mod:`lmi.bracket`).
+about W^(chi) do not rest on it (:mod:`lmi.chains.bracket`).
 """
 
 from dataclasses import dataclass

@@ -441,7 +441,7 @@ class _AbscissaOracle:
     when asked for and only where the norm-wise one does not decide (:meth:`abscissa` does
     not ask). A split reading's abscissa is the slow subsystem's, the eigenvalue that
     crosses; its level is an estimate (:class:`_SlowOracle`), as the double-precision
-    reading of W^(chi) is: proofs about W^(chi) are :mod:`lmi.bracket`'s.
+    reading of W^(chi) is: proofs about W^(chi) are :mod:`lmi.chains.bracket`'s.
     """
 
     def __init__(self, problem, design, T_list, eager=False):

@@ -1,10 +1,10 @@
 """Certify W^(chi) (eq. 26) Hurwitz from a certified tail down toward its threshold, by links
 built in the coordinates of its slow-fast split.
 
-A link of :mod:`lmi.chain` needs the eigendecomposition of the whole W^(chi), which near the
+A link of :mod:`lmi.chains.chain` needs the eigendecomposition of the whole W^(chi), which near the
 threshold of the 7 x 7 grids is not accurate enough to build a Lyapunov matrix from: the slow
 consensus mode's eigenvalue sits inside the rounding level of a matrix of norm ~chi. In the
-coordinates of :mod:`lmi.split_verdict`,
+coordinates of :mod:`lmi.proofs.split_verdict`,
 
     W~(chi) = m K^{-1} W^(chi) K,   K^{-1} = G (S (x) I),   G = [[I, 0], [-H_c, I]],
 
@@ -29,11 +29,11 @@ once per chain, at its first link, for the widest interval: Z near T conditions 
 block, ~ -chi (P D (x) Z T^{-1}), however ill-conditioned T is.
 
 For the fixed P = K^{-T} X~ K^{-1}, P W^(chi) + W^(chi)^T P is affine in chi, so X~ > 0 and
-W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.verify.lyapunov_verdict`, on W~
-formed error-free from W^(chi) of the design's floats, :func:`lmi.bracket.w_parts`, up to its
+W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.proofs.verify.lyapunov_verdict`, on W~
+formed error-free from W^(chi) of the design's floats, :func:`lmi.chains.bracket.w_parts`, up to its
 bound) prove W^(chi) Hurwitz on [a, b]. The interval is read off the pencil in double, in
 the coordinates scaled by the inequality's diagonal (where its least eigenvalue is not lost
-to the fast block's norm), and shrunk by :data:`lmi.chain.SHRINK`. The chain is built
+to the fast block's norm), and shrunk by :data:`lmi.chains.chain.SHRINK`. The chain is built
 downward from the tail, so that every link it adds lowers the certified chi: it stops at
 its floor, at its link budget, or at the first link that is not proven, and it certifies
 [lowest proven end, inf) with the tail's certificate.
@@ -47,7 +47,7 @@ from scipy.sparse.linalg import LinearOperator, eigsh
 from ocp import clock
 from ocp.clock import Deadline
 from ocp.errors import NumericalFailure
-from ocp.linalg import norm_2
+from ocp.linalg import norm_2, scalar_multiple_of_identity
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction
 from ocp.multifloat import mf_renormalise, multifloat, two_prod
@@ -57,9 +57,8 @@ from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 from .bracket import coupling_parts, w_parts
 from .chain import (CHAIN_ESCALATE_MAX_DIM, SHRINK, TIME_CREEP_FACTOR, ChainResult,
                     too_slow, links_to)
-from .consensus_lyapunov import scalar_multiple_of_identity
-from .split_verdict import g_similarity, bounded_product, sum_difference_similarity
-from .verify import definite_verdict, lyapunov_verdict
+from ..proofs.split_verdict import g_similarity, bounded_product, sum_difference_similarity
+from ..proofs.verify import definite_verdict, lyapunov_verdict
 
 __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BETA_FACTORS",
            "SLOW_WEIGHT_POWER", "THETAS"]
@@ -68,7 +67,7 @@ __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BE
 MATRIX = ("K^-T [[X_s, X_sf], [X_sf^T, beta (I - 1 1^T / m) (x) Z]] K^-1 in the slow-fast "
           "split's coordinates at the lowest link's centre, Z = cos(theta) T/||T|| + "
           "sin(theta) I")
-INDEPENDENT = ("each link's ends decided by lmi.verify on W(chi) formed error-free from the "
+INDEPENDENT = ("each link's ends decided by lmi.proofs.verify on W(chi) formed error-free from the "
                "design's floats in the split's coordinates (the links' construction in double "
                "does not enter); the tail by its own certificate")
 
@@ -132,7 +131,7 @@ def _weighted(Xs, Xsf, beta, Z, B):
 
 def fast_weight(T, theta):
     """Z = cos(theta) T / ||T||_2 + sin(theta) I, the consensus rung's family
-    (:mod:`lmi.consensus_lyapunov`): with Z near T the fast block's weight (P (x) Z) A_f is
+    (:mod:`lmi.ladder.consensus_lyapunov`): with Z near T the fast block's weight (P (x) Z) A_f is
     near -chi (P D (x) I), well conditioned however ill-conditioned T is."""
     T = (T + T.T) / 2
     return np.cos(theta) * T / norm_2(T) + np.sin(theta) * np.eye(T.shape[0])
@@ -227,7 +226,7 @@ def split_link_matrix(Wp0, Mp, N, c, Z=None, H0=None, factor=BETA_FACTOR):
 class _ExactParts:
     """W^(chi) of the design's floats in the sum-difference coordinates, as W_0~ + chi C~
     with both three-term multi-floats and their entrywise bounds formed once
-    (W_0 exactly, the coupling by :func:`lmi.bracket.w_parts` at chi = 1), so that a link
+    (W_0 exactly, the coupling by :func:`lmi.chains.bracket.w_parts` at chi = 1), so that a link
     needs at most one G-similarity of each, not the whole formation at each end."""
 
     def __init__(self, data, N):
@@ -248,7 +247,7 @@ class _ExactParts:
 def _at(parts, chi):
     """W~(chi) = W_0~ + chi C~ (``parts`` of :meth:`_ExactParts.in_link`), chi C~ exact by
     :func:`ocp.multifloat.two_prod`, renormalised to three terms, with its bound: the two
-    inputs' and the renormalisation's, 2^-130 of the parts' magnitudes (lmi.verify)."""
+    inputs' and the renormalisation's, 2^-130 of the parts' magnitudes (lmi.proofs.verify)."""
     W0, E0, C, EC = parts
     terms = list(W0)
     for p in C:
@@ -358,7 +357,7 @@ def _split_in_double(exact, H, chi):
     lower terms and bounds carried in E) and multiplied by G in double (gamma_N |H| |.|,
     N inner terms); the product by H on the right, whose (m - 1) N inner terms would cost
     gamma_(mN) in double where its sums cancel (the fast manifold makes the lower left block
-    small), in three-term multi-float (:func:`lmi.split_verdict.bounded_product`). One such product
+    small), in three-term multi-float (:func:`lmi.proofs.split_verdict.bounded_product`). One such product
     instead of the four of :meth:`_ExactParts.in_link`."""
     N, n = exact.N, exact.W0[0].shape[0]
     A, R = _in_double(exact, chi)
@@ -441,7 +440,7 @@ def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left)
     (its first link's, at the weight chosen; links narrow toward the threshold, so this
     overestimates their advance) would, within ``max_links``, cover less than half of the
     way in log chi to the floor, or, at ``link_seconds`` each (an earlier chain's), take
-    more than :data:`lmi.chain.TIME_CREEP_FACTOR` times the time left to reach it."""
+    more than :data:`lmi.chains.chain.TIME_CREEP_FACTOR` times the time left to reach it."""
     est = links_to(need / floor, 1.0 + 2.0 * SHRINK * width)
     away = (f"not begun: at its first link's pencil interval (+-{width:.2g} relative) the "
             f"floor {floor:.6g} is about {est:.3g} links away")
@@ -476,8 +475,8 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         the last one's cost would carry past it; ``checks["wall_clock"]`` says whether it
         stopped the chain.
     escalate : bool, optional
-        Passed to :func:`lmi.verify.lyapunov_verdict` (default: as :mod:`lmi.chain`, up to
-        m(n+m) = :data:`lmi.chain.CHAIN_ESCALATE_MAX_DIM`).
+        Passed to :func:`lmi.proofs.verify.lyapunov_verdict` (default: as :mod:`lmi.chains.chain`, up to
+        m(n+m) = :data:`lmi.chains.chain.CHAIN_ESCALATE_MAX_DIM`).
     max_links : int
         The chain's budget of links: the chain is not begun where, at its first link's
         pencil interval, the floor lies more than twice as many links away.
@@ -530,7 +529,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         ends, direct = _link_verdicts(exact, H, Xt, (b, a), escalate, direct)
         if not all(v.holds is True for v in ends):
             why = (f"the link [{a:.6g}, {b:.6g}] built at chi = {c:.6g} is not proven by "
-                   f"lmi.verify ({'; '.join(v.precision for v in ends)})")
+                   f"lmi.proofs.verify ({'; '.join(v.precision for v in ends)})")
             break
         links.append((float(a), float(c), float(b), "split"))
         prev = (H, c)

@@ -3,12 +3,12 @@
 The bisection of :func:`ocp.observer.stability_threshold` reads the sign of a spectral
 abscissa computed in double. Here both ends of a bracket around it are proven:
 
-- hi stable: X > 0 with W^T X + X W < 0 (:func:`lmi.verify.lyapunov_verdict`);
+- hi stable: X > 0 with W^T X + X W < 0 (:func:`lmi.proofs.verify.lyapunov_verdict`);
 - lo unstable: X with W^T X + X W < 0 and v^T X v < 0, so that W has an eigenvalue in the
-  open right half-plane (:func:`lmi.verify.inertia_verdict`, Ostrowski-Schneider).
+  open right half-plane (:func:`lmi.proofs.verify.inertia_verdict`, Ostrowski-Schneider).
 
 Each end is first tried in the coordinates of the slow-fast split of W^(chi)
-(:func:`lmi.split_verdict.split_verdict`, a matrix similar to W^(chi) formed error-free up to
+(:func:`lmi.proofs.split_verdict.split_verdict`, a matrix similar to W^(chi) formed error-free up to
 a bound, and a Lyapunov matrix built from its slow subsystem) at :data:`SPLIT_OFFSETS`. Where
 that proves no end, X solves W^T X + X W = -I for W = W^(chi) rounded to double, at
 :data:`OFFSETS`. Only the verdict's proof counts. Each verdict is about the exact
@@ -35,10 +35,10 @@ from ocp.observer import error_matrix
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 from ocp.errors import reraise_input_error
 
-from .certificate import unit_lyapunov_solution
+from ..proofs.certificate import unit_lyapunov_solution
 from .chain import unit_lyapunov_from_eigen
-from .split_verdict import split_verdict
-from .verify import inertia_verdict, lyapunov_verdict
+from ..proofs.split_verdict import split_verdict
+from ..proofs.verify import inertia_verdict, lyapunov_verdict
 
 __all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends",
            "coupling_parts", "w_parts", "inverse_dd", "OFFSETS", "BRACKET_MAX_DIM"]
@@ -71,7 +71,7 @@ def inverse_dd(T, steps=2):
         E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
         R = mf_add(R, mf_matmul(E, R, 3), 3)
     E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
-    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.verify), the rounding
+    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.proofs.verify), the rounding
     # of E_2 to double u |E_2|
     e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * U) \
         + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
@@ -119,7 +119,7 @@ def w_parts(data, chi):
 
 def _predicted_residual(W):
     """eps ||W||_2 ||X||_2 for X of W^T X + X W = -I built from W's eigendecomposition
-    (:func:`lmi.chain.unit_lyapunov_from_eigen`, a few times cheaper than the Schur solve):
+    (:func:`lmi.chains.chain.unit_lyapunov_from_eigen`, a few times cheaper than the Schur solve):
     the order of the relative residual the unit Lyapunov solution in double will have, and
     whether W looks Hurwitz at all; an estimate that skips hopeless tries, no proof."""
     w, V = np.linalg.eig(W)
@@ -180,7 +180,7 @@ def _first_offset(data, thr, sign):
 
 
 def _split_end(data, N, thr, sign):
-    """The nearest end proven by :func:`lmi.split_verdict.split_verdict` at
+    """The nearest end proven by :func:`lmi.proofs.split_verdict.split_verdict` at
     :data:`SPLIT_OFFSETS`: (chi, verdict) or (None, why)."""
     m = data[2].shape[0]
     why = ("not tried (a single leader)" if m < 2 else

@@ -11,12 +11,12 @@ one relaxation of the previous one):
    Phi - 2 chi (L_1 (x) I) < 0 (eq. 14), posed after eliminating the
    consensus subspace 1_m (x) R^{n+m} on which L_1 (x) I vanishes; closed form:
    a generalised eigenvalue problem (:func:`lmi.closed_form.closed_form_fixed_T`).
-3. the co-designs of :mod:`lmi.codesign`.
+3. the co-designs of :mod:`lmi.ladder.codesign`.
 
 Each is posed in a scaled variable c, O(1) whatever the scale of chi, and solved by the
-solver its structure calls for (:mod:`lmi.solvers`): by default the interior point in one
+solver its structure calls for (:mod:`lmi.interior.solvers`): by default the interior point in one
 variable, or CVXOPT, Clarabel or SCS through cvxpy. Every result is verified independently
-of the solver (:func:`lmi.certificate.certify`).
+of the solver (:func:`lmi.proofs.certificate.certify`).
 """
 
 
@@ -26,11 +26,11 @@ from ocp import clock
 from ocp.linalg import norm_2, symmetric_part as _sym
 from ocp.observer import effective_gain
 
-from .certificate import ConsensusLMI, certify_inflated, power_of_two
-from .closed_form import consensus_reduction
-from .rung import RungResult, RungStatus
-from .scalar_barrier import scalar_lmi_barrier
-from .solvers import MARGIN, OPTIMAL, SCALAR_LMI_SOLVERS, resolve_solver, solve_cvxpy
+from ..proofs.certificate import ConsensusLMI, certify_inflated, power_of_two
+from ..closed_form import consensus_reduction
+from ..rung import RungResult, RungStatus
+from ..interior.scalar_barrier import scalar_lmi_barrier
+from ..interior.solvers import MARGIN, OPTIMAL, SCALAR_LMI_SOLVERS, resolve_solver, solve_cvxpy
 
 __all__ = ["lmi_schur", "lmi_fixed_T"]
 
@@ -79,7 +79,7 @@ def _rung(key, problem, design, solver, F0, k, factor, build, sign, t0):
 def lmi_schur(problem, design, solver="auto"):
     """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation).
 
-    ``solver``: one of :data:`lmi.solvers.SCALAR_LMI_SOLVERS`.
+    ``solver``: one of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS`.
     """
     t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)
@@ -108,7 +108,7 @@ def lmi_schur(problem, design, solver="auto"):
 def lmi_fixed_T(problem, design, solver="auto"):
     """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated.
 
-    ``solver``: one of :data:`lmi.solvers.SCALAR_LMI_SOLVERS`.
+    ``solver``: one of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS`.
     """
     t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)

@@ -5,7 +5,7 @@ of its feasible set for increasing t (Boyd & Vandenberghe, Convex Optimization, 
 :func:`centre` takes damped Newton steps with Armijo backtracking at one t,
 :func:`follow_central_path` multiplies t by mu after each centring until the duality-gap
 bound nu / t is below ``tol`` times the objective. Both co-design barriers
-(:mod:`lmi.codesign_barrier`) run through it, with the same budget and stall rules.
+(:mod:`lmi.interior.codesign_barrier`) run through it, with the same budget and stall rules.
 
 A path's budget (:class:`PathBudget`) counts work: the estimated floating-point operations of
 its Newton systems (``problem.newton_flops`` each), the same on every machine. A wall-clock

@@ -6,8 +6,8 @@ eq. 10) as decision variables with chi,
     blkdiag(Lambda_j(T_j)) + T_bar K + K^T T_bar - 2 chi (L_1 (x) I) < 0,   T_j >= I,
 
 minimising chi, which then bounds the effective gain chi lambda_max(T_j^{-1}). Solved by the
-barrier method of :mod:`lmi.codesign_barrier` (by default) or by Clarabel through cvxpy;
-every point is certified by :func:`lmi.certificate.certify_codesign`.
+barrier method of :mod:`lmi.interior.codesign_barrier` (by default) or by Clarabel through cvxpy;
+every point is certified by :func:`lmi.proofs.certificate.certify_codesign`.
 """
 
 
@@ -18,13 +18,13 @@ from ocp.clock import Deadline
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
-from .certificate import certify_codesign
-from .closed_form import codesign_base, consensus_reduction
-from .codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
+from ..proofs.certificate import certify_codesign
+from ..closed_form import codesign_base, consensus_reduction
+from ..interior.codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
                                codesign_scale, codesign_scaled_barrier, per_leader_misfit)
-from .newton import TIME_BUDGET, WORK_BUDGET, PathBudget
-from .rung import RungResult, RungStatus
-from .solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
+from ..interior.newton import TIME_BUDGET, WORK_BUDGET, PathBudget
+from ..rung import RungResult, RungStatus
+from ..interior.solvers import (CODESIGN_SOLVERS, CODESIGN_TOL, MARGIN, OPTIMAL, codesign_method,
                       resolve_solver, solve_cvxpy)
 
 __all__ = ["codesign", "better_of"]
@@ -32,7 +32,7 @@ __all__ = ["codesign", "better_of"]
 #: The solver status of a co-design whose barrier found no strictly feasible start.
 NO_START = "no strictly feasible start"
 
-#: How an interior point's path ended (:func:`lmi.newton.follow_central_path`), as the
+#: How an interior point's path ended (:func:`lmi.interior.newton.follow_central_path`), as the
 #: rung's (status, limit).
 PATH_ENDS = {"converged": (RungStatus.OPTIMUM, None), "stalled": (RungStatus.STALLED, None),
              "max_newton": (RungStatus.FEASIBLE, "Newton-step cap"),
@@ -51,13 +51,13 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
     decision variables (a congruence with the dense consensus basis [U_c, U_r]
     is equivalent but makes every entry depend on every T_j, which slows every Clarabel
     iteration). With T_j >= I the effective gain chi lambda_max(T_j^{-1}) is at most chi.
-    ``solver`` is one of :data:`lmi.solvers.CODESIGN_SOLVERS`: "auto", "primal_dual" and
+    ``solver`` is one of :data:`lmi.interior.solvers.CODESIGN_SOLVERS`: "auto", "primal_dual" and
     "barrier" solve with the structure-exploiting interior points of
-    :mod:`lmi.codesign_barrier` (same scaling and margin; "auto" picks by
-    :func:`lmi.solvers.codesign_method`), "clarabel" with Clarabel at gap and feasibility tolerances
+    :mod:`lmi.interior.codesign_barrier` (same scaling and margin; "auto" picks by
+    :func:`lmi.interior.solvers.codesign_method`), "clarabel" with Clarabel at gap and feasibility tolerances
     ``CODESIGN_TOL``; the returned chi is inflated and certified independently either way
-    (:func:`lmi.certificate.certify`). ``gflop`` bounds the estimated work of the interior
-    points' Newton systems (:func:`lmi.codesign_barrier.newton_flops`), shared by every solve
+    (:func:`lmi.proofs.certificate.certify`). ``gflop`` bounds the estimated work of the interior
+    points' Newton systems (:func:`lmi.interior.codesign_barrier.newton_flops`), shared by every solve
     of this call (None: no bound beyond their iteration caps); ``max_seconds`` is the user's
     opt-in wall-clock limit (None: none). A point either stopped is feasible, not an
     optimum, and its reason says which stopped it.
@@ -95,7 +95,7 @@ def codesign(problem, design, per_leader=True, solver="auto", consensus_term=Non
 
 
 def _codesign(problem, design, per_leader, solver, use_y, budget):
-    """One co-design solve within ``budget`` (a :class:`lmi.newton.PathBudget`); see
+    """One co-design solve within ``budget`` (a :class:`lmi.interior.newton.PathBudget`); see
     :func:`codesign`."""
     if solver == "clarabel":
         return _codesign_by_cvxpy(problem, design, per_leader, solver, use_y)
@@ -200,7 +200,7 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
     expr = Lam + TK + TK.T - (2 / s) * chi * np.kron(design.L1, np.eye(N))
     cons = [chi >= 0]
     Yv = None
-    if use_y:   # the consensus term of the Lyapunov matrix, as in lmi.codesign_barrier
+    if use_y:   # the consensus term of the Lyapunov matrix, as in lmi.interior.codesign_barrier
         Yv = cp.Variable((N, N), symmetric=True)
         Dk = error_matrix(problem, design, 0.0) / s      # W0 = blkdiag(Abar - F_j C_j) + K
         YD = cp.kron(np.ones((m, m)), Yv) @ Dk
@@ -231,7 +231,7 @@ def _gflop(budget):
 
 def _codesign_scaled(problem, design, why_not_full, budget, t0):
     """The per-leader co-design where its full Newton system does not fit: restricted to
-    T_j = s_j T (:func:`lmi.codesign_barrier.codesign_scaled_barrier`), then chi re-derived
+    T_j = s_j T (:func:`lmi.interior.codesign_barrier.codesign_scaled_barrier`), then chi re-derived
     for those T_j exactly, as the generalised eigenvalue of the consensus reduction (the
     barrier's own chi rests on Cholesky factors whose margin can sit at the rounding level of
     the LMI's norm, below the exact minimum), and certified."""

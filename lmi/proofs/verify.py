@@ -53,7 +53,7 @@ from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma, round_up
 
-from .newton import cholesky_ok
+from ..interior.newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
            "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]

@@ -20,8 +20,8 @@ from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.settings import DEFAULTS
 from ocp.errors import InputError, reraise_input_error
 
-from .closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
-from .rung import RungResult, RungStatus
+from ..closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
+from ..rung import RungResult, RungStatus
 from .verify import lyapunov_verdict
 
 __all__ = ["Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
@@ -239,7 +239,7 @@ def certified_closed_form_fixed_T(problem, design):
     """The closed form of (14) for the paper's T, inflated and certified like an LMI point.
 
     The matrix Phi - 2 chi (L_1 (x) I) only decreases with chi, so the certified
-    chi holds for every larger chi too (a tail for :func:`lmi.chain.lyapunov_chain`).
+    chi holds for every larger chi too (a tail for :func:`lmi.chains.chain.lyapunov_chain`).
     Returns a :class:`lmi.rung.RungResult` with key ``closed_form_fixed_T``.
     """
     t0 = clock.now()
@@ -309,7 +309,7 @@ def consensus_basis_factor(L1):
 
     With S = S_m (x) I_N, S^T (L_1 (x) I) S has the consensus direction 1_m (x) R^N as its
     first block row and column, where it vanishes exactly: the coupling of eq. (26) does not
-    enter that block at all (:func:`lmi.verify.lyapunov_verdict`).
+    enter that block at all (:func:`lmi.proofs.verify.lyapunov_verdict`).
     """
     L1 = np.asarray(L1, dtype=float)
     m = L1.shape[0]
@@ -336,7 +336,7 @@ def _consensus_verdict(W0, X, L1, chi, N):
 
 def rung_proof(problem, design, chi, T_list=None, Y=None):
     """A proof that W^(chi) for these T_j is Hurwitz, about the floats of the design and of
-    the returned point: :func:`lmi.verify.lyapunov_verdict` with the rung's own Lyapunov
+    the returned point: :func:`lmi.proofs.verify.lyapunov_verdict` with the rung's own Lyapunov
     matrix X = blkdiag(T_j) (+ 1 1^T (x) Y for a common-T co-design with its consensus term
     Y), first in the consensus basis, then in the original one, then, where neither proves
     it (m(n+m) up to :data:`UNSTRUCTURED_MAX_DIM`), with P of W^T P + P W = -I.

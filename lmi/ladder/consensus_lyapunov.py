@@ -32,12 +32,12 @@ Robust and Optimal Control, Sec. 13.4); X_c is then its stabilising solution (wi
 strictly enlarged). The least such chi is bisected for each theta, and theta is searched.
 
 Proof (independent of the construction), at chi_0 slightly above the bisected value:
-:func:`lmi.verify.lyapunov_verdict` with X passed as its two exact parts, in the integer
-consensus basis S = S_m (x) I (:func:`lmi.certificate.consensus_basis_factor`) on W_0's
+:func:`lmi.proofs.verify.lyapunov_verdict` with X passed as its two exact parts, in the integer
+consensus basis S = S_m (x) I (:func:`lmi.proofs.certificate.consensus_basis_factor`) on W_0's
 floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset formed from
 T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
 or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
-(:func:`lmi.bracket.w_parts`); T Z + Z T > 0 by :func:`lmi.verify.definite_verdict` with its
+(:func:`lmi.chains.bracket.w_parts`); T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with its
 formation bounded; and L_1 checked exactly to be symmetric with non-positive off-diagonal and
 zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
 
@@ -51,17 +51,17 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
-from ocp.linalg import norm_2
+from ocp.linalg import norm_2, scalar_multiple_of_identity
 from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
 from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.observer.slow_fast import consensus_blocks
 from ocp.rounding import UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
-from .bracket import coupling_parts, inverse_dd, w_parts
-from .certificate import consensus_basis_factor
-from .rung import RungResult, RungStatus
-from .verify import definite_verdict, lyapunov_verdict, norm2_bound
+from ..chains.bracket import coupling_parts, inverse_dd, w_parts
+from ..proofs.certificate import consensus_basis_factor
+from ..rung import RungResult, RungStatus
+from ..proofs.verify import definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
            "THETAS", "PROOF_OFFSETS", "KEY", "RESTRICTION",
@@ -73,9 +73,9 @@ RESTRICTION = "Z = cos(theta) T/||T|| + sin(theta) I"
 MATRIX = "I (x) Z + 1 1^T (x) Y in the consensus basis"
 #: What the proof checks apart from the construction (``chi.certificate.*.independent``).
 INDEPENDENT = (
-    "X > 0 and W^T X + X W < 0 at chi decided by lmi.verify on W(0) and the coupling formed "
+    "X > 0 and W^T X + X W < 0 at chi decided by lmi.proofs.verify on W(0) and the coupling formed "
     "from T's floats (the Riccati construction in the orthonormal consensus basis does not "
-    "enter); T Z + Z T > 0 decided by lmi.verify; L_1's zero row sums and signs checked "
+    "enter); T Z + Z T > 0 decided by lmi.proofs.verify; L_1's zero row sums and signs checked "
     "exactly")
 #: The family where T = t I: every angle of RESTRICTION gives Z = c I.
 SCALAR_RESTRICTION = "Z = I"
@@ -119,7 +119,7 @@ def laplacian_exactly_psd(L1):
 def slope_verdict(T, Z):
     """A proof that T Z + Z T > 0 (so Z T^{-1} + T^{-1} Z > 0) for the float T and Z: the
     matrix formed in double, its rounding bounded by 2 gamma_n |T| |Z| + u |S| entrywise
-    (Higham, Sec. 3.5), decided by :func:`lmi.verify.definite_verdict`."""
+    (Higham, Sec. 3.5), decided by :func:`lmi.proofs.verify.definite_verdict`."""
     n = T.shape[0]
     P = T @ Z
     S = P + P.T                       # fl(a + b) = fl(b + a): exactly symmetric
@@ -318,15 +318,9 @@ def _search(elim, threshold, limit, thetas=THETAS):
     return best
 
 
-def scalar_multiple_of_identity(T):
-    """Whether the float T is exactly t I (t > 0)."""
-    t = T[0, 0]
-    return bool(t > 0 and np.array_equal(T, t * np.eye(T.shape[0])))
-
-
 def _slope_offset(T, Z, chi, LS):
     """(C, E): C = chi LS (x) (Z T^{-1} + T^{-1} Z) for the exact inverse of the float T,
-    formed from T^{-1} in double-double (:func:`lmi.bracket.inverse_dd`), and an entrywise
+    formed from T^{-1} in double-double (:func:`lmi.chains.bracket.inverse_dd`), and an entrywise
     bound E on |C - C_true|: the inverse's distance r (2-norm, so entrywise) through Z, the
     three-term product's splitting bound, and the roundings of the sum and of the two
     products with chi LS."""
@@ -344,7 +338,7 @@ def _slope_offset(T, Z, chi, LS):
 
 
 def _proof(problem, design, T, Z, Y, chi):
-    """lmi.verify's verdict that X = I (x) Z + 1 1^T (x) Y > 0 and W^T X + X W < 0 at chi for
+    """lmi.proofs.verify's verdict that X = I (x) Z + 1 1^T (x) Y > 0 and W^T X + X W < 0 at chi for
     W^(chi) of the float T: in the consensus basis S = S_m (x) I, where the coupling
     chi X M = chi L_1 (x) Z T^{-1} vanishes on the consensus block exactly, as the offset
     C = chi S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S with its formation bounded (W_0's floats are
@@ -447,7 +441,7 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         family = SCALAR_RESTRICTION if single else f"{RESTRICTION} with theta = {theta:.4g}"
         return result(c, True, (
             f"one Lyapunov matrix I (x) Z + 1 1^T (x) Y, {family}, proven at chi = "
-            f"{c:.6g} by lmi.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
+            f"{c:.6g} by lmi.proofs.verify ({v.precision}); T Z + Z T > 0 ({slope.precision}) "
             "makes it hold for every larger chi"),
             f"least chi found, restricted to {restriction}", checks, Y,
             status=RungStatus.RESTRICTED, restriction=restriction)
@@ -468,7 +462,7 @@ def identity_codesign(problem, design, start, key="codesign_common"):
     every leader, by the Riccati elimination of :func:`consensus_lyapunov` (one scalar
     search) instead of the co-design's Newton system in T and Y.
 
-    At T = I the co-design's LMI (:func:`lmi.codesign.codesign`, P = I (x) T + 1 1^T (x) Y,
+    At T = I the co-design's LMI (:func:`lmi.ladder.codesign.codesign`, P = I (x) T + 1 1^T (x) Y,
     T >= I) is this module's inequality with Z = T = I, and the effective gain
     chi lambda_max(T^{-1}) is chi. Within the Lyapunov matrices I (x) I + 1 1^T (x) Y no
     common T does better: where one proves W^(chi) Hurwitz for T with effective gain

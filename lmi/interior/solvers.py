@@ -5,15 +5,15 @@ Names are lowercase: ``"auto"``, ``"barrier"``, ``"cvxopt"``, ``"clarabel"``, ``
 solver that ran, never ``"auto"``:
 
 - the one-variable LMIs (Schur (15), fixed T (14)) have a 1 x 1 Newton system, so the
-  interior point in one variable (:func:`lmi.scalar_barrier.scalar_lmi_barrier`, one
+  interior point in one variable (:func:`lmi.interior.scalar_barrier.scalar_lmi_barrier`, one
   Cholesky of the block per step) runs; CVXOPT pays per iteration a few SVD-like passes over
   the block (Nesterov-Todd scaling) and Clarabel factorises the KKT system of the svec'd PSD
   cone, whose dimension is the square of the block size;
 - the co-designs have few variables (chi and the T_j) and one large LMI, so an interior
-  point on the variables' Newton system (:mod:`lmi.codesign_barrier`) runs, assembled from
+  point on the variables' Newton system (:mod:`lmi.interior.codesign_barrier`) runs, assembled from
   N x N Kronecker blocks; Clarabel works on the svec'd cone instead. Per leader the Newton
   system is the cost (1 + m N (N + 1) / 2 variables), so the primal-dual method
-  (:mod:`lmi.primal_dual`), which needs several times fewer Newton systems than the
+  (:mod:`lmi.interior.primal_dual`), which needs several times fewer Newton systems than the
   barrier method's centrings, runs, and the barrier method after it if it does not
   converge; with a common T the barrier method runs (:func:`codesign_method`).
 

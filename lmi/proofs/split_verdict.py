@@ -4,7 +4,7 @@ split, where its Lyapunov matrix is well scaled.
 Near the threshold a Lyapunov matrix of W^(chi) has to weigh the slow consensus mode, whose
 decay rate tends to zero, against disagreement modes decaying at rate ~chi: in the original
 coordinates such an X spans so many scales that no double-precision congruence separates
-its inequality's least eigenvalue (:mod:`lmi.bracket`). In the coordinates of the split it is
+its inequality's least eigenvalue (:mod:`lmi.chains.bracket`). In the coordinates of the split it is
 the block matrix of :func:`ocp.observer.slow_fast.split_lyapunov`. The proof therefore works
 on a matrix similar to W^(chi), formed error-free up to a bound:
 
@@ -15,16 +15,16 @@ sum of the agents' errors and each one's difference from the first), m S^{-1} = 
 integer too, and H any float matrix; G^{-1} = [[I, 0], [H, I]] exactly. The factor m > 0
 does not change which half-plane an eigenvalue is in. As 1^T L_1 = 0 and L_1 1 = 0, the
 coupling chi M enters only the disagreement block, as in the orthonormal consensus basis. W^(chi) is formed as in
-:func:`lmi.bracket.w_parts` (three-term multi-float within an entrywise bound of the exact
+:func:`lmi.chains.bracket.w_parts` (three-term multi-float within an entrywise bound of the exact
 W^(chi) of the design's floats), the integer similarity error-free by
-``lmi.verify.left_kron``, and the products with H in three-term multi-float, each with its
+``lmi.proofs.verify.left_kron``, and the products with H in three-term multi-float, each with its
 truncation bound and the input's bound carried through |G| and |G^{-1}|. H and X~ are built
 from the double part of S^{-1} W S (:func:`ocp.observer.slow_fast.fast_manifold`); they only
 choose the coordinates and the candidate. Then
 
-- stable: X~ > 0 and W~^T X~ + X~ W~ < 0 (:func:`lmi.verify.lyapunov_verdict`), so
+- stable: X~ > 0 and W~^T X~ + X~ W~ < 0 (:func:`lmi.proofs.verify.lyapunov_verdict`), so
   X = K^{-T} X~ K^{-1} proves W^(chi) Hurwitz;
-- unstable: W~^T X~ + X~ W~ < 0 and v^T X~ v < 0 (:func:`lmi.verify.inertia_verdict`), so
+- unstable: W~^T X~ + X~ W~ < 0 and v^T X~ v < 0 (:func:`lmi.proofs.verify.inertia_verdict`), so
   W~, and W^(chi) with it, has an eigenvalue in the open right half-plane.
 """
 
@@ -125,7 +125,7 @@ def split_similarity(W, E, N, H):
 
 def split_verdict(W, E, N, stable, Z=None, escalate=True):
     """The proof of the module for W^(chi) given as a multi-float ``W`` within the entrywise
-    bound ``E`` of the exact one (:func:`lmi.bracket.w_parts`): that it is Hurwitz
+    bound ``E`` of the exact one (:func:`lmi.chains.bracket.w_parts`): that it is Hurwitz
     (``stable``) or that it has an eigenvalue in the open right half-plane.
 
     H is refined once against the Riccati residual of the exact similar matrix (its lower

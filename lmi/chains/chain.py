@@ -1,6 +1,6 @@
 """Certify W^(chi) Hurwitz on a whole half-line [chi_0, inf) by a chain of Lyapunov matrices.
 
-The structured LMIs of :mod:`lmi.chi` and :mod:`lmi.codesign` certify every chi above
+The structured LMIs of :mod:`lmi.ladder.chi` and :mod:`lmi.ladder.codesign` certify every chi above
 their optimum at once (their matrix is ``base - 2 chi (L_1 (x) I)``, monotone in chi), but
 the block structure of V costs a factor over the design's true threshold
 (docs/lmi.md). Here the gap between the threshold and such a
@@ -12,7 +12,7 @@ For a fixed P > 0 the Lyapunov derivative of eq. (26),
 
 with W^(chi) = W_0 - chi M and M = blkdiag(T_j^{-1}) (L_1 (x) I), is affine in
 chi, and the negative definite matrices form a convex set. So if
-D_P(a) < 0 and D_P(b) < 0 (proven by :func:`lmi.verify.lyapunov_verdict`),
+D_P(a) < 0 and D_P(b) < 0 (proven by :func:`lmi.proofs.verify.lyapunov_verdict`),
 W^(chi) is Hurwitz for every chi in [a, b]: one *link*. Links whose intervals
 overlap, from ``start`` up to ``tail``, together with the tail's own
 certificate prove stability of the design for every chi >= start.
@@ -38,7 +38,7 @@ from ocp.multifloat import mf_sub_scaled
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
 
-from .verify import lyapunov_verdict
+from ..proofs.verify import lyapunov_verdict
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "modal_lyapunov_matrix",
            "unit_lyapunov_from_eigen"]
@@ -46,7 +46,7 @@ __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "modal_lyapunov_matri
 #: Each link's interval is shrunk to this fraction of the exact pencil interval
 #: before its two ends are verified, so they are not on the boundary.
 SHRINK = DEFAULTS.chain_shrink
-#: Largest m(n+m) at which a link's ends escalate beyond double-double (lmi.verify's
+#: Largest m(n+m) at which a link's ends escalate beyond double-double (lmi.proofs.verify's
 #: congruence and mpmath stages). Each end's congruence costs two n^3 three-term products:
 #: a fraction of a second below this size, seconds at m(n+m) ~ 1300, where a chain across
 #: the decades between the 7 x 7 grids' thresholds and their LMI tails, tens of links,
@@ -90,7 +90,7 @@ class ChainResult:
 
 
 def verify_link(P, W0, M, a, b):
-    """True when P > 0 and D_P(a) < 0 and D_P(b) < 0 are proven (:mod:`lmi.verify`).
+    """True when P > 0 and D_P(a) < 0 and D_P(b) < 0 are proven (:mod:`lmi.proofs.verify`).
 
     D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
     W0 - chi M Hurwitz for every chi in [a, b]: the proof is about W0 - chi M with W0 and M
@@ -255,7 +255,7 @@ def too_slow(before, covered, tail, links_left, seconds_per_link=None, time_left
     :data:`CREEP_FACTOR` times more links than are left, or (with the user's time limit
     ``time_left``) more than :data:`TIME_CREEP_FACTOR` times the time left at the links'
     mean advance (``mean_growth``) and mean cost so far. ``downward``: a chain built down
-    from its tail (:mod:`lmi.split_chain`), whose covered end falls toward ``tail``, its
+    from its tail (:mod:`lmi.chains.split_chain`), whose covered end falls toward ``tail``, its
     floor."""
     num, den = (before, covered) if downward else (covered, before)
     growth = num / den if den > 0 else np.inf
@@ -324,4 +324,4 @@ def _link(W0, M, c, must_cover, least_end=None):
                       "too near to advance the chain")
     if verify_link(P, W0, M, a, b):
         return (a, b, "modal"), None
-    return None, f"modal P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.verify"
+    return None, f"modal P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.proofs.verify"

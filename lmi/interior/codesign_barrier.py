@@ -1,6 +1,6 @@
 """Structure-exploiting barrier methods for the co-design LMIs of the chi ladder.
 
-The co-design SDP of :func:`lmi.codesign.codesign` has few variables (one symmetric
+The co-design SDP of :func:`lmi.ladder.codesign.codesign` has few variables (one symmetric
 T_j per leader and chi) and one large LMI. Clarabel works on the KKT system of
 the svec'd cone, a dense block of dimension m(n+m)(m(n+m)+1)/2 (6328 on
 paper_3x3), factorised every iteration. A barrier method needs only the Newton
@@ -9,11 +9,11 @@ system in the variables, whose Hessian
     H[u, v] = tr(Z A(u) Z A(v)),   Z = (-M(x) - eps I)^{-1},
 
 is assembled here block by block from Kronecker products of N x N blocks of
-G Z G^T, G Z and Z (:mod:`lmi.svec`), where
+G Z G^T, G Z and Z (:mod:`lmi.interior.svec`), where
 M(x) = sum_j (E_j^T T_j G_j + G_j^T T_j E_j) - chi c L~,
 G_j = (Abar - F_j C_j) E_j + E_j K, E_j the j-th block-row selector, L~ = L_1 (x) I.
 
-The method (Boyd & Vandenberghe, Convex Optimization, Sec. 11.3; :mod:`lmi.newton`):
+The method (Boyd & Vandenberghe, Convex Optimization, Sec. 11.3; :mod:`lmi.interior.newton`):
 minimise t chi - logdet(-M - eps I) - sum_g logdet(T_g - I) - log chi - sum_g log(tau - tr T_g)
 by damped Newton steps, t <- mu t, until the duality-gap bound nu / t is below ``tol``
 times chi (the trace bound tau keeps the homogeneous feasible set bounded; a last
@@ -25,7 +25,7 @@ are the per-pair blocks summed over both leaders, with barriers for T + m Y > 0 
 tr(T + m Y) <= tau. Where the full per-leader Newton system does not fit,
 :func:`codesign_scaled_barrier` solves the co-design restricted to T_j = s_j T.
 The solver's word is not trusted: every result is certified by
-:func:`lmi.certificate.certify` like every other rung.
+:func:`lmi.proofs.certificate.certify` like every other rung.
 """
 
 import math
@@ -139,7 +139,7 @@ def codesign_scale(problem, design):
 
 
 def codesign_data(problem, design):
-    """(G, Lt, s) of the co-design LMI in the scaled units of :func:`lmi.codesign.codesign`:
+    """(G, Lt, s) of the co-design LMI in the scaled units of :func:`lmi.ladder.codesign.codesign`:
     G's block-row j is G_j = (Abar - F_j C_j) E_j + E_j K, over s; Lt = (2 / s) L_1 (x) I."""
     N, m = problem.N, problem.m
     Acl = leader_error_dynamics(problem, design)
@@ -168,23 +168,23 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     variables' Newton system.
 
     ``method`` "primal_dual" (default): the Nesterov-Todd predictor-corrector method of
-    :mod:`lmi.primal_dual` from the barrier's start and a constructed strictly feasible dual
+    :mod:`lmi.interior.primal_dual` from the barrier's start and a constructed strictly feasible dual
     (:meth:`BarrierProblem.dual_start`), at most :data:`MAX_PRIMAL_DUAL_ITERATIONS`
     iterations, to a relative gap ``tol`` (default :data:`PRIMAL_DUAL_TOL`); "barrier": the
-    Newton barrier method of :mod:`lmi.newton`, at most ``max_newton`` steps, to ``tol``
+    Newton barrier method of :mod:`lmi.interior.newton`, at most ``max_newton`` steps, to ``tol``
     (default 1e-7). Both assemble the same Newton system (:meth:`BarrierProblem.hessian`).
 
-    Same problem, scaling and margin as :func:`lmi.codesign.codesign`; see the module
+    Same problem, scaling and margin as :func:`lmi.ladder.codesign.codesign`; see the module
     docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
     below tol * chi; ``mu``: factor on t per centring; ``max_newton``: Newton steps in
     all; ``margin``: strictness of the LMI (scaled units, as in
-    :func:`lmi.codesign.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
+    :func:`lmi.ladder.codesign.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
     keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
     small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a contended second
     thread slows such Cholesky factorisations down rather than up.
     Returns ``(chi, T_list, status, info)`` with status as
-    :func:`lmi.newton.follow_central_path` says ("converged", "stalled", "max_newton", or
-    "work budget" / "time budget" where ``budget``, a :class:`lmi.newton.PathBudget` of the
+    :func:`lmi.interior.newton.follow_central_path` says ("converged", "stalled", "max_newton", or
+    "work budget" / "time budget" where ``budget``, a :class:`lmi.interior.newton.PathBudget` of the
     Newton systems' estimated flops (:func:`newton_flops`) and the user's opt-in deadline,
     stopped it); raises :class:`BarrierError` without a strictly feasible start.
 
@@ -255,7 +255,7 @@ def _unaffordable(bp, budget, what):
 
 
 def _path_if_affordable(bp, x, t, first_step, budget, what, *, mu, tol, max_newton):
-    """:func:`lmi.newton.follow_central_path` from ``x`` at ``t``, unless the user's deadline
+    """:func:`lmi.interior.newton.follow_central_path` from ``x`` at ``t``, unless the user's deadline
     leaves fewer than :data:`MIN_AFFORDABLE_STEPS` steps at ``first_step`` seconds, the
     measured cost of the first Newton system (``what`` it was): then ``x`` itself, with
     status "time budget" and why (the work budget was checked before that system)."""
@@ -293,7 +293,7 @@ class BarrierProblem:
 
     Variables: chi, then svec(T_g) for each group g (one per leader, or one common T), then
     svec(Y) for the consensus term. The LMI matrix is M(chi, T, Y) = sum_j E_j^T T_j G_j + its
-    transpose (+ the Y term) - chi Lt, all in the scaled units of :func:`lmi.codesign.codesign`;
+    transpose (+ the Y term) - chi Lt, all in the scaled units of :func:`lmi.ladder.codesign.codesign`;
     the barrier is t chi - logdet(-M - margin I) - sum logdet(T_g - I) - log chi
     - sum log(tau - tr T_g) [- logdet(T + m Y) - log(tau_z - tr(T + m Y))].
     """
@@ -473,7 +473,7 @@ class BarrierProblem:
 
     # The co-design as a conic problem: minimise chi s.t. every slack S_k(x) = h_k + A_k(x)
     # is positive definite, each a symmetric matrix (1 x 1 for a scalar bound). The barrier
-    # is -sum_k logdet S_k; the primal-dual method (lmi.primal_dual) uses the same maps.
+    # is -sum_k logdet S_k; the primal-dual method (lmi.interior.primal_dual) uses the same maps.
 
     def slacks(self, x):
         """S_k(x) in cone order: the LMI's -M - margin I, T_g - I per group, [[chi]],

@@ -22,12 +22,12 @@ sigma mu S_k^{-1}). mu = sum_k tr(S_k Z_k) / nu, nu = sum_k dim S_k, and sigma i
 Mehrotra's (mu_aff / mu)^3 from the affine step, solved with the same factorised H
 (Mehrotra, SIAM J. Optim. 2 (1992) 575-601). H has the form of the barrier's Hessian with S_k^{-1}
 replaced by D_k, so a problem that assembles its barrier Hessian by structure
-(:class:`lmi.codesign_barrier.BarrierProblem`) assembles this one the same way. The primal
+(:class:`lmi.interior.codesign_barrier.BarrierProblem`) assembles this one the same way. The primal
 iterate stays strictly feasible (its slacks are formed from x and tested); the dual
 residual c - sum_k A_k^T(Z_k) shrinks by (1 - alpha_dual) at each step.
 
 A primal-dual method takes tens of iterations where the barrier method takes several
-Newton steps per centring (:mod:`lmi.newton`): the same Newton systems, fewer of them.
+Newton steps per centring (:mod:`lmi.interior.newton`): the same Newton systems, fewer of them.
 """
 
 from dataclasses import dataclass
@@ -187,7 +187,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
     than :data:`SHORT_STEP` in :data:`SLOW_ITERATIONS` iterations in a row, or a scaling or
     Newton system that rounding made impossible), "max_newton"
     (``max_iterations`` reached), "work budget" or "time budget" (``budget``, a
-    :class:`lmi.newton.PathBudget`, does not afford the next iteration: one Newton system of
+    :class:`lmi.interior.newton.PathBudget`, does not afford the next iteration: one Newton system of
     ``problem.newton_flops``, or the user's deadline within the last iteration's seconds); x
     is strictly feasible in every case. ``info`` holds the
     counts, the trace [(mu, c(x), iteration, ||r||)], ``gap_bound`` (the last gap; None

@@ -1,0 +1,9 @@
+"""Proofs about the floating-point numbers at hand.
+
+- :mod:`~lmi.proofs.verify`: definiteness, Lyapunov and inertia verdicts, escalating from
+  double to double-double, a congruence, and mpmath;
+- :mod:`~lmi.proofs.split_verdict`: the same verdicts in the slow-fast split's coordinates;
+- :mod:`~lmi.proofs.certificate`: every LMI point certified independently of its solver.
+
+It imports :mod:`ocp`, :mod:`lmi.interior`, :mod:`lmi.rung` and :mod:`lmi.closed_form`.
+"""
