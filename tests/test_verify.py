@@ -219,7 +219,8 @@ def test_an_input_error_is_weighed_entry_by_entry_and_never_hides_instability():
 def test_a_repeated_block_product_agrees_with_the_dense_one_within_both_bounds():
     """(1 1^T (x) Y) W from the sum of W's block rows against the dense three-term product
     (a second method): their sums differ by no more than the two bounds together."""
-    from lmi.proofs.verify import _mf_product, _repeated_product
+    from lmi.proofs.definite import mf_product as _mf_product
+    from lmi.proofs.verify import _repeated_product
     rng = np.random.default_rng(11)
     m, N = 5, 4
     Y = rng.normal(size=(N, N))

@@ -1,435 +1,36 @@
-"""Verdicts that are proofs about the floating-point numbers given: definiteness and Lyapunov.
+"""Lyapunov and inertia verdicts that are proofs about the floating-point numbers given.
 
-:func:`definite_verdict` decides whether a symmetric matrix (known up to a stated formation
-error) is positive definite; :func:`lyapunov_verdict` whether X > 0 and W^T X + X W < 0
-for float arrays W, X, the products' rounding included. Each runs the cheapest sound test
-first and escalates only when it cannot decide:
-
-1. ``"double"``: the matrix formed in double with an a-priori bound on its rounding
-   (Higham, Accuracy and Stability, Sec. 3.5: |fl(A B) - A B| <= gamma_n |A| |B|), then a
-   floating-point Cholesky of the shifted matrix fl(A - s I). Where that runs to
-   completion, lambda_min(A - s I) >= -beta with beta a multiple of gamma_{n+1} tr(A) (Rump,
-   Verification of positive definiteness, BIT 46 (2006) 433-452), so lambda_min(A) is at
-   least s - beta - (the shift's own rounding) - (the formation error).
-2. ``"double-double"``: the products formed error-free by the splitting of
-   :mod:`ocp.multifloat` (three terms), so the formation error is that of rounding the
-   exact matrix once to double, u |M|, instead of gamma_n |W|^T |X|: this decides where
-   the products cancel. The Cholesky test is as in 1.
-3. ``"double-double congruence"``: for a matrix whose own lambda_min is below the Cholesky
-   test's level in double (n u tr(A)), the congruence B = Z A Z^T with Z = Lambda^{-1/2} Q^T
-   from the eigendecomposition of A's rounding, formed error-free from A's multi-float
-   parts (its error bounded entrywise), then the Cholesky test of 1 on B ~ I. B > 0 proves
-   A > 0 for any Z (B > 0 makes Z nonsingular), so Z is only a preconditioner; the margin
-   in A's units is lambda_min(B) / ||Z||_2^2. Dimension at most
-   :data:`CONGRUENCE_MAX_DIM` (two products of n^3, about 30 BLAS products each).
-4. ``"mpmath-<bits>"``: the same Cholesky test in mpmath at ``bits`` of precision on the
-   multi-float matrix (dimension at most :data:`MPMATH_MAX_DIM`): for matrices whose
-   eigendecomposition in double is no preconditioner (lambda_min of the rounding <= 0).
-
-Every Cholesky test runs on D A D with D a diagonal of powers of two that brings A's
-diagonal into [1, 4): exact, and lambda_min(A) >= lambda_min(D A D) / max d_i^2, while
-Rump's level drops from gamma tr(A) to gamma tr(D A D) (van der Sluis: the diagonal
-scaling is within a factor n of the best one). A Lyapunov inequality can also be tested
-in a ``basis`` S = S_m (x) I_N with S_m unit lower triangular and integer: S^T M S > 0 if
-and only if M > 0, and for the observer S_m = [1, e_2, ..., e_m] puts the consensus
-subspace, where the coupling chi (L_1 (x) I) vanishes exactly, into a block of its own, so
-that the scaling separates the O(1) consensus block from the O(chi) rest.
-
-A matrix is proven not definite by a vector v with v^T A v < 0, evaluated in multi-float
-with its error bounded. Where no precision decides, the verdict is ``holds = None``.
-The error bound of the three-term products is taken as 2^-130 n max|a_i| max|b_j| per
-entry, far above the splitting's own 2^-150 (Ozaki, Ogita, Oishi, Rump 2012), so the
-constants of that analysis need not be tracked. Gradual underflow is not modelled: the
-entries are assumed far above 2^-1000 or zero.
+:func:`lyapunov_verdict` decides whether X > 0 and W^T X + X W < 0 for float arrays W, X,
+the products' rounding included; :func:`inertia_verdict` whether W has an eigenvalue in the
+right half-plane. Each forms its matrix in double with a bound, then error-free in
+multi-float, and decides it by the stages of :mod:`lmi.proofs.definite` (double,
+double-double, a congruence, mpmath), the cheapest first. The definiteness verdict itself
+(:func:`~lmi.proofs.definite.definite_verdict`, :class:`~lmi.proofs.definite.Verdict`) is
+re-exported here.
 """
 
 import functools
-from dataclasses import dataclass
 
 import numpy as np
 
 from ocp import clock
 from ocp.errors import InputError
-from ocp.multifloat import mf_matmul, mf_to_float, multifloat, two_sum
+from ocp.multifloat import mf_matmul, multifloat, two_sum
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma, round_up
 
-from ..interior.newton import cholesky_ok
+from .definite import (CONGRUENCE, CONGRUENCE_MAX_DIM, MPMATH_BITS, MPMATH_MAX_DIM, PRECISIONS,
+                       Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
+                       higher_precision, mf_product, mf_sum, mpmath_stage, negative_witness,
+                       norm2_bound, offset_error_bound, quadratic_form, scaled_stage)
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
            "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
-
-#: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
-MPMATH_MAX_DIM = 160
-MPMATH_BITS = 256
-#: largest dimension the congruence stage is tried on (two three-term products of n^3)
-CONGRUENCE_MAX_DIM = 2048
-CONGRUENCE = "double-double congruence"
-#: the stages, cheapest first
-_PRECISIONS = ("double", "double-double", CONGRUENCE, f"mpmath-{MPMATH_BITS}")
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """A proof, a disproof or "undecided", about the float arrays given.
-
-    Attributes
-    ----------
-    holds : bool or None
-        True: proven; False: proven to fail; None: undecided at every precision tried.
-    precision : str
-        The precision that decided it ("double", "double-double", "mpmath-256"), or the
-        highest one tried.
-    margin : float
-        A proven lower bound on lambda_min of the matrix that must be positive definite
-        (> 0 when it holds); when it fails, a proven upper bound on v^T A v / v^T v (< 0).
-    level : float
-        The bound on every rounding: the products' formation, the shift and the Cholesky.
-    seconds : float
-    detail : str
-    """
-
-    holds: object
-    precision: str
-    margin: float
-    level: float
-    seconds: float
-    detail: str = ""
-
-    def as_dict(self):
-        return {"holds": self.holds, "precision": self.precision, "margin": self.margin,
-                "level": self.level, "seconds": self.seconds, "detail": self.detail}
-
-
-def _higher(a, b):
-    """The higher of two stages' precisions (a verdict is as strong as its weakest proof, and
-    needed the precision of its hardest)."""
-    return max(a, b, key=_PRECISIONS.index)
-
-
-def _rump_beta(diag, n, u=U):
-    """Rump's bound: a completed floating-point Cholesky of a symmetric matrix with this
-    diagonal has lambda_min >= -beta (padded by 1.25 for the rounding of beta itself)."""
-    g = gamma(n + 1, u)
-    return 1.25 * g / (1 - 2 * g) * float(np.sum(np.abs(diag))) * (1 + 4 * u)
-
-
-def _cholesky_stage(diag, e, lam_hat, try_shift, u=U):
-    """(margin, level): a proven lower bound on lambda_min of the matrix (formation error e)
-    by a shifted Cholesky, or (None, level).
-
-    ``diag`` is the matrix's diagonal, ``try_shift(s)`` returns the diagonal of the computed
-    fl(A - s I) when a Cholesky of it runs to completion, else None. ``lam_hat`` estimates
-    lambda_min(A); the shift is tried at 9/10 and 1/2 of the way from the rounding level to
-    it, then at 1.05 times the level (a larger shift proves a larger margin). The rounding
-    of the shift (u |A_ii - s| on the diagonal) and Rump's bound on the shifted matrix are
-    subtracted, both enlarged past their own rounding.
-    """
-    n = diag.size
-    dmax = float(np.abs(diag).max()) if n else 0.0
-    level = round_up(_rump_beta(diag, n, u) + 2 * u * (dmax + abs(lam_hat)) + e)
-    if not lam_hat > level:
-        return None, level
-    for s in (level + 0.9 * (lam_hat - level), level + 0.5 * (lam_hat - level), 1.05 * level):
-        d2 = try_shift(s)
-        if d2 is None:
-            continue
-        beta = _rump_beta(d2, n, u)
-        shift_err = u * float(np.abs(diag - s).max()) * (1 + 2 * u)
-        # the three subtractions round relative to their operands, not to the result
-        margin = (s - beta - shift_err - e) - 4 * U * (s + beta + shift_err + e)
-        if margin > 0:
-            return float(margin), level
-    return None, level
-
-
-def _scaling(diag):
-    """Powers of two d_i with d_i^2 diag_i in [1, 4) (1 where diag_i <= 0), so that D A D is
-    formed exactly."""
-    d = np.ones_like(diag)
-    pos = np.isfinite(diag) & (diag > 0)
-    d[pos] = np.ldexp(1.0, -(np.floor(np.log2(diag[pos])).astype(int) // 2))
-    return d
-
-
-@dataclass(frozen=True)
-class _Scaled:
-    """The Cholesky test of :func:`_cholesky_stage` on B = D A D; ``margin`` (None when it
-    does not prove A > 0) and ``level`` in A's units, ``lam`` and ``beta`` (Rump's level of
-    the Cholesky itself) in B's."""
-
-    margin: object
-    level: float
-    lam: float
-    beta: float
-    B: np.ndarray
-    d: np.ndarray
-    dmax2: float
-
-    def witness(self):
-        """x = D v for v B's eigenvector of its least eigenvalue: x^T A x = v^T B v."""
-        return np.linalg.eigh(self.B)[1][:, 0] * self.d
-
-    def in_A(self, x):
-        return x / self.dmax2     # exact: dmax2 is a power of two
-
-
-def _scaled_stage(A, E=None, e=0.0):
-    """The Cholesky test on A (exactly symmetric floats) within ``E`` (entrywise) plus ``e``
-    (a 2-norm bound) of the true matrix, run on D A D (see the module)."""
-    n = A.shape[0]
-    d = _scaling(np.diag(A).copy())
-    dd = np.outer(d, d)
-    B = A * dd
-    dmax2 = float(d.max()) ** 2
-    eB = dmax2 * float(e)
-    if E is not None:
-        eB += round_up(np.linalg.norm(E * dd, "fro"), n + 8)
-    lam = float(np.linalg.eigvalsh(B)[0]) if n else 0.0
-    margin, level = _cholesky_stage(np.diag(B).copy(), eB, lam, _double_shift(B))
-    return _Scaled(None if margin is None else margin / dmax2, level / dmax2, lam,
-                   _rump_beta(np.diag(B), n), B, d, dmax2)
-
-
-def _double_shift(A):
-    n = A.shape[0]
-
-    def try_shift(s):
-        As = A - s * np.eye(n)
-        return np.diag(As).copy() if cholesky_ok(As) else None
-    return try_shift
-
-
-def _negative_witness(apply, v, err):
-    """A proven bound v^T A v / v^T v < 0, from ``apply(v) -> (q, q_err)``, else None."""
-    q, q_err = apply(v)
-    vv = float(v @ v) * (1 - 4 * U)
-    bound = (q + q_err + err * float(v @ v) * (1 + 4 * U)) / vv
-    return float(bound) if bound < 0 else None
-
-
-def _mf_sum(parts):
-    s = parts[-1]
-    for c in reversed(parts[:-1]):
-        s = c + s
-    return s
-
-
-def _mf_product(A, B):
-    """A @ B in three-term multi-float and the bound on its error (entrywise)."""
-    P = mf_matmul(A, B, 3)
-    inner = A.shape[1]
-    bound = MULTIFLOAT_REL * inner * np.abs(A).max(axis=1, keepdims=True) \
-        * np.abs(B).max(axis=0, keepdims=True)
-    return P, bound
-
-
-def norm2_bound(Z):
-    """An upper bound on ||Z||_2: sqrt(||Z||_1 ||Z||_inf), rounded up."""
-    a = np.abs(Z)
-    return round_up(np.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max())), Z.shape[0] + 8)
-
-
-def _congruence_stage(parts, E=None, e=0.0):
-    """(margin, level) of the congruence test (module, stage 3) on the symmetric matrix
-    A_true within ``E`` (entrywise, or None) plus ``e`` (2-norm) of the exact sum of the
-    float arrays ``parts``, in A's units; margin None when it does not prove A_true > 0.
-
-    A's sum is renormalised to three terms (the truncation, below 2^-130 |A| per entry,
-    is added to E) and scaled to D A D by the powers of two of :func:`_scaling` (exact; a
-    matrix whose diagonal spans many orders has its small eigenvalues resolved by the
-    eigendecomposition of D A D's rounding, not of A's, and lambda_min(A) >=
-    lambda_min(D A D) / max d_i^2), Z = Lambda^{-1/2} Q^T from the eigendecomposition of
-    its rounding, and B = Z D A D Z^T formed by two three-term products with their bounds
-    carried through |Z| (|Z| E |Z|^T for A's own error, ||Z||_2^2 e for the 2-norm term);
-    B's symmetric part is rounded once to double and tested by the Cholesky test of stage 1.
-    """
-    A3 = multifloat(tuple(parts), 3)
-    d = _scaling(np.diag(mf_to_float(A3)).copy())
-    dd = np.outer(d, d)
-    dmax2 = float(d.max()) ** 2
-    A3 = tuple(p * dd for p in A3)          # exact: powers of two
-    E = None if E is None else E * dd
-    e = e * dmax2
-    m, level = _congruence_scaled(A3, E, e)
-    return (None if m is None else m / dmax2), level / dmax2
-
-
-def _congruence_scaled(A3, E, e):
-    """:func:`_congruence_stage` on the three-term A3, already scaled."""
-    n = A3[0].shape[0]
-    Af = mf_to_float(A3)
-    Ab = np.abs(A3[0]) * 2.0 ** -130 + (0.0 if E is None else E)
-    lam, Q = np.linalg.eigh((Af + Af.T) / 2)
-    if not lam[0] > 0:       # the rounding is not definite: no preconditioner from it
-        return None, float("inf")
-    Z = (Q / np.sqrt(lam)).T
-    Za = np.abs(Z)
-    zn2 = norm2_bound(Z) ** 2 * (1 + 4 * U)
-    ZA = mf_matmul(Z, A3, 3)
-    b1 = (MULTIFLOAT_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
-          * 1.01 + Za @ Ab) * (1 + (n + 8) * U)
-    B3 = mf_matmul(ZA, Z.T, 3)
-    b2 = (MULTIFLOAT_REL * n * np.abs(ZA[0]).max(axis=1, keepdims=True) * Za.max(axis=1)[None, :]
-          * 1.01 + b1 @ Za.T) * (1 + (n + 8) * U)
-    Bs = mf_to_float(B3)
-    B = (Bs + Bs.T) * 0.5     # exact halving; the sum rounds once (u |B| below)
-    EB = ((b2 + b2.T) * 0.5 + 2 * U * (np.abs(B) + np.abs(Bs))) * (1 + 8 * U)
-    st = _scaled_stage(B, EB, zn2 * e)
-    # lambda_min(A) >= lambda_min(B) / ||Z||_2^2 (x = Z^T y: x^T A x = ... >= lam_B |y|^2)
-    return (None if st.margin is None else st.margin / zn2 * (1 - 4 * U)), st.level / zn2
-
-
-def _mpmath_stage(parts, e, lam_hat, bits=None):
-    """The Cholesky test in mpmath on the exact sum of the float arrays ``parts``.
-
-    The sum is taken exactly (at 4 x 53 + 64 bits more than ``bits``), rounded once to
-    ``bits`` (its error added to ``e``), and Cholesky runs at ``bits`` with Rump's bound at
-    u = 2^-bits.
-    """
-    import mpmath
-    bits = bits or MPMATH_BITS
-    n = parts[0].shape[0]
-    u = 2.0 ** -bits
-    with mpmath.workprec(bits + 4 * 53 + 64):
-        exact = [[mpmath.fsum(mpmath.mpf(float(p[i, j])) for p in parts) for j in range(n)]
-                 for i in range(n)]
-    with mpmath.workprec(bits):
-        M = mpmath.matrix(n, n)
-        for i in range(n):
-            for j in range(n):
-                M[i, j] = +exact[i][j]          # rounded to bits
-        absM = np.array([[abs(float(exact[i][j])) for j in range(n)] for i in range(n)])
-        e = e + round_up(2 * u * np.linalg.norm(absM, "fro"))
-        diag = np.array([float(M[i, i]) for i in range(n)])
-
-        def try_shift(s):
-            S = M.copy()
-            for i in range(n):
-                S[i, i] = S[i, i] - mpmath.mpf(s)
-            try:       # tol 0: mpmath's default rejects pivots below 2^-bits absolute
-                mpmath.cholesky(S, tol=mpmath.mpf(0))
-            except (ValueError, ZeroDivisionError):
-                return None
-            return np.array([float(S[i, i]) for i in range(n)])
-
-        # the diagonals' conversions to float (2^-53 relative) are covered by the 1.25 of
-        # Rump's bound and by round_up
-        return _cholesky_stage(diag, e, lam_hat, try_shift, u)
-
-
-def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
-    """Whether every symmetric A_true with ||A_true - A||_2 <= formation_error is positive
-    definite, proven for the float array A.
-
-    Parameters
-    ----------
-    A : (n, n) array, exactly symmetric
-    formation_error : float
-        A bound on ||A_true - A||_2 (0: A is the matrix itself).
-    parts : list of arrays, optional
-        A multi-float whose exact sum is A_true up to ``formation_error`` (then A is its
-        rounding, and the mpmath stage works on the sum).
-    escalate : bool
-        Try mpmath where double precision cannot decide.
-
-    Returns
-    -------
-    Verdict
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> v = definite_verdict(np.array([[2.0, 1.0], [1.0, 2.0]]))
-    >>> v.holds, v.precision, v.margin > 0.85
-    (True, 'double', True)
-    """
-    t0 = clock.now()
-    A = np.asarray(A, dtype=float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.array_equal(A, A.T):
-        raise InputError("definite_verdict needs an exactly symmetric square matrix")
-    if A.shape[0] == 0:
-        raise InputError("definite_verdict needs a non-empty matrix")
-    formation_error = error_bound(formation_error, "formation_error")
-    if not np.all(np.isfinite(A)):
-        return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
-                       "the matrix has non-finite entries")
-    n = A.shape[0]
-    st = _scaled_stage(A, e=formation_error)
-    if st.margin is not None:
-        return Verdict(True, "double", st.margin, st.level, clock.now() - t0)
-    if st.lam < 0:
-        neg = _negative_witness(functools.partial(_quadratic_form, A), st.witness(),
-                                formation_error)
-        if neg is not None:
-            return Verdict(False, "double-double", neg, st.level, clock.now() - t0,
-                           "a vector v with v^T A v < 0")
-    level = st.level
-    if escalate and n <= CONGRUENCE_MAX_DIM and st.lam > -2 * st.level * st.dmax2:
-        m2, l2 = _congruence_stage(parts if parts is not None else [A], e=formation_error)
-        if m2 is not None:
-            return Verdict(True, CONGRUENCE, m2, l2, clock.now() - t0)
-    if escalate and n <= MPMATH_MAX_DIM:
-        dd = np.outer(st.d, st.d)
-        src = [p * dd for p in (parts if parts is not None else [A])]
-        m2, l2 = _mpmath_stage(src, st.dmax2 * formation_error, st.lam)
-        if m2 is not None:
-            return Verdict(True, f"mpmath-{MPMATH_BITS}", st.in_A(m2), st.in_A(l2),
-                           clock.now() - t0)
-        level = st.in_A(l2)
-    return Verdict(None, f"mpmath-{MPMATH_BITS}" if escalate and n <= MPMATH_MAX_DIM
-                   else "double", st.in_A(st.lam), level, clock.now() - t0,
-                   f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
-                   f"{level:.3e}")
-
-
-def _quadratic_form(A, v):
-    """(v^T A v, a bound on its error), the products in three-term multi-float."""
-    n = A.shape[0]
-    y, yb = _mf_product(A, v[:, None])
-    q = mf_matmul(v[None, :], y, 3)
-    ya = np.abs(_mf_sum(list(y)))[:, 0]
-    err = float(np.abs(v) @ yb[:, 0]) + MULTIFLOAT_REL * n * float(np.abs(v).max()) * float(ya.max())
-    return float(_mf_sum(list(q))[0, 0]), round_up(err, n + 8)
-
-
-def error_bound(value, name, shape=None):
-    """``value`` as a float (or, with ``shape``, an array of that shape or a float): a bound,
-    so every entry is a non-negative number (inf allowed: nothing is then proven). A negative
-    or NaN bound would enlarge the margin it is meant to shrink.
-
-    Raises
-    ------
-    InputError
-        An entry is negative or NaN, or an array's shape is not ``shape``.
-
-    >>> error_bound(0.5, "offset_error")
-    0.5
-    """
-    b = np.asarray(value, dtype=float)
-    if b.ndim and (shape is None or b.shape != shape):
-        raise InputError(f"{name} needs a number" + ("" if shape is None else
-                         f" or an array of shape {shape}") + f", got shape {b.shape}")
-    if np.any(np.isnan(b)) or np.any(b < 0):
-        raise InputError(f"{name} is a bound: every entry must be a non-negative number")
-    return float(b) if b.ndim == 0 else b
-
-
-def _offset_error(offset_error, shape):
-    """(entrywise bound or None, 2-norm bound) from a scalar or an array ``offset_error``."""
-    oe = error_bound(offset_error, "offset_error", shape)
-    if np.ndim(oe) == 0:
-        return None, oe
-    return oe, 0.0
-
-
-def _as_parts(A):
-    return tuple(np.asarray(p, dtype=float) for p in (A if isinstance(A, (tuple, list)) else (A,)))
 
 
 def _lyapunov_inputs(W, X, offset, basis):
     """W and X as tuples of parts (exact sums), the offset C and the basis factor S_m as
     float arrays, checked (InputError names what is wrong)."""
-    Wp, Xp = _as_parts(W), _as_parts(X)
+    Wp, Xp = as_parts(W), as_parts(X)
     W = Wp[0]
     # W's further parts that are zero (a multi-float short of its terms) cost products only
     Wp = (W,) + tuple(p for p in Wp[1:] if np.any(p))
@@ -524,9 +125,9 @@ def _mf_xw(Xp, Wp, N=None):
         if Y is not None:
             P, b = _repeated_product(Y, W)
         elif blocks is None:
-            P, b = _mf_product(X, W)
+            P, b = mf_product(X, W)
         else:
-            rows = [_mf_product(T, W[j * N:(j + 1) * N]) for j, T in enumerate(blocks)]
+            rows = [mf_product(T, W[j * N:(j + 1) * N]) for j, T in enumerate(blocks)]
             P = tuple(np.vstack([r[0][k] for r in rows]) for k in range(3))
             b = np.vstack([r[1] for r in rows])
         comps.extend(P)
@@ -547,7 +148,7 @@ def _formed_exactly(W, Xp, C, E_C=None, basis=None):
     parts = [C]
     for p in Pm:
         parts.extend(two_sum(-p, -p.T))
-    M = _mf_sum(parts)        # symmetric: every part is
+    M = mf_sum(parts)        # symmetric: every part is
     E_parts = (Pb + Pb.T) * (1 + 8 * U) + (0.0 if E_C is None else E_C)
     E = E_parts + gamma(len(parts)) * sum(np.abs(p) for p in parts) * (1 + 8 * U)
     return parts, M, E_parts, E
@@ -589,19 +190,19 @@ def _lyapunov_form(W, X, C, has_offset, v):
     y = W v and z = X v; the errors of y and z, of the multi-float dot product (its own
     splitting bound on the rounded magnitudes, enlarged by u) and of v^T C v."""
     n = W[0].shape[0]
-    y, yb = _mf_product(W[0], v[:, None])
+    y, yb = mf_product(W[0], v[:, None])
     for Wk in W[1:]:      # below u |W| each: the sum of the three-term product and W_k v
-        y2, yb2 = _mf_product(Wk, v[:, None])
+        y2, yb2 = mf_product(Wk, v[:, None])
         y = multifloat(y + y2, 3)
         yb = yb + yb2 + 2.0 ** -150 * np.abs(y[0])
-    z, zb = _mf_product(X, v[:, None])
+    z, zb = mf_product(X, v[:, None])
     q = mf_matmul(tuple(c.T for c in z), y, 3)
-    ya, za = np.abs(_mf_sum(list(y)))[:, 0], np.abs(_mf_sum(list(z)))[:, 0]
+    ya, za = np.abs(mf_sum(list(y)))[:, 0], np.abs(mf_sum(list(z)))[:, 0]
     ey, ez = yb[:, 0], zb[:, 0]
     err = 2 * (float(za @ ey) + float(ya @ ez) + float(ey @ ez)
                + MULTIFLOAT_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * U))
-    qc, qc_err = _quadratic_form(C, v) if has_offset else (0.0, 0.0)
-    return qc - 2 * float(_mf_sum(list(q))[0, 0]), round_up(err, n + 8) + qc_err
+    qc, qc_err = quadratic_form(C, v) if has_offset else (0.0, 0.0)
+    return qc - 2 * float(mf_sum(list(q))[0, 0]), round_up(err, n + 8) + qc_err
 
 
 def _x_definite(Xp, basis, escalate):
@@ -619,7 +220,7 @@ def _x_definite(Xp, basis, escalate):
     worst = min(vs, key=lambda v: (v.holds is True, v.holds is None, v.margin))
     if worst.holds is not True:
         return worst
-    return Verdict(True, max((v.precision for v in vs), key=_PRECISIONS.index),
+    return Verdict(True, max((v.precision for v in vs), key=PRECISIONS.index),
                    min(v.margin for v in vs), max(v.level for v in vs),
                    sum(v.seconds for v in vs))
 
@@ -749,7 +350,7 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
         return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        "W^T X + X W < 0 not proven" + (f": {v.detail}" if v.detail else ""))
     w, V = np.linalg.eigh(Xp[0])
-    neg = _negative_witness(functools.partial(_quadratic_form, Xp[0]), V[:, 0], 0.0)
+    neg = negative_witness(functools.partial(quadratic_form, Xp[0]), V[:, 0], 0.0)
     if neg is None:
         return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        f"no vector with v^T X v < 0 proven (least eigenvalue {w[0]:.3e})")
@@ -762,7 +363,7 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
     margins combined with ``vx`` (X's own)."""
     n = C.shape[0]
-    E_C, w_term = _offset_error(offset_error, C.shape)
+    E_C, w_term = offset_error_bound(offset_error, C.shape)
     # W's own error joins the offset's: without a basis C is in W's coordinates
     E_C = _add_bounds(E_C, _w_bound(Xp, W_error, n))
     if Sm is None and len(Xp) == 1:
@@ -770,9 +371,9 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
         M, E = _formed_in_double(Wp[0], X, C)
         # in double, W's further parts enter as a perturbation of its leading part
         rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * U) if len(Wp) > 1 else None
-        st = _scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
+        st = scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
         if st.margin is not None:
-            return Verdict(True, _higher("double", vx.precision), min(st.margin, vx.margin),
+            return Verdict(True, higher_precision("double", vx.precision), min(st.margin, vx.margin),
                            max(st.level, vx.level), clock.now() - t0)
         early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_C), escalate, t0)
         if early is not None:
@@ -807,7 +408,7 @@ def _decided_in_double(W, X, C, st, w_term, escalate, t0):
 def _witness_verdict(W, X, C, st, w_term, t0):
     """False, with the witness st.witness() of the double matrix, where its quadratic form
     in multi-float is proven negative; else None."""
-    neg = _negative_witness(functools.partial(_lyapunov_form, W, X, C, bool(np.any(C))),
+    neg = negative_witness(functools.partial(_lyapunov_form, W, X, C, bool(np.any(C))),
                             st.witness(), w_term)
     if neg is None:
         return None
@@ -819,9 +420,9 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     """The multi-float formation's stage, then the congruence and (small n) mpmath stages."""
     n = C.shape[0]
     parts, M2, E_mf, E2 = _formed_exactly(W, Xp, C, E_C, Sm)
-    st = _scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
+    st = scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
     if st.margin is not None:
-        return Verdict(True, _higher("double-double", vx.precision), min(st.margin, vx.margin),
+        return Verdict(True, higher_precision("double-double", vx.precision), min(st.margin, vx.margin),
                        max(st.level, vx.level), clock.now() - t0)
     if Sm is None and len(Xp) == 1 and st.lam < 0:
         failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_C), t0)
@@ -832,17 +433,17 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     # the level bounds: a higher precision cannot make the inequality hold
     hopeless = st.lam < -2 * st.level * st.dmax2
     if escalate and n <= CONGRUENCE_MAX_DIM and not hopeless:
-        m2, l2 = _congruence_stage(parts, E_mf, w_term)
+        m2, l2 = congruence_stage(parts, E_mf, w_term)
         if m2 is not None:
-            return Verdict(True, _higher(CONGRUENCE, vx.precision), min(m2, vx.margin),
+            return Verdict(True, higher_precision(CONGRUENCE, vx.precision), min(m2, vx.margin),
                            max(l2, vx.level), clock.now() - t0)
     mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
     if mpmath_ok:
         dd = np.outer(st.d, st.d)
         e = st.dmax2 * w_term + round_up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
-        m3, l3 = _mpmath_stage([p * dd for p in parts], e, st.lam)
+        m3, l3 = mpmath_stage([p * dd for p in parts], e, st.lam)
         if m3 is not None:
-            return Verdict(True, _higher(f"mpmath-{MPMATH_BITS}", vx.precision),
+            return Verdict(True, higher_precision(f"mpmath-{MPMATH_BITS}", vx.precision),
                            min(st.in_A(m3), vx.margin),
                            max(st.in_A(l3), vx.level), clock.now() - t0)
         level = st.in_A(l3)
