@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lmi.chains.chain import lyapunov_chain, verify_link
@@ -13,7 +13,6 @@ from lmi.rung import RungResult, RungStatus
 from ocp import minimal_psd_riccati
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
 
-from .strategies import pattern_problems
 
 
 @pytest.fixture(scope="module")
@@ -69,29 +68,25 @@ def test_forged_links_are_rejected(paper_design):
     assert not verify_link(P - 2 * np.linalg.norm(P, 2) * np.eye(P.shape[0]), W0, M, a, b)
 
 
-@settings(max_examples=10)
-@given(pattern_problems(max_n=6))
-def test_random_graphs_chain_agrees_with_eigenvalues(pr):
-    # whatever the graph, a certified chain never reaches below the bisected threshold and
-    # eigenvalues confirm W(chi) Hurwitz across the certified range
-    from ocp.assumptions import check_assumptions
-    from ocp.observer import ObserverDesignError
-    assume(pr.m >= 2)
-    assume(all(x.holds for x in check_assumptions(pr).values()))
-    try:
-        d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    except ObserverDesignError:
-        assume(False)
-    thr = stability_threshold(pr, d).threshold
-    tail = certified_closed_form_fixed_T(pr, d)
-    assume(thr is not None and tail.certified and tail.chi > thr)
-    r = lyapunov_chain(pr, d, 1.05 * thr, tail.chi, max_links=200)
-    if not r.certified:
-        assert r.reason
-        return
-    assert r.chi >= thr * (1 - 1e-6)
-    grid = np.concatenate([np.geomspace(max(r.chi, 1e-12), tail.chi, 200), [r.chi]])
-    assert (_abscissae(pr, d, grid) < 0).all()
+def test_random_graphs_chain_agrees_with_eigenvalues():
+    """On 10 seeded random graphs, a certified chain never reaches below the bisected
+    threshold, and eigenvalues confirm W(chi) Hurwitz across the certified range; at least
+    7 of the 10 chains are certified, and each of the others says why."""
+    from .strategies import observer_cases
+    certified = 0
+    for pr, d in observer_cases(10, seed=7):
+        thr = stability_threshold(pr, d).threshold
+        tail = certified_closed_form_fixed_T(pr, d)
+        assert thr is not None and tail.certified and tail.chi > thr
+        r = lyapunov_chain(pr, d, 1.05 * thr, tail.chi, max_links=200)
+        if not r.certified:
+            assert r.reason
+            continue
+        certified += 1
+        assert r.chi >= thr * (1 - 1e-6)
+        grid = np.concatenate([np.geomspace(max(r.chi, 1e-12), tail.chi, 200), [r.chi]])
+        assert (_abscissae(pr, d, grid) < 0).all()
+    assert certified >= 7
 
 
 def test_a_creeping_chain_stops_at_its_first_link_and_a_paper_one_does_not():
@@ -321,4 +316,6 @@ def test_a_per_leader_co_design_that_does_not_fit_is_not_run_beside_a_certified_
         RungResult("codesign_common", certified=False, reason="failed",
                    status=RungStatus.FAILED)))
     here, _ = lr.lmi_rungs(ctx)
-    assert "s_j T" in here["codesign_per_leader"].reason
+    p = here["codesign_per_leader"]
+    assert "s_j T" in p.reason and p.restriction == "T_j = s_j T"
+    assert p.point == "feasible: restricted to T_j = s_j T"

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lmi.proofs.certificate import certify
@@ -13,7 +13,6 @@ from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, paper_chi_bound, stability_threshold
 
 from .problems import path_design
-from .strategies import pattern_problems
 
 
 @pytest.fixture(scope="module")
@@ -284,28 +283,23 @@ def test_lyapunov_certificate_agrees_with_the_spectrum(paper):
     assert not ok
 
 
-@settings(max_examples=12)
-@given(pattern_problems(max_n=6))
-def test_random_graphs_common_T_certificate_is_never_below_the_threshold(pr):
-    # whatever the graph, a certified co-design chi (consensus term included) must make W(chi)
-    # Hurwitz and can never lie below the design's own threshold found by bisection
-    from ocp.assumptions import check_assumptions
-    from ocp.observer import ObserverDesignError
-    assume(pr.m >= 2)
-    d = check_assumptions(pr)
-    assume(all(x.holds for x in d.values()))
-    try:
-        des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
-    except ObserverDesignError:
-        assume(False)
-    r = codesign(pr, des, per_leader=False, solver="barrier")
-    if not r.certified:
-        assert r.reason   # an uncertified result must say why
-        return
-    W = error_matrix(pr, des, r.chi, r.T_list)
-    assert np.linalg.eigvals(W).real.max() < 0
-    thr = stability_threshold(pr, des, r.T_list, ceiling=1e3 * r.chi).threshold
-    assert thr is not None and thr <= r.chi * (1 + 1e-6)
+def test_random_graphs_common_T_certificate_is_never_below_the_threshold():
+    """On 12 seeded random graphs, a certified co-design chi (consensus term included) makes
+    W(chi) Hurwitz (numpy) and never lies below the design's own threshold found by
+    bisection; at least 9 of the 12 are certified, and each of the others says why."""
+    from .strategies import observer_cases
+    certified = 0
+    for pr, des in observer_cases(12, seed=7):
+        r = codesign(pr, des, per_leader=False, solver="barrier")
+        if not r.certified:
+            assert r.reason
+            continue
+        certified += 1
+        W = error_matrix(pr, des, r.chi, r.T_list)
+        assert np.linalg.eigvals(W).real.max() < 0
+        thr = stability_threshold(pr, des, r.T_list, ceiling=1e3 * r.chi).threshold
+        assert thr is not None and thr <= r.chi * (1 + 1e-6)
+    assert certified >= 9
 
 
 def test_barrier_work_budget_returns_a_feasible_point_and_says_so():

@@ -3,16 +3,14 @@ paper's 3 x 3 grid and on random connected graphs."""
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
 
 from lmi.chains.bracket import coupling_parts, w_parts
 from lmi.proofs.split_verdict import split_verdict
-from ocp.errors import NotObservableError, NotStabilizableError
-from ocp.observer import ObserverDesignError, error_matrix, stability_threshold
+from ocp.observer import error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
 
 from .problems import design_of
-from .strategies import pattern_problems
+from .strategies import observer_cases
 
 
 
@@ -120,52 +118,60 @@ def test_split_similarity_bound_covers_the_exact_similar_matrix(paper_split, two
     assert np.all(gap <= Et[rows])
 
 
-def _leaders_design_threshold(pr):
-    """(design, threshold record) of a problem with two or more leaders and a positive
-    threshold, else (None, None)."""
-    if pr.m < 2:
-        return None, None
-    try:
-        des = design_of(pr)
-    except (NotStabilizableError, NotObservableError, ObserverDesignError):
-        # the problem violates the paper's assumptions: no observer to test
-        return None, None
-    thr = stability_threshold(pr, des)
-    if thr.status != "ok" or not thr.threshold:
-        return None, None
-    return des, thr
+def _positive_thresholds(count, seed):
+    """(problem, design, threshold record) of the seeded random graphs with two or more
+    leaders (:func:`tests.strategies.observer_cases`) whose threshold is positive."""
+    out = []
+    for pr, des in observer_cases(count, seed, min_n=4, max_n=7):
+        thr = stability_threshold(pr, des)
+        assert thr.status == "ok" and thr.threshold is not None, thr.reason
+        if thr.threshold > 0:    # W(0) Hurwitz: no crossing to test
+            out.append((pr, des, thr))
+    return out
 
 
-@settings(max_examples=12, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(pattern_problems(min_n=4, max_n=7))
-def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(pr):
-    """On random connected graphs with two or more leaders, W(chi) is unstable just below the
-    threshold located on the slow subsystem and Hurwitz just above it (numpy)."""
-    des, thr = _leaders_design_threshold(pr)
-    if thr is None:
-        return
-    t = thr.threshold
-    d = max(1e-5, 4 * (thr.rounding_band_relative or 0.0))
-    assert np.linalg.eigvals(error_matrix(pr, des, (1 + d) * t)).real.max() < 0
-    if thr.threshold_located_by == "regula falsi on the slow subsystem" and t > 0:
-        assert np.linalg.eigvals(error_matrix(pr, des, (1 - d) * t)).real.max() > 0
+@pytest.fixture(scope="module")
+def positive_thresholds():
+    cases = _positive_thresholds(12, seed=11)
+    # most random graphs need coupling: a sample with few positive thresholds tests little
+    assert len(cases) >= 6
+    return cases
 
 
-@settings(max_examples=12, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(pattern_problems(min_n=4, max_n=7))
-def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
+def test_random_graphs_threshold_on_the_slow_subsystem_is_a_crossing_of_w(positive_thresholds):
+    """On seeded random connected graphs with two or more leaders, W(chi) is Hurwitz just
+    above the threshold (numpy) and, where the slow subsystem located it, unstable just
+    below; at least a quarter of them are located on the slow subsystem."""
+    located = 0
+    for pr, des, thr in positive_thresholds:
+        t = thr.threshold
+        d = max(1e-5, 4 * (thr.rounding_band_relative or 0.0))
+        assert np.linalg.eigvals(error_matrix(pr, des, (1 + d) * t)).real.max() < 0
+        if thr.threshold_located_by == "regula falsi on the slow subsystem":
+            located += 1
+            assert np.linalg.eigvals(error_matrix(pr, des, (1 - d) * t)).real.max() > 0
+    assert 4 * located >= len(positive_thresholds)
+
+
+def test_random_graphs_a_split_reading_has_the_sign_of_w(positive_thresholds):
     """Where the threshold search reads the sign of W(chi)'s abscissa off the split (its slow
     subsystem, and the fast block's logarithmic norm for a stable reading), numpy's
-    eigenvalues of W(chi) itself, where decided, have the same sign."""
+    eigenvalues of W(chi) itself, where decided, have the same sign; on the seeded graphs
+    at least one reading in three is compared."""
+    compared = total = 0
+    for pr, des, thr in positive_thresholds:
+        compared, total = _compare_split_readings(pr, des, thr, compared, total)
+    assert 3 * compared >= total > 0
+
+
+def _compare_split_readings(pr, des, thr, compared, total):
+    """Assert the split's decided readings of W(chi) at multiples of the threshold have the
+    sign of numpy's eigenvalues; (readings compared, readings tried) so far."""
     from ocp.rounding import eigenvalue_rounding_level
     from ocp.observer import threshold
-    des, thr = _leaders_design_threshold(pr)
-    if thr is None:
-        return
     sa = threshold._AbscissaOracle(pr, des, None, eager=True)
     for k in (0.3, 0.9, 0.999, 1.001, 1.1, 3.0, 1e3):
+        total += 1
         chi = k * thr.threshold
         reading = sa._split_reading(chi)
         if reading is None or abs(reading[0].real) <= reading[1]:
@@ -173,4 +179,6 @@ def test_random_graphs_a_split_reading_has_the_sign_of_w(pr):
         W = error_matrix(pr, des, chi)
         a = np.linalg.eigvals(W).real.max()
         if abs(a) > eigenvalue_rounding_level(W):
+            compared += 1
             assert np.sign(a) == np.sign(reading[0].real), (k, a, reading)
+    return compared, total
