@@ -17,6 +17,10 @@ rule from here:
                               before it calls the matrix singular
 :data:`PSD_RTOL`              a symmetric matrix is PSD when lambda_min >= -PSD_RTOL ||P||
 :data:`ZERO_RTOL`             an eigenvalue is zero within ZERO_RTOL times its matrix's norm
+:data:`ETA`                   2^-1074, the smallest positive (subnormal) double
+:data:`UNDERFLOW_BOUND`       what gradual underflow can add, in absolute terms, to a
+                              quantity the proofs form from entries in their safe range
+:func:`power_of_two_scaling`  the exponent k that brings an array into that range exactly
 ============================  ==============================================================
 
 The tolerances of the methods (residual targets, iteration caps) are
@@ -29,7 +33,8 @@ from .settings import DEFAULTS
 
 __all__ = ["UNIT_ROUNDOFF", "EPS", "MULTIFLOAT_REL", "gamma", "round_up", "ROUNDING_FACTOR",
            "rounding_level", "eigenvalue_rounding_level", "PIVOT_FACTOR", "pivot_floor",
-           "PSD_RTOL", "ZERO_RTOL"]
+           "PSD_RTOL", "ZERO_RTOL", "ETA", "UNDERFLOW_BOUND", "SAFE_EXPONENT",
+           "power_of_two_scaling", "scale_exactly"]
 
 #: u, the unit roundoff of double precision: fl(x op y) = (x op y)(1 + d), |d| <= u.
 UNIT_ROUNDOFF = 2.0 ** -53
@@ -47,6 +52,18 @@ PIVOT_FACTOR = 1e3
 PSD_RTOL = 1e-10
 #: Zero modes lie within this fraction of their matrix's norm (:mod:`ocp.closed_loop`).
 ZERO_RTOL = DEFAULTS.zero_mode_rtol
+#: The smallest positive double, 2^-1074: the spacing of the subnormal numbers.
+ETA = 2.0 ** -1074
+#: An absolute bound on what gradual underflow adds to one entry formed by the proofs from
+#: entries of magnitude below 2^SAFE_EXPONENT: each operation whose result underflows adds
+#: at most ETA / 2, and 2^70 operations per entry stay below 2^-1004. It is far below any
+#: margin that double-double can resolve at that scale.
+UNDERFLOW_BOUND = 2.0 ** -1000
+#: The proofs' safe range: entries of magnitude below 2^SAFE_EXPONENT and above its inverse.
+#: Their products and sums of up to 2^100 terms stay finite, Dekker's splitting constant
+#: (2^27 + 1) x stays below the overflow threshold, and a product of two such entries is
+#: either normal or below UNDERFLOW_BOUND's concern.
+SAFE_EXPONENT = 400
 
 
 def gamma(k, u=UNIT_ROUNDOFF):
@@ -95,3 +112,30 @@ def pivot_floor(n, scale):
     it and fall back to a better-conditioned method.
     """
     return PIVOT_FACTOR * n * EPS * float(scale)
+
+
+def power_of_two_scaling(*arrays):
+    """The exponent k such that 2^k times the largest magnitude among ``arrays`` lies in
+    [1, 2), or 0 where that magnitude already lies in the safe range
+    [2^-SAFE_EXPONENT, 2^SAFE_EXPONENT] (or every entry is zero).
+
+    Scaling by 2^k is exact except where an entry falls below the normal range; see
+    :func:`scale_exactly`.
+
+    >>> power_of_two_scaling(np.array([1e-160])), power_of_two_scaling(np.array([3.0]))
+    (532, 0)
+    """
+    top = max((float(np.max(np.abs(a))) if np.size(a) else 0.0) for a in arrays)
+    if top == 0.0 or not np.isfinite(top) or 2.0 ** -SAFE_EXPONENT <= top <= 2.0 ** SAFE_EXPONENT:
+        return 0
+    return -int(np.frexp(top)[1]) + 1
+
+
+def scale_exactly(a, k):
+    """(2^k a, exact): the array scaled by a power of two, and whether no entry lost a bit
+    (an entry that falls into the subnormal range may; one that overflows is inf)."""
+    a = np.asarray(a, dtype=float)
+    if k == 0:
+        return a, True
+    s = np.ldexp(a, k)
+    return s, bool(np.all(np.isfinite(s)) and np.array_equal(np.ldexp(s, -k), a))

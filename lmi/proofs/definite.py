@@ -39,8 +39,16 @@ A matrix is proven not definite by a vector v with v^T A v < 0, evaluated in mul
 with its error bounded. Where no precision decides, the verdict is ``holds = None``.
 The error bound of the three-term products is taken as 2^-130 n max|a_i| max|b_j| per
 entry, far above the splitting's own 2^-150 (Ozaki, Ogita, Oishi, Rump 2012), so the
-constants of that analysis need not be tracked. Gradual underflow is not modelled: the
-entries are assumed far above 2^-1000 or zero.
+constants of that analysis need not be tracked.
+
+Underflow and overflow: a matrix whose largest entry lies outside [2^-400, 2^400] is first
+scaled by a power of two into [1, 2) (:func:`ocp.rounding.power_of_two_scaling`), exactly
+where no entry falls below the normal range, and with that rounding added to the formation
+error where one does; the verdict is then carried back (:func:`unscaled`). In that range
+the error-free products hold, and every error bound carries
+:data:`ocp.rounding.UNDERFLOW_BOUND` per entry for what gradual underflow adds to the
+smallest products. Rump's bound carries its own underflow term. A margin that falls to the
+underflow level proves nothing.
 """
 
 import functools
@@ -51,14 +59,15 @@ import numpy as np
 from ocp import clock
 from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, mf_to_float, multifloat
-from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma, round_up
+from ocp.rounding import (ETA, MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma,
+                          power_of_two_scaling, round_up, scale_exactly)
 
 from ..interior.newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "norm2_bound", "error_bound", "MPMATH_MAX_DIM",
            "CONGRUENCE_MAX_DIM", "CONGRUENCE", "PRECISIONS", "higher_precision", "as_parts",
            "scaled_stage", "congruence_stage", "mpmath_stage", "negative_witness", "mf_sum",
-           "mf_product", "quadratic_form", "offset_error_bound"]
+           "mf_product", "quadratic_form", "offset_error_bound", "unscaled"]
 
 #: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
 MPMATH_MAX_DIM = 160
@@ -110,9 +119,13 @@ def higher_precision(a, b):
 
 def _rump_beta(diag, n, u=U):
     """Rump's bound: a completed floating-point Cholesky of a symmetric matrix with this
-    diagonal has lambda_min >= -beta (padded by 1.25 for the rounding of beta itself)."""
+    diagonal has lambda_min >= -beta (padded by 1.25 for the rounding of beta itself), with
+    the term 4 (n + 1) (2 (n + 2) + max A_ii) eta that gradual underflow adds (Rump 2006,
+    Theorem 2.3)."""
     g = gamma(n + 1, u)
-    return 1.25 * g / (1 - 2 * g) * float(np.sum(np.abs(diag))) * (1 + 4 * u)
+    a = np.abs(diag)
+    under = 4 * (n + 1) * (2 * (n + 2) + (float(a.max()) if n else 0.0)) * ETA
+    return 1.25 * g / (1 - 2 * g) * float(np.sum(a)) * (1 + 4 * u) + 2 * under
 
 
 def _cholesky_stage(diag, e, lam_hat, try_shift, u=U):
@@ -144,13 +157,25 @@ def _cholesky_stage(diag, e, lam_hat, try_shift, u=U):
     return None, level
 
 
+#: Largest exponent of the diagonal scaling's powers of two: d_i^2 stays below 2^1000.
+_MAX_D_EXPONENT = 500
+
+
 def _scaling(diag):
-    """Powers of two d_i with d_i^2 diag_i in [1, 4) (1 where diag_i <= 0), so that D A D is
-    formed exactly."""
+    """Powers of two d_i with d_i^2 diag_i in [1, 4) (1 where diag_i <= 0), the exponents
+    capped at +-500, so that D A D is formed exactly up to underflow and max d_i^2 is
+    finite."""
     d = np.ones_like(diag)
     pos = np.isfinite(diag) & (diag > 0)
-    d[pos] = np.ldexp(1.0, -(np.floor(np.log2(diag[pos])).astype(int) // 2))
+    k = -((np.frexp(diag[pos])[1] - 1) // 2)
+    d[pos] = np.ldexp(1.0, np.clip(k, -_MAX_D_EXPONENT, _MAX_D_EXPONENT))
     return d
+
+
+def _above_underflow(margin):
+    """A proven margin carried into other units, or None where it fell to the underflow
+    level: there its rounding is no longer relative, and it would prove nothing."""
+    return float(margin) if margin is not None and margin > UNDERFLOW_BOUND else None
 
 
 @dataclass(frozen=True)
@@ -172,7 +197,7 @@ class _Scaled:
         return np.linalg.eigh(self.B)[1][:, 0] * self.d
 
     def in_A(self, x):
-        return x / self.dmax2     # exact: dmax2 is a power of two
+        return x / self.dmax2     # a power of two: exact unless it underflows
 
 
 def scaled_stage(A, E=None, e=0.0):
@@ -181,14 +206,17 @@ def scaled_stage(A, E=None, e=0.0):
     n = A.shape[0]
     d = _scaling(np.diag(A).copy())
     dd = np.outer(d, d)
-    B = A * dd
+    B = A * dd          # exact up to underflow: UNDERFLOW_BOUND per entry, in eB
     dmax2 = float(d.max()) ** 2
-    eB = dmax2 * float(e)
+    eB = dmax2 * float(e) + n * UNDERFLOW_BOUND
     if E is not None:
         eB += round_up(np.linalg.norm(E * dd, "fro"), n + 8)
-    lam = float(np.linalg.eigvalsh(B)[0]) if n else 0.0
-    margin, level = _cholesky_stage(np.diag(B).copy(), eB, lam, _double_shift(B))
-    return _Scaled(None if margin is None else margin / dmax2, level / dmax2, lam,
+    finite = bool(np.all(np.isfinite(B)))
+    lam = float(np.linalg.eigvalsh(B)[0]) if n and finite else float("nan")
+    margin, level = (_cholesky_stage(np.diag(B).copy(), eB, lam, _double_shift(B)) if finite
+                     else (None, float("inf")))
+    # dmax2 is a power of two: the quotient is exact above the underflow level
+    return _Scaled(_above_underflow(None if margin is None else margin / dmax2), level / dmax2, lam,
                    _rump_beta(np.diag(B), n), B, d, dmax2)
 
 
@@ -202,11 +230,18 @@ def _double_shift(A):
 
 
 def negative_witness(apply, v, err):
-    """A proven bound v^T A v / v^T v < 0, from ``apply(v) -> (q, q_err)``, else None."""
+    """A proven bound v^T A v / v^T v < 0, from ``apply(v) -> (q, q_err)``, else None.
+
+    Every rounding is taken outward: v^T v by gamma_{n+2} above, the numerator's two sums
+    towards zero's other side, and the negative quotient towards zero."""
     q, q_err = apply(v)
-    vv = float(v @ v) * (1 - 4 * U)
-    bound = (q + q_err + err * float(v @ v) * (1 + 4 * U)) / vv
-    return float(bound) if bound < 0 else None
+    vv_hi = float(v @ v) * (1 + gamma(v.size + 2))
+    num = q + q_err + err * vv_hi
+    num = num + 4 * U * abs(num) + ETA          # the sums rounded up, past their rounding
+    if not num < 0:
+        return None
+    bound = num / vv_hi * (1 - 2 * U)            # negative: towards zero is up
+    return float(bound) if bound < -UNDERFLOW_BOUND else None
 
 
 def mf_sum(parts):
@@ -221,7 +256,7 @@ def mf_product(A, B):
     P = mf_matmul(A, B, 3)
     inner = A.shape[1]
     bound = MULTIFLOAT_REL * inner * np.abs(A).max(axis=1, keepdims=True) \
-        * np.abs(B).max(axis=0, keepdims=True)
+        * np.abs(B).max(axis=0, keepdims=True) + UNDERFLOW_BOUND
     return P, bound
 
 
@@ -249,11 +284,14 @@ def congruence_stage(parts, E=None, e=0.0):
     d = _scaling(np.diag(mf_to_float(A3)).copy())
     dd = np.outer(d, d)
     dmax2 = float(d.max()) ** 2
-    A3 = tuple(p * dd for p in A3)          # exact: powers of two
-    E = None if E is None else E * dd
+    A3 = tuple(p * dd for p in A3)          # powers of two: exact up to underflow
+    E = (0.0 if E is None else E * dd) + UNDERFLOW_BOUND
     e = e * dmax2
+    if not all(np.all(np.isfinite(p)) for p in A3) or np.abs(A3[0]).max() > 2.0 ** 64:
+        # beyond the error-free products' range; a definite D A D has |b_ij| < 4 anyway
+        return None, float("inf")
     m, level = _congruence_scaled(A3, E, e)
-    return (None if m is None else m / dmax2), level / dmax2
+    return _above_underflow(None if m is None else m / dmax2), level / dmax2
 
 
 def _congruence_scaled(A3, E, e):
@@ -269,16 +307,17 @@ def _congruence_scaled(A3, E, e):
     zn2 = norm2_bound(Z) ** 2 * (1 + 4 * U)
     ZA = mf_matmul(Z, A3, 3)
     b1 = (MULTIFLOAT_REL * n * Za.max(axis=1, keepdims=True) * np.abs(A3[0]).max(axis=0, keepdims=True)
-          * 1.01 + Za @ Ab) * (1 + (n + 8) * U)
+          * 1.01 + Za @ Ab + UNDERFLOW_BOUND) * (1 + (n + 8) * U)
     B3 = mf_matmul(ZA, Z.T, 3)
     b2 = (MULTIFLOAT_REL * n * np.abs(ZA[0]).max(axis=1, keepdims=True) * Za.max(axis=1)[None, :]
-          * 1.01 + b1 @ Za.T) * (1 + (n + 8) * U)
+          * 1.01 + b1 @ Za.T + UNDERFLOW_BOUND) * (1 + (n + 8) * U)
     Bs = mf_to_float(B3)
     B = (Bs + Bs.T) * 0.5     # exact halving; the sum rounds once (u |B| below)
     EB = ((b2 + b2.T) * 0.5 + 2 * U * (np.abs(B) + np.abs(Bs))) * (1 + 8 * U)
     st = scaled_stage(B, EB, zn2 * e)
     # lambda_min(A) >= lambda_min(B) / ||Z||_2^2 (x = Z^T y: x^T A x = ... >= lam_B |y|^2)
-    return (None if st.margin is None else st.margin / zn2 * (1 - 4 * U)), st.level / zn2
+    return (_above_underflow(None if st.margin is None else st.margin / zn2 * (1 - 4 * U)),
+            st.level / zn2)
 
 
 def mpmath_stage(parts, e, lam_hat, bits=None):
@@ -337,6 +376,13 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
     Returns
     -------
     Verdict
+        About A_true itself; a matrix outside the safe range is decided on 2^k A (the
+        detail says so) and the margin carried back, rounded down.
+
+    Raises
+    ------
+    InputError
+        A not square, symmetric and non-empty; a negative or NaN ``formation_error``.
 
     Examples
     --------
@@ -355,6 +401,22 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
     if not np.all(np.isfinite(A)):
         return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
                        "the matrix has non-finite entries")
+    parts = None if parts is None else as_parts(parts)
+    k = power_of_two_scaling(A, *(parts or ()))
+    if k == 0:
+        return _definite(A, formation_error, parts, escalate, t0)
+    # outside the safe range: decided on 2^k A, exactly scaled up to underflow (counted)
+    A, exact = scale_exactly(A, k)
+    scaled = [scale_exactly(p, k) for p in parts or ()]
+    exact = exact and all(ok for _, ok in scaled)
+    e = float(np.ldexp(formation_error, k)) + (0.0 if exact and k > 0 else
+                                                (1 + A.shape[0] * (1 + len(scaled))) * ETA)
+    return unscaled(_definite(A, e, None if parts is None else [p for p, _ in scaled],
+                              escalate, t0), k)
+
+
+def _definite(A, formation_error, parts, escalate, t0):
+    """:func:`definite_verdict` on a matrix in the safe range."""
     n = A.shape[0]
     st = scaled_stage(A, e=formation_error)
     if st.margin is not None:
@@ -374,7 +436,7 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
         dd = np.outer(st.d, st.d)
         src = [p * dd for p in (parts if parts is not None else [A])]
         m2, l2 = mpmath_stage(src, st.dmax2 * formation_error, st.lam)
-        if m2 is not None:
+        if _above_underflow(None if m2 is None else st.in_A(m2)) is not None:
             return Verdict(True, f"mpmath-{MPMATH_BITS}", st.in_A(m2), st.in_A(l2),
                            clock.now() - t0)
         level = st.in_A(l2)
@@ -384,13 +446,36 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
                    f"{level:.3e}")
 
 
+def unscaled(v, k):
+    """The verdict ``v`` about 2^k A as one about A: its margin and level divided by 2^k, each
+    rounded the safe way (a proven lower bound down, an upper bound or a level up)."""
+    if k == 0:
+        return v
+
+    def rounded(x, up):
+        y = float(np.ldexp(x, -k))
+        if np.isfinite(x) and (np.ldexp(y, k) < x if up else np.ldexp(y, k) > x):
+            y = float(np.nextafter(y, np.inf if up else -np.inf))
+        return y
+    margin = v.margin
+    if v.holds is True:
+        margin = max(rounded(margin, False), 0.0)
+    elif v.holds is False:
+        margin = min(rounded(margin, True), 0.0)
+    else:
+        margin = float(np.ldexp(margin, -k))
+    return Verdict(v.holds, v.precision, margin, rounded(v.level, True), v.seconds,
+                   v.detail + ("; " if v.detail else "") + f"decided on 2^{k} times the matrix")
+
+
 def quadratic_form(A, v):
     """(v^T A v, a bound on its error), the products in three-term multi-float."""
     n = A.shape[0]
     y, yb = mf_product(A, v[:, None])
     q = mf_matmul(v[None, :], y, 3)
     ya = np.abs(mf_sum(list(y)))[:, 0]
-    err = float(np.abs(v) @ yb[:, 0]) + MULTIFLOAT_REL * n * float(np.abs(v).max()) * float(ya.max())
+    err = (float(np.abs(v) @ yb[:, 0]) + MULTIFLOAT_REL * n * float(np.abs(v).max())
+           * float(ya.max()) + UNDERFLOW_BOUND)
     return float(mf_sum(list(q))[0, 0]), round_up(err, n + 8)
 
 

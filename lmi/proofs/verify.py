@@ -16,12 +16,13 @@ import numpy as np
 from ocp import clock
 from ocp.errors import InputError
 from ocp.multifloat import mf_matmul, multifloat, two_sum
-from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma, round_up
+from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
+                          gamma, power_of_two_scaling, round_up, scale_exactly)
 
 from .definite import (CONGRUENCE, CONGRUENCE_MAX_DIM, MPMATH_BITS, MPMATH_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
                        higher_precision, mf_product, mf_sum, mpmath_stage, negative_witness,
-                       norm2_bound, offset_error_bound, quadratic_form, scaled_stage)
+                       norm2_bound, offset_error_bound, quadratic_form, scaled_stage, unscaled)
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
            "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
@@ -61,12 +62,13 @@ def _lyapunov_inputs(W, X, offset, basis):
 def _formed_in_double(W, X, C):
     """(M, E): M = fl(C - fl(P + P^T)), P = fl(X W), exactly symmetric, and the entrywise
     bound E on its distance to C - (X W + W^T X) (gamma_n |X| |W| for the product, u for
-    each sum)."""
+    each sum, and what underflow adds)."""
     n = W.shape[0]
     P = X @ W
     M = C - (P + P.T)
     S = np.abs(X) @ np.abs(W)
-    return M, (gamma(n) * (S + S.T) + 2 * U * (np.abs(M) + np.abs(C))) * (1 + 8 * U)
+    return M, (gamma(n) * (S + S.T) + 2 * U * (np.abs(M) + np.abs(C))
+               + UNDERFLOW_BOUND) * (1 + 8 * U)
 
 
 def _block_rows(X, N):
@@ -104,7 +106,7 @@ def _repeated_product(Y, W):
     Sa = np.abs(S[0])
     trunc = 2.0 ** -130 * sum(np.abs(r) for r in rows)
     b = (MULTIFLOAT_REL * N * np.abs(Y).max(axis=1, keepdims=True) * Sa.max(axis=0, keepdims=True)
-         * 1.01 + np.abs(Y) @ trunc) * (1 + (N + 8) * U)
+         * 1.01 + np.abs(Y) @ trunc + UNDERFLOW_BOUND) * (1 + (N + 8) * U)
     return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
 
 
@@ -170,7 +172,7 @@ def left_kron(Sm, parts, bound):
         mag = sum(np.abs(p) for p in flat)
         rows = np.abs(St[mixed])
         e = (MULTIFLOAT_REL * m * rows.max(axis=1, keepdims=True) * mag.max(axis=0, keepdims=True)
-             + rows @ bound.reshape(m, N * n)) * (1 + (m + 8) * U)
+             + rows @ bound.reshape(m, N * n) + UNDERFLOW_BOUND) * (1 + (m + 8) * U)
         out.extend(np.zeros_like(out[0]) for _ in range(len(prod) - len(out)))
         for k, p in enumerate(out):
             p[mixed] = prod[k] if k < len(prod) else 0.0
@@ -200,7 +202,8 @@ def _lyapunov_form(W, X, C, has_offset, v):
     ya, za = np.abs(mf_sum(list(y)))[:, 0], np.abs(mf_sum(list(z)))[:, 0]
     ey, ez = yb[:, 0], zb[:, 0]
     err = 2 * (float(za @ ey) + float(ya @ ez) + float(ey @ ez)
-               + MULTIFLOAT_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * U))
+               + MULTIFLOAT_REL * n * float(za.max()) * float(ya.max()) * (1 + 4 * U)
+               + UNDERFLOW_BOUND)
     qc, qc_err = quadratic_form(C, v) if has_offset else (0.0, 0.0)
     return qc - 2 * float(mf_sum(list(q))[0, 0]), round_up(err, n + 8) + qc_err
 
@@ -318,8 +321,50 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, clock.now() - t0,
                        "X > 0: " + (vx.detail or "fails"))
-    return _inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
-                               extended)
+    scaled = _into_safe_range(W, Xp, C, offset_error, W_error, t0)
+    if isinstance(scaled, Verdict):
+        return scaled
+    W, Xp, C, offset_error, W_error, k = scaled
+    v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0,
+                                     _NO_X_TEST, extended), k)
+    if v.holds is not True:
+        return v
+    return Verdict(True, higher_precision(v.precision, vx.precision), min(v.margin, vx.margin),
+                   max(v.level, vx.level), clock.now() - t0, v.detail)
+
+
+#: The verdict on X that leaves the inequality's own verdict as it is.
+_NO_X_TEST = Verdict(True, "double", float("inf"), 0.0, 0.0)
+
+
+def _into_safe_range(Wp, Xp, C, offset_error, W_error, t0):
+    """(W, X, C, offset_error, W_error, k): the inequality for 2^a W, 2^b X and 2^k C
+    (k = a + b), every array brought into the safe range of :mod:`ocp.rounding` so that the
+    error-free products hold and what underflow adds is below UNDERFLOW_BOUND; W's and C's
+    roundings by the scaling are added to their error bounds. A Verdict (undecided) where X
+    or C cannot be scaled exactly enough."""
+    a, b = power_of_two_scaling(*Wp), power_of_two_scaling(*Xp)
+    k = a + b
+    n = C.shape[0]
+    if k == 0 and a == 0:
+        if np.abs(C).max() > 2.0 ** (2 * SAFE_EXPONENT + 100):
+            return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
+                           "the offset lies beyond the error-free products' range")
+        return Wp, Xp, C, offset_error, W_error, 0
+    Xs = [scale_exactly(p, b) for p in Xp]
+    Cs, c_exact = scale_exactly(C, k)
+    if not all(ok for _, ok in Xs) or not np.all(np.isfinite(Cs)):
+        return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
+                       "X or the offset spans more orders of magnitude than a scaling by a "
+                       "power of two can bring into the proofs' range exactly")
+    Ws = [scale_exactly(p, a) for p in Wp]
+    w_exact = all(ok for _, ok in Ws)
+    if W_error is not None or not w_exact:
+        W_error = (np.zeros_like(C) if W_error is None else np.ldexp(W_error, a)) \
+            + (0.0 if w_exact and a >= 0 else ETA)
+    oe = np.ldexp(offset_error, k) + (0.0 if c_exact and k >= 0 else (n + 1) * ETA)
+    oe = float(oe) if np.ndim(oe) == 0 else oe
+    return (tuple(p for p, _ in Ws), tuple(p for p, _ in Xs), Cs, oe, W_error, k)
 
 
 def inertia_verdict(W, X, W_error=None, *, escalate=True):
@@ -344,8 +389,12 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
     W, Xp, C, _ = _lyapunov_inputs(W, X, None, None)
     if W_error is not None:
         W_error = error_bound(W_error, "W_error", W[0].shape)
-    none = Verdict(True, "double", float("inf"), 0.0, 0.0)
-    v = _inequality_verdict(W, Xp, C, 0.0, W_error, None, escalate, t0, none)
+    scaled = _into_safe_range(W, Xp, C, 0.0, W_error, t0)
+    if isinstance(scaled, Verdict):
+        return scaled
+    W, Xp, C, offset_error, W_error, k = scaled
+    v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, None, escalate, t0,
+                                     _NO_X_TEST), k)
     if v.holds is not True:
         return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        "W^T X + X W < 0 not proven" + (f": {v.detail}" if v.detail else ""))
@@ -354,6 +403,9 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
     if neg is None:
         return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        f"no vector with v^T X v < 0 proven (least eigenvalue {w[0]:.3e})")
+    # X was scaled by 2^b; the bound is negative, so dividing by 2^b keeps it one
+    b = power_of_two_scaling(X) if not isinstance(X, (tuple, list)) else 0
+    neg = float(np.ldexp(neg, -b))
     return Verdict(True, v.precision, v.margin, v.level, clock.now() - t0,
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
 

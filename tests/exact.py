@@ -1,0 +1,54 @@
+"""Exact rational arithmetic on the floats a proof is given (python-flint's fmpq_mat): an
+oracle independent of lmi.proofs, for the verdicts' soundness tests."""
+
+import itertools
+
+import numpy as np
+from flint import fmpq, fmpq_mat
+
+
+def rational(x):
+    """The float x as the exact rational it is."""
+    return fmpq(*float(x).as_integer_ratio())
+
+
+def rational_matrix(parts):
+    """The exact sum of a float array or of a tuple of them."""
+    parts = parts if isinstance(parts, (tuple, list)) else (parts,)
+    total = None
+    for p in parts:
+        p = np.atleast_2d(p)
+        M = fmpq_mat([[rational(v) for v in row] for row in p])
+        total = M if total is None else total + M
+    return total
+
+
+def _minor(M, idx):
+    return fmpq_mat([[M[i, j] for j in idx] for i in idx]).det()
+
+
+def positive_definite(M):
+    """Exactly: every leading principal minor is positive (Sylvester's criterion)."""
+    return all(_minor(M, range(k)) > 0 for k in range(1, M.nrows() + 1))
+
+
+def positive_semidefinite(M):
+    """Exactly: every principal minor is non-negative."""
+    n = M.nrows()
+    return all(_minor(M, idx) >= 0 for k in range(1, n + 1)
+               for idx in itertools.combinations(range(n), k))
+
+
+def lyapunov_holds(W, X, offset=None):
+    """Whether X > 0 and W^T X + X W - offset < 0, exactly."""
+    Wq, Xq = rational_matrix(W), rational_matrix(X)
+    S = Wq.transpose() * Xq + Xq * Wq
+    M = (rational_matrix(offset) if offset is not None else S * 0) - S
+    return positive_definite(Xq) and positive_definite(M)
+
+
+def inertia_holds(W, X):
+    """Whether W^T X + X W < 0 and X is not positive semidefinite, exactly: then W has an
+    eigenvalue in the open right half-plane (Ostrowski and Schneider)."""
+    Wq, Xq = rational_matrix(W), rational_matrix(X)
+    return positive_definite(-(Wq.transpose() * Xq + Xq * Wq)) and not positive_semidefinite(Xq)

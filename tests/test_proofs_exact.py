@@ -1,0 +1,152 @@
+"""The proofs of lmi.proofs against exact rational arithmetic (python-flint, tests/exact.py).
+
+Every verdict that says True or False is checked against the exact answer for the floats
+given: none may be wrong (an undecided verdict is allowed). The cases are seeded and come
+in kinds: random ones at the boundary of definiteness, the same scaled from 2^-1070 to
+2^1000 (gradual underflow, and the error-free products' overflow), skew cancellation, a
+nearly singular X, definiteness and inertia verdicts, and signed or NaN error bounds.
+"""
+
+import numpy as np
+import pytest
+
+from lmi.proofs.definite import definite_verdict
+from lmi.proofs.verify import inertia_verdict, lyapunov_verdict
+from ocp.errors import InputError
+
+from .exact import inertia_holds, lyapunov_holds, positive_definite, rational_matrix
+
+#: (exponent of W, exponent of X) of the scaled kind: W X's products from 2^-1070 to 2^1000
+SCALES = ((0, 0), (-510, -510), (-530, -545), (-1000, -20), (-1070, 1000), (500, 480),
+          (990, -10), (-400, 1000))
+
+
+def _spd(rng, n):
+    G = rng.normal(size=(n, n))
+    return G @ G.T + 0.1 * np.eye(n)
+
+
+def _at_the_boundary(rng, W, X):
+    """An offset -t I at which W^T X + X W + t I is singular up to a relative 1e-16..1e-6,
+    on either side, so that only a careful test decides its sign."""
+    S = W.T @ X + X @ W
+    lam = float(np.linalg.eigvalsh(-S)[0])
+    return -lam * (1 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -6)) * np.eye(W.shape[0])
+
+
+def _lyapunov_cases(kind, rng, count):
+    for _ in range(count):
+        n = int(rng.integers(2, 5))
+        if kind == "boundary":
+            W, X = rng.normal(size=(n, n)), _spd(rng, n)
+        elif kind == "scaled":
+            a, b = SCALES[int(rng.integers(len(SCALES)))]
+            W = np.ldexp(rng.normal(size=(n, n)), a)
+            X = np.ldexp(_spd(rng, n), b)
+        elif kind == "cancellation":
+            K = rng.normal(size=(n, n)) * 1e8
+            W = (K - K.T) - 1e-3 * np.eye(n)
+            X = np.diag(1 + 1e-9 * rng.random(n))
+        else:   # nearly singular X
+            v = rng.normal(size=(n, 1))
+            X = v @ v.T + 10.0 ** rng.uniform(-15, -9) * np.eye(n)
+            X = (X + X.T) / 2
+            W = -np.eye(n) + 0.1 * rng.normal(size=(n, n))
+        X = (X + X.T) / 2
+        if not (np.all(np.isfinite(W.T @ X)) and np.all(np.isfinite(X))):
+            continue
+        C = _at_the_boundary(rng, W, X)
+        if not np.all(np.isfinite(C)):
+            continue
+        yield W, X, C
+
+
+@pytest.mark.parametrize("kind, seed, count", [("boundary", 1, 60), ("scaled", 2, 120),
+                                               ("cancellation", 3, 40), ("near-singular X", 4, 40)])
+def test_no_lyapunov_verdict_is_unsound(kind, seed, count):
+    """lyapunov_verdict(W, X, C) decides X > 0 and W^T X + X W - C < 0 only as exact
+    arithmetic does, and decides a share of the cases (a test that decides none proves
+    nothing)."""
+    rng = np.random.default_rng(seed)
+    decided = tried = 0
+    for W, X, C in _lyapunov_cases(kind, rng, count):
+        tried += 1
+        v = lyapunov_verdict(W, X, C)
+        if v.holds is None:
+            continue
+        decided += 1
+        assert v.holds == lyapunov_holds(W, X, C), (kind, W, X, C, v)
+    assert tried >= count // 2 and decided >= tried // 4, (tried, decided)
+
+
+def test_no_definiteness_verdict_is_unsound():
+    """definite_verdict on symmetric matrices whose least eigenvalue sits at 1e-16..1e-6 of
+    their norm, on either side of zero, scaled from 2^-1070 to 2^1000."""
+    rng = np.random.default_rng(5)
+    decided = 0
+    for k in range(150):
+        n = int(rng.integers(2, 6))
+        Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        lam = np.concatenate([[rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -6)],
+                              rng.uniform(0.5, 2.0, n - 1)])
+        A = Q @ np.diag(lam) @ Q.T
+        A = np.ldexp((A + A.T) / 2, int(rng.choice([-1070, -1030, -600, 0, 600, 1000])))
+        if not np.all(np.isfinite(A)) or not np.any(A):
+            continue
+        v = definite_verdict(A)
+        if v.holds is not None:
+            decided += 1
+            assert v.holds == positive_definite(rational_matrix(A)), (k, A, v)
+    assert decided >= 40
+
+
+def test_no_inertia_verdict_is_unsound():
+    """inertia_verdict(W, X) proves an eigenvalue of W in the right half-plane only where
+    W^T X + X W < 0 and X is not positive semidefinite, exactly; on scaled W and X too."""
+    import scipy.linalg as sla
+    rng = np.random.default_rng(6)
+    decided = 0
+    for k in range(60):
+        n = int(rng.integers(2, 5))
+        W = rng.normal(size=(n, n)) - 0.5 * np.eye(n)
+        if np.linalg.eigvals(W).real.max() <= 1e-3:
+            W = W + np.eye(n) * (1e-3 - np.linalg.eigvals(W).real.max() + 0.2)
+        X = sla.solve_continuous_lyapunov(W.T, -np.eye(n))
+        X = (X + X.T) / 2
+        a, b = SCALES[k % len(SCALES)]
+        W, X = np.ldexp(W, a), np.ldexp(X, b)
+        if not (np.all(np.isfinite(W.T @ X)) and np.any(X)):
+            continue
+        v = inertia_verdict(W, X)
+        if v.holds:
+            decided += 1
+            assert inertia_holds(W, X), (k, W, X, v)
+    assert decided >= 20
+
+
+@pytest.mark.parametrize("call", [
+    lambda: lyapunov_verdict(np.eye(2), np.eye(2), offset_error=-10.0),
+    lambda: lyapunov_verdict(np.eye(2), np.eye(2), offset_error=float("nan")),
+    lambda: lyapunov_verdict(-np.eye(2), np.eye(2), W_error=-np.ones((2, 2))),
+    lambda: definite_verdict(-np.eye(2), formation_error=-10.0),
+    lambda: definite_verdict(np.eye(2), formation_error=float("nan")),
+    lambda: definite_verdict(np.zeros((0, 0))),
+])
+def test_a_signed_or_nan_bound_or_an_empty_matrix_is_an_input_error(call):
+    with pytest.raises(InputError):
+        call()
+
+
+def test_the_counterexample_of_gradual_underflow_is_not_proven():
+    """W and X near 2^-510, so that their products fall below 2^-1022: the verdict on the
+    inequality at the offset where it fails by a relative 1e-12 is never True."""
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        W = np.ldexp(rng.normal(size=(2, 2)), -510)
+        X = np.ldexp(_spd(rng, 2), -510)
+        S = W.T @ X + X @ W
+        lam = float(np.linalg.eigvalsh(-S)[0])
+        C = -lam * (1 + 1e-12) * np.eye(2)      # -S - t I has a negative eigenvalue
+        if not np.any(C) or lyapunov_holds(W, X, C):
+            continue
+        assert lyapunov_verdict(W, X, C).holds is not True
