@@ -97,10 +97,16 @@ def _format_observer(ob):
              f" (+-{100 * band:.2g} %: the abscissa's sign is below its rounding level there)")
             if band and band > 1e-6 else (")" if slow else ""))]
     pf = o.threshold_bracket_proof or {}
+    ray = pf.get("stable_above_hi") or {}
     if o.threshold_bracket_proven:
         lo, hi = o.threshold_bracket
         L.append(f"  proven bracket [{lo:.8g}, {hi:.8g}] (relative width "
-                 f"{pf['relative_width']:.1e}): W(lo) unstable, W(hi) Hurwitz, by lmi.proofs.verify")
+                 f"{pf['relative_width']:.1e}): W(lo) unstable, W(chi) Hurwitz for every "
+                 f"chi >= hi, by lmi.proofs.verify ({ray['by']})")
+    elif pf.get("proven"):
+        lo, hi = pf["bracket"]
+        L.append(f"  W({lo:.8g}) proven unstable and W({hi:.8g}) Hurwitz, but not every chi "
+                 f"above: {ray.get('reason') or 'not tried'}")
     elif pf.get("reason"):
         L.append(f"  no proven bracket around the threshold: {pf['reason']}")
     if d.status == "ok":

@@ -162,11 +162,13 @@ class ObserverRecord:
     #: "ok", "undecided" (rounding stopped the scan: the threshold is in threshold_bracket,
     #: whose upper end the bound (16) proves) or "failed"
     threshold_status: str = None
-    #: [lo, hi]: with threshold_bracket_proven, W^(lo) proven unstable and W^(hi) proven
-    #: Hurwitz (lmi.chains.bracket); else the undecided scan's [last chi decided unstable, ceiling]
+    #: [lo, hi]: W^(lo) proven unstable and W^(hi) proven Hurwitz (lmi.chains.bracket), with
+    #: threshold_bracket_proven where every chi >= hi is proven Hurwitz too; else the
+    #: undecided scan's [last chi decided unstable, ceiling]
     threshold_bracket: list = None
     threshold_bracket_proven: bool = None
-    #: lmi.chains.bracket's record: both ends' proofs, relative width, seconds, reason
+    #: lmi.chains.bracket's record: both ends' proofs, relative width, seconds, reason, and
+    #: stable_above_hi (lmi.chains.bracket.stable_above: holds, by, links, seconds, reason)
     threshold_bracket_proof: dict = None
 
 
@@ -202,7 +204,7 @@ class ObserverResult:
     observer: ObserverRecord
     distributed: DistributedRecord
     design: object = _hidden()          # ocp.observer.ObserverDesign
-    threshold: dict = _hidden()         # ocp.observer.stability_threshold of the paper's T
+    threshold: object = _hidden()       # ocp.observer.ThresholdResult of the paper's T
     run: object = _hidden()             # ocp.observer.DistributedRun with chi_used
     #: the bracket proof while it runs elsewhere (a future); None once its record holds it
     #: (scenarios.sections.settle_observer)

@@ -77,7 +77,7 @@ def _observer_and_chi(sc, core, sections, progress, timed, limits, proof_executo
             executor.claim_rest()   # tasks no worker has begun: nothing else is left here
         if observer is not None and observer.pending:
             progress("waiting for the bracket proof")
-            observer = settle_observer(observer)
+        observer = settle_observer(sc, observer, chi, progress)
     return observer, chi
 
 

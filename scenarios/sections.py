@@ -12,7 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from lmi.chains.bracket import bracket_of_ends, proven_bracket_end, proven_threshold_bracket
+from lmi.chains.bracket import (bracket_of_ends, proven_bracket_end, proven_threshold_bracket,
+                               stable_above)
 from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
 from ocp import clock
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
@@ -198,20 +199,41 @@ def observer_section(sc, core, progress=no_progress, executor=None):
     return _observer_of_design(sc, core, progress, executor)
 
 
-def settle_observer(result):
+def settle_observer(sc, result, chi=None, progress=no_progress):
     """The observer section's ``result`` with its bracket proof, if that ran elsewhere,
-    collected into its record (the same record as when it runs in place)."""
-    if result is None or not result.pending:
+    collected into its record (the same record as when it runs in place), and the proof's
+    upper end carried to a ray: every chi >= hi proven Hurwitz
+    (:func:`lmi.chains.bracket.stable_above`), by the chi ladder's chain for the paper's T
+    where ``chi`` holds one."""
+    if result is None or result.design is None:
         return result
     thr, fields = result.threshold, {}
+    proof = result.observer.threshold_bracket_proof
     if result.pending_survey is not None:
         thr = with_survey(thr, result.pending_survey.result())
         fields.update(threshold_intervals=thr.intervals, threshold_monotone=thr.monotone)
     if result.pending_proof is not None:
         hi, lo = (end.result() for end in result.pending_proof)
-        fields.update(_bracket_fields(thr, bracket_of_ends(thr.threshold, hi, lo)))
+        proof = bracket_of_ends(thr.threshold, hi, lo)
+    if proof is not None and proof["proven"] and "stable_above_hi" not in proof:
+        progress("proving W(chi) Hurwitz for every chi above the bracket's upper end")
+        proof = {**proof, "stable_above_hi": stable_above(
+            sc.problem, result.design, proof["bracket"][1], _paper_chain(chi))}
+    if proof is not None:
+        fields.update(_bracket_fields(thr, proof))
     return dataclasses.replace(result, observer=dataclasses.replace(result.observer, **fields),
                                threshold=thr, pending_proof=None, pending_survey=None)
+
+
+def _paper_chain(chi):
+    """(chi_a, by) of the chi ladder's certified chain for the paper's T (every chi >= chi_a
+    proven), or None."""
+    if chi is None or not chi.computed:
+        return None
+    r = chi.rung("chain_fixed_T")
+    if not r.certified or r.chi is None:
+        return None
+    return r.chi, "the chi ladder's chain_fixed_T (its links and its tail)"
 
 
 def _observer_of_design(sc, core, progress, executor=None):
@@ -307,7 +329,9 @@ def _bracket_fields(thr, proof):
     """threshold_bracket (the proven one, or the undecided scan's), whether it is proven, and
     the proof's record."""
     if proof is not None and proof["proven"]:
-        return {"threshold_bracket": proof["bracket"], "threshold_bracket_proven": True,
+        ray = proof.get("stable_above_hi") or {}
+        return {"threshold_bracket": proof["bracket"],
+                "threshold_bracket_proven": ray.get("holds") is True,
                 "threshold_bracket_proof": proof}
     return {"threshold_bracket": thr.bracket, "threshold_bracket_proven": False,
             "threshold_bracket_proof": proof}

@@ -52,3 +52,51 @@ def inertia_holds(W, X):
     eigenvalue in the open right half-plane (Ostrowski and Schneider)."""
     Wq, Xq = rational_matrix(W), rational_matrix(X)
     return positive_definite(-(Wq.transpose() * Xq + Xq * Wq)) and not positive_semidefinite(Xq)
+
+
+def balls(A):
+    """The float array A as an arb_mat (each float exactly)."""
+    from flint import arb, arb_mat
+    A = np.atleast_2d(A)
+    return arb_mat([[arb(float(v)) for v in row] for row in A])
+
+
+def ball_positive_definite(M):
+    """Whether the symmetric arb_mat M is proven positive definite: a Cholesky in ball
+    arithmetic whose every pivot is a ball of positive numbers (False: not proven)."""
+    n = M.nrows()
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        s = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), 0)
+        if not s > 0:
+            return False
+        L[j][j] = s.sqrt()
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), 0)) / L[j][j]
+    return True
+
+
+def design_w_balls(problem, design, chi, T_list=None):
+    """W(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^-1) (L_1 (x) I) of the design's
+    floats in ball arithmetic: the exact matrix lies in every entry's ball."""
+    from flint import arb, arb_mat
+    m, N = problem.m, problem.N
+    Ts = [design.T] * m if T_list is None else list(T_list)
+    W = balls(design.K_coupling)
+    A = balls(problem.Abar)
+    for j, (F, C) in enumerate(zip(design.F_list, design.C_list)):
+        D = A - balls(F) * balls(C)
+        for a in range(N):
+            for b in range(N):
+                W[j * N + a, j * N + b] += D[a, b]
+    c = arb(float(chi))
+    for j, T in enumerate(Ts):
+        Ti = balls(T).inv()
+        for k in range(m):
+            lk = float(design.L1[j, k])
+            if lk == 0.0:
+                continue
+            for a in range(N):
+                for b in range(N):
+                    W[j * N + a, k * N + b] -= c * arb(lk) * Ti[a, b]
+    return W

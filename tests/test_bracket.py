@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lmi.chains.bracket import coupling_parts, proven_threshold_bracket, w_parts
+from lmi.chains.bracket import proven_threshold_bracket
+from lmi.proofs.formation import coupling_parts, w_parts
 from lmi.proofs.verify import inertia_verdict
 from ocp import minimal_psd_riccati
 from ocp.observer import design_observer, error_matrix, stability_threshold
@@ -37,30 +38,40 @@ def test_a_bracket_around_a_wrong_threshold_is_not_proven(paper_design):
 
 
 def test_w_parts_bound_covers_w_formed_with_exact_inverses(paper_design):
-    """W^(chi) in multi-float and its bound against W^(chi) formed in mpmath at 300 bits
-    with the exact inverses of the float T_j (a second method, no double-double)."""
+    """W^(chi) in multi-float and its bound against W^(chi) of the design's floats formed in
+    mpmath at 300 bits: blkdiag(Abar - F_j C_j) + K and the exact inverses of the float T_j
+    (a second method, no double-double)."""
     import mpmath
     pr, des = paper_design
     chi = 61.25
-    W, bound = w_parts(coupling_parts(pr, des), chi)
+    data = coupling_parts(pr, des)
+    W, bound = w_parts(data, chi)
+    m, N = pr.m, pr.N
     with mpmath.workprec(300):
         Ti = mpmath.inverse(mpmath.matrix(des.T.tolist()))
-        W0 = error_matrix(pr, des, 0.0)
-        m, N = pr.m, pr.N
-        worst = 0.0
+        K = des.K_coupling
+        W0 = mpmath.matrix(m * N, m * N)
+        for j, (F, C) in enumerate(zip(des.F_list, des.C_list)):
+            F, C = np.atleast_2d(F), np.atleast_2d(C)
+            for a in range(N):
+                for b in range(N):
+                    W0[j * N + a, j * N + b] = mpmath.mpf(pr.Abar[a, b]) - mpmath.fsum(
+                        mpmath.mpf(F[a, p]) * mpmath.mpf(C[p, b]) for p in range(F.shape[1]))
+        for i in range(m * N):
+            for k in range(m * N):
+                W0[i, k] += mpmath.mpf(K[i, k])
         for j in range(m):
             for k in range(m):
                 for a in range(N):
                     for b in range(N):
-                        exact = (mpmath.mpf(W0[j * N + a, k * N + b])
-                                 - mpmath.mpf(chi) * des.L1[j, k] * Ti[a, b])
-                        got = sum(mpmath.mpf(c[j * N + a, k * N + b]) for c in W)
-                        gap = abs(got - exact)
-                        assert gap <= bound[j * N + a, k * N + b]
-                        worst = max(worst, float(gap / (abs(exact) + 1e-300)))
-    assert worst < 1e-25       # far beyond double: the inverses are double-double
-    # and the bound is not vacuous either
-    assert bound.max() < 1e-20 * np.abs(W[0]).max()
+                        i, c = j * N + a, k * N + b
+                        exact = W0[i, c] - mpmath.mpf(chi) * des.L1[j, k] * Ti[a, b]
+                        got = sum(mpmath.mpf(part[i, c]) for part in W)
+                        assert abs(got - exact) <= bound[i, c]
+    # and the bound is not vacuous: W_0's rounding is a few units in its last place, the
+    # rest far beyond double (the inverses are triple-double)
+    assert np.all(data.W0_error <= 8 * N * 2.0 ** -53 * (np.abs(data.W0) + 1.0))
+    assert (bound - data.W0_error).max() < 1e-20 * np.abs(W[0]).max()
 
 
 def test_inertia_verdict_never_calls_a_hurwitz_matrix_unstable():
@@ -106,3 +117,32 @@ def test_stripes_grid_threshold_is_proven_within_1e_4_with_inverses_in_double_do
     lo, hi = b["bracket"]
     assert np.linalg.eigvals(error_matrix(pr, des, lo)).real.max() > 0
     assert np.linalg.eigvals(error_matrix(pr, des, hi)).real.max() < 0
+
+
+def test_the_bracket_upper_end_is_a_ray(paper_design):
+    """stable_above proves W(chi) Hurwitz for every chi >= hi: at once where a certificate of
+    a lower ray is at hand, by a chain up to the certified closed form of (14) without one
+    (numpy agrees along it), and never for an hi below the threshold."""
+    from lmi.chains.bracket import stable_above
+    pr, des = paper_design
+    thr = stability_threshold(pr, des).threshold
+    hi = thr * (1 + 4e-5)
+    at_hand = stable_above(pr, des, hi, (0.99 * hi, "a ray at hand"))
+    assert at_hand["holds"] and at_hand["links"] == 0 and "a ray at hand" in at_hand["by"]
+    built = stable_above(pr, des, hi)
+    assert built["holds"] and built["links"] >= 1 and "closed form of (14)" in built["by"]
+    for chi in np.geomspace(hi, 1e3 * hi, 30):
+        assert np.linalg.eigvals(error_matrix(pr, des, chi)).real.max() < 0
+    below = stable_above(pr, des, 0.9 * thr)
+    assert not below["holds"] and below["reason"]
+
+
+def test_a_proven_bracket_needs_its_ray(paper):
+    """observer.threshold_bracket_proven is true only with stable_above_hi proven; the
+    observer section alone builds the ray up to the closed form's tail."""
+    from scenarios.runner import run_scenario
+    run = run_scenario(paper, sections=("core", "observer"))
+    o = run.observer.observer
+    ray = o.threshold_bracket_proof["stable_above_hi"]
+    assert o.threshold_bracket_proven is (o.threshold_bracket_proof["proven"] and ray["holds"])
+    assert ray["holds"] and "closed form of (14)" in ray["by"]

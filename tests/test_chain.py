@@ -63,9 +63,11 @@ def test_forged_links_are_rejected(paper_design):
     w, V = np.linalg.eig(W)
     Vi = np.linalg.inv(V)
     P = (Vi.conj().T @ Vi).real
-    assert verify_link(P, W0, M, a, b)
-    assert not verify_link(P, W0, M, 0.9 * thr, b)        # W(0.9 thr) is not Hurwitz: no P works
-    assert not verify_link(P - 2 * np.linalg.norm(P, 2) * np.eye(P.shape[0]), W0, M, a, b)
+    from lmi.proofs.formation import coupling_parts
+    data = coupling_parts(pr, d)
+    assert verify_link(P, data, a, b)
+    assert not verify_link(P, data, 0.9 * thr, b)        # W(0.9 thr) is not Hurwitz: no P works
+    assert not verify_link(P - 2 * np.linalg.norm(P, 2) * np.eye(P.shape[0]), data, a, b)
 
 
 def test_random_graphs_chain_agrees_with_eigenvalues():
@@ -129,7 +131,8 @@ def test_a_chain_whose_start_is_inside_the_rounding_band_is_not_attempted(paper_
     th = stability_threshold(pr, d)
     band = th.rounding_band_relative
     W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
-    link, why = _link(W0, M, th.threshold * (1 + band / 2), th.threshold)
+    from lmi.proofs.formation import coupling_parts
+    link, why = _link(coupling_parts(pr, d), W0, M, th.threshold * (1 + band / 2), th.threshold)
     assert link is None and "Hurwitz" in why
     # a band wider than the chain's margin: no chain is built for the paper's T
 

@@ -150,3 +150,39 @@ def test_the_counterexample_of_gradual_underflow_is_not_proven():
         if not np.any(C) or lyapunov_holds(W, X, C):
             continue
         assert lyapunov_verdict(W, X, C).holds is not True
+
+
+def test_every_link_of_a_chain_is_proven_in_ball_arithmetic(paper):
+    """Each link [a, b] of the paper's chain, its P rebuilt as the chain built it, is proven
+    in ball arithmetic at 200 bits on the design's floats (python-flint arb, an independent
+    path): P > 0 and P W(chi) + W(chi)^T P < 0 at both ends, for the exact W(chi)."""
+    from flint import ctx
+
+    from lmi.chains.chain import lyapunov_chain, modal_lyapunov_matrix
+    from lmi.proofs.certificate import certified_closed_form_fixed_T
+    from ocp.observer import coupling_direction, error_matrix, stability_threshold
+
+    from ocp import minimal_psd_riccati
+    from ocp.observer import design_observer
+
+    from .exact import ball_positive_definite, balls, design_w_balls
+    pr = paper.problem
+    d = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+    thr = stability_threshold(pr, d).threshold
+    tail = certified_closed_form_fixed_T(pr, d).chi
+    r = lyapunov_chain(pr, d, 1.01 * thr, tail)
+    assert r.certified and len(r.links) >= 3, r.reason
+    W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
+    old = ctx.prec
+    ctx.prec = 200
+    try:
+        for a, c, b, _ in r.links:
+            P = modal_lyapunov_matrix(np.linalg.eig(W0 - c * M)[1])
+            P = (P + P.T) / 2
+            Pb = balls(P)
+            assert ball_positive_definite(Pb)
+            for chi in (a, b):
+                W = design_w_balls(pr, d, chi)
+                assert ball_positive_definite(-(Pb * W + W.transpose() * Pb)), (a, c, b, chi)
+    finally:
+        ctx.prec = old

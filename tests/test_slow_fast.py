@@ -4,7 +4,7 @@ paper's 3 x 3 grid and on random connected graphs."""
 import numpy as np
 import pytest
 
-from lmi.chains.bracket import coupling_parts, w_parts
+from lmi.proofs.formation import coupling_parts, w_parts
 from lmi.proofs.split_verdict import split_verdict
 from ocp.observer import error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
@@ -53,7 +53,7 @@ def test_the_slow_crossing_is_the_threshold_of_w(paper_split):
 
 def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
     """At 4e-6 from the crossing W(chi) is proven Hurwitz above it and unstable below it in
-    the split's coordinates, on W(chi) formed from the floats (lmi.chains.bracket.w_parts)."""
+    the split's coordinates, on W(chi) formed from the floats (lmi.proofs.formation.w_parts)."""
     pr, des, thr, _ = paper_split
     data = coupling_parts(pr, des)
     t = thr.threshold

@@ -4,7 +4,7 @@ dense products and the bracket's own formation of W(chi)."""
 import numpy as np
 import pytest
 
-from lmi.chains.bracket import coupling_parts, w_parts
+from lmi.proofs.formation import coupling_parts, w_parts
 from lmi.chains.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
                              _sum_difference_double, _weighted, fast_weight, split_chain,
                              split_link_matrix)
@@ -94,10 +94,12 @@ def test_structured_products_are_the_dense_ones():
 
 def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
     """W~(chi) as W_0~ + chi C~ and as the bracket forms it at chi (w_parts, then the two
-    similarities): the same matrix, within the sum of their bounds."""
+    similarities): the same matrix, within the sum of their bounds. W_0 is taken as exact
+    here (its rounding bound zeroed), so that the bounds compared are the formations'."""
     pr, d, thr = paper_design
     N = pr.N
     data = coupling_parts(pr, d)
+    data = data._replace(W0_error=np.zeros_like(data.W0))
     Wp0 = _sum_difference_double(error_matrix(pr, d, 0.0), N)
     Mp = _sum_difference_double(coupling_direction(pr, d), N)
     H, _, _ = split_link_matrix(Wp0, Mp, N, 1.3 * thr)

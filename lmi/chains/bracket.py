@@ -14,9 +14,9 @@ that proves no end, X solves W^T X + X W = -I for W = W^(chi) rounded to double,
 :data:`OFFSETS`. Only the verdict's proof counts. Each verdict is about the exact
 W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I) of the design's floats: W^(chi) is passed
 to it as a three-term multi-float formed error-free from T_j^{-1} in triple-double
-(:func:`w_parts`), and what remains (the inverses' own error, below
-||T_j^{-1}|| (eps kappa(T_j))^3, and the products' splitting
-bound) enters as ``W_error``. Formed in double instead, the inverses' rounding
+(:func:`lmi.proofs.formation.w_parts`), and what remains (W_0's rounding, the inverses' own
+error, below ||T_j^{-1}|| (eps kappa(T_j))^3, and the products' splitting bound) enters as
+``W_error``. Formed in double instead, the inverses' rounding
 (eps kappa(T_j) ||T_j^{-1}||) times chi ||X|| outgrows the margin near the crossing on the
 7 x 7 grids. The bracket is tried at relative distances :data:`OFFSETS` from the bisected
 threshold on each side, nearest first: the offsets are the end's budget, the same on every
@@ -30,18 +30,17 @@ import numpy as np
 
 from ocp import clock
 from ocp.linalg import norm_2
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
-from ocp.observer import error_matrix
-from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 from ocp.errors import reraise_input_error
 
-from ..proofs.certificate import unit_lyapunov_solution
-from .chain import unit_lyapunov_from_eigen
+from ..proofs.certificate import certified_closed_form_fixed_T, unit_lyapunov_solution
+from ..proofs.formation import coupling_parts, w_parts
+from .chain import lyapunov_chain, unit_lyapunov_from_eigen
+from .split_chain import split_chain
 from ..proofs.split_verdict import split_verdict
 from ..proofs.verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends",
-           "coupling_parts", "w_parts", "inverse_dd", "OFFSETS", "BRACKET_MAX_DIM"]
+__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends", "OFFSETS",
+           "BRACKET_MAX_DIM", "stable_above", "RAY_LINKS"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
 #: coordinates, nearest first.
@@ -57,64 +56,6 @@ BRACKET_MAX_DIM = 2048
 #: skipped (:func:`_predicted_residual`).
 MAX_PREDICTED_RESIDUAL = 1.0
 
-
-
-def inverse_dd(T, steps=2):
-    """(R, r): T^{-1} as a three-term multi-float R (fl(T^{-1}) and ``steps`` Newton steps
-    R + E R with E = I - R T formed error-free, each squaring the relative error, to about
-    (eps kappa(T))^3 after two) and a bound r >= ||T^{-1} - R||_2: with E_2 = I - R T formed
-    error-free, T^{-1} - R = E_2 T^{-1}, so ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||)
-    where ||E_2|| < 1; r = inf else."""
-    n = T.shape[0]
-    R = (np.linalg.inv(T),)
-    for _ in range(steps):
-        E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
-        R = mf_add(R, mf_matmul(E, R, 3), 3)
-    E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
-    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.proofs.verify), the rounding
-    # of E_2 to double u |E_2|
-    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * U) \
-        + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
-    if not e < 0.5:
-        return R, float("inf")
-    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * U)
-    return R, Rn * e / (1 - e) * (1 + 8 * U)
-
-
-def coupling_parts(problem, design, T_list=None):
-    """(W_0, [(R_j, r_j)], L_1): the data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I)
-    with each T_j^{-1} as a double-double R_j within r_j (2-norm) of the exact inverse of the
-    float T_j (:func:`inverse_dd`)."""
-    m = problem.m
-    Ts = [design.T] * m if T_list is None else list(T_list)
-    return error_matrix(problem, design, 0.0, T_list), [inverse_dd(T) for T in Ts], design.L1
-
-
-def w_parts(data, chi):
-    """(W, E): W^(chi) of the exact data as a three-term multi-float W and an entrywise bound
-    E on its distance to the exact W^(chi) (inverses, products and renormalisation).
-
-    chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`); block row j
-    of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
-    """
-    W0, inv, L1 = data
-    m = L1.shape[0]
-    N = W0.shape[0] // m
-    cl = two_prod(float(chi), L1)
-    rows, bound = [], np.zeros_like(W0)
-    eye = np.eye(N)
-    for j, (R, r) in enumerate(inv):
-        S = tuple(np.kron(c[j][None, :], eye) for c in cl)
-        rows.append(mf_matmul(R, S, 3))
-        Sa = np.abs(S[0]) + np.abs(S[1])
-        bound[j * N:(j + 1) * N] = (r * np.kron(np.abs(cl[0][j])[None, :], np.ones((N, N)))
-                                    * (1 + 4 * U)
-                                    + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
-                                    * Sa.max(axis=0, keepdims=True))
-    CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
-    W = mf_add(W0, mf_neg(CM), 3)
-    bound = (bound + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * U)
-    return W, bound
 
 
 def _predicted_residual(W):
@@ -182,7 +123,7 @@ def _first_offset(data, thr, sign):
 def _split_end(data, N, thr, sign):
     """The nearest end proven by :func:`lmi.proofs.split_verdict.split_verdict` at
     :data:`SPLIT_OFFSETS`: (chi, verdict) or (None, why)."""
-    m = data[2].shape[0]
+    m = data.L1.shape[0]
     why = ("not tried (a single leader)" if m < 2 else
            f"not tried at m(n+m) = {m * N} > {SPLIT_MAX_DIM}" if m * N > SPLIT_MAX_DIM else None)
     for off in SPLIT_OFFSETS if why is None else ():
@@ -270,6 +211,66 @@ def bracket_of_ends(threshold, hi, lo):
             f"{name} not proven within {OFFSETS[-1]:g} of the threshold ({end['why']})"
             for name, end in (("stable end", hi), ("unstable end", lo)) if end["chi"] is None)
     return out
+
+
+#: Most links of the chain that carries a proven upper end up to a certified tail: modal
+#: links up from hi, then links in the slow-fast split's coordinates down to it.
+RAY_LINKS = 64
+RAY_SPLIT_LINKS = 16
+
+
+def stable_above(problem, design, hi, above=None, max_links=RAY_LINKS):
+    """Whether W^(chi) is proven Hurwitz for every chi >= ``hi`` (the paper's T), and by what.
+
+    ``above`` is (chi_a, by): a certificate of every chi >= chi_a that is at hand (the chi
+    ladder's chain for the paper's T, its links and tail), or None. Where chi_a <= hi it
+    covers the ray. Otherwise a Lyapunov chain (:func:`lmi.chains.chain.lyapunov_chain`, its
+    links proven on the exact W^(chi)) is built from hi up to chi_a, or, without one, up to
+    the certified closed form of (14), which covers every chi above it. Where its first
+    link cannot be built (hi lies in the band where double precision does not decide the
+    sign of W's abscissa), links in the slow-fast split's coordinates are built down from
+    chi_a to hi (:func:`lmi.chains.split_chain.split_chain`).
+
+    Returns
+    -------
+    dict with ``holds`` (True or False), ``by`` (what proves it, or None), ``links`` (those
+    built here), ``seconds`` and ``reason`` (where it does not hold).
+    """
+    t0 = clock.now()
+    out = {"holds": False, "by": None, "links": 0, "reason": None}
+    if above is not None and above[0] is not None and above[0] <= hi:
+        out.update(holds=True, by=f"{above[1]}: every chi >= {above[0]:.8g}")
+    else:
+        if above is None or above[0] is None:
+            tail = certified_closed_form_fixed_T(problem, design)
+            above = (tail.chi, "the certified closed form of (14)") if tail.certified else None
+        if above is None:
+            out["reason"] = "no certificate of a ray above hi to reach: the closed form of (14) failed"
+        else:
+            out.update(_chain_to(problem, design, hi, above, max_links))
+    out["seconds"] = clock.now() - t0
+    return out
+
+
+def _chain_to(problem, design, hi, above, max_links):
+    """{holds, by, links, reason} of the chains of :func:`stable_above` from hi to
+    ``above``'s chi: modal links upward, else links in the split's coordinates downward."""
+    top, by = above
+    c = lyapunov_chain(problem, design, hi, top, max_links=max_links)
+    if c.certified:
+        k = len(c.links)
+        return {"holds": True, "links": k, "by": (f"{k} proven Lyapunov link{'' if k == 1 else 's'}"
+                                                  f" from hi to {top:.8g}, then {by}")}
+    why = f"no proven modal chain from hi up to {top:.8g}: {c.reason}"
+    if problem.m < 2:
+        return {"links": len(c.links), "reason": why}
+    s = split_chain(problem, design, top, hi, max_links=RAY_SPLIT_LINKS)
+    k = len(s.links)
+    if s.chi is not None and s.chi <= hi:
+        return {"holds": True, "links": k, "by": (
+            f"{k} proven link{'' if k == 1 else 's'} in the slow-fast split's coordinates from "
+            f"{top:.8g} down to {s.chi:.8g} <= hi, then {by}")}
+    return {"links": k, "reason": f"{why}; in the split's coordinates: {s.reason}"}
 
 
 def proven_threshold_bracket(problem, design, threshold, T_list=None, max_dim=BRACKET_MAX_DIM):

@@ -34,10 +34,10 @@ from ocp.clock import Deadline
 from ocp.linalg import eigenvalue_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.rounding import eigenvalue_rounding_level
-from ocp.multifloat import mf_sub_scaled
 from ocp.observer import coupling_direction, error_matrix
 from ocp.settings import DEFAULTS
 
+from ..proofs.formation import coupling_parts, w_parts
 from ..proofs.verify import lyapunov_verdict
 
 __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "modal_lyapunov_matrix",
@@ -89,18 +89,20 @@ class ChainResult:
     proof: object = None
 
 
-def verify_link(P, W0, M, a, b):
+def verify_link(P, data, a, b):
     """True when P > 0 and D_P(a) < 0 and D_P(b) < 0 are proven (:mod:`lmi.proofs.verify`).
 
-    D_P(chi) = P (W0 - chi M) + (W0 - chi M)^T P. By convexity this proves
-    W0 - chi M Hurwitz for every chi in [a, b]: the proof is about W0 - chi M with W0 and M
-    as formed, passed to the verdict exactly, as a multi-float (no rounding of chi M or of
-    the difference).
+    D_P(chi) = P W(chi) + W(chi)^T P. By convexity this proves W(chi) Hurwitz for every chi
+    in [a, b]. The proof is about the exact W(chi) of the design's floats (``data``, a
+    :class:`lmi.proofs.formation.CouplingData`): W(chi) is formed error-free up to an
+    entrywise bound on W_0's rounding, the inverses' and the products'
+    (:func:`lmi.proofs.formation.w_parts`), which the verdict counts.
     """
     P = _sym(P)
     escalate = P.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     for chi in (a, b):
-        if lyapunov_verdict(mf_sub_scaled(W0, chi, M), P, escalate=escalate).holds is not True:
+        W, E = w_parts(data, chi)
+        if lyapunov_verdict(W, P, W_error=E, escalate=escalate).holds is not True:
             return False
     return True
 
@@ -185,6 +187,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     deadline = Deadline(time_budget)
     W0 = error_matrix(problem, design, 0.0, T_list)
     M = coupling_direction(problem, design, T_list)
+    data = coupling_parts(problem, design, T_list)
     links = []
     covered = None            # the links verified so far cover [start, covered]
     c = float(start)
@@ -200,10 +203,10 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         # a link ending below this would stop the chain at once (:func:`too_slow`): not
         # worth its proof
         end = _least_useful_end(before, tail, max_links - len(links) - 1)
-        link, why = _link(W0, M, c, before, end)
+        link, why = _link(data, W0, M, c, before, end)
         if link is None and covered is not None and c > covered:
             c = covered   # the guess overshot: build the next link on the covered end itself
-            link, why = _link(W0, M, c, covered, end)
+            link, why = _link(data, W0, M, c, covered, end)
         if link is None:
             reason = (f"no Lyapunov link verified at chi = {c:.6g}: {why}"
                       if covered is None else
@@ -291,9 +294,10 @@ def _least_useful_end(before, tail, links_left):
         1 - 1e-12)
 
 
-def _link(W0, M, c, must_cover, least_end=None):
+def _link(data, W0, M, c, must_cover, least_end=None):
     """One verified link (a, b, kind) built at chi = c with a <= must_cover and, when given,
-    b >= least_end, or (None, why)."""
+    b >= least_end, or (None, why). ``W0`` and ``M`` as formed in double build the
+    candidate; ``data`` is what :func:`verify_link` proves it about."""
     W = W0 - c * M
     w, V = np.linalg.eig(W)
     i = int(np.argmax(w.real))
@@ -322,6 +326,6 @@ def _link(W0, M, c, must_cover, least_end=None):
     if least_end is not None and b < least_end:
         return None, (f"modal P: its interval [{a:.6g}, {b:.6g}] ends below {least_end:.6g}, "
                       "too near to advance the chain")
-    if verify_link(P, W0, M, a, b):
+    if verify_link(P, data, a, b):
         return (a, b, "modal"), None
     return None, f"modal P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.proofs.verify"

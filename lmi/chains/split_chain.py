@@ -30,7 +30,7 @@ block, ~ -chi (P D (x) Z T^{-1}), however ill-conditioned T is.
 
 For the fixed P = K^{-T} X~ K^{-1}, P W^(chi) + W^(chi)^T P is affine in chi, so X~ > 0 and
 W~(a)^T X~ + X~ W~(a) < 0 at both ends a, b (:func:`lmi.proofs.verify.lyapunov_verdict`, on W~
-formed error-free from W^(chi) of the design's floats, :func:`lmi.chains.bracket.w_parts`, up to its
+formed error-free from W^(chi) of the design's floats, :func:`lmi.proofs.formation.w_parts`, up to its
 bound) prove W^(chi) Hurwitz on [a, b]. The interval is read off the pencil in double, in
 the coordinates scaled by the inequality's diagonal (where its least eigenvalue is not lost
 to the fast block's norm), and shrunk by :data:`lmi.chains.chain.SHRINK`. The chain is built
@@ -54,7 +54,7 @@ from ocp.multifloat import mf_renormalise, multifloat, two_prod
 from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 
-from .bracket import coupling_parts, w_parts
+from ..proofs.formation import coupling_parts, w_parts
 from .chain import (CHAIN_ESCALATE_MAX_DIM, SHRINK, TIME_CREEP_FACTOR, ChainResult,
                     too_slow, links_to)
 from ..proofs.split_verdict import g_similarity, bounded_product, sum_difference_similarity
@@ -226,15 +226,15 @@ def split_link_matrix(Wp0, Mp, N, c, Z=None, H0=None, factor=BETA_FACTOR):
 class _ExactParts:
     """W^(chi) of the design's floats in the sum-difference coordinates, as W_0~ + chi C~
     with both three-term multi-floats and their entrywise bounds formed once
-    (W_0 exactly, the coupling by :func:`lmi.chains.bracket.w_parts` at chi = 1), so that a link
+    (W_0 with its rounding bound, the coupling by :func:`lmi.proofs.formation.w_parts` at chi = 1), so that a link
     needs at most one G-similarity of each, not the whole formation at each end."""
 
     def __init__(self, data, N):
-        W0, inv, L1 = data
         self.N = N
-        # W_0 is the design's floats themselves: exact, with no bound to carry
-        self.W0, self.E0 = sum_difference_similarity(multifloat(W0, 3), np.zeros_like(W0), N)
-        C, EC = w_parts((np.zeros_like(W0), inv, L1), 1.0)     # -blkdiag(T_j^-1)(L_1 (x) I)
+        # W_0 as formed, with the bound on its rounding from the design's floats
+        self.W0, self.E0 = sum_difference_similarity(multifloat(data.W0, 3), data.W0_error, N)
+        zero = np.zeros_like(data.W0)
+        C, EC = w_parts(data._replace(W0=zero, W0_error=zero), 1.0)   # -blkdiag(T_j^-1)(L_1 (x) I)
         self.C, self.EC = sum_difference_similarity(C, EC, N)
 
     def in_link(self, H):
@@ -559,7 +559,7 @@ def _chain_data(problem, design, T_list):
     data = coupling_parts(problem, design, T_list)
     M = coupling_direction(problem, design, T_list)
     N = problem.N
-    return (_sum_difference_double(data[0], N), _sum_difference_double(M, N),
+    return (_sum_difference_double(data.W0, N), _sum_difference_double(M, N),
             _ExactParts(data, N))
 
 

@@ -37,7 +37,7 @@ consensus basis S = S_m (x) I (:func:`lmi.proofs.certificate.consensus_basis_fac
 floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset formed from
 T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
 or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
-(:func:`lmi.chains.bracket.w_parts`); T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with its
+(:func:`lmi.proofs.formation.w_parts`); T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with its
 formation bounded; and L_1 checked exactly to be symmetric with non-positive off-diagonal and
 zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
 
@@ -58,7 +58,7 @@ from ocp.observer.slow_fast import consensus_blocks
 from ocp.rounding import UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
-from ..chains.bracket import coupling_parts, inverse_dd, w_parts
+from ..proofs.formation import coupling_parts, drift_rounding, inverse_dd, w_parts
 from ..proofs.certificate import consensus_basis_factor
 from ..rung import RungResult, RungStatus
 from ..proofs.verify import definite_verdict, lyapunov_verdict, norm2_bound
@@ -320,7 +320,7 @@ def _search(elim, threshold, limit, thetas=THETAS):
 
 def _slope_offset(T, Z, chi, LS):
     """(C, E): C = chi LS (x) (Z T^{-1} + T^{-1} Z) for the exact inverse of the float T,
-    formed from T^{-1} in double-double (:func:`lmi.chains.bracket.inverse_dd`), and an entrywise
+    formed from T^{-1} in double-double (:func:`lmi.proofs.formation.inverse_dd`), and an entrywise
     bound E on |C - C_true|: the inverse's distance r (2-norm, so entrywise) through Z, the
     three-term product's splitting bound, and the roundings of the sum and of the two
     products with chi LS."""
@@ -341,8 +341,9 @@ def _proof(problem, design, T, Z, Y, chi):
     """lmi.proofs.verify's verdict that X = I (x) Z + 1 1^T (x) Y > 0 and W^T X + X W < 0 at chi for
     W^(chi) of the float T: in the consensus basis S = S_m (x) I, where the coupling
     chi X M = chi L_1 (x) Z T^{-1} vanishes on the consensus block exactly, as the offset
-    C = chi S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S with its formation bounded (W_0's floats are
-    the data); where L_1 has no exact integer basis, on W^(chi) formed error-free."""
+    C = chi S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S with its formation bounded, and W_0 within
+    its rounding bound of the design's (:func:`lmi.proofs.formation.drift_rounding`); where
+    L_1 has no exact integer basis, on W^(chi) formed error-free."""
     m = problem.m
     X = (np.kron(np.eye(m), Z), np.kron(np.ones((m, m)), Y))
     f = consensus_basis_factor(design.L1)
@@ -351,8 +352,8 @@ def _proof(problem, design, T, Z, Y, chi):
         return lyapunov_verdict(W, X, W_error=err)
     Sm, LS = f
     C, E = _slope_offset(T, Z, chi, LS)
-    W0 = error_matrix(problem, design, 0.0, [T] * m)
-    return lyapunov_verdict(W0, X, offset=C, offset_error=E, basis=Sm)
+    W0, E0 = drift_rounding(problem, design)
+    return lyapunov_verdict(W0, X, offset=C, offset_error=E, W_error=E0, basis=Sm)
 
 
 def _proven_above(problem, design, T, elim, st, chi):

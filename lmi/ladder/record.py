@@ -7,6 +7,7 @@
 from dataclasses import dataclass, field
 
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
+from ..proofs.formation import ABOUT
 from ..rung import RungResult, RungStatus
 
 __all__ = ["RUNG_KEYS", "NOT_COMPUTED", "ChiLadder", "certificates"]
@@ -39,7 +40,7 @@ def certificates(rungs, proofs):
                            "from the returned chi and T_j alone, not from the LMI's assembly "
                            "or its solver")
         out[r.key] = {"point": r.point, **v.as_dict(),
-                      "lyapunov_matrix": matrix, "independent": independent}
+                      "lyapunov_matrix": matrix, "independent": independent, "about": ABOUT}
     for r in rungs:
         if r.certified and r.proof_of in out:
             shared = out[r.proof_of]

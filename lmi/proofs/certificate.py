@@ -22,6 +22,7 @@ from ocp.errors import InputError, reraise_input_error
 
 from ..closed_form import closed_form_fixed_T, codesign_base, consensus_reduction
 from ..rung import RungResult, RungStatus
+from .formation import coupling_parts, drift_rounding, w_parts
 from .verify import lyapunov_verdict
 
 __all__ = ["Definiteness", "direct_definiteness", "power_of_two", "ConsensusLMI",
@@ -321,9 +322,10 @@ def consensus_basis_factor(L1):
     return Sm, Sm.T @ L1 @ Sm        # small integers: exact
 
 
-def _consensus_verdict(W0, X, L1, chi, N):
+def _consensus_verdict(W0, E0, X, L1, chi, N):
     """lyapunov_verdict on X (blkdiag(T_j), or with the consensus term as a second part) in
-    the consensus basis, or None where L_1 has no exact one."""
+    the consensus basis, W_0 within E_0 of the design's, or None where L_1 has no exact
+    one."""
     f = consensus_basis_factor(L1)
     if f is None:
         return None
@@ -331,7 +333,7 @@ def _consensus_verdict(W0, X, L1, chi, N):
     C = np.kron((2.0 * chi) * LS, np.eye(N))     # 2 chi is exact, one rounding per entry
     C = (C + C.T) / 2
     return lyapunov_verdict(W0, X, offset=C, offset_error=np.abs(C) * (2.0 ** -53 * 1.01),
-                            basis=Sm)
+                            W_error=E0, basis=Sm)
 
 
 def rung_proof(problem, design, chi, T_list=None, Y=None):
@@ -347,27 +349,31 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
     1 1^T (x) Y adds nothing to the coupling (1^T L_1 = 0), and it is passed as a second part
     of X, so that no sum rounds. In the consensus basis (:func:`consensus_basis_factor`) the
     O(chi) coupling and the O(1) consensus block are apart, so a diagonal scaling resolves
-    both; the original basis can also prove the inequality false. The unstructured P is tried
-    on W^(chi) as formed in double. Independent of the LMI's assembly, its reduction and its
-    solver: only the returned point enters. Returns (Verdict, the Lyapunov matrix's name).
+    both; the original basis can also prove the inequality false. The unstructured P is built
+    from W^(chi) as formed in double and tested on the exact W^(chi), formed error-free
+    (:func:`lmi.proofs.formation.w_parts`). W_0's own rounding is counted everywhere
+    (:func:`lmi.proofs.formation.drift_rounding`). Independent of the LMI's assembly, its
+    reduction and its solver: only the returned point enters. Returns (Verdict, the
+    Lyapunov matrix's name).
     """
     m, N = problem.m, problem.N
-    W0 = error_matrix(problem, design, 0.0)
+    W0, E0 = drift_rounding(problem, design)
     Ts = [design.T] * m if T_list is None else list(T_list)
     X = sla.block_diag(*[(T + T.T) / 2 for T in Ts])     # exactly symmetric in floating point
     # 1 1^T (x) Y drops out of the coupling only when every T_j is the same T
     if Y is not None and all(np.array_equal(T, Ts[0]) for T in Ts):
         Xy = np.kron(np.ones((m, m)), (Y + Y.T) / 2)
-        v = _consensus_verdict(W0, (X, Xy), design.L1, chi, N)
+        v = _consensus_verdict(W0, E0, (X, Xy), design.L1, chi, N)
         if v is not None and v.holds is True:
             return v, "blkdiag(T_j) + 1 1^T (x) Y in the consensus basis"
-    v = _consensus_verdict(W0, X, design.L1, chi, N)
+    v = _consensus_verdict(W0, E0, X, design.L1, chi, N)
     if v is not None and v.holds is True:
         return v, "blkdiag(T_j) in the consensus basis"
     C = (2.0 * chi) * np.kron(design.L1, np.eye(N))
     C = (C + C.T) / 2
     c_err = float(np.finfo(float).eps) * float(np.linalg.norm(C, "fro")) * 1.01
-    v, name = lyapunov_verdict(W0, X, offset=C, offset_error=c_err), "blkdiag(T_j)"
+    v = lyapunov_verdict(W0, X, offset=C, offset_error=c_err, W_error=E0)
+    name = "blkdiag(T_j)"
     if v.holds is not True and W0.shape[0] <= UNSTRUCTURED_MAX_DIM:
         W = error_matrix(problem, design, chi, T_list)
         try:
@@ -375,7 +381,10 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
         except (np.linalg.LinAlgError, ValueError) as exc:
             reraise_input_error(exc)
             return v, name
-        v2 = lyapunov_verdict(W, P)
+        # the verdict is about the exact W(chi): formed error-free from the inverses in
+        # triple-double, every rounding in its bound
+        Wx, E = w_parts(coupling_parts(problem, design, T_list), chi)
+        v2 = lyapunov_verdict(Wx, P, W_error=E)
         if v2.holds is True or v.holds is None:
-            v, name = v2, "P of W^T P + P W = -I (W(chi) as formed)"
+            v, name = v2, "P of W^T P + P W = -I"
     return v, name

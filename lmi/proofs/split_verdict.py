@@ -15,7 +15,7 @@ sum of the agents' errors and each one's difference from the first), m S^{-1} = 
 integer too, and H any float matrix; G^{-1} = [[I, 0], [H, I]] exactly. The factor m > 0
 does not change which half-plane an eigenvalue is in. As 1^T L_1 = 0 and L_1 1 = 0, the
 coupling chi M enters only the disagreement block, as in the orthonormal consensus basis. W^(chi) is formed as in
-:func:`lmi.chains.bracket.w_parts` (three-term multi-float within an entrywise bound of the exact
+:func:`lmi.proofs.formation.w_parts` (three-term multi-float within an entrywise bound of the exact
 W^(chi) of the design's floats), the integer similarity error-free by
 ``lmi.proofs.verify.left_kron``, and the products with H in three-term multi-float, each with its
 truncation bound and the input's bound carried through |G| and |G^{-1}|. H and X~ are built
@@ -125,7 +125,7 @@ def split_similarity(W, E, N, H):
 
 def split_verdict(W, E, N, stable, Z=None, escalate=True):
     """The proof of the module for W^(chi) given as a multi-float ``W`` within the entrywise
-    bound ``E`` of the exact one (:func:`lmi.chains.bracket.w_parts`): that it is Hurwitz
+    bound ``E`` of the exact one (:func:`lmi.proofs.formation.w_parts`): that it is Hurwitz
     (``stable``) or that it has an eigenvalue in the open right half-plane.
 
     H is refined once against the Riccati residual of the exact similar matrix (its lower

@@ -242,6 +242,16 @@ def _w_bound(Xp, W_error, n):
     return (F + F.T) * (1 + 2 * (n + len(Xp) + 8) * U) + 1e-300
 
 
+def _in_basis(F, Sm):
+    """An entrywise bound F in the basis S = S_m (x) I: |S|^T F |S|, enlarged past the
+    rounding of its sums of non-negative terms (None for None)."""
+    if F is None or Sm is None:
+        return F
+    n = F.shape[0]
+    S = np.kron(np.abs(Sm), np.eye(n // Sm.shape[0]))
+    return (S.T @ F @ S) * (1 + 2 * gamma(2 * n)) + UNDERFLOW_BOUND
+
+
 def _add_bounds(*bounds):
     """The sum of the entrywise bounds given (None for none), enlarged past its rounding."""
     given = [b for b in bounds if b is not None]
@@ -274,7 +284,8 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         A bound on ||C_true - C||_2, or an entrywise bound on |C_true - C|.
     W_error : (n, n) array, optional
         An entrywise bound on |W_true - W| (the rounding that formed W from its data); the
-        verdict then holds for every W_true within it. Not with a ``basis``.
+        verdict then holds for every W_true within it. With a ``basis`` it is carried into
+        the basis as |S|^T (|X| W_error + W_error^T |X|) |S|.
     basis : (m, m) array, optional
         An integer unit lower-triangular S_m: the inequality is tested as
         S^T (C - W^T X - X W) S > 0 with S = S_m (x) I_{n/m} (nonsingular, so equivalently),
@@ -314,8 +325,6 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
     if W_error is not None:
         W_error = error_bound(W_error, "W_error", W[0].shape)
-    if Sm is not None and W_error is not None:
-        raise InputError("lyapunov_verdict takes W_error or a basis, not both")
     reuse = x_verdict is not None and Sm is None and len(Xp) == 1
     vx = x_verdict if reuse else _x_definite(Xp, Sm, escalate)
     if vx.holds is not True:
@@ -416,8 +425,8 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
     margins combined with ``vx`` (X's own)."""
     n = C.shape[0]
     E_C, w_term = offset_error_bound(offset_error, C.shape)
-    # W's own error joins the offset's: without a basis C is in W's coordinates
-    E_C = _add_bounds(E_C, _w_bound(Xp, W_error, n))
+    # W's own error joins the offset's, carried into the basis where there is one
+    E_C = _add_bounds(E_C, _in_basis(_w_bound(Xp, W_error, n), Sm))
     if Sm is None and len(Xp) == 1:
         X = Xp[0]
         M, E = _formed_in_double(Wp[0], X, C)

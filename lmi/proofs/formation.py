@@ -1,0 +1,114 @@
+"""W^(chi) of eq. (26) formed from the design's floats, with a bound on every rounding.
+
+The design's data are the floats Abar, F_j, C_j, K (the coupling of eq. 16), T_j and L_1.
+Every proof about W^(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^{-1}) (L_1 (x) I)
+is about the exact matrix of those floats: W_0 = blkdiag(fl(Abar - fl(F_j C_j))) + K comes
+with an entrywise bound on its rounding (:func:`drift_rounding`), each T_j^{-1} is formed in
+triple-double with a bound (:func:`inverse_dd`), and the coupling's products are formed
+error-free up to the splitting bound (:func:`w_parts`).
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
+from ocp.observer import error_matrix
+from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma
+
+__all__ = ["CouplingData", "drift_rounding", "inverse_dd", "coupling_parts", "w_parts",
+           "ABOUT"]
+
+#: What every certificate of W^(chi) is about (results.json ``chi.certificate.*.about``).
+ABOUT = ("the exact W(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^-1) (L_1 (x) I) of "
+         "the design's floats Abar, F_j, C_j, K, L_1 and the point's chi and T_j: the "
+         "rounding of W_0, of the inverses and of the products bounded")
+
+
+class CouplingData(NamedTuple):
+    """The data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I): W_0 as formed in double
+    with its entrywise rounding bound, each T_j^{-1} as a triple-double R_j within r_j
+    (2-norm) of the exact inverse of the float T_j, and L_1."""
+
+    W0: np.ndarray
+    W0_error: np.ndarray
+    inverses: list
+    L1: np.ndarray
+
+
+def drift_rounding(problem, design):
+    """(W_0, E_0): W_0 = blkdiag(fl(Abar - fl(F_j C_j))) + K as :func:`ocp.observer.error_matrix`
+    forms it at chi = 0, and an entrywise bound E_0 on |W_0 - (blkdiag(Abar - F_j C_j) + K)|
+    in exact arithmetic on the floats: gamma_p |F_j| |C_j| for each product of inner
+    dimension p, u for each of the two sums, and what underflow adds."""
+    W0 = error_matrix(problem, design, 0.0)
+    N = problem.N
+    E = np.zeros_like(W0)
+    for j, (Fj, Cj) in enumerate(zip(design.F_list, design.C_list)):
+        Fj, Cj = np.atleast_2d(Fj), np.atleast_2d(Cj)
+        D = problem.Abar - Fj @ Cj
+        blk = slice(j * N, (j + 1) * N)
+        E[blk, blk] = (gamma(Fj.shape[1]) * (np.abs(Fj) @ np.abs(Cj)) * (1 + 2 * U)
+                       + U * np.abs(D))
+    E = (E + U * np.abs(W0) + UNDERFLOW_BOUND) * (1 + 8 * U)
+    return W0, E
+
+
+def inverse_dd(T, steps=2):
+    """(R, r): T^{-1} as a three-term multi-float R (fl(T^{-1}) and ``steps`` Newton steps
+    R + E R with E = I - R T formed error-free, each squaring the relative error, to about
+    (eps kappa(T))^3 after two) and a bound r >= ||T^{-1} - R||_2: with E_2 = I - R T formed
+    error-free, T^{-1} - R = E_2 T^{-1}, so ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||)
+    where ||E_2|| < 1; r = inf else."""
+    n = T.shape[0]
+    R = (np.linalg.inv(T),)
+    for _ in range(steps):
+        E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
+        R = mf_add(R, mf_matmul(E, R, 3), 3)
+    E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
+    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.proofs.verify), the rounding
+    # of E_2 to double u |E_2|
+    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * U) \
+        + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
+    if not e < 0.5:
+        return R, float("inf")
+    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * U)
+    return R, Rn * e / (1 - e) * (1 + 8 * U)
+
+
+def coupling_parts(problem, design, T_list=None):
+    """The :class:`CouplingData` of W^(chi) for these T_j (default: the paper's T)."""
+    m = problem.m
+    Ts = [design.T] * m if T_list is None else list(T_list)
+    W0, E0 = drift_rounding(problem, design)
+    return CouplingData(W0, E0, [inverse_dd(T) for T in Ts], design.L1)
+
+
+def w_parts(data, chi):
+    """(W, E): W^(chi) of the exact data as a three-term multi-float W and an entrywise bound
+    E on its distance to the exact W^(chi) (W_0's rounding, the inverses, the products and
+    the renormalisation).
+
+    chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`); block row j
+    of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
+    """
+    W0, W0_error, inv, L1 = data
+    m = L1.shape[0]
+    N = W0.shape[0] // m
+    cl = two_prod(float(chi), L1)
+    rows, bound = [], np.zeros_like(W0)
+    eye = np.eye(N)
+    for j, (R, r) in enumerate(inv):
+        S = tuple(np.kron(c[j][None, :], eye) for c in cl)
+        rows.append(mf_matmul(R, S, 3))
+        Sa = np.abs(S[0]) + np.abs(S[1])
+        bound[j * N:(j + 1) * N] = (r * np.kron(np.abs(cl[0][j])[None, :], np.ones((N, N)))
+                                    * (1 + 4 * U)
+                                    + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
+                                    * Sa.max(axis=0, keepdims=True))
+    CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
+    W = mf_add(W0, mf_neg(CM), 3)
+    bound = (bound + W0_error + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * U)
+    return W, bound
+
+
