@@ -76,20 +76,21 @@ def ball_positive_definite(M):
     return True
 
 
-def design_w_balls(problem, design, chi, T_list=None):
-    """W(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^-1) (L_1 (x) I) of the design's
-    floats in ball arithmetic: the exact matrix lies in every entry's ball."""
+def design_w_balls(problem, design, T_list=None):
+    """(W_0, M) of W(chi) = W_0 - chi M = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^-1)
+    (L_1 (x) I), the design's floats in ball arithmetic: the exact matrices lie in every
+    entry's ball."""
     from flint import arb, arb_mat
     m, N = problem.m, problem.N
     Ts = [design.T] * m if T_list is None else list(T_list)
-    W = balls(design.K_coupling)
+    W0 = balls(design.K_coupling)
     A = balls(problem.Abar)
     for j, (F, C) in enumerate(zip(design.F_list, design.C_list)):
         D = A - balls(F) * balls(C)
         for a in range(N):
             for b in range(N):
-                W[j * N + a, j * N + b] += D[a, b]
-    c = arb(float(chi))
+                W0[j * N + a, j * N + b] += D[a, b]
+    M = arb_mat(m * N, m * N)
     for j, T in enumerate(Ts):
         Ti = balls(T).inv()
         for k in range(m):
@@ -98,5 +99,5 @@ def design_w_balls(problem, design, chi, T_list=None):
                 continue
             for a in range(N):
                 for b in range(N):
-                    W[j * N + a, k * N + b] -= c * arb(lk) * Ti[a, b]
-    return W
+                    M[j * N + a, k * N + b] = arb(lk) * Ti[a, b]
+    return W0, M

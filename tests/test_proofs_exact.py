@@ -154,7 +154,7 @@ def test_the_counterexample_of_gradual_underflow_is_not_proven():
 
 def test_every_link_of_a_chain_is_proven_in_ball_arithmetic(paper):
     """Each link [a, b] of the paper's chain, its P rebuilt as the chain built it, is proven
-    in ball arithmetic at 200 bits on the design's floats (python-flint arb, an independent
+    in ball arithmetic at 128 bits on the design's floats (python-flint arb, an independent
     path): P > 0 and P W(chi) + W(chi)^T P < 0 at both ends, for the exact W(chi)."""
     from flint import ctx
 
@@ -172,17 +172,23 @@ def test_every_link_of_a_chain_is_proven_in_ball_arithmetic(paper):
     tail = certified_closed_form_fixed_T(pr, d).chi
     r = lyapunov_chain(pr, d, 1.01 * thr, tail)
     assert r.certified and len(r.links) >= 3, r.reason
+    # the chain records both ends' proofs of every link, not only the last one
+    proofs = r.checks["link_proofs"]
+    assert len(proofs) == 2 * len(r.links) and all(p["holds"] is True for p in proofs)
+    assert [p["chi"] for p in proofs] == [x for a, _, b, _ in r.links for x in (a, b)]
+    from flint import arb
     W0, M = error_matrix(pr, d, 0.0), coupling_direction(pr, d)
     old = ctx.prec
-    ctx.prec = 200
+    ctx.prec = 128
     try:
+        W0b, Mb = design_w_balls(pr, d)
         for a, c, b, _ in r.links:
             P = modal_lyapunov_matrix(np.linalg.eig(W0 - c * M)[1])
             P = (P + P.T) / 2
             Pb = balls(P)
             assert ball_positive_definite(Pb)
             for chi in (a, b):
-                W = design_w_balls(pr, d, chi)
+                W = W0b - Mb * arb(float(chi))
                 assert ball_positive_definite(-(Pb * W + W.transpose() * Pb)), (a, c, b, chi)
     finally:
         ctx.prec = old

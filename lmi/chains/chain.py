@@ -89,22 +89,35 @@ class ChainResult:
     proof: object = None
 
 
-def verify_link(P, data, a, b):
+def verify_link(P, data, a, b, verdicts=None):
     """True when P > 0 and D_P(a) < 0 and D_P(b) < 0 are proven (:mod:`lmi.proofs.verify`).
 
     D_P(chi) = P W(chi) + W(chi)^T P. By convexity this proves W(chi) Hurwitz for every chi
     in [a, b]. The proof is about the exact W(chi) of the design's floats (``data``, a
     :class:`lmi.proofs.formation.CouplingData`): W(chi) is formed error-free up to an
     entrywise bound on W_0's rounding, the inverses' and the products'
-    (:func:`lmi.proofs.formation.w_parts`), which the verdict counts.
+    (:func:`lmi.proofs.formation.w_parts`), which the verdict counts. ``verdicts``, a list,
+    receives each end's :func:`link_record` where both ends hold.
     """
     P = _sym(P)
     escalate = P.shape[0] <= CHAIN_ESCALATE_MAX_DIM
+    ends = []
     for chi in (a, b):
         W, E = w_parts(data, chi)
-        if lyapunov_verdict(W, P, W_error=E, escalate=escalate).holds is not True:
+        v = lyapunov_verdict(W, P, W_error=E, escalate=escalate)
+        if v.holds is not True:
             return False
+        ends.append(link_record(chi, v))
+    if verdicts is not None:
+        verdicts.extend(ends)
     return True
+
+
+def link_record(chi, verdict):
+    """What a chain records of one link end's proof: chi, the precision that decided it, its
+    margin and level (``chi.chain.*.link_proofs``)."""
+    return {"chi": float(chi), "holds": verdict.holds, "precision": verdict.precision,
+            "margin": verdict.margin, "level": verdict.level}
 
 
 def _pencil_interval(P, W, M, c):
@@ -188,7 +201,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     W0 = error_matrix(problem, design, 0.0, T_list)
     M = coupling_direction(problem, design, T_list)
     data = coupling_parts(problem, design, T_list)
-    links = []
+    links, proofs = [], []
     covered = None            # the links verified so far cover [start, covered]
     c = float(start)
     reason = None
@@ -203,10 +216,10 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
         # a link ending below this would stop the chain at once (:func:`too_slow`): not
         # worth its proof
         end = _least_useful_end(before, tail, max_links - len(links) - 1)
-        link, why = _link(data, W0, M, c, before, end)
+        link, why = _link(data, W0, M, c, before, end, proofs)
         if link is None and covered is not None and c > covered:
             c = covered   # the guess overshot: build the next link on the covered end itself
-            link, why = _link(data, W0, M, c, covered, end)
+            link, why = _link(data, W0, M, c, covered, end, proofs)
         if link is None:
             reason = (f"no Lyapunov link verified at chi = {c:.6g}: {why}"
                       if covered is None else
@@ -230,7 +243,7 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     # the first link reaches below start, every link's lower end is >= 0
     chi = min(lk[0] for lk in links) if ok else None
     checks = {"links": len(links), "covered_to": covered,
-              "kinds": {"modal": len(links)}, "wall_clock": deadline.hit}
+              "kinds": {"modal": len(links)}, "wall_clock": deadline.hit, "link_proofs": proofs}
     return ChainResult(chi, ok, reason or f"{len(links)} verified links cover [{start:.6g}, {tail:.6g}]",
                        links, float(start), float(tail), clock.now() - t0, checks)
 
@@ -294,10 +307,11 @@ def _least_useful_end(before, tail, links_left):
         1 - 1e-12)
 
 
-def _link(data, W0, M, c, must_cover, least_end=None):
+def _link(data, W0, M, c, must_cover, least_end=None, proofs=None):
     """One verified link (a, b, kind) built at chi = c with a <= must_cover and, when given,
     b >= least_end, or (None, why). ``W0`` and ``M`` as formed in double build the
-    candidate; ``data`` is what :func:`verify_link` proves it about."""
+    candidate; ``data`` is what :func:`verify_link` proves it about, and ``proofs`` receives
+    its ends' proofs."""
     W = W0 - c * M
     w, V = np.linalg.eig(W)
     i = int(np.argmax(w.real))
@@ -326,6 +340,6 @@ def _link(data, W0, M, c, must_cover, least_end=None):
     if least_end is not None and b < least_end:
         return None, (f"modal P: its interval [{a:.6g}, {b:.6g}] ends below {least_end:.6g}, "
                       "too near to advance the chain")
-    if verify_link(P, data, a, b):
+    if verify_link(P, data, a, b, proofs):
         return (a, b, "modal"), None
     return None, f"modal P: its ends [{a:.6g}, {b:.6g}] are not proven by lmi.proofs.verify"

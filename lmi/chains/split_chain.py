@@ -55,7 +55,7 @@ from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_m
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 
 from ..proofs.formation import coupling_parts, w_parts
-from .chain import (CHAIN_ESCALATE_MAX_DIM, SHRINK, TIME_CREEP_FACTOR, ChainResult,
+from .chain import (CHAIN_ESCALATE_MAX_DIM, link_record, SHRINK, TIME_CREEP_FACTOR, ChainResult,
                     too_slow, links_to)
 from ..proofs.split_verdict import g_similarity, bounded_product, sum_difference_similarity
 from ..proofs.verify import definite_verdict, lyapunov_verdict
@@ -536,7 +536,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         first = first if first is not None else clock.now() - t0
         last = clock.now() - t_link
         costs.append(last)
-        verdicts.extend(ends)
+        verdicts.extend(zip((b, a), ends))
         reach = min(c - a, b - c) / c
         before, need = need, a
         if need > floor:    # a chain that creeps stops here, as the modal chains do
@@ -570,10 +570,11 @@ def _chain_result(links, verdicts, why, floor, tail, seconds, extra):
               + (f"; {why}" if why else "") if links else
               f"no split link proven below the tail {tail:.6g}: {why}")
     checks = {"links": len(links), "covered_to": chi, "kinds": {"split": len(links)},
-              "precisions": sorted({v.precision for v in verdicts}),
-              "least_margin_over_level": (min(v.margin / v.level for v in verdicts)
+              "precisions": sorted({v.precision for _, v in verdicts}),
+              "least_margin_over_level": (min(v.margin / v.level for _, v in verdicts)
                                           if verdicts else None),
-              "stopped": why, **extra}
-    proof = (verdicts[-1], MATRIX, INDEPENDENT) if links else None
+              "stopped": why, "link_proofs": [link_record(v_chi, v) for v_chi, v in verdicts],
+              **extra}
+    proof = (verdicts[-1][1], MATRIX, INDEPENDENT) if links else None
     return ChainResult(chi, bool(links), reason, links, float(floor), float(tail), seconds,
                        checks, proof)
