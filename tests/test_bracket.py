@@ -68,10 +68,9 @@ def test_w_parts_bound_covers_w_formed_with_exact_inverses(paper_design):
                         exact = W0[i, c] - mpmath.mpf(chi) * des.L1[j, k] * Ti[a, b]
                         got = sum(mpmath.mpf(part[i, c]) for part in W)
                         assert abs(got - exact) <= bound[i, c]
-    # and the bound is not vacuous: W_0's rounding is a few units in its last place, the
-    # rest far beyond double (the inverses are triple-double)
-    assert np.all(data.W0_error <= 8 * N * 2.0 ** -53 * (np.abs(data.W0) + 1.0))
-    assert (bound - data.W0_error).max() < 1e-20 * np.abs(W[0]).max()
+    # and the bound is not vacuous: far beyond double (W_0's products error-free, the
+    # inverses triple-double)
+    assert bound.max() < 1e-20 * np.abs(W[0]).max()
 
 
 def test_inertia_verdict_never_calls_a_hurwitz_matrix_unstable():

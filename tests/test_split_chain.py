@@ -99,7 +99,8 @@ def test_w_at_chi_is_the_bracket_formation_within_both_bounds(paper_design):
     pr, d, thr = paper_design
     N = pr.N
     data = coupling_parts(pr, d)
-    data = data._replace(W0_error=np.zeros_like(data.W0))
+    data = data._replace(W0_parts=(data.W0,) + (np.zeros_like(data.W0),) * 2,
+                         W0_error=np.zeros_like(data.W0))
     Wp0 = _sum_difference_double(error_matrix(pr, d, 0.0), N)
     Mp = _sum_difference_double(coupling_direction(pr, d), N)
     H, _, _ = split_link_matrix(Wp0, Mp, N, 1.3 * thr)

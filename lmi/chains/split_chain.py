@@ -50,7 +50,7 @@ from ocp.errors import NumericalFailure
 from ocp.linalg import norm_2, scalar_multiple_of_identity
 from ocp.linalg import symmetric_part as _sym
 from ocp.observer import coupling_direction
-from ocp.multifloat import mf_renormalise, multifloat, two_prod
+from ocp.multifloat import mf_renormalise, two_prod
 from ocp.observer.slow_fast import coupling_sylvester, dominating_weight, fast_manifold
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 
@@ -231,10 +231,11 @@ class _ExactParts:
 
     def __init__(self, data, N):
         self.N = N
-        # W_0 as formed, with the bound on its rounding from the design's floats
-        self.W0, self.E0 = sum_difference_similarity(multifloat(data.W0, 3), data.W0_error, N)
+        # W_0 of the design's floats, error-free up to its bound
+        self.W0, self.E0 = sum_difference_similarity(data.W0_parts, data.W0_error, N)
         zero = np.zeros_like(data.W0)
-        C, EC = w_parts(data._replace(W0=zero, W0_error=zero), 1.0)   # -blkdiag(T_j^-1)(L_1 (x) I)
+        C, EC = w_parts(data._replace(W0=zero, W0_parts=(zero,) * 3, W0_error=zero),
+                        1.0)                           # -blkdiag(T_j^-1)(L_1 (x) I)
         self.C, self.EC = sum_difference_similarity(C, EC, N)
 
     def in_link(self, H):

@@ -352,7 +352,7 @@ def _proof(problem, design, T, Z, Y, chi):
         return lyapunov_verdict(W, X, W_error=err)
     Sm, LS = f
     C, E = _slope_offset(T, Z, chi, LS)
-    W0, E0 = drift_rounding(problem, design)
+    _, W0, E0 = drift_rounding(problem, design)      # W_0 exactly, as a multi-float
     return lyapunov_verdict(W0, X, offset=C, offset_error=E, W_error=E0, basis=Sm)
 
 

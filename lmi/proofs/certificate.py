@@ -357,7 +357,7 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
     Lyapunov matrix's name).
     """
     m, N = problem.m, problem.N
-    W0, E0 = drift_rounding(problem, design)
+    _, W0, E0 = drift_rounding(problem, design)      # W_0 exactly, as a multi-float
     Ts = [design.T] * m if T_list is None else list(T_list)
     X = sla.block_diag(*[(T + T.T) / 2 for T in Ts])     # exactly symmetric in floating point
     # 1 1^T (x) Y drops out of the coupling only when every T_j is the same T
@@ -374,7 +374,7 @@ def rung_proof(problem, design, chi, T_list=None, Y=None):
     c_err = float(np.finfo(float).eps) * float(np.linalg.norm(C, "fro")) * 1.01
     v = lyapunov_verdict(W0, X, offset=C, offset_error=c_err, W_error=E0)
     name = "blkdiag(T_j)"
-    if v.holds is not True and W0.shape[0] <= UNSTRUCTURED_MAX_DIM:
+    if v.holds is not True and W0[0].shape[0] <= UNSTRUCTURED_MAX_DIM:
         W = error_matrix(problem, design, chi, T_list)
         try:
             P = unit_lyapunov_solution(W)

@@ -2,8 +2,8 @@
 
 The design's data are the floats Abar, F_j, C_j, K (the coupling of eq. 16), T_j and L_1.
 Every proof about W^(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^{-1}) (L_1 (x) I)
-is about the exact matrix of those floats: W_0 = blkdiag(fl(Abar - fl(F_j C_j))) + K comes
-with an entrywise bound on its rounding (:func:`drift_rounding`), each T_j^{-1} is formed in
+is about the exact matrix of those floats: W_0 is formed error-free as a three-term
+multi-float up to the splitting bound (:func:`drift_rounding`), each T_j^{-1} is formed in
 triple-double with a bound (:func:`inverse_dd`), and the coupling's products are formed
 error-free up to the splitting bound (:func:`w_parts`).
 """
@@ -11,10 +11,11 @@ error-free up to the splitting bound (:func:`w_parts`).
 from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg as sla
 
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, two_prod
+from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_renormalise, mf_to_float, two_prod
 from ocp.observer import error_matrix
-from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma
+from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U
 
 __all__ = ["CouplingData", "drift_rounding", "inverse_dd", "coupling_parts", "w_parts",
            "ABOUT"]
@@ -27,31 +28,40 @@ ABOUT = ("the exact W(chi) = blkdiag(Abar - F_j C_j) + K - chi blkdiag(T_j^-1) (
 
 class CouplingData(NamedTuple):
     """The data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I): W_0 as formed in double
-    with its entrywise rounding bound, each T_j^{-1} as a triple-double R_j within r_j
-    (2-norm) of the exact inverse of the float T_j, and L_1."""
+    (for the candidates' construction), W_0 as a three-term multi-float within the entrywise
+    W0_error of the design's (for the proofs), each T_j^{-1} as a triple-double R_j within
+    r_j (2-norm) of the exact inverse of the float T_j, and L_1."""
 
     W0: np.ndarray
+    W0_parts: tuple
     W0_error: np.ndarray
     inverses: list
     L1: np.ndarray
 
 
 def drift_rounding(problem, design):
-    """(W_0, E_0): W_0 = blkdiag(fl(Abar - fl(F_j C_j))) + K as :func:`ocp.observer.error_matrix`
-    forms it at chi = 0, and an entrywise bound E_0 on |W_0 - (blkdiag(Abar - F_j C_j) + K)|
-    in exact arithmetic on the floats: gamma_p |F_j| |C_j| for each product of inner
-    dimension p, u for each of the two sums, and what underflow adds."""
+    """(W_0, parts, E_0): W_0 = blkdiag(fl(Abar - fl(F_j C_j))) + K as
+    :func:`ocp.observer.error_matrix` forms it at chi = 0; the exact blkdiag(Abar - F_j C_j)
+    + K of the floats as a three-term multi-float ``parts``, each F_j C_j an error-free
+    product; and an entrywise bound E_0 on the distance of the parts' sum to it (the
+    products' splitting bound, the renormalisation's, and what underflow adds)."""
     W0 = error_matrix(problem, design, 0.0)
-    N = problem.N
+    N, m = problem.N, problem.m
     E = np.zeros_like(W0)
+    terms = [sla.block_diag(*[problem.Abar] * m), design.K_coupling]
     for j, (Fj, Cj) in enumerate(zip(design.F_list, design.C_list)):
         Fj, Cj = np.atleast_2d(Fj), np.atleast_2d(Cj)
-        D = problem.Abar - Fj @ Cj
         blk = slice(j * N, (j + 1) * N)
-        E[blk, blk] = (gamma(Fj.shape[1]) * (np.abs(Fj) @ np.abs(Cj)) * (1 + 2 * U)
-                       + U * np.abs(D))
-    E = (E + U * np.abs(W0) + UNDERFLOW_BOUND) * (1 + 8 * U)
-    return W0, E
+        for p in mf_matmul(Fj, Cj, 3):
+            t = np.zeros_like(W0)
+            t[blk, blk] = -p
+            terms.append(t)
+        E[blk, blk] = (MULTIFLOAT_REL * Fj.shape[1] * np.abs(Fj).max(axis=1, keepdims=True)
+                       * np.abs(Cj).max(axis=0, keepdims=True))
+    parts = mf_renormalise(terms, 3)
+    mag = sum(np.abs(t) for t in terms)
+    E = (E + 4 * MULTIFLOAT_REL * mag + UNDERFLOW_BOUND) * (1 + 8 * U)
+    return W0, parts, E
 
 
 def inverse_dd(T, steps=2):
@@ -80,8 +90,8 @@ def coupling_parts(problem, design, T_list=None):
     """The :class:`CouplingData` of W^(chi) for these T_j (default: the paper's T)."""
     m = problem.m
     Ts = [design.T] * m if T_list is None else list(T_list)
-    W0, E0 = drift_rounding(problem, design)
-    return CouplingData(W0, E0, [inverse_dd(T) for T in Ts], design.L1)
+    return CouplingData(*drift_rounding(problem, design), [inverse_dd(T) for T in Ts],
+                        design.L1)
 
 
 def w_parts(data, chi):
@@ -92,7 +102,7 @@ def w_parts(data, chi):
     chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`); block row j
     of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
     """
-    W0, W0_error, inv, L1 = data
+    W0, W0p, W0_error, inv, L1 = data
     m = L1.shape[0]
     N = W0.shape[0] // m
     cl = two_prod(float(chi), L1)
@@ -107,8 +117,9 @@ def w_parts(data, chi):
                                     + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
                                     * Sa.max(axis=0, keepdims=True))
     CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
-    W = mf_add(W0, mf_neg(CM), 3)
-    bound = (bound + W0_error + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(CM[0]))) * (1 + 8 * U)
+    W = mf_add(W0p, mf_neg(CM), 3)
+    bound = (bound + W0_error + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(W0p[0]) + np.abs(CM[0])))\
+        * (1 + 8 * U)
     return W, bound
 
 
