@@ -90,7 +90,12 @@ def coupling_parts(problem, design, T_list=None):
     """The :class:`CouplingData` of W^(chi) for these T_j (default: the paper's T)."""
     m = problem.m
     Ts = [design.T] * m if T_list is None else list(T_list)
-    return CouplingData(*drift_rounding(problem, design), [inverse_dd(T) for T in Ts],
+    # the paper's design repeats one T for every leader: each distinct array is inverted once
+    inverses = {}
+    for T in Ts:
+        if id(T) not in inverses:
+            inverses[id(T)] = inverse_dd(T)
+    return CouplingData(*drift_rounding(problem, design), [inverses[id(T)] for T in Ts],
                         design.L1)
 
 
