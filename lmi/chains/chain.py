@@ -34,7 +34,7 @@ from ocp.clock import Deadline
 from ocp.linalg import eigenvalue_level
 from ocp.linalg import symmetric_part as _sym
 from ocp.rounding import eigenvalue_rounding_level
-from ocp.observer import coupling_direction, error_matrix
+from ocp.observer import coupling_direction
 from ocp.settings import DEFAULTS
 
 from ..proofs.formation import coupling_parts, w_parts
@@ -198,9 +198,8 @@ def lyapunov_chain(problem, design, start, tail, T_list=None, max_links=400, tim
     """
     t0 = clock.now()
     deadline = Deadline(time_budget)
-    W0 = error_matrix(problem, design, 0.0, T_list)
-    M = coupling_direction(problem, design, T_list)
     data = coupling_parts(problem, design, T_list)
+    W0, M = data.W0, coupling_direction(problem, design, T_list)
     links, proofs = [], []
     covered = None            # the links verified so far cover [start, covered]
     c = float(start)

@@ -333,7 +333,7 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     scaled = _into_safe_range(W, Xp, C, offset_error, W_error, t0)
     if isinstance(scaled, Verdict):
         return scaled
-    W, Xp, C, offset_error, W_error, k = scaled
+    W, Xp, C, offset_error, W_error, k, _ = scaled
     v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0,
                                      _NO_X_TEST, extended), k)
     if v.holds is not True:
@@ -347,7 +347,7 @@ _NO_X_TEST = Verdict(True, "double", float("inf"), 0.0, 0.0)
 
 
 def _into_safe_range(Wp, Xp, C, offset_error, W_error, t0):
-    """(W, X, C, offset_error, W_error, k): the inequality for 2^a W, 2^b X and 2^k C
+    """(W, X, C, offset_error, W_error, k, b): the inequality for 2^a W, 2^b X and 2^k C
     (k = a + b), every array brought into the safe range of :mod:`ocp.rounding` so that the
     error-free products hold and what underflow adds is below UNDERFLOW_BOUND; W's and C's
     roundings by the scaling are added to their error bounds. A Verdict (undecided) where X
@@ -355,11 +355,11 @@ def _into_safe_range(Wp, Xp, C, offset_error, W_error, t0):
     a, b = power_of_two_scaling(*Wp), power_of_two_scaling(*Xp)
     k = a + b
     n = C.shape[0]
-    if k == 0 and a == 0:
+    if a == 0 and b == 0:
         if np.abs(C).max() > 2.0 ** (2 * SAFE_EXPONENT + 100):
             return Verdict(None, "double", float("nan"), float("inf"), clock.now() - t0,
                            "the offset lies beyond the error-free products' range")
-        return Wp, Xp, C, offset_error, W_error, 0
+        return Wp, Xp, C, offset_error, W_error, 0, 0
     Xs = [scale_exactly(p, b) for p in Xp]
     Cs, c_exact = scale_exactly(C, k)
     if not all(ok for _, ok in Xs) or not np.all(np.isfinite(Cs)):
@@ -373,7 +373,7 @@ def _into_safe_range(Wp, Xp, C, offset_error, W_error, t0):
             + (0.0 if w_exact and a >= 0 else ETA)
     oe = np.ldexp(offset_error, k) + (0.0 if c_exact and k >= 0 else (n + 1) * ETA)
     oe = float(oe) if np.ndim(oe) == 0 else oe
-    return (tuple(p for p, _ in Ws), tuple(p for p, _ in Xs), Cs, oe, W_error, k)
+    return (tuple(p for p, _ in Ws), tuple(p for p, _ in Xs), Cs, oe, W_error, k, b)
 
 
 def inertia_verdict(W, X, W_error=None, *, escalate=True):
@@ -401,7 +401,7 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
     scaled = _into_safe_range(W, Xp, C, 0.0, W_error, t0)
     if isinstance(scaled, Verdict):
         return scaled
-    W, Xp, C, offset_error, W_error, k = scaled
+    W, Xp, C, offset_error, W_error, k, b = scaled
     v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, None, escalate, t0,
                                      _NO_X_TEST), k)
     if v.holds is not True:
@@ -413,7 +413,6 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
         return Verdict(None, v.precision, v.margin, v.level, clock.now() - t0,
                        f"no vector with v^T X v < 0 proven (least eigenvalue {w[0]:.3e})")
     # X was scaled by 2^b; the bound is negative, so dividing by 2^b keeps it one
-    b = power_of_two_scaling(X) if not isinstance(X, (tuple, list)) else 0
     neg = float(np.ldexp(neg, -b))
     return Verdict(True, v.precision, v.margin, v.level, clock.now() - t0,
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0")
