@@ -23,7 +23,8 @@ from .settings import DEFAULTS
 from .transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, available_solvers,
                             equidistributed_grid)
 
-__all__ = ["HorizonSpec", "RowOutcome", "TranscriptionRow", "Optimality", "HorizonStudy", "finite_horizon_study",
+__all__ = ["HorizonSpec", "RowOutcome", "TranscriptionRow", "Optimality", "HorizonStudy",
+           "HorizonPart", "horizon_part", "finite_horizon_study",
            "refine_shooting", "graded_shooting_mesh", "perturbation_check",
            "asymptotic_decay_rate", "SHOOTING_TARGET"]
 
@@ -429,8 +430,81 @@ def _perturbation_at(fh, base_results, main, K0, rng):
     return perturbation_check(fh, rr, rng) if rr.success else None
 
 
+@dataclass(frozen=True)
+class HorizonPart:
+    """What :func:`finite_horizon_study` gathers at one horizon T_f (:func:`horizon_part`)."""
+
+    Tf: float
+    riccati_ode: dict
+    truncated_feedback: dict
+    rows: tuple
+    shooting_needed: dict
+    #: whether shooting at this T_f succeeded (the input check and perturbation need it)
+    success: bool
+    input_convergence: dict
+    collocation_order: dict
+    #: the perturbation check, where it was asked for and ran (None otherwise)
+    perturbation: float = None
+
+
+def _main_solver(spec):
+    """(solvers, installed, main): the plugins of the rows, those installed, and the main
+    transcription's (the first asked for that is installed)."""
+    # the exact recursion is always one of the rows: it is the refinement's and the ladders' solver
+    solvers = list(spec.solvers) + ([REFINE_SOLVER] if REFINE_SOLVER not in spec.solvers else [])
+    have = set(available_solvers())
+    return solvers, have, (solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER)
+
+
+def horizon_part(pr, P, gain, x0, Tf, spec=HorizonSpec(), progress=lambda _msg: None,
+                 refine=True, perturb=False):
+    """The rows and checks of the finite-horizon problem (4) on [0, T_f]: the Riccati ODE's
+    J_T, the truncated feedback, uniform and graded shooting, the input's convergence to the
+    feedback's, the collocation ladder, and (``perturb``) the perturbation check. Each
+    horizon is independent of the others: :func:`finite_horizon_study` joins them in order.
+
+    Returns
+    -------
+    HorizonPart
+    """
+    solvers, have, main = _main_solver(spec)
+    At = pr.Abar - pr.Bbar @ gain
+    progress(f"horizon T_f = {Tf:g}")
+    rows = []
+    ode = _reference_entry(pr, P, x0, Tf)
+    J_T = ode["cost"]
+    trunc = _truncated_feedback(At, centralized_cost_weight(pr, P), x0, Tf, J_T)
+    fh = FiniteHorizonOCP(pr, x0, Tf)
+    K0 = _uniform_intervals(spec, Tf)
+    base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec)
+    r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
+    v_gap = _input_convergence(r, Tf, At, gain, x0) if r.success else None
+    perturbation = (_perturbation_at(fh, base_results, main, K0, np.random.default_rng(PERTURBATION_SEED))
+                    if perturb and r.success else None)
+    order = _collocation_ladder(fh, Tf, J_T, spec, main, rows, progress)
+    return HorizonPart(Tf, ode, trunc, tuple(rows), needed, bool(r.success), v_gap, order,
+                       perturbation)
+
+
+#: Seed of the perturbation check's random directions.
+PERTURBATION_SEED = 12345
+
+
+def _uniform_intervals(spec, Tf):
+    return max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
+
+
+def _perturbation_of(pr, x0, Tf, spec):
+    """The perturbation check at T_f alone (where the first horizon's shooting failed)."""
+    _, have, main = _main_solver(spec)
+    fh, K0 = FiniteHorizonOCP(pr, x0, Tf), _uniform_intervals(spec, Tf)
+    base = {main: fh.solve(MultipleShooting(K0), main)} if main in have else {}
+    return _perturbation_at(fh, base, main, K0, np.random.default_rng(PERTURBATION_SEED))
+
+
 def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
-                         feedback_cost=None, progress=lambda _msg: None, refine=True):
+                         feedback_cost=None, progress=lambda _msg: None, refine=True,
+                         parts=None):
     """Rows for every horizon and method, the Riccati ODE, J_inf and the optimality checks.
 
     Parameters
@@ -447,37 +521,25 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         The simulated cost of the feedback over [0, inf), reported beside J_inf.
     refine : bool
         Refine shooting on graded meshes towards ``SHOOTING_TARGET``.
+    parts : sequence of HorizonPart, optional
+        :func:`horizon_part` at every T_f of ``spec``, in order, computed elsewhere (the
+        first with ``perturb=True``); computed here where not given.
 
     Returns
     -------
     HorizonStudy
     """
+    if parts is None:
+        parts = [horizon_part(pr, P, gain, x0, Tf, spec, progress, refine, perturb=(i == 0))
+                 for i, Tf in enumerate(spec.Tf)]
     J_inf = 0.5 * float(x0 @ P @ x0)
-    have = set(available_solvers())
-    rows, ode = [], []
-    # the exact recursion is always one of the rows: it is the refinement's and the ladders' solver
-    solvers = list(spec.solvers) + ([REFINE_SOLVER] if REFINE_SOLVER not in spec.solvers else [])
-    main = solvers[0] if solvers and solvers[0] in have else REFINE_SOLVER
-    rng = np.random.default_rng(12345)
-    At = pr.Abar - pr.Bbar @ gain
-    Mfb = centralized_cost_weight(pr, P)
-    shooting_needed, v_gaps, trunc, order_rows = [], [], [], []
+    ode = [q.riccati_ode for q in parts]
+    rows = tuple(row for q in parts for row in q.rows)
+    # the check runs at the first horizon whose shooting succeeded and whose main row ran
     perturb = None
-    for Tf in spec.Tf:
-        progress(f"horizon T_f = {Tf:g}")
-        ode.append(_reference_entry(pr, P, x0, Tf))
-        J_T = ode[-1]["cost"]
-        trunc.append(_truncated_feedback(At, Mfb, x0, Tf, J_T))
-        fh = FiniteHorizonOCP(pr, x0, Tf)
-        K0 = max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
-        base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec)
-        r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
-        shooting_needed.append(needed)
-        if r.success:
-            v_gaps.append(_input_convergence(r, Tf, At, gain, x0))
-            if perturb is None and Tf >= min(spec.Tf):
-                perturb = _perturbation_at(fh, base_results, main, K0, rng)
-        order_rows.append(_collocation_ladder(fh, Tf, J_T, spec, main, rows, progress))
+    for i, q in enumerate(parts):
+        if q.success and perturb is None:
+            perturb = q.perturbation if i == 0 else _perturbation_of(pr, x0, q.Tf, spec)
     observed = _observed_decay_rate(ode, J_inf)
     asymptotic = asymptotic_decay_rate(pr, P, x0, J_inf, slowest_rate)
     costs = [o["cost"] for o in ode]
@@ -497,11 +559,12 @@ def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),
         decay_rate_observed=observed,
         decay_rate_asymptotic=asymptotic,
         truncated_feedback_at_least_J_T=bool(all(
-            t["feedback_cost_truncated"] >= t["riccati_ode_cost"] * (1 - 1e-10) for t in trunc)),
-        truncated_feedback=trunc,
+            t["feedback_cost_truncated"] >= t["riccati_ode_cost"] * (1 - 1e-10)
+            for t in (q.truncated_feedback for q in parts))),
+        truncated_feedback=[q.truncated_feedback for q in parts],
         perturbation_min_relative_increase=perturb,
-        shooting_intervals_needed=shooting_needed,
-        collocation_orders=order_rows,
-        input_convergence=v_gaps,
+        shooting_intervals_needed=[q.shooting_needed for q in parts],
+        collocation_orders=[q.collocation_order for q in parts],
+        input_convergence=[q.input_convergence for q in parts if q.success],
         riccati_ode=ode)
-    return HorizonStudy(tuple(rows), opt)
+    return HorizonStudy(rows, opt)

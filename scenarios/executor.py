@@ -97,6 +97,9 @@ class ClaimingFuture:
     def __init__(self, task, claimables):
         self._task, self._claimables = task, claimables
 
+    def done(self):
+        return self._task.done()
+
     def result(self):
         if not self._task.done() and not self._task.claim():
             # sorted is stable: within a priority, in the order submitted, as Dask takes them

@@ -2,7 +2,8 @@
 
 The finite-horizon section needs only the core section, and the observer and chi
 sections need nothing of it: given a Dask client, the runner submits it to a worker as
-soon as the core section is done and runs the observer and chi sections meanwhile. The
+soon as the core section is done, one task per horizon, and runs the observer and chi
+sections meanwhile. The
 chi ladder's per-leader co-design and consensus Lyapunov rung, independent of its other
 rungs, follow it on the worker, and so does the observer's bracket proof, which the chi
 ladder does not need: it is submitted at a lower priority, so the worker takes the chi
@@ -15,18 +16,19 @@ the BLAS thread count).
 """
 
 import contextlib
+import functools
 
 from threadpoolctl import threadpool_limits
 
 from lmi.ladder import ladder_memory_bytes
 from ocp import clock
-from ocp.optimality import REFINE_MAX_INTERVALS
+from ocp.optimality import REFINE_MAX_INTERVALS, HorizonStudy
 from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_bytes
 
-from .executor import Claimable, ClaimingExecutor
+from .executor import ClaimingExecutor
 from .records import SECTIONS, RunResult, run_to_dict
-from .sections import (chi_section, core_section, finite_horizon_section, no_progress,
-                       observer_section, settle_observer)
+from .sections import (chi_section, core_section, finite_horizon_of, finite_horizon_section,
+                       finite_horizon_tasks, no_progress, observer_section, settle_observer)
 
 __all__ = ["run_scenario", "SECTIONS", "run_to_dict"]
 
@@ -40,6 +42,17 @@ def _timed_section(fn, *args):
 #: Dask priority of the observer's bracket proof on the worker: below the chi ladder's
 #: rungs (priority 0), which the chi section waits for, while nothing waits for the proof.
 BRACKET_PRIORITY = -1
+#: Dask priority of the finite-horizon section's horizons: as the bracket proof's, since
+#: only the end of the run waits for them (they are submitted first, so the worker begins
+#: with one of them while the observer section runs here).
+HORIZON_PRIORITY = BRACKET_PRIORITY
+
+
+def _part(future, spent):
+    """A horizon task's part; its seconds are added to ``spent``."""
+    part, seconds = future.result()
+    spent.append(seconds)
+    return part
 
 
 def _fit_side_by_side(sc):
@@ -90,15 +103,16 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     Parameters
     ----------
     client : dask.distributed.Client, optional
-        Runs the finite-horizon section, then the chi ladder's per-leader co-design and
-        consensus rung, then the observer's bracket proof, on its workers, concurrently with
-        the observer and chi sections (only when both kinds are requested, and only when
-        their memory estimates fit the budget together).
+        Runs the finite-horizon section (a task per horizon), the chi ladder's per-leader
+        co-design and consensus rung, and the observer's bracket proof on its workers,
+        concurrently with the observer and chi sections (only when both kinds are requested,
+        and only when their memory estimates fit the budget together).
 
     Returns
     -------
     RunResult
-        ``seconds`` holds each section's wall time (the worker's, for a section run there;
+        ``seconds`` holds each section's wall time (the sum of its horizons' for the
+        finite-horizon section run beside the others;
         the observer's in this process, without its bracket proof when that ran on the
         worker: the proof's own seconds are in its record).
     """
@@ -113,32 +127,36 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
     observer = chi = fh = None
     want_fh = "finite_horizon" in sections
     want_obs = "observer" in sections or "chi" in sections
-    future, limits, ladder, proof = None, contextlib.nullcontext(), None, None
+    horizons, limits, ladder, proof = None, contextlib.nullcontext(), None, None
     if want_fh and want_obs and client is not None and _fit_side_by_side(sc):
-        progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
-        # claimable: where no worker has begun it when the rest is done, it runs here
-        future = Claimable(client, _timed_section,
-                           (finite_horizon_section, sc, core, no_progress, refine), 0)
+        ladder = ClaimingExecutor(client)
+        tasks = finite_horizon_tasks(sc, core, no_progress, refine)
+        # a settled record (not applicable, refused) is made again, in order, at the end
+        if not isinstance(tasks, HorizonStudy):
+            progress("finite horizon: on a Dask worker, alongside the observer and chi sections")
+            # one task per horizon, each claimable: where this process would wait for the
+            # ladder, it takes those no worker has begun, so the two share the section
+            on_worker = ladder.at_priority(HORIZON_PRIORITY)
+            horizons = [on_worker.submit(_timed_section, task) for task in tasks]
         # one BLAS thread here while the worker runs: OpenBLAS threads spin while they wait,
         # so more threads than cores slow the observer section down
         limits = threadpool_limits(1)
-        ladder = ClaimingExecutor(client)
         if _fit_proof_beside_ladder(sc):
             proof = ladder.at_priority(BRACKET_PRIORITY)
     try:
         observer, chi = _observer_and_chi(sc, core, sections, progress, timed, limits, proof,
                                           ladder)
+        if horizons is not None:
+            if not all(h.done() for h in horizons):
+                progress("waiting for the finite-horizon section")
+            spent = []
+            fh = finite_horizon_of(sc, core, [functools.partial(_part, h, spent)
+                                              for h in horizons], refine)
+            seconds["finite_horizon"] = sum(spent)
     finally:
         if ladder is not None:
             ladder.close()
-    if future is not None:
-        try:
-            if not future.claim():
-                progress("waiting for the finite-horizon section")
-            fh, seconds["finite_horizon"] = future.result()
-        finally:
-            future.close()
-    elif want_fh:
+    if want_fh and fh is None:
         fh = timed("finite_horizon", finite_horizon_section, sc, core, progress, refine)
     return RunResult(sc.name, sc.path, sc.description, core,
                      observer if "observer" in sections else None, chi, fh, seconds,

@@ -9,6 +9,7 @@ A section that an unmet assumption makes meaningless returns a record with
 """
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_ran
                           error_matrix, local_rules_similarity_residual, paper_chi_bound,
                           stability_threshold, threshold_survey, with_survey, ThresholdStatus)
 from ocp.optimality import (REFINE_MAX_INTERVALS, HorizonStudy, Optimality,
-                            finite_horizon_study)
+                            finite_horizon_study, horizon_part)
 from ocp.pattern import pattern_amplitude
 from ocp.resources import horizon_memory_bytes, memory_refusal, observer_memory_bytes
 from ocp.simulation import centralized_endpoint, settle_time, simulate_centralized
@@ -35,7 +36,7 @@ from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSum
                       ObserverRecord, ObserverResult, RiccatiRecord)
 
 __all__ = ["core_section", "observer_section", "settle_observer", "chi_section",
-           "finite_horizon_section", "no_progress"]
+           "finite_horizon_section", "finite_horizon_tasks", "finite_horizon_of", "no_progress"]
 
 #: Longest window of the centralized trajectory figure, in units of 1 / slowest rate.
 FIGURE_WINDOW = 15.0
@@ -395,8 +396,16 @@ def chi_section(sc, core, observer, progress=no_progress, executor=None):
     return chi_ladder(pr, observer.design, observer.threshold, sc.lmi, rerun, progress, executor)
 
 
-def finite_horizon_section(sc, core, progress=no_progress, refine=True):
-    """Finite-horizon transcriptions against the Riccati ODE and J_inf."""
+def finite_horizon_tasks(sc, core, progress=no_progress, refine=True):
+    """The finite-horizon section as one task per horizon, or its settled record.
+
+    Returns
+    -------
+    HorizonStudy or list of callable
+        The record where the section does not run (no accurate P-, or refused by the memory
+        budget); else one argument-free task per T_f (:func:`ocp.optimality.horizon_part`),
+        which :func:`finite_horizon_of` joins.
+    """
     ric = core.solution
     if ric is None or not ric.success:
         return HorizonStudy.not_applicable("no accurate P- to compare against")
@@ -404,10 +413,28 @@ def finite_horizon_section(sc, core, progress=no_progress, refine=True):
                              horizon_memory_bytes(sc.problem, REFINE_MAX_INTERVALS))
     if refused:
         return HorizonStudy((), Optimality(status="refused", reason=refused))
+    return [functools.partial(horizon_part, sc.problem, ric.P, ric.gain, sc.xbar0, Tf,
+                              sc.horizons, progress, refine, i == 0)
+            for i, Tf in enumerate(sc.horizons.Tf)]
+
+
+def finite_horizon_of(sc, core, parts, refine=True):
+    """The finite-horizon record from its horizons' parts, each an argument-free callable
+    (the task itself, or a future's ``result``), called in order."""
     cl = core.closed_loop
+    ric = core.solution
     try:
         return finite_horizon_study(sc.problem, ric.P, ric.gain,
                                     cl.slowest_rate if cl is not None else None, sc.xbar0,
-                                    sc.horizons, core.centralized.cost_simulated, progress, refine)
+                                    sc.horizons, core.centralized.cost_simulated,
+                                    refine=refine, parts=[part() for part in parts])
     except (NumericalFailure, np.linalg.LinAlgError) as exc:
         return HorizonStudy((), Optimality(status="failed", reason=f"numerical failure: {exc}"))
+
+
+def finite_horizon_section(sc, core, progress=no_progress, refine=True):
+    """Finite-horizon transcriptions against the Riccati ODE and J_inf."""
+    tasks = finite_horizon_tasks(sc, core, progress, refine)
+    if isinstance(tasks, HorizonStudy):
+        return tasks
+    return finite_horizon_of(sc, core, tasks, refine)

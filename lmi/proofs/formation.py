@@ -101,30 +101,27 @@ def coupling_parts(problem, design, T_list=None):
 
 def w_parts(data, chi):
     """(W, E): W^(chi) of the exact data as a three-term multi-float W and an entrywise bound
-    E on its distance to the exact W^(chi) (W_0's rounding, the inverses, the products and
-    the renormalisation).
+    E on its distance to the exact W^(chi) (W_0's rounding, the inverses, underflow and the
+    renormalisation).
 
-    chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`); block row j
-    of chi blkdiag(T_j^{-1}) (L_1 (x) I) is R_j (chi L_1[j, :] (x) I), a three-term product.
+    chi L_1 is formed exactly as a double-double (:func:`ocp.multifloat.two_prod`). Block
+    (j, k) of chi blkdiag(T_j^{-1}) (L_1 (x) I) is the scalar (chi L_1)[j, k] times R_j, so
+    every product of a component of the one with a component of the other is an error-free
+    :func:`two_prod`, and W is their sum with W_0's parts, renormalised once.
     """
     W0, W0p, W0_error, inv, L1 = data
     m = L1.shape[0]
     N = W0.shape[0] // m
     cl = two_prod(float(chi), L1)
-    rows, bound = [], np.zeros_like(W0)
-    eye = np.eye(N)
-    for j, (R, r) in enumerate(inv):
-        S = tuple(np.kron(c[j][None, :], eye) for c in cl)
-        rows.append(mf_matmul(R, S, 3))
-        Sa = np.abs(S[0]) + np.abs(S[1])
-        bound[j * N:(j + 1) * N] = (r * np.kron(np.abs(cl[0][j])[None, :], np.ones((N, N)))
-                                    * (1 + 4 * U)
-                                    + 2.0 ** -130 * N * np.abs(R[0]).max(axis=1, keepdims=True)
-                                    * Sa.max(axis=0, keepdims=True))
-    CM = tuple(np.vstack([r[k] for r in rows]) for k in range(3))
-    W = mf_add(W0p, mf_neg(CM), 3)
-    bound = (bound + W0_error + MULTIFLOAT_REL * (np.abs(W[0]) + np.abs(W0p[0]) + np.abs(CM[0])))\
-        * (1 + 8 * U)
+    # each scalar repeated over its block, each R_j over its block row
+    C = [np.repeat(np.repeat(c, N, axis=0), N, axis=1) for c in cl]
+    R = [np.vstack([np.tile(Rj[b], (1, m)) for Rj, _ in inv]) for b in range(3)]
+    terms = list(W0p)
+    for c in C:
+        for Rb in R:
+            terms.extend(-t for t in two_prod(c, Rb))
+    W = mf_renormalise(terms, 3)
+    r = np.repeat(np.array([rj for _, rj in inv]), N)[:, None]
+    bound = (r * np.abs(C[0]) * (1 + 4 * U) + W0_error
+             + 4 * MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND) * (1 + 8 * U)
     return W, bound
-
-

@@ -8,15 +8,37 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["png_bytes", "trajectories", "graph_figure", "make_figures"]
+__all__ = ["png_bytes", "run_axes", "trajectories", "graph_figure", "make_figures"]
 
 
 def png_bytes(fig):
-    """The figure as PNG bytes (the figure is closed)."""
+    """The figure as PNG bytes (the figure is closed). A figure made by :func:`run_axes` keeps
+    its fixed margins; any other is cropped to its contents ("tight"), which costs a second
+    layout pass."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    tight = None if getattr(fig, "_fixed_margins", False) else "tight"
+    fig.savefig(buf, format="png", dpi=110, bbox_inches=tight)
     plt.close(fig)
     return buf.getvalue()
+
+
+#: Margins of a run figure in inches (left, bottom, right, top): room for a tick label of
+#: nine characters and an axis label on the left, the tick and axis labels below, the title
+#: above.
+RUN_MARGINS = (1.0, 0.6, 0.15, 0.35)
+
+
+def run_axes(figsize, bottom=None):
+    """A figure of one axes with :data:`RUN_MARGINS` (``bottom`` in inches overrides the lower
+    margin, for rotated tick labels): saved as it is laid out, without the cropping pass.
+    The tests draw every run figure and check that its contents stay inside it."""
+    left, low, right, top = RUN_MARGINS
+    low = low if bottom is None else bottom
+    w, h = figsize
+    fig, ax = plt.subplots(figsize=figsize)
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=low / h, top=1 - top / h)
+    fig._fixed_margins = True
+    return fig, ax
 
 
 def trajectories(run):
@@ -35,7 +57,7 @@ def trajectories(run):
 
 def _trajectory_png(t, X, n, p, title):
     """Agent states against time with the predicted limits +-p dashed."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = run_axes((6, 4))
     for k in range(n):
         ax.plot(t, X[:, k], lw=1, label=f"agent {k + 1}" if n <= 10 else
                 ("agents 1..n" if k == 0 else None))
@@ -50,7 +72,7 @@ def _trajectory_png(t, X, n, p, title):
 
 def graph_figure(pr):
     """The graph with its leaders and the target pattern (a heat map for grids, paper Fig. 5)."""
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = run_axes((5.5, 4))
     leaders = set(pr.leaders)
     if pr.graph.kind == "grid":
         rows_, cols_ = pr.graph.shape
@@ -105,7 +127,7 @@ def _centralized_figures(pr, c, traj, skipped):
                           f"+-{c.p_predicted:.4g}")
     figs.append(("centralized.png", "Agent states under the centralized optimal control "
                  "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", png))
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = run_axes((6, 3.5))
     k = np.arange(1, pr.n + 1)
     ax.bar(k - 0.2, traj["central_x"][-1, :pr.n], width=0.4, label="reached x(t_end)")
     ax.bar(k + 0.2, c.p_predicted * pr.alpha, width=0.4, label="target p * alpha")
@@ -134,7 +156,7 @@ def _distributed_figures(pr, d, traj, skipped):
                           "dashed: Theorem 3 limits")
     figs.append(("distributed.png", "Agent states under the distributed control (paper Fig. 3); "
                  "dashed lines are Theorem 3's predicted limits +-p.", png))
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = run_axes((6, 4))
     E = np.maximum(traj["dist_errors"], 1e-300)
     for j in range(pr.m):
         ax.semilogy(traj["dist_t"], E[:, j], lw=1, label=f"leader {pr.leaders[j] + 1}")
@@ -158,7 +180,7 @@ def _horizon_figures(opt, skipped):
     else:
         Ts = np.array([o["Tf"] for o in opt.riccati_ode])
         gaps = np.array([opt.cost_infinite - o["cost"] for o in opt.riccati_ode])
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, ax = run_axes((6, 4))
         ok = gaps > 0
         ax.semilogy(Ts[ok], gaps[ok], "o-", label="J_inf - J_T (Riccati ODE)")
         if opt.decay_rate_predicted and ok.any():
@@ -183,7 +205,7 @@ def _ladder_figures(ch, skipped):
     else:
         rungs = [r for r in ch.rungs if r.chi]
         keys = [r.key for r in rungs]
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = run_axes((7, 4), bottom=1.2)
         vals = [r.effective_gain or np.nan for r in rungs]
         colors = ["tab:green" if r.certified else ("tab:gray" if r.certified is None
                   else "tab:red") for r in rungs]
