@@ -13,9 +13,12 @@ Two kinds of marker are rendered, both invisible in the rendered Markdown:
   at the dotted ``PATH`` of run ``RUN``'s results.json, formatted by ``FORMAT`` (a Python
   format spec; ``%`` takes a fraction as a percentage); ``PATH`` may start with ``meta.``
   for the run's meta.json. ``RUN`` ``bench:NAME`` reads benchmark NAME's committed
-  ``--json`` output instead (``rows.-1`` is its last row).
+  ``--json`` output instead (``rows.-1`` is its last row). ``RUN`` ``code:MODULE.NAME``
+  reads a default from the code: the attribute NAME of MODULE (a dataclass is taken with
+  its defaults), then ``PATH`` within it (``-`` for the value itself), so that a setting
+  quoted in prose is the one the code uses.
 
-Prose stays prose: only what a run or a benchmark produced is generated.
+Prose stays prose: only what a run, a benchmark or a default of the code says is generated.
 """
 
 import argparse
@@ -62,6 +65,27 @@ def bench(name):
         return json.loads((DATA / "bench" / f"{name}.json").read_text())
     except FileNotFoundError:
         raise DataError(f"no committed benchmark data docs/data/bench/{name}.json") from None
+
+
+def code_default(name, path="-"):
+    """A default of the code: attribute ``name`` (``module.attr``) of the module, a dataclass
+    with its defaults, then the dotted ``path`` in it (``-``: the value itself)."""
+    import dataclasses
+    import importlib
+    module, _, attr = name.rpartition(".")
+    try:
+        v = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError):
+        raise DataError(f"no code default {name!r}") from None
+    if isinstance(v, type) and dataclasses.is_dataclass(v):
+        v = v()
+    if path == "-":
+        return v
+    for part in path.split("."):
+        if not hasattr(v, part):
+            raise DataError(f"no entry {path!r} in {name} (at {part!r})")
+        v = getattr(v, part)
+    return v
 
 
 def lookup(d, path):
@@ -558,9 +582,12 @@ def render_text(text, where=""):
         return head + RENDER[name](arg).rstrip("\n") + "\n" + f"<!-- end: {name} -->"
 
     def value(m):
-        src = m.group("run")
-        data = bench(src[len("bench:"):]) if src.startswith("bench:") else run(src)
-        v = lookup(data, m.group("path"))
+        src, path = m.group("run"), m.group("path")
+        if src.startswith("code:"):
+            v = code_default(src[len("code:"):], path)
+        else:
+            data = bench(src[len("bench:"):]) if src.startswith("bench:") else run(src)
+            v = lookup(data, path)
         return (f"<!-- v {m.group('run')} {m.group('path')} {m.group('fmt')} -->"
                 f"{fmt(v, m.group('fmt'))}<!-- /v -->")
     return _VALUE.sub(value, _BLOCK.sub(block, text))

@@ -417,7 +417,30 @@ def parse_scenario(data, path="<scenario>"):
 
 
 def load_scenario(spec):
-    """Load a scenario by path or bundled name. Raises :class:`ScenarioError`."""
+    """Load a scenario by path or bundled name.
+
+    Parameters
+    ----------
+    spec : str or path-like
+        A path to a TOML file, or the name of a bundled scenario (``patternbench list``).
+
+    Returns
+    -------
+    Scenario
+        The parsed scenario: its :class:`ocp.PatternProblem` as ``problem``, and its tables.
+
+    Raises
+    ------
+    ScenarioError
+        The file does not exist or cannot be read, is not TOML, or breaks the schema
+        (docs/scenarios.md). The message names the file, the key and what was expected.
+
+    Examples
+    --------
+    >>> sc = load_scenario("paper_3x3")
+    >>> sc.problem.n, sc.problem.m
+    (9, 7)
+    """
     path = resolve_scenario(spec)
     try:
         with open(path, "rb") as fh:

@@ -240,7 +240,18 @@ def record_to_dict(rec):
 
 
 def run_to_dict(run):
-    """The results.json mapping of a run (the one serializer)."""
+    """The results.json mapping of a run (the one serializer).
+
+    Parameters
+    ----------
+    run : RunResult
+        The records of :func:`scenarios.runner.run_scenario`.
+
+    Returns
+    -------
+    dict
+        What results.json holds, JSON-serialisable (docs/scenarios.md).
+    """
     c = run.core
     d = {"schema_version": SCHEMA_VERSION, "scenario": run.scenario,
          "scenario_file": run.scenario_file, "description": run.description,

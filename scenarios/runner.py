@@ -102,6 +102,14 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
 
     Parameters
     ----------
+    sc : Scenario
+        From :func:`scenarios.load_scenario`.
+    sections : tuple of str
+        Any of ``core``, ``observer``, ``chi`` and ``finite_horizon``.
+    progress : callable
+        Called with one line of text as each step begins.
+    refine : bool
+        Refine shooting on graded meshes (:func:`ocp.optimality.finite_horizon_study`).
     client : dask.distributed.Client, optional
         Runs the finite-horizon section (a task per horizon), the chi ladder's per-leader
         co-design and consensus rung, and the observer's bracket proof on its workers,
@@ -115,6 +123,13 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
         finite-horizon section run beside the others;
         the observer's in this process, without its bracket proof when that ran on the
         worker: the proof's own seconds are in its record).
+
+    Examples
+    --------
+    >>> from scenarios import load_scenario
+    >>> run = run_scenario(load_scenario("path_5"), sections=("core",))
+    >>> run.core.riccati.relative_residual < 1e-10
+    True
     """
     t_start = clock.now()
     seconds = {}

@@ -67,3 +67,31 @@ def test_every_command_shown_parses(where, cmd):
         build_parser().parse_args(args)
     except SystemExit as exc:
         pytest.fail(f"{where}: {cmd!r} does not parse (exit {exc.code})")
+
+
+def test_the_sentence_counter_counts_a_known_text():
+    """The readability check on a text whose sentences are counted by hand: a heading, a
+    table, code and a comment are not prose; a list item is a sentence of its own."""
+    from benchmarks import readability
+    text = ("# A heading\n\nOne two three. Four five, e.g. six seven.\n\n| a | b |\n|---|---|\n\n"
+            "    code line here\n\n- an item of five words\n- two `code span` items.\n"
+            "<!-- a comment -->\nLast <!-- v run x.y .3g -->1.5<!-- /v --> one.\n")
+    units = readability.prose_units(text)
+    counts = [len(readability.words(s)) for u in units for s in readability.sentences(u)]
+    assert counts == [3, 5, 5, 3, 3]
+
+
+#: Pages whose sentences still exceed the limits (their rewrite is pending).
+LONG_PAGES = {"benchmarks.md", "limitations.md", "lmi.md", "methods.md", "reproduction.md",
+              "studies.md"}
+
+
+@pytest.mark.parametrize("path", [p for p in DOCS if p.name not in LONG_PAGES],
+                         ids=lambda p: p.name)
+def test_sentences_are_short(path):
+    """README.md and the docs pages: at most 22 words per sentence on average, none over 50
+    (``python -m benchmarks.readability --long`` lists the long ones)."""
+    from benchmarks import readability
+    n, mean, longest, over, text = readability.page_stats(path)
+    assert mean <= readability.MEAN_LIMIT, (path.name, mean)
+    assert over == 0, (path.name, longest, text[:200])
