@@ -24,7 +24,13 @@ _clock = time.perf_counter
 
 def now():
     """Seconds of the current clock (``time.perf_counter`` unless :func:`use_clock` set
-    another); only differences of two readings mean anything."""
+    another).
+
+    Returns
+    -------
+    float
+        The reading; only differences of two readings mean anything.
+    """
     return _clock()
 
 

@@ -3,25 +3,25 @@
 Every module that decides a sign, a rank or a proof from floating-point numbers takes its
 rule from here:
 
-============================  ==============================================================
-:data:`UNIT_ROUNDOFF`         u = 2^-53, the unit roundoff of IEEE double precision
-:func:`gamma`                 gamma_k = k u / (1 - k u), the bound of a k-term sum or dot
-                              product (Higham, *Accuracy and Stability*, Lemma 3.1)
-:func:`round_up`              a computed bound enlarged past its own few roundings
-:data:`MULTIFLOAT_REL`        the three-term products' error, relative to
-                              n max|a_i| max|b_j| (:mod:`lmi.proofs.verify`)
-:func:`rounding_level`        50 n eps scale: the norm-wise level below which an eigenvalue
-                              or margin has no sign
+=================================  ==============================================================
+:data:`UNIT_ROUNDOFF`              u = 2^-53, the unit roundoff of IEEE double precision
+:func:`gamma`                      gamma_k = k u / (1 - k u), the bound of a k-term sum or dot
+                                   product (Higham, *Accuracy and Stability*, Lemma 3.1)
+:func:`round_up`                   a computed bound enlarged past its own few roundings
+:data:`MULTIFLOAT_REL`             the three-term products' error, relative to
+                                   n max|a_i| max|b_j| (:mod:`lmi.proofs.verify`)
+:func:`rounding_level`             50 n eps scale: the norm-wise level below which an eigenvalue
+                                   or margin has no sign
 :func:`eigenvalue_rounding_level`  that level for the eigenvalues of one matrix
-:func:`pivot_floor`           1e3 n eps scale: the smallest pivot a factorisation accepts
-                              before it calls the matrix singular
-:data:`PSD_RTOL`              a symmetric matrix is PSD when lambda_min >= -PSD_RTOL ||P||
-:data:`ZERO_RTOL`             an eigenvalue is zero within ZERO_RTOL times its matrix's norm
-:data:`ETA`                   2^-1074, the smallest positive (subnormal) double
-:data:`UNDERFLOW_BOUND`       what gradual underflow can add, in absolute terms, to a
-                              quantity the proofs form from entries in their safe range
-:func:`power_of_two_scaling`  the exponent k that brings an array into that range exactly
-============================  ==============================================================
+:func:`pivot_floor`                1e3 n eps scale: the smallest pivot a factorisation accepts
+                                   before it calls the matrix singular
+:data:`PSD_RTOL`                   a symmetric matrix is PSD when lambda_min >= -PSD_RTOL ||P||
+:data:`ZERO_RTOL`                  an eigenvalue is zero within ZERO_RTOL times its matrix's norm
+:data:`ETA`                        2^-1074, the smallest positive (subnormal) double
+:data:`UNDERFLOW_BOUND`            what gradual underflow can add, in absolute terms, to a
+                                   quantity the proofs form from entries in their safe range
+:func:`power_of_two_scaling`       the exponent k that brings an array into that range exactly
+=================================  ==============================================================
 
 The tolerances of the methods (residual targets, iteration caps) are
 :mod:`ocp.settings`' instead.
@@ -93,6 +93,23 @@ def rounding_level(n, scale):
     n eps ||A|| of A; the factor 50 covers the constants of the error bounds. An eigenvalue
     (or margin) of smaller magnitude has no sign. :func:`ocp.linalg.eigenvalue_level` is the
     sharper rule for one simple eigenvalue.
+
+    Parameters
+    ----------
+    n : int
+        The order of the computation.
+    scale : float
+        The size of its data (a norm).
+
+    Returns
+    -------
+    float
+        The level.
+
+    Examples
+    --------
+    >>> rounding_level(10, 2.0) == 50 * 10 * 2.0 ** -52 * 2.0
+    True
     """
     return ROUNDING_FACTOR * n * EPS * float(scale)
 

@@ -81,13 +81,7 @@ def test_the_sentence_counter_counts_a_known_text():
     assert counts == [3, 5, 5, 3, 3]
 
 
-#: Pages whose sentences still exceed the limits (their rewrite is pending).
-LONG_PAGES = {"benchmarks.md", "limitations.md", "lmi.md", "methods.md", "reproduction.md",
-              "studies.md"}
-
-
-@pytest.mark.parametrize("path", [p for p in DOCS if p.name not in LONG_PAGES],
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
 def test_sentences_are_short(path):
     """README.md and the docs pages: at most 22 words per sentence on average, none over 50
     (``python -m benchmarks.readability --long`` lists the long ones)."""

@@ -15,4 +15,18 @@ numpydoc_class_members_toctree = False
 # every documented object: a docstring, its parameters documented and none unknown, and a
 # Returns section where it returns something
 numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01"}
+# a frozen record documents its fields as Attributes (they are what a reader reads back)
+numpydoc_validation_overrides = {"PR01": [r"Attributes\n\s*-{3,}"],
+                                 "PR02": [r"Attributes\n\s*-{3,}"]}
 exclude_patterns = ["_build"]
+
+
+def _plain_bars(app, what, name, obj, options, lines):
+    """The docstrings write math in plain text: a bar is an absolute value or a norm, never
+    a reStructuredText substitution."""
+    for i, line in enumerate(lines):
+        lines[i] = line.replace("|", "\\|")
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _plain_bars)

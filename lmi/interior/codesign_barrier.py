@@ -105,6 +105,22 @@ def newton_flops(m, N, per_leader, use_y=False):
     :func:`newton_size` variables (d^3 / 3). The work budgets count these, so that a path
     stops at the same step on every machine.
 
+    Parameters
+    ----------
+    m, N : int
+        Leaders, and the order n + m of each leader's block.
+    per_leader : bool
+        One T_j per leader (else a common T).
+    use_y : bool
+        With the consensus term 1 1^T (x) Y.
+
+    Returns
+    -------
+    float
+        The estimate.
+
+    Examples
+    --------
     >>> newton_flops(2, 3, True) == 14 * 6**3 + 4 * 4 * 3**4 + 13**3 / 3
     True
     """
@@ -115,7 +131,18 @@ def newton_flops(m, N, per_leader, use_y=False):
 def scaled_newton_flops(m, N):
     """Estimated floating-point operations of one Newton system of
     :class:`ScaledBarrierProblem`: a Cholesky factor, its inverse, two changes of basis and
-    two products, all of order n = m N (about 15 n^3)."""
+    two products, all of order n = m N (about 15 n^3).
+
+    Parameters
+    ----------
+    m, N : int
+        Leaders, and the order n + m of each leader's block.
+
+    Returns
+    -------
+    float
+        The estimate.
+    """
     return 15.0 * (m * N) ** 3
 
 
@@ -764,8 +791,37 @@ def codesign_scaled_barrier(problem, design, *, tol=1e-7, mu=50.0, max_newton=40
     co-design, so its chi bounds that optimum from above. It is what fits where the full
     Newton system (1 + m N (N + 1) / 2 variables) does not.
 
-    Returns ``(chi, T_list, status, info)`` as :func:`codesign_barrier` (``budget`` as
-    there); raises :class:`BarrierError` without a strictly feasible start.
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        The paper's observer: its T is T_0.
+    tol : float
+        The duality-gap tolerance of the path.
+    mu : float
+        The barrier parameter's growth per centring.
+    max_newton : int
+        Most Newton steps.
+    margin : float
+        The LMI's strictness margin.
+    budget : PathBudget, optional
+        The work budget (default: none).
+
+    Returns
+    -------
+    chi : float
+        The least chi found.
+    T_list : list of ndarray
+        The s_j T_0.
+    status : str
+        How the path ended.
+    info : dict
+        The path's record, as :func:`codesign_barrier`'s.
+
+    Raises
+    ------
+    BarrierError
+        Without a strictly feasible start.
     """
     budget = budget if budget is not None else PathBudget()
     with threadpool_limits(limits=1):

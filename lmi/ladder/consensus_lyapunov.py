@@ -472,10 +472,15 @@ def identity_codesign(problem, design, start, key="codesign_common"):
 
     Parameters
     ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        The paper's observer, whose F_j, C_j and K the co-design keeps.
     start : float
         Where the search for the least chi begins (it halves below it where it is feasible,
         and doubles above it where not), e.g. the paper design's effective gain at its exact
         threshold.
+    key : str
+        The rung's key in the ladder.
 
     Returns
     -------

@@ -18,7 +18,23 @@ CHAIN_MARGIN = DEFAULTS.chain_margin
 
 @dataclass(frozen=True)
 class LadderSettings:
-    """Which rungs run, and the limits they run under (the scenario's ``[lmi]`` table)."""
+    """Which rungs run, and the limits they run under (the scenario's ``[lmi]`` table).
+
+    Attributes
+    ----------
+    enabled, codesign, chain : bool
+        Whether the ladder, its co-designs and its chains run.
+    max_size : int
+        Largest m(n+m) of the rungs Clarabel solves.
+    codesign_solver, lmi_solver : str
+        The co-designs' and the one-variable LMIs' solvers ("auto": by structure).
+    codesign_gflop : float
+        Work budget of each co-design, in estimated Gflop of its Newton systems.
+    chain_max_size, chain_links, split_chain_links : int
+        Largest m(n+m) of a chain; most links of a modal chain and of a split chain.
+    codesign_seconds, chain_seconds, split_chain_seconds : float or None
+        The user's opt-in wall-clock limits (None: none).
+    """
 
     enabled: bool = True
     codesign: bool = True

@@ -43,6 +43,19 @@ class Definiteness:
     norm of the matrix whose eigenvalues were taken and ``level`` the rounding level in the
     same coordinates: the sign is trusted only when ``margin > level``. ``basis`` says in
     which coordinates the eigenvalues were taken.
+
+    Attributes
+    ----------
+    margin : float
+        The extreme eigenvalue with the required sign.
+    norm : float
+        The norm of the matrix whose eigenvalues were taken.
+    level : float
+        The rounding level in the same coordinates.
+    dim : int
+        The block's order.
+    basis : str
+        The coordinates ("original", or the consensus basis).
     """
 
     margin: float
@@ -89,6 +102,17 @@ class ConsensusLMI:
     departure from an exact kernel (|L_1 1|, zero for integer weights) and from an exactly
     diagonal D in the computed basis are added to it.
     The unreduced test is sound too and decides where c is moderate.
+
+    Attributes
+    ----------
+    base : ndarray
+        The LMI without its coupling term, mN x mN.
+    L1 : ndarray
+        The leader graph's Laplacian, m x m.
+    N : int
+        The order of each leader's block.
+    c : float
+        The coupling's weight.
     """
 
     base: np.ndarray

@@ -44,7 +44,22 @@ def drift_rounding(problem, design):
     :func:`ocp.observer.error_matrix` forms it at chi = 0; the exact blkdiag(Abar - F_j C_j)
     + K of the floats as a three-term multi-float ``parts``, each F_j C_j an error-free
     product; and an entrywise bound E_0 on the distance of the parts' sum to it (the
-    products' splitting bound, the renormalisation's, and what underflow adds)."""
+    products' splitting bound, the renormalisation's, and what underflow adds).
+
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+
+    Returns
+    -------
+    W0 : ndarray
+        W_0 in double, mN x mN.
+    parts : tuple of ndarray
+        The three components of the exact W_0 of the floats.
+    E0 : ndarray
+        The entrywise bound.
+    """
     W0 = error_matrix(problem, design, 0.0)
     N, m = problem.N, problem.m
     E = np.zeros_like(W0)
@@ -108,6 +123,20 @@ def w_parts(data, chi):
     (j, k) of chi blkdiag(T_j^{-1}) (L_1 (x) I) is the scalar (chi L_1)[j, k] times R_j, so
     every product of a component of the one with a component of the other is an error-free
     :func:`two_prod`, and W is their sum with W_0's parts, renormalised once.
+
+    Parameters
+    ----------
+    data : CouplingData
+        From :func:`coupling_parts`.
+    chi : float
+        The coupling gain.
+
+    Returns
+    -------
+    W : tuple of ndarray
+        The three components.
+    E : ndarray
+        The entrywise bound.
     """
     W0, W0p, W0_error, inv, L1 = data
     m = L1.shape[0]

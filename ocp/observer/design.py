@@ -180,7 +180,17 @@ def paper_chi_bound(design):
     """The paper's bound (16), corrected per docs/paper-errata.md, item 4:
 
     chi > lambda_max( Phi + (Lambda~ + T~ K)^T W^{-1} (Lambda~ + T~ K) ) / (2 lambda_2(L_1)),
-    W = I. Returns the right-hand side.
+    W = I.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+        From :func:`ocp.observer.design_observer`.
+
+    Returns
+    -------
+    float
+        The right-hand side.
 
     Raises
     ------

@@ -77,7 +77,35 @@ def simulate_distributed(problem, design, chi, xbar0, xhat0, t_final, n_points=4
     matrix exponential runs, reported unverified);
     :func:`local_rules_similarity_residual` ties M^ to the local rules.
 
-    Returns (t, xbar (k, N), e (k, m, N), status).
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+    chi : float
+        The coupling gain.
+    xbar0 : array_like
+        xbar(0), of length N = n + m.
+    xhat0 : array_like
+        The m observers' initial states, m x N.
+    t_final : float
+        The horizon.
+    n_points : int
+        Samples on [0, t_final].
+    T_list : list of ndarray, optional
+        The leaders' T_j (default: the paper's T for every leader).
+    form : {"auto", "qz"}
+        The modal form (above).
+
+    Returns
+    -------
+    t : ndarray
+        The sample times, k of them.
+    xbar : ndarray
+        The state, k x N.
+    e : ndarray
+        The estimation errors, k x m x N.
+    status : str
+        The form used, and whether its checks passed.
 
     Raises
     ------

@@ -140,6 +140,26 @@ def stability_threshold(problem, design, T_list=None, chi_min=1e-3, ceiling=None
     passed over (the ceiling's proof covers them); one below a stable chi stops it with
     status "undecided" and the bracket [0, lowest stable chi seen].
 
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        From :func:`ocp.observer.design_observer`.
+    T_list : list of ndarray, optional
+        The leaders' T_j (default: the paper's T for every leader).
+    chi_min : float
+        Where the upward scan starts.
+    ceiling : float, optional
+        A chi above which W^(chi) is proven Hurwitz (required with ``T_list``).
+    per_decade : int
+        Scan points per decade.
+    decades_after : int
+        Decades scanned past the first stable chi.
+    tol : float
+        Relative accuracy of each bisection.
+    scan : {"up", "down"}
+        The scan's direction.
+
     Returns
     -------
     ThresholdResult
@@ -198,9 +218,21 @@ def threshold_survey(problem, design, threshold, T_list=None, chi_min=1e-3, per_
     does. :func:`with_survey` puts the two together. The readings are independent of the
     threshold's, so they can run elsewhere while the threshold is used.
 
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+    threshold : ThresholdResult
+        A downward scan's result.
+    T_list : list of ndarray, optional
+        The leaders' T_j, as given to that scan.
+    chi_min, per_decade, tol : float, int, float
+        The upward scan's grid and bisection accuracy (:func:`stability_threshold`).
+
     Returns
     -------
-    dict with ``monotone`` (True: no chi read below is stable; False: some are, their
+    dict
+        With ``monotone`` (True: no chi read below is stable; False: some are, their
     ``intervals_below``; None where a reading's sign is within its rounding level, at
     ``undecided_at``, or where there was no downward scan to survey below, with ``reason``),
     ``intervals_below``, ``evaluations`` and ``eigenvalue_problems``.

@@ -66,7 +66,21 @@ def care_condition(A, B, Q, R, P, iterations=8, seed=0):
     operator's adjoint times itself (Lyapunov solves on one Schur form of Ac). A relative
     perturbation eps of A, G and Q moves P by up to about kappa eps (first order).
 
-    Returns inf when Ac is not Hurwitz (the condition number is then not defined).
+    Parameters
+    ----------
+    A, B, Q, R : array_like
+        The CARE A^T P + P A - P B R^{-1} B^T P + Q = 0: n x n, n x m, n x n, m x m.
+    P : array_like
+        Its stabilizing solution, n x n.
+    iterations : int
+        Power-method steps per operator norm.
+    seed : int
+        Seed of the power method's random start (``numpy.random.default_rng``).
+
+    Returns
+    -------
+    float
+        kappa; inf when Ac is not Hurwitz (the condition number is then not defined).
 
     References
     ----------
