@@ -172,13 +172,25 @@ def _dotted(d, key):
 
 
 def _point_status(res):
-    if not all(v.get("holds") for v in res.get("assumptions", {}).values()):
+    if _failing_assumptions(res):
         return "not_applicable"
     for key in ("riccati", "centralized", "observer", "distributed", "chi", "optimality"):
         sec = res.get(key)
         if isinstance(sec, dict) and sec.get("status") == "failed":
             return "failed"
     return "ok"
+
+
+def _failing_assumptions(res):
+    return [k for k, v in res.get("assumptions", {}).items() if not v.get("holds")]
+
+
+def _not_applicable_why(res):
+    """Which assumptions a not-applicable point fails, with the first one's detail."""
+    failing = _failing_assumptions(res)
+    first = str(res["assumptions"][failing[0]].get("detail") or "").splitlines()
+    detail = f" ({first[0][:200]})" if first else ""
+    return f"not applicable: {', '.join(failing)} fails{detail}"
 
 
 def run_point(study_name, point_name, data, sections):
@@ -197,8 +209,9 @@ def run_point(study_name, point_name, data, sections):
         with threadpool_limits(limits=1):
             run = run_scenario(sc, sections=tuple(sections))
         res = to_jsonable(run_to_dict(run))
-        return {"status": _point_status(res), "error": "", "results": res,
-                "seconds": clock.now() - t0}
+        status = _point_status(res)
+        why = _not_applicable_why(res) if status == "not_applicable" else ""
+        return {"status": status, "error": why, "results": res, "seconds": clock.now() - t0}
     except Exception as exc:   # noqa: BLE001 - a point's failure is data for the study
         line = f"{type(exc).__name__}: {exc}".splitlines()[0][:400]
         return {"status": "failed", "error": line, "results": None,

@@ -371,3 +371,22 @@ def test_a_misspelt_study_key_is_one_line_exit_2_and_nothing_runs(tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "[grid] system.rr" in err[0] and "a, leaders, r" in err[0]
     assert not out.exists()
+
+
+def test_heat_map_numbers_contrast_with_their_cells():
+    """Every viridis cell's number is drawn in the colour of higher WCAG contrast, at least
+    4.5:1 (the contrast of the better of black and white is never below sqrt(21))."""
+    import matplotlib
+    from scenarios.report.study_report import cell_text_colour
+
+    def luminance(rgb):
+        lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
+        return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
+    cmap = matplotlib.colormaps["viridis"]
+    for x in np.linspace(0.0, 1.0, 257):
+        rgba = cmap(x)
+        bg = luminance(rgba[:3])
+        text = 1.0 if cell_text_colour(rgba) == "white" else 0.0
+        hi, lo = max(bg, text), min(bg, text)
+        assert (hi + 0.05) / (lo + 0.05) >= 4.5, (x, rgba)

@@ -3,7 +3,37 @@
 import base64
 import html
 
-__all__ = ["html_page", "figure_html", "table_html", "SORTABLE_SCRIPT"]
+__all__ = ["html_page", "figure_html", "table_html", "SORTABLE_SCRIPT", "Note", "NOTE_WORDS"]
+
+#: Most words of a note's short form.
+NOTE_WORDS = 12
+
+
+class Note:
+    """A long reason shown short: its first clause, at most :data:`NOTE_WORDS` words, with the
+    whole text one click away in HTML (a ``details`` element); ``str`` is the short form.
+
+    >>> n = Note("certified: LMI eigenvalues, Hurwitz W(chi) and a simulation agree; the "
+    ...          "barrier method stalled at a point whose margin is at the rounding level")
+    >>> str(n)
+    'certified: LMI eigenvalues, Hurwitz W(chi) and a simulation agree …'
+    """
+
+    def __init__(self, text):
+        self.text = "" if text is None else str(text)
+        first = self.text.split("; ")[0]
+        words = first.split()
+        short = " ".join(words[:NOTE_WORDS])
+        self.short = short + (" …" if short != self.text else "")
+
+    def __str__(self):
+        return self.short
+
+    def html(self):
+        esc = html.escape
+        if self.short == self.text:
+            return esc(self.text)
+        return (f"<details><summary>{esc(self.short)}</summary>{esc(self.text)}</details>")
 
 #: Sorts a table of class "sortable" by the column whose header is clicked (again: the other
 #: way): numbers by value (a cell's data-sort attribute, else its text), empty cells last.
@@ -60,8 +90,12 @@ def figure_html(png, caption, alt=None):
 
 
 def table_html(header, rows, attrs=""):
-    """A table of ``rows`` (cells converted with str and escaped) under ``header``."""
+    """A table of ``rows`` under ``header``: cells converted with str and escaped, a
+    :class:`Note` as its short form with the whole text one click away."""
     esc = html.escape
+
+    def cell(c):
+        return c.html() if isinstance(c, Note) else esc(str(c))
     return (f"<table{attrs}><tr>" + "".join(f"<th>{esc(str(h))}</th>" for h in header) + "</tr>"
-            + "".join("<tr>" + "".join(f"<td>{esc(str(c))}</td>" for c in r) + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{cell(c)}</td>" for c in r) + "</tr>"
                       for r in rows) + "</table>")

@@ -9,7 +9,7 @@ import html
 
 from ..results import fmt_value
 from .claims import claims_table
-from .page import figure_html, html_page, table_html
+from .page import Note, figure_html, html_page, table_html
 
 __all__ = ["format_comparison", "render_markdown", "render_html"]
 
@@ -90,7 +90,7 @@ def _tables(sc, run):
                     [(r.key, fmt_value(r.chi), fmt_value(r.effective_gain, ".4g"),
                       "closed form" if r.certified is None else fmt_value(r.certified),
                       fmt_value(r.ratio_to_exact_threshold, ".4g"), fmt_value(r.seconds, ".3g"),
-                      r.reason) for r in ch.rungs]))
+                      Note(r.reason)) for r in ch.rungs]))
     if run.seconds:
         out.append(("Seconds by section", ("section", "seconds"),
                     [(k, fmt_value(v, ".3g")) for k, v in run.seconds.items()]))
@@ -101,6 +101,11 @@ def render_markdown(sc, run, figs):
     L = [f"# patternbench report: {sc.name}", "", sc.description, ""]
     for title, header, rows in _tables(sc, run):
         L += [f"## {title}", "", _md_table(header, rows), ""]
+        # the notes shortened in the table, in full below it
+        full = [(r[0], c.text) for r in rows for c in r if isinstance(c, Note)
+                and c.short != c.text]
+        if full:
+            L += [f"- **{k}**: {text}" for k, text in full] + [""]
     L.append("## Figures")
     for name, cap, _ in figs:
         L += ["", f"![{cap}]({name})", "", f"*{cap}*"]

@@ -12,10 +12,24 @@ from ..results import fmt_value
 from .figures import png_bytes
 from .page import SORTABLE_SCRIPT, figure_html, html_page
 
-__all__ = ["study_figures", "render_study_html"]
+__all__ = ["study_figures", "render_study_html", "cell_text_colour"]
 
 # a field spanning more than this ratio gets a log axis or colour scale
 _DECADES = 100.0
+_CMAP = "viridis"
+
+
+def cell_text_colour(rgba):
+    """Black or white, whichever contrasts more with a cell of colour ``rgba``: by the
+    relative luminance of WCAG 2 (sRGB channels linearised), black above 0.179, where the
+    two contrast ratios are equal.
+
+    >>> cell_text_colour((0.993, 0.906, 0.144, 1.0)), cell_text_colour((0.267, 0.005, 0.329, 1.0))
+    ('black', 'white')
+    """
+    lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgba[:3]]
+    luminance = 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+    return "black" if luminance > 0.179 else "white"
 
 
 def _numeric(v):
@@ -47,11 +61,11 @@ def _heatmap(study, rows, field, kx, ky):
             marks[(i, j)] = s
         else:
             val[i, j] = s
-    fig, ax = plt.subplots(figsize=(1.2 + 0.75 * len(xs), 1.0 + 0.55 * len(ys)))
+    fig, ax = plt.subplots(figsize=(1.6 + 0.95 * len(xs), 1.2 + 0.6 * len(ys)))
     finite = val[np.isfinite(val)]
     norm = (matplotlib.colors.LogNorm(finite.min(), finite.max()) if _spans_decades(finite)
             else None)
-    im = ax.imshow(np.ma.masked_invalid(val), cmap="viridis", norm=norm, aspect="auto",
+    im = ax.imshow(np.ma.masked_invalid(val), cmap=_CMAP, norm=norm, aspect="auto",
                    origin="lower")
     fig.colorbar(im, ax=ax, label=field + (" (log)" if norm is not None else ""))
     for i in range(len(ys)):
@@ -64,8 +78,8 @@ def _heatmap(study, rows, field, kx, ky):
                 ax.text(j, i, marks[(i, j)], ha="center", va="center", fontsize=7,
                         color="tab:red" if failed else "0.3")
             elif np.isfinite(val[i, j]) and len(xs) * len(ys) <= 144:
-                ax.text(j, i, f"{val[i, j]:.3g}", ha="center", va="center", fontsize=6,
-                        color="white")
+                ax.text(j, i, f"{val[i, j]:.3g}", ha="center", va="center", fontsize=8,
+                        color=cell_text_colour(im.cmap(im.norm(val[i, j]))))
     ax.set_xticks(range(len(xs)), [f"{x:.4g}" for x in xs], fontsize=7)
     ax.set_yticks(range(len(ys)), [f"{y:.4g}" for y in ys], fontsize=7)
     ax.set_xlabel(kx)
@@ -189,8 +203,9 @@ def render_study_html(study, rows, growth=None):
              + ".</p><h2>Figures</h2>"]
     parts += [figure_html(png, title) for title, png in study_figures(study, rows)]
     parts += _growth_table(growth)
+    # a wide table scrolls inside its own frame instead of widening the page
     parts.append("<h2>Points</h2><p>Click a column's header to sort by it.</p>"
-                 "<table class='sortable'><tr>"
+                 "<div style='overflow-x:auto;max-width:100%'><table class='sortable'><tr>"
                  + "".join(f"<th>{esc(c)}</th>" for c in cols) + "</tr>")
     for r in rows:
         cells = []
@@ -200,6 +215,6 @@ def render_study_html(study, rows, growth=None):
             raw = repr(float(v)) if _numeric(v) else text
             cells.append(f"<td data-sort='{esc(raw)}'>{esc(text)}</td>")
         parts.append("<tr>" + "".join(cells) + "</tr>")
-    parts.append("</table>")
+    parts.append("</table></div>")
     return html_page(f"patternbench study {study.name}", parts, width=1200, font=12,
                      pad="2px 5px", margin=6, fig="none", extra_head=SORTABLE_SCRIPT)
