@@ -76,7 +76,21 @@ def closed_form_fixed_T(design, N):
 
     In the basis [U_c, U_r], L_1 (x) I = blkdiag(0, D), D = diag(mu) (x) I. The
     condition is Phi_cc < 0 and 2 chi D > S := Phi_rr - Phi_rc Phi_cc^{-1} Phi_cr,
-    so chi* = lambda_max(D^{-1/2} S D^{-1/2}) / 2. Returns (chi*, lambda_max(Phi_cc)).
+    so chi* = lambda_max(D^{-1/2} S D^{-1/2}) / 2.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+        The paper's observer (its Phi and L_1).
+    N : int
+        The order n + m of each leader's block.
+
+    Returns
+    -------
+    chi : float
+        chi*.
+    top : float
+        lambda_max(Phi_cc), negative where the consensus block is definite.
     """
     red = consensus_reduction(design.Phi, design.L1, N)
     top = float(np.linalg.eigvalsh(_sym(red.B_cc)).max())

@@ -16,6 +16,8 @@ numpydoc_class_members_toctree = False
 # Returns section where it returns something
 numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01"}
 # a frozen record documents its fields as Attributes (they are what a reader reads back)
+# an enumeration's members are its documentation, not parameters
+numpydoc_validation_exclude = {r"Status$"}
 numpydoc_validation_overrides = {"PR01": [r"Attributes\n\s*-{3,}"],
                                  "PR02": [r"Attributes\n\s*-{3,}"]}
 exclude_patterns = ["_build"]

@@ -202,25 +202,58 @@ def codesign_barrier(problem, design, per_leader=True, *, consensus_term=None, t
     (default 1e-7). Both assemble the same Newton system (:meth:`BarrierProblem.hessian`).
 
     Same problem, scaling and margin as :func:`lmi.ladder.codesign.codesign`; see the module
-    docstring for the method. ``tol``: stop when the duality-gap bound nu / t is
-    below tol * chi; ``mu``: factor on t per centring; ``max_newton``: Newton steps in
-    all; ``margin``: strictness of the LMI (scaled units, as in
-    :func:`lmi.ladder.codesign.codesign`); ``trace_factor``: tr(T_g) <= trace_factor * tr(T_0)
-    keeps the homogeneous feasible set bounded. BLAS runs on one thread: the matrices are
-    small (N x N blocks, a Newton system of 1 + m N (N + 1) / 2), and a contended second
-    thread slows such Cholesky factorisations down rather than up.
-    Returns ``(chi, T_list, status, info)`` with status as
-    :func:`lmi.interior.newton.follow_central_path` says ("converged", "stalled", "max_newton", or
-    "work budget" / "time budget" where ``budget``, a :class:`lmi.interior.newton.PathBudget` of the
-    Newton systems' estimated flops (:func:`newton_flops`) and the user's opt-in deadline,
-    stopped it); raises :class:`BarrierError` without a strictly feasible start.
+    docstring for the method. BLAS runs on one thread: the matrices are small (N x N blocks,
+    a Newton system of 1 + m N (N + 1) / 2), and a contended second thread slows such
+    Cholesky factorisations down rather than up.
 
-    ``consensus_term`` (common T only; default: on for a common T): the Lyapunov
-    matrix is P = I (x) T + 1 1^T (x) Y with Y a further symmetric variable, so
-    V = e^T P e is no longer block diagonal. The LMI stays linear because
-    P blkdiag(T^{-1}) (L_1 (x) I) = L_1 (x) I + (1 1^T L_1) (x) (Y T^{-1}) = L_1 (x) I
-    (1^T L_1 = 0); P > 0 iff T > 0 and T + m Y > 0, which gets its own barrier.
-    ``info["Y"]`` is Y.
+    With the consensus term (common T only) the Lyapunov matrix is P = I (x) T + 1 1^T (x) Y,
+    with Y a further symmetric variable, so V = e^T P e is no longer block diagonal. The LMI
+    stays linear because P blkdiag(T^{-1}) (L_1 (x) I) = L_1 (x) I + (1 1^T L_1) (x) (Y T^{-1})
+    = L_1 (x) I (1^T L_1 = 0); P > 0 iff T > 0 and T + m Y > 0, which gets its own barrier.
+
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        The paper's observer, whose F_j, C_j and K the co-design keeps.
+    per_leader : bool
+        One T_j per leader (else a common T).
+    consensus_term : bool, optional
+        With the term 1 1^T (x) Y (default: on for a common T).
+    tol : float, optional
+        Stop when the duality-gap bound is below tol * chi.
+    mu : float
+        The factor on t per centring (barrier method).
+    max_newton : int
+        Newton steps in all (barrier method).
+    margin : float
+        Strictness of the LMI, in the scaled units of :func:`lmi.ladder.codesign.codesign`.
+    trace_factor : float
+        tr(T_g) <= trace_factor * tr(T_0) keeps the homogeneous feasible set bounded.
+    budget : lmi.interior.newton.PathBudget, optional
+        The Newton systems' estimated flops (:func:`newton_flops`) and the user's opt-in
+        deadline.
+    method : {"primal_dual", "barrier"}
+        The method (above).
+
+    Returns
+    -------
+    chi : float
+        The least chi reached.
+    T_list : list of ndarray
+        The T_j (one per leader; all equal for a common T).
+    status : str
+        As :func:`lmi.interior.newton.follow_central_path` says: "converged", "stalled",
+        "max_newton", or "work budget" / "time budget" where ``budget`` stopped it.
+    info : dict
+        The path's record; ``info["Y"]`` is Y.
+
+    Raises
+    ------
+    BarrierError
+        Without a strictly feasible start.
+    InputError
+        The consensus term per leader, or an unknown ``method``.
     """
     if consensus_term is None:
         consensus_term = not per_leader

@@ -79,7 +79,18 @@ def _rung(key, problem, design, solver, F0, k, factor, build, sign, t0):
 def lmi_schur(problem, design, solver="auto"):
     """Minimal chi of the Schur-complement condition (15), W = I (keeps the lambda_2 relaxation).
 
-    ``solver``: one of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS`.
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        The paper's observer.
+    solver : str
+        One of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS` ("auto": by structure).
+
+    Returns
+    -------
+    lmi.rung.RungResult
+        The rung ``lmi_schur``, certified or with the reason it is not.
     """
     t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)
@@ -108,7 +119,18 @@ def lmi_schur(problem, design, solver="auto"):
 def lmi_fixed_T(problem, design, solver="auto"):
     """Minimal chi with Phi - 2 chi (L_1 (x) I) < 0 for the paper's T, consensus part eliminated.
 
-    ``solver``: one of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS`.
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+        The paper's observer.
+    solver : str
+        One of :data:`lmi.interior.solvers.SCALAR_LMI_SOLVERS` ("auto": by structure).
+
+    Returns
+    -------
+    lmi.rung.RungResult
+        The rung ``lmi_fixed_T``, certified or with the reason it is not.
     """
     t0 = clock.now()
     solver = resolve_solver(solver, SCALAR_LMI_SOLVERS)

@@ -393,6 +393,8 @@ def consensus_lyapunov(problem, design, threshold, T=None, key=KEY):
         The design's exact (bisected) threshold: the search starts there.
     T : (N, N) array, optional
         A common Lyapunov matrix of the design (default: the paper's T of eq. 11).
+    key : str
+        The rung's key in the ladder.
 
     Returns
     -------

@@ -15,7 +15,26 @@ __all__ = ["error_matrix", "coupling_direction", "leader_error_dynamics", "obser
 
 def effective_gain(chi, T_list):
     """chi max_j lambda_max(T_j^{-1}) = chi / min_j lambda_min(T_j): the largest gain with which
-    an observer of (10) weighs its neighbours' differences (T_j positive definite)."""
+    an observer of (10) weighs its neighbours' differences (T_j positive definite).
+
+    Parameters
+    ----------
+    chi : float
+        The coupling gain.
+    T_list : list of ndarray
+        The leaders' T_j.
+
+    Returns
+    -------
+    float
+        The effective gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> effective_gain(2.0, [np.diag([4.0, 0.5]), np.eye(2)])
+    4.0
+    """
     return float(chi / min(np.linalg.eigvalsh(T).min() for T in T_list))
 
 
@@ -136,6 +155,20 @@ def local_rules_similarity_residual(problem, design, chi, T_list=None):
     S is :func:`distributed_loop_matrix` (built from the local rules (9)-(10)),
     M^ is :func:`full_closed_loop` (eq. 26, 40): a small value confirms that
     the error dynamics (13) follow from the observer as implemented.
+
+    Parameters
+    ----------
+    problem : PatternProblem
+    design : ObserverDesign
+    chi : float
+        The coupling gain.
+    T_list : list of ndarray, optional
+        The leaders' T_j (default: the paper's T for every leader).
+
+    Returns
+    -------
+    float
+        The relative residual.
     """
     m, N = problem.m, problem.N
     S = distributed_loop_matrix(problem, design, chi, T_list)

@@ -146,7 +146,25 @@ def extended_defect_correction(A, B, Q, R, Uo, Po, maxiter=12):
     The iterate with the smallest residual of the stored P is returned.
     It takes the relative residual below double Newton's floor when ||P|| nears 1/eps.
 
-    Returns (P, relative residual, history) with P in double precision.
+    Parameters
+    ----------
+    A, B, Q, R : ndarray
+        Eq. (7)'s matrices.
+    Uo : ndarray
+        Orthonormal basis of the observable part, n x n_o.
+    Po : ndarray
+        The start on the observable part, n_o x n_o.
+    maxiter : int
+        Most Newton steps.
+
+    Returns
+    -------
+    P : ndarray
+        The best stored P, in double precision.
+    relative_residual : float
+        Its residual, relative to its norm.
+    history : list of float
+        The relative residual after each step.
     """
     L = EXTENDED
     AL, BL, QL, UL = (np.asarray(M, dtype=L) for M in (A, B, Q, Uo))
@@ -316,6 +334,8 @@ def dual_multifloat_riccati(A, B, Q, R, Uo, *, terms=2, X0=None, maxiter=10):
         Start for the dual Newton iteration (a double-double X for a triple-double pass,
         or the inverse of an inaccurate primal solution). If Newton does not converge
         from it, the dual CARE is solved from scratch.
+    maxiter : int
+        Most dual Newton steps.
 
     Returns
     -------
