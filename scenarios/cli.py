@@ -233,6 +233,10 @@ def cmd_check(args):
 #: The run with a worker also keeps this process's BLAS on one thread meanwhile, as the chi
 #: section's mid-sized matrices want (a second BLAS thread contends for the core instead).
 PARALLEL_MIN_SIZE = 100
+#: Leader selection: the most connected candidate sets of one k evaluated one by one, and the
+#: most evaluations of one k's branch and bound.
+EXHAUSTIVE_LIMIT = 2000
+NODE_LIMIT = 20000
 
 
 def _security(args):
@@ -474,10 +478,10 @@ def build_parser():
     ld.add_argument("--out", required=True, help="output folder")
     _add_cluster_options(ld, "(default: a local cluster)")
     ld.add_argument("--workers", type=int, help="local workers (default: the cores)")
-    ld.add_argument("--exhaustive-limit", type=int, default=2000,
+    ld.add_argument("--exhaustive-limit", type=int, default=EXHAUSTIVE_LIMIT,
                     help="largest number of connected candidate sets evaluated one by one per "
                          "k; above it, branch and bound (trace) or greedy + 1-swap")
-    ld.add_argument("--node-limit", type=int, default=20000,
+    ld.add_argument("--node-limit", type=int, default=NODE_LIMIT,
                     help="largest number of evaluations of one k's branch and bound")
     ld.add_argument("--quiet", action="store_true", help="no progress messages")
     ld.set_defaults(func=cmd_leaders)

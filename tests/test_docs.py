@@ -89,3 +89,16 @@ def test_sentences_are_short(path):
     n, mean, longest, over, text = readability.page_stats(path)
     assert mean <= readability.MEAN_LIMIT, (path.name, mean)
     assert over == 0, (path.name, longest, text[:200])
+
+
+def test_a_default_quoted_in_prose_is_the_code_s():
+    """A ``code:`` marker renders the default the code uses, so an edit of either is caught."""
+    from lmi.ladder import LadderSettings
+    from ocp.settings import DEFAULTS
+    text = ("<!-- v code:lmi.ladder.LadderSettings chain_links d -->0<!-- /v --> and "
+            "<!-- v code:ocp.settings.DEFAULTS memory_fraction .2g% -->0<!-- /v -->")
+    out = render_docs.render_text(text)
+    assert f"-->{LadderSettings().chain_links}<!--" in out
+    assert f"-->{100 * DEFAULTS.memory_fraction:.2g} %<!--" in out
+    with pytest.raises(render_docs.DataError, match="no code default"):
+        render_docs.render_text("<!-- v code:ocp.settings.NO_SUCH - d -->0<!-- /v -->")
