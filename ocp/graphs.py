@@ -8,8 +8,9 @@ bottom and from left to right": node k (1-based) of an r x c grid sits at row
 
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .errors import GraphError
 
@@ -58,6 +59,8 @@ class Graph:
         return np.diag(A.sum(axis=1)) - A
 
     def to_networkx(self):
+        """The graph as a ``networkx.Graph`` (imported here: only a layout needs it)."""
+        import networkx as nx
         G = nx.Graph()
         G.add_nodes_from(range(self.n))
         G.add_edges_from(self.edges)
@@ -65,17 +68,26 @@ class Graph:
 
     @property
     def is_connected(self):
-        return self.n > 0 and nx.is_connected(self.to_networkx())
+        return self.n > 0 and len(self.components()) == 1
 
     def components(self):
-        """Connected components as sorted lists of 0-based nodes."""
-        return sorted(sorted(c) for c in nx.connected_components(self.to_networkx()))
+        """Connected components as sorted lists of 0-based nodes, ordered by their least node."""
+        if self.n == 0:
+            return []
+        i, j = (np.array(e, dtype=int) for e in zip(*self.edges)) if self.edges else ([], [])
+        A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(self.n, self.n))
+        _, label = connected_components(A, directed=False)
+        comps = {}
+        for node, c in enumerate(label):
+            comps.setdefault(int(c), []).append(node)
+        return sorted(comps.values())
 
     def positions(self):
         """(row, col) of each node for grids, else a spring layout (seeded)."""
         if self.kind == "grid":
             r = self.shape[0]
             return {k: (k % r, k // r) for k in range(self.n)}
+        import networkx as nx
         pos = nx.spring_layout(self.to_networkx(), seed=0)
         return {k: (float(-p[1]), float(p[0])) for k, p in pos.items()}
 

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.integrate import solve_ivp
 
 from .simulation import van_loan_cost
 from .settings import DEFAULTS
@@ -108,6 +107,7 @@ def riccati_ode_radau(problem, Tf, rtol=1e-11, atol=1e-12):
         dP = A.T @ P + P @ A - P @ G @ P + Q
         return dP[iu]
 
+    from scipy.integrate import solve_ivp   # a test reference only: not at import
     sol = solve_ivp(f, (0.0, Tf), np.zeros(len(iu[0])), method="Radau", rtol=rtol, atol=atol)
     P = np.zeros((N, N))
     P[iu] = sol.y[:, -1]

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.integrate import solve_ivp
 
 from .errors import InputError
 from .settings import DEFAULTS
@@ -137,6 +136,9 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
             J[N, :N] = M @ y[:N]
             return J
 
+        # imported here: only this cross-check integrates (scipy.integrate costs every
+        # process that imports the workbench a noticeable start-up)
+        from scipy.integrate import solve_ivp
         try:
             sol = solve_ivp(f, (0.0, t_final), np.concatenate([x0, [0.0]]), method="Radau",
                             t_eval=t, jac=jac, rtol=rtol, atol=atol)

@@ -77,3 +77,19 @@ def test_bad_graphs_and_patterns():
         pattern_weight(path_graph(3), [1, 0, 1])
     with pytest.raises(PatternError):
         pattern_weight(path_graph(3), [1, 1])
+
+
+def test_components_are_networkx_s():
+    """Connected components and connectivity against networkx (a second implementation) on
+    seeded random graphs, isolated nodes and edgeless graphs included."""
+    import networkx as nx
+
+    from ocp.graphs import Graph
+    rng = np.random.default_rng(20261221)
+    for _ in range(200):
+        n = int(rng.integers(1, 16))
+        pairs = {tuple(sorted(map(int, rng.integers(0, n, 2)))) for _ in range(int(rng.integers(0, 24)))}
+        g = Graph(n, tuple(sorted(p for p in pairs if p[0] != p[1])))
+        G = g.to_networkx()
+        assert g.components() == sorted(sorted(c) for c in nx.connected_components(G))
+        assert g.is_connected == nx.is_connected(G)
