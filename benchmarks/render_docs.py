@@ -513,9 +513,9 @@ def run_times(_arg=None):
                                                         "wall / serial", "P⁻ s",
                                                         "modal simulation s",
                                                         "its cross-check s"), table), "",
-                      "In the `dask` rows the finite-horizon seconds are the worker's, spent "
-                      "while the observer and chi sections ran; the chi seconds include the "
-                      "per-leader co-design the worker ran after it."]
+                      "In the `dask` rows the finite-horizon seconds are the sum of its "
+                      "horizons' tasks, wherever each ran, spent while the observer and chi "
+                      "sections ran; the chi seconds include the rungs the worker ran for it."]
                      + [f"\nThe main job, `patternbench run {r['scenario']}` with its report in "
                         f"a fresh process: median {fmt(r['total'], '.1f')} s of "
                         f"{len(r['walls'])} runs "

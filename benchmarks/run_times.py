@@ -2,9 +2,8 @@
 
 Runs :func:`scenarios.runner.run_scenario` (no report) on each scenario named, BLAS on
 one thread, in two modes side by side: ``serial`` (every section in this process) and
-``dask`` (the finite-horizon section, then the per-leader co-design, on a one-worker local
-Dask cluster beside the observer and chi sections, as `patternbench run` does on two or more
-cores; the cluster's start is part of the wall). Prints the seconds of each section, the walls and their ratio;
+``dask`` (a one-worker local Dask cluster shares the work with this process, as `patternbench
+run` does on two or more cores, docs/methods.md; the cluster's start is part of the wall). Prints the seconds of each section, the walls and their ratio;
 ``--json`` writes them, with P^-'s seconds and the centralized loop's modal simulation
 next to its cross-check's (a check must cost less than what it checks).
 
