@@ -66,9 +66,6 @@ def prose_units(text):
         if line.startswith("    ") and prev_blank and not current:
             prev_blank = True
             continue
-        if line.startswith("    ") and current and not _ITEM.match(current[0]) \
-                and current[0].startswith("    "):
-            continue
         if _ITEM.match(line):
             close()
         current.append(stripped)
@@ -83,7 +80,7 @@ def sentences(unit):
     unit = _ITEM.sub("", unit, count=1)
     unit = _CODE_SPAN.sub("C", unit)
     unit = _LINK.sub(r"\1", unit)
-    for k, abbr in enumerate(_ABBREV):
+    for abbr in _ABBREV:
         unit = unit.replace(abbr + " ", abbr.replace(".", "\0") + " ")
     parts = [p.replace("\0", ".") for p in _END.split(unit)]
     out = [p for p in parts if words(p)]
