@@ -422,9 +422,14 @@ def _truncated_feedback(At, Mfb, x0, Tf, J_T):
             "riccati_ode_cost": J_T}
 
 
-def _perturbation_at(fh, base_results, main, K0, rng):
+#: Seed of the perturbation check's random directions.
+PERTURBATION_SEED = 12345
+
+
+def _perturbation_at(fh, base_results, main, K0):
     """:func:`perturbation_check` at the main plugin's own point, or the recursion's where
-    that row was not run."""
+    that row was not run, with random directions seeded by :data:`PERTURBATION_SEED`."""
+    rng = np.random.default_rng(PERTURBATION_SEED)
     rr = (base_results.get(main) or base_results.get(REFINE_SOLVER)
           or fh.solve(MultipleShooting(K0), REFINE_SOLVER))
     return perturbation_check(fh, rr, rng) if rr.success else None
@@ -479,15 +484,12 @@ def horizon_part(pr, P, gain, x0, Tf, spec=HorizonSpec(), progress=lambda _msg: 
     base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec)
     r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
     v_gap = _input_convergence(r, Tf, At, gain, x0) if r.success else None
-    perturbation = (_perturbation_at(fh, base_results, main, K0, np.random.default_rng(PERTURBATION_SEED))
+    perturbation = (_perturbation_at(fh, base_results, main, K0)
                     if perturb and r.success else None)
     order = _collocation_ladder(fh, Tf, J_T, spec, main, rows, progress)
     return HorizonPart(Tf, ode, trunc, tuple(rows), needed, bool(r.success), v_gap, order,
                        perturbation)
 
-
-#: Seed of the perturbation check's random directions.
-PERTURBATION_SEED = 12345
 
 
 def _uniform_intervals(spec, Tf):
@@ -499,7 +501,7 @@ def _perturbation_of(pr, x0, Tf, spec):
     _, have, main = _main_solver(spec)
     fh, K0 = FiniteHorizonOCP(pr, x0, Tf), _uniform_intervals(spec, Tf)
     base = {main: fh.solve(MultipleShooting(K0), main)} if main in have else {}
-    return _perturbation_at(fh, base, main, K0, np.random.default_rng(PERTURBATION_SEED))
+    return _perturbation_at(fh, base, main, K0)
 
 
 def finite_horizon_study(pr, P, gain, slowest_rate, x0, spec=HorizonSpec(),

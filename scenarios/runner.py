@@ -166,7 +166,7 @@ def run_scenario(sc, sections=SECTIONS, progress=no_progress, refine=True, clien
                 progress("waiting for the finite-horizon section")
             spent = []
             fh = finite_horizon_of(sc, core, [functools.partial(_part, h, spent)
-                                              for h in horizons], refine)
+                                              for h in horizons])
             seconds["finite_horizon"] = sum(spent)
     finally:
         if ladder is not None:

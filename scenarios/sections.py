@@ -418,7 +418,7 @@ def finite_horizon_tasks(sc, core, progress=no_progress, refine=True):
             for i, Tf in enumerate(sc.horizons.Tf)]
 
 
-def finite_horizon_of(sc, core, parts, refine=True):
+def finite_horizon_of(sc, core, parts):
     """The finite-horizon record from its horizons' parts, each an argument-free callable
     (the task itself, or a future's ``result``), called in order."""
     cl = core.closed_loop
@@ -427,7 +427,7 @@ def finite_horizon_of(sc, core, parts, refine=True):
         return finite_horizon_study(sc.problem, ric.P, ric.gain,
                                     cl.slowest_rate if cl is not None else None, sc.xbar0,
                                     sc.horizons, core.centralized.cost_simulated,
-                                    refine=refine, parts=[part() for part in parts])
+                                    parts=[part() for part in parts])
     except (NumericalFailure, np.linalg.LinAlgError) as exc:
         return HorizonStudy((), Optimality(status="failed", reason=f"numerical failure: {exc}"))
 
@@ -437,4 +437,4 @@ def finite_horizon_section(sc, core, progress=no_progress, refine=True):
     tasks = finite_horizon_tasks(sc, core, progress, refine)
     if isinstance(tasks, HorizonStudy):
         return tasks
-    return finite_horizon_of(sc, core, tasks, refine)
+    return finite_horizon_of(sc, core, tasks)
