@@ -74,8 +74,8 @@ class Graph:
         """Connected components as sorted lists of 0-based nodes, ordered by their least node."""
         if self.n == 0:
             return []
-        i, j = (np.array(e, dtype=int) for e in zip(*self.edges)) if self.edges else ([], [])
-        A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(self.n, self.n))
+        E = np.array(self.edges, dtype=int).reshape(-1, 2)
+        A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(self.n, self.n))
         _, label = connected_components(A, directed=False)
         comps = {}
         for node, c in enumerate(label):
