@@ -79,6 +79,9 @@ class RungResult:
     own_threshold : lmi.ladder.context.OwnThreshold or None
         A certified co-design's own exact threshold, where its chain starts (not stored
         here: ``chi.codesign_thresholds`` holds it).
+    dual_bound : lmi.proofs.dual_bound.DualBound or None
+        A co-design's proven lower bound on its own optimum (``chi.codesign_bound`` holds
+        it; None for the other rungs).
     checks : dict
         The certificate's and the solver's details (not stored).
     solver_status : str or None
@@ -102,6 +105,7 @@ class RungResult:
     proof_of: str = field(default=None, repr=False, compare=False)
     wall_clock: bool = field(default=False, repr=False, compare=False)
     own_threshold: object = field(default=None, repr=False, compare=False)
+    dual_bound: object = field(default=None, repr=False, compare=False)
     checks: dict = field(default_factory=dict, repr=False, compare=False)
     solver_status: str = field(default=None, repr=False, compare=False)
 

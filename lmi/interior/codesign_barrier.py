@@ -284,17 +284,22 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
     if not_begun is not None:   # the start is all there is
         status, info = not_begun
     elif method == "primal_dual":
-        x, _, status, info = primal_dual_path(bp, x, bp.dual_start(x), tol=tol,
-                                              max_iterations=MAX_PRIMAL_DUAL_ITERATIONS,
-                                              budget=budget)
+        x, Zs, status, info = primal_dual_path(bp, x, bp.dual_start(x), tol=tol,
+                                               max_iterations=MAX_PRIMAL_DUAL_ITERATIONS,
+                                               budget=budget)
+        info["Z"] = [Z[0] for _, Z in info.pop("dual_points")]
     else:
         t, first_step = bp.initial_t(x)
         budget.spend(bp.newton_flops)
         x, status, info = _path_if_affordable(bp, x, t, first_step, budget,
                                               f"{bp.nv} variables", mu=mu, tol=tol,
                                               max_newton=max_newton)
+    # the LMI's dual points, latest last; the barrier's is the LMI slack's inverse, up to scale
+    if "Z" not in info:
+        info["Z"] = [symmetric_part(np.linalg.inv(bp.slacks(x)[0]))]
     chi, Ts, Y = x
     info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=clock.now() - t_start,
+                trace_bound=bp.tau, trace_bound_y=bp.tau_z if use_y else None,
                 Y=None if Y is None else (Y + Y.T) / 2)
     T_list = [(T + T.T) / 2 for T in (Ts if per_leader else Ts * bp.m)]
     return float(chi), T_list, status, info

@@ -191,7 +191,10 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
     ``problem.newton_flops``, or the user's deadline within the last iteration's seconds); x
     is strictly feasible in every case. ``info`` holds the
     counts, the trace [(mu, c(x), iteration, ||r||)], ``gap_bound`` (the last gap; None
-    unless converged) and ``dual_residual``.
+    unless converged), ``dual_residual`` and ``dual_points``: the dual iterates (gap / c(x),
+    Zs) where the relative gap first fell below each power of ten, then the last one, oldest
+    first. An earlier iterate lies further inside the dual cones, so its dual feasibility can
+    be proven where the last one's sits at the rounding level (:mod:`lmi.proofs.dual_bound`).
     """
     budget = budget if budget is not None else PathBudget()
     flops = step_flops(problem)
@@ -200,6 +203,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
     status, trace, last, gap_bound, it, resid = "max_newton", [], 0.0, None, 0, np.inf
     Ss = problem.slacks(x)
     slow = 0
+    points, decade = [], 0
     while it < max_iterations:
         t_step = clock.now()
         gap = _gap(Ss, Zs)
@@ -208,6 +212,11 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
         resid = float(np.linalg.norm(r))
         obj = problem.objective(x)
         trace.append((gap / nu, obj, it, resid))
+        rel = _relative_gap(problem, x, Ss, Zs)
+        if rel < 10.0 ** -decade:
+            while rel < 10.0 ** -decade:
+                decade += 1
+            points.append((rel, Zs))
         if gap <= tol * max(obj, 1e-6 * c_start):
             status = "converged" if resid <= DUAL_RESIDUAL_TOL else "stalled"
             gap_bound = gap if status == "converged" else None
@@ -231,8 +240,15 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
     info = {"stalled_centrings": int(status == "stalled"), "final_newton_decrement": None,
             "newton_steps": it, "outer_iterations": it, "gap_bound": gap_bound,
             "dual_residual": resid, "trace": trace,
+            "dual_points": points + ([(_relative_gap(problem, x, Ss, Zs), Zs)]
+                                     if not points or points[-1][1] is not Zs else []),
             "method": "primal-dual (Nesterov-Todd, Mehrotra predictor-corrector)"}
     return x, Zs, status, info
+
+
+def _relative_gap(problem, x, Ss, Zs):
+    obj = problem.objective(x)
+    return _gap(Ss, Zs) / obj if obj > 0 else np.inf
 
 
 def _iterate(problem, Ss, Zs, mu):

@@ -19,6 +19,7 @@ from ocp.linalg import symmetric_part as _sym
 from ocp.observer import effective_gain, error_matrix, leader_error_dynamics
 
 from ..proofs.certificate import certify_codesign
+from ..proofs.dual_bound import OPTIMUM_GAP, BoundStatus, DualBound, codesign_dual_bound, relative_gap
 from ..closed_form import codesign_base, consensus_reduction
 from ..interior.codesign_barrier import (BarrierError, BarrierTooLarge, NoFeasibleStart, codesign_barrier,
                                codesign_scale, codesign_scaled_barrier, per_leader_misfit)
@@ -109,7 +110,25 @@ def _codesign(problem, design, per_leader, solver, use_y, budget):
         # a second method only where the first ran to a point that is not an optimum
         if r.status in (RungStatus.OPTIMUM, RungStatus.RESTRICTED) or r.solver != method:
             break
-    return r
+    return optimum_by_gap(r)
+
+
+def optimum_by_gap(r):
+    """``r`` with status OPTIMUM kept only where its dual bound is proven and the relative gap
+    of its certified chi to it is at most :data:`lmi.proofs.dual_bound.OPTIMUM_GAP`; else
+    FEASIBLE, its limit the gap (or the want of a proven bound)."""
+    if r.status is not RungStatus.OPTIMUM:
+        return r
+    gap = relative_gap(r.chi if r.certified else None, r.dual_bound)
+    if gap is not None and gap <= OPTIMUM_GAP:
+        return r
+    if gap is not None:
+        limit = f"relative gap {gap:.1e} to the proven dual bound"
+    else:
+        why = r.dual_bound.status.value if r.dual_bound is not None else "no dual point"
+        limit = f"no proven dual bound ({why})"
+    return r.but(status=RungStatus.FEASIBLE, limit=limit,
+                 reason=f"{r.reason}; not called an optimum: {limit}")
 
 
 def better_of(first, second, by="chi"):
@@ -124,10 +143,44 @@ def better_of(first, second, by="chi"):
     value = getattr(other, by)
     what = by.replace("_", " ")
     found = f"no {what}" if value is None else f"{what} {value:.6g}"
-    return best.but(reason=(f"{best.reason}; the {(other.solver or 'other').replace('_', '-')} "
+    return best.but(dual_bound=higher_bound(first.dual_bound, second.dual_bound),
+                    reason=(f"{best.reason}; the {(other.solver or 'other').replace('_', '-')} "
                             f"method {order}: {other.reason} "
                             f"({found}{', certified' if other.certified else ''})"),
                     seconds=total, wall_clock=first.wall_clock or second.wall_clock)
+
+
+def higher_bound(a, b):
+    """The higher of two dual bounds on one problem (a proven one over any other)."""
+    proven = [x for x in (a, b) if x is not None and x.status is BoundStatus.PROVEN]
+    if proven:
+        return max(proven, key=lambda x: x.value)
+    return a if a is not None else b
+
+
+#: Dual points tried: the last iterate and the ones where the gap fell below each of the
+#: powers of ten before it. The last one is not always the best: complementarity drives
+#: the D_j towards singular while the dual residual's rounding grows, and the bound pays
+#: that residual times the trace bound.
+DUAL_POINTS_TRIED = 5
+
+
+def _dual_bound(problem, design, Zs, per_leader, use_y, trace_bound=None, trace_bound_y=None):
+    """The highest proven dual bound of a solve's last :data:`DUAL_POINTS_TRIED` dual points
+    (latest last), or why the latest gives none."""
+    if not Zs:
+        return DualBound.none("the solve returned no dual point")
+    tried = [codesign_dual_bound(problem, design, Z, per_leader, use_y, trace_bound=trace_bound,
+                                 trace_bound_y=trace_bound_y)
+             for Z in Zs[-DUAL_POINTS_TRIED:]]
+    b = tried[-1]
+    for k, t in enumerate(reversed(tried)):
+        if higher_bound(b, t) is t and t is not b:
+            b = t.but(detail=f"{t.detail}; from the dual iterate {k} decade(s) of gap before "
+                             "the last")
+    what = ("one T_j per leader" if per_leader else
+            "a common T with the consensus term" if use_y else "a common T")
+    return b.but(detail=f"{b.detail} (the co-design with {what})")
 
 
 def _key(per_leader):
@@ -155,10 +208,12 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, budget, meth
                           checks={"feasible_start": False} if no_start else {},
                           solver_status=NO_START if no_start else "not run")
     Y = info.pop("Y", None)
+    bound = _dual_bound(problem, design, info.pop("Z", None), per_leader, use_y,
+                        info.get("trace_bound"), info.get("trace_bound_y"))
     status, limit = PATH_ENDS[st]
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y,
                          status=status, limit=limit, solver=method,
-                         wall_clock=st == TIME_BUDGET)
+                         wall_clock=st == TIME_BUDGET, dual_bound=bound)
     name = method.replace("_", "-")
     more = ""
     if st in ("max_newton", WORK_BUDGET, TIME_BUDGET):   # a strictly feasible iterate
@@ -206,16 +261,19 @@ def _codesign_by_cvxpy(problem, design, per_leader, solver, use_y):
         YD = cp.kron(np.ones((m, m)), Yv) @ Dk
         expr = expr + YD + YD.T
         cons.append(Tc + m * Yv >> 0)
-    cons.append((expr + expr.T) / 2 << -MARGIN * np.eye(m * N))
+    lmi_con = (expr + expr.T) / 2 << -MARGIN * np.eye(m * N)
+    cons.append(lmi_con)
     cons += [T >> np.eye(N) for T in (Ts if per_leader else [Tc])]
     prob = cp.Problem(cp.Minimize(chi), cons)
     st = solve_cvxpy(prob, solver, tol=CODESIGN_TOL)
     if st != OPTIMAL or chi.value is None:
         return RungResult(key, None, None, False, clock.now() - t0, f"solver status {st}",
                           solver=solver, status=RungStatus.FAILED, solver_status=str(st))
+    Zc = lmi_con.dual_value
+    bound = _dual_bound(problem, design, [] if Zc is None else [Zc], per_leader, use_y)
     return certify_codesign(problem, design, key, float(chi.value), [_sym(T.value) for T in Ts],
                             str(st), t0, Y=None if Yv is None else _sym(Yv.value),
-                            status=RungStatus.OPTIMUM, solver=solver)
+                            status=RungStatus.OPTIMUM, solver=solver, dual_bound=bound)
 
 
 def _least_chi_for(problem, design, T_list):

@@ -68,6 +68,8 @@ class ChiLadder:
     certificate: dict = field(default_factory=dict)
     #: the rungs that the user's opt-in wall-clock limits stopped (empty by default)
     wall_clock_stopped: tuple = ()
+    #: per co-design rung: its proven dual bound and gap (:mod:`lmi.proofs.dual_bound`)
+    codesign_bound: dict = field(default_factory=dict)
 
     def rung(self, key):
         """The rung named ``key`` (one of :data:`RUNG_KEYS`)."""
@@ -108,6 +110,7 @@ class ChiLadder:
         d["ratio_to_exact_threshold"] = {r.key: r.ratio_to_exact_threshold for r in self.rungs}
         d["certificate"] = self.certificate
         d["wall_clock_stopped"] = list(self.wall_clock_stopped)
+        d["codesign_bound"] = self.codesign_bound
         return d
 
     @classmethod
@@ -121,4 +124,5 @@ class ChiLadder:
         return cls(d.get("lambda2"), rungs, d.get("codesign_thresholds") or {},
                    d.get("chain") or {}, d.get("codesign_solver"), d.get("rerun") or {},
                    certificate=d.get("certificate") or {},
-                   wall_clock_stopped=tuple(d.get("wall_clock_stopped") or ()))
+                   wall_clock_stopped=tuple(d.get("wall_clock_stopped") or ()),
+                   codesign_bound=d.get("codesign_bound") or {})

@@ -7,6 +7,7 @@ from dataclasses import replace
 from ocp.observer import effective_gain
 
 from ..proofs.certificate import rung_proof
+from ..proofs.dual_bound import DualBound
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
 from .chain_rungs import CHAIN_BASES, SharedBudget, chain_rungs, shared_chain
 from .context import LadderContext, own_threshold
@@ -120,6 +121,20 @@ def _codesign_thresholds(lmis, chain_chi):
     return out
 
 
+def _codesign_bounds(lmis):
+    """``chi.codesign_bound``: each co-design's proven lower bound on its own optimum and the
+    relative gap of its certified chi to it (:mod:`lmi.proofs.dual_bound`)."""
+    out = {}
+    for k in (COMMON, PER_LEADER):
+        r = lmis.get(k)
+        if r is None:
+            continue
+        b = r.dual_bound or DualBound.none(
+            "the co-design was not solved in full" + (f": {r.reason}" if r.reason else ""))
+        out[k] = b.as_dict(r.chi if r.certified else None)
+    return out
+
+
 def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None,
                progress=lambda _msg: None, executor=None):
     """Every rung of the chi ladder for ``design`` (the paper's observer of Section 5).
@@ -165,6 +180,6 @@ def chi_ladder(problem, design, threshold, settings=LadderSettings(), rerun=None
              + ("" if executor is None else ", shared with the executor"))
     reruns, proofs = _reruns_and_proofs(ctx, ordered, early)
     return ChiLadder(problem.lambda2, tuple(ordered), _codesign_thresholds(lmis, chain_chi),
-                     chains, ctx.codesign_solver, reruns,
+                     chains, ctx.codesign_solver, reruns, codesign_bound=_codesign_bounds(lmis),
                      certificate=certificates(ordered, proofs),
                      wall_clock_stopped=tuple(r.key for r in ordered if r.wall_clock))

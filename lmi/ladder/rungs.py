@@ -13,7 +13,7 @@ from ocp.observer import effective_gain, paper_chi_bound
 
 from .chi import lmi_fixed_T, lmi_schur
 from ..closed_form import closed_form_fixed_T
-from .codesign import better_of, codesign
+from .codesign import better_of, codesign, optimum_by_gap
 from ..interior.codesign_barrier import newton_fits, newton_size, per_leader_misfit
 from .consensus_lyapunov import INDEPENDENT as CONSENSUS_INDEPENDENT
 from .consensus_lyapunov import KEY as CONSENSUS_KEY
@@ -232,8 +232,9 @@ def common_point_per_leader(lmis):
     found = ("" if p.status is RungStatus.NOT_RUN else
              f" (effective gain {p.effective_gain:.6g}, certified)" if p.certified
              else " (not certified)")
-    lmis[PER_LEADER] = c.but(key=PER_LEADER, seconds=p.seconds, reason=(
+    # the per-leader problem's own dual bound decides whether this point is its optimum
+    lmis[PER_LEADER] = optimum_by_gap(c.but(key=PER_LEADER, seconds=p.seconds, reason=(
         f"the common-T co-design's point (T_j = T for every leader is a per-leader point), "
         f"effective gain {c.effective_gain:.6g}: {c.reason}; the {p.solver or 'per-leader'} "
         f"method: {p.reason}{found}"), proof=None, proof_of=COMMON,
-        wall_clock=c.wall_clock or p.wall_clock)
+        wall_clock=c.wall_clock or p.wall_clock, dual_bound=p.dual_bound))
