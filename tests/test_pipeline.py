@@ -71,7 +71,7 @@ def test_the_ladder_is_the_same_with_an_executor():
     def claims(lad):
         out = lad.to_dict()
         out.pop("seconds")
-        for v in out["certificate"].values():
+        for v in list(out["certificate"].values()) + list(out["codesign_bound"].values()):
             v.pop("seconds")
         return json.loads(json.dumps(to_jsonable(out)))
     assert claims(here) == claims(there)
