@@ -14,7 +14,8 @@ is measured in one further, untimed run of each case.
 
 Prints one row per (problem, rung, solver): seconds, ratio to the project's default
 solver for that rung, peak memory, chi, the effective gain chi lambda_max(T^{-1}), its
-ratio to the paper design's at its exact threshold, and whether it is certified.
+ratio to the paper design's at its exact threshold, and whether it is certified; for a
+co-design also its proven dual bound (:mod:`lmi.proofs.dual_bound`) and the relative gap.
 """
 
 import argparse
@@ -28,6 +29,7 @@ from lmi.ladder.chi import lmi_fixed_T, lmi_schur
 from lmi.ladder.codesign import codesign
 from lmi.ladder.consensus_lyapunov import identity_codesign
 from lmi.ladder import LadderSettings
+from lmi.proofs.dual_bound import BoundStatus, relative_gap
 from ocp import minimal_psd_riccati
 from ocp.observer import (design_observer, effective_gain, paper_chi_bound,
                           stability_threshold)
@@ -91,12 +93,17 @@ def _case_row(name, pr, des, gain, rung, label, fn, repeat, memory):
         times.append(time.perf_counter() - t0)
     checks = r.checks or {}
     g = getattr(r, "effective_gain", None)
+    bound = getattr(r, "dual_bound", None)
+    proven = bound is not None and bound.status is BoundStatus.PROVEN
     return {"scenario": name, "size": pr.m * pr.N, "rung": rung, "solver": label,
             "seconds": statistics.median(times), "chi": r.chi, "effective_gain": g,
             "gain_ratio": g / gain if g is not None and gain else None,
             "peak_mib": _peak_bytes(lambda: fn(pr, des, gain)) / 2**20 if memory else None,
             "certified": bool(r.certified), "status": r.solver_status,
-            "newton_systems": checks.get("newton_steps", checks.get("barrier_steps"))}
+            "newton_systems": checks.get("newton_steps", checks.get("barrier_steps")),
+            "dual_bound": bound.value if proven else None,
+            "gap": relative_gap(r.chi if r.certified else None, bound),
+            "point": r.point if r.certified else None}
 
 
 def _threshold_gain(pr, des):
@@ -135,7 +142,9 @@ def main():
                 print(f"{name:10s} m(n+m)={row['size']:4d} {rung:20s} {label:9s} "
                       f"{row['seconds']:9.3f} s x{row['ratio_to_default']:9.2f}  "
                       f"chi {row['chi']}  gain ratio {row['gain_ratio']}  "
-                      f"certified {row['certified']} ({row['status']})", flush=True)
+                      f"certified {row['certified']} ({row['status']})"
+                      + (f"  dual bound {row['dual_bound']:.6g}, gap {row['gap']:.1e}"
+                         if row["gap"] is not None else ""), flush=True)
     if args.json:
         write_rows(args.json, rows)
 

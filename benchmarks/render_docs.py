@@ -485,14 +485,16 @@ def lmi_solvers(_arg=None):
     out = [_stamp(doc["meta"]), "",
            "| scenario | m(n+m) | rung | solver | seconds (median) | ratio to the default "
            "| peak MiB | Newton systems | chi | effective gain | gain / paper design's at "
-           "its threshold | certified |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "its threshold | certified | proven dual bound | gap |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         out.append(f"| {r['scenario']} | {r['size']} | {r['rung']} | {r['solver']} | "
                    f"{fmt(r['seconds'], '.3g')} | {fmt(r['ratio_to_default'], '.3g')} | "
                    f"{fmt(r.get('peak_mib'), '.3g')} | {fmt(r.get('newton_systems'))} | "
                    f"{fmt(r['chi'], '.10g')} | {fmt(r.get('effective_gain'), '.4g')} | "
                    f"{fmt(r.get('gain_ratio'), '.3g')} | {fmt(r['certified'])} "
-                   f"({r['status']}) |")
+                   f"({r['status']}) | {fmt(r.get('dual_bound'), '.10g')} | "
+                   f"{fmt(r.get('gap'), '.2g')} |")
     return "\n".join(out)
 
 

@@ -240,7 +240,8 @@ def codesign_dual_bound(problem, design, Z, per_leader, consensus_term=False, *,
     """
     t0 = clock.now()
     N, m = problem.N, problem.m
-    Z = _into_cone(np.asarray(Z, dtype=float))
+    Z = np.asarray(Z, dtype=float)
+    Z = (Z + Z.T) / 2
     _, parts, E0 = drift_rounding(problem, design)
     W_err = E0 + UNDERFLOW_BOUND          # the exact W_0 within this of the parts' sum
     vz = definite_verdict(Z, escalate=escalate)
@@ -309,24 +310,6 @@ def _shifted_verdict(S, e, may_shift, escalate):
         if v.holds is True:
             break
     return a, v
-
-
-#: The deficit, relative to ||Z||, that :func:`_into_cone` moves: a dual iterate's rounding.
-MOVE_RTOL = 1e-8
-
-
-def _into_cone(Z):
-    """Z's symmetric part, moved by a multiple of I just inside the PSD cone where its
-    smallest eigenvalue lies below the rounding level: a dual iterate near the optimum is
-    singular (complementarity), and any Z >= 0 gives a bound, so the moved one is the
-    dual point."""
-    Z = (Z + Z.T) / 2
-    w = np.linalg.eigvalsh(Z)
-    level = 10 * gamma(Z.shape[0] + 2) * Z.shape[0] * float(np.abs(w).max())
-    if w[0] >= level or w[0] < -MOVE_RTOL * float(np.abs(w).max()):
-        return Z        # inside already, or outside by more than rounding (decided as it is)
-    Z = Z + (level - float(w[0])) * np.eye(Z.shape[0])
-    return (Z + Z.T) / 2
 
 
 def _shift(S, e):
