@@ -498,6 +498,21 @@ def lmi_solvers(_arg=None):
     return "\n".join(out)
 
 
+def newton_cg(_arg=None):
+    doc = bench("newton_cg")
+    cap = doc.get("maxiter")
+
+    def count(v):
+        return ("indefinite block" if v is None else f"> {cap}" if cap and v > cap else v)
+    rows = [(r["scenario"], r["iteration"], fmt(r["relative_gap"], ".1e"),
+             fmt(r["condition"], ".1e"), count(r["jacobi"]), count(r["block_jacobi"]))
+            for r in doc["rows"]]
+    return "\n".join([_stamp(doc["meta"]), "",
+                      _table(("scenario", "Newton system", "relative gap", "condition",
+                              "CG iterations, Jacobi", "CG iterations, block-Jacobi by leader"),
+                             rows)])
+
+
 def run_times(_arg=None):
     doc = bench("run_times")
     cli = [r for r in doc["rows"] if r.get("mode") == "cli"]
@@ -571,7 +586,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
                                   consensus_rung, codesign_gain, distributed_simulation,
-                                  split_chains, thread_load)}
+                                  split_chains, thread_load, newton_cg)}
 
 
 def render_text(text, where=""):
