@@ -15,8 +15,8 @@ Two kinds of marker are rendered, both invisible in the rendered Markdown:
   for the run's meta.json. ``RUN`` ``bench:NAME`` reads benchmark NAME's committed
   ``--json`` output instead (``rows.-1`` is its last row). ``RUN`` ``code:MODULE.NAME``
   reads a default from the code: the attribute NAME of MODULE (a dataclass is taken with
-  its defaults), then ``PATH`` within it (``-`` for the value itself), so that a setting
-  quoted in prose is the one the code uses.
+  its defaults), then ``PATH`` within it (``-`` for the value itself, an integer for an
+  entry of a tuple), so that a setting quoted in prose is the one the code uses.
 
 Prose stays prose: only what a run, a benchmark or a default of the code says is generated.
 """
@@ -82,6 +82,9 @@ def code_default(name, path="-"):
     if path == "-":
         return v
     for part in path.split("."):
+        if isinstance(v, (tuple, list)) and part.isdigit() and int(part) < len(v):
+            v = v[int(part)]
+            continue
         if not hasattr(v, part):
             raise DataError(f"no entry {path!r} in {name} (at {part!r})")
         v = getattr(v, part)

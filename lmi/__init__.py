@@ -8,7 +8,7 @@ Four subpackages and two shared modules, each importing only those listed before
   Newton systems from Kronecker blocks; the one damped-Newton driver; the svec algebra) and
   the solver vocabulary;
 - :mod:`~lmi.proofs`: verdicts that are proofs about the floats given (Lyapunov, inertia,
-  definiteness), escalating from double to multi-float and mpmath, and the
+  definiteness), escalating from double to multi-float and ball arithmetic, and the
   solver-independent certificate of every LMI point;
 - :mod:`~lmi.chains`: Lyapunov chains certifying W^(chi) on intervals of chi, and the exact
   threshold as a bracket whose ends are proven;

@@ -192,3 +192,52 @@ def test_every_link_of_a_chain_is_proven_in_ball_arithmetic(paper):
                 assert ball_positive_definite(-(Pb * W + W.transpose() * Pb)), (a, c, b, chi)
     finally:
         ctx.prec = old
+
+
+def _ill_conditioned(seed, n, lam_min):
+    """A symmetric three-term multi-float with eigenvalues from |lam_min| to 1 (the least one
+    lam_min): below what double-double's congruence resolves."""
+    from ocp.multifloat import mf_matmul
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    lam = np.geomspace(abs(lam_min), 1.0, n)
+    lam[0] = lam_min
+    parts = mf_matmul(mf_matmul(Q, np.diag(lam), 3), Q.T, 3)
+    return tuple(np.triu(p) + np.triu(p, 1).T for p in parts)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_ball_stage_is_right_where_double_double_cannot_decide(seed):
+    """Eigenvalues 1e-20 apart from 1 (or one at -1e-20): the ball-arithmetic stage decides,
+    and its verdict is the exact one."""
+    from ocp.multifloat import mf_to_float
+    for lam_min in (1e-20, -1e-20):
+        parts = _ill_conditioned(seed, 24, lam_min)
+        A = mf_to_float(parts)
+        A = np.triu(A) + np.triu(A, 1).T
+        v = definite_verdict(A, parts=parts)
+        truth = positive_definite(rational_matrix(parts))
+        assert v.holds is None or v.holds == truth
+        if lam_min > 0:
+            assert truth and v.holds is True and v.precision.startswith("arb-")
+            assert 0 < v.margin < 1.01e-20
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_ball_cholesky_agrees_with_exact_rationals(seed):
+    """Symmetric matrices at the boundary of definiteness (lambda_min 1e-16..1e-6 of the
+    norm, on either side): a pivot proven positive or negative is the exact answer."""
+    import flint
+    from lmi.proofs.definite import ball_cholesky
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 7))
+    G = rng.normal(size=(n, n))
+    S = G @ G.T
+    lam = float(np.linalg.eigvalsh(S)[0])
+    A = S - lam * (1 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -6)) * np.eye(n)
+    A = np.triu(A) + np.triu(A, 1).T
+    with flint.ctx.workprec(512):
+        verdict, _ = ball_cholesky(flint.arb_mat([[flint.arb(float(x)) for x in r] for r in A]),
+                                   block=2)
+    if verdict != "undecided":
+        assert (verdict == "positive") == positive_definite(rational_matrix(A))

@@ -34,7 +34,7 @@ def test_verdicts_agree_with_exact_arithmetic_where_a_double_test_is_fooled():
 def test_definite_verdict_escalates_beyond_double_for_an_ill_conditioned_matrix():
     u = 2.0 ** -52
     pd = definite_verdict(np.array([[1.0, 1.0], [1.0, 1.0 + u]]))      # det = u > 0
-    assert pd.holds is True and pd.precision in ("double-double congruence", "mpmath-256")
+    assert pd.holds is True and pd.precision in ("double-double congruence", "arb-512")
     assert 0 < pd.margin < u
     indefinite = definite_verdict(np.array([[1.0, 1.0], [1.0, 1.0 - u]]))   # det = -u
     assert indefinite.holds is False and indefinite.margin < 0

@@ -47,7 +47,7 @@ __all__ = ["ChainResult", "lyapunov_chain", "verify_link", "modal_lyapunov_matri
 #: before its two ends are verified, so they are not on the boundary.
 SHRINK = DEFAULTS.chain_shrink
 #: Largest m(n+m) at which a link's ends escalate beyond double-double (lmi.proofs.verify's
-#: congruence and mpmath stages). Each end's congruence costs two n^3 three-term products:
+#: congruence and ball-arithmetic stages). Each end's congruence costs two n^3 three-term products:
 #: a fraction of a second below this size, seconds at m(n+m) ~ 1300, where a chain across
 #: the decades between the 7 x 7 grids' thresholds and their LMI tails, tens of links,
 #: could not finish in a run.

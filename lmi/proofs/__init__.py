@@ -1,7 +1,7 @@
 """Proofs about the floating-point numbers at hand.
 
 - :mod:`~lmi.proofs.definite`: the definiteness verdict and its stages, escalating from
-  double to double-double, a congruence, and mpmath;
+  double to double-double, a congruence, and ball arithmetic (python-flint);
 - :mod:`~lmi.proofs.verify`: Lyapunov and inertia verdicts, their matrices formed with a
   bound or error-free, decided by those stages;
 - :mod:`~lmi.proofs.split_verdict`: the same verdicts in the slow-fast split's coordinates;

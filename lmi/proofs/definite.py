@@ -22,9 +22,12 @@ first and escalates only when it cannot decide:
    A > 0 for any Z (B > 0 makes Z nonsingular), so Z is only a preconditioner; the margin
    in A's units is lambda_min(B) / ||Z||_2^2. Dimension at most
    :data:`CONGRUENCE_MAX_DIM` (two products of n^3, about 30 BLAS products each).
-4. ``"mpmath-<bits>"``: the same Cholesky test in mpmath at ``bits`` of precision on the
-   multi-float matrix (dimension at most :data:`MPMATH_MAX_DIM`): for matrices whose
-   eigendecomposition in double is no preconditioner (lambda_min of the rounding <= 0).
+4. ``"arb-<bits>"``: a Cholesky factorisation of the shifted multi-float matrix in ball
+   arithmetic (python-flint's arb, :data:`BALL_BITS`), every pivot proven positive
+   (dimension at most :data:`BALL_MAX_DIM`): for matrices whose eigendecomposition in
+   double is no preconditioner (lambda_min of the rounding <= 0). The balls enclose every
+   rounding, so no a-priori bound is needed; a pivot whose ball contains zero escalates to
+   the next precision.
 
 Every Cholesky test runs on D A D with D a diagonal of powers of two that brings A's
 diagonal into [1, 4): exact, and lambda_min(A) >= lambda_min(D A D) / max d_i^2, while
@@ -52,6 +55,7 @@ underflow level proves nothing.
 """
 
 import functools
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,19 +68,26 @@ from ocp.rounding import (ETA, MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as
 
 from ..interior.newton import cholesky_ok
 
-__all__ = ["Verdict", "definite_verdict", "norm2_bound", "error_bound", "MPMATH_MAX_DIM",
+__all__ = ["Verdict", "definite_verdict", "norm2_bound", "error_bound", "BALL_MAX_DIM",
            "CONGRUENCE_MAX_DIM", "CONGRUENCE", "PRECISIONS", "higher_precision", "as_parts",
-           "scaled_stage", "congruence_stage", "mpmath_stage", "negative_witness", "mf_sum",
+           "scaled_stage", "congruence_stage", "ball_stage", "ball_cholesky", "negative_witness",
+           "mf_sum",
            "mf_product", "quadratic_form", "offset_error_bound", "unscaled"]
 
-#: largest dimension the mpmath stage is tried on (its Cholesky is pure Python, n^3 / 6)
-MPMATH_MAX_DIM = 160
-MPMATH_BITS = 256
+#: largest dimension the ball-arithmetic stage is tried on (its diagonal blocks are
+#: factorised entry by entry in Python, the rest in C; about a second at 320 and 512 bits)
+BALL_MAX_DIM = 320
+#: the precisions of the ball-arithmetic stage, tried in turn
+BALL_BITS = (512, 1024)
+#: the block size of its Cholesky factorisation
+BALL_BLOCK = 32
+#: FLINT's working precision is global to the process: one ball stage at a time
+_BALL_LOCK = threading.Lock()
 #: largest dimension the congruence stage is tried on (two three-term products of n^3)
 CONGRUENCE_MAX_DIM = 2048
 CONGRUENCE = "double-double congruence"
 #: the stages, cheapest first
-PRECISIONS = ("double", "double-double", CONGRUENCE, f"mpmath-{MPMATH_BITS}")
+PRECISIONS = ("double", "double-double", CONGRUENCE) + tuple(f"arb-{b}" for b in BALL_BITS)
 
 
 @dataclass(frozen=True)
@@ -88,7 +99,7 @@ class Verdict:
     holds : bool or None
         True: proven; False: proven to fail; None: undecided at every precision tried.
     precision : str
-        The precision that decided it ("double", "double-double", "mpmath-256"), or the
+        The precision that decided it ("double", "double-double", "arb-512"), or the
         highest one tried.
     margin : float
         A proven lower bound on lambda_min of the matrix that must be positive definite
@@ -320,42 +331,125 @@ def _congruence_scaled(A3, E, e):
             st.level / zn2)
 
 
-def mpmath_stage(parts, e, lam_hat, bits=None):
-    """The Cholesky test in mpmath on the exact sum of the float arrays ``parts``.
-
-    The sum is taken exactly (at 4 x 53 + 64 bits more than ``bits``), rounded once to
-    ``bits`` (its error added to ``e``), and Cholesky runs at ``bits`` with Rump's bound at
-    u = 2^-bits.
-    """
-    import mpmath
-    bits = bits or MPMATH_BITS
+def _arb_sum(parts):
+    """The exact sum of the float arrays ``parts`` as an arb matrix at the working precision
+    (an entry that does not fit is rounded into a ball that contains it)."""
+    import flint
     n = parts[0].shape[0]
-    u = 2.0 ** -bits
-    with mpmath.workprec(bits + 4 * 53 + 64):
-        exact = [[mpmath.fsum(mpmath.mpf(float(p[i, j])) for p in parts) for j in range(n)]
-                 for i in range(n)]
-    with mpmath.workprec(bits):
-        M = mpmath.matrix(n, n)
-        for i in range(n):
-            for j in range(n):
-                M[i, j] = +exact[i][j]          # rounded to bits
-        absM = np.array([[abs(float(exact[i][j])) for j in range(n)] for i in range(n)])
-        e = e + round_up(2 * u * np.linalg.norm(absM, "fro"))
-        diag = np.array([float(M[i, i]) for i in range(n)])
+    M = flint.arb_mat(n, n)
+    for i in range(n):
+        for j in range(n):
+            v = flint.arb(float(parts[0][i, j]))
+            for p in parts[1:]:
+                v = v + flint.arb(float(p[i, j]))
+            M[i, j] = v
+    return M
 
-        def try_shift(s):
-            S = M.copy()
-            for i in range(n):
-                S[i, i] = S[i, i] - mpmath.mpf(s)
-            try:       # tol 0: mpmath's default rejects pivots below 2^-bits absolute
-                mpmath.cholesky(S, tol=mpmath.mpf(0))
-            except (ValueError, ZeroDivisionError):
-                return None
-            return np.array([float(S[i, i]) for i in range(n)])
 
-        # the diagonals' conversions to float (2^-53 relative) are covered by the 1.25 of
-        # Rump's bound and by round_up
-        return _cholesky_stage(diag, e, lam_hat, try_shift, u)
+def _arb_block(M, rows, cols):
+    import flint
+    out = flint.arb_mat(len(rows), len(cols))
+    for a, i in enumerate(rows):
+        for b, j in enumerate(cols):
+            out[a, b] = M[i, j]
+    return out
+
+
+def ball_cholesky(M, block=None):
+    """Whether every pivot of the Cholesky factorisation of the exact symmetric matrix that the
+    arb matrix M encloses is positive, proven in ball arithmetic (python-flint, FLINT's arb):
+    "positive", "negative" (a pivot certainly <= 0) or "undecided" (a pivot's ball contains
+    0), and the largest pivot radius. Blocked by ``block``: each diagonal block factorised
+    entry by entry, the panel and the Schur complement by arb_mat's products and inverse
+    (in C). The pivots of the blocks are those of the whole matrix, so all positive means
+    the matrix is positive definite."""
+    block = block or BALL_BLOCK
+    T, radius = M, 0.0
+    while T.nrows() > 0:
+        k, r = min(block, T.nrows()), T.nrows() - min(block, T.nrows())
+        A = _arb_block(T, range(k), range(k))
+        L = type(M)(k, k)
+        for j in range(k):
+            piv = A[j, j]
+            for t in range(j):
+                piv -= L[j, t] * L[j, t]
+            radius = max(radius, float(piv.rad()))
+            if not piv > 0:
+                return ("negative" if piv <= 0 else "undecided"), radius
+            d = piv.sqrt()
+            L[j, j] = d
+            for i in range(j + 1, k):
+                v = A[i, j]
+                for t in range(j):
+                    v -= L[i, t] * L[j, t]
+                L[i, j] = v / d
+        if r == 0:
+            break
+        P = _arb_block(T, range(k, k + r), range(k)) * L.inv().transpose()
+        T = _arb_block(T, range(k, k + r), range(k, k + r)) - P * P.transpose()
+    return "positive", radius
+
+
+def ball_stage(parts, e, lam_hat):
+    """(margin, level, precision): the positive definiteness of the exact sum A of the float
+    arrays ``parts``, up to a 2-norm formation error ``e``, by :func:`ball_cholesky` of
+    A - s I at the precisions :data:`BALL_BITS` in turn (a higher one only where a pivot's
+    ball, not its sign, left it undecided). The shifts s are 9/10 and 1/2 of the way from e
+    to ``lam_hat``, an estimate of lambda_min(A); A - s I > 0 proves
+    lambda_min(A_true) > s - e, the margin. ``level`` is e plus the largest pivot radius."""
+    import flint
+    level = float(e)
+    with _BALL_LOCK:
+        for bits in BALL_BITS:
+            with flint.ctx.workprec(bits):
+                A = _arb_sum(parts)
+                if not lam_hat > e:      # below what double resolves: estimate it here
+                    lam_hat = _least_eigenvalue_estimate(A, parts)
+                if not lam_hat > e:
+                    return None, level, _ball_name(bits)
+                verdict = "negative"
+                for s in (e + 0.9 * (lam_hat - e), e + 0.5 * (lam_hat - e)):
+                    As = A.__class__(A)
+                    for i in range(As.nrows()):
+                        As[i, i] = As[i, i] - flint.arb(float(s))
+                    verdict, radius = ball_cholesky(As)
+                    level = max(level, float(e) + radius)
+                    if verdict == "positive":
+                        return (_above_underflow((float(s) - e) * (1 - 4 * U)), level,
+                                _ball_name(bits))
+            if verdict == "negative":     # a sign, not a ball's width: no precision helps
+                return None, level, _ball_name(bits)
+    return None, level, _ball_name(BALL_BITS[-1])
+
+
+#: Inverse-iteration steps of the least eigenvalue's estimate in ball arithmetic.
+INVERSE_ITERATIONS = 3
+
+
+def _least_eigenvalue_estimate(A, parts):
+    """An estimate (not a bound) of the eigenvalue of A nearest zero, by inverse iteration at
+    the working precision from the rounding's least eigenvector: where it lies below the
+    rounding level of double, the rounding's own estimate has no sign. The shifts tried
+    are taken from it; the proof is the factorisation's."""
+    import flint
+    n = A.nrows()
+    Af = sum(parts[1:], parts[0])
+    v = np.linalg.eigh((Af + Af.T) / 2)[1][:, 0]
+    x = flint.arb_mat([[float(t)] for t in v])
+    est = -1.0
+    for _ in range(INVERSE_ITERATIONS):
+        try:
+            y = A.solve(x)
+        except ZeroDivisionError:      # A is numerically singular at this precision
+            return est
+        norm = sum((y[i, 0] * y[i, 0] for i in range(n)), flint.arb(0)).sqrt()
+        x = y * (1 / norm)
+        est = float((x.transpose() * A * x)[0, 0].mid())
+    return est
+
+
+def _ball_name(bits):
+    return f"arb-{bits}"
 
 
 def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
@@ -366,12 +460,14 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
     ----------
     A : (n, n) array, exactly symmetric
     formation_error : float
-        A bound on ||A_true - A||_2 (0: A is the matrix itself).
+        A bound on ||A_true - A||_2 (0: A is the matrix itself); with ``parts``, on
+        ||A_true - sum(parts)||_2.
     parts : list of arrays, optional
-        A multi-float whose exact sum is A_true up to ``formation_error`` (then A is its
-        rounding, and the mpmath stage works on the sum).
+        A multi-float whose exact sum is A_true up to ``formation_error``. A is then its
+        rounding: the stages in double add that rounding to the error, and the multi-float
+        and ball-arithmetic stages work on the sum itself.
     escalate : bool
-        Try mpmath where double precision cannot decide.
+        Try ball arithmetic where double precision cannot decide.
 
     Returns
     -------
@@ -416,14 +512,21 @@ def definite_verdict(A, formation_error=0.0, *, parts=None, escalate=True):
 
 
 def _definite(A, formation_error, parts, escalate, t0):
-    """:func:`definite_verdict` on a matrix in the safe range."""
+    """:func:`definite_verdict` on a matrix in the safe range. With ``parts`` the stages in
+    double work on their rounding A, within ``formation_error`` plus A's own rounding of
+    the parts' sum; the multi-float and ball stages work on the parts themselves."""
     n = A.shape[0]
-    st = scaled_stage(A, e=formation_error)
+    e_A = formation_error
+    if parts is not None:     # A is the parts' sum rounded to double: u |A| per entry, twice
+        e_A = round_up(formation_error + 2 * U * float(np.linalg.norm(A, "fro"))
+                       + n * UNDERFLOW_BOUND)
+    st = scaled_stage(A, e=e_A)
     if st.margin is not None:
         return Verdict(True, "double", st.margin, st.level, clock.now() - t0)
     if st.lam < 0:
-        neg = negative_witness(functools.partial(quadratic_form, A), st.witness(),
-                                formation_error)
+        form = (functools.partial(quadratic_form, A) if parts is None else
+                functools.partial(_parts_quadratic_form, parts))
+        neg = negative_witness(form, st.witness(), formation_error)
         if neg is not None:
             return Verdict(False, "double-double", neg, st.level, clock.now() - t0,
                            "a vector v with v^T A v < 0")
@@ -432,16 +535,15 @@ def _definite(A, formation_error, parts, escalate, t0):
         m2, l2 = congruence_stage(parts if parts is not None else [A], e=formation_error)
         if m2 is not None:
             return Verdict(True, CONGRUENCE, m2, l2, clock.now() - t0)
-    if escalate and n <= MPMATH_MAX_DIM:
+    tried = "double"
+    if escalate and n <= BALL_MAX_DIM:
         dd = np.outer(st.d, st.d)
         src = [p * dd for p in (parts if parts is not None else [A])]
-        m2, l2 = mpmath_stage(src, st.dmax2 * formation_error, st.lam)
+        m2, l2, tried = ball_stage(src, st.dmax2 * formation_error, st.lam)
         if _above_underflow(None if m2 is None else st.in_A(m2)) is not None:
-            return Verdict(True, f"mpmath-{MPMATH_BITS}", st.in_A(m2), st.in_A(l2),
-                           clock.now() - t0)
+            return Verdict(True, tried, st.in_A(m2), st.in_A(l2), clock.now() - t0)
         level = st.in_A(l2)
-    return Verdict(None, f"mpmath-{MPMATH_BITS}" if escalate and n <= MPMATH_MAX_DIM
-                   else "double", st.in_A(st.lam), level, clock.now() - t0,
+    return Verdict(None, tried, st.in_A(st.lam), level, clock.now() - t0,
                    f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
                    f"{level:.3e}")
 
@@ -466,6 +568,13 @@ def unscaled(v, k):
         margin = float(np.ldexp(margin, -k))
     return Verdict(v.holds, v.precision, margin, rounded(v.level, True), v.seconds,
                    v.detail + ("; " if v.detail else "") + f"decided on 2^{k} times the matrix")
+
+
+def _parts_quadratic_form(parts, v):
+    """(v^T A v, a bound on its error) for A the exact sum of ``parts``."""
+    forms = [quadratic_form(p, v) for p in parts]
+    q = sum(f[0] for f in forms)
+    return q, round_up(sum(f[1] for f in forms) + gamma(len(forms)) * sum(abs(f[0]) for f in forms))
 
 
 def quadratic_form(A, v):

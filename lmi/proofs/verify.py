@@ -4,7 +4,7 @@
 the products' rounding included; :func:`inertia_verdict` whether W has an eigenvalue in the
 right half-plane. Each forms its matrix in double with a bound, then error-free in
 multi-float, and decides it by the stages of :mod:`lmi.proofs.definite` (double,
-double-double, a congruence, mpmath), the cheapest first. The definiteness verdict itself
+double-double, a congruence, ball arithmetic), the cheapest first. The definiteness verdict itself
 (:func:`~lmi.proofs.definite.definite_verdict`, :class:`~lmi.proofs.definite.Verdict`) is
 re-exported here.
 """
@@ -19,13 +19,13 @@ from ocp.multifloat import mf_matmul, multifloat, two_sum
 from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
                           gamma, power_of_two_scaling, round_up, scale_exactly)
 
-from .definite import (CONGRUENCE, CONGRUENCE_MAX_DIM, MPMATH_BITS, MPMATH_MAX_DIM, PRECISIONS,
+from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
-                       higher_precision, mf_product, mf_sum, mpmath_stage, negative_witness,
+                       higher_precision, mf_product, mf_sum, ball_stage, negative_witness,
                        norm2_bound, offset_error_bound, quadratic_form, scaled_stage, unscaled)
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
-           "error_bound", "MPMATH_MAX_DIM", "CONGRUENCE_MAX_DIM"]
+           "error_bound", "BALL_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 
 def _lyapunov_inputs(W, X, offset, basis):
@@ -291,7 +291,7 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         S^T (C - W^T X - X W) S > 0 with S = S_m (x) I_{n/m} (nonsingular, so equivalently),
         formed error-free. Only True or None is returned then.
     escalate : bool
-        Try mpmath where double and multi-float formation cannot decide.
+        Try ball arithmetic where double and multi-float formation cannot decide.
     extended : bool
         Form the products in multi-float where the double stage does not prove the
         inequality (for X a float array without a basis); with False such a verdict is
@@ -455,7 +455,7 @@ def _decided_in_double(W, X, C, st, w_term, escalate, t0):
     n = C.shape[0]
     if abs(st.lam) <= st.beta and not (escalate and n <= CONGRUENCE_MAX_DIM):
         # within the Cholesky test's own level in double: a better-formed matrix cannot
-        # prove it, the dimension is beyond the congruence and mpmath stages (or they are
+        # prove it, the dimension is beyond the congruence and ball stages (or they are
         # not asked for), and the sign of the estimate is not to be trusted for a witness
         return Verdict(None, "double", st.in_A(st.lam), st.level, clock.now() - t0,
                        f"lambda_min estimate {st.in_A(st.lam):.3e} within the Cholesky test's "
@@ -477,7 +477,7 @@ def _witness_verdict(W, X, C, st, w_term, t0):
 
 
 def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
-    """The multi-float formation's stage, then the congruence and (small n) mpmath stages."""
+    """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic stages."""
     n = C.shape[0]
     parts, M2, E_mf, E2 = _formed_exactly(W, Xp, C, E_C, Sm)
     st = scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
@@ -497,18 +497,18 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
         if m2 is not None:
             return Verdict(True, higher_precision(CONGRUENCE, vx.precision), min(m2, vx.margin),
                            max(l2, vx.level), clock.now() - t0)
-    mpmath_ok = escalate and n <= MPMATH_MAX_DIM and not hopeless
-    if mpmath_ok:
+    ball_ok = escalate and n <= BALL_MAX_DIM and not hopeless
+    tried = "double-double"
+    if ball_ok:
         dd = np.outer(st.d, st.d)
         e = st.dmax2 * w_term + round_up(np.linalg.norm(E_mf * dd, "fro"), n + 8)
-        m3, l3 = mpmath_stage([p * dd for p in parts], e, st.lam)
+        m3, l3, tried = ball_stage([p * dd for p in parts], e, st.lam)
         if m3 is not None:
-            return Verdict(True, higher_precision(f"mpmath-{MPMATH_BITS}", vx.precision),
+            return Verdict(True, higher_precision(tried, vx.precision),
                            min(st.in_A(m3), vx.margin),
                            max(st.in_A(l3), vx.level), clock.now() - t0)
         level = st.in_A(l3)
     where = ("below minus twice the rounding level" if hopeless else
              "within the rounding level")
-    return Verdict(None, f"mpmath-{MPMATH_BITS}" if mpmath_ok else "double-double",
-                   st.in_A(st.lam), level, clock.now() - t0,
+    return Verdict(None, tried, st.in_A(st.lam), level, clock.now() - t0,
                    f"lambda_min estimate {st.in_A(st.lam):.3e} {where} {level:.3e}")
