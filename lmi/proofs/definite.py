@@ -75,8 +75,9 @@ __all__ = ["Verdict", "definite_verdict", "norm2_bound", "error_bound", "BALL_MA
            "mf_product", "quadratic_form", "offset_error_bound", "unscaled"]
 
 #: largest dimension the ball-arithmetic stage is tried on (its diagonal blocks are
-#: factorised entry by entry in Python, the rest in C; about a second at 320 and 512 bits)
-BALL_MAX_DIM = 320
+#: factorised entry by entry in Python, the rest in C): where a chain's many link proofs
+#: escalate, each attempt costs about a tenth of a second here
+BALL_MAX_DIM = 160
 #: the precisions of the ball-arithmetic stage, tried in turn
 BALL_BITS = (512, 1024)
 #: the block size of its Cholesky factorisation
