@@ -294,8 +294,9 @@ def _barrier(problem, design, per_leader, use_y, tol, mu, max_newton, margin, tr
         x, status, info = _path_if_affordable(bp, x, t, first_step, budget,
                                               f"{bp.nv} variables", mu=mu, tol=tol,
                                               max_newton=max_newton)
-    # the LMI's dual points, latest last; the barrier's is the LMI slack's inverse, up to scale
-    if "Z" not in info:
+    # the LMI's dual points, latest last; the barrier's is the LMI slack's inverse, up to
+    # scale (none for a path not begun: its start lies far off the central path)
+    if "Z" not in info and not info.get("not_begun"):
         info["Z"] = [symmetric_part(np.linalg.inv(bp.slacks(x)[0]))]
     chi, Ts, Y = x
     info.update(trace_bound_slack=bp.trace_slack(Ts, Y), seconds=clock.now() - t_start,

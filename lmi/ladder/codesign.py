@@ -208,8 +208,10 @@ def _codesign_by_interior_point(problem, design, per_leader, use_y, budget, meth
                           checks={"feasible_start": False} if no_start else {},
                           solver_status=NO_START if no_start else "not run")
     Y = info.pop("Y", None)
-    bound = _dual_bound(problem, design, info.pop("Z", None), per_leader, use_y,
-                        info.get("trace_bound"), info.get("trace_bound_y"))
+    bound = (DualBound.none("its path was not begun, so it has no dual iterate")
+             if info.get("not_begun") else
+             _dual_bound(problem, design, info.pop("Z", None), per_leader, use_y,
+                         info.get("trace_bound"), info.get("trace_bound_y")))
     status, limit = PATH_ENDS[st]
     r = certify_codesign(problem, design, key, chi_b, T_list, f"{method} {st}", t0, info, Y=Y,
                          status=status, limit=limit, solver=method,
