@@ -516,6 +516,16 @@ def newton_cg(_arg=None):
                              rows)])
 
 
+def ball_stage(_arg=None):
+    doc = bench("ball_stage")
+    rows = [(r["size"], r["method"].replace("_", " "), fmt(r["seconds"], ".3g"),
+             fmt(r["ratio_to_ball"], ".3g"), "yes" if r["proven"] else "no")
+            for r in doc["rows"]]
+    return "\n".join([_stamp(doc["meta"]), "",
+                      _table(("order", "method", "seconds (median)", "ratio to the ball stage",
+                              "proven"), rows)])
+
+
 def run_times(_arg=None):
     doc = bench("run_times")
     cli = [r for r in doc["rows"] if r.get("mode") == "cli"]
@@ -589,7 +599,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
                                   consensus_rung, codesign_gain, distributed_simulation,
-                                  split_chains, thread_load, newton_cg)}
+                                  split_chains, thread_load, newton_cg, ball_stage)}
 
 
 def render_text(text, where=""):

@@ -249,10 +249,10 @@ def codesign_dual_bound(problem, design, Z, per_leader, consensus_term=False, *,
         return _failed(vz, "Z", t0)
     blocks = _condition_blocks(parts, W_err, Z, N, m, per_leader, consensus_term)
     # the trace bound each condition's shift pays (tau of U stored as tau_z + N, so that
-    # N - tau = -tau_z) and its trace's weight in the numerator (0 for U >= 0)
+    # N - tau = -tau_z; U's trace itself is not in the numerator)
     taus = {"D_Y / m": None if trace_bound_y is None else trace_bound_y + N}
     precision, margins = vz.precision, [vz.margin / float(np.max(np.diag(Z)))]
-    numerator, shifted = 0.0, []
+    terms, shifted = [], []
     for name, S, E in blocks:
         tau = taus.get(name, trace_bound)
         a, v = _shifted_verdict(S, _fro(E), tau is not None, escalate)
@@ -262,14 +262,15 @@ def codesign_dual_bound(problem, design, Z, per_leader, consensus_term=False, *,
             shifted.append(f"{name} + {a:.2e} I")
         precision = higher_precision(precision, v.precision)
         margins.append(v.margin / max(float(np.max(np.abs(np.diag(S[0])))), 1e-300))
-        # tr(T (S + a I)) >= tr(S + a I) for T >= I (weight 1), >= 0 for U >= 0 (weight 0),
-        # and -a tr T >= -a tau
-        weight = 0.0 if name == "D_Y / m" else 1.0
-        numerator += weight * _trace_lower(S, E) + (a * (N - tau) * (1 + 4 * U) if a else 0.0)
-    conditions = blocks
-    numerator *= 1 - 2 * len(conditions) * U
+        # tr(T (S + a I)) >= tr(S + a I) for T >= I, >= 0 for U >= 0, and -a tr T >= -a tau
+        if name != "D_Y / m":
+            terms.append(_trace_lower(S, E))
+        if a:
+            terms.append(a * (N - tau) * (1 + 4 * U))
+    # the sum's rounding, relative to its terms (the shifts' can cancel the traces)
+    numerator = float(np.sum(terms)) - gamma(len(terms) + 1) * float(np.sum(np.abs(terms)))
     denominator = _denominator_upper(design.L1, Z, N, m)
-    names = [c[0] for c in conditions]
+    names = [c[0] for c in blocks]
     what = (f"Z > 0 and {', '.join(names[:2])}{' ...' if len(names) > 2 else ''} >= 0 proven"
             + (f", with the trace bound's shifts ({', '.join(shifted[:2])}"
                f"{' ...' if len(shifted) > 2 else ''})" if shifted else ""))
