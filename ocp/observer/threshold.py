@@ -537,23 +537,6 @@ class _AbscissaOracle:
     def __call__(self, c):
         return self._decided(self._eig(c), lambda: self.W0 - c * self.M)
 
-    def split_instead(self, c):
-        """Where W^(chi)'s own reading at c is within its rounding level: the slow-fast
-        split's reading there, if it converges and decides (its level is that of an N x N
-        problem, far below the full one's once chi ||M|| dominates), and from then on the
-        split is tried at every chi (as ``eager``). None where it does not decide."""
-        if (self.system is None or c <= self._split_failed
-                or self._seen.get(c) is not self._full.get(c)):    # not W^(chi)'s own reading
-            return None
-        reading = self._split_reading(c)
-        if reading is None or abs(reading[0].real) <= reading[1]:
-            return None
-        self._seen[c] = reading
-        self._eager = True
-        if reading[0].real < 0:
-            self._lowest_stable = min(self._lowest_stable, c)
-        return float(reading[0].real), reading[1]
-
     def full(self, c):
         """(abscissa, level) of W^(chi) itself, from its own eigenvalues."""
         return self._decided(self._full_eig(c), lambda: self.W0 - c * self.M)
@@ -578,16 +561,12 @@ def _fast_block_stable(sp):
 
 def _log_scan(sa, grid, chi_min, decades_after):
     """Stability at each chi of ``grid`` until ``decades_after`` decades past the first stable
-    one, or until the abscissa reaches its rounding level and the slow-fast split does not
-    decide there either (:meth:`_AbscissaOracle.split_instead`; nothing can be decided
-    beyond: that chi is returned as ``stop``)."""
+    one, or until the abscissa reaches its rounding level (nothing can be decided beyond:
+    that chi is returned as ``stop``)."""
     status, first_stable, scanned = [], None, []
     marginal0, stop = False, None
     for c in grid:
         a_, noise = sa(c)
-        if abs(a_) <= noise and c > 0.0:
-            # W^(chi)'s own rounding hides the sign: the slow subsystem may still show it
-            a_, noise = sa.split_instead(c) or (a_, noise)
         if abs(a_) <= noise:
             if c == 0.0 and len(grid) > 1:
                 # W(0) marginal (a zero mode only the coupling moves): count it as not stable
