@@ -396,31 +396,47 @@ def ball_stage(parts, e, lam_hat):
     arrays ``parts``, up to a 2-norm formation error ``e``, by :func:`ball_cholesky` of
     A - s I at the precisions :data:`BALL_BITS` in turn (a higher one only where a pivot's
     ball, not its sign, left it undecided). The shifts s are 9/10 and 1/2 of the way from e
-    to ``lam_hat``, an estimate of lambda_min(A); A - s I > 0 proves
-    lambda_min(A_true) > s - e, the margin. ``level`` is e plus the largest pivot radius."""
+    to ``lam_hat``, double's estimate of lambda_min(A), and where that has no sign or its
+    shifts fail, to an estimate by inverse iteration at the working precision;
+    A - s I > 0 proves lambda_min(A_true) > s - e, the margin. ``level`` is e plus the
+    largest pivot radius."""
     import flint
     level = float(e)
     with _BALL_LOCK:
         for bits in BALL_BITS:
             with flint.ctx.workprec(bits):
                 A = _arb_sum(parts)
-                if not lam_hat > e:      # below what double resolves: estimate it here
-                    lam_hat = _least_eigenvalue_estimate(A, parts)
-                if not lam_hat > e:
-                    return None, level, _ball_name(bits)
+                # double's estimate first, where it has a sign; then, where its shifts fail
+                # by a pivot's sign, one from inverse iteration at this precision
+                estimates, own = ([lam_hat] if lam_hat > e else []), False
                 verdict = "negative"
-                for s in (e + 0.9 * (lam_hat - e), e + 0.5 * (lam_hat - e)):
-                    As = A.__class__(A)
-                    for i in range(As.nrows()):
-                        As[i, i] = As[i, i] - flint.arb(float(s))
-                    verdict, radius = ball_cholesky(As)
-                    level = max(level, float(e) + radius)
-                    if verdict == "positive":
-                        return (_above_underflow((float(s) - e) * (1 - 4 * U)), level,
-                                _ball_name(bits))
-            if verdict == "negative":     # a sign, not a ball's width: no precision helps
-                return None, level, _ball_name(bits)
+                while verdict == "negative":
+                    if not estimates:
+                        if own:     # a sign at this precision's own estimate: no precision helps
+                            return None, level, _ball_name(bits)
+                        own = True
+                        estimates.append(_least_eigenvalue_estimate(A, parts))
+                        if not estimates[-1] > e:
+                            return None, level, _ball_name(bits)
+                    lam = estimates.pop()
+                    for s in (e + 0.9 * (lam - e), e + 0.5 * (lam - e)):
+                        verdict, radius = ball_cholesky(_shifted(A, s))
+                        level = max(level, float(e) + radius)
+                        if verdict == "positive":
+                            return (_above_underflow((float(s) - e) * (1 - 4 * U)), level,
+                                    _ball_name(bits))
+                        if verdict == "undecided":     # a ball's width: the next precision
+                            break
     return None, level, _ball_name(BALL_BITS[-1])
+
+
+def _shifted(A, s):
+    """A - s I in ball arithmetic (s a float, exact as a ball)."""
+    import flint
+    As = A.__class__(A)
+    for i in range(As.nrows()):
+        As[i, i] = As[i, i] - flint.arb(float(s))
+    return As
 
 
 #: Inverse-iteration steps of the least eigenvalue's estimate in ball arithmetic.
