@@ -212,7 +212,7 @@ def primal_dual_path(problem, x, Zs, *, tol=1e-7, max_iterations=100, budget=Non
         resid = float(np.linalg.norm(r))
         obj = problem.objective(x)
         trace.append((gap / nu, obj, it, resid))
-        rel = _relative_gap(problem, x, Ss, Zs)
+        rel = gap / obj if obj > 0 else np.inf
         if rel < 10.0 ** -decade:
             while rel < 10.0 ** -decade:
                 decade += 1
