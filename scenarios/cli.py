@@ -145,6 +145,11 @@ def _format_ladder(c):
         if th.get("chain_chi"):
             L.append(f"    its chain certifies that design for every chi >= {th['chain_chi']:.6g} "
                      f"({th['chain_chi'] / th['threshold']:.4g}x)")
+    for k, b in c.codesign_bound.items():
+        L.append(f"  {k}: " + (f"proven dual bound chi >= {b['value']:.6g}, a relative gap of "
+                               f"{fmt_value(b['gap'], '.1e')} to its certified chi"
+                               if b["status"] == "proven" else
+                               f"no proven dual bound ({b['status']})"))
     for k, rr in c.rerun.items():
         if rr["converges"] is None:
             L.append(f"  distributed loop with the certified {k} chi {rr['reason']}")
