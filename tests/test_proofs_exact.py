@@ -208,8 +208,9 @@ def _ill_conditioned(seed, n, lam_min):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_the_ball_stage_is_right_where_double_double_cannot_decide(seed):
-    """Eigenvalues 1e-20 apart from 1 (or one at -1e-20): the ball-arithmetic stage decides,
-    and its verdict is the exact one."""
+    """Eigenvalues 1e-20 apart from 1 (or one at -1e-20): the ball-arithmetic stage decides
+    (a proof, or a witness vector from its inverse iteration), and its verdict is the exact
+    one."""
     from ocp.multifloat import mf_to_float
     for lam_min in (1e-20, -1e-20):
         parts = _ill_conditioned(seed, 24, lam_min)
@@ -221,6 +222,8 @@ def test_the_ball_stage_is_right_where_double_double_cannot_decide(seed):
         if lam_min > 0:
             assert truth and v.holds is True and v.precision.startswith("arb-")
             assert 0 < v.margin < 1.01e-20
+        else:      # disproven by a vector, whichever stage found it
+            assert not truth and v.holds is False and v.margin < 0
 
 
 @pytest.mark.parametrize("seed", range(30))

@@ -70,7 +70,8 @@ from ..interior.newton import cholesky_ok
 
 __all__ = ["Verdict", "definite_verdict", "norm2_bound", "error_bound", "BALL_MAX_DIM",
            "CONGRUENCE_MAX_DIM", "CONGRUENCE", "PRECISIONS", "higher_precision", "as_parts",
-           "scaled_stage", "congruence_stage", "ball_stage", "ball_cholesky", "negative_witness",
+           "scaled_stage", "congruence_stage", "ball_stage", "ball_cholesky", "ball_witness",
+           "negative_witness",
            "mf_sum",
            "mf_product", "quadratic_form", "offset_error_bound", "unscaled"]
 
@@ -448,21 +449,39 @@ def _least_eigenvalue_estimate(A, parts):
     the working precision from the rounding's least eigenvector: where it lies below the
     rounding level of double, the rounding's own estimate has no sign. The shifts tried
     are taken from it; the proof is the factorisation's."""
+    return _inverse_iteration(A, parts)[0]
+
+
+def _inverse_iteration(A, parts):
+    """(estimate, vector as floats) of :func:`_least_eigenvalue_estimate`; the vector is None
+    where A is singular at the working precision."""
     import flint
     n = A.nrows()
     Af = sum(parts[1:], parts[0])
     v = np.linalg.eigh((Af + Af.T) / 2)[1][:, 0]
     x = flint.arb_mat([[float(t)] for t in v])
-    est = -1.0
+    est, vec = -1.0, None
     for _ in range(INVERSE_ITERATIONS):
         try:
             y = A.solve(x)
         except ZeroDivisionError:      # A is numerically singular at this precision
-            return est
+            return est, vec
         norm = sum((y[i, 0] * y[i, 0] for i in range(n)), flint.arb(0)).sqrt()
         x = y * (1 / norm)
         est = float((x.transpose() * A * x)[0, 0].mid())
-    return est
+        vec = np.array([float(x[i, 0].mid()) for i in range(n)])
+    return est, vec
+
+
+def ball_witness(parts):
+    """A candidate vector v with v^T A v < 0 for the exact sum A of ``parts``: the eigenvector
+    of its eigenvalue nearest zero by inverse iteration in ball arithmetic at
+    BALL_BITS[0] bits (None where A is singular there). Only a candidate: the proof is
+    :func:`negative_witness`'s, on the exact sum."""
+    import flint
+    with _BALL_LOCK, flint.ctx.workprec(BALL_BITS[0]):
+        est, vec = _inverse_iteration(_arb_sum(parts), parts)
+    return vec if est < 0 else None
 
 
 def _ball_name(bits):
@@ -560,6 +579,14 @@ def _definite(A, formation_error, parts, escalate, t0):
         if _above_underflow(None if m2 is None else st.in_A(m2)) is not None:
             return Verdict(True, tried, st.in_A(m2), st.in_A(l2), clock.now() - t0)
         level = st.in_A(l2)
+        v = ball_witness(src)     # in D A D's coordinates: x = D v for A
+        neg = None if v is None else negative_witness(
+            functools.partial(quadratic_form, A) if parts is None else
+            functools.partial(_parts_quadratic_form, parts), v * st.d, formation_error)
+        if neg is not None:
+            return Verdict(False, tried, neg, level, clock.now() - t0,
+                           "a vector v with v^T A v < 0, from inverse iteration in ball "
+                           "arithmetic")
     return Verdict(None, tried, st.in_A(st.lam), level, clock.now() - t0,
                    f"lambda_min estimate {st.in_A(st.lam):.3e} within the rounding level "
                    f"{level:.3e}")
