@@ -416,7 +416,7 @@ def ball_stage(parts, e, lam_hat):
                         if own:     # a sign at this precision's own estimate: no precision helps
                             return None, level, _ball_name(bits)
                         own = True
-                        estimates.append(_least_eigenvalue_estimate(A, parts))
+                        estimates.append(_inverse_iteration(A, parts)[0])
                         if not estimates[-1] > e:
                             return None, level, _ball_name(bits)
                     lam = estimates.pop()
@@ -444,17 +444,13 @@ def _shifted(A, s):
 INVERSE_ITERATIONS = 3
 
 
-def _least_eigenvalue_estimate(A, parts):
-    """An estimate (not a bound) of the eigenvalue of A nearest zero, by inverse iteration at
-    the working precision from the rounding's least eigenvector: where it lies below the
-    rounding level of double, the rounding's own estimate has no sign. The shifts tried
-    are taken from it; the proof is the factorisation's."""
-    return _inverse_iteration(A, parts)[0]
-
-
 def _inverse_iteration(A, parts):
-    """(estimate, vector as floats) of :func:`_least_eigenvalue_estimate`; the vector is None
-    where A is singular at the working precision."""
+    """(estimate, vector as floats): the eigenvalue of A nearest zero and its eigenvector, by
+    inverse iteration at the working precision from the rounding's least eigenvector (an
+    estimate, not a bound: where it lies below the rounding level of double, the rounding's
+    own estimate has no sign). The ball stage's shifts are taken from it, and its witness;
+    the proofs are the factorisation's and the quadratic form's. The vector is None where A
+    is singular at the working precision."""
     import flint
     n = A.nrows()
     Af = sum(parts[1:], parts[0])
@@ -559,9 +555,10 @@ def _definite(A, formation_error, parts, escalate, t0):
     st = scaled_stage(A, e=e_A)
     if st.margin is not None:
         return Verdict(True, "double", st.margin, st.level, clock.now() - t0)
+    # a witness's quadratic form, on the exact matrix
+    form = (functools.partial(quadratic_form, A) if parts is None else
+            functools.partial(_parts_quadratic_form, parts))
     if st.lam < 0:
-        form = (functools.partial(quadratic_form, A) if parts is None else
-                functools.partial(_parts_quadratic_form, parts))
         neg = negative_witness(form, st.witness(), formation_error)
         if neg is not None:
             return Verdict(False, "double-double", neg, st.level, clock.now() - t0,
@@ -580,9 +577,7 @@ def _definite(A, formation_error, parts, escalate, t0):
             return Verdict(True, tried, st.in_A(m2), st.in_A(l2), clock.now() - t0)
         level = st.in_A(l2)
         v = ball_witness(src)     # in D A D's coordinates: x = D v for A
-        neg = None if v is None else negative_witness(
-            functools.partial(quadratic_form, A) if parts is None else
-            functools.partial(_parts_quadratic_form, parts), v * st.d, formation_error)
+        neg = None if v is None else negative_witness(form, v * st.d, formation_error)
         if neg is not None:
             return Verdict(False, tried, neg, level, clock.now() - t0,
                            "a vector v with v^T A v < 0, from inverse iteration in ball "

@@ -139,8 +139,7 @@ def _mf_sum(blocks, errors):
 def _sym(parts, err):
     """(X + X^T as a symmetric three-term multi-float, entrywise bound): the upper
     triangle's sum and its mirror, exactly symmetric."""
-    s = mf_add(parts, tuple(p.T for p in parts), 3)
-    s = tuple(np.triu(p) + np.triu(p, 1).T for p in s)
+    s = tuple(_mirrored(p) for p in mf_add(parts, tuple(p.T for p in parts), 3))
     e = err + err.T + 8 * MULTIFLOAT_REL * np.abs(s[0])
     return s, e
 
@@ -181,7 +180,12 @@ def _condition_blocks(parts, W_err, Z, N, m, per_leader, consensus_term):
 
 def _sym_of(parts, err):
     """A symmetric multi-float exactly mirrored from its upper triangle."""
-    return tuple(np.triu(p) + np.triu(p, 1).T for p in parts), np.maximum(err, err.T)
+    return tuple(_mirrored(p) for p in parts), np.maximum(err, err.T)
+
+
+def _mirrored(X):
+    """X's upper triangle and its mirror: exactly symmetric."""
+    return np.triu(X) + np.triu(X, 1).T
 
 
 def _fro(E):
@@ -293,8 +297,7 @@ def _shifted_verdict(S, e, may_shift, escalate):
     """(a, verdict): the first shift a of the tries whose S + a I is proven positive definite
     (a = 0 and S itself without ``may_shift``), else the last try's. S is a symmetric
     multi-float, ``e`` a bound on the 2-norm distance of the exact matrix to its sum."""
-    Sf = mf_to_float(S)
-    Sf = np.triu(Sf) + np.triu(Sf, 1).T
+    Sf = _mirrored(mf_to_float(S))
     if not may_shift:
         return 0.0, definite_verdict(Sf, e, parts=S, escalate=escalate)
     a0 = _shift(Sf, e)
@@ -305,9 +308,8 @@ def _shifted_verdict(S, e, may_shift, escalate):
         if not a:
             v = definite_verdict(Sf, e, parts=S, escalate=escalate)
         else:       # S + a I in four terms: the shift is one more exact component
-            Sa = mf_to_float(S) + a * eye
-            Sa = np.triu(Sa) + np.triu(Sa, 1).T
-            v = definite_verdict(Sa, e, parts=tuple(S) + (a * eye,), escalate=escalate)
+            v = definite_verdict(Sf + a * eye, e, parts=tuple(S) + (a * eye,),
+                                 escalate=escalate)
         if v.holds is True:
             break
     return a, v
