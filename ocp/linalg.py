@@ -15,7 +15,7 @@ from .settings import DEFAULTS
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "spectral_abscissa", "abscissa_with_level", "scalar_multiple_of_identity", "eigenvalue_condition",
-           "eigenvalue_level", "norm_2"]
+           "eigenvalue_level", "norm_2", "cayley_eigenpairs"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -200,3 +200,46 @@ def eigenvalue_level(W, lam):
     kappa its condition (:func:`eigenvalue_condition`); sharper than the norm-wise
     :func:`eigenvalue_rounding_level` for a well-conditioned eigenvalue."""
     return 10 * EPS * norm_2(W) * eigenvalue_condition(W, lam)
+
+
+#: ARPACK restarts :func:`cayley_eigenpairs` gets: a count of work, the same on every machine.
+CAYLEY_MAX_RESTARTS = 30
+#: ... and the relative accuracy of its Ritz values (the residuals are computed from W).
+CAYLEY_RITZ_TOL = 1e-8
+
+
+def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS):
+    """(lam, residual) of k eigenvalues of W near the right half-plane, by ARPACK on the
+    Cayley transform C = (W - sigma I)^{-1} (W + sigma I); None where ARPACK does not
+    converge within ``max_restarts`` restarts or the factorisation fails.
+
+    C has the eigenvalues mu = (lam + sigma) / (lam - sigma), and |mu| > 1 exactly where
+    Re lam > 0 (sigma > 0): its largest ones in modulus are W's eigenvalues right of, or
+    nearest to, the imaginary axis at a distance of order sigma. Unlike the rightmost
+    eigenvalues of W itself, which sit in a cluster much narrower than W's spectrum when the
+    coupling's eigenvalues run to chi ||M||, they are well separated, so a few dozen
+    products find them (Meerbergen & Roose, IMA J. Numer. Anal. 16, 1996). One LU of
+    W - sigma I; the start vector is fixed, so the same W gives the same pairs.
+
+    ``residual[i]`` is ||W x_i - lam_i x_i|| / ||x_i||, computed from W: a Ritz value with a
+    small residual is an eigenvalue of a nearby matrix, but not necessarily the rightmost
+    eigenvalue of W.
+    """
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+    n = W.shape[0]
+    try:
+        lu = sla.lu_factor(W - sigma * np.eye(n), check_finite=False)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    op = LinearOperator((n, n), dtype=float, matvec=lambda x: sla.lu_solve(
+        lu, W @ x + sigma * x, check_finite=False))
+    try:
+        mu, V = eigs(op, k=k, which="LM", v0=np.full(n, n ** -0.5), maxiter=max_restarts,
+                     tol=CAYLEY_RITZ_TOL)
+    except ArpackNoConvergence:
+        return None
+    if not np.all(np.isfinite(mu)) or np.any(mu == 1):
+        return None
+    lam = sigma * (mu + 1) / (mu - 1)
+    res = np.linalg.norm(W @ V - V * lam, axis=0) / np.linalg.norm(V, axis=0)
+    return lam, res

@@ -235,6 +235,9 @@ class _Crossing:
     # one reading: W^(chi) itself
     full, full_abscissa = __call__, abscissa
 
+    def split_instead(self, c):
+        return None     # no slow subsystem
+
     @property
     def full_evaluations(self):
         return self.evaluations
@@ -352,6 +355,33 @@ def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(m
     assert th.status == "undecided" and th.threshold is None
     assert th.bracket == [pytest.approx(1e8), 5e9]
     assert "not decided" in th.reason and "not Hurwitz for any" not in th.reason
+
+
+class _SplitCrossing(_Crossing):
+    """W^(chi)'s own reading undecided from ``hidden`` up (its rounding level grows with chi),
+    the slow subsystem's decided there (a level independent of chi)."""
+
+    def __init__(self, cstar, hidden):
+        super().__init__(cstar, 1.0, 1e-16)
+        self.hidden, self.split = hidden, False
+
+    def __call__(self, c):
+        if self.split:
+            return self.abscissa(c), 1e-9
+        return self.abscissa(c), (abs(self.abscissa(c)) + 1.0 if c >= self.hidden else 1e-9)
+
+    def split_instead(self, c):
+        self.split = True
+        return self(c)
+
+
+def test_where_rounding_hides_w_the_slow_subsystem_carries_the_scan_on(monkeypatch):
+    """Undecided from 1e9 on in W^(chi)'s own eigenvalues, decided on the slow subsystem: the
+    scan goes on there and finds the crossing at 3.7e11 below the ceiling."""
+    th = _threshold_of(monkeypatch, _SplitCrossing(3.7e11, 1e9), 1e13)
+    assert th.status == "ok" and th.threshold == pytest.approx(3.7e11, rel=1e-5)
+    th = _threshold_of(monkeypatch, _Crossing(3.7e11, 1.0, 1.0), 1e13)
+    assert th.status == "undecided"
 
 
 def test_a_threshold_far_above_1e8_is_found_below_its_ceiling(monkeypatch):

@@ -1,6 +1,8 @@
 """ocp.observer.slow_fast against the spectrum of W(chi) itself (a second method), on the
 paper's 3 x 3 grid and on random connected graphs."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -182,3 +184,62 @@ def _compare_split_readings(pr, des, thr, compared, total):
             compared += 1
             assert np.sign(a) == np.sign(reading[0].real), (k, a, reading)
     return compared, total
+
+
+def _fast_block(min_eig, seed):
+    """A stand-in split whose fast block A_f = -D^{1/2} (I + E + S) D^{1/2}, with S skew and
+    E symmetric, has -(A_f + A_f^T) = 2 D^{1/2} (I + E) D^{1/2}: by Sylvester's law of inertia
+    positive definite exactly when min_eig = lambda_min(I + E) > 0. D spans 14 decades, as
+    the rows of chi mu_k T_j^{-1} do."""
+    rng = np.random.default_rng(seed)
+    n = 120
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    ev = np.linspace(min_eig, 2.0, n)
+    B = (Q * ev) @ Q.T
+    S = rng.standard_normal((n, n))
+    d = np.sqrt(10.0 ** rng.uniform(0, 14, n))
+    Af = -(d[:, None] * (B + S - S.T) * d)
+    return SimpleNamespace(fast=Af, residual_norm=0.0)
+
+
+def test_the_fast_block_reading_is_decided_on_the_unit_diagonal_scale():
+    """The fast block's logarithmic norm is read with the rounding level of its own scale:
+    decided negative for a margin of 1e-6 on a unit diagonal across 14 decades of row scales
+    (the norm-wise level of the largest row, ~1e-14 x 1e14, would hide it), and never where
+    -(A_f + A_f^T) has a negative eigenvalue."""
+    from ocp.observer.threshold import _fast_block_stable
+    for seed in range(3):
+        assert _fast_block_stable(_fast_block(1e-6, seed))
+        assert not _fast_block_stable(_fast_block(-1e-6, seed))
+
+
+def test_cayley_ritz_values_are_eigenvalues_of_a_known_spectrum():
+    """A matrix of order 300 with a known spectrum spread as W^(chi)'s is (two unstable
+    eigenvalues near the axis, the rest down to -1e8): the Cayley transform's Ritz values are
+    its unstable eigenvalues, within their residuals' reach."""
+    from ocp.linalg import cayley_eigenpairs
+    rng = np.random.default_rng(5)
+    n = 300
+    lam = np.concatenate([[0.7, 0.02], -10.0 ** rng.uniform(-2, 8, n - 2)])
+    V = rng.standard_normal((n, n)) + 5 * np.eye(n)
+    W = V @ np.diag(lam) @ np.linalg.inv(V)
+    got, res = cayley_eigenpairs(W)
+    assert np.all(res < 1e-6 * np.abs(lam).max())
+    assert sorted(np.round(got.real, 6)) == [0.02, 0.7]
+
+
+def test_random_graphs_krylov_readings_give_the_dense_threshold(positive_thresholds,
+                                                                  monkeypatch):
+    """With the Cayley transform's Ritz values reading every unstable chi (its order floor
+    lowered to 0), the threshold is the one of the dense eigenvalue problems, within the
+    crossing's resolution."""
+    from ocp.observer import threshold
+    monkeypatch.setattr(threshold, "KRYLOV_MIN_DIM", 0)
+    saved = 0
+    for pr, des, thr in positive_thresholds:
+        got = stability_threshold(pr, des)
+        assert got.status == "ok"
+        tol = max(1e-5, 4 * (thr.rounding_band_relative or 0.0))
+        assert got.threshold == pytest.approx(thr.threshold, rel=tol)
+        saved += thr.eigenvalue_problems - got.eigenvalue_problems
+    assert saved > 0     # the dense problems the Ritz values stood in for

@@ -58,6 +58,8 @@ __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold
 RESIDUAL_TOL = 64 * np.finfo(float).eps
 #: ... or after this many steps (then it is reported as not converged).
 MAX_STEPS = 400
+#: Steps without a tenth's progress after which a fixed point run to its floor stops there.
+FLOOR_STALL_STEPS = 3
 #: A fixed point stops once its residual has not fallen by a tenth in this many steps (it is
 #: then at its rounding level, or contracts too slowly to be of use).
 STALL_STEPS = 10
@@ -147,35 +149,44 @@ class SlowFastSystem:
         N = self.N
         return A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
 
-    def split(self, chi, H0=None, max_steps=None):
+    def split(self, chi, H0=None, max_steps=None, to_floor=False):
         """The :class:`SlowFastSplit` at ``chi``, the fixed point started from ``H0`` (default:
         the last split's H, else -A_rr^{-1} A_rc), of at most ``max_steps`` steps (default
-        :data:`MAX_STEPS`)."""
+        :data:`MAX_STEPS`), run on to its rounding floor where ``to_floor``."""
         sp = fast_manifold(*self.blocks(chi), H0=self._last if H0 is None else H0, chi=chi,
-                           max_steps=max_steps)
+                           max_steps=max_steps, to_floor=to_floor)
         if sp.converged:
             self._last = sp.H
         return sp
 
 
 
-def _fixed_point(residual, correction, X, scale, max_steps=None):
+def _fixed_point(residual, correction, X, scale, max_steps=None, to_floor=False):
     """(X, rel, steps): X <- X - correction(residual(X)) until the relative residual
     ||residual(X)||_F / scale(X) reaches :data:`RESIDUAL_TOL`, grows a thousandfold over its
     best (diverging), or has not fallen by a tenth in :data:`STALL_STEPS` steps (at its
     rounding level, or contracting too slowly to be of use); at most ``max_steps``
-    (default :data:`MAX_STEPS`)."""
+    (default :data:`MAX_STEPS`). ``to_floor``: past :data:`RESIDUAL_TOL` on to the rounding
+    floor, where it has not fallen by a tenth in :data:`FLOOR_STALL_STEPS` steps (the
+    tolerance is a few units of rounding of the scale, but the residual's own rounding, which
+    bounds what the fixed point can resolve, may lie far below it)."""
     rel, steps, best, since = np.inf, 0, np.inf, 0
+    tol, stall = (0.0, FLOOR_STALL_STEPS) if to_floor else (RESIDUAL_TOL, STALL_STEPS)
+    kept = None     # (X, rel) of the least residual, which a run to the floor returns
     for steps in range(1, (max_steps or MAX_STEPS) + 1):
         res = residual(X)
         rel = float(np.linalg.norm(res) / scale(X))
+        if to_floor and (kept is None or rel < kept[1]):
+            kept = (X, rel)
         if rel < 0.9 * best:
             best, since = rel, 0
         else:
             since += 1
-        if rel <= RESIDUAL_TOL or not rel < 1e3 * best or since >= STALL_STEPS:
+        if rel <= tol or not rel < 1e3 * best or since >= stall:
             break
         X = X - correction(res)
+    if kept is not None:
+        X, rel = kept
     return X, rel, steps
 
 
@@ -193,17 +204,21 @@ def coupling_sylvester(As, Af, R):
     return X
 
 
-def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None):
+def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None, to_floor=False):
     """The :class:`SlowFastSplit` of the block matrix [[A_cc, A_cr], [A_rc, A_rr]]: H of the
     Riccati equation A_rc + A_rr H - H A_cc - H A_cr H = 0 by the fixed point
     H <- H - A_rr^{-1} (residual), from ``H0`` (default -A_rr^{-1} A_rc), of at most
-    ``max_steps`` steps (default :data:`MAX_STEPS`)."""
+    ``max_steps`` steps (default :data:`MAX_STEPS`); ``to_floor``: on past
+    :data:`RESIDUAL_TOL` to the residual's rounding floor, which a slow subsystem whose
+    eigenvalue's sign is read needs where A_cr A_rr^{-1} amplifies H's error (the A_s of
+    large chi and ill-conditioned T_j)."""
     lu = sla.lu_factor(Arr, check_finite=False)
     H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
     scale, r_norm = np.linalg.norm(Arc), np.linalg.norm(Arr)
     H, rel, steps = _fixed_point(lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H),
                                  lambda res: sla.lu_solve(lu, res), H,
-                                 lambda H: r_norm * np.linalg.norm(H) + scale, max_steps)
+                                 lambda H: r_norm * np.linalg.norm(H) + scale, max_steps,
+                                 to_floor)
     res = Arc + Arr @ H - H @ (Acc + Acr @ H)
     slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,

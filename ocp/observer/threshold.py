@@ -17,8 +17,8 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from ..errors import InputError, NumericalFailure
-from ..linalg import eigenvalue_condition, eigenvalue_level
-from ..rounding import eigenvalue_rounding_level, rounding_level
+from ..linalg import cayley_eigenpairs, eigenvalue_condition, eigenvalue_level, norm_2
+from ..rounding import EPS, eigenvalue_rounding_level, rounding_level
 from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
@@ -290,7 +290,7 @@ class _SlowOracle:
     def _read(self, c):
         if c not in self._seen:
             self.evaluations += 1
-            sp = self.system.split(c)
+            sp = self.system.split(c, to_floor=True)
             if not sp.converged:
                 raise NumericalFailure(
                     f"the fast manifold's fixed point did not converge at chi = {c:.8g} "
@@ -453,6 +453,10 @@ def _rounding_band(sa, thr, slope=None):
 #: Fixed-point steps a split gets where it stands in for the eigenvalue problem of W^(chi):
 #: one that contracts more slowly costs about as much as the eigenvalue problem it saves.
 READING_SPLIT_STEPS = 30
+#: Order m N from which an unstable W^(chi) is first read off a few Ritz values of its
+#: Cayley transform (:func:`ocp.linalg.cayley_eigenpairs`): one LU instead of the dense
+#: eigenvalue problem, which costs about ten of them.
+KRYLOV_MIN_DIM = 2048
 
 
 class _AbscissaOracle:
@@ -483,6 +487,7 @@ class _AbscissaOracle:
                        if problem.m >= 2 and design.lambda2 > 0 else None)
         self.evaluations = self.full_evaluations = 0
         self._eager, self._split_failed, self._lowest_stable = eager, 0.0, np.inf
+        self._krylov_failed = np.inf
         self._seen, self._full = {}, {}
 
     def _full_eig(self, c):
@@ -494,14 +499,17 @@ class _AbscissaOracle:
         return self._full[c]
 
     def _split_worth(self, c):
+        # from KRYLOV_MIN_DIM on, wherever the Ritz values left it: the split's LU costs a
+        # tenth of the eigenvalue problem it may save
         return (self.system is not None and c > self._split_failed
-                and (self._eager or c >= 0.1 * self._lowest_stable))
+                and (self._eager or c >= 0.1 * self._lowest_stable
+                     or self.M.shape[0] >= KRYLOV_MIN_DIM))
 
     def _split_reading(self, c):
         """[rightmost eigenvalue of A_s, its level, True] from the split at c; None where the
         split does not converge, or where A_s is stable but the fast block is not shown to be
         (:func:`_fast_block_stable`)."""
-        sp = self.system.split(c, max_steps=READING_SPLIT_STEPS)
+        sp = self.system.split(c, max_steps=READING_SPLIT_STEPS, to_floor=True)
         if not sp.converged:
             self._split_failed = max(self._split_failed, c)
             return None
@@ -513,10 +521,35 @@ class _AbscissaOracle:
             return [lam, level, True]
         return None
 
+    def _krylov_reading(self, c):
+        """[Ritz value lam, its level, True] of W^(chi) decided unstable: Re lam beyond its
+        level, the norm-wise one plus the Ritz residual, else kappa(lam) times (10 eps
+        ||W||_2 + the residual); None where no Ritz value is. An eigenvalue of W^(chi) in
+        the right half-plane, not necessarily its rightmost one."""
+        W = self.W0 - c * self.M
+        pairs = cayley_eigenpairs(W)
+        if pairs is None:
+            # the transform's LU loses accuracy as chi ||M|| grows: no use further up
+            self._krylov_failed = min(self._krylov_failed, c)
+            return None
+        lam, res = pairs
+        i = int(np.argmax(lam.real - res))
+        if not lam[i].real - res[i] > 0:
+            return None
+        level = eigenvalue_rounding_level(W) + res[i]
+        if lam[i].real <= level:
+            level = eigenvalue_condition(W, lam[i]) * (10 * EPS * norm_2(W) + res[i])
+        return [lam[i], level, True] if lam[i].real > level else None
+
     def _eig(self, c):
         if c not in self._seen:
             self.evaluations += 1
-            reading = self._split_reading(c) if self._split_worth(c) else None
+            reading = None
+            if (self.M.shape[0] >= KRYLOV_MIN_DIM
+                    and c < min(self._lowest_stable, self._krylov_failed)):
+                reading = self._krylov_reading(c)
+            if reading is None and self._split_worth(c):
+                reading = self._split_reading(c)
             self._seen[c] = reading or self._full_eig(c)
             if self._seen[c][0].real < 0:
                 self._lowest_stable = min(self._lowest_stable, c)
@@ -537,6 +570,23 @@ class _AbscissaOracle:
     def __call__(self, c):
         return self._decided(self._eig(c), lambda: self.W0 - c * self.M)
 
+    def split_instead(self, c):
+        """Where W^(chi)'s own reading at c is within its rounding level: the slow-fast
+        split's reading there, if it converges and decides (its level is that of an N x N
+        problem, far below the full one's once chi ||M|| dominates), and from then on the
+        split is tried at every chi (as ``eager``). None where it does not decide."""
+        if (self.system is None or c <= self._split_failed
+                or self._seen.get(c) is not self._full.get(c)):    # not W^(chi)'s own reading
+            return None
+        reading = self._split_reading(c)
+        if reading is None or abs(reading[0].real) <= reading[1]:
+            return None
+        self._seen[c] = reading
+        self._eager = True
+        if reading[0].real < 0:
+            self._lowest_stable = min(self._lowest_stable, c)
+        return float(reading[0].real), reading[1]
+
     def full(self, c):
         """(abscissa, level) of W^(chi) itself, from its own eigenvalues."""
         return self._decided(self._full_eig(c), lambda: self.W0 - c * self.M)
@@ -546,12 +596,20 @@ class _AbscissaOracle:
 
 
 def _fast_block_stable(sp):
-    """Whether -(A_f + A_f^T) exceeds 2 (its rounding level + the Riccati residual's norm)
-    by a Cholesky factorisation: the fast block's logarithmic norm, and so its abscissa, is
-    then negative beyond what the split's rounding moves."""
+    """Whether Q = -(A_f + A_f^T) is positive definite beyond what the split's rounding
+    moves: a Cholesky factorisation of D^{-1/2} Q D^{-1/2} (D = diag(Q)) shifted by 2 (its
+    rounding level + the Riccati residual's norm over min D). The fast block's logarithmic
+    norm, and so its abscissa, is then negative. Scaled to a unit diagonal, the rounding
+    level is that of Q's own entries, not of its largest one: the fast block's rows span
+    the scales of chi mu_k T_j^{-1}."""
     Q = -(sp.fast + sp.fast.T)
-    Q[np.diag_indices_from(Q)] -= 2 * (rounding_level(Q.shape[0], np.linalg.norm(sp.fast, 1))
-                                       + sp.residual_norm)
+    d = np.diag(Q).copy()
+    if not d.min() > 0:
+        return False
+    r = 1.0 / np.sqrt(d)
+    Q = Q * r * r[:, None]
+    Q[np.diag_indices_from(Q)] -= 2 * (rounding_level(Q.shape[0], 1.0)
+                                       + sp.residual_norm / d.min())
     try:
         np.linalg.cholesky(Q)
     except np.linalg.LinAlgError:
@@ -561,12 +619,16 @@ def _fast_block_stable(sp):
 
 def _log_scan(sa, grid, chi_min, decades_after):
     """Stability at each chi of ``grid`` until ``decades_after`` decades past the first stable
-    one, or until the abscissa reaches its rounding level (nothing can be decided beyond:
-    that chi is returned as ``stop``)."""
+    one, or until the abscissa reaches its rounding level and the slow-fast split does not
+    decide there either (:meth:`_AbscissaOracle.split_instead`; nothing can be decided
+    beyond: that chi is returned as ``stop``)."""
     status, first_stable, scanned = [], None, []
     marginal0, stop = False, None
     for c in grid:
         a_, noise = sa(c)
+        if abs(a_) <= noise and c > 0.0:
+            # W^(chi)'s own rounding hides the sign: the slow subsystem may still show it
+            a_, noise = sa.split_instead(c) or (a_, noise)
         if abs(a_) <= noise:
             if c == 0.0 and len(grid) > 1:
                 # W(0) marginal (a zero mode only the coupling moves): count it as not stable
