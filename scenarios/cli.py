@@ -89,12 +89,14 @@ def _format_observer(ob):
     b16 = (f"evaluates to {o.chi_paper_bound:.6g}" if o.chi_paper_bound is not None
            else f"not defined ({o.chi_paper_bound_reason})")
     band = o.threshold_rounding_band
+    # a linear band of more than the threshold itself says only that no chi near it decides
+    pct = ("more than 100" if band and band > 1 else f"{100 * band:.2g}") if band else ""
     slow = o.threshold_located_by == "regula falsi on the slow subsystem"
     L = [f"distributed observer: chi used {o.chi_used:.6g} ({o.chi_choice}); bound (16) "
          f"{b16}; exact threshold of W(chi) {_threshold(o)}"
          + (" (located on the slow subsystem" if slow else "")
-         + ((f"; W(chi)'s own abscissa leaves +-{100 * band:.2g} % undecided)" if slow else
-             f" (+-{100 * band:.2g} %: the abscissa's sign is below its rounding level there)")
+         + ((f"; W(chi)'s own abscissa leaves +-{pct} % undecided)" if slow else
+             f" (+-{pct} %: the abscissa's sign is below its rounding level there)")
             if band and band > 1e-6 else (")" if slow else ""))]
     pf = o.threshold_bracket_proof or {}
     ray = pf.get("stable_above_hi") or {}

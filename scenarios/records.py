@@ -27,7 +27,11 @@ SECTIONS = ("core", "observer", "finite_horizon", "chi")
 STUDY_FIELDS = ("centralized.p_predicted", "centralized.cost_analytic", "centralized.slowest_rate",
                 "riccati.relative_residual", "riccati.norm_P", "observer.chi_paper_bound",
                 "observer.exact_threshold", "distributed.p_predicted", "chi.exact_threshold",
-                "chi.lmi_fixed_T", "chi.chain_fixed_T", "graph.n", "graph.m")
+                "chi.lmi_fixed_T", "chi.chain_fixed_T", "graph.n", "graph.m",
+                "observer.threshold_located_by",
+                "observer.threshold_slow_subsystem.rounding_band_relative",
+                "observer.threshold_bracket_proof.relative_width",
+                "chi.ratio_to_exact_threshold.chain_fixed_T")
 
 #: The fields whose growth with the number of agents n a study fits as a power law, where
 #: its points differ in n (:func:`scenarios.studies.growth_exponents`).
