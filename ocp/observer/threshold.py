@@ -8,7 +8,11 @@ instead of the eigenvalue problem of order mN (:class:`_AbscissaOracle`), and th
 is then located again on the slow subsystem of W^(chi)
 (:mod:`ocp.observer.slow_fast`): the same eigenvalue crossing, read off an N x N matrix
 whose rounding level is that of W(0) rather than of chi ||M||, so that the threshold is
-resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided.
+resolved where the spectral abscissa of W^(chi) itself leaves its sign undecided. Where that
+sign is undecided in the scan, the scan reads the split there instead. From order
+:data:`KRYLOV_MIN_DIM` on, an unstable chi is read first off a few Ritz values of the Cayley
+transform of W^(chi) (:func:`ocp.linalg.cayley_eigenpairs`), one LU instead of a dense
+eigenvalue problem.
 """
 
 import enum
@@ -477,7 +481,11 @@ class _AbscissaOracle:
     when asked for and only where the norm-wise one does not decide (:meth:`abscissa` does
     not ask). A split reading's abscissa is the slow subsystem's, the eigenvalue that
     crosses; its level is an estimate (:class:`_SlowOracle`), as the double-precision
-    reading of W^(chi) is: proofs about W^(chi) are :mod:`lmi.chains.bracket`'s.
+    reading of W^(chi) is: proofs about W^(chi) are :mod:`lmi.chains.bracket`'s. From order
+    :data:`KRYLOV_MIN_DIM` on, a chi below every stable one is first read off the Cayley
+    transform's Ritz values (:meth:`_krylov_reading`, which decides instability only), up
+    to the first chi where ARPACK does not converge; the split is tried wherever they leave
+    the sign open.
     """
 
     def __init__(self, problem, design, T_list, eager=False):
