@@ -526,6 +526,22 @@ def ball_stage(_arg=None):
                               "proven"), rows)])
 
 
+def threshold_readings(_arg=None):
+    """One unstable reading of W^(chi): the Cayley transform's Ritz values against the dense
+    eigenvalue problem."""
+    doc = bench("threshold_readings")
+    rows = [(f"{r['rows']} × {r['rows']}", r["order"], fmt(r["chi"], ".0e"),
+             r["method"], fmt(r["seconds"], ".3g"), fmt(r["ratio_to_dense"], ".3g"),
+             fmt(r["eigenvalue_real"], ".4g"),
+             "–" if r["method"] == "dense" else fmt(r["residual"], ".1e"),
+             "yes" if r["decides_unstable"] else "no")
+            for r in doc["rows"]]
+    return "\n".join([_stamp(doc["meta"]), "",
+                      _table(("grid", "m(n+m)", "χ", "method", "seconds (median)",
+                              "ratio to dense", "Re λ found", "residual",
+                              "decides unstable"), rows)])
+
+
 def run_times(_arg=None):
     doc = bench("run_times")
     cli = [r for r in doc["rows"] if r.get("mode") == "cli"]
@@ -599,7 +615,8 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   lmi_solvers, run_times, study_scaling, riccati_scaling,
                                   proofs, verification, stripes_sizes, section_memory,
                                   consensus_rung, codesign_gain, distributed_simulation,
-                                  split_chains, thread_load, newton_cg, ball_stage)}
+                                  split_chains, thread_load, newton_cg, ball_stage,
+                                  threshold_readings)}
 
 
 def render_text(text, where=""):

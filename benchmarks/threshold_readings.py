@@ -1,0 +1,91 @@
+"""Benchmark: one reading of W^(chi)'s stability, the Cayley transform's Ritz values against
+the dense eigenvalue problem.
+
+On the square stripes grids the threshold search reads the sign of W^(chi)'s spectral
+abscissa at each chi of its scan (eq. 26). Below the crossing every reading is unstable.
+This benchmark times, at chi = 1e3 on each grid (unstable there), one reading by:
+
+- ``dense``: ``numpy.linalg.eigvals`` of W^(chi), the rightmost eigenvalue (the reference);
+- ``cayley``: :func:`ocp.linalg.cayley_eigenpairs`, two Ritz values of
+  (W - I)^{-1} (W + I) by ARPACK, one LU of W - I (the reading the scan uses from order
+  :data:`ocp.observer.threshold.KRYLOV_MIN_DIM` on).
+
+Each row gives the median seconds over ``--repeat`` runs (BLAS on one thread), the ratio to
+the dense reading, the eigenvalue found and whether it decides instability beyond the
+Ritz residual and the norm-wise rounding level. The design is the paper's, built from the
+smallest PSD Riccati solution of each grid.
+
+    python -m benchmarks.threshold_readings [--sizes 7,8,10] [--chi 1e3] [--repeat 3] [--json F]
+"""
+
+import argparse
+import statistics
+import time
+import tomllib
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ocp.linalg import cayley_eigenpairs
+from ocp.observer import design_observer, error_matrix
+from ocp.riccati import minimal_psd_riccati
+from ocp.rounding import eigenvalue_rounding_level
+from scenarios import bundled_scenarios, parse_scenario
+
+from .common import write_rows
+
+
+def stripes_problem(k):
+    """The bundled stripes grid scenario at k rows and k columns."""
+    with open(bundled_scenarios()["stripes_grid"], "rb") as fh:
+        data = tomllib.load(fh)
+    data["graph"] = dict(data["graph"], rows=k, cols=k)
+    return parse_scenario(data, f"stripes_grid at {k} x {k}").problem
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="7,8,10")
+    ap.add_argument("--chi", type=float, default=1e3)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", help="write the rows to this file")
+    args = ap.parse_args()
+    rows = []
+    with threadpool_limits(limits=1):
+        for k in map(int, args.sizes.split(",")):
+            pr = stripes_problem(k)
+            des = design_observer(pr, minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R).P)
+            W = error_matrix(pr, des, args.chi)
+            level = eigenvalue_rounding_level(W)
+
+            def dense():
+                w = np.linalg.eigvals(W)
+                return w[int(np.argmax(w.real))], 0.0
+
+            def cayley():
+                lam, res = cayley_eigenpairs(W)
+                i = int(np.argmax(lam.real - res))
+                return lam[i], res[i]
+            base = None
+            for name, fn in (("dense", dense), ("cayley", cayley)):
+                times = []
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    lam, res = fn()
+                    times.append(time.perf_counter() - t0)
+                sec = statistics.median(times)
+                base = base or sec
+                rows.append({"rows": k, "order": W.shape[0], "chi": args.chi, "method": name,
+                             "seconds": sec, "ratio_to_dense": sec / base,
+                             "eigenvalue_real": float(lam.real), "residual": float(res),
+                             "decides_unstable": bool(lam.real > level + res)})
+                print(f"{k:2d} x {k:<2d} order {W.shape[0]:5d}  {name:7s} {sec:8.2f} s  "
+                      f"x{sec / base:6.3f}  Re lam {lam.real:.6g}  residual {res:.1e}",
+                      flush=True)
+    if args.json:
+        write_rows(args.json, rows, command="python -m benchmarks.threshold_readings "
+                   f"--sizes {args.sizes} --chi {args.chi:g} --repeat {args.repeat}")
+
+
+if __name__ == "__main__":
+    main()
