@@ -23,8 +23,6 @@ only (``--others-max``).
 
 import argparse
 import math
-import statistics
-import time
 from fractions import Fraction
 
 import numpy as np
@@ -34,7 +32,7 @@ from lmi.proofs.definite import _cholesky_stage, _arb_sum, ball_cholesky
 from ocp.multifloat import mf_matmul
 from ocp.rounding import round_up
 
-from .common import write_rows
+from .common import median_seconds, write_rows
 
 #: The least eigenvalue of the test matrices, and the shift every method tests.
 LAMBDA_MIN, SHIFT = 1e-20, 0.9e-20
@@ -128,12 +126,7 @@ def main():
             for name, fn in METHODS.items():
                 if name != "ball" and n > args.others_max:
                     continue
-                times, proven = [], None
-                for _ in range(args.repeat):
-                    t0 = time.perf_counter()
-                    proven = fn(parts)
-                    times.append(time.perf_counter() - t0)
-                sec = statistics.median(times)
+                sec, proven = median_seconds(lambda: fn(parts), args.repeat)
                 base = base or sec
                 rows.append({"size": n, "method": name, "seconds": sec,
                              "ratio_to_ball": sec / base, "proven": bool(proven)})

@@ -19,8 +19,6 @@ smallest PSD Riccati solution of each grid.
 """
 
 import argparse
-import statistics
-import time
 import tomllib
 
 import numpy as np
@@ -32,7 +30,7 @@ from ocp.riccati import minimal_psd_riccati
 from ocp.rounding import eigenvalue_rounding_level
 from scenarios import bundled_scenarios, parse_scenario
 
-from .common import write_rows
+from .common import median_seconds, write_rows
 
 
 def stripes_problem(k):
@@ -68,12 +66,7 @@ def main():
                 return lam[i], res[i]
             base = None
             for name, fn in (("dense", dense), ("cayley", cayley)):
-                times = []
-                for _ in range(args.repeat):
-                    t0 = time.perf_counter()
-                    lam, res = fn()
-                    times.append(time.perf_counter() - t0)
-                sec = statistics.median(times)
+                sec, (lam, res) = median_seconds(fn, args.repeat)
                 base = base or sec
                 rows.append({"rows": k, "order": W.shape[0], "chi": args.chi, "method": name,
                              "seconds": sec, "ratio_to_dense": sec / base,
