@@ -495,7 +495,8 @@ class _AbscissaOracle:
                        if problem.m >= 2 and design.lambda2 > 0 else None)
         self.evaluations = self.full_evaluations = 0
         self._eager, self._split_failed, self._lowest_stable = eager, 0.0, np.inf
-        self._krylov_failed = np.inf
+        # whether unstable chi are read off the Cayley transform first, up to where it fails
+        self._krylov, self._krylov_failed = self.M.shape[0] >= KRYLOV_MIN_DIM, np.inf
         self._seen, self._full = {}, {}
 
     def _full_eig(self, c):
@@ -510,8 +511,7 @@ class _AbscissaOracle:
         # from KRYLOV_MIN_DIM on, wherever the Ritz values left it: the split's LU costs a
         # tenth of the eigenvalue problem it may save
         return (self.system is not None and c > self._split_failed
-                and (self._eager or c >= 0.1 * self._lowest_stable
-                     or self.M.shape[0] >= KRYLOV_MIN_DIM))
+                and (self._eager or c >= 0.1 * self._lowest_stable or self._krylov))
 
     def _split_reading(self, c):
         """[rightmost eigenvalue of A_s, its level, True] from the split at c; None where the
@@ -553,15 +553,18 @@ class _AbscissaOracle:
         if c not in self._seen:
             self.evaluations += 1
             reading = None
-            if (self.M.shape[0] >= KRYLOV_MIN_DIM
-                    and c < min(self._lowest_stable, self._krylov_failed)):
+            if self._krylov and c < min(self._lowest_stable, self._krylov_failed):
                 reading = self._krylov_reading(c)
             if reading is None and self._split_worth(c):
                 reading = self._split_reading(c)
-            self._seen[c] = reading or self._full_eig(c)
-            if self._seen[c][0].real < 0:
-                self._lowest_stable = min(self._lowest_stable, c)
+            self._keep(c, reading or self._full_eig(c))
         return self._seen[c]
+
+    def _keep(self, c, reading):
+        """``reading`` as the one of c, and c as the lowest chi read stable where it is."""
+        self._seen[c] = reading
+        if reading[0].real < 0:
+            self._lowest_stable = min(self._lowest_stable, c)
 
     @staticmethod
     def _decided(seen, W):
@@ -589,10 +592,8 @@ class _AbscissaOracle:
         reading = self._split_reading(c)
         if reading is None or abs(reading[0].real) <= reading[1]:
             return None
-        self._seen[c] = reading
+        self._keep(c, reading)
         self._eager = True
-        if reading[0].real < 0:
-            self._lowest_stable = min(self._lowest_stable, c)
         return float(reading[0].real), reading[1]
 
     def full(self, c):
