@@ -12,6 +12,7 @@ options raise one :class:`ClusterError`; a scheduler that does not answer, one
 import logging
 import os
 import ssl
+import sys
 import threading
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from ocp.errors import ConnectionFailure, InputError, LocatedError
 
 
 __all__ = ["dask_client", "close_client", "warm_up", "warm_up_worker", "tls_security",
+           "scheduler_worker_ttl",
            "ClusterError", "ClusterConnectionError", "CONNECT_TIMEOUT", "TLS_OPTIONS"]
 
 #: BLAS and OpenMP pinned to one thread in every local worker: the workers are the
@@ -158,10 +160,29 @@ def connect(scheduler, security=None):
         raise ClusterError(scheduler, "--scheduler", "--tls-* options are given, so the address "
                            "must be tls://HOST:PORT")
     try:
-        return Client(scheduler, security=security, timeout=CONNECT_TIMEOUT)
+        client = Client(scheduler, security=security, timeout=CONNECT_TIMEOUT)
     except Exception as exc:   # noqa: BLE001 - every way a connection fails is one message
         raise ClusterConnectionError(scheduler, "--scheduler",
                                      _connect_error(scheduler, security, exc)) from None
+    ttl = scheduler_worker_ttl(client)
+    if ttl:
+        print(f"note: the scheduler at {scheduler} drops a worker whose heartbeat is {ttl:g} s "
+              "late (distributed.scheduler.worker-ttl); a long dense eigenvalue problem holds "
+              "the GIL that long on large grids: start the scheduler with "
+              "DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL=None", file=sys.stderr)
+    return client
+
+
+def scheduler_worker_ttl(client):
+    """The scheduler's worker-ttl in seconds (None when off, or when it does not say)."""
+    try:
+        return client.run_on_scheduler(_worker_ttl)
+    except Exception:   # noqa: BLE001 - a scheduler that refuses to run it: nothing to say
+        return None
+
+
+def _worker_ttl(dask_scheduler):
+    return dask_scheduler.worker_ttl
 
 
 def dask_client(scheduler=None, workers=None, security=None, wait=True):
@@ -187,7 +208,14 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
     # step: about twice their time in a process without it. Unset, glibc's defaults apply.
     # A nanny reads that setting when it is made: workers that join later (``wait`` False)
     # need it held until they are up.
-    held = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+    #
+    # The scheduler drops a worker whose heartbeat is late by worker-ttl (5 minutes), and its
+    # nanny restarts it, losing the task. scipy's LAPACK wrappers (eig, schur, trsyl) hold
+    # the GIL, so one long dense call silences the heartbeat of a worker that is computing;
+    # the task, sent again, would meet the same fate. A local worker that dies is seen by its
+    # nanny, so nothing needs that clock: it is off, and no result depends on the time.
+    held = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                            "distributed.scheduler.worker-ttl": None})
     n = workers or os.cpu_count() or 1
     try:
         # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free loopback

@@ -4,6 +4,7 @@ import csv
 import io
 import itertools
 import json
+import os
 import time
 
 import numpy as np
@@ -189,6 +190,43 @@ def test_sections_on_a_dask_worker_give_the_serial_records():
         return [timeless(v) for v in x] if isinstance(x, list) else x
 
     assert timeless(par) == timeless(serial)
+
+
+def _hold_the_gil(seconds):
+    """libc's sleep through ctypes.PyDLL, which keeps the GIL, as scipy's LAPACK calls do:
+    the worker's event loop, and its heartbeat, stop for that long. Returns the pid."""
+    import ctypes
+    import os
+    ctypes.PyDLL(None).sleep(seconds)
+    return os.getpid()
+
+
+def test_a_local_worker_that_holds_the_gil_past_the_worker_ttl_keeps_its_task(capsys):
+    """A task that holds the GIL longer than Dask's worker-ttl (here set to 1 s around the
+    cluster's start) finishes on the worker that began it: the local scheduler has no
+    heartbeat clock. A scheduler that does have one gets a note when connected to."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    from scenarios.cluster import close_client, dask_client, scheduler_worker_ttl
+    with dask.config.set({"distributed.scheduler.worker-ttl": "1s"}):
+        client, cluster = dask_client(None, 1)
+    try:
+        assert scheduler_worker_ttl(client) is None
+        (pid,) = client.run(os.getpid).values()
+        assert client.submit(_hold_the_gil, 6, pure=False).result() == pid
+    finally:
+        close_client(client, cluster)
+    with dask.config.set({"distributed.scheduler.worker-ttl": "300s"}):
+        plain = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    try:
+        client, _ = dask_client(plain.scheduler_address)
+        assert scheduler_worker_ttl(client) == 300
+        client.close()
+    finally:
+        plain.close()
+    err = capsys.readouterr().err
+    assert "worker-ttl" in err and plain.scheduler_address in err
 
 
 def _wait_for(path, seconds=120.0):
