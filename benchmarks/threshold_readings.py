@@ -61,7 +61,8 @@ def main():
                 return w[int(np.argmax(w.real))], 0.0
 
             def cayley():
-                lam, res = cayley_eigenpairs(W)
+                pairs = cayley_eigenpairs(W)
+                lam, res = pairs.values, pairs.residuals
                 i = int(np.argmax(lam.real - res))
                 return lam[i], res[i]
             base = None

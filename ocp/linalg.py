@@ -6,6 +6,8 @@ that may itself be numerically zero), so a relative tolerance never decides
 on a matrix that is zero up to rounding.
 """
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import scipy.linalg as sla
 
@@ -15,7 +17,7 @@ from .settings import DEFAULTS
 __all__ = ["DEFAULT_RTOL", "orth_kernel", "numerical_rank", "symmetric_part",
            "unobservable_subspace", "cluster_eigenvalues", "pbh_symmetric",
            "spectral_abscissa", "abscissa_with_level", "scalar_multiple_of_identity", "eigenvalue_condition",
-           "eigenvalue_level", "norm_2", "cayley_eigenpairs"]
+           "eigenvalue_level", "norm_2", "cayley_eigenpairs", "CayleyPairs"]
 
 #: Default relative tolerance for rank decisions (times the data's norm).
 DEFAULT_RTOL = DEFAULTS.rank_rtol
@@ -208,9 +210,69 @@ CAYLEY_MAX_RESTARTS = 30
 CAYLEY_RITZ_TOL = 1e-8
 
 
+#: Relative distance within which a left Ritz value is the partner of a right one.
+CAYLEY_PARTNER_RTOL = 1e-6
+
+
+def _real_times(W, V):
+    """W @ V for a real W and complex V, without a complex copy of W."""
+    return W @ V.real + 1j * (W @ V.imag)
+
+
+@dataclass(frozen=True)
+class CayleyPairs:
+    """Ritz pairs of W from its Cayley transform (:func:`cayley_eigenpairs`).
+
+    Attributes
+    ----------
+    values : ndarray
+        The Ritz values lam_i of W.
+    residuals : ndarray
+        ||W x_i - lam_i x_i|| / ||x_i||, computed from W.
+    """
+
+    values: np.ndarray
+    residuals: np.ndarray
+    _vectors: np.ndarray = field(repr=False)
+    _W: np.ndarray = field(repr=False)
+    _lu: tuple = field(repr=False)
+    _sigma: float = 1.0
+
+    def conditions(self, max_restarts=CAYLEY_MAX_RESTARTS):
+        """1 / |y_i^T x_i| for unit right and left Ritz vectors x_i, y_i: the condition of
+        each value, as :func:`eigenvalue_condition` gives it. The left vectors are those of
+        C^T = (W + sigma I)^T (W - sigma I)^{-T}, whose eigenvalues are C's, on the same LU:
+        about the cost of the right ones, where inverse iteration at lam needs a complex LU
+        of W - lam I (four real ones). inf for a value whose left partner is not found
+        within :data:`CAYLEY_PARTNER_RTOL`, or where ARPACK does not converge."""
+        from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+        W, lu, sigma = self._W, self._lu, self._sigma
+        n = W.shape[0]
+
+        def matvec(x):
+            z = sla.lu_solve(lu, x, trans=1, check_finite=False)
+            return W.T @ z + sigma * z
+        mu = (self.values + sigma) / (self.values - sigma)
+        try:
+            nu, Y = eigs(LinearOperator((n, n), dtype=float, matvec=matvec), k=len(mu),
+                         which="LM", v0=np.full(n, n ** -0.5), maxiter=max_restarts,
+                         tol=CAYLEY_RITZ_TOL)
+        except ArpackNoConvergence:
+            return np.full(len(mu), np.inf)
+        X = self._vectors / np.linalg.norm(self._vectors, axis=0)
+        Y = Y / np.linalg.norm(Y, axis=0)
+        out = np.full(len(mu), np.inf)
+        for i, m in enumerate(mu):
+            j = int(np.argmin(np.abs(nu - m)))
+            if abs(nu[j] - m) <= CAYLEY_PARTNER_RTOL * abs(m):
+                # y^T W = lam y^T: conj(y) is the left eigenvector, so no conjugate here
+                out[i] = 1.0 / max(abs(np.dot(Y[:, j], X[:, i])), 1e-300)
+        return out
+
+
 def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS):
-    """(lam, residual) of k eigenvalues of W near the right half-plane, by ARPACK on the
-    Cayley transform C = (W - sigma I)^{-1} (W + sigma I); None where ARPACK does not
+    """:class:`CayleyPairs` of k eigenvalues of W near the right half-plane, by ARPACK on
+    the Cayley transform C = (W - sigma I)^{-1} (W + sigma I); None where ARPACK does not
     converge within ``max_restarts`` restarts or the factorisation fails.
 
     C has the eigenvalues mu = (lam + sigma) / (lam - sigma), and |mu| > 1 exactly where
@@ -221,9 +283,8 @@ def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS):
     products find them (Meerbergen & Roose, IMA J. Numer. Anal. 16, 1996). One LU of
     W - sigma I; the start vector is fixed, so the same W gives the same pairs.
 
-    ``residual[i]`` is ||W x_i - lam_i x_i|| / ||x_i||, computed from W: a Ritz value with a
-    small residual is an eigenvalue of a nearby matrix, but not necessarily the rightmost
-    eigenvalue of W.
+    The residuals are computed from W: a Ritz value with a small residual is an eigenvalue
+    of a nearby matrix, but not necessarily the rightmost eigenvalue of W.
     """
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
     n = W.shape[0]
@@ -241,5 +302,5 @@ def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS):
     if not np.all(np.isfinite(mu)) or np.any(mu == 1):
         return None
     lam = sigma * (mu + 1) / (mu - 1)
-    res = np.linalg.norm(W @ V - V * lam, axis=0) / np.linalg.norm(V, axis=0)
-    return lam, res
+    res = np.linalg.norm(_real_times(W, V) - V * lam, axis=0) / np.linalg.norm(V, axis=0)
+    return CayleyPairs(lam, res, V, W, lu, sigma)

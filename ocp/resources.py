@@ -6,10 +6,12 @@ bounds in units of the section's dense arrays (:data:`OBSERVER_DENSE_ARRAYS` and
 ladder's in m(n+m)-square doubles, the finite horizon's in N-square doubles per interval of
 its finest mesh), checked against the peaks that ``benchmarks/section_memory.py``
 measures (docs/benchmarks.md). The budget is :data:`MEMORY_FRACTION` of the physical
-memory, or of the cgroup's limit where that is lower, or ``PATTERNBENCH_MEMORY_BYTES``.
+memory, or of the cgroup's or the Dask worker's limit where that is lower, or
+``PATTERNBENCH_MEMORY_BYTES``.
 """
 
 import os
+import sys
 from pathlib import Path
 
 from .errors import InputError
@@ -42,9 +44,24 @@ def _cgroup_limit():
     return None
 
 
+def _dask_worker_limit():
+    """The memory limit of the Dask worker this runs on, in bytes, or None (not on a worker,
+    or a worker without one). Its nanny ends the worker near that limit, whatever the
+    machine has; Dask is not imported here unless it already is."""
+    if "distributed" not in sys.modules:
+        return None
+    try:
+        from distributed import get_worker
+        limit = get_worker().memory_manager.memory_limit
+    except (ImportError, ValueError, AttributeError):
+        return None
+    return int(limit) if limit else None
+
+
 def memory_budget_bytes():
     """(budget in bytes, where it comes from): ``PATTERNBENCH_MEMORY_BYTES`` if set, else
-    :data:`MEMORY_FRACTION` of min(physical memory, cgroup limit)."""
+    :data:`MEMORY_FRACTION` of the least of the physical memory, the cgroup's limit and,
+    on a Dask worker, that worker's memory limit."""
     env = os.environ.get("PATTERNBENCH_MEMORY_BYTES")
     if env:
         try:
@@ -56,9 +73,9 @@ def memory_budget_bytes():
                              f"positive number of bytes, got {env!r}")
         return value, "PATTERNBENCH_MEMORY_BYTES"
     phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    limit = _cgroup_limit()
-    total, what = ((limit, "the cgroup's memory limit") if limit is not None and limit < phys
-                   else (phys, "this machine's memory"))
+    limits = [(phys, "this machine's memory"), (_cgroup_limit(), "the cgroup's memory limit"),
+              (_dask_worker_limit(), "this Dask worker's memory limit")]
+    total, what = min(((v, w) for v, w in limits if v is not None), key=lambda vw: vw[0])
     return MEMORY_FRACTION * total, (f"{MEMORY_FRACTION:.0%} of {total / 2**30:.1f} GiB, "
                                      f"{what}")
 

@@ -29,6 +29,18 @@ def test_the_budget_is_a_share_of_this_machine_or_the_override(monkeypatch):
     assert memory_budget_bytes() == (8.0 * 2**30, "PATTERNBENCH_MEMORY_BYTES")
 
 
+def test_on_a_dask_worker_the_budget_is_a_share_of_its_memory_limit(monkeypatch):
+    """Its nanny ends a worker near that limit, however much the machine has."""
+    from dask.distributed import Client, LocalCluster
+    monkeypatch.delenv("PATTERNBENCH_MEMORY_BYTES", raising=False)
+    with LocalCluster(n_workers=1, processes=False, memory_limit=2**30,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        budget, source = client.submit(memory_budget_bytes, pure=False).result()
+    assert budget == ocp.resources.MEMORY_FRACTION * 2**30
+    assert "Dask worker" in source and "1.0 GiB" in source
+    assert memory_budget_bytes()[0] > budget       # off the worker: the machine's share
+
+
 def test_a_bad_budget_is_one_line_and_exit_2(monkeypatch, tmp_path, capsys):
     monkeypatch.setenv("PATTERNBENCH_MEMORY_BYTES", "8GB")
     assert main(["run", "paper_3x3", "--out", str(tmp_path / "o"), "--sections",

@@ -223,9 +223,19 @@ def test_cayley_ritz_values_are_eigenvalues_of_a_known_spectrum():
     lam = np.concatenate([[0.7, 0.02], -10.0 ** rng.uniform(-2, 8, n - 2)])
     V = rng.standard_normal((n, n)) + 5 * np.eye(n)
     W = V @ np.diag(lam) @ np.linalg.inv(V)
-    got, res = cayley_eigenpairs(W)
+    pairs = cayley_eigenpairs(W)
+    got, res = pairs.values, pairs.residuals
     assert np.all(res < 1e-6 * np.abs(lam).max())
     assert sorted(np.round(got.real, 6)) == [0.02, 0.7]
+    # their conditions, from the left Ritz vectors on the same LU, against the full
+    # eigenvectors'
+    import scipy.linalg as sla
+    w, vl, vr = sla.eig(W, left=True, right=True)
+    for value, kappa in zip(got, pairs.conditions()):
+        j = int(np.argmin(np.abs(w - value)))
+        exact = 1.0 / abs(vl[:, j].conj() @ vr[:, j]) * (
+            np.linalg.norm(vl[:, j]) * np.linalg.norm(vr[:, j]))
+        assert kappa == pytest.approx(exact, rel=1e-5)
 
 
 def test_random_graphs_krylov_readings_give_the_dense_threshold(positive_thresholds,

@@ -540,13 +540,13 @@ class _AbscissaOracle:
             # the transform's LU loses accuracy as chi ||M|| grows: no use further up
             self._krylov_failed = min(self._krylov_failed, c)
             return None
-        lam, res = pairs
+        lam, res = pairs.values, pairs.residuals
         i = int(np.argmax(lam.real - res))
         if not lam[i].real - res[i] > 0:
             return None
         level = eigenvalue_rounding_level(W) + res[i]
         if lam[i].real <= level:
-            level = eigenvalue_condition(W, lam[i]) * (10 * EPS * norm_2(W) + res[i])
+            level = pairs.conditions()[i] * (10 * EPS * norm_2(W) + res[i])
         return [lam[i], level, True] if lam[i].real > level else None
 
     def _eig(self, c):
