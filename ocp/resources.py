@@ -17,15 +17,18 @@ from pathlib import Path
 from .errors import InputError
 from .settings import DEFAULTS
 
-__all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "SECTION_FLOOR_BYTES", "memory_budget_bytes",
+__all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "OBSERVER_UNPROVEN_ARRAYS",
+           "SECTION_FLOOR_BYTES", "memory_budget_bytes",
            "dense_bytes", "observer_memory_bytes", "horizon_memory_bytes", "memory_refusal",
            "fit_together"]
 
 #: Share of the machine's memory a run may plan for (the rest: the interpreter, the OS, a
 #: Dask worker beside it).
 MEMORY_FRACTION = DEFAULTS.memory_fraction
-#: The observer section's peak in double arrays of order m(n+m).
+#: The observer section's peak in double arrays of order m(n+m) ...
 OBSERVER_DENSE_ARRAYS = DEFAULTS.observer_dense_arrays
+#: ... and where its bracket proof is not attempted.
+OBSERVER_UNPROVEN_ARRAYS = DEFAULTS.observer_unproven_arrays
 #: The finite-horizon section's peak in N x N double arrays per interval of its finest mesh.
 HORIZON_ARRAYS_PER_INTERVAL = DEFAULTS.horizon_arrays_per_interval
 #: What any section adds before its own arrays.
@@ -85,11 +88,12 @@ def dense_bytes(count, order):
     return 8.0 * count * order * order
 
 
-def observer_memory_bytes(problem):
-    """(bytes, what they are) of the observer section's peak for ``problem``."""
+def observer_memory_bytes(problem, proof=True):
+    """(bytes, what they are) of the observer section's peak for ``problem``, with its
+    bracket proof or (``proof`` False) where that is not attempted."""
     d = problem.m * problem.N
-    return (dense_bytes(OBSERVER_DENSE_ARRAYS, d),
-            f"{OBSERVER_DENSE_ARRAYS} dense arrays of order m(n+m) = {d}")
+    k = OBSERVER_DENSE_ARRAYS if proof else OBSERVER_UNPROVEN_ARRAYS
+    return dense_bytes(k, d), f"{k} dense arrays of order m(n+m) = {d}"
 
 
 def horizon_memory_bytes(problem, max_intervals):

@@ -81,6 +81,11 @@ class NumericalSettings:
     # fifty arrays
     observer_dense_arrays: int = 64
     chi_dense_arrays: int = 64
+    # ... and where those proofs are not escalated to the congruence stage (above its
+    # largest order, and the observer's bracket proof not attempted): the dense
+    # eigenvalue problems, Lyapunov solves and double-double stages
+    observer_unproven_arrays: int = 24
+    chi_unescalated_arrays: int = 40
     horizon_arrays_per_interval: int = 6
     # ... plus what any section adds before its arrays (modules loaded on first use, the
     # allocator's arenas)

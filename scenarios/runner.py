@@ -23,12 +23,13 @@ from threadpoolctl import threadpool_limits
 from lmi.ladder import ladder_memory_bytes
 from ocp import clock
 from ocp.optimality import REFINE_MAX_INTERVALS, HorizonStudy
-from ocp.resources import fit_together, horizon_memory_bytes, observer_memory_bytes
+from ocp.resources import fit_together, horizon_memory_bytes
 
 from .executor import ClaimingExecutor
 from .records import SECTIONS, RunResult, run_to_dict
 from .sections import (chi_section, core_section, finite_horizon_of, finite_horizon_section,
-                       finite_horizon_tasks, no_progress, observer_section, settle_observer)
+                       finite_horizon_tasks, no_progress, observer_estimate, observer_section,
+                       settle_observer)
 
 __all__ = ["run_scenario", "SECTIONS", "run_to_dict"]
 
@@ -60,7 +61,7 @@ def _fit_side_by_side(sc):
     fit the memory budget together (:mod:`ocp.resources`); if not, they run one after the
     other, each checked against the budget alone."""
     pr = sc.problem
-    larger = max(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
+    larger = max(observer_estimate(pr), ladder_memory_bytes(pr, sc.lmi))
     return fit_together(horizon_memory_bytes(pr, REFINE_MAX_INTERVALS), larger)
 
 
@@ -68,7 +69,7 @@ def _fit_proof_beside_ladder(sc):
     """Whether the observer section (its bracket proof, on the worker) and the chi ladder
     fit the memory budget together; if not, the proof runs in the observer section."""
     pr = sc.problem
-    return fit_together(observer_memory_bytes(pr), ladder_memory_bytes(pr, sc.lmi))
+    return fit_together(observer_estimate(pr), ladder_memory_bytes(pr, sc.lmi))
 
 
 def _observer_and_chi(sc, core, sections, progress, timed, limits, proof_executor,

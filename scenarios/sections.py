@@ -13,8 +13,8 @@ import functools
 
 import numpy as np
 
-from lmi.chains.bracket import (bracket_of_ends, proven_bracket_end, proven_threshold_bracket,
-                               stable_above)
+from lmi.chains.bracket import (bracket_attempted, bracket_of_ends, proven_bracket_end,
+                                proven_threshold_bracket, stable_above)
 from lmi.ladder import ChiLadder, chi_ladder, ladder_memory_bytes
 from ocp import clock
 from ocp import NotStabilizableError, compare_with_scipy_care, minimal_psd_riccati
@@ -237,11 +237,17 @@ def _paper_chain(chi):
     return r.chi, "the chi ladder's chain_fixed_T (its links and its tail)"
 
 
+def observer_estimate(problem):
+    """The observer section's memory estimate (:func:`ocp.resources.observer_memory_bytes`),
+    with its bracket proof where that is attempted."""
+    return observer_memory_bytes(problem, proof=bracket_attempted(problem))
+
+
 def _observer_of_design(sc, core, progress, executor=None):
     """The observer section once its assumptions hold: the memory check, the design, the
     threshold and its proof, and the distributed loop."""
     pr, ref = sc.problem, sc.reference
-    refused = memory_refusal("observer", observer_memory_bytes(pr))
+    refused = memory_refusal("observer", observer_estimate(pr))
     if refused:
         return _observer_not_applicable(pr.lambda2, refused, status="refused")
     progress("designing the distributed observer")

@@ -16,6 +16,7 @@ from ocp.resources import (horizon_memory_bytes, memory_budget_bytes, memory_ref
 from scenarios import load_scenario, parse_scenario
 from scenarios.cli import main
 from scenarios.loader import resolve_scenario
+from scenarios.sections import observer_estimate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -88,7 +89,7 @@ def test_the_estimates_bound_the_measured_peaks():
             continue
         base["graph"].update(rows=r["rows"], cols=r["cols"])
         sc = parse_scenario(base, "stripes_grid")
-        est = {"observer": observer_memory_bytes(sc.problem),
+        est = {"observer": observer_estimate(sc.problem),
                "chi": ladder_memory_bytes(sc.problem, sc.lmi),
                "finite_horizon": horizon_memory_bytes(sc.problem, REFINE_MAX_INTERVALS)}
         need = est[r["section"]][0] + ocp.resources.SECTION_FLOOR_BYTES
@@ -110,7 +111,7 @@ def test_sections_run_side_by_side_only_where_they_fit_together(monkeypatch):
     sc = load_scenario("stripes_7x7")
     pr = sc.problem
     together = (horizon_memory_bytes(pr, REFINE_MAX_INTERVALS)[0]
-                + max(observer_memory_bytes(pr)[0], ladder_memory_bytes(pr, sc.lmi)[0])
+                + max(observer_estimate(pr)[0], ladder_memory_bytes(pr, sc.lmi)[0])
                 + 2 * ocp.resources.SECTION_FLOOR_BYTES)
     monkeypatch.setenv("PATTERNBENCH_MEMORY_BYTES", str(together))
     assert _fit_side_by_side(sc)

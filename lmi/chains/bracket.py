@@ -39,7 +39,8 @@ from .split_chain import split_chain
 from ..proofs.split_verdict import split_verdict
 from ..proofs.verify import inertia_verdict, lyapunov_verdict
 
-__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_of_ends", "OFFSETS",
+__all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_attempted",
+           "bracket_of_ends", "OFFSETS",
            "BRACKET_MAX_DIM", "stable_above", "RAY_LINKS"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
@@ -162,6 +163,12 @@ def _end(data, N, thr, sign):
     return None, last, tried
 
 
+def bracket_attempted(problem, max_dim=BRACKET_MAX_DIM):
+    """Whether :func:`proven_bracket_end` tries an end for ``problem``: m(n+m) at most
+    ``max_dim``."""
+    return problem.m * problem.N <= max_dim
+
+
 def proven_bracket_end(problem, design, threshold, side, T_list=None,
                        max_dim=BRACKET_MAX_DIM):
     """One end of :func:`proven_threshold_bracket`, on its own (so that the two can run in
@@ -179,7 +186,7 @@ def proven_bracket_end(problem, design, threshold, side, T_list=None,
     out = {"chi": None, "proof": None, "why": None, "tried": False}
     if not threshold or threshold <= 0:
         out["why"] = "no positive threshold to bracket"
-    elif problem.m * problem.N > max_dim:
+    elif not bracket_attempted(problem, max_dim):
         out["why"] = (f"not attempted: m(n+m) = {problem.m * problem.N} exceeds {max_dim} "
                       "(each end is a dense Lyapunov solve and its proof)")
     else:

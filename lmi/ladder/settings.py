@@ -6,11 +6,15 @@ from ocp.resources import dense_bytes
 from ocp.settings import DEFAULTS
 
 from ..interior.codesign_barrier import barrier_workspace_bytes, newton_fits
+from ..proofs.definite import CONGRUENCE_MAX_DIM
 
-__all__ = ["LadderSettings", "ladder_memory_bytes", "CHI_DENSE_ARRAYS", "CHAIN_MARGIN"]
+__all__ = ["LadderSettings", "ladder_memory_bytes", "CHI_DENSE_ARRAYS", "CHI_UNESCALATED_ARRAYS",
+           "CHAIN_MARGIN"]
 
 #: The ladder's peak in dense double arrays of order m(n+m) (:func:`ladder_memory_bytes`).
 CHI_DENSE_ARRAYS = DEFAULTS.chi_dense_arrays
+#: ... and above the order to which its proofs escalate to the congruence stage.
+CHI_UNESCALATED_ARRAYS = DEFAULTS.chi_unescalated_arrays
 
 #: Relative distance above a design's exact (bisected) threshold from which its chain starts.
 CHAIN_MARGIN = DEFAULTS.chain_margin
@@ -76,7 +80,8 @@ class LadderSettings:
 
 def ladder_memory_bytes(problem, settings=LadderSettings()):
     """(bytes, what they are) of the ladder's peak: :data:`CHI_DENSE_ARRAYS` dense arrays of
-    order m(n+m) and the largest Kronecker workspace a co-design barrier would accept (it
+    order m(n+m) (:data:`CHI_UNESCALATED_ARRAYS` above the congruence stage's largest order,
+    ``lmi.proofs.verify.CONGRUENCE_MAX_DIM``) and the largest Kronecker workspace a co-design barrier would accept (it
     refuses one above ``barrier_max_hessian_bytes``, or a Newton system above
     ``barrier_max_newton_dim``)."""
     m, N = problem.m, problem.N
@@ -86,7 +91,8 @@ def ladder_memory_bytes(problem, settings=LadderSettings()):
         # does not fit: its workspace is the same
         barrier = max((barrier_workspace_bytes(m, N, per) for per in (False, True)
                        if newton_fits(m, N, per)), default=0.0)
-    what = f"{CHI_DENSE_ARRAYS} dense arrays of order m(n+m) = {m * N}"
+    k = CHI_DENSE_ARRAYS if m * N <= CONGRUENCE_MAX_DIM else CHI_UNESCALATED_ARRAYS
+    what = f"{k} dense arrays of order m(n+m) = {m * N}"
     if barrier:
         what += f" and the co-design's Kronecker workspace of {barrier / 2**30:.2f} GiB"
-    return dense_bytes(CHI_DENSE_ARRAYS, m * N) + barrier, what
+    return dense_bytes(k, m * N) + barrier, what
