@@ -162,32 +162,35 @@ class SlowFastSystem:
 
 
 def _fixed_point(residual, correction, X, scale, max_steps=None, to_floor=False):
-    """(X, rel, steps): X <- X - correction(residual(X)) until the relative residual
-    ||residual(X)||_F / scale(X) reaches :data:`RESIDUAL_TOL`, grows a thousandfold over its
-    best (diverging), or has not fallen by a tenth in :data:`STALL_STEPS` steps (at its
-    rounding level, or contracting too slowly to be of use); at most ``max_steps``
+    """(X, rel, steps, res, corr): X <- X - correction(residual(X)) until the relative
+    residual ||residual(X)||_F / scale(X) reaches :data:`RESIDUAL_TOL`, grows a thousandfold
+    over its best (diverging), or has not fallen by a tenth in :data:`STALL_STEPS` steps (at
+    its rounding level, or contracting too slowly to be of use); at most ``max_steps``
     (default :data:`MAX_STEPS`). ``to_floor``: past :data:`RESIDUAL_TOL` on to the rounding
     floor, where it has not fallen by a tenth in :data:`FLOOR_STALL_STEPS` steps (the
     tolerance is a few units of rounding of the scale, but the residual's own rounding, which
-    bounds what the fixed point can resolve, may lie far below it)."""
+    bounds what the fixed point can resolve, may lie far below it). ``res`` is the residual
+    of the X returned and ``corr`` its correction, or None where the loop stopped before
+    computing it: a caller that needs them does not pay for them twice."""
     rel, steps, best, since = np.inf, 0, np.inf, 0
     tol, stall = (0.0, FLOOR_STALL_STEPS) if to_floor else (RESIDUAL_TOL, STALL_STEPS)
-    kept = None     # (X, rel) of the least residual, which a run to the floor returns
+    kept = None     # [X, rel, res, corr] of the least residual, which a run to the floor returns
     for steps in range(1, (max_steps or MAX_STEPS) + 1):
         res = residual(X)
         rel = float(np.linalg.norm(res) / scale(X))
+        state = [X, rel, res, None]
         if to_floor and (kept is None or rel < kept[1]):
-            kept = (X, rel)
+            kept = state
         if rel < 0.9 * best:
             best, since = rel, 0
         else:
             since += 1
         if rel <= tol or not rel < 1e3 * best or since >= stall:
             break
-        X = X - correction(res)
-    if kept is not None:
-        X, rel = kept
-    return X, rel, steps
+        state[3] = correction(res)
+        X = X - state[3]
+    X, rel, res, corr = kept if kept is not None else state
+    return X, rel, steps, res, corr
 
 
 def coupling_sylvester(As, Af, R):
@@ -195,9 +198,9 @@ def coupling_sylvester(As, Af, R):
     X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
     lu = sla.lu_factor(Af.T, check_finite=False)
     scale = np.linalg.norm(R)
-    X, rel, _ = _fixed_point(lambda X: As.T @ X + X @ Af + R,
-                             lambda res: sla.lu_solve(lu, res.T).T,
-                             -sla.lu_solve(lu, R.T).T, lambda X: scale)
+    X, rel, _, _, _ = _fixed_point(lambda X: As.T @ X + X @ Af + R,
+                                   lambda res: sla.lu_solve(lu, res.T).T,
+                                   -sla.lu_solve(lu, R.T).T, lambda X: scale)
     if not rel <= 1e3 * RESIDUAL_TOL:
         raise NumericalFailure(f"the coupling's Sylvester equation did not converge (relative "
                                f"residual {rel:.1e})")
@@ -215,12 +218,10 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None, to_floo
     lu = sla.lu_factor(Arr, check_finite=False)
     H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
     scale, r_norm = np.linalg.norm(Arc), np.linalg.norm(Arr)
-    H, rel, steps = _fixed_point(lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H),
-                                 lambda res: sla.lu_solve(lu, res), H,
-                                 lambda H: r_norm * np.linalg.norm(H) + scale, max_steps,
-                                 to_floor)
-    res = Arc + Arr @ H - H @ (Acc + Acr @ H)
-    slow_error = float(np.linalg.norm(Acr @ sla.lu_solve(lu, res)))
+    H, rel, steps, res, corr = _fixed_point(
+        lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H), lambda res: sla.lu_solve(lu, res), H,
+        lambda H: r_norm * np.linalg.norm(H) + scale, max_steps, to_floor)
+    slow_error = float(np.linalg.norm(Acr @ (sla.lu_solve(lu, res) if corr is None else corr)))
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,
                          Acr, rel, float(np.linalg.norm(res)), slow_error, steps,
                          bool(rel <= RESIDUAL_TOL))
@@ -234,9 +235,9 @@ def refine_fast_manifold(sp, R, Arr):
     D <- D - A_rr^{-1} (A_f D - D A_s + R)."""
     lu = sla.lu_factor(Arr, check_finite=False)
     scale = np.linalg.norm(R)
-    D, _, _ = _fixed_point(lambda D: sp.fast @ D - D @ sp.slow + R,
-                           lambda res: sla.lu_solve(lu, res), -sla.lu_solve(lu, R),
-                           lambda D: scale)
+    D, _, _, _, _ = _fixed_point(lambda D: sp.fast @ D - D @ sp.slow + R,
+                                 lambda res: sla.lu_solve(lu, res), -sla.lu_solve(lu, R),
+                                 lambda D: scale)
     return D
 
 

@@ -611,12 +611,14 @@ def _fast_block_stable(sp):
     norm, and so its abscissa, is then negative. Scaled to a unit diagonal, the rounding
     level is that of Q's own entries, not of its largest one: the fast block's rows span
     the scales of chi mu_k T_j^{-1}."""
-    Q = -(sp.fast + sp.fast.T)
+    Q = sp.fast + sp.fast.T
+    np.negative(Q, out=Q)
     d = np.diag(Q).copy()
     if not d.min() > 0:
         return False
     r = 1.0 / np.sqrt(d)
-    Q = Q * r * r[:, None]
+    Q *= r              # in place: the order of the two products is the same as Q r r^T's
+    Q *= r[:, None]
     Q[np.diag_indices_from(Q)] -= 2 * (rounding_level(Q.shape[0], 1.0)
                                        + sp.residual_norm / d.min())
     try:
