@@ -234,29 +234,24 @@ class CayleyPairs:
     values: np.ndarray
     residuals: np.ndarray
     _vectors: np.ndarray = field(repr=False)
-    _W: np.ndarray = field(repr=False)
-    _lu: tuple = field(repr=False)
+    _solve_transpose: object = field(repr=False)
     _sigma: float = 1.0
 
     def conditions(self, max_restarts=CAYLEY_MAX_RESTARTS):
         """1 / |y_i^T x_i| for unit right and left Ritz vectors x_i, y_i: the condition of
         each value, as :func:`eigenvalue_condition` gives it. The left vectors are those of
-        C^T = (W + sigma I)^T (W - sigma I)^{-T}, whose eigenvalues are C's, on the same LU:
-        about the cost of the right ones, where inverse iteration at lam needs a complex LU
-        of W - lam I (four real ones). inf for a value whose left partner is not found
-        within :data:`CAYLEY_PARTNER_RTOL`, or where ARPACK does not converge."""
+        C^T = I + 2 sigma (W - sigma I)^{-T}, whose eigenvalues are C's, with the reading's
+        own factorisation: about the cost of the right ones, where inverse iteration at lam
+        needs a complex LU of W - lam I (four real ones). inf for a value whose left partner
+        is not found within :data:`CAYLEY_PARTNER_RTOL`, or where ARPACK does not converge."""
         from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
-        W, lu, sigma = self._W, self._lu, self._sigma
-        n = W.shape[0]
-
-        def matvec(x):
-            z = sla.lu_solve(lu, x, trans=1, check_finite=False)
-            return W.T @ z + sigma * z
+        sigma, n = self._sigma, self._vectors.shape[0]
         mu = (self.values + sigma) / (self.values - sigma)
+        op = LinearOperator((n, n), dtype=float,
+                            matvec=lambda x: x + 2 * sigma * self._solve_transpose(x))
         try:
-            nu, Y = eigs(LinearOperator((n, n), dtype=float, matvec=matvec), k=len(mu),
-                         which="LM", v0=np.full(n, n ** -0.5), maxiter=max_restarts,
-                         tol=CAYLEY_RITZ_TOL)
+            nu, Y = eigs(op, k=len(mu), which="LM", v0=np.full(n, n ** -0.5),
+                         maxiter=max_restarts, tol=CAYLEY_RITZ_TOL)
         except ArpackNoConvergence:
             return np.full(len(mu), np.inf)
         X = self._vectors / np.linalg.norm(self._vectors, axis=0)
@@ -270,37 +265,50 @@ class CayleyPairs:
         return out
 
 
-def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS):
+def cayley_eigenpairs(W, k=2, sigma=1.0, max_restarts=CAYLEY_MAX_RESTARTS, solver=None):
     """:class:`CayleyPairs` of k eigenvalues of W near the right half-plane, by ARPACK on
-    the Cayley transform C = (W - sigma I)^{-1} (W + sigma I); None where ARPACK does not
-    converge within ``max_restarts`` restarts or the factorisation fails.
+    the Cayley transform C = (W - sigma I)^{-1} (W + sigma I) = I + 2 sigma (W - sigma I)^{-1};
+    None where ARPACK does not converge within ``max_restarts`` restarts or the
+    factorisation fails.
 
     C has the eigenvalues mu = (lam + sigma) / (lam - sigma), and |mu| > 1 exactly where
     Re lam > 0 (sigma > 0): its largest ones in modulus are W's eigenvalues right of, or
     nearest to, the imaginary axis at a distance of order sigma. Unlike the rightmost
     eigenvalues of W itself, which sit in a cluster much narrower than W's spectrum when the
     coupling's eigenvalues run to chi ||M||, they are well separated, so a few dozen
-    products find them (Meerbergen & Roose, IMA J. Numer. Anal. 16, 1996). One LU of
-    W - sigma I; the start vector is fixed, so the same W gives the same pairs.
+    products find them (Meerbergen & Roose, IMA J. Numer. Anal. 16, 1996). The start vector
+    is fixed, so the same W gives the same pairs.
 
-    The residuals are computed from W: a Ritz value with a small residual is an eigenvalue
-    of a nearby matrix, but not necessarily the rightmost eigenvalue of W.
+    ``solver``, where given, solves with W - sigma I and its transpose (``solve``,
+    ``solve_transpose``; e.g. :class:`ocp.observer.structure.ShiftedSolver`, through the
+    matrix's structure); otherwise one dense LU of W - sigma I does. The residuals are
+    computed from W: a Ritz value with a small residual is an eigenvalue of a nearby
+    matrix, but not necessarily the rightmost eigenvalue of W.
     """
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
     n = W.shape[0]
+    if solver is None:
+        try:
+            lu = sla.lu_factor(W - sigma * np.eye(n), check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+
+        def matvec(x):
+            return sla.lu_solve(lu, W @ x + sigma * x, check_finite=False)
+
+        def solve_t(x):
+            return sla.lu_solve(lu, x, trans=1, check_finite=False)
+    else:
+        def matvec(x):
+            return x + 2 * sigma * solver.solve(x)
+        solve_t = solver.solve_transpose
     try:
-        lu = sla.lu_factor(W - sigma * np.eye(n), check_finite=False)
-    except (ValueError, np.linalg.LinAlgError):
-        return None
-    op = LinearOperator((n, n), dtype=float, matvec=lambda x: sla.lu_solve(
-        lu, W @ x + sigma * x, check_finite=False))
-    try:
-        mu, V = eigs(op, k=k, which="LM", v0=np.full(n, n ** -0.5), maxiter=max_restarts,
-                     tol=CAYLEY_RITZ_TOL)
+        mu, V = eigs(LinearOperator((n, n), dtype=float, matvec=matvec), k=k, which="LM",
+                     v0=np.full(n, n ** -0.5), maxiter=max_restarts, tol=CAYLEY_RITZ_TOL)
     except ArpackNoConvergence:
         return None
     if not np.all(np.isfinite(mu)) or np.any(mu == 1):
         return None
     lam = sigma * (mu + 1) / (mu - 1)
     res = np.linalg.norm(_real_times(W, V) - V * lam, axis=0) / np.linalg.norm(V, axis=0)
-    return CayleyPairs(lam, res, V, W, lu, sigma)
+    return CayleyPairs(lam, res, V, solve_t, sigma)

@@ -228,14 +228,15 @@ def test_cayley_ritz_values_are_eigenvalues_of_a_known_spectrum():
     assert np.all(res < 1e-6 * np.abs(lam).max())
     assert sorted(np.round(got.real, 6)) == [0.02, 0.7]
     # their conditions, from the left Ritz vectors on the same LU, against the full
-    # eigenvectors'
+    # eigenvectors': ARPACK's tolerance (1e-8) over the gap of the transform's values near
+    # -1 (about 0.06 here) leaves each vector accurate to about 1e-6
     import scipy.linalg as sla
     w, vl, vr = sla.eig(W, left=True, right=True)
     for value, kappa in zip(got, pairs.conditions()):
         j = int(np.argmin(np.abs(w - value)))
         exact = 1.0 / abs(vl[:, j].conj() @ vr[:, j]) * (
             np.linalg.norm(vl[:, j]) * np.linalg.norm(vr[:, j]))
-        assert kappa == pytest.approx(exact, rel=1e-5)
+        assert kappa == pytest.approx(exact, rel=1e-4)
 
 
 def test_random_graphs_krylov_readings_give_the_dense_threshold(positive_thresholds,

@@ -26,6 +26,7 @@ from ..rounding import EPS, eigenvalue_rounding_level, rounding_level
 from .design import paper_chi_bound
 from .error_dynamics import coupling_direction, observer_drift
 from .slow_fast import SlowFastSystem
+from .structure import ErrorMatrixStructure
 
 __all__ = ["ThresholdStatus", "ThresholdResult", "stability_threshold", "threshold_survey",
            "with_survey"]
@@ -495,8 +496,11 @@ class _AbscissaOracle:
                        if problem.m >= 2 and design.lambda2 > 0 else None)
         self.evaluations = self.full_evaluations = 0
         self._eager, self._split_failed, self._lowest_stable = eager, 0.0, np.inf
-        # whether unstable chi are read off the Cayley transform first, up to where it fails
+        # whether unstable chi are read off the Cayley transform first, up to where it fails,
+        # its solves through W^(chi)'s structure where the design has one T
         self._krylov, self._krylov_failed = self.M.shape[0] >= KRYLOV_MIN_DIM, np.inf
+        self._structure = (ErrorMatrixStructure(problem, design)
+                           if self._krylov and T_list is None and problem.m >= 2 else None)
         self._seen, self._full = {}, {}
 
     def _full_eig(self, c):
@@ -535,7 +539,7 @@ class _AbscissaOracle:
         ||W||_2 + the residual); None where no Ritz value is. An eigenvalue of W^(chi) in
         the right half-plane, not necessarily its rightmost one."""
         W = self.W0 - c * self.M
-        pairs = cayley_eigenpairs(W)
+        pairs = cayley_eigenpairs(W, solver=self._shifted(c))
         if pairs is None:
             # the transform's LU loses accuracy as chi ||M|| grows: no use further up
             self._krylov_failed = min(self._krylov_failed, c)
@@ -548,6 +552,15 @@ class _AbscissaOracle:
         if lam[i].real <= level:
             level = pairs.conditions()[i] * (10 * EPS * norm_2(W) + res[i])
         return [lam[i], level, True] if lam[i].real > level else None
+
+    def _shifted(self, c):
+        """The structured solver of W^(chi) - I at c, or None (then a dense LU serves)."""
+        if self._structure is None:
+            return None
+        try:
+            return self._structure.shifted(c, 1.0)
+        except np.linalg.LinAlgError:
+            return None
 
     def _eig(self, c):
         if c not in self._seen:

@@ -1,0 +1,73 @@
+"""W^(chi) as a Kronecker part plus a low-rank part: the parts rebuild the dense matrix of
+eq. (26), and the structured solves are those of a dense LU, on seeded random connected
+graphs and on the bundled grids."""
+
+import numpy as np
+import pytest
+
+from ocp.linalg import cayley_eigenpairs
+from ocp.observer import error_matrix
+from ocp.observer.structure import ErrorMatrixStructure
+from scenarios import load_scenario
+
+from .problems import design_of
+from .strategies import observer_cases
+
+CASES = observer_cases(6, seed=41)
+
+
+def _kronecker_part(st, chi):
+    """(V (x) I) blkdiag(G_k) (V (x) I)^T, formed densely: the reference."""
+    G = np.zeros((st.m * st.N,) * 2)
+    for k, mu in enumerate(st.mu):
+        G[k * st.N:(k + 1) * st.N, k * st.N:(k + 1) * st.N] = st.A_bk - chi * mu * st.T_inv
+    U = np.kron(st.V, np.eye(st.N))
+    return U @ G @ U.T
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_the_parts_rebuild_the_error_matrix(case):
+    pr, des = CASES[case]
+    st = ErrorMatrixStructure(pr, des)
+    assert st.rank == sum(C.shape[0] for C in des.C_list) + pr.m
+    for chi in (0.0, 3.0, 1e4):
+        W = error_matrix(pr, des, chi)
+        rebuilt = _kronecker_part(st, chi) + st.P @ st.Qt
+        assert np.linalg.norm(rebuilt - W) <= 1e-13 * np.linalg.norm(W)
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_structured_solves_are_backward_stable(case):
+    """||(W - sigma I) y - x|| within a few units of rounding of ||W - sigma I|| ||y||, for
+    S and S^T, where a dense LU's are."""
+    pr, des = CASES[case]
+    st = ErrorMatrixStructure(pr, des)
+    rng = np.random.default_rng(case)
+    for chi in (0.5, 50.0, 5e4):
+        A = error_matrix(pr, des, chi) - np.eye(pr.m * pr.N)
+        S = st.shifted(chi, 1.0)
+        X = rng.standard_normal((A.shape[0], 3))
+        scale = np.linalg.norm(A, 2)
+        for y, B in ((S.solve(X), A), (S.solve_transpose(X), A.T)):
+            res = np.linalg.norm(B @ y - X, axis=0) / (scale * np.linalg.norm(y, axis=0))
+            assert np.all(res < 1e3 * np.finfo(float).eps), res
+
+
+def test_structured_cayley_readings_are_the_dense_ones_on_a_grid():
+    """On the stripes grid at 7 x 7 and chi = 1e3 (unstable), the Cayley transform's Ritz
+    values and conditions through the structure are those through the dense LU, each pair
+    a true eigenpair of W within its residual (computed from W in both)."""
+    sc = load_scenario("stripes_7x7")
+    pr = sc.problem
+    des = design_of(pr)
+    W = error_matrix(pr, des, 1e3)
+    dense = cayley_eigenpairs(W)
+    fast = cayley_eigenpairs(W, solver=ErrorMatrixStructure(pr, des).shifted(1e3, 1.0))
+    scale = np.linalg.norm(W, 2)
+    assert np.all(fast.residuals < 1e-8 * scale)
+    order = np.argsort(dense.values.real)
+    fast_order = np.argsort(fast.values.real)
+    np.testing.assert_allclose(fast.values[fast_order], dense.values[order],
+                               atol=1e-8 * scale)
+    np.testing.assert_allclose(fast.conditions()[fast_order], dense.conditions()[order],
+                               rtol=1e-4)
