@@ -71,3 +71,28 @@ def test_structured_cayley_readings_are_the_dense_ones_on_a_grid():
                                atol=1e-8 * scale)
     np.testing.assert_allclose(fast.conditions()[fast_order], dense.conditions()[order],
                                rtol=1e-4)
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_structured_splits_are_the_dense_ones(case):
+    """The slow-fast split through the structure against the dense blocks' split: the same
+    fast manifold, slow and fast blocks and coupling, at chi where the split converges
+    (both, or neither). The dense blocks carry the basis change's rounding of chi M, whose
+    consensus row is zero only in exact arithmetic: the bound is a few units of it."""
+    from ocp.observer import coupling_direction
+    from ocp.observer.slow_fast import SlowFastSystem
+    pr, des = CASES[case]
+    st = ErrorMatrixStructure(pr, des)
+    eps = np.finfo(float).eps
+    for chi in (1e3, 1e5):
+        dense = SlowFastSystem(pr, des).split(chi)
+        fast = SlowFastSystem(pr, des, structure=st).split(chi)
+        assert dense.converged == fast.converged
+        if not dense.converged:
+            continue
+        level = 64 * eps * pr.m * (np.linalg.norm(error_matrix(pr, des, 0.0))
+                                   + chi * np.linalg.norm(coupling_direction(pr, des)))
+        assert dense.slow_abscissa == pytest.approx(fast.slow_abscissa, abs=level)
+        for f in ("H", "slow", "fast", "coupling"):
+            a, b = getattr(dense, f), getattr(fast, f)
+            assert np.linalg.norm(a - b) <= level * max(np.linalg.norm(a), 1.0), (chi, f)

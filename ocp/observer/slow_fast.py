@@ -51,7 +51,7 @@ from ..rounding import rounding_level
 from .error_dynamics import consensus_basis, coupling_direction, error_matrix
 
 __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
-           "refine_fast_manifold", "split_lyapunov", "coupling_sylvester",
+           "structured_fast_manifold", "refine_fast_manifold", "split_lyapunov", "coupling_sylvester",
            "dominating_weight"]
 
 #: The fixed point stops once its relative residual is below this (a few units of rounding).
@@ -123,9 +123,12 @@ class SlowFastSystem:
     problem, design : the pattern problem and observer design (eq. 26).
     T_list : list of ndarray, optional
         The per-leader T_j (default: the paper's T for every leader).
+    structure : ErrorMatrixStructure, optional
+        W^(chi)'s Kronecker and low-rank parts (:mod:`ocp.observer.structure`, the paper's
+        T only): the splits then run through them (:func:`structured_fast_manifold`).
     """
 
-    def __init__(self, problem, design, T_list=None):
+    def __init__(self, problem, design, T_list=None, structure=None):
         m, N = problem.m, problem.N
         if m < 2:
             raise InputError("a slow-fast split needs m >= 2 leaders (L_1 = 0 otherwise)")
@@ -136,6 +139,7 @@ class SlowFastSystem:
         self.Mh = consensus_blocks(coupling_direction(problem, design, T_list), self.V, N)
         self.Mh[:, :N] = 0.0       # M (1 (x) I) = 0 exactly; the transform's rounding aside
         self._last = None
+        self.structure = structure
 
     def basis(self):
         """(U_c, U_r) = V (x) I_N split into its consensus and disagreement columns: the
@@ -153,8 +157,17 @@ class SlowFastSystem:
         """The :class:`SlowFastSplit` at ``chi``, the fixed point started from ``H0`` (default:
         the last split's H, else -A_rr^{-1} A_rc), of at most ``max_steps`` steps (default
         :data:`MAX_STEPS`), run on to its rounding floor where ``to_floor``."""
-        sp = fast_manifold(*self.blocks(chi), H0=self._last if H0 is None else H0, chi=chi,
-                           max_steps=max_steps, to_floor=to_floor)
+        H0 = self._last if H0 is None else H0
+        sp = None
+        if self.structure is not None:
+            try:
+                sp = structured_fast_manifold(self.structure.consensus(chi), H0, chi,
+                                              max_steps, to_floor)
+            except np.linalg.LinAlgError:
+                sp = None       # a singular block: the dense LU decides
+        if sp is None:
+            sp = fast_manifold(*self.blocks(chi), H0=H0, chi=chi, max_steps=max_steps,
+                               to_floor=to_floor)
         if sp.converged:
             self._last = sp.H
         return sp
@@ -216,15 +229,41 @@ def fast_manifold(Acc, Acr, Arc, Arr, H0=None, chi=None, max_steps=None, to_floo
     eigenvalue's sign is read needs where A_cr A_rr^{-1} amplifies H's error (the A_s of
     large chi and ill-conditioned T_j)."""
     lu = sla.lu_factor(Arr, check_finite=False)
-    H = -sla.lu_solve(lu, Arc) if H0 is None else np.array(H0, dtype=float)
-    scale, r_norm = np.linalg.norm(Arc), np.linalg.norm(Arr)
-    H, rel, steps, res, corr = _fixed_point(
-        lambda H: Arc + Arr @ H - H @ (Acc + Acr @ H), lambda res: sla.lu_solve(lu, res), H,
-        lambda H: r_norm * np.linalg.norm(H) + scale, max_steps, to_floor)
-    slow_error = float(np.linalg.norm(Acr @ (sla.lu_solve(lu, res) if corr is None else corr)))
+    H, rel, steps, res, slow_error = _manifold(
+        Acc, Arc, lambda H: Arr @ H, lambda X: sla.lu_solve(lu, X), lambda X: Acr @ X,
+        np.linalg.norm(Arr), H0, max_steps, to_floor)
     return SlowFastSplit(None if chi is None else float(chi), H, Acc + Acr @ H, Arr - H @ Acr,
                          Acr, rel, float(np.linalg.norm(res)), slow_error, steps,
                          bool(rel <= RESIDUAL_TOL))
+
+
+def structured_fast_manifold(blocks, H0=None, chi=None, max_steps=None, to_floor=False):
+    """:func:`fast_manifold` of W^(chi) given as
+    :class:`~ocp.observer.structure.ConsensusBlocks`: A_rr applied and solved with block by
+    block and through its part of rank r, A_cr through its factors. Each step then costs
+    O(m N^3 + m N^2 r) where the dense one costs O(m^2 N^3), and no LU of order (m-1) N is
+    formed; A_rr and A_f are formed once, as the split holds them."""
+    Acc, Arc, Arr = blocks.acc(), blocks.arc(), blocks.arr()
+    H, rel, steps, res, slow_error = _manifold(
+        Acc, Arc, blocks.arr_times, blocks.arr_solve, blocks.acr_times, np.linalg.norm(Arr),
+        H0, max_steps, to_floor)
+    Arr -= (H @ blocks.Pc) @ blocks.Qr.T        # A_f = A_rr - H A_cr, in place
+    return SlowFastSplit(None if chi is None else float(chi), H, Acc + blocks.acr_times(H),
+                         Arr, blocks.acr(), rel, float(np.linalg.norm(res)), slow_error,
+                         steps, bool(rel <= RESIDUAL_TOL))
+
+
+def _manifold(Acc, Arc, arr_times, arr_solve, acr_times, r_norm, H0, max_steps, to_floor):
+    """(H, rel, steps, residual, slow_error) of the fixed point of :func:`fast_manifold`,
+    with A_rr, A_rr^{-1} and A_cr given as the operations ``arr_times``, ``arr_solve`` and
+    ``acr_times`` and ||A_rr||_F as ``r_norm``."""
+    H = -arr_solve(Arc) if H0 is None else np.array(H0, dtype=float)
+    scale = np.linalg.norm(Arc)
+    H, rel, steps, res, corr = _fixed_point(
+        lambda H: Arc + arr_times(H) - H @ (Acc + acr_times(H)), arr_solve, H,
+        lambda H: r_norm * np.linalg.norm(H) + scale, max_steps, to_floor)
+    slow_error = float(np.linalg.norm(acr_times(arr_solve(res) if corr is None else corr)))
+    return H, rel, steps, res, slow_error
 
 
 def refine_fast_manifold(sp, R, Arr):

@@ -25,7 +25,7 @@ import scipy.linalg as sla
 
 from .error_dynamics import leader_consensus_basis
 
-__all__ = ["ErrorMatrixStructure", "ShiftedSolver"]
+__all__ = ["ErrorMatrixStructure", "ShiftedSolver", "ConsensusBlocks"]
 
 
 class ErrorMatrixStructure:
@@ -59,6 +59,89 @@ class ErrorMatrixStructure:
         """The :class:`ShiftedSolver` of W^(chi) - sigma I."""
         return ShiftedSolver(self, chi, sigma)
 
+    def consensus(self, chi):
+        """The :class:`ConsensusBlocks` of W^(chi)."""
+        return ConsensusBlocks(self, chi)
+
+    def blocks(self, chi, sigma=0.0):
+        """(G_k - sigma I for k = 0..m-1), the Kronecker part's diagonal blocks, (m, N, N)."""
+        eye = np.eye(self.N)
+        return np.stack([self.A_bk - chi * mu * self.T_inv - sigma * eye for mu in self.mu])
+
+
+def _to_basis(V, X, m, N):
+    """(V (x) I_N)^T X for X of shape (mN, k): block k is sum_j V[j, k] X_j."""
+    return np.einsum("jk,jnc->knc", V, X.reshape(m, N, -1)).reshape(m * N, -1)
+
+
+def _from_basis(V, X, m, N):
+    """(V (x) I_N) X."""
+    return np.einsum("jk,knc->jnc", V, X.reshape(m, N, -1)).reshape(m * N, -1)
+
+
+class ConsensusBlocks:
+    """W^(chi) in the consensus coordinates of :mod:`ocp.observer.slow_fast`,
+
+        (V (x) I)^T W^(chi) (V (x) I) = blkdiag(G_0, ..., G_{m-1}) + P^ Q^^T,
+
+    P^ = (V (x) I)^T P and Q^ = (V (x) I)^T Q. Its blocks (the first N coordinates are the
+    consensus c, the rest the disagreement r): A_cc = G_0 + P^_c Q^_c^T, A_cr = P^_c Q^_r^T,
+    A_rc = P^_r Q^_c^T and A_rr = blkdiag(G_1..G_{m-1}) + P^_r Q^_r^T. The coupling blocks
+    have rank r; A_rr is solved with by the Woodbury formula and multiplied block by block.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        A block G_k (k >= 1) or the capacitance matrix is singular to working precision.
+    """
+
+    def __init__(self, structure, chi):
+        s = structure
+        m, N = s.m, s.N
+        self.m, self.N = m, N
+        self.G = s.blocks(chi)
+        Ph, Qh = _to_basis(s.V, s.P, m, N), _to_basis(s.V, s.Qt.T, m, N)
+        self.Pc, self.Pr, self.Qc, self.Qr = Ph[:N], Ph[N:], Qh[:N], Qh[N:]
+        self._lu = [_lu(G) for G in self.G[1:]]
+        self._Y = self._rr_block_solve(self.Pr)
+        self._cap = _lu(np.eye(s.rank) + self.Qr.T @ self._Y)
+
+    def _rr_block_solve(self, X):
+        Z = X.reshape(self.m - 1, self.N, -1).copy()
+        for k, lu in enumerate(self._lu):
+            Z[k] = sla.lu_solve(lu, Z[k], check_finite=False)
+        return Z.reshape(X.shape)
+
+    def acc(self):
+        return self.G[0] + self.Pc @ self.Qc.T
+
+    def arc(self):
+        return self.Pr @ self.Qc.T
+
+    def acr(self):
+        """A_cr, dense (N x (m-1) N)."""
+        return self.Pc @ self.Qr.T
+
+    def acr_times(self, X):
+        return self.Pc @ (self.Qr.T @ X)
+
+    def arr_times(self, X):
+        Z = np.matmul(self.G[1:], X.reshape(self.m - 1, self.N, -1))
+        return Z.reshape(X.shape) + self.Pr @ (self.Qr.T @ X)
+
+    def arr_solve(self, X):
+        """A_rr^{-1} X."""
+        u = self._rr_block_solve(X)
+        return u - self._Y @ sla.lu_solve(self._cap, self.Qr.T @ u, check_finite=False)
+
+    def arr(self):
+        """A_rr, dense."""
+        N, k = self.N, self.m - 1
+        out = self.Pr @ self.Qr.T
+        for j in range(k):
+            out[j * N:(j + 1) * N, j * N:(j + 1) * N] += self.G[j + 1]
+        return out
+
 
 class ShiftedSolver:
     """Solves with S = W^(chi) - sigma I and with S^T, by the Sherman-Morrison-Woodbury
@@ -74,8 +157,7 @@ class ShiftedSolver:
     def __init__(self, structure, chi, sigma):
         s = structure
         self.s = s
-        eye = np.eye(s.N)
-        self._lu = [_lu(s.A_bk - chi * mu * s.T_inv - sigma * eye) for mu in s.mu]
+        self._lu = [_lu(G) for G in s.blocks(chi, sigma)]
         # D^{-1} P and D^{-T} Q, then the capacitance matrices I + Q^T D^{-1} P and its
         # transpose's
         self._Y = self._d_solve(s.P, 0)
@@ -87,14 +169,11 @@ class ShiftedSolver:
     def _d_solve(self, X, trans):
         """D^{-1} X (``trans`` 0) or D^{-T} X (1), X of shape (mN,) or (mN, k)."""
         s = self.s
-        vec = X.ndim == 1
-        Xb = X.reshape(s.m, s.N, -1)
-        # (V (x) I)^T x: block k is sum_j V[j, k] x_j
-        Z = np.einsum("jk,jnc->knc", s.V, Xb)
+        Z = _to_basis(s.V, X, s.m, s.N).reshape(s.m, s.N, -1)
         for k, lu in enumerate(self._lu):
             Z[k] = sla.lu_solve(lu, Z[k], trans=trans, check_finite=False)
-        out = np.einsum("jk,knc->jnc", s.V, Z).reshape(X.shape[0], -1)
-        return out[:, 0] if vec else out
+        out = _from_basis(s.V, Z, s.m, s.N)
+        return out[:, 0] if X.ndim == 1 else out
 
     def solve(self, x):
         """S^{-1} x."""

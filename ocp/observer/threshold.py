@@ -492,15 +492,17 @@ class _AbscissaOracle:
     def __init__(self, problem, design, T_list, eager=False):
         self.W0 = observer_drift(problem, design) + design.K_coupling
         self.M = coupling_direction(problem, design, T_list)
-        self.system = (SlowFastSystem(problem, design, T_list)
-                       if problem.m >= 2 and design.lambda2 > 0 else None)
+        # whether unstable chi are read off the Cayley transform first, up to where it fails;
+        # from the same order on, where the design has one T, its solves and the splits run
+        # through W^(chi)'s structure
+        self._krylov, self._krylov_failed = self.M.shape[0] >= KRYLOV_MIN_DIM, np.inf
+        splits = problem.m >= 2 and design.lambda2 > 0
+        self._structure = (ErrorMatrixStructure(problem, design)
+                           if self._krylov and T_list is None and splits else None)
+        self.system = (SlowFastSystem(problem, design, T_list, self._structure)
+                       if splits else None)
         self.evaluations = self.full_evaluations = 0
         self._eager, self._split_failed, self._lowest_stable = eager, 0.0, np.inf
-        # whether unstable chi are read off the Cayley transform first, up to where it fails,
-        # its solves through W^(chi)'s structure where the design has one T
-        self._krylov, self._krylov_failed = self.M.shape[0] >= KRYLOV_MIN_DIM, np.inf
-        self._structure = (ErrorMatrixStructure(problem, design)
-                           if self._krylov and T_list is None and problem.m >= 2 else None)
         self._seen, self._full = {}, {}
 
     def _full_eig(self, c):
