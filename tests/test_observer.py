@@ -341,12 +341,40 @@ def test_the_downward_scan_passes_over_a_ceiling_that_rounding_hides(monkeypatch
 
 def test_the_downward_scan_is_undecided_where_rounding_stops_it_and_fails_at_an_unstable_ceiling(
         monkeypatch):
-    # decided stable at 1e10 and above, within the rounding level at the crossing 1e9
+    # decided stable at 1e10 and above, within the rounding level at the crossing 1e9: the
+    # refinements below 1e10 read stable only, and bring the bracket's top down to the
+    # lowest of them (1e9 (1e10 / 1e9)^(1/16))
     th = _threshold_of(monkeypatch, _Crossing(1e9, 1e-9, 1e-11), 1e12, scan="down")
     assert th.status == "undecided" and th.threshold is None
-    assert th.bracket == [0.0, pytest.approx(1e10)] and "not decided" in th.reason
+    assert th.bracket == [0.0, pytest.approx(1e9 * 10 ** (1 / 16))]
+    assert "not decided" in th.reason
     th = _threshold_of(monkeypatch, _Crossing(1e12, 1e-12, 1e-16), 1e6, scan="down")
     assert th.status == "failed" and "proves it Hurwitz" in th.reason
+
+
+class _HiddenBelow(_Crossing):
+    """A crossing at c*, whose readings are undecided below ``hide`` (< c*): the slow
+    subsystem's level, which falls as chi grows."""
+
+    def __init__(self, cstar, hide):
+        super().__init__(cstar, 1.0, 0.0)
+        self.hide = hide
+
+    def __call__(self, c):
+        return self.abscissa(c), (np.inf if c < self.hide else 0.0)
+
+
+def test_the_downward_scan_refines_an_undecided_chi_below_a_stable_one(monkeypatch):
+    # stable at 1e10, undecided at 1e9: the geometric midpoints 3.2e9 (stable) and 1.8e9
+    # (unstable, decided above 1.5e9) bracket the crossing, which the bisection then
+    # locates within the readings' reach
+    oracle = _HiddenBelow(2.2e9, 1.5e9)
+    th = _threshold_of(monkeypatch, oracle, 1e12, scan="down")
+    assert th.status == "ok"
+    assert th.threshold == pytest.approx(2.2e9, rel=2e-6) and th.threshold >= 2.2e9
+    # out of the refinements' reach (hidden up to 0.99 c*), it stays undecided
+    th = _threshold_of(monkeypatch, _HiddenBelow(2.2e9, 0.99 * 2.2e9), 1e12, scan="down")
+    assert th.status == "undecided"
 
 
 def test_threshold_is_undecided_with_its_bracket_where_rounding_stops_the_scan(monkeypatch):

@@ -673,6 +673,32 @@ def _log_scan(sa, grid, chi_min, decades_after):
     return status, scanned, first_stable, marginal0, stop
 
 
+#: Readings a downward scan spends between an undecided chi and the stable one above it
+#: (:func:`_refine_below_stable`): a count of work, the same on every machine.
+DOWN_SCAN_REFINEMENTS = 4
+
+
+def _refine_below_stable(sa, lo, status, scanned):
+    """Between ``lo``, whose reading is undecided, and the lowest stable chi read (the last
+    of ``scanned``), geometric midpoints, at most :data:`DOWN_SCAN_REFINEMENTS` of them: a
+    stable one becomes the upper end, an undecided one the lower. The readings are
+    appended to ``status`` and ``scanned`` (in decreasing chi, as the scan's). True where
+    one is decided unstable: the crossing lies between it and the last stable one."""
+    hi = scanned[-1]
+    for _ in range(DOWN_SCAN_REFINEMENTS):
+        mid = float(np.sqrt(lo * hi))
+        a_, noise = sa(mid)
+        if abs(a_) <= noise:
+            lo = mid
+            continue
+        status.append(a_ < 0)
+        scanned.append(mid)
+        if not a_ < 0:
+            return True
+        hi = mid
+    return False
+
+
 def _down_scan(sa, grid):
     """Stability at each chi of the decreasing ``grid`` down to the first chi decided not
     stable, or to one below a stable chi where rounding leaves the sign undecided
@@ -683,13 +709,18 @@ def _down_scan(sa, grid):
     (a ceiling decades above the crossing) rounding hides the top of the range, which the
     ceiling's proof covers, as it covers the range above where an upward scan stops. If the
     first decided chi is then not stable, the crossing lies in the hidden range: ``stop``
-    is the lowest chi passed over."""
+    is the lowest chi passed over.
+
+    An undecided chi below a stable one is first refined (:func:`_refine_below_stable`):
+    the readings decide more readily as chi grows, so a decided unstable chi may lie
+    between the two grid points."""
     status, scanned, marginal0, stop, hidden = [], [], False, None, None
     for c in grid:
         a_, noise = sa(c)
         if abs(a_) <= noise and c != 0.0:
             if any(status):
-                stop = c
+                if not _refine_below_stable(sa, c, status, scanned):
+                    stop = c
                 break
             hidden = c
             continue
