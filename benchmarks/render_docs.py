@@ -535,11 +535,19 @@ def threshold_readings(_arg=None):
              fmt(r["eigenvalue_real"], ".4g"),
              "–" if r["method"] == "dense" else fmt(r["residual"], ".1e"),
              "yes" if r["decides_unstable"] else "no")
-            for r in doc["rows"]]
-    return "\n".join([_stamp(doc["meta"]), "",
-                      _table(("grid", "m(n+m)", "χ", "method", "seconds (median)",
-                              "ratio to dense", "Re λ found", "residual",
-                              "decides unstable"), rows)])
+            for r in doc["rows"] if "condition" not in r]
+    conditions = [(f"{r['rows']} × {r['rows']}", r["order"],
+                   r["method"].removeprefix("condition: "), fmt(r["seconds"], ".3g"),
+                   fmt(r["ratio_to_dense"], ".3g"), fmt(r["condition"], ".6g"))
+                  for r in doc["rows"] if "condition" in r]
+    parts = [_stamp(doc["meta"]), "",
+             _table(("grid", "m(n+m)", "χ", "method", "seconds (median)", "ratio to dense",
+                     "Re λ found", "residual", "decides unstable"), rows)]
+    if conditions:
+        parts += ["", "The condition of the Ritz value found, both ways:", "",
+                  _table(("grid", "m(n+m)", "method", "seconds (median)",
+                          "ratio to inverse iteration", "condition 1/|yᵀx|"), conditions)]
+    return "\n".join(parts)
 
 
 def run_times(_arg=None):
