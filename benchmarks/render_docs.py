@@ -546,7 +546,7 @@ def threshold_readings(_arg=None):
     if conditions:
         parts += ["", "The condition of the Ritz value found, both ways:", "",
                   _table(("grid", "m(n+m)", "method", "seconds (median)",
-                          "ratio to inverse iteration", "condition 1/|yᵀx|"), conditions)]
+                          "ratio to inverse iteration", "condition κ"), conditions)]
     return "\n".join(parts)
 
 
