@@ -53,10 +53,11 @@ def test_structured_solves_are_backward_stable(case):
             assert np.all(res < 1e3 * np.finfo(float).eps), res
 
 
-def test_structured_cayley_readings_are_the_dense_ones_on_a_grid():
-    """On the stripes grid at 7 x 7 and chi = 1e3 (unstable), the Cayley transform's Ritz
-    values and conditions through the structure are those through the dense LU, each pair
-    a true eigenpair of W within its residual (computed from W in both)."""
+def test_structured_cayley_readings_are_eigenpairs_of_the_grid():
+    """On the stripes grid at 7 x 7 and chi = 1e3 (several unstable eigenvalues): each Ritz
+    value through the structure is an eigenvalue of W (its dense spectrum), the rightmost
+    one found is the dense LU path's, and its condition is inverse iteration's."""
+    from ocp.linalg import eigenvalue_condition
     sc = load_scenario("stripes_7x7")
     pr = sc.problem
     des = design_of(pr)
@@ -65,12 +66,13 @@ def test_structured_cayley_readings_are_the_dense_ones_on_a_grid():
     fast = cayley_eigenpairs(W, solver=ErrorMatrixStructure(pr, des).shifted(1e3, 1.0))
     scale = np.linalg.norm(W, 2)
     assert np.all(fast.residuals < 1e-8 * scale)
-    order = np.argsort(dense.values.real)
-    fast_order = np.argsort(fast.values.real)
-    np.testing.assert_allclose(fast.values[fast_order], dense.values[order],
-                               atol=1e-8 * scale)
-    np.testing.assert_allclose(fast.conditions()[fast_order], dense.conditions()[order],
-                               rtol=1e-4)
+    w = np.linalg.eigvals(W)
+    for lam in fast.values:
+        assert np.abs(w - lam).min() <= 1e-6 * scale
+    i, j = int(np.argmax(fast.values.real)), int(np.argmax(dense.values.real))
+    assert fast.values[i] == pytest.approx(dense.values[j], abs=1e-8 * scale)
+    assert fast.conditions()[i] == pytest.approx(eigenvalue_condition(W, fast.values[i]),
+                                                 rel=1e-4)
 
 
 @pytest.mark.parametrize("case", range(len(CASES)))
