@@ -51,8 +51,8 @@ from ..rounding import rounding_level
 from .error_dynamics import consensus_basis, coupling_direction, error_matrix
 
 __all__ = ["SlowFastSplit", "SlowFastSystem", "consensus_blocks", "fast_manifold",
-           "structured_fast_manifold", "refine_fast_manifold", "split_lyapunov", "coupling_sylvester",
-           "dominating_weight"]
+           "structured_fast_manifold", "refine_fast_manifold", "split_lyapunov",
+           "coupling_sylvester", "dominating_weight"]
 
 #: The fixed point stops once its relative residual is below this (a few units of rounding).
 RESIDUAL_TOL = 64 * np.finfo(float).eps

@@ -132,7 +132,7 @@ class ConsensusBlocks:
     def arr_solve(self, X):
         """A_rr^{-1} X."""
         u = self._rr_block_solve(X)
-        return u - self._Y @ sla.lu_solve(self._cap, self.Qr.T @ u, check_finite=False)
+        return _woodbury(u, self._Y, self._cap, self.Qr.T)
 
     def arr(self):
         """A_rr, dense."""
@@ -178,12 +178,19 @@ class ShiftedSolver:
     def solve(self, x):
         """S^{-1} x."""
         u = self._d_solve(x, 0)
-        return u - self._Y @ sla.lu_solve(self._cap, self.s.Qt @ u, check_finite=False)
+        return _woodbury(u, self._Y, self._cap, self.s.Qt)
 
     def solve_transpose(self, x):
         """S^{-T} x."""
         u = self._d_solve(x, 1)
-        return u - self._Yt @ sla.lu_solve(self._cap_t, self.s.P.T @ u, check_finite=False)
+        return _woodbury(u, self._Yt, self._cap_t, self.s.P.T)
+
+
+def _woodbury(u, Y, cap, Zt):
+    """u - Y (I + Z^T Y)^{-1} Z^T u, with u = D^{-1} x and Y = D^{-1} U already solved and
+    ``cap`` the LU of I + Z^T Y: (D + U Z^T)^{-1} x by the Sherman-Morrison-Woodbury
+    formula."""
+    return u - Y @ sla.lu_solve(cap, Zt @ u, check_finite=False)
 
 
 def _lu(A):
