@@ -107,10 +107,7 @@ class ConsensusBlocks:
         self._cap = _lu(np.eye(s.rank) + self.Qr.T @ self._Y)
 
     def _rr_block_solve(self, X):
-        Z = X.reshape(self.m - 1, self.N, -1).copy()
-        for k, lu in enumerate(self._lu):
-            Z[k] = sla.lu_solve(lu, Z[k], check_finite=False)
-        return Z.reshape(X.shape)
+        return _block_solve(self._lu, X.reshape(self.m - 1, self.N, -1).copy()).reshape(X.shape)
 
     def acc(self):
         return self.G[0] + self.Pc @ self.Qc.T
@@ -169,9 +166,7 @@ class ShiftedSolver:
     def _d_solve(self, X, trans):
         """D^{-1} X (``trans`` 0) or D^{-T} X (1), X of shape (mN,) or (mN, k)."""
         s = self.s
-        Z = _to_basis(s.V, X, s.m, s.N).reshape(s.m, s.N, -1)
-        for k, lu in enumerate(self._lu):
-            Z[k] = sla.lu_solve(lu, Z[k], trans=trans, check_finite=False)
+        Z = _block_solve(self._lu, _to_basis(s.V, X, s.m, s.N).reshape(s.m, s.N, -1), trans)
         out = _from_basis(s.V, Z, s.m, s.N)
         return out[:, 0] if X.ndim == 1 else out
 
@@ -184,6 +179,14 @@ class ShiftedSolver:
         """S^{-T} x."""
         u = self._d_solve(x, 1)
         return _woodbury(u, self._Yt, self._cap_t, self.s.P.T)
+
+
+def _block_solve(lus, Z, trans=0):
+    """Z[k] <- G_k^{-1} Z[k] (``trans`` 1: G_k^{-T} Z[k]) for the LU factors ``lus`` of the
+    blocks, in place; Z of shape (blocks, N, columns)."""
+    for k, lu in enumerate(lus):
+        Z[k] = sla.lu_solve(lu, Z[k], trans=trans, check_finite=False)
+    return Z
 
 
 def _woodbury(u, Y, cap, Zt):
