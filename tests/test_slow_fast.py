@@ -254,3 +254,27 @@ def test_random_graphs_krylov_readings_give_the_dense_threshold(positive_thresho
         assert got.threshold == pytest.approx(thr.threshold, rel=tol)
         saved += thr.eigenvalue_problems - got.eigenvalue_problems
     assert saved > 0     # the dense problems the Ritz values stood in for
+
+
+def test_the_coupling_sylvester_is_accepted_on_its_backward_error():
+    """A_s^T X + X A_f + R = 0 with A_f's eigenvalues across 11 decades (the fast block of
+    a large chi): X is accepted, though its residual relative to ||R|| alone stays above
+    the fixed point's tolerance. It agrees with scipy's Bartels-Stewart solution within
+    both residuals over sep(A_s^T, A_f), the least singular value of the Kronecker form."""
+    import scipy.linalg as sla
+    from ocp.observer.slow_fast import coupling_sylvester
+    rng = np.random.default_rng(11)
+    n, k = 12, 60
+    As = -np.diag(rng.uniform(0.01, 4.0, n)) + 0.1 * rng.standard_normal((n, n))
+    Q, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    Af = Q @ np.diag(-np.logspace(2, 13, k)) @ Q.T + 10.0 * rng.standard_normal((k, k))
+    R = 1e5 * rng.standard_normal((n, k))
+    X = coupling_sylvester(As, Af, R)
+    ref = sla.solve_sylvester(As.T, Af, -R)
+
+    def residual(Y):
+        return np.linalg.norm(As.T @ Y + Y @ Af + R)
+    assert residual(X) / np.linalg.norm(R) > 1e3 * 64 * np.finfo(float).eps
+    sep = np.linalg.svd(np.kron(np.eye(k), As.T) + np.kron(Af.T, np.eye(n)),
+                        compute_uv=False)[-1]
+    assert np.linalg.norm(X - ref) <= 1.01 * (residual(X) + residual(ref)) / sep

@@ -208,15 +208,22 @@ def _fixed_point(residual, correction, X, scale, max_steps=None, to_floor=False)
 
 def coupling_sylvester(As, Af, R):
     """X_sf with A_s^T X_sf + X_sf A_f + R = 0, by the fixed point
-    X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s."""
+    X_sf <- X_sf - (residual) A_f^{-1}: a contraction while A_f is much faster than A_s.
+
+    The fixed point runs on the residual relative to ||R||_F; X is accepted on its
+    backward error ||res||_F / (||R||_F + ||X||_F (||A_s||_F + ||A_f||_F)). Where ||A_f||
+    is large the rounding of X A_f alone exceeds the first measure's tolerance, though X
+    solves an equation within a few thousand units of rounding of the one posed."""
     lu = sla.lu_factor(Af.T, check_finite=False)
     scale = np.linalg.norm(R)
-    X, rel, _, _, _ = _fixed_point(lambda X: As.T @ X + X @ Af + R,
+    X, _, _, res, _ = _fixed_point(lambda X: As.T @ X + X @ Af + R,
                                    lambda res: sla.lu_solve(lu, res.T).T,
                                    -sla.lu_solve(lu, R.T).T, lambda X: scale)
-    if not rel <= 1e3 * RESIDUAL_TOL:
-        raise NumericalFailure(f"the coupling's Sylvester equation did not converge (relative "
-                               f"residual {rel:.1e})")
+    backward = float(np.linalg.norm(res) / (scale + np.linalg.norm(X) * (
+        np.linalg.norm(As) + np.linalg.norm(Af))))
+    if not backward <= 1e3 * RESIDUAL_TOL:
+        raise NumericalFailure(f"the coupling's Sylvester equation did not converge (backward "
+                               f"error {backward:.1e})")
     return X
 
 
