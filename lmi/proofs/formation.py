@@ -63,16 +63,18 @@ def drift_rounding(problem, design):
     W0 = error_matrix(problem, design, 0.0)
     N, m = problem.N, problem.m
     E = np.zeros_like(W0)
-    terms = [sla.block_diag(*[problem.Abar] * m), design.K_coupling]
+    # the k-th components of every -F_j C_j share one array: their blocks do not overlap,
+    # so the terms hold the same floats as one array per leader and component would, in
+    # 5 arrays of order mN instead of 2 + 3m
+    products = [np.zeros_like(W0) for _ in range(3)]
     for j, (Fj, Cj) in enumerate(zip(design.F_list, design.C_list)):
         Fj, Cj = np.atleast_2d(Fj), np.atleast_2d(Cj)
         blk = slice(j * N, (j + 1) * N)
-        for p in mf_matmul(Fj, Cj, 3):
-            t = np.zeros_like(W0)
+        for t, p in zip(products, mf_matmul(Fj, Cj, 3)):
             t[blk, blk] = -p
-            terms.append(t)
         E[blk, blk] = (MULTIFLOAT_REL * Fj.shape[1] * np.abs(Fj).max(axis=1, keepdims=True)
                        * np.abs(Cj).max(axis=0, keepdims=True))
+    terms = [sla.block_diag(*[problem.Abar] * m), design.K_coupling, *products]
     parts = mf_renormalise(terms, 3)
     mag = sum(np.abs(t) for t in terms)
     E = (E + 4 * MULTIFLOAT_REL * mag + UNDERFLOW_BOUND) * (1 + 8 * U)
