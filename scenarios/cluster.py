@@ -185,6 +185,36 @@ def _worker_ttl(dask_scheduler):
     return dask_scheduler.worker_ttl
 
 
+class _WorkerRestarts(logging.Handler):
+    """One line on stderr when a local worker's nanny restarts it, with the exit it saw.
+
+    The local cluster silences Dask's own logs below ERROR. A worker that dies is restarted
+    by its nanny, and its task sent again; the nanny logs the exit at INFO and the restart
+    at WARNING. Only a restart is reported: a cluster that closes ends its workers too, and
+    says nothing then."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.exit = None
+
+    def emit(self, record):
+        msg = record.getMessage()
+        if msg.startswith("Worker process"):
+            self.exit = msg
+        elif msg.startswith("Restarting worker"):
+            print(f"patternbench: a local Dask worker died ({self.exit or 'no exit seen'}); "
+                  "its nanny restarts it and its task is sent again", file=sys.stderr,
+                  flush=True)
+            self.exit = None
+
+
+def _report_worker_restarts():
+    """Attach :class:`_WorkerRestarts` to Dask's nanny logger, once per process."""
+    log = logging.getLogger("distributed.nanny")
+    if not any(isinstance(h, _WorkerRestarts) for h in log.handlers):
+        log.addHandler(_WorkerRestarts())
+
+
 def dask_client(scheduler=None, workers=None, security=None, wait=True):
     """(client, cluster): connected to ``scheduler`` (with ``security``, see
     :func:`tls_security`), else on a new LocalCluster of ``workers`` process workers (one
@@ -226,6 +256,7 @@ def dask_client(scheduler=None, workers=None, security=None, wait=True):
                                silence_logs=logging.ERROR, env=env)
         from .worker_setup import IgnoreInterrupt, quiet_lease_refresh
         quiet_lease_refresh()
+        _report_worker_restarts()
         client = Client(cluster)
         client.register_plugin(IgnoreInterrupt(), name="patternbench-ignore-sigint")
     except BaseException:

@@ -229,6 +229,30 @@ def test_a_local_worker_that_holds_the_gil_past_the_worker_ttl_keeps_its_task(ca
     assert "worker-ttl" in err and plain.scheduler_address in err
 
 
+def _die_once(flag):
+    """Kill this worker process the first time (``flag`` absent), return its pid after."""
+    import signal
+    if not flag.exists():
+        flag.touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return os.getpid()
+
+
+def test_a_local_worker_that_dies_is_reported_once_on_stderr(tmp_path, capfd):
+    """A local worker killed by a signal: its nanny restarts it, the task is sent again and
+    finishes, and one line on stderr names the signal. Closing the cluster, which ends its
+    workers too, adds no line."""
+    from scenarios.cluster import close_client, dask_client
+    client, cluster = dask_client(None, 1)
+    try:
+        (first,) = client.run(os.getpid).values()
+        assert client.submit(_die_once, tmp_path / "died", pure=False).result() != first
+    finally:
+        close_client(client, cluster)
+    lines = [ln for ln in capfd.readouterr().err.splitlines() if "worker died" in ln]
+    assert len(lines) == 1 and "killed by signal 9" in lines[0], lines
+
+
 def _wait_for(path, seconds=120.0):
     t0 = time.monotonic()
     while not path.exists():
