@@ -286,3 +286,27 @@ def test_an_empty_matrix_is_an_input_error_and_nan_is_not_definite():
     assert not cholesky_ok(np.array([[np.nan, 0.0], [0.0, 1.0]]))
     assert not cholesky_ok(np.array([[np.inf, 0.0], [0.0, 1.0]]))
     assert cholesky_ok(np.eye(2))
+
+
+def test_consensus_definite_decides_a_consensus_block_far_below_z():
+    """X = I (x) Z + 1 1^T (x) Y with Z + m Y = diag(+-2^-40, 1, ...), every entry dyadic so
+    that Y = (C - Z) / m and X are exact: X's eigenvalues are exactly C's and Z's. The
+    blockwise verdict proves the positive case, never the negative one, while X's verdict at
+    full order cannot decide the positive one (its rounding level is that of ||X||)."""
+    from lmi.proofs.verify import consensus_definite
+    rng = np.random.default_rng(5)
+    m, N = 8, 12
+    Zi = rng.integers(-4, 5, (N, N)).astype(float)
+    Z = (Zi + Zi.T) / 2 + 2.0 ** 7 * np.eye(N)          # dyadic, diagonally dominant: Z > 0
+    for sign in (1.0, -1.0):
+        C = np.eye(N)
+        C[0, 0] = sign * 2.0 ** -40
+        Y = (C - Z) / m                                  # exact: dyadic with few bits
+        assert np.array_equal(Z + m * Y, C)
+        X = np.kron(np.eye(m), Z) + np.kron(np.ones((m, m)), Y)
+        v = consensus_definite(Z, Y, m)
+        if sign > 0:
+            assert v.holds is True and 0 < v.margin <= 2.0 ** -40
+            assert definite_verdict(X, escalate=False).holds is not True
+        else:
+            assert v.holds is not True

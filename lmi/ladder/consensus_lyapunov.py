@@ -37,9 +37,11 @@ consensus basis S = S_m (x) I (:func:`lmi.proofs.certificate.consensus_basis_fac
 floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset formed from
 T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
 or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
-(:func:`lmi.proofs.formation.w_parts`); T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with its
-formation bounded; and L_1 checked exactly to be symmetric with non-positive off-diagonal and
-zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
+(:func:`lmi.proofs.formation.w_parts`); X > 0 from its blocks Z and Z + m Y
+(:func:`lmi.proofs.verify.consensus_definite`), since the consensus block Z + m Y of a large
+chi lies far below ||Z||; T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with
+its formation bounded; and L_1 checked exactly to be symmetric with non-positive off-diagonal
+and zero row sums (so L_1 >= 0 and 1^T L_1 = 0).
 
 Reference: K. Zhou, J. C. Doyle, K. Glover, Robust and Optimal Control, Prentice Hall 1996,
 Sec. 13.4 (the bounded real lemma and its Riccati equation).
@@ -61,7 +63,7 @@ from ocp.errors import reraise_input_error
 from ..proofs.formation import coupling_parts, drift_rounding, inverse_dd, w_parts
 from ..proofs.certificate import consensus_basis_factor
 from ..rung import RungResult, RungStatus
-from ..proofs.verify import definite_verdict, lyapunov_verdict, norm2_bound
+from ..proofs.verify import consensus_definite, definite_verdict, lyapunov_verdict, norm2_bound
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
            "THETAS", "PROOF_OFFSETS", "KEY", "RESTRICTION",
@@ -346,14 +348,17 @@ def _proof(problem, design, T, Z, Y, chi):
     L_1 has no exact integer basis, on W^(chi) formed error-free."""
     m = problem.m
     X = (np.kron(np.eye(m), Z), np.kron(np.ones((m, m)), Y))
+    # X > 0 from its two blocks Z and Z + m Y: the consensus block sits far below ||Z||
+    vx = consensus_definite(Z, Y, m)
     f = consensus_basis_factor(design.L1)
     if f is None:
         W, err = w_parts(coupling_parts(problem, design, [T] * m), chi)
-        return lyapunov_verdict(W, X, W_error=err)
+        return lyapunov_verdict(W, X, W_error=err, x_verdict=vx)
     Sm, LS = f
     C, E = _slope_offset(T, Z, chi, LS)
     _, W0, E0 = drift_rounding(problem, design)      # W_0 exactly, as a multi-float
-    return lyapunov_verdict(W0, X, offset=C, offset_error=E, W_error=E0, basis=Sm)
+    return lyapunov_verdict(W0, X, offset=C, offset_error=E, W_error=E0, basis=Sm,
+                            x_verdict=vx)
 
 
 def _proven_above(problem, design, T, elim, st, chi):

@@ -25,7 +25,7 @@ from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        norm2_bound, offset_error_bound, quadratic_form, scaled_stage, unscaled)
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
-           "error_bound", "BALL_MAX_DIM", "CONGRUENCE_MAX_DIM"]
+           "error_bound", "consensus_definite", "BALL_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 
 def _lyapunov_inputs(W, X, offset, basis):
@@ -228,6 +228,61 @@ def _x_definite(Xp, basis, escalate):
                    sum(v.seconds for v in vs))
 
 
+def consensus_definite(Z, Y, m):
+    """Whether X = I_m (x) Z + 1 1^T (x) Y > 0, proven for the float Z and Y, at the order of
+    Z.
+
+    With P = 1 1^T / m, X = P (x) (Z + m Y) + (I - P) (x) Z, and the two terms act on
+    orthogonal invariant subspaces: X's eigenvalues are those of Z + m Y and of Z. Both are
+    decided by :func:`~lmi.proofs.definite.definite_verdict`, Z + m Y as the exact sum of Z
+    and fl(m Y) within the rounding of m Y. At order N instead of m N, the rounding level is
+    that of the smaller block's own norm: the consensus block Z + m Y of a large coupling can
+    lie far below ||Z|| and still be decided.
+
+    Parameters
+    ----------
+    Z, Y : (N, N) arrays, exactly symmetric
+    m : int
+        The number of blocks, at least 1.
+
+    Returns
+    -------
+    Verdict
+        The weaker of the two blocks' verdicts (``detail`` names the block that decided).
+
+    Raises
+    ------
+    InputError
+        Z and Y not square, symmetric and of one size; m not a positive integer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Z, Y = np.eye(2), np.full((2, 2), -0.1)
+    >>> v = consensus_definite(Z, Y, 3)
+    >>> X = np.kron(np.eye(3), Z) + np.kron(np.ones((3, 3)), Y)
+    >>> v.holds, bool(np.linalg.eigvalsh(X).min() > v.margin > 0)
+    (True, True)
+    """
+    Z, Y = np.asarray(Z, dtype=float), np.asarray(Y, dtype=float)
+    if (Z.ndim != 2 or Z.shape != Y.shape or Z.shape[0] != Z.shape[1]
+            or not np.array_equal(Z, Z.T) or not np.array_equal(Y, Y.T)):
+        raise InputError("consensus_definite needs exactly symmetric square Z and Y of one size")
+    if not (isinstance(m, (int, np.integer)) and m >= 1):
+        raise InputError(f"consensus_definite needs a positive integer m, got {m!r}")
+    mY = float(m) * Y                                # exactly symmetric: one rounding each
+    e = round_up(np.linalg.norm(U * np.abs(mY), "fro") * (1 + 2 * U))
+    vz = definite_verdict(Z)
+    vc = definite_verdict(Z + mY, formation_error=e, parts=[Z, mY])
+    named = [(v, name) for v, name in ((vz, "Z"), (vc, "Z + m Y"))]
+    worst, name = min(named, key=lambda t: (t[0].holds is True, t[0].holds is None,
+                                            t[0].margin))
+    detail = f"{name}: {worst.detail}" if worst.detail else name
+    return Verdict(worst.holds, higher_precision(vz.precision, vc.precision),
+                   min(vz.margin, vc.margin), max(vz.level, vc.level),
+                   vz.seconds + vc.seconds, detail)
+
+
 def _w_bound(Xp, W_error, n):
     """An entrywise bound on |D^T X + X D| over every |D| <= W_error: |X| W_error and its
     transpose (|X| = the sum of the parts' magnitudes), enlarged past the rounding of these
@@ -297,8 +352,9 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         inequality (for X a float array without a basis); with False such a verdict is
         undecided ("double"): for a caller with a cheaper second candidate.
     x_verdict : Verdict, optional
-        :func:`definite_verdict` of this same X (a float array, no basis), for a caller that
-        tests one X against several W: X > 0 is then not decided again.
+        A proven verdict on X_true > 0 for this same X (its parts' exact sum), e.g.
+        :func:`definite_verdict` for a caller that tests one X against several W, or
+        :func:`consensus_definite` from X's structure: X > 0 is then not decided again.
 
     Returns
     -------
@@ -325,8 +381,7 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
     if W_error is not None:
         W_error = error_bound(W_error, "W_error", W[0].shape)
-    reuse = x_verdict is not None and Sm is None and len(Xp) == 1
-    vx = x_verdict if reuse else _x_definite(Xp, Sm, escalate)
+    vx = x_verdict if x_verdict is not None else _x_definite(Xp, Sm, escalate)
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, clock.now() - t0,
                        "X > 0: " + (vx.detail or "fails"))
