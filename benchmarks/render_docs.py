@@ -403,10 +403,13 @@ def stripes_sizes(_arg=None):
 
     def num(r, k, spec):
         return fmt(float(r[k]), spec) if r.get(k) else "n/a"
-    table = _table(("grid", "n", "m", "status", "exact threshold", "bound (16)",
-                    "lmi_fixed_T", "‖P⁻‖", "seconds"),
+    table = _table(("grid", "n", "m", "status", "exact threshold",
+                    "proven bracket (relative width)", "chain_fixed_T / threshold",
+                    "bound (16)", "lmi_fixed_T", "‖P⁻‖", "seconds"),
                    [(f"{r['graph.rows']} × {r['graph.cols']}", r["graph.n"], r["graph.m"],
                      r["status"], num(r, "observer.exact_threshold", ".4g"),
+                     num(r, "observer.threshold_bracket_proof.relative_width", ".1e"),
+                     num(r, "chi.ratio_to_exact_threshold.chain_fixed_T", ".3g"),
                      num(r, "observer.chi_paper_bound", ".4g"), num(r, "chi.lmi_fixed_T", ".4g"),
                      num(r, "riccati.norm_P", ".4g"), num(r, "seconds", ".0f")) for r in rows])
     growth = _table(("field", "exponent b in c nᵇ", "prefactor c", "points", "n",
