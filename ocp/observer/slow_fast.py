@@ -135,11 +135,22 @@ class SlowFastSystem:
         self.m, self.N = m, N
         _, Ur, self.mu = consensus_basis(design.L1, N)
         self.V = np.hstack([np.ones((m, 1)) / np.sqrt(m), Ur[::N, ::N]])
-        self.A0 = consensus_blocks(error_matrix(problem, design, 0.0, T_list), self.V, N)
-        self.Mh = consensus_blocks(coupling_direction(problem, design, T_list), self.V, N)
-        self.Mh[:, :N] = 0.0       # M (1 (x) I) = 0 exactly; the transform's rounding aside
+        self._data = (problem, design, T_list)
+        self._dense = None
         self._last = None
         self.structure = structure
+
+    def _dense_blocks(self):
+        """(A_0, M^) in the consensus basis, formed on first use: with a structure, only
+        :meth:`blocks` and a split that falls back to the dense LU need them."""
+        if self._dense is None:
+            problem, design, T_list = self._data
+            N = self.N
+            A0 = consensus_blocks(error_matrix(problem, design, 0.0, T_list), self.V, N)
+            Mh = consensus_blocks(coupling_direction(problem, design, T_list), self.V, N)
+            Mh[:, :N] = 0.0     # M (1 (x) I) = 0 exactly; the transform's rounding aside
+            self._dense = (A0, Mh)
+        return self._dense
 
     def basis(self):
         """(U_c, U_r) = V (x) I_N split into its consensus and disagreement columns: the
@@ -149,7 +160,8 @@ class SlowFastSystem:
 
     def blocks(self, chi):
         """(A_cc, A_cr, A_rc, A_rr) of A(chi) = A_0 - chi M in the consensus basis."""
-        A = self.A0 - chi * self.Mh
+        A0, Mh = self._dense_blocks()
+        A = A0 - chi * Mh
         N = self.N
         return A[:N, :N], A[:N, N:], A[N:, :N], A[N:, N:]
 
