@@ -9,6 +9,7 @@ double-double, a congruence, ball arithmetic), the cheapest first. The definiten
 re-exported here.
 """
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -219,7 +220,12 @@ def _x_definite(Xp, basis, escalate):
     blocks = None if basis is None else _block_rows(X, X.shape[0] // basis.shape[0])
     if blocks is None:
         return definite_verdict(X, escalate=escalate)
-    vs = [definite_verdict(T, escalate=escalate) for T in blocks]
+    return _all_hold([definite_verdict(T, escalate=escalate) for T in blocks])
+
+
+def _all_hold(vs):
+    """The verdict that every one of ``vs`` holds: the weakest of them where one does not,
+    else True at the highest precision, the least margin and the largest level."""
     worst = min(vs, key=lambda v: (v.holds is True, v.holds is None, v.margin))
     if worst.holds is not True:
         return worst
@@ -248,7 +254,7 @@ def consensus_definite(Z, Y, m):
     Returns
     -------
     Verdict
-        The weaker of the two blocks' verdicts (``detail`` names the block that decided).
+        That both blocks are > 0 (a failing one's ``detail`` names it).
 
     Raises
     ------
@@ -272,15 +278,9 @@ def consensus_definite(Z, Y, m):
         raise InputError(f"consensus_definite needs a positive integer m, got {m!r}")
     mY = float(m) * Y                                # exactly symmetric: one rounding each
     e = round_up(np.linalg.norm(U * np.abs(mY), "fro") * (1 + 2 * U))
-    vz = definite_verdict(Z)
-    vc = definite_verdict(Z + mY, formation_error=e, parts=[Z, mY])
-    named = [(v, name) for v, name in ((vz, "Z"), (vc, "Z + m Y"))]
-    worst, name = min(named, key=lambda t: (t[0].holds is True, t[0].holds is None,
-                                            t[0].margin))
-    detail = f"{name}: {worst.detail}" if worst.detail else name
-    return Verdict(worst.holds, higher_precision(vz.precision, vc.precision),
-                   min(vz.margin, vc.margin), max(vz.level, vc.level),
-                   vz.seconds + vc.seconds, detail)
+    vs = [definite_verdict(Z), definite_verdict(Z + mY, formation_error=e, parts=[Z, mY])]
+    return _all_hold([dataclasses.replace(v, detail=f"{name}: {v.detail or 'holds'}")
+                      for v, name in zip(vs, ("Z", "Z + m Y"))])
 
 
 def _w_bound(Xp, W_error, n):
