@@ -82,9 +82,8 @@ def ladder_memory_bytes(problem, settings=LadderSettings()):
     """(bytes, what they are) of the ladder's peak: :data:`CHI_DENSE_ARRAYS` dense arrays of
     order m(n+m) (:data:`CHI_UNESCALATED_ARRAYS` above the congruence stage's largest order,
     ``lmi.proofs.verify.CONGRUENCE_MAX_DIM``) and the largest Kronecker workspace a co-design
-    barrier would accept (it
-    refuses one above ``barrier_max_hessian_bytes``, or a Newton system above
-    ``barrier_max_newton_dim``)."""
+    barrier would accept (it refuses one above ``barrier_max_hessian_bytes``, or a Newton
+    system above ``barrier_max_newton_dim``)."""
     m, N = problem.m, problem.N
     barrier = 0.0
     if settings.enabled and settings.codesign:
