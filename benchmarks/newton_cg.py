@@ -11,7 +11,20 @@ relative residual of ``--rtol`` for one seeded right-hand side, with
 - ``jacobi``: the system's diagonal;
 - ``block_jacobi``: its exact diagonal blocks by leader (chi's entry apart), each factorised
   by Cholesky: the candidate preconditioner that costs m Cholesky factors of order
-  N (N + 1) / 2 per Newton system (None where rounding leaves a block indefinite).
+  N (N + 1) / 2 per Newton system (None where rounding leaves a block indefinite);
+- ``low_rank``: the part of the system that the LMI's r largest scaling directions carry,
+  kept whole, and the diagonal blocks by leader of the rest (:func:`_low_rank_split`). The
+  Nesterov-Todd scaling D of the LMI splits into D_1 (its r largest eigenpairs) and the rest;
+  A^T(D_1 A(.) D_1) has rank at most r (r + 1) / 2, so a solver applies this preconditioner
+  by the Woodbury identity at that order. Here r is the number of D's eigenvalues above the
+  geometric mean of its extreme ones, at most N: the capacitance is then no larger than one
+  leader's block. The benchmark factorises the preconditioner whole (the count is the
+  same).
+
+The ill-conditioning of an interior point's Schur complement comes from D's two clusters of
+eigenvalues, near mu^(-1/2) and mu^(1/2), and the low-rank term holds the first one's square
+(Zhang and Lavaei, Math. Program. 2021; Habibi, Kocvara and Stingl, Loraine, Optim. Methods
+Softw. 2023).
 
 A count of ``--maxiter`` + 1 means the residual was not reached.
 
@@ -52,7 +65,7 @@ class _Recording:
 
     def hessian(self, Ds):
         H = self._bp.hessian(Ds)
-        self.systems.append(H)
+        self.systems.append((H, Ds))
         return H
 
 
@@ -83,6 +96,35 @@ def _block_jacobi(H, m, p):
     return apply
 
 
+def _low_rank_split(bp, Ds):
+    """(H_1, r): the LMI's part A^T(D_1 A(.) D_1) of the Newton system, D_1 the r largest
+    eigenpairs of the LMI's scaling D = Ds[0], r the count above the geometric mean of D's
+    extreme eigenvalues, at most N."""
+    w, V = np.linalg.eigh(Ds[0])
+    r = min(int(np.sum(w >= np.sqrt(w[-1] * max(w[0], np.finfo(float).tiny)))), bp.N)
+    D1 = (V[:, -r:] * w[-r:]) @ V[:, -r:].T if r else np.zeros_like(Ds[0])
+    return bp.hessian([D1] + [np.zeros_like(D) for D in Ds[1:]]), r
+
+
+def _low_rank_iterations(H, bp, Ds, rtol, maxiter):
+    """(CG iterations with the low-rank preconditioner, r), the count None where rounding
+    leaves the rest's diagonal blocks or the preconditioner numerically indefinite."""
+    H1, r = _low_rank_split(bp, Ds)
+    E, P = H - H1, H1.copy()
+    P[0, 0] += E[0, 0]
+    for j in range(bp.m):
+        sl = slice(1 + j * bp.p, 1 + (j + 1) * bp.p)
+        P[sl, sl] += E[sl, sl]
+    try:
+        for j in range(bp.m):
+            sl = slice(1 + j * bp.p, 1 + (j + 1) * bp.p)
+            sla.cho_factor(E[sl, sl])
+        f = sla.cho_factor(P)
+    except np.linalg.LinAlgError:
+        return None, r
+    return _pcg_iterations(H, lambda v: sla.cho_solve(f, v), rtol, maxiter), r
+
+
 def _block_jacobi_iterations(H, bp, rtol, maxiter):
     """CG iterations with the block-Jacobi preconditioner, or None where rounding leaves a
     diagonal block numerically indefinite (the last Newton systems of a path)."""
@@ -105,7 +147,7 @@ def measure(name, rtol, maxiter):
         _, _, status, info = primal_dual_path(rec, x, bp.dual_start(x), tol=PRIMAL_DUAL_TOL,
                                               max_iterations=MAX_PRIMAL_DUAL_ITERATIONS)
         rows = []
-        for k, H in enumerate(rec.systems):
+        for k, (H, Ds) in enumerate(rec.systems):
             mu, obj = info["trace"][k][0], info["trace"][k][1]
             w = np.linalg.eigvalsh(H)
             rows.append({
@@ -115,6 +157,8 @@ def measure(name, rtol, maxiter):
                 "jacobi": _pcg_iterations(H, lambda r, d=np.diag(H).copy(): r / d, rtol,
                                           maxiter),
                 "block_jacobi": _block_jacobi_iterations(H, bp, rtol, maxiter),
+                **dict(zip(("low_rank", "low_rank_r"),
+                           _low_rank_iterations(H, bp, Ds, rtol, maxiter))),
                 "path_status": status})
     return rows
 
@@ -132,7 +176,8 @@ def main():
             rows.append(r)
             print(f"{name:10s} iteration {r['iteration']:3d}  gap {r['relative_gap']:.1e}  "
                   f"condition {r['condition'] or float('nan'):.1e}  jacobi {r['jacobi']:5d}  "
-                  f"block-jacobi {r['block_jacobi']}", flush=True)
+                  f"block-jacobi {r['block_jacobi']}  low-rank {r['low_rank']} "
+                  f"(r = {r['low_rank_r']})", flush=True)
     if args.json:
         write_rows(args.json, rows, rtol=args.rtol, maxiter=args.maxiter)
 

@@ -511,11 +511,13 @@ def newton_cg(_arg=None):
     def count(v):
         return ("indefinite block" if v is None else f"> {cap}" if cap and v > cap else v)
     rows = [(r["scenario"], r["iteration"], fmt(r["relative_gap"], ".1e"),
-             fmt(r["condition"], ".1e"), count(r["jacobi"]), count(r["block_jacobi"]))
+             fmt(r["condition"], ".1e"), count(r["jacobi"]), count(r["block_jacobi"]),
+             count(r["low_rank"]), r["low_rank_r"])
             for r in doc["rows"]]
     return "\n".join([_stamp(doc["meta"]), "",
                       _table(("scenario", "Newton system", "relative gap", "condition",
-                              "CG iterations, Jacobi", "CG iterations, block-Jacobi by leader"),
+                              "CG iterations, Jacobi", "CG iterations, block-Jacobi by leader",
+                               "CG iterations, low rank + block-Jacobi", "r"),
                              rows)])
 
 
