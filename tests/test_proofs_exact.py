@@ -244,3 +244,75 @@ def test_ball_cholesky_agrees_with_exact_rationals(seed):
                                    block=2)
     if verdict != "undecided":
         assert (verdict == "positive") == positive_definite(rational_matrix(A))
+
+
+def _block_dominant(rng, n, N, boundary):
+    """A symmetric X whose trailing block of order n - N is ~1e12 and well conditioned, and
+    whose Schur complement has its least eigenvalue at 1e-16..1e-6 on either side of zero
+    (``boundary``), or at 1e-3 above it."""
+    F = _spd(rng, n - N) * 1e12
+    B = rng.normal(size=(N, n - N)) * 1e6
+    Q = np.linalg.qr(rng.normal(size=(N, N)))[0]
+    small = (rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -6)) if boundary else 1e-3
+    lam = np.concatenate([[small], rng.uniform(0.5, 2.0, N - 1)])
+    A = Q @ np.diag(lam) @ Q.T + B @ np.linalg.solve(F, B.T)
+    X = np.block([[A, B], [B.T, F]])
+    return (X + X.T) / 2
+
+
+def test_no_split_definiteness_verdict_is_unsound():
+    """split_definite decides X > 0 only as exact arithmetic does, on dense matrices at the
+    boundary of definiteness and on block-dominant ones whose Schur complement is."""
+    from lmi.proofs.split_verdict import split_definite
+    rng = np.random.default_rng(7)
+    decided = 0
+    for k in range(90):
+        n = int(rng.integers(3, 6))
+        N = int(rng.integers(1, n))
+        if k % 3 == 0:
+            Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+            lam = np.concatenate([[rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -6)],
+                                  rng.uniform(0.5, 2.0, n - 1)])
+            X = Q @ np.diag(lam) @ Q.T
+            X = (X + X.T) / 2
+        else:
+            X = _block_dominant(rng, n, N, boundary=k % 3 == 1)
+        v = split_definite(X, N)
+        if v.holds is not None:
+            decided += 1
+            assert v.holds == positive_definite(rational_matrix(X)), (k, X, v)
+    assert decided >= 30
+
+
+def test_no_split_lyapunov_or_inertia_verdict_is_unsound():
+    """split_lyapunov_verdict and split_inertia_verdict on slow-fast block-triangular W (its
+    fast block ~1e8 times faster) with the Lyapunov matrix of split_lyapunov, stable or with
+    one unstable slow eigenvalue, W perturbed entrywise: every True is exact."""
+    from lmi.proofs.split_verdict import split_inertia_verdict, split_lyapunov_verdict
+    from ocp.observer.slow_fast import split_lyapunov
+    rng = np.random.default_rng(8)
+    proven = {True: 0, False: 0}
+    for k in range(40):
+        N, m = int(rng.integers(1, 3)), int(rng.integers(2, 4))
+        stable = k % 2 == 0
+        As = rng.normal(size=(N, N)) - 2.0 * np.eye(N)
+        As = As - (np.linalg.eigvals(As).real.max() + (1e-3 if stable else -1e-2)) * np.eye(N)
+        Af = -1e8 * (np.eye((m - 1) * N) + 0.1 * rng.normal(size=((m - 1) * N,) * 2))
+        Acr = rng.normal(size=(N, (m - 1) * N))
+        Xt = split_lyapunov(As, Af, Acr, m)[0]
+        if Xt is None:
+            continue
+        Xt = (Xt + Xt.T) / 2
+        W = np.block([[As, Acr], [rng.normal(size=(Af.shape[0], N)) * 1e-9, Af]])
+        if stable:
+            v = split_lyapunov_verdict((W,), np.zeros_like(W), Xt, N)
+            if v.holds is not None:
+                assert v.holds == lyapunov_holds(W, Xt), (k, v)
+        else:
+            v = split_inertia_verdict((W,), np.zeros_like(W), Xt, N)
+            if v.holds:
+                assert inertia_holds(W, Xt), (k, v)
+            # and no stability proof of an unstable W
+            assert split_lyapunov_verdict((W,), np.zeros_like(W), Xt, N).holds is not True
+        proven[stable] += v.holds is True
+    assert proven[True] >= 10 and proven[False] >= 10, proven

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from lmi.proofs.formation import coupling_parts, w_parts
+from lmi.proofs import split_verdict as sv
 from lmi.proofs.split_verdict import split_verdict
 from ocp.observer import error_matrix, stability_threshold
 from ocp.observer.slow_fast import SlowFastSystem
@@ -53,9 +54,19 @@ def test_the_slow_crossing_is_the_threshold_of_w(paper_split):
         assert np.sign(np.linalg.eigvals(error_matrix(pr, des, f * t)).real.max()) == sign
 
 
-def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
+@pytest.fixture(params=["full order", "by blocks"])
+def verdict_path(request, monkeypatch):
+    """Both ways split_verdict decides: at the full order, and by blocks as past
+    CONGRUENCE_MAX_DIM (forced here by a zero limit)."""
+    if request.param == "by blocks":
+        monkeypatch.setattr(sv, "CONGRUENCE_MAX_DIM", 0)
+    return request.param
+
+
+def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split, verdict_path):
     """At 4e-6 from the crossing W(chi) is proven Hurwitz above it and unstable below it in
-    the split's coordinates, on W(chi) formed from the floats (lmi.proofs.formation.w_parts)."""
+    the split's coordinates, on W(chi) formed from the floats (lmi.proofs.formation.w_parts),
+    both at the full order and by blocks."""
     pr, des, thr, _ = paper_split
     data = coupling_parts(pr, des)
     t = thr.threshold
@@ -65,7 +76,7 @@ def test_the_split_verdict_proves_both_sides_near_the_crossing(paper_split):
         assert why is None and v.holds is True, (why, v)
 
 
-def test_a_split_verdict_on_the_wrong_side_is_never_true(paper_split):
+def test_a_split_verdict_on_the_wrong_side_is_never_true(paper_split, verdict_path):
     """Just below the crossing W(chi) is unstable: no Lyapunov proof may hold there, and
     just above it no instability proof."""
     pr, des, thr, _ = paper_split

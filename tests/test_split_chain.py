@@ -8,11 +8,17 @@ from lmi.proofs.formation import coupling_parts, w_parts
 from lmi.chains.split_chain import (_at, _ExactParts, _g_similarity_double, _split_in_double,
                              _sum_difference_double, _weighted, fast_weight, split_chain,
                              split_link_matrix)
-from lmi.proofs.split_verdict import g_similarity, _sum_difference_basis, sum_difference_similarity
+from lmi.proofs import definite
+from lmi.proofs.split_verdict import (g_similarity, _sum_difference_basis, split_definite,
+                                      split_inertia_verdict, split_lyapunov_verdict,
+                                      sum_difference_similarity)
 from lmi.proofs.verify import lyapunov_verdict
 from ocp import minimal_psd_riccati
 from ocp.multifloat import mf_to_float
+from ocp.observer.slow_fast import split_lyapunov
 from ocp.observer import coupling_direction, design_observer, error_matrix, stability_threshold
+
+from .exact import positive_definite, rational_matrix
 
 
 @pytest.fixture(scope="module")
@@ -184,3 +190,59 @@ def test_for_T_identity_the_fast_weights_factor_is_sought_and_widens_the_links(
     monkeypatch.setattr(sc, "BETA_FACTORS", (sc.BETA_FACTOR,))
     fixed = split_chain(pr, d, top.chi, 1.01 * own, T_I, )
     assert len(fixed.links) > len(r.links) or not fixed.certified
+
+
+def test_the_split_verdicts_agree_with_a_block_triangular_spectrum():
+    """W = [[A_s, A_cr], [0, A_f]], exactly block triangular, so Hurwitz iff both diagonal
+    blocks are (eigenvalues checked directly): a slow block at rate ~1e-6 and a fast one at
+    ~1e12, and the split Lyapunov matrix across 17 decades. Stable, the block verdict proves
+    it; shifted to an unstable slow block, it proves instability and never stability."""
+    rng = np.random.default_rng(11)
+    N, m = 4, 6
+    nf = (m - 1) * N
+    Af = -1e12 * (np.eye(nf) + 0.2 * rng.normal(size=(nf, nf)) / np.sqrt(nf))
+    Acr = rng.normal(size=(N, nf)) * 1e3
+    base = rng.normal(size=(N, N)) * 1e-6
+    assert np.linalg.eigvals(Af).real.max() < 0
+    for shift, stable in ((-1e-6, True), (+1e-6, False)):
+        As = base - (np.linalg.eigvals(base).real.max() - shift) * np.eye(N)
+        assert (np.linalg.eigvals(As).real.max() < 0) == stable
+        Xt = split_lyapunov(As, Af, Acr, m)[0]
+        Xt = (Xt + Xt.T) / 2
+        W = np.block([[As, Acr], [np.zeros((nf, N)), Af]])
+        zero = np.zeros_like(W)
+        if stable:
+            v = split_lyapunov_verdict((W,), zero, Xt, N)
+            assert v.holds is True and v.margin > 0
+        else:
+            assert split_inertia_verdict((W,), zero, Xt, N).holds is True
+            assert split_lyapunov_verdict((W,), zero, Xt, N).holds is not True
+
+
+def test_split_definite_decides_at_the_leading_order_what_the_full_order_cannot(monkeypatch):
+    """X = [[A, B], [B^T, F]] with F = 2^40 diag(1, 2, ...), B of entries 0, +-2^20, and
+    Schur complement C = [[1, 1, 0], [1, 1 +- 2^-48, 0], [0, 0, 1]], all exact in double:
+    X's least eigenvalue is about +-2^-49 of a matrix of norm 2^41. With the multi-float
+    and ball stages limited to orders between N and n (as the full order of the larger grids
+    exceeds them), X's own verdict cannot prove the positive one; by blocks, C is decided at
+    order N. Exact rationals confirm both answers."""
+    monkeypatch.setattr(definite, "CONGRUENCE_MAX_DIM", 8)
+    monkeypatch.setattr(definite, "BALL_MAX_DIM", 8)
+    rng = np.random.default_rng(12)
+    N, n = 3, 12
+    F = np.diag(2.0 ** 40 * rng.integers(1, 3, n - N).astype(float))
+    B = rng.integers(-1, 2, (N, n - N)).astype(float) * 2.0 ** 20
+    for sign in (1.0, -1.0):
+        C = np.array([[1.0, 1.0, 0.0], [1.0, 1.0 + sign * 2.0 ** -48, 0.0], [0.0, 0.0, 1.0]])
+        A = C + B @ np.linalg.solve(F, B.T)          # exact: halves and integers
+        assert np.array_equal(A - B @ np.linalg.solve(F, B.T), C)
+        X = np.block([[A, B], [B.T, F]])
+        assert np.array_equal(X, X.T)
+        exact = positive_definite(rational_matrix(X))
+        assert exact is (sign > 0)
+        if exact:    # a negative one has a witness at any order
+            assert definite.definite_verdict(X).holds is None
+        v = split_definite(X, N)
+        assert v.holds is exact
+        if exact:
+            assert 0 < v.margin

@@ -26,18 +26,33 @@ choose the coordinates and the candidate. Then
   X = K^{-T} X~ K^{-1} proves W^(chi) Hurwitz;
 - unstable: W~^T X~ + X~ W~ < 0 and v^T X~ v < 0 (:func:`lmi.proofs.verify.inertia_verdict`), so
   W~, and W^(chi) with it, has an eigenvalue in the open right half-plane.
+
+Up to the order :data:`lmi.proofs.definite.CONGRUENCE_MAX_DIM` both are decided at the full
+order, where double-double congruence is affordable. Above it each definite matrix is decided
+by its blocks (:func:`split_definite`): the fast block at its own order and the slow block's
+Schur complement at order N, so the rounding level is that of the slow block, not that of
+the whole matrix.
 """
 
-import numpy as np
+import dataclasses
+import functools
+import math
 
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float
+import numpy as np
+import scipy.linalg as sla
+
+from ocp import clock
+from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, mf_transpose, multifloat
 from ocp.observer.slow_fast import fast_manifold, refine_fast_manifold, split_lyapunov
 from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 from ocp.errors import NumericalFailure, reraise_input_error
 
+from .definite import (CONGRUENCE_MAX_DIM, Verdict, definite_verdict, higher_precision,
+                       negative_witness, quadratic_form)
 from .verify import left_kron, inertia_verdict, lyapunov_verdict
 
-__all__ = ["split_verdict", "split_similarity"]
+__all__ = ["split_verdict", "split_similarity", "split_definite", "split_lyapunov_verdict",
+           "split_inertia_verdict"]
 
 
 
@@ -123,6 +138,178 @@ def split_similarity(W, E, N, H):
     return g_similarity(Wp, Ep, N, H)
 
 
+def _mirrored(parts, E):
+    """The upper triangle of a multi-float and of its entrywise bound, mirrored: exactly
+    symmetric, and still an enclosure where the exact matrix is symmetric."""
+    def mirror(a):
+        return np.triu(a) + np.triu(a, 1).T
+    return tuple(mirror(p) for p in parts), mirror(E)
+
+
+def _times_abs(E, M):
+    """An upper bound on E |M| (E >= 0 entrywise), past its rounding."""
+    return (E @ np.abs(M)) * (1 + (E.shape[1] + 8) * U)
+
+
+def _frobenius_up(E):
+    return float(np.linalg.norm(E, "fro")) * (1 + (E.size + 8) * U)
+
+
+def split_definite(X, N, X_error=None, escalate=True):
+    """Whether X = [[A, B], [B^T, F]] > 0, proven for the exact symmetric X_true within
+    ``X_error`` of X, from its blocks: A of order N, F of the rest.
+
+    With any float G ~ F^{-1} B^T and T = [[I, 0], [-G, I]] (unit triangular),
+
+        T^T X T = [[S, R^T], [R, F]],   R = B^T - F G,   S = A - B G - G^T R,
+
+    exactly. Where F >= f I, S >= s I and s f > ||R||_2^2, T^T X T > 0, so X > 0. F is
+    decided by :func:`~lmi.proofs.definite.definite_verdict` at its own order, S at order N,
+    formed in three-term multi-float within its truncation and input bounds (which, with
+    ||R||_2^2 / f, are S's formation error). So the rounding level that decides is that of
+    S's norm at order N, not that of ||X|| at the full order. In the split's coordinates X
+    is block-dominant this way: F is the fast block's large, well-conditioned weight, and
+    the slow block's margin, which a full-order test cannot see, lies in S.
+
+    Parameters
+    ----------
+    X : (n, n) array, exactly symmetric, or a tuple of them (their exact sum)
+    N : int
+        The order of the leading block A, 0 < N < n.
+    X_error : (n, n) array, optional
+        An entrywise bound on |X_true - X| (X_true symmetric); None: X itself.
+    escalate : bool
+        Passed to :func:`~lmi.proofs.definite.definite_verdict`.
+
+    Returns
+    -------
+    Verdict
+        Its margin is a proven lower bound on lambda_min(X_true):
+        lambda_min(T^T X T) / ||T||_2^2 with lambda_min(T^T X T) >= (s f - r^2) /
+        ((s + f) / 2 + sqrt(((s - f) / 2)^2 + r^2)), r >= ||R||_2, ||T||_2 <= 1 + ||G||_F
+        (0 where rounding hides it). A failing block's detail names it. F failing proves X
+        fails (a principal block). S failing proves it only where S's witness v has
+        v^T S v < 0 itself, not just below the shift ||R||^2 / f: x = T [v; 0] then has
+        x^T X x = v^T S v. Otherwise X is undecided.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.array([[1.0, 0.5, 0.0], [0.5, 1.0, 0.25], [0.0, 0.25, 1.0]])
+    >>> v = split_definite(X, 1)
+    >>> v.holds, bool(0 < v.margin < np.linalg.eigvalsh(X).min())
+    (True, True)
+    """
+    t0 = clock.now()
+    parts = multifloat(X, 3, renormalise=isinstance(X, tuple))
+    E = np.zeros_like(parts[0]) if X_error is None else np.asarray(X_error, dtype=float)
+    parts, E = _mirrored(parts, E)
+
+    def block(rows, cols):
+        return tuple(p[rows, cols] for p in parts), E[rows, cols]
+    top, rest = slice(None, N), slice(N, None)
+    (A, E_A), (B, E_B), (F, E_F) = block(top, top), block(top, rest), block(rest, rest)
+    Ff = mf_to_float(F)
+    vF = definite_verdict(Ff, formation_error=_frobenius_up(E_F), parts=list(F),
+                          escalate=escalate)
+    if vF.holds is not True:
+        return dataclasses.replace(vF, detail=f"F: {vF.detail or 'fails'}",
+                                   seconds=clock.now() - t0)
+    try:
+        G = sla.cho_solve(sla.cho_factor(Ff), mf_to_float(B).T)
+    except np.linalg.LinAlgError:
+        return Verdict(None, vF.precision, vF.margin, vF.level, clock.now() - t0,
+                       "F's Cholesky factor failed in double")
+    # R = B^T - F G and S = A - B G - G^T R, each within its input and truncation bounds
+    FG, e_fg = bounded_product(F, G)
+    R, e_r = _sum(mf_transpose(B), mf_neg(FG), E_B.T, e_fg + _times_abs(E_F, G))
+    r = _frobenius_up(np.abs(mf_to_float(R)) + e_r)
+    BG, e_bg = bounded_product(B, G)
+    GR, e_gr = bounded_product(G.T, R)
+    S, e_s = _sum(A, mf_neg(BG), E_A, e_bg + _times_abs(E_B, G))
+    S, e_s = _sum(S, mf_neg(GR), e_s, e_gr + _times_abs(e_r.T, G).T)
+    S, e_s = _mirrored(S, e_s)                  # S_true is symmetric
+    f = vF.margin
+    shift = r * r / f * (1 + 4 * U)
+    Sf = mf_to_float(S)
+    vS = definite_verdict(Sf, formation_error=_frobenius_up(e_s) + shift, parts=list(S),
+                          escalate=escalate)
+    precision = higher_precision(vF.precision, vS.precision)
+    level = max(vF.level, vS.level)
+    t_norm = 1.0 + _frobenius_up(G)
+    if vS.holds is not True:
+        # v^T S v <= (margin + shift) |v|^2 for S's witness v; x = T [v; 0] has x^T X x =
+        # v^T S v and |x| <= ||T|| |v|, so X fails only where that bound is negative
+        bound = vS.margin + shift * (1 + 4 * U) if vS.holds is False else 0.0
+        fails = bound < 0
+        return Verdict(False if fails else None, precision,
+                       bound / (t_norm * t_norm) * (1 - 8 * U) if fails else vS.margin, level,
+                       clock.now() - t0, f"S (order {N}): {vS.detail or 'fails'}")
+    s_lo = vS.margin + shift * (1 - 4 * U)    # lambda_min(S) >= margin + shift
+    num = s_lo * f * (1 - 4 * U) - r * r * (1 + 4 * U)
+    den = ((s_lo + f) / 2 + math.sqrt(((s_lo - f) / 2) ** 2 + r * r)) * (1 + 8 * U)
+    margin = max(num / den / (t_norm * t_norm) * (1 - 8 * U), 0.0)
+    return Verdict(True, precision, margin, level, clock.now() - t0,
+                   f"by blocks: F (order {F[0].shape[0]}) and S (order {N})")
+
+
+def _split_inequality(Wt, Et, Xt):
+    """Q = -(W~^T X~ + X~ W~) for the float X~ and the multi-float W~ within Et of the exact
+    one: a three-term multi-float and an entrywise bound on its distance to the exact Q."""
+    P, e_p = bounded_product(Xt, Wt)
+    e = e_p + _times_abs(Et.T, Xt).T            # |X~| Et, X~ symmetric
+    return _sum(mf_neg(P), mf_neg(mf_transpose(P)), e, e.T)
+
+
+def split_lyapunov_verdict(Wt, Et, Xt, N, escalate=True):
+    """Whether X~ > 0 and W~^T X~ + X~ W~ < 0, proven for every W~ within the entrywise bound
+    Et of the multi-float ``Wt``, both by blocks (:func:`split_definite`): the inequality
+    is formed in three-term multi-float at the full order, and decided at orders N and
+    n - N. Returns a Verdict as :func:`lmi.proofs.verify.lyapunov_verdict` does."""
+    t0 = clock.now()
+    vx = split_definite(Xt, N, escalate=escalate)
+    if vx.holds is not True:
+        return dataclasses.replace(vx, detail=f"X > 0: {vx.detail or 'fails'}",
+                                   seconds=clock.now() - t0)
+    Q, e_q = _split_inequality(Wt, Et, Xt)
+    vq = split_definite(Q, N, e_q, escalate=escalate)
+    if vq.holds is not True:
+        return dataclasses.replace(vq, detail=f"W^T X + X W < 0: {vq.detail or 'fails'}",
+                                   seconds=clock.now() - t0)
+    return Verdict(True, higher_precision(vx.precision, vq.precision),
+                   min(vx.margin, vq.margin), max(vx.level, vq.level), clock.now() - t0,
+                   f"X > 0 and W^T X + X W < 0 {vq.detail}")
+
+
+def split_inertia_verdict(Wt, Et, Xt, N, escalate=True):
+    """Whether W~ has an eigenvalue in the open right half-plane, proven for every W~ within
+    Et of ``Wt``: W~^T X~ + X~ W~ < 0 by blocks (:func:`split_definite`) and a vector x with
+    x^T X~ x < 0 (Ostrowski and Schneider, as :func:`lmi.proofs.verify.inertia_verdict`).
+    x = [v; -G v] with G = F^{-1} B^T and v the least eigenvector of A - B G, X~'s blocks:
+    a negative eigenvalue of X~ lies in its Schur complement."""
+    t0 = clock.now()
+    Q, e_q = _split_inequality(Wt, Et, Xt)
+    vq = split_definite(Q, N, e_q, escalate=escalate)
+    if vq.holds is not True:
+        return Verdict(None, vq.precision, vq.margin, vq.level, clock.now() - t0,
+                       f"W^T X + X W < 0 not proven: {vq.detail or 'fails'}")
+    A, B, F = Xt[:N, :N], Xt[:N, N:], Xt[N:, N:]
+    try:
+        G = sla.cho_solve(sla.cho_factor(F), B.T)
+    except np.linalg.LinAlgError:
+        G = np.linalg.lstsq(F, B.T, rcond=None)[0]
+    S = A - B @ G
+    w, V = np.linalg.eigh((S + S.T) / 2)
+    x = np.concatenate([V[:, 0], -G @ V[:, 0]])
+    neg = negative_witness(functools.partial(quadratic_form, Xt), x, 0.0)
+    if neg is None:
+        return Verdict(None, vq.precision, vq.margin, vq.level, clock.now() - t0,
+                       f"no vector with v^T X v < 0 proven (Schur complement's least "
+                       f"eigenvalue {w[0]:.3e})")
+    return Verdict(True, vq.precision, vq.margin, vq.level, clock.now() - t0,
+                   f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0 {vq.detail}")
+
+
 def split_verdict(W, E, N, stable, Z=None, escalate=True):
     """The proof of the module for W^(chi) given as a multi-float ``W`` within the entrywise
     bound ``E`` of the exact one (:func:`lmi.proofs.formation.w_parts`): that it is Hurwitz
@@ -163,6 +350,11 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
         return None, "the fast block admits no Lyapunov weight (Q_Z is not positive definite)"
     Xt = (Xt + Xt.T) / 2
     Wt, Et = g_similarity(Wp, Ep, N, H)
+    if Wt[0].shape[0] > CONGRUENCE_MAX_DIM:
+        # past the full order's escalation the blocks decide at orders N and n - N
+        v = (split_lyapunov_verdict(Wt, Et, Xt, N, escalate) if stable
+             else split_inertia_verdict(Wt, Et, Xt, N, escalate))
+        return v, None
     v = (lyapunov_verdict(Wt, Xt, W_error=Et, escalate=escalate) if stable
          else inertia_verdict(Wt, Xt, W_error=Et, escalate=escalate))
     return v, None
