@@ -145,3 +145,26 @@ def test_a_proven_bracket_needs_its_ray(paper):
     ray = o.threshold_bracket_proof["stable_above_hi"]
     assert o.threshold_bracket_proven is (o.threshold_bracket_proof["proven"] and ray["holds"])
     assert ray["holds"] and "closed form of (14)" in ray["by"]
+
+
+def test_past_the_full_orders_limit_the_bracket_rests_on_the_split_alone(paper_design,
+                                                                          monkeypatch):
+    """With the limits lowered to paper_3x3's size, as on grids past them: both ends are
+    proven in the split's coordinates by blocks (numpy agrees at both), the unit Lyapunov
+    fallback is not tried, and the ray is not built without a certificate at hand."""
+    from lmi.chains import bracket as br
+    from lmi.proofs import split_verdict as sv
+    pr, des = paper_design
+    monkeypatch.setattr(br, "UNIT_LYAPUNOV_MAX_DIM", 0)
+    monkeypatch.setattr(sv, "CONGRUENCE_MAX_DIM", 0)
+    thr = stability_threshold(pr, des).threshold
+    b = proven_threshold_bracket(pr, des, thr)
+    assert b["proven"] and b["relative_width"] <= 1e-4
+    assert "by blocks" in b["hi_proof"]["detail"] and "by blocks" in b["lo_proof"]["detail"]
+    lo, hi = b["bracket"]
+    assert np.linalg.eigvals(error_matrix(pr, des, lo)).real.max() > 0
+    assert np.linalg.eigvals(error_matrix(pr, des, hi)).real.max() < 0
+    wrong = proven_threshold_bracket(pr, des, 0.5 * thr)
+    assert not wrong["proven"] and "unit Lyapunov solution not tried" in wrong["reason"]
+    ray = br.stable_above(pr, des, hi)
+    assert not ray["holds"] and "not built" in ray["reason"]

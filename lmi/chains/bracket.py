@@ -33,6 +33,7 @@ from ocp.linalg import norm_2
 from ocp.errors import reraise_input_error
 
 from ..proofs.certificate import certified_closed_form_fixed_T, unit_lyapunov_solution
+from ..proofs.definite import CONGRUENCE_MAX_DIM
 from ..proofs.formation import coupling_parts, w_parts
 from .chain import lyapunov_chain, unit_lyapunov_from_eigen
 from .split_chain import split_chain
@@ -41,18 +42,23 @@ from ..proofs.verify import inertia_verdict, lyapunov_verdict
 
 __all__ = ["proven_threshold_bracket", "proven_bracket_end", "bracket_attempted",
            "bracket_of_ends", "OFFSETS",
-           "BRACKET_MAX_DIM", "stable_above", "RAY_LINKS"]
+           "BRACKET_MAX_DIM", "UNIT_LYAPUNOV_MAX_DIM", "stable_above", "RAY_LINKS"]
 
 #: Relative distances from the threshold at which each end is tried in the split's
 #: coordinates, nearest first.
 SPLIT_OFFSETS = (4e-5, 4e-4)
 #: Largest m(n+m) at which the split's coordinates are tried: the proof's dense three-term
 #: products cost (m(n+m))^3, and above this one try costs more than the section it proves.
-SPLIT_MAX_DIM = 2048
+SPLIT_MAX_DIM = 4096
 #: ... and then with the unit Lyapunov solution.
 OFFSETS = (4e-5, 4e-4, 4e-3, 4e-2)
+#: Largest m(n+m) at which the unit Lyapunov solution is tried, and the ray above hi
+#: proven: their verdicts are decided at the full order, whose escalation stops at
+#: :data:`lmi.proofs.definite.CONGRUENCE_MAX_DIM`, and above it they cost minutes per try
+#: without deciding.
+UNIT_LYAPUNOV_MAX_DIM = CONGRUENCE_MAX_DIM
 #: Largest m(n+m) at which the bracket is tried (each try is a dense Lyapunov solve).
-BRACKET_MAX_DIM = 2048
+BRACKET_MAX_DIM = SPLIT_MAX_DIM
 #: Predicted relative residual of the Lyapunov solution in double above which a try is
 #: skipped (:func:`_predicted_residual`).
 MAX_PREDICTED_RESIDUAL = 1.0
@@ -146,6 +152,10 @@ def _end(data, N, thr, sign):
     if chi is not None:
         return chi, v, [chi]
     split_why = f"{v}; " if v else ""
+    size = data.L1.shape[0] * N
+    if size > UNIT_LYAPUNOV_MAX_DIM:
+        return None, split_why + (f"the unit Lyapunov solution not tried at m(n+m) = {size} "
+                                  f"> {UNIT_LYAPUNOV_MAX_DIM}"), []
     first, last, formed = _first_offset(data, thr, sign)
     tried = []
     if first is None:
@@ -236,7 +246,8 @@ def stable_above(problem, design, hi, above=None, max_links=RAY_LINKS):
     the certified closed form of (14), which covers every chi above it. Where its first
     link cannot be built (hi lies in the band where double precision does not decide the
     sign of W's abscissa), links in the slow-fast split's coordinates are built down from
-    chi_a to hi (:func:`lmi.chains.split_chain.split_chain`).
+    chi_a to hi (:func:`lmi.chains.split_chain.split_chain`). Those chains are built only
+    up to m(n+m) = :data:`UNIT_LYAPUNOV_MAX_DIM`.
 
     Returns
     -------
@@ -245,8 +256,12 @@ def stable_above(problem, design, hi, above=None, max_links=RAY_LINKS):
     """
     t0 = clock.now()
     out = {"holds": False, "by": None, "links": 0, "reason": None}
+    size = problem.m * problem.N
     if above is not None and above[0] is not None and above[0] <= hi:
         out.update(holds=True, by=f"{above[1]}: every chi >= {above[0]:.8g}")
+    elif size > UNIT_LYAPUNOV_MAX_DIM:
+        out["reason"] = (f"no certificate at hand covers hi, and chains up to one are not "
+                         f"built at m(n+m) = {size} > {UNIT_LYAPUNOV_MAX_DIM}")
     else:
         if above is None or above[0] is None:
             tail = certified_closed_form_fixed_T(problem, design)

@@ -155,7 +155,45 @@ def _frobenius_up(E):
     return float(np.linalg.norm(E, "fro")) * (1 + (E.size + 8) * U)
 
 
-def split_definite(X, N, X_error=None, escalate=True):
+def _block_jacobi(Ff, k):
+    """blockdiag(R_1^{-1}, ..., R_q^{-1}) with R_i^T R_i (Cholesky, in double) the i-th
+    diagonal block of order k of Ff: the basis in which those blocks are ~I. None where a
+    block's Cholesky factor fails."""
+    out = []
+    for i in range(Ff.shape[0] // k):
+        b = slice(i * k, (i + 1) * k)
+        try:
+            R = sla.cholesky((Ff[b, b] + Ff[b, b].T) / 2)
+        except np.linalg.LinAlgError:
+            return None
+        out.append(sla.solve_triangular(R, np.eye(k)))
+    return out
+
+
+def _block_congruence(parts, E, N, D):
+    """C^T X C for C = blockdiag(I_N, D_1, ..., D_q) (float blocks), X the three-term
+    multi-float ``parts`` within the entrywise bound E of the exact one: C^T X C in three-term
+    multi-float and its bound (truncations, and E carried through |C|), mirrored."""
+    k = D[0].shape[0]
+    cols = [slice(N + i * k, N + (i + 1) * k) for i in range(len(D))]
+    P = [p.copy() for p in parts]
+    e1 = E.copy()
+    for c, Di in zip(cols, D):
+        prod, trunc = bounded_product(tuple(p[:, c] for p in parts), Di)
+        for p, q in zip(P, prod):
+            p[:, c] = q
+        e1[:, c] = trunc + _times_abs(E[:, c], Di)
+    out = [p.copy() for p in P]
+    e2 = e1.copy()
+    for r, Di in zip(cols, D):
+        prod, trunc = bounded_product(Di.T, tuple(p[r, :] for p in P))
+        for o, q in zip(out, prod):
+            o[r, :] = q
+        e2[r, :] = trunc + _times_abs(e1[r, :].T, Di).T
+    return _mirrored(tuple(out), e2)
+
+
+def split_definite(X, N, X_error=None, escalate=True, fast_block=None):
     """Whether X = [[A, B], [B^T, F]] > 0, proven for the exact symmetric X_true within
     ``X_error`` of X, from its blocks: A of order N, F of the rest.
 
@@ -180,11 +218,20 @@ def split_definite(X, N, X_error=None, escalate=True):
         An entrywise bound on |X_true - X| (X_true symmetric); None: X itself.
     escalate : bool
         Passed to :func:`~lmi.proofs.definite.definite_verdict`.
+    fast_block : int, optional
+        Where F consists of q x q blocks of this order k: X is first taken to C^T X C with
+        C = blockdiag(I_N, R_1^{-1}, ..., R_q^{-1}), R_i^T R_i the i-th diagonal block of F
+        (block Jacobi, in double: C only chooses the basis), formed in three-term multi-float
+        within its bounds. C^T X C > 0 proves X > 0 (it makes C nonsingular). The diagonal
+        scaling of the Cholesky test leaves F's condition spread across its diagonal blocks;
+        block Jacobi removes it to within a factor q of the best block-diagonal basis
+        (Demmel, SIAM J. Numer. Anal. 20 (1983) 599-610).
 
     Returns
     -------
     Verdict
-        Its margin is a proven lower bound on lambda_min(X_true):
+        Its margin is a proven lower bound on lambda_min(X_true): with C, divided by
+        ||C||_2^2 <= max(1, max_i ||R_i^{-1}||_F^2), and otherwise
         lambda_min(T^T X T) / ||T||_2^2 with lambda_min(T^T X T) >= (s f - r^2) /
         ((s + f) / 2 + sqrt(((s - f) / 2)^2 + r^2)), r >= ||R||_2, ||T||_2 <= 1 + ||G||_F
         (0 where rounding hides it). A failing block's detail names it. F failing proves X
@@ -204,6 +251,11 @@ def split_definite(X, N, X_error=None, escalate=True):
     parts = multifloat(X, 3, renormalise=isinstance(X, tuple))
     E = np.zeros_like(parts[0]) if X_error is None else np.asarray(X_error, dtype=float)
     parts, E = _mirrored(parts, E)
+    c_norm2 = 1.0
+    D = None if fast_block is None else _block_jacobi(mf_to_float(parts)[N:, N:], fast_block)
+    if D is not None:
+        parts, E = _block_congruence(parts, E, N, D)
+        c_norm2 = max(1.0, max(_frobenius_up(Di) for Di in D)) ** 2 * (1 + 4 * U)
 
     def block(rows, cols):
         return tuple(p[rows, cols] for p in parts), E[rows, cols]
@@ -212,8 +264,10 @@ def split_definite(X, N, X_error=None, escalate=True):
     Ff = mf_to_float(F)
     vF = definite_verdict(Ff, formation_error=_frobenius_up(E_F), parts=list(F),
                           escalate=escalate)
+    basis = "" if D is None else f" in the block-Jacobi basis of order {fast_block}"
     if vF.holds is not True:
-        return dataclasses.replace(vF, detail=f"F: {vF.detail or 'fails'}",
+        return dataclasses.replace(vF, margin=vF.margin / c_norm2 * (1 - 4 * U),
+                                   detail=f"F{basis}: {vF.detail or 'fails'}",
                                    seconds=clock.now() - t0)
     try:
         G = sla.cho_solve(sla.cho_factor(Ff), mf_to_float(B).T)
@@ -242,15 +296,15 @@ def split_definite(X, N, X_error=None, escalate=True):
         # v^T S v and |x| <= ||T|| |v|, so X fails only where that bound is negative
         bound = vS.margin + shift * (1 + 4 * U) if vS.holds is False else 0.0
         fails = bound < 0
-        return Verdict(False if fails else None, precision,
-                       bound / (t_norm * t_norm) * (1 - 8 * U) if fails else vS.margin, level,
-                       clock.now() - t0, f"S (order {N}): {vS.detail or 'fails'}")
+        margin = bound / (t_norm * t_norm) if fails else vS.margin
+        return Verdict(False if fails else None, precision, margin / c_norm2 * (1 - 8 * U),
+                       level, clock.now() - t0, f"S (order {N}){basis}: {vS.detail or 'fails'}")
     s_lo = vS.margin + shift * (1 - 4 * U)    # lambda_min(S) >= margin + shift
     num = s_lo * f * (1 - 4 * U) - r * r * (1 + 4 * U)
     den = ((s_lo + f) / 2 + math.sqrt(((s_lo - f) / 2) ** 2 + r * r)) * (1 + 8 * U)
-    margin = max(num / den / (t_norm * t_norm) * (1 - 8 * U), 0.0)
+    margin = max(num / den / (t_norm * t_norm) / c_norm2 * (1 - 12 * U), 0.0)
     return Verdict(True, precision, margin, level, clock.now() - t0,
-                   f"by blocks: F (order {F[0].shape[0]}) and S (order {N})")
+                   f"by blocks: F (order {F[0].shape[0]}) and S (order {N}){basis}")
 
 
 def _split_inequality(Wt, Et, Xt):
@@ -267,12 +321,12 @@ def split_lyapunov_verdict(Wt, Et, Xt, N, escalate=True):
     is formed in three-term multi-float at the full order, and decided at orders N and
     n - N. Returns a Verdict as :func:`lmi.proofs.verify.lyapunov_verdict` does."""
     t0 = clock.now()
-    vx = split_definite(Xt, N, escalate=escalate)
+    vx = split_definite(Xt, N, escalate=escalate, fast_block=N)
     if vx.holds is not True:
         return dataclasses.replace(vx, detail=f"X > 0: {vx.detail or 'fails'}",
                                    seconds=clock.now() - t0)
     Q, e_q = _split_inequality(Wt, Et, Xt)
-    vq = split_definite(Q, N, e_q, escalate=escalate)
+    vq = split_definite(Q, N, e_q, escalate=escalate, fast_block=N)
     if vq.holds is not True:
         return dataclasses.replace(vq, detail=f"W^T X + X W < 0: {vq.detail or 'fails'}",
                                    seconds=clock.now() - t0)
@@ -289,7 +343,7 @@ def split_inertia_verdict(Wt, Et, Xt, N, escalate=True):
     a negative eigenvalue of X~ lies in its Schur complement."""
     t0 = clock.now()
     Q, e_q = _split_inequality(Wt, Et, Xt)
-    vq = split_definite(Q, N, e_q, escalate=escalate)
+    vq = split_definite(Q, N, e_q, escalate=escalate, fast_block=N)
     if vq.holds is not True:
         return Verdict(None, vq.precision, vq.margin, vq.level, clock.now() - t0,
                        f"W^T X + X W < 0 not proven: {vq.detail or 'fails'}")
@@ -310,16 +364,22 @@ def split_inertia_verdict(Wt, Et, Xt, N, escalate=True):
                    f"v^T X v / v^T v <= {neg:.3e} with W^T X + X W < 0 {vq.detail}")
 
 
+#: Refinements of the fast manifold H in multi-float (:func:`split_verdict`).
+H_REFINEMENTS = 2
+
+
 def split_verdict(W, E, N, stable, Z=None, escalate=True):
     """The proof of the module for W^(chi) given as a multi-float ``W`` within the entrywise
     bound ``E`` of the exact one (:func:`lmi.proofs.formation.w_parts`): that it is Hurwitz
     (``stable``) or that it has an eigenvalue in the open right half-plane.
 
-    H is refined once against the Riccati residual of the exact similar matrix (its lower
-    left block, formed in multi-float), and kept as the exact sum H + D of the two floats: in
-    double that residual stalls at eps ||A_rr|| ||H||, orders of magnitude above what the
-    Lyapunov weight of the fast block, ~1 / (distance to the threshold), tolerates in the
-    proof.
+    H is refined :data:`H_REFINEMENTS` times against the Riccati residual of the exact
+    similar matrix (its lower left block, formed in multi-float), and kept as a three-term
+    multi-float: in double that residual stalls at eps ||A_rr|| ||H||, orders of magnitude
+    above what the Lyapunov weight of the fast block, ~1 / (distance to the threshold),
+    tolerates in the proof. Each refinement solves the linearised equation, so the residual
+    left is of the order of the previous one squared: the fast weight beta multiplies it in
+    the inequality's off-diagonal block, whose square over beta shifts the slow block.
 
     Returns
     -------
@@ -335,13 +395,17 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
     if not sp.converged:
         return None, (f"the fast manifold's fixed point did not converge (relative residual "
                       f"{sp.residual:.1e})")
-    D = refine_fast_manifold(sp, mf_to_float(_riccati_residual(Wp, N, sp.H)), blocks[3])
-    H = (sp.H, D)
-    Hf = sp.H + D
-    Acc, Acr, _, Arr = blocks
+    H = sp.H
+    for _ in range(H_REFINEMENTS):
+        D = refine_fast_manifold(sp, mf_to_float(_riccati_residual(Wp, N, H)), blocks[3])
+        H = multifloat((H, D) if isinstance(H, np.ndarray) else H + (D,), 3,
+                       renormalise=True)
+    Wt, Et = g_similarity(Wp, Ep, N, H)
+    # the candidate from the matrix proven, not from its blocks recombined in double
+    Wf = mf_to_float(Wt)
     try:
         # the weight of r = x_k - x_1 that is the orthonormal basis' I (x) Z
-        Xt, _, _ = split_lyapunov(Acc + Acr @ Hf, Arr - Hf @ Acr, Acr, m, Z,
+        Xt, _, _ = split_lyapunov(Wf[:N, :N], Wf[N:, N:], Wf[:N, N:], m, Z,
                                   weight=np.eye(m - 1) - 1.0 / m)
     except (np.linalg.LinAlgError, NumericalFailure, ValueError) as exc:
         reraise_input_error(exc)
@@ -349,7 +413,6 @@ def split_verdict(W, E, N, stable, Z=None, escalate=True):
     if Xt is None:
         return None, "the fast block admits no Lyapunov weight (Q_Z is not positive definite)"
     Xt = (Xt + Xt.T) / 2
-    Wt, Et = g_similarity(Wp, Ep, N, H)
     if Wt[0].shape[0] > CONGRUENCE_MAX_DIM:
         # past the full order's escalation the blocks decide at orders N and n - N
         v = (split_lyapunov_verdict(Wt, Et, Xt, N, escalate) if stable
