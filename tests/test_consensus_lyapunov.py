@@ -2,6 +2,8 @@
 3 x 3 grid and on random connected graphs, and its proof's parts against inputs where they
 must fail."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -10,6 +12,7 @@ from benchmarks.verification import exact_definite, ill_conditioned
 from lmi.ladder.consensus_lyapunov import (IDENTITY_RESTRICTION, KEY, _Elimination, _proof,
                                     consensus_lyapunov, identity_codesign,
                                     laplacian_exactly_psd, slope_verdict)
+from lmi.proofs import verify
 from lmi.proofs.verify import definite_verdict
 from ocp.errors import NotObservableError, NotStabilizableError, NumericalFailure
 from ocp.observer import effective_gain, error_matrix, stability_threshold
@@ -170,3 +173,24 @@ def test_no_common_t_certifies_a_lower_gain_with_z_identity(paper_case, identity
         assert elim.consensus_block(st, hi) is not None
         chi_T = elim.least_chi(st, chi_I * lam / 2, hi, 1e-4)
         assert chi_T / lam >= chi_I * (1 - 2e-3)
+
+
+def test_by_the_consensus_block_the_proof_holds_where_it_holds_and_only_there(paper_case,
+                                                                             monkeypatch):
+    """With the full order's stages kept from proving anything (as past their order on the
+    larger grids), the inequality in the consensus basis is decided by blocks: the
+    certificate's X is proven at its chi and far above it, and neither X without its
+    consensus term nor X below the threshold (where numpy finds W(chi) unstable) is."""
+    pr, des, thr, r = paper_case
+    full_order = verify.scaled_stage
+    monkeypatch.setattr(verify, "CONGRUENCE_MAX_DIM", 0)
+    monkeypatch.setattr(verify, "scaled_stage",
+                        lambda *a, **k: dataclasses.replace(full_order(*a, **k), margin=None))
+    Z = r.checks["Z"]
+    for k in (1.0, 1e3):
+        v = _proof(pr, des, des.T, Z, r.Y, k * r.chi)
+        assert v.holds is True and "by blocks" in v.detail
+    assert _proof(pr, des, des.T, Z, np.zeros_like(Z), r.chi).holds is not True
+    low = 0.5 * thr
+    assert _abscissa(pr, des, low) > 0
+    assert _proof(pr, des, des.T, Z, r.Y, low).holds is not True

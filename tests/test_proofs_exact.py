@@ -263,7 +263,7 @@ def _block_dominant(rng, n, N, boundary):
 def test_no_split_definiteness_verdict_is_unsound():
     """split_definite decides X > 0 only as exact arithmetic does, on dense matrices at the
     boundary of definiteness and on block-dominant ones whose Schur complement is."""
-    from lmi.proofs.split_verdict import split_definite
+    from lmi.proofs.by_blocks import split_definite
     rng = np.random.default_rng(7)
     decided = 0
     for k in range(90):

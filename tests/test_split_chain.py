@@ -9,7 +9,8 @@ from lmi.chains.split_chain import (_at, _ExactParts, _g_similarity_double, _spl
                              _sum_difference_double, _weighted, fast_weight, split_chain,
                              split_link_matrix)
 from lmi.proofs import definite
-from lmi.proofs.split_verdict import (g_similarity, _sum_difference_basis, split_definite,
+from lmi.proofs.by_blocks import split_definite
+from lmi.proofs.split_verdict import (g_similarity, _sum_difference_basis,
                                       split_inertia_verdict, split_lyapunov_verdict,
                                       sum_difference_similarity)
 from lmi.proofs.verify import lyapunov_verdict

@@ -57,7 +57,8 @@ from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 from ..proofs.formation import coupling_parts, w_parts
 from .chain import (CHAIN_ESCALATE_MAX_DIM, link_record, SHRINK, TIME_CREEP_FACTOR, ChainResult,
                     too_slow, links_to)
-from ..proofs.split_verdict import g_similarity, bounded_product, sum_difference_similarity
+from ..proofs.by_blocks import bounded_product
+from ..proofs.split_verdict import g_similarity, sum_difference_similarity
 from ..proofs.verify import definite_verdict, lyapunov_verdict
 
 __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BETA_FACTORS",

@@ -20,6 +20,7 @@ from ocp.multifloat import mf_matmul, multifloat, two_sum
 from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
                           gamma, power_of_two_scaling, round_up, scale_exactly)
 
+from .by_blocks import split_definite
 from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
                        higher_precision, mf_product, mf_sum, ball_stage, negative_witness,
@@ -531,6 +532,20 @@ def _witness_verdict(W, X, C, st, w_term, t0):
                    "a vector v on which the Lyapunov inequality is proven to fail")
 
 
+def _by_consensus_block(parts, E_mf, w_term, N, vx, t0):
+    """True where the multi-float ``parts`` (the inequality in the basis S_m (x) I, within
+    E_mf entrywise and w_term in 2-norm of the exact matrix) are proven positive definite by
+    :func:`lmi.proofs.by_blocks.split_definite` with the consensus block of order N leading:
+    past the congruence stage's order, the consensus margin is decided at order N. Else
+    None."""
+    v = split_definite(tuple(parts), N, E_mf, fast_block=N)
+    margin = (v.margin - w_term * (1 + 4 * U)) * (1 - 4 * U)
+    if v.holds is not True or margin <= 0:
+        return None
+    return Verdict(True, higher_precision(v.precision, vx.precision), min(margin, vx.margin),
+                   max(v.level, vx.level), clock.now() - t0, v.detail)
+
+
 def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
     """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic stages."""
     n = C.shape[0]
@@ -552,6 +567,10 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
         if m2 is not None:
             return Verdict(True, higher_precision(CONGRUENCE, vx.precision), min(m2, vx.margin),
                            max(l2, vx.level), clock.now() - t0)
+    if escalate and Sm is not None and n > CONGRUENCE_MAX_DIM and not hopeless:
+        blocks = _by_consensus_block(parts, E_mf, w_term, n // Sm.shape[0], vx, t0)
+        if blocks is not None:
+            return blocks
     ball_ok = escalate and n <= BALL_MAX_DIM and not hopeless
     tried = "double-double"
     if ball_ok:
