@@ -316,3 +316,18 @@ def test_no_split_lyapunov_or_inertia_verdict_is_unsound():
             assert split_lyapunov_verdict((W,), np.zeros_like(W), Xt, N).holds is not True
         proven[stable] += v.holds is True
     assert proven[True] >= 10 and proven[False] >= 10, proven
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_an_offset_given_as_an_exact_sum_is_decided_past_its_rounding(sign):
+    """C = [[1, 1], [1, 1]] + sign 2^-60 I (W = 0, X = I): its rounding to double is singular,
+    so only the exact sum decides. As a tuple the positive one is proven and the negative
+    one is not; as its rounding neither is. Exact rationals confirm the answers."""
+    hi = np.ones((2, 2))
+    lo = sign * 2.0 ** -60 * np.eye(2)
+    W, X = np.zeros((2, 2)), np.eye(2)
+    exact = positive_definite(rational_matrix(hi) + rational_matrix(lo))
+    assert exact is (sign > 0)
+    v = lyapunov_verdict(W, X, offset=(hi, lo))
+    assert (v.holds is True) is exact
+    assert lyapunov_verdict(W, X, offset=hi + lo).holds is not True

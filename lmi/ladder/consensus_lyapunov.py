@@ -34,7 +34,7 @@ strictly enlarged). The least such chi is bisected for each theta, and theta is 
 Proof (independent of the construction), at chi_0 slightly above the bisected value:
 :func:`lmi.proofs.verify.lyapunov_verdict` with X passed as its two exact parts, in the integer
 consensus basis S = S_m (x) I (:func:`lmi.proofs.certificate.consensus_basis_factor`) on W_0's
-floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset formed from
+floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as a three-term offset formed from
 T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
 or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
 (:func:`lmi.proofs.formation.w_parts`); X > 0 from its blocks Z and Z + m Y
@@ -54,10 +54,10 @@ import scipy.linalg as sla
 
 from ocp import clock
 from ocp.linalg import norm_2, scalar_multiple_of_identity
-from ocp.multifloat import mf_add, mf_matmul, mf_to_float, mf_transpose
+from ocp.multifloat import mf_add, mf_matmul, mf_transpose, multifloat, two_prod
 from ocp.observer import consensus_basis, effective_gain, error_matrix
 from ocp.observer.slow_fast import consensus_blocks
-from ocp.rounding import UNIT_ROUNDOFF as U, gamma
+from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
 from ..proofs.formation import coupling_parts, drift_rounding, inverse_dd, w_parts
@@ -96,9 +96,10 @@ SEARCH_TOL, FINAL_TOL = 1e-2, 1e-3
 #: Strict enlargement of Q in the Riccati equation: in the search relative to ||Q|| and small
 #: (it would move the least chi); for the proof the largest of PROOF_STRICTNESS, relative to
 #: ||A~|| ||X_c||, that still has a solution at the proof's chi (the margin the verdict sees;
-#: below the last one an offset is not worth a verdict's cost).
+#: below the last one an offset is not worth a verdict's cost). The least ones are for the
+#: larger grids, whose consensus block is decided by blocks at its own order.
 STRICTNESS = 1e-10
-PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
+PROOF_STRICTNESS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
 _SOLVER = "Riccati elimination"
 
 
@@ -321,21 +322,35 @@ def _search(elim, threshold, limit, thetas=THETAS):
 
 
 def _slope_offset(T, Z, chi, LS):
-    """(C, E): C = chi LS (x) (Z T^{-1} + T^{-1} Z) for the exact inverse of the float T,
-    formed from T^{-1} in double-double (:func:`lmi.proofs.formation.inverse_dd`), and an entrywise
-    bound E on |C - C_true|: the inverse's distance r (2-norm, so entrywise) through Z, the
-    three-term product's splitting bound, and the roundings of the sum and of the two
-    products with chi LS."""
+    """(C, E): C = chi LS (x) (Z T^{-1} + T^{-1} Z) for the exact inverse of the float T, as
+    a three-term multi-float, and an entrywise bound E on |C - C_true|. T^{-1} is formed in
+    triple-double (:func:`lmi.proofs.formation.inverse_dd`), the symmetric sum in three-term
+    multi-float, and each Kronecker product of its terms with those of chi LS error-free
+    (:func:`ocp.multifloat.two_prod`). E carries the inverse's distance r (2-norm, so
+    entrywise) through Z, the product's splitting bound, the sum's and the final
+    renormalisation's truncation, and what underflow adds: no rounding to double, whose
+    u |C| the consensus block's Schur complement inherits through the fast block on the
+    larger grids."""
     n = T.shape[0]
     R, r = inverse_dd(T)
     P = mf_matmul(Z, R, 3)
-    S = mf_to_float(mf_add(P, mf_transpose(P), 3))
-    S = (S + S.T) / 2                    # the rounding of an exactly symmetric sum
+    S = tuple(np.triu(q) + np.triu(q, 1).T for q in mf_add(P, mf_transpose(P), 3))
     e_S = (2 * (norm2_bound(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
-           * (1 + 8 * U) + 2 * U * np.abs(S))
-    cl = float(chi) * LS
-    C = np.kron(cl, S)
-    E = (np.kron(np.abs(cl), e_S) + 3 * U * np.abs(C)) * (1 + 8 * U)
+           + MULTIFLOAT_REL * (np.abs(P[0]) + np.abs(P[0].T))) * (1 + 8 * U)
+    cl = two_prod(float(chi), np.asarray(LS, dtype=float))
+    ones_n, ones_m = np.ones((n, n)), np.ones(LS.shape)
+    parts = []
+    for a in cl:
+        if not np.any(a):
+            continue
+        big_a = np.kron(a, ones_n)
+        for b in S:
+            if np.any(b):
+                parts.extend(two_prod(big_a, np.kron(ones_m, b)))
+    C = multifloat(tuple(parts), 3, renormalise=True)
+    C = tuple(np.triu(q) + np.triu(q, 1).T for q in C)
+    E = (np.kron(np.abs(cl[0]) + np.abs(cl[1]), e_S) + MULTIFLOAT_REL * np.abs(C[0])
+         + UNDERFLOW_BOUND) * (1 + 8 * U)
     return C, E
 
 

@@ -2,6 +2,8 @@
 
 - :mod:`~lmi.proofs.definite`: the definiteness verdict and its stages, escalating from
   double to double-double, a congruence, and ball arithmetic (python-flint);
+- :mod:`~lmi.proofs.by_blocks`: definiteness from a matrix's blocks, the slow one's Schur
+  complement decided at its own order, and the bounded three-term products that form them;
 - :mod:`~lmi.proofs.verify`: Lyapunov and inertia verdicts, their matrices formed with a
   bound or error-free, decided by those stages;
 - :mod:`~lmi.proofs.split_verdict`: the same verdicts in the slow-fast split's coordinates;

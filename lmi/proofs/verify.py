@@ -143,13 +143,13 @@ def _formed_exactly(W, Xp, C, E_C=None, basis=None):
     """(parts, M, E_parts, E): the exact matrix C - (X W + W^T X), or in the basis
     S = S_m (x) I the matrix C - S^T (X W + W^T X) S (C then given in that basis), as
     multi-float parts whose sum is within E_parts (entrywise) of it; M is that sum rounded
-    to double, within E."""
+    to double, within E. C is an array or a list of them (their exact sum)."""
     n = W[0].shape[0]
     N = None if basis is None else n // basis.shape[0]
     Pm, Pb = _mf_xw(Xp, W, N)
     if basis is not None:
         Pm, Pb = _congruence(basis, Pm, Pb)
-    parts = [C]
+    parts = list(C) if isinstance(C, list) else [C]
     for p in Pm:
         parts.extend(two_sum(-p, -p.T))
     M = mf_sum(parts)        # symmetric: every part is
@@ -316,6 +316,24 @@ def _add_bounds(*bounds):
     return given[0] if len(given) == 1 else sum(given) * (1 + 4 * len(given) * U)
 
 
+def _offset_tail(parts):
+    """(C, (tail, bound)) of an offset given as the exact sum of ``parts``: C its leading
+    term of three, the other two kept for the multi-float formation, and an entrywise bound
+    on |C_true - C| (those two, and what the renormalisation drops)."""
+    c = multifloat(tuple(np.asarray(p, dtype=float) for p in parts), 3, renormalise=True)
+    bound = (np.abs(c[1]) + np.abs(c[2]) + MULTIFLOAT_REL * np.abs(c[0])
+             + UNDERFLOW_BOUND) * (1 + 4 * U)
+    return c[0], (list(c[1:]), bound)
+
+
+def _with_bound(offset_error, E):
+    """An offset error (a 2-norm bound or an entrywise one) with the entrywise bound E
+    added: entrywise where it is, else through ||E||_F >= ||E||_2."""
+    if np.ndim(offset_error) == 0:
+        return float(offset_error) + round_up(np.linalg.norm(E, "fro"), E.size)
+    return (np.asarray(offset_error, dtype=float) + E) * (1 + 2 * U)
+
+
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
                      escalate=True, extended=True, x_verdict=None):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
@@ -331,11 +349,13 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     X : (n, n) array, exactly symmetric, or a tuple of them
         A tuple is the exact sum of its parts (e.g. blkdiag(T_j) + 1 1^T (x) Y, whose sum
         would round); then, as with a ``basis``, only True or None is returned.
-    offset : (n, n) array, exactly symmetric, optional
+    offset : (n, n) array, exactly symmetric, or a tuple of them, optional
         A term C of the inequality known apart from W (W^T X + X W - C < 0); for the
         observer, X W(chi) = X W(0) - chi (L_1 (x) I) exactly when X = blkdiag(T_j), so the
         coupling enters as C = 2 chi (L_1 (x) I) without the rounding of any T_j^{-1}.
-        With a ``basis``, C is given in it: S^T C S.
+        With a ``basis``, C is given in it: S^T C S. A tuple is the exact sum of its parts
+        (a multi-float): the products' multi-float formation takes it whole, and the double
+        stages its rounding with the rest as an error.
     offset_error : float or (n, n) array
         A bound on ||C_true - C||_2, or an entrywise bound on |C_true - C|.
     W_error : (n, n) array, optional
@@ -379,6 +399,9 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     (True, True)
     """
     t0 = clock.now()
+    tail = None
+    if isinstance(offset, tuple):
+        offset, tail = _offset_tail(offset)
     W, Xp, C, Sm = _lyapunov_inputs(W, X, offset, basis)
     if W_error is not None:
         W_error = error_bound(W_error, "W_error", W[0].shape)
@@ -386,12 +409,15 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     if vx.holds is not True:
         return Verdict(vx.holds, vx.precision, vx.margin, vx.level, clock.now() - t0,
                        "X > 0: " + (vx.detail or "fails"))
+    if tail is not None and (power_of_two_scaling(*W) or power_of_two_scaling(*Xp)):
+        # the arrays are rescaled below: the tail joins the offset's error instead
+        offset_error, tail = _with_bound(offset_error, tail[1]), None
     scaled = _into_safe_range(W, Xp, C, offset_error, W_error, t0)
     if isinstance(scaled, Verdict):
         return scaled
     W, Xp, C, offset_error, W_error, k, _ = scaled
     v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0,
-                                     _NO_X_TEST, extended), k)
+                                     _NO_X_TEST, extended, tail), k)
     if v.holds is not True:
         return v
     return Verdict(True, higher_precision(v.precision, vx.precision), min(v.margin, vx.margin),
@@ -475,29 +501,34 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
 
 
 def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
-                        extended=True):
+                        extended=True, tail=None):
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
-    margins combined with ``vx`` (X's own)."""
+    margins combined with ``vx`` (X's own); ``tail`` (parts, bound): the offset's further
+    parts, which only the multi-float formation takes, and their entrywise bound."""
     n = C.shape[0]
     E_C, w_term = offset_error_bound(offset_error, C.shape)
     # W's own error joins the offset's, carried into the basis where there is one
     E_C = _add_bounds(E_C, _in_basis(_w_bound(Xp, W_error, n), Sm))
+    # what the stages that take C alone must add for its tail
+    E_rounded = E_C if tail is None else _add_bounds(E_C, tail[1])
     if Sm is None and len(Xp) == 1:
         X = Xp[0]
         M, E = _formed_in_double(Wp[0], X, C)
         # in double, W's further parts enter as a perturbation of its leading part
         rest = sum(np.abs(p) for p in Wp[1:]) * (1 + len(Wp) * U) if len(Wp) > 1 else None
-        st = scaled_stage(M, _add_bounds(E, E_C, _w_bound(Xp, rest, n)), w_term)
+        st = scaled_stage(M, _add_bounds(E, E_rounded, _w_bound(Xp, rest, n)), w_term)
         if st.margin is not None:
             return Verdict(True, higher_precision("double", vx.precision), min(st.margin, vx.margin),
                            max(st.level, vx.level), clock.now() - t0)
-        early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_C), escalate, t0)
+        early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_rounded), escalate,
+                                   t0)
         if early is not None:
             return early
         if not extended:
             return Verdict(None, "double", st.in_A(st.lam), st.level, clock.now() - t0,
                            "not proven in double; multi-float formation not asked for")
-    return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0)
+    return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0,
+                              [] if tail is None else tail[0], E_rounded)
 
 
 def _witness_term(w_term, E_C):
@@ -546,16 +577,19 @@ def _by_consensus_block(parts, E_mf, w_term, N, vx, t0):
                    max(v.level, vx.level), clock.now() - t0, v.detail)
 
 
-def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0):
-    """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic stages."""
+def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_rounded=None):
+    """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic
+    stages; the offset is C plus its ``tail`` parts, and E_rounded the bound for C alone."""
     n = C.shape[0]
-    parts, M2, E_mf, E2 = _formed_exactly(W, Xp, C, E_C, Sm)
+    parts, M2, E_mf, E2 = _formed_exactly(W, Xp, [C, *tail], E_C, Sm)
     st = scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
     if st.margin is not None:
         return Verdict(True, higher_precision("double-double", vx.precision), min(st.margin, vx.margin),
                        max(st.level, vx.level), clock.now() - t0)
     if Sm is None and len(Xp) == 1 and st.lam < 0:
-        failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_C), t0)
+        failed = _witness_verdict(W, Xp[0], C, st,
+                                  _witness_term(w_term, E_C if E_rounded is None else E_rounded),
+                                  t0)
         if failed is not None:
             return failed
     level = st.level
