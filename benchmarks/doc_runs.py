@@ -5,6 +5,7 @@ Each run writes ``docs/data/runs/NAME/results.json`` (the run's own file) and ``
 tables and values from them.
 
     python -m benchmarks.doc_runs [--scenarios paper_3x3,stripes_7x7] [--out docs/data/runs]
+    python -m benchmarks.doc_runs --scenarios scenarios/files/large/stripes_10x10.toml
 """
 
 import argparse
@@ -22,8 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_one(name, out):
-    """``patternbench run NAME --no-report --quiet --out OUT/NAME`` and its meta.json."""
-    folder = Path(out) / name
+    """``patternbench run NAME --no-report --quiet --out OUT/NAME`` and its meta.json; NAME
+    is a bundled scenario or a scenario file (its folder then named by the file's stem)."""
+    folder = Path(out) / Path(name).stem
     cmd = [sys.executable, "-m", "scenarios.cli", "run", name, "--no-report", "--quiet",
            "--out", str(folder)]
     t0 = time.perf_counter()
