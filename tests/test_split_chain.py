@@ -1,6 +1,8 @@
 """Chains of links in the slow-fast split's coordinates (lmi.chains.split_chain) against eigenvalues,
 dense products and the bracket's own formation of W(chi)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -247,3 +249,26 @@ def test_split_definite_decides_at_the_leading_order_what_the_full_order_cannot(
         assert v.holds is exact
         if exact:
             assert 0 < v.margin
+
+
+def test_links_decided_by_blocks_certify_the_chain_and_stop_above_the_threshold(paper_design,
+                                                                               monkeypatch):
+    """With the full order's stages kept from proving anything (as past their order on the
+    larger grids), each link is decided by blocks, the slow block leading: the chain down to
+    1.01 x certifies what the eigenvalues confirm, and one with its floor below the
+    threshold stops above it."""
+    from lmi.chains import split_chain as sc
+    from lmi.proofs import verify
+    pr, d, thr = paper_design
+    full_order = verify.scaled_stage
+    monkeypatch.setattr(verify, "CONGRUENCE_MAX_DIM", 0)
+    monkeypatch.setattr(sc, "CONGRUENCE_MAX_DIM", 0)
+    monkeypatch.setattr(verify, "scaled_stage",
+                        lambda *a, **k: dataclasses.replace(full_order(*a, **k), margin=None))
+    r = split_chain(pr, d, 2 * thr, 1.01 * thr)
+    assert r.certified, r.reason
+    assert r.proof[0].holds is True and "by blocks" in r.proof[0].detail
+    grid = np.geomspace(r.chi, 2 * thr, 100)
+    assert max(_abscissa(pr, d, c) for c in grid) < 0
+    below = split_chain(pr, d, 1.05 * thr, 0.9 * thr)
+    assert below.chi is None or _abscissa(pr, d, below.chi) < 0

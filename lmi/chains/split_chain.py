@@ -57,9 +57,9 @@ from ocp.rounding import UNIT_ROUNDOFF as U, MULTIFLOAT_REL, gamma
 from ..proofs.formation import coupling_parts, w_parts
 from .chain import (CHAIN_ESCALATE_MAX_DIM, link_record, SHRINK, TIME_CREEP_FACTOR, ChainResult,
                     too_slow, links_to)
-from ..proofs.by_blocks import bounded_product
+from ..proofs.by_blocks import bounded_product, split_definite
 from ..proofs.split_verdict import g_similarity, sum_difference_similarity
-from ..proofs.verify import definite_verdict, lyapunov_verdict
+from ..proofs.verify import CONGRUENCE_MAX_DIM, definite_verdict, lyapunov_verdict
 
 __all__ = ["split_chain", "split_link_matrix", "fast_weight", "BETA_FACTOR", "BETA_FACTORS",
            "SLOW_WEIGHT_POWER", "THETAS"]
@@ -403,15 +403,16 @@ def _g_congruence_double(X, H, N):
     return (Y + Y.T) / 2
 
 
-def _verdicts(parts, X, ends, escalate, extended=True, vx=None):
+def _verdicts(parts, X, ends, escalate, extended=True, vx=None, lead=None):
     """The verdicts of X at ``ends`` for W~ = W_0~ + chi C~ of ``parts``, stopping at the
-    first that does not hold (``vx``: X > 0 already decided)."""
+    first that does not hold (``vx``: X > 0 already decided; ``lead``: the order of the
+    slow block, by which the inequality is decided past the full order's congruence)."""
     out = []
     vx = vx or definite_verdict(X, escalate=escalate)
     for x in ends:
         W, bound = _at(parts, x)
         out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate,
-                                    extended=extended, x_verdict=vx))
+                                    extended=extended, x_verdict=vx, leading_block=lead))
         if out[-1].holds is not True:
             break
     return out
@@ -429,11 +430,13 @@ def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
                                definite_verdict(X, escalate=escalate))
         if all(v.holds is True for v in out):
             return out, True
-    vx = definite_verdict(Xt, escalate=escalate)      # X~ > 0 once for every end and route
+    # X~ > 0 once for every end and route; past the full order's congruence by its blocks
+    vx = (definite_verdict(Xt, escalate=escalate) if Xt.shape[0] <= CONGRUENCE_MAX_DIM else
+          split_definite(Xt, exact.N, escalate=escalate, fast_block=exact.N))
     out = _double_verdicts(exact, H, Xt, ends, escalate, vx)
     if all(v.holds is True for v in out):
         return out, False
-    return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx), False
+    return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx, lead=exact.N), False
 
 
 def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left):

@@ -335,7 +335,7 @@ def _with_bound(offset_error, E):
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
-                     escalate=True, extended=True, x_verdict=None):
+                     escalate=True, extended=True, x_verdict=None, leading_block=None):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
     The products are formed here, and their rounding is part of the bound: first in
@@ -376,6 +376,12 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         A proven verdict on X_true > 0 for this same X (its parts' exact sum), e.g.
         :func:`definite_verdict` for a caller that tests one X against several W, or
         :func:`consensus_definite` from X's structure: X > 0 is then not decided again.
+    leading_block : int, optional
+        The order N of a leading block whose margin lies far below the rest's norm (the
+        slow block in the split's coordinates), with the rest in blocks of that order: past
+        :data:`CONGRUENCE_MAX_DIM` the multi-float inequality is then decided by blocks
+        (:func:`lmi.proofs.by_blocks.split_definite`). With a ``basis`` (and ``escalate``)
+        the consensus block leads by default.
 
     Returns
     -------
@@ -416,8 +422,10 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     if isinstance(scaled, Verdict):
         return scaled
     W, Xp, C, offset_error, W_error, k, _ = scaled
+    lead = leading_block or (W[0].shape[0] // Sm.shape[0] if Sm is not None and escalate
+                             else None)
     v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0,
-                                     _NO_X_TEST, extended, tail), k)
+                                     _NO_X_TEST, extended, tail, lead), k)
     if v.holds is not True:
         return v
     return Verdict(True, higher_precision(v.precision, vx.precision), min(v.margin, vx.margin),
@@ -501,7 +509,7 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
 
 
 def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
-                        extended=True, tail=None):
+                        extended=True, tail=None, lead=None):
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
     margins combined with ``vx`` (X's own); ``tail`` (parts, bound): the offset's further
     parts, which only the multi-float formation takes, and their entrywise bound."""
@@ -520,15 +528,16 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
         if st.margin is not None:
             return Verdict(True, higher_precision("double", vx.precision), min(st.margin, vx.margin),
                            max(st.level, vx.level), clock.now() - t0)
-        early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_rounded), escalate,
-                                   t0)
+        later = (n <= CONGRUENCE_MAX_DIM) if escalate else False
+        later = later or (bool(lead) and n > CONGRUENCE_MAX_DIM)
+        early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_rounded), later, t0)
         if early is not None:
             return early
         if not extended:
             return Verdict(None, "double", st.in_A(st.lam), st.level, clock.now() - t0,
                            "not proven in double; multi-float formation not asked for")
     return _lyapunov_extended(Wp, Xp, C, E_C, w_term, Sm, vx, escalate, t0,
-                              [] if tail is None else tail[0], E_rounded)
+                              [] if tail is None else tail[0], E_rounded, lead)
 
 
 def _witness_term(w_term, E_C):
@@ -538,9 +547,10 @@ def _witness_term(w_term, E_C):
 
 def _decided_in_double(W, X, C, st, w_term, escalate, t0):
     """The verdict when the double stage settles it without a proof of the inequality:
-    undecidable at the Cholesky's own level, or a witness that it fails; else None."""
-    n = C.shape[0]
-    if abs(st.lam) <= st.beta and not (escalate and n <= CONGRUENCE_MAX_DIM):
+    undecidable at the Cholesky's own level, or a witness that it fails; else None.
+    ``escalate``: a later stage can still decide it (the congruence up to its order, or
+    the blocks past it)."""
+    if abs(st.lam) <= st.beta and not escalate:
         # within the Cholesky test's own level in double: a better-formed matrix cannot
         # prove it, the dimension is beyond the congruence and ball stages (or they are
         # not asked for), and the sign of the estimate is not to be trusted for a witness
@@ -563,13 +573,13 @@ def _witness_verdict(W, X, C, st, w_term, t0):
                    "a vector v on which the Lyapunov inequality is proven to fail")
 
 
-def _by_consensus_block(parts, E_mf, w_term, N, vx, t0):
-    """True where the multi-float ``parts`` (the inequality in the basis S_m (x) I, within
-    E_mf entrywise and w_term in 2-norm of the exact matrix) are proven positive definite by
-    :func:`lmi.proofs.by_blocks.split_definite` with the consensus block of order N leading:
-    past the congruence stage's order, the consensus margin is decided at order N. Else
-    None."""
-    v = split_definite(tuple(parts), N, E_mf, fast_block=N)
+def _by_leading_block(parts, E_mf, w_term, N, vx, t0, escalate):
+    """True where the multi-float ``parts`` (the inequality, within E_mf entrywise and w_term
+    in 2-norm of the exact matrix) are proven positive definite by
+    :func:`lmi.proofs.by_blocks.split_definite` with its leading block of order N (the
+    consensus block in the basis S_m (x) I, the slow block in the split's coordinates): past
+    the congruence stage's order, that block's margin is decided at order N. Else None."""
+    v = split_definite(tuple(parts), N, E_mf, escalate=escalate, fast_block=N)
     margin = (v.margin - w_term * (1 + 4 * U)) * (1 - 4 * U)
     if v.holds is not True or margin <= 0:
         return None
@@ -577,9 +587,12 @@ def _by_consensus_block(parts, E_mf, w_term, N, vx, t0):
                    max(v.level, vx.level), clock.now() - t0, v.detail)
 
 
-def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_rounded=None):
+def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_rounded=None,
+                       lead=None):
     """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic
-    stages; the offset is C plus its ``tail`` parts, and E_rounded the bound for C alone."""
+    stages, or past the congruence's order the decision by blocks with the leading block of
+    order ``lead``; the offset is C plus its ``tail`` parts, and E_rounded the bound for C
+    alone."""
     n = C.shape[0]
     parts, M2, E_mf, E2 = _formed_exactly(W, Xp, [C, *tail], E_C, Sm)
     st = scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
@@ -601,8 +614,8 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_r
         if m2 is not None:
             return Verdict(True, higher_precision(CONGRUENCE, vx.precision), min(m2, vx.margin),
                            max(l2, vx.level), clock.now() - t0)
-    if escalate and Sm is not None and n > CONGRUENCE_MAX_DIM and not hopeless:
-        blocks = _by_consensus_block(parts, E_mf, w_term, n // Sm.shape[0], vx, t0)
+    if lead and n > CONGRUENCE_MAX_DIM and not hopeless:
+        blocks = _by_leading_block(parts, E_mf, w_term, lead, vx, t0, escalate)
         if blocks is not None:
             return blocks
     ball_ok = escalate and n <= BALL_MAX_DIM and not hopeless
