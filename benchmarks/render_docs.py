@@ -404,7 +404,7 @@ def stripes_sizes(_arg=None):
     def num(r, k, spec):
         return fmt(float(r[k]), spec) if r.get(k) else "n/a"
     table = _table(("grid", "n", "m", "status", "exact threshold",
-                    "proven bracket (relative width)", "chain_fixed_T / threshold",
+                    "proven ends (relative width)", "chain_fixed_T / threshold",
                     "bound (16)", "lmi_fixed_T", "‖P⁻‖", "seconds"),
                    [(f"{r['graph.rows']} × {r['graph.cols']}", r["graph.n"], r["graph.m"],
                      r["status"], num(r, "observer.exact_threshold", ".4g"),

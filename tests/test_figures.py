@@ -10,11 +10,12 @@ import pytest
 
 matplotlib.use("Agg")
 
-from scenarios.loader import load_scenario  # noqa: E402
+from scenarios.loader import bundled_scenarios, load_scenario  # noqa: E402
 from scenarios.records import run_from_dict  # noqa: E402
 from scenarios.report import figures  # noqa: E402
 
 RUNS = Path(__file__).parents[1] / "docs" / "data" / "runs"
+LARGE = Path(__file__).parents[1] / "scenarios" / "files" / "large"
 
 
 def _trajectories(sc, run):
@@ -39,7 +40,8 @@ def _trajectories(sc, run):
 @pytest.mark.parametrize("name", sorted(p.name for p in RUNS.iterdir()))
 def test_run_figures_stay_inside_their_canvas(name, monkeypatch):
     run = run_from_dict(json.loads((RUNS / name / "results.json").read_text()))
-    sc = load_scenario(name)
+    # a run of a scenario file that is not bundled: the packaged large grids
+    sc = load_scenario(name if name in bundled_scenarios() else str(LARGE / f"{name}.toml"))
     checked = []
 
     def inside(fig):
