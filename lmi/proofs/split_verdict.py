@@ -29,9 +29,9 @@ choose the coordinates and the candidate. Then
 
 Up to the order :data:`lmi.proofs.definite.CONGRUENCE_MAX_DIM` both are decided at the full
 order, where double-double congruence is affordable. Above it each definite matrix is decided
-by its blocks (:func:`split_definite`): the fast block at its own order and the slow block's
-Schur complement at order N, so the rounding level is that of the slow block, not that of
-the whole matrix.
+by its blocks (:func:`lmi.proofs.by_blocks.split_definite`): the fast block at its own order
+and the slow block's Schur complement at order N, so the rounding level is that of the slow
+block, not that of the whole matrix.
 """
 
 import dataclasses
@@ -127,9 +127,9 @@ def _split_inequality(Wt, Et, Xt):
 
 def split_lyapunov_verdict(Wt, Et, Xt, N, escalate=True):
     """Whether X~ > 0 and W~^T X~ + X~ W~ < 0, proven for every W~ within the entrywise bound
-    Et of the multi-float ``Wt``, both by blocks (:func:`split_definite`): the inequality
-    is formed in three-term multi-float at the full order, and decided at orders N and
-    n - N. Returns a Verdict as :func:`lmi.proofs.verify.lyapunov_verdict` does."""
+    Et of the multi-float ``Wt``, both by blocks (:func:`lmi.proofs.by_blocks.split_definite`):
+    the inequality is formed in three-term multi-float at the full order, and decided at
+    orders N and n - N. Returns a Verdict as :func:`lmi.proofs.verify.lyapunov_verdict` does."""
     t0 = clock.now()
     vx = split_definite(Xt, N, escalate=escalate, fast_block=N)
     if vx.holds is not True:
@@ -147,8 +147,9 @@ def split_lyapunov_verdict(Wt, Et, Xt, N, escalate=True):
 
 def split_inertia_verdict(Wt, Et, Xt, N, escalate=True):
     """Whether W~ has an eigenvalue in the open right half-plane, proven for every W~ within
-    Et of ``Wt``: W~^T X~ + X~ W~ < 0 by blocks (:func:`split_definite`) and a vector x with
-    x^T X~ x < 0 (Ostrowski and Schneider, as :func:`lmi.proofs.verify.inertia_verdict`).
+    Et of ``Wt``: W~^T X~ + X~ W~ < 0 by blocks (:func:`lmi.proofs.by_blocks.split_definite`)
+    and a vector x with x^T X~ x < 0 (Ostrowski and Schneider, as
+    :func:`lmi.proofs.verify.inertia_verdict`).
     x = [v; -G v] with G = F^{-1} B^T and v the least eigenvector of A - B G, X~'s blocks:
     a negative eigenvalue of X~ lies in its Schur complement."""
     t0 = clock.now()
