@@ -34,9 +34,9 @@ strictly enlarged). The least such chi is bisected for each theta, and theta is 
 Proof (independent of the construction), at chi_0 slightly above the bisected value:
 :func:`lmi.proofs.verify.lyapunov_verdict` with X passed as its two exact parts, in the integer
 consensus basis S = S_m (x) I (:func:`lmi.proofs.certificate.consensus_basis_factor`) on W_0's
-floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as a three-term offset formed from
-T^{-1} in double-double with its error bounded (it vanishes on the consensus block exactly),
-or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
+floats with the coupling chi_0 S^T (L_1 (x) (Z T^{-1} + T^{-1} Z)) S as an offset, a three-term
+multi-float formed from T^{-1} in triple-double with its error bounded (it vanishes on the
+consensus block exactly), or, where L_1 is not an integer matrix, on W^(chi_0) formed error-free
 (:func:`lmi.proofs.formation.w_parts`); X > 0 from its blocks Z and Z + m Y
 (:func:`lmi.proofs.verify.consensus_definite`), since the consensus block Z + m Y of a large
 chi lies far below ||Z||; T Z + Z T > 0 by :func:`lmi.proofs.verify.definite_verdict` with
@@ -60,6 +60,7 @@ from ocp.observer.slow_fast import consensus_blocks
 from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
+from ..proofs.by_blocks import upper_mirrored
 from ..proofs.formation import coupling_parts, drift_rounding, inverse_dd, w_parts
 from ..proofs.certificate import consensus_basis_factor
 from ..rung import RungResult, RungStatus
@@ -334,7 +335,7 @@ def _slope_offset(T, Z, chi, LS):
     n = T.shape[0]
     R, r = inverse_dd(T)
     P = mf_matmul(Z, R, 3)
-    S = tuple(np.triu(q) + np.triu(q, 1).T for q in mf_add(P, mf_transpose(P), 3))
+    S = tuple(upper_mirrored(q) for q in mf_add(P, mf_transpose(P), 3))
     e_S = (2 * (norm2_bound(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
            + MULTIFLOAT_REL * (np.abs(P[0]) + np.abs(P[0].T))) * (1 + 8 * U)
     cl = two_prod(float(chi), np.asarray(LS, dtype=float))
@@ -348,7 +349,7 @@ def _slope_offset(T, Z, chi, LS):
             if np.any(b):
                 parts.extend(two_prod(big_a, np.kron(ones_m, b)))
     C = multifloat(tuple(parts), 3, renormalise=True)
-    C = tuple(np.triu(q) + np.triu(q, 1).T for q in C)
+    C = tuple(upper_mirrored(q) for q in C)
     E = (np.kron(np.abs(cl[0]) + np.abs(cl[1]), e_S) + MULTIFLOAT_REL * np.abs(C[0])
          + UNDERFLOW_BOUND) * (1 + 8 * U)
     return C, E

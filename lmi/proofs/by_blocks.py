@@ -22,7 +22,8 @@ from ocp.rounding import UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 
 from .definite import Verdict, definite_verdict, higher_precision
 
-__all__ = ["split_definite", "bounded_product", "bounded_sum", "abs_sum", "times_abs"]
+__all__ = ["split_definite", "bounded_product", "bounded_sum", "abs_sum", "times_abs",
+           "upper_mirrored"]
 
 
 def abs_sum(x):
@@ -47,12 +48,17 @@ def bounded_sum(x, y, ex, ey):
     return s, (ex + ey + MULTIFLOAT_REL * (np.abs(x[0]) + np.abs(y[0]))) * (1 + 8 * U)
 
 
+def upper_mirrored(a):
+    """The upper triangle of ``a`` mirrored: exactly symmetric. For the parts of a
+    multi-float of a symmetric exact matrix, and for their entrywise bound, it is still an
+    enclosure: entry (j, i) of the result is entry (i, j) of the input, which encloses the
+    same exact value."""
+    return np.triu(a) + np.triu(a, 1).T
+
+
 def _mirrored(parts, E):
-    """The upper triangle of a multi-float and of its entrywise bound, mirrored: exactly
-    symmetric, and still an enclosure where the exact matrix is symmetric."""
-    def mirror(a):
-        return np.triu(a) + np.triu(a, 1).T
-    return tuple(mirror(p) for p in parts), mirror(E)
+    """A multi-float and its entrywise bound, each by :func:`upper_mirrored`."""
+    return tuple(upper_mirrored(p) for p in parts), upper_mirrored(E)
 
 
 def times_abs(E, M):

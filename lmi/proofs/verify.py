@@ -528,8 +528,9 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
         if st.margin is not None:
             return Verdict(True, higher_precision("double", vx.precision), min(st.margin, vx.margin),
                            max(st.level, vx.level), clock.now() - t0)
-        later = (n <= CONGRUENCE_MAX_DIM) if escalate else False
-        later = later or (bool(lead) and n > CONGRUENCE_MAX_DIM)
+        # a later stage can still decide it: the congruence up to its order, the blocks above
+        later = ((escalate and n <= CONGRUENCE_MAX_DIM)
+                 or (bool(lead) and n > CONGRUENCE_MAX_DIM))
         early = _decided_in_double(Wp, X, C, st, _witness_term(w_term, E_rounded), later, t0)
         if early is not None:
             return early
@@ -587,8 +588,7 @@ def _by_leading_block(parts, E_mf, w_term, N, vx, t0, escalate):
                    max(v.level, vx.level), clock.now() - t0, v.detail)
 
 
-def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_rounded=None,
-                       lead=None):
+def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail, E_rounded, lead):
     """The multi-float formation's stage, then the congruence and (small n) ball-arithmetic
     stages, or past the congruence's order the decision by blocks with the leading block of
     order ``lead``; the offset is C plus its ``tail`` parts, and E_rounded the bound for C
@@ -600,9 +600,7 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail=(), E_r
         return Verdict(True, higher_precision("double-double", vx.precision), min(st.margin, vx.margin),
                        max(st.level, vx.level), clock.now() - t0)
     if Sm is None and len(Xp) == 1 and st.lam < 0:
-        failed = _witness_verdict(W, Xp[0], C, st,
-                                  _witness_term(w_term, E_C if E_rounded is None else E_rounded),
-                                  t0)
+        failed = _witness_verdict(W, Xp[0], C, st, _witness_term(w_term, E_rounded), t0)
         if failed is not None:
             return failed
     level = st.level
