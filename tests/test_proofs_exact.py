@@ -14,7 +14,7 @@ from lmi.proofs.definite import definite_verdict
 from lmi.proofs.verify import inertia_verdict, lyapunov_verdict
 from ocp.errors import InputError
 
-from .exact import inertia_holds, lyapunov_holds, positive_definite, rational_matrix
+from .exact import inertia_holds, lyapunov_holds, positive_definite, rational, rational_matrix
 
 #: (exponent of W, exponent of X) of the scaled kind: W X's products from 2^-1070 to 2^1000
 SCALES = ((0, 0), (-510, -510), (-530, -545), (-1000, -20), (-1070, 1000), (500, 480),
@@ -331,3 +331,26 @@ def test_an_offset_given_as_an_exact_sum_is_decided_past_its_rounding(sign):
     v = lyapunov_verdict(W, X, offset=(hi, lo))
     assert (v.holds is True) is exact
     assert lyapunov_verdict(W, X, offset=hi + lo).holds is not True
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_inverse_bound_covers_the_exact_inverse_entry_by_entry(seed):
+    """inverse_dd's entrywise bound against T^{-1} of the float T in exact rationals, for
+    symmetric T of condition 1e4 to 1e12 (the fixed-T designs' range); and it is no looser
+    than the 2-norm bound ||R||_F ||I - R T||_F (its floor included) put in every entry."""
+    from lmi.proofs.formation import inverse_dd
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 7))
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    T = (Q * np.logspace(0, 4 * seed, n)) @ Q.T
+    T = (T + T.T) / 2
+    R, D = inverse_dd(T)
+    exact = rational_matrix(T).inv()
+    got = rational_matrix(R)
+    residual = rational_matrix(np.eye(n)) - got * rational_matrix(T)
+    for i in range(n):
+        for j in range(n):
+            assert abs(exact[i, j] - got[i, j]) <= rational(D[i, j])
+    e2 = np.sqrt(sum(float(residual[i, j]) ** 2 for i in range(n) for j in range(n)))
+    floor = 2.0 ** -130 * n * n * np.abs(R[0]).max() * np.abs(T).max()
+    assert D.max() <= np.linalg.norm(R[0], "fro") * (e2 + floor)

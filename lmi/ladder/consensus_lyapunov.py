@@ -60,11 +60,11 @@ from ocp.observer.slow_fast import consensus_blocks
 from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, gamma
 from ocp.errors import reraise_input_error
 
-from ..proofs.by_blocks import upper_mirrored
+from ..proofs.by_blocks import times_abs, upper_mirrored
 from ..proofs.formation import coupling_parts, drift_rounding, inverse_dd, w_parts
 from ..proofs.certificate import consensus_basis_factor
 from ..rung import RungResult, RungStatus
-from ..proofs.verify import consensus_definite, definite_verdict, lyapunov_verdict, norm2_bound
+from ..proofs.verify import consensus_definite, definite_verdict, lyapunov_verdict
 
 __all__ = ["consensus_lyapunov", "identity_codesign", "laplacian_exactly_psd", "slope_verdict",
            "THETAS", "PROOF_OFFSETS", "KEY", "RESTRICTION",
@@ -327,16 +327,17 @@ def _slope_offset(T, Z, chi, LS):
     a three-term multi-float, and an entrywise bound E on |C - C_true|. T^{-1} is formed in
     triple-double (:func:`lmi.proofs.formation.inverse_dd`), the symmetric sum in three-term
     multi-float, and each Kronecker product of its terms with those of chi LS error-free
-    (:func:`ocp.multifloat.two_prod`). E carries the inverse's distance r (2-norm, so
-    entrywise) through Z, the product's splitting bound, the sum's and the final
-    renormalisation's truncation, and what underflow adds: no rounding to double, whose
+    (:func:`ocp.multifloat.two_prod`). E carries the inverse's entrywise distance D through
+    Z, the product's splitting bound, the sum's and the final renormalisation's truncation, and what underflow adds: no rounding to double, whose
     u |C| the consensus block's Schur complement inherits through the fast block on the
     larger grids."""
     n = T.shape[0]
-    R, r = inverse_dd(T)
+    R, D = inverse_dd(T)
     P = mf_matmul(Z, R, 3)
     S = tuple(upper_mirrored(q) for q in mf_add(P, mf_transpose(P), 3))
-    e_S = (2 * (norm2_bound(Z) * r + 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max())
+    # |Z (T^{-1} - R)| <= |Z| D, and its transpose for T^{-1} Z (T and Z symmetric)
+    ZD = times_abs(np.abs(Z), D)
+    e_S = (ZD + ZD.T + 2 * 2.0 ** -130 * n * np.abs(Z).max() * np.abs(R[0]).max()
            + MULTIFLOAT_REL * (np.abs(P[0]) + np.abs(P[0].T))) * (1 + 8 * U)
     cl = two_prod(float(chi), np.asarray(LS, dtype=float))
     ones_n, ones_m = np.ones((n, n)), np.ones(LS.shape)

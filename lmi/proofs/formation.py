@@ -17,6 +17,8 @@ from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_renormalise, mf_to_floa
 from ocp.observer import error_matrix
 from ocp.rounding import MULTIFLOAT_REL, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U
 
+from .by_blocks import bounded_product, times_abs
+
 __all__ = ["CouplingData", "drift_rounding", "inverse_dd", "coupling_parts", "w_parts",
            "ABOUT"]
 
@@ -30,7 +32,7 @@ class CouplingData(NamedTuple):
     """The data of W^(chi) = W_0 - chi blkdiag(T_j^{-1}) (L_1 (x) I): W_0 as formed in double
     (for the candidates' construction), W_0 as a three-term multi-float within the entrywise
     W0_error of the design's (for the proofs), each T_j^{-1} as a triple-double R_j within
-    r_j (2-norm) of the exact inverse of the float T_j, and L_1."""
+    the entrywise bound D_j of the exact inverse of the float T_j, and L_1."""
 
     W0: np.ndarray
     W0_parts: tuple
@@ -82,25 +84,41 @@ def drift_rounding(problem, design):
 
 
 def inverse_dd(T, steps=2):
-    """(R, r): T^{-1} as a three-term multi-float R (fl(T^{-1}) and ``steps`` Newton steps
+    """(R, D): T^{-1} as a three-term multi-float R (fl(T^{-1}) and ``steps`` Newton steps
     R + E R with E = I - R T formed error-free, each squaring the relative error, to about
-    (eps kappa(T))^3 after two) and a bound r >= ||T^{-1} - R||_2: with E_2 = I - R T formed
-    error-free, T^{-1} - R = E_2 T^{-1}, so ||T^{-1} - R|| <= ||R|| ||E_2|| / (1 - ||E_2||)
-    where ||E_2|| < 1; r = inf else."""
+    (eps kappa(T))^3 after two) and an entrywise bound D >= |T^{-1} - R| (inf where the
+    residual below is not small enough to give one).
+
+    With E_2 = I - R T, T^{-1} - R = E_2 T^{-1} = E_2 R + E_2 (T^{-1} - R). For any
+    entrywise bound e >= |E_2| with q = ||e||_inf < 1, column j of D_0 = e |R| bounds
+    that of |T^{-1} - R| up to e 1 ||D_0[:, j]||_inf / (1 - q), so
+
+        |T^{-1} - R| <= D_0 + (e 1) max_i D_0[i, :] / (1 - q).
+
+    E_2 is formed in three-term multi-float: e is its double part's magnitude, the
+    product's truncation (:func:`lmi.proofs.by_blocks.bounded_product`, by the rows of |R|
+    and the columns of |T|) and the rounding to double. Entry by entry, the floor of that
+    truncation weighs each entry by its own row and column of R rather than by
+    ||R||_F, which for an ill-conditioned T is orders of magnitude tighter than a 2-norm
+    bound put in every entry."""
     n = T.shape[0]
     R = (np.linalg.inv(T),)
     for _ in range(steps):
         E = mf_to_float(mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3))
         R = mf_add(R, mf_matmul(E, R, 3), 3)
-    E2 = mf_add(np.eye(n), mf_neg(mf_matmul(R, T, 3)), 3)
-    # the three-term product to 2^-130 n max|R| max|T| per entry (lmi.proofs.verify), the rounding
-    # of E_2 to double u |E_2|
-    e = float(np.linalg.norm(mf_to_float(E2), "fro")) * (1 + 4 * U) \
-        + 2.0 ** -130 * n * n * float(np.abs(R[0]).max() * np.abs(T).max())
-    if not e < 0.5:
-        return R, float("inf")
-    Rn = float(np.linalg.norm(R[0], "fro")) * (1 + 4 * U)
-    return R, Rn * e / (1 - e) * (1 + 8 * U)
+    RT, trunc = bounded_product(R, T)
+    E2 = mf_to_float(mf_add(np.eye(n), mf_neg(RT), 3))
+    # the difference's renormalisation (below 2^-130 of its inputs per entry), then the
+    # rounding of its three terms to double
+    e = (np.abs(E2) * (1 + 4 * U) + trunc + MULTIFLOAT_REL * (np.eye(n) + np.abs(RT[0]))
+         + UNDERFLOW_BOUND) * (1 + 8 * U)
+    q = float(e.sum(axis=1).max()) * (1 + (n + 8) * U)
+    if not q < 0.5:
+        return R, np.full((n, n), np.inf)
+    D0 = times_abs(e, sum(np.abs(p) for p in R) * (1 + 4 * U))
+    D = (D0 + np.outer(e.sum(axis=1), D0.max(axis=0)) / (1 - q) * (1 + (n + 8) * U)) \
+        * (1 + 8 * U)
+    return R, D
 
 
 def coupling_parts(problem, design, T_list=None):
@@ -152,7 +170,8 @@ def w_parts(data, chi):
         for Rb in R:
             terms.extend(-t for t in two_prod(c, Rb))
     W = mf_renormalise(terms, 3)
-    r = np.repeat(np.array([rj for _, rj in inv]), N)[:, None]
+    # block (j, k) of the inverses' distance: D_j, weighed by |chi L_1[j, k]| through C[0]
+    r = np.vstack([np.tile(Dj, (1, m)) for _, Dj in inv])
     bound = (r * np.abs(C[0]) * (1 + 4 * U) + W0_error
              + 4 * MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND) * (1 + 8 * U)
     return W, bound
