@@ -265,9 +265,21 @@ def test_links_decided_by_blocks_certify_the_chain_and_stop_above_the_threshold(
     monkeypatch.setattr(sc, "CONGRUENCE_MAX_DIM", 0)
     monkeypatch.setattr(verify, "scaled_stage",
                         lambda *a, **k: dataclasses.replace(full_order(*a, **k), margin=None))
+    calls = {"double": 0, "multi-float": 0}
+
+    def counted(name, f):
+        def g(*a, **k):
+            calls[name] += 1
+            return f(*a, **k)
+        return g
+    monkeypatch.setattr(sc, "_double_verdicts", counted("double", sc._double_verdicts))
+    monkeypatch.setattr(sc, "_verdicts", counted("multi-float", sc._verdicts))
     r = split_chain(pr, d, 2 * thr, 1.01 * thr)
     assert r.certified, r.reason
     assert r.proof[0].holds is True and "by blocks" in r.proof[0].detail
+    # the routes in double fail at the first link, so no later link tries them
+    assert r.checks["links"] >= 2
+    assert calls == {"double": 2, "multi-float": r.checks["links"]}
     grid = np.geomspace(r.chi, 2 * thr, 100)
     assert max(_abscissa(pr, d, c) for c in grid) < 0
     below = split_chain(pr, d, 1.05 * thr, 0.9 * thr)

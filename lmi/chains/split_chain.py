@@ -418,25 +418,37 @@ def _verdicts(parts, X, ends, escalate, extended=True, vx=None, lead=None):
     return out
 
 
-def _link_verdicts(exact, H, Xt, ends, escalate, direct=True):
-    """(verdicts of the link at its ``ends``, whether the first route proved them in double):
-    with ``direct``, first in the sum-difference coordinates with the Lyapunov matrix
-    G^T X~ G rounded to double (any float matrix is a candidate there, and these
-    coordinates need no similarity by G in multi-float); then, or else, X~ itself in the
-    split's coordinates, where the matrix's scales are apart."""
-    if direct:
-        X = _g_congruence_double(Xt, H, exact.N)
-        out = _double_verdicts(exact, None, X, ends, escalate,
-                               definite_verdict(X, escalate=escalate))
+#: The routes of a link's proof, cheapest first (:func:`_link_verdicts`).
+ROUTES = ("direct", "split in double", "split in multi-float")
+
+
+def _link_verdicts(exact, H, Xt, ends, escalate, routes=ROUTES):
+    """(verdicts of the link at its ``ends``, the routes a later link tries): ``routes`` of
+    :data:`ROUTES`, in turn until one proves both ends. "direct": in the sum-difference
+    coordinates with the Lyapunov matrix G^T X~ G rounded to double (any float matrix is a
+    candidate there, and these coordinates need no similarity by G in multi-float); then
+    X~ itself in the split's coordinates, where the matrix's scales are apart, on W~ formed
+    in double within its bound, and on W~ in three-term multi-float, by blocks past the
+    full order's congruence. Links toward the threshold only get harder, so a later link
+    begins at the route that proved this one."""
+    N = exact.N
+    vx = None
+    for k, route in enumerate(routes):
+        if route == "direct":
+            X = _g_congruence_double(Xt, H, N)
+            out = _double_verdicts(exact, None, X, ends, escalate,
+                                   definite_verdict(X, escalate=escalate))
+        else:
+            # X~ > 0 once for both routes; past the full order's congruence by its blocks
+            vx = vx or (definite_verdict(Xt, escalate=escalate)
+                        if Xt.shape[0] <= CONGRUENCE_MAX_DIM else
+                        split_definite(Xt, N, escalate=escalate, fast_block=N))
+            out = (_double_verdicts(exact, H, Xt, ends, escalate, vx)
+                   if route == "split in double" else
+                   _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx, lead=N))
         if all(v.holds is True for v in out):
-            return out, True
-    # X~ > 0 once for every end and route; past the full order's congruence by its blocks
-    vx = (definite_verdict(Xt, escalate=escalate) if Xt.shape[0] <= CONGRUENCE_MAX_DIM else
-          split_definite(Xt, exact.N, escalate=escalate, fast_block=exact.N))
-    out = _double_verdicts(exact, H, Xt, ends, escalate, vx)
-    if all(v.holds is True for v in out):
-        return out, False
-    return _verdicts(exact.in_link(H), Xt, ends, escalate, vx=vx, lead=exact.N), False
+            return out, routes[k:]
+    return out, routes
 
 
 def _not_worth_beginning(need, floor, width, max_links, link_seconds, time_left):
@@ -505,7 +517,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         escalate = Wp0.shape[0] <= CHAIN_ESCALATE_MAX_DIM
     links, verdicts, need, reach = [], [], float(tail), 0.01
     why = first = theta = factor = None
-    direct, prev, costs = True, None, []
+    routes, prev, costs = ROUTES, None, []
     T_ref = design.T if T_list is None else T_list[0]
     last = 0.0    # the last link's own seconds (its set-up and weight search apart)
     while need > floor:
@@ -530,8 +542,7 @@ def split_chain(problem, design, tail, floor, T_list=None, time_budget=None, esc
         if c is None:
             break
         a = max(a, float(floor))
-        # once the direct route needs more than double, it is not tried again in this chain
-        ends, direct = _link_verdicts(exact, H, Xt, (b, a), escalate, direct)
+        ends, routes = _link_verdicts(exact, H, Xt, (b, a), escalate, routes)
         if not all(v.holds is True for v in ends):
             why = (f"the link [{a:.6g}, {b:.6g}] built at chi = {c:.6g} is not proven by "
                    f"lmi.proofs.verify ({'; '.join(v.precision for v in ends)})")
