@@ -354,3 +354,35 @@ def test_the_inverse_bound_covers_the_exact_inverse_entry_by_entry(seed):
     e2 = np.sqrt(sum(float(residual[i, j]) ** 2 for i in range(n) for j in range(n)))
     floor = 2.0 ** -130 * n * n * np.abs(R[0]).max() * np.abs(T).max()
     assert D.max() <= np.linalg.norm(R[0], "fro") * (e2 + floor)
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_the_kronecker_trailing_product_lies_within_its_bound(seed):
+    """X W for X = [[X_s, X_sf], [X_sf^T, I (x) (A - B) + 1 1^T (x) B]] (the split's Lyapunov
+    matrix as rounded) and a three-term W spanning many magnitudes, by the structured
+    product, against exact rationals: every entry within its bound, and the structure
+    detected."""
+    from lmi.proofs.verify import _kron_trailing, mf_xw
+    from ocp.multifloat import multifloat
+    rng = np.random.default_rng(seed)
+    N, q = 2, 3
+    n = N * (q + 1)
+    Z = _spd(rng, N)
+    A, B = 1e6 * (1 - 1 / (q + 1)) * Z, 1e6 * (-1 / (q + 1)) * Z
+    X = rng.normal(size=(n, n))
+    X = X + X.T
+    for i in range(q):
+        for j in range(q):
+            X[N + i * N:N + (i + 1) * N, N + j * N:N + (j + 1) * N] = A if i == j else B
+    assert _kron_trailing(X, N) is not None
+    W = multifloat(tuple(rng.normal(size=(n, n)) * 10.0 ** rng.integers(-3, 9, size=(n, n))
+                         * 2.0 ** (-53 * k) for k in range(3)), 3, renormalise=True)
+    P, bound = mf_xw((X,), W, N)
+    exact = rational_matrix(X) * rational_matrix(W)
+    got = rational_matrix(P)
+    for i in range(n):
+        for j in range(n):
+            assert abs(exact[i, j] - got[i, j]) <= rational(bound[i, j])
+    assert bound.max() < 2.0 ** -100 * np.abs(P[0]).max()
+    X[N, -1] = X[-1, N] = X[N, -1] * (1 + 2.0 ** -52)      # one off-diagonal block differs
+    assert _kron_trailing(X, N) is None

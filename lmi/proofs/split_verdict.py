@@ -41,15 +41,16 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, mf_transpose, multifloat
+from ocp.multifloat import (mf_add, mf_matmul, mf_neg, mf_renormalise, mf_to_float, mf_transpose,
+                            multifloat)
 from ocp.observer.slow_fast import fast_manifold, refine_fast_manifold, split_lyapunov
-from ocp.rounding import UNIT_ROUNDOFF as U
+from ocp.rounding import MULTIFLOAT_REL, UNIT_ROUNDOFF as U
 from ocp.errors import NumericalFailure, reraise_input_error
 
 from .by_blocks import abs_sum, bounded_product, bounded_sum, split_definite, times_abs
 from .definite import (CONGRUENCE_MAX_DIM, Verdict, higher_precision, negative_witness,
                        quadratic_form)
-from .verify import left_kron, inertia_verdict, lyapunov_verdict
+from .verify import left_kron, inertia_verdict, lyapunov_verdict, mf_xw
 
 __all__ = ["split_verdict", "split_similarity", "split_lyapunov_verdict",
            "split_inertia_verdict"]
@@ -117,11 +118,15 @@ def split_similarity(W, E, N, H):
     return g_similarity(Wp, Ep, N, H)
 
 
-def _split_inequality(Wt, Et, Xt):
+def _split_inequality(Wt, Et, Xt, N):
     """Q = -(W~^T X~ + X~ W~) for the float X~ and the multi-float W~ within Et of the exact
-    one: a three-term multi-float and an entrywise bound on its distance to the exact Q."""
-    P, e_p = bounded_product(Xt, Wt)
-    e = e_p + times_abs(Et.T, Xt).T            # |X~| Et, X~ symmetric
+    one: a three-term multi-float and an entrywise bound on its distance to the exact Q.
+    X~ W~ is formed through X~'s fast block beta P (x) Z where it has that structure
+    (``lmi.proofs.verify``'s products, N the slow block's order)."""
+    parts, e_p = mf_xw((Xt,), Wt, N)
+    P = mf_renormalise(list(parts), 3)
+    e = (e_p + MULTIFLOAT_REL * sum(np.abs(p) for p in parts)) * (1 + 8 * U) \
+        + times_abs(Et.T, Xt).T                # |X~| Et, X~ symmetric
     return bounded_sum(mf_neg(P), mf_neg(mf_transpose(P)), e, e.T)
 
 
@@ -135,7 +140,7 @@ def split_lyapunov_verdict(Wt, Et, Xt, N, escalate=True):
     if vx.holds is not True:
         return dataclasses.replace(vx, detail=f"X > 0: {vx.detail or 'fails'}",
                                    seconds=clock.now() - t0)
-    Q, e_q = _split_inequality(Wt, Et, Xt)
+    Q, e_q = _split_inequality(Wt, Et, Xt, N)
     vq = split_definite(Q, N, e_q, escalate=escalate, fast_block=N)
     if vq.holds is not True:
         return dataclasses.replace(vq, detail=f"W^T X + X W < 0: {vq.detail or 'fails'}",
@@ -153,7 +158,7 @@ def split_inertia_verdict(Wt, Et, Xt, N, escalate=True):
     x = [v; -G v] with G = F^{-1} B^T and v the least eigenvector of A - B G, X~'s blocks:
     a negative eigenvalue of X~ lies in its Schur complement."""
     t0 = clock.now()
-    Q, e_q = _split_inequality(Wt, Et, Xt)
+    Q, e_q = _split_inequality(Wt, Et, Xt, N)
     vq = split_definite(Q, N, e_q, escalate=escalate, fast_block=N)
     if vq.holds is not True:
         return Verdict(None, vq.precision, vq.margin, vq.level, clock.now() - t0,

@@ -16,18 +16,18 @@ import numpy as np
 
 from ocp import clock
 from ocp.errors import InputError
-from ocp.multifloat import mf_matmul, multifloat, two_sum
+from ocp.multifloat import mf_matmul, mf_renormalise, multifloat, two_sum
 from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
                           gamma, power_of_two_scaling, round_up, scale_exactly)
 
-from .by_blocks import split_definite
+from .by_blocks import bounded_product, split_definite, times_abs
 from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
                        higher_precision, mf_product, mf_sum, ball_stage, negative_witness,
                        norm2_bound, offset_error_bound, quadratic_form, scaled_stage, unscaled)
 
 __all__ = ["Verdict", "definite_verdict", "lyapunov_verdict", "inertia_verdict", "norm2_bound",
-           "error_bound", "consensus_definite", "BALL_MAX_DIM", "CONGRUENCE_MAX_DIM"]
+           "error_bound", "consensus_definite", "mf_xw", "BALL_MAX_DIM", "CONGRUENCE_MAX_DIM"]
 
 
 def _lyapunov_inputs(W, X, offset, basis):
@@ -112,20 +112,84 @@ def _repeated_product(Y, W):
     return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
 
 
-def _mf_xw(Xp, Wp, N=None):
+def _kron_trailing(X, N):
+    """(A, B) when X's trailing block (past its first N rows and columns) consists of q >= 2
+    block rows of N x N blocks, A on the diagonal and B off it: I (x) (A - B) + 1 1^T (x) B
+    (the fast block beta (I - 1 1^T / m) (x) Z of the split's Lyapunov matrix, as rounded),
+    else None."""
+    n = X.shape[0]
+    if N is None or n % N or n // N < 3:
+        return None
+    q = n // N - 1
+    A, B = X[N:2 * N, N:2 * N], X[N:2 * N, 2 * N:3 * N]
+    F = np.tile(B, (q, q))
+    for i in range(q):
+        F[i * N:(i + 1) * N, i * N:(i + 1) * N] = A
+    return (A, B) if np.array_equal(X[N:, N:], F) else None
+
+
+def _kron_trailing_product(X, A, B, Wp, N):
+    """X W in three-term multi-float and its entrywise bound for the exact sum W of the
+    parts ``Wp``, X's trailing block I (x) (A - B) + 1 1^T (x) B (:func:`_kron_trailing`):
+    block row i of that block times W's trailing rows is A W_i - B W_i + B S, S the sum of
+    W's trailing block rows W_j, taken exactly to three terms. Each product has N inner
+    terms or N rows, so the whole costs about n / N times less than the dense one."""
+    n = X.shape[0]
+    q = n // N - 1
+    W = tuple(Wp)
+
+    def rows(lo, hi):
+        return tuple(p[lo:hi] for p in W)
+    top, e_top = bounded_product(X[:N], W)
+    lead, e_lead = bounded_product(X[N:, :N], rows(0, N))
+    terms = [p[N + j * N:N + (j + 1) * N] for p in W for j in range(q)]
+    S = multifloat(tuple(terms), 3, renormalise=True)
+    e_S = MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND
+    BS, e_bs = bounded_product(B, S)
+    e_bs = e_bs + times_abs(np.abs(B), e_S)      # S's truncation through B
+    AB = np.vstack([A, B])
+    out = [np.zeros((n, n)) for _ in range(3)]
+    bound = np.zeros((n, n))
+    for k in range(3):
+        out[k][:N] = top[k]
+    bound[:N] = e_top
+    for i in range(q):
+        r = slice(N + i * N, N + (i + 1) * N)
+        P, e_p = bounded_product(AB, rows(r.start, r.stop))
+        li = tuple(p[i * N:(i + 1) * N] for p in lead)
+        parts = [*(p[:N] for p in P), *(-p[N:] for p in P), *BS, *li]
+        R = mf_renormalise(parts, 3)
+        for k in range(3):
+            out[k][r] = R[k]
+        bound[r] = ((e_p[:N] + e_p[N:] + e_bs + e_lead[i * N:(i + 1) * N]
+                     + MULTIFLOAT_REL * sum(np.abs(t) for t in parts)) * (1 + 8 * U)
+                    + UNDERFLOW_BOUND)
+    bound[:N] = (bound[:N] + UNDERFLOW_BOUND) * (1 + 8 * U)
+    return tuple(out), bound
+
+
+def mf_xw(Xp, Wp, N=None):
     """X W in multi-float (three terms per part of X) and its entrywise error bound: block
     row by block row for a part that is block diagonal with N x N blocks (m times fewer
-    operations), from the sum of W's block rows for a part 1 1^T (x) Y. W's further parts
+    operations), from the sum of W's block rows for a part 1 1^T (x) Y, and by
+    :func:`_kron_trailing_product` for a part whose trailing block is a Kronecker sum (the
+    split's Lyapunov matrix, N its slow block's order). W's further parts
     (below u |W| in a normalised multi-float) are multiplied in double, with
     gamma_n |X| |W_k| as their bound."""
     W = Wp[0]
     comps, bound = [], 0.0
     for X in Xp:
+        blocks = _block_rows(X, N)
+        Y = None if blocks is not None else _repeated_block(X, N)
+        kron = None if blocks is not None or Y is not None else _kron_trailing(X, N)
+        if kron is not None:     # W's further parts enter its products error-free too
+            P, b = _kron_trailing_product(X, *kron, Wp, N)
+            comps.extend(P)
+            bound = bound + b
+            continue
         for Wk in Wp[1:]:
             comps.append(X @ Wk)
             bound = bound + gamma(W.shape[0]) * (np.abs(X) @ np.abs(Wk)) * (1 + 8 * U)
-        blocks = _block_rows(X, N)
-        Y = None if blocks is not None else _repeated_block(X, N)
         if Y is not None:
             P, b = _repeated_product(Y, W)
         elif blocks is None:
@@ -139,14 +203,15 @@ def _mf_xw(Xp, Wp, N=None):
     return tuple(comps), bound
 
 
-def _formed_exactly(W, Xp, C, E_C=None, basis=None):
+def _formed_exactly(W, Xp, C, E_C=None, basis=None, lead=None):
     """(parts, M, E_parts, E): the exact matrix C - (X W + W^T X), or in the basis
     S = S_m (x) I the matrix C - S^T (X W + W^T X) S (C then given in that basis), as
     multi-float parts whose sum is within E_parts (entrywise) of it; M is that sum rounded
-    to double, within E. C is an array or a list of them (their exact sum)."""
+    to double, within E. C is an array or a list of them (their exact sum). ``lead``: the
+    order of X's leading block, whose trailing Kronecker structure the product may use."""
     n = W[0].shape[0]
-    N = None if basis is None else n // basis.shape[0]
-    Pm, Pb = _mf_xw(Xp, W, N)
+    N = lead if basis is None else n // basis.shape[0]
+    Pm, Pb = mf_xw(Xp, W, N)
     if basis is not None:
         Pm, Pb = _congruence(basis, Pm, Pb)
     parts = list(C) if isinstance(C, list) else [C]
@@ -594,7 +659,7 @@ def _lyapunov_extended(W, Xp, C, E_C, w_term, Sm, vx, escalate, t0, tail, E_roun
     order ``lead``; the offset is C plus its ``tail`` parts, and E_rounded the bound for C
     alone."""
     n = C.shape[0]
-    parts, M2, E_mf, E2 = _formed_exactly(W, Xp, [C, *tail], E_C, Sm)
+    parts, M2, E_mf, E2 = _formed_exactly(W, Xp, [C, *tail], E_C, Sm, lead)
     st = scaled_stage(M2, E2, w_term)      # M2 is within u |M| of the exact matrix
     if st.margin is not None:
         return Verdict(True, higher_precision("double-double", vx.precision), min(st.margin, vx.margin),
