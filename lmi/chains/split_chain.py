@@ -403,16 +403,17 @@ def _g_congruence_double(X, H, N):
     return (Y + Y.T) / 2
 
 
-def _verdicts(parts, X, ends, escalate, extended=True, vx=None, lead=None):
+def _verdicts(parts, X, ends, escalate, vx=None, lead=None):
     """The verdicts of X at ``ends`` for W~ = W_0~ + chi C~ of ``parts``, stopping at the
     first that does not hold (``vx``: X > 0 already decided; ``lead``: the order of the
-    slow block, by which the inequality is decided past the full order's congruence)."""
+    slow block, by which the inequality is decided past the full order's congruence),
+    formed in multi-float from the start: the routes in double come first."""
     out = []
     vx = vx or definite_verdict(X, escalate=escalate)
     for x in ends:
         W, bound = _at(parts, x)
-        out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate,
-                                    extended=extended, x_verdict=vx, leading_block=lead))
+        out.append(lyapunov_verdict(W, X, W_error=bound, escalate=escalate, x_verdict=vx,
+                                    leading_block=lead, in_double=False))
         if out[-1].holds is not True:
             break
     return out

@@ -400,7 +400,8 @@ def _with_bound(offset_error, E):
 
 
 def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis=None,
-                     escalate=True, extended=True, x_verdict=None, leading_block=None):
+                     escalate=True, extended=True, x_verdict=None, leading_block=None,
+                     in_double=True):
     """Whether X > 0 and W^T X + X W - offset < 0, proven for the float arrays given.
 
     The products are formed here, and their rounding is part of the bound: first in
@@ -447,6 +448,9 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
         :data:`CONGRUENCE_MAX_DIM` the multi-float inequality is then decided by blocks
         (:func:`lmi.proofs.by_blocks.split_definite`). With a ``basis`` (and ``escalate``)
         the consensus block leads by default.
+    in_double : bool
+        False: the inequality goes straight to its multi-float formation, for a caller whose
+        own route in double has already failed on it.
 
     Returns
     -------
@@ -490,7 +494,7 @@ def lyapunov_verdict(W, X, offset=None, offset_error=0.0, W_error=None, *, basis
     lead = leading_block or (W[0].shape[0] // Sm.shape[0] if Sm is not None and escalate
                              else None)
     v = unscaled(_inequality_verdict(W, Xp, C, offset_error, W_error, Sm, escalate, t0,
-                                     _NO_X_TEST, extended, tail, lead), k)
+                                     _NO_X_TEST, extended, tail, lead, in_double), k)
     if v.holds is not True:
         return v
     return Verdict(True, higher_precision(v.precision, vx.precision), min(v.margin, vx.margin),
@@ -574,7 +578,7 @@ def inertia_verdict(W, X, W_error=None, *, escalate=True):
 
 
 def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
-                        extended=True, tail=None, lead=None):
+                        extended=True, tail=None, lead=None, in_double=True):
     """The verdict on C - (W^T X + X W) > 0 for W the exact sum of the parts ``Wp``, its
     margins combined with ``vx`` (X's own); ``tail`` (parts, bound): the offset's further
     parts, which only the multi-float formation takes, and their entrywise bound."""
@@ -584,7 +588,7 @@ def _inequality_verdict(Wp, Xp, C, offset_error, W_error, Sm, escalate, t0, vx,
     E_C = _add_bounds(E_C, _in_basis(_w_bound(Xp, W_error, n), Sm))
     # what the stages that take C alone must add for its tail
     E_rounded = E_C if tail is None else _add_bounds(E_C, tail[1])
-    if Sm is None and len(Xp) == 1:
+    if Sm is None and len(Xp) == 1 and in_double:
         X = Xp[0]
         M, E = _formed_in_double(Wp[0], X, C)
         # in double, W's further parts enter as a perturbation of its leading part
