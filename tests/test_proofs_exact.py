@@ -362,7 +362,8 @@ def test_the_kronecker_trailing_product_lies_within_its_bound(seed):
     matrix as rounded) and a three-term W spanning many magnitudes, by the structured
     product, against exact rationals: every entry within its bound, and the structure
     detected."""
-    from lmi.proofs.verify import _kron_trailing, mf_xw
+    from lmi.proofs.by_blocks import kron_trailing
+    from lmi.proofs.verify import mf_xw
     from ocp.multifloat import multifloat
     rng = np.random.default_rng(seed)
     N, q = 2, 3
@@ -374,7 +375,7 @@ def test_the_kronecker_trailing_product_lies_within_its_bound(seed):
     for i in range(q):
         for j in range(q):
             X[N + i * N:N + (i + 1) * N, N + j * N:N + (j + 1) * N] = A if i == j else B
-    assert _kron_trailing(X, N) is not None
+    assert kron_trailing(X, N) is not None
     W = multifloat(tuple(rng.normal(size=(n, n)) * 10.0 ** rng.integers(-3, 9, size=(n, n))
                          * 2.0 ** (-53 * k) for k in range(3)), 3, renormalise=True)
     P, bound = mf_xw((X,), W, N)
@@ -385,4 +386,52 @@ def test_the_kronecker_trailing_product_lies_within_its_bound(seed):
             assert abs(exact[i, j] - got[i, j]) <= rational(bound[i, j])
     assert bound.max() < 2.0 ** -100 * np.abs(P[0]).max()
     X[N, -1] = X[-1, N] = X[N, -1] * (1 + 2.0 ** -52)      # one off-diagonal block differs
-    assert _kron_trailing(X, N) is None
+    assert kron_trailing(X, N) is None
+
+
+def test_no_split_definiteness_verdict_on_a_kronecker_fast_block_is_unsound(monkeypatch):
+    """X = [[X_s, X_sf], [X_sf^T, I (x) (A - B) + 1 1^T (x) B]] decided through F's two
+    blocks: at the boundary of definiteness in its Schur complement, in F's block
+    A + (q - 1) B, or in A - B, every True or False is exact, and the structure is used."""
+    from lmi.proofs import by_blocks
+    used = []
+    kron = by_blocks._kron_definite
+    monkeypatch.setattr(by_blocks, "_kron_definite",
+                        lambda *a, **k: used.append(1) or kron(*a, **k))
+    rng = np.random.default_rng(9)
+    decided = 0
+    for k in range(45):
+        N, q = int(rng.integers(1, 3)), int(rng.integers(2, 4))
+        Z = _spd(rng, N)
+        Y = _spd(rng, N)
+        tiny = rng.choice([-1, 1]) * 10.0 ** rng.uniform(-15, -8)
+        if k % 3 == 0:       # A - B at the boundary
+            D = Z - (np.linalg.eigvalsh(Z)[0] + tiny) * np.eye(N)
+            E = Y
+        elif k % 3 == 1:     # A + (q - 1) B at the boundary
+            D, E = Z, Y - (np.linalg.eigvalsh(Y)[0] + tiny) * np.eye(N)
+        else:
+            D, E = Z, Y
+        B = (E - D) / q
+        A = D + B
+        A, B = (A + A.T) / 2, (B + B.T) / 2
+        n = N * (q + 1)
+        X = np.zeros((n, n))
+        for i in range(q):
+            for j in range(q):
+                X[N + i * N:N + (i + 1) * N, N + j * N:N + (j + 1) * N] = A if i == j else B
+        C = rng.normal(size=(N, n - N))
+        Xs = C @ np.linalg.solve(X[N:, N:] + 1e-3 * np.eye(n - N), C.T)
+        if k % 3 == 2:       # the Schur complement at the boundary
+            S0 = _spd(rng, N)
+            Xs = Xs + S0 - (np.linalg.eigvalsh(S0)[0] + tiny) * np.eye(N)
+        else:
+            Xs = Xs + _spd(rng, N)
+        X[:N, :N] = (Xs + Xs.T) / 2
+        X[:N, N:], X[N:, :N] = C, C.T
+        v = by_blocks.split_definite(X, N, fast_block=N)
+        if v.holds is not None:
+            decided += 1
+            assert v.holds == positive_definite(rational_matrix(X)), (k, v)
+    assert len(used) == 45
+    assert decided >= 15

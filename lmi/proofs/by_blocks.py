@@ -17,13 +17,14 @@ import numpy as np
 import scipy.linalg as sla
 
 from ocp import clock
-from ocp.multifloat import mf_add, mf_matmul, mf_neg, mf_to_float, mf_transpose, multifloat
+from ocp.multifloat import (mf_add, mf_matmul, mf_neg, mf_renormalise, mf_to_float, mf_transpose,
+                            multifloat, two_prod, two_sum)
 from ocp.rounding import UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 
 from .definite import Verdict, definite_verdict, higher_precision
 
 __all__ = ["split_definite", "bounded_product", "bounded_sum", "abs_sum", "times_abs",
-           "upper_mirrored"]
+           "upper_mirrored", "kron_trailing", "kron_trailing_product"]
 
 
 def abs_sum(x):
@@ -64,6 +65,63 @@ def _mirrored(parts, E):
 def times_abs(E, M):
     """An upper bound on E |M| (E >= 0 entrywise), past its rounding."""
     return (E @ np.abs(M)) * (1 + (E.shape[1] + 8) * U)
+
+
+def kron_trailing(X, N):
+    """(A, B) when X's trailing block (past its first N rows and columns) consists of q >= 2
+    block rows of N x N blocks, A on the diagonal and B off it: I (x) (A - B) + 1 1^T (x) B
+    (the fast block beta (I - 1 1^T / m) (x) Z of the split's Lyapunov matrix, as rounded),
+    else None."""
+    n = X.shape[0]
+    if N is None or n % N or n // N < 3:
+        return None
+    q = n // N - 1
+    A, B = X[N:2 * N, N:2 * N], X[N:2 * N, 2 * N:3 * N]
+    F = np.tile(B, (q, q))
+    for i in range(q):
+        F[i * N:(i + 1) * N, i * N:(i + 1) * N] = A
+    return (A, B) if np.array_equal(X[N:, N:], F) else None
+
+
+def kron_trailing_product(X, A, B, Wp, N):
+    """X W in three-term multi-float and its entrywise bound for the exact sum W of the
+    parts ``Wp``, X's trailing block I (x) (A - B) + 1 1^T (x) B (:func:`kron_trailing`):
+    block row i of that block times W's trailing rows is A W_i - B W_i + B S, S the sum of
+    W's trailing block rows W_j, taken exactly to three terms. Each product has N inner
+    terms or N rows, so the whole costs about n / N times less than the dense one."""
+    n = X.shape[0]
+    q = n // N - 1
+    W = tuple(Wp)
+
+    def rows(lo, hi):
+        return tuple(p[lo:hi] for p in W)
+    top, e_top = bounded_product(X[:N], W)
+    lead, e_lead = bounded_product(X[N:, :N], rows(0, N))
+    terms = [p[N + j * N:N + (j + 1) * N] for p in W for j in range(q)]
+    S = multifloat(tuple(terms), 3, renormalise=True)
+    e_S = MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND
+    BS, e_bs = bounded_product(B, S)
+    e_bs = e_bs + times_abs(np.abs(B), e_S)      # S's truncation through B
+    AB = np.vstack([A, B])
+    cols = W[0].shape[1]
+    out = [np.zeros((n, cols)) for _ in range(3)]
+    bound = np.zeros((n, cols))
+    for k in range(3):
+        out[k][:N] = top[k]
+    bound[:N] = e_top
+    for i in range(q):
+        r = slice(N + i * N, N + (i + 1) * N)
+        P, e_p = bounded_product(AB, rows(r.start, r.stop))
+        li = tuple(p[i * N:(i + 1) * N] for p in lead)
+        parts = [*(p[:N] for p in P), *(-p[N:] for p in P), *BS, *li]
+        R = mf_renormalise(parts, 3)
+        for k in range(3):
+            out[k][r] = R[k]
+        bound[r] = ((e_p[:N] + e_p[N:] + e_bs + e_lead[i * N:(i + 1) * N]
+                     + MULTIFLOAT_REL * sum(np.abs(t) for t in parts)) * (1 + 8 * U)
+                    + UNDERFLOW_BOUND)
+    bound[:N] = (bound[:N] + UNDERFLOW_BOUND) * (1 + 8 * U)
+    return tuple(out), bound
 
 
 def _frobenius_up(E):
@@ -140,7 +198,10 @@ def split_definite(X, N, X_error=None, escalate=True, fast_block=None):
         within its bounds. C^T X C > 0 proves X > 0 (it makes C nonsingular). The diagonal
         scaling of the Cholesky test leaves F's condition spread across its diagonal blocks;
         block Jacobi removes it to within a factor q of the best block-diagonal basis
-        (Demmel, SIAM J. Numer. Anal. 20 (1983) 599-610).
+        (Demmel, SIAM J. Numer. Anal. 20 (1983) 599-610). With k = N, a float X without
+        ``X_error`` whose F is I (x) (A_f - B_f) + 1 1^T (x) B_f (:func:`kron_trailing`, the
+        split's fast block as rounded) is decided from F's two blocks instead, at order N,
+        and its products are formed through that structure (:func:`_kron_definite`).
 
     Returns
     -------
@@ -163,6 +224,10 @@ def split_definite(X, N, X_error=None, escalate=True, fast_block=None):
     (True, True)
     """
     t0 = clock.now()
+    kron = (kron_trailing(X, N) if fast_block == N and X_error is None
+            and isinstance(X, np.ndarray) else None)
+    if kron is not None:
+        return _kron_definite(X, N, *kron, escalate, t0)
     parts = multifloat(X, 3, renormalise=isinstance(X, tuple))
     E = np.zeros_like(parts[0]) if X_error is None else np.asarray(X_error, dtype=float)
     if isinstance(X, tuple):
@@ -192,13 +257,61 @@ def split_definite(X, N, X_error=None, escalate=True, fast_block=None):
     except np.linalg.LinAlgError:
         return Verdict(None, vF.precision, vF.margin, vF.level, clock.now() - t0,
                        "F's Cholesky factor failed in double")
-    # R = B^T - F G and S = A - B G - G^T R, each within its input and truncation bounds
     FG, e_fg = bounded_product(F, G)
-    R, e_r = bounded_sum(mf_transpose(B), mf_neg(FG), E_B.T, e_fg + times_abs(E_F, G))
-    r = _frobenius_up(np.abs(mf_to_float(R)) + e_r)
+    e_fg = e_fg + times_abs(E_F, G)
     BG, e_bg = bounded_product(B, G)
+    return _schur_verdict(A, E_A, B, E_B, G, FG, e_fg, BG, e_bg, vF, c_norm2, F[0].shape[0],
+                          basis, N, escalate, t0)
+
+
+def _kron_definite(X, N, A_f, B_f, escalate, t0):
+    """:func:`split_definite` for the float X whose fast block F = I (x) (A_f - B_f) +
+    1 1^T (x) B_f (:func:`kron_trailing`, q block rows): with P = I - 1 1^T / q,
+    F = P (x) D + (1 1^T / q) (x) E for D = A_f - B_f and E = A_f + (q - 1) B_f, so
+    lambda_min(F) = min(lambda_min(D), lambda_min(E)), each decided at order N from its
+    error-free parts; F G and X's leading block rows times G through the structure."""
+    n = X.shape[0]
+    q = n // N - 1
+    Dp = two_sum(A_f, -B_f)                        # exact
+    terms = [A_f, *two_prod(float(q - 1), B_f)]    # exact
+    Ep = mf_renormalise(terms, 3)
+    e_E = _frobenius_up(MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND)
+    vD = definite_verdict(mf_to_float(Dp), parts=list(Dp), escalate=escalate)
+    vE = definite_verdict(mf_to_float(Ep), formation_error=e_E, parts=list(Ep),
+                          escalate=escalate)
+    vF = (vD if vD.holds is not True else vE if vE.holds is not True
+          else min(vD, vE, key=lambda v: v.margin))
+    if vF.holds is not True:
+        which = "A - B" if vF is vD else f"A + {q - 1} B"
+        return dataclasses.replace(vF, detail=f"F's block {which}: {vF.detail or 'fails'}",
+                                   seconds=clock.now() - t0)
+    vF = dataclasses.replace(vF, precision=higher_precision(vD.precision, vE.precision),
+                             level=max(vD.level, vE.level))
+    try:
+        G = sla.cho_solve(sla.cho_factor(X[N:, N:]), X[:N, N:].T)
+    except np.linalg.LinAlgError:
+        return Verdict(None, vF.precision, vF.margin, vF.level, clock.now() - t0,
+                       "F's Cholesky factor failed in double")
+    # X [0; G]: its leading rows are B G, its trailing rows F G (X_sf^T times 0)
+    P, e_p = kron_trailing_product(X, A_f, B_f, (np.vstack([np.zeros((N, N)), G]),), N)
+    top, rest = slice(None, N), slice(N, None)
+    return _schur_verdict((X[top, top],), 0.0, (X[top, rest],), 0.0, G,
+                          tuple(p[rest] for p in P), e_p[rest], tuple(p[top] for p in P),
+                          e_p[top], vF, 1.0, n - N, f" with F of two blocks of order {N}", N,
+                          escalate, t0)
+
+
+def _schur_verdict(A, E_A, B, E_B, G, FG, e_fg, BG, e_bg, vF, c_norm2, fast_order, basis, N,
+                   escalate, t0):
+    """The rest of :func:`split_definite` once F (of order ``fast_order``) is decided
+    (``vF``) and F G, B G are formed within their bounds: R = B^T - F G and
+    S = A - B G - G^T R, S decided at order N; ``basis`` says in which basis F was."""
+    # R = B^T - F G and S = A - B G - G^T R, each within its input and truncation bounds
+    R, e_r = bounded_sum(mf_transpose(B), mf_neg(FG), np.transpose(E_B) + 0.0, e_fg)
+    r = _frobenius_up(np.abs(mf_to_float(R)) + e_r)
     GR, e_gr = bounded_product(G.T, R)
-    S, e_s = bounded_sum(A, mf_neg(BG), E_A, e_bg + times_abs(E_B, G))
+    e_bg = e_bg + (times_abs(E_B, G) if np.ndim(E_B) else 0.0)
+    S, e_s = bounded_sum(A, mf_neg(BG), E_A, e_bg)
     S, e_s = bounded_sum(S, mf_neg(GR), e_s, e_gr + times_abs(e_r.T, G).T)
     S, e_s = _mirrored(S, e_s)                  # S_true is symmetric
     f = vF.margin
@@ -222,6 +335,6 @@ def split_definite(X, N, X_error=None, escalate=True, fast_block=None):
     den = ((s_lo + f) / 2 + math.sqrt(((s_lo - f) / 2) ** 2 + r * r)) * (1 + 8 * U)
     margin = max(num / den / (t_norm * t_norm) / c_norm2 * (1 - 12 * U), 0.0)
     return Verdict(True, precision, margin, level, clock.now() - t0,
-                   f"by blocks: F (order {F[0].shape[0]}) and S (order {N}){basis}")
+                   f"by blocks: F (order {fast_order}) and S (order {N}){basis}")
 
 

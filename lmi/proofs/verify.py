@@ -16,11 +16,11 @@ import numpy as np
 
 from ocp import clock
 from ocp.errors import InputError
-from ocp.multifloat import mf_matmul, mf_renormalise, multifloat, two_sum
+from ocp.multifloat import mf_matmul, multifloat, two_sum
 from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
                           gamma, power_of_two_scaling, round_up, scale_exactly)
 
-from .by_blocks import bounded_product, split_definite, times_abs
+from .by_blocks import kron_trailing, kron_trailing_product, split_definite
 from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
                        higher_precision, mf_product, mf_sum, ball_stage, negative_witness,
@@ -112,67 +112,11 @@ def _repeated_product(Y, W):
     return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
 
 
-def _kron_trailing(X, N):
-    """(A, B) when X's trailing block (past its first N rows and columns) consists of q >= 2
-    block rows of N x N blocks, A on the diagonal and B off it: I (x) (A - B) + 1 1^T (x) B
-    (the fast block beta (I - 1 1^T / m) (x) Z of the split's Lyapunov matrix, as rounded),
-    else None."""
-    n = X.shape[0]
-    if N is None or n % N or n // N < 3:
-        return None
-    q = n // N - 1
-    A, B = X[N:2 * N, N:2 * N], X[N:2 * N, 2 * N:3 * N]
-    F = np.tile(B, (q, q))
-    for i in range(q):
-        F[i * N:(i + 1) * N, i * N:(i + 1) * N] = A
-    return (A, B) if np.array_equal(X[N:, N:], F) else None
-
-
-def _kron_trailing_product(X, A, B, Wp, N):
-    """X W in three-term multi-float and its entrywise bound for the exact sum W of the
-    parts ``Wp``, X's trailing block I (x) (A - B) + 1 1^T (x) B (:func:`_kron_trailing`):
-    block row i of that block times W's trailing rows is A W_i - B W_i + B S, S the sum of
-    W's trailing block rows W_j, taken exactly to three terms. Each product has N inner
-    terms or N rows, so the whole costs about n / N times less than the dense one."""
-    n = X.shape[0]
-    q = n // N - 1
-    W = tuple(Wp)
-
-    def rows(lo, hi):
-        return tuple(p[lo:hi] for p in W)
-    top, e_top = bounded_product(X[:N], W)
-    lead, e_lead = bounded_product(X[N:, :N], rows(0, N))
-    terms = [p[N + j * N:N + (j + 1) * N] for p in W for j in range(q)]
-    S = multifloat(tuple(terms), 3, renormalise=True)
-    e_S = MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND
-    BS, e_bs = bounded_product(B, S)
-    e_bs = e_bs + times_abs(np.abs(B), e_S)      # S's truncation through B
-    AB = np.vstack([A, B])
-    out = [np.zeros((n, n)) for _ in range(3)]
-    bound = np.zeros((n, n))
-    for k in range(3):
-        out[k][:N] = top[k]
-    bound[:N] = e_top
-    for i in range(q):
-        r = slice(N + i * N, N + (i + 1) * N)
-        P, e_p = bounded_product(AB, rows(r.start, r.stop))
-        li = tuple(p[i * N:(i + 1) * N] for p in lead)
-        parts = [*(p[:N] for p in P), *(-p[N:] for p in P), *BS, *li]
-        R = mf_renormalise(parts, 3)
-        for k in range(3):
-            out[k][r] = R[k]
-        bound[r] = ((e_p[:N] + e_p[N:] + e_bs + e_lead[i * N:(i + 1) * N]
-                     + MULTIFLOAT_REL * sum(np.abs(t) for t in parts)) * (1 + 8 * U)
-                    + UNDERFLOW_BOUND)
-    bound[:N] = (bound[:N] + UNDERFLOW_BOUND) * (1 + 8 * U)
-    return tuple(out), bound
-
-
 def mf_xw(Xp, Wp, N=None):
     """X W in multi-float (three terms per part of X) and its entrywise error bound: block
     row by block row for a part that is block diagonal with N x N blocks (m times fewer
     operations), from the sum of W's block rows for a part 1 1^T (x) Y, and by
-    :func:`_kron_trailing_product` for a part whose trailing block is a Kronecker sum (the
+    :func:`lmi.proofs.by_blocks.kron_trailing_product` for a part whose trailing block is a Kronecker sum (the
     split's Lyapunov matrix, N its slow block's order). W's further parts
     (below u |W| in a normalised multi-float) are multiplied in double, with
     gamma_n |X| |W_k| as their bound."""
@@ -181,9 +125,9 @@ def mf_xw(Xp, Wp, N=None):
     for X in Xp:
         blocks = _block_rows(X, N)
         Y = None if blocks is not None else _repeated_block(X, N)
-        kron = None if blocks is not None or Y is not None else _kron_trailing(X, N)
+        kron = None if blocks is not None or Y is not None else kron_trailing(X, N)
         if kron is not None:     # W's further parts enter its products error-free too
-            P, b = _kron_trailing_product(X, *kron, Wp, N)
+            P, b = kron_trailing_product(X, *kron, Wp, N)
             comps.extend(P)
             bound = bound + b
             continue
