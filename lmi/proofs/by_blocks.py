@@ -279,8 +279,8 @@ def _kron_definite(X, N, A_f, B_f, escalate, t0):
     vD = definite_verdict(mf_to_float(Dp), parts=list(Dp), escalate=escalate)
     vE = definite_verdict(mf_to_float(Ep), formation_error=e_E, parts=list(Ep),
                           escalate=escalate)
-    vF = (vD if vD.holds is not True else vE if vE.holds is not True
-          else min(vD, vE, key=lambda v: v.margin))
+    # a block proven to fail proves F fails; else an undecided one leaves F undecided
+    vF = min(vD, vE, key=lambda v: ({False: 0, None: 1, True: 2}[v.holds], v.margin))
     if vF.holds is not True:
         which = "A - B" if vF is vD else f"A + {q - 1} B"
         return dataclasses.replace(vF, detail=f"F's block {which}: {vF.detail or 'fails'}",
