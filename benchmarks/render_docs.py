@@ -531,6 +531,17 @@ def ball_stage(_arg=None):
                               "proven"), rows)])
 
 
+def structured_products(_arg=None):
+    doc = bench("structured_products")
+    rows = [(f"{r['rows']} × {r['rows']}", r["order"], r["operation"], r["method"],
+             fmt(r["seconds"], ".3g"), fmt(r["ratio_to_dense"], ".3g"),
+             "yes" if r["agree"] else "no")
+            for r in doc["rows"]]
+    return "\n".join([_stamp(doc["meta"]), "",
+                      _table(("grid", "m(n+m)", "step", "method", "seconds (median)",
+                              "ratio to dense", "agree"), rows)])
+
+
 def threshold_readings(_arg=None):
     """One unstable reading of W^(chi): the Cayley transform's Ritz values against the dense
     eigenvalue problem."""
@@ -629,7 +640,7 @@ RENDER = {f.__name__: f for f in (paper_headline, finite_horizon_paper, ladder, 
                                   proofs, verification, stripes_sizes, section_memory,
                                   consensus_rung, codesign_gain, distributed_simulation,
                                   split_chains, thread_load, newton_cg, ball_stage,
-                                  threshold_readings)}
+                                  threshold_readings, structured_products)}
 
 
 def render_text(text, where=""):
