@@ -116,10 +116,10 @@ def mf_xw(Xp, Wp, N=None):
     """X W in multi-float (three terms per part of X) and its entrywise error bound: block
     row by block row for a part that is block diagonal with N x N blocks (m times fewer
     operations), from the sum of W's block rows for a part 1 1^T (x) Y, and by
-    :func:`lmi.proofs.by_blocks.kron_trailing_product` for a part whose trailing block is a Kronecker sum (the
-    split's Lyapunov matrix, N its slow block's order). W's further parts
-    (below u |W| in a normalised multi-float) are multiplied in double, with
-    gamma_n |X| |W_k| as their bound."""
+    :func:`lmi.proofs.by_blocks.kron_trailing_product` for a part whose trailing block is a
+    Kronecker sum (the split's Lyapunov matrix, N its slow block's order). W's further
+    parts (below u |W| in a normalised multi-float) are multiplied in double, with
+    gamma_n |X| |W_k| as their bound, except in that last product."""
     W = Wp[0]
     comps, bound = [], 0.0
     for X in Xp:
