@@ -328,9 +328,9 @@ def _slope_offset(T, Z, chi, LS):
     triple-double (:func:`lmi.proofs.formation.inverse_dd`), the symmetric sum in three-term
     multi-float, and each Kronecker product of its terms with those of chi LS error-free
     (:func:`ocp.multifloat.two_prod`). E carries the inverse's entrywise distance D through
-    Z, the product's splitting bound, the sum's and the final renormalisation's truncation, and what underflow adds: no rounding to double, whose
-    u |C| the consensus block's Schur complement inherits through the fast block on the
-    larger grids."""
+    Z, the product's splitting bound, the sum's and the final renormalisation's truncation,
+    and what underflow adds: no rounding to double, whose u |C| the consensus block's Schur
+    complement inherits through the fast block on the larger grids."""
     n = T.shape[0]
     R, D = inverse_dd(T)
     P = mf_matmul(Z, R, 3)
