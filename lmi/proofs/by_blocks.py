@@ -24,7 +24,7 @@ from ocp.rounding import UNDERFLOW_BOUND, UNIT_ROUNDOFF as U, MULTIFLOAT_REL
 from .definite import Verdict, definite_verdict, higher_precision
 
 __all__ = ["split_definite", "bounded_product", "bounded_sum", "abs_sum", "times_abs",
-           "upper_mirrored", "kron_trailing", "kron_trailing_product"]
+           "upper_mirrored", "renormalised_sum", "kron_trailing", "kron_trailing_product"]
 
 
 def abs_sum(x):
@@ -47,6 +47,14 @@ def bounded_sum(x, y, ex, ey):
     """x + y renormalised to three terms, with the inputs' bounds and the renormalisation's."""
     s = mf_add(x, y, 3)
     return s, (ex + ey + MULTIFLOAT_REL * (np.abs(x[0]) + np.abs(y[0]))) * (1 + 8 * U)
+
+
+def renormalised_sum(terms):
+    """The exact sum of the float arrays ``terms`` as a three-term multi-float, and the
+    entrywise bound on what the renormalisation drops: below 2^-130 of the terms'
+    magnitudes (:data:`ocp.rounding.MULTIFLOAT_REL`)."""
+    terms = list(terms)
+    return mf_renormalise(terms, 3), MULTIFLOAT_REL * sum(np.abs(t) for t in terms)
 
 
 def upper_mirrored(a):
@@ -97,9 +105,8 @@ def kron_trailing_product(X, A, B, Wp, N):
         return tuple(p[lo:hi] for p in W)
     top, e_top = bounded_product(X[:N], W)
     lead, e_lead = bounded_product(X[N:, :N], rows(0, N))
-    terms = [p[N + j * N:N + (j + 1) * N] for p in W for j in range(q)]
-    S = multifloat(tuple(terms), 3, renormalise=True)
-    e_S = MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND
+    S, e_S = renormalised_sum(p[N + j * N:N + (j + 1) * N] for p in W for j in range(q))
+    e_S = e_S + UNDERFLOW_BOUND
     BS, e_bs = bounded_product(B, S)
     e_bs = e_bs + times_abs(np.abs(B), e_S)      # S's truncation through B
     AB = np.vstack([A, B])
@@ -113,13 +120,11 @@ def kron_trailing_product(X, A, B, Wp, N):
         r = slice(N + i * N, N + (i + 1) * N)
         P, e_p = bounded_product(AB, rows(r.start, r.stop))
         li = tuple(p[i * N:(i + 1) * N] for p in lead)
-        parts = [*(p[:N] for p in P), *(-p[N:] for p in P), *BS, *li]
-        R = mf_renormalise(parts, 3)
+        R, e_r = renormalised_sum([*(p[:N] for p in P), *(-p[N:] for p in P), *BS, *li])
         for k in range(3):
             out[k][r] = R[k]
-        bound[r] = ((e_p[:N] + e_p[N:] + e_bs + e_lead[i * N:(i + 1) * N]
-                     + MULTIFLOAT_REL * sum(np.abs(t) for t in parts)) * (1 + 8 * U)
-                    + UNDERFLOW_BOUND)
+        bound[r] = ((e_p[:N] + e_p[N:] + e_bs + e_lead[i * N:(i + 1) * N] + e_r)
+                    * (1 + 8 * U) + UNDERFLOW_BOUND)
     bound[:N] = (bound[:N] + UNDERFLOW_BOUND) * (1 + 8 * U)
     return tuple(out), bound
 
@@ -273,9 +278,8 @@ def _kron_definite(X, N, A_f, B_f, escalate, t0):
     n = X.shape[0]
     q = n // N - 1
     Dp = two_sum(A_f, -B_f)                        # exact
-    terms = [A_f, *two_prod(float(q - 1), B_f)]    # exact
-    Ep = mf_renormalise(terms, 3)
-    e_E = _frobenius_up(MULTIFLOAT_REL * sum(np.abs(t) for t in terms) + UNDERFLOW_BOUND)
+    Ep, e_E = renormalised_sum([A_f, *two_prod(float(q - 1), B_f)])    # exact terms
+    e_E = _frobenius_up(e_E + UNDERFLOW_BOUND)
     vD = definite_verdict(mf_to_float(Dp), parts=list(Dp), escalate=escalate)
     vE = definite_verdict(mf_to_float(Ep), formation_error=e_E, parts=list(Ep),
                           escalate=escalate)

@@ -20,7 +20,7 @@ from ocp.multifloat import mf_matmul, multifloat, two_sum
 from ocp.rounding import (ETA, MULTIFLOAT_REL, SAFE_EXPONENT, UNDERFLOW_BOUND, UNIT_ROUNDOFF as U,
                           gamma, power_of_two_scaling, round_up, scale_exactly)
 
-from .by_blocks import kron_trailing, kron_trailing_product, split_definite
+from .by_blocks import kron_trailing, kron_trailing_product, renormalised_sum, split_definite
 from .definite import (BALL_MAX_DIM, CONGRUENCE, CONGRUENCE_MAX_DIM, PRECISIONS,
                        Verdict, as_parts, congruence_stage, definite_verdict, error_bound,
                        higher_precision, mf_product, mf_sum, ball_stage, negative_witness,
@@ -102,11 +102,9 @@ def _repeated_product(Y, W):
     2^-130 sum_k |W_k|), so the product costs m^2 times fewer operations than the dense one."""
     N = Y.shape[0]
     m = W.shape[0] // N
-    rows = tuple(W[k * N:(k + 1) * N] for k in range(m))
-    S = multifloat(rows, 3, renormalise=True)
+    S, trunc = renormalised_sum(W[k * N:(k + 1) * N] for k in range(m))
     P = mf_matmul(Y, S, 3)
     Sa = np.abs(S[0])
-    trunc = 2.0 ** -130 * sum(np.abs(r) for r in rows)
     b = (MULTIFLOAT_REL * N * np.abs(Y).max(axis=1, keepdims=True) * Sa.max(axis=0, keepdims=True)
          * 1.01 + np.abs(Y) @ trunc + UNDERFLOW_BOUND) * (1 + (N + 8) * U)
     return tuple(np.tile(p, (m, 1)) for p in P), np.tile(b, (m, 1))
