@@ -4,6 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .multifloat import mf_solve_refined, mf_to_float
 from .pattern import pattern_amplitude
 from .rounding import ZERO_RTOL
 from .settings import DEFAULTS
@@ -11,30 +12,39 @@ from .settings import DEFAULTS
 __all__ = ["ClosedLoopAnalysis", "analyse_closed_loop", "left_null_vector"]
 
 
-def left_null_vector(At, psi1, unobservable_basis=None):
+def left_null_vector(At, psi1):
     """psi_hat_1 with psi_hat_1^T At = 0 and psi_hat_1^T psi_1 = 1 (eq. 36).
 
-    When the unobservable subspace is span(psi_1) the closed loop is block
-    triangular in the basis [U_o, psi_1/|psi_1|], and the left null vector
-    follows from one solve with the (Hurwitz) observable block; otherwise the
-    smallest left singular vector of At is used.
+    psi_hat_1 solves the bordered system
+
+        [At^T   psi_1] [psi_hat_1]   [0]
+        [psi_1^T  0  ] [    s    ] = [1],
+
+    which is nonsingular exactly when the zero eigenvalue is simple (Lemma 3): then
+    s = 0 and the first block row says psi_hat_1^T At = 0. The system is as ill-conditioned
+    as the closed loop is non-normal, so it is solved with Rump's preconditioner and
+    iterative refinement, the residual in double-double
+    (:func:`ocp.multifloat.mf_solve_refined`). psi_hat_1 is then accurate to the rounding
+    of its own entries for the floating-point At; a solve in double loses digits in
+    proportion to the condition.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> At = np.array([[-1.0, 1.0], [0.0, 0.0]])
+    >>> y = left_null_vector(At, np.array([1.0, 1.0]))
+    >>> bool(np.abs(y @ At).max() <= 1e-15 and abs(y @ np.ones(2) - 1) <= 1e-15)
+    True
     """
     N = At.shape[0]
-    U = unobservable_basis
-    if U is not None and U.shape[1] == 1:
-        un = U[:, 0]
-        full = np.linalg.qr(np.column_stack([un, np.eye(N)]), mode="complete")[0]
-        Uo = full[:, 1:]
-        Uo -= np.outer(un, un @ Uo)  # re-orthogonalise against un
-        Uo, _ = np.linalg.qr(Uo)
-        Aoc = Uo.T @ At @ Uo
-        c = un @ At @ Uo
-        y1 = -np.linalg.solve(Aoc.T, c)
-        y = Uo @ y1 + un
-    else:
-        u, s, vt = np.linalg.svd(At)
-        y = u[:, -1]
-    return y / (y @ psi1)
+    K = np.zeros((N + 1, N + 1))
+    K[:N, :N] = At.T
+    K[:N, N] = psi1
+    K[N, :N] = psi1
+    rhs = np.zeros((N + 1, 1))
+    rhs[N, 0] = 1.0
+    sol, _ = mf_solve_refined(K, rhs, terms=2)
+    return mf_to_float(sol)[:N, 0]
 
 
 @dataclass
@@ -138,7 +148,7 @@ def analyse_closed_loop(problem, riccati, xbar0, p0=None):
     rest = np.delete(w, iz)
     slowest = float(-rest.real.max()) if rest.size else np.inf
     psi1 = problem.psi1
-    psih = left_null_vector(At, psi1, riccati.unobservable_basis)
+    psih = left_null_vector(At, psi1)
     rr = float(np.linalg.norm(At @ psi1) / (nrm * np.linalg.norm(psi1)))
     lr = float(np.linalg.norm(psih @ At) / (nrm * np.linalg.norm(psih)))
     coeff = float(psih @ xbar0)

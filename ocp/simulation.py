@@ -89,7 +89,8 @@ class _EvaluationCap(Exception):
 def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=1e-10, atol=1e-12):
     """Simulate xdot = Acl x from x0 on [0, t_final], accumulating 1/2 int x^T M x.
 
-    ``method="expm"`` is exact up to rounding (uniform grid); ``"eig"`` is the modal
+    ``method="expm"`` steps the balanced loop by its exponential on a uniform grid, exact
+    up to rounding; ``"eig"`` is the modal
     solution; ``"radau"`` uses scipy's implicit Radau IIA integrator with the analytic
     Jacobian (``atol`` in units of max|x0| for the state, of max|x0|^2 max|M| for the
     cost), capped at ``RADAU_EVALUATIONS_PER_STATE`` right-hand-side evaluations per
@@ -104,15 +105,17 @@ def simulate_linear(Acl, x0, t_final, M=None, n_points=401, method="expm", rtol=
         raise InputError("t_final must be positive")
     t = np.linspace(0.0, t_final, n_points)
     if method == "expm":
-        Phi, G = van_loan_cost(Acl, M, t[1] - t[0])
-        X = np.empty((n_points, N))
+        # the balanced loop, stepped: each step's exponential takes fewer squarings than one
+        # over the whole horizon, and the squarings amplify rounding by the non-normality
+        Ab, Mb, d = _balanced(Acl, M)
+        Phi, G = van_loan_cost(Ab, Mb, t[1] - t[0])
+        Y = np.empty((n_points, N))
         c = np.zeros(n_points)
-        X[0] = x0
+        Y[0] = x0 / d
         for k in range(1, n_points):
-            X[k] = Phi @ X[k - 1]
-            c[k] = c[k - 1] + 0.5 * X[k - 1] @ G @ X[k - 1]
-        X[-1] = sla.expm(Acl * t_final) @ x0  # one-shot end point, no accumulated rounding
-        return Trajectory(t, X, c, "expm")
+            Y[k] = Phi @ Y[k - 1]
+            c[k] = c[k - 1] + 0.5 * Y[k - 1] @ G @ Y[k - 1]
+        return Trajectory(t, Y * d[None, :], c, "expm")
     if method == "radau":
         cap, count = max(RADAU_EVALUATIONS_PER_STATE * N, RADAU_MIN_EVALUATIONS), [0]
         # atol in the state's units (|x0|) and the cost's (|x0|^2 max|M|): an absolute atol
@@ -189,31 +192,50 @@ def _simulate_modal(Acl, x0, t, M):
 
 @dataclass(frozen=True)
 class Endpoint:
-    """x(T) and the cost 1/2 int_0^T x^T M x dt of xdot = Acl x from x(0), computed in one shot.
+    """x(T) and the cost 1/2 int_0^T x^T M x dt of xdot = Acl x from x(0), by one block
+    exponential applied in ``steps`` equal steps.
 
     ``products`` counts the matrix products of order 2N it took (one block exponential, then
-    two products per doubling), a count fixed by ||Acl|| T alone; ``status`` "ok" or why not.
+    two products per doubling) and ``steps`` the matrix-vector steps, counts fixed by
+    ||Acl|| T alone; ``status`` "ok" or why not.
     """
 
     x: np.ndarray
     cost: float
     t_final: float
     products: int
-    method: str = "expm (Van Loan, balanced, scaling and squaring)"
+    steps: int = 1
+    method: str = "expm (Van Loan, balanced, scaling and squaring, in steps)"
     status: str = "ok"
+
+
+def _balanced(Acl, M):
+    """D^{-1} Acl D and D M D with D the diagonal of powers of two of LAPACK's gebal (no
+    permutation), and D's diagonal: the similarity is exact in floating point, and a closed
+    loop with large feedback gains has a norm far above its eigenvalues, which the
+    exponential's squaring phase would amplify. x = D y for the balanced state y."""
+    _, (d, _) = sla.matrix_balance(Acl, permute=False, separate=True)
+    Ab = Acl * (1.0 / d)[:, None] * d[None, :]
+    Mb = np.asarray(M, dtype=float) * d[:, None] * d[None, :]
+    return Ab, Mb, d
 
 
 def exact_endpoint(Acl, x0, t_final, M):
     """The :class:`Endpoint` of xdot = Acl x at ``t_final`` by Van Loan's block exponential
-    (:func:`van_loan_cost` on the whole interval): x(T) = Phi x0, cost = 1/2 x0^T G x0.
+    (:func:`van_loan_cost`): x(T) and cost = 1/2 x0^T G x0 accumulated over 2^j equal steps.
 
     Acl is first balanced, D^{-1} Acl D with D diagonal of powers of two (LAPACK's gebal,
     no permutation: the similarity is exact in floating point), and the exponential taken of
     the balanced matrix with the weight D M D: a closed loop with large feedback gains has a
     norm far above its eigenvalues, and the squaring phase would amplify its rounding by that
-    ratio. Independent of the modal solution (no eigenvectors) and deterministic: its work is
-    one Pade exponential of order 2N and 2k products, k = ceil(log2(||D^-1 Acl D||_1 T)),
-    whatever the rounding or the thread count.
+    ratio. For the same reason the horizon's k = ceil(log2(||D^-1 Acl D||_1 T)) doublings are
+    shared: the exponential of the step T / 2^j, j = ceil(k / 2), takes the other floor(k / 2),
+    and 2^j matrix-vector steps carry the state. On a non-normal loop the squarings amplify
+    rounding along the worst direction, a step only along the state's own.
+
+    Independent of the modal solution (no eigenvectors) and deterministic: its work is one
+    Pade exponential of order 2N, 2 floor(k / 2) products and 2^j steps, whatever the
+    rounding or the thread count.
 
     Examples
     --------
@@ -226,16 +248,17 @@ def exact_endpoint(Acl, x0, t_final, M):
     """
     Acl = np.asarray(Acl, dtype=float)
     x0 = np.asarray(x0, dtype=float)
-    _, (d, _) = sla.matrix_balance(Acl, permute=False, separate=True)
-    Ab = Acl * (1.0 / d)[:, None] * d[None, :]
-    Mb = np.asarray(M, dtype=float) * d[:, None] * d[None, :]
-    Phi, G = van_loan_cost(Ab, Mb, t_final)
-    k = van_loan_doublings(Ab, t_final)
-    y0 = x0 / d
-    x = d * (Phi @ y0)
-    cost = 0.5 * float(y0 @ G @ y0)
+    Ab, Mb, d = _balanced(Acl, M)
+    steps = 2 ** ((van_loan_doublings(Ab, t_final) + 1) // 2)
+    h = t_final / steps
+    Phi, G = van_loan_cost(Ab, Mb, h)
+    y, cost = x0 / d, 0.0
+    for _ in range(steps):
+        cost += 0.5 * float(y @ G @ y)
+        y = Phi @ y
+    x = d * y
     ok = bool(np.all(np.isfinite(x)) and np.isfinite(cost))
-    return Endpoint(x, cost, float(t_final), 1 + 2 * k,
+    return Endpoint(x, cost, float(t_final), 1 + 2 * van_loan_doublings(Ab, h), steps,
                     status="ok" if ok else "failed: non-finite exponential")
 
 

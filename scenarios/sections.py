@@ -87,6 +87,7 @@ def _centralized_record(sc, ric, cl, progress):
     p_sim = pattern_amplitude(tr.x[-1, :pr.n], pr.alpha)
     p_end = pattern_amplitude(end.x[:pr.n], pr.alpha)
     check = {"method": end.method, "status": end.status, "matrix_products": end.products,
+             "steps": end.steps,
              "cost_relative_difference": _relative(end.cost, float(tr.cost[-1])),
              "p_relative_difference": _relative(p_end, p_sim)}
     rec = CentralizedRecord(

@@ -82,3 +82,48 @@ def test_the_cross_check_agrees_with_the_modal_solution_at_a_bounded_cost(paper,
     assert c.p_simulated_expm == pytest.approx(c.p_predicted, rel=1e-9)
     # one exponential and two products per doubling, ||D^-1 A~ D||_1 T <= 2^30 doublings
     assert c.cross_check["matrix_products"] <= 61
+
+
+def _arb_left_null_coefficient(At, psi1, x0, prec=256):
+    """psi_hat^T x0 from the bordered system [At^T psi1; psi1^T 0] in ball arithmetic
+    (python-flint), on the same floating-point At: an independent path, every rounding
+    enclosed."""
+    from flint import arb, arb_mat, ctx
+    N = At.shape[0]
+    K = np.zeros((N + 1, N + 1))
+    K[:N, :N], K[:N, N], K[N, :N] = At.T, psi1, psi1
+    old, ctx.prec = ctx.prec, prec
+    try:
+        sol = arb_mat(K.tolist()).solve(arb_mat([[0.0]] * N + [[1.0]]))
+        c = sum((sol[i, 0] * arb(float(x0[i])) for i in range(N)), arb(0))
+        assert c.rad() < 1e-30 * abs(c.mid())
+        return float(c.mid())
+    finally:
+        ctx.prec = old
+
+
+def test_stripes_15x15_limit_and_simulations_against_ball_arithmetic():
+    """On the stripes grid at 15 x 15 the closed loop's eigenvectors have condition ~5e10,
+    past the modal solution's limit. Theorem 1's limit there (psi_hat from the refined
+    bordered solve) matches the ball-arithmetic solve of the same system, and both
+    simulations (the balanced exponential stepped on the grid, and the endpoint in steps)
+    reach it and J_inf to the accuracy such a loop allows in double."""
+    from scenarios.loader import parse_scenario
+    from scenarios.sections import core_section
+    data = {"name": "stripes_15x15", "graph": {"kind": "grid", "rows": 15, "cols": 15},
+            "pattern": {"kind": "stripes", "orientation": "vertical"},
+            "system": {"a": 4.0, "leaders": "required"}, "initial": {"seed": 7}}
+    sc = parse_scenario(data)
+    c = core_section(sc).centralized
+    assert c.status == "ok" and "ill-conditioned" in c.modal_status
+    pr = sc.problem
+    ric = minimal_psd_riccati(pr.Abar, pr.Bbar, pr.Qbar, pr.R)
+    cl = analyse_closed_loop(pr, ric, sc.xbar0)
+    coeff = _arb_left_null_coefficient(cl.A_closed, pr.psi1, sc.xbar0)
+    assert cl.psi1_hat @ sc.xbar0 == pytest.approx(coeff, rel=1e-12)
+    assert c.p_predicted == pytest.approx(pattern_amplitude(coeff * pr.psi1[:pr.n], pr.alpha),
+                                          rel=1e-12)
+    assert c.p_simulated == pytest.approx(c.p_predicted, rel=1e-5)
+    assert c.p_simulated_expm == pytest.approx(c.p_predicted, rel=1e-5)
+    assert c.cost_simulated == pytest.approx(c.cost_analytic, rel=1e-3)
+    assert c.cost_simulated_expm == pytest.approx(c.cost_analytic, rel=1e-3)
