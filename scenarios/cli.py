@@ -12,11 +12,12 @@ import numpy as np
 
 from ocp import InputError, NumericalFailure
 from ocp.errors import LocatedError
+from ocp.settings import DEFAULTS
 from ocp.optimality import RowOutcome
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
 from .records import run_from_dict, run_to_dict
-from .results import fmt_value, write_bytes_atomic, write_json_atomic, write_text_atomic
+from .results import fmt_to_accuracy, fmt_value, write_bytes_atomic, write_json_atomic, write_text_atomic
 
 __all__ = ["main"]
 
@@ -112,9 +113,13 @@ def _format_observer(ob):
     elif pf.get("reason"):
         L.append(f"  no proven bracket around the threshold: {pf['reason']}")
     if d.status == "ok":
-        L.append(f"  Theorem 3: p predicted {d.p_predicted:.10g}, simulated "
-                 f"{d.p_simulated:.10g} (relative gap {d.relative_gap:.1e}); "
-                 f"estimation error at the end {d.estimation_error_final:.1e} of its start")
+        acc = d.prediction_relative_accuracy
+        rounding = (f", within the prediction's rounding {acc:.1e}" if acc is not None
+                    and DEFAULTS.theorem_relative_gap <= d.relative_gap <= acc else "")
+        L.append(f"  Theorem 3: p predicted {fmt_to_accuracy(d.p_predicted, acc)}, simulated "
+                 f"{fmt_to_accuracy(d.p_simulated, acc)} (relative gap {d.relative_gap:.1e}"
+                 f"{rounding}); estimation error at the end {d.estimation_error_final:.1e} of "
+                 "its start")
     else:
         L.append(f"  distributed loop: {d.reason}")
     return L

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["to_jsonable", "write_json_atomic", "write_text_atomic", "write_bytes_atomic",
-           "fmt_value"]
+           "fmt_value", "fmt_to_accuracy"]
 
 
 def fmt_value(v, spec=".6g"):
@@ -21,6 +21,18 @@ def fmt_value(v, spec=".6g"):
     if isinstance(v, float):
         return format(v, spec)
     return str(v)
+
+
+def fmt_to_accuracy(v, relative_accuracy, most=10):
+    """``v`` with as many significant digits as a relative accuracy ``relative_accuracy``
+    supports (at most ``most``, at least 2): a digit beyond its accuracy is not printed.
+    None (no estimate) prints ``most`` digits."""
+    if v is None:
+        return "n/a"
+    digits = most
+    if relative_accuracy is not None and relative_accuracy > 0:
+        digits = int(min(most, max(2, math.floor(-math.log10(relative_accuracy)))))
+    return format(float(v), f".{digits}g")
 
 
 def to_jsonable(obj):

@@ -7,6 +7,7 @@ import pytest
 
 from scenarios.cli import main
 from scenarios.loader import bundled_scenarios, load_scenario
+from scenarios.results import fmt_to_accuracy
 
 PAPER = (Path(__file__).parents[1] / "scenarios" / "files" / "paper_3x3.toml").read_text()
 
@@ -140,7 +141,8 @@ def test_report_carries_results_numbers(tmp_path):
     md = (out / "report.md").read_text()
     html_text = (out / "report.html").read_text()
     assert f"{res['centralized']['p_predicted']:.10g}" in md
-    assert f"{res['distributed']['p_predicted']:.10g}" in md
+    d = res["distributed"]
+    assert fmt_to_accuracy(d["p_predicted"], d["prediction_relative_accuracy"]) in md
     assert f"{res['chi']['closed_form_fixed_T']:.6g}" in md
     assert html_text.count("data:image/png;base64,") >= 4
     for name in ("graph_pattern.png", "centralized.png", "distributed.png", "estimation_errors.png"):
@@ -303,3 +305,22 @@ def test_a_run_with_a_local_worker_writes_only_progress_lines_to_stderr(tmp_path
     lines = proc.stderr.splitlines()
     assert any("on a Dask worker" in ln for ln in lines)
     assert all(ln.startswith("  .. ") for ln in lines), proc.stderr
+
+
+@pytest.mark.parametrize("value, accuracy, text", [
+    (-1550031.725561844, 3.7e-3, "-1.6e+06"),      # 0.37 %: two digits
+    (-227526.7591552259, 9.2e-8, "-227526.8"),     # seven
+    (359.77204299536675, 3.8e-11, "359.772043"),   # ten (the rest are zeros)
+    (1.0 / 3.0, None, "0.3333333333"),             # no estimate: ten
+    (1.0 / 3.0, 0.5, "0.33")])                     # never fewer than two
+def test_digits_follow_the_accuracy(value, accuracy, text):
+    assert fmt_to_accuracy(value, accuracy) == text
+
+
+def test_a_limit_within_its_rounding_is_not_checkable():
+    from scenarios.report.claims import THEOREM_RELATIVE_GAP, _limit_verdict
+    assert _limit_verdict(0.1 * THEOREM_RELATIVE_GAP, None) == "holds"
+    assert _limit_verdict(1e-4, 3.7e-3) == "not checkable"
+    assert _limit_verdict(1e-4, 1e-8) == "differs"
+    assert _limit_verdict(1e-4, None) == "differs"
+    assert _limit_verdict(None, 1.0) == "differs"

@@ -6,7 +6,7 @@ or "n/a". The tolerances below are what a claim of the paper is held to.
 
 from ocp.settings import DEFAULTS
 
-from ..results import fmt_value
+from ..results import fmt_to_accuracy, fmt_value
 
 __all__ = ["claims_table", "agrees_with_printed", "THEOREM_RELATIVE_GAP", "ERROR_DECAY"]
 
@@ -20,6 +20,18 @@ def agrees_with_printed(value, printed):
     text = repr(float(printed))
     decimals = len(text.split(".")[1]) if "." in text and "e" not in text else 0
     return bool(abs(value - printed) <= 0.5 * 10.0 ** (-decimals) * (1 + 1e-12))
+
+
+def _limit_verdict(gap, accuracy):
+    """A theorem's limit against its simulation: "holds" within THEOREM_RELATIVE_GAP;
+    "not checkable" where the gap is above it but within the prediction's own rounding
+    (``accuracy``, eps times its condition: double precision cannot tell the two apart);
+    else "differs"."""
+    if gap is not None and gap < THEOREM_RELATIVE_GAP:
+        return "holds"
+    if gap is not None and accuracy is not None and gap <= accuracy:
+        return "not checkable"
+    return "differs"
 
 
 def _verdict(ok):
@@ -84,10 +96,14 @@ def claims_table(sc, run):
         rows.append(("Theorem 2: estimation errors -> 0", "yes",
                      f"final/initial {d.estimation_error_final:.1e}",
                      "holds" if d.estimation_error_final < ERROR_DECAY else "differs", ""))
+        acc = d.prediction_relative_accuracy
         rows.append(("Theorem 3: distributed limit", "yes",
-                     f"predicted {d.p_predicted:.10g}, simulated {d.p_simulated:.10g}",
-                     "holds" if d.relative_gap < THEOREM_RELATIVE_GAP else "differs",
-                     f"relative gap {d.relative_gap:.1e}, cond(W) {d.condition_W:.1e}"))
+                     f"predicted {fmt_to_accuracy(d.p_predicted, acc)}, simulated "
+                     f"{fmt_to_accuracy(d.p_simulated, acc)}",
+                     _limit_verdict(d.relative_gap, acc),
+                     f"relative gap {d.relative_gap:.1e}, cond(W) {d.condition_W:.1e}"
+                     + (f", the prediction's rounding {acc:.1e}" if acc is not None
+                        and acc >= THEOREM_RELATIVE_GAP else "")))
     elif d is not None:
         rows.append(("Theorems 2-3", "yes", "n/a", "not checkable", d.reason or ""))
     return rows + _paper_rows(run, sc.reference)
