@@ -52,6 +52,9 @@ class HorizonSpec:
     #: Riccati recursion on the same QP, costs tens of times the recursion's solve (its
     #: symbolic analysis grows with the blocks), so above it the row says it was not run
     kkt_qr_limit: float = 2e6
+    #: largest graded shooting mesh the refinement toward the Riccati ODE tries (the section's
+    #: memory grows with it: N x N matrices on each interval)
+    refine_max_intervals: int = DEFAULTS.refine_max_intervals
 
 
 class RowOutcome(str, enum.Enum):
@@ -211,9 +214,10 @@ def asymptotic_decay_rate(pr, P, x0, J_inf, slowest_rate, floor=1e-12):
     return out
 
 
-def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4, progress=None):
+def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4, progress=None,
+                    max_intervals=REFINE_MAX_INTERVALS):
     """Graded-mesh refinements of the shooting solve ``res`` until it is within
-    ``SHOOTING_TARGET`` of the Riccati ODE's ``J_T``.
+    ``SHOOTING_TARGET`` of the Riccati ODE's ``J_T``, on meshes of at most ``max_intervals``.
 
     Returns (last result, [(result, seconds) per refinement], note or None). The QR-based
     KKT solve is not given meshes above ``REFINE_MAX_KKT_BLOCKS`` (its fill exhausted 21 GB).
@@ -224,9 +228,14 @@ def refine_shooting(fh, res, J_T, solver=REFINE_SOLVER, max_steps=4, progress=No
         if not res.success:
             break
         gap = abs(res.cost - J_T) / J_T
-        if gap <= SHOOTING_TARGET or res.intervals >= REFINE_MAX_INTERVALS:
+        if gap <= SHOOTING_TARGET:
             break
-        meth = graded_shooting_mesh(res, gap, SHOOTING_TARGET / 2, REFINE_MAX_INTERVALS)
+        if res.intervals >= max_intervals:
+            note = (f"refinement stopped at {res.intervals} intervals ([horizons] "
+                    f"refine_max_intervals = {max_intervals}) before the target "
+                    f"{SHOOTING_TARGET:.0e}")
+            break
+        meth = graded_shooting_mesh(res, gap, SHOOTING_TARGET / 2, max_intervals)
         if solver == "kkt-qr" and meth.intervals * (pr.N + pr.m) ** 2 > REFINE_MAX_KKT_BLOCKS:
             note = (f"refinement to {meth.intervals} intervals not attempted: the KKT "
                     f"({meth.intervals} x {pr.N + pr.m}^2) exceeds REFINE_MAX_KKT_BLOCKS")
@@ -333,11 +342,12 @@ def _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec=Horiz
     return base_results
 
 
-def _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress):
-    """Shooting refined on graded meshes until it agrees with the Riccati ODE."""
+def _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress, max_intervals):
+    """Shooting refined on graded meshes of at most ``max_intervals`` until it agrees with
+    the Riccati ODE."""
     r = base_results.get(REFINE_SOLVER) or _timed_solve(fh, MultipleShooting(K0), REFINE_SOLVER)[0]
     r, steps, note = refine_shooting(fh, r, J_T, REFINE_SOLVER, max_steps=4 if refine else 0,
-                                     progress=progress)
+                                     progress=progress, max_intervals=max_intervals)
     for rs, secs in steps:
         rows.append(_row(Tf, rs, J_T, secs, "multiple_shooting_graded"))
     needed = {"Tf": Tf, "intervals": r.intervals, "solver": REFINE_SOLVER,
@@ -482,7 +492,8 @@ def horizon_part(pr, P, gain, x0, Tf, spec=HorizonSpec(), progress=lambda _msg: 
     fh = FiniteHorizonOCP(pr, x0, Tf)
     K0 = _uniform_intervals(spec, Tf)
     base_results = _uniform_shooting(fh, Tf, J_T, K0, solvers, have, rows, progress, spec)
-    r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress)
+    r, needed = _graded_shooting(fh, Tf, J_T, K0, base_results, refine, rows, progress,
+                                 spec.refine_max_intervals)
     v_gap = _input_convergence(r, Tf, At, gain, x0) if r.success else None
     perturbation = (_perturbation_at(fh, base_results, main, K0)
                     if perturb and r.success else None)

@@ -10,6 +10,7 @@ memory, or of the cgroup's or the Dask worker's limit where that is lower, or
 ``PATTERNBENCH_MEMORY_BYTES``.
 """
 
+import math
 import os
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from .settings import DEFAULTS
 __all__ = ["MEMORY_FRACTION", "OBSERVER_DENSE_ARRAYS", "OBSERVER_UNPROVEN_ARRAYS",
            "SECTION_FLOOR_BYTES", "memory_budget_bytes",
            "dense_bytes", "observer_memory_bytes", "horizon_memory_bytes", "memory_refusal",
+           "horizon_intervals_within",
            "fit_together"]
 
 #: Share of the machine's memory a run may plan for (the rest: the interpreter, the OS, a
@@ -102,6 +104,18 @@ def horizon_memory_bytes(problem, max_intervals):
     k = HORIZON_ARRAYS_PER_INTERVAL
     return (max_intervals * dense_bytes(k, problem.N),
             f"{k} arrays of order N = {problem.N} on each of up to {max_intervals} intervals")
+
+
+def horizon_intervals_within(problem, spec):
+    """The largest graded mesh (``[horizons] refine_max_intervals``) with which the
+    finite-horizon section fits the memory budget alone, or None where not even the meshes
+    it solves before any refinement fit: uniform shooting at the longest horizon and the
+    finest collocation mesh (``spec``, an :class:`ocp.optimality.HorizonSpec`)."""
+    per_interval = horizon_memory_bytes(problem, 1)[0]
+    fit = int((memory_budget_bytes()[0] - SECTION_FLOOR_BYTES) // per_interval)
+    base = max(int(math.ceil(spec.intervals_per_unit * max(spec.Tf))),
+               spec.collocation_max_intervals)
+    return fit if fit >= base else None
 
 
 def fit_together(*estimates):

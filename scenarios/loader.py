@@ -32,7 +32,7 @@ SCHEMA = {
     "observer": {"chi", "xhat0", "seed", "low", "high", "t_final"},
     "horizons": {"Tf", "intervals_per_unit", "solver", "solvers", "degree", "collocation",
                  "refine", "collocation_max_intervals", "casadi_setup_limit",
-                 "kkt_qr_limit"},
+                 "kkt_qr_limit", "refine_max_intervals"},
     "lmi": {"enabled", "codesign", "max_size", "codesign_solver", "codesign_gflop",
             "codesign_seconds", "lmi_solver", "chain", "chain_max_size", "chain_links",
             "chain_seconds", "split_chain_seconds", "split_chain_links"},
@@ -355,7 +355,9 @@ def _parse_horizons(rd, ht):
     setup = rd.number(ht, "horizons", "casadi_setup_limit", default=hdef.casadi_setup_limit,
                       positive=True)
     kkt = rd.number(ht, "horizons", "kkt_qr_limit", default=hdef.kkt_qr_limit, positive=True)
-    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax, setup, kkt)
+    rmax = rd.integer(ht, "horizons", "refine_max_intervals",
+                      default=hdef.refine_max_intervals, minimum=4)
+    return HorizonSpec(Tf, ipu, solvers, degree, coll, refine, cmax, setup, kkt, rmax)
 
 
 def _parse_lmi(rd, lt):

@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 from lmi.ladder import ladder_memory_bytes
 from ocp import clock
-from ocp.optimality import REFINE_MAX_INTERVALS, HorizonStudy
+from ocp.optimality import HorizonStudy
 from ocp.resources import fit_together, horizon_memory_bytes
 
 from .executor import ClaimingExecutor
@@ -62,7 +62,7 @@ def _fit_side_by_side(sc):
     other, each checked against the budget alone."""
     pr = sc.problem
     larger = max(observer_estimate(pr), ladder_memory_bytes(pr, sc.lmi))
-    return fit_together(horizon_memory_bytes(pr, REFINE_MAX_INTERVALS), larger)
+    return fit_together(horizon_memory_bytes(pr, sc.horizons.refine_max_intervals), larger)
 
 
 def _fit_proof_beside_ladder(sc):

@@ -26,10 +26,11 @@ from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_ran
                           certified_rerun, choose_chi, design_observer, distributed_run,
                           error_matrix, local_rules_similarity_residual, paper_chi_bound,
                           stability_threshold, threshold_survey, with_survey, ThresholdStatus)
-from ocp.optimality import (REFINE_MAX_INTERVALS, HorizonStudy, Optimality,
+from ocp.optimality import (HorizonStudy, Optimality,
                             finite_horizon_study, horizon_part)
 from ocp.pattern import pattern_amplitude
-from ocp.resources import horizon_memory_bytes, memory_refusal, observer_memory_bytes
+from ocp.resources import (horizon_intervals_within, horizon_memory_bytes, memory_refusal,
+                           observer_memory_bytes)
 from ocp.simulation import centralized_endpoint, settle_time, simulate_centralized
 
 from .records import (CentralizedRecord, CoreResult, DistributedRecord, GraphSummary,
@@ -416,9 +417,14 @@ def finite_horizon_tasks(sc, core, progress=no_progress, refine=True):
     ric = core.solution
     if ric is None or not ric.success:
         return HorizonStudy.not_applicable("no accurate P- to compare against")
+    spec = sc.horizons
     refused = memory_refusal("finite_horizon",
-                             horizon_memory_bytes(sc.problem, REFINE_MAX_INTERVALS))
+                             horizon_memory_bytes(sc.problem, spec.refine_max_intervals))
     if refused:
+        fit = horizon_intervals_within(sc.problem, spec)
+        if fit is not None:
+            refused = (f"{refused}, or set [horizons] refine_max_intervals to at most {fit} "
+                       f"(now {spec.refine_max_intervals}), the finest graded mesh that fits")
         return HorizonStudy((), Optimality(status="refused", reason=refused))
     return [functools.partial(horizon_part, sc.problem, ric.P, ric.gain, sc.xbar0, Tf,
                               sc.horizons, progress, refine, i == 0)
