@@ -281,3 +281,20 @@ def test_two_centrings_without_a_descent_direction_end_the_path():
     assert status == "stalled" and x[0] == 1.0
     assert info["outer_iterations"] == 2 and info["newton_steps"] == 2 == pb.systems
     assert info["stalled_centrings"] == 2
+
+
+def test_a_graded_mesh_cap_stops_the_refinement_and_says_so():
+    """With [horizons] refine_max_intervals below what the target needs, the graded mesh
+    stops at the cap, its gap to the Riccati ODE stays above the target, and the record says
+    why; without the cap the same horizon reaches the target."""
+    from ocp.optimality import SHOOTING_TARGET
+    base = {"Tf": [4.0], "intervals_per_unit": 10, "solvers": ["riccati"]}
+    free = run_scenario(_scenario(horizons=base), sections=("core", "finite_horizon"))
+    need = free.finite_horizon.optimality.shooting_intervals_needed[0]
+    assert need["meets_target"] and need["intervals"] > 60
+    capped = run_scenario(_scenario(horizons={**base, "refine_max_intervals": 60}),
+                          sections=("core", "finite_horizon"))
+    got = capped.finite_horizon.optimality.shooting_intervals_needed[0]
+    assert got["intervals"] <= 60 and not got["meets_target"]
+    assert abs(got["relative_gap"]) > SHOOTING_TARGET
+    assert "refine_max_intervals = 60" in got["note"]

@@ -117,3 +117,26 @@ def test_sections_run_side_by_side_only_where_they_fit_together(monkeypatch):
     assert _fit_side_by_side(sc)
     monkeypatch.setenv("PATTERNBENCH_MEMORY_BYTES", str(together - 1))
     assert not _fit_side_by_side(sc)
+
+
+def test_a_refused_finite_horizon_section_names_the_mesh_cap_that_fits(monkeypatch):
+    """Under a budget below the default graded mesh's estimate the section is refused with
+    the largest [horizons] refine_max_intervals that fits; with that cap it runs, and one
+    interval more would not fit."""
+    import dataclasses
+    import re
+
+    from scenarios.sections import core_section, finite_horizon_tasks
+    sc = load_scenario("stripes_7x7")
+    per = horizon_memory_bytes(sc.problem, 1)[0]
+    budget = ocp.resources.SECTION_FLOOR_BYTES + 3000.5 * per
+    monkeypatch.setenv("PATTERNBENCH_MEMORY_BYTES", str(budget))
+    core = core_section(sc)
+    st = finite_horizon_tasks(sc, core)
+    assert st.optimality.status == "refused"
+    cap = int(re.search(r"refine_max_intervals to at most (\d+)", st.optimality.reason)[1])
+    assert cap == 3000
+    ok = dataclasses.replace(sc, horizons=dataclasses.replace(sc.horizons,
+                                                              refine_max_intervals=cap))
+    assert isinstance(finite_horizon_tasks(ok, core), list)
+    assert memory_refusal("finite_horizon", horizon_memory_bytes(sc.problem, cap + 1))
