@@ -59,10 +59,12 @@ def _format_centralized(c, reference):
         return [f"centralized: {_status(c.status)}: {c.reason}"]
     paper = (f" (paper: ~{fmt_value(reference.p_centralized)})"
              if reference.p_centralized is not None else "")
-    L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, "
-         f"simulated cost = {c.cost_simulated:.10g}",
+    # a simulated value is printed to the digits its two independent simulations share
+    x = c.cross_check or {}
+    L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, simulated cost = "
+         f"{fmt_to_accuracy(c.cost_simulated, x.get('cost_relative_difference'))}",
          f"  pattern amplitude p: predicted (Theorem 1) {c.p_predicted:.10g}, simulated "
-         f"{c.p_simulated:.10g}{paper}",
+         f"{fmt_to_accuracy(c.p_simulated, x.get('p_relative_difference'))}{paper}",
          f"  zero eigenvalue |.|/||A~|| = {c.zero_eigenvalue_relative:.1e}, "
          f"slowest rate {c.slowest_rate:.6g}, xbar0 in U1(p0={c.p0}): {fmt_value(c.in_U1)}"]
     if c.zero_modes is not None and c.zero_modes > 1:
@@ -70,7 +72,6 @@ def _format_centralized(c, reference):
                  f"combination, {fmt_value(c.limit_pattern_residual, '.2e')} away from the pattern "
                  "ray (relative)" + ("" if c.zero_eigenvalue_semisimple else
                                     "; the zero eigenvalue is defective: no limit"))
-    x = c.cross_check or {}
     if x.get("status") and x["status"] != "ok":
         L.append(f"  cross-check ({x['method']}): {x['status']}")
     return L

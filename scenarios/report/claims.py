@@ -24,9 +24,9 @@ def agrees_with_printed(value, printed):
 
 def _limit_verdict(gap, accuracy):
     """A theorem's limit against its simulation: "holds" within THEOREM_RELATIVE_GAP;
-    "not checkable" where the gap is above it but within the prediction's own rounding
-    (``accuracy``, eps times its condition: double precision cannot tell the two apart);
-    else "differs"."""
+    "not checkable" where the gap is above it but within ``accuracy``, what double precision
+    can tell apart there (the prediction's rounding, eps times its condition, or the
+    spread of two independent simulations); else "differs"."""
     if gap is not None and gap < THEOREM_RELATIVE_GAP:
         return "holds"
     if gap is not None and accuracy is not None and gap <= accuracy:
@@ -84,11 +84,16 @@ def claims_table(sc, run):
                      "holds" if c.n_nonnegative_eigenvalues == 1 else "differs", ""))
         rel = abs(c.p_simulated - c.p_predicted) / abs(c.p_predicted) if c.p_predicted else None
         several = c.zero_modes is not None and c.zero_modes > 1
+        # two independent simulations that differ by more than the gap cannot confirm it
+        spread = (c.cross_check or {}).get("p_relative_difference")
         rows.append(("Theorem 1: x_inf = (psi_hat' xbar0) x*", "yes",
-                     f"predicted {c.p_predicted:.10g}, simulated {c.p_simulated:.10g}",
-                     "differs" if several or rel is None or not rel < THEOREM_RELATIVE_GAP else "holds",
+                     f"predicted {c.p_predicted:.10g}, simulated "
+                     f"{fmt_to_accuracy(c.p_simulated, spread)}",
+                     "differs" if several else _limit_verdict(rel, spread),
                      (f"{c.zero_modes} zero modes: the limit is {fmt_value(c.limit_pattern_residual, '.1e')} "
-                      "away from the pattern ray" if several else f"relative gap {fmt_value(rel, '.1e')}")))
+                      "away from the pattern ray" if several else f"relative gap {fmt_value(rel, '.1e')}"
+                      + (f", the two simulations differ by {spread:.1e}" if spread is not None
+                         and rel is not None and rel >= THEOREM_RELATIVE_GAP else ""))))
     else:
         rows.append(("Lemma 3 / Theorem 1", "yes", "n/a", "not checkable", c.reason or ""))
     d = run.observer.distributed if run.observer is not None else None
