@@ -12,12 +12,13 @@ import numpy as np
 
 from ocp import InputError, NumericalFailure
 from ocp.errors import LocatedError
-from ocp.settings import DEFAULTS
 from ocp.optimality import RowOutcome
+from ocp.settings import DEFAULTS
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
 from .records import run_from_dict, run_to_dict
-from .results import fmt_to_accuracy, fmt_value, write_bytes_atomic, write_json_atomic, write_text_atomic
+from .results import (fmt_to_accuracy, fmt_value, write_bytes_atomic, write_json_atomic,
+                      write_text_atomic)
 
 __all__ = ["main"]
 
@@ -59,7 +60,7 @@ def _format_centralized(c, reference):
         return [f"centralized: {_status(c.status)}: {c.reason}"]
     paper = (f" (paper: ~{fmt_value(reference.p_centralized)})"
              if reference.p_centralized is not None else "")
-    # a simulated value is printed to the digits its two independent simulations share
+    # a simulated value is printed to the digits its two simulations share
     x = c.cross_check or {}
     L = [f"centralized: J_inf = 1/2 xbar0' P- xbar0 = {c.cost_analytic:.10g}, simulated cost = "
          f"{fmt_to_accuracy(c.cost_simulated, x.get('cost_relative_difference'))}",

@@ -26,7 +26,7 @@ def _limit_verdict(gap, accuracy):
     """A theorem's limit against its simulation: "holds" within THEOREM_RELATIVE_GAP;
     "not checkable" where the gap is above it but within ``accuracy``, what double precision
     can tell apart there (the prediction's rounding, eps times its condition, or the
-    spread of two independent simulations); else "differs"."""
+    spread of the two simulations); else "differs"."""
     if gap is not None and gap < THEOREM_RELATIVE_GAP:
         return "holds"
     if gap is not None and accuracy is not None and gap <= accuracy:
@@ -84,7 +84,7 @@ def claims_table(sc, run):
                      "holds" if c.n_nonnegative_eigenvalues == 1 else "differs", ""))
         rel = abs(c.p_simulated - c.p_predicted) / abs(c.p_predicted) if c.p_predicted else None
         several = c.zero_modes is not None and c.zero_modes > 1
-        # two independent simulations that differ by more than the gap cannot confirm it
+        # two simulations that differ by more than the gap cannot confirm it
         spread = (c.cross_check or {}).get("p_relative_difference")
         rows.append(("Theorem 1: x_inf = (psi_hat' xbar0) x*", "yes",
                      f"predicted {c.p_predicted:.10g}, simulated "
