@@ -26,7 +26,7 @@ from .transcription import (Collocation, FiniteHorizonOCP, MultipleShooting, ava
 __all__ = ["HorizonSpec", "RowOutcome", "TranscriptionRow", "Optimality", "HorizonStudy",
            "HorizonPart", "horizon_part", "finite_horizon_study",
            "refine_shooting", "graded_shooting_mesh", "perturbation_check",
-           "asymptotic_decay_rate", "SHOOTING_TARGET"]
+           "asymptotic_decay_rate", "unrefined_max_intervals", "SHOOTING_TARGET"]
 
 
 @dataclass(frozen=True)
@@ -505,6 +505,14 @@ def horizon_part(pr, P, gain, x0, Tf, spec=HorizonSpec(), progress=lambda _msg: 
 
 def _uniform_intervals(spec, Tf):
     return max(int(np.ceil(spec.intervals_per_unit * Tf)), 4)
+
+
+def unrefined_max_intervals(spec):
+    """The largest mesh the section solves before any graded refinement (``spec``, a
+    :class:`HorizonSpec`): uniform shooting at the longest horizon, or the finest collocation
+    mesh."""
+    return max(max(_uniform_intervals(spec, Tf) for Tf in spec.Tf),
+               spec.collocation_max_intervals)
 
 
 def _perturbation_of(pr, x0, Tf, spec):

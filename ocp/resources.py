@@ -10,7 +10,6 @@ memory, or of the cgroup's or the Dask worker's limit where that is lower, or
 ``PATTERNBENCH_MEMORY_BYTES``.
 """
 
-import math
 import os
 import sys
 from pathlib import Path
@@ -106,16 +105,14 @@ def horizon_memory_bytes(problem, max_intervals):
             f"{k} arrays of order N = {problem.N} on each of up to {max_intervals} intervals")
 
 
-def horizon_intervals_within(problem, spec):
+def horizon_intervals_within(problem, unrefined):
     """The largest graded mesh (``[horizons] refine_max_intervals``) with which the
-    finite-horizon section fits the memory budget alone, or None where not even the meshes
-    it solves before any refinement fit: uniform shooting at the longest horizon and the
-    finest collocation mesh (``spec``, an :class:`ocp.optimality.HorizonSpec`)."""
+    finite-horizon section fits the memory budget alone, or None where not even the
+    ``unrefined`` intervals of its meshes before any refinement fit
+    (:func:`ocp.optimality.unrefined_max_intervals`)."""
     per_interval = horizon_memory_bytes(problem, 1)[0]
     fit = int((memory_budget_bytes()[0] - SECTION_FLOOR_BYTES) // per_interval)
-    base = max(int(math.ceil(spec.intervals_per_unit * max(spec.Tf))),
-               spec.collocation_max_intervals)
-    return fit if fit >= base else None
+    return fit if fit >= unrefined else None
 
 
 def fit_together(*estimates):

@@ -26,8 +26,8 @@ from ocp.observer import (DistributedContext, ObserverDesignError, amplitude_ran
                           certified_rerun, choose_chi, design_observer, distributed_run,
                           error_matrix, local_rules_similarity_residual, paper_chi_bound,
                           stability_threshold, threshold_survey, with_survey, ThresholdStatus)
-from ocp.optimality import (HorizonStudy, Optimality,
-                            finite_horizon_study, horizon_part)
+from ocp.optimality import (HorizonStudy, Optimality, finite_horizon_study, horizon_part,
+                            unrefined_max_intervals)
 from ocp.pattern import pattern_amplitude
 from ocp.resources import (horizon_intervals_within, horizon_memory_bytes, memory_refusal,
                            observer_memory_bytes)
@@ -421,7 +421,7 @@ def finite_horizon_tasks(sc, core, progress=no_progress, refine=True):
     refused = memory_refusal("finite_horizon",
                              horizon_memory_bytes(sc.problem, spec.refine_max_intervals))
     if refused:
-        fit = horizon_intervals_within(sc.problem, spec)
+        fit = horizon_intervals_within(sc.problem, unrefined_max_intervals(spec))
         if fit is not None:
             refused = (f"{refused}, or set [horizons] refine_max_intervals to at most {fit} "
                        f"(now {spec.refine_max_intervals}), the finest graded mesh that fits")
