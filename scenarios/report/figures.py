@@ -123,8 +123,7 @@ def _centralized_figures(pr, c, traj, skipped):
         return []
     figs = []
     png = _trajectory_png(traj["central_t"], traj["central_x"], pr.n, c.p_predicted,
-                          f"centralized loop; dashed: predicted limits +-p = "
-                          f"+-{c.p_predicted:.4g}")
+                          f"centralized loop; dashed: predicted limits +-{abs(c.p_predicted):.4g}")
     figs.append(("centralized.png", "Agent states under the centralized optimal control "
                  "(paper Fig. 2); they settle on +-p (Theorem 1), dashed.", png))
     fig, ax = run_axes((6, 3.5))
