@@ -248,17 +248,13 @@ def exact_endpoint(Acl, x0, t_final, M):
     """
     Acl = np.asarray(Acl, dtype=float)
     x0 = np.asarray(x0, dtype=float)
-    Ab, Mb, d = _balanced(Acl, M)
+    Ab = _balanced(Acl, np.zeros_like(Acl))[0]
     steps = 2 ** ((van_loan_doublings(Ab, t_final) + 1) // 2)
-    h = t_final / steps
-    Phi, G = van_loan_cost(Ab, Mb, h)
-    y, cost = x0 / d, 0.0
-    for _ in range(steps):
-        cost += 0.5 * float(y @ G @ y)
-        y = Phi @ y
-    x = d * y
+    # the stepping of simulate_linear's "expm", on the grid of 2^j steps
+    tr = simulate_linear(Acl, x0, t_final, M, n_points=steps + 1, method="expm")
+    x, cost = tr.x[-1], float(tr.cost[-1])
     ok = bool(np.all(np.isfinite(x)) and np.isfinite(cost))
-    return Endpoint(x, cost, float(t_final), 1 + 2 * van_loan_doublings(Ab, h), steps,
+    return Endpoint(x, cost, float(t_final), 1 + 2 * van_loan_doublings(Ab, tr.t[1]), steps,
                     status="ok" if ok else "failed: non-finite exponential")
 
 

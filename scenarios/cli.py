@@ -13,10 +13,10 @@ import numpy as np
 from ocp import InputError, NumericalFailure
 from ocp.errors import LocatedError
 from ocp.optimality import RowOutcome
-from ocp.settings import DEFAULTS
 
 from .loader import ScenarioError, bundled_scenarios, load_scenario
 from .records import run_from_dict, run_to_dict
+from .report.claims import limit_verdict
 from .results import (fmt_to_accuracy, fmt_value, write_bytes_atomic, write_json_atomic,
                       write_text_atomic)
 
@@ -116,8 +116,8 @@ def _format_observer(ob):
         L.append(f"  no proven bracket around the threshold: {pf['reason']}")
     if d.status == "ok":
         acc = d.prediction_relative_accuracy
-        rounding = (f", within the prediction's rounding {acc:.1e}" if acc is not None
-                    and DEFAULTS.theorem_relative_gap <= d.relative_gap <= acc else "")
+        rounding = (f", within the prediction's rounding {acc:.1e}"
+                    if limit_verdict(d.relative_gap, acc) == "not checkable" else "")
         L.append(f"  Theorem 3: p predicted {fmt_to_accuracy(d.p_predicted, acc)}, simulated "
                  f"{fmt_to_accuracy(d.p_simulated, acc)} (relative gap {d.relative_gap:.1e}"
                  f"{rounding}); estimation error at the end {d.estimation_error_final:.1e} of "

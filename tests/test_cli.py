@@ -321,9 +321,9 @@ def test_digits_follow_the_accuracy(value, accuracy, text):
 
 
 def test_a_limit_within_its_rounding_is_not_checkable():
-    from scenarios.report.claims import THEOREM_RELATIVE_GAP, _limit_verdict
-    assert _limit_verdict(0.1 * THEOREM_RELATIVE_GAP, None) == "holds"
-    assert _limit_verdict(1e-4, 3.7e-3) == "not checkable"
-    assert _limit_verdict(1e-4, 1e-8) == "differs"
-    assert _limit_verdict(1e-4, None) == "differs"
-    assert _limit_verdict(None, 1.0) == "differs"
+    from scenarios.report.claims import THEOREM_RELATIVE_GAP, limit_verdict
+    assert limit_verdict(0.1 * THEOREM_RELATIVE_GAP, None) == "holds"
+    assert limit_verdict(1e-4, 3.7e-3) == "not checkable"
+    assert limit_verdict(1e-4, 1e-8) == "differs"
+    assert limit_verdict(1e-4, None) == "differs"
+    assert limit_verdict(None, 1.0) == "differs"

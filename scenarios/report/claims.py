@@ -8,7 +8,7 @@ from ocp.settings import DEFAULTS
 
 from ..results import fmt_to_accuracy, fmt_value
 
-__all__ = ["claims_table", "agrees_with_printed", "THEOREM_RELATIVE_GAP", "ERROR_DECAY"]
+__all__ = ["claims_table", "agrees_with_printed", "limit_verdict", "THEOREM_RELATIVE_GAP", "ERROR_DECAY"]
 
 #: Theorems 1 and 3 hold when the simulated limit is within this of the predicted one.
 THEOREM_RELATIVE_GAP = DEFAULTS.theorem_relative_gap
@@ -22,7 +22,7 @@ def agrees_with_printed(value, printed):
     return bool(abs(value - printed) <= 0.5 * 10.0 ** (-decimals) * (1 + 1e-12))
 
 
-def _limit_verdict(gap, accuracy):
+def limit_verdict(gap, accuracy):
     """A theorem's limit against its simulation: "holds" within THEOREM_RELATIVE_GAP;
     "not checkable" where the gap is above it but within ``accuracy``, what double precision
     can tell apart there (the prediction's rounding, eps times its condition, or the
@@ -89,7 +89,7 @@ def claims_table(sc, run):
         rows.append(("Theorem 1: x_inf = (psi_hat' xbar0) x*", "yes",
                      f"predicted {c.p_predicted:.10g}, simulated "
                      f"{fmt_to_accuracy(c.p_simulated, spread)}",
-                     "differs" if several else _limit_verdict(rel, spread),
+                     "differs" if several else limit_verdict(rel, spread),
                      (f"{c.zero_modes} zero modes: the limit is {fmt_value(c.limit_pattern_residual, '.1e')} "
                       "away from the pattern ray" if several else f"relative gap {fmt_value(rel, '.1e')}"
                       + (f", the two simulations differ by {spread:.1e}" if spread is not None
@@ -105,7 +105,7 @@ def claims_table(sc, run):
         rows.append(("Theorem 3: distributed limit", "yes",
                      f"predicted {fmt_to_accuracy(d.p_predicted, acc)}, simulated "
                      f"{fmt_to_accuracy(d.p_simulated, acc)}",
-                     _limit_verdict(d.relative_gap, acc),
+                     limit_verdict(d.relative_gap, acc),
                      f"relative gap {d.relative_gap:.1e}, cond(W) {d.condition_W:.1e}"
                      + (f", the prediction's rounding {acc:.1e}" if acc is not None
                         and acc >= THEOREM_RELATIVE_GAP else "")))
